@@ -1,0 +1,1 @@
+"""The ``morph`` command line (Typer). Commands are thin: parse, call one core function, print."""

@@ -1,0 +1,75 @@
+"""The Typer application and its error handling.
+
+Expected failures (``MorphError``) print one message and exit 1; ``--debug`` shows the traceback.
+Command modules are imported at start-up but import torch and plugins only inside commands,
+so ``morph --help`` stays fast.
+"""
+
+from __future__ import annotations
+
+import importlib
+import os
+import sys
+
+import typer
+
+from morph.errors import MorphError
+
+from .console import err_console
+
+app = typer.Typer(
+    name="morph",
+    help="Text prompt -> production-ready 3D mesh: score distillation on a 3D morphable model.",
+    no_args_is_help=True,
+    pretty_exceptions_enable=False,
+    context_settings={"help_option_names": ["-h", "--help"]},
+)
+
+#: modules of this package that each define ``register(app)``
+COMMAND_MODULES = ("run", "plugins", "prior", "outputs", "score", "metric", "bench", "dev", "batch")
+
+
+@app.callback()
+def _root(debug: bool = typer.Option(False, "--debug", help="Show tracebacks of expected errors.")) -> None:
+    if debug:
+        os.environ["MORPH_DEBUG"] = "1"
+
+
+def _register_all() -> None:
+    for module_name in COMMAND_MODULES:
+        full_name = f"morph_cli.commands.{module_name}"
+        try:
+            module = importlib.import_module(full_name)
+        except ModuleNotFoundError as exc:
+            if exc.name != full_name:
+                raise
+            continue  # command group not part of this build
+        module.register(app)
+    if os.environ.get("MORPH_SKIP_HOOK_COMMANDS") != "1":
+        _register_hook_commands()
+
+
+def _register_hook_commands() -> None:
+    """Commands contributed by third-party plugins through the ``morph_register_commands`` hook."""
+    from morph.hooks import get_plugin_manager
+
+    try:
+        get_plugin_manager().hook.morph_register_commands(app=app)
+    except Exception as exc:  # a broken hook plugin must not take the CLI down
+        err_console.print(f"[yellow]warning:[/] a morph.hooks plugin failed to add commands: {exc}")
+
+
+_register_all()
+
+
+def main() -> None:
+    try:
+        app()
+    except MorphError as exc:
+        if os.environ.get("MORPH_DEBUG") == "1":
+            raise
+        err_console.print(f"[bold red]error:[/] {exc}", highlight=False)
+        sys.exit(1)
+    except KeyboardInterrupt:
+        err_console.print("interrupted")
+        sys.exit(130)

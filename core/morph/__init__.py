@@ -1,0 +1,51 @@
+"""morph: text prompt -> production-ready 3D mesh, by score distillation on a 3D morphable model.
+
+The public API is re-exported here. Names are imported lazily so that ``import morph`` (and
+``morph --help``) stays fast and does not import torch.
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+__version__ = "0.1.0"
+
+_EXPORTS = {
+    # errors
+    **{name: "morph.errors" for name in (
+        "MorphError", "ConfigError", "PluginError", "PluginNotFoundError", "DuplicatePluginError",
+        "PluginImportError", "PriorFileError", "TopologyMismatchError", "InvalidMeshError",
+        "WeightsNotFoundError", "CheckpointError", "RendererUnavailableError", "OutputExistsError",
+        "RunError")},
+    # data passed between plugins
+    **{name: "morph.types" for name in (
+        "MeshTopology", "Cameras", "RasterOutput", "PromptEmbedding", "NoisePrediction")},
+    # protocols
+    **{name: "morph.protocols" for name in (
+        "API_VERSION", "GeometricPrior", "RiggedPrior", "Renderer", "DiffusionPrior", "Metric")},
+    # registry and hooks
+    **{name: "morph.registry" for name in ("list_plugins", "get_plugin_class", "register_plugin",
+                                            "unregister_plugin", "PluginInfo")},
+    **{name: "morph.hooks" for name in ("hookimpl", "hookspec", "get_plugin_manager")},
+    # configuration
+    **{name: "morph.config" for name in ("resolve_config", "create_plugin", "plugin_config")},
+    # linear priors
+    **{name: "morph.prior" for name in ("LinearPrior", "LinearModel", "load_prior", "save_prior",
+                                         "box_activation", "box_inverse", "z_init")},
+}
+
+__all__ = sorted(_EXPORTS) + ["__version__"]
+
+
+def __getattr__(name: str) -> Any:
+    module = _EXPORTS.get(name)
+    if module is None:
+        raise AttributeError(f"module 'morph' has no attribute {name!r}")
+    value = getattr(importlib.import_module(module), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return __all__

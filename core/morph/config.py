@@ -1,0 +1,151 @@
+"""Layered configuration (omegaconf).
+
+Layers, lowest first::
+
+    core defaults (CoreConfig) < each selected plugin's Config < --config file.yaml (``extends:``)
+    < CLI dotlist (``sds.cfg_scale=7.5``)
+
+Plugin sections are ``geometry``, ``renderer``, ``diffusion``, ``metric``; each has ``name``
+plus the selected plugin's own fields. The schema is struct-mode, so an unknown key or a
+wrong type fails here — before any model loads — with a close-match suggestion.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+from pathlib import Path
+from typing import Any, Iterable, Mapping
+
+from omegaconf import DictConfig, OmegaConf
+from omegaconf.errors import ConfigKeyError, OmegaConfBaseException, ValidationError
+
+from .config_schema import DEFAULT_PLUGINS, PLUGIN_SECTIONS, CoreConfig
+from .errors import ConfigError
+from .registry import get_plugin_class
+
+__all__ = ["resolve_config", "load_config_file", "plugin_config", "create_plugin", "to_yaml"]
+
+_MAX_EXTENDS_DEPTH = 16
+
+
+def load_config_file(path: str | Path, _depth: int = 0) -> DictConfig:
+    """Read a YAML file; ``extends: other.yaml`` (relative to the file) is merged underneath."""
+    path = Path(path)
+    if not path.is_file():
+        raise ConfigError(f"config file {path} does not exist")
+    if _depth > _MAX_EXTENDS_DEPTH:
+        raise ConfigError(f"config file {path}: `extends:` chain deeper than {_MAX_EXTENDS_DEPTH} (a cycle?)")
+    try:
+        data = OmegaConf.load(path)
+    except Exception as exc:
+        raise ConfigError(f"config file {path} is not valid YAML: {exc}") from exc
+    if not isinstance(data, DictConfig):
+        raise ConfigError(f"config file {path} must hold a mapping, not {type(data).__name__}")
+    parent = data.pop("extends", None)
+    if parent is None:
+        return data
+    parents = [parent] if isinstance(parent, str) else list(parent)
+    base = OmegaConf.create()
+    for item in parents:
+        base = OmegaConf.merge(base, load_config_file(path.parent / str(item), _depth + 1))
+    return OmegaConf.merge(base, data)
+
+
+def _parse_dotlist(dotlist: Iterable[str]) -> DictConfig:
+    items = list(dotlist)
+    for item in items:
+        if "=" not in item:
+            raise ConfigError(f"override {item!r} is not KEY=VALUE (e.g. sds.cfg_scale=7.5)")
+    try:
+        return OmegaConf.from_dotlist(items)
+    except OmegaConfBaseException as exc:
+        raise ConfigError(f"cannot parse overrides {items}: {exc}") from exc
+
+
+def _section_schema(kind: str, name: str) -> DictConfig:
+    cls = get_plugin_class(kind, name)
+    schema = OmegaConf.structured(cls.Config)
+    OmegaConf.set_struct(schema, False)
+    schema.name = name
+    OmegaConf.set_struct(schema, True)
+    return schema
+
+
+def _all_keys(node: Any, prefix: str = "") -> list[str]:
+    keys = []
+    if isinstance(node, DictConfig):
+        for key in node.keys():
+            full = f"{prefix}{key}"
+            keys.append(full)
+            keys.extend(_all_keys(node._get_node(key), full + "."))
+    return keys
+
+
+def _explain(exc: OmegaConfBaseException, schema: DictConfig, layer: str) -> ConfigError:
+    key = getattr(exc, "full_key", None) or ""
+    if isinstance(exc, ConfigKeyError) or "not in struct" in str(exc) or "Key '" in str(exc):
+        hint = difflib.get_close_matches(key, _all_keys(schema), n=1, cutoff=0.6)
+        suggestion = f"; did you mean {hint[0]!r}?" if hint else ""
+        return ConfigError(f"unknown config key {key!r} in {layer}{suggestion} "
+                           f"(see `morph run --print-config` for every key)")
+    if isinstance(exc, ValidationError):
+        return ConfigError(f"config key {key!r} in {layer}: {exc.msg if hasattr(exc, 'msg') else exc}")
+    return ConfigError(f"invalid configuration in {layer}: {exc}")
+
+
+def resolve_config(config_file: str | Path | None = None, overrides: Iterable[str] = (),
+                   plugins: Mapping[str, str | None] | None = None) -> DictConfig:
+    """Resolve every layer into one struct-mode DictConfig.
+
+    ``plugins``: shorthands such as ``{"geometry": "ictface"}`` (from ``--geom``), applied
+    above the file and below the dotlist.
+    """
+    user_layers: list[tuple[str, DictConfig]] = []
+    if config_file is not None:
+        user_layers.append((f"config file {config_file}", load_config_file(config_file)))
+    shorthand = {section: {"name": name} for section, name in (plugins or {}).items() if name}
+    if shorthand:
+        user_layers.append(("command-line options", OmegaConf.create(shorthand)))
+    user_layers.append(("command-line overrides", _parse_dotlist(overrides)))
+
+    names = dict(DEFAULT_PLUGINS)
+    for _, layer in user_layers:
+        for section in PLUGIN_SECTIONS:
+            value = OmegaConf.select(layer, f"{section}.name")
+            if value is not None:
+                names[section] = str(value)
+
+    schema = OmegaConf.structured(CoreConfig)
+    OmegaConf.set_struct(schema, False)
+    for section, kind in PLUGIN_SECTIONS.items():
+        schema[section] = _section_schema(kind, names[section])
+    OmegaConf.set_struct(schema, True)
+
+    resolved = schema
+    for layer_name, layer in user_layers:
+        try:
+            resolved = OmegaConf.merge(resolved, layer)
+        except OmegaConfBaseException as exc:
+            raise _explain(exc, schema, layer_name) from exc
+    return resolved
+
+
+def plugin_config(config: DictConfig, section: str) -> Any:
+    """The selected plugin's ``Config`` instance for one section (``name`` stripped)."""
+    kind = PLUGIN_SECTIONS[section]
+    node = config[section]
+    cls = get_plugin_class(kind, node.name)
+    values = {k: v for k, v in OmegaConf.to_container(node, resolve=True).items() if k != "name"}
+    fields = {f.name for f in dataclasses.fields(cls.Config)}
+    return cls.Config(**{k: v for k, v in values.items() if k in fields})
+
+
+def create_plugin(config: DictConfig, section: str) -> Any:
+    """Instantiate the plugin selected in ``config[section]`` with its typed config."""
+    cls = get_plugin_class(PLUGIN_SECTIONS[section], config[section].name)
+    return cls(plugin_config(config, section))
+
+
+def to_yaml(config: DictConfig) -> str:
+    return OmegaConf.to_yaml(config, resolve=True)

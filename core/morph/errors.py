@@ -1,0 +1,80 @@
+"""One exception hierarchy for every user-facing failure.
+
+Every message says what was wrong (with the value) and what to do. The CLI prints
+``MorphError`` messages without a traceback (``--debug`` shows it); anything else is a bug.
+"""
+
+from __future__ import annotations
+
+__all__ = [
+    "MorphError",
+    "ConfigError",
+    "PluginError",
+    "PluginNotFoundError",
+    "DuplicatePluginError",
+    "PluginImportError",
+    "PriorFileError",
+    "TopologyMismatchError",
+    "InvalidMeshError",
+    "WeightsNotFoundError",
+    "CheckpointError",
+    "RendererUnavailableError",
+    "OutputExistsError",
+    "RunError",
+]
+
+
+class MorphError(Exception):
+    """Base class of every error morph raises on purpose."""
+
+
+class ConfigError(MorphError, ValueError):
+    """A configuration key or value is invalid (unknown key, wrong type, bad file)."""
+
+
+class PluginError(MorphError):
+    """Something is wrong with a plugin: not installed, duplicated, broken or non-conforming."""
+
+
+class PluginNotFoundError(PluginError, LookupError):
+    """No installed plugin has the requested name."""
+
+
+class DuplicatePluginError(PluginError):
+    """Two distributions register the same plugin name in one group."""
+
+
+class PluginImportError(PluginError, ImportError):
+    """The selected plugin's module failed to import."""
+
+
+class PriorFileError(MorphError):
+    """A prior file is missing, truncated, foreign or of an unsupported version."""
+
+
+class TopologyMismatchError(MorphError, ValueError):
+    """Meshes that should share one topology do not (vertex or face counts differ)."""
+
+
+class InvalidMeshError(MorphError, ValueError):
+    """A mesh has non-finite vertices, no faces, or is otherwise unusable."""
+
+
+class WeightsNotFoundError(MorphError, FileNotFoundError):
+    """Model weights are not available locally and cannot be downloaded."""
+
+
+class CheckpointError(MorphError):
+    """A checkpoint is of the wrong kind, or has missing or unexpected keys."""
+
+
+class RendererUnavailableError(MorphError, RuntimeError):
+    """A renderer's system dependency (EGL, CUDA, …) is missing."""
+
+
+class OutputExistsError(MorphError, FileExistsError):
+    """An output folder exists and neither overwrite nor resume was asked for."""
+
+
+class RunError(MorphError, RuntimeError):
+    """A run cannot continue (e.g. every step produced a non-finite gradient)."""

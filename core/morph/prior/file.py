@@ -1,0 +1,133 @@
+"""The prior file: one versioned ``.safetensors`` file holding a linear 3DMM and its template.
+
+Layout (tensors, all little-endian, CPU):
+
+    mean                [N, 3]  float32   mean shape, world frame (z-up, metres, facing −y)
+    basis               [K, N, 3] float32 component k (a coefficient of 1 adds basis[k])
+    lower, upper        [K]     float32   box bounds (AABB of the projected data, or fixed)
+    triangles           [F, 3]  int64     render triangles
+    polygon_sizes       [P]     int64     3 or 4
+    polygon_vertices    [C]     int64
+    uvs                 [T, 2]  float32   UDIM-offset UVs
+    polygon_uvs         [C]     int64
+    triangle_uvs        [F, 3]  int64
+    triangle_polygon    [F]     int64
+    skin_joints/skin_weights [N, I]       optional
+    joint_mean          [J, 3]  float32   optional: joints = joint_mean + Σ c_k joint_basis[k]
+    joint_basis         [K, J, 3] float32 optional
+    expression_deltas   [E, N, 3] float32 optional
+    group.<name>        [n]     int64     vertex groups
+
+The safetensors header metadata holds ``format`` = "morph-prior", ``format_version`` and
+``json``: name, source, sampler, seed, explained_variance, basis_units, joint names/parents,
+expression names and anything else the builder records.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import torch
+
+from ..atomic import atomic_path
+from ..errors import PriorFileError
+from ..types import MeshTopology
+
+__all__ = ["FORMAT", "FORMAT_VERSION", "LinearModel", "save_prior", "load_prior", "file_sha256"]
+
+FORMAT = "morph-prior"
+FORMAT_VERSION = 1
+
+_TOPOLOGY_FIELDS = ("triangles", "polygon_sizes", "polygon_vertices", "uvs", "polygon_uvs",
+                    "triangle_uvs", "triangle_polygon")
+
+
+@dataclass(eq=False)
+class LinearModel:
+    """A linear 3DMM: vertices = mean + Σ_k c_k basis[k], joints likewise. See the module doc."""
+
+    mean: torch.Tensor
+    basis: torch.Tensor
+    lower: torch.Tensor
+    upper: torch.Tensor
+    topology: MeshTopology
+    joint_mean: torch.Tensor | None = None
+    joint_basis: torch.Tensor | None = None
+    metadata: dict = field(default_factory=dict)
+
+    @property
+    def num_coefficients(self) -> int:
+        return int(self.basis.shape[0])
+
+    @property
+    def num_vertices(self) -> int:
+        return int(self.mean.shape[0])
+
+
+def file_sha256(path: str | Path) -> str:
+    digest = hashlib.sha256()
+    with open(path, "rb") as handle:
+        for chunk in iter(lambda: handle.read(1 << 20), b""):
+            digest.update(chunk)
+    return digest.hexdigest()
+
+
+def save_prior(path: str | Path, model: LinearModel) -> Path:
+    """Write ``model`` atomically to ``path`` (``.safetensors``)."""
+    from safetensors.torch import save_file
+
+    topo = model.topology
+    tensors = {"mean": model.mean, "basis": model.basis, "lower": model.lower, "upper": model.upper}
+    tensors.update({name: getattr(topo, name) for name in _TOPOLOGY_FIELDS})
+    optional = {"skin_joints": topo.skin_joints, "skin_weights": topo.skin_weights,
+                "joint_mean": model.joint_mean, "joint_basis": model.joint_basis,
+                "expression_deltas": topo.expression_deltas}
+    tensors.update({k: v for k, v in optional.items() if v is not None})
+    tensors.update({f"group.{k}": v for k, v in topo.vertex_groups.items()})
+    tensors = {k: v.detach().cpu().contiguous() for k, v in tensors.items()}
+    info = dict(model.metadata)
+    info.update(joint_names=list(topo.joint_names), joint_parents=list(topo.joint_parents),
+                expression_names=list(topo.expression_names), num_vertices=topo.num_vertices)
+    header = {"format": FORMAT, "format_version": str(FORMAT_VERSION), "json": json.dumps(info)}
+    path = Path(path)
+    with atomic_path(path) as tmp:
+        save_file(tensors, str(tmp), metadata=header)
+    return path
+
+
+def load_prior(path: str | Path) -> LinearModel:
+    """Read a prior file; truncated, foreign or future-version files raise ``PriorFileError``."""
+    from safetensors import safe_open
+
+    path = Path(path)
+    if not path.is_file():
+        raise PriorFileError(f"prior file {path} does not exist; build one with `morph prior build`")
+    try:
+        with safe_open(str(path), framework="pt") as handle:
+            header = handle.metadata() or {}
+            tensors = {key: handle.get_tensor(key) for key in handle.keys()}
+    except Exception as exc:  # safetensors raises several types for damaged files
+        raise PriorFileError(f"{path} is not a readable morph prior file ({exc}); "
+                             f"it may be truncated — rebuild it with `morph prior build`") from exc
+    if header.get("format") != FORMAT:
+        raise PriorFileError(f"{path} is a safetensors file but not a morph prior "
+                             f"(format={header.get('format')!r}); build one with `morph prior build`")
+    version = int(header.get("format_version", "0"))
+    if version > FORMAT_VERSION:
+        raise PriorFileError(f"{path} has prior format version {version}; this morph reads up to "
+                             f"{FORMAT_VERSION}: upgrade morph")
+    info = json.loads(header["json"])
+    groups = {k[len("group."):]: v for k, v in tensors.items() if k.startswith("group.")}
+    topology = MeshTopology(
+        **{name: tensors[name] for name in _TOPOLOGY_FIELDS},
+        num_vertices=int(info.pop("num_vertices")),
+        skin_joints=tensors.get("skin_joints"), skin_weights=tensors.get("skin_weights"),
+        joint_names=tuple(info.pop("joint_names")), joint_parents=tuple(info.pop("joint_parents")),
+        expression_names=tuple(info.pop("expression_names")),
+        expression_deltas=tensors.get("expression_deltas"), vertex_groups=groups)
+    return LinearModel(mean=tensors["mean"], basis=tensors["basis"], lower=tensors["lower"],
+                       upper=tensors["upper"], topology=topology, joint_mean=tensors.get("joint_mean"),
+                       joint_basis=tensors.get("joint_basis"), metadata=info)

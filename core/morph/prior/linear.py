@@ -1,0 +1,73 @@
+"""``LinearPrior``: a GeometricPrior (and RiggedPrior) backed by a :class:`LinearModel`.
+
+Plugins whose shapes are linear in their coefficients (PCA priors, ICT's σ-scaled modes)
+subclass it and only say where the model comes from (``load_model``).
+"""
+
+from __future__ import annotations
+
+from typing import ClassVar
+
+import torch
+
+from .file import LinearModel, file_sha256, load_prior
+
+__all__ = ["LinearPrior"]
+
+
+class LinearPrior:
+    """vertices(c) = mean + Σ_k c_k basis[k];  joints(c) = joint_mean + Σ_k c_k joint_basis[k].
+
+    Subclasses set ``name``, ``description``, ``prompt_template``, a ``Config`` dataclass and
+    implement ``load_model(config) -> (LinearModel, version)``.
+    """
+
+    name: ClassVar[str]
+    api_version: ClassVar[int] = 1
+    description: ClassVar[str] = ""
+    prompt_template: ClassVar[str] = "{prompt}"
+
+    def __init__(self, config=None, model: LinearModel | None = None, version: str = "") -> None:
+        self.config = config if config is not None else self.Config()  # type: ignore[attr-defined]
+        if model is None:
+            model, version = self.load_model(self.config)
+        self.model = model
+        self.version = version
+        self.topology = model.topology
+        self.num_coefficients = model.num_coefficients
+        self.bounds = (model.lower.float(), model.upper.float())
+        self._mean = model.mean.float()
+        self._basis = model.basis.float().reshape(model.num_coefficients, -1)  # [K, 3N]
+        self._joint_mean = None if model.joint_mean is None else model.joint_mean.float()
+        self._joint_basis = (None if model.joint_basis is None
+                             else model.joint_basis.float().reshape(model.num_coefficients, -1))
+
+    @classmethod
+    def from_file(cls, path, config=None) -> "LinearPrior":
+        return cls(config, model=load_prior(path), version=file_sha256(path)[:16])
+
+    def load_model(self, config) -> tuple[LinearModel, str]:
+        raise NotImplementedError(f"{type(self).__name__} must implement load_model")
+
+    def to(self, device) -> "LinearPrior":
+        self._mean, self._basis = self._mean.to(device), self._basis.to(device)
+        self.bounds = (self.bounds[0].to(device), self.bounds[1].to(device))
+        if self._joint_mean is not None:
+            self._joint_mean, self._joint_basis = self._joint_mean.to(device), self._joint_basis.to(device)
+        return self
+
+    def vertices(self, coeffs: torch.Tensor) -> torch.Tensor:
+        """coeffs [B, K] -> [B, N, 3] world frame (metres, z-up, facing −y)."""
+        offsets = coeffs.to(self._basis.dtype) @ self._basis  # [B, 3N]
+        return self._mean.unsqueeze(0) + offsets.view(coeffs.shape[0], -1, 3)
+
+    def joints(self, coeffs: torch.Tensor) -> torch.Tensor:
+        """coeffs [B, K] -> [B, J, 3] joint (bone head) positions for these shapes."""
+        if self._joint_mean is None:
+            raise NotImplementedError(f"prior {self.name!r} has no skeleton")
+        offsets = coeffs.to(self._joint_basis.dtype) @ self._joint_basis
+        return self._joint_mean.unsqueeze(0) + offsets.view(coeffs.shape[0], -1, 3)
+
+    @property
+    def is_rigged(self) -> bool:
+        return self._joint_mean is not None

@@ -1,0 +1,119 @@
+"""The four plugin protocols. A plugin is a class registered under an entry point.
+
+Every plugin class has class-level ``name``, ``api_version`` (== ``morph.API_VERSION``),
+``description`` and a nested dataclass ``Config`` whose fields are the plugin's typed defaults
+(omegaconf merges the user's configuration into it). The core constructs a plugin as
+``PluginClass(config)`` where ``config`` is an instance of ``PluginClass.Config``, and
+``device`` is a field of the config where it matters.
+
+Optional capabilities are small separate protocols (``RiggedPrior``, ``ExpressivePrior``,
+``MultiViewDiffusionPrior``) checked with ``isinstance`` (they are ``runtime_checkable``).
+"""
+
+from __future__ import annotations
+
+from typing import Any, ClassVar, Protocol, runtime_checkable
+
+import torch
+
+from .types import Cameras, MeshTopology, NoisePrediction, PromptEmbedding, RasterOutput
+
+__all__ = [
+    "API_VERSION",
+    "Plugin",
+    "GeometricPrior",
+    "RiggedPrior",
+    "Renderer",
+    "DiffusionPrior",
+    "Metric",
+]
+
+API_VERSION = 1
+
+
+@runtime_checkable
+class Plugin(Protocol):
+    name: ClassVar[str]
+    api_version: ClassVar[int]
+    description: ClassVar[str]
+    Config: ClassVar[type]
+
+
+@runtime_checkable
+class GeometricPrior(Plugin, Protocol):
+    """A 3D morphable model: coefficients -> vertices of one fixed topology.
+
+    ``vertices(coeffs)``: coeffs [B, K] float32 (the *bounded* coefficients σ(z), not z) ->
+    [B, N, 3] float32, world frame (z-up, metres, facing −y), differentiable w.r.t. coeffs.
+    ``bounds``: (a, b), each [K] float32, a < 0 < b; the core's box activation maps z into it.
+    """
+
+    topology: MeshTopology
+    num_coefficients: int
+    bounds: tuple[torch.Tensor, torch.Tensor]
+    prompt_template: str
+    version: str  # identifies the prior data (e.g. a hash of the prior file)
+
+    def vertices(self, coeffs: torch.Tensor) -> torch.Tensor: ...
+
+
+@runtime_checkable
+class RiggedPrior(GeometricPrior, Protocol):
+    """A prior whose skeleton follows the shape: joints(coeffs [B, K]) -> [B, J, 3] world."""
+
+    def joints(self, coeffs: torch.Tensor) -> torch.Tensor: ...
+
+
+@runtime_checkable
+class Renderer(Plugin, Protocol):
+    """A rasterizer: triangle id and depth per pixel centre; no gradients.
+
+    ``rasterize(verts_clip [V, N, 4] float32, triangles [F, 3] int64, resolution (H, W))``.
+    Triangles with any corner at w <= 0 are dropped (no near-plane clipping).
+    ``cull_backfaces``: when True, clockwise-in-screen triangles are skipped (closed meshes).
+    """
+
+    def rasterize(self, verts_clip: torch.Tensor, triangles: torch.Tensor,
+                  resolution: tuple[int, int], cull_backfaces: bool = False) -> RasterOutput: ...
+
+
+@runtime_checkable
+class DiffusionPrior(Plugin, Protocol):
+    """A frozen text-to-image (or multi-view) diffusion model used as the critic.
+
+    The core owns SDS: timestep schedule, weighting, CFG. A prior only encodes and predicts.
+
+    * ``num_views``: 1 (views scored independently) or 4 (multi-view model; batches are groups
+      of 4 views of one object).
+    * ``resolution``: image side in pixels the model expects (renders are resized to it).
+    * ``alphas_cumprod``: [T] float32, ᾱ_t of the model's training schedule.
+    * ``prediction_type``: "epsilon" or "v_prediction".
+    * ``encode_images(rgb [B, 3, H, W] in [0, 1])`` -> latents [B, C, h, w], differentiable.
+    * ``predict_noise(latents_t [B, C, h, w], t [B] int64, embedding, cameras | None)`` ->
+      ``NoisePrediction`` (raw model outputs of both CFG branches).
+    """
+
+    num_views: int
+    resolution: int
+    alphas_cumprod: torch.Tensor
+    prediction_type: str
+
+    def encode_prompt(self, prompt: str, negative_prompt: str = "") -> PromptEmbedding: ...
+
+    def encode_images(self, rgb: torch.Tensor) -> torch.Tensor: ...
+
+    def predict_noise(self, latents_t: torch.Tensor, t: torch.Tensor,
+                      embedding: PromptEmbedding, cameras: Cameras | None = None) -> NoisePrediction: ...
+
+
+@runtime_checkable
+class Metric(Plugin, Protocol):
+    """Scores views of one object against a prompt.
+
+    ``score(views [V, 3, H, W] float in [0, 1], prompt) -> float`` (higher is better);
+    ``score_batch(list of views, list of prompts) -> list[float]``.
+    """
+
+    def score(self, views: Any, prompt: str) -> float: ...
+
+    def score_batch(self, views: list[Any], prompts: list[str]) -> list[float]: ...

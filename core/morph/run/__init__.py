@@ -1,0 +1,1 @@
+"""``morph run``: the optimisation engine, checkpoints, outputs, editing."""

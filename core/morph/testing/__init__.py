@@ -1,0 +1,36 @@
+"""Conformance suites that plugin authors import into their own tests.
+
+    from morph.testing import GeometricPriorTests
+
+    class TestMyPrior(GeometricPriorTests):
+        plugin = MyPrior
+        config_overrides = {"path": "..."}
+
+Each base class checks the protocol contract a user depends on; capabilities a plugin lacks
+are skipped. ``morph check-plugin KIND:NAME`` runs the suite on an installed plugin.
+"""
+
+from __future__ import annotations
+
+import importlib
+
+import pytest
+
+pytest.register_assert_rewrite("morph.testing")
+
+_SUITES = {
+    "GeometricPriorTests": "morph.testing.geometry",
+    "RendererTests": "morph.testing.renderer",
+    "DiffusionPriorTests": "morph.testing.diffusion",
+    "MetricTests": "morph.testing.metric",
+}
+SUITE_FOR_KIND = {"geometry": "GeometricPriorTests", "renderer": "RendererTests",
+                  "diffusion": "DiffusionPriorTests", "metric": "MetricTests"}
+
+__all__ = list(_SUITES) + ["SUITE_FOR_KIND"]
+
+
+def __getattr__(name: str):
+    if name in _SUITES:
+        return getattr(importlib.import_module(_SUITES[name]), name)
+    raise AttributeError(name)

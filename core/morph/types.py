@@ -1,0 +1,167 @@
+"""Frozen dataclasses passed between plugins and the core.
+
+Frames and units used throughout morph:
+
+* **world**: right-handed, z-up, metres; a prior's front faces −y.
+* **camera**: OpenGL axes (x right, y up, looking down −z).
+* **clip**: ``verts_clip = world_to_clip @ [x, y, z, 1]``; NDC = xyz / w in [−1, 1];
+  NDC y points up, image row 0 is the *top* of the image (y_ndc = +1).
+* **uv**: u right, v up, UDIM tiles: tile = 1001 + ⌊u⌋ + 10·⌊v⌋.
+
+All tensors are CPU or CUDA ``torch.Tensor`` unless stated otherwise.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Mapping
+
+import torch
+
+__all__ = ["MeshTopology", "Cameras", "RasterOutput", "PromptEmbedding", "NoisePrediction"]
+
+
+@dataclass(frozen=True, eq=False)
+class MeshTopology:
+    """Connectivity and per-vertex attributes shared by every shape of a prior.
+
+    Attributes:
+        triangles: [F, 3] int64, vertex indices of the render triangles (polygons fan-split),
+            counter-clockwise seen from outside.
+        polygon_sizes: [P] int64, corners per source polygon (3 or 4; quads stay quads on export).
+        polygon_vertices: [C] int64, vertex index of each polygon corner, C = polygon_sizes.sum().
+        uvs: [T, 2] float32, UV coordinates with UDIM tile offsets (u in [0, 10), v >= 0).
+        polygon_uvs: [C] int64, UV index of each polygon corner (per-corner UVs, seams allowed).
+        triangle_uvs: [F, 3] int64, UV index of each render-triangle corner.
+        triangle_polygon: [F] int64, source polygon of each render triangle.
+        skin_joints: [N, I] int64 joint index per influence, or None when the prior is unrigged.
+        skin_weights: [N, I] float32 weights, rows sum to 1 (zero-padded), or None.
+        joint_names: J joint names (empty when unrigged).
+        joint_parents: J parent indices, −1 for a root.
+        expression_names: E names of expression targets (e.g. ARKit blend shapes), may be empty.
+        expression_deltas: [E, N, 3] float32 vertex offsets in metres, or None.
+        vertex_groups: name -> [n] int64 vertex indices (e.g. "face", "nose_tip").
+        materials: per-polygon material names are not kept; UDIM tiles replace them.
+    """
+
+    triangles: torch.Tensor
+    polygon_sizes: torch.Tensor
+    polygon_vertices: torch.Tensor
+    uvs: torch.Tensor
+    polygon_uvs: torch.Tensor
+    triangle_uvs: torch.Tensor
+    triangle_polygon: torch.Tensor
+    num_vertices: int
+    skin_joints: torch.Tensor | None = None
+    skin_weights: torch.Tensor | None = None
+    joint_names: tuple[str, ...] = ()
+    joint_parents: tuple[int, ...] = ()
+    expression_names: tuple[str, ...] = ()
+    expression_deltas: torch.Tensor | None = None
+    vertex_groups: Mapping[str, torch.Tensor] = field(default_factory=dict)
+
+    @property
+    def num_triangles(self) -> int:
+        return int(self.triangles.shape[0])
+
+    @property
+    def num_quads(self) -> int:
+        return int((self.polygon_sizes == 4).sum())
+
+    @property
+    def num_polygon_triangles(self) -> int:
+        return int((self.polygon_sizes == 3).sum())
+
+    @property
+    def udim_tiles(self) -> list[int]:
+        """Sorted UDIM tile numbers used by the UVs."""
+        tiles = 1001 + torch.floor(self.uvs[:, 0]).long() + 10 * torch.floor(self.uvs[:, 1]).long()
+        return sorted(int(t) for t in torch.unique(tiles[self.polygon_uvs]))
+
+    @property
+    def is_rigged(self) -> bool:
+        return self.skin_weights is not None and len(self.joint_names) > 0
+
+
+@dataclass(frozen=True, eq=False)
+class Cameras:
+    """V pinhole cameras looking at the origin of a normalised object.
+
+    Attributes:
+        world_to_clip: [V, 4, 4] float32, projection @ view (OpenGL convention).
+        camera_to_world: [V, 4, 4] float32, camera pose with OpenGL axes (right, up, back).
+        fov_y_deg: [V] float32, vertical field of view in degrees.
+        azimuth_deg: [V] float32, morph azimuth: 0 = in front of the object (on −y), 90 = on +x.
+        elevation_deg: [V] float32, above the xy plane.
+        distance: [V] float32, camera distance from the origin in normalised object units.
+        object_center: [3] float32 and object_scale: float — world = normalised·scale + center.
+    """
+
+    world_to_clip: torch.Tensor
+    camera_to_world: torch.Tensor
+    fov_y_deg: torch.Tensor
+    azimuth_deg: torch.Tensor
+    elevation_deg: torch.Tensor
+    distance: torch.Tensor
+
+    @property
+    def num_views(self) -> int:
+        return int(self.world_to_clip.shape[0])
+
+    @property
+    def eye_world(self) -> torch.Tensor:
+        """[V, 3] camera centres in the frame of ``world_to_clip``."""
+        return self.camera_to_world[:, :3, 3]
+
+    def to(self, device: torch.device | str) -> "Cameras":
+        return Cameras(*(getattr(self, f).to(device) for f in
+                         ("world_to_clip", "camera_to_world", "fov_y_deg", "azimuth_deg",
+                          "elevation_deg", "distance")))
+
+
+@dataclass(frozen=True, eq=False)
+class RasterOutput:
+    """What a rasterizer returns; not differentiable (barycentrics are recomputed by the core).
+
+    Attributes:
+        triangle_id: [V, H, W] int64, visible triangle per pixel centre, −1 for background.
+            Row 0 is the top of the image.
+        depth: [V, H, W] float32, clip-space w (view depth) of the visible surface, +inf background.
+    """
+
+    triangle_id: torch.Tensor
+    depth: torch.Tensor
+
+    @property
+    def mask(self) -> torch.Tensor:
+        """[V, H, W] bool, covered pixels."""
+        return self.triangle_id >= 0
+
+
+@dataclass(frozen=True, eq=False)
+class PromptEmbedding:
+    """Text conditioning of a diffusion prior.
+
+    Attributes:
+        cond: [1, L, D] embedding of the (templated) prompt.
+        uncond: [1, L, D] embedding of the negative prompt (the unconditional slot of CFG).
+        prompt: the text actually encoded; negative_prompt likewise.
+    """
+
+    cond: torch.Tensor
+    uncond: torch.Tensor
+    prompt: str = ""
+    negative_prompt: str = ""
+
+
+@dataclass(frozen=True, eq=False)
+class NoisePrediction:
+    """Raw model outputs for the unconditional and conditional branches of CFG.
+
+    Attributes:
+        uncond, cond: [B, C, h, w] in the model's own parameterisation
+            (``DiffusionPrior.prediction_type``: "epsilon" or "v_prediction").
+    """
+
+    uncond: torch.Tensor
+    cond: torch.Tensor
