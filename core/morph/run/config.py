@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-__all__ = ["OptimConfig", "ScheduleConfig", "RunConfig"]
+__all__ = ["OptimConfig", "ScheduleConfig", "RunConfig", "RESUMABLE_KEYS"]
 
 
 @dataclass
@@ -36,4 +36,17 @@ class RunConfig:
     output: str = ""  # default: runs/<prompt slug>
     checkpoint_every: int = 500
     preview_every: int = 250
+    preview_resolution: int = 128  # side of each view in preview/ contact sheets
     texture_resolution: int = 1024
+    turntable_resolution: int = 256  # side of each view in turntable.png
+    # reconstruction objective: "l2" or "l1" on rgb; the mask (alpha) term is weighted by mask_weight
+    reconstruction_loss: str = "l2"
+    mask_weight: float = 1.0
+    # give up (RunError) after this many consecutive steps with a non-finite gradient
+    max_consecutive_skipped: int = 100
+
+
+#: keys that may differ between a run and its ``--resume`` without changing its result
+RESUMABLE_KEYS = ("optim.iterations", "run.checkpoint_every", "run.preview_every",
+                  "run.preview_resolution", "run.output", "run.max_consecutive_skipped",
+                  "run.texture_resolution", "run.turntable_resolution")

@@ -1,0 +1,36 @@
+"""The README's command reference is generated from the CLI and must not drift."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+from morph_cli.reference import END, START, render_reference
+
+README = Path(__file__).resolve().parents[2] / "README.md"
+
+
+def test_readme_reference_matches_the_cli():
+    text = README.read_text()
+    block = START + text.split(START, 1)[1].split(END, 1)[0] + END
+    assert block == render_reference(), "run: python -m morph_cli.reference --write README.md"
+
+
+def test_every_command_has_help():
+    assert "### `morph run`" in render_reference()
+    for line in render_reference().splitlines():
+        if line.startswith("### "):
+            assert line.count("`") == 2
+
+
+def test_help_runs_without_torch():
+    code = "import sys; from morph_cli.app import app; print('torch' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"
+
+
+def test_readme_test_command_is_what_ci_runs():
+    ci = (README.parent / ".ci" / "run").read_text()
+    assert "pip install -r requirements.txt" in README.read_text() and "pip install -r requirements.txt" in ci
+    assert "\npython -m pytest\n" in README.read_text() and "\npython -m pytest\n" in ci

@@ -1,0 +1,132 @@
+"""Plugin discovery: listing without imports, lazy import, errors users see."""
+
+from __future__ import annotations
+
+import importlib
+import json
+import os
+import subprocess
+import sys
+from dataclasses import dataclass
+
+import pytest
+
+from morph.errors import DuplicatePluginError, PluginImportError, PluginNotFoundError
+from morph.registry import get_plugin_class, list_plugins, register_plugin, unregister_plugin
+
+from .distributions import write_distribution
+
+BUILT_IN = {("geometry", "body"), ("geometry", "ictface"), ("renderer", "torch"), ("renderer", "moderngl"),
+            ("diffusion", "sd15"), ("diffusion", "lora"), ("diffusion", "mvdream"), ("metric", "mvclip")}
+
+BROKEN_MODULE = "raise RuntimeError('this plugin is broken on purpose')\n"
+
+
+@pytest.fixture
+def site(tmp_path, monkeypatch):
+    monkeypatch.syspath_prepend(str(tmp_path))
+    importlib.invalidate_caches()
+    yield tmp_path
+    importlib.invalidate_caches()
+
+
+def _morph(*args, env_extra=None, pythonpath=None):
+    env = dict(os.environ, **(env_extra or {}))
+    if pythonpath:
+        env["PYTHONPATH"] = os.pathsep.join([str(pythonpath), env.get("PYTHONPATH", "")])
+    return subprocess.run([sys.executable, "-m", "morph_cli", *args], capture_output=True, text=True, env=env)
+
+
+def test_every_builtin_plugin_is_listed_and_imports():
+    infos = {(i.kind, i.name): i for i in list_plugins(check=True)}
+    assert BUILT_IN <= set(infos)
+    broken = {key: infos[key].error for key in BUILT_IN if infos[key].status != "ok"}
+    assert not broken, broken
+
+
+def test_listing_does_not_import_plugins():
+    code = ("import sys, morph.registry as r; r.list_plugins(); "
+            "print(any(m.startswith(('morph_body', 'morph_diffusion', 'morph_renderers', 'torch')) for m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"
+
+
+def test_example_third_party_plugin_is_listed_ok():
+    result = _morph("list-plugins", "--check", "--json")
+    assert result.returncode == 0, result.stderr
+    rows = {(r["kind"], r["name"]): r for r in json.loads(result.stdout)}
+    assert rows[("geometry", "example")]["status"] == "ok"
+    assert rows[("geometry", "example")]["distribution"] == "morph-example-prior"
+
+
+def test_unknown_name_lists_installed_and_suggests():
+    with pytest.raises(PluginNotFoundError) as info:
+        get_plugin_class("renderer", "torhc")
+    message = str(info.value)
+    assert "'torhc'" in message and "moderngl" in message and "Did you mean 'torch'?" in message
+
+
+def test_broken_plugin_is_reported_and_breaks_nothing_else(site):
+    write_distribution(site, "morph-broken", {"morph.geometry": {"broken": "morph_broken_mod:Prior"}},
+                       {"morph_broken_mod": BROKEN_MODULE})
+    result = _morph("list-plugins", "--check", "--json", pythonpath=site)
+    assert result.returncode == 0, result.stderr
+    rows = {(r["kind"], r["name"]): r for r in json.loads(result.stdout)}
+    assert rows[("geometry", "broken")]["status"] == "error"
+    assert "broken on purpose" in rows[("geometry", "broken")]["error"]
+    assert rows[("geometry", "example")]["status"] == "ok"
+    help_result = _morph("run", "--help", pythonpath=site)
+    assert help_result.returncode == 0 and "--prompt" in help_result.stdout
+    with pytest.raises(PluginImportError, match="morph-broken.*broken on purpose"):
+        get_plugin_class("geometry", "broken")
+
+
+def test_duplicate_names_name_both_distributions(site):
+    write_distribution(site, "morph-rival", {"morph.renderer": {"torch": "morph_rival_mod:Renderer"}},
+                       {"morph_rival_mod": "class Renderer: pass\n"})
+    with pytest.raises(DuplicatePluginError) as info:
+        list_plugins("renderer")
+    assert "morph-rival" in str(info.value) and "morph-renderers" in str(info.value)
+
+
+def test_allow_list_and_autoload_switch(monkeypatch):
+    monkeypatch.setenv("MORPH_PLUGINS", "renderer:torch,body")
+    names = {(i.kind, i.name) for i in list_plugins()}
+    assert names == {("renderer", "torch"), ("geometry", "body")}
+    monkeypatch.delenv("MORPH_PLUGINS")
+    monkeypatch.setenv("MORPH_DISABLE_PLUGIN_AUTOLOAD", "1")
+    assert list_plugins() == []
+
+
+def test_plugin_registered_in_code_is_found(monkeypatch):
+    monkeypatch.setenv("MORPH_DISABLE_PLUGIN_AUTOLOAD", "1")
+
+    class Dummy:
+        name, api_version, description = "dummy", 1, "a test renderer"
+
+        @dataclass
+        class Config:
+            pass
+
+    register_plugin("renderer", Dummy)
+    try:
+        assert get_plugin_class("renderer", "dummy") is Dummy
+        assert [i.name for i in list_plugins("renderer")] == ["dummy"]
+    finally:
+        unregister_plugin("renderer", "dummy")
+
+
+def test_wrong_api_version_is_refused(monkeypatch):
+    class Future:
+        name, api_version, description = "future", 99, ""
+
+        @dataclass
+        class Config:
+            pass
+
+    register_plugin("metric", Future)
+    try:
+        with pytest.raises(Exception, match="API 99"):
+            get_plugin_class("metric", "future")
+    finally:
+        unregister_plugin("metric", "future")
