@@ -17,7 +17,9 @@ def box_activation(z: torch.Tensor, lower: torch.Tensor, upper: torch.Tensor, cl
     """z: [..., K] -> coefficients [..., K]; lower/upper: [K] with lower < 0 < upper."""
     if not clip:
         return z
-    return lower + (upper - lower) * torch.sigmoid(z)
+    # lerp, not a + (b − a)·s: it returns b exactly at s = 1 (a + (b − a) can round past b), so
+    # coefficients never leave the box, even for saturated z.
+    return torch.lerp(lower.to(z.dtype), upper.to(z.dtype), torch.sigmoid(z))
 
 
 def box_inverse(coeffs: torch.Tensor, lower: torch.Tensor, upper: torch.Tensor, clip: bool = True,

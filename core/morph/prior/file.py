@@ -43,6 +43,7 @@ FORMAT_VERSION = 1
 
 _TOPOLOGY_FIELDS = ("triangles", "polygon_sizes", "polygon_vertices", "uvs", "polygon_uvs",
                     "triangle_uvs", "triangle_polygon")
+_INFO_FIELDS = ("num_vertices", "joint_names", "joint_parents", "expression_names")
 
 
 @dataclass(eq=False)
@@ -87,7 +88,8 @@ def save_prior(path: str | Path, model: LinearModel) -> Path:
                 "expression_deltas": topo.expression_deltas}
     tensors.update({k: v for k, v in optional.items() if v is not None})
     tensors.update({f"group.{k}": v for k, v in topo.vertex_groups.items()})
-    tensors = {k: v.detach().cpu().contiguous() for k, v in tensors.items()}
+    # clone: safetensors refuses tensors that share storage (e.g. a group sliced from another)
+    tensors = {k: v.detach().cpu().contiguous().clone() for k, v in tensors.items()}
     info = dict(model.metadata)
     info.update(joint_names=list(topo.joint_names), joint_parents=list(topo.joint_parents),
                 expression_names=list(topo.expression_names), num_vertices=topo.num_vertices)
@@ -119,7 +121,16 @@ def load_prior(path: str | Path) -> LinearModel:
     if version > FORMAT_VERSION:
         raise PriorFileError(f"{path} has prior format version {version}; this morph reads up to "
                              f"{FORMAT_VERSION}: upgrade morph")
-    info = json.loads(header["json"])
+    missing = [key for key in ("mean", "basis", "lower", "upper", *_TOPOLOGY_FIELDS) if key not in tensors]
+    try:
+        info = json.loads(header["json"])
+        missing += [key for key in _INFO_FIELDS if key not in info]
+    except (KeyError, ValueError) as exc:
+        raise PriorFileError(f"{path} has a damaged metadata header ({exc}); rebuild it with "
+                             f"`morph prior build`") from exc
+    if missing:
+        raise PriorFileError(f"{path} lacks {', '.join(missing)}; it was not written by "
+                             f"`morph prior build` (or is damaged): rebuild it")
     groups = {k[len("group."):]: v for k, v in tensors.items() if k.startswith("group.")}
     topology = MeshTopology(
         **{name: tensors[name] for name in _TOPOLOGY_FIELDS},

@@ -1,18 +1,28 @@
 """``LinearPrior``: a GeometricPrior (and RiggedPrior) backed by a :class:`LinearModel`.
 
 Plugins whose shapes are linear in their coefficients (PCA priors, ICT's σ-scaled modes)
-subclass it and only say where the model comes from (``load_model``).
+subclass it and only say where the model comes from (``load_model``). Used as is, it reads the
+prior file named by ``Config.path`` (e.g. one written by ``morph prior build``).
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import ClassVar
 
 import torch
 
+from ..errors import ConfigError
 from .file import LinearModel, file_sha256, load_prior
 
-__all__ = ["LinearPrior"]
+__all__ = ["LinearPrior", "LinearPriorConfig"]
+
+
+@dataclass
+class LinearPriorConfig:
+    """path: a morph prior file (.safetensors)."""
+
+    path: str = ""
 
 
 class LinearPrior:
@@ -22,10 +32,11 @@ class LinearPrior:
     implement ``load_model(config) -> (LinearModel, version)``.
     """
 
-    name: ClassVar[str]
+    name: ClassVar[str] = "linear"
     api_version: ClassVar[int] = 1
-    description: ClassVar[str] = ""
+    description: ClassVar[str] = "A linear 3DMM read from a morph prior file"
     prompt_template: ClassVar[str] = "{prompt}"
+    Config: ClassVar[type] = LinearPriorConfig
 
     def __init__(self, config=None, model: LinearModel | None = None, version: str = "") -> None:
         self.config = config if config is not None else self.Config()  # type: ignore[attr-defined]
@@ -47,7 +58,11 @@ class LinearPrior:
         return cls(config, model=load_prior(path), version=file_sha256(path)[:16])
 
     def load_model(self, config) -> tuple[LinearModel, str]:
-        raise NotImplementedError(f"{type(self).__name__} must implement load_model")
+        path = getattr(config, "path", "")
+        if not path:
+            raise ConfigError(f"{type(self).__name__} needs a prior file: set its path "
+                              f"(geometry.path=...), or the plugin must implement load_model")
+        return load_prior(path), file_sha256(path)[:16]
 
     def to(self, device) -> "LinearPrior":
         self._mean, self._basis = self._mean.to(device), self._basis.to(device)

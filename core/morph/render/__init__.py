@@ -1,5 +1,45 @@
-"""The rendering path shared by every renderer: cameras, barycentrics, antialiasing, shading, field, baking."""
+"""The rendering path shared by every renderer: cameras, barycentrics, antialiasing, shading, field, baking.
+
+A renderer plugin only rasterizes (triangle id and depth per pixel). Everything differentiable
+happens here, once, in torch: perspective-correct barycentrics from the clip-space vertices
+(:mod:`.barycentrics`), attribute interpolation (:mod:`.interpolate`), silhouette-edge
+antialiasing (:mod:`.antialias`), Lambertian shading (:mod:`.shading`), the hash-grid albedo
+field and background (:mod:`.field`), composed by :func:`render_views` (:mod:`.frame`).
+
+Names are imported lazily so that importing the configuration does not import torch.
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import Any
 
 from .config import CameraConfig, FieldConfig, ShadingConfig
 
-__all__ = ["CameraConfig", "FieldConfig", "ShadingConfig"]
+_EXPORTS = {
+    **{name: "morph.render.cameras" for name in (
+        "sample_cameras", "orbit_cameras", "normalization", "normalize_vertices", "project_to_clip",
+        "mvdream_camera_input")},
+    **{name: "morph.render.frame" for name in ("render_views", "RenderedViews", "TextureAlbedo")},
+    **{name: "morph.render.field" for name in ("AlbedoField", "BackgroundField")},
+    **{name: "morph.render.shading" for name in ("PointLights", "ViewConditions", "sample_view_conditions")},
+    "HashGridEncoding": "morph.render.hashgrid",
+    "bake_textures": "morph.render.bake",
+    **{name: "morph.render.turntable" for name in ("turntable_sheet", "turntable_views")},
+    **{name: "morph.render.meshes" for name in ("icosphere", "probe_mesh")},
+}
+
+__all__ = ["CameraConfig", "FieldConfig", "ShadingConfig", *sorted(_EXPORTS)]
+
+
+def __getattr__(name: str) -> Any:
+    module = _EXPORTS.get(name)
+    if module is None:
+        raise AttributeError(f"module 'morph.render' has no attribute {name!r}")
+    value = getattr(importlib.import_module(module), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return __all__

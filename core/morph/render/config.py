@@ -13,6 +13,9 @@ class CameraConfig:
     fov_deg: list[float] = field(default_factory=lambda: [15.0, 60.0])
     elevation_deg: list[float] = field(default_factory=lambda: [0.0, 30.0])
     distance_factor: list[float] = field(default_factory=lambda: [1.0, 1.2])
+    # distance = object_radius · ndc_focal(fov) · factor: the normalised object's longest side
+    # is 1, so with radius 0.5 it spans about 1 / factor of the image (as MVDream frames objects)
+    object_radius: float = 0.5
 
 
 @dataclass

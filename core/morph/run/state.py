@@ -11,7 +11,7 @@ the albedo and background fields (``lr_mlp``). Which parameters are "encoding" a
 
 from __future__ import annotations
 
-from typing import Iterable, Iterator
+from typing import Iterator
 
 import torch
 
@@ -91,6 +91,3 @@ class RunState:
             self.background.load_state_dict(state["background"])
         self.optimizer.load_state_dict(state["optimizer"])
 
-
-def count_parameters(modules: Iterable[torch.nn.Module]) -> int:
-    return sum(p.numel() for m in modules for p in m.parameters())

@@ -51,7 +51,7 @@ TEXT_OUTPUT = "text_embeds"
 def export_hint(folder: Path) -> str:
     return (f"run `morph metric export-clip openai/clip-vit-base-patch32 {folder}` with network "
             f"access (or pass a local Hugging Face CLIP folder as SRC), or set metric.model to an "
-            f"exported folder")
+            f"exported folder (`morph score --model FOLDER`)")
 
 
 @dataclass(frozen=True)

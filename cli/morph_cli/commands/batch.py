@@ -1,0 +1,95 @@
+"""``morph batch``: a prompts file -> one run folder per row, locally or on a Ray cluster."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import typer
+
+from ..console import console, err_console
+from .run import _quote, resolve_from_options
+
+
+def batch_command(
+    prompts_file: Path = typer.Argument(..., help="Prompts: .txt (one a line), .csv or .jsonl (per-row overrides)."),
+    overrides: list[str] = typer.Argument(None, help="Config overrides KEY=VALUE for every row."),
+    out_dir: Path = typer.Option(..., "--output", "-o", help="Batch folder: one run folder per row, index.jsonl."),
+    ray_address: str = typer.Option(None, "--ray", help="Run rows on Ray: 'auto', 'ray://HOST:10001' or 'local'."),
+    num_gpus: float = typer.Option(1.0, "--num-gpus-per-task", help="GPUs each Ray worker asks for."),
+    resources: str = typer.Option(None, "--resources", help='Ray resources per worker as JSON, e.g. \'{"CPU": 4}\'.'),
+    workers: int = typer.Option(None, "--workers", help="Ray workers (default: as many as the cluster fits)."),
+    runtime_env: str = typer.Option(None, "--runtime-env", help="Ray runtime_env of the workers as JSON."),
+    retries: int = typer.Option(1, "--retries", help="Extra attempts for a failed row."),
+    score: bool = typer.Option(False, "--score", help="MV-CLIP of every finished row into the index."),
+    geom: str = typer.Option(None, "--geom", help="Geometric prior (default: body)."),
+    renderer: str = typer.Option(None, "--renderer", help="Renderer (default: torch)."),
+    diffusion: str = typer.Option(None, "--diffusion", help="Diffusion prior (default: mvdream)."),
+    diffusion_path: str = typer.Option(None, "--diffusion-path",
+                                       help="Local weights (folder or file) or Hub id of the diffusion prior."),
+    config_file: Path = typer.Option(None, "--config", "-c", help="YAML config file (may use `extends:`)."),
+    as_json: bool = typer.Option(False, "--json", help="Print the summary as JSON instead of a table."),
+) -> None:
+    """Generate one asset per prompt; re-running skips finished rows and retries the rest."""
+    from morph.batch import run_batch
+
+    extra = {"diffusion.model": _quote(diffusion_path)}
+
+    def resolve(row_dotlist: list[str]):
+        return resolve_from_options(config_file, list(overrides or []) + row_dotlist, geom, renderer,
+                                    diffusion, extra=extra)
+
+    resolve([])  # a bad batch-wide option fails here, before any row is planned
+    executor = None
+    if ray_address is not None:
+        from morph.batch.ray_executor import RayExecutor
+
+        executor = RayExecutor(ray_address, num_gpus=num_gpus, resources=_json_option(resources, "--resources"),
+                               workers=workers, runtime_env=_json_option(runtime_env, "--runtime-env"))
+    summary = run_batch(prompts_file, out_dir, resolve=resolve, executor=executor, retries=retries,
+                        score=score, progress=not as_json)
+    if as_json:
+        typer.echo(json.dumps(summary.as_dict(), indent=2))
+    else:
+        _print_summary(summary)
+    if summary.failed:
+        err_console.print(f"[red]{len(summary.failed)} of {len(summary.rows)} rows failed[/]; the errors are in "
+                          f"{summary.index}. Run the same command again to retry them.", highlight=False)
+        raise typer.Exit(1)
+
+
+def _json_option(text: str | None, option: str) -> dict | None:
+    from morph.errors import ConfigError
+
+    if text is None:
+        return None
+    try:
+        value = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise ConfigError(f"{option} {text!r} is not JSON ({exc.msg}); e.g. {option} '{{\"CPU\": 4}}'") from exc
+    if not isinstance(value, dict):
+        raise ConfigError(f"{option} must be a JSON object, not {text!r}")
+    return value
+
+
+def _print_summary(summary) -> None:
+    from rich.table import Table
+
+    table = Table("row", "name", "status", "attempts", "time", "MV-CLIP", "error",
+                  title=f"{summary.out_dir} — {summary.executor}")
+    styles = {"complete": "green", "failed": "red", "invalid": "red"}
+    for row in summary.rows:
+        status = "skipped" if row.skipped else row.status
+        score = ""
+        if row.score:
+            score = " / ".join(f"{row.score[key]:.2f}" for key in ("color", "shape") if key in row.score)
+        table.add_row(str(row.row), row.name, f"[{styles.get(row.status, '')}]{status}[/]", str(row.attempts),
+                      f"{row.time_s:.1f} s" if row.time_s else "", score, row.error)
+    console.print(table)
+    counts = summary.counts
+    console.print(f"{counts['complete']} made, {counts['skipped']} skipped, {counts['failed']} failed "
+                  f"in {summary.elapsed_s:.1f} s; contact sheet {summary.contact_sheet}", highlight=False)
+
+
+def register(app: typer.Typer) -> None:
+    app.command("batch")(batch_command)

@@ -1,0 +1,52 @@
+"""``morph metric export-clip SRC [OUT]``: a Hugging Face CLIP model -> the ONNX folder ``mvclip`` reads."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import typer
+
+from ..console import console, err_console
+
+metric_app = typer.Typer(help="Metric models (MV-CLIP).", no_args_is_help=True)
+
+_INSTALL_HINT = ("the MV-CLIP metric plugin is not installed; `pip install -e plugins/metrics` "
+                 "(distribution morph-metrics) — exporting also needs torch, transformers, onnx and onnxscript")
+
+
+@metric_app.command("export-clip")
+def export_clip_command(
+    src: str = typer.Argument(..., help="Hub id (e.g. openai/clip-vit-base-patch32; needs network once) "
+                                        "or a local folder written by save_pretrained (read offline)."),
+    out: Path = typer.Argument(None, help="Output folder (default: <morph cache>/clip/vit-b-32, where "
+                                          "the mvclip metric looks)."),
+    overwrite: bool = typer.Option(False, "--overwrite", help="Replace an existing output folder."),
+    tolerance: float = typer.Option(1e-5, "--tolerance", help="Largest onnxruntime-vs-torch difference accepted."),
+    as_json: bool = typer.Option(False, "--json", help="Print the written clip.json."),
+) -> None:
+    """Export both CLIP towers to ONNX (opset 17), checked against torch before anything is written."""
+    from morph.errors import PluginImportError
+
+    try:
+        from morph_metrics.export import export_clip
+        from morph_metrics.mvclip import default_model_folder
+    except ImportError as exc:
+        raise PluginImportError(f"{_INSTALL_HINT} ({exc})") from exc
+
+    target = out if out is not None else default_model_folder()
+    with err_console.status("exporting CLIP") as status:
+        manifest = export_clip(src, target, overwrite=overwrite, tolerance=tolerance,
+                               progress=lambda message: status.update(message))
+    if as_json:
+        typer.echo(json.dumps(manifest, indent=2))
+        return
+    check = manifest["export_check"]
+    console.print(f"[green]exported[/] {manifest['source']} -> {target}: embed_dim {manifest['embed_dim']}, "
+                  f"logit_scale {manifest['logit_scale']:.4g}, onnxruntime vs torch max |Δ| image "
+                  f"{check['image_max_abs_difference']:.2g}, text {check['text_max_abs_difference']:.2g}",
+                  highlight=False)
+
+
+def register(app: typer.Typer) -> None:
+    app.add_typer(metric_app, name="metric")

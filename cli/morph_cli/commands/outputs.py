@@ -1,0 +1,72 @@
+"""``morph render``, ``morph edit`` and ``morph swap-texture``: work on finished run folders."""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import warnings
+from pathlib import Path
+from typing import Iterator
+
+import typer
+
+from ..console import console, err_console
+
+
+@contextlib.contextmanager
+def _warnings_to_stderr() -> Iterator[None]:
+    """Show core warnings (clamped coefficients, prior version changes) as one line each."""
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        try:
+            yield
+        finally:
+            for warning in caught:
+                err_console.print(f"[yellow]warning:[/] {warning.message}", highlight=False)
+
+
+def edit_command(
+    run: Path = typer.Argument(..., help="Run folder to start from."),
+    set_values: list[str] = typer.Option(..., "--set", help="Coefficient to change, NAME=VALUE, e.g. pc1=-1.64 "
+                                                            "(repeat for several)."),
+    output: Path = typer.Option(..., "--output", "-o", help="New run folder."),
+    overwrite: bool = typer.Option(False, "--overwrite", help="Replace an existing output folder."),
+    as_json: bool = typer.Option(False, "--json", help="Print the changes as JSON."),
+) -> None:
+    """New shape from a run's coefficients (clamped to the prior's box): skeleton refitted, textures kept."""
+    from morph.run.editing import edit_run, parse_set_values
+
+    with _warnings_to_stderr():
+        result = edit_run(run, parse_set_values(set_values), output, overwrite=overwrite)
+    if as_json:
+        typer.echo(json.dumps({"output": str(result.folder), "changes": [
+            {"name": c.name, "before": c.before, "requested": c.requested, "after": c.after, "clamped": c.clamped}
+            for c in result.changes]}, indent=2))
+        return
+    from rich.table import Table
+
+    table = Table("coefficient", "before", "requested", "after")
+    for change in result.changes:
+        after = f"[yellow]{change.after:g} (clamped)[/]" if change.clamped else f"{change.after:g}"
+        table.add_row(change.name, f"{change.before:g}", f"{change.requested:g}", after)
+    console.print(table)
+    console.print(f"[green]wrote[/] {result.folder}", highlight=False)
+
+
+def swap_texture_command(
+    shape_run: Path = typer.Argument(..., help="Run A: the shape."),
+    texture_run: Path = typer.Argument(..., help="Run B: the textures (same prior as A)."),
+    output: Path = typer.Option(..., "--output", "-o", help="New run folder."),
+    overwrite: bool = typer.Option(False, "--overwrite", help="Replace an existing output folder."),
+) -> None:
+    """A's shape with B's textures, written as a new run folder."""
+    from morph.run.editing import swap_texture
+
+    with _warnings_to_stderr():
+        folder = swap_texture(shape_run, texture_run, output, overwrite=overwrite)
+    console.print(f"[green]wrote[/] {folder}", highlight=False)
+
+
+def register(app: typer.Typer) -> None:
+    app.command("edit")(edit_command)
+    app.command("swap-texture")(swap_texture_command)

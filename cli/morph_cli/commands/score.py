@@ -1,0 +1,120 @@
+"""``morph score``: MV-CLIP (or another metric) of run folders and mesh files; ``--compare`` for win ratios."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+
+from ..console import console, err_console
+
+
+def _overrides(values: list[str] | None, section: str) -> dict:
+    """``--set metric.model=…`` style values -> {key: value} for one section (YAML-typed values)."""
+    from omegaconf import OmegaConf
+
+    from morph.errors import ConfigError
+
+    out = {}
+    for item in values or []:
+        key, sep, value = item.partition("=")
+        if not sep or "." not in key:
+            raise ConfigError(f"--set {item!r} is not SECTION.KEY=VALUE (e.g. metric.num_threads=2)")
+        head, _, name = key.partition(".")
+        if head not in ("metric", "renderer"):
+            raise ConfigError(f"--set {item!r}: morph score configures only the metric and renderer sections")
+        if head == section:
+            out[name] = OmegaConf.from_dotlist([f"v={value}"]).v
+    return out
+
+
+def _print_rows(rows: list[dict]) -> None:
+    from rich.table import Table
+
+    show_method = any(r["method"] for r in rows)
+    table = Table(*(["method"] if show_method else []), "path", "prompt", "albedo", "color", "shape")
+    for r in rows:
+        table.add_row(*([r["method"]] if show_method else []), r["path"], r["prompt"], r["albedo"],
+                      f"{r['color']:.2f}", f"{r['shape']:.2f}")
+    console.print(table)
+
+
+def _print_summary(summary: list[dict]) -> None:
+    from rich.table import Table
+
+    table = Table("method", "prompts", "color", "shape", "win ratio color", "win ratio shape",
+                  title="mean score and win ratio per method")
+    for s in summary:
+        table.add_row(s["method"], str(s["prompts"]), f"{s['mean_color']:.2f}", f"{s['mean_shape']:.2f}",
+                      f"{s['win_ratio_color']:.2f}", f"{s['win_ratio_shape']:.2f}")
+    console.print(table)
+
+
+def _write_csv(path: Path, rows: list[dict]) -> None:
+    import csv
+    import io
+
+    from morph.atomic import write_text
+
+    buffer = io.StringIO()
+    writer = csv.DictWriter(buffer, fieldnames=["method", "prompt", "path", "kind", "albedo", "color", "shape"])
+    writer.writeheader()
+    writer.writerows(rows)
+    write_text(path, buffer.getvalue())
+
+
+def score_command(
+    paths: list[Path] = typer.Argument(None, help="Run folders and/or mesh files (OBJ, GLB, PLY…) to score."),
+    prompt: str = typer.Option(None, "--prompt", "-p", help="Prompt for every path (run folders default to their own)."),
+    prompts_file: Path = typer.Option(None, "--prompts", help="JSON {path: prompt} or CSV `path,prompt` file."),
+    compare: Path = typer.Option(None, "--compare", help="Comparison table (CSV `method,prompt,path` or JSON list): "
+                                                         "scores all and prints the win ratio per method."),
+    metric_name: str = typer.Option("mvclip", "--metric", help="Metric plugin."),
+    model: str = typer.Option(None, "--model", help="Metric model folder (mvclip: an export-clip folder)."),
+    renderer_name: str = typer.Option("torch", "--renderer", help="Renderer plugin for the turntables."),
+    size: int = typer.Option(224, "--size", help="Render side in pixels (>= 224)."),
+    up: str = typer.Option("y", "--up", help="Up axis of mesh files: y (glTF, most OBJ) or z (morph world)."),
+    settings: list[str] = typer.Option(None, "--set", help="Plugin setting SECTION.KEY=VALUE, e.g. metric.device=cuda."),
+    json_path: Path = typer.Option(None, "--json", help="Write the scores (and comparison summary) as JSON."),
+    csv_path: Path = typer.Option(None, "--csv", help="Write one row per mesh as CSV."),
+) -> None:
+    """Score meshes against prompts with MV-CLIP on color (albedo) and shape (textureless) turntables.
+
+    Each run folder or mesh file is rendered from the front, left, back and right, with and without albedo.
+
+    Mesh files from other tools use their texture, vertex colours or material colour, else grey.
+
+    --compare TABLE: one mesh per method and prompt, CSV with header `method,prompt,path` or JSON list.
+
+    Table paths are relative to the table; JSON rows are {"method": …, "prompt": …, "path": …} objects.
+
+    --compare prints each method's mean score and win ratio: the fraction of prompts it wins (ties share).
+    """
+    from morph.scoring.compare import summarise_methods
+    from morph.scoring.score import plugin_from_overrides, score_targets
+    from morph.scoring.targets import build_targets
+
+    targets = build_targets(list(paths or []), prompt, prompts_file, compare)
+    metric_settings = _overrides(settings, "metric")
+    if model is not None:
+        metric_settings["model"] = model
+    metric = plugin_from_overrides("metric", metric_name, metric_settings)
+    renderer = plugin_from_overrides("renderer", renderer_name, _overrides(settings, "renderer"))
+    with err_console.status("scoring") as status:
+        rows = score_targets(targets, metric, renderer, size=size, up=up,
+                             progress=lambda i, t: status.update(f"scoring {i + 1}/{len(targets)}: {t.path}"))
+    _print_rows(rows)
+    result = {"metric": metric_name, "renderer": renderer_name, "size": size, "results": rows}
+    if compare is not None:
+        result["summary"] = summarise_methods(rows)
+        _print_summary(result["summary"])
+    if json_path is not None:
+        from morph.atomic import write_json
+
+        write_json(json_path, result)
+    if csv_path is not None:
+        _write_csv(csv_path, rows)
+
+
+def register(app: typer.Typer) -> None:
+    app.command("score")(score_command)

@@ -1,0 +1,204 @@
+"""``run_batch``: a prompts file -> one run folder per row, ``index.jsonl``, a contact sheet.
+
+The driver holds ``OUT_DIR``'s lock, plans the rows (:mod:`morph.batch.plan`), feeds the
+executor, retries failed attempts up to ``retries`` times, appends one index record per attempt
+and finally writes the contact sheet. Exactly-once rests on three facts:
+
+1. a row's folder name is fixed by the row (``<index>-<slug>``), so a row has one folder;
+2. the engine writes its completion marker last, and a complete folder is never run again — the
+   driver skips it and a worker handed it anyway reports it complete without touching it;
+3. an incomplete folder (a killed driver or worker) is resumed from its checkpoint, or restarted
+   when it has none, on the next attempt.
+
+So killing anything loses at most the rows in flight, and re-running the same command finishes
+the rest.
+"""
+
+from __future__ import annotations
+
+import time
+from collections import deque
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from omegaconf import DictConfig
+
+from .contact_sheet import SheetTile, TURNTABLE_NAME, write_contact_sheet
+from .executor import Executor
+from .index import INDEX_NAME, BatchIndex, IndexRecord, invocation_id
+from .lock import batch_lock
+from .plan import Resolve, plan_rows
+from .progress import batch_progress
+from .prompts import BatchRow, read_prompts
+from .worker import RowResult, RowTask
+
+__all__ = ["run_batch", "BatchSummary", "RowOutcome", "CONTACT_SHEET_NAME"]
+
+CONTACT_SHEET_NAME = "contact_sheet.png"
+
+
+@dataclass
+class RowOutcome:
+    """A row's state after a batch: ``status`` complete | failed | invalid; ``skipped`` when it was
+    complete before this batch started; ``attempts`` made by this batch."""
+
+    row: int
+    name: str
+    prompt: str
+    status: str
+    output: str
+    skipped: bool = False
+    attempts: int = 0
+    time_s: float = 0.0
+    error: str = ""
+    score: dict | None = None
+
+    def as_dict(self) -> dict:
+        return dict(self.__dict__)
+
+
+@dataclass
+class BatchSummary:
+    out_dir: Path
+    rows: list[RowOutcome]
+    executor: str
+    elapsed_s: float
+    contact_sheet: Path | None = None
+    index: Path | None = None
+    counts: dict = field(default_factory=dict)
+
+    @property
+    def failed(self) -> list[RowOutcome]:
+        return [row for row in self.rows if row.status != "complete"]
+
+    def as_dict(self) -> dict:
+        return {"out_dir": str(self.out_dir), "executor": self.executor, "elapsed_s": self.elapsed_s,
+                "counts": self.counts, "index": str(self.index) if self.index else None,
+                "contact_sheet": str(self.contact_sheet) if self.contact_sheet else None,
+                "rows": [row.as_dict() for row in self.rows]}
+
+
+def _default_resolve(dotlist: list[str]) -> DictConfig:
+    from ..config import resolve_config
+
+    return resolve_config(None, dotlist)
+
+
+def run_batch(prompts_file: str | Path, out_dir: str | Path, *, resolve: Resolve | None = None,
+              executor: Executor | None = None, retries: int = 1, score: bool = False,
+              progress: bool = True, contact_sheet: bool = True) -> BatchSummary:
+    """Generate every row of ``prompts_file`` into ``out_dir``; see the module docstring.
+
+    ``resolve``: the batch-wide config layering (extra dotlist -> resolved config), e.g. built
+    from ``--config`` and ``KEY=VALUE``; default: core defaults and plugin defaults only.
+    ``executor``: default :class:`~morph.batch.local.LocalExecutor`. ``retries``: extra attempts
+    per failed row (0 = try once). ``score``: MV-CLIP of each finished row into the index.
+    """
+    if retries < 0:
+        from ..errors import ConfigError
+
+        raise ConfigError(f"retries={retries}; pass 0 (try each row once) or more")
+    started = time.perf_counter()
+    rows = read_prompts(prompts_file)
+    out_dir = Path(out_dir).expanduser().resolve()
+    if executor is None:
+        from .local import LocalExecutor
+
+        executor = LocalExecutor()
+    with batch_lock(out_dir):
+        index = BatchIndex(out_dir / INDEX_NAME)
+        batch = invocation_id()
+        outcomes = _Outcomes(rows, out_dir, index, batch)
+        plans = plan_rows(rows, out_dir, resolve or _default_resolve, score=score, history=outcomes.history)
+        for plan in plans:
+            if plan.action == "skip":
+                outcomes.skipped(plan.row)
+        queue = deque(plan.task for plan in plans if plan.action == "run")
+        with batch_progress(len(rows), enabled=progress) as bar:
+            for plan in plans:
+                if plan.action == "skip":
+                    bar.finished(plan.row.name, "skipped", "already complete")
+                elif plan.action == "invalid":
+                    outcomes.invalid(plan.row, plan.error)
+                    bar.finished(plan.row.name, "invalid", plan.error)
+            if queue:
+                with executor:
+                    _drive(executor, queue, retries, outcomes, bar)
+        sheet = None
+        if contact_sheet:
+            sheet = write_contact_sheet([_tile(outcome) for outcome in outcomes.rows],
+                                        out_dir / CONTACT_SHEET_NAME)
+    summary = BatchSummary(out_dir, outcomes.rows, executor.description, time.perf_counter() - started,
+                           sheet, index.path)
+    summary.counts = {
+        "rows": len(rows),
+        "complete": sum(r.status == "complete" and not r.skipped for r in summary.rows),
+        "skipped": sum(r.skipped for r in summary.rows),
+        "failed": len(summary.failed),
+    }
+    return summary
+
+
+def _drive(executor: Executor, queue: deque, retries: int, outcomes: "_Outcomes", bar) -> None:
+    while queue or executor.in_flight():
+        while queue and executor.capacity() > 0:
+            task = queue.popleft()
+            executor.submit(task)
+            bar.started(task.row.name)
+        task, result = executor.next_result()
+        outcomes.attempted(task, result)
+        retry = result.status != "complete" and task.attempt <= retries
+        note = (f"{result.time_s:.1f} s" + (" (resumed)" if result.resumed else "")
+                if result.status == "complete" else f"attempt {task.attempt}: {result.error}")
+        bar.finished(task.row.name, result.status, note, final=not retry)
+        if retry:
+            queue.append(RowTask(task.row, task.config, task.attempt + 1, task.score))
+
+
+class _Outcomes:
+    """Per-row outcomes of this batch, kept in file order, and the index records behind them."""
+
+    def __init__(self, rows: list[BatchRow], out_dir: Path, index: BatchIndex, batch: str) -> None:
+        self.index, self.batch, self.out_dir = index, batch, out_dir
+        self.history = index.latest()
+        self._by_row = {row.index: RowOutcome(row.index, row.name, row.prompt, "failed",
+                                              str(out_dir / row.name)) for row in rows}
+
+    @property
+    def rows(self) -> list[RowOutcome]:
+        return list(self._by_row.values())
+
+    def skipped(self, row: BatchRow) -> None:
+        outcome = self._by_row[row.index]
+        outcome.status, outcome.skipped = "complete", True
+        last = self.history.get(row.index)
+        if last is not None and last.get("status") == "complete" and last.get("name") == row.name:
+            outcome.time_s, outcome.score = last.get("time_s", 0.0), last.get("score")
+            return
+        # complete on disk but not in the index: the driver died after the worker finished
+        self._append(row, "complete", attempt=0, error="", result=RowResult("complete"))
+
+    def invalid(self, row: BatchRow, error: str) -> None:
+        outcome = self._by_row[row.index]
+        outcome.status, outcome.error, outcome.attempts = "invalid", error, 1
+        self._append(row, "invalid", attempt=1, error=error, result=RowResult("failed"))
+
+    def attempted(self, task: RowTask, result: RowResult) -> None:
+        outcome = self._by_row[task.row.index]
+        outcome.status, outcome.attempts, outcome.time_s = result.status, task.attempt, result.time_s
+        outcome.error, outcome.score, outcome.skipped = result.error, result.score, result.already_complete
+        self._append(task.row, result.status, task.attempt, result.error, result)
+
+    def _append(self, row: BatchRow, status: str, attempt: int, error: str, result: RowResult) -> None:
+        self.index.append(IndexRecord(
+            row=row.index, name=row.name, prompt=row.prompt, status=status, output=str(self.out_dir / row.name),
+            attempt=attempt, time_s=round(result.time_s, 3), error=error, traceback=result.traceback,
+            score=result.score,
+            worker=result.worker, plugins_built=result.plugins_built, resumed=result.resumed, batch=self.batch))
+
+
+def _tile(outcome: RowOutcome) -> SheetTile:
+    caption = f"{outcome.row} {outcome.prompt}"
+    if outcome.status != "complete":
+        return SheetTile(caption, None, outcome.status)
+    return SheetTile(caption, Path(outcome.output) / TURNTABLE_NAME)

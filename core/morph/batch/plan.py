@@ -1,0 +1,80 @@
+"""Decide, before anything runs, what each row of a batch needs.
+
+For every row of the prompts file, in order:
+
+* its folder ``OUT_DIR/<row name>`` is complete → **skip** (the folder, not the index, is the
+  truth: a driver killed after a worker finished but before it appended loses nothing) — unless
+  scores are asked for and its last index record has none: then it is sent to a worker, which
+  only scores it;
+* its configuration does not resolve (unknown key, wrong type, unknown plugin) → **invalid**,
+  recorded once and not retried, since no attempt could change it;
+* otherwise → a :class:`~morph.batch.worker.RowTask` for the executor.
+
+A row's configuration is the batch-wide layering (``resolve``: core defaults < plugins <
+``--config`` < batch ``KEY=VALUE``), with the row's overrides and ``run.prompt`` /
+``run.output`` appended on top. Resolving in the driver makes every config error appear at once,
+before a single GPU is asked for.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+from omegaconf import DictConfig
+
+from ..errors import MorphError
+from .prompts import BatchRow
+from .runfolder import is_complete
+from .worker import RowTask
+
+__all__ = ["Resolve", "RowPlan", "plan_rows", "row_dotlist", "yaml_quote"]
+
+#: the batch-wide config layering: extra dotlist items (applied last) -> resolved config
+Resolve = Callable[[list[str]], DictConfig]
+
+
+@dataclass
+class RowPlan:
+    """What to do with one row: ``action`` is "skip", "invalid" or "run"."""
+
+    row: BatchRow
+    folder: Path
+    action: str
+    task: RowTask | None = None
+    error: str = ""
+    extra: dict = field(default_factory=dict)
+
+
+def yaml_quote(text: str) -> str:
+    """Free text as a single-quoted YAML scalar, so prompts like 'a: b' or '1e3' stay strings."""
+    return "'" + text.replace("'", "''") + "'"
+
+
+def row_dotlist(row: BatchRow, folder: Path) -> list[str]:
+    """The row's overrides, then its prompt and folder (batch owns those two keys)."""
+    items = [f"{key}={value}" for key, value in row.overrides.items()]
+    items += [f"run.prompt={yaml_quote(row.prompt)}", f"run.output={yaml_quote(str(folder))}"]
+    return items
+
+
+def plan_rows(rows: list[BatchRow], out_dir: Path, resolve: Resolve, score: bool = False,
+              history: dict[int, dict] | None = None) -> list[RowPlan]:
+    """``history``: the index's last record per row (:meth:`BatchIndex.latest`)."""
+    plans = []
+    for row in rows:
+        folder = out_dir / row.name
+        if is_complete(folder):
+            last = (history or {}).get(row.index) or {}
+            if not score or (last.get("score") and last.get("name") == row.name):
+                plans.append(RowPlan(row, folder, "skip"))
+                continue
+        try:
+            config = resolve(row_dotlist(row, folder))
+        except MorphError as exc:
+            where = f" (row from {row.source})" if row.source else ""
+            plans.append(RowPlan(row, folder, "invalid", error=f"{type(exc).__name__}: {exc}{where}"))
+            continue
+        plans.append(RowPlan(row, folder, "run", task=RowTask(row, config, attempt=1, score=score)))
+    return plans

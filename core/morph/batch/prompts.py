@@ -1,0 +1,188 @@
+"""Prompts files for ``morph batch``: one row per object to generate.
+
+Three formats, chosen by the file's suffix:
+
+* ``.txt`` (or any other suffix): one prompt a line; blank lines and lines starting with ``#``
+  are ignored.
+* ``.csv``: a header row with a ``prompt`` column; every other column is a per-row override.
+  An empty cell means "no override for this row".
+* ``.jsonl``: one JSON object a line with a ``"prompt"`` key; every other key is an override.
+  Nested objects flatten into dotted keys (``{"optim": {"iterations": 3}}`` is
+  ``optim.iterations=3``); ``"overrides": {...}`` is accepted as an explicit container.
+
+Override keys are config keys (``sds.cfg_scale``, ``geometry.path``) or the shorthands in
+:data:`SHORTHANDS` (``geometry``, ``seed`` …). A key that is neither is an error raised while the
+file is read — before any row runs — naming the key, its line and the closest shorthand.
+
+A row's *index* counts prompts (not lines) from 0, so comments and blank lines can be added to a
+file without renaming its run folders. The folder name is ``<index>-<prompt slug>``.
+"""
+
+from __future__ import annotations
+
+import csv
+import difflib
+import json
+import re
+import unicodedata
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from ..errors import ConfigError
+
+__all__ = ["BatchRow", "SHORTHANDS", "read_prompts", "slugify"]
+
+#: column or key -> config key it sets
+SHORTHANDS = {
+    "geometry": "geometry.name",
+    "geom": "geometry.name",
+    "renderer": "renderer.name",
+    "diffusion": "diffusion.name",
+    "diffusion_path": "diffusion.model",
+    "metric": "metric.name",
+    "seed": "run.seed",
+    "iterations": "optim.iterations",
+    "device": "run.device",
+}
+
+#: keys batch sets itself for every row; a prompts file may not override them
+_RESERVED = ("run.prompt", "run.output")
+
+_SLUG_LENGTH = 40
+
+
+@dataclass(frozen=True)
+class BatchRow:
+    """One prompt of a batch and its overrides.
+
+    ``overrides``: config key (dotted, shorthands already expanded) -> value as dotlist text, i.e.
+    what one would type after ``KEY=`` on the command line (a CSV cell as written; a JSON value
+    encoded so that its type survives); applied above the batch-wide configuration.
+    ``source``: ``"file:line"`` where the row was read, for error messages.
+    """
+
+    index: int
+    prompt: str
+    overrides: dict = field(default_factory=dict)
+    source: str = ""
+    width: int = 4  # digits of the index in folder names (grows for batches of 10 000+ rows)
+
+    @property
+    def name(self) -> str:
+        """Stable folder name, e.g. ``0003-an-old-sea-captain``."""
+        return f"{self.index:0{self.width}d}-{slugify(self.prompt)}"
+
+
+def slugify(text: str, max_length: int = _SLUG_LENGTH) -> str:
+    """ASCII, lowercase, dash-separated; ``"prompt"`` if nothing printable is left."""
+    ascii_text = unicodedata.normalize("NFKD", text).encode("ascii", "ignore").decode("ascii")
+    slug = re.sub(r"[^a-z0-9]+", "-", ascii_text.lower()).strip("-")
+    return slug[:max_length].rstrip("-") or "prompt"
+
+
+def read_prompts(path: str | Path) -> list[BatchRow]:
+    """Read a prompts file (format from its suffix). Raises ``ConfigError`` for bad rows."""
+    path = Path(path)
+    if not path.is_file():
+        raise ConfigError(f"prompts file {path} does not exist; pass a .txt (one prompt a line), "
+                          f".csv (with a 'prompt' column) or .jsonl file")
+    text = path.read_text(encoding="utf-8-sig")
+    suffix = path.suffix.lower()
+    if suffix == ".csv":
+        items = _read_csv(text, path)
+    elif suffix in (".jsonl", ".ndjson"):
+        items = _read_jsonl(text, path)
+    else:
+        items = _read_text(text, path)
+    if not items:
+        raise ConfigError(f"prompts file {path} holds no prompts")
+    width = max(4, len(str(len(items) - 1)))
+    return [BatchRow(index, prompt, overrides, source, width)
+            for index, (prompt, overrides, source) in enumerate(items)]
+
+
+def _read_text(text: str, path: Path) -> list[tuple[str, dict, str]]:
+    items = []
+    for number, line in enumerate(text.splitlines(), start=1):
+        prompt = line.strip()
+        if prompt and not prompt.startswith("#"):
+            items.append((prompt, {}, f"{path}:{number}"))
+    return items
+
+
+def _read_csv(text: str, path: Path) -> list[tuple[str, dict, str]]:
+    reader = csv.DictReader(text.splitlines())
+    columns = [c.strip() for c in (reader.fieldnames or [])]
+    if "prompt" not in columns:
+        raise ConfigError(f"prompts file {path}: the CSV header {columns} has no 'prompt' column; "
+                          f"the first line must name the columns, e.g. prompt,geometry,seed")
+    items = []
+    for row in reader:
+        source = f"{path}:{reader.line_num}"
+        cells = {(k or "").strip(): (v or "").strip() for k, v in row.items() if k is not None}
+        if None in row:
+            raise ConfigError(f"{source}: more cells than the header has columns ({columns}); "
+                              f"quote cells that contain commas")
+        prompt = cells.pop("prompt")
+        if not prompt:
+            raise ConfigError(f"{source}: empty prompt")
+        overrides = {key: value for key, value in cells.items() if value != ""}
+        items.append((prompt, _expand(overrides, source), source))
+    return items
+
+
+def _read_jsonl(text: str, path: Path) -> list[tuple[str, dict, str]]:
+    items = []
+    for number, line in enumerate(text.splitlines(), start=1):
+        if not line.strip():
+            continue
+        source = f"{path}:{number}"
+        try:
+            obj = json.loads(line)
+        except json.JSONDecodeError as exc:
+            raise ConfigError(f"{source}: not valid JSON ({exc.msg}); each line must be one object "
+                              f'such as {{"prompt": "a knight", "seed": 3}}') from exc
+        if not isinstance(obj, dict) or not isinstance(obj.get("prompt"), str) or not obj["prompt"].strip():
+            raise ConfigError(f'{source}: each line must be an object with a non-empty "prompt" string')
+        prompt = obj.pop("prompt").strip()
+        nested = obj.pop("overrides", {})
+        if not isinstance(nested, dict):
+            raise ConfigError(f'{source}: "overrides" must be an object of config keys, not {nested!r}')
+        flat = {key: _dotlist_value(value) for key, value in {**_flatten(obj), **_flatten(nested)}.items()}
+        items.append((prompt, _expand(flat, source), source))
+    return items
+
+
+def _flatten(obj: dict, prefix: str = "") -> dict:
+    flat = {}
+    for key, value in obj.items():
+        if isinstance(value, dict):
+            flat.update(_flatten(value, f"{prefix}{key}."))
+        else:
+            flat[f"{prefix}{key}"] = value
+    return flat
+
+
+def _dotlist_value(value) -> str:
+    """A JSON value as dotlist (YAML) text: strings single-quoted so '1e3' or 'a: b' stay strings."""
+    if isinstance(value, str):
+        return "'" + value.replace("'", "''") + "'"
+    return json.dumps(value)
+
+
+def _expand(overrides: dict, source: str) -> dict:
+    """Shorthands -> config keys; reject keys that are neither."""
+    expanded = {}
+    for key, value in overrides.items():
+        if key in SHORTHANDS:
+            key = SHORTHANDS[key]
+        elif "." not in key:
+            hint = difflib.get_close_matches(key, list(SHORTHANDS), n=1, cutoff=0.6)
+            raise ConfigError(f"{source}: unknown column {key!r}"
+                              + (f"; did you mean {hint[0]!r}?" if hint else "")
+                              + f" (use a config key such as sds.cfg_scale or one of {', '.join(SHORTHANDS)})")
+        if key in _RESERVED:
+            raise ConfigError(f"{source}: {key} is set by morph batch for every row "
+                              f"(the prompt column and -o OUT_DIR); remove that column")
+        expanded[key] = value
+    return expanded

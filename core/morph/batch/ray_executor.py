@@ -1,0 +1,147 @@
+"""Run a batch on a Ray cluster: one :class:`~morph.batch.worker.BatchWorker` actor per slot.
+
+Each actor asks Ray for ``num_gpus`` GPUs, ``num_cpus`` CPUs and any custom ``resources`` (a
+row is one call on an actor, so a row gets exactly what its actor holds). Actors are long-lived:
+the plugins an actor builds for its first row serve all its later rows, so weights are loaded
+once per worker, not once per row. Actors are created as rows need them, up to ``workers``
+(default: as many as the cluster's current resources fit).
+
+A worker process that dies (killed, out of memory, node lost) fails only the row it was
+running: the driver gets :class:`ray.exceptions.RayActorError`, records the attempt as failed,
+and the next row on that slot starts on a fresh actor. Actors are owned by the driver's job, so
+killing the driver stops them too; a re-run finds their rows' folders incomplete and resumes them.
+
+Ray is imported only here, when ``--ray`` is given (``pip install morph[batch]``).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+from ..errors import MorphError
+from .worker import BatchWorker, RowResult, RowTask
+
+__all__ = ["RayExecutor", "split_resources"]
+
+
+def split_resources(resources: dict | None) -> tuple[float | None, float | None, dict]:
+    """``{"CPU": 2, "GPU": 1, "accel": 1}`` -> (num_cpus, num_gpus, custom); Ray takes them apart."""
+    custom = dict(resources or {})
+    cpus, gpus = custom.pop("CPU", None), custom.pop("GPU", None)
+    for name, amount in custom.items():
+        if not isinstance(amount, (int, float)) or amount < 0:
+            raise MorphError(f"resource {name!r} asks for {amount!r}; amounts are non-negative numbers")
+    return cpus, gpus, custom
+
+
+class RayExecutor:
+    """Rows as calls on ``BatchWorker`` actors.
+
+    ``address``: ``"auto"`` (a cluster started with ``ray start`` on this machine's network),
+    ``"ray://host:10001"`` (Ray Client) or ``"local"``/None (a fresh single-machine instance). If
+    this process is already connected to Ray, that connection is used and left open.
+    ``runtime_env``: Ray runtime environment of the actors (e.g. ``{"env_vars": {...}}``).
+    """
+
+    def __init__(self, address: str | None = "auto", num_gpus: float = 1.0, num_cpus: float = 1.0,
+                 resources: dict | None = None, workers: int | None = None,
+                 runtime_env: dict | None = None) -> None:
+        cpus, gpus, custom = split_resources(resources)
+        self.address = address
+        self.num_cpus = float(cpus if cpus is not None else num_cpus)
+        self.num_gpus = float(gpus if gpus is not None else num_gpus)
+        self.resources = custom
+        self.workers = workers
+        self.runtime_env = runtime_env
+        self.description = "ray"
+        self._owns_connection = False
+        self._actor_class = None
+        self._idle: list = []
+        self._in_flight: dict = {}  # object ref -> (actor, task, submitted at)
+
+    def __enter__(self) -> "RayExecutor":
+        ray = _import_ray()
+        if not ray.is_initialized():
+            address = None if self.address in (None, "", "local") else self.address
+            try:
+                ray.init(address=address, include_dashboard=False, logging_level="WARNING")
+            except ConnectionError as exc:
+                raise MorphError(f"cannot connect to a Ray cluster at {self.address!r} ({exc}); start one "
+                                 f"with `ray start --head` or pass --ray ray://HOST:10001") from exc
+            self._owns_connection = True
+        if self.workers is None:
+            self.workers = self._fitting_workers(ray.cluster_resources())
+        options = {"num_cpus": self.num_cpus, "num_gpus": self.num_gpus, "max_restarts": 0,
+                   "max_task_retries": 0}
+        if self.resources:
+            options["resources"] = self.resources
+        if self.runtime_env:
+            options["runtime_env"] = self.runtime_env
+        self._actor_class = ray.remote(BatchWorker).options(**options)
+        self.description = f"ray ({self.workers} workers × {self.num_gpus:g} GPU)"
+        return self
+
+    def __exit__(self, *exc_info) -> None:
+        ray = _import_ray()
+        for actor in self._idle + [actor for actor, _, _ in self._in_flight.values()]:
+            ray.kill(actor)
+        self._idle.clear()
+        self._in_flight.clear()
+        if self._owns_connection:
+            ray.shutdown()
+
+    def _fitting_workers(self, total: dict) -> int:
+        """How many actors of this shape the cluster holds now (at least one must fit)."""
+        needs = {"CPU": self.num_cpus, "GPU": self.num_gpus, **self.resources}
+        fits = [math.floor(total.get(name, 0.0) / amount + 1e-9) for name, amount in needs.items() if amount > 0]
+        count = min(fits) if fits else 1
+        if count < 1:
+            have = {name: total.get(name, 0.0) for name in needs}
+            raise MorphError(f"no node of the Ray cluster fits one worker asking for {needs} (the cluster "
+                             f"has {have}); lower --num-gpus-per-task/--resources, add nodes, or pass "
+                             f"--workers N to wait for an autoscaler to add them")
+        return count
+
+    def capacity(self) -> int:
+        return self.workers - len(self._in_flight)
+
+    def in_flight(self) -> int:
+        return len(self._in_flight)
+
+    def submit(self, task: RowTask) -> None:
+        actor = self._idle.pop() if self._idle else self._actor_class.remote()
+        ref = actor.run_row.remote(task)
+        self._in_flight[ref] = (actor, task, time.perf_counter())
+
+    def next_result(self) -> tuple[RowTask, RowResult]:
+        ray = _import_ray()
+        from ray.exceptions import RayActorError, RayError
+
+        ready, _ = ray.wait(list(self._in_flight), num_returns=1)
+        actor, task, submitted = self._in_flight.pop(ready[0])
+        try:
+            result = ray.get(ready[0])
+        except RayActorError as exc:
+            ray.kill(actor)  # its slot gets a fresh actor on the next submit
+            return task, RowResult(status="failed", time_s=time.perf_counter() - submitted,
+                                   error=f"worker died while running the row: {_first_line(exc)}")
+        except RayError as exc:
+            self._idle.append(actor)
+            return task, RowResult(status="failed", time_s=time.perf_counter() - submitted,
+                                   error=f"{type(exc).__name__}: {_first_line(exc)}")
+        self._idle.append(actor)
+        return task, result
+
+
+def _first_line(exc: Exception) -> str:
+    text = str(exc).strip()
+    return text.splitlines()[0] if text else type(exc).__name__
+
+
+def _import_ray():
+    try:
+        import ray
+    except ImportError as exc:
+        raise MorphError("--ray needs the `ray` package: pip install 'morph[batch]' (or pip install ray)") from exc
+    return ray

@@ -1,0 +1,113 @@
+"""``morph bench prior``: geometric priors — vertices forward+backward, cold build, warm load.
+
+For each geometry plugin (default ``body`` and ``ictface``; ``$MORPH_BENCH_GEOMETRIES`` takes a
+comma-separated list), with its default config:
+
+* ``cold``: a fresh process constructs the prior with an empty temporary ``MORPH_CACHE_DIR``, so
+  the prior is built from its source (the body prior samples its shapes through anny). Third-
+  party caches stay where they are — anny's own (``ANNY_CACHE_DIR``), whose first fill (about a
+  minute and ~0.9 GB of MakeHuman data, once per installation) is not part of our build and is
+  not measured here; the time anny takes to load from it is reported as ``anny_load_s``.
+* ``warm``: a second fresh process constructs it again from that cache; ``imports_anny`` tells
+  whether the cached load touched anny (it must not).
+* ``fwd_bwd``: in this process, box activation -> ``vertices`` -> weighted sum -> backward for
+  batch 1 and 4 (target: under 2 ms at batch 1 for K = 100 on a CPU).
+
+A plugin that fails to construct (e.g. ictface without its data) is reported with its error.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import tempfile
+
+from .timing import measure_ms
+
+DEFAULT_GEOMETRIES = ("body", "ictface")
+TARGET_FWD_BWD_MS = 2.0
+_LOAD = """
+import json, sys, time
+start = time.perf_counter()
+import torch
+from morph.registry import get_plugin_class
+imported = time.perf_counter()
+cls = get_plugin_class("geometry", {name!r})
+prior = cls(cls.Config())
+done = time.perf_counter()
+metadata = getattr(getattr(prior, "model", None), "metadata", None) or {{}}
+print(json.dumps({{"import_s": round(imported - start, 3), "construct_s": round(done - imported, 3),
+                  "imports_anny": "anny" in sys.modules, "build_seconds": metadata.get("build_seconds"),
+                  "anny_load_s": metadata.get("anny_load_seconds")}}))
+"""
+
+
+def _construct_in_subprocess(name: str, cache: str, cold: bool) -> dict:
+    env = {**os.environ, "MORPH_CACHE_DIR": cache}
+    result = subprocess.run([sys.executable, "-c", _LOAD.format(name=name)], capture_output=True, text=True,
+                            env=env, timeout=1800)
+    if result.returncode != 0:
+        lines = [line for line in result.stderr.strip().splitlines() if line.strip()]
+        return {"error": lines[-1] if lines else f"exit code {result.returncode}"}
+    report = json.loads(result.stdout.strip().splitlines()[-1])
+    for key in (("imports_anny",) if cold else ("build_seconds", "anny_load_s")):
+        report.pop(key)  # the build's record belongs to the cold run; anny matters for the warm one
+    return report
+
+
+def _fwd_bwd(prior, batch: int, repeats: int) -> dict:
+    import torch
+
+    from ..prior.box import box_activation, z_init
+
+    lower, upper = prior.bounds
+    z = z_init(lower, upper).repeat(batch, 1).requires_grad_(True)
+    weights = torch.randn(batch, prior.topology.num_vertices, 3, generator=torch.Generator().manual_seed(0))
+
+    def step() -> None:
+        loss = (prior.vertices(box_activation(z, lower, upper)) * weights).sum()
+        loss.backward()
+        z.grad = None
+
+    return measure_ms(step, repeats=repeats, warmup=5)
+
+
+def _bench_geometry(name: str, quick: bool) -> dict:
+    with tempfile.TemporaryDirectory(prefix="morph-bench-prior-") as cache:
+        cold = _construct_in_subprocess(name, cache, cold=True)
+        if "error" in cold:
+            return {"status": "skipped", "error": cold["error"]}
+        warm = _construct_in_subprocess(name, cache, cold=False)
+        from ..registry import get_plugin_class
+
+        previous = os.environ.get("MORPH_CACHE_DIR")
+        os.environ["MORPH_CACHE_DIR"] = cache
+        try:
+            cls = get_plugin_class("geometry", name)
+            prior = cls(cls.Config())
+        finally:
+            if previous is None:
+                os.environ.pop("MORPH_CACHE_DIR")
+            else:
+                os.environ["MORPH_CACHE_DIR"] = previous
+    repeats = 20 if quick else 200
+    timings = {f"batch_{batch}": _fwd_bwd(prior, batch, repeats) for batch in (1, 4)}
+    batch_1 = timings["batch_1"]["median_ms"]
+    return {"status": "ok", "num_coefficients": prior.num_coefficients,
+            "num_vertices": prior.topology.num_vertices, "cold": cold, "warm": warm,
+            "fwd_bwd": timings, "target_fwd_bwd_ms": TARGET_FWD_BWD_MS,
+            "fwd_bwd_within_target": batch_1 < TARGET_FWD_BWD_MS}
+
+
+def run(quick: bool = False, geometries: list[str] | None = None) -> dict:
+    if geometries is None:
+        chosen = os.environ.get("MORPH_BENCH_GEOMETRIES", "")
+        geometries = [g.strip() for g in chosen.split(",") if g.strip()] or list(DEFAULT_GEOMETRIES)
+    import torch
+
+    results = {"torch_threads": torch.get_num_threads()}
+    for name in geometries:
+        results[name] = _bench_geometry(name, quick)
+    return results

@@ -1,0 +1,185 @@
+"""Wavefront OBJ + MTL export of a prior's source polygons (quads stay quads) with UDIM UVs.
+
+The OBJ keeps the prior's polygons in the prior's order, its UVs (with UDIM u/v offsets) and its
+per-corner UV indices untouched, so the face list and ``vt`` of the file equal the prior's. One
+material per UDIM tile (``udim_<tile>``) whose ``map_Kd`` is that tile's texture; ``usemtl`` is
+switched wherever the tile changes rather than regrouping faces, which would reorder them.
+
+Axes: OBJ has no declared up axis, and Blender, Maya, Houdini and game-engine importers read it
+as y-up. The file is therefore written y-up by default — obj (x, y, z) = morph world (x, z, −y),
+the same rotation as the GLB — which a y-up importer (e.g. Blender's default "Up: Y,
+Forward: −Z") brings back to morph's z-up frame, front −y. ``up_axis="z"`` writes morph's world
+frame as is. Units: metres.
+
+``read_obj`` is a small reader of exactly this subset (v, vt, f, usemtl, mtllib): general
+loaders such as trimesh triangulate and re-index, so they cannot check that quads and per-corner
+UV indices survived.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Mapping
+
+import numpy as np
+
+from ..atomic import write_text
+from ..errors import InvalidMeshError, MorphError
+from ..types import MeshTopology
+from .images import texture_filename
+from .udim import MORPH_TO_Y_UP, as_numpy, polygon_tiles
+
+__all__ = ["write_obj", "read_obj", "ObjMesh", "material_name"]
+
+
+def material_name(tile: int) -> str:
+    return f"udim_{int(tile)}"
+
+
+def _check_up_axis(up_axis: str) -> None:
+    if up_axis not in ("y", "z"):
+        raise MorphError(f"up_axis must be 'y' (OBJ convention) or 'z' (morph world), got {up_axis!r}")
+
+
+def _mtl_text(tiles: list[int], material_for_tile: Mapping[int, str]) -> str:
+    lines = ["# morph: one material per UDIM tile; the albedo is baked, so no lighting terms"]
+    for tile in tiles:
+        lines += ["", f"newmtl {material_name(tile)}", "Ka 0 0 0", "Kd 1 1 1", "Ks 0 0 0", "Ns 10",
+                  "d 1", "illum 1", f"map_Kd {material_for_tile[tile]}"]
+    return "\n".join(lines) + "\n"
+
+
+def write_obj(path: str | Path, verts_world: Any, topology: MeshTopology,
+              material_for_tile: Mapping[int, str] | None = None, up_axis: str = "y") -> tuple[Path, Path]:
+    """Write ``path`` (OBJ) and its MTL beside it (same stem, ``.mtl``), each atomically.
+
+    Args:
+        verts_world: [N, 3] float, world frame (z-up, metres, front −y), one shape of the prior.
+        topology: the prior's topology (polygons, UVs, per-corner UV indices).
+        material_for_tile: tile -> texture path relative to the OBJ's folder; default
+            ``textures/albedo.<tile>.png`` for every tile the polygons use.
+        up_axis: "y" (default, see the module docstring) or "z".
+
+    Returns: (obj path, mtl path).
+    """
+    _check_up_axis(up_axis)
+    verts = as_numpy(verts_world, np.float64)
+    if verts.shape != (topology.num_vertices, 3):
+        raise InvalidMeshError(f"verts_world has shape {tuple(verts.shape)}; the topology needs "
+                               f"[{topology.num_vertices}, 3]")
+    if not np.isfinite(verts).all():
+        raise InvalidMeshError("verts_world has non-finite values (NaN or inf); nothing was written")
+    tiles_per_polygon = polygon_tiles(topology)
+    tiles = sorted(set(int(t) for t in tiles_per_polygon))
+    if material_for_tile is None:
+        material_for_tile = {tile: f"textures/{texture_filename(tile)}" for tile in tiles}
+    missing = [tile for tile in tiles if tile not in material_for_tile]
+    if missing:
+        raise MorphError(f"material_for_tile has no texture for UDIM tiles {missing}; "
+                         f"give one path per tile in {tiles}")
+    if up_axis == "y":
+        verts = verts @ MORPH_TO_Y_UP.T
+    path = Path(path)
+    mtl_path = path.with_suffix(".mtl")
+    sizes = as_numpy(topology.polygon_sizes, np.int64)
+    corner_v = as_numpy(topology.polygon_vertices, np.int64) + 1
+    corner_uv = as_numpy(topology.polygon_uvs, np.int64) + 1
+    uvs = as_numpy(topology.uvs, np.float64)
+    lines = [f"# morph mesh: {len(verts)} vertices, {len(sizes)} polygons "
+             f"({int((sizes == 4).sum())} quads), UDIM tiles {', '.join(map(str, tiles))}",
+             f"# units: metres; up axis: {up_axis}"
+             + (" (obj x, y, z = morph world x, z, -y; front faces +z)" if up_axis == "y" else " (morph world)"),
+             f"mtllib {mtl_path.name}", "o morph"]
+    # %.9g round-trips float32 exactly, so vt (and float32 vertices) read back bit-identical.
+    lines += [f"v {x:.9g} {y:.9g} {z:.9g}" for x, y, z in verts]
+    lines += [f"vt {u:.9g} {v:.9g}" for u, v in uvs]
+    lines.append("s 1")
+    offsets = np.concatenate([[0], np.cumsum(sizes)])
+    current = None
+    for index, tile in enumerate(tiles_per_polygon):
+        if tile != current:
+            lines.append(f"usemtl {material_name(tile)}")
+            current = tile
+        start, end = offsets[index], offsets[index + 1]
+        lines.append("f " + " ".join(f"{v}/{t}" for v, t in zip(corner_v[start:end], corner_uv[start:end])))
+    write_text(mtl_path, _mtl_text(tiles, material_for_tile))
+    write_text(path, "\n".join(lines) + "\n")
+    return path, mtl_path
+
+
+@dataclass
+class ObjMesh:
+    """What :func:`read_obj` returns; indices are 0-based, corners concatenated polygon by polygon.
+
+    verts_world [N, 3] float64 (morph world when read with the writer's ``up_axis``),
+    uvs [T, 2] float64, polygon_sizes [P], polygon_vertices [C], polygon_uvs [C] (−1 without vt),
+    polygon_materials [P] material names, material_textures: material -> map_Kd path.
+    """
+
+    verts_world: np.ndarray
+    uvs: np.ndarray
+    polygon_sizes: np.ndarray
+    polygon_vertices: np.ndarray
+    polygon_uvs: np.ndarray
+    polygon_materials: list[str]
+    material_textures: dict[str, str] = field(default_factory=dict)
+
+
+def _read_mtl(path: Path) -> dict[str, str]:
+    textures, current = {}, None
+    if not path.is_file():
+        return textures
+    for raw in path.read_text(encoding="utf-8").splitlines():
+        parts = raw.strip().split(maxsplit=1)
+        if len(parts) == 2 and parts[0] == "newmtl":
+            current = parts[1]
+        elif len(parts) == 2 and parts[0] == "map_Kd" and current is not None:
+            textures[current] = parts[1]
+    return textures
+
+
+def _corner_index(token: str, count: int) -> int:
+    index = int(token)
+    return index - 1 if index > 0 else count + index
+
+
+def read_obj(path: str | Path, up_axis: str = "y") -> ObjMesh:
+    """Read an OBJ written by :func:`write_obj` (or any OBJ using v/vt/f/usemtl) without re-indexing."""
+    _check_up_axis(up_axis)
+    path = Path(path)
+    if not path.is_file():
+        raise MorphError(f"OBJ file {path} does not exist")
+    verts, uvs, sizes, corner_v, corner_uv, materials = [], [], [], [], [], []
+    material, material_textures = "", {}
+    for number, raw in enumerate(path.read_text(encoding="utf-8").splitlines(), start=1):
+        parts = raw.split()
+        if not parts or parts[0].startswith("#"):
+            continue
+        try:
+            if parts[0] == "v":
+                verts.append([float(x) for x in parts[1:4]])
+            elif parts[0] == "vt":
+                uvs.append([float(x) for x in parts[1:3]])
+            elif parts[0] == "f":
+                for corner in parts[1:]:
+                    fields = corner.split("/")
+                    corner_v.append(_corner_index(fields[0], len(verts)))
+                    has_uv = len(fields) > 1 and fields[1] != ""
+                    corner_uv.append(_corner_index(fields[1], len(uvs)) if has_uv else -1)
+                sizes.append(len(parts) - 1)
+                materials.append(material)
+            elif parts[0] == "usemtl":
+                material = parts[1] if len(parts) > 1 else ""
+            elif parts[0] == "mtllib" and len(parts) > 1:
+                material_textures.update(_read_mtl(path.parent / " ".join(parts[1:])))
+        except (ValueError, IndexError) as exc:
+            raise MorphError(f"{path}:{number}: cannot parse {raw.strip()!r} ({exc})") from exc
+    verts_array = np.asarray(verts, dtype=np.float64).reshape(-1, 3)
+    if up_axis == "y":
+        verts_array = verts_array @ MORPH_TO_Y_UP
+    return ObjMesh(verts_world=verts_array, uvs=np.asarray(uvs, dtype=np.float64).reshape(-1, 2),
+                   polygon_sizes=np.asarray(sizes, dtype=np.int64),
+                   polygon_vertices=np.asarray(corner_v, dtype=np.int64),
+                   polygon_uvs=np.asarray(corner_uv, dtype=np.int64), polygon_materials=materials,
+                   material_textures=material_textures)

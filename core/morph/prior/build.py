@@ -1,0 +1,198 @@
+"""The 3DMM builder (thesis §4.2): M same-topology shapes -> a linear prior with an AABB.
+
+    s̄ = mean of the shapes,  ΔS = [s_i − s̄]  (M × 3N, no standardisation)
+    ΔS = U Σ Vᵀ (SVD);  q_k = V[:, k] (orthonormal PCs),  c_ik = ΔS_i · q_k (projections)
+    a_k = min_i c_ik < 0 < b_k = max_i c_ik  (the axis-aligned bounding box of the data)
+
+Options (the thesis ablations and conventions):
+    ``basis="raw"``: the first K difference vectors ΔS_i themselves span the space; the AABB is
+        then trivially [0, 1] per shape (the mean is a corner of its box, not the centre).
+    ``sigma_units=True``: PCs scaled by σ_k = Σ_k / √(M − 1), so a coefficient of 1 is one
+        standard deviation of the data (as ICT FaceKit's modes are); the bounds scale alike.
+
+Joints (bone heads), when the shapes carry them, follow the shape through a linear map fitted
+on the same data: ``joint_basis[k] = Σ_i c_ik ΔJ_i / Σ_i c_ik²`` — the least-squares fit, since
+the projections of different components are orthogonal (ΔS q_k ⟂ ΔS q_l). Every generated body
+gets its own skeleton.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import torch
+
+from ..errors import ConfigError, InvalidMeshError, TopologyMismatchError
+from ..types import MeshTopology
+from .file import LinearModel, save_prior
+from .progress import ProgressCallback, no_progress
+
+__all__ = ["ShapeSet", "BASES", "build_linear_model", "project_shapes", "reconstruction_error",
+           "build_prior"]
+
+BASES = ("pca", "raw")
+RANK_TOLERANCE = 1e-6
+
+
+@dataclass(eq=False)
+class ShapeSet:
+    """M shapes of one topology, plus the template's attributes, ready for the builder.
+
+    Attributes:
+        vertices: [M, N, 3] float, world frame (z-up, metres, facing −y).
+        topology: the shared topology (polygons, UVs, skin weights, joint names, groups…).
+        joints: [M, J, 3] float bone-head positions per shape, or None (unrigged).
+        names: M labels of the shapes (file names, sample ids) for error messages.
+        metadata: recorded in the prior file (source, sampler, seed, …).
+    """
+
+    vertices: torch.Tensor
+    topology: MeshTopology
+    joints: torch.Tensor | None = None
+    names: tuple[str, ...] = ()
+    metadata: dict = field(default_factory=dict)
+
+    @property
+    def num_shapes(self) -> int:
+        return int(self.vertices.shape[0])
+
+    def name_of(self, index: int) -> str:
+        return self.names[index] if index < len(self.names) else f"shape {index}"
+
+    def validate(self) -> None:
+        """Raise a MorphError for inconsistent counts or non-finite values."""
+        if self.vertices.ndim != 3 or self.vertices.shape[-1] != 3:
+            raise InvalidMeshError(f"shape vertices must be [M, N, 3], got {tuple(self.vertices.shape)}")
+        if self.vertices.shape[1] != self.topology.num_vertices:
+            raise TopologyMismatchError(f"shapes have {self.vertices.shape[1]} vertices but the "
+                                        f"template topology has {self.topology.num_vertices}")
+        finite = torch.isfinite(self.vertices).flatten(1).all(dim=1)
+        if not finite.all():
+            bad = int(torch.nonzero(~finite)[0])
+            raise InvalidMeshError(f"{self.name_of(bad)} has non-finite vertex coordinates; "
+                                   f"fix or drop it")
+        if self.joints is not None:
+            expected = (self.num_shapes, len(self.topology.joint_names), 3)
+            if tuple(self.joints.shape) != expected:
+                raise InvalidMeshError(f"joints must be [M, J, 3] = {list(expected)} "
+                                       f"(J from joint_names), got {list(self.joints.shape)}")
+            if not torch.isfinite(self.joints).all():
+                raise InvalidMeshError("joint positions contain non-finite values")
+
+
+def _check_components(num_components: int, available: int, what: str) -> None:
+    if num_components < 1:
+        raise ConfigError(f"number of components must be >= 1, got {num_components}")
+    if num_components > available:
+        raise ConfigError(f"-k {num_components} is more than the data allows: {what}; "
+                          f"use -k {available} or add shapes")
+
+
+def _pca(deltas: torch.Tensor, num_components: int, num_shapes: int):
+    """deltas [M, D] float64 -> (components [K, D], projections [M, K], singular values [M])."""
+    _, singular, vt = torch.linalg.svd(deltas, full_matrices=False)
+    # Directions a million times weaker than the strongest are rounding noise (of the input
+    # files, and below the float32 precision the prior is stored in), not shape variation.
+    rank = int((singular > RANK_TOLERANCE * singular[0]).sum())
+    _check_components(num_components, rank, f"{num_shapes} shapes span {rank} independent "
+                                            f"directions (at most M − 1 = {num_shapes - 1})")
+    components = vt[:num_components]
+    # Deterministic signs: the largest-magnitude entry of every component is positive.
+    pivots = components.abs().argmax(dim=1)
+    signs = torch.sign(components[torch.arange(num_components), pivots])
+    components = components * signs[:, None]
+    return components, deltas @ components.T, singular
+
+
+def build_linear_model(shapes: ShapeSet, num_components: int = 100, basis: str = "pca",
+                       sigma_units: bool = False, name: str = "",
+                       progress: ProgressCallback = no_progress) -> LinearModel:
+    """PCA (or raw difference vectors) of ``shapes`` with the AABB of the projected data."""
+    if basis not in BASES:
+        raise ConfigError(f"unknown basis {basis!r}; choose one of {', '.join(BASES)}")
+    shapes.validate()
+    count = shapes.num_shapes
+    if count < 2:
+        raise InvalidMeshError(f"a prior needs at least 2 shapes, got {count}")
+    stage = f"{basis.upper()} of {count} shapes"
+    progress(stage, 0, 0)
+    data = shapes.vertices.reshape(count, -1).double()
+    mean = data.mean(dim=0)
+    deltas = data - mean
+    metadata = dict(shapes.metadata)
+    if basis == "pca":
+        components, coeffs, singular = _pca(deltas, num_components, count)
+        variance = singular.square()
+        ratio = (variance / variance.sum())[:num_components]
+        units = "orthonormal"
+        if sigma_units:
+            sigma = singular[:num_components] / (count - 1) ** 0.5
+            components, coeffs, units = components * sigma[:, None], coeffs / sigma, "sigma"
+        lower, upper = coeffs.min(dim=0).values, coeffs.max(dim=0).values
+        metadata.update(explained_variance=[round(float(r), 10) for r in ratio],
+                        explained_variance_total=float(ratio.sum()))
+    else:
+        _check_components(num_components, count, f"the raw basis has one vector per shape ({count})")
+        components, coeffs = deltas[:num_components], torch.eye(count, num_components, dtype=deltas.dtype)
+        lower, upper = torch.zeros(num_components), torch.ones(num_components)
+        units = "raw"
+        metadata.update(explained_variance=None, explained_variance_total=None)
+    joint_mean = joint_basis = None
+    if shapes.joints is not None:
+        joints = shapes.joints.reshape(count, -1).double()
+        joint_mean = joints.mean(dim=0)
+        weights = coeffs / coeffs.square().sum(dim=0).clamp_min(1e-30)  # [M, K]
+        joint_basis = (weights.T @ (joints - joint_mean)).float().reshape(num_components, -1, 3)
+        joint_mean = joint_mean.float().reshape(-1, 3)
+    residual = deltas - coeffs @ components
+    metadata.update(name=name or metadata.get("name", ""), basis=basis, basis_units=units,
+                    num_shapes=count, num_components=num_components,
+                    train_reconstruction_rms_m=float(residual.square().reshape(count, -1, 3)
+                                                     .sum(-1).mean().sqrt()))
+    progress(stage, 1, 1)
+    return LinearModel(mean=mean.float().reshape(-1, 3),
+                       basis=components.float().reshape(num_components, -1, 3),
+                       lower=lower.float(), upper=upper.float(), topology=shapes.topology,
+                       joint_mean=joint_mean, joint_basis=joint_basis, metadata=metadata)
+
+
+def project_shapes(model: LinearModel, vertices: torch.Tensor) -> torch.Tensor:
+    """Least-squares coefficients of shapes in the model's basis: [M, N, 3] -> [M, K] (no box)."""
+    basis = model.basis.double().reshape(model.num_coefficients, -1)  # [K, 3N]
+    deltas = (vertices.double() - model.mean.double()).reshape(vertices.shape[0], -1)
+    return torch.linalg.lstsq(basis.T, deltas.T).solution.T.float()
+
+
+def reconstruction_error(model: LinearModel, vertices: torch.Tensor, clip: bool = True) -> dict:
+    """Per-vertex distance between shapes and their projection (clipped into the box if ``clip``).
+
+    Returns {"mean_mm", "rms_mm", "max_mm"} over all vertices of all shapes.
+    """
+    coeffs = project_shapes(model, vertices)
+    if clip:
+        coeffs = torch.maximum(torch.minimum(coeffs, model.upper), model.lower)
+    fitted = model.mean + torch.einsum("mk,knc->mnc", coeffs, model.basis)
+    distance = (fitted.double() - vertices.double()).norm(dim=-1) * 1e3
+    return {"mean_mm": float(distance.mean()), "rms_mm": float(distance.square().mean().sqrt()),
+            "max_mm": float(distance.max())}
+
+
+def build_prior(source: str, output: str | Path, num_components: int = 100, basis: str = "pca",
+                sigma_units: bool = False, name: str = "", num_shapes: int | None = None,
+                seed: int | None = None, progress: ProgressCallback = no_progress) -> LinearModel:
+    """``morph prior build``: read or sample the shapes of ``source``, build, write ``output``.
+
+    ``source``: a folder of same-topology OBJ files, or ``sampler:<geometry plugin>`` (a plugin
+    class with ``sample_shapes(num_shapes, seed, progress)``). Nothing is written on error.
+    """
+    from .sources import load_shape_source
+
+    output = Path(output)
+    if output.suffix != ".safetensors":
+        raise ConfigError(f"prior files end in .safetensors, got -o {output}")
+    shapes = load_shape_source(source, num_shapes=num_shapes, seed=seed, progress=progress)
+    model = build_linear_model(shapes, num_components=num_components, basis=basis,
+                               sigma_units=sigma_units, name=name or output.stem, progress=progress)
+    save_prior(output, model)
+    return model

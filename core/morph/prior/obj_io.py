@@ -1,0 +1,151 @@
+"""Read Wavefront OBJ files of one template topology, keeping what a 3DMM needs.
+
+Why not trimesh: ``trimesh.load`` triangulates quads, merges vertices along UV seams and
+re-indexes them, so the per-corner UV indices and the quads that an artist template exports
+are lost, and two files of the same topology may come back with different vertex orders.
+A prior needs the file's own vertex order, its polygons as written (quads stay quads), its
+``vt`` list and the UV index of every polygon corner; this reader keeps exactly those.
+
+Supported: ``v`` (positions, extra colour columns ignored), ``vt``, ``f`` with ``v``,
+``v/vt``, ``v/vt/vn`` and ``v//vn`` corners, negative (relative) indices, ``g``/``o`` names
+(each becomes a vertex group). Other statements (``vn``, ``mtllib``, ``usemtl``, ``s``, ``l``)
+are skipped. Polygons of more than four corners are fan-split into triangles (MeshTopology
+keeps triangles and quads only) and counted in ``ObjMesh.ngons_split``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import InvalidMeshError
+
+__all__ = ["ObjMesh", "read_obj", "read_obj_vertices"]
+
+
+@dataclass(eq=False)
+class ObjMesh:
+    """One OBJ file as written.
+
+    Attributes:
+        vertices: [N, 3] float64, positions in the file's units and axes.
+        polygon_sizes: [P] int64, 3 or 4.
+        polygon_vertices: [C] int64, vertex index of each corner (C = polygon_sizes.sum()).
+        uvs: [T, 2] float64 (``vt``), empty when the file has none.
+        polygon_uvs: [C] int64 UV index of each corner, or None when the file has no ``vt``.
+        groups: group/object name -> sorted unique vertex indices of its polygons.
+        ngons_split: number of polygons with more than four corners that were fan-split.
+    """
+
+    vertices: np.ndarray
+    polygon_sizes: np.ndarray
+    polygon_vertices: np.ndarray
+    uvs: np.ndarray
+    polygon_uvs: np.ndarray | None
+    groups: dict[str, np.ndarray] = field(default_factory=dict)
+    ngons_split: int = 0
+
+    @property
+    def num_vertices(self) -> int:
+        return int(self.vertices.shape[0])
+
+    @property
+    def num_polygons(self) -> int:
+        return int(self.polygon_sizes.shape[0])
+
+
+def _read_lines(path: Path) -> list[str]:
+    try:
+        return path.read_text(encoding="utf-8", errors="replace").splitlines()
+    except OSError as exc:
+        raise InvalidMeshError(f"cannot read OBJ file {path}: {exc}") from exc
+
+
+def _parse_vertices(path: Path, lines: list[str]) -> np.ndarray:
+    rows = [line.split()[1:4] for line in lines if line.startswith("v ")]
+    if not rows:
+        raise InvalidMeshError(f"{path} has no vertices ('v' lines); is it an OBJ file?")
+    try:
+        vertices = np.asarray(rows, dtype=np.float64)
+    except ValueError as exc:
+        raise InvalidMeshError(f"{path} has a malformed 'v' line ({exc}); each needs x y z") from exc
+    if vertices.ndim != 2 or vertices.shape[1] != 3:
+        raise InvalidMeshError(f"{path} has a malformed 'v' line (fewer than 3 coordinates); each needs x y z")
+    if not np.isfinite(vertices).all():
+        bad = int(np.flatnonzero(~np.isfinite(vertices).all(axis=1))[0])
+        raise InvalidMeshError(f"{path} has non-finite vertex coordinates (first at vertex {bad + 1}: "
+                               f"{vertices[bad].tolist()}); fix or re-export the mesh")
+    return vertices
+
+
+def _resolve(index: str, count: int, path: Path, what: str) -> int:
+    value = int(index)
+    resolved = value - 1 if value > 0 else count + value
+    if not 0 <= resolved < count:
+        raise InvalidMeshError(f"{path}: face refers to {what} {value}, but the file has {count}")
+    return resolved
+
+
+def read_obj_vertices(path: str | Path) -> np.ndarray:
+    """Only the ``v`` positions of an OBJ: [N, 3] float64 (fast path for the shapes of a set)."""
+    path = Path(path)
+    return _parse_vertices(path, _read_lines(path))
+
+
+def read_obj(path: str | Path) -> ObjMesh:
+    """Read an OBJ keeping its polygons, per-corner UVs and groups (see the module doc)."""
+    path = Path(path)
+    lines = _read_lines(path)
+    vertices = _parse_vertices(path, lines)
+    uv_rows = [line.split()[1:3] for line in lines if line.startswith("vt ")]
+    uvs = np.asarray(uv_rows, dtype=np.float64).reshape(-1, 2)
+    num_vertices, num_uvs = len(vertices), len(uvs)
+    sizes: list[int] = []
+    corner_vertices: list[int] = []
+    corner_uvs: list[int] = []
+    corners_with_uv = 0
+    group_polygons: dict[str, list[int]] = {}
+    current_groups: list[str] = []
+    ngons = 0
+    for line in lines:
+        if line.startswith(("g ", "o ")):
+            current_groups = line.split()[1:2]
+            continue
+        if not line.startswith("f "):
+            continue
+        fields = line.split()[1:]
+        if len(fields) < 3:
+            raise InvalidMeshError(f"{path}: face {line!r} has fewer than 3 corners")
+        face_vertices, face_uvs = [], []
+        for corner in fields:
+            parts = corner.split("/")
+            face_vertices.append(_resolve(parts[0], num_vertices, path, "vertex"))
+            if len(parts) > 1 and parts[1]:
+                face_uvs.append(_resolve(parts[1], num_uvs, path, "UV"))
+                corners_with_uv += 1
+            else:
+                face_uvs.append(-1)
+        fans = ([list(range(len(fields)))] if len(fields) <= 4
+                else [[0, i, i + 1] for i in range(1, len(fields) - 1)])
+        ngons += len(fields) > 4
+        for fan in fans:
+            for name in current_groups:
+                group_polygons.setdefault(name, []).append(len(sizes))
+            sizes.append(len(fan))
+            corner_vertices.extend(face_vertices[i] for i in fan)
+            corner_uvs.extend(face_uvs[i] for i in fan)
+    if not sizes:
+        raise InvalidMeshError(f"{path} has no faces ('f' lines); a prior template needs polygons")
+    if 0 < corners_with_uv < sum(len(line.split()) - 1 for line in lines if line.startswith("f ")):
+        raise InvalidMeshError(f"{path}: some face corners have UV indices and some do not; "
+                               f"re-export the mesh with UVs on every face")
+    polygon_sizes = np.asarray(sizes, dtype=np.int64)
+    polygon_vertices = np.asarray(corner_vertices, dtype=np.int64)
+    corner_polygon = np.repeat(np.arange(len(sizes)), polygon_sizes)
+    groups = {name: np.unique(polygon_vertices[np.isin(corner_polygon, polygons)])
+              for name, polygons in group_polygons.items()}
+    return ObjMesh(vertices=vertices, polygon_sizes=polygon_sizes, polygon_vertices=polygon_vertices,
+                   uvs=uvs, polygon_uvs=np.asarray(corner_uvs, dtype=np.int64) if corners_with_uv else None,
+                   groups=groups, ngons_split=ngons)

@@ -1,0 +1,87 @@
+"""Perspective-correct barycentrics recomputed in torch: the one gradient path for interior pixels.
+
+A rasterizer reports only which triangle is seen at each pixel centre. Here the barycentrics
+of that pixel centre are recomputed from the clip-space corners of that triangle, so every
+renderer (torch, OpenGL, a third party's) shares one differentiable path to the vertices.
+
+For a pixel centre (x_p, y_p) in NDC the point Σ b_i c_i of the clip-space triangle projects
+onto it when Σ b_i (x_i − x_p w_i) = 0 and Σ b_i (y_i − y_p w_i) = 0, so b is the normalised
+cross product of u = x − x_p w and v = y − y_p w over the three corners: perspective-correct
+without dividing by w, and exact for any w > 0.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+
+from ..types import RasterOutput
+
+__all__ = ["Fragments", "pixel_centers_ndc", "barycentrics"]
+
+
+@dataclass(frozen=True, eq=False)
+class Fragments:
+    """The covered pixels of a raster, one row per (view, pixel) with a visible triangle.
+
+    Attributes:
+        pixel: [P] int64, flat index into V·H·W (row-major, row 0 = top).
+        view: [P] int64, view of each fragment.
+        triangle: [P] int64, visible triangle.
+        corners: [P, 3] int64, vertex indices of that triangle.
+        bary: [P, 3], perspective-correct barycentrics, differentiable w.r.t. ``verts_clip``.
+        num_views, height, width: the raster's shape.
+    """
+
+    pixel: torch.Tensor
+    view: torch.Tensor
+    triangle: torch.Tensor
+    corners: torch.Tensor
+    bary: torch.Tensor
+    num_views: int
+    height: int
+    width: int
+
+    @property
+    def num_pixels(self) -> int:
+        """V·H·W, the length of a flattened image."""
+        return self.num_views * self.height * self.width
+
+
+def pixel_centers_ndc(pixel: torch.Tensor, height: int, width: int,
+                      dtype: torch.dtype = torch.float32) -> tuple[torch.Tensor, torch.Tensor]:
+    """NDC (x right, y up) of pixel centres given as flat indices into V·H·W (row 0 = top)."""
+    within = pixel % (height * width)
+    row, col = within // width, within % width
+    x = (2 * col + 1).to(dtype) / width - 1
+    y = 1 - (2 * row + 1).to(dtype) / height
+    return x, y
+
+
+def barycentrics(verts_clip: torch.Tensor, triangles: torch.Tensor, raster: RasterOutput) -> Fragments:
+    """Fragments of ``raster`` with barycentrics recomputed from ``verts_clip``.
+
+    Args:
+        verts_clip: [V, N, 4] clip coordinates (float32 or float64, may require grad).
+        triangles: [F, 3] int64 vertex indices.
+        raster: the renderer's output for these vertices.
+    """
+    num_views, height, width = raster.triangle_id.shape
+    num_vertices = verts_clip.shape[1]
+    triangle_id = raster.triangle_id.reshape(-1).to(verts_clip.device)
+    pixel = torch.nonzero(triangle_id >= 0).squeeze(1)
+    triangle = triangle_id[pixel]
+    view = pixel // (height * width)
+    corners = triangles.to(verts_clip.device)[triangle]
+    clip = verts_clip.reshape(-1, 4)[view[:, None] * num_vertices + corners]  # [P, 3, 4]
+    x_ndc, y_ndc = pixel_centers_ndc(pixel, height, width, verts_clip.dtype)
+    w = clip[..., 3]
+    u = clip[..., 0] - x_ndc[:, None] * w
+    v = clip[..., 1] - y_ndc[:, None] * w
+    cross = torch.stack([u[:, 1] * v[:, 2] - u[:, 2] * v[:, 1],
+                         u[:, 2] * v[:, 0] - u[:, 0] * v[:, 2],
+                         u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0]], dim=1)
+    bary = cross / cross.sum(dim=1, keepdim=True)
+    return Fragments(pixel=pixel, view=view, triangle=triangle, corners=corners, bary=bary,
+                     num_views=num_views, height=height, width=width)

@@ -1,0 +1,200 @@
+"""Cameras around a normalised object: the thesis' random views, fixed orbits, MVDream's input.
+
+Conventions (pinned by ``tests/render/test_cameras.py``):
+
+* The object is rendered in **normalised object coordinates**: world positions minus the centre
+  of their bounding box, divided by its longest side (:func:`normalization`), so the object fits
+  the unit cube [−0.5, 0.5]³. Cameras look at the origin of that frame; world z stays up.
+* **morph azimuth** α, elevation e, distance d put the eye at
+  d · (cos e · sin α, −cos e · cos α, sin e): α = 0 is on −y, in front of a prior (which faces
+  −y) and sees its face; α = 90 is on +x, which sees the object's left side.
+* Camera axes are OpenGL's: x right, y up, z back (the camera looks down −z); image up is world
+  up. ``world_to_clip = projection @ inverse(camera_to_world)`` with clip w = view depth.
+* The MVDream camera input is MVDream's own camera-to-world matrix (z-up world, OpenGL camera
+  axes, eye at unit distance) for MVDream azimuth α + 90, flattened row-major.
+"""
+
+from __future__ import annotations
+
+import torch
+
+from ..errors import ConfigError, InvalidMeshError
+from ..types import Cameras
+from .config import CameraConfig
+
+__all__ = [
+    "NEAR",
+    "FAR",
+    "sample_cameras",
+    "orbit_cameras",
+    "normalization",
+    "normalize_vertices",
+    "project_to_clip",
+    "ndc_focal",
+    "mvdream_camera_input",
+]
+
+#: clip planes of every projection, in normalised object units (the object lies within ±0.87)
+NEAR = 0.01
+FAR = 100.0
+
+
+def ndc_focal(fov_y_deg: torch.Tensor) -> torch.Tensor:
+    """NDC focal length 1 / tan(fov_y / 2) of a vertical field of view in degrees."""
+    return 1.0 / torch.tan(torch.deg2rad(fov_y_deg) / 2)
+
+
+def _as_views(value, num_views: int, name: str) -> torch.Tensor:
+    tensor = torch.as_tensor(value, dtype=torch.float32).reshape(-1)
+    if tensor.numel() == 1:
+        tensor = tensor.expand(num_views)
+    if tensor.numel() != num_views:
+        raise ConfigError(f"camera {name} has {tensor.numel()} values for {num_views} views; "
+                          "give one value or one per view")
+    return tensor.clone()
+
+
+def _camera_to_world(azimuth_deg: torch.Tensor, elevation_deg: torch.Tensor,
+                     distance: torch.Tensor) -> torch.Tensor:
+    """[V, 4, 4] poses with OpenGL axes looking at the origin (right = horizontal, up = +z side)."""
+    azimuth = torch.deg2rad(azimuth_deg)
+    elevation = torch.deg2rad(elevation_deg)
+    ca, sa, ce, se = azimuth.cos(), azimuth.sin(), elevation.cos(), elevation.sin()
+    zero = torch.zeros_like(ca)
+    back = torch.stack([ce * sa, -ce * ca, se], dim=-1)
+    # Written out rather than cross(forward, z_up) so that a top view (e = 90) is still defined.
+    right = torch.stack([ca, sa, zero], dim=-1)
+    up = torch.linalg.cross(back, right)
+    pose = torch.eye(4).repeat(azimuth.shape[0], 1, 1)
+    pose[:, :3, 0], pose[:, :3, 1], pose[:, :3, 2] = right, up, back
+    pose[:, :3, 3] = back * distance[:, None]
+    return pose
+
+
+def _projection(fov_y_deg: torch.Tensor) -> torch.Tensor:
+    """[V, 4, 4] OpenGL perspective projections of aspect 1 with planes ``NEAR`` and ``FAR``."""
+    focal = ndc_focal(fov_y_deg)
+    projection = torch.zeros(fov_y_deg.shape[0], 4, 4)
+    projection[:, 0, 0] = focal
+    projection[:, 1, 1] = focal
+    projection[:, 2, 2] = (FAR + NEAR) / (NEAR - FAR)
+    projection[:, 2, 3] = 2 * FAR * NEAR / (NEAR - FAR)
+    projection[:, 3, 2] = -1.0
+    return projection
+
+
+def orbit_cameras(azimuth_deg, elevation_deg, fov_deg, distance,
+                  device: torch.device | str = "cpu") -> Cameras:
+    """Deterministic cameras on an orbit around the normalised object (turntables, tests).
+
+    Args:
+        azimuth_deg: V values (list or tensor), morph azimuths (0 = front on −y, 90 = on +x).
+        elevation_deg, fov_deg, distance: one value for all views or V values; distance in
+            normalised object units (the object fits the unit cube).
+    """
+    azimuth = _as_views(azimuth_deg, torch.as_tensor(azimuth_deg).numel(), "azimuth_deg")
+    num_views = azimuth.numel()
+    elevation = _as_views(elevation_deg, num_views, "elevation_deg")
+    fov = _as_views(fov_deg, num_views, "fov_deg")
+    dist = _as_views(distance, num_views, "distance")
+    if not (0 < fov).all() or not (fov < 180).all():
+        raise ConfigError(f"camera fov_deg must lie in (0, 180); got {fov.tolist()}")
+    if not (dist > NEAR).all():
+        raise ConfigError(f"camera distance must exceed the near plane {NEAR}; got {dist.tolist()}")
+    camera_to_world = _camera_to_world(azimuth, elevation, dist)
+    world_to_clip = _projection(fov) @ torch.linalg.inv(camera_to_world)
+    cameras = Cameras(world_to_clip=world_to_clip, camera_to_world=camera_to_world, fov_y_deg=fov,
+                      azimuth_deg=azimuth, elevation_deg=elevation, distance=dist)
+    return cameras.to(device)
+
+
+def _uniform(bounds, generator: torch.Generator, name: str) -> float:
+    low, high = (float(b) for b in bounds)
+    if high < low:
+        raise ConfigError(f"camera.{name} range {list(bounds)} is reversed; write [low, high]")
+    return low + (high - low) * float(torch.rand((), generator=generator))
+
+
+def sample_cameras(config: CameraConfig, generator: torch.Generator,
+                   device: torch.device | str = "cpu") -> Cameras:
+    """The thesis' random views (§5.1): ``num_views`` views spaced evenly in azimuth.
+
+    All views share one fov ~ U(config.fov_deg), one elevation ~ U(config.elevation_deg) and
+    one distance = object_radius · ndc_focal(fov) · U(config.distance_factor); the first azimuth
+    is U(−180, 180) and the others follow at 360 / num_views steps (90° for 4 views).
+    Draws come from ``generator`` on the CPU, so a seed gives the same views on every device.
+    """
+    if config.num_views < 1:
+        raise ConfigError(f"camera.num_views must be >= 1; got {config.num_views}")
+    fov = _uniform(config.fov_deg, generator, "fov_deg")
+    elevation = _uniform(config.elevation_deg, generator, "elevation_deg")
+    factor = _uniform(config.distance_factor, generator, "distance_factor")
+    first = _uniform((-180.0, 180.0), generator, "azimuth")
+    steps = torch.arange(config.num_views, dtype=torch.float32) * (360.0 / config.num_views)
+    azimuth = torch.remainder(first + steps + 180.0, 360.0) - 180.0
+    focal = float(ndc_focal(torch.tensor(fov)))
+    return orbit_cameras(azimuth, elevation, fov, config.object_radius * focal * factor, device)
+
+
+def normalization(verts: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Centre and scale that map an object into the unit cube, from DETACHED vertices.
+
+    Detached so that the optimiser cannot lower a loss by shrinking or moving the shape away:
+    the normalisation follows the shape but passes no gradient.
+
+    Args:
+        verts: [N, 3] or [V, N, 3], world frame.
+    Returns:
+        center: [3] (or [V, 3]) bounding-box centre; scale: [] (or [V]) longest side, so that
+        ``normalised = (world − center) / scale`` lies in [−0.5, 0.5]³.
+    """
+    verts = verts.detach()
+    if verts.shape[-1] != 3 or verts.dim() not in (2, 3) or verts.shape[-2] == 0:
+        raise InvalidMeshError(f"vertices must be [N, 3] or [V, N, 3] with N > 0; got {tuple(verts.shape)}")
+    if not torch.isfinite(verts).all():
+        raise InvalidMeshError("vertices contain NaN or infinite values; check the shape coefficients")
+    low, high = verts.amin(dim=-2), verts.amax(dim=-2)
+    scale = (high - low).amax(dim=-1)
+    if (scale <= 0).any():
+        raise InvalidMeshError("all vertices coincide (zero extent); the mesh cannot be normalised")
+    return (low + high) / 2, scale
+
+
+def normalize_vertices(verts: torch.Tensor, center: torch.Tensor, scale: torch.Tensor) -> torch.Tensor:
+    """``(verts − center) / scale`` for [N, 3] with [3], [] or [V, N, 3] with [V, 3], [V]."""
+    if verts.dim() == 3:
+        return (verts - center[:, None, :]) / scale.reshape(-1, 1, 1)
+    return (verts - center) / scale
+
+
+def project_to_clip(verts: torch.Tensor, world_to_clip: torch.Tensor) -> torch.Tensor:
+    """Homogeneous clip coordinates of normalised vertices.
+
+    Args:
+        verts: [N, 3] (shared by all views) or [V, N, 3], normalised object coordinates.
+        world_to_clip: [V, 4, 4].
+    Returns:
+        verts_clip: [V, N, 4] in the dtype of ``verts``; w = view depth.
+    """
+    matrix = world_to_clip.to(device=verts.device, dtype=verts.dtype)
+    linear, offset = matrix[:, :, :3], matrix[:, :, 3]
+    if verts.dim() == 2:
+        return torch.einsum("nk,vck->vnc", verts, linear) + offset[:, None, :]
+    return torch.einsum("vnk,vck->vnc", verts, linear) + offset[:, None, :]
+
+
+def mvdream_camera_input(cameras: Cameras) -> torch.Tensor:
+    """[V, 16] MVDream camera conditioning: c2w in MVDream's frame, unit distance, row-major.
+
+    MVDream's ``get_camera`` puts its azimuth 0 on −y and 90 on +x (z-up after its Blender
+    conversion); threestudio, whose cameras MVDream's SDS code was run with, puts the object's
+    front (its azimuth 0) on +x, i.e. MVDream azimuth 90. morph's front is on −y, so a morph
+    azimuth α is MVDream azimuth α + 90: the morph pose rotated by +90° about z (x ← −y, y ← x).
+    """
+    pose = cameras.camera_to_world.clone()
+    pose[:, :3, 3] = pose[:, :3, 3] / pose[:, :3, 3].norm(dim=-1, keepdim=True)
+    rotate = torch.tensor([[0.0, -1.0, 0.0, 0.0], [1.0, 0.0, 0.0, 0.0],
+                           [0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0]],
+                          dtype=pose.dtype, device=pose.device)
+    return (rotate @ pose).reshape(pose.shape[0], 16)
+

@@ -1,0 +1,89 @@
+"""The appearance fields of a run: albedo over 3D position and background over view direction (thesis §4.3).
+
+* :class:`AlbedoField`: rgb = sigmoid(MLP(hash_grid(x))), x in normalised object coordinates
+  (the unit cube [−0.5, 0.5]³ of :func:`morph.render.cameras.normalization`), so the field
+  follows the shape as it is optimised and bakes at the final shape's own positions.
+* :class:`BackgroundField`: rgb = sigmoid(MLP(spherical_harmonics(view direction))), an
+  environment map in the style of MVDream's neural background.
+
+Both MLPs are one hidden layer of ``hidden`` units with ReLU (as tinycudann's fused MLP, but
+with biases). ``parameter_groups()`` splits encoding and MLP parameters for their learning
+rates (thesis: encoding 0.01, MLPs 0.001).
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+from ..errors import ConfigError
+from .config import FieldConfig
+from .hashgrid import HashGridEncoding
+
+__all__ = ["AlbedoField", "BackgroundField", "spherical_harmonics"]
+
+
+def _mlp(inputs: int, hidden: int) -> nn.Sequential:
+    return nn.Sequential(nn.Linear(inputs, hidden), nn.ReLU(inplace=True), nn.Linear(hidden, 3))
+
+
+class AlbedoField(nn.Module):
+    """Albedo colour at 3D points: ``forward(points [P, 3] normalised object coords) -> rgb [P, 3] in (0, 1)``."""
+
+    def __init__(self, config: FieldConfig | None = None):
+        super().__init__()
+        config = config or FieldConfig()
+        self.config = config
+        self.encoding = HashGridEncoding(config.levels, config.features_per_level, config.base_resolution,
+                                         config.per_level_scale, config.log2_table_size)
+        self.mlp = _mlp(self.encoding.output_dim, config.hidden)
+
+    def forward(self, points: torch.Tensor) -> torch.Tensor:
+        features = self.encoding(points + 0.5)  # the unit cube onto the grid's [0, 1]³
+        return torch.sigmoid(self.mlp(features))
+
+    def parameter_groups(self) -> list[dict]:
+        """``[{"name": "encoding", "params": [...]}, {"name": "mlp", "params": [...]}]`` for an optimiser."""
+        return [{"name": "encoding", "params": list(self.encoding.parameters())},
+                {"name": "mlp", "params": list(self.mlp.parameters())}]
+
+
+# Real spherical harmonics up to band 3 (Sloan's constants, the order tinycudann uses).
+def spherical_harmonics(directions: torch.Tensor, degree: int) -> torch.Tensor:
+    """[P, degree²] real SH basis of unit [P, 3] directions, for degree (number of bands) 1–4."""
+    if not 1 <= degree <= 4:
+        raise ConfigError(f"appearance.background_sh_degree must lie in 1..4; got {degree}")
+    x, y, z = directions.unbind(-1)
+    xx, yy, zz, xy, yz, xz = x * x, y * y, z * z, x * y, y * z, x * z
+    bands = [torch.full_like(x, 0.28209479177387814)]
+    if degree > 1:
+        bands += [-0.48860251190291987 * y, 0.48860251190291987 * z, -0.48860251190291987 * x]
+    if degree > 2:
+        bands += [1.0925484305920792 * xy, -1.0925484305920792 * yz,
+                  0.94617469575755997 * zz - 0.31539156525251999,
+                  -1.0925484305920792 * xz, 0.54627421529603959 * (xx - yy)]
+    if degree > 3:
+        bands += [0.59004358992664352 * y * (-3.0 * xx + yy), 2.8906114426405538 * xy * z,
+                  0.45704579946446572 * y * (1.0 - 5.0 * zz), 0.3731763325901154 * z * (5.0 * zz - 3.0),
+                  0.45704579946446572 * x * (1.0 - 5.0 * zz), 1.4453057213202769 * z * (xx - yy),
+                  0.59004358992664352 * x * (-xx + 3.0 * yy)]
+    return torch.stack(bands, dim=-1)
+
+
+class BackgroundField(nn.Module):
+    """Background colour by view direction: ``forward(directions [P, 3] world, unit) -> rgb [P, 3]``."""
+
+    def __init__(self, config: FieldConfig | None = None):
+        super().__init__()
+        config = config or FieldConfig()
+        self.degree = config.background_sh_degree
+        spherical_harmonics(torch.zeros(1, 3), self.degree)  # validate the degree now, not mid-run
+        self.mlp = _mlp(self.degree ** 2, config.hidden)
+
+    def forward(self, directions: torch.Tensor) -> torch.Tensor:
+        unit = nn.functional.normalize(directions.to(self.mlp[0].weight.dtype), dim=-1)
+        return torch.sigmoid(self.mlp(spherical_harmonics(unit, self.degree)))
+
+    def parameter_groups(self) -> list[dict]:
+        """``[{"name": "mlp", "params": [...]}]``."""
+        return [{"name": "mlp", "params": list(self.mlp.parameters())}]

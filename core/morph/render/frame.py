@@ -1,0 +1,226 @@
+"""``render_views``: the one differentiable frame the engine, previews, turntables and scoring call.
+
+world vertices ─normalise (detached)─► clip ─renderer.rasterize─► triangle ids
+    ─barycentrics─► positions, normals, uvs ─► albedo · Lambertian shading ─► composite over
+    the background ─silhouette antialias─► rgb, alpha
+
+Differentiable w.r.t. the vertices (barycentrics, normals and silhouette edges) and w.r.t. the
+parameters of an albedo or background field. Albedo callables (such as
+:class:`~morph.render.field.AlbedoField`) receive **normalised object coordinates**: world
+positions mapped into the unit cube by :func:`~morph.render.cameras.normalization` of the
+vertices being rendered (per view when the vertices are given per view).
+"""
+
+from __future__ import annotations
+
+import weakref
+from dataclasses import dataclass, field
+from typing import Callable, Mapping, Union
+
+import numpy as np
+import torch
+
+from ..errors import InvalidMeshError, TopologyMismatchError
+from ..protocols import Renderer
+from ..types import Cameras, MeshTopology, RasterOutput
+from .antialias import HalfEdges, half_edges, silhouette_antialias
+from .barycentrics import Fragments, barycentrics, pixel_centers_ndc
+from .cameras import ndc_focal, normalization, normalize_vertices, project_to_clip
+from .interpolate import interpolate
+from .shading import PointLights, camera_lights, lambertian, vertex_normals
+
+__all__ = ["render_views", "RenderedViews", "TextureAlbedo"]
+
+
+@dataclass(frozen=True, eq=False)
+class TextureAlbedo:
+    """Albedo from UDIM textures, e.g. a run's baked output or a foreign OBJ/GLB's base colour.
+
+    Attributes:
+        uvs: [F, 3, 2] UV of every triangle corner, with UDIM offsets (u in [0, 10), v >= 0).
+        textures: UDIM tile -> image [R, R, 3] (uint8, or float in [0, 1]); row 0 is v = 1.
+            Points on a tile without an image get mid grey.
+    """
+
+    uvs: torch.Tensor
+    textures: Mapping[int, Union[np.ndarray, torch.Tensor]]
+    _cache: dict = field(default_factory=dict, repr=False)
+
+    @classmethod
+    def from_topology(cls, topology: MeshTopology, textures: Mapping[int, Union[np.ndarray, torch.Tensor]]) -> "TextureAlbedo":
+        return cls(uvs=topology.uvs[topology.triangle_uvs], textures=textures)
+
+    def _image(self, tile: int, device: torch.device) -> torch.Tensor:
+        key = (tile, str(device))
+        if key not in self._cache:
+            image = torch.as_tensor(np.asarray(self.textures[tile]))
+            image = image.float() / 255.0 if image.dtype == torch.uint8 else image.float()
+            self._cache[key] = image.permute(2, 0, 1)[None, :3].contiguous().to(device)
+        return self._cache[key]
+
+    def sample(self, uv: torch.Tensor) -> torch.Tensor:
+        """Bilinear colours [P, 3] at [P, 2] UVs (differentiable w.r.t. ``uv``)."""
+        cell = torch.floor(uv.detach())
+        tile = 1001 + cell[:, 0].long() + 10 * cell[:, 1].long()
+        local = uv - cell
+        rgb = torch.full((uv.shape[0], 3), 0.5, dtype=uv.dtype, device=uv.device)
+        for number in torch.unique(tile).tolist():
+            if number not in self.textures:
+                continue
+            rows = torch.nonzero(tile == number).squeeze(1)
+            grid = torch.stack([2 * local[rows, 0] - 1, 1 - 2 * local[rows, 1]], dim=-1)
+            image = self._image(number, uv.device).to(uv.dtype)
+            sampled = torch.nn.functional.grid_sample(image, grid[None, None], mode="bilinear",
+                                                      padding_mode="border", align_corners=False)
+            rgb = rgb.index_put((rows,), sampled[0, :, 0].T)
+        return rgb
+
+
+Albedo = Union[None, Callable[[torch.Tensor], torch.Tensor], torch.Tensor, TextureAlbedo]
+Background = Union[None, float, torch.Tensor, Callable[[torch.Tensor], torch.Tensor]]
+
+
+@dataclass(frozen=True, eq=False)
+class RenderedViews:
+    """One rendered frame of V views.
+
+    Attributes:
+        rgb: [V, 3, H, W] in [0, 1], composited over the background and antialiased.
+        alpha: [V, 1, H, W] antialiased coverage (1 inside, fractional on silhouettes).
+        mask: [V, 1, H, W] bool, pixel centres covered by the mesh.
+        depth: [V, 1, H, W] view depth in normalised object units (+inf on background).
+        raster: the renderer's output; fragments: the covered pixels with their barycentrics.
+        textureless: whether shading alone was rendered (no albedo).
+        object_center: [3] or [V, 3] and object_scale: [] or [V] — normalised = (world − center) / scale.
+    """
+
+    rgb: torch.Tensor
+    alpha: torch.Tensor
+    mask: torch.Tensor
+    depth: torch.Tensor
+    raster: RasterOutput
+    fragments: Fragments
+    textureless: bool
+    object_center: torch.Tensor
+    object_scale: torch.Tensor
+
+
+_edge_cache: "weakref.WeakKeyDictionary[MeshTopology, HalfEdges]" = weakref.WeakKeyDictionary()
+
+
+def _half_edges(topology: MeshTopology, device: torch.device) -> HalfEdges:
+    edges = _edge_cache.get(topology)
+    if edges is None or edges.twin_face.device != device:
+        edges = half_edges(topology.triangles.to(device), topology.num_vertices)
+        _edge_cache[topology] = edges
+    return edges
+
+
+def _check_inputs(verts_world: torch.Tensor, topology: MeshTopology, cameras: Cameras) -> torch.Tensor:
+    if verts_world.dim() == 2:
+        verts_world = verts_world[None]
+    if verts_world.dim() != 3 or verts_world.shape[-1] != 3:
+        raise InvalidMeshError(f"vertices must be [N, 3] or [V, N, 3]; got {tuple(verts_world.shape)}")
+    if verts_world.shape[1] != topology.num_vertices:
+        raise TopologyMismatchError(f"{verts_world.shape[1]} vertices given for a topology of "
+                                    f"{topology.num_vertices}; render the prior's own vertices")
+    if verts_world.shape[0] not in (1, cameras.num_views):
+        raise InvalidMeshError(f"{verts_world.shape[0]} vertex sets for {cameras.num_views} cameras; "
+                               "give one shared [N, 3] set or one per view")
+    return verts_world
+
+
+def _view_directions(pixel: torch.Tensor, cameras: Cameras, height: int, width: int,
+                     dtype: torch.dtype) -> torch.Tensor:
+    """[Q, 3] world directions of the camera rays through flat pixel indices."""
+    x_ndc, y_ndc = pixel_centers_ndc(pixel, height, width, dtype)
+    view = pixel // (height * width)
+    focal = ndc_focal(cameras.fov_y_deg.to(dtype))[view]
+    rays = torch.stack([x_ndc * (width / height) / focal, y_ndc / focal, -torch.ones_like(x_ndc)], dim=-1)
+    rotation = cameras.camera_to_world[:, :3, :3].to(dtype)[view]
+    return torch.einsum("qij,qj->qi", rotation, rays)
+
+
+def _albedo_at(albedo: Albedo, fragments: Fragments, points: torch.Tensor, topology: MeshTopology) -> torch.Tensor:
+    if isinstance(albedo, TextureAlbedo):
+        uvs = albedo.uvs.to(device=points.device, dtype=points.dtype)[fragments.triangle]  # [P, 3, 2]
+        return albedo.sample(torch.einsum("pk,pkc->pc", fragments.bary, uvs))
+    if isinstance(albedo, torch.Tensor):
+        return interpolate(albedo.to(device=points.device, dtype=points.dtype), fragments)
+    return albedo(points).to(points.dtype)
+
+
+def _background_canvas(background: Background, fragments: Fragments, cameras: Cameras,
+                       dtype: torch.dtype, device: torch.device) -> torch.Tensor:
+    """[V·H·W, 3] background colours (covered pixels hold values that get overwritten)."""
+    size = fragments.num_pixels
+    if background is None or isinstance(background, (float, int, torch.Tensor)):
+        color = torch.as_tensor(1.0 if background is None else background, dtype=dtype, device=device)
+        return color.expand(3).reshape(1, 3).expand(size, 3)
+    covered = torch.zeros(size, dtype=torch.bool, device=device)
+    covered[fragments.pixel] = True
+    pixel = torch.nonzero(~covered).squeeze(1)
+    directions = _view_directions(pixel, cameras, fragments.height, fragments.width, dtype)
+    colors = background(directions).to(dtype)
+    return torch.zeros(size, 3, dtype=dtype, device=device).index_put((pixel,), colors)
+
+
+def render_views(verts_world: torch.Tensor, topology: MeshTopology, cameras: Cameras, renderer: Renderer,
+                 resolution: tuple[int, int], albedo: Albedo = None, background: Background = None,
+                 light: PointLights | None = None, textureless: bool | None = None, *,
+                 cull_backfaces: bool = False, antialias: bool = True) -> RenderedViews:
+    """Render V views of a mesh, differentiably.
+
+    Args:
+        verts_world: [N, 3] (one shape for all views) or [V, N, 3], world frame (z-up, metres).
+        topology: the mesh's topology (``triangles``; ``uvs`` for texture albedo).
+        cameras: V cameras in normalised object coordinates (``sample_cameras``, ``orbit_cameras``).
+        renderer: any ``Renderer`` plugin (rasterizes only).
+        resolution: (H, W) in pixels; H != W widens the view horizontally (fov is vertical).
+        albedo: None (white: shading only), a callable on [P, 3] normalised object coordinates
+            returning [P, 3] rgb (an ``AlbedoField``), per-vertex colours [N, 3] / [V, N, 3], or
+            a ``TextureAlbedo``.
+        background: None (white), a grey level, an rgb [3] colour, or a callable on [Q, 3] unit
+            world view directions returning [Q, 3] rgb (a ``BackgroundField``).
+        light: point lights in normalised object coordinates; None puts one at each camera.
+        textureless: render the shading alone (the albedo is not evaluated); None = False.
+        cull_backfaces: skip clockwise triangles (valid for closed meshes; faster).
+        antialias: silhouette-edge antialiasing (gives coverage its gradient).
+    """
+    height, width = (int(r) for r in resolution)
+    verts_world = _check_inputs(verts_world, topology, cameras)
+    device, dtype = verts_world.device, verts_world.dtype
+    cameras = cameras.to(device)
+    shared = verts_world.shape[0] == 1
+    verts = verts_world[0] if shared else verts_world
+    center, scale = normalization(verts)
+    verts_norm = normalize_vertices(verts, center, scale)
+    verts_clip = project_to_clip(verts_norm, cameras.world_to_clip)
+    if height != width:  # the cameras' projection is square; widen x so that pixels stay square
+        verts_clip = verts_clip * torch.tensor([height / width, 1.0, 1.0, 1.0], dtype=dtype, device=device)
+    triangles = topology.triangles.to(device)
+    raster = renderer.rasterize(verts_clip.detach(), triangles, (height, width), cull_backfaces=cull_backfaces)
+    raster = RasterOutput(triangle_id=raster.triangle_id.to(device), depth=raster.depth.to(device))
+    fragments = barycentrics(verts_clip, triangles, raster)
+
+    normals = vertex_normals(verts_norm, triangles)
+    attributes = torch.cat([verts_norm, normals], dim=-1)
+    points, frag_normals = interpolate(attributes, fragments).split(3, dim=-1)
+    light = light if light is not None else camera_lights(cameras)
+    shading = lambertian(frag_normals, points, light.position.to(device, dtype)[fragments.view],
+                         cameras.eye_world.to(dtype)[fragments.view], light.ambient, light.diffuse)
+    textureless = bool(textureless)
+    color = shading.expand(-1, 3) if textureless or albedo is None else \
+        shading * _albedo_at(albedo, fragments, points, topology)
+
+    canvas = _background_canvas(background, fragments, cameras, dtype, device)
+    canvas = torch.cat([canvas, torch.zeros(canvas.shape[0], 1, dtype=dtype, device=device)], dim=1)
+    foreground = torch.cat([color, torch.ones_like(shading)], dim=1)
+    image = canvas.index_put((fragments.pixel,), foreground).reshape(-1, height, width, 4)
+    if antialias:
+        image = silhouette_antialias(image, verts_clip, triangles, _half_edges(topology, device), raster,
+                                     cull_backfaces=cull_backfaces)
+    image = image.permute(0, 3, 1, 2)
+    return RenderedViews(rgb=image[:, :3], alpha=image[:, 3:], mask=raster.mask[:, None],
+                         depth=raster.depth[:, None], raster=raster, fragments=fragments,
+                         textureless=textureless, object_center=center, object_scale=scale)

@@ -1,0 +1,99 @@
+"""Lambertian shading with a point light near the camera, and the per-step random conditions (thesis §4.3).
+
+shading = ambient + diffuse · max(0, n · l̂), l̂ = normalise(light − x_pos), with white light.
+With probability ``textureless_probability`` a step renders the shading alone (textureless),
+otherwise shading ⊙ albedo; shading is what stops SDS from painting geometry into the texture.
+With probability ``random_background_probability`` the background is one random uniform colour
+instead of the background field. Both coins are tossed once per step, for all its views, so
+the views of one multi-view batch stay consistent.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+
+from ..types import Cameras
+from .config import ShadingConfig
+
+__all__ = ["PointLights", "ViewConditions", "camera_lights", "sample_view_conditions",
+           "vertex_normals", "lambertian"]
+
+
+@dataclass(frozen=True, eq=False)
+class PointLights:
+    """One white point light per view.
+
+    Attributes:
+        position: [V, 3] normalised object coordinates (the frame of ``Cameras``).
+        ambient, diffuse: light intensities (l_a, l_p).
+    """
+
+    position: torch.Tensor
+    ambient: float = 0.3
+    diffuse: float = 0.7
+
+
+@dataclass(frozen=True, eq=False)
+class ViewConditions:
+    """The random choices of one step: light, textureless coin, background colour.
+
+    Attributes:
+        light: point lights near the cameras.
+        textureless: render shading alone (no albedo) for every view of the step.
+        background_color: [3] in [0, 1], or None to use the background field.
+    """
+
+    light: PointLights
+    textureless: bool
+    background_color: torch.Tensor | None
+
+
+def camera_lights(cameras: Cameras, ambient: float = 0.3, diffuse: float = 0.7) -> PointLights:
+    """Lights placed exactly at the cameras (deterministic; turntables and tests)."""
+    return PointLights(position=cameras.eye_world.clone(), ambient=ambient, diffuse=diffuse)
+
+
+def sample_view_conditions(config: ShadingConfig, cameras: Cameras, generator: torch.Generator) -> ViewConditions:
+    """Draw a step's light (camera + N(0, light_jitter²) per view), textureless coin and background.
+
+    Always draws the same number of values from ``generator`` (on the CPU), whatever the coins
+    say, so that the stream of later draws does not depend on them.
+    """
+    jitter = torch.randn(cameras.num_views, 3, generator=generator) * config.light_jitter
+    textureless_coin, background_coin = torch.rand(2, generator=generator).tolist()
+    color = torch.rand(3, generator=generator)
+    device = cameras.camera_to_world.device
+    light = PointLights(position=cameras.eye_world + jitter.to(device), ambient=config.ambient,
+                        diffuse=config.diffuse)
+    random_background = background_coin < config.random_background_probability
+    return ViewConditions(light=light, textureless=textureless_coin < config.textureless_probability,
+                          background_color=color.to(device) if random_background else None)
+
+
+def vertex_normals(verts: torch.Tensor, triangles: torch.Tensor) -> torch.Tensor:
+    """Area-weighted unit vertex normals of [N, 3] or [V, N, 3] vertices (counter-clockwise = outside)."""
+    corners = verts[..., triangles, :]  # [..., F, 3, 3]
+    face_normals = torch.linalg.cross(corners[..., 1, :] - corners[..., 0, :],
+                                      corners[..., 2, :] - corners[..., 0, :])
+    normals = torch.zeros_like(verts)
+    repeated = face_normals.unsqueeze(-2).expand(*face_normals.shape[:-1], 3, 3)
+    index = triangles.reshape(-1)
+    normals = normals.index_add(-2, index, repeated.reshape(*verts.shape[:-2], -1, 3))
+    return torch.nn.functional.normalize(normals, dim=-1, eps=1e-20)
+
+
+def lambertian(normals: torch.Tensor, points: torch.Tensor, light_position: torch.Tensor,
+               eye: torch.Tensor, ambient: float, diffuse: float) -> torch.Tensor:
+    """[P, 1] shading at surface points; normals turned toward the eye (two-sided surfaces).
+
+    Args:
+        normals: [P, 3] interpolated normals (need not be unit); points: [P, 3];
+        light_position, eye: [P, 3] (per fragment, usually gathered by view). All in one frame.
+    """
+    normals = torch.nn.functional.normalize(normals, dim=-1, eps=1e-20)
+    facing = ((eye - points) * normals).sum(-1, keepdim=True)
+    normals = torch.where(facing < 0, -normals, normals)
+    to_light = torch.nn.functional.normalize(light_position - points, dim=-1, eps=1e-20)
+    return ambient + diffuse * (normals * to_light).sum(-1, keepdim=True).clamp(min=0)

@@ -1,0 +1,324 @@
+"""The run folder: every output of a run, each file written atomically, ``run.json`` last.
+
+Layout (ARCHITECTURE.md, "Output of a run")::
+
+    mesh.obj, mesh.mtl          source polygons (quads kept), UDIM UVs, one material per tile
+    textures/albedo.<UDIM>.png  baked albedo, one PNG per tile
+    mesh.glb                    triangulated, skinned (joints for this shape), morph targets
+    coefficients.json           prior name + version, K, σ(z) per component (pc1..pcK), bounds, z
+    field.pt                    albedo field state_dict (textures can be re-baked)
+    config.yaml                 the fully resolved configuration
+    plugins.lock.json           plugin names, distributions, versions, torch/CUDA, seed
+    turntable.png               front/left/back/right contact sheet
+    run.json                    written last: status "complete", the file list with sizes and
+                                SHA-256 — a folder without it is incomplete (interrupted or
+                                still being written)
+
+``load_run`` reads a folder back (``RunRecord``) and ``rebuild_prior`` constructs its prior
+through the registry from ``coefficients.json``'s prior name and ``config.yaml``'s geometry
+section; a prior whose version differs from the recorded one gives a warning, because the same
+coefficients may then give a different mesh.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import warnings
+from dataclasses import dataclass, field
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Any, Mapping
+
+import numpy as np
+import torch
+
+from ..atomic import atomic_path, write_bytes, write_json, write_text
+from ..errors import MorphError, TopologyMismatchError
+from ..export import encode_png, read_png, texture_filename, write_glb, write_obj
+from ..export.udim import as_numpy
+
+__all__ = ["write_run_outputs", "load_run", "rebuild_prior", "RunRecord", "plugins_lock", "prior_joints",
+           "component_names", "RUN_MARKER", "RUN_FORMAT", "RUN_FORMAT_VERSION"]
+
+RUN_MARKER = "run.json"
+RUN_FORMAT = "morph-run"
+RUN_FORMAT_VERSION = 1
+_COEFFICIENTS_FORMAT = "morph-coefficients"
+
+
+def component_names(count: int) -> list[str]:
+    """``["pc1", …, "pcK"]``: the names coefficients carry in files and on the command line."""
+    return [f"pc{k + 1}" for k in range(count)]
+
+
+def prior_joints(prior: Any, coefficients: torch.Tensor) -> torch.Tensor | None:
+    """[J, 3] joints of ``prior`` for coefficients [K], or None for an unrigged prior."""
+    if not prior.topology.is_rigged or not callable(getattr(prior, "joints", None)):
+        return None
+    if getattr(prior, "is_rigged", True) is False:
+        return None
+    with torch.no_grad():
+        return prior.joints(coefficients[None])[0]
+
+
+def _vector(values: Any, count: int, what: str) -> torch.Tensor:
+    vector = torch.as_tensor(as_numpy(values, np.float64), dtype=torch.float32).reshape(-1)
+    if vector.numel() != count:
+        raise TopologyMismatchError(f"{what} has {vector.numel()} values; the prior has {count} components")
+    if not torch.isfinite(vector).all():
+        raise MorphError(f"{what} has non-finite values (NaN or inf); refusing to write a broken run folder")
+    return vector
+
+
+def _short(values: Any) -> list[float]:
+    """float32 values as the shortest decimals that read back to the same float32 (0.3, not 0.30000001)."""
+    return [float(str(np.float32(v))) for v in as_numpy(values, np.float32).reshape(-1)]
+
+
+def _coefficients_document(prior_name: str, prior: Any, coefficients: torch.Tensor, z: torch.Tensor) -> dict:
+    names = component_names(len(coefficients))
+    lower, upper = (_short(b) for b in prior.bounds)
+    return {"format": _COEFFICIENTS_FORMAT, "format_version": 1,
+            "prior": {"name": prior_name, "version": str(getattr(prior, "version", ""))},
+            "num_coefficients": len(names),
+            "coefficients": dict(zip(names, _short(coefficients))),
+            "bounds": {n: [a, b] for n, a, b in zip(names, lower, upper)},
+            "z": dict(zip(names, _short(z)))}
+
+
+def _sha256(path: Path) -> str:
+    digest = hashlib.sha256()
+    with open(path, "rb") as handle:
+        for chunk in iter(lambda: handle.read(1 << 20), b""):
+            digest.update(chunk)
+    return digest.hexdigest()
+
+
+def write_run_outputs(folder: str | Path, prior: Any, coefficients: Any, z: Any,
+                      textures: Mapping[int, Any] | None, field_state_dict: Mapping[str, Any] | None = None,
+                      config: Any | None = None, lock: dict | None = None, turntable: Any | None = None,
+                      *, prior_name: str | None = None, provenance: dict | None = None) -> Path:
+    """Write every output of one shape of ``prior`` into ``folder``; ``run.json`` goes last.
+
+    Args:
+        prior: the GeometricPrior (rigged priors also get a skeleton in the GLB).
+        coefficients: [K] bounded coefficients σ(z); z: [K] latents.
+        textures: tile -> uint8 [H, W, 3] (or float in [0, 1]) baked albedo, row 0 = tile top.
+        field_state_dict: albedo field state (``field.pt``), or None.
+        config: resolved DictConfig (``config.yaml``), or None.
+        lock: ``plugins_lock(config)`` (``plugins.lock.json``), or None.
+        turntable: PIL image (``turntable.png``), or None.
+        prior_name: registry name of the prior; default ``config.geometry.name`` or ``prior.name``.
+        provenance: extra facts for ``run.json`` (e.g. what an edit started from).
+
+    Inputs are checked before anything is written; an existing ``run.json`` is removed first, so
+    a failure part-way leaves a folder that is visibly incomplete, never a stale "complete".
+    """
+    folder = Path(folder)
+    topology = prior.topology
+    count = int(prior.num_coefficients)
+    coefficients, z = _vector(coefficients, count, "coefficients"), _vector(z, count, "z")
+    if prior_name is None:
+        selected = config.get("geometry", {}).get("name") if config is not None else None
+        prior_name = str(selected or prior.name)
+    tiles = topology.udim_tiles
+    pngs = {}
+    if textures is not None:
+        missing = [tile for tile in tiles if tile not in textures]
+        if missing:
+            raise MorphError(f"no baked texture for UDIM tiles {missing}; the prior uses tiles {tiles}")
+        pngs = {tile: encode_png(textures[tile]) for tile in tiles}
+    device = prior.bounds[0].device
+    with torch.no_grad():
+        verts_world = prior.vertices(coefficients[None].to(device))[0]
+    joints_world = prior_joints(prior, coefficients.to(device))
+
+    folder.mkdir(parents=True, exist_ok=True)
+    (folder / RUN_MARKER).unlink(missing_ok=True)
+    written = []
+    for tile, png in pngs.items():
+        written.append(write_bytes(folder / "textures" / texture_filename(tile), png))
+    written += write_obj(folder / "mesh.obj", verts_world, topology)
+    written.append(write_glb(folder / "mesh.glb", verts_world, topology, pngs or None, joints_world,
+                             name=prior_name))
+    written.append(write_json(folder / "coefficients.json", _coefficients_document(prior_name, prior, coefficients, z)))
+    if field_state_dict is not None:
+        with atomic_path(folder / "field.pt") as tmp:
+            torch.save(dict(field_state_dict), tmp)
+        written.append(folder / "field.pt")
+    if config is not None:
+        from omegaconf import OmegaConf
+
+        written.append(write_text(folder / "config.yaml", OmegaConf.to_yaml(config, resolve=True)))
+    if lock is not None:
+        written.append(write_json(folder / "plugins.lock.json", lock))
+    if turntable is not None:
+        written.append(write_bytes(folder / "turntable.png", encode_png(turntable)))
+    from .. import __version__
+
+    manifest = {"format": RUN_FORMAT, "format_version": RUN_FORMAT_VERSION, "status": "complete",
+                "created": datetime.now(timezone.utc).isoformat(timespec="seconds"), "morph_version": __version__,
+                "prior": {"name": prior_name, "version": str(getattr(prior, "version", ""))},
+                "files": {p.relative_to(folder).as_posix(): {"bytes": p.stat().st_size, "sha256": _sha256(p)}
+                          for p in written}}
+    if provenance:
+        manifest["provenance"] = provenance
+    write_json(folder / RUN_MARKER, manifest)
+    return folder
+
+
+@dataclass
+class RunRecord:
+    """A run folder read back. coefficients, z, lower, upper: [K] float32; textures: tile -> uint8 [H, W, 3]."""
+
+    folder: Path
+    prior_name: str
+    prior_version: str
+    coefficients: torch.Tensor
+    z: torch.Tensor
+    lower: torch.Tensor
+    upper: torch.Tensor
+    textures: dict[int, np.ndarray]
+    config: Any | None = None  # DictConfig from config.yaml
+    lock: dict | None = None
+    manifest: dict = field(default_factory=dict)
+
+    @property
+    def num_coefficients(self) -> int:
+        return int(self.coefficients.numel())
+
+    @property
+    def component_names(self) -> list[str]:
+        return component_names(self.num_coefficients)
+
+    @property
+    def field_path(self) -> Path | None:
+        path = self.folder / "field.pt"
+        return path if path.is_file() else None
+
+
+def _read_json(path: Path, what: str) -> dict:
+    if not path.is_file():
+        raise MorphError(f"{path.parent} has no {path.name}; it is not a complete morph run folder ({what})")
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except (ValueError, UnicodeDecodeError) as exc:
+        raise MorphError(f"{path} is not valid JSON ({exc}); the run folder is damaged") from exc
+    if not isinstance(data, dict):
+        raise MorphError(f"{path} must hold a JSON object; the run folder is damaged")
+    return data
+
+
+def _parse_coefficients(path: Path, document: dict) -> tuple[str, str, list[torch.Tensor]]:
+    try:
+        names = component_names(int(document["num_coefficients"]))
+        values = [[float(document[key][n]) for n in names] for key in ("coefficients", "z")]
+        bounds = [[float(document["bounds"][n][side]) for n in names] for side in (0, 1)]
+        prior = document["prior"]
+        name, version = str(prior["name"]), str(prior.get("version", ""))
+    except (KeyError, TypeError, ValueError, IndexError) as exc:
+        raise MorphError(f"{path} lacks or garbles {exc}; it was not written by morph (or is damaged)") from exc
+    vectors = [torch.tensor(v, dtype=torch.float32) for v in values + bounds]
+    if not all(math.isfinite(x) for v in values + bounds for x in v):
+        raise MorphError(f"{path} holds non-finite coefficients; the run folder is damaged")
+    return name, version, vectors
+
+
+def load_run(folder: str | Path, require_complete: bool = True) -> RunRecord:
+    """Read a run folder; missing, incomplete or garbled folders raise ``MorphError`` saying which file."""
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise MorphError(f"run folder {folder} does not exist")
+    manifest = {}
+    if require_complete:
+        if not (folder / RUN_MARKER).is_file():
+            raise MorphError(f"run folder {folder} is incomplete (no {RUN_MARKER}): the run was interrupted or is "
+                             f"still writing; finish it with `morph run --resume -o {folder}`")
+        manifest = _read_json(folder / RUN_MARKER, "the completion marker")
+        if manifest.get("format") != RUN_FORMAT or manifest.get("status") != "complete":
+            raise MorphError(f"{folder / RUN_MARKER} is not a complete morph run marker "
+                             f"(format={manifest.get('format')!r}, status={manifest.get('status')!r})")
+        for name, facts in manifest.get("files", {}).items():
+            path = folder / name
+            if not path.is_file() or path.stat().st_size != facts.get("bytes"):
+                raise MorphError(f"run folder {folder}: {name} is missing or has changed size since the run "
+                                 f"finished; re-create the folder (e.g. `morph edit` from a good copy)")
+    path = folder / "coefficients.json"
+    name, version, (coefficients, z, lower, upper) = _parse_coefficients(path, _read_json(path, "shape"))
+    textures = {}
+    for png in sorted((folder / "textures").glob("albedo.*.png")):
+        tile = png.name.split(".")[1]
+        if tile.isdigit():
+            textures[int(tile)] = read_png(png)
+    config = None
+    if (folder / "config.yaml").is_file():
+        from omegaconf import OmegaConf
+
+        try:
+            config = OmegaConf.load(folder / "config.yaml")
+        except Exception as exc:  # omegaconf/yaml raise many types for bad files
+            raise MorphError(f"{folder / 'config.yaml'} is not valid YAML ({exc}); the run folder is damaged") from exc
+    lock = _read_json(folder / "plugins.lock.json", "") if (folder / "plugins.lock.json").is_file() else None
+    return RunRecord(folder=folder, prior_name=name, prior_version=version, coefficients=coefficients, z=z,
+                     lower=lower, upper=upper, textures=textures, config=config, lock=lock, manifest=manifest)
+
+
+def rebuild_prior(record: RunRecord) -> Any:
+    """The run's prior from the registry (``geometry`` section of its config); warns on a version change."""
+    from ..config import plugin_config
+    from ..registry import get_plugin_class
+
+    cls = get_plugin_class("geometry", record.prior_name)
+    section = record.config.get("geometry") if record.config is not None else None
+    if section is not None and section.get("name") == record.prior_name:
+        prior = cls(plugin_config(record.config, "geometry"))
+    else:
+        prior = cls(cls.Config())
+    if int(prior.num_coefficients) != record.num_coefficients:
+        raise TopologyMismatchError(
+            f"run {record.folder} has {record.num_coefficients} coefficients but the installed prior "
+            f"{record.prior_name!r} has {prior.num_coefficients}; install the prior version {record.prior_version!r}")
+    installed = str(getattr(prior, "version", ""))
+    if record.prior_version and installed != record.prior_version:
+        warnings.warn(f"run {record.folder} was made with prior {record.prior_name!r} version "
+                      f"{record.prior_version}, the installed one is version {installed}: the same coefficients "
+                      f"may give a different mesh", stacklevel=2)
+    return prior
+
+
+def _plugin_entry(kind: str, name: str) -> dict:
+    from ..errors import PluginError
+    from ..registry import list_plugins
+
+    try:
+        infos = {info.name: info for info in list_plugins(kind)}
+    except PluginError as exc:
+        return {"name": name, "error": str(exc)}
+    info = infos.get(name)
+    if info is None:
+        return {"name": name, "error": "not installed"}
+    return {"name": name, "distribution": info.distribution, "version": info.version, "target": info.target}
+
+
+def plugins_lock(config: Any) -> dict:
+    """What a run depended on: each selected plugin's distribution and version, torch/CUDA, seed."""
+    import platform
+
+    from .. import __version__
+    from ..config_schema import PLUGIN_SECTIONS
+
+    plugins = {}
+    for section, kind in PLUGIN_SECTIONS.items():
+        name = config.get(section, {}).get("name") if config is not None else None
+        if name:
+            plugins[section] = _plugin_entry(kind, str(name))
+    cuda = torch.cuda.is_available()
+    return {"format": "morph-plugins-lock", "format_version": 1, "morph": __version__,
+            "python": platform.python_version(), "platform": platform.platform(), "numpy": np.__version__,
+            "torch": torch.__version__, "cuda": torch.version.cuda,
+            "cudnn": torch.backends.cudnn.version() if cuda else None,
+            "gpu": torch.cuda.get_device_name(0) if cuda else None,
+            "seed": config.get("run", {}).get("seed") if config is not None else None,
+            "plugins": plugins}

@@ -1,0 +1,40 @@
+"""The run's progress bar (rich, on stderr): step, loss, skipped steps, elapsed time and ETA."""
+
+from __future__ import annotations
+
+import contextlib
+from typing import Iterator
+
+__all__ = ["run_progress"]
+
+
+class _Bar:
+    def __init__(self, progress, task) -> None:
+        self._progress, self._task = progress, task
+
+    def update(self, step: int, loss: float | None, skipped: int, note: str = "") -> None:
+        text = "–" if loss is None else f"{loss:.4g}"
+        self._progress.update(self._task, completed=step, loss=text, skipped=skipped, note=note)
+
+
+class _NoBar:
+    def update(self, step: int, loss: float | None, skipped: int, note: str = "") -> None:
+        pass
+
+
+@contextlib.contextmanager
+def run_progress(total: int, start: int, description: str, enabled: bool = True) -> Iterator[_Bar | _NoBar]:
+    """Yield an object with ``update(step, loss, skipped, note)``; a no-op when not ``enabled``."""
+    if not enabled:
+        yield _NoBar()
+        return
+    from rich.console import Console
+    from rich.progress import (BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn,
+                               TimeRemainingColumn)
+
+    columns = (TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
+               TextColumn("loss {task.fields[loss]}"), TextColumn("skipped {task.fields[skipped]}"),
+               TimeElapsedColumn(), TextColumn("ETA"), TimeRemainingColumn(), TextColumn("{task.fields[note]}"))
+    with Progress(*columns, console=Console(stderr=True), transient=False) as progress:
+        task = progress.add_task(description, total=total, completed=start, loss="–", skipped=0, note="")
+        yield _Bar(progress, task)

@@ -1,0 +1,161 @@
+"""Meshes from other tools (OBJ, GLB, PLY, … through trimesh) as a morph topology plus UDIM textures.
+
+Baselines (DreamFusion, Magic3D, MVDream exports…) arrive as triangle meshes with a texture,
+with vertex colours, with one material colour, or bare. Each becomes what a morph run folder
+holds — world-frame vertices (z-up), a :class:`~morph.types.MeshTopology` and albedo textures
+per UDIM tile — so that ``morph score`` renders them with exactly the same cameras, lights and
+albedo sampling as morph's own outputs:
+
+* every sub-mesh of the file (with its scene transform applied) gets its own UDIM tile
+  (1001, 1002, …) holding its texture, its baked vertex/face colours (:mod:`.color_atlas`), or
+  a flat colour (the material's, else grey);
+* texture UVs are per corner and each triangle is shifted by whole tiles into [0, 1]² (glTF's
+  default REPEAT wrapping), then into its sub-mesh's tile; a glTF base colour factor multiplies
+  its texture, as the glTF specification says;
+* axes: glTF files are y-up (front +z) by specification and OBJ files are y-up by convention
+  (morph writes them so); ``up="z"`` reads a file already in morph's z-up frame.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from ..errors import InvalidMeshError
+from ..types import MeshTopology
+from .color_atlas import bake_corner_colors
+
+__all__ = ["LoadedMesh", "load_mesh_file", "GREY_ALBEDO"]
+
+GREY_ALBEDO = 0.5
+#: side of the flat texture written for a single-colour sub-mesh
+_FLAT_SIZE = 4
+
+
+@dataclass(frozen=True, eq=False)
+class LoadedMesh:
+    """A mesh file in morph's terms.
+
+    Attributes:
+        verts_world: [N, 3] float32, world frame (z-up, front −y), the file's units.
+        topology: triangles only (polygon_sizes all 3), per-corner UVs on UDIM tiles.
+        textures: UDIM tile -> [H, W, 3] uint8 albedo, row 0 = top (as ``RunRecord.textures``).
+        albedo_sources: per sub-mesh, where its albedo came from
+            ("texture", "vertex colours", "face colours", "material colour", "grey").
+    """
+
+    verts_world: torch.Tensor
+    topology: MeshTopology
+    textures: dict[int, np.ndarray] = field(default_factory=dict)
+    albedo_sources: tuple[str, ...] = ()
+
+
+def _tile(index: int) -> tuple[int, int, int]:
+    """Sub-mesh index -> (UDIM tile, u offset, v offset)."""
+    u, v = index % 10, index // 10
+    return 1001 + u + 10 * v, u, v
+
+
+def _texture_image(material) -> tuple[np.ndarray | None, np.ndarray]:
+    """(texture as float [H, W, 3] or None, colour factor [3]) of a trimesh material."""
+    image = getattr(material, "baseColorTexture", None)
+    factor = getattr(material, "baseColorFactor", None)
+    if image is None:
+        image = getattr(material, "image", None)
+        factor = None  # an OBJ map_Kd replaces Kd in DCC tools
+    if factor is None:
+        factor = np.ones(3)
+    else:
+        factor = np.asarray(factor, dtype=np.float64)[:3]
+        factor = factor / 255.0 if factor.max() > 1.0 else factor
+    pixels = None if image is None else np.asarray(image.convert("RGB"), dtype=np.float64) / 255.0
+    return pixels, factor
+
+
+def _flat_color(mesh) -> tuple[np.ndarray | None, str]:
+    material = getattr(mesh.visual, "material", None)
+    if material is not None:
+        color = getattr(material, "baseColorFactor", None)
+        if color is None:
+            color = getattr(material, "diffuse", None)
+        if color is not None:
+            color = np.asarray(color, dtype=np.float64)[:3]
+            return (color / 255.0 if color.max() > 1.0 else color), "material colour"
+    return None, "grey"
+
+
+def _sub_mesh_albedo(mesh, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray, str]:
+    """(texture [H, W, 3] float, corner UVs [F, 3, 2] in [0, 1], source) of one trimesh.Trimesh."""
+    visual = mesh.visual
+    if visual.kind == "texture" and getattr(visual, "uv", None) is not None:
+        pixels, factor = _texture_image(visual.material)
+        if pixels is not None:
+            corner_uvs = np.asarray(visual.uv, dtype=np.float64)[faces]
+            corner_uvs = corner_uvs - np.floor(corner_uvs.mean(axis=1, keepdims=True))
+            return pixels * factor, np.clip(corner_uvs, 0.0, 1.0), "texture"
+    if visual.kind in ("vertex", "face"):
+        if visual.kind == "vertex":
+            corner = np.asarray(visual.vertex_colors, dtype=np.float64)[faces, :3] / 255.0
+        else:
+            corner = np.repeat(np.asarray(visual.face_colors, dtype=np.float64)[:, None, :3] / 255.0, 3, axis=1)
+        atlas, corner_uvs = bake_corner_colors(corner)
+        return atlas / 255.0, corner_uvs.astype(np.float64), f"{visual.kind} colours"
+    color, source = _flat_color(mesh) if visual.kind == "texture" else (None, "grey")
+    color = np.full(3, GREY_ALBEDO) if color is None else color
+    flat = np.broadcast_to(color, (_FLAT_SIZE, _FLAT_SIZE, 3)).copy()
+    return flat, np.full((len(faces), 3, 2), 0.5), source
+
+
+def _to_world(points: np.ndarray, up: str) -> np.ndarray:
+    if up == "z":
+        return points
+    # y-up, front +z (glTF) -> morph z-up, front −y: morph (x, y, z) = file (x, −z, y)
+    return np.stack([points[:, 0], -points[:, 2], points[:, 1]], axis=1)
+
+
+def load_mesh_file(path: str | Path, up: str = "y") -> LoadedMesh:
+    """Load a mesh file written by any tool; raise ``InvalidMeshError`` naming the file when unusable."""
+    import trimesh
+
+    path = Path(path)
+    if up not in ("y", "z"):
+        raise InvalidMeshError(f"up axis {up!r} is not 'y' or 'z'")
+    if not path.is_file():
+        raise InvalidMeshError(f"mesh file {path} does not exist")
+    try:
+        scene = trimesh.load(str(path), force="scene", process=False)
+    except Exception as exc:  # trimesh raises many types for unreadable or unknown formats
+        raise InvalidMeshError(f"cannot read {path} as a mesh ({type(exc).__name__}: {exc}); "
+                               f"use OBJ, GLB/glTF, PLY, STL or OFF") from exc
+    meshes = [m for m in scene.dump() if isinstance(m, trimesh.Trimesh) and len(m.faces) > 0]
+    if not meshes:
+        raise InvalidMeshError(f"{path} holds no triangles (point clouds and empty scenes cannot be scored)")
+    verts, triangles, corner_uvs, textures, sources = [], [], [], {}, []
+    offset = 0
+    for index, mesh in enumerate(meshes):
+        faces = np.asarray(mesh.faces, dtype=np.int64)
+        texture, uvs, source = _sub_mesh_albedo(mesh, faces)
+        tile, u_offset, v_offset = _tile(index)
+        textures[tile] = np.rint(np.clip(texture, 0.0, 1.0) * 255).astype(np.uint8)
+        # keep UVs strictly inside the tile so that floor() gives this tile, not its neighbour
+        uvs = np.clip(uvs, 0.0, 1.0 - 1e-6) + np.array([u_offset, v_offset])
+        verts.append(_to_world(np.asarray(mesh.vertices, dtype=np.float64), up))
+        triangles.append(faces + offset)
+        corner_uvs.append(uvs.reshape(-1, 2))
+        sources.append(source)
+        offset += len(mesh.vertices)
+    verts_world = torch.tensor(np.concatenate(verts), dtype=torch.float32)
+    if not torch.isfinite(verts_world).all():
+        raise InvalidMeshError(f"{path} has non-finite vertex positions")
+    tris = torch.tensor(np.concatenate(triangles), dtype=torch.int64)
+    count = len(tris)
+    corners = torch.arange(3 * count, dtype=torch.int64)
+    topology = MeshTopology(
+        triangles=tris, polygon_sizes=torch.full((count,), 3, dtype=torch.int64), polygon_vertices=tris.reshape(-1),
+        uvs=torch.tensor(np.concatenate(corner_uvs), dtype=torch.float32), polygon_uvs=corners,
+        triangle_uvs=corners.reshape(count, 3), triangle_polygon=torch.arange(count, dtype=torch.int64),
+        num_vertices=int(verts_world.shape[0]))
+    return LoadedMesh(verts_world, topology, textures, tuple(sources))

@@ -1,0 +1,112 @@
+"""What sd15, lora and mvdream share: a frozen CLIP text encoder, VAE and UNet on one device.
+
+A prior only encodes and predicts; the SDS objective (timesteps, weighting, CFG) lives in
+``morph.sds``. Shapes (``R`` = ``resolution``, ``f`` = VAE downsampling factor, ``C`` = latent
+channels, usually 4):
+
+* ``encode_prompt(prompt, negative)`` -> ``PromptEmbedding`` (cond/uncond [1, 77, D]).
+* ``encode_images(rgb [B, 3, R, R] in [0, 1])`` -> latents [B, C, R/f, R/f], differentiable
+  w.r.t. ``rgb``: ``latent_dist.sample() × vae.config.scaling_factor`` (minus ``shift_factor``
+  where the VAE has one).
+* ``predict_noise(latents_t [B, C, h, w], t [B] int64, embedding, cameras)`` -> raw UNet
+  outputs of both CFG branches, run as one batch [uncond × B, cond × B] under ``no_grad``.
+"""
+
+from __future__ import annotations
+
+import warnings
+
+import torch
+
+from morph.errors import RunError
+from morph.types import Cameras, NoisePrediction, PromptEmbedding
+
+from .runtime import out_of_memory_hint, quiet_loading
+
+__all__ = ["DiffusersPrior"]
+
+
+class DiffusersPrior:
+    """Base class of the diffusers-backed priors; subclasses load components and call ``_setup``."""
+
+    num_views: int = 1
+    #: settings named when CUDA runs out of memory (subclasses refine it)
+    memory_hint = ("set diffusion.gradient_checkpointing=true (the VAE encoder is recomputed in backward), "
+                   "keep diffusion.dtype=auto (fp16 on CUDA), or render fewer views per step (camera.num_views)")
+
+    def _setup(self, *, tokenizer, text_encoder, vae, unet, alphas_cumprod: torch.Tensor, prediction_type: str,
+               device: torch.device, dtype: torch.dtype, gradient_checkpointing: bool = False) -> None:
+        with quiet_loading():
+            for module in (text_encoder, vae, unet):
+                module.requires_grad_(False)
+                module.eval()
+                module.to(device=device, dtype=dtype)
+        if gradient_checkpointing:
+            vae.enable_gradient_checkpointing()
+        self.tokenizer, self.text_encoder, self.vae, self.unet = tokenizer, text_encoder, vae, unet
+        self.device, self.dtype = device, dtype
+        self.alphas_cumprod = alphas_cumprod.detach().to(device=device, dtype=torch.float32)
+        self.prediction_type = prediction_type
+        self.vae_scale_factor = 2 ** (len(vae.config.block_out_channels) - 1)
+        self.resolution = int(unet.config.sample_size) * self.vae_scale_factor
+        self.latent_channels = int(vae.config.latent_channels)
+
+    # -- text ---------------------------------------------------------------------------------
+
+    def encode_prompt(self, prompt: str, negative_prompt: str = "") -> PromptEmbedding:
+        """Both CFG slots through the text encoder; the negative prompt fills the unconditional one."""
+        max_length = self.tokenizer.model_max_length
+        tokens = self.tokenizer([prompt, negative_prompt], padding="max_length", max_length=max_length,
+                                truncation=True, return_tensors="pt")
+        for text in (prompt, negative_prompt):
+            length = len(self.tokenizer(text).input_ids)
+            if length > max_length:
+                warnings.warn(f"prompt has {length} tokens; the text encoder reads the first {max_length}: "
+                              f"{text[:60]!r}…", stacklevel=2)
+        with torch.no_grad():
+            hidden = self.text_encoder(tokens.input_ids.to(self.device))[0]
+        return PromptEmbedding(cond=hidden[:1], uncond=hidden[1:], prompt=prompt, negative_prompt=negative_prompt)
+
+    # -- images -------------------------------------------------------------------------------
+
+    def encode_images(self, rgb: torch.Tensor) -> torch.Tensor:
+        """rgb [B, 3, H, W] in [0, 1] -> latents [B, C, H/f, W/f] (prior dtype, differentiable)."""
+        if rgb.ndim != 4 or rgb.shape[1] != 3:
+            raise RunError(f"encode_images expects rgb [B, 3, H, W], got shape {tuple(rgb.shape)}")
+        if rgb.shape[-1] % self.vae_scale_factor or rgb.shape[-2] % self.vae_scale_factor:
+            raise RunError(f"image size {tuple(rgb.shape[-2:])} is not a multiple of the VAE factor "
+                           f"{self.vae_scale_factor}; resize to {self.resolution}×{self.resolution}")
+        images = rgb.to(device=self.device, dtype=self.dtype) * 2.0 - 1.0
+        with out_of_memory_hint(f"VAE-encoding {rgb.shape[0]} images of {rgb.shape[-1]} px", self.memory_hint):
+            latents = self.vae.encode(images).latent_dist.sample()
+        shift = getattr(self.vae.config, "shift_factor", None)
+        if shift is not None:
+            latents = latents - shift
+        return latents * self.vae.config.scaling_factor
+
+    # -- noise --------------------------------------------------------------------------------
+
+    def _unet_kwargs(self, cameras: Cameras | None, batch: int) -> dict:
+        """Extra UNet inputs for a batch of ``batch`` views (MVDream adds the camera)."""
+        return {}
+
+    def predict_noise(self, latents_t: torch.Tensor, t: torch.Tensor, embedding: PromptEmbedding,
+                      cameras: Cameras | None = None) -> NoisePrediction:
+        """Raw UNet outputs ([B, C, h, w] each, prior dtype) for the uncond and cond branches."""
+        batch = latents_t.shape[0]
+        if latents_t.ndim != 4 or latents_t.shape[1] != self.latent_channels:
+            raise RunError(f"predict_noise expects latents [B, {self.latent_channels}, h, w], "
+                           f"got shape {tuple(latents_t.shape)}")
+        if batch % self.num_views:
+            raise RunError(f"{type(self).__name__} scores groups of {self.num_views} views of one object, "
+                           f"but got a batch of {batch}; use camera.num_views={self.num_views}")
+        t = torch.as_tensor(t, device=self.device).long().reshape(-1).expand(batch)
+        x = latents_t.to(device=self.device, dtype=self.dtype)
+        context = torch.cat([embedding.uncond.expand(batch, -1, -1), embedding.cond.expand(batch, -1, -1)])
+        kwargs = {key: torch.cat([value, value]) for key, value in self._unet_kwargs(cameras, batch).items()}
+        with torch.no_grad(), out_of_memory_hint(f"running the UNet on {2 * batch} latents "
+                                                 f"({batch} views × 2 CFG branches)", self.memory_hint):
+            out = self.unet(torch.cat([x, x]), torch.cat([t, t]),
+                            encoder_hidden_states=context.to(device=self.device, dtype=self.dtype), **kwargs).sample
+        uncond, cond = out.chunk(2)
+        return NoisePrediction(uncond=uncond, cond=cond)

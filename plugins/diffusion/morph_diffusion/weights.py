@@ -1,0 +1,104 @@
+"""Find model weights: a local path, or a Hugging Face Hub repository (cache first, then download).
+
+A value that exists on disk is a local path. Otherwise a value shaped like ``org/name`` is a Hub
+repository: ``huggingface_hub`` serves it from its cache, or downloads the needed files into the
+cache when the Hub can be reached (never when ``HF_HUB_OFFLINE=1``). A prior may need several
+sources (MVDream: checkpoint + text encoder); :func:`raise_missing` reports every missing one in
+ONE message that names the files, where they come from and how to pass a local path.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+from pathlib import Path
+
+from morph.errors import WeightsNotFoundError
+
+__all__ = ["WeightSource", "Missing", "locate", "raise_missing", "is_hub_id"]
+
+_HUB_ID = re.compile(r"^[A-Za-z0-9][\w.-]*/[\w.-]+$")
+
+
+@dataclass(frozen=True)
+class WeightSource:
+    """One set of files a prior needs.
+
+    Attributes:
+        what: human name, e.g. "Stable Diffusion 1.5 (diffusers folder)".
+        value: the configured Hub id or local path.
+        files: what is needed from a Hub repository: file names or glob patterns.
+        setting: the config key that holds ``value`` (e.g. "diffusion.model").
+        flag: the CLI flag that sets it, if any (e.g. "--diffusion-path").
+        filename: a single file inside the repository (``files`` is then ``(filename,)``).
+        origin: the Hub repository the files come from by default (named in error messages even
+            when ``value`` is a local path).
+    """
+
+    what: str
+    value: str
+    files: tuple[str, ...]
+    setting: str
+    flag: str = ""
+    filename: str = ""
+    origin: str = ""
+
+
+@dataclass(frozen=True)
+class Missing:
+    source: WeightSource
+    reason: str
+
+
+def is_hub_id(value: str) -> bool:
+    return bool(_HUB_ID.match(value)) and not Path(value).expanduser().exists()
+
+
+def locate(source: WeightSource) -> Path | Missing:
+    """A local path for the source (a folder, or a file when ``filename`` is set), or why not."""
+    path = Path(source.value).expanduser()
+    if path.exists():
+        return path
+    if not source.value:
+        return Missing(source, f"{source.setting} is empty")
+    if not _HUB_ID.match(source.value):
+        return Missing(source, f"{source.value!r} does not exist on disk and is not a Hub id (org/name)")
+    return _from_hub(source)
+
+
+def _from_hub(source: WeightSource) -> Path | Missing:
+    from huggingface_hub import constants, hf_hub_download, snapshot_download
+    from huggingface_hub.errors import GatedRepoError, LocalEntryNotFoundError, RepositoryNotFoundError
+
+    try:
+        if source.filename:
+            return Path(hf_hub_download(source.value, source.filename))
+        folder = Path(snapshot_download(source.value, allow_patterns=list(source.files)))
+    except GatedRepoError:
+        return Missing(source, f"the Hub repository {source.value} is gated: accept its licence on "
+                               f"https://huggingface.co/{source.value} and log in (`hf auth login`)")
+    except RepositoryNotFoundError:
+        return Missing(source, f"there is no Hub repository {source.value} (or it is private)")
+    except (LocalEntryNotFoundError, OSError) as exc:
+        offline = " (HF_HUB_OFFLINE=1)" if constants.HF_HUB_OFFLINE else ""
+        return Missing(source, f"{source.value} is not in the Hugging Face cache ({constants.HF_HUB_CACHE}) "
+                               f"and the Hub cannot be reached{offline}: {type(exc).__name__}")
+    if not any(folder.iterdir()):
+        return Missing(source, f"the cached snapshot of {source.value} holds none of the needed files")
+    return folder
+
+
+def raise_missing(prior: str, missing: list[Missing]) -> None:
+    """Raise one ``WeightsNotFoundError`` describing every missing source (no-op when empty)."""
+    if not missing:
+        return
+    lines = [f"the {prior} diffusion prior cannot find its weights:"]
+    for item in missing:
+        source = item.source
+        repo = source.value if is_hub_id(source.value) else source.origin
+        where = f"https://huggingface.co/{repo}" if repo else "the model's publisher"
+        how = f"{source.flag} PATH or {source.setting}=PATH" if source.flag else f"{source.setting}=PATH"
+        lines.append(f"- {source.what}: {item.reason}.\n  Needed: {', '.join(source.files)} (from {where}).\n"
+                     f"  Run once with network access (files go to the Hugging Face cache), or download them "
+                     f"and pass the local path with {how}.")
+    raise WeightsNotFoundError("\n".join(lines))

@@ -1,0 +1,102 @@
+"""``body``: a rigged humanoid 3DMM built from MakeHuman shapes (see ``morph_body.sampler``).
+
+First use samples the dataset through anny, runs morph's builder (PCA, K components, AABB,
+joints carried through the PCA) and caches the prior file under
+``morph.paths.cache_dir("priors")``; every later construction only reads that file (well under
+a second) and never imports anny. ``Config.path`` loads an explicit prior file instead (e.g. one
+made with ``morph prior build sampler:body -o body.safetensors``).
+
+What a generated body carries: 13,718 vertices; 13,710 quads for export (27,420 render
+triangles, a fan split of the same quads, so both index one vertex set); one UV tile (1001)
+with per-corner UVs; the 104-bone ``anny`` rig with up to 9 skin influences per vertex and bone
+heads that follow the shape; the 52 ARKit facial actions as expression targets; vertex groups
+(``nose_tip``, ``head``, ``body``, ``hand.L``/``hand.R``, ``foot.L``/``foot.R``, ``eye.L``/``eye.R``,
+``mouth_cavity``, ``tongue``). Frame: z-up, metres, facing −y, feet on z = 0.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import ClassVar
+
+from morph.errors import ConfigError
+from morph.paths import cache_dir
+from morph.prior import (LinearModel, LinearPrior, ProgressCallback, ShapeSet, build_linear_model,
+                         file_sha256, load_prior, no_progress, rich_progress, save_prior)
+
+__all__ = ["BodyPrior", "cached_prior_path", "build_body_prior"]
+
+#: The thesis had 236 artist-made shapes. Sampling is cheap, and more shapes generalise better:
+#: the K=100 PCA's mean error on 50 held-out bodies is 1.80 mm from 236 shapes, 1.54 mm from 500,
+#: 1.42 mm from 1000 (whose SVD takes ~10x longer); 500 is the default.
+DEFAULT_NUM_SHAPES = 500
+
+
+@dataclass
+class BodyConfig:
+    """path: explicit prior file ("" = the cached build); num_shapes, seed: the sampled dataset;
+    num_components: K; rebuild: rebuild the cached prior even if it exists."""
+
+    path: str = ""
+    num_shapes: int = DEFAULT_NUM_SHAPES
+    num_components: int = 100
+    seed: int = 0
+    rebuild: bool = False
+
+
+def cached_prior_path(config: BodyConfig) -> Path:
+    """Cache file of the prior these settings build (the key covers sampler and anny versions)."""
+    from .sampler import SAMPLER_VERSION, anny_version
+
+    settings = {"sampler_version": SAMPLER_VERSION, "anny": anny_version(), "num_shapes": config.num_shapes,
+                "num_components": config.num_components, "seed": config.seed}
+    key = hashlib.sha256(json.dumps(settings, sort_keys=True).encode()).hexdigest()[:12]
+    name = f"body-n{config.num_shapes}-k{config.num_components}-s{config.seed}-{key}.safetensors"
+    return cache_dir("priors") / name
+
+
+def build_body_prior(config: BodyConfig, output: Path, progress: ProgressCallback = no_progress) -> LinearModel:
+    """Sample, build and write the body prior; records the build timings in its metadata."""
+    if config.num_shapes < 2 or config.num_components < 1:
+        raise ConfigError(f"body prior needs num_shapes >= 2 and num_components >= 1, got "
+                          f"num_shapes={config.num_shapes}, num_components={config.num_components}")
+    start = time.perf_counter()
+    shapes = BodyPrior.sample_shapes(config.num_shapes, config.seed, progress=progress)
+    sampled = time.perf_counter()
+    model = build_linear_model(shapes, num_components=config.num_components, name="body", progress=progress)
+    built = time.perf_counter()
+    model.metadata["build_seconds"] = {"sample": round(sampled - start, 2), "pca": round(built - sampled, 2)}
+    save_prior(output, model)
+    return model
+
+
+class BodyPrior(LinearPrior):
+    """Humanoid adults (MakeHuman via anny): quads, UVs, 104-bone rig, per-shape skeleton."""
+
+    name: ClassVar[str] = "body"
+    api_version: ClassVar[int] = 1
+    description: ClassVar[str] = ("Adult humanoid bodies from MakeHuman (CC0) via anny: quads, UVs, "
+                                  "104-bone rig with per-shape joints, ARKit expressions")
+    prompt_template: ClassVar[str] = "{prompt}, shaved head, wearing a tank top"
+    Config: ClassVar[type] = BodyConfig
+
+    def load_model(self, config: BodyConfig) -> tuple[LinearModel, str]:
+        if config.path:
+            path = Path(config.path).expanduser()
+        else:
+            path = cached_prior_path(config)
+            if config.rebuild or not path.is_file():
+                with rich_progress() as progress:
+                    build_body_prior(config, path, progress)
+        return load_prior(path), file_sha256(path)[:16]
+
+    @classmethod
+    def sample_shapes(cls, num_shapes: int, seed: int, progress: ProgressCallback = no_progress) -> ShapeSet:
+        """The sampled dataset (``morph prior build sampler:body``); imports anny."""
+        from .sampler import sample_shapes
+
+        return sample_shapes(num_shapes, seed, progress)

@@ -1,0 +1,152 @@
+"""The body dataset: adult humanoids sampled from MakeHuman through ``anny``.
+
+The thesis built its prior from 236 artist-sculpted adults. This sampler draws the same kind of
+set from MakeHuman's blend shapes (CC0), one shape per seed pair, so it is reproducible and a
+prefix of a larger sample equals the smaller one:
+
+* sample ``i`` of seed ``s`` uses ``numpy.random.default_rng(SeedSequence([s, i]))``;
+* phenotypes: gender, muscle, weight, height, proportions, cup size, firmness ~ U(0, 1);
+  age ~ U(2/3, 1) (anny's anchors: 2/3 young adult, 1 old) — adults only, every gender and build;
+  the three MakeHuman ethnic mixes (african, asian, caucasian) ~ Dirichlet(1, 1, 1);
+* local changes: every one of anny's 254 "default" local changes (nose, mouth, ears, eyes, chin,
+  torso, limbs…, all but the nipple ones) ~ N(0, 0.3²), with left/right pairs sharing one draw plus
+  N(0, 0.05²) per side (faces stay near-symmetric), clipped to [−1, 1]; so faces and bodies vary
+  in detail, not only in size;
+* facial actions (ARKit) stay 0: the shapes are neutral; the 52 actions become the prior's
+  expression targets instead (they are linear blend shapes, so one delta serves every identity).
+
+Each shape is anny's rest pose (``out["rest_vertices"]``, bone heads from
+``out["rest_bone_poses"]``) on the ``anny-quads`` topology (13,718 vertices, 13,710 quads:
+body, eyes and tongue; the same vertex set as anny's triangle topology) with the default
+104-bone ``anny`` rig, translated so the lowest vertex lies on the ground plane z = 0.
+Frame: z-up, metres, facing −y (anny's own).
+
+anny is imported only here, only when shapes are sampled (its first construction unpacks
+~0.9 GB of MakeHuman data into ``ANNY_CACHE_DIR``, default ``~/.cache/anny``, in about a minute).
+"""
+
+from __future__ import annotations
+
+import functools
+import importlib.metadata
+import time
+
+import numpy as np
+import torch
+
+from morph.prior import ProgressCallback, ShapeSet, no_progress, topology_from_polygons
+
+__all__ = ["SAMPLER_VERSION", "ANNY_SETTINGS", "sample_parameters", "sample_shapes", "anny_model"]
+
+#: bump when the sampler's distribution changes (it is part of the prior cache key)
+SAMPLER_VERSION = 1
+ANNY_SETTINGS = dict(rig="anny", topology="anny-quads", local_changes="default", phenotypes="all",
+                     facial_actions="all", phenotype_blendshapes="original", skinning_method="lbs")
+LOCAL_CHANGE_SIGMA = 0.3
+ASYMMETRY_SIGMA = 0.05
+AGE_RANGE = (2 / 3, 1.0)
+BATCH = 16
+#: anny's body-part segmentation labels -> vertex group names
+GROUP_LABELS = {"head": ["head"], "body": ["body"], "hand.L": ["hand.L"], "hand.R": ["hand.R"],
+                "foot.L": ["foot.L"], "foot.R": ["foot.R"], "eye.L": ["eye_front.L", "eye_back.L"],
+                "eye.R": ["eye_front.R", "eye_back.R"], "mouth_cavity": ["mouth_cavity"],
+                "tongue": ["tongue"]}
+_UNIFORM = ("gender", "muscle", "weight", "height", "proportions", "cupsize", "firmness")
+_RACES = ("african", "asian", "caucasian")
+
+
+def anny_version() -> str:
+    return importlib.metadata.version("anny")
+
+
+@functools.lru_cache(maxsize=1)
+def anny_model():
+    """The anny model used for sampling (float64 as anny builds it; cached per process)."""
+    from anny import Anny
+
+    return Anny(**ANNY_SETTINGS).eval()
+
+
+def _pair_key(label: str) -> str:
+    return label[2:] if label.startswith(("l-", "r-")) else label
+
+
+def sample_parameters(index: int, seed: int, phenotype_labels: list[str],
+                      local_change_labels: list[str]) -> tuple[np.ndarray, np.ndarray]:
+    """Phenotype [len(phenotype_labels)] and local-change [len(local_change_labels)] values of one shape."""
+    rng = np.random.default_rng(np.random.SeedSequence([seed, index]))
+    values = {label: rng.uniform(0.0, 1.0) for label in _UNIFORM}
+    values["age"] = rng.uniform(*AGE_RANGE)
+    values.update(zip(_RACES, rng.dirichlet(np.ones(len(_RACES)))))
+    phenotypes = np.array([values[label] for label in phenotype_labels])
+    shared: dict[str, float] = {}
+    for key in map(_pair_key, local_change_labels):
+        shared.setdefault(key, rng.normal(0.0, LOCAL_CHANGE_SIGMA))
+    asymmetry = rng.normal(0.0, ASYMMETRY_SIGMA, size=len(local_change_labels))
+    sided = np.array([label.startswith(("l-", "r-")) for label in local_change_labels])
+    local = np.array([shared[_pair_key(label)] for label in local_change_labels]) + asymmetry * sided
+    return phenotypes, np.clip(local, -1.0, 1.0)
+
+
+def _vertex_groups(model, rest_vertices: torch.Tensor) -> dict[str, torch.Tensor]:
+    from anny.face_segmentation import get_face_segmentation_mask
+
+    faces = model.faces.long()
+    groups = {name: torch.unique(faces[get_face_segmentation_mask(model, labels)])
+              for name, labels in GROUP_LABELS.items()}
+    head = groups["head"]
+    groups["nose_tip"] = head[rest_vertices[head, 1].argmin()].reshape(1).clone()  # most −y point of the head
+    return groups
+
+
+def _topology(model, rest_vertices: torch.Tensor):
+    faces = model.faces.long()
+    weights = model.vertex_bone_weights.float()
+    weights = weights / weights.sum(dim=1, keepdim=True)
+    joints = torch.where(weights > 0, model.vertex_bone_indices.long(), torch.zeros_like(model.vertex_bone_indices))
+    expressions = [i for i, label in enumerate(model.blendshape_labels) if label.startswith("facial_action:")]
+    return topology_from_polygons(
+        polygon_sizes=torch.full((faces.shape[0],), faces.shape[1], dtype=torch.int64),
+        polygon_vertices=faces.reshape(-1), uvs=model.texture_coordinates.float(),
+        polygon_uvs=model.face_texture_coordinate_indices.long().reshape(-1),
+        num_vertices=model.template_vertices.shape[0],
+        vertex_groups=_vertex_groups(model, rest_vertices),
+        skin_joints=joints, skin_weights=weights.float(),
+        joint_names=tuple(model.bone_labels), joint_parents=tuple(int(p) for p in model.bone_parents),
+        expression_names=tuple(model.facial_action_labels),
+        expression_deltas=model.blendshapes[expressions].float())
+
+
+def sample_shapes(num_shapes: int, seed: int, progress: ProgressCallback = no_progress) -> ShapeSet:
+    """Sample ``num_shapes`` adult bodies (see the module doc) with the template's attributes."""
+    stage = "anny: loading MakeHuman data (first time ~1 min)"
+    progress(stage, 0, 0)
+    start = time.perf_counter()
+    model = anny_model()
+    anny_seconds = time.perf_counter() - start
+    progress(stage, 1, 1)
+    params = [sample_parameters(i, seed, model.phenotype_labels, model.local_change_labels)
+              for i in range(num_shapes)]
+    vertices = torch.empty(num_shapes, model.template_vertices.shape[0], 3, dtype=torch.float64)
+    joints = torch.empty(num_shapes, len(model.bone_labels), 3, dtype=torch.float64)
+    stage = f"sampling {num_shapes} bodies"
+    progress(stage, 0, num_shapes)
+    with torch.no_grad():
+        for start in range(0, num_shapes, BATCH):
+            chunk = params[start:start + BATCH]
+            out = model(phenotype_kwargs=torch.as_tensor(np.stack([p for p, _ in chunk]), dtype=model.dtype),
+                        local_changes_kwargs=torch.as_tensor(np.stack([c for _, c in chunk]), dtype=model.dtype))
+            rest = out["rest_vertices"].double()
+            ground = rest[..., 2].min(dim=1).values  # [B]: lowest point -> z = 0
+            offset = torch.zeros(len(chunk), 1, 3, dtype=torch.float64)
+            offset[:, 0, 2] = ground
+            vertices[start:start + len(chunk)] = rest - offset
+            joints[start:start + len(chunk)] = out["rest_bone_poses"][..., :3, 3].double() - offset
+            progress(stage, start + len(chunk), num_shapes)
+    topology = _topology(model, vertices.mean(dim=0))
+    return ShapeSet(vertices=vertices, topology=topology, joints=joints,
+                    names=tuple(f"body seed {seed} #{i}" for i in range(num_shapes)),
+                    metadata={"source": f"MakeHuman via anny {anny_version()}", "sampler": "body",
+                              "sampler_version": SAMPLER_VERSION, "seed": seed,
+                              "anny_settings": ANNY_SETTINGS, "anny_load_seconds": round(anny_seconds, 2),
+                              "local_change_sigma": LOCAL_CHANGE_SIGMA, "age_range": list(AGE_RANGE)})

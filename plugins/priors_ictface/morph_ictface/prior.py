@@ -1,0 +1,74 @@
+"""``ICTFacePrior``: the ICT FaceKit face (ICT Face Model Light, MIT) as a morph geometric prior.
+
+    vertices(c) = neutral + Σ_k c_k (identity_k − neutral),   c in [−6, 6]^100 (±6σ)
+
+Expressions stay at 0 during synthesis; the 53 ARKit-named shapes ride along as
+``topology.expression_names`` / ``topology.expression_deltas`` [53, N, 3] (metres, world frame) so
+that exports carry them as morph targets. The first load converts the OBJ files (seconds) into a
+cached prior file; later loads read that file (milliseconds). See ``layout`` for the frame.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import ClassVar
+
+from morph.prior import LinearModel, LinearPrior
+
+from .cache import load_or_convert
+from .fetch import fetch_facekit
+from .layout import DEFAULT_SUBMESHES, resolve_submeshes
+from .source import NUM_IDENTITIES, locate_facekit
+from .topology import select_submeshes
+
+__all__ = ["ICTFacePrior"]
+
+
+class ICTFacePrior(LinearPrior):
+    """ICT Face Model Light: 100 σ-scaled identity modes on the published quad topology."""
+
+    name: ClassVar[str] = "ictface"
+    description: ClassVar[str] = ("ICT FaceKit face (ICT Face Model Light, MIT): 100 identity "
+                                  "modes, 53 ARKit expression targets, UDIM UVs")
+    prompt_template: ClassVar[str] = "portrait of {prompt}, shaved head"
+    cache_path: Path | None = None  # the cached full-mesh prior file this instance was read from
+
+    @dataclass
+    class Config:
+        """``path``: the FaceXModel folder ("" -> $MORPH_ICT_FACEKIT, then the fetch cache).
+
+        ``submeshes``: what is rendered and exported — published submesh names (see
+        ``morph_ictface.layout.SUBMESHES``) or ``[all]`` for the full 26,719-vertex model with
+        eyes, teeth, lashes. The default face + head/neck is 11,248 vertices, 11,144 quads.
+        ``num_identities``: identity files to read; fewer than 100 only for reduced models.
+        ``rebuild``: convert the OBJ files again even when a cached prior exists.
+        """
+
+        path: str = ""
+        submeshes: list[str] = field(default_factory=lambda: list(DEFAULT_SUBMESHES))
+        num_identities: int = NUM_IDENTITIES
+        rebuild: bool = False
+
+    def load_model(self, config) -> tuple[LinearModel, str]:
+        names = resolve_submeshes(config.submeshes)
+        folder = locate_facekit(config.path)
+        full, self.cache_path = load_or_convert(folder, int(config.num_identities), bool(config.rebuild))
+        model = select_submeshes(full, names)
+        model.metadata.update(submeshes=list(names), source_path=str(folder))
+        key = f"{full.metadata['source_sha256']}|{','.join(names)}|{config.num_identities}"
+        return model, hashlib.sha256(key.encode()).hexdigest()[:16]
+
+    @classmethod
+    def fetch(cls, url: str | None = None, dest: Path | None = None, sha256: str | None = None,
+              force: bool = False) -> Path:
+        """Download the public ICT-FaceKit archive and unpack ``FaceXModel/``; returns that folder.
+
+        By fetching you accept the ICT-FaceKit MIT licence. ``url`` defaults to the GitHub archive
+        of commit da5f95a (https://github.com/ICT-VGL/ICT-FaceKit); ``dest`` to
+        ``<morph cache>/ict-facekit``, where the prior finds it without any configuration.
+        ``sha256`` (or ``#sha256=<hex>`` on the URL) is checked before anything is unpacked.
+        An existing complete folder is kept unless ``force``.
+        """
+        return fetch_facekit(url, dest, sha256=sha256, force=force)

@@ -1,0 +1,54 @@
+"""The CLI agrees with the plugin: ``morph prior info ictface --json`` and ``morph prior fetch ictface``."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import tarfile
+
+import pytest
+
+from .helpers import reduced_folder
+
+
+def _morph(*args: str, env: dict) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "morph_cli", *args], capture_output=True, text=True,
+                          env={**os.environ, **env}, timeout=300)
+
+
+@pytest.mark.slow
+def test_prior_info_json_agrees_with_the_plugin(face_prior, facekit_dir, session_cache_dir):
+    result = _morph("prior", "info", "ictface", "--json",
+                    env={"MORPH_ICT_FACEKIT": str(facekit_dir), "MORPH_CACHE_DIR": str(session_cache_dir)})
+    assert result.returncode == 0, result.stdout + result.stderr
+    info = json.loads(result.stdout)
+    topology = face_prior.topology
+    assert (info["vertices"], info["quads"], info["polygon_triangles"]) == (11248, 11144, 0)
+    assert info["triangles"] == topology.num_triangles and info["udim_tiles"] == [1001, 1002]
+    assert info["num_coefficients"] == 100 and info["expressions"] == 53
+    assert set(info["bounds"]["lower"]) == {-6.0} and set(info["bounds"]["upper"]) == {6.0}
+    assert info["plugin"] == "ictface" and info["version"] == face_prior.version
+    assert info["prompt_template"] == "portrait of {prompt}, shaved head"
+    assert "nose_tip" in info["vertex_groups"]
+
+
+def test_prior_info_without_a_model_says_where_to_get_it(tmp_path):
+    env = {"MORPH_ICT_FACEKIT": "", "MORPH_CACHE_DIR": str(tmp_path)}
+    result = _morph("prior", "info", "ictface", "--json", env=env)
+    assert result.returncode != 0
+    assert "morph prior fetch ictface" in result.stdout + result.stderr
+    assert "Traceback" not in result.stdout + result.stderr
+
+
+def test_prior_fetch_command_unpacks_a_local_archive(facekit_dir, tmp_path):
+    folder = reduced_folder(facekit_dir, tmp_path / "src" / "FaceXModel", num_identities=1)
+    archive = tmp_path / "small.tar"
+    with tarfile.open(archive, "w", dereference=True) as package:
+        package.add(folder, arcname="ICT-FaceKit-main/FaceXModel")
+    result = _morph("prior", "fetch", "ictface", "--url", archive.as_uri(), "--dest", str(tmp_path / "out"),
+                    env={"MORPH_CACHE_DIR": str(tmp_path / "cache")})
+    assert result.returncode == 0, result.stdout + result.stderr
+    assert (tmp_path / "out" / "FaceXModel" / "identity000.obj").is_file()
+    assert "FaceXModel" in result.stdout
