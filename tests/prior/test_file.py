@@ -100,3 +100,21 @@ def test_missing_tensors_and_fields(prior_file, tmp_path):
 def test_missing_file(tmp_path):
     with pytest.raises(PriorFileError, match="does not exist; build one with `morph prior build`"):
         load_prior(tmp_path / "absent.safetensors")
+
+
+def test_content_digest_is_the_same_for_the_same_prior_written_twice(tmp_path):
+    import subprocess
+    import sys
+
+    from morph.prior import prior_digest
+
+    code = ("import sys; from morph.prior import save_prior; from morph.testing.tiny_prior import "
+            "make_tiny_linear_model; save_prior(sys.argv[1], make_tiny_linear_model())")
+    paths = [tmp_path / "a.safetensors", tmp_path / "b.safetensors"]
+    for path in paths:  # separate processes: safetensors orders its header differently in each
+        subprocess.run([sys.executable, "-c", code, str(path)], check=True)
+    assert prior_digest(paths[0]) == prior_digest(paths[1])
+    resaved = save_prior(tmp_path / "c.safetensors", load_prior(paths[0]))
+    assert prior_digest(resaved) == prior_digest(paths[0])
+    other = make_tiny_linear_model(seed=1)
+    assert prior_digest(save_prior(tmp_path / "d.safetensors", other)) != prior_digest(paths[0])

@@ -121,3 +121,29 @@ def test_cli_edit_and_swap_texture(tmp_path, run):
     result = runner.invoke(app, ["swap-texture", str(tmp_path / "e"), str(run), "-o", str(tmp_path / "s")])
     assert result.exit_code == 0, result.output
     _assert_valid_outputs(tmp_path / "s")
+
+
+def test_render_draws_the_turntable_and_keeps_the_folder_complete(tmp_path, run):
+    from PIL import Image
+
+    from morph.run.editing import render_run
+
+    path = render_run(run, size=32)
+    assert path == run / "turntable.png"
+    sheet = np.asarray(Image.open(path).convert("RGB")).astype(np.float64)
+    assert sheet.shape == (64, 128, 3)  # 2 rows (albedo, textureless) × 4 views
+    color, shape = sheet[:32], sheet[32:]
+    assert color.std() > 5 and shape.std() > 5  # the object is there
+    grey = np.abs(shape - shape.mean(axis=2, keepdims=True)).max()
+    assert grey < 2 and np.abs(color - color.mean(axis=2, keepdims=True)).max() > 20  # only the top row is textured
+    assert "turntable.png" in load_run(run).manifest["files"]  # run.json updated, folder still complete
+
+
+def test_cli_render_writes_the_sheet(tmp_path, run):
+    from morph_cli.app import app
+
+    result = CliRunner().invoke(app, ["render", str(run), "-o", str(tmp_path / "sheet.png"), "--size", "16"])
+    assert result.exit_code == 0, result.output
+    from PIL import Image
+
+    assert Image.open(tmp_path / "sheet.png").size == (64, 32)

@@ -11,8 +11,8 @@ from ..console import console, err_console
 
 metric_app = typer.Typer(help="Metric models (MV-CLIP).", no_args_is_help=True)
 
-_INSTALL_HINT = ("the MV-CLIP metric plugin is not installed; `pip install -e plugins/metrics` "
-                 "(distribution morph-metrics) — exporting also needs torch, transformers, onnx and onnxscript")
+_INSTALL_HINT = ("export-clip needs the MV-CLIP metric plugin with its export extra: "
+                 "`pip install -e 'plugins/metrics[export]'` (torch, transformers>=5, onnx, onnxscript)")
 
 
 @metric_app.command("export-clip")

@@ -25,6 +25,20 @@ def _warnings_to_stderr() -> Iterator[None]:
                 err_console.print(f"[yellow]warning:[/] {warning.message}", highlight=False)
 
 
+def render_command(
+    run: Path = typer.Argument(..., help="Run folder."),
+    output: Path = typer.Option(None, "--output", "-o", help="PNG to write (default: RUN/turntable.png)."),
+    renderer: str = typer.Option(None, "--renderer", help="Renderer plugin (default: the run's, else torch)."),
+    size: int = typer.Option(None, "--size", help="Pixels per view (default: the run's run.turntable_resolution)."),
+) -> None:
+    """Turntable contact sheet of a run: front, left, back, right; albedo above, textureless below."""
+    from morph.run.editing import render_run
+
+    with _warnings_to_stderr():
+        path = render_run(run, output, renderer=renderer, size=size)
+    console.print(f"[green]wrote[/] {path}", highlight=False)
+
+
 def edit_command(
     run: Path = typer.Argument(..., help="Run folder to start from."),
     set_values: list[str] = typer.Option(..., "--set", help="Coefficient to change, NAME=VALUE, e.g. pc1=-1.64 "
@@ -68,5 +82,6 @@ def swap_texture_command(
 
 
 def register(app: typer.Typer) -> None:
+    app.command("render")(render_command)
     app.command("edit")(edit_command)
     app.command("swap-texture")(swap_texture_command)

@@ -73,7 +73,7 @@ def fetch_command(
 def _summary(key: str, value) -> str:
     if key == "bounds":
         lower, upper = value["lower"], value["upper"]
-        return f"lower [{min(lower):.3g}, {max(lower):.3g}], upper [{min(upper):.3g}, {max(upper):.3g}]"
+        return f"a in [{min(lower):.3g}, {max(lower):.3g}], b in [{min(upper):.3g}, {max(upper):.3g}] (--json: all)"
     if isinstance(value, float):
         return f"{value:.6g}"
     if isinstance(value, (dict, list)):

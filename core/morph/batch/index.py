@@ -20,7 +20,7 @@ import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
-__all__ = ["INDEX_NAME", "FIELDS", "IndexRecord", "BatchIndex", "now_iso"]
+__all__ = ["INDEX_NAME", "FIELDS", "STATUSES", "IndexRecord", "BatchIndex", "now_iso", "invocation_id"]
 
 INDEX_NAME = "index.jsonl"
 
@@ -37,9 +37,10 @@ class IndexRecord:
     ``time_s``: wall time of the attempt in the worker (seconds; 0 for a row found complete on
     disk). ``attempt``: 1-based, counted within one ``morph batch`` invocation (``batch`` names
     it). ``error``: one line; ``traceback``: the worker's traceback of a failed attempt (the
-    worker may run on another machine, whose stderr nobody reads). ``plugins_built``: plugin instances the worker had to construct for this row (0 when it
-    reused the ones it built for an earlier row). ``score``: MV-CLIP of the result when
-    ``--score`` was given.
+    worker may run on another machine, whose stderr nobody reads). ``plugins_built``: plugin
+    instances the worker had to construct for this row (0 when it reused those it built for an
+    earlier row; None when the run engine built its own). ``resumed``: the attempt continued a
+    checkpoint left by an earlier one. ``score``: MV-CLIP ``{"color", "shape"}`` with ``--score``.
     """
 
     row: int
@@ -53,7 +54,7 @@ class IndexRecord:
     traceback: str = ""
     score: dict | None = None
     worker: str = ""
-    plugins_built: int = 0
+    plugins_built: int | None = 0
     resumed: bool = False
     finished: str = field(default_factory=lambda: now_iso())
     batch: str = ""

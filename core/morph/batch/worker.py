@@ -18,6 +18,7 @@ driver writes the index.
 
 from __future__ import annotations
 
+import inspect
 import os
 import socket
 import time
@@ -31,7 +32,7 @@ from .plugin_cache import PluginCache
 from .prompts import BatchRow
 from .runfolder import is_complete, has_checkpoint
 
-__all__ = ["RowTask", "RowResult", "BatchWorker"]
+__all__ = ["RowTask", "RowResult", "BatchWorker", "accepts_plugin_factory"]
 
 
 @dataclass(frozen=True)
@@ -58,7 +59,7 @@ class RowResult:
     traceback: str = ""
     score: dict | None = None
     worker: str = ""
-    plugins_built: int = 0
+    plugins_built: int | None = 0  # None: the engine built its plugins itself (no plugin_factory)
     resumed: bool = False
     already_complete: bool = False
     extra: dict = field(default_factory=dict)
@@ -69,6 +70,7 @@ class BatchWorker:
 
     def __init__(self) -> None:
         self.plugins = PluginCache()
+        self._engine_built_plugins = False
 
     def identity(self) -> str:
         """``host:pid`` of the process running the rows."""
@@ -77,6 +79,7 @@ class BatchWorker:
     def run_row(self, task: RowTask) -> RowResult:
         started = time.perf_counter()
         built_before = self.plugins.built
+        self._engine_built_plugins = False
         result = RowResult(status="failed", worker=self.identity())
         try:
             if is_complete(task.folder):
@@ -100,6 +103,8 @@ class BatchWorker:
                 result.traceback = traceback.format_exc()
         result.time_s = time.perf_counter() - started
         result.plugins_built = self.plugins.built - built_before
+        if self._engine_built_plugins:
+            result.plugins_built = None
         return result
 
     def _score(self, task: RowTask) -> dict:
@@ -113,18 +118,30 @@ class BatchWorker:
 
     def _run(self, config: DictConfig, folder: Path) -> bool:
         """Run the engine into ``folder``; returns True when it resumed a checkpoint."""
-        from ..errors import CheckpointError
+        from ..errors import CheckpointError, ConfigError
 
         if folder.exists() and has_checkpoint(folder):
             try:
                 self._engine(config, resume=True, overwrite=False)
                 return True
-            except CheckpointError:
-                pass  # unreadable checkpoint of a killed attempt: start the row again
+            except (CheckpointError, ConfigError):
+                pass  # an unreadable checkpoint, or one of other settings: start the row again
         self._engine(config, resume=False, overwrite=folder.exists())
         return False
 
     def _engine(self, config: DictConfig, resume: bool, overwrite: bool) -> Path:
         from ..run.engine import run
 
-        return run(config, resume=resume, overwrite=overwrite, progress=False, plugins=self.plugins)
+        if accepts_plugin_factory(run):
+            return run(config, resume=resume, overwrite=overwrite, progress=False, plugin_factory=self.plugins)
+        self._engine_built_plugins = True
+        return run(config, resume=resume, overwrite=overwrite, progress=False)
+
+
+def accepts_plugin_factory(run) -> bool:
+    """Whether the engine's ``run`` takes ``plugin_factory`` (a ``create_plugin`` stand-in).
+
+    With it, a worker's plugins (and their weights) are built once and reused for every row;
+    without it the engine builds them for each row, which is correct, only slower.
+    """
+    return "plugin_factory" in inspect.signature(run).parameters

@@ -7,7 +7,8 @@ comma-separated list), with its default config:
   the prior is built from its source (the body prior samples its shapes through anny). Third-
   party caches stay where they are — anny's own (``ANNY_CACHE_DIR``), whose first fill (about a
   minute and ~0.9 GB of MakeHuman data, once per installation) is not part of our build and is
-  not measured here; the time anny takes to load from it is reported as ``anny_load_s``.
+  not measured here. For a plugin with a sampler, ``sample_2_shapes_s`` is the sampler's fixed
+  cost (for body: loading anny from its cache).
 * ``warm``: a second fresh process constructs it again from that cache; ``imports_anny`` tells
   whether the cached load touched anny (it must not).
 * ``fwd_bwd``: in this process, box activation -> ``vertices`` -> weighted sum -> backward for
@@ -36,25 +37,26 @@ from morph.registry import get_plugin_class
 imported = time.perf_counter()
 cls = get_plugin_class("geometry", {name!r})
 prior = cls(cls.Config())
-done = time.perf_counter()
-metadata = getattr(getattr(prior, "model", None), "metadata", None) or {{}}
-print(json.dumps({{"import_s": round(imported - start, 3), "construct_s": round(done - imported, 3),
-                  "imports_anny": "anny" in sys.modules, "build_seconds": metadata.get("build_seconds"),
-                  "anny_load_s": metadata.get("anny_load_seconds")}}))
+print(json.dumps({{"import_s": round(imported - start, 3), "construct_s": round(time.perf_counter() - imported, 3),
+                  "imports_anny": "anny" in sys.modules}}))
+"""
+_SAMPLE = """
+import json, time
+from morph.registry import get_plugin_class
+cls = get_plugin_class("geometry", {name!r})
+start = time.perf_counter()
+cls.sample_shapes(2, 0)
+print(json.dumps({{"sample_2_shapes_s": round(time.perf_counter() - start, 3)}}))
 """
 
 
-def _construct_in_subprocess(name: str, cache: str, cold: bool) -> dict:
+def _subprocess_json(code: str, cache: str) -> dict:
     env = {**os.environ, "MORPH_CACHE_DIR": cache}
-    result = subprocess.run([sys.executable, "-c", _LOAD.format(name=name)], capture_output=True, text=True,
-                            env=env, timeout=1800)
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=1800)
     if result.returncode != 0:
         lines = [line for line in result.stderr.strip().splitlines() if line.strip()]
         return {"error": lines[-1] if lines else f"exit code {result.returncode}"}
-    report = json.loads(result.stdout.strip().splitlines()[-1])
-    for key in (("imports_anny",) if cold else ("build_seconds", "anny_load_s")):
-        report.pop(key)  # the build's record belongs to the cold run; anny matters for the warm one
-    return report
+    return json.loads(result.stdout.strip().splitlines()[-1])
 
 
 def _fwd_bwd(prior, batch: int, repeats: int) -> dict:
@@ -76,16 +78,19 @@ def _fwd_bwd(prior, batch: int, repeats: int) -> dict:
 
 def _bench_geometry(name: str, quick: bool) -> dict:
     with tempfile.TemporaryDirectory(prefix="morph-bench-prior-") as cache:
-        cold = _construct_in_subprocess(name, cache, cold=True)
+        cold = _subprocess_json(_LOAD.format(name=name), cache)
         if "error" in cold:
             return {"status": "skipped", "error": cold["error"]}
-        warm = _construct_in_subprocess(name, cache, cold=False)
+        cold.pop("imports_anny")
+        warm = _subprocess_json(_LOAD.format(name=name), cache)
         from ..registry import get_plugin_class
 
+        cls = get_plugin_class("geometry", name)
+        if hasattr(cls, "sample_shapes"):  # the fixed cost of a sampler (anny's load for body)
+            cold.update(_subprocess_json(_SAMPLE.format(name=name), cache))
         previous = os.environ.get("MORPH_CACHE_DIR")
         os.environ["MORPH_CACHE_DIR"] = cache
         try:
-            cls = get_plugin_class("geometry", name)
             prior = cls(cls.Config())
         finally:
             if previous is None:

@@ -9,10 +9,10 @@ from .gltf_read import GlbContents, GlbPrimitive, accessor_array, read_glb
 from .images import encode_png, read_png, texture_filename, to_uint8_rgb, write_png
 from .skin import skin_influence_sets
 from .obj import ObjMesh, read_obj, write_obj
-from .udim import gltf_to_morph, morph_to_gltf, polygon_tiles
+from .udim import gltf_to_morph, morph_to_gltf, polygon_tiles, used_tiles
 from .validate import error_messages, validate_gltf, validator_unavailable_reason
 
 __all__ = ["write_obj", "read_obj", "ObjMesh", "write_glb", "skin_influence_sets", "read_glb", "GlbContents",
            "GlbPrimitive", "accessor_array", "write_png", "read_png",
-           "encode_png", "to_uint8_rgb", "texture_filename", "polygon_tiles", "morph_to_gltf", "gltf_to_morph",
+           "encode_png", "to_uint8_rgb", "texture_filename", "polygon_tiles", "used_tiles", "morph_to_gltf", "gltf_to_morph",
            "validate_gltf", "error_messages", "validator_unavailable_reason"]

@@ -61,6 +61,6 @@ def read_png(path: str | Path) -> np.ndarray:
 
     try:
         with Image.open(path) as image:
-            return np.asarray(image.convert("RGB"), dtype=np.uint8)
+            return np.array(image.convert("RGB"), dtype=np.uint8)  # a writable copy
     except (OSError, UnidentifiedImageError) as exc:
         raise MorphError(f"cannot read image {path}: {exc}; the file is damaged or not a PNG") from exc

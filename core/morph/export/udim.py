@@ -13,7 +13,7 @@ import numpy as np
 
 from ..types import MeshTopology
 
-__all__ = ["as_numpy", "polygon_tiles", "tile_origin", "morph_to_gltf", "gltf_to_morph", "MORPH_TO_Y_UP"]
+__all__ = ["as_numpy", "polygon_tiles", "used_tiles", "tile_origin", "morph_to_gltf", "gltf_to_morph", "MORPH_TO_Y_UP"]
 
 #: rotation taking morph world (z-up, front −y) to a y-up frame whose front faces +z
 #: (glTF's convention, and what OBJ importers assume): (x, y, z) -> (x, z, −y).
@@ -53,3 +53,8 @@ def polygon_tiles(topology: MeshTopology) -> np.ndarray:
     centroid /= sizes[:, None]
     floor = np.floor(centroid).astype(np.int64)
     return 1001 + floor[:, 0] + 10 * floor[:, 1]
+
+
+def used_tiles(topology: MeshTopology) -> list[int]:
+    """Sorted UDIM tiles the polygons use (by centroid, as the exporters assign them)."""
+    return sorted(set(int(tile) for tile in polygon_tiles(topology)))

@@ -2,7 +2,7 @@
 
 from .box import box_activation, box_inverse, z_init
 from .build import BASES, ShapeSet, build_linear_model, build_prior, project_shapes, reconstruction_error
-from .file import FORMAT_VERSION, LinearModel, file_sha256, load_prior, save_prior
+from .file import FORMAT_VERSION, LinearModel, file_sha256, load_prior, prior_digest, save_prior
 from .info import describe_model, describe_prior, prior_info
 from .linear import LinearPrior
 from .obj_io import ObjMesh, read_obj, read_obj_vertices
@@ -11,7 +11,7 @@ from .progress import ProgressCallback, no_progress, rich_progress
 from .sources import fetch_prior, load_shape_source, shapes_from_obj_folder, shapes_from_sampler
 
 __all__ = ["box_activation", "box_inverse", "z_init", "FORMAT_VERSION", "LinearModel", "file_sha256",
-           "load_prior", "save_prior", "LinearPrior", "BASES", "ShapeSet", "build_linear_model",
+           "load_prior", "save_prior", "prior_digest", "LinearPrior", "BASES", "ShapeSet", "build_linear_model",
            "build_prior", "project_shapes", "reconstruction_error", "describe_model", "describe_prior",
            "prior_info", "ObjMesh", "read_obj", "read_obj_vertices", "topology_from_polygons",
            "triangulate_polygons", "ProgressCallback", "no_progress", "rich_progress", "fetch_prior",

@@ -18,9 +18,13 @@ Layout (tensors, all little-endian, CPU):
     expression_deltas   [E, N, 3] float32 optional
     group.<name>        [n]     int64     vertex groups
 
-The safetensors header metadata holds ``format`` = "morph-prior", ``format_version`` and
+The safetensors header metadata holds ``format`` = "morph-prior", ``format_version``,
 ``json``: name, source, sampler, seed, explained_variance, basis_units, joint names/parents,
-expression names and anything else the builder records.
+expression names and anything else the builder records, and ``content_sha256``: a digest of
+the tensors and that JSON. The file's own bytes are not reproducible (safetensors writes its
+header keys in hash-map order), so the content digest is what identifies a prior: the same
+build gives the same digest on every machine. ``load_prior`` puts it in
+``metadata["content_sha256"]``.
 """
 
 from __future__ import annotations
@@ -36,7 +40,7 @@ from ..atomic import atomic_path
 from ..errors import PriorFileError
 from ..types import MeshTopology
 
-__all__ = ["FORMAT", "FORMAT_VERSION", "LinearModel", "save_prior", "load_prior", "file_sha256"]
+__all__ = ["FORMAT", "FORMAT_VERSION", "LinearModel", "save_prior", "load_prior", "file_sha256", "prior_digest"]
 
 FORMAT = "morph-prior"
 FORMAT_VERSION = 1
@@ -76,6 +80,22 @@ def file_sha256(path: str | Path) -> str:
     return digest.hexdigest()
 
 
+def _content_sha256(tensors: dict[str, torch.Tensor], info_json: str) -> str:
+    digest = hashlib.sha256()
+    for name in sorted(tensors):
+        tensor = tensors[name]
+        digest.update(f"{name}:{tensor.dtype}:{tuple(tensor.shape)}".encode())
+        digest.update(tensor.numpy().tobytes())
+    digest.update(info_json.encode())
+    return digest.hexdigest()
+
+
+def prior_digest(path: str | Path, model: LinearModel | None = None) -> str:
+    """The content digest of a prior file (its ``content_sha256``; the file hash for older files)."""
+    stored = (model.metadata if model is not None else load_prior(path).metadata).get("content_sha256")
+    return stored or file_sha256(path)
+
+
 def save_prior(path: str | Path, model: LinearModel) -> Path:
     """Write ``model`` atomically to ``path`` (``.safetensors``)."""
     from safetensors.torch import save_file
@@ -90,10 +110,12 @@ def save_prior(path: str | Path, model: LinearModel) -> Path:
     tensors.update({f"group.{k}": v for k, v in topo.vertex_groups.items()})
     # clone: safetensors refuses tensors that share storage (e.g. a group sliced from another)
     tensors = {k: v.detach().cpu().contiguous().clone() for k, v in tensors.items()}
-    info = dict(model.metadata)
+    info = {k: v for k, v in model.metadata.items() if k != "content_sha256"}
     info.update(joint_names=list(topo.joint_names), joint_parents=list(topo.joint_parents),
                 expression_names=list(topo.expression_names), num_vertices=topo.num_vertices)
-    header = {"format": FORMAT, "format_version": str(FORMAT_VERSION), "json": json.dumps(info)}
+    info_json = json.dumps(info, sort_keys=True)
+    header = {"format": FORMAT, "format_version": str(FORMAT_VERSION), "json": info_json,
+              "content_sha256": _content_sha256(tensors, info_json)}
     path = Path(path)
     with atomic_path(path) as tmp:
         save_file(tensors, str(tmp), metadata=header)
@@ -131,6 +153,8 @@ def load_prior(path: str | Path) -> LinearModel:
     if missing:
         raise PriorFileError(f"{path} lacks {', '.join(missing)}; it was not written by "
                              f"`morph prior build` (or is damaged): rebuild it")
+    if "content_sha256" in header:
+        info["content_sha256"] = header["content_sha256"]
     groups = {k[len("group."):]: v for k, v in tensors.items() if k.startswith("group.")}
     topology = MeshTopology(
         **{name: tensors[name] for name in _TOPOLOGY_FIELDS},

@@ -10,12 +10,12 @@ from pathlib import Path
 
 import torch
 
-from .file import LinearModel, file_sha256, load_prior
+from .file import LinearModel, load_prior, prior_digest
 
 __all__ = ["prior_info", "describe_prior", "describe_model"]
 
 _METADATA_KEYS = ("name", "source", "sampler", "seed", "num_shapes", "basis", "basis_units",
-                  "train_reconstruction_rms_m", "build_seconds")
+                  "train_reconstruction_rms_m")
 
 
 def _components_for(ratios: list[float], fraction: float) -> int | None:
@@ -81,8 +81,9 @@ def prior_info(name_or_path: str) -> dict:
     """A prior file path, or the name of a geometry plugin (constructed with its default config)."""
     path = Path(name_or_path)
     if path.suffix == ".safetensors" or path.is_file():
-        info = describe_model(load_prior(path))
-        info.update(path=str(path.resolve()), sha256=file_sha256(path),
+        model = load_prior(path)
+        info = describe_model(model)
+        info.update(path=str(path.resolve()), content_sha256=prior_digest(path, model),
                     file_mb=round(path.stat().st_size / 2**20, 2))
         return info
     from ..registry import get_plugin_class

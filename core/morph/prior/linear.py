@@ -13,7 +13,7 @@ from typing import ClassVar
 import torch
 
 from ..errors import ConfigError
-from .file import LinearModel, file_sha256, load_prior
+from .file import LinearModel, load_prior, prior_digest
 
 __all__ = ["LinearPrior", "LinearPriorConfig"]
 
@@ -55,14 +55,16 @@ class LinearPrior:
 
     @classmethod
     def from_file(cls, path, config=None) -> "LinearPrior":
-        return cls(config, model=load_prior(path), version=file_sha256(path)[:16])
+        model = load_prior(path)
+        return cls(config, model=model, version=prior_digest(path, model)[:16])
 
     def load_model(self, config) -> tuple[LinearModel, str]:
         path = getattr(config, "path", "")
         if not path:
             raise ConfigError(f"{type(self).__name__} needs a prior file: set its path "
                               f"(geometry.path=...), or the plugin must implement load_model")
-        return load_prior(path), file_sha256(path)[:16]
+        model = load_prior(path)
+        return model, prior_digest(path, model)[:16]
 
     def to(self, device) -> "LinearPrior":
         self._mean, self._basis = self._mean.to(device), self._basis.to(device)

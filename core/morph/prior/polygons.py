@@ -39,7 +39,8 @@ def triangulate_polygons(polygon_sizes: torch.Tensor) -> tuple[torch.Tensor, tor
     tri_second = torch.stack([first[quads], first[quads] + 2, first[quads] + 3], dim=1)  # (0, 2, 3)
     corners = torch.cat([tri_first, tri_second])
     owner = torch.cat([polygons, quads])
-    order = torch.argsort(owner * 2 + torch.cat([torch.zeros(len(polygons)), torch.ones(len(quads))]).long())
+    second = torch.cat([torch.zeros(len(polygons), dtype=torch.int64), torch.ones(len(quads), dtype=torch.int64)])
+    order = torch.argsort(owner * 2 + second)  # a polygon's triangles stay together, in polygon order
     return corners[order], owner[order]
 
 

@@ -27,7 +27,7 @@ def rich_progress(transient: bool = False) -> Iterator[ProgressCallback]:
                                TimeElapsedColumn, TimeRemainingColumn)
 
     columns = (SpinnerColumn(), TextColumn("{task.description}"), BarColumn(bar_width=24), MofNCompleteColumn(),
-               TimeElapsedColumn(), TextColumn("eta"), TimeRemainingColumn())
+               TimeElapsedColumn(), TimeRemainingColumn())
     tasks: dict[str, int] = {}
     with Progress(*columns, console=Console(stderr=True), transient=transient) as bar:
         def report(stage: str, done: int, total: int) -> None:

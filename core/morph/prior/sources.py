@@ -101,8 +101,8 @@ def shapes_from_sampler(name: str, num_shapes: int | None = None, seed: int | No
     if sampler is None:
         raise PluginError(f"geometry plugin {name!r} has no sampler (a classmethod "
                           f"sample_shapes(num_shapes, seed)); build from a folder of OBJ files instead")
-    defaults = {f.name: f.default for f in dataclasses.fields(cls.Config)} if dataclasses.is_dataclass(
-        cls.Config) else {}
+    config = getattr(cls, "Config", None)
+    defaults = {f.name: f.default for f in dataclasses.fields(config)} if dataclasses.is_dataclass(config) else {}
     num_shapes = int(num_shapes if num_shapes is not None else defaults.get("num_shapes", DEFAULT_NUM_SHAPES))
     seed = int(seed if seed is not None else defaults.get("seed", 0))
     if num_shapes < 2:

@@ -33,8 +33,10 @@ class RunConfig:
     reference: str = ""  # reconstruction: folder of reference views + cameras.json
     seed: int = 0
     device: str = "auto"  # "auto" | "cpu" | "cuda" | "cuda:N"
+    deterministic: str = "auto"  # torch's deterministic kernels: "auto" (CPU only), "on", "off"
     output: str = ""  # default: runs/<prompt slug>
     checkpoint_every: int = 500
+    keep_checkpoint: bool = False  # keep checkpoint.pt after the outputs are written (to extend the run later)
     preview_every: int = 250
     preview_resolution: int = 128  # side of each view in preview/ contact sheets
     texture_resolution: int = 1024
@@ -49,4 +51,4 @@ class RunConfig:
 #: keys that may differ between a run and its ``--resume`` without changing its result
 RESUMABLE_KEYS = ("optim.iterations", "run.checkpoint_every", "run.preview_every",
                   "run.preview_resolution", "run.output", "run.max_consecutive_skipped",
-                  "run.texture_resolution", "run.turntable_resolution")
+                  "run.texture_resolution", "run.turntable_resolution", "run.keep_checkpoint")

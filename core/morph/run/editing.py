@@ -1,4 +1,4 @@
-"""Editing finished runs (thesis §5.4): set coefficients by name, or swap textures between runs.
+"""Working on finished runs (thesis §5.4): set coefficients by name, swap textures, render a turntable.
 
 Every output of a prior shares its UV layout, so textures survive a shape edit and move between
 runs of the same prior. Both operations rebuild the prior from the registry, write a complete
@@ -11,7 +11,11 @@ failure never leaves a half-written output.
 * ``swap_texture``: run A's shape with run B's textures (and B's field); both must come from
   the same prior.
 
-Neither re-renders ``turntable.png`` (that needs a renderer): ``morph render NEW`` draws it.
+* ``render_run``: the turntable contact sheet of a run (front, left, back, right; albedo·shading
+  above, shading alone below) through ``morph.render.turntable_sheet``.
+
+``edit_run`` and ``swap_texture`` do not render (that needs a renderer): ``render_run`` on the
+new folder draws its ``turntable.png``.
 """
 
 from __future__ import annotations
@@ -27,10 +31,11 @@ import torch
 
 from ..atomic import atomic_directory
 from ..errors import ConfigError, MorphError, TopologyMismatchError
+from ..export.udim import used_tiles
 from ..prior import box_inverse
-from .outputs import RunRecord, load_run, rebuild_prior, write_run_outputs
+from .outputs import RunRecord, load_run, rebuild_prior, record_file, write_run_outputs
 
-__all__ = ["edit_run", "swap_texture", "parse_set_values", "EditResult", "CoefficientChange"]
+__all__ = ["edit_run", "swap_texture", "render_run", "parse_set_values", "EditResult", "CoefficientChange"]
 
 _NAME = re.compile(r"^pc(\d+)$")
 
@@ -137,7 +142,7 @@ def swap_texture(a: str | Path | RunRecord, b: str | Path | RunRecord, output: s
                       f"{shape.prior_name!r} ({shape.prior_version} vs {look.prior_version}); the UV layout is "
                       f"assumed unchanged", stacklevel=2)
     prior = rebuild_prior(shape)
-    missing = [tile for tile in prior.topology.udim_tiles if tile not in look.textures]
+    missing = [tile for tile in used_tiles(prior.topology) if tile not in look.textures]
     if missing:
         raise MorphError(f"{look.folder} has no textures for UDIM tiles {missing} that prior "
                          f"{shape.prior_name!r} uses; is textures/ complete?")
@@ -147,3 +152,45 @@ def swap_texture(a: str | Path | RunRecord, b: str | Path | RunRecord, output: s
         write_run_outputs(tmp, prior, shape.coefficients, shape.z, look.textures, field_state, shape.config,
                           shape.lock, prior_name=shape.prior_name, provenance=provenance)
     return Path(output)
+
+
+def _renderer(record: RunRecord, name: str | None):
+    """The renderer plugin ``name``, else the run's, else ``torch``, with the run's settings when they apply."""
+    from ..config import plugin_config
+    from ..registry import get_plugin_class
+
+    section = record.config.get("renderer") if record.config is not None else None
+    name = name or (section.get("name") if section is not None else None) or "torch"
+    cls = get_plugin_class("renderer", name)
+    if section is not None and section.get("name") == name:
+        return cls(plugin_config(record.config, "renderer"))
+    return cls(cls.Config())
+
+
+def render_run(run: str | Path | RunRecord, output: str | Path | None = None, renderer: str | None = None,
+               size: int | None = None) -> Path:
+    """Render a run's turntable sheet (4·size × 2·size PNG) to ``output`` (default ``RUN/turntable.png``).
+
+    ``size``: side of each view; default the run's ``run.turntable_resolution``, else 256.
+    Writing into the run folder updates its ``run.json`` so the folder stays complete.
+    """
+    from ..export import write_png
+    from ..render.frame import TextureAlbedo
+    from ..render.turntable import turntable_sheet
+
+    record = _load(run)
+    prior = rebuild_prior(record)
+    if size is None:
+        section = record.config.get("run") if record.config is not None else None
+        size = int(section.get("turntable_resolution", 256)) if section is not None else 256
+    if size < 8:
+        raise ConfigError(f"turntable size {size} is too small; use at least 8 pixels per view")
+    with torch.no_grad():
+        verts_world = prior.vertices(record.coefficients[None].to(prior.bounds[0].device))[0]
+    albedo = TextureAlbedo.from_topology(prior.topology, record.textures) if record.textures else None
+    sheet = turntable_sheet(verts_world, prior.topology, _renderer(record, renderer), albedo, size)
+    output = Path(output) if output is not None else record.folder / "turntable.png"
+    write_png(output, sheet)
+    if output.resolve().parent == record.folder.resolve():
+        record_file(record.folder, output.name)
+    return output

@@ -37,9 +37,9 @@ import torch
 from ..atomic import atomic_path, write_bytes, write_json, write_text
 from ..errors import MorphError, TopologyMismatchError
 from ..export import encode_png, read_png, texture_filename, write_glb, write_obj
-from ..export.udim import as_numpy
+from ..export.udim import as_numpy, used_tiles
 
-__all__ = ["write_run_outputs", "load_run", "rebuild_prior", "RunRecord", "plugins_lock", "prior_joints",
+__all__ = ["write_run_outputs", "load_run", "rebuild_prior", "RunRecord", "plugins_lock", "prior_joints", "record_file",
            "component_names", "RUN_MARKER", "RUN_FORMAT", "RUN_FORMAT_VERSION"]
 
 RUN_MARKER = "run.json"
@@ -123,7 +123,7 @@ def write_run_outputs(folder: str | Path, prior: Any, coefficients: Any, z: Any,
     if prior_name is None:
         selected = config.get("geometry", {}).get("name") if config is not None else None
         prior_name = str(selected or prior.name)
-    tiles = topology.udim_tiles
+    tiles = used_tiles(topology)
     pngs = {}
     if textures is not None:
         missing = [tile for tile in tiles if tile not in textures]
@@ -167,6 +167,23 @@ def write_run_outputs(folder: str | Path, prior: Any, coefficients: Any, z: Any,
         manifest["provenance"] = provenance
     write_json(folder / RUN_MARKER, manifest)
     return folder
+
+
+def record_file(folder: str | Path, relative: str) -> None:
+    """Add (or refresh) one file in a complete folder's ``run.json`` after it was (re)written.
+
+    Without it a re-rendered ``turntable.png`` would no longer match the recorded size and the
+    folder would read as damaged. Folders without a marker are left alone (still incomplete).
+    """
+    folder = Path(folder)
+    marker = folder / RUN_MARKER
+    if not marker.is_file():
+        return
+    manifest = _read_json(marker, "the completion marker")
+    path = folder / relative
+    manifest.setdefault("files", {})[Path(relative).as_posix()] = {"bytes": path.stat().st_size,
+                                                                   "sha256": _sha256(path)}
+    write_json(marker, manifest)
 
 
 @dataclass

@@ -10,13 +10,16 @@ bit-identically needs all of them, so :func:`capture` / :func:`restore` cover al
 
 from __future__ import annotations
 
+import contextlib
 import random
 from dataclasses import dataclass
+from typing import Iterator
 
 import numpy as np
 import torch
 
-__all__ = ["RunGenerators", "seed_everything", "capture", "restore"]
+__all__ = ["RunGenerators", "seed_everything", "capture", "restore", "deterministic_algorithms",
+           "wants_determinism"]
 
 
 @dataclass
@@ -85,3 +88,24 @@ def _python_state() -> dict:
 def _set_python_state(state: dict) -> None:
     internal = tuple(int(v) for v in state["internal"].tolist())
     random.setstate((state["version"], internal, state["gauss"]))
+
+
+def wants_determinism(setting: str, device: torch.device) -> bool:
+    """``run.deterministic``: "auto" (on for the CPU, off for CUDA, where it costs speed), "on" or "off"."""
+    from ..errors import ConfigError
+
+    if setting not in ("auto", "on", "off"):
+        raise ConfigError(f"run.deterministic={setting!r} is not one of auto, on, off")
+    return setting == "on" or (setting == "auto" and device.type == "cpu")
+
+
+@contextlib.contextmanager
+def deterministic_algorithms(enabled: bool) -> Iterator[None]:
+    """Use torch's deterministic kernels inside the block (warning, not failing, where none exists)."""
+    before = torch.are_deterministic_algorithms_enabled(), torch.is_deterministic_algorithms_warn_only_enabled()
+    if enabled:
+        torch.use_deterministic_algorithms(True, warn_only=True)
+    try:
+        yield
+    finally:
+        torch.use_deterministic_algorithms(before[0], warn_only=before[1])

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
 
+import numpy as np
 import torch
 
 from ..errors import ConfigError, MorphError
@@ -88,7 +89,8 @@ def load_scoring_input(path: str | Path, up: str = "y") -> ScoringInput:
         if not record.textures:
             raise MorphError(f"run {path} has no baked textures (textures/albedo.<UDIM>.png); it cannot be "
                              f"scored in colour")
-        return ScoringInput("run", verts_world, prior.topology, record.textures, _run_prompt(record), "texture")
+        textures = {tile: np.array(image) for tile, image in record.textures.items()}  # writable copies for torch
+        return ScoringInput("run", verts_world, prior.topology, textures, _run_prompt(record), "texture")
     from .mesh_file import load_mesh_file
 
     mesh = load_mesh_file(path, up=up)
@@ -101,9 +103,8 @@ def render_color_and_shape(item: ScoringInput, renderer: Any, size: int = MIN_SI
     from ..render.frame import TextureAlbedo
     from ..render.turntable import turntable_views
 
-    albedo = TextureAlbedo(item.textures, item.topology)
-    with torch.no_grad():
-        return turntable_views(item.verts_world, item.topology, renderer, albedo, size)
+    albedo = TextureAlbedo.from_topology(item.topology, item.textures)
+    return turntable_views(item.verts_world, item.topology, renderer, albedo, size)
 
 
 def _score_pair(metric: Any, color: torch.Tensor, shape: torch.Tensor, prompt: str) -> dict[str, float]:

@@ -59,7 +59,7 @@ class DiffusersPrior:
         tokens = self.tokenizer([prompt, negative_prompt], padding="max_length", max_length=max_length,
                                 truncation=True, return_tensors="pt")
         for text in (prompt, negative_prompt):
-            length = len(self.tokenizer(text).input_ids)
+            length = len(self.tokenizer(text, verbose=False).input_ids)
             if length > max_length:
                 warnings.warn(f"prompt has {length} tokens; the text encoder reads the first {max_length}: "
                               f"{text[:60]!r}…", stacklevel=2)

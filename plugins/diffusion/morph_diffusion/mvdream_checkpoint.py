@@ -85,14 +85,14 @@ def _load_checked(module: torch.nn.Module, converted: dict, source: dict, path: 
     mismatched = [f"{key} {tuple(converted[key].shape)} vs {tuple(value.shape)}"
                   for key, value in expected.items() if key in converted and converted[key].shape != value.shape]
     problems = []
+    if mismatched:
+        problems.append(f"shape mismatches (checkpoint vs model) {'; '.join(mismatched[:4])}")
     if missing:
         problems.append(f"missing keys (diffusers names) {', '.join(missing[:6])}"
                         + (f" and {len(missing) - 6} more" if len(missing) > 6 else ""))
     if unused:
         problems.append(f"unexpected keys {', '.join(unused[:6])}"
                         + (f" and {len(unused) - 6} more" if len(unused) > 6 else ""))
-    if mismatched:
-        problems.append(f"shape mismatches (checkpoint vs model) {'; '.join(mismatched[:4])}")
     if problems:
         raise CheckpointError(f"{path} does not match the {type(module).__name__} it should fill: "
                               f"{'; '.join(problems)}. {hint}")

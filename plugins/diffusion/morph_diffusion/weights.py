@@ -95,10 +95,16 @@ def raise_missing(prior: str, missing: list[Missing]) -> None:
     lines = [f"the {prior} diffusion prior cannot find its weights:"]
     for item in missing:
         source = item.source
-        repo = source.value if is_hub_id(source.value) else source.origin
+        hub = is_hub_id(source.value)
+        repo = source.value if hub else source.origin
         where = f"https://huggingface.co/{repo}" if repo else "the model's publisher"
         how = f"{source.flag} PATH or {source.setting}=PATH" if source.flag else f"{source.setting}=PATH"
+        if hub:
+            fix = (f"Run once with network access (the files go to the Hugging Face cache), or download them "
+                   f"and pass the local path with {how}.")
+        else:
+            fix = (f"Download them to a local path and pass it with {how}"
+                   + (f", or use the Hub id {repo} with network access." if repo else "."))
         lines.append(f"- {source.what}: {item.reason}.\n  Needed: {', '.join(source.files)} (from {where}).\n"
-                     f"  Run once with network access (files go to the Hugging Face cache), or download them "
-                     f"and pass the local path with {how}.")
+                     f"  {fix}")
     raise WeightsNotFoundError("\n".join(lines))

@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import ClassVar
@@ -26,7 +25,7 @@ from typing import ClassVar
 from morph.errors import ConfigError
 from morph.paths import cache_dir
 from morph.prior import (LinearModel, LinearPrior, ProgressCallback, ShapeSet, build_linear_model,
-                         file_sha256, load_prior, no_progress, rich_progress, save_prior)
+                         load_prior, no_progress, prior_digest, rich_progress, save_prior)
 
 __all__ = ["BodyPrior", "cached_prior_path", "build_body_prior"]
 
@@ -60,16 +59,12 @@ def cached_prior_path(config: BodyConfig) -> Path:
 
 
 def build_body_prior(config: BodyConfig, output: Path, progress: ProgressCallback = no_progress) -> LinearModel:
-    """Sample, build and write the body prior; records the build timings in its metadata."""
+    """Sample, build and write the body prior (the same content digest for the same settings)."""
     if config.num_shapes < 2 or config.num_components < 1:
         raise ConfigError(f"body prior needs num_shapes >= 2 and num_components >= 1, got "
                           f"num_shapes={config.num_shapes}, num_components={config.num_components}")
-    start = time.perf_counter()
     shapes = BodyPrior.sample_shapes(config.num_shapes, config.seed, progress=progress)
-    sampled = time.perf_counter()
     model = build_linear_model(shapes, num_components=config.num_components, name="body", progress=progress)
-    built = time.perf_counter()
-    model.metadata["build_seconds"] = {"sample": round(sampled - start, 2), "pca": round(built - sampled, 2)}
     save_prior(output, model)
     return model
 
@@ -92,7 +87,8 @@ class BodyPrior(LinearPrior):
             if config.rebuild or not path.is_file():
                 with rich_progress() as progress:
                     build_body_prior(config, path, progress)
-        return load_prior(path), file_sha256(path)[:16]
+        model = load_prior(path)
+        return model, prior_digest(path, model)[:16]
 
     @classmethod
     def sample_shapes(cls, num_shapes: int, seed: int, progress: ProgressCallback = no_progress) -> ShapeSet:

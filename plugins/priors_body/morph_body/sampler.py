@@ -29,7 +29,6 @@ from __future__ import annotations
 
 import functools
 import importlib.metadata
-import time
 
 import numpy as np
 import torch
@@ -88,30 +87,32 @@ def sample_parameters(index: int, seed: int, phenotype_labels: list[str],
     return phenotypes, np.clip(local, -1.0, 1.0)
 
 
-def _vertex_groups(model, rest_vertices: torch.Tensor) -> dict[str, torch.Tensor]:
+def _vertex_groups(model) -> dict[str, torch.Tensor]:
+    """Body parts from anny's UV segmentation; ``nose_tip``: the front-most (−y) vertex of the head
+    on MakeHuman's base mesh, so it does not depend on the sample."""
     from anny.face_segmentation import get_face_segmentation_mask
 
     faces = model.faces.long()
     groups = {name: torch.unique(faces[get_face_segmentation_mask(model, labels)])
               for name, labels in GROUP_LABELS.items()}
     head = groups["head"]
-    groups["nose_tip"] = head[rest_vertices[head, 1].argmin()].reshape(1).clone()  # most −y point of the head
+    groups["nose_tip"] = head[model.template_vertices[head, 1].argmin()].reshape(1).clone()
     return groups
 
 
-def _topology(model, rest_vertices: torch.Tensor):
+def _topology(model):
     faces = model.faces.long()
-    weights = model.vertex_bone_weights.float()
-    weights = weights / weights.sum(dim=1, keepdim=True)
-    joints = torch.where(weights > 0, model.vertex_bone_indices.long(), torch.zeros_like(model.vertex_bone_indices))
+    weights = model.vertex_bone_weights.double()
+    weights = (weights / weights.sum(dim=1, keepdim=True)).float()  # rows sum to 1 in float32
+    joints = torch.where(weights > 0, model.vertex_bone_indices.long(), 0)  # padding slots -> joint 0, weight 0
     expressions = [i for i, label in enumerate(model.blendshape_labels) if label.startswith("facial_action:")]
     return topology_from_polygons(
         polygon_sizes=torch.full((faces.shape[0],), faces.shape[1], dtype=torch.int64),
         polygon_vertices=faces.reshape(-1), uvs=model.texture_coordinates.float(),
         polygon_uvs=model.face_texture_coordinate_indices.long().reshape(-1),
         num_vertices=model.template_vertices.shape[0],
-        vertex_groups=_vertex_groups(model, rest_vertices),
-        skin_joints=joints, skin_weights=weights.float(),
+        vertex_groups=_vertex_groups(model),
+        skin_joints=joints, skin_weights=weights,
         joint_names=tuple(model.bone_labels), joint_parents=tuple(int(p) for p in model.bone_parents),
         expression_names=tuple(model.facial_action_labels),
         expression_deltas=model.blendshapes[expressions].float())
@@ -121,9 +122,7 @@ def sample_shapes(num_shapes: int, seed: int, progress: ProgressCallback = no_pr
     """Sample ``num_shapes`` adult bodies (see the module doc) with the template's attributes."""
     stage = "anny: loading MakeHuman data (first time ~1 min)"
     progress(stage, 0, 0)
-    start = time.perf_counter()
     model = anny_model()
-    anny_seconds = time.perf_counter() - start
     progress(stage, 1, 1)
     params = [sample_parameters(i, seed, model.phenotype_labels, model.local_change_labels)
               for i in range(num_shapes)]
@@ -143,10 +142,10 @@ def sample_shapes(num_shapes: int, seed: int, progress: ProgressCallback = no_pr
             vertices[start:start + len(chunk)] = rest - offset
             joints[start:start + len(chunk)] = out["rest_bone_poses"][..., :3, 3].double() - offset
             progress(stage, start + len(chunk), num_shapes)
-    topology = _topology(model, vertices.mean(dim=0))
+    topology = _topology(model)
     return ShapeSet(vertices=vertices, topology=topology, joints=joints,
                     names=tuple(f"body seed {seed} #{i}" for i in range(num_shapes)),
                     metadata={"source": f"MakeHuman via anny {anny_version()}", "sampler": "body",
                               "sampler_version": SAMPLER_VERSION, "seed": seed,
-                              "anny_settings": ANNY_SETTINGS, "anny_load_seconds": round(anny_seconds, 2),
+                              "anny_settings": ANNY_SETTINGS,
                               "local_change_sigma": LOCAL_CHANGE_SIGMA, "age_range": list(AGE_RANGE)})

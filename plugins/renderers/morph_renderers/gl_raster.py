@@ -50,6 +50,7 @@ class ModernGLRenderer:
     class Config:
         backend: str = "egl"
         device_index: int = 0  # EGL device (GPU) to use where several exist
+        libegl: str = ""  # EGL library to load (e.g. "libEGL_nvidia.so.0"); empty: the system's libEGL
 
     def __init__(self, config: "ModernGLRenderer.Config | None" = None):
         self.config = config or self.Config()
@@ -75,6 +76,8 @@ class ModernGLRenderer:
         kwargs = {"backend": self.config.backend}
         if self.config.device_index:
             kwargs["device_index"] = self.config.device_index
+        if self.config.libegl:
+            kwargs["libegl"] = self.config.libegl
         try:
             ctx = moderngl.create_standalone_context(require=330, **kwargs)
         except Exception as error:  # glcontext raises bare Exceptions for missing libraries

@@ -126,12 +126,12 @@ def _run(code: str, cache) -> subprocess.CompletedProcess:
 
 def test_cached_load_is_quick_and_never_imports_anny(body_prior, body_cache_dir):
     code = ("import json, sys, time; start = time.perf_counter(); from morph_body.prior import BodyPrior; "
-            "prior = BodyPrior(); print(json.dumps({'anny': 'anny' in sys.modules, "
-            "'seconds': time.perf_counter() - start, 'version': prior.version}))")
+            "imported = time.perf_counter(); prior = BodyPrior(); print(json.dumps({'anny': 'anny' in sys.modules, "
+            "'import_s': imported - start, 'load_s': time.perf_counter() - imported, 'version': prior.version}))")
     result = _run(code, body_cache_dir)
     assert result.returncode == 0, result.stderr
     report = json.loads(result.stdout)
-    print(f"\ncached body prior load: {report['seconds']:.3f} s")
+    print(f"\ncached body prior: import (torch, morph) {report['import_s']:.2f} s, load {report['load_s']:.3f} s")
     assert report["anny"] is False and report["version"] == body_prior.version
 
 
@@ -157,7 +157,7 @@ def test_small_builds_are_reproducible(small_body_prior, body_cache_dir):
         patch.setenv("MORPH_CACHE_DIR", str(body_cache_dir))
         rebuilt = BodyPrior(BodyPrior.Config(rebuild=True, **SMALL))
     assert torch.equal(rebuilt.model.basis, small_body_prior.model.basis)
-    assert torch.equal(rebuilt.model.lower, small_body_prior.model.lower)
+    assert rebuilt.version == small_body_prior.version  # the same file, byte for byte
 
 
 def test_sampler_prefix_and_seed(small_body_prior):

@@ -27,6 +27,11 @@ def base_outputs(sd15_prior, noisy_latents):
     return _outputs(sd15_prior, noisy_latents)
 
 
+@pytest.fixture(scope="module")
+def kohya_outputs(tiny_models, noisy_latents):
+    return _outputs(_lora(tiny_models, [tiny_models.lora_kohya]), noisy_latents)
+
+
 def test_lora_changes_the_output_and_unfusing_restores_it_bit_for_bit(tiny_models, base_outputs,
                                                                       noisy_latents) -> None:
     prior = _lora(tiny_models, [tiny_models.lora_kohya])
@@ -43,18 +48,17 @@ def test_lora_changes_the_output_and_unfusing_restores_it_bit_for_bit(tiny_model
         assert torch.equal(restored, base), "unfuse + unload did not restore the base model bit for bit"
 
 
-def test_kohya_and_peft_files_of_one_lora_give_the_same_output(tiny_models, noisy_latents) -> None:
-    kohya = _outputs(_lora(tiny_models, [tiny_models.lora_kohya]), noisy_latents)
+def test_kohya_and_peft_files_of_one_lora_give_the_same_output(tiny_models, kohya_outputs, noisy_latents) -> None:
     peft = _outputs(_lora(tiny_models, [tiny_models.lora_peft]), noisy_latents)
-    for a, b in zip(kohya, peft):
+    for a, b in zip(kohya_outputs, peft):
         assert torch.allclose(a, b, rtol=1e-5, atol=1e-6)
 
 
-def test_weights_scale_and_compose(tiny_models, base_outputs, noisy_latents) -> None:
+def test_weights_scale_and_compose(tiny_models, base_outputs, kohya_outputs, noisy_latents) -> None:
     off = _outputs(_lora(tiny_models, [tiny_models.lora_kohya], [0.0], fuse=False), noisy_latents)
     for a, b in zip(off, base_outputs):
         assert torch.allclose(a, b, atol=1e-6), "weight 0 should leave the base model"
-    full = _outputs(_lora(tiny_models, [tiny_models.lora_kohya], [1.0]), noisy_latents)
+    full = kohya_outputs
     halves = _outputs(_lora(tiny_models, [tiny_models.lora_kohya, tiny_models.lora_peft], [0.5, 0.5]), noisy_latents)
     # The same LoRA twice at 0.5 adds the same delta to every layer as once at 1.0.
     for a, b in zip(halves, full):

@@ -1,0 +1,231 @@
+"""``morph run``: optimise a prior's coefficients and an albedo field, then write the run folder.
+
+    run(config) ─► folder checks ─► session (plugins, objective, state) ─► config.yaml, plugins.lock.json
+        ─► steps (log.jsonl, progress, preview/ sheets, checkpoint.pt) ─► bake textures, turntable
+        ─► write_run_outputs (OBJ+MTL, textures, GLB, coefficients.json, field.pt, …, run.json last)
+
+Defaults are the thesis recipe (§5.1; see ``morph.run.config`` and DIFFUSION.md). Long runs:
+
+* a step with a non-finite loss or gradient is skipped and counted, never applied; after
+  ``run.max_consecutive_skipped`` skipped steps in a row the run stops with ``RunError``;
+* ``checkpoint.pt`` is written every ``run.checkpoint_every`` steps, after the last step and on
+  Ctrl-C (the step in progress is finished first; a second Ctrl-C stops at once), then the
+  ``KeyboardInterrupt`` goes on to the CLI (exit code 130);
+* ``resume=True`` continues from the checkpoint with every random state restored, so on the CPU
+  the result is bit-identical to a run that was never interrupted; the config must match the
+  one the run started with, except the keys in ``RESUMABLE_KEYS`` (e.g. ``optim.iterations``,
+  so a finished run kept with ``run.keep_checkpoint=true`` can be extended);
+* an existing run folder is refused unless ``overwrite`` (which deletes only folders holding
+  nothing but run files) or ``resume``.
+"""
+
+from __future__ import annotations
+
+import re
+import shutil
+import time
+from pathlib import Path
+
+import torch
+from omegaconf import DictConfig, OmegaConf
+
+from ..atomic import write_json, write_text
+from ..errors import CheckpointError, ConfigError, OutputExistsError, RunError
+from ..hooks import get_plugin_manager
+from ..render.bake import bake_textures
+from ..render.turntable import turntable_sheet
+from .checkpoint import CHECKPOINT_NAME, Checkpoint, load_checkpoint, save_checkpoint
+from .config import RESUMABLE_KEYS
+from .interrupt import DeferredInterrupt
+from .outputs import RUN_MARKER, plugins_lock, write_run_outputs
+from .preview import PREVIEW_FOLDER, write_preview
+from .progress import run_progress
+from .randomness import capture, deterministic_algorithms, restore, wants_determinism
+from .session import RunSession, build_session
+from .step import optimisation_step
+from .steplog import LOG_NAME, StepLog
+
+__all__ = ["run", "output_folder", "RUN_FILES"]
+
+#: names a run folder may hold; ``overwrite`` deletes a folder only if it holds nothing else
+RUN_FILES = frozenset({"mesh.obj", "mesh.mtl", "mesh.glb", "textures", PREVIEW_FOLDER, "coefficients.json",
+                       "field.pt", "config.yaml", "plugins.lock.json", "turntable.png", RUN_MARKER, LOG_NAME,
+                       CHECKPOINT_NAME})
+
+
+def _console():
+    from rich.console import Console
+
+    return Console(stderr=True, highlight=False)
+
+
+def output_folder(config: DictConfig) -> Path:
+    """``run.output``, or ``runs/<prompt slug>`` (``runs/reconstruction-<reference>`` without a prompt)."""
+    if str(config.run.output).strip():
+        return Path(str(config.run.output))
+    text = str(config.run.prompt).strip() or f"reconstruction {Path(str(config.run.reference)).name}"
+    slug = re.sub(r"[^a-z0-9]+", "-", text.lower()).strip("-")[:60].strip("-")
+    return Path("runs") / (slug or "run")
+
+
+def _flat(config: DictConfig) -> dict:
+    flat = {}
+
+    def walk(node, prefix: str) -> None:
+        for key, value in node.items():
+            if isinstance(value, dict):
+                walk(value, f"{prefix}{key}.")
+            else:
+                flat[f"{prefix}{key}"] = value
+    walk(OmegaConf.to_container(config, resolve=True), "")
+    return flat
+
+
+def _check_resumable(checkpoint: Checkpoint, config: DictConfig, folder: Path) -> None:
+    before, now = _flat(OmegaConf.create(checkpoint.config_yaml)), _flat(config)
+    changed = sorted(k for k in before.keys() | now.keys()
+                     if k not in RESUMABLE_KEYS and before.get(k, "<unset>") != now.get(k, "<unset>"))
+    if changed:
+        shown = "; ".join(f"{k}: {before.get(k, '<unset>')!r} -> {now.get(k, '<unset>')!r}" for k in changed[:5])
+        more = f" (and {len(changed) - 5} more)" if len(changed) > 5 else ""
+        raise ConfigError(f"cannot resume {folder}: its config differs from the one it started with in {shown}{more}. "
+                          f"Resume with the same settings, e.g. `morph run --resume --config {folder / 'config.yaml'}`")
+
+
+def _check_clearable(folder: Path) -> None:
+    if not folder.is_dir():
+        raise OutputExistsError(f"output {folder} exists and is not a folder; choose another -o")
+    foreign = sorted(p.name for p in folder.iterdir() if p.name not in RUN_FILES and not p.name.startswith(".tmp-"))
+    if foreign:
+        raise OutputExistsError(f"output folder {folder} holds files morph did not write ({', '.join(foreign[:5])}); "
+                                f"refusing to delete it for --overwrite — choose another -o")
+
+
+def _plan(folder: Path, config: DictConfig, resume: bool, overwrite: bool) -> tuple[Checkpoint | None, bool]:
+    """(checkpoint to resume from or None, whether the folder must be cleared first)."""
+    occupied = folder.exists() and (not folder.is_dir() or any(folder.iterdir()))
+    if resume and (folder / CHECKPOINT_NAME).is_file():
+        checkpoint = load_checkpoint(folder)
+        _check_resumable(checkpoint, config, folder)
+        return checkpoint, False
+    if resume and occupied and not overwrite:
+        if (folder / RUN_MARKER).is_file():
+            raise CheckpointError(f"{folder} is a finished run without a checkpoint (run.keep_checkpoint=false); "
+                                  f"nothing to resume — pass --overwrite to run it again")
+        raise CheckpointError(f"{folder} has no {CHECKPOINT_NAME} (the run stopped before its first checkpoint); "
+                              f"pass --overwrite to start it again")
+    if occupied and not overwrite:
+        raise OutputExistsError(f"run folder {folder} exists; pass --resume to continue it, --overwrite to start "
+                                f"again, or choose another -o")
+    if occupied:
+        _check_clearable(folder)
+    return None, occupied
+
+
+def _save(session: RunSession, folder: Path, step: int, skipped: int, consecutive: int) -> Path:
+    return save_checkpoint(folder, Checkpoint(step=step, skipped=skipped, consecutive_skipped=consecutive,
+                                              config_yaml=OmegaConf.to_yaml(session.config, resolve=True),
+                                              state=session.state.state_dict(), random=capture(session.generators)))
+
+
+def _record(step: int, outcome, skipped_total: int, seconds: float) -> dict:
+    t = outcome.t[0] if len(outcome.t) == 1 else outcome.t
+    return {"step": step, "loss": outcome.loss, "t": t, "grad_norm_uncond": outcome.grad_norm_uncond,
+            "grad_norm_cond": outcome.grad_norm_cond, "resolution": outcome.resolution,
+            "skipped": outcome.skipped, "skipped_total": skipped_total, "seconds": round(seconds, 4)}
+
+
+def _optimise(session: RunSession, folder: Path, start: Checkpoint | None, progress: bool) -> tuple[int, int]:
+    """Run the steps from ``start`` (or 0) to ``optim.iterations``; returns (steps done, skipped)."""
+    config = session.config
+    total = int(config.optim.iterations)
+    step = start.step if start else 0
+    skipped = start.skipped if start else 0
+    consecutive = start.consecutive_skipped if start else 0
+    every_checkpoint, every_preview = int(config.run.checkpoint_every), int(config.run.preview_every)
+    hook = get_plugin_manager().hook
+    label = (str(config.run.prompt) or str(config.run.objective))[:40]
+    at_boundary = True
+    with StepLog(folder, keep_before=step) as log, \
+            run_progress(total, step, label, enabled=progress) as bar, \
+            DeferredInterrupt(lambda: _console().print("stopping after this step (Ctrl-C again to stop now)…")) \
+            as interrupt:
+        try:
+            while step < total:
+                if interrupt.requested:
+                    raise KeyboardInterrupt
+                began = time.perf_counter()
+                at_boundary = False
+                outcome = optimisation_step(session, step)
+                skipped += outcome.skipped
+                consecutive = consecutive + 1 if outcome.skipped else 0
+                step += 1
+                at_boundary = True
+                record = _record(step - 1, outcome, skipped, time.perf_counter() - began)
+                log.write(record)
+                hook.morph_on_step(step=step - 1, record=record)
+                bar.update(step, None if outcome.skipped else outcome.loss, skipped)
+                if consecutive >= int(config.run.max_consecutive_skipped):
+                    path = _save(session, folder, step, skipped, consecutive)
+                    raise RunError(f"the last {consecutive} steps all had a non-finite loss or gradient and were "
+                                   f"skipped; lower the learning rates (optim.lr_*) or check the prior and the "
+                                   f"diffusion model (checkpoint: {path})")
+                if every_checkpoint > 0 and step % every_checkpoint == 0 and step < total:
+                    _save(session, folder, step, skipped, consecutive)
+                if every_preview > 0 and step % every_preview == 0:
+                    write_preview(session, folder, step, int(config.run.preview_resolution))
+        except KeyboardInterrupt:
+            if at_boundary:
+                path = _save(session, folder, step, skipped, consecutive)
+                _console().print(f"interrupted after step {step}/{total}; checkpoint {path}. "
+                                 f"Continue with: morph run --resume -o {folder} (same settings)")
+            else:
+                _console().print(f"stopped in the middle of step {step + 1}/{total}; resume from the last "
+                                 f"checkpoint with: morph run --resume -o {folder}")
+            raise
+    _save(session, folder, step, skipped, consecutive)
+    return step, skipped
+
+
+@torch.no_grad()
+def _finish(session: RunSession, folder: Path) -> Path:
+    """Bake the field into textures, draw the turntable and write every output (run.json last)."""
+    config, state = session.config, session.state
+    coefficients = state.coefficients()
+    verts_world = session.prior_vertices(coefficients)
+    topology = session.prior.topology
+    textures = bake_textures(topology, verts_world, state.field, int(config.run.texture_resolution),
+                             session.renderer)
+    sheet = turntable_sheet(verts_world, topology, session.renderer, albedo=state.field,
+                            size=int(config.run.turntable_resolution))
+    field_state = {key: value.detach().cpu() for key, value in state.field.state_dict().items()}
+    return write_run_outputs(folder, session.prior, coefficients[0].cpu(), state.z[0].detach().cpu(), textures,
+                             field_state, config, plugins_lock(config), sheet, prior_name=str(config.geometry.name))
+
+
+def run(config: DictConfig, resume: bool = False, overwrite: bool = False, progress: bool = True) -> Path:
+    """Run the optimisation described by ``config`` (a resolved config) and return the run folder.
+
+    Raises ``OutputExistsError`` for an existing folder without ``resume``/``overwrite``,
+    ``CheckpointError``/``ConfigError`` when a resume is impossible, ``RunError`` when every step
+    keeps failing, and lets ``KeyboardInterrupt`` through after checkpointing.
+    """
+    folder = output_folder(config)
+    checkpoint, clear = _plan(folder, config, resume, overwrite)
+    session = build_session(config)
+    if clear:
+        shutil.rmtree(folder) if folder.is_dir() else folder.unlink()
+    folder.mkdir(parents=True, exist_ok=True)
+    write_text(folder / "config.yaml", OmegaConf.to_yaml(config, resolve=True))
+    write_json(folder / "plugins.lock.json", plugins_lock(config))
+    if checkpoint is not None:
+        session.state.load_state_dict(checkpoint.state)
+        restore(session.generators, checkpoint.random)
+    with deterministic_algorithms(wants_determinism(str(config.run.deterministic), session.device)):
+        steps, skipped = _optimise(session, folder, checkpoint, progress)
+        _finish(session, folder)
+    if not bool(config.run.keep_checkpoint):
+        (folder / CHECKPOINT_NAME).unlink(missing_ok=True)
+    if progress:
+        _console().print(f"{steps} steps, {skipped} skipped (non-finite gradient); outputs in {folder}")
+    return folder

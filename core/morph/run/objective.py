@@ -1,0 +1,119 @@
+"""What a run optimises against: the views to render at a step, and the loss of those renders.
+
+An objective has two methods the engine calls every step:
+
+* ``views(step, generators, verts_world) -> StepViews``: cameras, resolution, light, textureless
+  coin and background for this step (``verts_world``: [N, 3] detached, the shape about to be
+  rendered);
+* ``loss(rendered, views, step, generators) -> StepLoss``: a scalar to minimise plus what the
+  log records.
+
+:class:`SDSObjective` is the thesis' text-to-3D objective: random views (thesis §5.1) at the
+scheduled resolution, scored by a frozen diffusion prior through
+:func:`morph.sds.score_distillation`. A one-view prior gets the V views as a batch of V
+independent images (no cameras); a multi-view prior gets them as groups with their cameras.
+The image-reconstruction objective lives in :mod:`morph.run.reconstruction`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+
+from ..errors import ConfigError
+from ..render.cameras import sample_cameras
+from ..render.shading import ViewConditions, sample_view_conditions
+from ..sds.objective import score_distillation
+from ..types import Cameras
+from .randomness import RunGenerators
+
+__all__ = ["StepViews", "StepLoss", "SDSObjective", "scheduled_resolution", "templated_prompt"]
+
+
+@dataclass(frozen=True, eq=False)
+class StepViews:
+    """What one step renders.
+
+    Attributes:
+        cameras: V cameras in normalised object coordinates of the shape being rendered.
+        resolution: render side in pixels (square renders).
+        conditions: light, textureless coin and background colour (None: the background field).
+    """
+
+    cameras: Cameras
+    resolution: int
+    conditions: ViewConditions
+
+
+@dataclass(frozen=True, eq=False)
+class StepLoss:
+    """loss: scalar tensor to minimise; t: timesteps used (empty when not diffusion-based);
+    grad_norm_uncond / grad_norm_cond: the two SDS gradient parts (None otherwise)."""
+
+    loss: torch.Tensor
+    t: list[int]
+    grad_norm_uncond: float | None = None
+    grad_norm_cond: float | None = None
+
+
+def scheduled_resolution(step: int, schedule) -> int:
+    """Render side at ``step``: ``low_resolution`` for the first ``low_resolution_steps`` steps, then high."""
+    return int(schedule.low_resolution if step < schedule.low_resolution_steps else schedule.high_resolution)
+
+
+def templated_prompt(template: str, prompt: str) -> str:
+    """The prior's ``prompt_template`` (e.g. ``"{prompt}, wearing a tank top"``) filled with the prompt."""
+    try:
+        return template.format(prompt=prompt)
+    except (KeyError, IndexError, ValueError) as exc:
+        raise ConfigError(f"the prior's prompt_template {template!r} is not a format string with only "
+                          f"{{prompt}} in it ({exc}); fix the prior plugin") from exc
+
+
+class SDSObjective:
+    """Score distillation against ``diffusion`` (a DiffusionPrior) for ``prompt`` (already templated).
+
+    Args:
+        config: the resolved run config (sections ``sds``, ``camera``, ``shading``, ``schedule``).
+        device: where cameras and lights live (the run's device).
+    """
+
+    uses_background_field = True
+
+    def __init__(self, diffusion, prompt: str, config, device: torch.device) -> None:
+        from ..render.config import CameraConfig, ShadingConfig
+        from ..sds.config import SDSConfig
+
+        self.diffusion = diffusion
+        self.prompt = prompt
+        self.device = device
+        self.camera_config = CameraConfig(**_plain(config.camera))
+        self.shading_config = ShadingConfig(**_plain(config.shading))
+        self.sds_config = SDSConfig(**_plain(config.sds))
+        self.schedule = config.schedule
+        views = self.camera_config.num_views
+        if views % int(diffusion.num_views):
+            raise ConfigError(f"camera.num_views={views} is not a whole number of {diffusion.num_views}-view "
+                              f"groups for diffusion prior {type(diffusion).__name__}; "
+                              f"set camera.num_views={diffusion.num_views}")
+        self.embedding = diffusion.encode_prompt(prompt, self.sds_config.negative_prompt)
+
+    def views(self, step: int, generators: RunGenerators, verts_world: torch.Tensor) -> StepViews:
+        cameras = sample_cameras(self.camera_config, generators.views, self.device)
+        conditions = sample_view_conditions(self.shading_config, cameras, generators.views)
+        return StepViews(cameras=cameras, resolution=scheduled_resolution(step, self.schedule),
+                         conditions=conditions)
+
+    def loss(self, rendered, views: StepViews, step: int, generators: RunGenerators) -> StepLoss:
+        cameras = views.cameras if int(self.diffusion.num_views) > 1 else None
+        result = score_distillation(self.diffusion, rendered.rgb, self.embedding, cameras, step,
+                                    self.sds_config, generators.noise)
+        return StepLoss(loss=result.loss, t=[int(v) for v in torch.unique(result.t).tolist()],
+                        grad_norm_uncond=result.grad_norm_uncond, grad_norm_cond=result.grad_norm_cond)
+
+
+def _plain(node) -> dict:
+    from omegaconf import OmegaConf
+
+    return OmegaConf.to_container(node, resolve=True)

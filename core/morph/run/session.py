@@ -1,0 +1,110 @@
+"""Everything a run needs, built from a resolved config: device, plugins, objective, state, generators.
+
+Construction order matters for reproducibility: global random state is seeded first, the plugins
+are loaded (which may or may not draw from it), then it is seeded again before the fields are
+initialised and before the first step, so a seed fixes the fields and the whole run whatever the
+plugins do while loading.
+"""
+
+from __future__ import annotations
+
+import copy
+from dataclasses import dataclass
+from typing import Any
+
+import torch
+from omegaconf import DictConfig, OmegaConf
+
+from ..config import create_plugin
+from ..errors import ConfigError
+from ..render.config import FieldConfig
+from ..render.field import AlbedoField, BackgroundField
+from .objective import SDSObjective, templated_prompt
+from .randomness import RunGenerators, seed_everything
+from .state import RunState
+
+__all__ = ["RunSession", "resolve_device", "build_session", "OBJECTIVES"]
+
+OBJECTIVES = ("sds", "reconstruction")
+
+
+def resolve_device(name: str) -> torch.device:
+    """``run.device`` -> torch.device: "auto" is CUDA when available, else the CPU."""
+    if name in ("", "auto"):
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    try:
+        device = torch.device(name)
+    except (RuntimeError, ValueError) as exc:
+        raise ConfigError(f"run.device={name!r} is not a device; use auto, cpu, cuda or cuda:N") from exc
+    if device.type == "cuda" and not torch.cuda.is_available():
+        raise ConfigError(f"run.device={name!r} but CUDA is not available here; use run.device=cpu (or auto)")
+    if device.type not in ("cpu", "cuda"):
+        raise ConfigError(f"run.device={name!r}: morph runs on cpu or cuda")
+    return device
+
+
+@dataclass
+class RunSession:
+    """A run ready to step. ``objective`` is an ``SDSObjective`` or a ``ReconstructionObjective``."""
+
+    config: DictConfig
+    device: torch.device
+    prior: Any
+    renderer: Any
+    objective: Any
+    state: RunState
+    generators: RunGenerators
+    cull_backfaces: bool
+
+    def prior_vertices(self, coefficients: torch.Tensor) -> torch.Tensor:
+        """[1, K] coefficients -> [N, 3] world vertices on the run's device."""
+        prior_device = self.prior.bounds[0].device
+        return self.prior.vertices(coefficients.to(prior_device))[0].to(self.device)
+
+
+def _plugin_config(config: DictConfig, device: torch.device) -> DictConfig:
+    """The config handed to plugins: an unset diffusion device follows ``run.device``."""
+    config = copy.deepcopy(config)
+    diffusion = config.get("diffusion")
+    if diffusion is not None and "device" in diffusion and diffusion.device in ("", "auto"):
+        diffusion.device = str(device)
+    return config
+
+
+def _build_objective(config: DictConfig, plugin_config: DictConfig, prior, device: torch.device):
+    kind = config.run.objective
+    if kind == "sds":
+        if not str(config.run.prompt).strip():
+            raise ConfigError("run.prompt is empty; say what to make with --prompt 'an old sea captain'")
+        diffusion = create_plugin(plugin_config, "diffusion")
+        prompt = templated_prompt(getattr(prior, "prompt_template", "{prompt}"), str(config.run.prompt))
+        return SDSObjective(diffusion, prompt, config, device)
+    if kind == "reconstruction":
+        from .reconstruction import ReconstructionObjective, load_reference
+
+        if not str(config.run.reference).strip():
+            raise ConfigError("run.objective=reconstruction needs run.reference=FOLDER (views + cameras.json)")
+        return ReconstructionObjective(load_reference(config.run.reference), config, device)
+    raise ConfigError(f"run.objective={kind!r} is not one of {', '.join(OBJECTIVES)}")
+
+
+def build_session(config: DictConfig) -> RunSession:
+    """Load the plugins and build the initial state of a run (z at the mean shape, fresh fields)."""
+    device = resolve_device(str(config.run.device))
+    seed = int(config.run.seed)
+    seed_everything(seed)
+    plugin_config = _plugin_config(config, device)
+    prior = create_plugin(plugin_config, "geometry")
+    if callable(getattr(prior, "to", None)):
+        prior = prior.to(device) or prior
+    renderer = create_plugin(plugin_config, "renderer")
+    objective = _build_objective(config, plugin_config, prior, device)
+    seed_everything(seed)
+    field_config = FieldConfig(**OmegaConf.to_container(config.appearance, resolve=True))
+    albedo = AlbedoField(field_config)
+    background = BackgroundField(field_config) if objective.uses_background_field else None
+    state = RunState(prior.bounds, albedo, background, config.optim, device)
+    seed_everything(seed)
+    return RunSession(config=config, device=device, prior=prior, renderer=renderer, objective=objective,
+                      state=state, generators=RunGenerators.from_seed(seed, device),
+                      cull_backfaces=bool(config.shading.cull_backfaces))

@@ -1,0 +1,50 @@
+"""Fixtures of the batch tests: real runs of the real engine at tiny settings.
+
+Rows run the installed ``example`` geometry plugin (a capsule, here 20 vertices) with the ``torch``
+renderer and the tiny SD1.5 of ``morph dev tiny-models``, 2 iterations at 16–32 px — about 3 s a
+row on 2 busy cores. Processes that must die mid-row load a ``morph.hooks`` plugin from a
+folder of installed-distribution metadata put on their ``PYTHONPATH`` (the registry's ordinary
+entry points; Ray workers get it through ``runtime_env``); it SIGKILLs its own process at step 1
+of a run, once, when a marker file exists — whoever deletes the marker first dies.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from .helpers import KILL_HOOK, TINY_OVERRIDES
+
+
+@pytest.fixture(scope="session")
+def tiny_models(tmp_path_factory):
+    from morph_diffusion.tiny import write_tiny_models
+
+    return write_tiny_models(tmp_path_factory.mktemp("batch-diffusion") / "tiny")
+
+
+@pytest.fixture(scope="session")
+def tiny_overrides(tiny_models) -> list[str]:
+    return TINY_OVERRIDES + [f"diffusion.model={tiny_models.sd15}"]
+
+
+@pytest.fixture(scope="session")
+def tiny_resolve(tiny_overrides):
+    from morph.config import resolve_config
+
+    def resolve(dotlist: list[str]):
+        return resolve_config(None, tiny_overrides + list(dotlist))
+    return resolve
+
+
+@pytest.fixture(scope="session")
+def kill_hook_site(tmp_path_factory) -> Path:
+    """A folder holding the kill hook as an installed distribution (``morph.hooks`` entry point)."""
+    site = tmp_path_factory.mktemp("kill-hook-site")
+    dist_info = site / "morph_batch_test_kill-0.1.dist-info"
+    dist_info.mkdir()
+    (dist_info / "METADATA").write_text("Metadata-Version: 2.1\nName: morph-batch-test-kill\nVersion: 0.1\n")
+    (dist_info / "entry_points.txt").write_text("[morph.hooks]\nbatch_test_kill = morph_batch_test_kill\n")
+    (site / "morph_batch_test_kill.py").write_text(KILL_HOOK)
+    return site

@@ -1,0 +1,138 @@
+"""Camera conventions, pinned with concrete matrices; the thesis' sampling; normalisation."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from morph.errors import ConfigError, InvalidMeshError
+from morph.render import CameraConfig
+from morph.render.cameras import (mvdream_camera_input, ndc_focal, normalization, normalize_vertices,
+                                  orbit_cameras, project_to_clip, sample_cameras)
+
+
+def test_azimuth_0_is_on_minus_y_looking_at_the_front():
+    cameras = orbit_cameras([0.0], 0.0, 90.0, 2.0)
+    expected = torch.tensor([[1.0, 0.0, 0.0, 0.0],
+                             [0.0, 0.0, -1.0, -2.0],
+                             [0.0, 1.0, 0.0, 0.0],
+                             [0.0, 0.0, 0.0, 1.0]])
+    assert torch.allclose(cameras.camera_to_world[0], expected, atol=1e-6)
+    assert torch.allclose(cameras.eye_world[0], torch.tensor([0.0, -2.0, 0.0]), atol=1e-6)
+
+
+def test_azimuth_90_is_on_plus_x_and_elevation_lifts_the_eye():
+    cameras = orbit_cameras([90.0, 0.0], [0.0, 30.0], 40.0, 2.0)
+    expected = torch.tensor([[0.0, 0.0, 1.0, 2.0],
+                             [1.0, 0.0, 0.0, 0.0],
+                             [0.0, 1.0, 0.0, 0.0],
+                             [0.0, 0.0, 0.0, 1.0]])
+    assert torch.allclose(cameras.camera_to_world[0], expected, atol=1e-6)
+    assert torch.allclose(cameras.eye_world[1], torch.tensor([0.0, -2 * math.cos(math.pi / 6), 1.0]), atol=1e-6)
+    up = cameras.camera_to_world[1, :3, 1]
+    assert up[2] > 0.8 and abs(float(up[0])) < 1e-6  # image up stays world up
+
+
+def test_projection_puts_plus_x_right_plus_z_up_and_w_at_view_depth():
+    cameras = orbit_cameras([0.0], 0.0, 90.0, 2.0)  # focal 1
+    points = torch.tensor([[0.0, 0.0, 0.0], [0.5, 0.0, 0.0], [0.0, 0.0, 0.5], [0.0, -1.0, 0.0]])
+    clip = project_to_clip(points, cameras.world_to_clip)[0]
+    ndc = clip[:, :2] / clip[:, 3:]
+    assert torch.allclose(clip[:, 3], torch.tensor([2.0, 2.0, 2.0, 1.0]))
+    assert torch.allclose(ndc, torch.tensor([[0.0, 0.0], [0.25, 0.0], [0.0, 0.25], [0.0, 0.0]]), atol=1e-6)
+    assert float(ndc_focal(torch.tensor(90.0))) == pytest.approx(1.0)
+
+
+def _mvdream_reference(elevation_deg: float, azimuth_deg: float) -> np.ndarray:
+    """bytedance/MVDream ``camera_utils``: y-up look-at, then ``convert_opengl_to_blender``."""
+    elevation, azimuth = np.radians(elevation_deg), np.radians(azimuth_deg)
+    eye = np.array([np.cos(elevation) * np.sin(azimuth), np.sin(elevation), np.cos(elevation) * np.cos(azimuth)])
+    forward = -eye / np.linalg.norm(eye)
+    right = np.cross(forward, [0.0, 1.0, 0.0])
+    right /= np.linalg.norm(right)
+    up = np.cross(right, forward)
+    pose = np.eye(4)
+    pose[:3, :3] = np.stack([right, up, -forward], axis=1)
+    pose[:3, 3] = eye
+    flip_yz = np.array([[1, 0, 0, 0], [0, 0, -1, 0], [0, 1, 0, 0], [0, 0, 0, 1]], dtype=float)
+    return flip_yz @ pose
+
+
+def test_mvdream_input_of_the_front_view_is_mvdream_azimuth_90():
+    cameras = orbit_cameras([0.0], 0.0, 40.0, 3.7)
+    expected = torch.tensor([0.0, 0.0, 1.0, 1.0,
+                             1.0, 0.0, 0.0, 0.0,
+                             0.0, 1.0, 0.0, 0.0,
+                             0.0, 0.0, 0.0, 1.0])
+    assert torch.allclose(mvdream_camera_input(cameras)[0], expected, atol=1e-6)
+
+
+@pytest.mark.parametrize("azimuth, elevation", [(0.0, 0.0), (37.0, 12.0), (-140.0, 28.0), (90.0, 5.0)])
+def test_mvdream_input_matches_mvdreams_own_camera_at_azimuth_plus_90(azimuth, elevation):
+    ours = mvdream_camera_input(orbit_cameras([azimuth], elevation, 30.0, 2.4))[0]
+    reference = _mvdream_reference(elevation, azimuth + 90.0).reshape(16)  # row-major
+    assert np.allclose(ours.numpy(), reference, atol=1e-5)
+
+
+def test_sampled_views_follow_the_thesis():
+    generator = torch.Generator().manual_seed(3)
+    config = CameraConfig()
+    for _ in range(20):
+        cameras = sample_cameras(config, generator)
+        assert cameras.num_views == 4
+        gaps = torch.remainder(cameras.azimuth_deg.diff(), 360.0)
+        assert torch.allclose(gaps, torch.full((3,), 90.0), atol=1e-3)
+        assert (cameras.azimuth_deg >= -180).all() and (cameras.azimuth_deg < 180).all()
+        for name, (low, high) in (("fov_y_deg", config.fov_deg), ("elevation_deg", config.elevation_deg)):
+            values = getattr(cameras, name)
+            assert (values == values[0]).all() and low <= float(values[0]) <= high
+        factor = cameras.distance / (config.object_radius * ndc_focal(cameras.fov_y_deg))
+        assert (factor == factor[0]).all() and 1.0 - 1e-5 <= float(factor[0]) <= 1.2 + 1e-5
+
+
+def test_sampling_is_reproducible_from_the_generator():
+    first = sample_cameras(CameraConfig(), torch.Generator().manual_seed(7))
+    again = sample_cameras(CameraConfig(), torch.Generator().manual_seed(7))
+    other = sample_cameras(CameraConfig(), torch.Generator().manual_seed(8))
+    assert torch.equal(first.world_to_clip, again.world_to_clip)
+    assert not torch.equal(first.world_to_clip, other.world_to_clip)
+
+
+def test_the_object_fits_the_frame_at_every_sampled_view():
+    generator = torch.Generator().manual_seed(0)
+    cube = torch.tensor([[x, y, z] for x in (-0.5, 0.5) for y in (-0.5, 0.5) for z in (-0.5, 0.5)]) * 0.6
+    for _ in range(50):
+        clip = project_to_clip(cube, sample_cameras(CameraConfig(), generator).world_to_clip)
+        assert (clip[..., 3] > 0).all() and (clip[..., :2].abs() < clip[..., 3:]).all()
+
+
+def test_bad_camera_values_name_themselves():
+    with pytest.raises(ConfigError, match="fov_deg"):
+        orbit_cameras([0.0], 0.0, 190.0, 2.0)
+    with pytest.raises(ConfigError, match="elevation_deg has 2 values for 3 views"):
+        orbit_cameras([0.0, 1.0, 2.0], [0.0, 1.0], 40.0, 2.0)
+    with pytest.raises(ConfigError, match="reversed"):
+        sample_cameras(CameraConfig(fov_deg=[60.0, 15.0]), torch.Generator())
+
+
+def test_normalization_maps_into_the_unit_cube_without_gradient():
+    verts = (torch.randn(100, 3) * torch.tensor([0.3, 0.1, 0.9]) + torch.tensor([1.0, 2.0, 3.0])).requires_grad_(True)
+    center, scale = normalization(verts)
+    assert not center.requires_grad and not scale.requires_grad
+    normalised = normalize_vertices(verts, center, scale)
+    extent = normalised.amax(0) - normalised.amin(0)
+    assert float(extent.max()) == pytest.approx(1.0)
+    assert torch.allclose(normalised.amax(0) + normalised.amin(0), torch.zeros(3), atol=1e-6)
+    batched_center, batched_scale = normalization(torch.stack([verts, 2 * verts]))
+    assert batched_center.shape == (2, 3) and torch.allclose(batched_scale[1], 2 * scale)
+
+
+@pytest.mark.parametrize("verts, message", [(torch.full((4, 3), float("nan")), "NaN"),
+                                            (torch.ones(4, 3), "zero extent"),
+                                            (torch.zeros(0, 3), "N > 0")])
+def test_normalization_rejects_unusable_meshes(verts, message):
+    with pytest.raises(InvalidMeshError, match=message):
+        normalization(verts)

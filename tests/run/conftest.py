@@ -1,0 +1,38 @@
+"""Fixtures for engine tests: the tiny rigged prior and the weight-free diffusion prior, registered.
+
+``tiny_config(folder, *overrides)`` resolves a config for a run of a few steps at a few pixels
+(the engine's defaults stay the thesis recipe; tests only shrink sizes and counts).
+"""
+
+from __future__ import annotations
+
+import pytest
+
+from morph.registry import register_plugin, unregister_plugin
+from morph.testing.fakes import FakeDiffusionPrior
+from morph.testing.tiny_prior import TinyPrior
+
+#: a run of 6 steps on the tiny prior, 32² for 3 steps then 64², a small hash table
+TINY_RUN = ("geometry.name=tiny", "diffusion.name=fake", "diffusion.num_views=4", "run.prompt=a small house",
+            "run.device=cpu", "optim.iterations=6", "schedule.low_resolution=32", "schedule.high_resolution=64",
+            "schedule.low_resolution_steps=3", "appearance.log2_table_size=12", "run.texture_resolution=32",
+            "run.turntable_resolution=32", "run.preview_resolution=32", "run.preview_every=3",
+            "run.checkpoint_every=2")
+
+
+@pytest.fixture(autouse=True)
+def tiny_plugins():
+    register_plugin("geometry", TinyPrior)
+    register_plugin("diffusion", FakeDiffusionPrior)
+    yield
+    unregister_plugin("geometry", TinyPrior.name)
+    unregister_plugin("diffusion", FakeDiffusionPrior.name)
+
+
+@pytest.fixture
+def tiny_config():
+    from morph.config import resolve_config
+
+    def make(folder, *overrides: str):
+        return resolve_config(overrides=[*TINY_RUN, f"run.output={folder}", *overrides])
+    return make

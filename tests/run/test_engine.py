@@ -1,0 +1,113 @@
+"""``morph.run.engine.run``: every output, the thesis optimiser, views per prior kind, folder rules."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+import torch
+from omegaconf import OmegaConf
+
+from morph.errors import CheckpointError, ConfigError, OutputExistsError
+from morph.export import read_obj
+from morph.registry import register_plugin, unregister_plugin
+from morph.run.engine import run
+from morph.run.outputs import RUN_MARKER, load_run
+from morph.run.session import build_session
+from morph.run.steplog import read_log
+from morph.testing.tiny_prior import TinyPrior
+
+OUTPUTS = {"mesh.obj", "mesh.mtl", "mesh.glb", "textures/albedo.1001.png", "textures/albedo.1002.png",
+           "coefficients.json", "field.pt", "config.yaml", "plugins.lock.json", "turntable.png", RUN_MARKER,
+           "log.jsonl", "preview/step_000003.png", "preview/step_000006.png"}
+
+
+def _files(folder):
+    return {p.relative_to(folder).as_posix() for p in folder.rglob("*") if p.is_file()}
+
+
+def test_a_run_writes_every_output(tmp_path, tiny_config):
+    folder = run(tiny_config(tmp_path / "house"), progress=False)
+    assert _files(folder) == OUTPUTS  # the checkpoint is removed once the outputs are complete
+    log = read_log(folder / "log.jsonl")
+    assert [r["step"] for r in log] == list(range(6))
+    assert [r["resolution"] for r in log] == [32, 32, 32, 64, 64, 64]
+    for record in log:
+        assert {"loss", "t", "grad_norm_uncond", "grad_norm_cond", "skipped"} <= set(record)
+        assert record["skipped"] is False and record["grad_norm_cond"] > 0 and 20 <= record["t"] <= 980
+    assert OmegaConf.load(folder / "config.yaml").optim.iterations == 6
+    lock = json.loads((folder / "plugins.lock.json").read_text())
+    assert lock["seed"] == 0 and lock["plugins"]["geometry"]["name"] == "tiny"
+    obj = read_obj(folder / "mesh.obj")
+    prior = TinyPrior()
+    assert obj.polygon_sizes.tolist() == prior.topology.polygon_sizes.tolist()  # quads stay quads
+    record = load_run(folder)
+    assert record.prior_name == "tiny" and torch.isfinite(record.coefficients).all()
+
+
+def test_optimiser_has_the_thesis_settings_and_starts_at_the_mean_shape(tmp_path, tiny_config):
+    session = build_session(tiny_config(tmp_path / "x"))
+    optimizer = session.state.optimizer
+    assert session.state.group_learning_rates() == {"coefficients": 0.01, "field.encoding": 0.01,
+                                                    "field.mlp": 0.001, "background.mlp": 0.001}
+    for group in optimizer.param_groups:
+        assert group["betas"] == (0.9, 0.99) and group["eps"] == 1e-15 and group["weight_decay"] == 0.01
+    assert isinstance(optimizer, torch.optim.AdamW)
+    assert torch.allclose(session.state.coefficients(), torch.zeros(1, 4), atol=1e-6)  # σ(z_init) = 0
+
+
+def test_without_the_box_z_is_the_coefficients(tmp_path, tiny_config):
+    session = build_session(tiny_config(tmp_path / "x", "optim.clip_box=false"))
+    assert torch.equal(session.state.z, torch.zeros(1, 4))
+    with torch.no_grad():
+        session.state.z.fill_(5.0)  # far outside the box [−2, 3] etc.: nothing clamps it
+    assert torch.equal(session.state.coefficients(), torch.full((1, 4), 5.0))
+
+
+class TemplatedPrior(TinyPrior):
+    name = "tiny-templated"
+    prompt_template = "{prompt}, shaved head"
+
+
+def test_the_prompt_goes_through_the_prior_template(tmp_path, tiny_config):
+    register_plugin("geometry", TemplatedPrior)
+    try:
+        session = build_session(tiny_config(tmp_path / "x", "geometry.name=tiny-templated"))
+    finally:
+        unregister_plugin("geometry", TemplatedPrior.name)
+    assert session.objective.embedding.prompt == "a small house, shaved head"
+
+
+def test_one_view_prior_scores_four_independent_views(tmp_path, tiny_config):
+    folder = run(tiny_config(tmp_path / "single", "diffusion.num_views=1", "optim.iterations=2"), progress=False)
+    assert len(read_log(folder / "log.jsonl")) == 2
+
+
+def test_views_must_fill_whole_multiview_groups(tmp_path, tiny_config):
+    with pytest.raises(ConfigError, match="camera.num_views=4"):
+        build_session(tiny_config(tmp_path / "x", "camera.num_views=3"))
+
+
+def test_empty_prompt_is_refused(tmp_path, tiny_config):
+    with pytest.raises(ConfigError, match="--prompt"):
+        run(tiny_config(tmp_path / "x", "run.prompt=''"), progress=False)
+
+
+def test_existing_folder_needs_overwrite_or_resume(tmp_path, tiny_config):
+    config = tiny_config(tmp_path / "house", "optim.iterations=1", "run.preview_every=0")
+    folder = run(config, progress=False)
+    with pytest.raises(OutputExistsError, match="--overwrite"):
+        run(config, progress=False)
+    with pytest.raises(CheckpointError, match="finished run"):
+        run(config, resume=True, progress=False)
+    before = (folder / RUN_MARKER).stat().st_mtime_ns
+    run(config, overwrite=True, progress=False)
+    assert (folder / RUN_MARKER).stat().st_mtime_ns != before
+
+
+def test_overwrite_never_deletes_foreign_files(tmp_path, tiny_config):
+    (tmp_path / "mine").mkdir()
+    (tmp_path / "mine" / "thesis.tex").write_text("precious")
+    with pytest.raises(OutputExistsError, match="thesis.tex"):
+        run(tiny_config(tmp_path / "mine"), overwrite=True, progress=False)
+    assert (tmp_path / "mine" / "thesis.tex").read_text() == "precious"
