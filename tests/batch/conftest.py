@@ -48,3 +48,18 @@ def kill_hook_site(tmp_path_factory) -> Path:
     (dist_info / "entry_points.txt").write_text("[morph.hooks]\nbatch_test_kill = morph_batch_test_kill\n")
     (site / "morph_batch_test_kill.py").write_text(KILL_HOOK)
     return site
+
+
+@pytest.fixture(scope="session")
+def tiny_clip(tmp_path_factory) -> Path:
+    """A tiny random CLIP exported by the real ``morph metric export-clip`` (the mvclip model folder)."""
+    from typer.testing import CliRunner
+
+    from morph_cli.app import app
+    from tests.plugins.metrics.helpers import build_tiny_clip
+
+    root = tmp_path_factory.mktemp("batch-clip")
+    source = build_tiny_clip(root / "hf")
+    result = CliRunner().invoke(app, ["metric", "export-clip", str(source), str(root / "onnx")])
+    assert result.exit_code == 0, result.output
+    return root / "onnx"

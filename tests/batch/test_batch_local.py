@@ -51,6 +51,11 @@ def test_cli_makes_one_folder_per_row_and_a_rerun_skips_them(tmp_path, tiny_mode
     assert len(index_records(out)) == 3  # nothing was attempted
     assert {name: (out / name / "run.json").stat().st_mtime_ns for name in names} == marker_times
 
+    # folders are the truth: rows done but never recorded (a driver killed before it appended) are recorded
+    (out / "index.jsonl").unlink()
+    assert run_batch(prompts, out, resolve=tiny_resolve, progress=False).counts["skipped"] == 3
+    assert [(r["name"], r["status"], r["attempt"]) for r in index_records(out)] == [(n, "complete", 0) for n in names]
+
     # a row of a batch is the same asset as a plain run of the same configuration
     from morph.run.engine import run
 
@@ -107,3 +112,25 @@ def test_killing_the_driver_mid_row_loses_only_that_row_and_a_rerun_resumes_it(t
     assert [(r["name"], r["resumed"]) for r in records] == [("0000-a-knight", True), ("0001-a-knight", False)]
     # the resumed row is the asset an uninterrupted run of the same prompt and seed makes
     assert coefficients(out / "0000-a-knight") == coefficients(out / "0001-a-knight")
+
+
+def test_score_puts_mvclip_of_each_row_into_the_index_also_for_rows_made_earlier(tmp_path, tiny_resolve, tiny_clip):
+    from morph.config import create_plugin
+    from morph.scoring.score import ScoreTarget, score_targets
+
+    prompts = write_prompts(tmp_path / "prompts.txt", ["a knight"])
+    out = tmp_path / "out"
+    run_batch(prompts, out, resolve=tiny_resolve, progress=False)
+    assert index_records(out)[0]["score"] is None
+
+    def resolve(dotlist):
+        return tiny_resolve([f"metric.model={tiny_clip}", *dotlist])
+    summary = run_batch(prompts, out, resolve=resolve, score=True, progress=False)
+    assert summary.counts == {"rows": 1, "complete": 0, "skipped": 1, "failed": 0}  # scored, not re-made
+    record = index_records(out)[-1]
+    assert record["status"] == "complete" and record["error"] == ""
+    config = resolve([])
+    expected = score_targets([ScoreTarget(out / "0000-a-knight", "a knight")], create_plugin(config, "metric"),
+                             create_plugin(config, "renderer"))[0]
+    assert record["score"] == {"color": expected["color"], "shape": expected["shape"]}
+    assert summary.rows[0].score == record["score"]

@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+import pytest
+
 from morph.bench import prior as bench_prior
 
 
+@pytest.mark.slow  # three fresh processes import torch
 def test_bench_reports_timings_and_skips_what_fails_to_load():
     results = bench_prior.run(quick=True, geometries=["example", "nosuchprior"])
     example = results["example"]

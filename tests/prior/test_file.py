@@ -102,6 +102,7 @@ def test_missing_file(tmp_path):
         load_prior(tmp_path / "absent.safetensors")
 
 
+@pytest.mark.slow  # two fresh processes import torch
 def test_content_digest_is_the_same_for_the_same_prior_written_twice(tmp_path):
     import subprocess
     import sys

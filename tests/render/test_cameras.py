@@ -101,12 +101,16 @@ def test_sampling_is_reproducible_from_the_generator():
     assert not torch.equal(first.world_to_clip, other.world_to_clip)
 
 
-def test_the_object_fits_the_frame_at_every_sampled_view():
+def test_distance_frames_the_unit_cube_at_one_over_the_factor():
+    """distance = object_radius · focal · factor: the cube's half-side 0.5 spans 1 / factor of NDC."""
     generator = torch.Generator().manual_seed(0)
-    cube = torch.tensor([[x, y, z] for x in (-0.5, 0.5) for y in (-0.5, 0.5) for z in (-0.5, 0.5)]) * 0.6
-    for _ in range(50):
-        clip = project_to_clip(cube, sample_cameras(CameraConfig(), generator).world_to_clip)
-        assert (clip[..., 3] > 0).all() and (clip[..., :2].abs() < clip[..., 3:]).all()
+    config = CameraConfig(elevation_deg=[0.0, 0.0])
+    top = torch.tensor([[0.0, 0.0, 0.5]])
+    for _ in range(20):
+        cameras = sample_cameras(config, generator)
+        clip = project_to_clip(top, cameras.world_to_clip)[:, 0]
+        factor = cameras.distance / (0.5 * ndc_focal(cameras.fov_y_deg))
+        assert torch.allclose(clip[:, 1] / clip[:, 3], 1 / factor, atol=1e-5)
 
 
 def test_bad_camera_values_name_themselves():

@@ -12,11 +12,11 @@ from morph.registry import register_plugin, unregister_plugin
 from morph.testing.fakes import FakeDiffusionPrior
 from morph.testing.tiny_prior import TinyPrior
 
-#: a run of 6 steps on the tiny prior, 32² for 3 steps then 64², a small hash table
+#: a run of 4 steps on the tiny prior, 32² for 2 steps then 64², a small hash table, no previews
 TINY_RUN = ("geometry.name=tiny", "diffusion.name=fake", "diffusion.num_views=4", "run.prompt=a small house",
-            "run.device=cpu", "optim.iterations=6", "schedule.low_resolution=32", "schedule.high_resolution=64",
-            "schedule.low_resolution_steps=3", "appearance.log2_table_size=12", "run.texture_resolution=32",
-            "run.turntable_resolution=32", "run.preview_resolution=32", "run.preview_every=3",
+            "run.device=cpu", "optim.iterations=4", "schedule.low_resolution=32", "schedule.high_resolution=64",
+            "schedule.low_resolution_steps=2", "appearance.log2_table_size=12", "run.texture_resolution=32",
+            "run.turntable_resolution=32", "run.preview_resolution=32", "run.preview_every=0",
             "run.checkpoint_every=2")
 
 

@@ -19,7 +19,7 @@ from morph.testing.tiny_prior import TinyPrior
 
 OUTPUTS = {"mesh.obj", "mesh.mtl", "mesh.glb", "textures/albedo.1001.png", "textures/albedo.1002.png",
            "coefficients.json", "field.pt", "config.yaml", "plugins.lock.json", "turntable.png", RUN_MARKER,
-           "log.jsonl", "preview/step_000003.png", "preview/step_000006.png"}
+           "log.jsonl", "preview/step_000002.png", "preview/step_000004.png"}
 
 
 def _files(folder):
@@ -27,15 +27,15 @@ def _files(folder):
 
 
 def test_a_run_writes_every_output(tmp_path, tiny_config):
-    folder = run(tiny_config(tmp_path / "house"), progress=False)
+    folder = run(tiny_config(tmp_path / "house", "run.preview_every=2"), progress=False)
     assert _files(folder) == OUTPUTS  # the checkpoint is removed once the outputs are complete
     log = read_log(folder / "log.jsonl")
-    assert [r["step"] for r in log] == list(range(6))
-    assert [r["resolution"] for r in log] == [32, 32, 32, 64, 64, 64]
+    assert [r["step"] for r in log] == list(range(4))
+    assert [r["resolution"] for r in log] == [32, 32, 64, 64]
     for record in log:
         assert {"loss", "t", "grad_norm_uncond", "grad_norm_cond", "skipped"} <= set(record)
         assert record["skipped"] is False and record["grad_norm_cond"] > 0 and 20 <= record["t"] <= 980
-    assert OmegaConf.load(folder / "config.yaml").optim.iterations == 6
+    assert OmegaConf.load(folder / "config.yaml").optim.iterations == 4
     lock = json.loads((folder / "plugins.lock.json").read_text())
     assert lock["seed"] == 0 and lock["plugins"]["geometry"]["name"] == "tiny"
     obj = read_obj(folder / "mesh.obj")
@@ -94,7 +94,7 @@ def test_empty_prompt_is_refused(tmp_path, tiny_config):
 
 
 def test_existing_folder_needs_overwrite_or_resume(tmp_path, tiny_config):
-    config = tiny_config(tmp_path / "house", "optim.iterations=1", "run.preview_every=0")
+    config = tiny_config(tmp_path / "house", "optim.iterations=1")
     folder = run(config, progress=False)
     with pytest.raises(OutputExistsError, match="--overwrite"):
         run(config, progress=False)

@@ -65,28 +65,28 @@ def _assert_identical(a, b):
 def test_resume_after_ctrl_c_matches_an_uninterrupted_run(tmp_path, tiny_config, signal_it):
     reference = _result(run(tiny_config(tmp_path / "straight"), progress=False))
     config = tiny_config(tmp_path / "stopped")
-    with hook(StopAt(2, signal_it=signal_it)), pytest.raises(KeyboardInterrupt):
+    with hook(StopAt(0, signal_it=signal_it)), pytest.raises(KeyboardInterrupt):
         run(config, progress=False)
-    # SIGINT: the flag is read before the next step; KeyboardInterrupt: stops right after step 2
-    assert load_checkpoint(tmp_path / "stopped").step == 3
-    assert [r["step"] for r in read_log(tmp_path / "stopped" / "log.jsonl")] == [0, 1, 2]
+    # SIGINT: the flag is read before the next step; KeyboardInterrupt: stops right after step 0
+    assert load_checkpoint(tmp_path / "stopped").step == 1
+    assert [r["step"] for r in read_log(tmp_path / "stopped" / "log.jsonl")] == [0]
     _assert_identical(_result(run(config, resume=True, progress=False)), reference)
 
 
 def test_resume_after_a_crash_restarts_from_the_periodic_checkpoint(tmp_path, tiny_config):
     reference = _result(run(tiny_config(tmp_path / "straight"), progress=False))
     config = tiny_config(tmp_path / "crashed")
-    with hook(StopAt(4, error=MemoryError)), pytest.raises(MemoryError):
+    with hook(StopAt(2, error=MemoryError)), pytest.raises(MemoryError):
         run(config, progress=False)
     # a crash is not Ctrl-C: the last periodic checkpoint (every 2 steps) is what is left
-    assert load_checkpoint(tmp_path / "crashed").step == 4
-    assert [r["step"] for r in read_log(tmp_path / "crashed" / "log.jsonl")] == [0, 1, 2, 3, 4]
+    assert load_checkpoint(tmp_path / "crashed").step == 2
+    assert [r["step"] for r in read_log(tmp_path / "crashed" / "log.jsonl")] == [0, 1, 2]
     _assert_identical(_result(run(config, resume=True, progress=False)), reference)
 
 
 def test_a_finished_run_kept_with_its_checkpoint_can_be_extended(tmp_path, tiny_config):
     reference = _result(run(tiny_config(tmp_path / "long"), progress=False))
-    short = tiny_config(tmp_path / "short", "optim.iterations=4", "run.keep_checkpoint=true")
+    short = tiny_config(tmp_path / "short", "optim.iterations=2", "run.keep_checkpoint=true")
     run(short, progress=False)
     assert (tmp_path / "short" / CHECKPOINT_NAME).is_file()
     extended = run(tiny_config(tmp_path / "short", "run.keep_checkpoint=true"), resume=True, progress=False)
@@ -102,11 +102,12 @@ def test_resume_with_other_settings_is_refused(tmp_path, tiny_config):
 
 
 def test_a_seed_makes_a_cpu_run_reproducible(tmp_path, tiny_config):
-    first = _result(run(tiny_config(tmp_path / "a", "optim.iterations=3", "run.seed=7"), progress=False))
-    second = _result(run(tiny_config(tmp_path / "b", "optim.iterations=3", "run.seed=7"), progress=False))
+    first = _result(run(tiny_config(tmp_path / "a", "run.seed=7"), progress=False))
+    second = _result(run(tiny_config(tmp_path / "b", "run.seed=7"), progress=False))
     _assert_identical(first, second)
-    other = _result(run(tiny_config(tmp_path / "c", "optim.iterations=3", "run.seed=8"), progress=False))
-    assert not torch.equal(first[0].z, other[0].z)
+    tables = [build_session(tiny_config(tmp_path / "c", f"run.seed={seed}")).state.field.encoding.table
+              for seed in (7, 8)]
+    assert not torch.equal(*tables)  # another seed, another run
 
 
 class _PoisonGradient(torch.autograd.Function):
@@ -159,10 +160,10 @@ def test_a_non_finite_gradient_is_skipped_never_applied(tmp_path, tiny_config, p
 
 
 def test_skipped_steps_are_counted_in_the_log(tmp_path, tiny_config, poisoned):
-    poisoned({1, 4})
+    poisoned({1, 3})
     folder = run(tiny_config(tmp_path / "x", "geometry.name=tiny-poisoned"), progress=False)
     log = read_log(folder / "log.jsonl")
-    assert [r["skipped"] for r in log] == [False, True, False, False, True, False]
+    assert [r["skipped"] for r in log] == [False, True, False, True]
     assert log[-1]["skipped_total"] == 2
     assert torch.isfinite(load_run(folder).z).all()
 

@@ -73,6 +73,7 @@ def _json_option(text: str | None, option: str) -> dict | None:
 
 
 def _print_summary(summary) -> None:
+    from rich.markup import escape
     from rich.table import Table
 
     table = Table("row", "name", "status", "attempts", "time", "MV-CLIP", "error",
@@ -83,8 +84,9 @@ def _print_summary(summary) -> None:
         score = ""
         if row.score:
             score = " / ".join(f"{row.score[key]:.2f}" for key in ("color", "shape") if key in row.score)
+        error = row.error.strip().splitlines()[0] if row.error.strip() else ""
         table.add_row(str(row.row), row.name, f"[{styles.get(row.status, '')}]{status}[/]", str(row.attempts),
-                      f"{row.time_s:.1f} s" if row.time_s else "", score, row.error)
+                      f"{row.time_s:.1f} s" if row.time_s else "", score, escape(error))
     console.print(table)
     counts = summary.counts
     console.print(f"{counts['complete']} made, {counts['skipped']} skipped, {counts['failed']} failed "

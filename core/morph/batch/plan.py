@@ -73,8 +73,8 @@ def plan_rows(rows: list[BatchRow], out_dir: Path, resolve: Resolve, score: bool
         try:
             config = resolve(row_dotlist(row, folder))
         except MorphError as exc:
-            where = f" (row from {row.source})" if row.source else ""
-            plans.append(RowPlan(row, folder, "invalid", error=f"{type(exc).__name__}: {exc}{where}"))
+            where = f"{row.source}: " if row.source else ""
+            plans.append(RowPlan(row, folder, "invalid", error=f"{where}{type(exc).__name__}: {exc}"))
             continue
         plans.append(RowPlan(row, folder, "run", task=RowTask(row, config, attempt=1, score=score)))
     return plans

@@ -2,7 +2,7 @@
 
 The bar counts rows that reached a final state (complete, skipped, failed for good); its text
 shows the counts and which rows are in flight. Each finished attempt prints a line above the
-bar (``✓ 0003-a-knight  12.4 s``, ``✗ 0004-a-horse  attempt 1: ValueError: …``) so the history
+bar (``✓ 0003-a-knight  12.4 s``, ``✗ 0004-a-horse  attempt 1: ValueError: …``; ``↻`` when it will be retried) so the history
 stays on screen after the bar is gone. Runs launched by a batch show no bar of their own.
 """
 
@@ -30,12 +30,18 @@ class BatchProgress:
         self._refresh()
 
     def finished(self, name: str, status: str, note: str = "", final: bool = True) -> None:
-        """One attempt ended; ``final`` when the row will not be tried again in this batch."""
+        """One attempt ended; ``final`` when the row will not be tried again in this batch.
+
+        ``note``: the time, or the error (its first line is shown; the index keeps all of it).
+        """
+        from rich.markup import escape
+
         if name in self.running:
             self.running.remove(name)
         mark = _MARKS.get(status if final else "retry", "")
         if self._progress is not None:
-            self._progress.console.print(f"{mark} {name}  {note}".rstrip(), highlight=False, markup=True)
+            first_line = note.strip().splitlines()[0] if note.strip() else ""
+            self._progress.console.print(f"{mark} {name}  {escape(first_line)}".rstrip(), highlight=False)
         if final:
             self.counts["failed" if status == "invalid" else status] += 1
             if self._progress is not None:
@@ -46,8 +52,8 @@ class BatchProgress:
         if self._progress is None:
             return
         running = ", ".join(self.running[:3]) + (f" +{len(self.running) - 3}" if len(self.running) > 3 else "")
-        self._progress.update(self._task, counts=(f"✓ {self.counts['complete']}  = {self.counts['skipped']}  "
-                                                  f"✗ {self.counts['failed']}"),
+        self._progress.update(self._task, counts=(f"{self.counts['complete']} done, {self.counts['skipped']} "
+                                                  f"skipped, {self.counts['failed']} failed"),
                               running=f"running {running}" if running else "")
 
 

@@ -13,6 +13,7 @@ SUITES: dict[str, str] = {
     "render": "morph.bench.render",
     "sds": "morph.bench.sds",
     "run": "morph.bench.run",
+    "export": "morph.export.bench",
 }
 
 __all__ = ["SUITES"]

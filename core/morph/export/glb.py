@@ -162,6 +162,30 @@ def _add_material(gltf: gl.GLTF2, buffer: _Buffer, tile: int, texture: Any | Non
     return len(gltf.materials) - 1
 
 
+def _tile_primitive(buffer: _Buffer, tile: int, triangles: np.ndarray, triangle_uvs: np.ndarray, uvs: np.ndarray,
+                    positions: np.ndarray, normals: np.ndarray, skin: tuple[np.ndarray, np.ndarray] | None,
+                    joint_type: int, deltas: np.ndarray | None) -> gl.Primitive:
+    """One tile's triangles as a primitive, vertices split per (vertex, uv) pair; glTF-frame inputs."""
+    keys = triangles.reshape(-1) * len(uvs) + triangle_uvs.reshape(-1)
+    unique, inverse = np.unique(keys, return_inverse=True)
+    vertex, uv_index = unique // len(uvs), unique % len(uvs)
+    u0, v0 = tile_origin(tile)
+    texcoord = np.stack([uvs[uv_index, 0] - u0, 1.0 - (uvs[uv_index, 1] - v0)], axis=1)
+    attributes = gl.Attributes(
+        POSITION=buffer.accessor(positions[vertex], "VEC3", _FLOAT, bounds=True),
+        NORMAL=buffer.accessor(normals[vertex], "VEC3", _FLOAT),
+        TEXCOORD_0=buffer.accessor(texcoord, "VEC2", _FLOAT))
+    if skin is not None:
+        for s in range(skin[0].shape[1] // 4):
+            setattr(attributes, f"JOINTS_{s}", buffer.accessor(skin[0][vertex, 4 * s:4 * s + 4], "VEC4", joint_type))
+            setattr(attributes, f"WEIGHTS_{s}", buffer.accessor(skin[1][vertex, 4 * s:4 * s + 4], "VEC4", _FLOAT))
+    targets = [] if deltas is None else [
+        gl.Attributes(POSITION=buffer.accessor(delta[vertex], "VEC3", _FLOAT, bounds=True)) for delta in deltas]
+    index_type = _USHORT if len(unique) < 65535 else _UINT  # 65535 is the primitive-restart value
+    return gl.Primitive(attributes=attributes, targets=targets, mode=gl.TRIANGLES,
+                        indices=buffer.accessor(inverse.reshape(-1), "SCALAR", index_type, target=_ELEMENT_ARRAY_BUFFER))
+
+
 def write_glb(path: str | Path, verts_world: Any, topology: MeshTopology,
               textures: Mapping[int, Any] | None = None, joints_world: Any | None = None,
               expression_deltas: Any | None = None, name: str = "morph") -> Path:
@@ -209,28 +233,11 @@ def write_glb(path: str | Path, verts_world: Any, topology: MeshTopology,
     buffer = _Buffer(gltf)
     primitives = []
     for tile in tiles:
-        selected = np.nonzero(tile_of_triangle == tile)[0]
-        keys = triangles[selected].reshape(-1) * len(uvs) + triangle_uvs[selected].reshape(-1)
-        unique, inverse = np.unique(keys, return_inverse=True)
-        vertex, uv_index = unique // len(uvs), unique % len(uvs)
-        u0, v0 = tile_origin(tile)
-        texcoord = np.stack([uvs[uv_index, 0] - u0, 1.0 - (uvs[uv_index, 1] - v0)], axis=1)
-        attributes = gl.Attributes(
-            POSITION=buffer.accessor(positions[vertex], "VEC3", _FLOAT, bounds=True),
-            NORMAL=buffer.accessor(normals[vertex], "VEC3", _FLOAT),
-            TEXCOORD_0=buffer.accessor(texcoord, "VEC2", _FLOAT))
-        if skin is not None:
-            for s in range(skin[0].shape[1] // 4):
-                setattr(attributes, f"JOINTS_{s}", buffer.accessor(skin[0][vertex, 4 * s:4 * s + 4], "VEC4", joint_type))
-                setattr(attributes, f"WEIGHTS_{s}", buffer.accessor(skin[1][vertex, 4 * s:4 * s + 4], "VEC4", _FLOAT))
-        index_type = _USHORT if len(unique) < 65535 else _UINT
-        targets = [] if deltas_gltf is None else [
-            gl.Attributes(POSITION=buffer.accessor(deltas_gltf[e][vertex], "VEC3", _FLOAT, bounds=True))
-            for e in range(len(deltas_gltf))]
-        primitives.append(gl.Primitive(
-            attributes=attributes, targets=targets, mode=gl.TRIANGLES,
-            indices=buffer.accessor(inverse.reshape(-1), "SCALAR", index_type, target=_ELEMENT_ARRAY_BUFFER),
-            material=_add_material(gltf, buffer, tile, None if textures is None else textures[tile])))
+        in_tile = np.nonzero(tile_of_triangle == tile)[0]
+        primitive = _tile_primitive(buffer, tile, triangles[in_tile], triangle_uvs[in_tile], uvs, positions,
+                                    normals, skin, joint_type, deltas_gltf)
+        primitive.material = _add_material(gltf, buffer, tile, None if textures is None else textures[tile])
+        primitives.append(primitive)
     if not gltf.images:
         gltf.samplers = []
     mesh = gl.Mesh(name=name, primitives=primitives)

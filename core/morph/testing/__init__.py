@@ -16,14 +16,15 @@ import importlib
 
 import pytest
 
-pytest.register_assert_rewrite("morph.testing")
-
 _SUITES = {
     "GeometricPriorTests": "morph.testing.geometry",
     "RendererTests": "morph.testing.renderer",
     "DiffusionPriorTests": "morph.testing.diffusion",
     "MetricTests": "morph.testing.metric",
 }
+# Register the suites (not this package, which is already imported) so their asserts are rewritten.
+pytest.register_assert_rewrite(*_SUITES.values())
+
 SUITE_FOR_KIND = {"geometry": "GeometricPriorTests", "renderer": "RendererTests",
                   "diffusion": "DiffusionPriorTests", "metric": "MetricTests"}
 

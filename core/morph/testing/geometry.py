@@ -130,19 +130,16 @@ class GeometricPriorTests:
         assert torch.equal(counts, sizes - 2), "each polygon splits into (corners − 2) triangles"
 
     def test_udim_tiles(self, prior):
+        """UDIM tiles 1001–1100, and no polygon straddles two tiles (baking is per tile)."""
         topo = prior.topology
         tiles = topo.udim_tiles
         assert tiles and all(1001 <= t <= 1100 for t in tiles)
         sizes = topo.polygon_sizes
-        first = torch.cumsum(sizes, 0) - sizes
+        owner = torch.repeat_interleave(torch.arange(sizes.numel()), sizes)  # [C] polygon of each corner
         corner_uv = topo.uvs[topo.polygon_uvs]
-        centre = torch.zeros(sizes.numel(), 2).index_add_(
-            0, torch.repeat_interleave(torch.arange(sizes.numel()), sizes), corner_uv) / sizes[:, None]
-        tile_origin = torch.floor(centre)
-        owner = torch.repeat_interleave(torch.arange(sizes.numel()), sizes)
-        offset = corner_uv - tile_origin[owner]
+        centre = torch.zeros(sizes.numel(), 2).index_add_(0, owner, corner_uv) / sizes[:, None]
+        offset = corner_uv - torch.floor(centre)[owner]
         assert bool(((offset >= -1e-4) & (offset <= 1 + 1e-4)).all()), "a polygon spans two UDIM tiles"
-        del first
 
     def test_vertex_groups(self, prior):
         for name, indices in prior.topology.vertex_groups.items():

@@ -60,23 +60,27 @@ def check_lora_file(path: Path, tensors: dict[str, torch.Tensor]) -> None:
                               f"text-encoder part")
 
 
-def _fingerprint(tensor: torch.Tensor) -> tuple:
-    flat = tensor.detach().reshape(-1).float().cpu()
-    return tuple(tensor.shape), round(float(flat.sum()), 3), round(float(flat.abs().sum()), 3)
+def _flat_key(flat: torch.Tensor) -> tuple:
+    return flat.numel(), float(flat[0]), float(flat[-1])
 
 
 def unloaded_keys(tensors: dict[str, torch.Tensor], loaded: list[torch.Tensor]) -> list[str]:
-    """Keys of the file's low-rank matrices that equal none of the ``loaded`` adapter weights."""
-    by_fingerprint: dict[tuple, list[torch.Tensor]] = {}
+    """Keys of the file's low-rank matrices that equal none of the ``loaded`` adapter weights.
+
+    Compared flattened (a trainer may store a linear layer's matrix as a 1×1 convolution), after
+    casting the file's values to the loaded dtype; candidates are bucketed by size and end values.
+    """
+    buckets: dict[tuple, list[torch.Tensor]] = {}
     for weight in loaded:
-        by_fingerprint.setdefault(_fingerprint(weight), []).append(weight)
+        flat = weight.detach().reshape(-1).cpu()
+        if flat.numel():
+            buckets.setdefault(_flat_key(flat), []).append(flat)
+    dtype = loaded[0].dtype if loaded else torch.float32
     missing = []
     for key, value in tensors.items():
         if not any(marker in key for marker in LORA_MATRIX_MARKERS):
             continue
-        candidates = [w for w in loaded if w.shape == value.shape] if value.numel() else []
-        target = value.to(candidates[0].dtype) if candidates else value
-        if not any(torch.equal(target.to(w.device), w.detach()) for w in by_fingerprint.get(
-                _fingerprint(target), candidates)):
+        flat = value.reshape(-1).to(dtype)
+        if not flat.numel() or not any(torch.equal(flat, w) for w in buckets.get(_flat_key(flat), [])):
             missing.append(key)
     return missing

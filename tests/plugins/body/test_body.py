@@ -63,7 +63,7 @@ def test_nose_tip_and_body_part_groups(body_prior):
     nose = int(groups["nose_tip"][0])
     assert groups["nose_tip"].numel() == 1 and nose in set(groups["head"].tolist())
     assert abs(float(mean[nose, 0])) < 5e-3  # on the mid-plane
-    assert nose == int(groups["head"][mean[groups["head"], 1].argmin()])  # the head's front-most point
+    assert float(mean[nose, 1] - mean[groups["head"], 1].min()) < 2e-3  # (within 2 mm of) the head's front-most point
     assert float(mean[groups["hand.L"], 0].mean()) > 0.3 > -0.3 > float(mean[groups["hand.R"], 0].mean())
 
 

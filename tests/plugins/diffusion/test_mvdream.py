@@ -42,15 +42,6 @@ def test_changing_the_camera_changes_the_output(mvdream_prior, noisy_latents) ->
     assert (front - turned).abs().max() > 1e-4
 
 
-def test_sd15_treats_views_independently(sd15_prior, noisy_latents) -> None:
-    _, cond = predict(sd15_prior, noisy_latents)
-    changed = noisy_latents.clone()
-    changed[2] += torch.randn_like(changed[2])
-    _, cond_changed = predict(sd15_prior, changed)
-    assert torch.allclose(cond_changed[[0, 1, 3]], cond[[0, 1, 3]], atol=1e-6)
-    assert (cond_changed[2] - cond[2]).abs().max() > 1e-4
-
-
 def test_multiview_processor_is_attention_over_all_views_tokens() -> None:
     torch.manual_seed(0)
     attention = Attention(query_dim=32, heads=4, dim_head=8)

@@ -1,0 +1,119 @@
+"""Hash-grid encoding against a plain reference; the albedo and background fields."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+import torch
+
+from morph.errors import ConfigError
+from morph.render import FieldConfig
+from morph.render.field import AlbedoField, BackgroundField, spherical_harmonics
+from morph.render.hashgrid import HashGridEncoding
+
+
+def _reference_encoding(encoding: HashGridEncoding, points: torch.Tensor) -> torch.Tensor:
+    """InstantNGP's lookup written out level by level and corner by corner."""
+    primes = (1, 2654435761, 805459861)
+    features = []
+    for level in range(encoding.levels):
+        scale = float(encoding.scales[level])
+        resolution = int(encoding.resolutions[level])
+        position = points.double() * scale + 0.5
+        grid = position.floor().long()
+        fraction = position - grid
+        total = 0
+        for corner in range(8):
+            bits = [(corner >> axis) & 1 for axis in range(3)]
+            c = grid + torch.tensor(bits)
+            if resolution ** 3 <= encoding.table_size:
+                index = c[:, 0] + resolution * (c[:, 1] + resolution * c[:, 2])
+            else:
+                index = (c[:, 0] * primes[0] ^ c[:, 1] * primes[1] ^ c[:, 2] * primes[2]) % encoding.table_size
+            weight = torch.ones(points.shape[0], dtype=torch.float64)
+            for axis in range(3):
+                weight = weight * (fraction[:, axis] if bits[axis] else 1 - fraction[:, axis])
+            total = total + weight[:, None] * encoding.table[index + level * encoding.table_size].double()
+        features.append(total)
+    return torch.cat(features, dim=1)
+
+
+def test_encoding_matches_the_reference_lookup():
+    encoding = HashGridEncoding(levels=6, base_resolution=4, per_level_scale=2.0, log2_table_size=10)
+    torch.nn.init.normal_(encoding.table)
+    assert 0 < encoding.num_dense < encoding.levels  # both index kinds are exercised
+    points = torch.rand(200, 3, generator=torch.Generator().manual_seed(0))
+    assert torch.allclose(encoding(points).double(), _reference_encoding(encoding, points), atol=1e-5)
+
+
+def test_thesis_defaults_give_32_features():
+    encoding = AlbedoField(FieldConfig()).encoding
+    assert encoding.output_dim == 32 and encoding.table.shape == (16 * 2 ** 19, 2)
+    assert float(encoding.scales[-1] + 1) == pytest.approx(16 * 1.447 ** 15, rel=1e-5)
+
+
+def test_encoding_gradients_match_finite_differences():
+    encoding = HashGridEncoding(levels=3, base_resolution=4, per_level_scale=2.0, log2_table_size=8).double()
+    torch.nn.init.normal_(encoding.table)
+    points = (torch.rand(5, 3, dtype=torch.float64, generator=torch.Generator().manual_seed(1)) * 0.8 + 0.1)
+    points.requires_grad_(True)
+    assert torch.autograd.gradcheck(lambda p, t: encoding._encode(p), (points, encoding.table), eps=1e-6, atol=1e-5)
+
+
+def test_large_point_sets_without_gradient_go_in_chunks_with_the_same_result():
+    encoding = HashGridEncoding(levels=4, log2_table_size=12, chunk=64)
+    torch.nn.init.normal_(encoding.table)
+    points = torch.rand(300, 3)
+    with torch.no_grad():
+        chunked = encoding(points)
+    assert torch.allclose(chunked, encoding(points))
+
+
+def test_albedo_field_gives_rgb_and_separates_parameter_groups():
+    field = AlbedoField(FieldConfig(log2_table_size=12))
+    rgb = field(torch.rand(50, 3) - 0.5)
+    assert rgb.shape == (50, 3) and (rgb > 0).all() and (rgb < 1).all()
+    groups = field.parameter_groups()
+    assert [g["name"] for g in groups] == ["encoding", "mlp"]
+    grouped = [id(p) for g in groups for p in g["params"]]
+    assert sorted(grouped) == sorted(id(p) for p in field.parameters()) and len(set(grouped)) == len(grouped)
+
+
+def test_albedo_field_learns_a_colour_pattern():
+    field = AlbedoField(FieldConfig(levels=8, log2_table_size=12))
+    optimizer = torch.optim.Adam([{"params": g["params"], "lr": lr}
+                                  for g, lr in zip(field.parameter_groups(), (0.01, 0.01))])
+    points = torch.rand(500, 3, generator=torch.Generator().manual_seed(0)) - 0.5
+    target = torch.stack([points[:, 0] > 0, points[:, 1] > 0, points[:, 2] > 0], dim=1).float()
+    for _ in range(40):
+        loss = ((field(points) - target) ** 2).mean()
+        optimizer.zero_grad()
+        loss.backward()
+        optimizer.step()
+    assert loss < 0.05
+
+
+def test_spherical_harmonics_are_orthonormal():
+    count = 20000
+    index = torch.arange(count, dtype=torch.float64) + 0.5
+    z = 1 - 2 * index / count
+    phi = math.pi * (1 + 5 ** 0.5) * index  # a Fibonacci sphere: near-uniform directions
+    directions = torch.stack([(1 - z * z).sqrt() * phi.cos(), (1 - z * z).sqrt() * phi.sin(), z], dim=1)
+    basis = spherical_harmonics(directions, 4)
+    gram = basis.T @ basis * (4 * math.pi / count)
+    assert torch.allclose(gram, torch.eye(16, dtype=torch.float64), atol=1e-3)
+
+
+def test_background_field_maps_directions_to_rgb_and_checks_its_degree():
+    background = BackgroundField(FieldConfig())
+    rgb = background(torch.randn(10, 3))
+    assert rgb.shape == (10, 3) and (rgb > 0).all() and (rgb < 1).all()
+    assert [g["name"] for g in background.parameter_groups()] == ["mlp"]
+    with pytest.raises(ConfigError, match="background_sh_degree"):
+        BackgroundField(FieldConfig(background_sh_degree=6))
+
+
+def test_bad_hash_grid_settings_name_the_value():
+    with pytest.raises(ConfigError, match="log2_table_size"):
+        HashGridEncoding(log2_table_size=40)
