@@ -17,6 +17,20 @@ import pytest
 from .helpers import KILL_HOOK, TINY_OVERRIDES
 
 
+@pytest.fixture(autouse=True)
+def one_torch_thread():
+    """Rows run with one CPU thread, as Ray workers do (Ray sets OMP_NUM_THREADS to their CPU count).
+
+    On the shared 2-core test machines two threads per run make tiny runs several times slower.
+    """
+    import torch
+
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)
+
+
 @pytest.fixture(scope="session")
 def tiny_models(tmp_path_factory):
     from morph_diffusion.tiny import write_tiny_models

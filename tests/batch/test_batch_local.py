@@ -47,7 +47,7 @@ def test_cli_makes_one_folder_per_row_and_a_rerun_skips_them(tmp_path, tiny_mode
     again = CliRunner().invoke(app, ["batch", str(prompts), "-o", str(out), "--json", *_cli_args(tiny_models)])
     assert again.exit_code == 0, again.output
     summary = json.loads(again.stdout)
-    assert summary["counts"] == {"rows": 3, "complete": 0, "skipped": 3, "failed": 0}
+    assert summary["counts"] == {"rows": 3, "made": 0, "skipped": 3, "failed": 0}
     assert len(index_records(out)) == 3  # nothing was attempted
     assert {name: (out / name / "run.json").stat().st_mtime_ns for name in names} == marker_times
 
@@ -87,7 +87,7 @@ def test_a_failing_row_is_recorded_and_retried_while_the_others_finish(tmp_path,
     # the user fixes the two cells and runs the same command again: only those rows run
     prompts.write_text("prompt,geometry.rings,diffusion.model\na knight,,\na horse,4,\na boat,,\na tower,,\n")
     summary = run_batch(prompts, out, resolve=tiny_resolve, retries=1, progress=False)
-    assert summary.counts == {"rows": 4, "complete": 2, "skipped": 2, "failed": 0}
+    assert summary.counts == {"rows": 4, "made": 2, "skipped": 2, "failed": 0}
     assert_every_row_complete_once(out, ["0000-a-knight", "0001-a-horse", "0002-a-boat", "0003-a-tower"])
 
 
@@ -99,14 +99,15 @@ def test_killing_the_driver_mid_row_loses_only_that_row_and_a_rerun_resumes_it(t
     marker.touch()
     command = [sys.executable, "-m", "morph_cli", "batch", str(prompts), "-o", str(out), *_cli_args(tiny_models)]
     killed = subprocess.run(command, capture_output=True, text=True, timeout=300,
-                            env=environment_with(PYTHONPATH=str(kill_hook_site), **{KILL_MARKER_ENV: str(marker)}))
+                            env=environment_with(PYTHONPATH=str(kill_hook_site), OMP_NUM_THREADS="1",
+                                                 **{KILL_MARKER_ENV: str(marker)}))
     assert killed.returncode == -9, killed.stderr
     assert not marker.exists()
     assert (out / "0000-a-knight" / "checkpoint.pt").is_file() and not (out / "0000-a-knight" / "run.json").exists()
     assert not (out / "0001-a-knight").exists()
 
     summary = run_batch(prompts, out, resolve=tiny_resolve, progress=False)  # the same settings, in-process
-    assert summary.counts == {"rows": 2, "complete": 2, "skipped": 0, "failed": 0}
+    assert summary.counts == {"rows": 2, "made": 2, "skipped": 0, "failed": 0}
     assert_every_row_complete_once(out, ["0000-a-knight", "0001-a-knight"])
     records = index_records(out)
     assert [(r["name"], r["resumed"]) for r in records] == [("0000-a-knight", True), ("0001-a-knight", False)]
@@ -126,7 +127,7 @@ def test_score_puts_mvclip_of_each_row_into_the_index_also_for_rows_made_earlier
     def resolve(dotlist):
         return tiny_resolve([f"metric.model={tiny_clip}", *dotlist])
     summary = run_batch(prompts, out, resolve=resolve, score=True, progress=False)
-    assert summary.counts == {"rows": 1, "complete": 0, "skipped": 1, "failed": 0}  # scored, not re-made
+    assert summary.counts == {"rows": 1, "made": 0, "skipped": 1, "failed": 0}  # scored, not re-made
     record = index_records(out)[-1]
     assert record["status"] == "complete" and record["error"] == ""
     config = resolve([])

@@ -35,7 +35,7 @@ def test_six_prompts_make_six_folders_on_two_workers_and_a_rerun_skips_them(tmp_
     out = tmp_path / "out"
     summary = run_batch(write_prompts(tmp_path / "prompts.txt", prompts), out, resolve=tiny_resolve,
                         executor=RayExecutor(num_gpus=0), progress=False)
-    assert summary.counts == {"rows": 6, "complete": 6, "skipped": 0, "failed": 0}
+    assert summary.counts == {"rows": 6, "made": 6, "skipped": 0, "failed": 0}
     assert_every_row_complete_once(out, names)
     records = index_records(out)
     assert sorted(r["row"] for r in records) == list(range(6)) and {r["attempt"] for r in records} == {1}
@@ -52,7 +52,7 @@ def test_six_prompts_make_six_folders_on_two_workers_and_a_rerun_skips_them(tmp_
 
     again = run_batch(tmp_path / "prompts.txt", out, resolve=tiny_resolve, executor=RayExecutor(num_gpus=0),
                       progress=False)
-    assert again.counts == {"rows": 6, "complete": 0, "skipped": 6, "failed": 0}
+    assert again.counts == {"rows": 6, "made": 0, "skipped": 6, "failed": 0}
     assert len(index_records(out)) == 6
 
 
@@ -71,12 +71,12 @@ def test_a_killed_worker_and_a_raising_row_fail_alone_and_a_rerun_completes_ever
     (killed, error), = failed.items()
     assert killed in ("0000-a-knight", "0001-a-horse") and error.startswith("worker died")
     assert (out / killed / "checkpoint.pt").is_file() and not (out / killed / "run.json").exists()
-    assert summary.counts["complete"] == 2
+    assert summary.counts["made"] == 2
 
     prompts.write_text("prompt,diffusion.model\na knight,\na horse,\na boat,\na tower,\n")  # the user fixes the file
-    summary = run_batch(prompts, out, resolve=tiny_resolve, executor=RayExecutor(num_gpus=0), retries=0,
-                        progress=False)
-    assert summary.counts == {"rows": 4, "complete": 2, "skipped": 2, "failed": 0}
+    summary = run_batch(prompts, out, resolve=tiny_resolve, executor=RayExecutor(num_gpus=0, workers=1),
+                        retries=0, progress=False)
+    assert summary.counts == {"rows": 4, "made": 2, "skipped": 2, "failed": 0}
     assert_every_row_complete_once(out, names)
     last = {r["name"]: r for r in index_records(out)}
     assert last[killed]["resumed"] is True and last["0002-a-boat"]["resumed"] is False

@@ -89,7 +89,7 @@ def _print_summary(summary) -> None:
                       f"{row.time_s:.1f} s" if row.time_s else "", score, escape(error))
     console.print(table)
     counts = summary.counts
-    console.print(f"{counts['complete']} made, {counts['skipped']} skipped, {counts['failed']} failed "
+    console.print(f"{counts['made']} made, {counts['skipped']} skipped, {counts['failed']} failed "
                   f"in {summary.elapsed_s:.1f} s; contact sheet {summary.contact_sheet}", highlight=False)
 
 

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import time
 from collections import deque
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 from omegaconf import DictConfig
@@ -65,11 +65,19 @@ class BatchSummary:
     elapsed_s: float
     contact_sheet: Path | None = None
     index: Path | None = None
-    counts: dict = field(default_factory=dict)
 
     @property
     def failed(self) -> list[RowOutcome]:
+        """Rows not complete after this batch (failed or invalid)."""
         return [row for row in self.rows if row.status != "complete"]
+
+    @property
+    def counts(self) -> dict:
+        """``rows``; ``made`` by this batch; ``skipped`` (complete before it); ``failed``."""
+        return {"rows": len(self.rows),
+                "made": sum(row.status == "complete" and not row.skipped for row in self.rows),
+                "skipped": sum(row.skipped for row in self.rows),
+                "failed": len(self.failed)}
 
     def as_dict(self) -> dict:
         return {"out_dir": str(self.out_dir), "executor": self.executor, "elapsed_s": self.elapsed_s,
@@ -128,15 +136,8 @@ def run_batch(prompts_file: str | Path, out_dir: str | Path, *, resolve: Resolve
         if contact_sheet:
             sheet = write_contact_sheet([_tile(outcome) for outcome in outcomes.rows],
                                         out_dir / CONTACT_SHEET_NAME)
-    summary = BatchSummary(out_dir, outcomes.rows, executor.description, time.perf_counter() - started,
-                           sheet, index.path)
-    summary.counts = {
-        "rows": len(rows),
-        "complete": sum(r.status == "complete" and not r.skipped for r in summary.rows),
-        "skipped": sum(r.skipped for r in summary.rows),
-        "failed": len(summary.failed),
-    }
-    return summary
+    return BatchSummary(out_dir, outcomes.rows, executor.description, time.perf_counter() - started,
+                        sheet, index.path)
 
 
 def _drive(executor: Executor, queue: deque, retries: int, outcomes: "_Outcomes", bar) -> None:

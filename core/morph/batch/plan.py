@@ -18,7 +18,7 @@ before a single GPU is asked for.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
@@ -44,7 +44,6 @@ class RowPlan:
     action: str
     task: RowTask | None = None
     error: str = ""
-    extra: dict = field(default_factory=dict)
 
 
 def yaml_quote(text: str) -> str:

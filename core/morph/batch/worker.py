@@ -23,7 +23,7 @@ import os
 import socket
 import time
 import traceback
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 from omegaconf import DictConfig
@@ -62,7 +62,6 @@ class RowResult:
     plugins_built: int | None = 0  # None: the engine built its plugins itself (no plugin_factory)
     resumed: bool = False
     already_complete: bool = False
-    extra: dict = field(default_factory=dict)
 
 
 class BatchWorker:
@@ -70,7 +69,6 @@ class BatchWorker:
 
     def __init__(self) -> None:
         self.plugins = PluginCache()
-        self._engine_built_plugins = False
 
     def identity(self) -> str:
         """``host:pid`` of the process running the rows."""
@@ -79,12 +77,13 @@ class BatchWorker:
     def run_row(self, task: RowTask) -> RowResult:
         started = time.perf_counter()
         built_before = self.plugins.built
-        self._engine_built_plugins = False
         result = RowResult(status="failed", worker=self.identity())
+        engine_ran = False
         try:
             if is_complete(task.folder):
                 result.already_complete = True
             else:
+                engine_ran = True
                 result.resumed = self._run(task.config, task.folder)
                 if not is_complete(task.folder):
                     from ..errors import RunError
@@ -102,9 +101,8 @@ class BatchWorker:
                 result.error = f"scoring failed: {type(exc).__name__}: {exc}"
                 result.traceback = traceback.format_exc()
         result.time_s = time.perf_counter() - started
-        result.plugins_built = self.plugins.built - built_before
-        if self._engine_built_plugins:
-            result.plugins_built = None
+        shared = not engine_ran or accepts_plugin_factory(_engine_run())
+        result.plugins_built = self.plugins.built - built_before if shared else None
         return result
 
     def _score(self, task: RowTask) -> dict:
@@ -130,12 +128,16 @@ class BatchWorker:
         return False
 
     def _engine(self, config: DictConfig, resume: bool, overwrite: bool) -> Path:
-        from ..run.engine import run
-
+        run = _engine_run()
         if accepts_plugin_factory(run):
             return run(config, resume=resume, overwrite=overwrite, progress=False, plugin_factory=self.plugins)
-        self._engine_built_plugins = True
         return run(config, resume=resume, overwrite=overwrite, progress=False)
+
+
+def _engine_run():
+    from ..run.engine import run
+
+    return run
 
 
 def accepts_plugin_factory(run) -> bool:

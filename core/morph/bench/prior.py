@@ -4,7 +4,8 @@ For each geometry plugin (default ``body`` and ``ictface``; ``$MORPH_BENCH_GEOME
 comma-separated list), with its default config:
 
 * ``cold``: a fresh process constructs the prior with an empty temporary ``MORPH_CACHE_DIR``, so
-  the prior is built from its source (the body prior samples its shapes through anny). Third-
+  the prior is built from its source (the body prior samples its shapes through anny);
+  ``construct_cpu_s`` is its CPU time, which a shared machine inflates less than wall time. Third-
   party caches stay where they are — anny's own (``ANNY_CACHE_DIR``), whose first fill (about a
   minute and ~0.9 GB of MakeHuman data, once per installation) is not part of our build and is
   not measured here. For a plugin with a sampler, ``sample_2_shapes_s`` is the sampler's fixed
@@ -30,14 +31,18 @@ from .timing import measure_ms
 DEFAULT_GEOMETRIES = ("body", "ictface")
 TARGET_FWD_BWD_MS = 2.0
 _LOAD = """
-import json, sys, time
+import json, resource, sys, time
 start = time.perf_counter()
 import torch
 from morph.registry import get_plugin_class
 imported = time.perf_counter()
+cpu = resource.getrusage(resource.RUSAGE_SELF)
 cls = get_plugin_class("geometry", {name!r})
 prior = cls(cls.Config())
-print(json.dumps({{"import_s": round(imported - start, 3), "construct_s": round(time.perf_counter() - imported, 3),
+done = time.perf_counter()
+used = resource.getrusage(resource.RUSAGE_SELF)
+print(json.dumps({{"import_s": round(imported - start, 3), "construct_s": round(done - imported, 3),
+                  "construct_cpu_s": round(used.ru_utime + used.ru_stime - cpu.ru_utime - cpu.ru_stime, 3),
                   "imports_anny": "anny" in sys.modules}}))
 """
 _SAMPLE = """

@@ -25,7 +25,8 @@ import torch
 
 from ..types import RasterOutput
 
-__all__ = ["HalfEdges", "half_edges", "silhouette_antialias", "screen_coordinates"]
+__all__ = ["HalfEdges", "SilhouettePairs", "half_edges", "silhouette_pairs", "silhouette_antialias",
+           "screen_coordinates"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -58,29 +59,52 @@ def half_edges(triangles: torch.Tensor, num_vertices: int) -> HalfEdges:
 
 
 def screen_coordinates(verts_clip: torch.Tensor, height: int, width: int) -> torch.Tensor:
-    """[V, N, 2] pixel coordinates (x right, y down; pixel (row i, col j) centre at (j, i))."""
+    """[..., 2] pixel coordinates (x right, y down; pixel (row i, col j) centre at (j, i))."""
     inv_w = 1.0 / verts_clip[..., 3]
     x = (verts_clip[..., 0] * inv_w + 1) * (width / 2) - 0.5
     y = (1 - verts_clip[..., 1] * inv_w) * (height / 2) - 0.5
     return torch.stack([x, y], dim=-1)
 
 
-def _silhouette_half_edges(screen: torch.Tensor, w: torch.Tensor, triangles: torch.Tensor,
+@dataclass(frozen=True, eq=False)
+class SilhouettePairs:
+    """Pixel pairs across silhouette edges, as flat indices into V·H·W.
+
+    Attributes:
+        inside, outside: [K] int64 pixels on the visible and the far side of the edge.
+        amount: [K] s − ½ (s: the edge's distance from the inside centre, in pixels),
+            differentiable w.r.t. ``verts_clip``; the blend is applied to ``outside`` when
+            positive and to ``inside`` otherwise: colour += amount · (c_inside − c_outside).
+    """
+
+    inside: torch.Tensor
+    outside: torch.Tensor
+    amount: torch.Tensor
+
+    @property
+    def target(self) -> torch.Tensor:
+        return torch.where(self.amount > 0, self.outside, self.inside)
+
+
+def _silhouette_half_edges(screen: torch.Tensor, in_front: torch.Tensor, triangles: torch.Tensor,
                            edges: HalfEdges, cull_backfaces: bool) -> torch.Tensor:
-    """[S, 3] (view, face, k) of the silhouette half-edges, from detached screen positions."""
-    corners = screen[:, triangles]  # [V, F, 3, 2]
-    valid = (w[:, triangles] > 0).all(dim=-1)
-    e1, e2 = corners[:, :, 1] - corners[:, :, 0], corners[:, :, 2] - corners[:, :, 0]
+    """[S] flat (view · F + face) · 3 + k of the silhouette half-edges, from detached positions."""
+    num_views, num_faces = screen.shape[0], triangles.shape[0]
+    per_vertex = torch.cat([screen, in_front[..., None].to(screen.dtype)], dim=-1)
+    corners = per_vertex.index_select(1, triangles.reshape(-1)).reshape(num_views, num_faces, 3, 3)
+    valid = corners[..., 2].amin(-1) > 0
+    e1, e2 = corners[:, :, 1, :2] - corners[:, :, 0, :2], corners[:, :, 2, :2] - corners[:, :, 0, :2]
     area = e1[..., 0] * e2[..., 1] - e1[..., 1] * e2[..., 0]  # < 0: counter-clockwise in NDC
     front = valid & (area < 0)
-    twin = edges.twin_face
+    twin = edges.twin_face.reshape(-1)
     has_twin = twin >= 0
-    twin_front = front[:, twin.clamp(min=0)] & has_twin  # [V, F, 3]
+    twin_front = front.index_select(1, twin.clamp(min=0)).reshape(num_views, num_faces, 3)
+    twin_front &= has_twin.reshape(num_faces, 3)
     silhouette = front[:, :, None] & ~twin_front
     if not cull_backfaces:
         back = valid & (area > 0)
-        silhouette |= back[:, :, None] & ~has_twin
-    return torch.nonzero(silhouette)
+        silhouette |= back[:, :, None] & ~has_twin.reshape(num_faces, 3)
+    return torch.nonzero(silhouette.reshape(-1)).squeeze(1)
 
 
 def _crossings(a: torch.Tensor, b: torch.Tensor, opposite: torch.Tensor, height: int, width: int):
@@ -91,80 +115,96 @@ def _crossings(a: torch.Tensor, b: torch.Tensor, opposite: torch.Tensor, height:
     and whether the interior (the opposite corner's side) lies toward +minor.
     """
     direction = b - a
-    steep = direction[:, 1].abs() >= direction[:, 0].abs()
-    major = torch.where(steep, 1, 0)
+    d = direction.detach()
+    steep = d[:, 1].abs() >= d[:, 0].abs()
+    major = steep.long()  # y (1) for steep edges, x (0) for flat ones
     minor = 1 - major
-    rows = torch.arange(a.shape[0], device=a.device)
-    a_major, b_major = a[rows, major], b[rows, major]
+    a_major, b_major = a.gather(1, major[:, None])[:, 0], b.gather(1, major[:, None])[:, 0]
+    a_minor, b_minor = a.gather(1, minor[:, None])[:, 0], b.gather(1, minor[:, None])[:, 0]
     limit = torch.where(steep, height - 1, width - 1)
     low = torch.ceil(torch.minimum(a_major, b_major).detach()).long().clamp(min=0)
     high = torch.minimum(torch.floor(torch.maximum(a_major, b_major).detach()).long(), limit)
-    count = torch.where(a_major != b_major, (high - low + 1).clamp(min=0), 0)
+    count = torch.where(a_major.detach() != b_major.detach(), (high - low + 1).clamp(min=0), 0)
+    rows = torch.arange(a.shape[0], device=a.device)
     edge = torch.repeat_interleave(rows, count)
     first = torch.cumsum(count, 0) - count
     line = low[edge] + torch.arange(edge.numel(), device=a.device) - first[edge]
     t = (line.to(a.dtype) - a_major[edge]) / (b_major[edge] - a_major[edge])
-    a_minor, b_minor = a[edge, minor[edge]], b[edge, minor[edge]]
-    crossing = a_minor + t * (b_minor - a_minor)
+    crossing = a_minor[edge] + t * (b_minor[edge] - a_minor[edge])
     to_opposite = (opposite - a).detach()
-    d = direction.detach()
     along = (to_opposite * d).sum(-1) / (d * d).sum(-1)
     normal = to_opposite - along[:, None] * d
-    interior_positive = normal[rows, minor] > 0
+    interior_positive = normal.gather(1, minor[:, None])[:, 0] > 0
     return edge, line, crossing, t, steep[edge], interior_positive[edge]
+
+
+def silhouette_pairs(verts_clip: torch.Tensor, triangles: torch.Tensor, edges: HalfEdges, raster: RasterOutput,
+                     cull_backfaces: bool = False, depth_tolerance: float = 0.06) -> SilhouettePairs:
+    """The pixel pairs to blend across the silhouette edges of every view (see the module notes).
+
+    Args:
+        verts_clip: [V, N, 4] clip coordinates; ``amount`` is differentiable w.r.t. them.
+        triangles: [F, 3] int64; edges: ``half_edges(triangles, N)``.
+        raster: the raster of these vertices (visibility and depth).
+        cull_backfaces: as passed to the rasterizer (back faces without a twin then show).
+        depth_tolerance: occlusion tolerance as a fraction of the edge's view depth.
+    """
+    num_views, height, width = raster.triangle_id.shape
+    num_vertices, num_faces = verts_clip.shape[1], triangles.shape[0]
+    triangles = triangles.to(verts_clip.device)
+    detached = verts_clip.detach()
+    screen = screen_coordinates(detached, height, width)
+    found = _silhouette_half_edges(screen, detached[..., 3] > 0, triangles, edges, cull_backfaces)
+    k, view_face = found % 3, found // 3
+    view, face = view_face // num_faces, view_face % num_faces
+    corner = triangles.reshape(-1)
+    start = corner.index_select(0, face * 3 + k)
+    end = corner.index_select(0, face * 3 + (k + 1) % 3)
+    opposite = corner.index_select(0, face * 3 + (k + 2) % 3)
+    rows = torch.stack([start, end], dim=1) + view[:, None] * num_vertices
+    endpoints_clip = verts_clip.reshape(-1, 4).index_select(0, rows.reshape(-1)).reshape(-1, 2, 4)
+    endpoints = screen_coordinates(endpoints_clip, height, width)
+    opposite_screen = screen.reshape(-1, 2).index_select(0, view * num_vertices + opposite)
+    edge, line, crossing, t, steep, interior_positive = _crossings(
+        endpoints[:, 0], endpoints[:, 1], opposite_screen, height, width)
+
+    minor_size = torch.where(steep, width, height)
+    low = torch.floor(crossing.detach()).long()
+    in_image = (low >= 0) & (low + 1 <= minor_size - 1)
+    inside_minor = torch.where(interior_positive, low + 1, low)
+    outside_minor = torch.where(interior_positive, low, low + 1)
+    low_float = low.to(crossing.dtype)
+    s = torch.where(interior_positive, low_float + 1 - crossing, crossing - low_float)
+    base = view[edge] * (height * width)
+    inside = base + torch.where(steep, line * width + inside_minor, inside_minor * width + line)
+    outside = base + torch.where(steep, line * width + outside_minor, outside_minor * width + line)
+
+    depth = raster.depth.reshape(-1).to(verts_clip.device)
+    last = depth.numel() - 1
+    w_pair = endpoints_clip[:, :, 3].detach()[edge]
+    t_detached = t.detach()
+    edge_depth = 1.0 / ((1 - t_detached) / w_pair[:, 0] + t_detached / w_pair[:, 1])
+    depth_inside = depth.index_select(0, inside.clamp(0, last))
+    depth_outside = depth.index_select(0, outside.clamp(0, last))  # +inf on background
+    keep = in_image & torch.isfinite(depth_inside) & (depth_inside >= edge_depth * (1 - depth_tolerance)) \
+        & (depth_outside > edge_depth)
+    keep = torch.nonzero(keep).squeeze(1)
+    return SilhouettePairs(inside=inside[keep], outside=outside[keep], amount=s[keep] - 0.5)
 
 
 def silhouette_antialias(image: torch.Tensor, verts_clip: torch.Tensor, triangles: torch.Tensor,
                          edges: HalfEdges, raster: RasterOutput, cull_backfaces: bool = False,
                          depth_tolerance: float = 0.06) -> torch.Tensor:
-    """Blend pixel pairs across the mesh's silhouette edges.
+    """Blend pixel pairs across the mesh's silhouette edges of a dense image.
 
     Args:
         image: [V, H, W, C] colours (e.g. rgb composited over the background, plus coverage).
-        verts_clip: [V, N, 4] clip coordinates; gradients reach them through edge positions.
-        triangles: [F, 3] int64; edges: ``half_edges(triangles, N)``.
-        raster: the raster of these vertices (visibility and depth).
-        cull_backfaces: as passed to the rasterizer (back faces without a twin then show).
-        depth_tolerance: occlusion tolerance as a fraction of the edge's view depth.
+        verts_clip, triangles, edges, raster, cull_backfaces, depth_tolerance: as for
+            :func:`silhouette_pairs`.
     Returns:
         [V, H, W, C] antialiased image, differentiable w.r.t. ``image`` and ``verts_clip``.
     """
-    num_views, height, width, channels = image.shape
-    num_vertices = verts_clip.shape[1]
-    triangles = triangles.to(verts_clip.device)
-    screen = screen_coordinates(verts_clip.detach(), height, width)
-    found = _silhouette_half_edges(screen, verts_clip[..., 3].detach(), triangles, edges, cull_backfaces)
-    view, face, k = found.unbind(1)
-    start, end, opposite = triangles[face, k], triangles[face, (k + 1) % 3], triangles[face, (k + 2) % 3]
-    rows = torch.stack([start, end], dim=1) + view[:, None] * num_vertices
-    endpoints_clip = verts_clip.reshape(-1, 4)[rows]  # [S, 2, 4], differentiable
-    endpoints = screen_coordinates(endpoints_clip, height, width)
-    edge, line, crossing, t, steep, interior_positive = _crossings(
-        endpoints[:, 0], endpoints[:, 1], screen[view, opposite], height, width)
-    minor_size = torch.where(steep, width, height)
-    low = torch.floor(crossing.detach()).long()
-    inside_ok = (low >= 0) & (low + 1 <= minor_size - 1)
-    inside_minor = torch.where(interior_positive, low + 1, low)
-    outside_minor = torch.where(interior_positive, low, low + 1)
-    s = torch.where(interior_positive, (low + 1).to(crossing.dtype) - crossing, crossing - low.to(crossing.dtype))
-
-    base = view[edge] * (height * width)
-    def flat(minor_index):
-        return base + torch.where(steep, line * width + minor_index, minor_index * width + line)
-    inside, outside = flat(inside_minor), flat(outside_minor)
-
-    depth = raster.depth.reshape(-1).to(verts_clip.device)
-    covered = raster.triangle_id.reshape(-1).to(verts_clip.device) >= 0
-    w_pair = endpoints_clip[edge, :, 3].detach()
-    t_detached = t.detach()
-    edge_depth = 1.0 / ((1 - t_detached) / w_pair[:, 0] + t_detached / w_pair[:, 1])
-    inside_c, outside_c = inside.clamp(0, depth.numel() - 1), outside.clamp(0, depth.numel() - 1)
-    keep = (inside_ok & covered[inside_c] & (depth[inside_c] >= edge_depth * (1 - depth_tolerance))
-            & (~covered[outside_c] | (depth[outside_c] > edge_depth)))
-    keep_index = torch.nonzero(keep).squeeze(1)
-    inside, outside, amount = inside[keep_index], outside[keep_index], (s[keep_index] - 0.5)
-
-    flat_image = image.reshape(-1, channels)
-    target = torch.where(amount > 0, outside, inside)
-    delta = amount[:, None].to(flat_image.dtype) * (flat_image[inside] - flat_image[outside])
-    return flat_image.index_add(0, target, delta).reshape(num_views, height, width, channels)
+    pairs = silhouette_pairs(verts_clip, triangles, edges, raster, cull_backfaces, depth_tolerance)
+    flat = image.reshape(-1, image.shape[-1])
+    delta = pairs.amount[:, None].to(flat.dtype) * (flat[pairs.inside] - flat[pairs.outside])
+    return flat.index_add(0, pairs.target, delta).reshape(image.shape)

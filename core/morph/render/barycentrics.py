@@ -73,8 +73,9 @@ def barycentrics(verts_clip: torch.Tensor, triangles: torch.Tensor, raster: Rast
     pixel = torch.nonzero(triangle_id >= 0).squeeze(1)
     triangle = triangle_id[pixel]
     view = pixel // (height * width)
-    corners = triangles.to(verts_clip.device)[triangle]
-    clip = verts_clip.reshape(-1, 4)[view[:, None] * num_vertices + corners]  # [P, 3, 4]
+    corners = triangles.to(verts_clip.device).index_select(0, triangle)
+    rows = (view[:, None] * num_vertices + corners).reshape(-1)
+    clip = verts_clip.reshape(-1, 4).index_select(0, rows).reshape(-1, 3, 4)
     x_ndc, y_ndc = pixel_centers_ndc(pixel, height, width, verts_clip.dtype)
     w = clip[..., 3]
     u = clip[..., 0] - x_ndc[:, None] * w

@@ -23,7 +23,7 @@ import torch
 from ..errors import InvalidMeshError, TopologyMismatchError
 from ..protocols import Renderer
 from ..types import Cameras, MeshTopology, RasterOutput
-from .antialias import HalfEdges, half_edges, silhouette_antialias
+from .antialias import HalfEdges, SilhouettePairs, half_edges, silhouette_pairs
 from .barycentrics import Fragments, barycentrics, pixel_centers_ndc
 from .cameras import ndc_focal, normalization, normalize_vertices, project_to_clip
 from .interpolate import interpolate
@@ -150,19 +150,43 @@ def _albedo_at(albedo: Albedo, fragments: Fragments, points: torch.Tensor, topol
     return albedo(points).to(points.dtype)
 
 
-def _background_canvas(background: Background, fragments: Fragments, cameras: Cameras,
-                       dtype: torch.dtype, device: torch.device) -> torch.Tensor:
-    """[V·H·W, 3] background colours (covered pixels hold values that get overwritten)."""
-    size = fragments.num_pixels
+def _compose(color: torch.Tensor, background: Background, fragments: Fragments, cameras: Cameras,
+             pairs: SilhouettePairs | None) -> torch.Tensor:
+    """[V·H·W, 4] rgb + coverage: foreground over the background, blended across silhouettes.
+
+    Works on compact per-pixel lists and writes the dense image once: the colours a silhouette
+    pair blends come from the fragment colours and the background directly.
+    """
+    dtype, device, size = color.dtype, color.device, fragments.num_pixels
+    foreground = torch.cat([color, torch.ones_like(color[:, :1])], dim=1)
     if background is None or isinstance(background, (float, int, torch.Tensor)):
-        color = torch.as_tensor(1.0 if background is None else background, dtype=dtype, device=device)
-        return color.expand(3).reshape(1, 3).expand(size, 3)
-    covered = torch.zeros(size, dtype=torch.bool, device=device)
-    covered[fragments.pixel] = True
-    pixel = torch.nonzero(~covered).squeeze(1)
-    directions = _view_directions(pixel, cameras, fragments.height, fragments.width, dtype)
-    colors = background(directions).to(dtype)
-    return torch.zeros(size, 3, dtype=dtype, device=device).index_put((pixel,), colors)
+        fill = torch.as_tensor(1.0 if background is None else background, dtype=dtype, device=device)
+        flat_background = torch.cat([fill.expand(3), torch.zeros(1, dtype=dtype, device=device)])
+        image = flat_background.expand(size, 4).clone()
+        background_at = lambda pixel: flat_background.expand(pixel.shape[0], 4)  # noqa: E731
+    else:
+        covered = torch.zeros(size, dtype=torch.bool, device=device)
+        covered[fragments.pixel] = True
+        empty = torch.nonzero(~covered).squeeze(1)
+        directions = _view_directions(empty, cameras, fragments.height, fragments.width, dtype)
+        colors = torch.cat([background(directions).to(dtype), torch.zeros(empty.shape[0], 1, dtype=dtype,
+                                                                          device=device)], dim=1)
+        image = torch.zeros(size, 4, dtype=dtype, device=device).index_put((empty,), colors)
+        background_at = lambda pixel, read=image: read.index_select(0, pixel)  # noqa: E731
+    delta = None
+    if pairs is not None and pairs.inside.numel():
+        lookup = torch.full((size,), -1, dtype=torch.int64, device=device)
+        lookup[fragments.pixel] = torch.arange(fragments.pixel.numel(), device=device)
+        inside_color = foreground.index_select(0, lookup.index_select(0, pairs.inside))
+        outside_fragment = lookup.index_select(0, pairs.outside)
+        outside_color = torch.where((outside_fragment >= 0)[:, None],
+                                    foreground.index_select(0, outside_fragment.clamp(min=0)),
+                                    background_at(pairs.outside))
+        delta = pairs.amount[:, None].to(dtype) * (inside_color - outside_color)
+    image = image.index_put((fragments.pixel,), foreground)
+    if delta is not None:
+        image = image.index_add(0, pairs.target, delta)
+    return image
 
 
 def render_views(verts_world: torch.Tensor, topology: MeshTopology, cameras: Cameras, renderer: Renderer,
@@ -213,13 +237,11 @@ def render_views(verts_world: torch.Tensor, topology: MeshTopology, cameras: Cam
     color = shading.expand(-1, 3) if textureless or albedo is None else \
         shading * _albedo_at(albedo, fragments, points, topology)
 
-    canvas = _background_canvas(background, fragments, cameras, dtype, device)
-    canvas = torch.cat([canvas, torch.zeros(canvas.shape[0], 1, dtype=dtype, device=device)], dim=1)
-    foreground = torch.cat([color, torch.ones_like(shading)], dim=1)
-    image = canvas.index_put((fragments.pixel,), foreground).reshape(-1, height, width, 4)
+    pairs = None
     if antialias:
-        image = silhouette_antialias(image, verts_clip, triangles, _half_edges(topology, device), raster,
-                                     cull_backfaces=cull_backfaces)
+        pairs = silhouette_pairs(verts_clip, triangles, _half_edges(topology, device), raster,
+                                 cull_backfaces=cull_backfaces)
+    image = _compose(color, background, fragments, cameras, pairs).reshape(-1, height, width, 4)
     image = image.permute(0, 3, 1, 2)
     return RenderedViews(rgb=image[:, :3], alpha=image[:, 3:], mask=raster.mask[:, None],
                          depth=raster.depth[:, None], raster=raster, fragments=fragments,

@@ -28,10 +28,18 @@ pytest.register_assert_rewrite(*_SUITES.values())
 SUITE_FOR_KIND = {"geometry": "GeometricPriorTests", "renderer": "RendererTests",
                   "diffusion": "DiffusionPriorTests", "metric": "MetricTests"}
 
-__all__ = list(_SUITES) + ["SUITE_FOR_KIND"]
+#: shipped fakes and fixtures for plugin authors' tests (real, tiny implementations; no weights)
+_HELPERS = {
+    "FakeDiffusionPrior": "morph.testing.fakes",
+    "TinyPrior": "morph.testing.tiny_prior",
+    "make_tiny_linear_model": "morph.testing.tiny_prior",
+}
+
+__all__ = list(_SUITES) + list(_HELPERS) + ["SUITE_FOR_KIND"]
 
 
 def __getattr__(name: str):
-    if name in _SUITES:
-        return getattr(importlib.import_module(_SUITES[name]), name)
-    raise AttributeError(name)
+    module = _SUITES.get(name) or _HELPERS.get(name)
+    if module is None:
+        raise AttributeError(f"module 'morph.testing' has no attribute {name!r}")
+    return getattr(importlib.import_module(module), name)

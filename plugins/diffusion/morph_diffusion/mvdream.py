@@ -121,6 +121,10 @@ class MVDreamPrior(DiffusersPrior):
             if model.is_dir():
                 unet = UNet2DConditionModel.from_pretrained(model, subfolder="unet", local_files_only=True)
                 vae = AutoencoderKL.from_pretrained(model, subfolder="vae", local_files_only=True)
+                if unet.config.class_embed_type != "projection":
+                    raise CheckpointError(f"{model}/unet has no camera embedding (class_embed_type="
+                                          f"{unet.config.class_embed_type!r}, MVDream's is 'projection'): it is "
+                                          f"not a converted MVDream folder")
             else:
                 unet, vae = self._convert(model)
             try:

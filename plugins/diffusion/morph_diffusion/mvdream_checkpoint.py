@@ -127,7 +127,8 @@ def infer_vae_config(state_dict: dict, latent_size: int) -> dict:
     ``latent_size``: the UNet's sample size; the image size is it times the VAE factor.
     """
     encoder = VAE_PREFIX + "encoder."
-    levels = sorted({int(k[len(encoder + "down."):].split(".")[0]) for k in state_dict if k.startswith(encoder + "down.")})
+    down = encoder + "down."
+    levels = sorted({int(k[len(down):].split(".")[0]) for k in state_dict if k.startswith(down)})
     if not levels:
         raise CheckpointError(f"the VAE has no encoder blocks ({encoder}down.*)")
     layers = {int(k[len(encoder + "down.0.block."):].split(".")[0])

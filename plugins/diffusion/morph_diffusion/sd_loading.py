@@ -115,7 +115,7 @@ def load_sd_pipeline(model: str, config: str):
     with quiet_loading():
         try:
             return StableDiffusionPipeline.from_pretrained(str(located), **kwargs)
-        except (OSError, ValueError, EnvironmentError) as exc:
+        except (OSError, ValueError) as exc:
             raise CheckpointError(f"cannot load the diffusers folder {located}: {exc}") from exc
 
 

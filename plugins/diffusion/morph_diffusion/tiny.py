@@ -151,7 +151,7 @@ def _write_single_file(path: Path, pipeline) -> None:
 
 
 def _kohya_layout(prefix: str, peft_state: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
-    """peft LoRA keys (``…to_q.lora_A.weight``) -> kohya keys (``lora_unet_…_to_q.lora_down.weight``, ``.alpha``)."""
+    """peft LoRA keys (``…to_q.lora_A.weight``) -> kohya (``lora_unet_…_to_q.lora_down.weight`` + ``.alpha``)."""
     converted = {}
     for key, value in peft_state.items():
         module, kind = key.rsplit(".lora_", 1)

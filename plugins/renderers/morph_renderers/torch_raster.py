@@ -26,17 +26,20 @@ _EMPTY = torch.iinfo(torch.int64).max
 
 def _triangle_tables(verts_clip: torch.Tensor, triangles: torch.Tensor, height: int, width: int,
                      cull_backfaces: bool):
-    """Per kept (view, triangle): box, edge-function coefficients and 1/w plane, in pixel units."""
-    corners = verts_clip[:, triangles]  # [V, F, 3, 4]
-    w = corners[..., 3]
-    valid = (w > 0).all(dim=-1)
+    """Per kept (view, triangle): [M] ids, [M, 9] edge functions and 1/w plane, [M, 3] int box."""
+    num_views, num_vertices = verts_clip.shape[:2]
+    w = verts_clip[..., 3]
     inv_w = 1.0 / torch.where(w > 0, w, torch.ones_like(w))
-    x = (corners[..., 0] * inv_w + 1) * (width / 2) - 0.5
-    y = (1 - corners[..., 1] * inv_w) * (height / 2) - 0.5
+    # per vertex first (N < 3F): pixel x, y (y down), 1/w, and "in front of the camera"
+    per_vertex = torch.stack([(verts_clip[..., 0] * inv_w + 1) * (width / 2) - 0.5,
+                              (1 - verts_clip[..., 1] * inv_w) * (height / 2) - 0.5,
+                              inv_w, (w > 0).to(verts_clip.dtype)], dim=-1)
+    corners = per_vertex.index_select(1, triangles.reshape(-1)).reshape(num_views, -1, 3, 4)
+    x, y, iw = corners[..., 0], corners[..., 1], corners[..., 2]
     x0, x1, x2 = x.unbind(-1)
     y0, y1, y2 = y.unbind(-1)
     area = (x1 - x0) * (y2 - y0) - (x2 - x0) * (y1 - y0)  # pixel y points down: < 0 is CCW in NDC
-    valid &= (area != 0) & torch.isfinite(area)
+    valid = (corners[..., 3].amin(-1) > 0) & (area != 0) & torch.isfinite(area)
     if cull_backfaces:
         valid &= area < 0
     x_low = torch.ceil(x.amin(-1)).clamp(min=0)
@@ -44,38 +47,37 @@ def _triangle_tables(verts_clip: torch.Tensor, triangles: torch.Tensor, height: 
     y_low = torch.ceil(y.amin(-1)).clamp(min=0)
     y_high = torch.floor(y.amax(-1)).clamp(max=height - 1)
     valid &= (x_low <= x_high) & (y_low <= y_high)
-    view, face = torch.nonzero(valid, as_tuple=True)
-    pick = lambda t: t[view, face]  # noqa: E731 - a local shorthand for the gathers below
-    x0, x1, x2, y0, y1, y2, area = map(pick, (x0, x1, x2, y0, y1, y2, area))
+    kept = torch.nonzero(valid.reshape(-1)).squeeze(1)
     # barycentric b_i = a_i (x − x2) + c_i (y − y2) for i = 0, 1 (b_2 = 1 − b_0 − b_1)
-    a0, c0 = (y1 - y2) / area, (x2 - x1) / area
-    a1, c1 = (y2 - y0) / area, (x0 - x2) / area
-    iw0, iw1, iw2 = inv_w[view, face].unbind(-1)
-    table = torch.stack([x2, y2, a0, c0, a1, c1, iw0 - iw2, iw1 - iw2, iw2], dim=1)
-    box = torch.stack([pick(x_low), pick(y_low), pick(x_high), pick(y_high)], dim=1).long()
-    return view, face, table, box
+    iw0, iw1, iw2 = iw.unbind(-1)
+    table = torch.stack([x2, y2, (y1 - y2) / area, (x2 - x1) / area, (y2 - y0) / area, (x0 - x2) / area,
+                         iw0 - iw2, iw1 - iw2, iw2], dim=-1).reshape(-1, 9).index_select(0, kept)
+    box = torch.stack([x_low, y_low, x_high - x_low + 1, y_high - y_low + 1], dim=-1)
+    box = box.reshape(-1, 4).index_select(0, kept).long()
+    return kept, table, box
 
 
-def _rasterize_chunk(zbuffer: torch.Tensor, view: torch.Tensor, face: torch.Tensor, table: torch.Tensor,
-                     box: torch.Tensor, height: int, width: int) -> None:
-    box_width = box[:, 2] - box[:, 0] + 1
-    count = box_width * (box[:, 3] - box[:, 1] + 1)
-    owner = torch.repeat_interleave(torch.arange(face.numel(), device=face.device), count)
+def _rasterize_chunk(zbuffer: torch.Tensor, kept: torch.Tensor, table: torch.Tensor, box: torch.Tensor,
+                     num_faces: int, height: int, width: int) -> None:
+    count = box[:, 2] * box[:, 3]
+    owner = torch.repeat_interleave(torch.arange(kept.numel(), device=kept.device), count)
     first = torch.cumsum(count, 0) - count
-    local = torch.arange(owner.numel(), device=face.device) - first[owner]
-    bw = box_width[owner]
-    px = box[owner, 0] + local % bw
-    py = box[owner, 1] + local // bw
-    row = table[owner]
+    local = torch.arange(owner.numel(), device=kept.device) - first.index_select(0, owner)
+    owner_box = box.index_select(0, owner)
+    box_width = owner_box[:, 2]
+    px = owner_box[:, 0] + local % box_width
+    py = owner_box[:, 1] + local // box_width
+    row = table.index_select(0, owner)
     dx, dy = px.to(table.dtype) - row[:, 0], py.to(table.dtype) - row[:, 1]
     b0 = row[:, 2] * dx + row[:, 3] * dy
     b1 = row[:, 4] * dx + row[:, 5] * dy
-    inside = (b0 >= 0) & (b1 >= 0) & (b0 + b1 <= 1)
-    inv_w = row[:, 8] + b0 * row[:, 6] + b1 * row[:, 7]
-    keep = torch.nonzero(inside).squeeze(1)
-    depth_bits = (1.0 / inv_w[keep]).float().view(torch.int32).long()
-    key = (depth_bits << 32) | face[owner[keep]]
-    pixel = (view[owner[keep]] * height + py[keep]) * width + px[keep]
+    inside = torch.nonzero((b0 >= 0) & (b1 >= 0) & (b0 + b1 <= 1)).squeeze(1)
+    inv_w = row[inside, 8] + b0[inside] * row[inside, 6] + b1[inside] * row[inside, 7]
+    depth_bits = (1.0 / inv_w).float().view(torch.int32).long()
+    view_face = kept.index_select(0, owner.index_select(0, inside))
+    view, face = view_face // num_faces, view_face % num_faces
+    key = (depth_bits << 32) | face
+    pixel = (view * height + py.index_select(0, inside)) * width + px.index_select(0, inside)
     zbuffer.scatter_reduce_(0, pixel, key, reduce="amin")
 
 
@@ -92,16 +94,15 @@ def rasterize(verts_clip: torch.Tensor, triangles: torch.Tensor, resolution: tup
         triangles = triangles.to(device=verts_clip.device, dtype=torch.int64)
         num_views = verts_clip.shape[0]
         zbuffer = torch.full((num_views * height * width,), _EMPTY, dtype=torch.int64, device=verts_clip.device)
-        view, face, table, box = _triangle_tables(verts_clip, triangles, height, width, cull_backfaces)
-        count = (box[:, 2] - box[:, 0] + 1) * (box[:, 3] - box[:, 1] + 1)
-        ends = torch.cumsum(count, 0)
+        kept, table, box = _triangle_tables(verts_clip, triangles, height, width, cull_backfaces)
+        ends = torch.cumsum(box[:, 2] * box[:, 3], 0)
         start = 0
-        while start < face.numel():
+        while start < kept.numel():
             # the next chunk ends where the running candidate count passes the budget
             limit = (int(ends[start - 1]) if start else 0) + max_candidates
             stop = max(start + 1, int(torch.searchsorted(ends, torch.tensor(limit, device=ends.device), right=True)))
             part = slice(start, stop)
-            _rasterize_chunk(zbuffer, view[part], face[part], table[part], box[part], height, width)
+            _rasterize_chunk(zbuffer, kept[part], table[part], box[part], triangles.shape[0], height, width)
             start = stop
         empty = zbuffer == _EMPTY
         triangle_id = torch.where(empty, -1, zbuffer & 0xFFFFFFFF)

@@ -1,0 +1,135 @@
+"""``morph bench render``: rasterizers, the differentiable frame and the albedo field.
+
+4 views at 64² and 256² of the body prior (the ``body`` geometry plugin, when it loads) or else
+the 25,600-triangle probe mesh; for each installed built-in renderer: rasterize alone and the
+full differentiable frame forward + backward to the vertices (barycentrics, normals, shading,
+silhouette antialiasing), then the hash-grid albedo field forward + backward over the covered
+pixels of the 256² frame, and the torch / moderngl ratios measured in the same run. Back-face
+culling is on, as in a run. Where CUDA exists the torch numbers are repeated on the GPU.
+"""
+
+from __future__ import annotations
+
+import os
+
+TARGET_FRAME_256_MS = 60.0
+TARGET_FIELD_MS = 60.0
+RENDERERS = ("torch", "moderngl")
+
+
+def _mesh():
+    import torch
+
+    from ..errors import MorphError
+    from ..registry import get_plugin_class
+    from ..render.meshes import probe_mesh
+
+    try:
+        body = get_plugin_class("geometry", "body")
+        prior = body(body.Config())
+        verts = prior.vertices(torch.zeros(1, prior.num_coefficients))[0].detach()
+        return verts, prior.topology, "body prior"
+    except (MorphError, ImportError, OSError) as error:
+        verts, topology = probe_mesh()
+        return verts, topology, f"probe mesh (body prior unavailable: {str(error)[:120]})"
+
+
+def _renderers() -> dict:
+    from ..errors import MorphError
+    from ..registry import get_plugin_class
+
+    found = {}
+    for name in RENDERERS:
+        try:
+            plugin = get_plugin_class("renderer", name)
+            instance = plugin(plugin.Config())
+            getattr(instance, "gl_renderer", None)  # create the GL context now, not inside a timing
+            found[name] = instance
+        except MorphError as error:
+            found[name] = str(error)
+    return found
+
+
+def _bench_renderer(renderer, verts, topology, cameras, repeats: int, device: str) -> dict:
+    from ..render.cameras import normalization, normalize_vertices, project_to_clip
+    from ..render.frame import render_views
+    from .timing import measure_ms
+
+    verts = verts.to(device)
+    triangles = topology.triangles.to(device)
+    center, scale = normalization(verts)
+    clip = project_to_clip(normalize_vertices(verts, center, scale), cameras.to(device).world_to_clip)
+    result = {}
+    for size in (64, 256):
+        result[f"rasterize_{size}_ms"] = measure_ms(
+            lambda: renderer.rasterize(clip, triangles, (size, size), cull_backfaces=True), repeats)["min_ms"]
+
+        def frame():
+            shape = verts.clone().requires_grad_(True)
+            views = render_views(shape, topology, cameras, renderer, (size, size), cull_backfaces=True)
+            (views.rgb.mean() + views.alpha.mean()).backward()
+
+        result[f"frame_fwd_bwd_{size}_ms"] = measure_ms(frame, repeats)["min_ms"]
+    return result
+
+
+def _bench_field(verts, topology, cameras, renderer, repeats: int, device: str) -> dict:
+    import torch
+
+    from ..render.cameras import normalize_vertices
+    from ..render.field import AlbedoField
+    from ..render.frame import render_views
+    from ..render.interpolate import interpolate
+    from .timing import measure_ms
+
+    with torch.no_grad():
+        views = render_views(verts.to(device), topology, cameras, renderer, (256, 256), cull_backfaces=True)
+        verts_norm = normalize_vertices(verts.to(device), views.object_center, views.object_scale)
+        points = interpolate(verts_norm, views.fragments)
+    field = AlbedoField().to(device)
+
+    def step():
+        field.zero_grad(set_to_none=True)
+        field(points.detach().requires_grad_(True)).mean().backward()
+
+    return {"field_points": int(points.shape[0]), "field_fwd_bwd_ms": measure_ms(step, repeats)["min_ms"]}
+
+
+def run(quick: bool = False) -> dict:
+    import torch
+
+    from ..render.cameras import ndc_focal, orbit_cameras
+    from .timing import measure_ms
+
+    repeats = 3 if quick else 10
+    verts, topology, mesh_name = _mesh()
+    fov = 40.0
+    cameras = orbit_cameras([0.0, 90.0, 180.0, 270.0], 15.0, fov, 0.5 * float(ndc_focal(torch.tensor(fov))) * 1.1)
+    calibration = torch.randn(1 << 20)
+    report = {"mesh": mesh_name, "vertices": int(verts.shape[0]), "triangles": topology.num_triangles,
+              "views": 4, "cull_backfaces": True, "threads": torch.get_num_threads(),
+              "load_average_1min": round(os.getloadavg()[0], 2),
+              "calibration_mul_1m_ms": measure_ms(lambda: calibration * 2.0, 20)["min_ms"],
+              "target_frame_256_ms": TARGET_FRAME_256_MS, "target_field_ms": TARGET_FIELD_MS}
+    renderers = _renderers()
+    for name, renderer in renderers.items():
+        if isinstance(renderer, str):
+            report[name] = {"unavailable": renderer}
+            continue
+        report[name] = _bench_renderer(renderer, verts, topology, cameras, repeats, "cpu")
+        if hasattr(renderer, "gl_renderer"):
+            report[name]["gl_renderer"] = renderer.gl_renderer
+    if isinstance(renderers.get("torch"), str):
+        return report
+    report.update(_bench_field(verts, topology, cameras, renderers["torch"], repeats, "cpu"))
+    ours, theirs = report["torch"], report.get("moderngl", {})
+    for key in ours:
+        if key in theirs and theirs[key]:
+            report.setdefault("torch_over_moderngl", {})[key] = round(ours[key] / theirs[key], 3)
+    report["frame_256_within_target"] = ours["frame_fwd_bwd_256_ms"] <= TARGET_FRAME_256_MS
+    report["field_within_target"] = report["field_fwd_bwd_ms"] <= TARGET_FIELD_MS
+    if torch.cuda.is_available():
+        gpu = _bench_renderer(renderers["torch"], verts, topology, cameras.to("cuda"), repeats, "cuda")
+        gpu.update(_bench_field(verts, topology, cameras.to("cuda"), renderers["torch"], repeats, "cuda"))
+        report["cuda"] = {"device": torch.cuda.get_device_name(), "torch": gpu}
+    return report
