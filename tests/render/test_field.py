@@ -41,10 +41,11 @@ def _reference_encoding(encoding: HashGridEncoding, points: torch.Tensor) -> tor
 
 def test_encoding_matches_the_reference_lookup():
     encoding = HashGridEncoding(levels=6, base_resolution=4, per_level_scale=2.0, log2_table_size=10)
-    torch.nn.init.normal_(encoding.table)
+    torch.nn.init.normal_(encoding.table, generator=torch.Generator().manual_seed(0))
     assert 0 < encoding.num_dense < encoding.levels  # both index kinds are exercised
     points = torch.rand(200, 3, generator=torch.Generator().manual_seed(0))
-    assert torch.allclose(encoding(points).double(), _reference_encoding(encoding, points), atol=1e-5)
+    # float32 positions at scale ~128 leave fractions ~1e-5 off the float64 reference
+    assert torch.allclose(encoding(points).double(), _reference_encoding(encoding, points), atol=1e-4)
 
 
 def test_thesis_defaults_give_32_features():

@@ -2,9 +2,14 @@
 
 ``tiny_config(folder, *overrides)`` resolves a config for a run of a few steps at a few pixels
 (the engine's defaults stay the thesis recipe; tests only shrink sizes and counts).
+``morph_cache`` is the morph cache of the session (``$MORPH_CACHE_DIR`` when set, as in CI, so a
+body prior is built once per CI run); ``SMALL_BODY`` selects a quick body build from 16 shapes.
 """
 
 from __future__ import annotations
+
+import os
+from pathlib import Path
 
 import pytest
 
@@ -18,6 +23,9 @@ TINY_RUN = ("geometry.name=tiny", "diffusion.name=fake", "diffusion.num_views=4"
             "schedule.low_resolution_steps=2", "appearance.log2_table_size=12", "run.texture_resolution=32",
             "run.turntable_resolution=32", "run.preview_resolution=32", "run.preview_every=0",
             "run.checkpoint_every=2")
+
+#: the body prior built from a few sampled shapes (same topology and rig as the default build)
+SMALL_BODY = ("geometry.name=body", "geometry.num_shapes=16", "geometry.num_components=8")
 
 
 @pytest.fixture(autouse=True)
@@ -36,3 +44,21 @@ def tiny_config():
     def make(folder, *overrides: str):
         return resolve_config(overrides=[*TINY_RUN, f"run.output={folder}", *overrides])
     return make
+
+
+@pytest.fixture(scope="session")
+def morph_cache(tmp_path_factory) -> Path:
+    existing = os.environ.get("MORPH_CACHE_DIR")
+    return Path(existing) if existing else tmp_path_factory.mktemp("morph-cache")
+
+
+@pytest.fixture
+def body_available(monkeypatch, morph_cache):
+    """Point the morph cache at the session's and skip when the body plugin cannot load."""
+    monkeypatch.setenv("MORPH_CACHE_DIR", str(morph_cache))
+    try:
+        from morph.registry import get_plugin_class
+
+        get_plugin_class("geometry", "body")
+    except Exception as exc:  # the plugin is built by others; skip with its error until it loads
+        pytest.skip(f"body prior unavailable: {exc}")

@@ -111,3 +111,28 @@ def test_overwrite_never_deletes_foreign_files(tmp_path, tiny_config):
     with pytest.raises(OutputExistsError, match="thesis.tex"):
         run(tiny_config(tmp_path / "mine"), overwrite=True, progress=False)
     assert (tmp_path / "mine" / "thesis.tex").read_text() == "precious"
+
+
+@pytest.mark.skipif(torch.cuda.is_available(), reason="checks the message for machines without CUDA")
+def test_cuda_without_a_gpu_names_the_fix(tmp_path, tiny_config):
+    with pytest.raises(ConfigError, match="run.device=cpu"):
+        build_session(tiny_config(tmp_path / "x", "run.device=cuda"))
+
+
+@pytest.mark.parametrize("override, message", [("run.objective=dream", "sds, reconstruction"),
+                                               ("run.deterministic=maybe", "auto, on, off")])
+def test_bad_run_settings_are_named(tmp_path, tiny_config, override, message):
+    with pytest.raises(ConfigError, match=message):
+        run(tiny_config(tmp_path / "x", override), progress=False)
+
+
+def test_a_log_cut_by_a_crash_reads_up_to_the_cut(tmp_path):
+    (tmp_path / "log.jsonl").write_text('{"step": 0, "loss": 1.0}\n{"step": 1, "lo')
+    assert read_log(tmp_path / "log.jsonl") == [{"step": 0, "loss": 1.0}]
+
+
+def test_a_damaged_checkpoint_is_refused_with_the_fix(tmp_path, tiny_config):
+    (tmp_path / "x").mkdir()
+    (tmp_path / "x" / "checkpoint.pt").write_bytes(b"not a checkpoint")
+    with pytest.raises(CheckpointError, match="--overwrite"):
+        run(tiny_config(tmp_path / "x"), resume=True, progress=False)

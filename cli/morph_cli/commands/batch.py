@@ -76,17 +76,16 @@ def _print_summary(summary) -> None:
     from rich.markup import escape
     from rich.table import Table
 
-    table = Table("row", "name", "status", "attempts", "time", "MV-CLIP", "error",
-                  title=f"{summary.out_dir} — {summary.executor}")
+    scored = any(row.score for row in summary.rows)
+    table = Table("row", "name", "status", "attempts", "time", *(["MV-CLIP color / shape"] if scored else []),
+                  "error", title=f"{summary.out_dir} — {summary.executor}")
     styles = {"complete": "green", "failed": "red", "invalid": "red"}
     for row in summary.rows:
         status = "skipped" if row.skipped else row.status
-        score = ""
-        if row.score:
-            score = " / ".join(f"{row.score[key]:.2f}" for key in ("color", "shape") if key in row.score)
+        score = [f"{row.score['color']:.2f} / {row.score['shape']:.2f}" if row.score else ""] if scored else []
         error = row.error.strip().splitlines()[0] if row.error.strip() else ""
         table.add_row(str(row.row), row.name, f"[{styles.get(row.status, '')}]{status}[/]", str(row.attempts),
-                      f"{row.time_s:.1f} s" if row.time_s else "", score, escape(error))
+                      f"{row.time_s:.1f} s" if row.time_s else "", *score, escape(error))
     console.print(table)
     counts = summary.counts
     console.print(f"{counts['made']} made, {counts['skipped']} skipped, {counts['failed']} failed "

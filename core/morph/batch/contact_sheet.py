@@ -21,6 +21,7 @@ TURNTABLE_NAME = "turntable.png"
 _CAPTION_HEIGHT = 18
 _BACKGROUND = (255, 255, 255)
 _MISSING = (200, 200, 200)
+_FRAME = (225, 225, 225)  # separates tiles whose turntables share a white background
 
 
 @dataclass(frozen=True)
@@ -59,6 +60,7 @@ def write_contact_sheet(tiles: list[SheetTile], path: str | Path, tile_width: in
             draw.rectangle([left, top, left + tile_width - 1, top + image_height - 1], fill=_MISSING)
             draw.text((left + 8, top + image_height // 2 - 6), tile.status, fill=(90, 90, 90))
         draw.text((left + 4, top + image_height + 3), _fit(draw, tile.caption, tile_width - 8), fill=(0, 0, 0))
+        draw.rectangle([left, top, left + tile_width - 1, top + cell_height - 1], outline=_FRAME)
     with atomic_path(path) as tmp:
         sheet.save(tmp, format="PNG")
     return Path(path)

@@ -25,11 +25,11 @@ from typing import Callable
 from omegaconf import DictConfig
 
 from ..errors import MorphError
-from .prompts import BatchRow
+from .prompts import BatchRow, yaml_quote
 from .runfolder import is_complete
 from .worker import RowTask
 
-__all__ = ["Resolve", "RowPlan", "plan_rows", "row_dotlist", "yaml_quote"]
+__all__ = ["Resolve", "RowPlan", "plan_rows", "row_dotlist"]
 
 #: the batch-wide config layering: extra dotlist items (applied last) -> resolved config
 Resolve = Callable[[list[str]], DictConfig]
@@ -44,11 +44,6 @@ class RowPlan:
     action: str
     task: RowTask | None = None
     error: str = ""
-
-
-def yaml_quote(text: str) -> str:
-    """Free text as a single-quoted YAML scalar, so prompts like 'a: b' or '1e3' stay strings."""
-    return "'" + text.replace("'", "''") + "'"
 
 
 def row_dotlist(row: BatchRow, folder: Path) -> list[str]:

@@ -30,7 +30,7 @@ from pathlib import Path
 
 from ..errors import ConfigError
 
-__all__ = ["BatchRow", "SHORTHANDS", "read_prompts", "slugify"]
+__all__ = ["BatchRow", "SHORTHANDS", "read_prompts", "slugify", "yaml_quote"]
 
 #: column or key -> config key it sets
 SHORTHANDS = {
@@ -163,11 +163,14 @@ def _flatten(obj: dict, prefix: str = "") -> dict:
     return flat
 
 
+def yaml_quote(text: str) -> str:
+    """Free text as a single-quoted YAML scalar, so values like 'a: b' or '1e3' stay strings."""
+    return "'" + text.replace("'", "''") + "'"
+
+
 def _dotlist_value(value) -> str:
-    """A JSON value as dotlist (YAML) text: strings single-quoted so '1e3' or 'a: b' stay strings."""
-    if isinstance(value, str):
-        return "'" + value.replace("'", "''") + "'"
-    return json.dumps(value)
+    """A JSON value as dotlist (YAML) text; JSON's own syntax is YAML flow syntax for the rest."""
+    return yaml_quote(value) if isinstance(value, str) else json.dumps(value)
 
 
 def _expand(overrides: dict, source: str) -> dict:

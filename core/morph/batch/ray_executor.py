@@ -19,7 +19,7 @@ from __future__ import annotations
 import math
 import time
 
-from ..errors import MorphError
+from ..errors import ConfigError, MorphError
 from .worker import BatchWorker, RowResult, RowTask
 
 __all__ = ["RayExecutor", "split_resources"]
@@ -31,7 +31,8 @@ def split_resources(resources: dict | None) -> tuple[float | None, float | None,
     cpus, gpus = custom.pop("CPU", None), custom.pop("GPU", None)
     for name, amount in custom.items():
         if not isinstance(amount, (int, float)) or amount < 0:
-            raise MorphError(f"resource {name!r} asks for {amount!r}; amounts are non-negative numbers")
+            raise ConfigError(f"resource {name!r} asks for {amount!r}; amounts are numbers, 0 or more "
+                              f"(e.g. --resources '{{\"CPU\": 4}}')")
     return cpus, gpus, custom
 
 
@@ -51,6 +52,11 @@ class RayExecutor:
         self.address = address
         self.num_cpus = float(cpus if cpus is not None else num_cpus)
         self.num_gpus = float(gpus if gpus is not None else num_gpus)
+        if self.num_cpus < 0 or self.num_gpus < 0:
+            raise ConfigError(f"a worker cannot ask for {self.num_cpus:g} CPUs and {self.num_gpus:g} GPUs; "
+                              f"amounts are 0 or more (e.g. --num-gpus-per-task 1)")
+        if workers is not None and workers < 1:
+            raise ConfigError(f"--workers {workers}: a batch needs at least one worker")
         self.resources = custom
         self.workers = workers
         self.runtime_env = runtime_env
@@ -63,15 +69,22 @@ class RayExecutor:
     def __enter__(self) -> "RayExecutor":
         ray = _import_ray()
         if not ray.is_initialized():
-            address = None if self.address in (None, "", "local") else self.address
+            local = self.address in (None, "", "local")
             try:
-                ray.init(address=address, include_dashboard=False, logging_level="WARNING")
+                if local:
+                    ray.init(include_dashboard=False, logging_level="WARNING")
+                else:
+                    ray.init(address=self.address, logging_level="WARNING")
             except ConnectionError as exc:
                 raise MorphError(f"cannot connect to a Ray cluster at {self.address!r} ({exc}); start one "
                                  f"with `ray start --head` or pass --ray ray://HOST:10001") from exc
             self._owns_connection = True
         if self.workers is None:
-            self.workers = self._fitting_workers(ray.cluster_resources())
+            try:
+                self.workers = self._fitting_workers(ray.cluster_resources())
+            except MorphError:
+                self.__exit__(None, None, None)
+                raise
         options = {"num_cpus": self.num_cpus, "num_gpus": self.num_gpus, "max_restarts": 0,
                    "max_task_retries": 0}
         if self.resources:
@@ -92,15 +105,15 @@ class RayExecutor:
             ray.shutdown()
 
     def _fitting_workers(self, total: dict) -> int:
-        """How many actors of this shape the cluster holds now (at least one must fit)."""
+        """How many actors of this shape the cluster's current resources hold (at least one must)."""
         needs = {"CPU": self.num_cpus, "GPU": self.num_gpus, **self.resources}
         fits = [math.floor(total.get(name, 0.0) / amount + 1e-9) for name, amount in needs.items() if amount > 0]
         count = min(fits) if fits else 1
         if count < 1:
             have = {name: total.get(name, 0.0) for name in needs}
-            raise MorphError(f"no node of the Ray cluster fits one worker asking for {needs} (the cluster "
-                             f"has {have}); lower --num-gpus-per-task/--resources, add nodes, or pass "
-                             f"--workers N to wait for an autoscaler to add them")
+            raise MorphError(f"the Ray cluster has {have}, too little for one worker asking for {needs}; "
+                             f"lower --num-gpus-per-task/--resources, add nodes, or pass --workers N to wait "
+                             f"for an autoscaler to add them")
         return count
 
     def capacity(self) -> int:

@@ -8,6 +8,10 @@ z·805459861 mod T`` elsewhere. Corner indices are built per axis and combined b
 (8× less index arithmetic), and a custom autograd function gathers the table rows once and
 scatters gradients with one ``index_add_`` (``embedding_bag``'s backward sorts and was 5×
 slower here). Gradients reach the table and, through the trilinear weights, the points.
+
+On the CPU, when numba is installed, fused loops (:mod:`.hashgrid_cpu`) replace the torch
+formulation, which is bound by memory traffic there (about 10× slower); on CUDA the torch
+formulation runs as is.
 """
 
 from __future__ import annotations
@@ -18,6 +22,7 @@ import torch
 from torch import nn
 
 from ..errors import ConfigError
+from . import hashgrid_cpu
 
 __all__ = ["HashGridEncoding"]
 
@@ -54,13 +59,21 @@ class HashGridEncoding(nn.Module):
     Args:
         levels, features_per_level, base_resolution, per_level_scale, log2_table_size: as in
             InstantNGP (the thesis: 16, 2, 16, 1.447, 19).
-        chunk: points per step when no gradient is needed (baking); with gradients all points
-            go at once, so the table gradient is built once.
+        chunk: points per step of the torch formulation when no gradient is needed (baking);
+            with gradients all points go at once, so the table gradient is built once.
+        backend: "auto" (fused CPU loops where numba is installed and the table is float32 on
+            the CPU, torch ops elsewhere), "torch" or "numba".
     """
 
     def __init__(self, levels: int = 16, features_per_level: int = 2, base_resolution: int = 16,
-                 per_level_scale: float = 1.447, log2_table_size: int = 19, chunk: int = 1 << 16):
+                 per_level_scale: float = 1.447, log2_table_size: int = 19, chunk: int = 1 << 16,
+                 backend: str = "auto"):
         super().__init__()
+        if backend not in ("auto", "torch", "numba"):
+            raise ConfigError(f"hash grid backend must be auto, torch or numba; got {backend!r}")
+        if backend == "numba" and not hashgrid_cpu.available():
+            raise ConfigError("hash grid backend 'numba' needs numba: pip install numba, or use backend='auto'")
+        self.backend = backend
         if levels < 1 or features_per_level < 1 or base_resolution < 2 or per_level_scale < 1:
             raise ConfigError(f"hash grid needs levels >= 1, features >= 1, base_resolution >= 2 and "
                               f"per_level_scale >= 1; got {levels}, {features_per_level}, "
@@ -112,9 +125,20 @@ class HashGridEncoding(nn.Module):
         features = _WeightedLookup.apply(self.table, index.reshape(count, 8), weights.reshape(count, 8))
         return features.reshape(points.shape[0], self.output_dim)
 
+    def _use_fused(self, points: torch.Tensor) -> bool:
+        on_cpu = points.device.type == "cpu" and self.table.dtype == torch.float32
+        if self.backend == "numba":
+            if not on_cpu:
+                raise ConfigError("hash grid backend 'numba' runs float32 on the CPU only; use backend='auto'")
+            return True
+        return self.backend == "auto" and on_cpu and hashgrid_cpu.available()
+
     def forward(self, points: torch.Tensor) -> torch.Tensor:
         """Encode [P, 3] points in [0, 1]³ (clamped) -> [P, levels · features_per_level] float32."""
         points = points.to(self.table.dtype).clamp(0.0, 1.0)
+        if self._use_fused(points):
+            return hashgrid_cpu.fused_lookup(points, self.table, self.scales, self.resolutions, self.num_dense,
+                                             self.table_size)
         needs_grad = torch.is_grad_enabled() and (self.table.requires_grad or points.requires_grad)
         if needs_grad or points.shape[0] <= self.chunk:
             return self._encode(points)

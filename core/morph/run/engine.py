@@ -41,7 +41,7 @@ from .outputs import RUN_MARKER, plugins_lock, write_run_outputs
 from .preview import PREVIEW_FOLDER, write_preview
 from .progress import run_progress
 from .randomness import capture, deterministic_algorithms, restore, wants_determinism
-from .session import RunSession, build_session
+from .session import RunSession, build_session, resolve_device
 from .step import optimisation_step
 from .steplog import LOG_NAME, StepLog
 
@@ -211,6 +211,7 @@ def run(config: DictConfig, resume: bool = False, overwrite: bool = False, progr
     keeps failing, and lets ``KeyboardInterrupt`` through after checkpointing.
     """
     folder = output_folder(config)
+    deterministic = wants_determinism(str(config.run.deterministic), resolve_device(str(config.run.device)))
     checkpoint, clear = _plan(folder, config, resume, overwrite)
     session = build_session(config)
     if clear:
@@ -221,7 +222,7 @@ def run(config: DictConfig, resume: bool = False, overwrite: bool = False, progr
     if checkpoint is not None:
         session.state.load_state_dict(checkpoint.state)
         restore(session.generators, checkpoint.random)
-    with deterministic_algorithms(wants_determinism(str(config.run.deterministic), session.device)):
+    with deterministic_algorithms(deterministic):
         steps, skipped = _optimise(session, folder, checkpoint, progress)
         _finish(session, folder)
     if not bool(config.run.keep_checkpoint):

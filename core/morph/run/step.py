@@ -7,7 +7,9 @@ A step whose loss or any gradient entry is non-finite is *skipped*: the gradient
 and the optimiser does not move, so nothing non-finite ever reaches the state or the outputs.
 Stages timed: ``prior``, ``render`` (rasterize, barycentrics, shading, antialias; without the
 field), ``field`` (albedo and background field evaluations inside the render), ``objective``
-(the diffusion model's VAE and UNet for SDS), ``backward`` and ``optimizer``.
+(the diffusion model's VAE and UNet for SDS), ``objective_backward`` (backward from the loss
+to the renders: the VAE encoder and the resize), ``backward`` (the rest: renders to z and the
+fields) and ``optimizer`` (finiteness check and AdamW).
 """
 
 from __future__ import annotations
@@ -58,6 +60,14 @@ class Stopwatch:
             self.totals[name] = self.totals.get(name, 0.0) + elapsed - frame[2]
             if self._stack:
                 self._stack[-1][2] += elapsed
+
+    def charge(self, name: str, seconds: float) -> None:
+        """Move ``seconds`` of the current stage to stage ``name`` (for times measured inside it)."""
+        if not self.enabled:
+            return
+        self.totals[name] = self.totals.get(name, 0.0) + seconds
+        if self._stack:
+            self._stack[-1][2] += seconds
 
     def timed(self, name: str, fn: Callable) -> Callable:
         """``fn`` wrapped so that each call is timed as stage ``name``."""
@@ -110,6 +120,10 @@ def optimisation_step(session: RunSession, step: int, stopwatch: Stopwatch = _NO
     with stopwatch.stage("objective"):
         result = session.objective.loss(rendered, views, step, session.generators)
     with stopwatch.stage("backward"):
+        if stopwatch.enabled and rendered.rgb.requires_grad:
+            began = time.perf_counter()
+            rendered.rgb.register_hook(lambda grad: stopwatch.charge("objective_backward",
+                                                                     time.perf_counter() - began))
         result.loss.backward()
     with stopwatch.stage("optimizer"):
         finite = bool(torch.isfinite(result.loss.detach())) and state.gradients_finite()

@@ -177,14 +177,16 @@ class GeometricPriorTests:
         loss = (prior.vertices(coeffs) * weights).sum()
         (grad,) = torch.autograd.grad(loss, coeffs)
         assert torch.isfinite(grad).all() and grad.abs().sum() > 0
-        direction = torch.randn(prior.num_coefficients, generator=generator).to(lower.device)
-        step = 1e-2 * float((upper - lower).min())
-        with torch.no_grad():
-            plus = (prior.vertices(coeffs + step * direction) * weights).sum()
-            minus = (prior.vertices(coeffs - step * direction) * weights).sum()
+        direction = torch.randn(prior.num_coefficients, generator=generator).to(lower.device) * (upper - lower)
+        step = 1e-3
+        with torch.no_grad():  # differences per vertex first: float32 sums of whole shapes are too coarse
+            base = prior.vertices(coeffs)
+            plus = ((prior.vertices(coeffs + step * direction) - base) * weights).sum()
+            minus = ((prior.vertices(coeffs - step * direction) - base) * weights).sum()
         numeric = (plus - minus) / (2 * step)
         analytic = (grad[0] * direction).sum()
-        assert torch.isclose(analytic.double(), numeric.double(), rtol=2e-2, atol=1e-3 * float(analytic.abs()) + 1e-4)
+        assert torch.isclose(analytic.double(), numeric.double(), rtol=1e-2, atol=1e-4 * float(analytic.abs()) + 1e-6), \
+            f"autograd {float(analytic):.6g} vs finite difference {float(numeric):.6g}"
 
     def test_z_init_gives_the_mean(self, prior, mean_vertices):
         lower, upper = prior.bounds

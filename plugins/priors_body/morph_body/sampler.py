@@ -37,8 +37,8 @@ from morph.prior import ProgressCallback, ShapeSet, no_progress, topology_from_p
 
 __all__ = ["SAMPLER_VERSION", "ANNY_SETTINGS", "sample_parameters", "sample_shapes", "anny_model"]
 
-#: bump when the sampler's distribution changes (it is part of the prior cache key)
-SAMPLER_VERSION = 1
+#: bump when the samples or the template attributes change (it is part of the prior cache key)
+SAMPLER_VERSION = 2
 ANNY_SETTINGS = dict(rig="anny", topology="anny-quads", local_changes="default", phenotypes="all",
                      facial_actions="all", phenotype_blendshapes="original", skinning_method="lbs")
 LOCAL_CHANGE_SIGMA = 0.3
