@@ -1,11 +1,12 @@
 """Fixtures of the batch tests: real runs of the real engine at tiny settings.
 
-Rows run the installed ``example`` geometry plugin (a capsule, here 20 vertices) with the ``torch``
-renderer and the tiny SD1.5 of ``morph dev tiny-models``, 2 iterations at 16–32 px — about 3 s a
-row on 2 busy cores. Processes that must die mid-row load a ``morph.hooks`` plugin from a
-folder of installed-distribution metadata put on their ``PYTHONPATH`` (the registry's ordinary
-entry points; Ray workers get it through ``runtime_env``); it SIGKILLs its own process at step 1
-of a run, once, when a marker file exists — whoever deletes the marker first dies.
+Rows run the installed ``example`` geometry plugin (a capsule, here 20 vertices) with the
+``torch`` renderer and the tiny SD1.5 of ``morph dev tiny-models``, 2 iterations at 16–32 px —
+about 0.5 s a row once the plugins are loaded. Processes that must die mid-row load a
+``morph.hooks`` plugin from a folder of installed-distribution metadata put on their
+``PYTHONPATH`` (the registry's ordinary entry points; Ray workers get it through
+``runtime_env``); it SIGKILLs its own process at step 1 of a run, once, when a marker file
+exists — whoever deletes the marker first dies.
 """
 
 from __future__ import annotations
@@ -15,20 +16,6 @@ from pathlib import Path
 import pytest
 
 from .helpers import KILL_HOOK, TINY_OVERRIDES
-
-
-@pytest.fixture(autouse=True)
-def one_torch_thread():
-    """Rows run with one CPU thread, as Ray workers do (Ray sets OMP_NUM_THREADS to their CPU count).
-
-    On the shared 2-core test machines two threads per run make tiny runs several times slower.
-    """
-    import torch
-
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
 
 
 @pytest.fixture(scope="session")

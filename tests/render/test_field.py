@@ -10,6 +10,7 @@ import torch
 from morph.errors import ConfigError
 from morph.render import FieldConfig
 from morph.render.field import AlbedoField, BackgroundField, spherical_harmonics
+from morph.render import hashgrid_cpu
 from morph.render.hashgrid import HashGridEncoding
 
 
@@ -40,12 +41,41 @@ def _reference_encoding(encoding: HashGridEncoding, points: torch.Tensor) -> tor
 
 
 def test_encoding_matches_the_reference_lookup():
-    encoding = HashGridEncoding(levels=6, base_resolution=4, per_level_scale=2.0, log2_table_size=10)
+    encoding = HashGridEncoding(levels=6, base_resolution=4, per_level_scale=2.0, log2_table_size=10,
+                                backend="torch")
     torch.nn.init.normal_(encoding.table, generator=torch.Generator().manual_seed(0))
     assert 0 < encoding.num_dense < encoding.levels  # both index kinds are exercised
     points = torch.rand(200, 3, generator=torch.Generator().manual_seed(0))
     # float32 positions at scale ~128 leave fractions ~1e-5 off the float64 reference
     assert torch.allclose(encoding(points).double(), _reference_encoding(encoding, points), atol=1e-4)
+
+
+@pytest.mark.skipif(not hashgrid_cpu.available(), reason="numba is not installed")
+def test_fused_cpu_loops_compute_what_the_torch_formulation_computes():
+    torch_path = HashGridEncoding(levels=8, base_resolution=8, log2_table_size=12, backend="torch")
+    fused = HashGridEncoding(levels=8, base_resolution=8, log2_table_size=12, backend="numba")
+    torch.nn.init.normal_(torch_path.table, generator=torch.Generator().manual_seed(0))
+    fused.table.data.copy_(torch_path.table.data)
+    points = torch.rand(300, 3, generator=torch.Generator().manual_seed(2))
+    results = []
+    for encoding in (torch_path, fused):
+        query = points.clone().requires_grad_(True)
+        features = encoding(query)
+        weights = torch.linspace(-1, 1, features.numel()).reshape(features.shape)
+        results.append((features, *torch.autograd.grad((features * weights).sum(), [query, encoding.table])))
+    for ours, theirs, name in zip(results[1], results[0], ("features", "point gradient", "table gradient")):
+        assert torch.allclose(ours, theirs, rtol=1e-4, atol=1e-4 * theirs.abs().max().item()), name
+
+
+def test_unknown_or_unavailable_backends_are_config_errors():
+    with pytest.raises(ConfigError, match="auto, torch or numba"):
+        HashGridEncoding(backend="cuda")
+
+
+def test_position_gradient_can_be_switched_off():
+    points = (torch.rand(20, 3) - 0.5).requires_grad_(True)
+    AlbedoField(FieldConfig(log2_table_size=10, position_gradient=False))(points).sum().backward()
+    assert points.grad is None
 
 
 def test_thesis_defaults_give_32_features():

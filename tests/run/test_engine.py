@@ -136,3 +136,15 @@ def test_a_damaged_checkpoint_is_refused_with_the_fix(tmp_path, tiny_config):
     (tmp_path / "x" / "checkpoint.pt").write_bytes(b"not a checkpoint")
     with pytest.raises(CheckpointError, match="--overwrite"):
         run(tiny_config(tmp_path / "x"), resume=True, progress=False)
+
+
+@pytest.mark.parametrize("renderer", ["torch", "moderngl"])
+def test_every_installed_renderer_runs_the_engine(tmp_path, tiny_config, renderer):
+    from morph.errors import PluginError, RendererUnavailableError
+
+    try:
+        folder = run(tiny_config(tmp_path / renderer, f"renderer.name={renderer}", "optim.iterations=2"),
+                     progress=False)
+    except (RendererUnavailableError, PluginError) as exc:
+        pytest.skip(f"renderer {renderer} unavailable here: {exc}")
+    assert len(read_log(folder / "log.jsonl")) == 2 and (folder / RUN_MARKER).is_file()

@@ -4,7 +4,9 @@ A real step of the engine (``morph.run.step.optimisation_step``, deterministic k
 CPU run) with 4 views: the body prior (the default build when it is cached, else a quick build
 from 16 shapes — same 13,718-vertex topology; the TinyPrior when the body plugin cannot load),
 the torch rasterizer, the thesis' albedo field and background, and the tiny SD1.5 of
-``morph dev tiny-models`` as the diffusion model. Stages (median ms over the repeats):
+``morph dev tiny-models`` as the diffusion model. Every step is the costly kind: albedo·shading
+over the background field (a real run renders half its steps textureless and half over a
+random colour, which skip the fields). Stages (median ms over the repeats):
 ``prior``, ``render``, ``field``, ``objective`` (resize + VAE + UNet), ``objective_backward``
 (VAE encoder backward), ``backward`` (renders to z and fields), ``optimizer``.
 
@@ -46,6 +48,7 @@ def _session(resolution: int, overrides: list[str], models: Path, deterministic:
 
     config = resolve_config(overrides=[*overrides, "diffusion.name=sd15", f"diffusion.model={models / 'sd15'}",
                                        "run.prompt=a person", "run.device=cpu", "schedule.low_resolution_steps=0",
+                                       "shading.textureless_probability=0", "shading.random_background_probability=0",
                                        f"schedule.high_resolution={resolution}",
                                        f"run.deterministic={'on' if deterministic else 'off'}"])
     return build_session(config)

@@ -37,3 +37,6 @@ class FieldConfig:
     log2_table_size: int = 19
     hidden: int = 64
     background_sh_degree: int = 4
+    # let the albedo's gradient w.r.t. the query points move the surface (as tinycudann-based
+    # pipelines do); False detaches the points, which also makes the CPU backward faster
+    position_gradient: bool = True

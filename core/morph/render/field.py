@@ -39,6 +39,8 @@ class AlbedoField(nn.Module):
         self.mlp = _mlp(self.encoding.output_dim, config.hidden)
 
     def forward(self, points: torch.Tensor) -> torch.Tensor:
+        if not self.config.position_gradient:
+            points = points.detach()
         features = self.encoding(points + 0.5)  # the unit cube onto the grid's [0, 1]³
         return torch.sigmoid(self.mlp(features))
 

@@ -1,11 +1,12 @@
 """Fused CPU kernels of the hash-grid lookup (numba), used by ``HashGridEncoding`` when numba is installed.
 
 The torch formulation materialises 128 indices, weights and gathered rows per point; at 30k
-points that is ~100 MB of traffic per pass and ~0.4–0.7 s for forward + backward on this
-machine's cores, against a 60 ms budget. These loops compute each corner's index and weight
-in registers and touch the table once per corner, forward and backward. They run serially,
-so gradients are deterministic, and compute exactly what the torch path computes (same
-float32 arithmetic, same hash), which ``tests/render/test_field.py`` checks.
+points that is ~100 MB of memory traffic per pass and 0.4–0.7 s for forward + backward on a
+shared 2-core CPU. These loops compute each corner's index and weight in registers and touch
+the table once per corner (level by level, so one level's slice stays in cache); the point
+gradient comes from the trilinear Jacobian taken during the forward pass, so the backward only
+scatters into the table. They run serially, so gradients are deterministic, and compute what
+the torch path computes (same float32 arithmetic, same hash): ``tests/render/test_field.py``.
 """
 
 from __future__ import annotations
@@ -29,101 +30,126 @@ def available() -> bool:
 
 
 if numba is not None:
-    @numba.njit(cache=True, nogil=True)
-    def _corner_index(gx, gy, gz, corner, level, resolution, dense, mask, table_size):
-        cx, cy, cz = gx + (corner & 1), gy + ((corner >> 1) & 1), gz + ((corner >> 2) & 1)
+    @numba.njit(cache=True, nogil=True, inline="always")
+    def _voxel(points, i, scale, level, resolution, dense, mask, table_size, rows, weights):
+        """The 8 table rows and trilinear weights of point i on one level; returns the fractions."""
+        half, one = np.float32(0.5), np.float32(1.0)
+        px, py, pz = points[i, 0] * scale + half, points[i, 1] * scale + half, points[i, 2] * scale + half
+        fx, fy, fz = np.floor(px), np.floor(py), np.floor(pz)
+        gx, gy, gz = np.int64(fx), np.int64(fy), np.int64(fz)
+        fx, fy, fz = px - fx, py - fy, pz - fz
         if dense:
-            index = cx + resolution * (cy + resolution * cz)
+            y0, y1 = gy * resolution, (gy + 1) * resolution
+            z0, z1 = gz * resolution * resolution, (gz + 1) * resolution * resolution
         else:
-            index = (cx ^ ((cy * _PRIME_Y) & mask) ^ ((cz * _PRIME_Z) & mask)) & mask
-        return index + level * table_size
+            y0, y1 = (gy * _PRIME_Y) & mask, ((gy + 1) * _PRIME_Y) & mask
+            z0, z1 = (gz * _PRIME_Z) & mask, ((gz + 1) * _PRIME_Z) & mask
+        base = level * table_size
+        for corner in range(8):
+            x = gx + (corner & 1)
+            y = y1 if (corner >> 1) & 1 else y0
+            z = z1 if (corner >> 2) & 1 else z0
+            rows[corner] = base + (x + y + z if dense else (x ^ y ^ z) & mask)
+            wx = fx if corner & 1 else one - fx
+            wy = fy if (corner >> 1) & 1 else one - fy
+            wz = fz if (corner >> 2) & 1 else one - fz
+            weights[corner] = wz * wy * wx
+        return fx, fy, fz
 
     @numba.njit(cache=True, nogil=True)
-    def _forward(points, table, scales, resolutions, num_dense, table_size, out):
-        half = np.float32(0.5)
+    def _forward(points, table, scales, resolutions, num_dense, table_size, out, jacobian, want_jacobian):
+        """out [P, L · F] features; jacobian [L, P, F, 3] d feature / d fraction when wanted."""
         one = np.float32(1.0)
         mask = table_size - 1
         features = table.shape[1]
+        rows = np.empty(8, dtype=np.int64)
+        weights = np.empty(8, dtype=np.float32)
         for level in range(scales.shape[0]):  # level-major: one level's table slice stays in cache
-            scale = scales[level]
             for i in range(points.shape[0]):
-                px, py, pz = points[i, 0] * scale + half, points[i, 1] * scale + half, points[i, 2] * scale + half
-                fx, fy, fz = np.floor(px), np.floor(py), np.floor(pz)
-                gx, gy, gz = np.int64(fx), np.int64(fy), np.int64(fz)
-                fx, fy, fz = px - fx, py - fy, pz - fz
-                for corner in range(8):
-                    wx = fx if corner & 1 else one - fx
-                    wy = fy if (corner >> 1) & 1 else one - fy
-                    wz = fz if (corner >> 2) & 1 else one - fz
-                    weight = wz * wy * wx
-                    row = _corner_index(gx, gy, gz, corner, level, resolutions[level], level < num_dense,
-                                        mask, table_size)
+                fx, fy, fz = _voxel(points, i, scales[level], level, resolutions[level], level < num_dense,
+                                    mask, table_size, rows, weights)
+                for f in range(features):
+                    total = np.float32(0.0)
+                    for corner in range(8):
+                        total += weights[corner] * table[rows[corner], f]
+                    out[i, level * features + f] = total
+                if want_jacobian:
+                    # trilinear derivative: differences of corner values along each axis
+                    gx, gy, gz = one - fx, one - fy, one - fz
                     for f in range(features):
-                        out[i, level * features + f] += weight * table[row, f]
+                        v0, v1 = table[rows[0], f], table[rows[1], f]
+                        v2, v3 = table[rows[2], f], table[rows[3], f]
+                        v4, v5 = table[rows[4], f], table[rows[5], f]
+                        v6, v7 = table[rows[6], f], table[rows[7], f]
+                        jacobian[level, i, f, 0] = gz * (gy * (v1 - v0) + fy * (v3 - v2)) \
+                            + fz * (gy * (v5 - v4) + fy * (v7 - v6))
+                        jacobian[level, i, f, 1] = gz * (gx * (v2 - v0) + fx * (v3 - v1)) \
+                            + fz * (gx * (v6 - v4) + fx * (v7 - v5))
+                        jacobian[level, i, f, 2] = gy * (gx * (v4 - v0) + fx * (v5 - v1)) \
+                            + fy * (gx * (v6 - v2) + fx * (v7 - v3))
 
     @numba.njit(cache=True, nogil=True)
-    def _backward(points, table, scales, resolutions, num_dense, table_size, grad_out, grad_table,
-                  grad_points, want_points):
-        half = np.float32(0.5)
-        one = np.float32(1.0)
+    def _backward(points, scales, resolutions, num_dense, table_size, grad_out, grad_table, want_table,
+                  jacobian, grad_points, want_points):
+        """Scatter grad_out [P, L · F] into grad_table; grad_points from the forward's Jacobian."""
         mask = table_size - 1
-        features = table.shape[1]
+        features = grad_table.shape[1]
+        rows = np.empty(8, dtype=np.int64)
+        weights = np.empty(8, dtype=np.float32)
         for level in range(scales.shape[0]):
             scale = scales[level]
             for i in range(points.shape[0]):
-                px, py, pz = points[i, 0] * scale + half, points[i, 1] * scale + half, points[i, 2] * scale + half
-                fx, fy, fz = np.floor(px), np.floor(py), np.floor(pz)
-                gx, gy, gz = np.int64(fx), np.int64(fy), np.int64(fz)
-                fx, fy, fz = px - fx, py - fy, pz - fz
-                dx = dy = dz = np.float32(0.0)
-                for corner in range(8):
-                    bx, by, bz = corner & 1, (corner >> 1) & 1, (corner >> 2) & 1
-                    wx = fx if bx else one - fx
-                    wy = fy if by else one - fy
-                    wz = fz if bz else one - fz
-                    weight = wz * wy * wx
-                    row = _corner_index(gx, gy, gz, corner, level, resolutions[level], level < num_dense,
-                                        mask, table_size)
-                    dot = np.float32(0.0)
+                if want_table:
+                    _voxel(points, i, scale, level, resolutions[level], level < num_dense, mask,
+                           table_size, rows, weights)
+                    for corner in range(8):
+                        for f in range(features):
+                            grad_table[rows[corner], f] += weights[corner] * grad_out[i, level * features + f]
+                if want_points:  # d fraction / d point = the level's scale
                     for f in range(features):
-                        g = grad_out[i, level * features + f]
-                        grad_table[row, f] += weight * g
-                        dot += table[row, f] * g
-                    if want_points:
-                        dx += (one if bx else -one) * wy * wz * dot
-                        dy += (one if by else -one) * wx * wz * dot
-                        dz += (one if bz else -one) * wx * wy * dot
-                if want_points:
-                    grad_points[i, 0] += dx * scale
-                    grad_points[i, 1] += dy * scale
-                    grad_points[i, 2] += dz * scale
+                        g = grad_out[i, level * features + f] * scale
+                        for d in range(3):
+                            grad_points[i, d] += g * jacobian[level, i, f, d]
 
 
 class _FusedLookup(torch.autograd.Function):
+    """Features [P, L · F]; the point gradient comes from a Jacobian taken during the forward."""
+
     @staticmethod
     def forward(ctx, points, table, scales, resolutions, num_dense, table_size):
+        want_jacobian = ctx.needs_input_grad[0]
         points_np = points.detach().contiguous().numpy()
-        table_np = table.detach().numpy()
-        out = np.zeros((points_np.shape[0], scales.shape[0] * table_np.shape[1]), dtype=np.float32)
-        _forward(points_np, table_np, scales.numpy(), resolutions.numpy(), num_dense, table_size, out)
-        ctx.save_for_backward(points, table, scales, resolutions)
-        ctx.num_dense, ctx.table_size = num_dense, table_size
+        levels, features = scales.shape[0], table.shape[1]
+        out = np.empty((points_np.shape[0], levels * features), dtype=np.float32)
+        jacobian = np.empty((levels, points_np.shape[0], features, 3) if want_jacobian else (1, 1, 1, 3),
+                            dtype=np.float32)
+        _forward(points_np, table.detach().numpy(), scales.numpy(), resolutions.numpy(), num_dense, table_size,
+                 out, jacobian, want_jacobian)
+        ctx.save_for_backward(points, scales, resolutions)
+        ctx.jacobian = jacobian if want_jacobian else None
+        ctx.num_dense, ctx.table_size, ctx.table_shape = num_dense, table_size, tuple(table.shape)
         return torch.from_numpy(out)
 
     @staticmethod
     def backward(ctx, grad_out):
-        points, table, scales, resolutions = ctx.saved_tensors
-        want_points = ctx.needs_input_grad[0]
-        grad_table = np.zeros(tuple(table.shape), dtype=np.float32)
+        points, scales, resolutions = ctx.saved_tensors
+        want_table, want_points = ctx.needs_input_grad[1], ctx.jacobian is not None
+        grad_table = np.zeros(ctx.table_shape if want_table else (1, ctx.table_shape[1]), dtype=np.float32)
         grad_points = np.zeros(tuple(points.shape), dtype=np.float32)
-        _backward(points.detach().contiguous().numpy(), table.detach().numpy(), scales.numpy(),
-                  resolutions.numpy(), ctx.num_dense, ctx.table_size,
-                  grad_out.detach().to(torch.float32).contiguous().numpy(), grad_table, grad_points, want_points)
+        _backward(points.detach().contiguous().numpy(), scales.numpy(), resolutions.numpy(), ctx.num_dense,
+                  ctx.table_size, grad_out.detach().to(torch.float32).contiguous().numpy(), grad_table, want_table,
+                  ctx.jacobian if want_points else np.empty((1, 1, 1, 3), dtype=np.float32), grad_points,
+                  want_points)
         return (torch.from_numpy(grad_points) if want_points else None,
-                torch.from_numpy(grad_table) if ctx.needs_input_grad[1] else None, None, None, None, None)
+                torch.from_numpy(grad_table) if want_table else None, None, None, None, None)
 
 
 def fused_lookup(points: torch.Tensor, table: torch.Tensor, scales: torch.Tensor, resolutions: torch.Tensor,
                  num_dense: int, table_size: int) -> torch.Tensor:
     """[P, 3] float32 CPU points in [0, 1]³ -> [P, L · F] features (differentiable w.r.t. both)."""
-    return _FusedLookup.apply(points, table, scales, resolutions, num_dense, table_size)
+    if torch.is_grad_enabled() and (points.requires_grad or table.requires_grad):
+        return _FusedLookup.apply(points, table, scales, resolutions, num_dense, table_size)
+    out = np.empty((points.shape[0], scales.shape[0] * table.shape[1]), dtype=np.float32)
+    _forward(points.detach().contiguous().numpy(), table.detach().numpy(), scales.numpy(), resolutions.numpy(),
+             num_dense, table_size, out, np.empty((1, 1, 1, 3), dtype=np.float32), False)
+    return torch.from_numpy(out)

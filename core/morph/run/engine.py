@@ -24,6 +24,7 @@ from __future__ import annotations
 import re
 import shutil
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import torch
@@ -122,8 +123,29 @@ def _plan(folder: Path, config: DictConfig, resume: bool, overwrite: bool) -> tu
     return None, occupied
 
 
-def _save(session: RunSession, folder: Path, step: int, skipped: int, consecutive: int) -> Path:
-    return save_checkpoint(folder, Checkpoint(step=step, skipped=skipped, consecutive_skipped=consecutive,
+@dataclass
+class _Counters:
+    """Where a run stands between steps: steps done, skipped in total and in a row."""
+
+    step: int = 0
+    skipped: int = 0
+    consecutive: int = 0
+
+    @classmethod
+    def from_checkpoint(cls, checkpoint: Checkpoint | None) -> "_Counters":
+        if checkpoint is None:
+            return cls()
+        return cls(checkpoint.step, checkpoint.skipped, checkpoint.consecutive_skipped)
+
+    def count(self, skipped: bool) -> None:
+        self.step += 1
+        self.skipped += skipped
+        self.consecutive = self.consecutive + 1 if skipped else 0
+
+
+def _save(session: RunSession, folder: Path, counters: _Counters) -> Path:
+    return save_checkpoint(folder, Checkpoint(step=counters.step, skipped=counters.skipped,
+                                              consecutive_skipped=counters.consecutive,
                                               config_yaml=OmegaConf.to_yaml(session.config, resolve=True),
                                               state=session.state.state_dict(), random=capture(session.generators)))
 
@@ -135,56 +157,55 @@ def _record(step: int, outcome, skipped_total: int, seconds: float) -> dict:
             "skipped": outcome.skipped, "skipped_total": skipped_total, "seconds": round(seconds, 4)}
 
 
-def _optimise(session: RunSession, folder: Path, start: Checkpoint | None, progress: bool) -> tuple[int, int]:
-    """Run the steps from ``start`` (or 0) to ``optim.iterations``; returns (steps done, skipped)."""
+def _between_steps(session: RunSession, folder: Path, counters: _Counters) -> None:
+    """Give up on a run that only skips; write the periodic checkpoint and preview."""
+    run_config, total = session.config.run, int(session.config.optim.iterations)
+    if counters.consecutive >= int(run_config.max_consecutive_skipped):
+        path = _save(session, folder, counters)
+        raise RunError(f"the last {counters.consecutive} steps all had a non-finite loss or gradient and were "
+                       f"skipped; lower the learning rates (optim.lr_*) or check the prior and the diffusion "
+                       f"model (checkpoint: {path})")
+    every = int(run_config.checkpoint_every)
+    if every > 0 and counters.step % every == 0 and counters.step < total:
+        _save(session, folder, counters)
+    every = int(run_config.preview_every)
+    if every > 0 and counters.step % every == 0:
+        write_preview(session, folder, counters.step, int(run_config.preview_resolution))
+
+
+def _optimise(session: RunSession, folder: Path, counters: _Counters, progress: bool) -> None:
+    """Run the steps from ``counters.step`` to ``optim.iterations``, logging and checkpointing."""
     config = session.config
     total = int(config.optim.iterations)
-    step = start.step if start else 0
-    skipped = start.skipped if start else 0
-    consecutive = start.consecutive_skipped if start else 0
-    every_checkpoint, every_preview = int(config.run.checkpoint_every), int(config.run.preview_every)
     hook = get_plugin_manager().hook
     label = (str(config.run.prompt) or str(config.run.objective))[:40]
+    notice = lambda: _console().print("stopping after this step (Ctrl-C again to stop now)…")  # noqa: E731
     at_boundary = True
-    with StepLog(folder, keep_before=step) as log, \
-            run_progress(total, step, label, enabled=progress) as bar, \
-            DeferredInterrupt(lambda: _console().print("stopping after this step (Ctrl-C again to stop now)…")) \
-            as interrupt:
+    with StepLog(folder, keep_before=counters.step) as log, \
+            run_progress(total, counters.step, label, enabled=progress) as bar, DeferredInterrupt(notice) as interrupt:
         try:
-            while step < total:
+            while counters.step < total:
                 if interrupt.requested:
                     raise KeyboardInterrupt
-                began = time.perf_counter()
-                at_boundary = False
-                outcome = optimisation_step(session, step)
-                skipped += outcome.skipped
-                consecutive = consecutive + 1 if outcome.skipped else 0
-                step += 1
+                began, at_boundary = time.perf_counter(), False
+                outcome = optimisation_step(session, counters.step)
+                counters.count(outcome.skipped)
                 at_boundary = True
-                record = _record(step - 1, outcome, skipped, time.perf_counter() - began)
+                record = _record(counters.step - 1, outcome, counters.skipped, time.perf_counter() - began)
                 log.write(record)
-                hook.morph_on_step(step=step - 1, record=record)
-                bar.update(step, None if outcome.skipped else outcome.loss, skipped)
-                if consecutive >= int(config.run.max_consecutive_skipped):
-                    path = _save(session, folder, step, skipped, consecutive)
-                    raise RunError(f"the last {consecutive} steps all had a non-finite loss or gradient and were "
-                                   f"skipped; lower the learning rates (optim.lr_*) or check the prior and the "
-                                   f"diffusion model (checkpoint: {path})")
-                if every_checkpoint > 0 and step % every_checkpoint == 0 and step < total:
-                    _save(session, folder, step, skipped, consecutive)
-                if every_preview > 0 and step % every_preview == 0:
-                    write_preview(session, folder, step, int(config.run.preview_resolution))
+                hook.morph_on_step(step=counters.step - 1, record=record)
+                bar.update(counters.step, None if outcome.skipped else outcome.loss, counters.skipped)
+                _between_steps(session, folder, counters)
         except KeyboardInterrupt:
             if at_boundary:
-                path = _save(session, folder, step, skipped, consecutive)
-                _console().print(f"interrupted after step {step}/{total}; checkpoint {path}. "
+                path = _save(session, folder, counters)
+                _console().print(f"interrupted after step {counters.step}/{total}; checkpoint {path}. "
                                  f"Continue with: morph run --resume -o {folder} (same settings)")
             else:
-                _console().print(f"stopped in the middle of step {step + 1}/{total}; resume from the last "
-                                 f"checkpoint with: morph run --resume -o {folder}")
+                _console().print(f"stopped in the middle of step {counters.step + 1}/{total}; resume from the "
+                                 f"last checkpoint with: morph run --resume -o {folder}")
             raise
-    _save(session, folder, step, skipped, consecutive)
-    return step, skipped
+    _save(session, folder, counters)
 
 
 @torch.no_grad()
@@ -222,11 +243,13 @@ def run(config: DictConfig, resume: bool = False, overwrite: bool = False, progr
     if checkpoint is not None:
         session.state.load_state_dict(checkpoint.state)
         restore(session.generators, checkpoint.random)
+    counters = _Counters.from_checkpoint(checkpoint)
     with deterministic_algorithms(deterministic):
-        steps, skipped = _optimise(session, folder, checkpoint, progress)
+        _optimise(session, folder, counters, progress)
         _finish(session, folder)
     if not bool(config.run.keep_checkpoint):
         (folder / CHECKPOINT_NAME).unlink(missing_ok=True)
     if progress:
-        _console().print(f"{steps} steps, {skipped} skipped (non-finite gradient); outputs in {folder}")
+        _console().print(f"{counters.step} steps, {counters.skipped} skipped (non-finite gradient); "
+                         f"outputs in {folder}")
     return folder

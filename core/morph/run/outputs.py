@@ -40,7 +40,7 @@ from ..export import encode_png, read_png, texture_filename, write_glb, write_ob
 from ..export.udim import as_numpy, used_tiles
 
 __all__ = ["write_run_outputs", "load_run", "rebuild_prior", "RunRecord", "plugins_lock", "prior_joints", "record_file",
-           "component_names", "RUN_MARKER", "RUN_FORMAT", "RUN_FORMAT_VERSION"]
+           "component_names", "is_complete", "RUN_MARKER", "RUN_FORMAT", "RUN_FORMAT_VERSION"]
 
 RUN_MARKER = "run.json"
 RUN_FORMAT = "morph-run"
@@ -339,3 +339,23 @@ def plugins_lock(config: Any) -> dict:
             "gpu": torch.cuda.get_device_name(0) if cuda else None,
             "seed": config.get("run", {}).get("seed") if config is not None else None,
             "plugins": plugins}
+
+
+def is_complete(folder: str | Path) -> bool:
+    """True when ``run.json`` says complete and every file it lists exists with its recorded size.
+
+    A folder left by a killed run never looks done, and neither does one whose files were
+    truncated or deleted afterwards. Sizes only, not hashes: batch re-runs check every row.
+    """
+    marker = Path(folder) / RUN_MARKER
+    try:
+        manifest = json.loads(marker.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return False
+    if not isinstance(manifest, dict) or manifest.get("format") != RUN_FORMAT or manifest.get("status") != "complete":
+        return False
+    for name, facts in (manifest.get("files") or {}).items():
+        path = Path(folder) / name
+        if not path.is_file() or path.stat().st_size != (facts or {}).get("bytes"):
+            return False
+    return True

@@ -176,8 +176,10 @@ def load_reference(folder: str | Path) -> Reference:
         center = torch.tensor(document["object"]["center"], dtype=torch.float32)
         scale = torch.tensor(float(document["object"]["scale"]))
         background = torch.tensor(document["background"], dtype=torch.float32)
-        images = [np.asarray(Image.open(folder / view["image"]).convert("RGBA"), dtype=np.float32) / 255.0
-                  for view in views]
+        images = []
+        for view in views:
+            with Image.open(folder / view["image"]) as image:
+                images.append(np.asarray(image.convert("RGBA"), dtype=np.float32) / 255.0)
     except (OSError, ValueError, KeyError, TypeError) as exc:
         raise ConfigError(f"reference {path} is malformed ({exc}); {hint}") from exc
     if not views or len({image.shape for image in images}) != 1 or images[0].shape[0] != images[0].shape[1]:

@@ -6,7 +6,9 @@ z starts at ``z_init`` so the first render is the prior's mean shape. The optimi
 the thesis settings (β = (0.9, 0.99), ε = 1e-15, weight decay 0.01) and one parameter group per
 learning rate: z (``lr_coefficients``), the hash-grid encoding (``lr_encoding``) and the MLPs of
 the albedo and background fields (``lr_mlp``). Which parameters are "encoding" and which are
-"MLP" is the field's business: it says so in ``parameter_groups()``.
+"MLP" is the field's business: it says so in ``parameter_groups()``. Weight decay applies to
+every group, z included, as with the thesis' single AdamW: it pulls z weakly (lr·wd = 1e-4 per
+step) toward z = 0, the middle of the box, which is the mean shape only for symmetric bounds.
 """
 
 from __future__ import annotations
@@ -29,9 +31,8 @@ def _field_groups(module: torch.nn.Module | None, prefix: str) -> list[dict]:
     """``module.parameter_groups()`` as AdamW groups named ``<prefix>.<group>``."""
     if module is None:
         return []
-    groups = module.parameter_groups()
-    items = groups.items() if isinstance(groups, dict) else ((g["name"], g["params"]) for g in groups)
-    return [{"name": f"{prefix}.{name}", "params": list(params)} for name, params in items]
+    return [{"name": f"{prefix}.{group['name']}", "params": list(group["params"])}
+            for group in module.parameter_groups()]
 
 
 class RunState:
