@@ -57,7 +57,8 @@ def test_a_shrinking_mesh_gets_a_gradient_toward_its_target(renderer):
     scale = torch.tensor(0.4, requires_grad=True)
     clip = project_to_clip(verts * scale, cameras.world_to_clip)
     raster = renderer.rasterize(clip, faces, (48, 48), True)
-    alpha = silhouette_antialias(raster.mask[..., None].float(), clip, faces, half_edges(faces, clip.shape[1]), raster, True)
+    edges = half_edges(faces, clip.shape[1])
+    alpha = silhouette_antialias(raster.mask[..., None].float(), clip, faces, edges, raster, True)
     ((alpha[..., 0] - target.mask.float()) ** 2).sum().backward()
     assert scale.grad < 0  # growing reduces the silhouette mismatch
 

@@ -35,7 +35,7 @@ def _reference_encoding(encoding: HashGridEncoding, points: torch.Tensor) -> tor
             weight = torch.ones(points.shape[0], dtype=torch.float64)
             for axis in range(3):
                 weight = weight * (fraction[:, axis] if bits[axis] else 1 - fraction[:, axis])
-            total = total + weight[:, None] * encoding.table[index + level * encoding.table_size].double()
+            total = total + weight[:, None] * encoding.table[index + encoding.level_offsets[level]].double()
         features.append(total)
     return torch.cat(features, dim=1)
 
@@ -80,7 +80,10 @@ def test_position_gradient_can_be_switched_off():
 
 def test_thesis_defaults_give_32_features():
     encoding = AlbedoField(FieldConfig()).encoding
-    assert encoding.output_dim == 32 and encoding.table.shape == (16 * 2 ** 19, 2)
+    hashed = encoding.levels - encoding.num_dense
+    dense_rows = sum(int(r) ** 3 for r in encoding.resolutions[: encoding.num_dense])
+    assert encoding.output_dim == 32 and encoding.table.shape == (hashed * 2 ** 19 + dense_rows, 2)
+    assert encoding.num_dense == 5  # resolutions 16 … 72 fit 2^19 entries densely
     assert float(encoding.scales[-1] + 1) == pytest.approx(16 * 1.447 ** 15, rel=1e-5)
 
 

@@ -48,8 +48,9 @@ def test_coins_follow_their_probabilities_and_lights_stay_near_the_cameras():
 def test_draws_do_not_depend_on_the_coins():
     cameras = orbit_cameras([0.0], 10.0, 40.0, 2.0)
     never, always = torch.Generator().manual_seed(5), torch.Generator().manual_seed(5)
-    sample_view_conditions(ShadingConfig(textureless_probability=0.0, random_background_probability=0.0), cameras, never)
-    sample_view_conditions(ShadingConfig(textureless_probability=1.0, random_background_probability=1.0), cameras, always)
+    for probability, generator in ((0.0, never), (1.0, always)):
+        config = ShadingConfig(textureless_probability=probability, random_background_probability=probability)
+        sample_view_conditions(config, cameras, generator)
     assert torch.equal(torch.rand(4, generator=never), torch.rand(4, generator=always))
 
 

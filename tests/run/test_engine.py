@@ -148,3 +148,20 @@ def test_every_installed_renderer_runs_the_engine(tmp_path, tiny_config, rendere
     except (RendererUnavailableError, PluginError) as exc:
         pytest.skip(f"renderer {renderer} unavailable here: {exc}")
     assert len(read_log(folder / "log.jsonl")) == 2 and (folder / RUN_MARKER).is_file()
+
+
+def test_the_stopwatch_splits_a_step_into_its_stages(tmp_path, tiny_config):
+    import time
+
+    from morph.run.step import Stopwatch, optimisation_step
+
+    session = build_session(tiny_config(tmp_path / "x", "shading.textureless_probability=0",
+                                        "shading.random_background_probability=0"))
+    stopwatch = Stopwatch()
+    began = time.perf_counter()
+    optimisation_step(session, 0, stopwatch)
+    total = time.perf_counter() - began
+    assert set(stopwatch.totals) == {"prior", "field", "render", "objective", "objective_backward", "backward",
+                                     "optimizer"}
+    assert all(seconds >= 0 for seconds in stopwatch.totals.values())
+    assert sum(stopwatch.totals.values()) <= total  # exclusive times: nothing counted twice

@@ -62,9 +62,9 @@ def _bench_renderer(renderer, verts, topology, cameras, repeats: int, device: st
     result = {}
     for size in (64, 256):
         result[f"rasterize_{size}_ms"] = measure_ms(
-            lambda: renderer.rasterize(clip, triangles, (size, size), cull_backfaces=True), repeats)["min_ms"]
+            lambda size=size: renderer.rasterize(clip, triangles, (size, size), cull_backfaces=True), repeats)["min_ms"]
 
-        def frame():
+        def frame(size=size):
             shape = verts.clone().requires_grad_(True)
             views = render_views(shape, topology, cameras, renderer, (size, size), cull_backfaces=True)
             (views.rgb.mean() + views.alpha.mean()).backward()
@@ -86,30 +86,35 @@ def _bench_field(verts, topology, cameras, renderer, repeats: int, device: str) 
         views = render_views(verts.to(device), topology, cameras, renderer, (256, 256), cull_backfaces=True)
         verts_norm = normalize_vertices(verts.to(device), views.object_center, views.object_scale)
         points = interpolate(verts_norm, views.fragments)
-    field = AlbedoField().to(device)
+    result = {"field_points": int(points.shape[0])}
+    for key, backend in (("field_fwd_bwd_ms", "auto"), ("field_fwd_bwd_torch_ops_ms", "torch")):
+        field = AlbedoField().to(device)
+        field.encoding.backend = backend
 
-    def step():
-        field.zero_grad(set_to_none=True)
-        field(points.detach().requires_grad_(True)).mean().backward()
+        def step(field=field):
+            field.zero_grad(set_to_none=True)
+            field(points.detach().requires_grad_(True)).mean().backward()
 
-    return {"field_points": int(points.shape[0]), "field_fwd_bwd_ms": measure_ms(step, repeats)["min_ms"]}
+        result[key] = measure_ms(step, repeats)["min_ms"]
+        if backend == "auto":
+            result["field_backend"] = "numba" if field.encoding._use_fused(points) else "torch"
+        if device != "cpu" or result["field_backend"] == "torch":
+            break  # the torch formulation is what ran: no second number to add
+    return result
 
 
 def run(quick: bool = False) -> dict:
     import torch
 
     from ..render.cameras import ndc_focal, orbit_cameras
-    from .timing import measure_ms
 
     repeats = 3 if quick else 10
     verts, topology, mesh_name = _mesh()
     fov = 40.0
     cameras = orbit_cameras([0.0, 90.0, 180.0, 270.0], 15.0, fov, 0.5 * float(ndc_focal(torch.tensor(fov))) * 1.1)
-    calibration = torch.randn(1 << 20)
     report = {"mesh": mesh_name, "vertices": int(verts.shape[0]), "triangles": topology.num_triangles,
               "views": 4, "cull_backfaces": True, "threads": torch.get_num_threads(),
               "load_average_1min": round(os.getloadavg()[0], 2),
-              "calibration_mul_1m_ms": measure_ms(lambda: calibration * 2.0, 20)["min_ms"],
               "target_frame_256_ms": TARGET_FRAME_256_MS, "target_field_ms": TARGET_FIELD_MS}
     renderers = _renderers()
     for name, renderer in renderers.items():

@@ -20,7 +20,8 @@ _EXPORTS = {
     **{name: "morph.render.cameras" for name in (
         "sample_cameras", "orbit_cameras", "normalization", "normalize_vertices", "project_to_clip",
         "mvdream_camera_input")},
-    **{name: "morph.render.frame" for name in ("render_views", "RenderedViews", "TextureAlbedo")},
+    **{name: "morph.render.frame" for name in ("render_views", "RenderedViews")},
+    "TextureAlbedo": "morph.render.texture",
     **{name: "morph.render.field" for name in ("AlbedoField", "BackgroundField")},
     **{name: "morph.render.shading" for name in ("PointLights", "ViewConditions", "sample_view_conditions")},
     "HashGridEncoding": "morph.render.hashgrid",

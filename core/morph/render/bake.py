@@ -20,6 +20,7 @@ from ..protocols import Renderer
 from ..types import MeshTopology
 from .barycentrics import barycentrics
 from .cameras import normalization, normalize_vertices
+from .interpolate import interpolate_corners
 
 __all__ = ["bake_textures", "dilate"]
 
@@ -75,14 +76,15 @@ def bake_textures(topology: MeshTopology, verts_world: torch.Tensor,
         raster = type(raster)(triangle_id=raster.triangle_id.to(device), depth=raster.depth.to(device))
         fragments = barycentrics(clip, triangle_uvs[selected], raster)
         corners = triangles[selected[fragments.triangle]]  # the 3D corners of each texel's triangle
-        points = torch.einsum("pk,pkc->pc", fragments.bary.float(), verts_norm[corners])
+        points = interpolate_corners(verts_norm[corners], fragments.bary)
         colors = torch.cat([albedo_fn(part).float() for part in points.split(chunk)]) if points.numel() else \
             torch.zeros(0, 3, device=device)
         image = torch.zeros(resolution * resolution, 3, device=device)
         image[fragments.pixel] = colors.clamp(0, 1)
         filled = torch.zeros(resolution * resolution, dtype=torch.bool, device=device)
         filled[fragments.pixel] = True
-        image, filled = dilate(image.reshape(resolution, resolution, 3), filled.reshape(resolution, resolution), padding)
+        image, filled = dilate(image.reshape(resolution, resolution, 3), filled.reshape(resolution, resolution),
+                               padding)
         if filled.any():
             image = torch.where(filled[..., None], image, image[filled].mean(dim=0))
         textures[tile] = (image * 255).round().clamp(0, 255).to(torch.uint8).cpu().numpy()

@@ -45,7 +45,7 @@ def ndc_focal(fov_y_deg: torch.Tensor) -> torch.Tensor:
 
 
 def _as_views(value, num_views: int, name: str) -> torch.Tensor:
-    tensor = torch.as_tensor(value, dtype=torch.float32).reshape(-1)
+    tensor = torch.as_tensor(value, dtype=torch.float32).reshape(-1).cpu()
     if tensor.numel() == 1:
         tensor = tensor.expand(num_views)
     if tensor.numel() != num_views:

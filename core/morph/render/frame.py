@@ -14,10 +14,9 @@ vertices being rendered (per view when the vertices are given per view).
 from __future__ import annotations
 
 import weakref
-from dataclasses import dataclass, field
-from typing import Callable, Mapping, Union
+from dataclasses import dataclass
+from typing import Callable, Union
 
-import numpy as np
 import torch
 
 from ..errors import InvalidMeshError, TopologyMismatchError
@@ -26,54 +25,11 @@ from ..types import Cameras, MeshTopology, RasterOutput
 from .antialias import HalfEdges, SilhouettePairs, half_edges, silhouette_pairs
 from .barycentrics import Fragments, barycentrics, pixel_centers_ndc
 from .cameras import ndc_focal, normalization, normalize_vertices, project_to_clip
-from .interpolate import interpolate
+from .interpolate import interpolate, interpolate_corners
 from .shading import PointLights, camera_lights, lambertian, vertex_normals
+from .texture import TextureAlbedo
 
 __all__ = ["render_views", "RenderedViews", "TextureAlbedo"]
-
-
-@dataclass(frozen=True, eq=False)
-class TextureAlbedo:
-    """Albedo from UDIM textures, e.g. a run's baked output or a foreign OBJ/GLB's base colour.
-
-    Attributes:
-        uvs: [F, 3, 2] UV of every triangle corner, with UDIM offsets (u in [0, 10), v >= 0).
-        textures: UDIM tile -> image [R, R, 3] (uint8, or float in [0, 1]); row 0 is v = 1.
-            Points on a tile without an image get mid grey.
-    """
-
-    uvs: torch.Tensor
-    textures: Mapping[int, Union[np.ndarray, torch.Tensor]]
-    _cache: dict = field(default_factory=dict, repr=False)
-
-    @classmethod
-    def from_topology(cls, topology: MeshTopology, textures: Mapping[int, Union[np.ndarray, torch.Tensor]]) -> "TextureAlbedo":
-        return cls(uvs=topology.uvs[topology.triangle_uvs], textures=textures)
-
-    def _image(self, tile: int, device: torch.device) -> torch.Tensor:
-        key = (tile, str(device))
-        if key not in self._cache:
-            image = torch.as_tensor(np.asarray(self.textures[tile]))
-            image = image.float() / 255.0 if image.dtype == torch.uint8 else image.float()
-            self._cache[key] = image.permute(2, 0, 1)[None, :3].contiguous().to(device)
-        return self._cache[key]
-
-    def sample(self, uv: torch.Tensor) -> torch.Tensor:
-        """Bilinear colours [P, 3] at [P, 2] UVs (differentiable w.r.t. ``uv``)."""
-        cell = torch.floor(uv.detach())
-        tile = 1001 + cell[:, 0].long() + 10 * cell[:, 1].long()
-        local = uv - cell
-        rgb = torch.full((uv.shape[0], 3), 0.5, dtype=uv.dtype, device=uv.device)
-        for number in torch.unique(tile).tolist():
-            if number not in self.textures:
-                continue
-            rows = torch.nonzero(tile == number).squeeze(1)
-            grid = torch.stack([2 * local[rows, 0] - 1, 1 - 2 * local[rows, 1]], dim=-1)
-            image = self._image(number, uv.device).to(uv.dtype)
-            sampled = torch.nn.functional.grid_sample(image, grid[None, None], mode="bilinear",
-                                                      padding_mode="border", align_corners=False)
-            rgb = rgb.index_put((rows,), sampled[0, :, 0].T)
-        return rgb
 
 
 Albedo = Union[None, Callable[[torch.Tensor], torch.Tensor], torch.Tensor, TextureAlbedo]
@@ -137,14 +93,14 @@ def _view_directions(pixel: torch.Tensor, cameras: Cameras, height: int, width: 
     view = pixel // (height * width)
     focal = ndc_focal(cameras.fov_y_deg.to(dtype))[view]
     rays = torch.stack([x_ndc * (width / height) / focal, y_ndc / focal, -torch.ones_like(x_ndc)], dim=-1)
-    rotation = cameras.camera_to_world[:, :3, :3].to(dtype)[view]
-    return torch.einsum("qij,qj->qi", rotation, rays)
+    rotation = cameras.camera_to_world[:, :3, :3].to(dtype).index_select(0, view)
+    return torch.nn.functional.normalize((rotation * rays[:, None, :]).sum(-1), dim=-1)
 
 
-def _albedo_at(albedo: Albedo, fragments: Fragments, points: torch.Tensor, topology: MeshTopology) -> torch.Tensor:
+def _albedo_at(albedo: Albedo, fragments: Fragments, points: torch.Tensor) -> torch.Tensor:
     if isinstance(albedo, TextureAlbedo):
-        uvs = albedo.uvs.to(device=points.device, dtype=points.dtype)[fragments.triangle]  # [P, 3, 2]
-        return albedo.sample(torch.einsum("pk,pkc->pc", fragments.bary, uvs))
+        uvs = albedo.uvs.to(device=points.device, dtype=points.dtype).index_select(0, fragments.triangle)
+        return albedo.sample(interpolate_corners(uvs, fragments.bary))
     if isinstance(albedo, torch.Tensor):
         return interpolate(albedo.to(device=points.device, dtype=points.dtype), fragments)
     return albedo(points).to(points.dtype)
@@ -231,18 +187,18 @@ def render_views(verts_world: torch.Tensor, topology: MeshTopology, cameras: Cam
     attributes = torch.cat([verts_norm, normals], dim=-1)
     points, frag_normals = interpolate(attributes, fragments).split(3, dim=-1)
     light = light if light is not None else camera_lights(cameras)
-    shading = lambertian(frag_normals, points, light.position.to(device, dtype)[fragments.view],
-                         cameras.eye_world.to(dtype)[fragments.view], light.ambient, light.diffuse)
+    shading = lambertian(frag_normals, points, light.position.to(device, dtype).index_select(0, fragments.view),
+                         cameras.eye_world.to(dtype).index_select(0, fragments.view), light.ambient, light.diffuse)
     textureless = bool(textureless)
     color = shading.expand(-1, 3) if textureless or albedo is None else \
-        shading * _albedo_at(albedo, fragments, points, topology)
+        shading * _albedo_at(albedo, fragments, points)
 
     pairs = None
     if antialias:
         pairs = silhouette_pairs(verts_clip, triangles, _half_edges(topology, device), raster,
                                  cull_backfaces=cull_backfaces)
     image = _compose(color, background, fragments, cameras, pairs).reshape(-1, height, width, 4)
-    image = image.permute(0, 3, 1, 2)
-    return RenderedViews(rgb=image[:, :3], alpha=image[:, 3:], mask=raster.mask[:, None],
+    rgb, alpha = image[..., :3].permute(0, 3, 1, 2).contiguous(), image[..., 3:].permute(0, 3, 1, 2).contiguous()
+    return RenderedViews(rgb=rgb, alpha=alpha, mask=raster.mask[:, None],
                          depth=raster.depth[:, None], raster=raster, fragments=fragments,
                          textureless=textureless, object_center=center, object_scale=scale)

@@ -86,12 +86,14 @@ class HashGridEncoding(nn.Module):
         scales = [base_resolution * per_level_scale ** level - 1 for level in range(levels)]
         resolutions = [math.ceil(scale) + 2 for scale in scales]
         self.num_dense = sum(resolution ** 3 <= self.table_size for resolution in resolutions)
+        # as tinycudann: a dense level holds only its resolution³ rows, a hashed level T rows
+        sizes = [min(resolution ** 3, self.table_size) for resolution in resolutions]
+        offsets = [sum(sizes[:level]) for level in range(levels)]
         self.register_buffer("scales", torch.tensor(scales, dtype=torch.float32), persistent=False)
         self.register_buffer("resolutions", torch.tensor(resolutions, dtype=torch.int64), persistent=False)
-        self.register_buffer("level_offsets", torch.arange(levels, dtype=torch.int64) * self.table_size,
-                             persistent=False)
+        self.register_buffer("level_offsets", torch.tensor(offsets, dtype=torch.int64), persistent=False)
         # InstantNGP's initialisation: small uniform features, so the MLP starts near its bias.
-        self.table = nn.Parameter(torch.empty(levels * self.table_size, features_per_level).uniform_(-1e-4, 1e-4))
+        self.table = nn.Parameter(torch.empty(sum(sizes), features_per_level).uniform_(-1e-4, 1e-4))
 
     @property
     def output_dim(self) -> int:
@@ -137,8 +139,8 @@ class HashGridEncoding(nn.Module):
         """Encode [P, 3] points in [0, 1]³ (clamped) -> [P, levels · features_per_level] float32."""
         points = points.to(self.table.dtype).clamp(0.0, 1.0)
         if self._use_fused(points):
-            return hashgrid_cpu.fused_lookup(points, self.table, self.scales, self.resolutions, self.num_dense,
-                                             self.table_size)
+            return hashgrid_cpu.fused_lookup(points, self.table, self.scales, self.resolutions, self.level_offsets,
+                                             self.num_dense, self.table_size)
         needs_grad = torch.is_grad_enabled() and (self.table.requires_grad or points.requires_grad)
         if needs_grad or points.shape[0] <= self.chunk:
             return self._encode(points)

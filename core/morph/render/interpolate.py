@@ -6,7 +6,15 @@ import torch
 
 from .barycentrics import Fragments
 
-__all__ = ["interpolate", "to_image"]
+__all__ = ["interpolate", "interpolate_corners", "to_image"]
+
+
+def interpolate_corners(corner_values: torch.Tensor, bary: torch.Tensor) -> torch.Tensor:
+    """Σ_k bary[:, k] · corner_values[:, k]: [P, 3, C] per-corner values (e.g. UVs) -> [P, C]."""
+    bary = bary.to(corner_values.dtype)
+    # written out: einsum would run P batched 1×3 @ 3×C matrix products, 5× slower on CPU
+    return (bary[:, 0:1] * corner_values[:, 0] + bary[:, 1:2] * corner_values[:, 1]
+            + bary[:, 2:3] * corner_values[:, 2])
 
 
 def interpolate(attributes: torch.Tensor, fragments: Fragments) -> torch.Tensor:
@@ -24,11 +32,7 @@ def interpolate(attributes: torch.Tensor, fragments: Fragments) -> torch.Tensor:
         corner_values = attributes.reshape(-1, channels).index_select(0, rows.reshape(-1))
     else:
         corner_values = attributes.index_select(0, fragments.corners.reshape(-1))
-    corner_values = corner_values.reshape(-1, 3, channels)
-    bary = fragments.bary.to(corner_values.dtype)
-    # written out: einsum would run P batched 1×3 @ 3×C matrix products, 5× slower on CPU
-    return (bary[:, 0:1] * corner_values[:, 0] + bary[:, 1:2] * corner_values[:, 1]
-            + bary[:, 2:3] * corner_values[:, 2])
+    return interpolate_corners(corner_values.reshape(-1, 3, channels), fragments.bary)
 
 
 def to_image(values: torch.Tensor, fragments: Fragments, background: torch.Tensor | float = 0.0) -> torch.Tensor:

@@ -32,7 +32,8 @@ def turntable_cameras() -> Cameras:
 
 @torch.no_grad()
 def turntable_views(verts_world: torch.Tensor, topology: MeshTopology, renderer: Renderer,
-                    albedo: Albedo = None, size: int = 256, background: float = 1.0) -> tuple[torch.Tensor, torch.Tensor]:
+                    albedo: Albedo = None, size: int = 256,
+                    background: float = 1.0) -> tuple[torch.Tensor, torch.Tensor]:
     """(color [4, 3, size, size], shape [4, 3, size, size]) in [0, 1], on a plain background.
 
     ``albedo`` takes any form ``render_views`` accepts (field, per-vertex colours, textures).

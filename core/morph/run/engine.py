@@ -151,7 +151,7 @@ def _save(session: RunSession, folder: Path, counters: _Counters) -> Path:
 
 
 def _record(step: int, outcome, skipped_total: int, seconds: float) -> dict:
-    t = outcome.t[0] if len(outcome.t) == 1 else outcome.t
+    t = outcome.t[0] if outcome.t and len(set(outcome.t)) == 1 else outcome.t
     return {"step": step, "loss": outcome.loss, "t": t, "grad_norm_uncond": outcome.grad_norm_uncond,
             "grad_norm_cond": outcome.grad_norm_cond, "resolution": outcome.resolution,
             "skipped": outcome.skipped, "skipped_total": skipped_total, "seconds": round(seconds, 4)}

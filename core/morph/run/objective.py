@@ -48,7 +48,7 @@ class StepViews:
 
 @dataclass(frozen=True, eq=False)
 class StepLoss:
-    """loss: scalar tensor to minimise; t: timesteps used (empty when not diffusion-based);
+    """loss: scalar tensor to minimise; t: timestep per object (empty when not diffusion-based);
     grad_norm_uncond / grad_norm_cond: the two SDS gradient parts (None otherwise)."""
 
     loss: torch.Tensor
@@ -109,7 +109,8 @@ class SDSObjective:
         cameras = views.cameras if int(self.diffusion.num_views) > 1 else None
         result = score_distillation(self.diffusion, rendered.rgb, self.embedding, cameras, step,
                                     self.sds_config, generators.noise)
-        return StepLoss(loss=result.loss, t=[int(v) for v in torch.unique(result.t).tolist()],
+        per_object = result.t.reshape(-1, int(self.diffusion.num_views))[:, 0]
+        return StepLoss(loss=result.loss, t=[int(v) for v in per_object.tolist()],
                         grad_norm_uncond=result.grad_norm_uncond, grad_norm_cond=result.grad_norm_cond)
 
 

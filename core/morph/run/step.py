@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import contextlib
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Callable, Iterator
 
 import torch
@@ -93,14 +93,12 @@ class StepOutcome:
     grad_norm_cond: float | None
     resolution: int
     skipped: bool
-    rgb: torch.Tensor | None = field(default=None, repr=False)  # [V, 3, H, W] detached renders
 
 
 _NO_STOPWATCH = Stopwatch(enabled=False)
 
 
-def optimisation_step(session: RunSession, step: int, stopwatch: Stopwatch = _NO_STOPWATCH,
-                      keep_renders: bool = False) -> StepOutcome:
+def optimisation_step(session: RunSession, step: int, stopwatch: Stopwatch = _NO_STOPWATCH) -> StepOutcome:
     """Render, score, backpropagate and (when every gradient is finite) apply one AdamW update."""
     state = session.state
     state.zero_grad()
@@ -132,5 +130,4 @@ def optimisation_step(session: RunSession, step: int, stopwatch: Stopwatch = _NO
         else:
             state.zero_grad()
     return StepOutcome(loss=float(result.loss.detach()), t=result.t, grad_norm_uncond=result.grad_norm_uncond,
-                       grad_norm_cond=result.grad_norm_cond, resolution=views.resolution, skipped=not finite,
-                       rgb=rendered.rgb.detach() if keep_renders else None)
+                       grad_norm_cond=result.grad_norm_cond, resolution=views.resolution, skipped=not finite)

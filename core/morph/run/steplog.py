@@ -1,6 +1,7 @@
 """``log.jsonl``: one JSON object per optimisation step, appended and flushed as the run goes.
 
-Record keys: ``step``, ``loss``, ``t`` (diffusion timesteps of the step, a list), ``grad_norm_uncond``
+Record keys: ``step``, ``loss``, ``t`` (the diffusion timestep: an int when the batch shares one,
+as by default, a list of per-object timesteps otherwise, ``[]`` without diffusion), ``grad_norm_uncond``
 and ``grad_norm_cond`` (norms of the two parts of the SDS gradient, thesis Eq. 4.13; null for
 the reconstruction objective), ``resolution`` (render side in pixels), ``skipped`` (the gradient
 was non-finite and was not applied), ``skipped_total`` and ``seconds`` (wall time of the step).

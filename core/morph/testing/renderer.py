@@ -115,7 +115,8 @@ class RendererTests:
         flat = clip_from_ndc([[-1, -1], [1, -1], [0, 1]], 2.5)
         raster = renderer.rasterize(flat[None], torch.tensor([[0, 1, 2]]), (16, 16))
         assert torch.allclose(raster.depth[raster.mask], torch.tensor(2.5), rtol=1e-5)
-        slanted = torch.cat([clip_from_ndc([[-1, -1]], 1.5), clip_from_ndc([[1, -1]], 3.0), clip_from_ndc([[0, 1]], 6.0)])
+        slanted = torch.cat([clip_from_ndc([[-1, -1]], 1.5), clip_from_ndc([[1, -1]], 3.0),
+                             clip_from_ndc([[0, 1]], 6.0)])
         raster = renderer.rasterize(slanted[None], torch.tensor([[0, 1, 2]]), (16, 16))
         fragments = barycentrics(slanted[None].double(), torch.tensor([[0, 1, 2]]), raster)
         exact = fragments.bary @ slanted[:, 3].double()  # w is affine along the 3D triangle
@@ -125,7 +126,8 @@ class RendererTests:
         near = clip_from_ndc([[-0.8, -0.8], [0.6, -0.8], [-0.8, 0.6]], 2.0)
         far = clip_from_ndc([[-0.6, -0.6], [0.8, -0.6], [-0.6, 0.8]], 3.0)
         clip = torch.cat([far, near])[None]
-        for triangles, near_id in ((torch.tensor([[0, 1, 2], [3, 4, 5]]), 1), (torch.tensor([[3, 4, 5], [0, 1, 2]]), 0)):
+        orders = ((torch.tensor([[0, 1, 2], [3, 4, 5]]), 1), (torch.tensor([[3, 4, 5], [0, 1, 2]]), 0))
+        for triangles, near_id in orders:
             raster = renderer.rasterize(clip, triangles, (32, 32))
             x, y = _pixel_centres(32, 32)
             both = (x > -0.55) & (y > -0.55) & (x + y < -0.25)  # well inside both triangles
@@ -221,7 +223,10 @@ class RendererTests:
         colors = torch.rand(1, 24, 24, 3, dtype=torch.float64, generator=torch.Generator().manual_seed(0))
         image = torch.cat([colors * raster.mask[..., None], raster.mask[..., None].double()], dim=-1)
         clip = clip.detach().requires_grad_(True)
-        function = lambda c: silhouette_antialias(image, c, topology.triangles, edges, raster, cull_backfaces=True)  # noqa: E731
+
+        def function(c):
+            return silhouette_antialias(image, c, topology.triangles, edges, raster, cull_backfaces=True)
+
         assert (function(clip) != image).any(), "no silhouette pixel was antialiased"
         assert torch.autograd.gradcheck(function, (clip,), eps=1e-6, atol=1e-5, fast_mode=True)
 

@@ -100,7 +100,8 @@ class ModernGLRenderer:
         if target is None:
             ctx = self._ctx
             color = ctx.texture((width, height), 2, dtype="i4")
-            target = ctx.framebuffer(color_attachments=[color], depth_attachment=ctx.depth_renderbuffer((width, height)))
+            depth = ctx.depth_renderbuffer((width, height))
+            target = ctx.framebuffer(color_attachments=[color], depth_attachment=depth)
             self._targets[(width, height)] = target
         return target
 
@@ -120,7 +121,10 @@ class ModernGLRenderer:
 
     def rasterize(self, verts_clip: torch.Tensor, triangles: torch.Tensor, resolution: tuple[int, int],
                   cull_backfaces: bool = False) -> RasterOutput:
-        """``verts_clip`` [V, N, 4], ``triangles`` [F, 3] int64, ``resolution`` (H, W) -> RasterOutput (on the input's device)."""
+        """``verts_clip`` [V, N, 4], ``triangles`` [F, 3] int64, ``resolution`` (H, W) -> RasterOutput.
+
+        The output is on the device of ``verts_clip`` (drawing happens on the GL device).
+        """
         import moderngl
 
         height, width = (int(r) for r in resolution)

@@ -6,7 +6,9 @@ winding are dropped); a small table of edge functions and the 1/w plane per tria
 (triangle, box pixel) candidates enumerated with ``repeat_interleave`` in chunks of at most
 ``max_candidates``; a z-buffer by ``scatter_reduce_(…, "amin")`` on the int64 key
 ``(float bits of w) << 32 | triangle id``: deterministic, nearer wins, ties go to the lowest id.
-A pixel centre on an edge counts as inside both triangles (the z-buffer then picks one).
+A pixel centre on an edge counts as inside both triangles (the z-buffer then picks one). There
+is no near/far clipping: a triangle whose corners all have w > 0 is drawn whole, one with any
+corner at w <= 0 is dropped (as the ``Renderer`` protocol says).
 """
 
 from __future__ import annotations
@@ -100,7 +102,8 @@ def rasterize(verts_clip: torch.Tensor, triangles: torch.Tensor, resolution: tup
         while start < kept.numel():
             # the next chunk ends where the running candidate count passes the budget
             limit = (int(ends[start - 1]) if start else 0) + max_candidates
-            stop = max(start + 1, int(torch.searchsorted(ends, torch.tensor(limit, device=ends.device), right=True)))
+            limit = torch.tensor(limit, device=ends.device)
+            stop = max(start + 1, int(torch.searchsorted(ends, limit, right=True)))
             part = slice(start, stop)
             _rasterize_chunk(zbuffer, kept[part], table[part], box[part], triangles.shape[0], height, width)
             start = stop

@@ -18,7 +18,7 @@ def renderers():
     torch_renderer = get_plugin_class("renderer", "torch")()
     gl_renderer = get_plugin_class("renderer", "moderngl")()
     try:
-        gl_renderer.gl_renderer
+        _ = gl_renderer.gl_renderer  # creates the context, or says why it cannot
     except RendererUnavailableError as error:
         pytest.skip(str(error))
     return torch_renderer, gl_renderer
