@@ -7,7 +7,6 @@ import os
 import pytest
 
 from morph.batch import RayExecutor, run_batch
-from morph.batch.worker import accepts_plugin_factory
 
 from .helpers import KILL_MARKER_ENV, assert_every_row_complete_once, index_records, write_prompts
 
@@ -28,8 +27,6 @@ def kill_marker(kill_hook_site, tmp_path_factory):
 
 
 def test_six_prompts_make_six_folders_on_two_workers_and_a_rerun_skips_them(tmp_path, tiny_resolve, kill_marker):
-    from morph.run.engine import run
-
     prompts = ["a knight", "a horse", "a small boat", "a tower", "a lamp", "a tree"]
     names = [f"{i:04d}-{p.replace(' ', '-')}" for i, p in enumerate(prompts)]
     out = tmp_path / "out"
@@ -42,13 +39,10 @@ def test_six_prompts_make_six_folders_on_two_workers_and_a_rerun_skips_them(tmp_
     workers = {r["worker"] for r in records}
     assert len(workers) == 2 and all(w.split(":")[-1].isdigit() for w in workers)
     assert all(w.split(":")[-1] != str(os.getpid()) for w in workers)  # rows ran in worker processes
-    if accepts_plugin_factory(run):
-        # weights are loaded once per worker: geometry, renderer and diffusion for its first row only
-        for worker in workers:
-            built = [r["plugins_built"] for r in records if r["worker"] == worker]
-            assert built[0] == 3 and all(count == 0 for count in built[1:])
-    else:
-        assert {r["plugins_built"] for r in records} == {None}  # the engine built them for every row
+    # weights are loaded once per worker: geometry, renderer and diffusion for its first row only
+    for worker in workers:
+        built = [r["plugins_built"] for r in records if r["worker"] == worker]
+        assert built[0] == 3 and all(count == 0 for count in built[1:])
 
     again = run_batch(tmp_path / "prompts.txt", out, resolve=tiny_resolve, executor=RayExecutor(num_gpus=0),
                       progress=False)

@@ -39,7 +39,7 @@ class IndexRecord:
     it). ``error``: one line; ``traceback``: the worker's traceback of a failed attempt (the
     worker may run on another machine, whose stderr nobody reads). ``plugins_built``: plugin
     instances the worker had to construct for this row (0 when it reused those it built for an
-    earlier row; None when the run engine built its own). ``resumed``: the attempt continued a
+    earlier row). ``resumed``: the attempt continued a
     checkpoint left by an earlier one. ``score``: MV-CLIP ``{"color", "shape"}`` with ``--score``.
     """
 

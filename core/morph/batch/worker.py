@@ -18,7 +18,6 @@ driver writes the index.
 
 from __future__ import annotations
 
-import inspect
 import os
 import socket
 import time
@@ -32,7 +31,7 @@ from .plugin_cache import PluginCache
 from .prompts import BatchRow
 from .runfolder import is_complete, has_checkpoint
 
-__all__ = ["RowTask", "RowResult", "BatchWorker", "accepts_plugin_factory"]
+__all__ = ["RowTask", "RowResult", "BatchWorker"]
 
 
 @dataclass(frozen=True)
@@ -59,7 +58,7 @@ class RowResult:
     traceback: str = ""
     score: dict | None = None
     worker: str = ""
-    plugins_built: int | None = 0  # None: the engine built its plugins itself (no plugin_factory)
+    plugins_built: int = 0  # plugin instances this row constructed (0: all reused from earlier rows)
     resumed: bool = False
     already_complete: bool = False
 
@@ -78,12 +77,10 @@ class BatchWorker:
         started = time.perf_counter()
         built_before = self.plugins.built
         result = RowResult(status="failed", worker=self.identity())
-        engine_ran = False
         try:
             if is_complete(task.folder):
                 result.already_complete = True
             else:
-                engine_ran = True
                 result.resumed = self._run(task.config, task.folder)
                 if not is_complete(task.folder):
                     from ..errors import RunError
@@ -101,8 +98,7 @@ class BatchWorker:
                 result.error = f"scoring failed: {type(exc).__name__}: {exc}"
                 result.traceback = traceback.format_exc()
         result.time_s = time.perf_counter() - started
-        shared = not engine_ran or accepts_plugin_factory(_engine_run())
-        result.plugins_built = self.plugins.built - built_before if shared else None
+        result.plugins_built = self.plugins.built - built_before
         return result
 
     def _score(self, task: RowTask) -> dict:
@@ -128,22 +124,6 @@ class BatchWorker:
         return False
 
     def _engine(self, config: DictConfig, resume: bool, overwrite: bool) -> Path:
-        run = _engine_run()
-        if accepts_plugin_factory(run):
-            return run(config, resume=resume, overwrite=overwrite, progress=False, plugin_factory=self.plugins)
-        return run(config, resume=resume, overwrite=overwrite, progress=False)
+        from ..run.engine import run
 
-
-def _engine_run():
-    from ..run.engine import run
-
-    return run
-
-
-def accepts_plugin_factory(run) -> bool:
-    """Whether the engine's ``run`` takes ``plugin_factory`` (a ``create_plugin`` stand-in).
-
-    With it, a worker's plugins (and their weights) are built once and reused for every row;
-    without it the engine builds them for each row, which is correct, only slower.
-    """
-    return "plugin_factory" in inspect.signature(run).parameters
+        return run(config, resume=resume, overwrite=overwrite, progress=False, plugin_factory=self.plugins)

@@ -42,7 +42,7 @@ from .outputs import RUN_MARKER, plugins_lock, write_run_outputs
 from .preview import PREVIEW_FOLDER, write_preview
 from .progress import run_progress
 from .randomness import capture, deterministic_algorithms, restore, wants_determinism
-from .session import RunSession, build_session, resolve_device
+from .session import PluginFactory, RunSession, build_session, resolve_device
 from .step import optimisation_step
 from .steplog import LOG_NAME, StepLog
 
@@ -224,8 +224,12 @@ def _finish(session: RunSession, folder: Path) -> Path:
                              field_state, config, plugins_lock(config), sheet, prior_name=str(config.geometry.name))
 
 
-def run(config: DictConfig, resume: bool = False, overwrite: bool = False, progress: bool = True) -> Path:
+def run(config: DictConfig, resume: bool = False, overwrite: bool = False, progress: bool = True,
+        plugin_factory: PluginFactory | None = None) -> Path:
     """Run the optimisation described by ``config`` (a resolved config) and return the run folder.
+
+    ``plugin_factory(config, section)`` replaces :func:`morph.config.create_plugin` (e.g. a cache
+    that keeps loaded weights between the runs of one batch worker).
 
     Raises ``OutputExistsError`` for an existing folder without ``resume``/``overwrite``,
     ``CheckpointError``/``ConfigError`` when a resume is impossible, ``RunError`` when every step
@@ -234,7 +238,7 @@ def run(config: DictConfig, resume: bool = False, overwrite: bool = False, progr
     folder = output_folder(config)
     deterministic = wants_determinism(str(config.run.deterministic), resolve_device(str(config.run.device)))
     checkpoint, clear = _plan(folder, config, resume, overwrite)
-    session = build_session(config)
+    session = build_session(config, plugin_factory)
     if clear:
         shutil.rmtree(folder) if folder.is_dir() else folder.unlink()
     folder.mkdir(parents=True, exist_ok=True)

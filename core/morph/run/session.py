@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import copy
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Callable
 
 import torch
 from omegaconf import DictConfig, OmegaConf
@@ -71,12 +71,16 @@ def _plugin_config(config: DictConfig, device: torch.device) -> DictConfig:
     return config
 
 
-def _build_objective(config: DictConfig, plugin_config: DictConfig, prior, device: torch.device):
+PluginFactory = Callable[[DictConfig, str], Any]
+
+
+def _build_objective(config: DictConfig, plugin_config: DictConfig, prior, device: torch.device,
+                     plugin_factory: PluginFactory):
     kind = config.run.objective
     if kind == "sds":
         if not str(config.run.prompt).strip():
             raise ConfigError("run.prompt is empty; say what to make with --prompt 'an old sea captain'")
-        diffusion = create_plugin(plugin_config, "diffusion")
+        diffusion = plugin_factory(plugin_config, "diffusion")
         prompt = templated_prompt(getattr(prior, "prompt_template", "{prompt}"), str(config.run.prompt))
         return SDSObjective(diffusion, prompt, config, device)
     if kind == "reconstruction":
@@ -88,17 +92,22 @@ def _build_objective(config: DictConfig, plugin_config: DictConfig, prior, devic
     raise ConfigError(f"run.objective={kind!r} is not one of {', '.join(OBJECTIVES)}")
 
 
-def build_session(config: DictConfig) -> RunSession:
-    """Load the plugins and build the initial state of a run (z at the mean shape, fresh fields)."""
+def build_session(config: DictConfig, plugin_factory: PluginFactory | None = None) -> RunSession:
+    """Load the plugins and build the initial state of a run (z at the mean shape, fresh fields).
+
+    ``plugin_factory(config, section)`` builds each plugin (default :func:`morph.config.create_plugin`);
+    a batch worker passes a cache so that weights load once for all the rows it runs.
+    """
+    plugin_factory = plugin_factory or create_plugin
     device = resolve_device(str(config.run.device))
     seed = int(config.run.seed)
     seed_everything(seed)
     plugin_config = _plugin_config(config, device)
-    prior = create_plugin(plugin_config, "geometry")
+    prior = plugin_factory(plugin_config, "geometry")
     if callable(getattr(prior, "to", None)):
         prior = prior.to(device) or prior
-    renderer = create_plugin(plugin_config, "renderer")
-    objective = _build_objective(config, plugin_config, prior, device)
+    renderer = plugin_factory(plugin_config, "renderer")
+    objective = _build_objective(config, plugin_config, prior, device, plugin_factory)
     seed_everything(seed)
     field_config = FieldConfig(**OmegaConf.to_container(config.appearance, resolve=True))
     albedo = AlbedoField(field_config)
