@@ -16,6 +16,7 @@ import torch
 from omegaconf import DictConfig, OmegaConf
 
 from ..config import create_plugin
+from ..devices import resolve_device
 from ..errors import ConfigError
 from ..render.config import FieldConfig
 from ..render.field import AlbedoField, BackgroundField
@@ -26,21 +27,6 @@ from .state import RunState
 __all__ = ["RunSession", "resolve_device", "build_session", "OBJECTIVES"]
 
 OBJECTIVES = ("sds", "reconstruction")
-
-
-def resolve_device(name: str) -> torch.device:
-    """``run.device`` -> torch.device: "auto" is CUDA when available, else the CPU."""
-    if name in ("", "auto"):
-        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
-    try:
-        device = torch.device(name)
-    except (RuntimeError, ValueError) as exc:
-        raise ConfigError(f"run.device={name!r} is not a device; use auto, cpu, cuda or cuda:N") from exc
-    if device.type == "cuda" and not torch.cuda.is_available():
-        raise ConfigError(f"run.device={name!r} but CUDA is not available here; use run.device=cpu (or auto)")
-    if device.type not in ("cpu", "cuda"):
-        raise ConfigError(f"run.device={name!r}: morph runs on cpu or cuda")
-    return device
 
 
 @dataclass

@@ -21,6 +21,7 @@ from typing import Callable, Iterator
 
 import torch
 
+from ..errors import RunError
 from ..render.frame import render_views
 from .session import RunSession
 
@@ -122,7 +123,12 @@ def optimisation_step(session: RunSession, step: int, stopwatch: Stopwatch = _NO
             began = time.perf_counter()
             rendered.rgb.register_hook(lambda grad: stopwatch.charge("objective_backward",
                                                                      time.perf_counter() - began))
-        result.loss.backward()
+        try:
+            result.loss.backward()
+        except torch.OutOfMemoryError as exc:  # the VAE/UNet backward is the usual peak
+            raise RunError(
+                "CUDA out of memory in the backward pass. To lower memory: diffusion.gradient_checkpointing=true "
+                "(recomputes the VAE encoder), diffusion.dtype=fp16, or a smaller schedule.high_resolution") from exc
     with stopwatch.stage("optimizer"):
         finite = bool(torch.isfinite(result.loss.detach())) and state.gradients_finite()
         if finite:

@@ -11,6 +11,7 @@ from typing import Iterator
 
 import torch
 
+from morph.devices import resolve_device as core_resolve_device
 from morph.errors import ConfigError, RunError
 
 __all__ = ["resolve_device", "resolve_dtype", "out_of_memory_hint", "quiet_loading"]
@@ -22,15 +23,7 @@ _DTYPES = {"fp16": torch.float16, "float16": torch.float16, "half": torch.float1
 
 def resolve_device(value: str) -> torch.device:
     """``diffusion.device`` -> torch.device; "" or "auto" picks CUDA when it is available."""
-    if value in ("", "auto"):
-        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
-    try:
-        device = torch.device(value)
-    except (RuntimeError, ValueError) as exc:
-        raise ConfigError(f"diffusion.device={value!r} is not a device; use cpu, cuda or cuda:N") from exc
-    if device.type == "cuda" and not torch.cuda.is_available():
-        raise ConfigError(f"diffusion.device={value!r} but CUDA is not available here; use diffusion.device=cpu")
-    return device
+    return core_resolve_device(value, key="diffusion.device")
 
 
 def resolve_dtype(value: str, device: torch.device) -> torch.dtype:
