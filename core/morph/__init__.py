@@ -6,8 +6,7 @@ The public API is re-exported here. Names are imported lazily so that ``import m
 
 from __future__ import annotations
 
-import importlib
-from typing import Any
+from .lazy import attach
 
 __version__ = "0.1.0"
 
@@ -35,17 +34,4 @@ _EXPORTS = {
                                          "box_activation", "box_inverse", "z_init")},
 }
 
-__all__ = sorted(_EXPORTS) + ["__version__"]
-
-
-def __getattr__(name: str) -> Any:
-    module = _EXPORTS.get(name)
-    if module is None:
-        raise AttributeError(f"module 'morph' has no attribute {name!r}")
-    value = getattr(importlib.import_module(module), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return __all__
+__getattr__, __dir__, __all__ = attach(__name__, _EXPORTS, eager=("__version__",))

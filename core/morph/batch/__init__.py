@@ -15,8 +15,7 @@ Ray is imported only by :class:`RayExecutor` (``pip install morph[batch]``).
 
 from __future__ import annotations
 
-import importlib
-from typing import Any
+from ..lazy import attach
 
 _EXPORTS = {
     "run_batch": "morph.batch.driver",
@@ -35,17 +34,4 @@ _EXPORTS = {
     "write_contact_sheet": "morph.batch.contact_sheet",
 }
 
-__all__ = sorted(_EXPORTS)
-
-
-def __getattr__(name: str) -> Any:
-    module = _EXPORTS.get(name)
-    if module is None:
-        raise AttributeError(f"module 'morph.batch' has no attribute {name!r}")
-    value = getattr(importlib.import_module(module), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return __all__
+__getattr__, __dir__, __all__ = attach(__name__, _EXPORTS)

@@ -11,9 +11,7 @@ Names are imported lazily so that importing the configuration does not import to
 
 from __future__ import annotations
 
-import importlib
-from typing import Any
-
+from ..lazy import attach
 from .config import CameraConfig, FieldConfig, ShadingConfig
 
 _EXPORTS = {
@@ -30,17 +28,4 @@ _EXPORTS = {
     **{name: "morph.render.meshes" for name in ("icosphere", "probe_mesh")},
 }
 
-__all__ = ["CameraConfig", "FieldConfig", "ShadingConfig", *sorted(_EXPORTS)]
-
-
-def __getattr__(name: str) -> Any:
-    module = _EXPORTS.get(name)
-    if module is None:
-        raise AttributeError(f"module 'morph.render' has no attribute {name!r}")
-    value = getattr(importlib.import_module(module), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return __all__
+__getattr__, __dir__, __all__ = attach(__name__, _EXPORTS, eager=("CameraConfig", "FieldConfig", "ShadingConfig"))

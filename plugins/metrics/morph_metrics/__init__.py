@@ -7,8 +7,7 @@ CLIP model to the folder it reads (``morph metric export-clip``, :func:`export_c
 
 from __future__ import annotations
 
-import importlib
-from typing import Any
+from morph.lazy import attach
 
 _EXPORTS = {
     "MVCLIPMetric": "morph_metrics.mvclip",
@@ -19,17 +18,4 @@ _EXPORTS = {
     "export_clip": "morph_metrics.export",
 }
 
-__all__ = sorted(_EXPORTS)
-
-
-def __getattr__(name: str) -> Any:
-    module = _EXPORTS.get(name)
-    if module is None:
-        raise AttributeError(f"module 'morph_metrics' has no attribute {name!r}")
-    value = getattr(importlib.import_module(module), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return __all__
+__getattr__, __dir__, __all__ = attach(__name__, _EXPORTS)
