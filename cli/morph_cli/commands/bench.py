@@ -9,7 +9,7 @@ from pathlib import Path
 
 import typer
 
-from ..console import console
+from ..console import err_console
 
 
 def bench_command(
@@ -29,7 +29,7 @@ def bench_command(
     results = {"machine": {"platform": platform.platform(), "processor": platform.processor(),
                            "python": platform.python_version()}}
     for name in chosen:
-        console.print(f"[bold]bench {name}[/] …", highlight=False)
+        err_console.print(f"[bold]bench {name}[/] …", highlight=False)
         results[name] = importlib.import_module(SUITES[name]).run(quick=quick)
     text = json.dumps(results, indent=2)
     typer.echo(text)
