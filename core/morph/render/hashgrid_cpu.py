@@ -5,10 +5,8 @@ points that is ~100 MB of memory traffic per pass and 0.4–0.7 s for forward + 
 shared 2-core CPU. These loops compute each corner's index and weight in registers and touch
 the table once per corner (level by level, so one level's slice stays in cache); the point
 gradient comes from the trilinear Jacobian taken during the forward pass, so the backward only
-scatters into the table. The forward runs its levels in parallel threads (numba ``prange``; each
-level writes only its own output columns, so the result does not depend on the thread count);
-the backward scatters serially, so gradients are deterministic. They compute what the torch
-path computes (same float32 arithmetic, same hash): ``tests/render/test_field.py``.
+scatters into the table. They run serially, so gradients are deterministic, and compute what
+the torch path computes (same float32 arithmetic, same hash): ``tests/render/test_field.py``.
 """
 
 from __future__ import annotations
@@ -57,18 +55,16 @@ if numba is not None:
             weights[corner] = wz * wy * wx
         return fx, fy, fz
 
-    @numba.njit(cache=True, nogil=True, parallel=True)
+    @numba.njit(cache=True, nogil=True)
     def _forward(points, table, scales, resolutions, offsets, num_dense, table_size, out, jacobian,
                  want_jacobian):
         """out [P, L · F] features; jacobian [L, P, F, 3] d feature / d fraction when wanted."""
         one = np.float32(1.0)
         mask = table_size - 1
         features = table.shape[1]
-        # Levels in parallel: each writes only its own output columns (deterministic), and
-        # level-major order keeps one level's table slice in cache.
-        for level in numba.prange(scales.shape[0]):
-            rows = np.empty(8, dtype=np.int64)
-            weights = np.empty(8, dtype=np.float32)
+        rows = np.empty(8, dtype=np.int64)
+        weights = np.empty(8, dtype=np.float32)
+        for level in range(scales.shape[0]):  # level-major: one level's table slice stays in cache
             for i in range(points.shape[0]):
                 fx, fy, fz = _voxel(points, i, scales[level], offsets[level], resolutions[level],
                                     level < num_dense, mask, rows, weights)
