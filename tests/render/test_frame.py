@@ -107,3 +107,24 @@ def test_mismatched_inputs_raise_clear_errors(renderer, small_mesh):
         render_views(torch.stack([verts, verts]), topology, FOUR, renderer, (16, 16))
     with pytest.raises(InvalidMeshError, match="NaN"):
         render_views(torch.full_like(verts, float("nan")), topology, FOUR, renderer, (16, 16))
+
+
+def test_background_field_on_the_coarse_grid_matches_the_exact_one(renderer, small_mesh):
+    """Above 64 px the background field is evaluated on a coarser grid; it must look the same."""
+    import morph.render.frame as frame
+
+    verts, topology = small_mesh
+    torch.manual_seed(3)
+    background = BackgroundField(FieldConfig())
+    with torch.no_grad():
+        for layer in background.mlp:
+            if isinstance(layer, torch.nn.Linear):
+                layer.weight.mul_(3.0)  # a livelier background than the initialisation
+        coarse = render_views(verts, topology, FOUR, renderer, (256, 256), background=background).rgb
+        grid, frame.BACKGROUND_GRID = frame.BACKGROUND_GRID, 4096
+        try:
+            exact = render_views(verts, topology, FOUR, renderer, (256, 256), background=background).rgb
+        finally:
+            frame.BACKGROUND_GRID = grid
+    assert (coarse - exact).abs().max() < 1 / 255
+    assert exact.std() > 0.01  # the comparison is not between two flat images

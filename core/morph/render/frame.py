@@ -97,6 +97,33 @@ def _view_directions(pixel: torch.Tensor, cameras: Cameras, height: int, width: 
     return torch.nn.functional.normalize((rotation * rays[:, None, :]).sum(-1), dim=-1)
 
 
+#: side of the grid on which a background callable is evaluated before bilinear upsampling
+BACKGROUND_GRID = 64
+
+
+def _background_image(background: Callable[[torch.Tensor], torch.Tensor], cameras: Cameras, height: int,
+                      width: int, dtype: torch.dtype) -> torch.Tensor:
+    """[V·H·W, 3] background colours of every pixel from a callable on view directions.
+
+    A background field is a smooth function of the direction (a low-degree spherical-harmonics
+    encoding), so above ``BACKGROUND_GRID`` pixels it is evaluated on a grid an integer stride
+    coarser, with the same cameras, and upsampled bilinearly (pixel centres aligned): at 256² that is 1/16 of the
+    MLP work for a difference far below one 8-bit level (``tests/render/test_frame.py``).
+    """
+    views, device = cameras.num_views, cameras.world_to_clip.device
+    stride = max(1, min(height, width) // BACKGROUND_GRID)
+    if height % stride or width % stride:
+        stride = 1  # keep the exact aspect ratio: only whole strides are coarsened
+    coarse_h, coarse_w = height // stride, width // stride
+    pixel = torch.arange(views * coarse_h * coarse_w, device=device)
+    colors = background(_view_directions(pixel, cameras, coarse_h, coarse_w, dtype)).to(dtype)
+    if (coarse_h, coarse_w) != (height, width):
+        grid = colors.reshape(views, coarse_h, coarse_w, 3).permute(0, 3, 1, 2)
+        grid = torch.nn.functional.interpolate(grid, size=(height, width), mode="bilinear", align_corners=False)
+        colors = grid.permute(0, 2, 3, 1).reshape(-1, 3)
+    return colors
+
+
 def _albedo_at(albedo: Albedo, fragments: Fragments, points: torch.Tensor) -> torch.Tensor:
     if isinstance(albedo, TextureAlbedo):
         uvs = albedo.uvs.to(device=points.device, dtype=points.dtype).index_select(0, fragments.triangle)
@@ -121,13 +148,8 @@ def _compose(color: torch.Tensor, background: Background, fragments: Fragments, 
         image = flat_background.expand(size, 4).clone()
         background_at = lambda pixel: flat_background.expand(pixel.shape[0], 4)  # noqa: E731
     else:
-        covered = torch.zeros(size, dtype=torch.bool, device=device)
-        covered[fragments.pixel] = True
-        empty = torch.nonzero(~covered).squeeze(1)
-        directions = _view_directions(empty, cameras, fragments.height, fragments.width, dtype)
-        colors = torch.cat([background(directions).to(dtype), torch.zeros(empty.shape[0], 1, dtype=dtype,
-                                                                          device=device)], dim=1)
-        image = torch.zeros(size, 4, dtype=dtype, device=device).index_put((empty,), colors)
+        image = torch.cat([_background_image(background, cameras, fragments.height, fragments.width, dtype),
+                           torch.zeros(size, 1, dtype=dtype, device=device)], dim=1)
         background_at = lambda pixel, read=image: read.index_select(0, pixel)  # noqa: E731
     delta = None
     if pairs is not None and pairs.inside.numel():
