@@ -8,7 +8,7 @@ from pathlib import Path
 import typer
 
 from ..console import console, err_console
-from .run import _quote, resolve_from_options
+from ..options import CONFIG_FILE, DIFFUSION, DIFFUSION_PATH, GEOM, RENDERER, quote, resolve_from_options
 
 
 def batch_command(
@@ -22,18 +22,17 @@ def batch_command(
     runtime_env: str = typer.Option(None, "--runtime-env", help="Ray runtime_env of the workers as JSON."),
     retries: int = typer.Option(1, "--retries", help="Extra attempts for a failed row."),
     score: bool = typer.Option(False, "--score", help="MV-CLIP of every finished row into the index."),
-    geom: str = typer.Option(None, "--geom", help="Geometric prior (default: body)."),
-    renderer: str = typer.Option(None, "--renderer", help="Renderer (default: torch)."),
-    diffusion: str = typer.Option(None, "--diffusion", help="Diffusion prior (default: mvdream)."),
-    diffusion_path: str = typer.Option(None, "--diffusion-path",
-                                       help="Local weights (folder or file) or Hub id of the diffusion prior."),
-    config_file: Path = typer.Option(None, "--config", "-c", help="YAML config file (may use `extends:`)."),
+    geom: str = GEOM,
+    renderer: str = RENDERER,
+    diffusion: str = DIFFUSION,
+    diffusion_path: str = DIFFUSION_PATH,
+    config_file: Path = CONFIG_FILE,
     as_json: bool = typer.Option(False, "--json", help="Print the summary as JSON instead of a table."),
 ) -> None:
     """Generate one asset per prompt; re-running skips finished rows and retries the rest."""
     from morph.batch import run_batch
 
-    extra = {"diffusion.model": _quote(diffusion_path)}
+    extra = {"diffusion.model": quote(diffusion_path)}
 
     def resolve(row_dotlist: list[str]):
         return resolve_from_options(config_file, list(overrides or []) + row_dotlist, geom, renderer,

@@ -28,6 +28,7 @@ import unicodedata
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from ..dotlist import yaml_quote
 from ..errors import ConfigError
 
 __all__ = ["BatchRow", "SHORTHANDS", "read_prompts", "slugify", "yaml_quote"]
@@ -161,11 +162,6 @@ def _flatten(obj: dict, prefix: str = "") -> dict:
         else:
             flat[f"{prefix}{key}"] = value
     return flat
-
-
-def yaml_quote(text: str) -> str:
-    """Free text as a single-quoted YAML scalar, so values like 'a: b' or '1e3' stay strings."""
-    return "'" + text.replace("'", "''") + "'"
 
 
 def _dotlist_value(value) -> str:

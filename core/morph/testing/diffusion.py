@@ -31,8 +31,9 @@ import pytest
 import torch
 
 from ..errors import MorphError, WeightsNotFoundError
-from ..protocols import API_VERSION, DiffusionPrior
+from ..protocols import DiffusionPrior
 from ..render.cameras import orbit_cameras
+from .contract import PluginContractTests
 
 __all__ = ["DiffusionPriorTests", "orbit_views", "smooth_images"]
 
@@ -50,7 +51,7 @@ def smooth_images(seed: int, count: int, size: int) -> torch.Tensor:
     return torch.nn.functional.interpolate(coarse, size=(size, size), mode="bilinear", align_corners=False)
 
 
-class DiffusionPriorTests:
+class DiffusionPriorTests(PluginContractTests):
     """Base class: set ``plugin`` (and ``config_overrides``) in a subclass."""
 
     plugin: ClassVar[type]
@@ -62,11 +63,6 @@ class DiffusionPriorTests:
     atol: ClassVar[float] = 1e-5
 
     # -- fixtures -------------------------------------------------------------------------------
-
-    @pytest.fixture(scope="class")
-    @classmethod
-    def plugin_config(cls) -> Any:
-        return cls.plugin.Config(**cls.config_overrides)
 
     @pytest.fixture(scope="class")
     @classmethod
@@ -106,24 +102,11 @@ class DiffusionPriorTests:
 
     # -- class and config -----------------------------------------------------------------------
 
-    def test_class_attributes(self) -> None:
-        cls = self.plugin
-        assert isinstance(cls.name, str) and cls.name.isidentifier(), f"name {cls.name!r} is not an identifier"
-        assert cls.api_version == API_VERSION
-        assert isinstance(cls.description, str) and cls.description.strip()
-        assert dataclasses.is_dataclass(cls.Config), "Config must be a dataclass of typed defaults"
-
     def test_config_has_model_device_and_dtype(self) -> None:
         # The engine sets diffusion.device; `morph run --diffusion-path X` sets diffusion.model=X.
         fields = {f.name: f for f in dataclasses.fields(self.plugin.Config)}
         for name in ("model", "device", "dtype"):
             assert name in fields and fields[name].type in (str, "str"), f"Config lacks `{name}: str`"
-
-    def test_config_defaults_are_omegaconf_compatible(self) -> None:
-        from omegaconf import OmegaConf
-
-        merged = OmegaConf.merge(OmegaConf.structured(self.plugin.Config), self.config_overrides)
-        assert set(OmegaConf.to_container(merged)) == {f.name for f in dataclasses.fields(self.plugin.Config)}
 
     # -- attributes -----------------------------------------------------------------------------
 

@@ -16,13 +16,13 @@ skipped. Assets that do not stand upright (z-up but wider than tall) set ``uprig
 
 from __future__ import annotations
 
-import dataclasses
 
 import pytest
 import torch
 
 from ..prior.box import box_activation, z_init
-from ..protocols import API_VERSION, GeometricPrior
+from ..protocols import GeometricPrior
+from .contract import PluginContractTests
 
 __all__ = ["GeometricPriorTests"]
 
@@ -35,37 +35,22 @@ def _vertex_normals(vertices: torch.Tensor, triangles: torch.Tensor) -> torch.Te
     return normals / normals.norm(dim=1, keepdim=True).clamp_min(1e-12)
 
 
-class GeometricPriorTests:
+class GeometricPriorTests(PluginContractTests):
     """Base class: set ``plugin`` (the class) and optionally ``config_overrides``."""
 
-    plugin: type
-    config_overrides: dict = {}
     upright: bool = True
     batch_size: int = 2
 
     @pytest.fixture(scope="class")
     @classmethod
-    def prior(cls):
-        return cls.plugin(cls.plugin.Config(**cls.config_overrides))
+    def prior(cls, plugin_config):
+        return cls.plugin(plugin_config)
 
     @pytest.fixture(scope="class")
     @classmethod
     def mean_vertices(cls, prior) -> torch.Tensor:
         with torch.no_grad():
             return prior.vertices(torch.zeros(1, prior.num_coefficients, device=prior.bounds[0].device))[0].cpu()
-
-    # class attributes and construction
-
-    def test_class_attributes(self):
-        cls = self.plugin
-        assert isinstance(cls.name, str) and cls.name, "plugin needs a non-empty class-level name"
-        assert cls.api_version == API_VERSION, f"api_version {cls.api_version} != morph's {API_VERSION}"
-        assert isinstance(cls.description, str) and cls.description, "plugin needs a description"
-        assert dataclasses.is_dataclass(cls.Config), "Config must be a dataclass of typed defaults"
-        for config_field in dataclasses.fields(cls.Config):
-            assert config_field.default is not dataclasses.MISSING or \
-                config_field.default_factory is not dataclasses.MISSING, \
-                f"Config.{config_field.name} needs a default"
 
     def test_satisfies_protocol(self, prior):
         assert isinstance(prior, GeometricPrior)

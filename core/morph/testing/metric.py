@@ -19,7 +19,6 @@ folder) overrides the ``plugin_config`` fixture. When the plugin's weights are m
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from typing import Any, ClassVar
 
@@ -27,7 +26,8 @@ import pytest
 import torch
 
 from ..errors import MorphError, WeightsNotFoundError
-from ..protocols import API_VERSION, Metric
+from ..protocols import Metric
+from .contract import PluginContractTests
 
 __all__ = ["MetricTests", "smooth_views"]
 
@@ -39,7 +39,7 @@ def smooth_views(seed: int, num_views: int = 4, size: tuple[int, int] = (64, 64)
     return torch.nn.functional.interpolate(coarse, size=size, mode="bilinear", align_corners=False).clamp(0, 1)
 
 
-class MetricTests:
+class MetricTests(PluginContractTests):
     """Base class: set ``plugin`` (and ``config_overrides``) in a subclass."""
 
     plugin: ClassVar[type]
@@ -50,30 +50,11 @@ class MetricTests:
 
     @pytest.fixture(scope="class")
     @classmethod
-    def plugin_config(cls) -> Any:
-        return cls.plugin.Config(**cls.config_overrides)
-
-    @pytest.fixture(scope="class")
-    @classmethod
     def metric(cls, plugin_config) -> Any:
         try:
             return cls.plugin(plugin_config)
         except WeightsNotFoundError as exc:
             pytest.skip(f"{cls.plugin.__name__}: weights not available ({exc})")
-
-    def test_class_attributes(self) -> None:
-        cls = self.plugin
-        assert isinstance(cls.name, str) and cls.name.isidentifier(), f"name {cls.name!r} is not an identifier"
-        assert cls.api_version == API_VERSION
-        assert isinstance(cls.description, str) and cls.description.strip()
-        assert dataclasses.is_dataclass(cls.Config), "Config must be a dataclass of typed defaults"
-
-    def test_config_defaults_are_omegaconf_compatible(self) -> None:
-        from omegaconf import OmegaConf
-
-        schema = OmegaConf.structured(self.plugin.Config)
-        merged = OmegaConf.merge(schema, self.config_overrides)
-        assert set(OmegaConf.to_container(merged)) == {f.name for f in dataclasses.fields(self.plugin.Config)}
 
     def test_is_a_metric(self, metric) -> None:
         assert isinstance(metric, Metric)

@@ -17,14 +17,11 @@ its own ``RendererUnavailableError`` message.
 
 from __future__ import annotations
 
-import dataclasses
-from typing import ClassVar
 
 import pytest
 import torch
 
 from ..errors import RendererUnavailableError
-from ..protocols import API_VERSION
 from ..render.antialias import half_edges, silhouette_antialias
 from ..render.bake import bake_textures
 from ..render.barycentrics import barycentrics
@@ -32,6 +29,7 @@ from ..render.cameras import FAR, NEAR, normalization, normalize_vertices, orbit
 from ..render.frame import render_views
 from ..render.meshes import icosphere, probe_mesh
 from ..types import RasterOutput
+from .contract import PluginContractTests
 
 __all__ = ["RendererTests", "clip_from_ndc"]
 
@@ -59,19 +57,13 @@ def _front_view(mesh_subdivisions=(4, 3), azimuth=0.0, dtype=torch.float32):
     return verts, topology, clip
 
 
-class RendererTests:
+class RendererTests(PluginContractTests):
     """Subclass with ``plugin = YourRenderer`` (and ``config_overrides`` for its Config)."""
-
-    plugin: ClassVar[type | None] = None
-    config_overrides: ClassVar[dict] = {}
 
     @pytest.fixture(scope="class")
     @classmethod
-    def renderer(cls):
-        plugin = cls.plugin
-        if plugin is None:
-            pytest.skip("RendererTests needs `plugin = YourRenderer` on the subclass")
-        instance = plugin(plugin.Config(**cls.config_overrides))
+    def renderer(cls, plugin_config):
+        instance = cls.plugin(plugin_config)
         try:
             instance.rasterize(clip_from_ndc([[0, 0], [1, 0], [0, 1]], 2.0)[None], torch.tensor([[0, 1, 2]]), (4, 4))
         except RendererUnavailableError as error:
@@ -79,13 +71,6 @@ class RendererTests:
         return instance
 
     # -- the plugin contract ------------------------------------------------------------------
-
-    def test_declares_plugin_attributes(self, renderer):
-        cls = type(renderer)
-        assert isinstance(cls.name, str) and cls.name
-        assert cls.api_version == API_VERSION
-        assert isinstance(cls.description, str) and cls.description
-        assert dataclasses.is_dataclass(cls.Config)
 
     def test_outputs_have_documented_shapes_dtypes_and_background(self, renderer):
         clip = clip_from_ndc([[-0.5, -0.5], [0.5, -0.5], [0.0, 0.5]], 3.0)

@@ -1,0 +1,35 @@
+"""Options and config layering shared by the commands that run the engine (``run``, ``batch``)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+
+from morph.dotlist import yaml_quote
+
+GEOM = typer.Option(None, "--geom", help="Geometric prior (default: body).")
+RENDERER = typer.Option(None, "--renderer", help="Renderer (default: torch).")
+DIFFUSION = typer.Option(None, "--diffusion", help="Diffusion prior (default: mvdream).")
+DIFFUSION_PATH = typer.Option(None, "--diffusion-path",
+                              help="Local weights (folder or file) or Hub id of the diffusion prior.")
+CONFIG_FILE = typer.Option(None, "--config", "-c", help="YAML config file (may use `extends:`).")
+
+
+def quote(value: str | None) -> str | None:
+    """Free text (or None) as a dotlist value: see :func:`morph.dotlist.yaml_quote`."""
+    return None if value is None else yaml_quote(value)
+
+
+def resolve_from_options(config_file: Path | None, overrides: list[str] | None, geom: str | None,
+                         renderer: str | None, diffusion: str | None, metric: str | None = None,
+                         extra: dict | None = None):
+    """Config layering for --config/--geom/... and KEY=VALUE overrides (``extra``: more dotlist items)."""
+    from morph.config import resolve_config
+
+    dotlist = list(overrides or [])
+    for key, value in (extra or {}).items():
+        if value is not None:
+            dotlist.append(f"{key}={value}")
+    return resolve_config(config_file, dotlist, plugins={"geometry": geom, "renderer": renderer,
+                                                         "diffusion": diffusion, "metric": metric})
