@@ -10,6 +10,7 @@ from typing import Any, ClassVar
 
 import pytest
 
+from ..errors import WeightsNotFoundError
 from ..protocols import API_VERSION
 
 __all__ = ["PluginContractTests"]
@@ -26,6 +27,14 @@ class PluginContractTests:
     def plugin_config(cls) -> Any:
         """The plugin's Config with ``config_overrides``; override for values known at test time."""
         return cls.plugin.Config(**cls.config_overrides)
+
+    @classmethod
+    def construct(cls, config: Any) -> Any:
+        """The plugin built from ``config``; the suite is skipped when its weights are missing."""
+        try:
+            return cls.plugin(config)
+        except WeightsNotFoundError as exc:
+            pytest.skip(f"{cls.plugin.__name__}: weights not available ({exc})")
 
     def test_class_attributes(self) -> None:
         cls = self.plugin

@@ -30,7 +30,7 @@ from typing import Any, ClassVar
 import pytest
 import torch
 
-from ..errors import MorphError, WeightsNotFoundError
+from ..errors import MorphError
 from ..protocols import DiffusionPrior
 from ..render.cameras import orbit_cameras
 from .contract import PluginContractTests
@@ -67,10 +67,7 @@ class DiffusionPriorTests(PluginContractTests):
     @pytest.fixture(scope="class")
     @classmethod
     def prior(cls, plugin_config) -> Any:
-        try:
-            return cls.plugin(plugin_config)
-        except WeightsNotFoundError as exc:
-            pytest.skip(f"{cls.plugin.__name__}: weights not available ({exc})")
+        return cls.construct(plugin_config)
 
     @pytest.fixture(scope="class")
     @classmethod

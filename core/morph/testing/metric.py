@@ -25,7 +25,7 @@ from typing import Any, ClassVar
 import pytest
 import torch
 
-from ..errors import MorphError, WeightsNotFoundError
+from ..errors import MorphError
 from ..protocols import Metric
 from .contract import PluginContractTests
 
@@ -51,10 +51,7 @@ class MetricTests(PluginContractTests):
     @pytest.fixture(scope="class")
     @classmethod
     def metric(cls, plugin_config) -> Any:
-        try:
-            return cls.plugin(plugin_config)
-        except WeightsNotFoundError as exc:
-            pytest.skip(f"{cls.plugin.__name__}: weights not available ({exc})")
+        return cls.construct(plugin_config)
 
     def test_is_a_metric(self, metric) -> None:
         assert isinstance(metric, Metric)
