@@ -18,10 +18,13 @@ def test_readme_reference_matches_the_cli():
 
 
 def test_every_command_has_help():
-    assert "### `morph run`" in render_reference()
-    for line in render_reference().splitlines():
-        if line.startswith("### "):
-            assert line.count("`") == 2
+    lines = render_reference().splitlines()
+    headings = [i for i, line in enumerate(lines) if line.startswith("### ")]
+    commands = {lines[i].strip("# `") for i in headings}
+    assert {"morph run", "morph batch", "morph prior build", "morph score", "morph edit"} <= commands
+    for i in headings:
+        summary = next(line for line in lines[i + 1:] if line.strip())
+        assert not summary.startswith(("- ", "### ")), f"{lines[i]} has no help text"
 
 
 def test_help_runs_without_torch():

@@ -6,7 +6,7 @@ import pytest
 from omegaconf import OmegaConf
 
 from morph.config import plugin_config, resolve_config
-from morph.errors import ConfigError
+from morph.errors import ConfigError, PluginNotFoundError
 
 
 def test_defaults_are_the_thesis_recipe():
@@ -57,7 +57,7 @@ def test_wrong_type_fails_with_key():
 
 
 def test_unknown_plugin_fails_before_loading_anything():
-    with pytest.raises(Exception, match="Did you mean 'example'"):
+    with pytest.raises(PluginNotFoundError, match="Did you mean 'example'"):
         resolve_config(plugins={"geometry": "exampel"})
 
 

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import pytest
 
-from morph.errors import DuplicatePluginError, PluginImportError, PluginNotFoundError
+from morph.errors import DuplicatePluginError, PluginError, PluginImportError, PluginNotFoundError
 from morph.registry import get_plugin_class, list_plugins, register_plugin, unregister_plugin
 
 from .distributions import write_distribution
@@ -126,7 +126,7 @@ def test_wrong_api_version_is_refused(monkeypatch):
 
     register_plugin("metric", Future)
     try:
-        with pytest.raises(Exception, match="API 99"):
+        with pytest.raises(PluginError, match="API 99"):
             get_plugin_class("metric", "future")
     finally:
         unregister_plugin("metric", "future")
