@@ -15,7 +15,7 @@ from PIL import Image
 from ..protocols import Renderer
 from ..types import Cameras, MeshTopology
 from .cameras import ndc_focal, orbit_cameras
-from .frame import Albedo, render_views
+from .views import Albedo, render_views
 
 __all__ = ["TURNTABLE_AZIMUTHS", "turntable_cameras", "turntable_views", "turntable_sheet"]
 

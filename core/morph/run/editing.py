@@ -175,7 +175,7 @@ def render_run(run: str | Path | RunRecord, output: str | Path | None = None, re
     Writing into the run folder updates its ``run.json`` so the folder stays complete.
     """
     from ..export import write_png
-    from ..render.frame import TextureAlbedo
+    from ..render.views import TextureAlbedo
     from ..render.turntable import turntable_sheet
 
     record = _load(run)

@@ -33,10 +33,10 @@ import torch
 from ..atomic import atomic_directory, write_json
 from ..errors import ConfigError
 from ..render.cameras import normalization
-from ..render.frame import render_views
+from ..render.views import render_views
 from ..render.shading import PointLights, ViewConditions, camera_lights
 from ..types import Cameras
-from .objective import StepLoss, StepViews
+from .sds_objective import StepLoss, StepViews
 from .randomness import RunGenerators
 
 __all__ = ["REFERENCE_FORMAT", "Reference", "load_reference", "write_reference", "reframe",

@@ -20,7 +20,7 @@ from ..devices import resolve_device
 from ..errors import ConfigError
 from ..render.config import FieldConfig
 from ..render.field import AlbedoField, BackgroundField
-from .objective import SDSObjective, templated_prompt
+from .sds_objective import SDSObjective, templated_prompt
 from .randomness import RunGenerators, seed_everything
 from .state import RunState
 

@@ -22,7 +22,7 @@ from typing import Callable, Iterator
 import torch
 
 from ..errors import RunError
-from ..render.frame import render_views
+from ..render.views import render_views
 from .session import RunSession
 
 __all__ = ["Stopwatch", "StepOutcome", "optimisation_step"]

@@ -100,7 +100,7 @@ def load_scoring_input(path: str | Path, up: str = "y") -> ScoringInput:
 
 def render_color_and_shape(item: ScoringInput, renderer: Any, size: int = MIN_SIZE) -> tuple[torch.Tensor, torch.Tensor]:
     """(color, shape) turntables, each [4, 3, size, size] float in [0, 1] (front, left, back, right)."""
-    from ..render.frame import TextureAlbedo
+    from ..render.views import TextureAlbedo
     from ..render.turntable import turntable_views
 
     albedo = TextureAlbedo.from_topology(item.topology, item.textures)

@@ -2,7 +2,7 @@
 
 The engine calls :func:`score_distillation` once per step; diffusion priors only encode and
 predict noise (``morph.protocols.DiffusionPrior``). Formulas: ``guidance`` (CFG, v-prediction,
-decomposition, rescale), ``schedule`` (MVDream's timestep annealing), ``objective`` (the losses).
+decomposition, rescale), ``schedule`` (MVDream's timestep annealing), ``distillation`` (the losses).
 Only the config is imported eagerly, so reading the config schema does not import torch.
 """
 
@@ -13,8 +13,8 @@ import importlib
 from .config import DEFAULT_NEGATIVE_PROMPT, SDSConfig
 
 _LAZY = {
-    "SDSResult": "objective", "score_distillation": "objective", "distillation_loss": "objective",
-    "resolve_objective": "objective", "timestep_range": "schedule", "timestep_bounds": "schedule",
+    "SDSResult": "distillation", "score_distillation": "distillation", "distillation_loss": "distillation",
+    "resolve_objective": "distillation", "timestep_range": "schedule", "timestep_bounds": "schedule",
     "sample_timesteps": "schedule", "apply_cfg": "guidance", "cfg_scale_from_guidance_scale": "guidance",
     "decompose": "guidance", "epsilon_from_output": "guidance", "v_from_epsilon": "guidance",
 }

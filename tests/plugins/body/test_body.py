@@ -171,8 +171,13 @@ def test_sampler_prefix_and_seed(small_body_prior):
     phenotypes, local = first
     assert 2 / 3 <= phenotypes[1] <= 1  # adults only
     assert abs(local[1] - local[2]) < 0.5  # left/right ears share one draw (plus a little asymmetry)
+    # A larger sample extends a smaller one. What is guaranteed bit for bit is the *parameters* of
+    # shape i (numpy, seeded by (seed, i) alone); the vertices go through anny's batched float64
+    # kernels, whose reduction order may depend on the batch shape (2 vs 3 rows), so across sample
+    # sizes they agree to rounding only (this assertion was once torch.equal and failed by chance).
     few, many = BodyPrior.sample_shapes(2, seed=5), BodyPrior.sample_shapes(3, seed=5)
-    assert torch.equal(few.vertices, many.vertices[:2])  # a larger sample extends a smaller one
+    torch.testing.assert_close(few.vertices, many.vertices[:2], rtol=0, atol=1e-9)  # metres: far below a nanometre
+    assert (many.vertices[2] - many.vertices[1]).abs().max() > 1e-3  # and the third shape is a different body
 
 
 def test_explicit_path(small_body_prior, tmp_path):

@@ -24,7 +24,7 @@ import torch
 from ..errors import ConfigError
 from ..render.cameras import sample_cameras
 from ..render.shading import ViewConditions, sample_view_conditions
-from ..sds.objective import score_distillation
+from ..sds.distillation import score_distillation
 from ..types import Cameras
 from .randomness import RunGenerators
 
