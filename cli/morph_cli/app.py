@@ -12,10 +12,12 @@ import os
 import sys
 
 import typer
+from rich.markup import escape
 
 from morph.errors import MorphError
 
 from .console import err_console
+from .faults import os_error_line
 
 app = typer.Typer(
     name="morph",
@@ -25,8 +27,9 @@ app = typer.Typer(
     context_settings={"help_option_names": ["-h", "--help"]},
 )
 
-#: modules of this package that each define ``register(app)``
-COMMAND_MODULES = ("run", "plugins", "prior", "outputs", "score", "metric", "bench", "dev", "batch")
+#: modules of this package that each define ``register(app)``; commands that need one plugin
+#: (``morph dev``, ``morph metric``) come from that plugin through ``morph_register_commands``
+COMMAND_MODULES = ("run", "plugins", "prior", "outputs", "score", "bench", "batch", "doctor", "view")
 
 
 @app.callback()
@@ -56,7 +59,7 @@ def _register_hook_commands() -> None:
     try:
         get_plugin_manager().hook.morph_register_commands(app=app)
     except Exception as exc:  # a broken hook plugin must not take the CLI down
-        err_console.print(f"[yellow]warning:[/] a morph.hooks plugin failed to add commands: {exc}")
+        err_console.print(f"[yellow]warning:[/] a morph.hooks plugin failed to add commands: {escape(str(exc))}")
 
 
 _register_all()
@@ -68,7 +71,12 @@ def main() -> None:
     except MorphError as exc:
         if os.environ.get("MORPH_DEBUG") == "1":
             raise
-        err_console.print(f"[bold red]error:[/] {exc}", highlight=False)
+        err_console.print(f"[bold red]error:[/] {escape(str(exc))}", highlight=False)  # paths print literally
+        sys.exit(1)
+    except OSError as exc:  # disk full, permissions, a missing path: the machine's faults, not morph's
+        if os.environ.get("MORPH_DEBUG") == "1":
+            raise
+        err_console.print(f"[bold red]error:[/] {escape(os_error_line(exc))}", highlight=False)
         sys.exit(1)
     except KeyboardInterrupt:
         err_console.print("interrupted")

@@ -23,13 +23,22 @@ def quote(value: str | None) -> str | None:
 
 def resolve_from_options(config_file: Path | None, overrides: list[str] | None, geom: str | None,
                          renderer: str | None, diffusion: str | None, metric: str | None = None,
-                         extra: dict | None = None):
-    """Config layering for --config/--geom/... and KEY=VALUE overrides (``extra``: more dotlist items)."""
+                         extra: dict | None = None, resume: bool = False):
+    """Config layering for --config/--geom/... and KEY=VALUE overrides (``extra``: more dotlist items).
+
+    ``resume``: start from the run folder's own ``config.yaml`` (:func:`morph.run.resume.resume_config`).
+    """
     from morph.config import resolve_config
 
     dotlist = list(overrides or [])
     for key, value in (extra or {}).items():
         if value is not None:
             dotlist.append(f"{key}={value}")
-    return resolve_config(config_file, dotlist, plugins={"geometry": geom, "renderer": renderer,
-                                                         "diffusion": diffusion, "metric": metric})
+    plugins = {"geometry": geom, "renderer": renderer, "diffusion": diffusion, "metric": metric}
+    if resume:
+        from morph.run.engine import output_folder
+        from morph.run.resume import resume_config
+
+        folder = output_folder(resolve_config(config_file, dotlist, plugins=plugins))
+        return resume_config(folder, config_file, dotlist, plugins)
+    return resolve_config(config_file, dotlist, plugins=plugins)

@@ -6,23 +6,28 @@ Layers, lowest first::
     < CLI dotlist (``sds.cfg_scale=7.5``)
 
 Plugin sections are ``geometry``, ``renderer``, ``diffusion``, ``metric``; each has ``name``
-plus the selected plugin's own fields. The schema is struct-mode, so an unknown key or a
-wrong type fails here — before any model loads — with a close-match suggestion.
+plus the selected plugin's own fields. Only selected plugins are imported: the ``metric``
+section (a run does not score) is left out when no layer mentions it and its default plugin is
+not installed, so ``MORPH_PLUGINS=body,torch,sd15`` runs without a metric plugin. The schema
+is struct-mode, so an unknown key or a wrong type fails here — before any model loads — with
+a close-match suggestion.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import difflib
+import re
 from pathlib import Path
 from typing import Any, Iterable, Mapping
 
 from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import ConfigKeyError, OmegaConfBaseException, ValidationError
 
-from .config_schema import DEFAULT_PLUGINS, PLUGIN_SECTIONS, CoreConfig
-from .errors import ConfigError
-from .registry import get_plugin_class
+from .config_checks import check_values
+from .config_schema import DEFAULT_PLUGINS, OPTIONAL_SECTIONS, PLUGIN_SECTIONS, CoreConfig
+from .errors import ConfigError, PluginNotFoundError
+from .registry import get_plugin_class, has_plugin, install_hint
 
 __all__ = ["resolve_config", "load_config_file", "plugin_config", "create_plugin", "to_yaml"]
 
@@ -42,6 +47,11 @@ def load_config_file(path: str | Path, _depth: int = 0) -> DictConfig:
         raise ConfigError(f"config file {path} is not valid YAML: {exc}") from exc
     if not isinstance(data, DictConfig):
         raise ConfigError(f"config file {path} must hold a mapping, not {type(data).__name__}")
+    if any(not re.fullmatch(r"[A-Za-z_][\w.-]{0,80}", str(key))
+           or (key != "extends" and not isinstance(data._get_node(key), DictConfig)) for key in data.keys()):
+        # e.g. `extends: /etc/passwd`: YAML reads such a file as one long key; never echo its contents
+        raise ConfigError(f"config file {path} is not a morph config: its top level must be sections such as "
+                          f"`optim:` or `run:` (see `morph run --print-config`)")
     parent = data.pop("extends", None)
     if parent is None:
         return data
@@ -82,16 +92,37 @@ def _all_keys(node: Any, prefix: str = "") -> list[str]:
     return keys
 
 
+def _expected(schema: DictConfig, key: str) -> str:
+    """What a key takes, in words, from its schema default (e.g. "an integer, e.g. 7000")."""
+    try:
+        default = OmegaConf.select(schema, key)
+    except OmegaConfBaseException:
+        return ""
+    if isinstance(default, DictConfig):
+        return "a mapping of keys"
+    if OmegaConf.is_list(default):
+        return f"a list such as {OmegaConf.to_container(default)}"
+    words = {bool: "true or false", int: "an integer", float: "a number", str: "text"}.get(type(default))
+    return f"{words}, e.g. {key}={default}" if words else ""
+
+
 def _explain(exc: OmegaConfBaseException, schema: DictConfig, layer: str) -> ConfigError:
-    key = getattr(exc, "full_key", None) or ""
+    key = str(getattr(exc, "full_key", None) or "")
+    shown = key if len(key) <= 80 else f"{key[:40]}… ({len(key)} characters)"  # never a whole file
     if isinstance(exc, ConfigKeyError) or "not in struct" in str(exc) or "Key '" in str(exc):
         hint = difflib.get_close_matches(key, _all_keys(schema), n=1, cutoff=0.6)
         suggestion = f"; did you mean {hint[0]!r}?" if hint else ""
-        return ConfigError(f"unknown config key {key!r} in {layer}{suggestion} "
+        return ConfigError(f"unknown config key {shown!r} in {layer}{suggestion} "
                            f"(see `morph run --print-config` for every key)")
     if isinstance(exc, ValidationError):
-        return ConfigError(f"config key {key!r} in {layer}: {exc.msg if hasattr(exc, 'msg') else exc}")
-    return ConfigError(f"invalid configuration in {layer}: {exc}")
+        # omegaconf's message ends in lines of its internals (full_key, object_type): keep the first
+        first = str(getattr(exc, "msg", None) or exc).strip().splitlines()[0]
+        detail = "" if "Node" in first or "Config" in first else f" ({first})"
+        expected = _expected(schema, key)
+        return ConfigError(f"config key {shown!r} in {layer} has a value of the wrong type{detail}"
+                           + (f"; it takes {expected}" if expected else ""))
+    first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+    return ConfigError(f"invalid configuration in {layer}: {first[:200]}")
 
 
 def resolve_config(config_file: str | Path | None = None, overrides: Iterable[str] = (),
@@ -110,8 +141,11 @@ def resolve_config(config_file: str | Path | None = None, overrides: Iterable[st
     user_layers.append(("command-line overrides", _parse_dotlist(overrides)))
 
     names = dict(DEFAULT_PLUGINS)
+    mentioned: set[str] = set()
     for _, layer in user_layers:
         for section in PLUGIN_SECTIONS:
+            if OmegaConf.select(layer, section) is not None:
+                mentioned.add(section)
             value = OmegaConf.select(layer, f"{section}.name")
             if value is not None:
                 names[section] = str(value)
@@ -119,6 +153,8 @@ def resolve_config(config_file: str | Path | None = None, overrides: Iterable[st
     schema = OmegaConf.structured(CoreConfig)
     OmegaConf.set_struct(schema, False)
     for section, kind in PLUGIN_SECTIONS.items():
+        if section in OPTIONAL_SECTIONS and section not in mentioned and not has_plugin(kind, names[section]):
+            continue  # e.g. no metric plugin installed: a run does not need one
         schema[section] = _section_schema(kind, names[section])
     OmegaConf.set_struct(schema, True)
 
@@ -128,12 +164,16 @@ def resolve_config(config_file: str | Path | None = None, overrides: Iterable[st
             resolved = OmegaConf.merge(resolved, layer)
         except OmegaConfBaseException as exc:
             raise _explain(exc, schema, layer_name) from exc
-    return resolved
+    return check_values(resolved)
 
 
 def plugin_config(config: DictConfig, section: str) -> Any:
     """The selected plugin's ``Config`` instance for one section (``name`` stripped)."""
     kind = PLUGIN_SECTIONS[section]
+    if section not in config:
+        raise PluginNotFoundError(
+            f"this config has no {section} section: no {kind} plugin was selected or installed "
+            f"(set {section}.name=…)" + install_hint(kind, DEFAULT_PLUGINS[section]))
     node = config[section]
     cls = get_plugin_class(kind, node.name)
     values = {k: v for k, v in OmegaConf.to_container(node, resolve=True).items() if k != "name"}
@@ -143,8 +183,8 @@ def plugin_config(config: DictConfig, section: str) -> Any:
 
 def create_plugin(config: DictConfig, section: str) -> Any:
     """Instantiate the plugin selected in ``config[section]`` with its typed config."""
-    cls = get_plugin_class(PLUGIN_SECTIONS[section], config[section].name)
-    return cls(plugin_config(config, section))
+    typed = plugin_config(config, section)
+    return get_plugin_class(PLUGIN_SECTIONS[section], config[section].name)(typed)
 
 
 def to_yaml(config: DictConfig) -> str:

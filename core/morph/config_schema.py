@@ -8,11 +8,14 @@ from .render.config import CameraConfig, FieldConfig, ShadingConfig
 from .run.config import OptimConfig, RunConfig, ScheduleConfig
 from .sds.config import SDSConfig
 
-__all__ = ["CoreConfig", "PLUGIN_SECTIONS", "DEFAULT_PLUGINS"]
+__all__ = ["CoreConfig", "PLUGIN_SECTIONS", "DEFAULT_PLUGINS", "OPTIONAL_SECTIONS"]
 
 #: config section -> registry kind
 PLUGIN_SECTIONS = {"geometry": "geometry", "renderer": "renderer", "diffusion": "diffusion", "metric": "metric"}
 DEFAULT_PLUGINS = {"geometry": "body", "renderer": "torch", "diffusion": "mvdream", "metric": "mvclip"}
+#: sections a run does not need (only scoring does): left out of the config when no layer sets
+#: any of their keys and their default plugin is not installed, so a run needs only the plugins it uses
+OPTIONAL_SECTIONS = ("metric",)
 
 
 @dataclass

@@ -2,16 +2,26 @@
 
 Plugins implement them with ``@morph.hookimpl``; distributions register a module or object
 under the ``morph.hooks`` entry-point group. ``check_pending()`` makes a misspelled hook fail.
+
+The in-tree plugins use the same path: ``morph dev tiny-models`` is added by ``morph-diffusion``'s
+hooks module, ``morph metric export-clip`` by ``morph-metrics``'s, so uninstalling a plugin
+removes its commands and nothing else.
+
+``MORPH_PLUGINS`` (see :mod:`morph.registry`) also filters hooks: when it is set, a hooks entry
+point is loaded only if its distribution provides an allowed plugin, or it is named itself
+(``hooks:NAME``). A hooks module must not import torch at import time (``morph --help`` loads
+every one of them); import heavy code inside the hook or the commands it adds.
 """
 
 from __future__ import annotations
 
 import os
+from importlib import metadata
 from typing import Any
 
 import pluggy
 
-__all__ = ["hookspec", "hookimpl", "HookSpecs", "get_plugin_manager", "reset_plugin_manager"]
+__all__ = ["hookspec", "hookimpl", "HookSpecs", "get_plugin_manager", "reset_plugin_manager", "hook_entry_points"]
 
 hookspec = pluggy.HookspecMarker("morph")
 hookimpl = pluggy.HookimplMarker("morph")
@@ -26,9 +36,18 @@ class HookSpecs:
     def morph_on_step(self, step: int, record: dict) -> None:
         """Called after every optimisation step with the step's log record."""
 
-    @hookspec(firstresult=True)
-    def morph_resolve_weights(self, kind: str, name: str, config: Any) -> str | None:
-        """Return a local path of weights for a plugin, or None to let it resolve them itself."""
+    @hookspec
+    def morph_doctor_checks(self) -> list:
+        """Lines for ``morph doctor``: a list of :class:`morph.doctor.Check` (or dicts of its fields).
+
+        Offline and quick: look for files (e.g. weights in the Hugging Face cache), never
+        download or load a model.
+        """
+
+    @hookspec
+    def morph_bench_suites(self) -> list:
+        """Benchmark suites this plugin adds to ``morph bench``: a list of ``morph.bench.BenchSuite``
+        (name, ``run(device, options) -> dict``); e.g. morph-diffusion's full-size MVDream step."""
 
 
 _manager: pluggy.PluginManager | None = None
@@ -39,11 +58,32 @@ def get_plugin_manager() -> pluggy.PluginManager:
     if _manager is None:
         manager = pluggy.PluginManager("morph")
         manager.add_hookspecs(HookSpecs)
-        if os.environ.get("MORPH_DISABLE_PLUGIN_AUTOLOAD", "") in ("", "0"):
-            manager.load_setuptools_entrypoints("morph.hooks")
+        for ep in hook_entry_points():
+            if manager.get_plugin(ep.name) is None and not manager.is_blocked(ep.name):
+                manager.register(ep.load(), name=ep.name)
         manager.check_pending()
         _manager = manager
     return _manager
+
+
+def hook_entry_points() -> list[metadata.EntryPoint]:
+    """The ``morph.hooks`` entry points to load, after MORPH_DISABLE_PLUGIN_AUTOLOAD / MORPH_PLUGINS."""
+    if os.environ.get("MORPH_DISABLE_PLUGIN_AUTOLOAD", "") not in ("", "0"):
+        return []
+    from .registry import KINDS, allow_list
+
+    entry_points = list(metadata.entry_points(group="morph.hooks"))
+    allow = allow_list()
+    if allow is None:
+        return entry_points
+    allowed_dists = {ep.dist.name for group in KINDS.values() for ep in metadata.entry_points(group=group)
+                     if ep.dist is not None and any(item in allow for item in (ep.name, f"{_kind(group)}:{ep.name}"))}
+    return [ep for ep in entry_points
+            if f"hooks:{ep.name}" in allow or (ep.dist is not None and ep.dist.name in allowed_dists)]
+
+
+def _kind(group: str) -> str:
+    return group.rpartition(".")[2]
 
 
 def reset_plugin_manager() -> None:

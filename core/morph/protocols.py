@@ -6,8 +6,10 @@ Every plugin class has class-level ``name``, ``api_version`` (== ``morph.API_VER
 ``PluginClass(config)`` where ``config`` is an instance of ``PluginClass.Config``, and
 ``device`` is a field of the config where it matters.
 
-Optional capabilities are small separate protocols (``RiggedPrior``, ``ExpressivePrior``,
-``MultiViewDiffusionPrior``) checked with ``isinstance`` (they are ``runtime_checkable``).
+One optional capability is a protocol of its own: ``RiggedPrior`` (a prior with ``joints``);
+whether a given prior is rigged is answered by :func:`is_rigged`, everywhere. The others are
+data, not protocols: expression targets are ``topology.expression_names``/``expression_deltas``,
+and a multi-view diffusion prior is one with ``num_views > 1``.
 """
 
 from __future__ import annotations
@@ -26,6 +28,7 @@ __all__ = [
     "Renderer",
     "DiffusionPrior",
     "Metric",
+    "is_rigged",
 ]
 
 API_VERSION = 1
@@ -117,3 +120,11 @@ class Metric(Plugin, Protocol):
     def score(self, views: Any, prompt: str) -> float: ...
 
     def score_batch(self, views: list[Any], prompts: list[str]) -> list[float]: ...
+
+
+def is_rigged(prior: Any) -> bool:
+    """Whether ``prior`` has a skeleton that follows its shape: its topology is skinned (weights
+    and joint names), it has ``joints(coeffs)``, and it does not say otherwise (``LinearPrior``'s
+    ``is_rigged`` is False for a prior file without a joint basis)."""
+    return (isinstance(prior, RiggedPrior) and prior.topology.is_rigged
+            and getattr(prior, "is_rigged", True) is not False)

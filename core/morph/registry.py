@@ -2,7 +2,8 @@
 
 Listing reads distribution metadata only — no plugin module (and so no torch-heavy code) is
 imported until a plugin is selected. A plugin that fails to import is reported with its error
-and breaks nothing else.
+and breaks nothing else; so is a name that two distributions register (both are listed, and only
+choosing that name fails, with ``DuplicatePluginError`` naming both).
 
 Environment:
     MORPH_PLUGINS: comma-separated allow-list of plugin names (``name`` or ``kind:name``);
@@ -29,6 +30,8 @@ __all__ = [
     "register_plugin",
     "unregister_plugin",
     "closest_match",
+    "allow_list",
+    "has_plugin",
 ]
 
 #: plugin kind -> entry-point group
@@ -37,6 +40,19 @@ KINDS: dict[str, str] = {
     "renderer": "morph.renderer",
     "diffusion": "morph.diffusion",
     "metric": "morph.metric",
+}
+
+#: where the plugins this repository publishes come from (names only, for install hints: the core
+#: imports no plugin)
+FIRST_PARTY: dict[tuple[str, str], tuple[str, str]] = {
+    ("geometry", "body"): ("morph-body", "plugins/priors_body"),
+    ("geometry", "ictface"): ("morph-ictface", "plugins/priors_ictface"),
+    ("renderer", "torch"): ("morph-renderers", "plugins/renderers"),
+    ("renderer", "moderngl"): ("morph-renderers", "plugins/renderers"),
+    ("diffusion", "sd15"): ("morph-diffusion", "plugins/diffusion"),
+    ("diffusion", "lora"): ("morph-diffusion", "plugins/diffusion"),
+    ("diffusion", "mvdream"): ("morph-diffusion", "plugins/diffusion"),
+    ("metric", "mvclip"): ("morph-metrics", "plugins/metrics"),
 }
 
 _registered: dict[tuple[str, str], type] = {}
@@ -62,7 +78,8 @@ class PluginInfo:
                 ("kind", "name", "target", "distribution", "version", "status", "error", "description")}
 
 
-def _allow_list() -> set[str] | None:
+def allow_list() -> set[str] | None:
+    """The names in MORPH_PLUGINS (``name`` or ``kind:name``), or None when it is unset."""
     raw = os.environ.get("MORPH_PLUGINS", "").strip()
     return {item.strip() for item in raw.split(",") if item.strip()} if raw else None
 
@@ -77,9 +94,18 @@ def _check_kind(kind: str) -> None:
 
 
 def _discover(kind: str) -> dict[str, PluginInfo]:
-    """All plugins of one kind from metadata; raises on duplicate names across distributions."""
+    """All plugins of one kind by name (a name several distributions register: the first, marked duplicate)."""
     found: dict[str, PluginInfo] = {}
-    allow = _allow_list()
+    for info in _entries(kind):
+        found.setdefault(info.name, info)
+    return found
+
+
+def _entries(kind: str) -> list[PluginInfo]:
+    """Every plugin of one kind from metadata, a name registered by several distributions once per
+    distribution (each marked with the duplication as its error); code registrations shadow them."""
+    found: list[PluginInfo] = []
+    allow = allow_list()
     if os.environ.get("MORPH_DISABLE_PLUGIN_AUTOLOAD", "") not in ("", "0"):
         entry_points = []
     else:
@@ -89,19 +115,39 @@ def _discover(kind: str) -> dict[str, PluginInfo]:
             continue
         dist = ep.dist.name if ep.dist is not None else "<unknown>"
         version = ep.dist.version if ep.dist is not None else ""
-        if ep.name in found:
-            if found[ep.name].distribution == dist and found[ep.name].target == ep.value:
-                continue  # the same distribution seen twice on sys.path
-            raise DuplicatePluginError(
-                f"{kind} plugin {ep.name!r} is registered by two distributions: "
-                f"{found[ep.name].distribution} ({found[ep.name].target}) and {dist} ({ep.value}); "
-                f"uninstall one of them or restrict with MORPH_PLUGINS")
-        found[ep.name] = PluginInfo(kind, ep.name, ep.value, dist, version)
+        if any((info.name, info.distribution, info.target) == (ep.name, dist, ep.value) for info in found):
+            continue  # the same distribution seen twice on sys.path
+        found.append(PluginInfo(kind, ep.name, ep.value, dist, version))
     for (k, name), cls in _registered.items():
         if k == kind and _allowed(kind, name, allow):
-            found[name] = PluginInfo(kind, name, f"{cls.__module__}:{cls.__qualname__}",
-                                     "<registered in code>", "", description=getattr(cls, "description", ""))
+            found = [info for info in found if info.name != name]
+            found.append(PluginInfo(kind, name, f"{cls.__module__}:{cls.__qualname__}",
+                                    "<registered in code>", "", description=getattr(cls, "description", "")))
+    _mark_duplicates(kind, found)
     return found
+
+
+def _mark_duplicates(kind: str, infos: list[PluginInfo]) -> None:
+    """A name several distributions register cannot be chosen: each of them carries the error."""
+    by_name: dict[str, list[PluginInfo]] = {}
+    for info in infos:
+        by_name.setdefault(info.name, []).append(info)
+    for name, rivals in by_name.items():
+        if len(rivals) < 2:
+            continue
+        ordered = sorted(rivals, key=lambda info: info.distribution)
+        listed = " and ".join(f"{info.distribution} ({info.target})" for info in ordered)
+        uninstall = " or ".join(f"pip uninstall {info.distribution}" for info in ordered)
+        message = (f"{kind} plugin {name!r} is registered by {len(rivals)} distributions: {listed}; "
+                   f"keep one ({uninstall})")
+        for info in rivals:
+            info.status, info.error, info.extra["duplicate"] = "error", message, True
+
+
+def has_plugin(kind: str, name: str) -> bool:
+    """Whether a plugin of that name is installed and allowed (metadata only; nothing imported)."""
+    _check_kind(kind)
+    return name in _discover(kind)
 
 
 def register_plugin(kind: str, plugin_class: type, name: str | None = None) -> None:
@@ -122,6 +168,18 @@ def closest_match(name: str, candidates) -> str | None:
     return matches[0] if matches else None
 
 
+def install_hint(kind: str, name: str) -> str:
+    """``"; …"``: why a plugin is missing (MORPH_PLUGINS excludes it) or which package provides it."""
+    allow = allow_list()
+    if allow is not None and any(ep.name == name for ep in metadata.entry_points(group=KINDS[kind])):
+        return (f"; it is installed but MORPH_PLUGINS={os.environ['MORPH_PLUGINS']!r} leaves it out "
+                f"(add {name!r} to MORPH_PLUGINS or unset it)")
+    if (kind, name) in FIRST_PARTY:
+        distribution, folder = FIRST_PARTY[(kind, name)]
+        return f"; it comes with {distribution}: pip install {distribution} (from a checkout: pip install -e {folder})"
+    return ""
+
+
 def _import_target(info: PluginInfo) -> type:
     module_name, _, attr = info.target.partition(":")
     try:
@@ -140,7 +198,7 @@ def get_plugin_class(kind: str, name: str) -> type:
     _check_kind(kind)
     if (kind, name) in _loaded:
         return _loaded[(kind, name)]
-    if (kind, name) in _registered and _allowed(kind, name, _allow_list()):
+    if (kind, name) in _registered and _allowed(kind, name, allow_list()):
         cls = _registered[(kind, name)]
     else:
         found = _discover(kind)
@@ -149,7 +207,9 @@ def get_plugin_class(kind: str, name: str) -> type:
             hint = closest_match(name, found)
             raise PluginNotFoundError(
                 f"no {kind} plugin named {name!r}; installed: {installed}"
-                + (f". Did you mean {hint!r}?" if hint else ""))
+                + (f". Did you mean {hint!r}?" if hint else "") + install_hint(kind, name))
+        if found[name].extra.get("duplicate"):
+            raise DuplicatePluginError(found[name].error)
         cls = _import_target(found[name])
     _validate_class(kind, name, cls)
     _loaded[(kind, name)] = cls
@@ -173,12 +233,12 @@ def list_plugins(kind: str | None = None, check: bool = False) -> list[PluginInf
     infos: list[PluginInfo] = []
     for k in kinds:
         _check_kind(k)
-        for info in _discover(k).values():
-            if check:
+        for info in _entries(k):
+            if check and not info.extra.get("duplicate"):
                 try:
                     cls = get_plugin_class(k, info.name)
                     info.status, info.description = "ok", getattr(cls, "description", "")
                 except PluginError as exc:
                     info.status, info.error = "error", str(exc)
             infos.append(info)
-    return sorted(infos, key=lambda i: (list(KINDS).index(i.kind), i.name))
+    return sorted(infos, key=lambda i: (list(KINDS).index(i.kind), i.name, i.distribution))

@@ -134,3 +134,17 @@ def test_score_puts_mvclip_of_each_row_into_the_index_also_for_rows_made_earlier
                              create_plugin(config, "renderer"))[0]
     assert record["score"] == {"color": expected["color"], "shape": expected["shape"]}
     assert summary.rows[0].score == record["score"]
+
+
+def test_seed_option_seeds_every_row_and_a_rows_own_seed_wins(tmp_path, tiny_models):
+    from omegaconf import OmegaConf
+
+    from morph_cli.app import app
+
+    prompts = tmp_path / "prompts.csv"
+    prompts.write_text("prompt,seed\na knight,\na horse,3\n")
+    out = tmp_path / "out"
+    result = CliRunner().invoke(app, ["batch", str(prompts), "-o", str(out), "--seed", "7", *_cli_args(tiny_models)])
+    assert result.exit_code == 0, result.output
+    seeds = [OmegaConf.load(out / name / "config.yaml").run.seed for name in ("0000-a-knight", "0001-a-horse")]
+    assert seeds == [7, 3]

@@ -8,7 +8,7 @@ import pytest
 
 from morph.batch import RayExecutor, run_batch
 
-from .helpers import KILL_MARKER_ENV, assert_every_row_complete_once, index_records, write_prompts
+from .helpers import KILL_MARKER_ENV, TINY_OVERRIDES, assert_every_row_complete_once, index_records, write_prompts
 
 pytestmark = pytest.mark.slow
 
@@ -24,6 +24,23 @@ def kill_marker(kill_hook_site, tmp_path_factory):
              runtime_env={"env_vars": {"PYTHONPATH": python_path, KILL_MARKER_ENV: str(marker)}})
     yield marker
     ray.shutdown()
+
+
+def test_cli_ray_local_on_a_machine_without_a_gpu_needs_no_gpu_option(tmp_path, tiny_models):
+    """``morph batch --ray local`` with the defaults: the workers ask for no GPU on a GPU-less machine."""
+    from typer.testing import CliRunner
+
+    from morph_cli.app import app
+
+    dotlist = [item for item in TINY_OVERRIDES if not item.startswith(("geometry.name", "diffusion.name"))]
+    dotlist = [item for item in dotlist if item != "run.device=cpu"]  # the default, auto, as a user has it
+    prompts = write_prompts(tmp_path / "prompts.txt", ["a knight", "a horse"])
+    out = tmp_path / "out"
+    result = CliRunner().invoke(app, ["batch", str(prompts), "-o", str(out), "--ray", "local", "--geom", "example",
+                                      "--diffusion", "sd15", "--diffusion-path", str(tiny_models.sd15), *dotlist])
+    assert result.exit_code == 0, result.output
+    assert "2 made, 0 skipped, 0 failed" in result.output and "0 GPU" in result.output
+    assert_every_row_complete_once(out, ["0000-a-knight", "0001-a-horse"])
 
 
 def test_six_prompts_make_six_folders_on_two_workers_and_a_rerun_skips_them(tmp_path, tiny_resolve, kill_marker):

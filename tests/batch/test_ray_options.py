@@ -31,3 +31,27 @@ def test_default_worker_count_is_what_the_cluster_fits_now():
 def test_bad_requests_are_refused_before_connecting(kwargs, message):
     with pytest.raises(ConfigError, match=message):
         RayExecutor(**kwargs)
+
+
+def test_by_default_a_worker_asks_for_a_gpu_only_where_the_cluster_has_one_and_the_device_can_use_it():
+    no_gpu = {"CPU": 2.0, "GPU": 0.0}
+    assert RayExecutor().default_gpus(no_gpu) == 0.0
+    assert RayExecutor()._fitting_workers(no_gpu) == 2  # one worker per CPU, not "too little"
+    assert RayExecutor().default_gpus({"CPU": 64.0, "GPU": 8.0}) == 1.0
+    assert RayExecutor()._fitting_workers({"CPU": 64.0, "GPU": 8.0}) == 8
+    assert RayExecutor(device="cpu").default_gpus({"CPU": 64.0, "GPU": 8.0}) == 0.0
+    # an explicit CUDA device on a cluster without GPUs is refused with the fix, not run on the CPU
+    with pytest.raises(MorphError, match=r"too little for one worker .*--num-gpus-per-task"):
+        RayExecutor(device="cuda")._fitting_workers(no_gpu)
+    assert RayExecutor(num_gpus=0.5).default_gpus(no_gpu) == 0.0 and RayExecutor(num_gpus=0.5).num_gpus == 0.5
+
+
+def test_worker_threads_follow_its_cpus_and_idle_threads_sleep_unless_the_user_says_otherwise():
+    env = RayExecutor(num_gpus=0, resources={"CPU": 4}).worker_runtime_env()["env_vars"]
+    assert env["OMP_NUM_THREADS"] == "4" and env["OMP_WAIT_POLICY"] == "PASSIVE"
+    assert RayExecutor(num_cpus=0.5).worker_runtime_env()["env_vars"]["OMP_NUM_THREADS"] == "1"
+    user = {"env_vars": {"OMP_NUM_THREADS": "2", "HF_HOME": "/shared/hf"}, "pip": ["extra"]}
+    runtime_env = RayExecutor(resources={"CPU": 8}, runtime_env=user).worker_runtime_env()
+    assert runtime_env["pip"] == ["extra"] and runtime_env["env_vars"]["HF_HOME"] == "/shared/hf"
+    assert runtime_env["env_vars"]["OMP_NUM_THREADS"] == "2"
+    assert user == {"env_vars": {"OMP_NUM_THREADS": "2", "HF_HOME": "/shared/hf"}, "pip": ["extra"]}  # not mutated

@@ -18,8 +18,8 @@ from morph.testing.tiny_prior import TinyPrior
 # fixtures of the ictface tests: the FaceXModel folder, unpacked once per session
 from tests.plugins.ictface.conftest import facekit_dir  # noqa: F401
 
-RUN_FILES = {"mesh.obj", "mesh.mtl", "mesh.glb", "coefficients.json", "field.pt", "config.yaml",
-             "plugins.lock.json", "turntable.png", "run.json", "log.jsonl", "textures/albedo.1001.png"}
+RUN_FILES = {"mesh.obj", "mesh.mtl", "mesh.glb", "mesh.usdc", "coefficients.json", "field.pt", "config.yaml",
+             "plugins.lock.json", "turntable.png", "run.json", "log.jsonl", "textures/albedo.1001.png", ".morph-folder"}
 SMALL_RUN = ["-n", "2", "--device", "cpu", "schedule.low_resolution=32", "schedule.high_resolution=64",
              "schedule.low_resolution_steps=1", "appearance.log2_table_size=12", "run.texture_resolution=64",
              "run.turntable_resolution=64", "run.preview_every=0"]

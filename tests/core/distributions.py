@@ -21,3 +21,42 @@ def write_distribution(site: Path, name: str, entry_points: dict[str, dict[str, 
     (dist_info / "entry_points.txt").write_text("\n".join(lines) + "\n")
     for module, source in (modules or {}).items():
         (site / f"{module}.py").write_text(source)
+
+
+_UNINSTALLED = '''
+import importlib.metadata as _metadata
+import sys as _sys
+
+_all_distributions = _metadata.distributions
+
+
+def _distributions(**kwargs):
+    return (d for d in _all_distributions(**kwargs) if d.metadata["Name"] != {dist!r})
+
+
+class _NotInstalled:
+    """Imports of the package fail as they do once pip has removed it."""
+
+    def find_spec(self, fullname, path=None, target=None):
+        if fullname == {package!r} or fullname.startswith({package!r} + "."):
+            raise ModuleNotFoundError(f"No module named {{fullname!r}}", name=fullname)
+        return None
+
+
+_metadata.distributions = _distributions
+_sys.meta_path.insert(0, _NotInstalled())
+'''
+
+
+def morph_without(dist: str, package: str, *args: str, env: dict | None = None):
+    """Run ``morph ARGS`` in a subprocess that sees ``dist`` as uninstalled: its metadata (and so its
+    entry points) hidden and ``import package`` failing — what ``pip uninstall`` leaves, without
+    the minute a scratch virtual environment takes."""
+    import os
+    import subprocess
+    import sys
+
+    code = _UNINSTALLED.format(dist=dist, package=package) + (
+        f"\n_sys.argv = ['morph', *{list(args)!r}]\nfrom morph_cli.app import main\nmain()\n")
+    return subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          env=dict(os.environ, COLUMNS="200", **(env or {})))

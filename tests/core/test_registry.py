@@ -84,9 +84,43 @@ def test_broken_plugin_is_reported_and_breaks_nothing_else(site):
 def test_duplicate_names_name_both_distributions(site):
     write_distribution(site, "morph-rival", {"morph.renderer": {"torch": "morph_rival_mod:Renderer"}},
                        {"morph_rival_mod": "class Renderer: pass\n"})
+    write_distribution(site, "morph-twin", {"morph.renderer": {"twin": "morph_twin_a:Renderer"}},
+                       {"morph_twin_a": "class Renderer: pass\n"})
+    write_distribution(site, "morph-twin-fork", {"morph.renderer": {"twin": "morph_twin_b:Renderer"}},
+                       {"morph_twin_b": "class Renderer: pass\n"})
+    twins = [info for info in list_plugins("renderer") if info.name == "twin"]
+    assert sorted(info.distribution for info in twins) == ["morph-twin", "morph-twin-fork"]
+    torch_rows = [info for info in list_plugins("renderer") if info.name == "torch"]
+    assert sorted(info.distribution for info in torch_rows) == ["morph-renderers", "morph-rival"]
     with pytest.raises(DuplicatePluginError) as info:
-        list_plugins("renderer")
-    assert "morph-rival" in str(info.value) and "morph-renderers" in str(info.value)
+        get_plugin_class("renderer", "twin")
+    assert "morph-twin (morph_twin_a:Renderer) and morph-twin-fork (morph_twin_b:Renderer)" in str(info.value)
+    assert get_plugin_class("renderer", "moderngl").name == "moderngl"  # other names are unaffected
+
+
+def test_a_duplicate_name_breaks_neither_listing_nor_other_plugins_runs(site, tmp_path):
+    """A second distribution registering `torch`: listed twice, and only choosing `torch` fails."""
+    write_distribution(site, "morph-rival", {"morph.renderer": {"torch": "morph_rival_mod:Renderer"}},
+                       {"morph_rival_mod": "raise RuntimeError('must never be imported')\n"})
+    listing = _morph("list-plugins", "--check", "--json", pythonpath=site)
+    assert listing.returncode == 0, listing.stderr
+    rows = json.loads(listing.stdout)
+    torch_rows = [r for r in rows if (r["kind"], r["name"]) == ("renderer", "torch")]
+    assert sorted(r["distribution"] for r in torch_rows) == ["morph-renderers", "morph-rival"]
+    assert all(r["status"] == "error" and "pip uninstall morph-rival" in r["error"] for r in torch_rows)
+    assert {(r["kind"], r["name"]): r["status"] for r in rows}[("geometry", "example")] == "ok"
+    table = _morph("list-plugins", pythonpath=site)
+    assert table.returncode == 0 and "morph-rival" in table.stdout and "Traceback" not in table.stderr
+
+    args = ["run", "--print-config", "--geom", "example", "--diffusion", "sd15", "-p", "a lamp"]
+    other = _morph(*args, "--renderer", "moderngl", pythonpath=site)
+    assert other.returncode == 0, other.stderr
+    assert "name: moderngl" in other.stdout
+    chosen = _morph(*args, "--renderer", "torch", pythonpath=site)
+    assert chosen.returncode == 1 and "Traceback" not in chosen.stderr
+    message = " ".join(chosen.stderr.split())
+    assert "'torch' is registered by 2 distributions" in message and "morph-rival" in message
+    assert "morph-renderers" in message
 
 
 def test_allow_list_and_autoload_switch(monkeypatch):

@@ -4,13 +4,12 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
 import pytest
 import torch
 
 from morph.errors import ConfigError, InvalidMeshError
 from morph.render import CameraConfig
-from morph.render.cameras import (mvdream_camera_input, ndc_focal, normalization, normalize_vertices,
+from morph.render.cameras import (ndc_focal, normalization, normalize_vertices,
                                   orbit_cameras, project_to_clip, sample_cameras)
 
 
@@ -44,37 +43,6 @@ def test_projection_puts_plus_x_right_plus_z_up_and_w_at_view_depth():
     assert torch.allclose(clip[:, 3], torch.tensor([2.0, 2.0, 2.0, 1.0]))
     assert torch.allclose(ndc, torch.tensor([[0.0, 0.0], [0.25, 0.0], [0.0, 0.25], [0.0, 0.0]]), atol=1e-6)
     assert float(ndc_focal(torch.tensor(90.0))) == pytest.approx(1.0)
-
-
-def _mvdream_reference(elevation_deg: float, azimuth_deg: float) -> np.ndarray:
-    """bytedance/MVDream ``camera_utils``: y-up look-at, then ``convert_opengl_to_blender``."""
-    elevation, azimuth = np.radians(elevation_deg), np.radians(azimuth_deg)
-    eye = np.array([np.cos(elevation) * np.sin(azimuth), np.sin(elevation), np.cos(elevation) * np.cos(azimuth)])
-    forward = -eye / np.linalg.norm(eye)
-    right = np.cross(forward, [0.0, 1.0, 0.0])
-    right /= np.linalg.norm(right)
-    up = np.cross(right, forward)
-    pose = np.eye(4)
-    pose[:3, :3] = np.stack([right, up, -forward], axis=1)
-    pose[:3, 3] = eye
-    flip_yz = np.array([[1, 0, 0, 0], [0, 0, -1, 0], [0, 1, 0, 0], [0, 0, 0, 1]], dtype=float)
-    return flip_yz @ pose
-
-
-def test_mvdream_input_of_the_front_view_is_mvdream_azimuth_90():
-    cameras = orbit_cameras([0.0], 0.0, 40.0, 3.7)
-    expected = torch.tensor([0.0, 0.0, 1.0, 1.0,
-                             1.0, 0.0, 0.0, 0.0,
-                             0.0, 1.0, 0.0, 0.0,
-                             0.0, 0.0, 0.0, 1.0])
-    assert torch.allclose(mvdream_camera_input(cameras)[0], expected, atol=1e-6)
-
-
-@pytest.mark.parametrize("azimuth, elevation", [(0.0, 0.0), (37.0, 12.0), (-140.0, 28.0), (90.0, 5.0)])
-def test_mvdream_input_matches_mvdreams_own_camera_at_azimuth_plus_90(azimuth, elevation):
-    ours = mvdream_camera_input(orbit_cameras([azimuth], elevation, 30.0, 2.4))[0]
-    reference = _mvdream_reference(elevation, azimuth + 90.0).reshape(16)  # row-major
-    assert np.allclose(ours.numpy(), reference, atol=1e-5)
 
 
 def test_sampled_views_follow_the_thesis():
@@ -122,11 +90,16 @@ def test_bad_camera_values_name_themselves():
         sample_cameras(CameraConfig(fov_deg=[60.0, 15.0]), torch.Generator())
 
 
-def test_normalization_maps_into_the_unit_cube_without_gradient():
+def test_normalization_maps_into_the_unit_cube_and_hides_scale_and_shift_from_the_gradient():
     verts = (torch.randn(100, 3) * torch.tensor([0.3, 0.1, 0.9]) + torch.tensor([1.0, 2.0, 3.0])).requires_grad_(True)
     center, scale = normalization(verts)
-    assert not center.requires_grad and not scale.requires_grad
-    normalised = normalize_vertices(verts, center, scale)
+    assert center.requires_grad and scale.requires_grad
+    assert not normalization(verts.detach())[1].requires_grad
+    normalised = normalize_vertices(verts, center, scale).detach()
+    size_and_shift = torch.tensor([1.0, 0.0], requires_grad=True)
+    moved = verts.detach() * size_and_shift[0] + size_and_shift[1]
+    (normalize_vertices(moved, *normalization(moved)) * torch.randn(100, 3)).sum().backward()
+    assert size_and_shift.grad.abs().max() < 1e-5
     extent = normalised.amax(0) - normalised.amin(0)
     assert float(extent.max()) == pytest.approx(1.0)
     assert torch.allclose(normalised.amax(0) + normalised.amin(0), torch.zeros(3), atol=1e-6)

@@ -67,8 +67,32 @@ def test_fused_cpu_loops_compute_what_the_torch_formulation_computes():
         assert torch.allclose(ours, theirs, rtol=1e-4, atol=1e-4 * theirs.abs().max().item()), name
 
 
+@pytest.mark.skipif(not hashgrid_cpu.available(), reason="numba is not installed")
+def test_fused_cpu_loops_give_bit_identical_results_with_any_thread_count():
+    # resume after Ctrl-C must be bit-identical, so threads may change the speed, never a bit
+    encoding = HashGridEncoding(levels=7, base_resolution=8, log2_table_size=12, backend="numba")
+    torch.nn.init.normal_(encoding.table, generator=torch.Generator().manual_seed(0))
+    points = torch.rand(9000, 3, generator=torch.Generator().manual_seed(3))  # > 2 point chunks
+    torch_threads = torch.get_num_threads()
+    results = []
+    try:
+        for threads in (1, 2, 3):
+            hashgrid_cpu.set_num_threads(threads)
+            query = points.clone().requires_grad_(True)
+            features = encoding(query)
+            weights = torch.linspace(-1, 1, features.numel()).reshape(features.shape)
+            results.append((features, *torch.autograd.grad((features * weights).sum(), [query, encoding.table])))
+            # numba's OpenMP layer once reset torch's thread count behind its back: never again
+            assert torch.get_num_threads() == torch_threads
+    finally:
+        hashgrid_cpu.set_num_threads(None)
+    for other in results[1:]:
+        assert all(torch.equal(a, b) for a, b in zip(results[0], other))
+    assert results[0][2].abs().sum() > 0 and results[0][1].abs().sum() > 0
+
+
 def test_unknown_or_unavailable_backends_are_config_errors():
-    with pytest.raises(ConfigError, match="auto, torch or numba"):
+    with pytest.raises(ConfigError, match="auto, torch, numba or triton"):
         HashGridEncoding(backend="cuda")
 
 

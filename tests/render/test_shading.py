@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import pytest
 import torch
 
+from morph.errors import ConfigError
 from morph.render import ShadingConfig
 from morph.render.cameras import orbit_cameras
 from morph.render.meshes import icosphere
@@ -32,17 +34,80 @@ def test_vertex_normals_of_a_sphere_point_outward():
     assert torch.allclose(batched[1], normals, atol=1e-5)
 
 
-def test_coins_follow_their_probabilities_and_lights_stay_near_the_cameras():
+def _ks_distance(samples: torch.Tensor, cdf) -> float:
+    """Kolmogorov–Smirnov distance between the empirical CDF of ``samples`` and ``cdf``."""
+    ordered = samples.double().sort().values
+    n = ordered.numel()
+    expected = cdf(ordered)
+    upper = torch.arange(1, n + 1, dtype=torch.float64) / n - expected
+    lower = expected - torch.arange(0, n, dtype=torch.float64) / n
+    return float(torch.maximum(upper, lower).max())
+
+
+#: KS distance an honest sample of 1000 stays below with probability ≈ 0.9999
+KS_BOUND = 1.95 / 1000 ** 0.5
+RADIUS = 0.5  # camera.object_radius: threestudio's scene radius in morph units
+
+
+def _draws(config=None, count=1000, seed=0):
     cameras = orbit_cameras([0.0, 90.0, 180.0, 270.0], 10.0, 40.0, 2.0)
-    generator = torch.Generator().manual_seed(0)
-    draws = [sample_view_conditions(ShadingConfig(), cameras, generator) for _ in range(2000)]
+    generator = torch.Generator().manual_seed(seed)
+    return cameras, [sample_view_conditions(config or ShadingConfig(), cameras, generator, RADIUS)
+                     for _ in range(count)]
+
+
+def test_coins_follow_their_probabilities():
+    _, draws = _draws(count=2000)
     textureless = sum(d.textureless for d in draws) / len(draws)
     random_background = sum(d.background_color is not None for d in draws) / len(draws)
     assert abs(textureless - 0.5) < 0.05 and abs(random_background - 0.5) < 0.05
-    offsets = torch.stack([d.light.position - cameras.eye_world for d in draws])
-    assert abs(offsets.std().item() - ShadingConfig().light_jitter) < 0.02
     colors = torch.stack([d.background_color for d in draws if d.background_color is not None])
     assert colors.min() >= 0 and colors.max() <= 1 and colors.std() > 0.2
+
+
+def test_light_angles_follow_normalise_camera_plus_unit_gaussian():
+    """The angle between light and camera directions matches normalise(eye / r + N(0, 1)) (threestudio)."""
+    cameras, draws = _draws()
+    lights = torch.stack([d.light.position for d in draws])  # [1000, V, 3]
+    eye_unit = torch.nn.functional.normalize(cameras.eye_world, dim=-1)
+    cosine = (torch.nn.functional.normalize(lights, dim=-1) * eye_unit).sum(-1).clamp(-1, 1)
+    angles = torch.rad2deg(torch.acos(cosine))  # [1000, V]
+    # the law, sampled independently: along the camera axis |eye| / r + n₁, across it |(n₂, n₃)|
+    reference = torch.Generator().manual_seed(123)
+    noise = torch.randn(200_000, 3, generator=reference, dtype=torch.float64)
+    along = float(cameras.eye_world[0].norm()) / RADIUS + noise[:, 0]
+    law = torch.rad2deg(torch.atan2(noise[:, 1:].norm(dim=1), along)).sort().values
+    law_cdf = lambda x: torch.searchsorted(law, x, right=True).double() / law.numel()  # noqa: E731
+    for view in range(cameras.num_views):
+        assert _ks_distance(angles[:, view], law_cdf) < KS_BOUND
+    assert 5.0 < float(angles.median()) < 25.0  # clearly not a headlight, clearly from the camera's side
+
+
+def test_light_distance_is_uniform_in_its_range_and_shared_by_the_views():
+    _, draws = _draws()
+    distance = torch.stack([d.light.position.norm(dim=-1) for d in draws]) / RADIUS  # [1000, V]
+    assert torch.allclose(distance, distance[:, :1].expand_as(distance), atol=1e-5)
+    assert distance.min() >= 0.8 - 1e-5 and distance.max() <= 1.5 + 1e-5
+    assert _ks_distance(distance[:, 0], lambda x: ((x - 0.8) / 0.7).clamp(0, 1)) < KS_BOUND
+
+
+def test_soft_shading_draws_the_diffuse_share_uniformly_and_ambient_is_the_rest():
+    _, draws = _draws()
+    diffuse = torch.tensor([d.light.diffuse for d in draws])
+    ambient = torch.tensor([d.light.ambient for d in draws])
+    assert torch.allclose(ambient + diffuse, torch.ones(len(draws), dtype=diffuse.dtype))
+    assert _ks_distance(diffuse, lambda x: x.clamp(0, 1)) < KS_BOUND
+    assert abs(float(diffuse.mean()) - 0.5) < 0.03 and abs(float(diffuse.var()) - 1 / 12) < 0.01
+
+
+def test_the_fixed_split_stays_available():
+    _, draws = _draws(ShadingConfig(soft_shading=False, ambient=0.25, diffuse=0.75), count=20)
+    assert {(d.light.ambient, d.light.diffuse) for d in draws} == {(0.25, 0.75)}
+
+
+def test_a_reversed_light_distance_range_is_refused():
+    with pytest.raises(ConfigError, match="light_distance_range"):
+        _draws(ShadingConfig(light_distance_range=[1.5, 0.8]), count=1)
 
 
 def test_draws_do_not_depend_on_the_coins():

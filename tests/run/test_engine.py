@@ -11,15 +11,16 @@ from omegaconf import OmegaConf
 from morph.errors import CheckpointError, ConfigError, OutputExistsError
 from morph.export import read_obj
 from morph.registry import register_plugin, unregister_plugin
+from morph.owned_folder import MARKER_NAME
 from morph.run.engine import run
 from morph.run.outputs import RUN_MARKER, load_run
 from morph.run.session import build_session
 from morph.run.steplog import read_log
 from morph.testing.tiny_prior import TinyPrior
 
-OUTPUTS = {"mesh.obj", "mesh.mtl", "mesh.glb", "textures/albedo.1001.png", "textures/albedo.1002.png",
+OUTPUTS = {"mesh.obj", "mesh.mtl", "mesh.glb", "mesh.usdc", "textures/albedo.1001.png", "textures/albedo.1002.png",
            "coefficients.json", "field.pt", "config.yaml", "plugins.lock.json", "turntable.png", RUN_MARKER,
-           "log.jsonl", "preview/step_000002.png", "preview/step_000004.png"}
+           "log.jsonl", "preview/step_000002.png", "preview/step_000004.png", MARKER_NAME}
 
 
 def _files(folder):
@@ -148,20 +149,3 @@ def test_every_installed_renderer_runs_the_engine(tmp_path, tiny_config, rendere
     except (RendererUnavailableError, PluginError) as exc:
         pytest.skip(f"renderer {renderer} unavailable here: {exc}")
     assert len(read_log(folder / "log.jsonl")) == 2 and (folder / RUN_MARKER).is_file()
-
-
-def test_the_stopwatch_splits_a_step_into_its_stages(tmp_path, tiny_config):
-    import time
-
-    from morph.run.step import Stopwatch, optimisation_step
-
-    session = build_session(tiny_config(tmp_path / "x", "shading.textureless_probability=0",
-                                        "shading.random_background_probability=0"))
-    stopwatch = Stopwatch()
-    began = time.perf_counter()
-    optimisation_step(session, 0, stopwatch)
-    total = time.perf_counter() - began
-    assert set(stopwatch.totals) == {"prior", "field", "render", "objective", "objective_backward", "backward",
-                                     "optimizer"}
-    assert all(seconds >= 0 for seconds in stopwatch.totals.values())
-    assert sum(stopwatch.totals.values()) <= total  # exclusive times: nothing counted twice

@@ -70,7 +70,8 @@ def test_the_objective_sees_position_and_size(reference, tiny_config, tmp_path):
         views = objective.views(0, session.generators, verts)
         albedo = TextureAlbedo.from_topology(prior.topology, tiny_textures(prior.topology))
         rendered = render_views(verts, prior.topology, views.cameras, session.renderer, (48, 48), albedo=albedo,
-                                background=views.conditions.background_color, light=views.conditions.light)
+                                background=views.conditions.background_color, light=views.conditions.light,
+                                frame=views.frame)
         return float(objective.loss(rendered, views, 0, session.generators).loss)
 
     truth = prior.vertices(TRUTH[None])[0]

@@ -13,12 +13,13 @@ from omegaconf import OmegaConf
 from morph.errors import MorphError, TopologyMismatchError
 from morph.export import error_messages, read_obj, validate_gltf, validator_unavailable_reason
 from morph.prior import box_inverse
+from morph.owned_folder import MARKER_NAME
 from morph.run.outputs import RUN_MARKER, load_run, plugins_lock, rebuild_prior, write_run_outputs
 from morph.testing.tiny_prior import (TinyPrior, make_tiny_linear_model, registered_tiny_prior, tiny_textures,
                                       write_tiny_run)
 
 COEFFS = torch.tensor([0.5, -0.3, 0.2, 0.1])
-FILES = {"mesh.obj", "mesh.mtl", "mesh.glb", "coefficients.json", "field.pt", "config.yaml", "plugins.lock.json",
+FILES = {"mesh.obj", "mesh.mtl", "mesh.glb", "mesh.usdc", "coefficients.json", "field.pt", "config.yaml", "plugins.lock.json",
          "textures/albedo.1001.png", "textures/albedo.1002.png"}
 
 
@@ -38,7 +39,7 @@ def _files(folder):
 
 
 def test_every_output_is_written_and_listed_in_run_json(run):
-    assert _files(run) == FILES | {RUN_MARKER}
+    assert _files(run) == FILES | {RUN_MARKER, MARKER_NAME}
     manifest = json.loads((run / RUN_MARKER).read_text())
     assert manifest["status"] == "complete" and manifest["format"] == "morph-run"
     assert set(manifest["files"]) == FILES

@@ -6,6 +6,7 @@ import json
 from pathlib import Path
 
 import typer
+from rich.markup import escape
 
 from ..console import console, err_console
 from ..options import CONFIG_FILE, DIFFUSION, DIFFUSION_PATH, GEOM, RENDERER, quote, resolve_from_options
@@ -16,12 +17,15 @@ def batch_command(
     overrides: list[str] = typer.Argument(None, help="Config overrides KEY=VALUE for every row."),
     out_dir: Path = typer.Option(..., "--output", "-o", help="Batch folder: one run folder per row, index.jsonl."),
     ray_address: str = typer.Option(None, "--ray", help="Run rows on Ray: 'auto', 'ray://HOST:10001' or 'local'."),
-    num_gpus: float = typer.Option(1.0, "--num-gpus-per-task", help="GPUs each Ray worker asks for."),
+    num_gpus: float = typer.Option(None, "--num-gpus-per-task",
+                                   help="GPUs each Ray worker asks for (default: 1 where the cluster has GPUs "
+                                        "and run.device is auto or cuda, else 0)."),
     resources: str = typer.Option(None, "--resources", help='Ray resources per worker as JSON, e.g. \'{"CPU": 4}\'.'),
     workers: int = typer.Option(None, "--workers", help="Ray workers (default: as many as the cluster fits)."),
     runtime_env: str = typer.Option(None, "--runtime-env", help="Ray runtime_env of the workers as JSON."),
     retries: int = typer.Option(1, "--retries", help="Extra attempts for a failed row."),
     score: bool = typer.Option(False, "--score", help="MV-CLIP of every finished row into the index."),
+    seed: int = typer.Option(None, "--seed", help="Shorthand for run.seed of every row (a row's seed wins)."),
     geom: str = GEOM,
     renderer: str = RENDERER,
     diffusion: str = DIFFUSION,
@@ -32,19 +36,22 @@ def batch_command(
     """Generate one asset per prompt; re-running skips finished rows and retries the rest."""
     from morph.batch import run_batch
 
-    extra = {"diffusion.model": quote(diffusion_path)}
+    # batch-wide shorthands go before a row's own overrides, so that the row's win
+    shorthands = [f"{key}={value}" for key, value in {"diffusion.model": quote(diffusion_path),
+                                                      "run.seed": seed}.items() if value is not None]
 
     def resolve(row_dotlist: list[str]):
-        return resolve_from_options(config_file, list(overrides or []) + row_dotlist, geom, renderer,
-                                    diffusion, extra=extra)
+        return resolve_from_options(config_file, list(overrides or []) + shorthands + row_dotlist, geom,
+                                    renderer, diffusion)
 
-    resolve([])  # a bad batch-wide option fails here, before any row is planned
+    base = resolve([])  # a bad batch-wide option fails here, before any row is planned
     executor = None
     if ray_address is not None:
         from morph.batch.ray_executor import RayExecutor
 
         executor = RayExecutor(ray_address, num_gpus=num_gpus, resources=_json_option(resources, "--resources"),
-                               workers=workers, runtime_env=_json_option(runtime_env, "--runtime-env"))
+                               workers=workers, runtime_env=_json_option(runtime_env, "--runtime-env"),
+                               device=str(base.run.device))
     summary = run_batch(prompts_file, out_dir, resolve=resolve, executor=executor, retries=retries,
                         score=score, progress=not as_json)
     if as_json:
@@ -53,7 +60,7 @@ def batch_command(
         _print_summary(summary)
     if summary.failed:
         err_console.print(f"[red]{len(summary.failed)} of {len(summary.rows)} rows failed[/]; the errors are in "
-                          f"{summary.index}. Run the same command again to retry them.", highlight=False)
+                          f"{escape(str(summary.index))}. Run the same command again to retry them.", highlight=False)
         raise typer.Exit(1)
 
 
@@ -72,23 +79,22 @@ def _json_option(text: str | None, option: str) -> dict | None:
 
 
 def _print_summary(summary) -> None:
-    from rich.markup import escape
     from rich.table import Table
 
     scored = any(row.score for row in summary.rows)
     table = Table("row", "name", "status", "attempts", "time", *(["MV-CLIP color / shape"] if scored else []),
-                  "error", title=f"{summary.out_dir} — {summary.executor}")
+                  "error", title=escape(f"{summary.out_dir} — {summary.executor}"))
     styles = {"complete": "green", "failed": "red", "invalid": "red"}
     for row in summary.rows:
         status = "skipped" if row.skipped else row.status
         score = [f"{row.score['color']:.2f} / {row.score['shape']:.2f}" if row.score else ""] if scored else []
         error = row.error.strip().splitlines()[0] if row.error.strip() else ""
-        table.add_row(str(row.row), row.name, f"[{styles.get(row.status, '')}]{status}[/]", str(row.attempts),
+        table.add_row(str(row.row), escape(row.name), f"[{styles.get(row.status, '')}]{status}[/]", str(row.attempts),
                       f"{row.time_s:.1f} s" if row.time_s else "", *score, escape(error))
     console.print(table)
     counts = summary.counts
     console.print(f"{counts['made']} made, {counts['skipped']} skipped, {counts['failed']} failed "
-                  f"in {summary.elapsed_s:.1f} s; contact sheet {summary.contact_sheet}", highlight=False)
+                  f"in {summary.elapsed_s:.1f} s; contact sheet {summary.contact_sheet}", highlight=False, markup=False)
 
 
 def register(app: typer.Typer) -> None:

@@ -9,6 +9,7 @@ from pathlib import Path
 from typing import Iterator
 
 import typer
+from rich.markup import escape
 
 from ..console import console, err_console
 
@@ -22,7 +23,7 @@ def _warnings_to_stderr() -> Iterator[None]:
             yield
         finally:
             for warning in caught:
-                err_console.print(f"[yellow]warning:[/] {warning.message}", highlight=False)
+                err_console.print(f"[yellow]warning:[/] {escape(str(warning.message))}", highlight=False)
 
 
 def render_command(
@@ -36,7 +37,7 @@ def render_command(
 
     with _warnings_to_stderr():
         path = render_run(run, output, renderer=renderer, size=size)
-    console.print(f"[green]wrote[/] {path}", highlight=False)
+    console.print(f"[green]wrote[/] {escape(str(path))}", highlight=False)
 
 
 def edit_command(
@@ -64,7 +65,7 @@ def edit_command(
         after = f"[yellow]{change.after:g} (clamped)[/]" if change.clamped else f"{change.after:g}"
         table.add_row(change.name, f"{change.before:g}", f"{change.requested:g}", after)
     console.print(table)
-    console.print(f"[green]wrote[/] {result.folder}", highlight=False)
+    console.print(f"[green]wrote[/] {escape(str(result.folder))}", highlight=False)
 
 
 def swap_texture_command(
@@ -78,7 +79,7 @@ def swap_texture_command(
 
     with _warnings_to_stderr():
         folder = swap_texture(shape_run, texture_run, output, overwrite=overwrite)
-    console.print(f"[green]wrote[/] {folder}", highlight=False)
+    console.print(f"[green]wrote[/] {escape(str(folder))}", highlight=False)
 
 
 def register(app: typer.Typer) -> None:

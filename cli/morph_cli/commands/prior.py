@@ -6,6 +6,7 @@ import json
 from pathlib import Path
 
 import typer
+from rich.markup import escape
 
 from ..console import console
 
@@ -39,7 +40,7 @@ def build_command(
     if as_json:
         typer.echo(json.dumps(info, indent=2))
         return
-    console.print(f"wrote {output}", highlight=False)
+    console.print(f"wrote {output}", highlight=False, markup=False)
     _print_table(info)
 
 
@@ -67,7 +68,7 @@ def fetch_command(
     """Download and unpack the public data a geometry plugin reads (e.g. ICT FaceKit)."""
     from morph.prior import fetch_prior
 
-    console.print(f"{name}: data at {fetch_prior(name, url, dest)}", highlight=False)
+    console.print(f"{name}: data at {fetch_prior(name, url, dest)}", highlight=False, markup=False)
 
 
 def _summary(key: str, value) -> str:
@@ -86,7 +87,7 @@ def _print_table(info: dict) -> None:
 
     table = Table("property", "value")
     for key, value in info.items():
-        table.add_row(key, _summary(key, value))
+        table.add_row(escape(str(key)), escape(_summary(key, value)))
     console.print(table)
 
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import typer
+from rich.markup import escape
 
 from ..console import console
 from ..options import CONFIG_FILE, DIFFUSION, DIFFUSION_PATH, GEOM, RENDERER, quote, resolve_from_options
@@ -22,24 +23,38 @@ def run_command(
     iterations: int = typer.Option(None, "--iterations", "-n", help="Shorthand for optim.iterations."),
     seed: int = typer.Option(None, "--seed", help="Shorthand for run.seed."),
     device: str = typer.Option(None, "--device", help="cpu, cuda, cuda:N or auto."),
+    threads: int = typer.Option(None, "--threads", help="CPU threads (shorthand for run.threads; 0 = auto)."),
     resume: bool = typer.Option(False, "--resume", help="Continue from the run folder's last checkpoint."),
     overwrite: bool = typer.Option(False, "--overwrite", help="Replace an existing run folder."),
     print_config: bool = typer.Option(False, "--print-config", help="Print the resolved config and exit."),
+    describe: bool = typer.Option(False, "--describe", help="With --print-config: each key's description as a comment."),
+    view: bool = typer.Option(False, "--view", help="Watch the run live in the browser (every run.view_every steps)."),
+    host: str = typer.Option("127.0.0.1", "--host", help="With --view: address to listen on (0.0.0.0 to share)."),
+    port: int = typer.Option(8080, "--port", help="With --view: port to listen on (an error if it is taken)."),
 ) -> None:
     """Optimise a prior's shape and an albedo field so renders match the prompt."""
     extra = {"run.prompt": quote(prompt), "diffusion.model": quote(diffusion_path),
              "run.output": quote(str(output) if output else None), "optim.iterations": iterations,
-             "run.seed": seed, "run.device": device}
-    config = resolve_from_options(config_file, overrides, geom, renderer, diffusion, extra=extra)
+             "run.seed": seed, "run.device": device,
+             "run.threads": threads}
+    config = resolve_from_options(config_file, overrides, geom, renderer, diffusion, extra=extra, resume=resume)
     if print_config:
         from morph.config import to_yaml
+        from morph.config_describe import describe_yaml
 
-        typer.echo(to_yaml(config), nl=False)
+        typer.echo(describe_yaml(config) if describe else to_yaml(config), nl=False)
+        return
+    if view:
+        from morph.view.live import run_with_view
+
+        result = run_with_view(config, resume=resume, overwrite=overwrite, host=host, port=port,
+                               announce=console.print)
+        console.print(f"[green]done:[/] {escape(str(result))}")
         return
     from morph.run.engine import run
 
     result = run(config, resume=resume, overwrite=overwrite)
-    console.print(f"[green]done:[/] {result}")
+    console.print(f"[green]done:[/] {escape(str(result))}")
 
 
 def register(app: typer.Typer) -> None:

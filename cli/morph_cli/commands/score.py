@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import typer
+from rich.markup import escape
 
 from ..console import console, err_console
 
@@ -34,7 +35,8 @@ def _print_rows(rows: list[dict]) -> None:
     show_method = any(r["method"] for r in rows)
     table = Table(*(["method"] if show_method else []), "path", "prompt", "albedo", "color", "shape")
     for r in rows:
-        table.add_row(*([r["method"]] if show_method else []), r["path"], r["prompt"], r["albedo"],
+        table.add_row(*map(escape, ([str(r["method"])] if show_method else []) + [str(r["path"]), str(r["prompt"]),
+                                                                                 str(r["albedo"])]),
                       f"{r['color']:.2f}", f"{r['shape']:.2f}")
     console.print(table)
 
@@ -45,7 +47,7 @@ def _print_summary(summary: list[dict]) -> None:
     table = Table("method", "prompts", "color", "shape", "win ratio color", "win ratio shape",
                   title="mean score and win ratio per method")
     for s in summary:
-        table.add_row(s["method"], str(s["prompts"]), f"{s['mean_color']:.2f}", f"{s['mean_shape']:.2f}",
+        table.add_row(escape(str(s["method"])), str(s["prompts"]), f"{s['mean_color']:.2f}", f"{s['mean_shape']:.2f}",
                       f"{s['win_ratio_color']:.2f}", f"{s['win_ratio_shape']:.2f}")
     console.print(table)
 
@@ -64,7 +66,7 @@ def _write_csv(path: Path, rows: list[dict]) -> None:
 
 
 def score_command(
-    paths: list[Path] = typer.Argument(None, help="Run folders and/or mesh files (OBJ, GLB, PLY…) to score."),
+    paths: list[Path] = typer.Argument(None, help="Run folders and/or mesh files (OBJ, GLB, USD, PLY…) to score."),
     prompt: str = typer.Option(None, "--prompt", "-p", help="Prompt for every path (run folders default to their own)."),
     prompts_file: Path = typer.Option(None, "--prompts", help="JSON {path: prompt} or CSV `path,prompt` file."),
     compare: Path = typer.Option(None, "--compare", help="Comparison table (CSV `method,prompt,path` or JSON list): "
@@ -73,7 +75,7 @@ def score_command(
     model: str = typer.Option(None, "--model", help="Metric model folder (mvclip: an export-clip folder)."),
     renderer_name: str = typer.Option("torch", "--renderer", help="Renderer plugin for the turntables."),
     size: int = typer.Option(224, "--size", help="Render side in pixels (>= 224)."),
-    up: str = typer.Option("y", "--up", help="Up axis of mesh files: y (glTF, most OBJ) or z (morph world)."),
+    up: str = typer.Option("y", "--up", help="Up axis of mesh files: y (glTF, most OBJ) or z (morph world); USD files declare their own."),
     settings: list[str] = typer.Option(None, "--set", help="Plugin setting SECTION.KEY=VALUE, e.g. metric.device=cuda."),
     json_path: Path = typer.Option(None, "--json", help="Write the scores (and comparison summary) as JSON."),
     csv_path: Path = typer.Option(None, "--csv", help="Write one row per mesh as CSV."),
@@ -102,7 +104,7 @@ def score_command(
     renderer = plugin_from_overrides("renderer", renderer_name, _overrides(settings, "renderer"))
     with err_console.status("scoring") as status:
         rows = score_targets(targets, metric, renderer, size=size, up=up,
-                             progress=lambda i, t: status.update(f"scoring {i + 1}/{len(targets)}: {t.path}"))
+                             progress=lambda i, t: status.update(f"scoring {i + 1}/{len(targets)}: {escape(str(t.path))}"))
     _print_rows(rows)
     result = {"metric": metric_name, "renderer": renderer_name, "size": size, "results": rows}
     if compare is not None:

@@ -87,7 +87,14 @@ def read_prompts(path: str | Path) -> list[BatchRow]:
     if not path.is_file():
         raise ConfigError(f"prompts file {path} does not exist; pass a .txt (one prompt a line), "
                           f".csv (with a 'prompt' column) or .jsonl file")
-    text = path.read_text(encoding="utf-8-sig")
+    try:
+        text = path.read_text(encoding="utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"prompts file {path} is not UTF-8 text (undecodable byte at offset {exc.start}; is it "
+                          f"a binary file?): save it as UTF-8 .txt, .csv or .jsonl") from exc
+    if "\x00" in text:
+        raise ConfigError(f"prompts file {path} holds NUL bytes, so it is a binary file, not a prompts file: "
+                          f"pass a UTF-8 .txt, .csv or .jsonl file")
     suffix = path.suffix.lower()
     if suffix == ".csv":
         items = _read_csv(text, path)

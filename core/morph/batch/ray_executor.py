@@ -1,7 +1,12 @@
 """Run a batch on a Ray cluster: one :class:`~morph.batch.worker.BatchWorker` actor per slot.
 
 Each actor asks Ray for ``num_gpus`` GPUs, ``num_cpus`` CPUs and any custom ``resources`` (a
-row is one call on an actor, so a row gets exactly what its actor holds). Actors are long-lived:
+row is one call on an actor, so a row gets exactly what its actor holds). ``num_gpus=None`` asks
+for one GPU where the cluster has GPUs and the rows' ``run.device`` can use one (auto, cuda),
+else none, so a CPU-only cluster (``--ray local`` on a laptop) works without options. An actor's
+CPU threads follow its CPUs: ``OMP_NUM_THREADS`` = ``num_cpus`` (at least 1) and idle OpenMP
+threads sleep (:data:`morph.threads.QUIET_OPENMP_ENV`), set in its ``runtime_env`` so that they
+hold before torch loads; the user's own ``env_vars`` win. Actors are long-lived:
 the plugins an actor builds for its first row serve all its later rows, so weights are loaded
 once per worker, not once per row. Actors are created as rows need them, up to ``workers``
 (default: as many as the cluster's current resources fit).
@@ -20,6 +25,7 @@ import math
 import time
 
 from ..errors import ConfigError, MorphError
+from ..threads import QUIET_OPENMP_ENV
 from .worker import BatchWorker, RowResult, RowTask
 
 __all__ = ["RayExecutor", "split_resources"]
@@ -45,15 +51,17 @@ class RayExecutor:
     ``runtime_env``: Ray runtime environment of the actors (e.g. ``{"env_vars": {...}}``).
     """
 
-    def __init__(self, address: str | None = "auto", num_gpus: float = 1.0, num_cpus: float = 1.0,
+    def __init__(self, address: str | None = "auto", num_gpus: float | None = None, num_cpus: float = 1.0,
                  resources: dict | None = None, workers: int | None = None,
-                 runtime_env: dict | None = None) -> None:
+                 runtime_env: dict | None = None, device: str = "auto") -> None:
         cpus, gpus, custom = split_resources(resources)
         self.address = address
+        self.device = device
         self.num_cpus = float(cpus if cpus is not None else num_cpus)
-        self.num_gpus = float(gpus if gpus is not None else num_gpus)
-        if self.num_cpus < 0 or self.num_gpus < 0:
-            raise ConfigError(f"a worker cannot ask for {self.num_cpus:g} CPUs and {self.num_gpus:g} GPUs; "
+        gpus = gpus if gpus is not None else num_gpus
+        self.num_gpus = None if gpus is None else float(gpus)  # None: decided from the cluster
+        if self.num_cpus < 0 or (self.num_gpus or 0) < 0:
+            raise ConfigError(f"a worker cannot ask for {self.num_cpus:g} CPUs and {self.num_gpus or 0:g} GPUs; "
                               f"amounts are 0 or more (e.g. --num-gpus-per-task 1)")
         if workers is not None and workers < 1:
             raise ConfigError(f"--workers {workers}: a batch needs at least one worker")
@@ -79,18 +87,18 @@ class RayExecutor:
                 raise MorphError(f"cannot connect to a Ray cluster at {self.address!r} ({exc}); start one "
                                  f"with `ray start --head` or pass --ray ray://HOST:10001") from exc
             self._owns_connection = True
-        if self.workers is None:
+        if self.num_gpus is None or self.workers is None:
+            cluster = ray.cluster_resources()
+            self.num_gpus = self.default_gpus(cluster) if self.num_gpus is None else self.num_gpus
             try:
-                self.workers = self._fitting_workers(ray.cluster_resources())
+                self.workers = self._fitting_workers(cluster) if self.workers is None else self.workers
             except MorphError:
                 self.__exit__(None, None, None)
                 raise
         options = {"num_cpus": self.num_cpus, "num_gpus": self.num_gpus, "max_restarts": 0,
-                   "max_task_retries": 0}
+                   "max_task_retries": 0, "runtime_env": self.worker_runtime_env()}
         if self.resources:
             options["resources"] = self.resources
-        if self.runtime_env:
-            options["runtime_env"] = self.runtime_env
         self._actor_class = ray.remote(BatchWorker).options(**options)
         self.description = f"ray ({self.workers} workers × {self.num_gpus:g} GPU)"
         return self
@@ -104,9 +112,24 @@ class RayExecutor:
         if self._owns_connection:
             ray.shutdown()
 
+    def default_gpus(self, cluster: dict) -> float:
+        """GPUs per worker when not given: 1 if the cluster has any and ``device`` may use CUDA, else 0."""
+        device = str(self.device or "auto")
+        if device.startswith("cuda"):
+            return 1.0  # asked for explicitly: a cluster without GPUs is refused by _fitting_workers
+        return 1.0 if device == "auto" and cluster.get("GPU", 0.0) > 0 else 0.0
+
+    def worker_runtime_env(self) -> dict:
+        """The user's ``runtime_env`` plus thread settings sized by ``num_cpus`` (the user's env_vars win)."""
+        runtime_env = dict(self.runtime_env or {})
+        threads = {"OMP_NUM_THREADS": str(max(1, math.floor(self.num_cpus))), **QUIET_OPENMP_ENV}
+        runtime_env["env_vars"] = {**threads, **dict(runtime_env.get("env_vars") or {})}
+        return runtime_env
+
     def _fitting_workers(self, total: dict) -> int:
         """How many actors of this shape the cluster's current resources hold (at least one must)."""
-        needs = {"CPU": self.num_cpus, "GPU": self.num_gpus, **self.resources}
+        gpus = self.default_gpus(total) if self.num_gpus is None else self.num_gpus
+        needs = {"CPU": self.num_cpus, "GPU": gpus, **self.resources}
         fits = [math.floor(total.get(name, 0.0) / amount + 1e-9) for name, amount in needs.items() if amount > 0]
         count = min(fits) if fits else 1
         if count < 1:

@@ -126,4 +126,5 @@ class BatchWorker:
     def _engine(self, config: DictConfig, resume: bool, overwrite: bool) -> Path:
         from ..run.engine import run
 
-        return run(config, resume=resume, overwrite=overwrite, progress=False, plugin_factory=self.plugins)
+        return run(config, resume=resume, overwrite=overwrite, progress=False, plugin_factory=self.plugins,
+                   resume_hint="the same `morph batch` command again (finished rows are kept)")

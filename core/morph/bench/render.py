@@ -5,7 +5,7 @@ the 25,600-triangle probe mesh; for each installed built-in renderer: rasterize 
 full differentiable frame forward + backward to the vertices (barycentrics, normals, shading,
 silhouette antialiasing), then the hash-grid albedo field forward + backward over the covered
 pixels of the 256² frame, and the torch / moderngl ratios measured in the same run. Back-face
-culling is on, as in a run. Where CUDA exists the torch numbers are repeated on the GPU.
+culling is on, as in a run. With ``device="cuda"`` the torch renderer and the field run on the GPU.
 """
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ from __future__ import annotations
 import os
 
 TARGET_FRAME_256_MS = 60.0
-TARGET_FIELD_MS = 60.0
+TARGET_FIELD_MS = 40.0
 RENDERERS = ("torch", "moderngl")
 
 
@@ -73,6 +73,18 @@ def _bench_renderer(renderer, verts, topology, cameras, repeats: int, device: st
     return result
 
 
+def _backend_name(encoding, points) -> str:
+    """Which hash-grid kernel ``backend="auto"`` runs for ``points`` (as the encoding reports it)."""
+    for attribute in ("active_backend", "resolved_backend"):
+        method = getattr(encoding, attribute, None)
+        if callable(method):
+            return str(method(points))
+    use_fused = getattr(encoding, "_use_fused", None)
+    if callable(use_fused):
+        return ("numba" if points.device.type == "cpu" else "fused") if use_fused(points) else "torch"
+    return "unknown"
+
+
 def _bench_field(verts, topology, cameras, renderer, repeats: int, device: str) -> dict:
     import torch
 
@@ -97,26 +109,46 @@ def _bench_field(verts, topology, cameras, renderer, repeats: int, device: str) 
 
         result[key] = measure_ms(step, repeats)["min_ms"]
         if backend == "auto":
-            result["field_backend"] = "numba" if field.encoding._use_fused(points) else "torch"
+            result["field_backend"] = _backend_name(field.encoding, points)
         if device != "cpu" or result["field_backend"] == "torch":
             break  # the torch formulation is what ran: no second number to add
     return result
 
 
-def run(quick: bool = False) -> dict:
+def bench_mesh():
+    """(verts [N, 3], topology, label): the body prior's mean shape, or the probe mesh."""
+    return _mesh()
+
+
+def bench_cameras():
+    """The 4 orbit views every render benchmark uses (fov 40°, elevation 15°)."""
     import torch
 
     from ..render.cameras import ndc_focal, orbit_cameras
 
+    fov = 40.0
+    return orbit_cameras([0.0, 90.0, 180.0, 270.0], 15.0, fov, 0.5 * float(ndc_focal(torch.tensor(fov))) * 1.1)
+
+
+def run(quick: bool = False, device: str = "cpu", options: dict | None = None) -> dict:
+    """On the CPU: every installed renderer and the field, with ratios; on CUDA: the torch renderer
+    and the field on the GPU (moderngl's device is EGL's, checked by the ``checks`` suite)."""
+    import torch
+
     repeats = 3 if quick else 10
     verts, topology, mesh_name = _mesh()
-    fov = 40.0
-    cameras = orbit_cameras([0.0, 90.0, 180.0, 270.0], 15.0, fov, 0.5 * float(ndc_focal(torch.tensor(fov))) * 1.1)
+    cameras = bench_cameras()
     report = {"mesh": mesh_name, "vertices": int(verts.shape[0]), "triangles": topology.num_triangles,
-              "views": 4, "cull_backfaces": True, "threads": torch.get_num_threads(),
+              "views": 4, "cull_backfaces": True, "threads": torch.get_num_threads(), "device": device,
               "load_average_1min": round(os.getloadavg()[0], 2),
               "target_frame_256_ms": TARGET_FRAME_256_MS, "target_field_ms": TARGET_FIELD_MS}
     renderers = _renderers()
+    if device == "cuda":
+        if isinstance(renderers.get("torch"), str):
+            return {**report, "torch": {"unavailable": renderers["torch"]}}
+        gpu = _bench_renderer(renderers["torch"], verts, topology, cameras.to("cuda"), repeats, "cuda")
+        gpu.update(_bench_field(verts, topology, cameras.to("cuda"), renderers["torch"], repeats, "cuda"))
+        return {**report, "gpu": torch.cuda.get_device_name(), "torch": gpu}
     for name, renderer in renderers.items():
         if isinstance(renderer, str):
             report[name] = {"unavailable": renderer}
@@ -133,8 +165,4 @@ def run(quick: bool = False) -> dict:
             report.setdefault("torch_over_moderngl", {})[key] = round(ours[key] / theirs[key], 3)
     report["frame_256_within_target"] = ours["frame_fwd_bwd_256_ms"] <= TARGET_FRAME_256_MS
     report["field_within_target"] = report["field_fwd_bwd_ms"] <= TARGET_FIELD_MS
-    if torch.cuda.is_available():
-        gpu = _bench_renderer(renderers["torch"], verts, topology, cameras.to("cuda"), repeats, "cuda")
-        gpu.update(_bench_field(verts, topology, cameras.to("cuda"), renderers["torch"], repeats, "cuda"))
-        report["cuda"] = {"device": torch.cuda.get_device_name(), "torch": gpu}
     return report

@@ -19,7 +19,7 @@ What a game engine or Blender gets:
   vertex are merged.
 * **Morph targets.** Expression shapes become POSITION-delta targets on every primitive, with
   names in ``mesh.extras.targetNames`` (the convention Blender and three.js read) and default
-  weights 0.
+  weights 0; optional shape keys (``pc1``…, :mod:`.shape_keys`) follow them as more targets.
 
 Built with pygltflib; the binary buffer is assembled here (pygltflib has no array helpers).
 """
@@ -114,6 +114,20 @@ def _check_inputs(verts: np.ndarray, topology: MeshTopology, joints_world, delta
                                     f"[{len(topology.expression_names)}, {topology.num_vertices}, 3]")
 
 
+def _with_shape_keys(deltas: np.ndarray | None, names: list[str], shape_keys: Mapping[str, Any],
+                     count: int) -> tuple[np.ndarray, list[str]]:
+    """Expression deltas [E, N, 3] (or None) and names with the shape keys appended."""
+    keys = {str(k): as_numpy(v, np.float64) for k, v in shape_keys.items()}
+    for key, offsets in keys.items():
+        if key in names:
+            raise MorphError(f"shape key {key!r} has the name of one of the prior's expressions; rename it")
+        if offsets.shape != (count, 3) or not np.isfinite(offsets).all():
+            raise InvalidMeshError(f"shape key {key!r} must be finite [{count}, 3] offsets, got shape "
+                                   f"{tuple(offsets.shape)}")
+    stacked = np.stack(list(keys.values()))
+    return (stacked if deltas is None else np.concatenate([deltas, stacked])), names + list(keys)
+
+
 def _add_skeleton(gltf: gl.GLTF2, buffer: _Buffer, topology: MeshTopology, joints_gltf: np.ndarray) -> tuple[int, list[int]]:
     """Joint nodes, inverse bind matrices and the skin; returns (skin index, scene root nodes)."""
     parents = [int(p) for p in topology.joint_parents]
@@ -188,7 +202,8 @@ def _tile_primitive(buffer: _Buffer, tile: int, triangles: np.ndarray, triangle_
 
 def write_glb(path: str | Path, verts_world: Any, topology: MeshTopology,
               textures: Mapping[int, Any] | None = None, joints_world: Any | None = None,
-              expression_deltas: Any | None = None, name: str = "morph") -> Path:
+              expression_deltas: Any | None = None, name: str = "morph",
+              shape_keys: Mapping[str, Any] | None = None) -> Path:
     """Write one shape of a prior as a GLB file, atomically. See the module docstring.
 
     Args:
@@ -201,6 +216,8 @@ def write_glb(path: str | Path, verts_world: Any, topology: MeshTopology,
         expression_deltas: [E, N, 3] world-frame offsets overriding ``topology.expression_deltas``
             (e.g. deltas fitted to this identity); None uses the topology's.
         name: mesh and node name.
+        shape_keys: name -> [N, 3] world-frame offsets written as extra morph targets after the
+            expressions (e.g. ``pc1``… from :func:`~morph.export.shape_keys.component_shape_keys`).
     """
     verts = as_numpy(verts_world, np.float64)
     joints = None if joints_world is None or not topology.is_rigged else as_numpy(joints_world, np.float64)
@@ -210,6 +227,9 @@ def write_glb(path: str | Path, verts_world: Any, topology: MeshTopology,
     deltas = expression_deltas if expression_deltas is not None else topology.expression_deltas
     deltas = None if deltas is None or len(topology.expression_names) == 0 else as_numpy(deltas, np.float64)
     _check_inputs(verts, topology, joints, deltas)
+    target_names = list(topology.expression_names) if deltas is not None else []
+    if shape_keys:
+        deltas, target_names = _with_shape_keys(deltas, target_names, shape_keys, len(verts))
     triangles = as_numpy(topology.triangles, np.int64)
     triangle_uvs = as_numpy(topology.triangle_uvs, np.int64)
     uvs = as_numpy(topology.uvs, np.float64)
@@ -243,7 +263,7 @@ def write_glb(path: str | Path, verts_world: Any, topology: MeshTopology,
     mesh = gl.Mesh(name=name, primitives=primitives)
     if deltas_gltf is not None:
         mesh.weights = [0.0] * len(deltas_gltf)
-        mesh.extras = {"targetNames": list(topology.expression_names)}
+        mesh.extras = {"targetNames": target_names}
     gltf.meshes.append(mesh)
     gltf.nodes.append(gl.Node(name=name, mesh=0))
     roots = [0]

@@ -18,12 +18,16 @@ from .udim import as_numpy
 __all__ = ["skin_influence_sets"]
 
 
-def skin_influence_sets(skin_joints: Any, skin_weights: Any, num_joints: int) -> tuple[np.ndarray, np.ndarray]:
-    """Pack per-vertex influences into glTF JOINTS_n/WEIGHTS_n layout.
+def skin_influence_sets(skin_joints: Any, skin_weights: Any, num_joints: int,
+                        multiple: int = 4) -> tuple[np.ndarray, np.ndarray]:
+    """Pack per-vertex influences into glTF JOINTS_n/WEIGHTS_n layout (or USD's, ``multiple=1``).
 
-    Args: skin_joints [N, I] int, skin_weights [N, I] float (rows sum to 1, zero-padded).
-    Returns: joints [N, 4S] int64 and weights [N, 4S] float32 with S = ⌈max influences / 4⌉,
-    sorted by decreasing weight, unused slots (weight 0, joint 0), rows summing to 1 in float32.
+    Args: skin_joints [N, I] int, skin_weights [N, I] float (rows sum to 1, zero-padded);
+        multiple: the width is rounded up to a multiple of it (4 for glTF's sets, 1 for UsdSkel,
+        whose ``elementSize`` is then the maximum number of influences of any vertex).
+    Returns: joints [N, W] int64 and weights [N, W] float32 with W = multiple·⌈max influences /
+    multiple⌉, sorted by decreasing weight, unused slots (weight 0, joint 0), rows summing to 1
+    in float32.
     """
     joints = as_numpy(skin_joints, np.int64)
     weights = as_numpy(skin_weights, np.float64)
@@ -41,7 +45,7 @@ def skin_influence_sets(skin_joints: Any, skin_weights: Any, num_joints: int) ->
     if len(unweighted):
         raise InvalidMeshError(f"{len(unweighted)} vertices have no skin weight (first: vertex {unweighted[0]}); "
                                f"every vertex of a rigged prior needs weights summing to 1")
-    width = 4 * max(1, math.ceil(int((dense > 0).sum(axis=1).max()) / 4))
+    width = multiple * max(1, math.ceil(int((dense > 0).sum(axis=1).max()) / multiple))
     if num_joints < width:
         dense = np.pad(dense, ((0, 0), (0, width - num_joints)))
     order = np.argsort(-dense, axis=1, kind="stable")[:, :width]

@@ -37,6 +37,7 @@ from pathlib import Path
 import torch
 
 from ..atomic import atomic_path
+from ..digest import file_sha256
 from ..errors import PriorFileError
 from ..types import MeshTopology
 
@@ -70,14 +71,6 @@ class LinearModel:
     @property
     def num_vertices(self) -> int:
         return int(self.mean.shape[0])
-
-
-def file_sha256(path: str | Path) -> str:
-    digest = hashlib.sha256()
-    with open(path, "rb") as handle:
-        for chunk in iter(lambda: handle.read(1 << 20), b""):
-            digest.update(chunk)
-    return digest.hexdigest()
 
 
 def _content_sha256(tensors: dict[str, torch.Tensor], info_json: str) -> str:

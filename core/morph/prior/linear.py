@@ -22,7 +22,7 @@ __all__ = ["LinearPrior", "LinearPriorConfig"]
 class LinearPriorConfig:
     """path: a morph prior file (.safetensors)."""
 
-    path: str = ""
+    path: str = ""  # a morph prior file (.safetensors)
 
 
 class LinearPrior:

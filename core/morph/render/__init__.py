@@ -16,8 +16,7 @@ from .config import CameraConfig, FieldConfig, ShadingConfig
 
 _EXPORTS = {
     **{name: "morph.render.cameras" for name in (
-        "sample_cameras", "orbit_cameras", "normalization", "normalize_vertices", "project_to_clip",
-        "mvdream_camera_input")},
+        "sample_cameras", "orbit_cameras", "normalization", "normalize_vertices", "project_to_clip")},
     **{name: "morph.render.views" for name in ("render_views", "RenderedViews")},
     "TextureAlbedo": "morph.render.texture",
     **{name: "morph.render.field" for name in ("AlbedoField", "BackgroundField")},

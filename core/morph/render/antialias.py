@@ -3,7 +3,7 @@
 nvdiffrast's antialias blends a pixel pair only where the triangle owning the silhouette edge is
 the one seen at a pixel centre. With 14k–50k-vertex bodies at 64²–256² the triangles are far
 smaller than a pixel and silhouette triangles are seen edge-on, so that almost never happens
-(0–4 % of boundary pairs; a whole-mesh shift got 0.00–0.04× its exact gradient, RENDERING.md).
+(0–4 % of boundary pairs; a whole-mesh shift got 0.00–0.04× its exact gradient).
 
 Here antialiasing is driven by the mesh's own silhouette edges per view instead: half-edges of a
 visible face whose twin faces away from the camera (or is missing: open boundaries). Each edge is

@@ -1,17 +1,17 @@
-"""Cameras around a normalised object: the thesis' random views, fixed orbits, MVDream's input.
+"""Cameras around a normalised object: the thesis' random views and fixed orbits.
 
 Conventions (pinned by ``tests/render/test_cameras.py``):
 
 * The object is rendered in **normalised object coordinates**: world positions minus the centre
-  of their bounding box, divided by its longest side (:func:`normalization`), so the object fits
-  the unit cube [−0.5, 0.5]³. Cameras look at the origin of that frame; world z stays up.
+  of their bounding box, divided by its longest side (:func:`normalization`, differentiable), so
+  the object fits the unit cube [−0.5, 0.5]³ and renders are invariant to its size and position. Cameras look at the origin of that frame; world z stays up.
 * **morph azimuth** α, elevation e, distance d put the eye at
   d · (cos e · sin α, −cos e · cos α, sin e): α = 0 is on −y, in front of a prior (which faces
   −y) and sees its face; α = 90 is on +x, which sees the object's left side.
 * Camera axes are OpenGL's: x right, y up, z back (the camera looks down −z); image up is world
   up. ``world_to_clip = projection @ inverse(camera_to_world)`` with clip w = view depth.
-* The MVDream camera input is MVDream's own camera-to-world matrix (z-up world, OpenGL camera
-  axes, eye at unit distance) for MVDream azimuth α + 90, flattened row-major.
+* A diffusion prior that is conditioned on cameras converts them into its own convention
+  (e.g. ``morph_diffusion.cameras`` for MVDream).
 """
 
 from __future__ import annotations
@@ -31,7 +31,6 @@ __all__ = [
     "normalize_vertices",
     "project_to_clip",
     "ndc_focal",
-    "mvdream_camera_input",
 ]
 
 #: clip planes of every projection, in normalised object units (the object lies within ±0.87)
@@ -137,10 +136,14 @@ def sample_cameras(config: CameraConfig, generator: torch.Generator,
 
 
 def normalization(verts: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-    """Centre and scale that map an object into the unit cube, from DETACHED vertices.
+    """Centre and scale that map an object into the unit cube, differentiable in the vertices.
 
-    Detached so that the optimiser cannot lower a loss by shrinking or moving the shape away:
-    the normalisation follows the shape but passes no gradient.
+    The gradient flows through both (to the extreme vertices of the bounding box), so that a
+    render of ``normalize_vertices(verts, *normalization(verts))`` is exactly invariant to a
+    uniform scale and a translation of ``verts``, and so is its gradient: no image loss can move
+    a coefficient that only scales or shifts the shape (detached, the next step's normalisation
+    would hide such a move and those coefficients would drift; ``tests/render/test_scale_invariance.py``).
+    Pass detached vertices for a detached frame.
 
     Args:
         verts: [N, 3] or [V, N, 3], world frame.
@@ -148,14 +151,13 @@ def normalization(verts: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         center: [3] (or [V, 3]) bounding-box centre; scale: [] (or [V]) longest side, so that
         ``normalised = (world − center) / scale`` lies in [−0.5, 0.5]³.
     """
-    verts = verts.detach()
     if verts.shape[-1] != 3 or verts.dim() not in (2, 3) or verts.shape[-2] == 0:
         raise InvalidMeshError(f"vertices must be [N, 3] or [V, N, 3] with N > 0; got {tuple(verts.shape)}")
-    if not torch.isfinite(verts).all():
+    if not torch.isfinite(verts.detach()).all():
         raise InvalidMeshError("vertices contain NaN or infinite values; check the shape coefficients")
     low, high = verts.amin(dim=-2), verts.amax(dim=-2)
     scale = (high - low).amax(dim=-1)
-    if (scale <= 0).any():
+    if (scale.detach() <= 0).any():
         raise InvalidMeshError("all vertices coincide (zero extent); the mesh cannot be normalised")
     return (low + high) / 2, scale
 
@@ -181,20 +183,3 @@ def project_to_clip(verts: torch.Tensor, world_to_clip: torch.Tensor) -> torch.T
     if verts.dim() == 2:
         return torch.einsum("nk,vck->vnc", verts, linear) + offset[:, None, :]
     return torch.einsum("vnk,vck->vnc", verts, linear) + offset[:, None, :]
-
-
-def mvdream_camera_input(cameras: Cameras) -> torch.Tensor:
-    """[V, 16] MVDream camera conditioning: c2w in MVDream's frame, unit distance, row-major.
-
-    MVDream's ``get_camera`` puts its azimuth 0 on −y and 90 on +x (z-up after its Blender
-    conversion); threestudio, whose cameras MVDream's SDS code was run with, puts the object's
-    front (its azimuth 0) on +x, i.e. MVDream azimuth 90. morph's front is on −y, so a morph
-    azimuth α is MVDream azimuth α + 90: the morph pose rotated by +90° about z (x ← −y, y ← x).
-    """
-    pose = cameras.camera_to_world.clone()
-    pose[:, :3, 3] = pose[:, :3, 3] / pose[:, :3, 3].norm(dim=-1, keepdim=True)
-    rotate = torch.tensor([[0.0, -1.0, 0.0, 0.0], [1.0, 0.0, 0.0, 0.0],
-                           [0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0]],
-                          dtype=pose.dtype, device=pose.device)
-    return (rotate @ pose).reshape(pose.shape[0], 16)
-

@@ -9,10 +9,10 @@ __all__ = ["CameraConfig", "ShadingConfig", "FieldConfig"]
 
 @dataclass
 class CameraConfig:
-    num_views: int = 4
-    fov_deg: list[float] = field(default_factory=lambda: [15.0, 60.0])
-    elevation_deg: list[float] = field(default_factory=lambda: [0.0, 30.0])
-    distance_factor: list[float] = field(default_factory=lambda: [1.0, 1.2])
+    num_views: int = 4  # views rendered per step (4 for MVDream; more is slower)
+    fov_deg: list[float] = field(default_factory=lambda: [15.0, 60.0])  # vertical field of view range (degrees), one draw per step for all views
+    elevation_deg: list[float] = field(default_factory=lambda: [0.0, 30.0])  # camera elevation range (degrees), one draw per step
+    distance_factor: list[float] = field(default_factory=lambda: [1.0, 1.2])  # camera distance range as a factor of the framing distance (see object_radius)
     # distance = object_radius · ndc_focal(fov) · factor: the normalised object's longest side
     # is 1, so with radius 0.5 it spans about 1 / factor of the image (as MVDream frames objects)
     object_radius: float = 0.5
@@ -20,23 +20,32 @@ class CameraConfig:
 
 @dataclass
 class ShadingConfig:
-    ambient: float = 0.3
-    diffuse: float = 0.7
-    textureless_probability: float = 0.5
-    random_background_probability: float = 0.5
-    light_jitter: float = 0.3  # point light = camera position + N(0, jitter²) in object units
-    cull_backfaces: bool = True
+    # MVDream-threestudio's soft_shading: each step draws the diffuse share U(0, 1) and sets
+    # ambient = 1 − diffuse; false uses the fixed split below
+    soft_shading: bool = True
+    ambient: float = 0.3  # fixed split (soft_shading=false, and turntables/previews)
+    diffuse: float = 0.7  # fixed diffuse share (soft_shading=false, and turntables/previews)
+    textureless_probability: float = 0.5  # thesis §4.3: shading alone on half the steps
+    random_background_probability: float = 0.5  # probability of a random solid background instead of the learnt one
+    # light direction = normalise(camera position / object_radius + N(0, perturb²)), light
+    # distance = object_radius · U(light_distance_range): threestudio's light_position_perturb
+    # and light_distance_range, in units of its scene radius (morph's camera.object_radius)
+    light_position_perturb: float = 1.0
+    light_distance_range: list[float] = field(default_factory=lambda: [0.8, 1.5])  # light distance range in units of object_radius (see light_position_perturb)
+    cull_backfaces: bool = True  # drop triangles facing away from the camera
 
 
 @dataclass
 class FieldConfig:
-    levels: int = 16
-    features_per_level: int = 2
-    base_resolution: int = 16
-    per_level_scale: float = 1.447
-    log2_table_size: int = 19
-    hidden: int = 64
-    background_sh_degree: int = 4
+    levels: int = 16  # hash-grid levels of the albedo field
+    features_per_level: int = 2  # features per hash-grid level
+    base_resolution: int = 16  # grid resolution of the coarsest level
+    per_level_scale: float = 1.447  # resolution factor between consecutive levels
+    log2_table_size: int = 19  # log2 of the hash-table size per level (memory ~ levels * 2^this)
+    hidden: int = 64  # hidden width of the fields' MLPs
+    # bands of the background's spherical-harmonics direction encoding (3 = 9 coefficients, as
+    # MVDream-threestudio's neural environment map: dir_encoding_config degree 3)
+    background_sh_degree: int = 3
     # let the albedo's gradient w.r.t. the query points move the surface (as tinycudann-based
     # pipelines do); False detaches the points, which also makes the CPU backward faster
     position_gradient: bool = True

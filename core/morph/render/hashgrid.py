@@ -9,9 +9,11 @@ z·805459861 mod T`` elsewhere. Corner indices are built per axis and combined b
 scatters gradients with one ``index_add_`` (``embedding_bag``'s backward sorts and was 5×
 slower here). Gradients reach the table and, through the trilinear weights, the points.
 
-On the CPU, when numba is installed, fused loops (:mod:`.hashgrid_cpu`) replace the torch
-formulation, which is bound by memory traffic there (about 10× slower); on CUDA the torch
-formulation runs as is.
+The torch formulation is bound by memory traffic, so fused kernels replace it where they can
+(:func:`hashgrid_backend` says which runs): on the CPU numba loops (:mod:`.hashgrid_cpu`, about
+10× faster, bit-identical for any thread count), on CUDA Triton kernels (:mod:`.hashgrid_triton`;
+the table gradient by atomic adds, so not bitwise deterministic — under
+``torch.use_deterministic_algorithms`` the torch formulation, deterministic there, runs instead).
 """
 
 from __future__ import annotations
@@ -24,7 +26,9 @@ from torch import nn
 from ..errors import ConfigError
 from . import hashgrid_cpu
 
-__all__ = ["HashGridEncoding"]
+__all__ = ["HashGridEncoding", "hashgrid_backend", "triton_available"]
+
+BACKENDS = ("auto", "torch", "numba", "triton")
 
 _PRIMES = (1, 2654435761, 805459861)
 
@@ -61,18 +65,22 @@ class HashGridEncoding(nn.Module):
             InstantNGP (the thesis: 16, 2, 16, 1.447, 19).
         chunk: points per step of the torch formulation when no gradient is needed (baking);
             with gradients all points go at once, so the table gradient is built once.
-        backend: "auto" (fused CPU loops where numba is installed and the table is float32 on
-            the CPU, torch ops elsewhere), "torch" or "numba".
+        backend: "auto" (float32 tables: numba loops on the CPU where numba is installed, Triton
+            kernels on CUDA where triton is, torch ops elsewhere), "torch", "numba" or "triton"
+            (CUDA tensors, or CPU tensors under ``TRITON_INTERPRET=1``).
     """
 
     def __init__(self, levels: int = 16, features_per_level: int = 2, base_resolution: int = 16,
                  per_level_scale: float = 1.447, log2_table_size: int = 19, chunk: int = 1 << 16,
                  backend: str = "auto"):
         super().__init__()
-        if backend not in ("auto", "torch", "numba"):
-            raise ConfigError(f"hash grid backend must be auto, torch or numba; got {backend!r}")
+        if backend not in BACKENDS:
+            raise ConfigError(f"hash grid backend must be auto, torch, numba or triton; got {backend!r}")
         if backend == "numba" and not hashgrid_cpu.available():
             raise ConfigError("hash grid backend 'numba' needs numba: pip install numba, or use backend='auto'")
+        if backend == "triton" and not triton_available():
+            raise ConfigError("hash grid backend 'triton' needs triton (PyTorch's CUDA wheels ship it; "
+                              "else pip install triton), or use backend='auto'")
         self.backend = backend
         if levels < 1 or features_per_level < 1 or base_resolution < 2 or per_level_scale < 1:
             raise ConfigError(f"hash grid needs levels >= 1, features >= 1, base_resolution >= 2 and "
@@ -127,21 +135,68 @@ class HashGridEncoding(nn.Module):
         features = _WeightedLookup.apply(self.table, index.reshape(count, 8), weights.reshape(count, 8))
         return features.reshape(points.shape[0], self.output_dim)
 
+    def path(self, points: torch.Tensor) -> str:
+        """The implementation :meth:`forward` uses for these points: "numba", "triton" or "torch"."""
+        return hashgrid_backend(points.device, self.table.dtype, self.backend)
+
     def _use_fused(self, points: torch.Tensor) -> bool:
-        on_cpu = points.device.type == "cpu" and self.table.dtype == torch.float32
-        if self.backend == "numba":
-            if not on_cpu:
-                raise ConfigError("hash grid backend 'numba' runs float32 on the CPU only; use backend='auto'")
-            return True
-        return self.backend == "auto" and on_cpu and hashgrid_cpu.available()
+        """True when a fused kernel (numba or Triton) serves these points."""
+        return self.path(points) != "torch"
 
     def forward(self, points: torch.Tensor) -> torch.Tensor:
         """Encode [P, 3] points in [0, 1]³ (clamped) -> [P, levels · features_per_level] float32."""
         points = points.to(self.table.dtype).clamp(0.0, 1.0)
-        if self._use_fused(points):
+        path = self.path(points)
+        if path == "numba":
             return hashgrid_cpu.fused_lookup(points, self.table, self.scales, self.resolutions, self.level_offsets,
                                              self.num_dense, self.table_size)
+        if path == "triton":
+            from . import hashgrid_triton
+
+            return hashgrid_triton.fused_lookup(points, self.table, self.scales, self.resolutions,
+                                                self.level_offsets, self.num_dense, self.table_size)
         needs_grad = torch.is_grad_enabled() and (self.table.requires_grad or points.requires_grad)
         if needs_grad or points.shape[0] <= self.chunk:
             return self._encode(points)
         return torch.cat([self._encode(part) for part in points.split(self.chunk)])
+
+
+def triton_available() -> bool:
+    """True when triton is importable (without importing it: that takes a while and needs no GPU)."""
+    from importlib.util import find_spec
+
+    return find_spec("triton") is not None
+
+
+def _triton_interpreted() -> bool:
+    import os
+
+    return os.environ.get("TRITON_INTERPRET", "0") not in ("", "0")
+
+
+def hashgrid_backend(device: torch.device | str = "cpu", dtype: torch.dtype = torch.float32,
+                     backend: str = "auto") -> str:
+    """Which implementation a hash grid with ``backend`` runs on ``device`` / table ``dtype``.
+
+    Returns "numba" (fused CPU loops), "triton" (fused CUDA kernels) or "torch" (torch ops, the
+    reference); raises ConfigError when an explicitly requested kernel cannot run there.
+    """
+    device = torch.device(device)
+    float32 = dtype == torch.float32
+    if backend == "numba":
+        if not (device.type == "cpu" and float32):
+            raise ConfigError(f"hash grid backend 'numba' runs float32 on the CPU only (got {device}, {dtype}); "
+                              "use backend='auto'")
+        return "numba"
+    if backend == "triton":
+        if not float32 or not (device.type == "cuda" or _triton_interpreted()):
+            raise ConfigError(f"hash grid backend 'triton' runs float32 on CUDA (or the CPU under "
+                              f"TRITON_INTERPRET=1); got {device}, {dtype}; use backend='auto'")
+        return "triton"
+    if backend == "auto" and float32:
+        if device.type == "cpu" and hashgrid_cpu.available():
+            return "numba"
+        # atomic adds are not deterministic; torch's index_add_ is under use_deterministic_algorithms
+        if device.type == "cuda" and triton_available() and not torch.are_deterministic_algorithms_enabled():
+            return "triton"
+    return "torch"

@@ -5,11 +5,29 @@ points that is ~100 MB of memory traffic per pass and 0.4–0.7 s for forward + 
 shared 2-core CPU. These loops compute each corner's index and weight in registers and touch
 the table once per corner (level by level, so one level's slice stays in cache); the point
 gradient comes from the trilinear Jacobian taken during the forward pass, so the backward only
-scatters into the table. They run serially, so gradients are deterministic, and compute what
-the torch path computes (same float32 arithmetic, same hash): ``tests/render/test_field.py``.
+scatters into the table. They compute what the torch path computes (same float32 arithmetic,
+same hash): ``tests/render/test_field.py``.
+
+Threads, deterministically. The levels run in parallel, each one start to finish in one thread:
+a level writes only its own output columns and Jacobian slice in the forward pass, and only its
+own table rows (every level owns a disjoint slice of the table) in the backward pass; the point
+gradient sums over levels in level order, with the points split between threads. So every
+output element is produced by the same sequence of float operations whatever the thread count
+or the scheduling: results are bit-identical with 1 or N threads (``tests/render/test_field.py``).
+
+The threads are Python threads running the ``nogil`` kernels, not numba's ``parallel=True``.
+numba's parallel loops reverted once because resume after Ctrl-C stopped being bit-identical,
+and the cause was not the kernel: numba's default threading layer here is OpenMP, which shares
+torch's ``libgomp`` and calls ``omp_set_num_threads(numba threads)`` when it launches, silently
+changing torch's own intra-op thread count (1 -> 2) from the first field evaluation on. A run's
+first step then ran part of its torch ops with 1 thread and a resumed run with 2, and torch's
+parallel reductions round differently. Python threads leave torch's settings alone.
 """
 
 from __future__ import annotations
+
+import threading
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 import torch
@@ -19,14 +37,50 @@ try:
 except ImportError:  # optional: the torch path serves without it
     numba = None
 
-__all__ = ["available", "fused_lookup"]
+__all__ = ["available", "fused_lookup", "get_num_threads", "set_num_threads"]
 
 _PRIME_Y, _PRIME_Z = 2654435761, 805459861
+
+_threads: int | None = None  # None: follow torch.get_num_threads()
+_pool: ThreadPoolExecutor | None = None
+_pool_lock = threading.Lock()
 
 
 def available() -> bool:
     """True when numba is importable (``pip install numba``)."""
     return numba is not None
+
+
+def set_num_threads(count: int | None) -> None:
+    """Threads for the fused kernels; ``None`` (the default) follows ``torch.get_num_threads()``.
+
+    Results do not depend on it (bit-identical for any count), only the speed does.
+    """
+    global _threads
+    if count is not None and count < 1:
+        raise ValueError(f"hash-grid threads must be >= 1 or None; got {count}")
+    _threads = count
+
+
+def get_num_threads() -> int:
+    """Threads the fused kernels use now."""
+    return _threads if _threads is not None else max(1, torch.get_num_threads())
+
+
+def _run_parallel(task, items: list[int]) -> None:
+    """``task(item)`` for every item on up to get_num_threads() threads (dynamic: order is free)."""
+    global _pool
+    threads = min(get_num_threads(), len(items))
+    if threads <= 1:
+        for item in items:
+            task(item)
+        return
+    with _pool_lock:
+        if _pool is None or _pool._max_workers < threads:
+            _pool = ThreadPoolExecutor(max_workers=threads, thread_name_prefix="morph-hashgrid")
+        pool = _pool
+    for _ in pool.map(task, items):  # re-raises a worker's exception here
+        pass
 
 
 if numba is not None:
@@ -56,57 +110,78 @@ if numba is not None:
         return fx, fy, fz
 
     @numba.njit(cache=True, nogil=True)
-    def _forward(points, table, scales, resolutions, offsets, num_dense, table_size, out, jacobian,
-                 want_jacobian):
-        """out [P, L · F] features; jacobian [L, P, F, 3] d feature / d fraction when wanted."""
+    def _forward_level(points, table, scales, resolutions, offsets, num_dense, table_size, out, jacobian,
+                       want_jacobian, level):
+        """One level: out[:, level · F : (level + 1) · F] and jacobian[level] [P, F, 3] when wanted."""
         one = np.float32(1.0)
         mask = table_size - 1
         features = table.shape[1]
         rows = np.empty(8, dtype=np.int64)
         weights = np.empty(8, dtype=np.float32)
-        for level in range(scales.shape[0]):  # level-major: one level's table slice stays in cache
-            for i in range(points.shape[0]):
-                fx, fy, fz = _voxel(points, i, scales[level], offsets[level], resolutions[level],
-                                    level < num_dense, mask, rows, weights)
-                gx, gy, gz = one - fx, one - fy, one - fz
-                for f in range(features):
-                    v0, v1 = table[rows[0], f], table[rows[1], f]
-                    v2, v3 = table[rows[2], f], table[rows[3], f]
-                    v4, v5 = table[rows[4], f], table[rows[5], f]
-                    v6, v7 = table[rows[6], f], table[rows[7], f]
-                    out[i, level * features + f] = (weights[0] * v0 + weights[1] * v1 + weights[2] * v2
-                                                    + weights[3] * v3 + weights[4] * v4 + weights[5] * v5
-                                                    + weights[6] * v6 + weights[7] * v7)
-                    if want_jacobian:  # trilinear derivative: corner differences along each axis
-                        jacobian[level, i, f, 0] = gz * (gy * (v1 - v0) + fy * (v3 - v2)) \
-                            + fz * (gy * (v5 - v4) + fy * (v7 - v6))
-                        jacobian[level, i, f, 1] = gz * (gx * (v2 - v0) + fx * (v3 - v1)) \
-                            + fz * (gx * (v6 - v4) + fx * (v7 - v5))
-                        jacobian[level, i, f, 2] = gy * (gx * (v4 - v0) + fx * (v5 - v1)) \
-                            + fy * (gx * (v6 - v2) + fx * (v7 - v3))
+        for i in range(points.shape[0]):
+            fx, fy, fz = _voxel(points, i, scales[level], offsets[level], resolutions[level],
+                                level < num_dense, mask, rows, weights)
+            gx, gy, gz = one - fx, one - fy, one - fz
+            for f in range(features):
+                v0, v1 = table[rows[0], f], table[rows[1], f]
+                v2, v3 = table[rows[2], f], table[rows[3], f]
+                v4, v5 = table[rows[4], f], table[rows[5], f]
+                v6, v7 = table[rows[6], f], table[rows[7], f]
+                out[i, level * features + f] = (weights[0] * v0 + weights[1] * v1 + weights[2] * v2
+                                                + weights[3] * v3 + weights[4] * v4 + weights[5] * v5
+                                                + weights[6] * v6 + weights[7] * v7)
+                if want_jacobian:  # trilinear derivative: corner differences along each axis
+                    jacobian[level, i, f, 0] = gz * (gy * (v1 - v0) + fy * (v3 - v2)) \
+                        + fz * (gy * (v5 - v4) + fy * (v7 - v6))
+                    jacobian[level, i, f, 1] = gz * (gx * (v2 - v0) + fx * (v3 - v1)) \
+                        + fz * (gx * (v6 - v4) + fx * (v7 - v5))
+                    jacobian[level, i, f, 2] = gy * (gx * (v4 - v0) + fx * (v5 - v1)) \
+                        + fy * (gx * (v6 - v2) + fx * (v7 - v3))
 
     @numba.njit(cache=True, nogil=True)
-    def _backward(points, scales, resolutions, offsets, num_dense, table_size, grad_out, grad_table,
-                  want_table, jacobian, grad_points, want_points):
-        """Scatter grad_out [P, L · F] into grad_table; grad_points from the forward's Jacobian."""
+    def _backward_table_level(points, scales, resolutions, offsets, sizes, num_dense, table_size, grad_out,
+                              grad_table, level):
+        """Zero this level's own rows of grad_table, then scatter grad_out's level columns into them."""
         mask = table_size - 1
         features = grad_table.shape[1]
+        base = offsets[level]
+        grad_table[base:base + sizes[level]] = 0.0  # zeroed here: in parallel and while in cache
         rows = np.empty(8, dtype=np.int64)
         weights = np.empty(8, dtype=np.float32)
-        for level in range(scales.shape[0]):
-            scale = scales[level]
-            for i in range(points.shape[0]):
-                if want_table:
-                    _voxel(points, i, scale, offsets[level], resolutions[level], level < num_dense, mask,
-                           rows, weights)
-                    for corner in range(8):
-                        for f in range(features):
-                            grad_table[rows[corner], f] += weights[corner] * grad_out[i, level * features + f]
-                if want_points:  # d fraction / d point = the level's scale
-                    for f in range(features):
-                        g = grad_out[i, level * features + f] * scale
-                        for d in range(3):
-                            grad_points[i, d] += g * jacobian[level, i, f, d]
+        for i in range(points.shape[0]):
+            _voxel(points, i, scales[level], base, resolutions[level], level < num_dense, mask, rows, weights)
+            for corner in range(8):
+                for f in range(features):
+                    grad_table[rows[corner], f] += weights[corner] * grad_out[i, level * features + f]
+
+    @numba.njit(cache=True, nogil=True)
+    def _backward_points(scales, grad_out, jacobian, grad_points, start, stop):
+        """grad_points[start:stop] = Σ over levels (in order) of grad_out · scale · Jacobian."""
+        levels, features = jacobian.shape[0], jacobian.shape[2]
+        for i in range(start, stop):
+            for d in range(3):
+                grad_points[i, d] = 0.0
+            for level in range(levels):  # d fraction / d point = the level's scale
+                for f in range(features):
+                    g = grad_out[i, level * features + f] * scales[level]
+                    for d in range(3):
+                        grad_points[i, d] += g * jacobian[level, i, f, d]
+
+
+def _level_order(levels: int, num_dense: int) -> list[int]:
+    """Hashed levels (large, cache-missing slices) first, so the cheap dense ones fill the gaps."""
+    return list(range(num_dense, levels)) + list(range(num_dense))
+
+
+def _forward(points_np, table_np, scales_np, resolutions_np, offsets_np, num_dense, table_size, want_jacobian):
+    levels, features = scales_np.shape[0], table_np.shape[1]
+    out = np.empty((points_np.shape[0], levels * features), dtype=np.float32)
+    jacobian = np.empty((levels, points_np.shape[0], features, 3) if want_jacobian else (1, 1, 1, 3),
+                        dtype=np.float32)
+    _run_parallel(lambda level: _forward_level(points_np, table_np, scales_np, resolutions_np, offsets_np,
+                                               num_dense, table_size, out, jacobian, want_jacobian, level),
+                  _level_order(levels, num_dense))
+    return out, jacobian
 
 
 class _FusedLookup(torch.autograd.Function):
@@ -115,13 +190,8 @@ class _FusedLookup(torch.autograd.Function):
     @staticmethod
     def forward(ctx, points, table, scales, resolutions, offsets, num_dense, table_size):
         want_jacobian = ctx.needs_input_grad[0]
-        points_np = points.detach().contiguous().numpy()
-        levels, features = scales.shape[0], table.shape[1]
-        out = np.empty((points_np.shape[0], levels * features), dtype=np.float32)
-        jacobian = np.empty((levels, points_np.shape[0], features, 3) if want_jacobian else (1, 1, 1, 3),
-                            dtype=np.float32)
-        _forward(points_np, table.detach().numpy(), scales.numpy(), resolutions.numpy(), offsets.numpy(),
-                 num_dense, table_size, out, jacobian, want_jacobian)
+        out, jacobian = _forward(points.detach().contiguous().numpy(), table.detach().numpy(), scales.numpy(),
+                                 resolutions.numpy(), offsets.numpy(), num_dense, table_size, want_jacobian)
         ctx.save_for_backward(points, scales, resolutions, offsets)
         ctx.jacobian = jacobian if want_jacobian else None
         ctx.num_dense, ctx.table_size, ctx.table_shape = num_dense, table_size, tuple(table.shape)
@@ -131,14 +201,28 @@ class _FusedLookup(torch.autograd.Function):
     def backward(ctx, grad_out):
         points, scales, resolutions, offsets = ctx.saved_tensors
         want_table, want_points = ctx.needs_input_grad[1], ctx.jacobian is not None
-        grad_table = np.zeros(ctx.table_shape if want_table else (1, ctx.table_shape[1]), dtype=np.float32)
-        grad_points = np.zeros(tuple(points.shape), dtype=np.float32)
+        points_np, scales_np = points.detach().contiguous().numpy(), scales.numpy()
         grad_np = grad_out.detach().to(torch.float32).contiguous().numpy()
-        jacobian = ctx.jacobian if want_points else np.empty((1, 1, 1, 3), dtype=np.float32)
-        _backward(points.detach().contiguous().numpy(), scales.numpy(), resolutions.numpy(), offsets.numpy(),
-                  ctx.num_dense, ctx.table_size, grad_np, grad_table, want_table, jacobian, grad_points, want_points)
-        return (torch.from_numpy(grad_points) if want_points else None,
-                torch.from_numpy(grad_table) if want_table else None, None, None, None, None, None)
+        grad_table = grad_points = None
+        if want_table:
+            offsets_np = offsets.numpy()
+            sizes = np.diff(np.append(offsets_np, ctx.table_shape[0]))
+            table_np = np.empty(ctx.table_shape, dtype=np.float32)  # each level zeroes its own rows
+            resolutions_np = resolutions.numpy()
+            _run_parallel(lambda level: _backward_table_level(points_np, scales_np, resolutions_np, offsets_np,
+                                                              sizes, ctx.num_dense, ctx.table_size, grad_np,
+                                                              table_np, level),
+                          _level_order(scales_np.shape[0], ctx.num_dense))
+            grad_table = torch.from_numpy(table_np)
+        if want_points:
+            points_grad_np = np.empty(tuple(points.shape), dtype=np.float32)
+            count = points_np.shape[0]
+            chunks = max(1, min(get_num_threads(), count // 4096))
+            bounds = [count * k // chunks for k in range(chunks + 1)]
+            _run_parallel(lambda k: _backward_points(scales_np, grad_np, ctx.jacobian, points_grad_np,
+                                                     bounds[k], bounds[k + 1]), list(range(chunks)))
+            grad_points = torch.from_numpy(points_grad_np)
+        return grad_points, grad_table, None, None, None, None, None
 
 
 def fused_lookup(points: torch.Tensor, table: torch.Tensor, scales: torch.Tensor, resolutions: torch.Tensor,
@@ -146,7 +230,6 @@ def fused_lookup(points: torch.Tensor, table: torch.Tensor, scales: torch.Tensor
     """[P, 3] float32 CPU points in [0, 1]³ -> [P, L · F] features (differentiable w.r.t. both)."""
     if torch.is_grad_enabled() and (points.requires_grad or table.requires_grad):
         return _FusedLookup.apply(points, table, scales, resolutions, offsets, num_dense, table_size)
-    out = np.empty((points.shape[0], scales.shape[0] * table.shape[1]), dtype=np.float32)
-    _forward(points.detach().contiguous().numpy(), table.detach().numpy(), scales.numpy(), resolutions.numpy(),
-             offsets.numpy(), num_dense, table_size, out, np.empty((1, 1, 1, 3), dtype=np.float32), False)
+    out, _ = _forward(points.detach().contiguous().numpy(), table.detach().numpy(), scales.numpy(),
+                      resolutions.numpy(), offsets.numpy(), num_dense, table_size, False)
     return torch.from_numpy(out)

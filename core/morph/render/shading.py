@@ -1,4 +1,4 @@
-"""Lambertian shading with a point light near the camera, and the per-step random conditions (thesis §4.3).
+"""Lambertian shading with a random point light, and the per-step random conditions (thesis §4.3).
 
 shading = ambient + diffuse · max(0, n · l̂), l̂ = normalise(light − x_pos), with white light.
 With probability ``textureless_probability`` a step renders the shading alone (textureless),
@@ -14,6 +14,7 @@ from dataclasses import dataclass
 
 import torch
 
+from ..errors import ConfigError
 from ..types import Cameras
 from .config import ShadingConfig
 
@@ -55,18 +56,34 @@ def camera_lights(cameras: Cameras, ambient: float = 0.3, diffuse: float = 0.7) 
     return PointLights(position=cameras.eye_world.clone(), ambient=ambient, diffuse=diffuse)
 
 
-def sample_view_conditions(config: ShadingConfig, cameras: Cameras, generator: torch.Generator) -> ViewConditions:
-    """Draw a step's light (camera + N(0, light_jitter²) per view), textureless coin and background.
+def sample_view_conditions(config: ShadingConfig, cameras: Cameras, generator: torch.Generator,
+                           object_radius: float = 0.5) -> ViewConditions:
+    """Draw a step's light, ambient/diffuse split, textureless coin and background (MVDream-threestudio's law).
 
+    One draw per step, shared by its views (as MVDream-threestudio draws per object): a
+    perturbation n ~ N(0, light_position_perturb²·I) and a distance r ~ U(light_distance_range),
+    both in units of ``object_radius`` (threestudio's scene radius); each view's light sits at
+    ``object_radius · r · normalise(eye / object_radius + n)``. With ``soft_shading`` the diffuse
+    share is U(0, 1) and ambient = 1 − diffuse; otherwise the fixed ``ambient``/``diffuse``.
     Always draws the same number of values from ``generator`` (on the CPU), whatever the coins
-    say, so that the stream of later draws does not depend on them.
+    and switches say, so that the stream of later draws does not depend on them.
     """
-    jitter = torch.randn(cameras.num_views, 3, generator=generator) * config.light_jitter
-    textureless_coin, background_coin = torch.rand(2, generator=generator).tolist()
+    low, high = (float(v) for v in config.light_distance_range)
+    if not 0 < low <= high:
+        raise ConfigError(f"shading.light_distance_range={list(config.light_distance_range)} must be "
+                          f"[low, high] with 0 < low <= high (units of camera.object_radius)")
+    perturbation = torch.randn(3, generator=generator) * float(config.light_position_perturb)
+    distance_draw, share_draw, textureless_coin, background_coin = torch.rand(4, generator=generator).tolist()
     color = torch.rand(3, generator=generator)
     device = cameras.camera_to_world.device
-    light = PointLights(position=cameras.eye_world + jitter.to(device), ambient=config.ambient,
-                        diffuse=config.diffuse)
+    eye = cameras.eye_world / object_radius
+    direction = torch.nn.functional.normalize(eye + perturbation.to(device), dim=-1, eps=1e-12)
+    distance = object_radius * (low + (high - low) * distance_draw)
+    if config.soft_shading:
+        ambient, diffuse = 1.0 - share_draw, share_draw
+    else:
+        ambient, diffuse = float(config.ambient), float(config.diffuse)
+    light = PointLights(position=direction * distance, ambient=ambient, diffuse=diffuse)
     random_background = background_coin < config.random_background_probability
     return ViewConditions(light=light, textureless=textureless_coin < config.textureless_probability,
                           background_color=color.to(device) if random_background else None)

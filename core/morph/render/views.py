@@ -1,6 +1,6 @@
 """``render_views``: the one differentiable frame the engine, previews, turntables and scoring call.
 
-world vertices ─normalise (detached)─► clip ─renderer.rasterize─► triangle ids
+world vertices ─normalise (differentiable)─► clip ─renderer.rasterize─► triangle ids
     ─barycentrics─► positions, normals, uvs ─► albedo · Lambertian shading ─► composite over
     the background ─silhouette antialias─► rgb, alpha
 
@@ -9,6 +9,12 @@ parameters of an albedo or background field. Albedo callables (such as
 :class:`~morph.render.field.AlbedoField`) receive **normalised object coordinates**: world
 positions mapped into the unit cube by :func:`~morph.render.cameras.normalization` of the
 vertices being rendered (per view when the vertices are given per view).
+
+The normalisation passes its gradient, so a render (and its gradient) is exactly invariant to a
+uniform scale and a translation of the shape: an image loss in the normalised frame cannot move
+the coefficients that only size or place the object. A loss whose cameras are fixed in some
+*world-anchored* frame (the reconstruction objective) passes ``frame=(center, scale)``: then
+projection and shading happen in that fixed frame and the object's size and position count.
 """
 
 from __future__ import annotations
@@ -47,7 +53,8 @@ class RenderedViews:
         depth: [V, 1, H, W] view depth in normalised object units (+inf on background).
         raster: the renderer's output; fragments: the covered pixels with their barycentrics.
         textureless: whether shading alone was rendered (no albedo).
-        object_center: [3] or [V, 3] and object_scale: [] or [V] — normalised = (world − center) / scale.
+        object_center: [3] or [V, 3] and object_scale: [] or [V] — normalised = (world − center) / scale
+            (the shape's own normalisation, detached).
     """
 
     rgb: torch.Tensor
@@ -108,7 +115,7 @@ def _background_image(background: Callable[[torch.Tensor], torch.Tensor], camera
     A background field is a smooth function of the direction (a low-degree spherical-harmonics
     encoding), so above ``BACKGROUND_GRID`` pixels it is evaluated on a grid an integer stride
     coarser, with the same cameras, and upsampled bilinearly (pixel centres aligned): at 256² that is 1/16 of the
-    MLP work for a difference far below one 8-bit level (``tests/render/test_frame.py``).
+    MLP work for a difference far below one 8-bit level (``tests/render/test_views.py``).
     """
     views, device = cameras.num_views, cameras.world_to_clip.device
     stride = max(1, min(height, width) // BACKGROUND_GRID)
@@ -170,7 +177,8 @@ def _compose(color: torch.Tensor, background: Background, fragments: Fragments, 
 def render_views(verts_world: torch.Tensor, topology: MeshTopology, cameras: Cameras, renderer: Renderer,
                  resolution: tuple[int, int], albedo: Albedo = None, background: Background = None,
                  light: PointLights | None = None, textureless: bool | None = None, *,
-                 cull_backfaces: bool = False, antialias: bool = True) -> RenderedViews:
+                 cull_backfaces: bool = False, antialias: bool = True,
+                 frame: tuple[torch.Tensor, torch.Tensor] | None = None) -> RenderedViews:
     """Render V views of a mesh, differentiably.
 
     Args:
@@ -188,6 +196,10 @@ def render_views(verts_world: torch.Tensor, topology: MeshTopology, cameras: Cam
         textureless: render the shading alone (the albedo is not evaluated); None = False.
         cull_backfaces: skip clockwise triangles (valid for closed meshes; faster).
         antialias: silhouette-edge antialiasing (gives coverage its gradient).
+        frame: None (cameras and lights live in the shape's own normalised frame: renders are
+            invariant to its scale and position), or a fixed (center [3], scale []) in which
+            they live (world-anchored cameras; the albedo is still queried in the shape's own
+            normalised coordinates).
     """
     height, width = (int(r) for r in resolution)
     verts_world = _check_inputs(verts_world, topology, cameras)
@@ -197,7 +209,9 @@ def render_views(verts_world: torch.Tensor, topology: MeshTopology, cameras: Cam
     verts = verts_world[0] if shared else verts_world
     center, scale = normalization(verts)
     verts_norm = normalize_vertices(verts, center, scale)
-    verts_clip = project_to_clip(verts_norm, cameras.world_to_clip)
+    verts_frame = verts_norm if frame is None else \
+        normalize_vertices(verts, *(torch.as_tensor(v, device=device, dtype=dtype) for v in frame))
+    verts_clip = project_to_clip(verts_frame, cameras.world_to_clip)
     if height != width:  # the cameras' projection is square; widen x so that pixels stay square
         verts_clip = verts_clip * torch.tensor([height / width, 1.0, 1.0, 1.0], dtype=dtype, device=device)
     triangles = topology.triangles.to(device)
@@ -205,15 +219,16 @@ def render_views(verts_world: torch.Tensor, topology: MeshTopology, cameras: Cam
     raster = RasterOutput(triangle_id=raster.triangle_id.to(device), depth=raster.depth.to(device))
     fragments = barycentrics(verts_clip, triangles, raster)
 
-    normals = vertex_normals(verts_norm, triangles)
-    attributes = torch.cat([verts_norm, normals], dim=-1)
-    points, frag_normals = interpolate(attributes, fragments).split(3, dim=-1)
+    normals = vertex_normals(verts_frame, triangles)
+    attributes = [verts_frame, normals] if frame is None else [verts_frame, normals, verts_norm]
+    points, frag_normals, *own = interpolate(torch.cat(attributes, dim=-1), fragments).split(3, dim=-1)
+    albedo_points = own[0] if own else points
     light = light if light is not None else camera_lights(cameras)
     shading = lambertian(frag_normals, points, light.position.to(device, dtype).index_select(0, fragments.view),
                          cameras.eye_world.to(dtype).index_select(0, fragments.view), light.ambient, light.diffuse)
     textureless = bool(textureless)
     color = shading.expand(-1, 3) if textureless or albedo is None else \
-        shading * _albedo_at(albedo, fragments, points)
+        shading * _albedo_at(albedo, fragments, albedo_points)
 
     pairs = None
     if antialias:
@@ -223,4 +238,5 @@ def render_views(verts_world: torch.Tensor, topology: MeshTopology, cameras: Cam
     rgb, alpha = image[..., :3].permute(0, 3, 1, 2).contiguous(), image[..., 3:].permute(0, 3, 1, 2).contiguous()
     return RenderedViews(rgb=rgb, alpha=alpha, mask=raster.mask[:, None],
                          depth=raster.depth[:, None], raster=raster, fragments=fragments,
-                         textureless=textureless, object_center=center, object_scale=scale)
+                         textureless=textureless, object_center=center.detach(),
+                         object_scale=scale.detach())

@@ -9,6 +9,8 @@ so a crash while saving leaves the previous checkpoint intact, and read with
 
 from __future__ import annotations
 
+import errno
+import shutil
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -46,12 +48,43 @@ class Checkpoint:
     random: dict
 
 
+def _tensor_bytes(value) -> int:
+    if isinstance(value, torch.Tensor):
+        return value.numel() * value.element_size()
+    if isinstance(value, dict):
+        return sum(_tensor_bytes(v) for v in value.values())
+    if isinstance(value, (list, tuple)):
+        return sum(_tensor_bytes(v) for v in value)
+    return 0
+
+
+def _disk_full(exc: BaseException) -> bool:
+    """An ENOSPC/EDQUOT ``OSError``, or the ``RuntimeError`` torch.save's zip writer raises for one."""
+    if isinstance(exc, OSError):
+        return exc.errno in (errno.ENOSPC, errno.EDQUOT)
+    return isinstance(exc, RuntimeError) and ("file write failed" in str(exc) or "No space left" in str(exc))
+
+
 def save_checkpoint(folder: str | Path, checkpoint: Checkpoint) -> Path:
+    """Write ``<folder>/checkpoint.pt`` atomically; a full disk is a ``CheckpointError`` saying how much is needed.
+
+    The previous checkpoint survives a failed write (``atomic_path``), so the run resumes from it
+    once there is room.
+    """
     path = Path(folder) / CHECKPOINT_NAME
     payload = {"format": _FORMAT, "version": _VERSION}
     payload.update({key: getattr(checkpoint, key) for key in _KEYS})
-    with atomic_path(path) as tmp:
-        torch.save(payload, tmp)
+    try:
+        with atomic_path(path) as tmp:
+            torch.save(payload, tmp)
+    except (OSError, RuntimeError) as exc:
+        if not _disk_full(exc):
+            raise
+        needed = _tensor_bytes(payload) + (1 << 20)  # tensors plus the pickle and zip overhead
+        free = shutil.disk_usage(path.parent).free
+        raise CheckpointError(f"the disk is full: writing {path} needs about {needed / 1e6:.1f} MB and "
+                              f"{free / 1e6:.1f} MB are free. Free some space, then continue the run with "
+                              f"`morph run --resume -o {path.parent}` (the last checkpoint is intact)") from exc
     return path
 
 

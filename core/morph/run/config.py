@@ -9,41 +9,51 @@ __all__ = ["OptimConfig", "ScheduleConfig", "RunConfig", "RESUMABLE_KEYS"]
 
 @dataclass
 class OptimConfig:
-    iterations: int = 7000
-    lr_coefficients: float = 0.01
-    lr_encoding: float = 0.01
-    lr_mlp: float = 0.001
-    betas: list[float] = field(default_factory=lambda: [0.9, 0.99])
-    eps: float = 1e-15
-    weight_decay: float = 0.01
+    iterations: int = 7000  # optimisation steps
+    lr_coefficients: float = 0.01  # AdamW learning rate of the shape coefficients z
+    lr_encoding: float = 0.01  # learning rate of the hash-grid encodings (albedo and background fields)
+    lr_mlp: float = 0.001  # learning rate of the fields' MLPs
+    betas: list[float] = field(default_factory=lambda: [0.9, 0.99])  # AdamW (beta1, beta2)
+    eps: float = 1e-15  # AdamW epsilon
+    weight_decay: float = 0.01  # AdamW weight decay (pulls z toward 0, the middle of the box)
     clip_box: bool = True  # False: thesis ablation without the AABB
 
 
 @dataclass
 class ScheduleConfig:
-    low_resolution: int = 64
-    high_resolution: int = 256
-    low_resolution_steps: int = 500
+    low_resolution: int = 64  # render side (pixels) of the first low_resolution_steps steps
+    high_resolution: int = 256  # render side (pixels) after that
+    low_resolution_steps: int = 500  # steps rendered at low_resolution
 
 
 @dataclass
 class RunConfig:
-    prompt: str = ""
+    prompt: str = ""  # what to make, e.g. 'an old sea captain'
+    # what the text encoder gets: a format string with {prompt}; "" = the geometric prior's own
+    # (body: "{prompt}, shaved head, wearing a tank top"), "{prompt}" = the prompt as typed
+    prompt_template: str = ""
     objective: str = "sds"  # "sds" (diffusion prior) or "reconstruction" (fit given views)
     reference: str = ""  # reconstruction: folder of reference views + cameras.json
-    seed: int = 0
+    seed: int = 0  # seed of z's initial noise, the cameras and the diffusion noise
     device: str = "auto"  # "auto" | "cpu" | "cuda" | "cuda:N"
     deterministic: str = "auto"  # torch's deterministic kernels: "auto" (CPU only), "on", "off"
+    # CPU threads of torch and numba: 0 = auto (OMP_NUM_THREADS if set, else the CPUs this process may use)
+    threads: int = 0
     output: str = ""  # default: runs/<prompt slug>
-    checkpoint_every: int = 500
+    checkpoint_every: int = 500  # write checkpoint.pt every N steps (0: never), for --resume
     keep_checkpoint: bool = False  # keep checkpoint.pt after the outputs are written (to extend the run later)
-    preview_every: int = 250
+    preview_every: int = 250  # write a preview/ contact sheet every N steps (0: never)
     preview_resolution: int = 128  # side of each view in preview/ contact sheets
-    texture_resolution: int = 1024
+    view_every: int = 50  # `morph run --view`: refresh the live view's shape and albedo bake every N steps
+    view_texture_resolution: int = 128  # texels per UDIM tile of the live view's albedo bake
+    texture_resolution: int = 1024  # texels per side of each baked UDIM texture
     turntable_resolution: int = 256  # side of each view in turntable.png
+    # write the first N shape components as extra morph targets / blend shapes pc1..pcN in
+    # mesh.glb and mesh.usdc (weight 1 adds the box's upper bound to pc_k); 0: none
+    export_shape_keys: int = 0
     # reconstruction objective: "l2" or "l1" on rgb; the mask (alpha) term is weighted by mask_weight
     reconstruction_loss: str = "l2"
-    mask_weight: float = 1.0
+    mask_weight: float = 1.0  # reconstruction objective: weight of the mask (alpha) term
     # give up (RunError) after this many consecutive steps with a non-finite gradient
     max_consecutive_skipped: int = 100
 
@@ -51,4 +61,5 @@ class RunConfig:
 #: keys that may differ between a run and its ``--resume`` without changing its result
 RESUMABLE_KEYS = ("optim.iterations", "run.checkpoint_every", "run.preview_every",
                   "run.preview_resolution", "run.output", "run.max_consecutive_skipped",
-                  "run.texture_resolution", "run.turntable_resolution", "run.keep_checkpoint")
+                  "run.texture_resolution", "run.turntable_resolution", "run.keep_checkpoint",
+                  "run.view_every", "run.view_texture_resolution", "run.export_shape_keys")

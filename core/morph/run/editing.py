@@ -14,8 +14,8 @@ failure never leaves a half-written output.
 * ``render_run``: the turntable contact sheet of a run (front, left, back, right; albedo·shading
   above, shading alone below) through ``morph.render.turntable_sheet``.
 
-``edit_run`` and ``swap_texture`` do not render (that needs a renderer): ``render_run`` on the
-new folder draws its ``turntable.png``.
+``edit_run`` and ``swap_texture`` draw the new folder's ``turntable.png`` with the run's renderer
+(else ``torch``), as a run does.
 """
 
 from __future__ import annotations
@@ -29,13 +29,15 @@ from typing import Mapping
 
 import torch
 
-from ..atomic import atomic_directory
+from ..config_checks import MAX_IMAGE_SIDE
 from ..errors import ConfigError, MorphError, TopologyMismatchError
 from ..export.udim import used_tiles
+from ..owned_folder import replace_folder
 from ..prior import box_inverse
-from .outputs import RunRecord, load_run, rebuild_prior, record_file, write_run_outputs
+from .outputs import RUN_FOLDER, RunRecord, load_run, rebuild_prior, record_file, write_run_outputs
 
-__all__ = ["edit_run", "swap_texture", "render_run", "parse_set_values", "EditResult", "CoefficientChange"]
+__all__ = ["edit_run", "swap_texture", "render_run", "parse_set_values", "EditResult", "CoefficientChange",
+           "MAX_TURNTABLE_SIZE", "check_turntable_size"]
 
 _NAME = re.compile(r"^pc(\d+)$")
 
@@ -123,9 +125,10 @@ def edit_run(run: str | Path | RunRecord, set_values: Mapping[str, float], outpu
     z = box_inverse(coefficients, lower, upper, clip=_clip_box(record))
     provenance = {"edit": {"from": str(record.folder), "set": {c.name: c.after for c in changes}}}
     field_state = _field_state(record)
-    with atomic_directory(output, overwrite=overwrite) as tmp:
+    with replace_folder(output, RUN_FOLDER, overwrite=overwrite) as tmp:
+        sheet = _turntable(record, prior, coefficients, record.textures)
         write_run_outputs(tmp, prior, coefficients, z, record.textures, field_state, record.config, record.lock,
-                          prior_name=record.prior_name, provenance=provenance)
+                          sheet, prior_name=record.prior_name, provenance=provenance)
     return EditResult(Path(output), changes)
 
 
@@ -148,9 +151,10 @@ def swap_texture(a: str | Path | RunRecord, b: str | Path | RunRecord, output: s
                          f"{shape.prior_name!r} uses; is textures/ complete?")
     provenance = {"swap_texture": {"shape_from": str(shape.folder), "textures_from": str(look.folder)}}
     field_state = _field_state(look)
-    with atomic_directory(output, overwrite=overwrite) as tmp:
+    with replace_folder(output, RUN_FOLDER, overwrite=overwrite) as tmp:
+        sheet = _turntable(shape, prior, shape.coefficients, look.textures)
         write_run_outputs(tmp, prior, shape.coefficients, shape.z, look.textures, field_state, shape.config,
-                          shape.lock, prior_name=shape.prior_name, provenance=provenance)
+                          shape.lock, sheet, prior_name=shape.prior_name, provenance=provenance)
     return Path(output)
 
 
@@ -167,28 +171,52 @@ def _renderer(record: RunRecord, name: str | None):
     return cls(cls.Config())
 
 
+#: largest side of one turntable view (the sheet is 4·size × 2·size; 2048 -> 8192 × 4096 pixels)
+MAX_TURNTABLE_SIZE = MAX_IMAGE_SIDE
+
+
+def check_turntable_size(size: int, what: str = "--size") -> int:
+    """``size`` if it is a usable side of one turntable view, else a ``ConfigError`` naming the range."""
+    if not 8 <= int(size) <= MAX_TURNTABLE_SIZE:
+        raise ConfigError(f"{what} {size} is out of range: use 8 to {MAX_TURNTABLE_SIZE} pixels per view (the "
+                          f"sheet is 4 views wide and 2 high)")
+    return int(size)
+
+
+def _turntable(record: RunRecord, prior, coefficients: torch.Tensor, textures: dict, renderer: str | None = None,
+               size: int | None = None):
+    """The turntable sheet (PIL image) of ``coefficients`` [K] with ``textures``, at the run's size by default."""
+    from ..render.turntable import turntable_sheet
+    from ..render.views import TextureAlbedo
+
+    if size is None:
+        section = record.config.get("run") if record.config is not None else None
+        size = int(section.get("turntable_resolution", 256)) if section is not None else 256
+    check_turntable_size(size, "turntable size")
+    with torch.no_grad():
+        verts_world = prior.vertices(coefficients[None].to(prior.bounds[0].device))[0]
+    albedo = TextureAlbedo.from_topology(prior.topology, textures) if textures else None
+    return turntable_sheet(verts_world, prior.topology, _renderer(record, renderer), albedo, size)
+
+
 def render_run(run: str | Path | RunRecord, output: str | Path | None = None, renderer: str | None = None,
                size: int | None = None) -> Path:
     """Render a run's turntable sheet (4·size × 2·size PNG) to ``output`` (default ``RUN/turntable.png``).
 
-    ``size``: side of each view; default the run's ``run.turntable_resolution``, else 256.
-    Writing into the run folder updates its ``run.json`` so the folder stays complete.
+    ``size``: side of each view (8 to ``MAX_TURNTABLE_SIZE``); default the run's
+    ``run.turntable_resolution``, else 256. Writing into the run folder updates its ``run.json``
+    so the folder stays complete.
     """
+    from ..errors import OutputExistsError
     from ..export import write_png
-    from ..render.views import TextureAlbedo
-    from ..render.turntable import turntable_sheet
 
+    if size is not None:
+        check_turntable_size(size)
+    if output is not None and Path(output).is_dir():
+        raise OutputExistsError(f"-o {output} is a folder; name the PNG to write, e.g. -o {Path(output) / 'turntable.png'}")
     record = _load(run)
     prior = rebuild_prior(record)
-    if size is None:
-        section = record.config.get("run") if record.config is not None else None
-        size = int(section.get("turntable_resolution", 256)) if section is not None else 256
-    if size < 8:
-        raise ConfigError(f"turntable size {size} is too small; use at least 8 pixels per view")
-    with torch.no_grad():
-        verts_world = prior.vertices(record.coefficients[None].to(prior.bounds[0].device))[0]
-    albedo = TextureAlbedo.from_topology(prior.topology, record.textures) if record.textures else None
-    sheet = turntable_sheet(verts_world, prior.topology, _renderer(record, renderer), albedo, size)
+    sheet = _turntable(record, prior, record.coefficients, record.textures, renderer, size)
     output = Path(output) if output is not None else record.folder / "turntable.png"
     write_png(output, sheet)
     if output.resolve().parent == record.folder.resolve():

@@ -4,7 +4,7 @@
         ─► steps (log.jsonl, progress, preview/ sheets, checkpoint.pt) ─► bake textures, turntable
         ─► write_run_outputs (OBJ+MTL, textures, GLB, coefficients.json, field.pt, …, run.json last)
 
-Defaults are the thesis recipe (§5.1; see ``morph.run.config`` and DIFFUSION.md). Long runs:
+Defaults are the thesis recipe (§5.1; see ``morph.run.config``, ``morph.sds`` and docs/architecture.md). Long runs:
 
 * a step with a non-finite loss or gradient is skipped and counted, never applied; after
   ``run.max_consecutive_skipped`` skipped steps in a row the run stops with ``RunError``;
@@ -15,17 +15,17 @@ Defaults are the thesis recipe (§5.1; see ``morph.run.config`` and DIFFUSION.md
   the result is bit-identical to a run that was never interrupted; the config must match the
   one the run started with, except the keys in ``RESUMABLE_KEYS`` (e.g. ``optim.iterations``,
   so a finished run kept with ``run.keep_checkpoint=true`` can be extended);
-* an existing run folder is refused unless ``overwrite`` (which deletes only folders holding
-  nothing but run files) or ``resume``.
+* an existing run folder is refused unless ``overwrite`` (which deletes only a folder morph
+  marked as a run folder and holding nothing but run files: ``morph.owned_folder``) or ``resume``.
 """
 
 from __future__ import annotations
 
 import re
-import shutil
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any, Callable, Sequence
 
 import torch
 from omegaconf import DictConfig, OmegaConf
@@ -35,10 +35,12 @@ from ..errors import CheckpointError, ConfigError, OutputExistsError, RunError
 from ..hooks import get_plugin_manager
 from ..render.bake import bake_textures
 from ..render.turntable import turntable_sheet
+from ..threads import configure_threads
 from .checkpoint import CHECKPOINT_NAME, Checkpoint, load_checkpoint, save_checkpoint
 from .config import RESUMABLE_KEYS
 from .interrupt import DeferredInterrupt
-from .outputs import RUN_MARKER, plugins_lock, write_run_outputs
+from ..owned_folder import check_replaceable, mark_folder, remove_owned_folder
+from .outputs import RUN_FOLDER, RUN_MARKER, plugins_lock, write_run_outputs
 from .preview import PREVIEW_FOLDER, write_preview
 from .progress import run_progress
 from .randomness import capture, deterministic_algorithms, restore, wants_determinism
@@ -46,18 +48,19 @@ from .session import PluginFactory, RunSession, build_session, resolve_device
 from .step import optimisation_step
 from .steplog import LOG_NAME, StepLog
 
-__all__ = ["run", "output_folder", "RUN_FILES"]
+__all__ = ["run", "output_folder", "RUN_FILES", "StepObserver"]
 
-#: names a run folder may hold; ``overwrite`` deletes a folder only if it holds nothing else
-RUN_FILES = frozenset({"mesh.obj", "mesh.mtl", "mesh.glb", "textures", PREVIEW_FOLDER, "coefficients.json",
-                       "field.pt", "config.yaml", "plugins.lock.json", "turntable.png", RUN_MARKER, LOG_NAME,
-                       CHECKPOINT_NAME})
+#: ``observer(session, steps_done, record)``, called after every step (see ``run``)
+StepObserver = Callable[[RunSession, int, dict], Any]
+
+#: top-level names a run folder may hold (``outputs.RUN_FOLDER`` is the rule ``--overwrite`` follows)
+RUN_FILES = frozenset(path.split("/")[0] for path in RUN_FOLDER.patterns)
 
 
 def _console():
     from rich.console import Console
 
-    return Console(stderr=True, highlight=False)
+    return Console(stderr=True, highlight=False, markup=False, soft_wrap=True)  # paths and prompts are printed literally
 
 
 def output_folder(config: DictConfig) -> Path:
@@ -90,21 +93,15 @@ def _check_resumable(checkpoint: Checkpoint, config: DictConfig, folder: Path) -
         shown = "; ".join(f"{k}: {before.get(k, '<unset>')!r} -> {now.get(k, '<unset>')!r}" for k in changed[:5])
         more = f" (and {len(changed) - 5} more)" if len(changed) > 5 else ""
         raise ConfigError(f"cannot resume {folder}: its config differs from the one it started with in {shown}{more}. "
-                          f"Resume with the same settings, e.g. `morph run --resume --config {folder / 'config.yaml'}`")
-
-
-def _check_clearable(folder: Path) -> None:
-    if not folder.is_dir():
-        raise OutputExistsError(f"output {folder} exists and is not a folder; choose another -o")
-    foreign = sorted(p.name for p in folder.iterdir() if p.name not in RUN_FILES and not p.name.startswith(".tmp-"))
-    if foreign:
-        raise OutputExistsError(f"output folder {folder} holds files morph did not write ({', '.join(foreign[:5])}); "
-                                f"refusing to delete it for --overwrite — choose another -o")
+                          f"Resume with its own settings: `morph run --resume -o {folder}`")
 
 
 def _plan(folder: Path, config: DictConfig, resume: bool, overwrite: bool) -> tuple[Checkpoint | None, bool]:
     """(checkpoint to resume from or None, whether the folder must be cleared first)."""
     occupied = folder.exists() and (not folder.is_dir() or any(folder.iterdir()))
+    if resume and not occupied:
+        raise CheckpointError(f"nothing to resume: {folder} does not exist (or is empty); check -o, or drop "
+                              f"--resume to start a new run")
     if resume and (folder / CHECKPOINT_NAME).is_file():
         checkpoint = load_checkpoint(folder)
         _check_resumable(checkpoint, config, folder)
@@ -119,7 +116,7 @@ def _plan(folder: Path, config: DictConfig, resume: bool, overwrite: bool) -> tu
         raise OutputExistsError(f"run folder {folder} exists; pass --resume to continue it, --overwrite to start "
                                 f"again, or choose another -o")
     if occupied:
-        _check_clearable(folder)
+        check_replaceable(folder, RUN_FOLDER)
     return None, occupied
 
 
@@ -154,7 +151,8 @@ def _record(step: int, outcome, skipped_total: int, seconds: float) -> dict:
     t = outcome.t[0] if outcome.t and len(set(outcome.t)) == 1 else outcome.t
     return {"step": step, "loss": outcome.loss, "t": t, "grad_norm_uncond": outcome.grad_norm_uncond,
             "grad_norm_cond": outcome.grad_norm_cond, "resolution": outcome.resolution,
-            "skipped": outcome.skipped, "skipped_total": skipped_total, "seconds": round(seconds, 4)}
+            "skipped": outcome.skipped, "skipped_total": skipped_total, "seconds": round(seconds, 4),
+            "sigma_z": [round(v, 6) for v in getattr(outcome, "sigma_z", [])]}
 
 
 def _between_steps(session: RunSession, folder: Path, counters: _Counters) -> None:
@@ -173,14 +171,19 @@ def _between_steps(session: RunSession, folder: Path, counters: _Counters) -> No
         write_preview(session, folder, counters.step, int(run_config.preview_resolution))
 
 
-def _optimise(session: RunSession, folder: Path, counters: _Counters, progress: bool) -> None:
-    """Run the steps from ``counters.step`` to ``optim.iterations``, logging and checkpointing."""
+def _optimise(session: RunSession, folder: Path, counters: _Counters, progress: bool,
+              observers: Sequence[StepObserver] = (), resume_hint: str | None = None) -> None:
+    """Run the steps from ``counters.step`` to ``optim.iterations``, logging and checkpointing.
+
+    ``resume_hint``: the command a Ctrl-C message tells the user to continue with.
+    """
     config = session.config
     total = int(config.optim.iterations)
     hook = get_plugin_manager().hook
     label = (str(config.run.prompt) or str(config.run.objective))[:40]
     notice = lambda: _console().print("stopping after this step (Ctrl-C again to stop now)…")  # noqa: E731
     at_boundary = True
+    hint = resume_hint or f"morph run --resume -o {folder}"
     with StepLog(folder, keep_before=counters.step) as log, \
             run_progress(total, counters.step, label, enabled=progress) as bar, DeferredInterrupt(notice) as interrupt:
         try:
@@ -194,17 +197,22 @@ def _optimise(session: RunSession, folder: Path, counters: _Counters, progress: 
                 record = _record(counters.step - 1, outcome, counters.skipped, time.perf_counter() - began)
                 log.write(record)
                 hook.morph_on_step(step=counters.step - 1, record=record)
+                for observer in observers:
+                    observer(session, counters.step, record)
                 bar.update(counters.step, None if outcome.skipped else outcome.loss, counters.skipped)
                 _between_steps(session, folder, counters)
         except KeyboardInterrupt:
             if at_boundary:
                 path = _save(session, folder, counters)
                 _console().print(f"interrupted after step {counters.step}/{total}; checkpoint {path}. "
-                                 f"Continue with: morph run --resume -o {folder} (same settings)")
+                                 f"Continue with: {hint}")
             else:
                 _console().print(f"stopped in the middle of step {counters.step + 1}/{total}; resume from the "
-                                 f"last checkpoint with: morph run --resume -o {folder}")
+                                 f"last checkpoint with: {hint}")
             raise
+    every = int(config.run.preview_every)
+    if 0 < total < every:  # a run shorter than the preview interval still gets one sheet, of its end
+        write_preview(session, folder, total, int(config.run.preview_resolution))
     _save(session, folder, counters)
 
 
@@ -221,15 +229,38 @@ def _finish(session: RunSession, folder: Path) -> Path:
                             size=int(config.run.turntable_resolution))
     field_state = {key: value.detach().cpu() for key, value in state.field.state_dict().items()}
     return write_run_outputs(folder, session.prior, coefficients[0].cpu(), state.z[0].detach().cpu(), textures,
-                             field_state, config, plugins_lock(config), sheet, prior_name=str(config.geometry.name))
+                             field_state, config, plugins_lock(config), sheet, prior_name=str(config.geometry.name),
+                             provenance=_prompts_sent(session) or None)
+
+
+def _prompts_sent(session: RunSession) -> dict:
+    """The texts the diffusion prior was given (empty for objectives without text)."""
+    conditioning = getattr(session.objective, "conditioning", None)
+    return conditioning.sent() if conditioning is not None else {}
+
+
+def _announce_prompts(session: RunSession) -> None:
+    """Print, literally (no rich markup), what the text encoder gets: the templated prompt and the negative."""
+    sent = _prompts_sent(session)
+    if not sent:
+        return
+    console = _console()
+    console.print(f"prompt sent: {sent['prompt_sent']}", markup=False, soft_wrap=True)
+    console.print(f"negative prompt sent: {sent['negative_prompt_sent']}", markup=False, soft_wrap=True)
+    for direction, text in sent.get("view_prompts_sent", {}).items():
+        console.print(f"  {direction} views: {text}", markup=False, soft_wrap=True)
 
 
 def run(config: DictConfig, resume: bool = False, overwrite: bool = False, progress: bool = True,
-        plugin_factory: PluginFactory | None = None) -> Path:
+        plugin_factory: PluginFactory | None = None, observers: Sequence[StepObserver] = (),
+        resume_hint: str | None = None) -> Path:
     """Run the optimisation described by ``config`` (a resolved config) and return the run folder.
 
     ``plugin_factory(config, section)`` replaces :func:`morph.config.create_plugin` (e.g. a cache
     that keeps loaded weights between the runs of one batch worker).
+    ``observers``: each is called after every step as ``observer(session, steps_done, record)``
+    (``record``: the step's ``log.jsonl`` line), e.g. the live view of ``morph run --view``.
+    ``resume_hint``: the command a Ctrl-C message names (default ``morph run --resume -o FOLDER``).
 
     Raises ``OutputExistsError`` for an existing folder without ``resume``/``overwrite``,
     ``CheckpointError``/``ConfigError`` when a resume is impossible, ``RunError`` when every step
@@ -238,10 +269,13 @@ def run(config: DictConfig, resume: bool = False, overwrite: bool = False, progr
     folder = output_folder(config)
     deterministic = wants_determinism(str(config.run.deterministic), resolve_device(str(config.run.device)))
     checkpoint, clear = _plan(folder, config, resume, overwrite)
+    configure_threads(int(config.run.threads))
     session = build_session(config, plugin_factory)
+    if progress:
+        _announce_prompts(session)
     if clear:
-        shutil.rmtree(folder) if folder.is_dir() else folder.unlink()
-    folder.mkdir(parents=True, exist_ok=True)
+        remove_owned_folder(folder, RUN_FOLDER)
+    mark_folder(folder, RUN_FOLDER)  # first, so that a half-written run can be replaced with --overwrite
     write_text(folder / "config.yaml", OmegaConf.to_yaml(config, resolve=True))
     write_json(folder / "plugins.lock.json", plugins_lock(config))
     if checkpoint is not None:
@@ -249,7 +283,7 @@ def run(config: DictConfig, resume: bool = False, overwrite: bool = False, progr
         restore(session.generators, checkpoint.random)
     counters = _Counters.from_checkpoint(checkpoint)
     with deterministic_algorithms(deterministic):
-        _optimise(session, folder, counters, progress)
+        _optimise(session, folder, counters, progress, observers, resume_hint)
         _finish(session, folder)
     if not bool(config.run.keep_checkpoint):
         (folder / CHECKPOINT_NAME).unlink(missing_ok=True)

@@ -1,10 +1,13 @@
 """The run folder: every output of a run, each file written atomically, ``run.json`` last.
 
-Layout (ARCHITECTURE.md, "Output of a run")::
+Layout (docs/architecture.md; the README lists every file)::
 
     mesh.obj, mesh.mtl          source polygons (quads kept), UDIM UVs, one material per tile
     textures/albedo.<UDIM>.png  baked albedo, one PNG per tile
     mesh.glb                    triangulated, skinned (joints for this shape), morph targets
+    mesh.usdc                   USD: source polygons, UDIM GeomSubsets + UsdPreviewSurface,
+                                UsdSkel skeleton for this shape and blend shapes
+                                (``run.export_shape_keys`` = N adds pc1..pcN to GLB and USD)
     coefficients.json           prior name + version, K, σ(z) per component (pc1..pcK), bounds, z
     field.pt                    albedo field state_dict (textures can be re-baked)
     config.yaml                 the fully resolved configuration
@@ -22,7 +25,6 @@ coefficients may then give a different mesh.
 
 from __future__ import annotations
 
-import hashlib
 import json
 import math
 import warnings
@@ -35,17 +37,29 @@ import numpy as np
 import torch
 
 from ..atomic import atomic_path, write_bytes, write_json, write_text
+from ..digest import file_sha256
 from ..errors import MorphError, TopologyMismatchError
 from ..export import encode_png, read_png, texture_filename, write_glb, write_obj
+from ..export.shape_keys import component_shape_keys
 from ..export.udim import as_numpy, used_tiles
+from ..export.usd import write_usd
+from ..owned_folder import MARKER_NAME, FolderKind, mark_folder
 
 __all__ = ["write_run_outputs", "load_run", "rebuild_prior", "RunRecord", "plugins_lock", "prior_joints", "record_file",
-           "component_names", "is_complete", "RUN_MARKER", "RUN_FORMAT", "RUN_FORMAT_VERSION"]
+           "component_names", "is_complete", "verify_hashes", "RUN_MARKER", "RUN_FORMAT", "RUN_FORMAT_VERSION",
+           "RUN_FOLDER"]
 
 RUN_MARKER = "run.json"
 RUN_FORMAT = "morph-run"
 RUN_FORMAT_VERSION = 1
 _COEFFICIENTS_FORMAT = "morph-coefficients"
+
+#: every file a run (or ``morph edit`` / ``swap-texture``) writes; ``--overwrite`` deletes nothing else
+RUN_FOLDER = FolderKind(
+    "run", ("mesh.obj", "mesh.mtl", "mesh.glb", "mesh.usdc", "textures/albedo.*.png", "preview/step_*.png", "coefficients.json",
+            "field.pt", "config.yaml", "plugins.lock.json", "turntable.png", RUN_MARKER, "log.jsonl",
+            "checkpoint.pt"),
+    legacy_proof="config.yaml", what="run folder")
 
 
 def component_names(count: int) -> list[str]:
@@ -55,9 +69,9 @@ def component_names(count: int) -> list[str]:
 
 def prior_joints(prior: Any, coefficients: torch.Tensor) -> torch.Tensor | None:
     """[J, 3] joints of ``prior`` for coefficients [K], or None for an unrigged prior."""
-    if not prior.topology.is_rigged or not callable(getattr(prior, "joints", None)):
-        return None
-    if getattr(prior, "is_rigged", True) is False:
+    from ..protocols import is_rigged
+
+    if not is_rigged(prior):
         return None
     with torch.no_grad():
         return prior.joints(coefficients[None])[0]
@@ -88,12 +102,10 @@ def _coefficients_document(prior_name: str, prior: Any, coefficients: torch.Tens
             "z": dict(zip(names, _short(z)))}
 
 
-def _sha256(path: Path) -> str:
-    digest = hashlib.sha256()
-    with open(path, "rb") as handle:
-        for chunk in iter(lambda: handle.read(1 << 20), b""):
-            digest.update(chunk)
-    return digest.hexdigest()
+def _shape_key_count(config: Any | None) -> int:
+    """``run.export_shape_keys`` of a run's config (0 without a config, or for configs older than the key)."""
+    section = config.get("run") if config is not None else None
+    return int(section.get("export_shape_keys", 0) or 0) if section is not None else 0
 
 
 def write_run_outputs(folder: str | Path, prior: Any, coefficients: Any, z: Any,
@@ -134,15 +146,20 @@ def write_run_outputs(folder: str | Path, prior: Any, coefficients: Any, z: Any,
     with torch.no_grad():
         verts_world = prior.vertices(coefficients[None].to(device))[0]
     joints_world = prior_joints(prior, coefficients.to(device))
+    shape_keys = component_shape_keys(prior, _shape_key_count(config))
 
-    folder.mkdir(parents=True, exist_ok=True)
+    if not (folder / MARKER_NAME).is_file():
+        mark_folder(folder, RUN_FOLDER)  # first: the folder is morph's, so --overwrite may replace it
     (folder / RUN_MARKER).unlink(missing_ok=True)
     written = []
     for tile, png in pngs.items():
         written.append(write_bytes(folder / "textures" / texture_filename(tile), png))
     written += write_obj(folder / "mesh.obj", verts_world, topology)
     written.append(write_glb(folder / "mesh.glb", verts_world, topology, pngs or None, joints_world,
-                             name=prior_name))
+                             name=prior_name, shape_keys=shape_keys))
+    usd_textures = {tile: f"./textures/{texture_filename(tile)}" for tile in pngs} or None
+    written.append(write_usd(folder / "mesh.usdc", verts_world, topology, usd_textures, joints_world,
+                             shape_keys=shape_keys, name=prior_name))
     written.append(write_json(folder / "coefficients.json", _coefficients_document(prior_name, prior, coefficients, z)))
     if field_state_dict is not None:
         with atomic_path(folder / "field.pt") as tmp:
@@ -161,7 +178,7 @@ def write_run_outputs(folder: str | Path, prior: Any, coefficients: Any, z: Any,
     manifest = {"format": RUN_FORMAT, "format_version": RUN_FORMAT_VERSION, "status": "complete",
                 "created": datetime.now(timezone.utc).isoformat(timespec="seconds"), "morph_version": __version__,
                 "prior": {"name": prior_name, "version": str(getattr(prior, "version", ""))},
-                "files": {p.relative_to(folder).as_posix(): {"bytes": p.stat().st_size, "sha256": _sha256(p)}
+                "files": {p.relative_to(folder).as_posix(): {"bytes": p.stat().st_size, "sha256": file_sha256(p)}
                           for p in written}}
     if provenance:
         manifest["provenance"] = provenance
@@ -182,7 +199,7 @@ def record_file(folder: str | Path, relative: str) -> None:
     manifest = _read_json(marker, "the completion marker")
     path = folder / relative
     manifest.setdefault("files", {})[Path(relative).as_posix()] = {"bytes": path.stat().st_size,
-                                                                   "sha256": _sha256(path)}
+                                                                   "sha256": file_sha256(path)}
     write_json(marker, manifest)
 
 
@@ -257,11 +274,10 @@ def load_run(folder: str | Path, require_complete: bool = True) -> RunRecord:
         if manifest.get("format") != RUN_FORMAT or manifest.get("status") != "complete":
             raise MorphError(f"{folder / RUN_MARKER} is not a complete morph run marker "
                              f"(format={manifest.get('format')!r}, status={manifest.get('status')!r})")
-        for name, facts in manifest.get("files", {}).items():
-            path = folder / name
-            if not path.is_file() or path.stat().st_size != facts.get("bytes"):
-                raise MorphError(f"run folder {folder}: {name} is missing or has changed size since the run "
-                                 f"finished; re-create the folder (e.g. `morph edit` from a good copy)")
+        damaged = verify_hashes(folder, manifest)
+        if damaged:
+            raise MorphError(f"run folder {folder}: {damaged} since the run finished; re-create the folder "
+                             f"(e.g. `morph edit` from a good copy)")
     path = folder / "coefficients.json"
     name, version, (coefficients, z, lower, upper) = _parse_coefficients(path, _read_json(path, "shape"))
     textures = {}
@@ -341,11 +357,25 @@ def plugins_lock(config: Any) -> dict:
             "plugins": plugins}
 
 
+def verify_hashes(folder: str | Path, manifest: dict) -> str | None:
+    """What is wrong with the files ``run.json`` lists (missing, other size, other SHA-256), or None."""
+    for name, facts in (manifest.get("files") or {}).items():
+        facts = facts if isinstance(facts, dict) else {}
+        path = Path(folder) / name
+        if not path.is_file():
+            return f"{name} is missing"
+        if path.stat().st_size != facts.get("bytes"):
+            return f"{name} has changed size"
+        if "sha256" in facts and file_sha256(path) != facts["sha256"]:
+            return f"{name} has changed (its SHA-256 differs from run.json's)"
+    return None
+
+
 def is_complete(folder: str | Path) -> bool:
-    """True when ``run.json`` says complete and every file it lists exists with its recorded size.
+    """True when ``run.json`` says complete and every file it lists exists with its recorded size and hash.
 
     A folder left by a killed run never looks done, and neither does one whose files were
-    truncated or deleted afterwards. Sizes only, not hashes: batch re-runs check every row.
+    truncated, edited or deleted afterwards.
     """
     marker = Path(folder) / RUN_MARKER
     try:
@@ -354,8 +384,4 @@ def is_complete(folder: str | Path) -> bool:
         return False
     if not isinstance(manifest, dict) or manifest.get("format") != RUN_FORMAT or manifest.get("status") != "complete":
         return False
-    for name, facts in (manifest.get("files") or {}).items():
-        path = Path(folder) / name
-        if not path.is_file() or path.stat().st_size != (facts or {}).get("bytes"):
-            return False
-    return True
+    return verify_hashes(folder, manifest) is None

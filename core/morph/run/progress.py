@@ -29,6 +29,7 @@ def run_progress(total: int, start: int, description: str, enabled: bool = True)
         yield _NoBar()
         return
     from rich.console import Console
+    from rich.markup import escape
     from rich.progress import (BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn,
                                TimeRemainingColumn)
 
@@ -36,5 +37,6 @@ def run_progress(total: int, start: int, description: str, enabled: bool = True)
                TextColumn("loss {task.fields[loss]}"), TextColumn("skipped {task.fields[skipped]}"),
                TimeElapsedColumn(), TextColumn("ETA"), TimeRemainingColumn(), TextColumn("{task.fields[note]}"))
     with Progress(*columns, console=Console(stderr=True), transient=False) as progress:
-        task = progress.add_task(description, total=total, completed=start, loss="–", skipped=0, note="")
+        # the description is the user's prompt: escaped, so "[/]" in it prints literally
+        task = progress.add_task(escape(description), total=total, completed=start, loss="–", skipped=0, note="")
         yield _Bar(progress, task)

@@ -13,9 +13,10 @@ A reference folder (written by :func:`write_reference`) holds::
 
 Cameras are stored in the normalised frame of the *reference* shape, and that frame stays fixed
 during the fit: otherwise normalising each step's shape would hide its size and position.
-:func:`render_views` normalises the shape it is given, so every step the cameras and lights are
-re-expressed in the current shape's normalised frame (:func:`reframe`); a similarity transform
-changes neither the projected image nor the Lambertian shading.
+:func:`render_views` renders in that fixed frame (``StepViews.frame``) while the albedo field
+is still queried in the current shape's own normalised coordinates; :func:`reframe` re-expresses
+cameras and lights in another normalised frame (a similarity transform changes neither the
+projected image nor the Lambertian shading).
 
 Loss per step over all V views: ``mean((rgb − rgb_ref)²)`` (or ``|·|`` with
 ``run.reconstruction_loss=l1``) ``+ run.mask_weight · mean((alpha − alpha_ref)²)``.
@@ -205,11 +206,11 @@ class ReconstructionObjective:
 
     def views(self, step: int, generators: RunGenerators, verts_world: torch.Tensor) -> StepViews:
         reference = self.reference
-        cameras, light = reframe(reference.cameras, reference.light, (reference.center, reference.scale),
-                                 normalization(verts_world))
-        return StepViews(cameras=cameras, resolution=reference.resolution,
-                         conditions=ViewConditions(light=light, textureless=False,
-                                                   background_color=reference.background))
+        # the reference frame stays fixed, so the fit sees the shape's size and position
+        return StepViews(cameras=reference.cameras, resolution=reference.resolution,
+                         conditions=ViewConditions(light=reference.light, textureless=False,
+                                                   background_color=reference.background),
+                         frame=(reference.center, reference.scale))
 
     def loss(self, rendered, views: StepViews, step: int, generators: RunGenerators) -> StepLoss:
         difference = rendered.rgb - self.reference.rgb

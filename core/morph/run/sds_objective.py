@@ -26,6 +26,7 @@ from ..render.cameras import sample_cameras
 from ..render.shading import ViewConditions, sample_view_conditions
 from ..sds.distillation import score_distillation
 from ..types import Cameras
+from .prompts import PromptConditioning, templated_prompt
 from .randomness import RunGenerators
 
 __all__ = ["StepViews", "StepLoss", "SDSObjective", "scheduled_resolution", "templated_prompt"]
@@ -39,36 +40,33 @@ class StepViews:
         cameras: V cameras in normalised object coordinates of the shape being rendered.
         resolution: render side in pixels (square renders).
         conditions: light, textureless coin and background colour (None: the background field).
+        frame: None when the cameras live in the rendered shape's own normalised frame (renders
+            invariant to its size and position: SDS), or the fixed (center [3], scale []) they live
+            in (world-anchored cameras: reconstruction); see ``render_views``.
     """
 
     cameras: Cameras
     resolution: int
     conditions: ViewConditions
+    frame: tuple[torch.Tensor, torch.Tensor] | None = None
 
 
 @dataclass(frozen=True, eq=False)
 class StepLoss:
-    """loss: scalar tensor to minimise; t: timestep per object (empty when not diffusion-based);
-    grad_norm_uncond / grad_norm_cond: the two SDS gradient parts (None otherwise)."""
+    """loss: scalar tensor to minimise; t: timestep per object ([objects] int64 tensor, or an
+    empty list when not diffusion-based); grad_norm_uncond / grad_norm_cond: the two SDS gradient
+    parts (0-dim tensors; None otherwise). Tensors stay on the device: the step reads every
+    logged number in one transfer (plain Python numbers are accepted too)."""
 
     loss: torch.Tensor
-    t: list[int]
-    grad_norm_uncond: float | None = None
-    grad_norm_cond: float | None = None
+    t: torch.Tensor | list[int]
+    grad_norm_uncond: torch.Tensor | float | None = None
+    grad_norm_cond: torch.Tensor | float | None = None
 
 
 def scheduled_resolution(step: int, schedule) -> int:
     """Render side at ``step``: ``low_resolution`` for the first ``low_resolution_steps`` steps, then high."""
     return int(schedule.low_resolution if step < schedule.low_resolution_steps else schedule.high_resolution)
-
-
-def templated_prompt(template: str, prompt: str) -> str:
-    """The prior's ``prompt_template`` (e.g. ``"{prompt}, wearing a tank top"``) filled with the prompt."""
-    try:
-        return template.format(prompt=prompt)
-    except (KeyError, IndexError, ValueError) as exc:
-        raise ConfigError(f"the prior's prompt_template {template!r} is not a format string with only "
-                          f"{{prompt}} in it ({exc}); fix the prior plugin") from exc
 
 
 class SDSObjective:
@@ -97,20 +95,24 @@ class SDSObjective:
             raise ConfigError(f"camera.num_views={views} is not a whole number of {diffusion.num_views}-view "
                               f"groups for diffusion prior {type(diffusion).__name__}; "
                               f"set camera.num_views={diffusion.num_views}")
-        self.embedding = diffusion.encode_prompt(prompt, self.sds_config.negative_prompt)
+        # every text (and, for single-view priors, each view direction's) is encoded once, here
+        self.conditioning = PromptConditioning(diffusion, prompt, self.sds_config.negative_prompt, self.sds_config)
+        self.embedding = self.conditioning.embedding
 
     def views(self, step: int, generators: RunGenerators, verts_world: torch.Tensor) -> StepViews:
         cameras = sample_cameras(self.camera_config, generators.views, self.device)
-        conditions = sample_view_conditions(self.shading_config, cameras, generators.views)
+        conditions = sample_view_conditions(self.shading_config, cameras, generators.views,
+                                            self.camera_config.object_radius)
         return StepViews(cameras=cameras, resolution=scheduled_resolution(step, self.schedule),
                          conditions=conditions)
 
     def loss(self, rendered, views: StepViews, step: int, generators: RunGenerators) -> StepLoss:
         cameras = views.cameras if int(self.diffusion.num_views) > 1 else None
-        result = score_distillation(self.diffusion, rendered.rgb, self.embedding, cameras, step,
+        embedding = self.conditioning.embedding_for(views.cameras)
+        result = score_distillation(self.diffusion, rendered.rgb, embedding, cameras, step,
                                     self.sds_config, generators.noise)
         per_object = result.t.reshape(-1, int(self.diffusion.num_views))[:, 0]
-        return StepLoss(loss=result.loss, t=[int(v) for v in per_object.tolist()],
+        return StepLoss(loss=result.loss, t=per_object,
                         grad_norm_uncond=result.grad_norm_uncond, grad_norm_cond=result.grad_norm_cond)
 
 

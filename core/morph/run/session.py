@@ -67,7 +67,11 @@ def _build_objective(config: DictConfig, plugin_config: DictConfig, prior, devic
         if not str(config.run.prompt).strip():
             raise ConfigError("run.prompt is empty; say what to make with --prompt 'an old sea captain'")
         diffusion = plugin_factory(plugin_config, "diffusion")
-        prompt = templated_prompt(getattr(prior, "prompt_template", "{prompt}"), str(config.run.prompt))
+        template = str(config.run.get("prompt_template", "") or "")
+        if template:
+            prompt = templated_prompt(template, str(config.run.prompt), key="run.prompt_template")
+        else:
+            prompt = templated_prompt(getattr(prior, "prompt_template", "{prompt}"), str(config.run.prompt))
         return SDSObjective(diffusion, prompt, config, device)
     if kind == "reconstruction":
         from .reconstruction import ReconstructionObjective, load_reference
@@ -76,6 +80,18 @@ def _build_objective(config: DictConfig, plugin_config: DictConfig, prior, devic
             raise ConfigError("run.objective=reconstruction needs run.reference=FOLDER (views + cameras.json)")
         return ReconstructionObjective(load_reference(config.run.reference), config, device)
     raise ConfigError(f"run.objective={kind!r} is not one of {', '.join(OBJECTIVES)}")
+
+
+def _locate_weights(config: DictConfig) -> None:
+    """Call the diffusion plugin's optional ``locate_weights(config)`` (cheap: finds files, reads none)."""
+    from ..config import plugin_config
+    from ..registry import get_plugin_class
+
+    if config.run.objective != "sds" or "diffusion" not in config:
+        return
+    locate = getattr(get_plugin_class("diffusion", config.diffusion.name), "locate_weights", None)
+    if callable(locate):
+        locate(plugin_config(config, "diffusion"))
 
 
 def build_session(config: DictConfig, plugin_factory: PluginFactory | None = None) -> RunSession:
@@ -89,6 +105,7 @@ def build_session(config: DictConfig, plugin_factory: PluginFactory | None = Non
     seed = int(config.run.seed)
     seed_everything(seed)
     plugin_config = _plugin_config(config, device)
+    _locate_weights(plugin_config)  # a missing model fails now, not after the prior was built
     prior = plugin_factory(plugin_config, "geometry")
     if callable(getattr(prior, "to", None)):
         prior = prior.to(device) or prior

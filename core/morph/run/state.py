@@ -68,13 +68,32 @@ class RunState:
     def zero_grad(self) -> None:
         self.optimizer.zero_grad(set_to_none=True)
 
-    def gradients_finite(self) -> bool:
-        """True when every gradient entry is finite (a sum is finite only if all its terms are)."""
-        sums = [p.grad.sum() for p in self.parameters() if p.grad is not None]
-        return bool(torch.isfinite(torch.stack(sums)).all()) if sums else True
+    def finite(self, loss: torch.Tensor) -> torch.Tensor:
+        """0-dim bool tensor: the loss and every gradient entry are finite (a sum is finite only if
+        all its terms are). Stays on the device: reading it would wait for the GPU."""
+        sums = [loss.detach().float().reshape(())] + [p.grad.sum().float() for p in self.parameters()
+                                                       if p.grad is not None]
+        return torch.isfinite(torch.stack(sums)).all()
 
-    def step(self) -> None:
-        self.optimizer.step()
+    def step_if_finite(self, loss: torch.Tensor) -> torch.Tensor:
+        """Apply one AdamW update unless the loss or a gradient is non-finite; drop the gradients.
+
+        Returns the 0-dim bool finiteness flag. The fused AdamW (CPU and CUDA) takes the flag as
+        ``found_inf`` — the mechanism ``torch.amp.GradScaler`` uses — and skips the update, the
+        moments and the step count where it is set, so no host sync decides the branch. Other
+        devices (no fused kernel) read the flag on the host.
+        """
+        finite = self.finite(loss)
+        if self.optimizer.defaults.get("fused"):
+            self.optimizer.found_inf = (~finite).to(torch.float32)
+            try:
+                self.optimizer.step()
+            finally:
+                del self.optimizer.found_inf
+        elif bool(finite):
+            self.optimizer.step()
+        self.zero_grad()
+        return finite
 
     def group_learning_rates(self) -> dict[str, float]:
         return {g["name"]: g["lr"] for g in self.optimizer.param_groups}

@@ -1,23 +1,24 @@
-"""One optimisation step, and a stopwatch that splits its time into stages (for ``morph bench run``).
+"""One optimisation step, written so that it waits for the device at most once.
 
     z ─σ_AABB─► coeffs ─prior─► verts ─render_views (albedo field, shading, background)─► rgb
-      ─objective (SDS or reconstruction)─► loss ─backward─► finite? ─AdamW─► z, fields
+      ─objective (SDS or reconstruction)─► loss ─backward─► finite? ─AdamW (masked)─► z, fields
+      ─► one host transfer: loss, finite flag, gradient norms, timesteps ─► StepOutcome
 
-A step whose loss or any gradient entry is non-finite is *skipped*: the gradients are dropped
-and the optimiser does not move, so nothing non-finite ever reaches the state or the outputs.
-Stages timed: ``prior``, ``render`` (rasterize, barycentrics, shading, antialias; without the
-field), ``field`` (albedo and background field evaluations inside the render), ``objective``
-(the diffusion model's VAE and UNet for SDS), ``objective_backward`` (backward from the loss
-to the renders: the VAE encoder and the resize), ``backward`` (the rest: renders to z and the
-fields) and ``optimizer`` (finiteness check and AdamW).
+A step whose loss or any gradient entry is non-finite is *skipped*: the optimiser does not move
+(AdamW's fused kernel takes the finiteness flag as a tensor, ``found_inf``, and leaves the
+parameters, its moments and its step count alone where it is set), and the gradients are
+dropped, so nothing non-finite ever reaches the state or the outputs. No Python value is read
+from a tensor before the end of the step: the numbers the log needs are gathered into one
+tensor and copied to the host once, so a GPU step runs ahead of the host until that point
+(the rasterizer's own data-dependent shapes aside; ``morph bench`` counts them).
+
+Per-stage timing (``morph bench run``) is not done here: :mod:`morph.bench.stages` wraps the
+session's components (prior, fields, objective, state) with timed proxies and calls this step.
 """
 
 from __future__ import annotations
 
-import contextlib
-import time
-from dataclasses import dataclass
-from typing import Callable, Iterator
+from dataclasses import dataclass, field
 
 import torch
 
@@ -25,63 +26,7 @@ from ..errors import RunError
 from ..render.views import render_views
 from .session import RunSession
 
-__all__ = ["Stopwatch", "StepOutcome", "optimisation_step"]
-
-
-class Stopwatch:
-    """Exclusive wall time per named stage; nested stages are subtracted from their parent.
-
-    ``enabled=False`` makes every stage free (the engine's normal mode); ``synchronize`` waits for
-    CUDA at stage boundaries so GPU time lands in the right stage.
-    """
-
-    def __init__(self, enabled: bool = True, synchronize: bool = False) -> None:
-        self.enabled, self.synchronize = enabled, synchronize
-        self.totals: dict[str, float] = {}
-        self._stack: list[list] = []
-
-    def _sync(self) -> None:
-        if self.synchronize and torch.cuda.is_available():
-            torch.cuda.synchronize()
-
-    @contextlib.contextmanager
-    def stage(self, name: str) -> Iterator[None]:
-        if not self.enabled:
-            yield
-            return
-        self._sync()
-        frame = [name, time.perf_counter(), 0.0]  # name, start, time spent in nested stages
-        self._stack.append(frame)
-        try:
-            yield
-        finally:
-            self._sync()
-            self._stack.pop()
-            elapsed = time.perf_counter() - frame[1]
-            self.totals[name] = self.totals.get(name, 0.0) + elapsed - frame[2]
-            if self._stack:
-                self._stack[-1][2] += elapsed
-
-    def charge(self, name: str, seconds: float) -> None:
-        """Move ``seconds`` of the current stage to stage ``name`` (for times measured inside it)."""
-        if not self.enabled:
-            return
-        self.totals[name] = self.totals.get(name, 0.0) + seconds
-        if self._stack:
-            self._stack[-1][2] += seconds
-
-    def timed(self, name: str, fn: Callable) -> Callable:
-        """``fn`` wrapped so that each call is timed as stage ``name``."""
-        if not self.enabled:
-            return fn
-
-        def wrapper(*args, **kwargs):
-            with self.stage(name):
-                return fn(*args, **kwargs)
-        return wrapper
-
-    def reset(self) -> None:
-        self.totals.clear()
+__all__ = ["StepOutcome", "optimisation_step"]
 
 
 @dataclass
@@ -94,46 +39,64 @@ class StepOutcome:
     grad_norm_cond: float | None
     resolution: int
     skipped: bool
+    #: σ(z) of the first ``LOGGED_COMPONENTS`` components after the step: where each coefficient
+    #: sits in its box (0 = lower edge, 1 = upper edge), to watch for drift
+    sigma_z: list[float] = field(default_factory=list)
 
 
-_NO_STOPWATCH = Stopwatch(enabled=False)
+#: how many leading components' σ(z) each step record carries
+LOGGED_COMPONENTS = 5
 
 
-def optimisation_step(session: RunSession, step: int, stopwatch: Stopwatch = _NO_STOPWATCH) -> StepOutcome:
+def optimisation_step(session: RunSession, step: int) -> StepOutcome:
     """Render, score, backpropagate and (when every gradient is finite) apply one AdamW update."""
     state = session.state
     state.zero_grad()
-    with stopwatch.stage("prior"):
-        verts_world = session.prior_vertices(state.coefficients())
+    verts_world = session.prior_vertices(state.coefficients())
     views = session.objective.views(step, session.generators, verts_world.detach())
     conditions = views.conditions
-    if conditions.background_color is not None:
-        background = conditions.background_color
-    else:
-        background = stopwatch.timed("field", state.background)
-    with stopwatch.stage("render"):
-        rendered = render_views(verts_world, session.prior.topology, views.cameras, session.renderer,
-                                (views.resolution, views.resolution), albedo=stopwatch.timed("field", state.field),
-                                background=background, light=conditions.light, textureless=conditions.textureless,
-                                cull_backfaces=session.cull_backfaces)
-    with stopwatch.stage("objective"):
-        result = session.objective.loss(rendered, views, step, session.generators)
-    with stopwatch.stage("backward"):
-        if stopwatch.enabled and rendered.rgb.requires_grad:
-            began = time.perf_counter()
-            rendered.rgb.register_hook(lambda grad: stopwatch.charge("objective_backward",
-                                                                     time.perf_counter() - began))
-        try:
-            result.loss.backward()
-        except torch.OutOfMemoryError as exc:  # the VAE/UNet backward is the usual peak
-            raise RunError(
-                "CUDA out of memory in the backward pass. To lower memory: diffusion.gradient_checkpointing=true "
-                "(recomputes the VAE encoder), diffusion.dtype=fp16, or a smaller schedule.high_resolution") from exc
-    with stopwatch.stage("optimizer"):
-        finite = bool(torch.isfinite(result.loss.detach())) and state.gradients_finite()
-        if finite:
-            state.step()
-        else:
-            state.zero_grad()
-    return StepOutcome(loss=float(result.loss.detach()), t=result.t, grad_norm_uncond=result.grad_norm_uncond,
-                       grad_norm_cond=result.grad_norm_cond, resolution=views.resolution, skipped=not finite)
+    background = conditions.background_color if conditions.background_color is not None else state.background
+    rendered = render_views(verts_world, session.prior.topology, views.cameras, session.renderer,
+                            (views.resolution, views.resolution), albedo=state.field, background=background,
+                            light=conditions.light, textureless=conditions.textureless,
+                            cull_backfaces=session.cull_backfaces, frame=views.frame)
+    result = session.objective.loss(rendered, views, step, session.generators)
+    try:
+        result.loss.backward()
+    except torch.OutOfMemoryError as exc:  # the VAE/UNet backward is the usual peak
+        raise RunError(
+            "CUDA out of memory in the backward pass. To lower memory: diffusion.gradient_checkpointing=true "
+            "(recomputes the VAE encoder), diffusion.dtype=fp16, or a smaller schedule.high_resolution") from exc
+    loss = result.loss.detach()
+    finite = state.step_if_finite(loss)
+    sigma_z = torch.sigmoid(state.z.detach()[0, :LOGGED_COMPONENTS])
+    return _outcome(loss, finite, result, views.resolution, sigma_z)
+
+
+def _outcome(loss: torch.Tensor, finite: torch.Tensor, result, resolution: int,
+             sigma_z: torch.Tensor | None = None) -> StepOutcome:
+    """The step's log fields, read from the device in one transfer (the step's only sync).
+
+    ``result.t`` [objects] and the gradient norms (0-dim) may be tensors (on any device) or, from
+    an objective written before this contract, plain Python numbers, which need no transfer.
+    """
+    device = loss.device
+    tensors, layout = [loss.reshape(1), finite.reshape(1)], []
+    if sigma_z is not None:
+        tensors.append(sigma_z.reshape(-1).to(device))
+        layout.append(("sigma_z", sigma_z.numel()))
+    for name in ("grad_norm_uncond", "grad_norm_cond", "t"):
+        value = getattr(result, name)
+        if isinstance(value, torch.Tensor):
+            flat = value.detach().reshape(-1)
+            tensors.append(flat.to(device))
+            layout.append((name, flat.numel()))
+    values = torch.cat([v.to(torch.float64) for v in tensors]).tolist()  # the one host sync
+    fields, at = {}, 2
+    for name, count in layout:
+        fields[name], at = values[at:at + count], at + count
+    t = fields.get("t", result.t)
+    uncond = fields["grad_norm_uncond"][0] if "grad_norm_uncond" in fields else result.grad_norm_uncond
+    cond = fields["grad_norm_cond"][0] if "grad_norm_cond" in fields else result.grad_norm_cond
+    return StepOutcome(loss=values[0], t=[int(v) for v in t], grad_norm_uncond=uncond, grad_norm_cond=cond,
+                       resolution=resolution, skipped=values[1] == 0.0, sigma_z=fields.get("sigma_z", []))

@@ -4,7 +4,9 @@ Record keys: ``step``, ``loss``, ``t`` (the diffusion timestep: an int when the 
 as by default, a list of per-object timesteps otherwise, ``[]`` without diffusion), ``grad_norm_uncond``
 and ``grad_norm_cond`` (norms of the two parts of the SDS gradient, thesis Eq. 4.13; null for
 the reconstruction objective), ``resolution`` (render side in pixels), ``skipped`` (the gradient
-was non-finite and was not applied), ``skipped_total`` and ``seconds`` (wall time of the step).
+was non-finite and was not applied), ``skipped_total``, ``seconds`` (wall time of the step) and
+``sigma_z`` (σ(z) of the first 5 components after the step: their place in the box, 0 = lower
+edge, 1 = upper edge; a coefficient that walks to 0 or 1 is drifting).
 
 The log streams rather than being rewritten atomically: a crash can cut its last line, and on
 resume every record at or after the checkpoint's step (the steps that will be run again) is

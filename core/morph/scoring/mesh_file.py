@@ -1,4 +1,5 @@
-"""Meshes from other tools (OBJ, GLB, PLY, … through trimesh) as a morph topology plus UDIM textures.
+"""Meshes from other tools (OBJ, GLB, PLY, … through trimesh; USD through ``pxr``) as a morph
+topology plus UDIM textures.
 
 Baselines (DreamFusion, Magic3D, MVDream exports…) arrive as triangle meshes with a texture,
 with vertex colours, with one material colour, or bare. Each becomes what a morph run folder
@@ -13,7 +14,9 @@ albedo sampling as morph's own outputs:
   default REPEAT wrapping), then into its sub-mesh's tile; a glTF base colour factor multiplies
   its texture, as the glTF specification says;
 * axes: glTF files are y-up (front +z) by specification and OBJ files are y-up by convention
-  (morph writes them so); ``up="z"`` reads a file already in morph's z-up frame.
+  (morph writes them so); ``up="z"`` reads a file already in morph's z-up frame. USD files
+  (``.usd``, ``.usda``, ``.usdc``) declare their axis and units, and are read by them
+  (:mod:`.usd_mesh`); each material subset (and ``<UDIM>`` tile) is a sub-mesh.
 """
 
 from __future__ import annotations
@@ -116,37 +119,85 @@ def _to_world(points: np.ndarray, up: str) -> np.ndarray:
     return np.stack([points[:, 0], -points[:, 2], points[:, 1]], axis=1)
 
 
-def load_mesh_file(path: str | Path, up: str = "y") -> LoadedMesh:
-    """Load a mesh file written by any tool; raise ``InvalidMeshError`` naming the file when unusable."""
+def _trimesh_pieces(path: Path, up: str) -> list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, str]]:
+    """(verts_world [n, 3], faces [f, 3], texture [H, W, 3] float, corner uvs [f, 3, 2] in [0, 1], source)."""
     import trimesh
+
+    try:
+        scene = trimesh.load(str(path), force="scene", process=False)
+    except Exception as exc:  # trimesh raises many types for unreadable or unknown formats
+        raise InvalidMeshError(f"cannot read {path} as a mesh ({type(exc).__name__}: {exc}); "
+                               f"use OBJ, GLB/glTF, USD, PLY, STL or OFF") from exc
+    pieces = []
+    for mesh in (m for m in scene.dump() if isinstance(m, trimesh.Trimesh) and len(m.faces) > 0):
+        faces = np.asarray(mesh.faces, dtype=np.int64)
+        texture, uvs, source = _sub_mesh_albedo(mesh, faces)
+        pieces.append((_to_world(np.asarray(mesh.vertices, dtype=np.float64), up), faces, texture, uvs, source))
+    return pieces
+
+
+def _usd_texture(path: str, tile: int | None) -> np.ndarray:
+    from PIL import Image, UnidentifiedImageError
+
+    name = path.replace("<UDIM>", str(tile)) if tile is not None else path
+    try:
+        with Image.open(name) as image:
+            return np.asarray(image.convert("RGB"), dtype=np.float64) / 255.0
+    except (OSError, UnidentifiedImageError) as exc:
+        raise InvalidMeshError(f"cannot read texture {name} of a USD material: {exc}") from exc
+
+
+def _usd_pieces(path: Path) -> list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, str]]:
+    """As :func:`_trimesh_pieces`, from :mod:`.usd_mesh` (one piece per material subset and texture tile)."""
+    from .usd_mesh import read_usd_parts
+
+    pieces = []
+    for part in read_usd_parts(path):
+        used, faces = np.unique(part.faces, return_inverse=True)  # only this piece's vertices
+        part.verts, part.faces = part.verts[used], faces.reshape(-1, 3)
+        if part.texture is None:
+            color = np.full(3, GREY_ALBEDO) if part.color is None else np.clip(part.color, 0.0, 1.0)
+            flat = np.broadcast_to(color, (_FLAT_SIZE, _FLAT_SIZE, 3)).copy()
+            pieces.append((part.verts, part.faces, flat, np.full((len(part.faces), 3, 2), 0.5), part.source))
+            continue
+        shift = np.floor(part.corner_uvs.mean(axis=1))  # [f, 2] whole tiles of each triangle
+        udim = "<UDIM>" in part.texture
+        tiles = (1001 + shift[:, 0] + 10 * shift[:, 1]).astype(np.int64) if udim else np.zeros(len(part.faces), int)
+        for tile in np.unique(tiles):
+            chosen = tiles == tile
+            uvs = np.clip(part.corner_uvs[chosen] - shift[chosen][:, None], 0.0, 1.0)
+            texture = _usd_texture(part.texture, int(tile) if udim else None)
+            pieces.append((part.verts, part.faces[chosen], texture, uvs, "texture"))
+    return pieces
+
+
+def load_mesh_file(path: str | Path, up: str = "y") -> LoadedMesh:
+    """Load a mesh file written by any tool; raise ``InvalidMeshError`` naming the file when unusable.
+
+    ``up`` is the axis of OBJ/glTF/… files; USD files declare theirs (``upAxis``) and are read by it.
+    """
+    from ..export.usd import USD_SUFFIXES
 
     path = Path(path)
     if up not in ("y", "z"):
         raise InvalidMeshError(f"up axis {up!r} is not 'y' or 'z'")
     if not path.is_file():
         raise InvalidMeshError(f"mesh file {path} does not exist")
-    try:
-        scene = trimesh.load(str(path), force="scene", process=False)
-    except Exception as exc:  # trimesh raises many types for unreadable or unknown formats
-        raise InvalidMeshError(f"cannot read {path} as a mesh ({type(exc).__name__}: {exc}); "
-                               f"use OBJ, GLB/glTF, PLY, STL or OFF") from exc
-    meshes = [m for m in scene.dump() if isinstance(m, trimesh.Trimesh) and len(m.faces) > 0]
-    if not meshes:
+    pieces = _usd_pieces(path) if path.suffix.lower() in USD_SUFFIXES else _trimesh_pieces(path, up)
+    if not pieces:
         raise InvalidMeshError(f"{path} holds no triangles (point clouds and empty scenes cannot be scored)")
     verts, triangles, corner_uvs, textures, sources = [], [], [], {}, []
     offset = 0
-    for index, mesh in enumerate(meshes):
-        faces = np.asarray(mesh.faces, dtype=np.int64)
-        texture, uvs, source = _sub_mesh_albedo(mesh, faces)
+    for index, (piece_verts, faces, texture, uvs, source) in enumerate(pieces):
         tile, u_offset, v_offset = _tile(index)
         textures[tile] = np.rint(np.clip(texture, 0.0, 1.0) * 255).astype(np.uint8)
         # keep UVs strictly inside the tile so that floor() gives this tile, not its neighbour
         uvs = np.clip(uvs, 0.0, 1.0 - 1e-6) + np.array([u_offset, v_offset])
-        verts.append(_to_world(np.asarray(mesh.vertices, dtype=np.float64), up))
+        verts.append(piece_verts)
         triangles.append(faces + offset)
         corner_uvs.append(uvs.reshape(-1, 2))
         sources.append(source)
-        offset += len(mesh.vertices)
+        offset += len(piece_verts)
     verts_world = torch.tensor(np.concatenate(verts), dtype=torch.float32)
     if not torch.isfinite(verts_world).all():
         raise InvalidMeshError(f"{path} has non-finite vertex positions")

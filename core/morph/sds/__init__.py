@@ -8,21 +8,15 @@ Only the config is imported eagerly, so reading the config schema does not impor
 
 from __future__ import annotations
 
-import importlib
-
+from ..lazy import attach
 from .config import DEFAULT_NEGATIVE_PROMPT, SDSConfig
 
-_LAZY = {
-    "SDSResult": "distillation", "score_distillation": "distillation", "distillation_loss": "distillation",
-    "resolve_objective": "distillation", "timestep_range": "schedule", "timestep_bounds": "schedule",
-    "sample_timesteps": "schedule", "apply_cfg": "guidance", "cfg_scale_from_guidance_scale": "guidance",
-    "decompose": "guidance", "epsilon_from_output": "guidance", "v_from_epsilon": "guidance",
+_EXPORTS = {
+    **{name: "morph.sds.distillation" for name in (
+        "SDSResult", "score_distillation", "distillation_loss", "resolve_objective")},
+    **{name: "morph.sds.schedule" for name in ("timestep_range", "timestep_bounds", "sample_timesteps")},
+    **{name: "morph.sds.guidance" for name in (
+        "apply_cfg", "cfg_scale_from_guidance_scale", "decompose", "epsilon_from_output", "v_from_epsilon")},
 }
 
-__all__ = ["SDSConfig", "DEFAULT_NEGATIVE_PROMPT", *_LAZY]
-
-
-def __getattr__(name: str):
-    if name in _LAZY:
-        return getattr(importlib.import_module(f"{__name__}.{_LAZY[name]}"), name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+__getattr__, __dir__, __all__ = attach(__name__, _EXPORTS, eager=("SDSConfig", "DEFAULT_NEGATIVE_PROMPT"))

@@ -22,9 +22,19 @@ class SDSConfig:
     cfg_rescale: float = 0.5  # x0 objective only; 0 disables
     grad_clip: float = 0.0  # 0 = no clamp
     timestep_per_sample: bool = False  # False: one t per batch (MVDream)
-    min_step_start: float = 0.98
-    max_step_start: float = 0.98
-    min_step_end: float = 0.02
-    max_step_end: float = 0.50
-    anneal_steps: int = 8000
+    min_step_start: float = 0.98  # smallest timestep (fraction of 1000) at step 0
+    max_step_start: float = 0.98  # largest timestep (fraction of 1000) at step 0
+    min_step_end: float = 0.02  # smallest timestep once annealed (after anneal_steps)
+    max_step_end: float = 0.50  # largest timestep once annealed
+    anneal_steps: int = 8000  # steps over which the timestep range moves from *_start to *_end
+    # sent as typed to the unconditional slot of CFG, for every view (MVDream's default string)
     negative_prompt: str = DEFAULT_NEGATIVE_PROMPT
+    # append ", front view" / ", side view" / ", back view" / ", overhead view" by camera direction
+    # (threestudio's prompt processor): "auto" = on for single-view priors (sd15, lora), off for
+    # multi-view ones (mvdream); "true" / "false" force it
+    view_dependent_prompting: str = "auto"
+    # degrees (threestudio's defaults): |azimuth| < front_threshold from the prior's front is
+    # "front", within back_threshold of its back is "back", elevation > overhead_threshold is "overhead"
+    front_threshold: float = 45.0
+    back_threshold: float = 45.0  # degrees within the prior's back that count as 'back view'
+    overhead_threshold: float = 60.0  # elevation (degrees) above which a view is 'overhead view'

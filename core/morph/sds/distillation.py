@@ -43,7 +43,9 @@ class SDSResult:
     Attributes:
         loss: scalar float32 tensor; d loss / d latents = grad / B.
         t: [B] int64 timesteps used.
-        grad_norm: L2 norm of the applied gradient (all B latents, before the 1/B).
+        grad_norm: L2 norm of the applied gradient (all B latents, before the 1/B); a 0-dim
+            float32 tensor on the latents' device, as are the two below (reading one as a
+            Python float synchronises with the GPU).
         grad_norm_uncond, grad_norm_cond: norms of the unconditional part w(t)(ε_u − ε) and the
             conditional part (w_cfg + 1)·w(t)(ε_c − ε_u) (thesis Eq. 4.13).
         objective: "sds" or "x0".
@@ -51,9 +53,9 @@ class SDSResult:
 
     loss: torch.Tensor
     t: torch.Tensor
-    grad_norm: float
-    grad_norm_uncond: float
-    grad_norm_cond: float
+    grad_norm: torch.Tensor
+    grad_norm_uncond: torch.Tensor
+    grad_norm_cond: torch.Tensor
     objective: str
 
 
@@ -113,5 +115,6 @@ def distillation_loss(prior, latents: torch.Tensor, embedding: PromptEmbedding, 
             grad = grad.clamp(-config.grad_clip, config.grad_clip)
         target = x.detach() - grad
     loss = 0.5 * F.mse_loss(x, target, reduction="sum") / x.shape[0]
-    return SDSResult(loss=loss, t=t, grad_norm=float(grad.norm()), grad_norm_uncond=float(parts.uncond.norm()),
-                     grad_norm_cond=float(parts.cond.norm()), objective=objective)
+    # the norms stay tensors: a float() here would wait for the GPU (the engine reads all at once)
+    return SDSResult(loss=loss, t=t, grad_norm=grad.norm(), grad_norm_uncond=parts.uncond.norm(),
+                     grad_norm_cond=parts.cond.norm(), objective=objective)

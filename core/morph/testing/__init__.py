@@ -12,9 +12,9 @@ are skipped. ``morph check-plugin KIND:NAME`` runs the suite on an installed plu
 
 from __future__ import annotations
 
-import importlib
-
 import pytest
+
+from ..lazy import attach
 
 _SUITES = {
     "GeometricPriorTests": "morph.testing.geometry",
@@ -35,11 +35,4 @@ _HELPERS = {
     "make_tiny_linear_model": "morph.testing.tiny_prior",
 }
 
-__all__ = list(_SUITES) + list(_HELPERS) + ["SUITE_FOR_KIND"]
-
-
-def __getattr__(name: str):
-    module = _SUITES.get(name) or _HELPERS.get(name)
-    if module is None:
-        raise AttributeError(f"module 'morph.testing' has no attribute {name!r}")
-    return getattr(importlib.import_module(module), name)
+__getattr__, __dir__, __all__ = attach(__name__, {**_SUITES, **_HELPERS}, eager=("SUITE_FOR_KIND",))

@@ -13,7 +13,10 @@ import pytest
 from ..errors import WeightsNotFoundError
 from ..protocols import API_VERSION
 
-__all__ = ["PluginContractTests"]
+__all__ = ["PluginContractTests", "WEIGHTS_MISSING"]
+
+#: the skip message of a suite whose plugin cannot find its weights (``morph check-plugin`` counts them)
+WEIGHTS_MISSING = "weights not available"
 
 
 class PluginContractTests:
@@ -34,7 +37,7 @@ class PluginContractTests:
         try:
             return cls.plugin(config)
         except WeightsNotFoundError as exc:
-            pytest.skip(f"{cls.plugin.__name__}: weights not available ({exc})")
+            pytest.skip(f"{cls.plugin.__name__}: {WEIGHTS_MISSING} ({exc})")
 
     def test_class_attributes(self) -> None:
         cls = self.plugin

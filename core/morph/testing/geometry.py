@@ -249,7 +249,9 @@ class GeometricPriorTests(PluginContractTests):
         assert int(joints.min()) >= 0 and int(joints.max()) < len(topo.joint_names)
 
     def test_joints_follow_the_shape(self, prior, mean_vertices):
-        if not prior.topology.is_rigged or not hasattr(prior, "joints"):
+        from morph.protocols import is_rigged
+
+        if not is_rigged(prior):
             pytest.skip("prior is not rigged")
         lower, upper = prior.bounds
         coeffs = torch.stack([torch.zeros_like(lower), lower, upper])

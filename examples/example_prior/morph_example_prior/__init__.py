@@ -12,8 +12,7 @@ from dataclasses import dataclass
 
 import torch
 
-from morph.prior import LinearModel, LinearPrior
-from morph.types import MeshTopology
+from morph.prior import LinearModel, LinearPrior, topology_from_polygons
 
 __all__ = ["CapsulePrior", "capsule_model"]
 
@@ -54,17 +53,11 @@ def capsule_model(rings: int = 12, segments: int = 16) -> LinearModel:
     # Spherical UVs per vertex, one tile; per-corner indices equal vertex indices (no seams kept).
     uvs = torch.stack([(torch.atan2(unit[:, 1], unit[:, 0]) / (2 * math.pi)) % 1.0 * 0.98 + 0.01,
                        (unit[:, 2] + 1) / 2 * 0.98 + 0.01], dim=1)
-    triangles, tri_polygon = [], []
-    for index, polygon in enumerate(polygons):
-        for k in range(1, len(polygon) - 1):
-            triangles.append([polygon[0], polygon[k], polygon[k + 1]])
-            tri_polygon.append(index)
-    triangles = torch.tensor(triangles)
     front = int(torch.argmin(mean[:, 1] - 0.01 * (mean[:, 2] - height / 2).abs()))
-    topology = MeshTopology(
-        triangles=triangles, polygon_sizes=sizes, polygon_vertices=corners, uvs=uvs,
-        polygon_uvs=corners.clone(), triangle_uvs=triangles.clone(), triangle_polygon=torch.tensor(tri_polygon),
-        num_vertices=mean.shape[0], vertex_groups={"front": torch.tensor([front])})
+    # The public helper triangulates the polygons for rendering and checks every index.
+    topology = topology_from_polygons(polygon_sizes=sizes, polygon_vertices=corners, uvs=uvs,
+                                      polygon_uvs=corners.clone(), num_vertices=mean.shape[0],
+                                      vertex_groups={"front": torch.tensor([front])})
     return LinearModel(mean=mean, basis=torch.stack([length, radius, belly]),
                        lower=torch.tensor([-1.0, -1.0, -1.0]), upper=torch.tensor([1.0, 1.0, 1.0]),
                        topology=topology, metadata={"name": "example", "source": "procedural capsule"})
@@ -80,8 +73,8 @@ class CapsulePrior(LinearPrior):
 
     @dataclass
     class Config:
-        rings: int = 12
-        segments: int = 16
+        rings: int = 12  # rings of the capsule mesh (latitude)
+        segments: int = 16  # segments of the capsule mesh (longitude)
 
     def load_model(self, config):
         return capsule_model(config.rings, config.segments), f"capsule-{config.rings}x{config.segments}"

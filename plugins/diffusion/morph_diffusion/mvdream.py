@@ -8,11 +8,12 @@ SD2.1-base's HF ``text_encoder`` (OpenCLIP ViT-H/14 penultimate layer + final la
 [1, 77, 1024]) from ``text_encoder`` (Hub id or folder with ``tokenizer/`` and
 ``text_encoder/``). ``unet_config`` (a diffusers UNet config.json) loads checkpoints of other
 sizes. Batches are groups of 4 views of one object with their cameras
-(``morph.render.cameras.mvdream_camera_input``); 256 px, i.e. 32² latents.
+(:func:`morph_diffusion.cameras.mvdream_camera_input`); 256 px, i.e. 32² latents.
 """
 
 from __future__ import annotations
 
+import pickle
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -20,10 +21,10 @@ import torch
 from diffusers import DDIMScheduler
 
 from morph.errors import CheckpointError, RunError
-from morph.render.cameras import mvdream_camera_input
 from morph.types import Cameras
 
 from .base import DiffusersPrior
+from .cameras import mvdream_camera_input
 from .multiview import attach_multiview_attention
 from .mvdream_checkpoint import check_mvdream_keys, convert_unet, convert_vae, load_unet_config
 from .runtime import quiet_loading, resolve_device, resolve_dtype
@@ -90,6 +91,13 @@ class MVDreamPrior(DiffusersPrior):
 
     # -- loading ------------------------------------------------------------------------------
 
+    @classmethod
+    def locate_weights(cls, config: "MVDreamPrior.Config") -> None:
+        """Raise ``WeightsNotFoundError`` now when a source is missing (cheap: nothing is read)."""
+        prior = cls.__new__(cls)
+        prior.config = config
+        prior._locate()
+
     def _locate(self) -> tuple[Path, Path | None]:
         """(official checkpoint file or converted diffusers folder, text-encoder folder or None)."""
         config = self.config
@@ -130,7 +138,7 @@ class MVDreamPrior(DiffusersPrior):
             try:
                 tokenizer = CLIPTokenizer.from_pretrained(text, subfolder="tokenizer", local_files_only=True)
                 text_encoder = CLIPTextModel.from_pretrained(text, subfolder="text_encoder", local_files_only=True)
-            except (OSError, ValueError) as exc:
+            except (OSError, ValueError, RuntimeError, EOFError, pickle.UnpicklingError) as exc:
                 raise CheckpointError(f"{text} is not a Stable Diffusion 2.1-base folder with tokenizer/ and "
                                       f"text_encoder/: {exc}") from exc
         if text_encoder.config.hidden_size != unet.config.cross_attention_dim:

@@ -15,7 +15,7 @@ from diffusers import DDIMScheduler
 
 from .base import DiffusersPrior
 from .runtime import resolve_device, resolve_dtype
-from .sd_loading import SD15_REPO, load_sd_pipeline
+from .sd_loading import SD15_REPO, load_sd_pipeline, locate_sd_weights
 
 __all__ = ["SD15Prior"]
 
@@ -32,6 +32,11 @@ class SD15Prior(DiffusersPrior):
         device: str = ""  # "" = cuda if available, else cpu
         dtype: str = "auto"  # auto = fp16 on CUDA, fp32 on CPU
         gradient_checkpointing: bool = False  # recompute the VAE encoder in backward: less memory
+
+    @classmethod
+    def locate_weights(cls, config: "SD15Prior.Config") -> None:
+        """Raise ``WeightsNotFoundError`` now when the weights are missing (cheap: nothing is read)."""
+        locate_sd_weights(config.model, config.config)
 
     def __init__(self, config: "SD15Prior.Config | None" = None) -> None:
         self.config = config or self.Config()

@@ -20,7 +20,8 @@ from .ldm_layout import CLIP_PREFIX, UNET_PREFIX, VAE_PREFIX
 from .runtime import quiet_loading
 from .weights import Missing, WeightSource, locate, raise_missing
 
-__all__ = ["SD15_REPO", "SD15_FILES", "SD15_CONFIG_FILES", "load_sd_pipeline", "read_checkpoint", "checkpoint_shapes"]
+__all__ = ["SD15_REPO", "SD15_FILES", "SD15_CONFIG_FILES", "load_sd_pipeline", "locate_sd_weights", "read_checkpoint",
+           "checkpoint_shapes"]
 
 SD15_REPO = "stable-diffusion-v1-5/stable-diffusion-v1-5"
 SD15_CONFIG_FILES = ("model_index.json", "scheduler/scheduler_config.json", "tokenizer/*", "text_encoder/config.json",
@@ -92,18 +93,50 @@ def _config_folder(config_value: str) -> Path | Missing:
     return locate(source)
 
 
-def load_sd_pipeline(model: str, config: str):
-    """A ``StableDiffusionPipeline`` on the CPU from ``model`` (Hub id, folder or single file).
+def locate_sd_weights(model: str, config: str = "") -> Path:
+    """The local path of ``model`` (and, for a single file, its component configs), else ``WeightsNotFoundError``.
 
-    Weights keep their stored dtype; the prior casts them when it moves them to its device.
+    Cheap (no weights are read): the session calls it before building the geometric prior, so
+    a cold first run without weights fails at once.
     """
-    from diffusers import StableDiffusionPipeline
-
     source = WeightSource("Stable Diffusion 1.5 weights (a diffusers folder, Hub id or single-file checkpoint)",
                           model, SD15_FILES, "diffusion.model", flag="--diffusion-path", origin=SD15_REPO)
     located = locate(source)
     if isinstance(located, Missing):
         raise_missing("sd15", [located])
+    if located.is_file() and located.suffix in _SINGLE_FILE_SUFFIXES:
+        folder = _config_folder(config)
+        if isinstance(folder, Missing):
+            raise_missing("sd15", [folder])
+    return located
+
+
+def _damaged_file(folder: Path, exc: BaseException) -> str:
+    """The weight file an unpickling/safetensors error came from, when the traceback names one."""
+    for frame in reversed(list(_frames(exc))):
+        for value in frame.f_locals.values():
+            if isinstance(value, (str, Path)) and str(value).startswith(str(folder)) and Path(value).is_file():
+                return str(value)
+    return ""
+
+
+def _frames(exc: BaseException):
+    tb = exc.__traceback__
+    while tb is not None:
+        yield tb.tb_frame
+        tb = tb.tb_next
+
+
+def load_sd_pipeline(model: str, config: str):
+    """A ``StableDiffusionPipeline`` on the CPU from ``model`` (Hub id, folder or single file).
+
+    Weights keep their stored dtype; the prior casts them when it moves them to its device.
+    """
+    import pickle
+
+    from diffusers import StableDiffusionPipeline
+
+    located = locate_sd_weights(model, config)
     kwargs = dict(safety_checker=None, feature_extractor=None, requires_safety_checker=False,
                   local_files_only=True)
     if located.is_file():
@@ -115,8 +148,12 @@ def load_sd_pipeline(model: str, config: str):
     with quiet_loading():
         try:
             return StableDiffusionPipeline.from_pretrained(str(located), **kwargs)
-        except (OSError, ValueError) as exc:
-            raise CheckpointError(f"cannot load the diffusers folder {located}: {exc}") from exc
+        except (OSError, ValueError, RuntimeError, EOFError, pickle.UnpicklingError) as exc:
+            damaged = _damaged_file(located, exc)
+            where = f" ({damaged} is damaged or not a weight file: download it again)" if damaged else ""
+            first = (str(exc).strip().splitlines() or [type(exc).__name__])[0][:300]
+            raise CheckpointError(f"cannot load the diffusers folder {located}{where}: {type(exc).__name__}: "
+                                  f"{first}") from exc
 
 
 def _load_single_file(path: Path, config: str, kwargs: dict):

@@ -206,10 +206,23 @@ def _write_sd21_text(root: Path) -> None:
     tokenizer.save_pretrained(root / "sd21-text" / "tokenizer")
 
 
+def _folder_kind():
+    from morph.owned_folder import FolderKind
+
+    return FolderKind("tiny-models", ("sd15/**", "sd15-single.safetensors", "lora-kohya.safetensors",
+                                      "lora-peft/pytorch_lora_weights.safetensors", "mvdream/sd-v2.1-base-4view.pt",
+                                      "mvdream/unet_config.json", "sd21-text/**", "manifest.json"),
+                      legacy_proof="manifest.json", what="tiny-models folder")
+
+
 def write_tiny_models(directory: str | Path, seed: int = 0, overwrite: bool = False) -> TinyModels:
-    """Write every tiny model under ``directory`` (atomically, as one folder); same seed, same bytes."""
-    from morph.atomic import atomic_directory
+    """Write every tiny model under ``directory`` (atomically, as one folder); same seed, same bytes.
+
+    ``overwrite`` replaces only a folder this function wrote (``morph.owned_folder``): a folder
+    holding anything else is an ``OutputExistsError`` naming those files.
+    """
     from morph.errors import OutputExistsError
+    from morph.owned_folder import replace_folder
 
     from .runtime import quiet_loading
 
@@ -217,7 +230,7 @@ def write_tiny_models(directory: str | Path, seed: int = 0, overwrite: bool = Fa
     if directory.exists() and not overwrite:
         raise OutputExistsError(f"{directory} exists; choose a new folder or overwrite it "
                                 f"(morph dev tiny-models --overwrite)")
-    with atomic_directory(directory, overwrite=overwrite) as tmp, quiet_loading(), \
+    with replace_folder(directory, _folder_kind(), overwrite=overwrite) as tmp, quiet_loading(), \
             torch.random.fork_rng(devices=[]):
         torch.manual_seed(seed)
         pipeline = _sd15_pipeline()

@@ -24,8 +24,9 @@ from typing import Callable
 
 import numpy as np
 
-from morph.atomic import atomic_directory, write_json
-from morph.errors import CheckpointError, WeightsNotFoundError
+from morph.atomic import write_json
+from morph.errors import CheckpointError, OutputExistsError, WeightsNotFoundError
+from morph.owned_folder import FolderKind, check_replaceable, replace_folder
 
 from .folder import (FORMAT, FORMAT_VERSION, IMAGE_INPUTS, IMAGE_OUTPUT, IMAGE_TOWER, MANIFEST,
                      TEXT_INPUTS, TEXT_OUTPUT, TEXT_TOWER, TOKENIZER, Preprocessing)
@@ -40,6 +41,9 @@ DEFAULT_TOLERANCE = 1e-5
 OPENAI_CLIP_MEAN = (0.48145466, 0.4578275, 0.40821073)
 OPENAI_CLIP_STD = (0.26862954, 0.26130258, 0.27577711)
 _PIL_FILTERS = {0: "nearest", 1: "lanczos", 2: "bilinear", 3: "bicubic"}
+#: what ``--overwrite`` may replace: a folder this exporter wrote, holding only its files
+_FOLDER = FolderKind("clip-onnx", (IMAGE_TOWER, TEXT_TOWER, TOKENIZER, MANIFEST, "*.onnx.data"),
+                     legacy_proof=MANIFEST, what="CLIP ONNX folder")
 _CHECK_PROMPTS = ("a photo of a cat", "an old sea captain, shaved head, wearing a tank top", "x")
 
 
@@ -200,6 +204,10 @@ def export_clip(src: str, out: str | os.PathLike, overwrite: bool = False, toler
     import transformers
 
     say = progress or (lambda message: None)
+    target = Path(out).expanduser()
+    if target.exists() and not overwrite:  # before the model loads
+        raise OutputExistsError(f"output folder {target} exists; pass --overwrite to replace it or choose another")
+    check_replaceable(target, _FOLDER)
     path = Path(src).expanduser()
     local = path.is_dir()
     if not local and (path.exists() or src.startswith((".", "/", "~")) or src.count("/") > 1):
@@ -218,7 +226,7 @@ def export_clip(src: str, out: str | os.PathLike, overwrite: bool = False, toler
     example_ids = torch.randint(0, text_config.vocab_size, (2, example_length), generator=generator)
     batch = torch.export.Dim("batch", min=1, max=4096)
     sequence = torch.export.Dim("sequence", min=2, max=text_config.max_position_embeddings)
-    with atomic_directory(Path(out).expanduser(), overwrite=overwrite) as tmp:
+    with replace_folder(target, _FOLDER, overwrite=overwrite) as tmp:
         say("exporting the image tower")
         _export_onnx(image_tower, (example_pixels,), tmp / IMAGE_TOWER, IMAGE_INPUTS, IMAGE_OUTPUT,
                      {"pixel_values": {0: batch}})

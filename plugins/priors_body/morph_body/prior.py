@@ -40,11 +40,11 @@ class BodyConfig:
     """path: explicit prior file ("" = the cached build); num_shapes, seed: the sampled dataset;
     num_components: K; rebuild: rebuild the cached prior even if it exists."""
 
-    path: str = ""
-    num_shapes: int = DEFAULT_NUM_SHAPES
-    num_components: int = 100
-    seed: int = 0
-    rebuild: bool = False
+    path: str = ""  # explicit prior file; "" = the cached build of the settings below
+    num_shapes: int = DEFAULT_NUM_SHAPES  # bodies sampled from MakeHuman (through anny) to build the prior
+    num_components: int = 100  # K: principal components kept (the coefficients optimised)
+    seed: int = 0  # seed of the sampled bodies
+    rebuild: bool = False  # rebuild the cached prior even if it exists
 
 
 def cached_prior_path(config: BodyConfig) -> Path:

@@ -122,10 +122,12 @@ def fetch_facekit(url: str | None = None, dest: str | os.PathLike | None = None,
     target = root / "FaceXModel"
     if (target / NEUTRAL).is_file() and not force:
         return target
+    created = [folder for folder in (root, *root.parents) if not folder.exists()]  # removed again on failure
     root.mkdir(parents=True, exist_ok=True)
     handle, name = tempfile.mkstemp(prefix=".tmp-ict-facekit-", suffix=".archive", dir=root)
     os.close(handle)
     archive = Path(name)
+    done = False
     try:
         actual = _download(url, archive, progress)
         if expected is not None and actual != expected:
@@ -142,6 +144,18 @@ def fetch_facekit(url: str | None = None, dest: str | os.PathLike | None = None,
             write_json(folder / ".morph-fetch.json", {"url": url, "sha256": actual,
                                                       "checked": expected is not None,
                                                       "files": count, "license": "MIT"})
+        done = True
     finally:
         archive.unlink(missing_ok=True)
+        if not done:
+            _remove_empty(created)
     return target
+
+
+def _remove_empty(folders: list[Path]) -> None:
+    """Remove the folders a failed fetch created (deepest first), as long as they are still empty."""
+    for folder in folders:
+        try:
+            folder.rmdir()
+        except OSError:
+            return  # not empty (or not ours to remove): leave it and everything above it

@@ -23,7 +23,7 @@ import numpy as np
 
 from morph.errors import ConfigError
 
-__all__ = ["Submesh", "SUBMESHES", "DEFAULT_SUBMESHES", "ALL", "NUM_VERTICES", "NUM_POLYGONS",
+__all__ = ["Submesh", "SUBMESHES", "DEFAULT_SUBMESHES", "FACE_AND_HEAD", "ALL", "NUM_VERTICES", "NUM_POLYGONS",
            "NOSE_TIP", "ICT_TO_WORLD_ROTATION", "CENTIMETRES_TO_METRES", "ict_to_world",
            "world_to_ict", "resolve_submeshes"]
 
@@ -62,9 +62,17 @@ _TABLE = (
 
 SUBMESHES: dict[str, Submesh] = {row[0]: Submesh(row[0], row[1], row[2] + 1, row[3], row[4] + 1)
                                  for row in _TABLE}
-#: The default selection: face + head/neck, the all-quad prefix of 11,248 vertices and 11,144
-#: quads (one connected surface, open at the neck, eyes and mouth).
-DEFAULT_SUBMESHES = ("face", "head_neck")
+#: face + head/neck: the all-quad prefix of 11,248 vertices and 11,144 quads (one connected
+#: surface, open at the neck, eyes and mouth: with back-face culling the background shows
+#: through the eyes, and through the mouth once it opens).
+FACE_AND_HEAD = ("face", "head_neck")
+#: The default selection: the face closed as the thesis renders it — eyeballs in the eye
+#: openings, and the mouth interior (socket, gums and tongue, teeth) behind the lips, so no
+#: background shows inside the face at any expression. 23,823 vertices, 23,336 quads and 548
+#: triangles, UDIM tiles 1001–1004. Lashes and the transparent overlays (lacrimal fluid, eye
+#: blend, eye occlusion) are left out: they need alpha blending, which the renderer does not do.
+DEFAULT_SUBMESHES = ("face", "head_neck", "mouth_socket", "gums_tongue", "teeth", "eyeball_left",
+                     "eyeball_right")
 #: Shorthand in ``Config.submeshes`` for every submesh (the full 26,719-vertex model).
 ALL = "all"
 

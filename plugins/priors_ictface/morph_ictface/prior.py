@@ -41,15 +41,17 @@ class ICTFacePrior(LinearPrior):
 
         ``submeshes``: what is rendered and exported — published submesh names (see
         ``morph_ictface.layout.SUBMESHES``) or ``[all]`` for the full 26,719-vertex model with
-        eyes, teeth, lashes. The default face + head/neck is 11,248 vertices, 11,144 quads.
+        eyes, teeth, lashes. The default closes the face (face, head/neck, eyeballs, mouth socket,
+        gums and tongue, teeth: 23,823 vertices); ``[face, head_neck]`` is the open all-quad
+        prefix of 11,248 vertices, 11,144 quads.
         ``num_identities``: identity files to read; fewer than 100 only for reduced models.
         ``rebuild``: convert the OBJ files again even when a cached prior exists.
         """
 
-        path: str = ""
-        submeshes: list[str] = field(default_factory=lambda: list(DEFAULT_SUBMESHES))
-        num_identities: int = NUM_IDENTITIES
-        rebuild: bool = False
+        path: str = ""  # the FaceXModel folder; "" = $MORPH_ICT_FACEKIT, then the fetch cache
+        submeshes: list[str] = field(default_factory=lambda: list(DEFAULT_SUBMESHES))  # submeshes rendered and exported (names of morph_ictface.layout.SUBMESHES, or [all])
+        num_identities: int = NUM_IDENTITIES  # identity files to read (fewer than 100 only for reduced models)
+        rebuild: bool = False  # convert the OBJ files again even when a cached prior exists
 
     def load_model(self, config) -> tuple[LinearModel, str]:
         names = resolve_submeshes(config.submeshes)

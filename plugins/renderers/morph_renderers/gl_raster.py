@@ -5,7 +5,7 @@ backend fails headless) and reused. Each view is drawn into an integer target ho
 (gl_PrimitiveID + 1, float bits of the view depth w); depth clamping replaces near/far clipping
 so that, as the protocol says, only triangles with a corner at w <= 0 are lost (they are dropped
 before drawing). On CPU-only machines Mesa's llvmpipe does the work (2–4× slower than the torch
-rasterizer, RENDERING.md): there this renderer is a cross-check; with NVIDIA's EGL library it is
+rasterizer): there this renderer is a cross-check; with NVIDIA's EGL library it is
 the GPU path. ``gl_renderer`` reports which one is in use.
 """
 
@@ -48,7 +48,7 @@ class ModernGLRenderer:
 
     @dataclass
     class Config:
-        backend: str = "egl"
+        backend: str = "egl"  # moderngl context backend: egl (headless) or another moderngl backend, e.g. x11
         device_index: int = 0  # EGL device (GPU) to use where several exist
         libegl: str = ""  # EGL library to load (e.g. "libEGL_nvidia.so.0"); empty: the system's libEGL
 

@@ -1,6 +1,6 @@
 """``torch`` renderer: a vectorised bounding-box rasterizer in pure torch (CPU and CUDA).
 
-Steps (RENDERING.md): project once; per triangle the integer box of the pixel centres it may
+Steps: project once; per triangle the integer box of the pixel centres it may
 cover (triangles with a corner at w <= 0, zero area, an empty box or — when culling — clockwise
 winding are dropped); a small table of edge functions and the 1/w plane per triangle; the
 (triangle, box pixel) candidates enumerated with ``repeat_interleave`` in chunks of at most

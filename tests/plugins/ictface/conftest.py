@@ -83,7 +83,13 @@ def _prior(folder: Path, cache: Path, **config):
 
 @pytest.fixture(scope="session")
 def face_prior(facekit_dir, session_cache_dir):
-    """The default configuration: face + head/neck, 100 identities."""
+    """face + head/neck (the open all-quad prefix), 100 identities."""
+    return _prior(facekit_dir, session_cache_dir, submeshes=["face", "head_neck"])
+
+
+@pytest.fixture(scope="session")
+def default_prior(facekit_dir, session_cache_dir):
+    """The default configuration: the closed face (eyeballs, mouth interior), 100 identities."""
     return _prior(facekit_dir, session_cache_dir)
 
 

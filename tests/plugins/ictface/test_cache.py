@@ -14,6 +14,7 @@ from .helpers import reduced_folder
 
 
 def _load(folder, **config):
+    config.setdefault("submeshes", ["face", "head_neck"])
     return ICTFacePrior(ICTFacePrior.Config(path=str(folder), num_identities=2, **config))
 
 

@@ -19,17 +19,17 @@ def _morph(*args: str, env: dict) -> subprocess.CompletedProcess:
 
 
 @pytest.mark.slow
-def test_prior_info_json_agrees_with_the_plugin(face_prior, facekit_dir, session_cache_dir):
+def test_prior_info_json_agrees_with_the_plugin(default_prior, facekit_dir, session_cache_dir):
     result = _morph("prior", "info", "ictface", "--json",
                     env={"MORPH_ICT_FACEKIT": str(facekit_dir), "MORPH_CACHE_DIR": str(session_cache_dir)})
     assert result.returncode == 0, result.stdout + result.stderr
     info = json.loads(result.stdout)
-    topology = face_prior.topology
-    assert (info["vertices"], info["quads"], info["polygon_triangles"]) == (11248, 11144, 0)
-    assert info["triangles"] == topology.num_triangles and info["udim_tiles"] == [1001, 1002]
+    topology = default_prior.topology
+    assert (info["vertices"], info["quads"], info["polygon_triangles"]) == (23823, 23336, 548)
+    assert info["triangles"] == topology.num_triangles and info["udim_tiles"] == [1001, 1002, 1003, 1004]
     assert info["num_coefficients"] == 100 and info["expressions"] == 53
     assert set(info["bounds"]["lower"]) == {-6.0} and set(info["bounds"]["upper"]) == {6.0}
-    assert info["plugin"] == "ictface" and info["version"] == face_prior.version
+    assert info["plugin"] == "ictface" and info["version"] == default_prior.version
     assert info["prompt_template"] == "portrait of {prompt}, shaved head"
     assert "nose_tip" in info["vertex_groups"]
 
@@ -52,3 +52,16 @@ def test_prior_fetch_command_unpacks_a_local_archive(facekit_dir, tmp_path):
     assert result.returncode == 0, result.stdout + result.stderr
     assert (tmp_path / "out" / "FaceXModel" / "identity000.obj").is_file()
     assert "FaceXModel" in result.stdout
+
+
+@pytest.mark.parametrize("archive", ["missing.tar", "garbage.tar"])
+def test_a_failed_fetch_leaves_no_empty_folders(monkeypatch, capsys, tmp_path, archive):
+    from tests.cli.helpers import morph, one_line
+
+    (tmp_path / "garbage.tar").write_bytes(b"not an archive at all")
+    dest = tmp_path / "new" / "deeper"
+    assert morph(monkeypatch, "prior", "fetch", "ictface", "--url", (tmp_path / archive).as_uri(),
+                 "--dest", dest) == 1
+    err = one_line(capsys.readouterr().err)
+    assert "Traceback" not in err and ("check the URL" in err or "point --url at" in err)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["garbage.tar"]

@@ -31,7 +31,7 @@ def test_full_mesh_counts_as_published(full_prior):
     assert full_prior.vertices(torch.zeros(1, 100)).shape == (1, 26719, 3)
 
 
-def test_default_is_the_face_and_head_prefix(face_prior, full_prior):
+def test_face_and_head_are_the_all_quad_prefix(face_prior, full_prior):
     topology = face_prior.topology
     assert topology.num_vertices == 11248
     assert (topology.num_quads, topology.num_polygon_triangles) == (11144, 0)

@@ -1,4 +1,8 @@
-"""``morph dev``: developer tools (tiny models for tests and plugin authors)."""
+"""``morph dev tiny-models``: tiny random-weight models for tests and plugin authors.
+
+Registered by :mod:`morph_diffusion.hooks`; the command only parses and prints, the work is
+:func:`morph_diffusion.tiny.write_tiny_models` (imported when the command runs).
+"""
 
 from __future__ import annotations
 
@@ -6,8 +10,6 @@ import json
 from pathlib import Path
 
 import typer
-
-from ..console import console
 
 dev_app = typer.Typer(help="Developer tools: tiny random-weight models for tests and plugin authors.",
                       no_args_is_help=True)
@@ -21,26 +23,19 @@ def tiny_models_command(
     as_json: bool = typer.Option(False, "--json", help="Print the config overrides as JSON."),
 ) -> None:
     """Write tiny SD1.5 / LoRA / MVDream models in their real on-disk formats (no download)."""
-    from morph.errors import PluginError
+    from rich.console import Console
+    from rich.table import Table
 
-    try:
-        from morph_diffusion.tiny import write_tiny_models
-    except ImportError as exc:
-        raise PluginError("`morph dev tiny-models` writes its models with the morph-diffusion plugin, which is not "
-                          "installed: pip install -e plugins/diffusion (or pip install morph-diffusion)") from exc
+    from .tiny import write_tiny_models
+
     models = write_tiny_models(directory, seed=seed, overwrite=overwrite)
     overrides = models.overrides()
     if as_json:
         typer.echo(json.dumps(overrides, indent=2))
         return
-    from rich.table import Table
-
     table = Table("--diffusion", "overrides (also in manifest.json)")
     for name, values in overrides.items():
         table.add_row(name, " ".join(f"diffusion.{key}={json.dumps(value)}" for key, value in values.items()))
+    console = Console()
     console.print(f"tiny models written to [bold]{models.root}[/]")
     console.print(table)
-
-
-def register(app: typer.Typer) -> None:
-    app.add_typer(dev_app, name="dev")

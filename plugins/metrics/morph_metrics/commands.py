@@ -1,4 +1,8 @@
-"""``morph metric export-clip SRC [OUT]``: a Hugging Face CLIP model -> the ONNX folder ``mvclip`` reads."""
+"""``morph metric export-clip SRC [OUT]``: a Hugging Face CLIP model -> the ONNX folder ``mvclip`` reads.
+
+Registered by :mod:`morph_metrics.hooks`; the command only parses and prints, the work is
+:func:`morph_metrics.export.export_clip` (imported when the command runs).
+"""
 
 from __future__ import annotations
 
@@ -7,11 +11,9 @@ from pathlib import Path
 
 import typer
 
-from ..console import console, err_console
-
 metric_app = typer.Typer(help="Metric models (MV-CLIP).", no_args_is_help=True)
 
-_INSTALL_HINT = ("export-clip needs the MV-CLIP metric plugin with its export extra: "
+_INSTALL_HINT = ("export-clip needs the export extra of the MV-CLIP metric plugin: "
                  "`pip install -e 'plugins/metrics[export]'` (torch, transformers>=5, onnx, onnxscript)")
 
 
@@ -26,27 +28,25 @@ def export_clip_command(
     as_json: bool = typer.Option(False, "--json", help="Print the written clip.json."),
 ) -> None:
     """Export both CLIP towers to ONNX (opset 17), checked against torch before anything is written."""
+    from rich.console import Console
+
     from morph.errors import PluginImportError
 
     try:
-        from morph_metrics.export import export_clip
-        from morph_metrics.mvclip import default_model_folder
+        from .export import export_clip
+        from .mvclip import default_model_folder
     except ImportError as exc:
         raise PluginImportError(f"{_INSTALL_HINT} ({exc})") from exc
 
     target = out if out is not None else default_model_folder()
-    with err_console.status("exporting CLIP") as status:
+    with Console(stderr=True).status("exporting CLIP") as status:
         manifest = export_clip(src, target, overwrite=overwrite, tolerance=tolerance,
                                progress=lambda message: status.update(message))
     if as_json:
         typer.echo(json.dumps(manifest, indent=2))
         return
     check = manifest["export_check"]
-    console.print(f"[green]exported[/] {manifest['source']} -> {target}: embed_dim {manifest['embed_dim']}, "
-                  f"logit_scale {manifest['logit_scale']:.4g}, onnxruntime vs torch max |Δ| image "
-                  f"{check['image_max_abs_difference']:.2g}, text {check['text_max_abs_difference']:.2g}",
-                  highlight=False)
-
-
-def register(app: typer.Typer) -> None:
-    app.add_typer(metric_app, name="metric")
+    Console().print(f"[green]exported[/] {manifest['source']} -> {target}: embed_dim {manifest['embed_dim']}, "
+                    f"logit_scale {manifest['logit_scale']:.4g}, onnxruntime vs torch max |Δ| image "
+                    f"{check['image_max_abs_difference']:.2g}, text {check['text_max_abs_difference']:.2g}",
+                    highlight=False)

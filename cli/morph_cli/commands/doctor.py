@@ -1,0 +1,33 @@
+"""``morph doctor``: what this machine has and lacks for morph, each with the command that fixes it."""
+
+from __future__ import annotations
+
+import json
+
+import typer
+from rich.markup import escape
+
+from ..console import console
+
+
+def doctor_command(
+    as_json: bool = typer.Option(False, "--json", help="Print JSON instead of a table."),
+) -> None:
+    """Check torch/CUDA, OpenGL, priors, diffusion and CLIP weights, the glTF validator and Ray (offline)."""
+    from morph.doctor import run_checks
+
+    checks = run_checks()
+    if as_json:
+        typer.echo(json.dumps([check.as_dict() for check in checks], indent=2))
+        return
+    from rich.table import Table
+
+    table = Table("status", "check", "found", "fix")
+    for check in checks:
+        status = "[green]ok[/]" if check.ok else "[yellow]missing[/]"
+        table.add_row(status, *(escape(str(text)) for text in (check.name, check.detail, check.fix)))
+    console.print(table)
+
+
+def register(app: typer.Typer) -> None:
+    app.command("doctor")(doctor_command)

@@ -1,0 +1,167 @@
+"""``morph doctor``: is this machine ready to run morph, and what to do where it is not.
+
+Each :class:`Check` is one line: ok or missing, what was found, and the command that fixes it.
+The core checks what it owns — torch and CUDA, the OpenGL/EGL context of the ``moderngl``
+renderer (through the registry, in a subprocess so a crashing GL driver cannot take doctor down),
+the prior cache, the glTF validator, Ray — and every plugin adds its own through the
+``morph_doctor_checks`` hook (e.g. morph-diffusion: which weights are in the Hugging Face cache).
+Nothing is downloaded and no model is loaded.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import os
+import subprocess
+import sys
+from dataclasses import asdict, dataclass
+from typing import Callable
+
+__all__ = ["Check", "run_checks", "core_checks"]
+
+
+@dataclass(frozen=True)
+class Check:
+    """One line of ``morph doctor``.
+
+    Attributes:
+        name: what is checked, e.g. "torch", "CUDA", "weights: sd15".
+        ok: found and usable.
+        detail: what was found (a version, a path, a renderer string) or why it is missing.
+        fix: the command (or setting) that fixes a missing item; empty when ok.
+    """
+
+    name: str
+    ok: bool
+    detail: str
+    fix: str = ""
+
+    @property
+    def status(self) -> str:
+        return "ok" if self.ok else "missing"
+
+    def as_dict(self) -> dict:
+        return {"name": self.name, "status": self.status, **{k: v for k, v in asdict(self).items() if k != "name"}}
+
+
+def _guarded(name: str, check: Callable[[], list[Check]]) -> list[Check]:
+    """A check that raises becomes a missing line instead of ending doctor."""
+    try:
+        return check()
+    except Exception as exc:  # noqa: BLE001 - doctor reports every failure, of any kind
+        return [Check(name, False, f"the check itself failed: {type(exc).__name__}: {exc}",
+                      "run with --debug and report it")]
+
+
+def _torch() -> list[Check]:
+    if importlib.util.find_spec("torch") is None:
+        return [Check("torch", False, "not installed", "pip install torch")]
+    import torch
+
+    checks = [Check("torch", True, f"{torch.__version__} ({torch.get_num_threads()} CPU threads)")]
+    if torch.cuda.is_available():
+        devices = [f"cuda:{i} {torch.cuda.get_device_name(i)}" for i in range(torch.cuda.device_count())]
+        checks.append(Check("CUDA", True, f"CUDA {torch.version.cuda}: " + ", ".join(devices)))
+    else:
+        build = f"torch built for CUDA {torch.version.cuda}" if torch.version.cuda else "a CPU-only torch build"
+        checks.append(Check("CUDA", False, f"no CUDA device ({build}); runs use the CPU (much slower)",
+                            "on a machine with an NVIDIA GPU: pip install torch --index-url "
+                            "https://download.pytorch.org/whl/cu124"))
+    return checks
+
+
+_GL_PROBE = """
+import json
+from morph.registry import get_plugin_class
+cls = get_plugin_class("renderer", "moderngl")
+print(json.dumps({"renderer": cls(cls.Config()).gl_renderer}))
+"""
+
+
+def _opengl(timeout: float = 60.0) -> list[Check]:
+    from .registry import has_plugin
+
+    name = "OpenGL/EGL (moderngl renderer)"
+    if not has_plugin("renderer", "moderngl"):
+        return [Check(name, False, "the moderngl renderer is not installed (the torch renderer needs no GL)",
+                      "pip install -e plugins/renderers (or pip install morph-renderers)")]
+    try:
+        proc = subprocess.run([sys.executable, "-c", _GL_PROBE], capture_output=True, text=True, timeout=timeout)
+    except subprocess.TimeoutExpired:
+        return [Check(name, False, f"creating a GL context took over {timeout:.0f} s",
+                      "use --renderer torch, or check the GPU driver / EGL installation")]
+    if proc.returncode == 0:
+        renderer = json.loads(proc.stdout.strip().splitlines()[-1])["renderer"]
+        return [Check(name, True, f"GL_RENDERER {renderer}")]
+    lines = [line for line in proc.stderr.strip().splitlines() if line.strip()]
+    reason = lines[-1] if lines else f"exit status {proc.returncode}"
+    return [Check(name, False, f"no GL context: {reason}",
+                  "Debian/Ubuntu: apt-get install libegl1 libgl1 libegl-mesa0; or use --renderer torch")]
+
+
+def _priors() -> list[Check]:
+    from .paths import cache_dir
+    from .registry import list_plugins
+
+    folder = cache_dir("priors")
+    files = sorted(folder.glob("*.safetensors")) if folder.is_dir() else []
+    checks = []
+    for info in list_plugins("geometry"):
+        own = [f for f in files if f.name.startswith(f"{info.name}-")]
+        if own:
+            sizes = ", ".join(f"{f.name} ({f.stat().st_size / 1e6:.0f} MB)" for f in own)
+            checks.append(Check(f"prior: {info.name}", True, f"cached in {folder}: {sizes}"))
+    if not files:
+        checks.append(Check("prior cache", False, f"no prior is built yet in {folder} (MORPH_CACHE_DIR); the "
+                                                  "first run builds its prior (minutes)",
+                            "morph prior build sampler:body (or run once; see morph prior --help)"))
+    return checks
+
+
+def _gltf_validator() -> list[Check]:
+    from .errors import MorphError
+    from .export.validate import INSTALL_HINT, find_node, find_validator
+
+    name = "glTF validator"
+    try:
+        node = find_node()
+    except MorphError as exc:
+        return [Check(name, False, str(exc), "apt-get install nodejs, then npm install gltf-validator")]
+    try:
+        return [Check(name, True, f"{find_validator()} (node: {node})")]
+    except MorphError as exc:
+        return [Check(name, False, str(exc).split(";")[0], INSTALL_HINT)]
+
+
+def _ray() -> list[Check]:
+    if importlib.util.find_spec("ray") is None:
+        return [Check("Ray", False, "not installed; `morph batch` runs locally without it",
+                      "pip install 'morph[batch]' (or pip install 'ray>=2.9')")]
+    from importlib import metadata
+
+    address = os.environ.get("RAY_ADDRESS", "")
+    return [Check("Ray", True, f"{metadata.version('ray')}" + (f", RAY_ADDRESS={address}" if address else
+                                                              ", no RAY_ADDRESS (batch starts a local cluster)"))]
+
+
+def core_checks() -> list[Check]:
+    checks: list[Check] = []
+    for name, check in (("torch", _torch), ("OpenGL/EGL", _opengl), ("priors", _priors),
+                        ("glTF validator", _gltf_validator), ("Ray", _ray)):
+        checks += _guarded(name, check)
+    return checks
+
+
+def _plugin_checks() -> list[Check]:
+    from .hooks import get_plugin_manager
+
+    checks: list[Check] = []
+    for result in get_plugin_manager().hook.morph_doctor_checks():
+        checks += [item if isinstance(item, Check) else Check(**item) for item in result or []]
+    return checks
+
+
+def run_checks() -> list[Check]:
+    """Every core check, then those of the installed plugins (hook ``morph_doctor_checks``)."""
+    return core_checks() + _guarded("plugin checks", _plugin_checks)

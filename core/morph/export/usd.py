@@ -1,0 +1,311 @@
+"""USD export (Pixar's ``usd-core``): source polygons, UDIM materials, UsdSkel skin and blend shapes.
+
+What a film/VFX pipeline (Solaris, Maya, Omniverse, Unreal's USD stage) gets from ``mesh.usdc``:
+
+* **Stage.** ``upAxis = "Z"``, ``metersPerUnit = 1``: morph's world frame (z-up, metres, front
+  −y) is written as is, no axis swap (the GLB rotates to glTF's y-up; USD declares its axis, so
+  importers rotate if their scene is y-up). ``defaultPrim`` is the root, of kind ``component``.
+* **Mesh.** The prior's polygons in the prior's order (quads stay quads: ``faceVertexCounts`` are
+  the source polygon sizes), ``subdivisionScheme = "none"`` (the shape is final, not a cage),
+  right-handed counter-clockwise winding as in the prior. UVs are ``primvars:st``, face-varying
+  and *indexed* with the prior's own UV indices, UDIM offsets kept; st and OBJ ``vt`` share the
+  convention (t = 0 at the image bottom), so no flip.
+* **Tiles.** One ``GeomSubset`` per UDIM tile (family ``materialBind``, type ``partition``),
+  each bound to a ``UsdPreviewSurface`` material whose ``UsdUVTexture`` reads that tile's PNG by a
+  relative path (``./textures/albedo.<tile>.png``); a ``UsdTransform2d`` moves the tile's st into
+  [0, 1]. Concrete files rather than the ``<UDIM>`` token, which not every renderer resolves.
+* **Skin (UsdSkel).** ``SkelRoot`` > ``Skeleton`` with the prior's joints as paths (parents
+  before children, names made path-safe; the exact names in ``jointNames``, in the GLB's order),
+  ``bindTransforms`` (world, translation to this shape's joint) equal to the inverses of the GLB's
+  inverse bind matrices and ``restTransforms`` (relative to the parent, identity rotation) equal
+  to the GLB's joint nodes — the skeleton is placed for this shape. Every influence is kept:
+  ``primvars:skel:jointIndices``/``jointWeights`` with ``elementSize`` = the largest number of
+  influences of any vertex, rows summing to 1; ``skel:geomBindTransform`` is the identity.
+* **Blend shapes.** Expression targets and optional shape keys (``pc1``…, see
+  :mod:`.shape_keys`) as ``UsdSkelBlendShape`` children of the mesh (offsets in metres; sparse
+  ``pointIndices`` where fewer than ¾ of the vertices move). An unrigged prior with blend shapes
+  gets a joint-less ``Skeleton``, which UsdSkel needs to apply them.
+
+Why ``.usdc`` (binary crate) and not ``.usda``: measured on the ICT face (23,823 vertices, 53
+blend shapes) the crate file is 3× smaller (7.2 vs 21.3 MB), written 2.5× and read 8× faster;
+on the body (13,718 vertices, 104 joints, 52 blend shapes) 1.6 vs 4.5 MB (README, "USD").
+``.usda`` is diffable text; ``write_usd`` writes it when the path ends in ``.usda``.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+
+from ..atomic import atomic_path
+from ..errors import InvalidMeshError, MorphError, TopologyMismatchError
+from ..types import MeshTopology
+from .skin import skin_influence_sets
+from .udim import as_numpy, polygon_tiles, tile_origin
+
+__all__ = ["write_usd", "USD_SUFFIXES", "INSTALL_HINT", "import_pxr"]
+
+USD_SUFFIXES = (".usdc", ".usda", ".usd")
+INSTALL_HINT = "install Pixar's USD Python bindings with `pip install usd-core`"
+_ROUGHNESS = 0.7  # as the GLB: a neutral dielectric, the albedo is baked
+_GREY = (0.8, 0.8, 0.8)
+_SPARSE_FRACTION = 0.75  # below this fraction of moving vertices, indices + offsets are smaller
+
+
+def import_pxr():
+    """The ``pxr`` package, or ``MorphError`` with the install hint."""
+    try:
+        import pxr  # noqa: F401
+        from pxr import Usd  # noqa: F401
+    except ImportError as exc:
+        raise MorphError(f"USD export/import needs the `pxr` package ({exc}); {INSTALL_HINT}") from exc
+    return pxr
+
+
+def _identifier(name: str, taken: set[str]) -> str:
+    """A valid, unused prim name for ``name`` (``spine.001`` -> ``spine_001``)."""
+    from pxr import Tf
+
+    base = Tf.MakeValidIdentifier(str(name)) or "_"
+    candidate, n = base, 2
+    while candidate in taken:
+        candidate, n = f"{base}_{n}", n + 1
+    taken.add(candidate)
+    return candidate
+
+
+def _joint_order(parents: Sequence[int], names: Sequence[str]) -> list[int]:
+    """Joint indices with every parent before its children (UsdSkel's rule), stable otherwise."""
+    count = len(parents)
+    if count != len(names) or any(p < -1 or p >= count or p == j for j, p in enumerate(parents)):
+        raise InvalidMeshError(f"joint_parents {list(parents)} must name one parent in 0..{count - 1} "
+                               f"(or −1) per joint")
+    order, placed = [], set()
+    while len(order) < count:
+        ready = [j for j in range(count) if j not in placed and (parents[j] == -1 or parents[j] in placed)]
+        if not ready:
+            stuck = next(j for j in range(count) if j not in placed)
+            raise InvalidMeshError(f"joint_parents contain a cycle through joint {names[stuck]!r}")
+        order += ready
+        placed.update(ready)
+    if all(p < j for j, p in enumerate(parents)):
+        return list(range(count))  # already parents-first: keep the prior's (and the GLB's) order
+    return order
+
+
+def _joint_paths(order: list[int], parents: Sequence[int], names: Sequence[str]) -> list[str]:
+    paths: dict[int, str] = {}
+    taken: dict[str, set[str]] = {}
+    for j in order:
+        parent = paths.get(parents[j], "")
+        element = _identifier(names[j], taken.setdefault(parent, set()))
+        paths[j] = f"{parent}/{element}" if parent else element
+    return [paths[j] for j in order]
+
+
+def _translation(offset) -> Any:
+    from pxr import Gf
+
+    matrix = Gf.Matrix4d(1.0)
+    matrix.SetTranslateOnly(Gf.Vec3d(*map(float, offset)))
+    return matrix
+
+
+def _add_skeleton(stage, path: str, topology: MeshTopology, joints_world: np.ndarray | None):
+    """The Skeleton prim; returns (skeleton, old joint index -> new joint index or None)."""
+    from pxr import UsdSkel, Vt
+
+    skeleton = UsdSkel.Skeleton.Define(stage, path)
+    if joints_world is None:  # blend shapes only: UsdSkel applies them through a (joint-less) skeleton
+        skeleton.CreateJointsAttr(Vt.TokenArray([]))
+        return skeleton, None
+    parents = [int(p) for p in topology.joint_parents]
+    names = [str(n) for n in topology.joint_names]
+    order = _joint_order(parents, names)
+    skeleton.CreateJointsAttr(Vt.TokenArray(_joint_paths(order, parents, names)))
+    skeleton.CreateJointNamesAttr(Vt.TokenArray([names[j] for j in order]))
+    skeleton.CreateBindTransformsAttr(Vt.Matrix4dArray([_translation(joints_world[j]) for j in order]))
+    rest = [_translation(joints_world[j] - (joints_world[parents[j]] if parents[j] >= 0 else 0.0)) for j in order]
+    skeleton.CreateRestTransformsAttr(Vt.Matrix4dArray(rest))
+    remap = np.empty(len(order), dtype=np.int64)
+    remap[order] = np.arange(len(order))
+    return skeleton, remap
+
+
+def _add_material(stage, path: str, tile: int, texture: str | None):
+    from pxr import Gf, Sdf, UsdShade
+
+    material = UsdShade.Material.Define(stage, path)
+    surface = UsdShade.Shader.Define(stage, f"{path}/surface")
+    surface.CreateIdAttr("UsdPreviewSurface")
+    surface.CreateInput("roughness", Sdf.ValueTypeNames.Float).Set(_ROUGHNESS)
+    surface.CreateInput("metallic", Sdf.ValueTypeNames.Float).Set(0.0)
+    diffuse = surface.CreateInput("diffuseColor", Sdf.ValueTypeNames.Color3f)
+    material.CreateSurfaceOutput().ConnectToSource(surface.ConnectableAPI(), "surface")
+    if texture is None:
+        diffuse.Set(Gf.Vec3f(*_GREY))
+        return material
+    reader = UsdShade.Shader.Define(stage, f"{path}/st_reader")
+    reader.CreateIdAttr("UsdPrimvarReader_float2")
+    reader.CreateInput("varname", Sdf.ValueTypeNames.String).Set("st")
+    placement = UsdShade.Shader.Define(stage, f"{path}/tile_placement")
+    placement.CreateIdAttr("UsdTransform2d")
+    placement.CreateInput("in", Sdf.ValueTypeNames.Float2).ConnectToSource(
+        reader.CreateOutput("result", Sdf.ValueTypeNames.Float2))
+    u0, v0 = tile_origin(tile)
+    placement.CreateInput("translation", Sdf.ValueTypeNames.Float2).Set(Gf.Vec2f(-u0, -v0))
+    image = UsdShade.Shader.Define(stage, f"{path}/albedo")
+    image.CreateIdAttr("UsdUVTexture")
+    image.CreateInput("file", Sdf.ValueTypeNames.Asset).Set(Sdf.AssetPath(texture))
+    image.CreateInput("sourceColorSpace", Sdf.ValueTypeNames.Token).Set("sRGB")
+    for axis in ("wrapS", "wrapT"):
+        image.CreateInput(axis, Sdf.ValueTypeNames.Token).Set("clamp")
+    image.CreateInput("st", Sdf.ValueTypeNames.Float2).ConnectToSource(
+        placement.CreateOutput("result", Sdf.ValueTypeNames.Float2))
+    diffuse.ConnectToSource(image.CreateOutput("rgb", Sdf.ValueTypeNames.Float3))
+    return material
+
+
+def _add_blend_shapes(stage, mesh_path: str, binding, shapes: Mapping[str, np.ndarray], taken: set[str]) -> None:
+    from pxr import Sdf, UsdSkel, Vt
+
+    tokens, targets = [], []
+    for name, offsets in shapes.items():
+        prim_name = _identifier(name, taken)
+        shape = UsdSkel.BlendShape.Define(stage, f"{mesh_path}/{prim_name}")
+        moving = np.nonzero(np.abs(offsets).max(axis=1) > 0)[0]
+        if len(moving) < _SPARSE_FRACTION * len(offsets):
+            shape.CreatePointIndicesAttr(Vt.IntArray.FromNumpy(moving.astype(np.int32)))
+            offsets = offsets[moving]
+        shape.CreateOffsetsAttr(Vt.Vec3fArray.FromNumpy(np.ascontiguousarray(offsets, dtype=np.float32)))
+        tokens.append(str(name))
+        targets.append(Sdf.Path(f"{mesh_path}/{prim_name}"))
+    binding.CreateBlendShapesAttr(Vt.TokenArray(tokens))
+    binding.CreateBlendShapeTargetsRel().SetTargets(targets)
+
+
+def _check_inputs(verts: np.ndarray, topology: MeshTopology, joints, shapes: Mapping[str, np.ndarray]) -> None:
+    if verts.shape != (topology.num_vertices, 3):
+        raise TopologyMismatchError(f"verts_world has shape {tuple(verts.shape)}, the topology needs "
+                                    f"[{topology.num_vertices}, 3]")
+    if not np.isfinite(verts).all():
+        raise InvalidMeshError("verts_world has non-finite values (NaN or inf); nothing was written")
+    if joints is not None:
+        count = len(topology.joint_names)
+        if joints.shape != (count, 3) or not np.isfinite(joints).all():
+            raise InvalidMeshError(f"joints_world must be finite [{count}, 3], got shape {tuple(joints.shape)}")
+    for name, offsets in shapes.items():
+        if offsets.shape != verts.shape or not np.isfinite(offsets).all():
+            raise InvalidMeshError(f"blend shape {name!r} must be finite [{len(verts)}, 3] offsets, "
+                                   f"got shape {tuple(offsets.shape)}")
+
+
+def _blend_shapes(topology: MeshTopology, expression_deltas, shape_keys) -> dict[str, np.ndarray]:
+    shapes: dict[str, np.ndarray] = {}
+    deltas = expression_deltas if expression_deltas is not None else topology.expression_deltas
+    if deltas is not None and len(topology.expression_names):
+        deltas = as_numpy(deltas, np.float32)
+        if len(deltas) != len(topology.expression_names):
+            raise TopologyMismatchError(f"{len(deltas)} expression deltas for "
+                                        f"{len(topology.expression_names)} expression names")
+        shapes.update(zip(topology.expression_names, deltas))
+    for name, offsets in (shape_keys or {}).items():
+        if name in shapes:
+            raise MorphError(f"shape key {name!r} has the name of one of the prior's expressions; rename it")
+        shapes[name] = as_numpy(offsets, np.float32)
+    return shapes
+
+
+def write_usd(path: str | Path, verts_world: Any, topology: MeshTopology,
+              texture_for_tile: Mapping[int, str] | None = None, joints_world: Any | None = None,
+              expression_deltas: Any | None = None, shape_keys: Mapping[str, Any] | None = None,
+              name: str = "morph") -> Path:
+    """Write one shape of a prior as a USD layer (``.usdc``, ``.usda`` or ``.usd``), atomically.
+
+    Args:
+        verts_world: [N, 3] float, world frame (z-up, metres, front −y).
+        topology: the prior's topology (polygons, UVs, skin, expressions).
+        texture_for_tile: tile -> texture path relative to the file's folder (e.g.
+            ``./textures/albedo.1001.png``) for every tile the polygons use; None writes grey
+            untextured materials.
+        joints_world: [J, 3] joints of this shape (world frame); with a rigged topology it adds
+            the skin, without it the file is unskinned.
+        expression_deltas: [E, N, 3] world-frame offsets overriding ``topology.expression_deltas``.
+        shape_keys: name -> [N, 3] extra blend shapes (e.g. ``pc1``… from
+            :func:`~morph.export.shape_keys.component_shape_keys`), after the expressions.
+        name: root prim name (made path-safe).
+    """
+    import_pxr()
+    from pxr import Kind, Sdf, Usd, UsdGeom, UsdShade, UsdSkel, Vt
+
+    path = Path(path)
+    if path.suffix not in USD_SUFFIXES:
+        raise MorphError(f"{path} must end in one of {', '.join(USD_SUFFIXES)} (the USD file formats)")
+    verts = as_numpy(verts_world, np.float64)
+    joints = None if joints_world is None or not topology.is_rigged else as_numpy(joints_world, np.float64)
+    shapes = _blend_shapes(topology, expression_deltas, shape_keys)
+    _check_inputs(verts, topology, joints, shapes)
+    tile_of_polygon = polygon_tiles(topology)
+    tiles = sorted(set(int(t) for t in tile_of_polygon))
+    if texture_for_tile is not None:
+        missing = [tile for tile in tiles if tile not in texture_for_tile]
+        if missing:
+            raise MorphError(f"texture_for_tile has no texture for UDIM tiles {missing}; give one per tile in {tiles}")
+
+    stage = Usd.Stage.CreateInMemory()
+    UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.z)
+    UsdGeom.SetStageMetersPerUnit(stage, 1.0)
+    skinned = joints is not None or bool(shapes)
+    root_path = "/" + _identifier(name, set())
+    root = (UsdSkel.Root if skinned else UsdGeom.Xform).Define(stage, root_path)
+    stage.SetDefaultPrim(root.GetPrim())
+    Usd.ModelAPI(root.GetPrim()).SetKind(Kind.Tokens.component)
+
+    mesh_path = f"{root_path}/Mesh"
+    mesh = UsdGeom.Mesh.Define(stage, mesh_path)
+    points = verts.astype(np.float32)
+    mesh.CreatePointsAttr(Vt.Vec3fArray.FromNumpy(points))
+    mesh.CreateExtentAttr(Vt.Vec3fArray.FromNumpy(np.stack([points.min(axis=0), points.max(axis=0)])))
+    mesh.CreateFaceVertexCountsAttr(Vt.IntArray.FromNumpy(as_numpy(topology.polygon_sizes, np.int32)))
+    mesh.CreateFaceVertexIndicesAttr(Vt.IntArray.FromNumpy(as_numpy(topology.polygon_vertices, np.int32)))
+    mesh.CreateSubdivisionSchemeAttr(UsdGeom.Tokens.none)
+    mesh.CreateOrientationAttr(UsdGeom.Tokens.rightHanded)
+    st = UsdGeom.PrimvarsAPI(mesh).CreatePrimvar("st", Sdf.ValueTypeNames.TexCoord2fArray, UsdGeom.Tokens.faceVarying)
+    st.Set(Vt.Vec2fArray.FromNumpy(as_numpy(topology.uvs, np.float32)))
+    st.SetIndices(Vt.IntArray.FromNumpy(as_numpy(topology.polygon_uvs, np.int32)))
+
+    UsdGeom.Scope.Define(stage, f"{root_path}/Materials")
+    mesh_children: set[str] = set()
+    for tile in tiles:
+        material = _add_material(stage, f"{root_path}/Materials/udim_{tile}", tile,
+                                 None if texture_for_tile is None else str(texture_for_tile[tile]))
+        faces = np.nonzero(tile_of_polygon == tile)[0].astype(np.int32)
+        subset = UsdShade.MaterialBindingAPI.Apply(mesh.GetPrim()).CreateMaterialBindSubset(
+            _identifier(f"udim_{tile}", mesh_children), Vt.IntArray.FromNumpy(faces), UsdGeom.Tokens.face)
+        UsdShade.MaterialBindingAPI.Apply(subset.GetPrim()).Bind(material)
+    UsdShade.MaterialBindingAPI(mesh.GetPrim()).SetMaterialBindSubsetsFamilyType(UsdGeom.Tokens.partition)
+
+    if skinned:
+        skeleton, remap = _add_skeleton(stage, f"{root_path}/Skeleton", topology, joints)
+        binding = UsdSkel.BindingAPI.Apply(mesh.GetPrim())
+        binding.CreateSkeletonRel().SetTargets([skeleton.GetPath()])
+        if remap is not None:
+            indices, weights = skin_influence_sets(topology.skin_joints, topology.skin_weights,
+                                                   len(topology.joint_names), multiple=1)
+            width = indices.shape[1]
+            binding.CreateJointIndicesPrimvar(False, width).Set(
+                Vt.IntArray.FromNumpy(remap[indices].astype(np.int32).reshape(-1)))
+            binding.CreateJointWeightsPrimvar(False, width).Set(Vt.FloatArray.FromNumpy(weights.reshape(-1)))
+            binding.CreateGeomBindTransformAttr(_translation((0.0, 0.0, 0.0)))
+        if shapes:
+            _add_blend_shapes(stage, mesh_path, binding, shapes, mesh_children)
+
+    layer = stage.GetRootLayer()
+    layer.documentation = (f"morph: one shape of prior {name!r}; z-up metres; source polygons; "
+                           f"UsdSkel skeleton placed for this shape")
+    with atomic_path(path) as tmp:
+        if not layer.Export(str(tmp)):
+            raise MorphError(f"USD could not write {path}; is the folder writable?")
+    return path

@@ -1,0 +1,51 @@
+"""What ``morph view PATH`` shows: a batch folder's gallery, a run folder's viewer, or a notice."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any, Callable
+
+from ..errors import MorphError
+from ..run.outputs import RUN_MARKER
+from .gallery import Gallery, is_batch_folder
+from .run_view import RunView
+from .server import DEFAULT_HOST, DEFAULT_PORT, server_url, start_server, stopped_on_exit, wait_forever
+
+__all__ = ["open_path", "view"]
+
+
+def open_path(server: Any, path: str | Path, components: int = 10) -> Any:
+    """Show ``path`` on ``server``: ``Gallery`` for a batch folder, ``RunView`` for a run folder.
+
+    A run folder that holds no shape yet (no ``coefficients.json``: the run is still optimising)
+    gets a read-only notice in the panel rather than an error, so a viewer can be left open on it.
+    """
+    path = Path(path)
+    if not path.is_dir():
+        raise MorphError(f"{path} is not a folder; `morph view` takes a run folder or a batch folder (with "
+                         f"index.jsonl)")
+    if is_batch_folder(path):
+        return Gallery(server, path, components)
+    if not (path / RUN_MARKER).is_file() and not (path / "coefficients.json").is_file():
+        if not (path / "config.yaml").is_file():
+            raise MorphError(f"{path} is neither a morph run folder nor a batch folder (no config.yaml, "
+                             f"coefficients.json or index.jsonl)")
+        return server.gui.add_markdown(
+            f"**Read-only:** `{path}` is an incomplete run (no `{RUN_MARKER}`, no shape written yet). Watch a run "
+            f"live with `morph run --view`, or finish it with `morph run --resume -o {path}`.")
+    return RunView(server, path, components)
+
+
+def view(path: str | Path, host: str = DEFAULT_HOST, port: int = DEFAULT_PORT, components: int = 10,
+         announce: Callable[[str], None] = print) -> None:
+    """Serve ``path`` until Ctrl-C (``morph view``)."""
+    if components < 0:
+        raise MorphError(f"--components {components} must be 0 or more")
+    server = start_server(host, port, label=f"morph · {Path(path).name}")
+    with stopped_on_exit(server):  # Ctrl-C at any point from here on closes the viewer cleanly
+        shown = open_path(server, path, components)
+        if isinstance(shown, RunView) and shown.read_only:
+            announce(f"{path} is incomplete (no {RUN_MARKER}): opened read-only")
+        announce(f"morph view: {server_url(server)}  (Ctrl-C to stop)")
+        wait_forever()
+    announce("viewer stopped")

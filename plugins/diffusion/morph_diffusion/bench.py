@@ -1,0 +1,189 @@
+"""morph-diffusion's benchmark suites for ``morph bench`` (through the ``morph_bench_suites`` hook).
+
+* ``diffusion``: one score-distillation step (4 views, renders of 64 px → loss → backward) of
+  every prior of this plugin on the tiny random models of ``morph dev tiny-models``, and — on
+  CUDA, or on the CPU with ``--option full_size_on_cpu=true`` — the full-size random-initialised
+  MVDream (867.57 M-parameter UNet, SD VAE; fp16 on CUDA), with its peak CUDA memory.
+* ``recipe``: the thesis recipe's step — the ``body`` prior, the torch rasterizer, 4 views, the
+  albedo and background fields, full-size random-initialised MVDream (fp16 on CUDA) — at the
+  schedule's low (64²) and high (256²) resolution, split into stages, and the projected time of
+  the whole run (``schedule.low_resolution_steps`` steps at low resolution, the rest of
+  ``optim.iterations`` at high: 500 + 6500 by default). On the CPU (about 4 minutes per fp32
+  step on 2 threads) it runs only with ``--option recipe_on_cpu=true`` (one step per resolution).
+
+Random weights make the loss meaningless (a step may even be skipped as non-finite); the cost
+of a step does not depend on the weights' values.
+"""
+
+from __future__ import annotations
+
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+from morph.bench import BenchSuite, option
+from morph.devices import resolve_device
+
+__all__ = ["suites"]
+
+_NEGATIVE = "blurry, low quality"  # the tiny tokenizer encodes bytes: the default would exceed 77 tokens
+
+
+def _full_size_prior(device: str, dtype: str, options: dict):
+    """MVDream with random weights: full size, or tiny with ``--option mvdream=tiny`` (tests)."""
+    from .mvdream import MVDreamPrior
+    from .tiny import random_mvdream_modules
+
+    full_size = option(options, "mvdream", "full") != "tiny"
+    prior = MVDreamPrior.from_modules(*random_mvdream_modules(full_size=full_size, device=device), device=device,
+                                      dtype=dtype)
+    return prior, round(sum(p.numel() for p in prior.unet.parameters()) / 1e6, 2)
+
+
+def _dtype(device: str, options: dict) -> str:
+    return option(options, "dtype", "fp16" if device == "cuda" else "fp32")
+
+
+def _peak_gib(device: str):
+    import torch
+
+    return round(torch.cuda.max_memory_allocated() / 2**30, 3) if device == "cuda" else None
+
+
+def _reset_peak(device: str) -> None:
+    import torch
+
+    if device == "cuda":
+        torch.cuda.synchronize()
+        torch.cuda.reset_peak_memory_stats()
+
+
+def _full_size_sds(device: str, options: dict, repeats: int) -> dict:
+    import torch
+
+    from morph.bench.sds import RENDER_SIZE, VIEWS, sds_step
+    from morph.bench.timing import measure_ms
+    from morph.sds import SDSConfig
+
+    dtype = _dtype(device, options)
+    prior, parameters = _full_size_prior(device, dtype, options)
+    step = sds_step(prior, SDSConfig(), torch.Generator(device).manual_seed(0))
+    step()
+    _reset_peak(device)
+    timing = measure_ms(step, repeats=repeats, warmup=1)
+    return {"step": timing, "unet_parameters_M": parameters, "peak_memory_allocated_GiB": _peak_gib(device),
+            "views": VIEWS, "dtype": dtype, "render_px": RENDER_SIZE, "model_px": prior.resolution}
+
+
+def diffusion_suite(device: str, options: dict) -> dict:
+    import torch
+
+    from morph.bench.sds import RENDER_SIZE, VIEWS, sds_step
+    from morph.bench.timing import measure_ms
+    from morph.registry import get_plugin_class
+    from morph.sds import SDSConfig
+
+    from .tiny import write_tiny_models
+
+    quick = bool(options.get("quick"))
+    repeats = 3 if quick else 10
+    results: dict = {"views": VIEWS, "render_px": RENDER_SIZE, "device": device, "tiny": {}}
+    with tempfile.TemporaryDirectory(prefix="morph-bench-diffusion-") as folder:
+        models = write_tiny_models(Path(folder) / "tiny")
+        for name, overrides in models.overrides().items():
+            try:
+                cls = get_plugin_class("diffusion", name)
+                prior = cls(cls.Config(**overrides, device=device))
+                generator = torch.Generator(device).manual_seed(0)
+                timing = measure_ms(sds_step(prior, SDSConfig(), generator), repeats=repeats, warmup=2)
+                results["tiny"][name] = {**timing, "device": str(prior.device)}
+            except Exception as exc:  # one prior failing must not hide the others
+                results["tiny"][name] = {"error": f"{type(exc).__name__}: {exc}"[:1000]}
+    if device == "cuda" or option(options, "full_size_on_cpu", False):
+        try:
+            results["mvdream_full_size"] = _full_size_sds(device, options, repeats=3 if quick else 5)
+        except Exception as exc:
+            results["mvdream_full_size"] = {"error": f"{type(exc).__name__}: {exc}"[:1000]}
+    else:
+        results["mvdream_full_size"] = {"skipped": "on the CPU only with --option full_size_on_cpu=true "
+                                                   "(minutes per step)"}
+    return results
+
+
+def recipe_suite(device: str, options: dict) -> dict:
+    from morph.bench.run import bench_plugins
+
+    if device == "cpu" and not option(options, "recipe_on_cpu", False):
+        return {"skipped": "the full-size MVDream step takes about 4 minutes per fp32 step on a 2-thread CPU; "
+                           "run it with --option recipe_on_cpu=true"}
+    with bench_plugins():  # the TinyPrior stands in where the body prior cannot load
+        return _recipe(device, options)
+
+
+class RandomMVDream:
+    """Plugin ``diffusion: mvdream-random`` (registered only while the recipe runs): an MVDream prior
+    with random weights, ``size`` "full" (the real shapes) or "tiny", built without any file."""
+
+    name = "mvdream-random"
+    api_version = 1
+    description = "MVDream with random weights, full size or tiny (benchmarks only)"
+    num_views = 4
+
+    @dataclass
+    class Config:
+        size: str = "full"  # full: 867.57 M-parameter UNet and SD VAE; tiny: the test models' shapes
+        device: str = ""  # "" = cuda if available, else cpu
+        dtype: str = "auto"  # auto = fp16 on CUDA, fp32 on CPU
+
+    def __new__(cls, config: "RandomMVDream.Config | None" = None):
+        from .mvdream import MVDreamPrior
+        from .tiny import random_mvdream_modules
+
+        config = config or cls.Config()
+        device = str(resolve_device(config.device))
+        modules = random_mvdream_modules(full_size=config.size != "tiny", device=device)
+        return MVDreamPrior.from_modules(*modules, device=device, dtype=config.dtype)
+
+
+def _recipe(device: str, options: dict) -> dict:
+    from morph.bench.run import build_bench_session, geometry_session_overrides, measure_session
+    from morph.registry import register_plugin
+
+    quick = bool(options.get("quick"))
+    repeats = option(options, "repeats", 1 if device == "cpu" else (3 if quick else 10))
+    dtype = _dtype(device, options)
+    size = "tiny" if option(options, "mvdream", "full") == "tiny" else "full"
+    register_plugin("diffusion", RandomMVDream)  # bench_plugins() removes it afterwards
+    overrides, prior_label = geometry_session_overrides(option(options, "geometry", "body"))
+    session = build_bench_session([*overrides, "diffusion.name=mvdream-random", f"diffusion.size={size}",
+                                   f"diffusion.dtype={dtype}", f"sds.negative_prompt={_NEGATIVE}"], device)
+    parameters = round(sum(p.numel() for p in session.objective.diffusion.unet.parameters()) / 1e6, 2)
+    schedule, total = session.config.schedule, int(session.config.optim.iterations)
+    low_steps = int(schedule.low_resolution_steps)
+    results: dict = {"prior": prior_label,
+                     "diffusion": f"mvdream, {'tiny' if size == 'tiny' else 'full size'}, random weights "
+                                  f"({parameters} M UNet)",
+                     "dtype": dtype, "views": int(session.config.camera.num_views), "device": device,
+                     "repeats": repeats}
+    plain = device != "cpu"  # on the CPU one timed step per resolution is all there is time for
+    for label, first in ((f"{int(schedule.low_resolution)}px", 0), (f"{int(schedule.high_resolution)}px", low_steps)):
+        _reset_peak(device)
+        steps = list(range(first, first + repeats))
+        results[label] = measure_session(session, steps, warmup=1 if plain else 0, plain=plain)
+        results[label]["peak_memory_allocated_GiB"] = _peak_gib(device)
+    low = results[f"{int(schedule.low_resolution)}px"]["step_ms"]
+    high = results[f"{int(schedule.high_resolution)}px"]["step_ms"]
+    seconds = (min(low_steps, total) * low + max(total - low_steps, 0) * high) / 1e3
+    results["projected_run"] = {"iterations": total, "low_resolution_steps": min(low_steps, total),
+                                "seconds": round(seconds, 1), "minutes": round(seconds / 60, 2),
+                                "target_minutes_h100": 5.0, "target_peak_memory_GiB": 16.0}
+    return results
+
+
+def suites() -> list[BenchSuite]:
+    return [
+        BenchSuite("diffusion", diffusion_suite, ("cpu", "cuda"),
+                   "SDS step of each diffusers prior on tiny models; full-size MVDream on CUDA"),
+        BenchSuite("recipe", recipe_suite, ("cpu", "cuda"),
+                   "the thesis recipe's step (body, full-size MVDream) and the projected 7000-step time"),
+    ]

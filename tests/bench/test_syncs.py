@@ -1,0 +1,72 @@
+"""A run step waits for the device at most once: counted on the CPU through the real code path."""
+
+from __future__ import annotations
+
+import torch
+
+from morph.bench.syncs import HOST_SIDE, RENDER_LAYER, count_syncs
+from morph.run.step import optimisation_step
+
+
+def test_the_counter_sees_conversions_and_data_dependent_shapes():
+    x = torch.tensor([0.0, 2.0, 0.0, 3.0])
+    with count_syncs() as syncs:
+        float(x.sum())
+        bool(x.any())
+        x.tolist()
+        torch.nonzero(x)
+        x[x > 1]
+        x * 2  # runs on the device without waiting
+    assert [(e.kind, e.name) for e in syncs.events] == [
+        ("conversion", "__float__"), ("conversion", "__bool__"), ("conversion", "tolist"),
+        ("data-dependent", "nonzero"), ("data-dependent", "index[bool]")]
+    assert syncs.events[0].where.startswith("test_syncs.py:")
+    assert torch.Tensor.__float__ is not None and float(x.sum()) == 5.0  # the methods are restored
+
+
+def _step_syncs(session, step: int):
+    with count_syncs() as syncs:
+        outcome = optimisation_step(session, step)
+    # The views' draws come from the run's CPU generator (CPU tensors on every device) and the
+    # render layer has its own (see RENDER_LAYER; reported by `morph bench run`): what is left is
+    # the step's own: objective, SDS, backward, finiteness, optimiser, log record.
+    return outcome, syncs.outside(*HOST_SIDE, *RENDER_LAYER)
+
+
+def _torch_field(session) -> None:
+    # CUDA runs the field as torch ops (or a fused GPU kernel): count that path, not numba's CPU one
+    for module in (session.state.field, session.state.background):
+        if module is not None and hasattr(module, "encoding"):
+            module.encoding.backend = "torch"
+
+
+def test_a_step_synchronises_once(tiny_session):
+    session = tiny_session()
+    _torch_field(session)
+    optimisation_step(session, 0)  # first-call set-up (lazy caches) is not the steady state
+    outcome, own = _step_syncs(session, 3)
+    assert [(e.name, e.where.split(":")[0]) for e in own] == [("tolist", "step.py")], own
+    assert not outcome.skipped and outcome.grad_norm_cond > 0 and isinstance(outcome.loss, float)
+    assert len(outcome.t) == 1 and 20 <= outcome.t[0] <= 980
+
+
+def test_a_skipped_step_synchronises_once_and_changes_nothing(tiny_session, monkeypatch):
+    session = tiny_session()
+    _torch_field(session)
+    optimisation_step(session, 0)
+    z, table = session.state.z.detach().clone(), session.state.field.encoding.table.detach().clone()
+    moments = {k: v.clone() for k, v in session.state.optimizer.state[session.state.z].items()}
+    objective = session.objective
+    original = objective.loss
+
+    def poisoned_loss(*args):
+        result = original(*args)
+        return type(result)(loss=result.loss * float("nan"), t=result.t,
+                            grad_norm_uncond=result.grad_norm_uncond, grad_norm_cond=result.grad_norm_cond)
+    monkeypatch.setattr(objective, "loss", poisoned_loss)
+    outcome, own = _step_syncs(session, 1)
+    assert outcome.skipped and len(own) == 1
+    assert torch.equal(session.state.z, z) and torch.equal(session.state.field.encoding.table, table)
+    after = session.state.optimizer.state[session.state.z]
+    assert all(torch.equal(after[k], moments[k]) for k in moments)  # step count and moments untouched
+    assert all(p.grad is None for p in session.state.parameters())

@@ -1,0 +1,110 @@
+"""``morph view RUN`` through the viewer's Python API: what the sliders, menu and save button do."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from morph.errors import MorphError
+from morph.export import read_glb
+from morph.run.outputs import is_complete, load_run
+
+
+def _glb_positions(scene) -> np.ndarray:
+    """[N', 3] world-frame positions of every primitive of the GLB the clients were sent."""
+    contents = _read(scene.glb_bytes)
+    return np.concatenate([p.positions_world for p in contents.primitives])
+
+
+def _read(data: bytes):
+    import tempfile
+    from pathlib import Path
+
+    with tempfile.TemporaryDirectory() as folder:
+        path = Path(folder) / "sent.glb"
+        path.write_bytes(data)
+        return read_glb(path)
+
+
+def test_shape_sliders_are_named_like_edit_clamped_to_the_box_and_reshape_the_mesh(server, runs, tiny_prior):
+    from morph.view.run_view import RunView
+
+    view = RunView(server, runs / "a", components=3)
+    lower, upper = tiny_prior.bounds
+    assert list(view.shape_sliders) == ["pc1", "pc2", "pc3"]  # the first N of K = 4
+    np.testing.assert_allclose([(s.min, s.max) for s in view.shape_sliders.values()],
+                               torch.stack([lower[:3], upper[:3]], dim=1).numpy())
+    before = _glb_positions(view.scene)
+    assert view.set_coefficient("pc1", 99.0) == pytest.approx(float(upper[0]))  # clamped, as `morph edit` does
+    coefficients = torch.tensor([float(upper[0]), -0.3, 0.2, 0.1])
+    expected = tiny_prior.vertices(coefficients[None])[0].numpy()
+    np.testing.assert_allclose(view.scene.served_vertices, expected, atol=1e-5)
+    assert np.abs(_glb_positions(view.scene) - before).max() > 0.05  # the textured mesh moved too
+    np.testing.assert_allclose(view.scene.joints_world, tiny_prior.joints(coefficients[None])[0].numpy(), atol=1e-5)
+    with pytest.raises(MorphError, match="pc4"):
+        view.set_coefficient("pc4", 0.0)  # not among the first 3
+
+
+def test_expression_sliders_add_the_priors_targets(server, runs, tiny_prior):
+    from morph.view.run_view import RunView
+
+    view = RunView(server, runs / "a")
+    assert list(view.expression_sliders) == ["jawOpen", "roofUp"]
+    neutral = view.scene.served_vertices.copy()
+    view.set_expression("roofUp", 1.0)
+    moved = view.scene.served_vertices - neutral
+    np.testing.assert_allclose(moved, tiny_prior.topology.expression_deltas[1].numpy(), atol=1e-6)
+
+
+def test_texture_menu_lists_other_complete_runs_of_the_prior_and_swaps_live(server, runs):
+    from morph.view.run_view import THIS_RUN, RunView
+
+    view = RunView(server, runs / "a")
+    assert view.texture_menu.options == (THIS_RUN, "b")  # not itself, not the unfinished one
+    own = _read(view.scene.glb_bytes).primitives[0].base_color_png
+    view.set_texture_source("b")
+    swapped = _read(view.scene.glb_bytes).primitives[0].base_color_png
+    from morph.export import encode_png
+
+    assert swapped != own
+    assert swapped == encode_png(load_run(runs / "b").textures[1001])
+
+
+def test_save_as_writes_a_new_complete_run_with_the_shape_and_textures_shown(server, runs, tmp_path):
+    from morph.view.run_view import RunView
+
+    view = RunView(server, runs / "a")
+    view.set_coefficient("pc2", 1.2)
+    view.set_texture_source("b")
+    view.save_path.value = str(tmp_path / "edited")
+    view.save_button.value = True  # what a click sends; the viewer reports in its status line
+    assert "Saved" in view.status.content, view.status.content
+    saved = load_run(tmp_path / "edited")
+    assert is_complete(tmp_path / "edited")
+    np.testing.assert_allclose(saved.coefficients.numpy(), [0.5, 1.2, 0.2, 0.1], atol=1e-6)
+    np.testing.assert_array_equal(saved.textures[1002], load_run(runs / "b").textures[1002])
+    with pytest.raises(MorphError, match="exists"):
+        view.save(tmp_path / "edited")  # never over an existing folder
+
+
+def test_an_incomplete_run_opens_read_only_with_a_notice(server, runs):
+    from morph.view.run_view import RunView
+
+    view = RunView(server, runs / "unfinished")
+    assert view.read_only and "run.json" in view.notice.content
+    assert view.save_button.disabled and all(s.disabled for s in view.shape_sliders.values())
+    with pytest.raises(MorphError, match="incomplete"):
+        view.save(runs / "never")
+    assert not (runs / "never").exists()
+
+
+def test_a_run_without_a_shape_yet_shows_a_notice_not_a_traceback(server, tmp_path):
+    from morph.view.launch import open_path
+
+    (tmp_path / "starting").mkdir()
+    (tmp_path / "starting" / "config.yaml").write_text("run: {prompt: a house}\n")
+    notice = open_path(server, tmp_path / "starting")
+    assert "incomplete" in notice.content
+    with pytest.raises(MorphError, match="neither a morph run folder nor a batch folder"):
+        open_path(server, tmp_path)
