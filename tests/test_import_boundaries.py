@@ -79,8 +79,8 @@ def test_core_imports_no_plugin():
     assert violations(CORE, set(PLUGINS), exclude=BENCH_IN_PROGRESS) == []
 
 
-@pytest.mark.xfail(strict=True, reason="core/morph/bench (run.py, sds.py) still imports morph_body and "
-                                       "morph_diffusion; being moved to the registry and a bench hook")
+@pytest.mark.xfail(strict=True, reason="core/morph/bench still imports plugins (morph_diffusion.tiny); "
+                                       "being moved to the registry and a morph_bench_suites hook")
 def test_core_benchmarks_import_no_plugin():
     assert violations(BENCH_IN_PROGRESS, set(PLUGINS)) == []
 
@@ -90,9 +90,7 @@ def test_cli_imports_no_plugin():
 
 
 def test_examples_import_no_plugin():
-    examples = ROOT / "examples"
-    found = [v for v in violations(examples, set(PLUGINS) - {"morph_example_prior"})]
-    assert found == []
+    assert violations(ROOT / "examples", set(PLUGINS) - {"morph_example_prior"}) == []
 
 
 @pytest.mark.parametrize("package", sorted(PLUGINS))

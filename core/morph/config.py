@@ -29,7 +29,7 @@ from .config_schema import DEFAULT_PLUGINS, OPTIONAL_SECTIONS, PLUGIN_SECTIONS, 
 from .errors import ConfigError, PluginNotFoundError
 from .registry import get_plugin_class, has_plugin, install_hint
 
-__all__ = ["resolve_config", "load_config_file", "plugin_config", "create_plugin", "to_yaml"]
+__all__ = ["resolve_config", "load_config_file", "plugin_config", "section_config", "create_plugin", "to_yaml"]
 
 _MAX_EXTENDS_DEPTH = 16
 
@@ -165,6 +165,23 @@ def resolve_config(config_file: str | Path | None = None, overrides: Iterable[st
         except OmegaConfBaseException as exc:
             raise _explain(exc, schema, layer_name) from exc
     return check_values(resolved)
+
+
+def section_config(config: DictConfig, section: str) -> Any:
+    """One section as its typed dataclass: ``section_config(config, "run").preview_every`` is an int.
+
+    Core sections (``run``, ``optim``, ``schedule``, ``sds``, ``camera``, ``shading``,
+    ``appearance``) become instances of their ``CoreConfig`` field types; plugin sections the
+    selected plugin's ``Config`` (:func:`plugin_config`). Read values from this at the point of
+    use instead of casting ``int(config.run.x)`` there.
+    """
+    if section in PLUGIN_SECTIONS:
+        return plugin_config(config, section)
+    node = config[section]
+    if OmegaConf.get_type(node) in (dict, None):  # a plain DictConfig (e.g. read back from YAML)
+        cls = {f.name: f.default_factory for f in dataclasses.fields(CoreConfig)}[section]
+        node = OmegaConf.merge(OmegaConf.structured(cls), node)
+    return OmegaConf.to_object(node)
 
 
 def plugin_config(config: DictConfig, section: str) -> Any:

@@ -33,7 +33,7 @@ from typing import Iterator
 from .errors import OutputExistsError
 
 __all__ = ["MARKER_NAME", "FolderKind", "mark_folder", "check_replaceable", "replace_folder",
-           "remove_owned_folder"]
+           "remove_owned_folder", "record_owned_file"]
 
 MARKER_NAME = ".morph-folder"
 _FORMAT = "morph-folder"
@@ -94,6 +94,16 @@ def mark_folder(folder: str | os.PathLike, kind: FolderKind, files: list[str] | 
     if files is not None:
         document["files"] = sorted(files)
     return write_json(folder / MARKER_NAME, document)
+
+
+def record_owned_file(folder: str | os.PathLike, relative: str) -> None:
+    """Add ``relative`` to the marker's ``files`` list, when it has one (a file morph wrote later)."""
+    folder = Path(folder)
+    marker = _read_marker(folder)
+    if marker is None or not isinstance(marker.get("files"), list):
+        return
+    kind = FolderKind(str(marker.get("kind")), ())
+    mark_folder(folder, kind, sorted(set(marker["files"]) | {Path(relative).as_posix()}))
 
 
 def _foreign_files(folder: Path, kind: FolderKind | None, listed: set[str] | None) -> list[str]:

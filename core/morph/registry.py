@@ -196,7 +196,7 @@ def _import_target(info: PluginInfo) -> type:
 def get_plugin_class(kind: str, name: str) -> type:
     """Import and return the class of one plugin (cached)."""
     _check_kind(kind)
-    if (kind, name) in _loaded:
+    if (kind, name) in _loaded and _allowed(kind, name, allow_list()):  # MORPH_PLUGINS may change
         return _loaded[(kind, name)]
     if (kind, name) in _registered and _allowed(kind, name, allow_list()):
         cls = _registered[(kind, name)]

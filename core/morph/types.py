@@ -143,7 +143,8 @@ class PromptEmbedding:
     """Text conditioning of a diffusion prior.
 
     Attributes:
-        cond: [1, L, D] embedding of the (templated) prompt.
+        cond: [1, L, D] embedding of the (templated) prompt, or [B, L, D] with one row per view
+            of the batch (view-dependent prompts: a prior expands either to its batch).
         uncond: [1, L, D] embedding of the negative prompt (the unconditional slot of CFG).
         prompt: the text actually encoded; negative_prompt likewise.
     """

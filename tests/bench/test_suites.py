@@ -127,3 +127,17 @@ def test_morph_bench_writes_one_json_with_stages_and_projection(tmp_path):
     assert projected["iterations"] == 7000 and projected["low_resolution_steps"] == 500
     expected = (500 * recipe["64px"]["step_ms"] + 6500 * recipe["256px"]["step_ms"]) / 1e3
     assert projected["seconds"] == pytest.approx(expected, rel=1e-3)
+
+
+def test_the_checks_compare_the_field_kernel_with_torch_ops():
+    checks = run_suites(["checks"], "cpu")["checks"]
+    field = checks["field"]
+    assert field["points"] > 1000 and field["agrees"], field  # numba (or torch ops) vs the torch reference
+    assert set(field["gradient_max_relative_difference"]) >= {"encoding.table"}
+    # moderngl's parts hold an error string where EGL is missing, never an exception
+    if "error" not in checks["moderngl"]:
+        assert checks["moderngl"]["gl_renderer"] not in ("", "unknown")
+    if "error" not in checks["rasterizer"]:
+        assert checks["rasterizer"]["same_triangle_fraction"] > 0.99
+    else:
+        assert isinstance(checks["rasterizer"]["error"], str)

@@ -10,6 +10,9 @@ import sys
 import pytest
 from omegaconf import OmegaConf
 
+# each test starts morph in a subprocess that imports torch (and diffusers, moderngl): ~8 s apiece
+pytestmark = pytest.mark.slow
+
 
 def _morph(*args: str) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-m", "morph_cli", *args], capture_output=True, text=True,

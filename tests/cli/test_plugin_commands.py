@@ -10,6 +10,8 @@ import os
 import subprocess
 import sys
 
+import pytest
+
 from tests.core.distributions import morph_without
 
 
@@ -30,6 +32,7 @@ def test_plugin_commands_are_listed_with_the_plugins_installed():
     assert "tiny-models" in _morph("dev", "--help").stdout
 
 
+@pytest.mark.slow  # two CLI subprocesses, one of them renders nothing but imports torch (~10 s)
 def test_uninstalled_metrics_plugin_removes_its_command_and_nothing_else(tmp_path):
     help_result = morph_without("morph-metrics", "morph_metrics", "--help")
     assert help_result.returncode == 0, help_result.stderr

@@ -44,7 +44,7 @@ def test_vt_equal_the_priors_including_udim_offsets(written, prior):
 
 
 def test_vertices_round_trip_exactly(written, verts):
-    assert np.array_equal(written[2].verts_world.astype(np.float32), verts.numpy())
+    assert np.array_equal(written[2].world_vertices().astype(np.float32), verts.numpy())
 
 
 def test_file_is_y_up_so_importers_stand_the_mesh_upright(written, verts, prior):
@@ -68,7 +68,7 @@ def test_up_axis_z_writes_the_world_frame(tmp_path, prior, verts):
     raw = np.array([[float(x) for x in line.split()[1:]] for line in obj_path.read_text().splitlines()
                     if line.startswith("v ")], dtype=np.float32)
     assert np.array_equal(raw, verts.numpy())
-    assert np.array_equal(read_obj(obj_path, up_axis="z").verts_world.astype(np.float32), verts.numpy())
+    assert np.array_equal(read_obj(obj_path).world_vertices(up_axis="z").astype(np.float32), verts.numpy())
 
 
 def test_custom_texture_paths_go_into_the_mtl(tmp_path, prior, verts):

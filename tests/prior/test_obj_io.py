@@ -91,3 +91,21 @@ def test_bad_files_raise_invalid_mesh_error_naming_the_problem(tmp_path, text, m
 def test_missing_file(tmp_path):
     with pytest.raises(InvalidMeshError, match="cannot read OBJ file"):
         read_obj(tmp_path / "absent.obj")
+
+
+def test_materials_and_the_fast_vertex_path(tmp_path):
+    """The one reader also keeps each polygon's ``usemtl`` and the MTL's textures; the contiguous
+    ``v`` block parses to the same array as the line-by-line reader."""
+    (tmp_path / "m.mtl").write_text("newmtl red\nmap_Kd red.png\nnewmtl blue\nKd 0 0 1\n")
+    path = tmp_path / "m.obj"
+    path.write_text("mtllib m.mtl\nv 0 0 0\nv 1 0 0\nv 0 1 0\nv 1 1 0\n"
+                    "usemtl red\nf 1 2 3\nusemtl blue\nf 2 4 3\n")
+    mesh = read_obj(path)
+    assert mesh.polygon_materials == ["red", "blue"] and mesh.material_textures == {"red": "red.png"}
+    np.testing.assert_array_equal(read_obj_vertices(path), mesh.vertices)
+    np.testing.assert_array_equal(read_obj_vertices(path, path.read_bytes()), mesh.vertices)
+    scattered = tmp_path / "s.obj"  # v lines interleaved with others: the line-by-line path
+    scattered.write_text("v 0 0 0\nvt 0 0\nv 1 0 0 0.5 0.5 0.5\nv 0 1 0\nf 1 2 3\n")
+    np.testing.assert_array_equal(read_obj_vertices(scattered), [[0, 0, 0], [1, 0, 0], [0, 1, 0]])
+    with pytest.raises(InvalidMeshError, match="non-finite"):
+        read_obj_vertices(tmp_path / "n.obj", b"v 0 0 nan\nv 1 0 0\nf 1 2 1\n")

@@ -175,3 +175,9 @@ def test_background_field_maps_directions_to_rgb_and_checks_its_degree():
 def test_bad_hash_grid_settings_name_the_value():
     with pytest.raises(ConfigError, match="log2_table_size"):
         HashGridEncoding(log2_table_size=40)
+
+
+def test_background_encodes_three_sh_bands_by_default():
+    # MVDream-threestudio's neural environment map: SphericalHarmonics of degree 3 = 9 coefficients
+    assert FieldConfig().background_sh_degree == 3
+    assert BackgroundField(FieldConfig()).mlp[0].in_features == 9

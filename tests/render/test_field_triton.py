@@ -18,6 +18,7 @@ import torch
 from morph.errors import ConfigError
 from morph.render import hashgrid_cpu
 from morph.render.hashgrid import HashGridEncoding, hashgrid_backend, triton_available
+from morph.render.hashgrid_check import hashgrid_agreement
 
 needs_triton = pytest.mark.skipif(not triton_available(), reason="triton is not installed (pip install triton)")
 
@@ -74,17 +75,15 @@ def test_triton_kernels_match_torch_ops_in_values_and_gradients(interpreted_erro
     assert interpreted_errors["empty_shape"] == [0, 6]
 
 
-def test_auto_picks_numba_on_the_cpu_and_triton_on_cuda_unless_deterministic():
+def test_auto_picks_numba_on_the_cpu_and_triton_on_cuda_unless_deterministic(monkeypatch):
     assert hashgrid_backend("cpu") == ("numba" if hashgrid_cpu.available() else "torch")
     assert hashgrid_backend("cpu", torch.float64) == "torch"
     assert hashgrid_backend("cuda") == ("triton" if triton_available() else "torch")
-    deterministic = torch.are_deterministic_algorithms_enabled()
-    try:
-        torch.use_deterministic_algorithms(True)
-        assert hashgrid_backend("cuda") == "torch"  # atomic adds are not deterministic
-    finally:
-        torch.use_deterministic_algorithms(deterministic)
     assert hashgrid_backend("cuda", backend="torch") == "torch"
+    # a deterministic run (run.deterministic) keeps torch's index_add_: atomic adds land in any order
+    # (the flag is faked: switching torch's mode on costs seconds on first use)
+    monkeypatch.setattr(torch, "are_deterministic_algorithms_enabled", lambda: True)
+    assert hashgrid_backend("cuda") == "torch"
 
 
 @needs_triton
@@ -94,6 +93,7 @@ def test_triton_backend_refuses_where_it_cannot_run(monkeypatch):
         HashGridEncoding(levels=2, log2_table_size=8, backend="triton")(torch.rand(4, 3))
 
 
+@pytest.mark.gpu
 @pytest.mark.skipif(not (torch.cuda.is_available() and triton_available()), reason="needs CUDA and triton")
 def test_triton_kernels_match_torch_ops_on_cuda():
     reference = HashGridEncoding(levels=16, log2_table_size=14, backend="torch").cuda()
@@ -108,3 +108,12 @@ def test_triton_kernels_match_torch_ops_on_cuda():
         results.append([out, *torch.autograd.grad(out.square().sum(), [encoding.table, query])])
     for ours, theirs in zip(results[1], results[0]):
         assert torch.allclose(ours, theirs, rtol=1e-4, atol=1e-4 * theirs.abs().max().item())
+
+
+def test_the_agreement_check_compares_the_kernel_of_this_device_with_torch_ops():
+    report = hashgrid_agreement("cpu", points=3000, log2_table_size=12)
+    if not hashgrid_cpu.available():
+        assert report["backend"] == "torch" and report["agree"] is None
+        return
+    assert report["backend"] == "numba" and report["agree"] is True
+    assert 0 <= report["point_gradient"] < 1e-4 and report["features"] < 1e-6

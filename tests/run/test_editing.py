@@ -34,7 +34,7 @@ def _assert_valid_outputs(folder):
     prior = TinyPrior()
     mesh = read_obj(folder / "mesh.obj")
     assert np.array_equal(mesh.polygon_vertices, prior.topology.polygon_vertices.numpy())
-    assert np.array_equal(mesh.verts_world.astype(np.float32), prior.vertices(record.coefficients[None])[0].numpy())
+    assert np.array_equal(mesh.world_vertices().astype(np.float32), prior.vertices(record.coefficients[None])[0].numpy())
     reason = validator_unavailable_reason()
     if reason is None:
         report = validate_gltf(folder / "mesh.glb")

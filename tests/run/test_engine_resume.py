@@ -97,7 +97,7 @@ def test_resume_with_other_settings_is_refused(tmp_path, tiny_config):
     config = tiny_config(tmp_path / "run")
     with hook(StopAt(1)), pytest.raises(KeyboardInterrupt):
         run(config, progress=False)
-    with pytest.raises(ConfigError, match=r"sds.cfg_scale: 10.0 -> 7.5.*--config"):
+    with pytest.raises(ConfigError, match=r"sds.cfg_scale: 10.0 -> 7.5.*morph run --resume -o"):
         run(tiny_config(tmp_path / "run", "sds.cfg_scale=7.5"), resume=True, progress=False)
 
 

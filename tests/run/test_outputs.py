@@ -136,7 +136,7 @@ def test_missing_incomplete_and_garbled_folders_say_what_is_wrong(tmp_path, run)
     with pytest.raises(MorphError, match=r"incomplete \(no run.json\).*--resume"):
         load_run(tmp_path / "half")
     (run / "mesh.glb").write_bytes(b"trunc")
-    with pytest.raises(MorphError, match="mesh.glb is missing or has changed size"):
+    with pytest.raises(MorphError, match="mesh.glb has changed size"):
         load_run(run)
     (run / "coefficients.json").write_text("{not json")
     with pytest.raises(MorphError, match="coefficients.json is not valid JSON"):

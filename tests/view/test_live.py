@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-import torch
 
 from morph.registry import register_plugin, unregister_plugin
 from morph.testing.fakes import FakeDiffusionPrior
@@ -20,6 +19,7 @@ def tiny_config(tiny_prior, tmp_path):
     unregister_plugin("diffusion", FakeDiffusionPrior.name)
 
 
+@pytest.mark.slow
 def test_observers_see_every_step_with_its_log_record(tiny_config):
     from morph.run.engine import run
 

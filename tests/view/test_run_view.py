@@ -46,6 +46,23 @@ def test_shape_sliders_are_named_like_edit_clamped_to_the_box_and_reshape_the_me
         view.set_coefficient("pc4", 0.0)  # not among the first 3
 
 
+def test_display_toggles_and_the_skeleton_follow_the_controls(server, runs, tiny_prior):
+    from morph.view.run_view import RunView
+
+    view = RunView(server, runs / "a")
+    assert view.scene.mode == "albedo" and view.scene._glb.visible and not view.scene._shaded.visible
+    view.display.value = "wireframe"
+    assert view.scene._wire.visible and not view.scene._glb.visible and not view.scene._shaded.visible
+    view.display.value = "textureless"
+    assert view.scene._shaded.visible and not view.scene._wire.visible
+    view.skeleton.value = True
+    bones = np.asarray(view.scene._bones.points)  # one segment per joint with a parent: 9 of 10
+    assert bones.shape == (9, 2, 3)
+    view.set_coefficient("pc1", 2.0)
+    moved = np.asarray(view.scene._bones.points)
+    assert np.abs(moved - bones).max() > 0.01  # the skeleton follows the shape
+
+
 def test_expression_sliders_add_the_priors_targets(server, runs, tiny_prior):
     from morph.view.run_view import RunView
 

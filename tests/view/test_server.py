@@ -33,6 +33,7 @@ def test_a_taken_port_is_an_error_naming_it_and_the_fix():
             start_server(port=port)
 
 
+@pytest.mark.slow
 def test_morph_view_prints_the_url_and_ctrl_c_closes_it_cleanly(tmp_path):
     (tmp_path / "starting").mkdir()
     (tmp_path / "starting" / "config.yaml").write_text("run: {prompt: a house}\n")
@@ -58,3 +59,26 @@ def test_morph_view_prints_the_url_and_ctrl_c_closes_it_cleanly(tmp_path):
     with socket.socket() as again:  # the port is free again
         again.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
         again.bind(("127.0.0.1", port))
+
+
+def test_run_view_with_a_taken_port_fails_before_running(monkeypatch, capsys, tmp_path):
+    from morph.registry import register_plugin, unregister_plugin
+    from morph.testing.fakes import FakeDiffusionPrior
+    from morph.testing.tiny_prior import TinyPrior
+    from tests.cli.test_run_cli import morph
+
+    register_plugin("geometry", TinyPrior)
+    register_plugin("diffusion", FakeDiffusionPrior)
+    try:
+        with socket.socket() as taken:
+            taken.bind(("127.0.0.1", 0))
+            taken.listen()
+            port = taken.getsockname()[1]
+            code = morph(monkeypatch, "run", "--geom", "tiny", "--diffusion", "fake", "-p", "a house", "-n", "2",
+                         "-o", str(tmp_path / "run"), "--view", "--port", str(port))
+    finally:
+        unregister_plugin("geometry", TinyPrior.name)
+        unregister_plugin("diffusion", FakeDiffusionPrior.name)
+    assert code == 1
+    assert f"port {port}" in " ".join(capsys.readouterr().err.split())
+    assert not (tmp_path / "run").exists()

@@ -104,7 +104,8 @@ def score_command(
     renderer = plugin_from_overrides("renderer", renderer_name, _overrides(settings, "renderer"))
     with err_console.status("scoring") as status:
         rows = score_targets(targets, metric, renderer, size=size, up=up,
-                             progress=lambda i, t: status.update(f"scoring {i + 1}/{len(targets)}: {escape(str(t.path))}"))
+                             progress=lambda i, t: status.update(
+                                 f"scoring {i + 1}/{len(targets)}: {escape(str(t.path))}"))
     _print_rows(rows)
     result = {"metric": metric_name, "renderer": renderer_name, "size": size, "results": rows}
     if compare is not None:

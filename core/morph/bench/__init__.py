@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import importlib
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Callable
 
 __all__ = ["BenchSuite", "CORE_SUITES", "available_suites", "run_suites", "environment", "option"]
@@ -70,6 +70,8 @@ CORE_SUITES: tuple[BenchSuite, ...] = (
     _module_suite("checks", "morph.bench.checks", DEVICES,
                   "CUDA vs CPU rasterizer, moderngl's GL_RENDERER, field kernel vs torch ops"),
     _module_suite("export", "morph.export.bench", ("cpu",), "OBJ / GLB / validator on a body-sized mesh"),
+    _module_suite("contention", "morph.bench.contention", ("cpu",),
+                  "a tiny run alone and beside a busy process, torch's thread defaults vs morph's"),
 )
 
 

@@ -37,8 +37,6 @@ def _clip(verts, cameras, device: str):
 
 
 def _agreement(ours, theirs) -> dict:
-    import torch
-
     same = ours.triangle_id.cpu() == theirs.triangle_id.cpu()
     covered = (ours.triangle_id.cpu() >= 0) | (theirs.triangle_id.cpu() >= 0)
     both = same & (ours.triangle_id.cpu() >= 0)
@@ -48,7 +46,7 @@ def _agreement(ours, theirs) -> dict:
             if bool(covered.any()) else None,
             "max_depth_difference": float(depth.max()) if depth.numel() else 0.0,
             "pixels": int(same.numel()), "covered_pixels": int(covered.sum()),
-            "dtype": str(ours.depth.dtype).replace("torch.", ""), "torch_version": torch.__version__}
+            "dtype": str(ours.depth.dtype).replace("torch.", "")}
 
 
 def _renderer(name: str):

@@ -7,7 +7,8 @@ one busy single-threaded process (``while True: pass``), under two thread setups
 * ``before``: what morph did before ``morph.threads`` — torch's default thread count and
   libgomp's default wait policy (idle OpenMP threads spin);
 * ``after``: morph's defaults — ``OMP_WAIT_POLICY=PASSIVE`` set before torch loads (as the
-  CLI does) and ``run.threads=0`` (the CPUs this process may use).
+  CLI does) and ``run.threads=0`` (the CPUs this process may use);
+* ``one_thread``: as ``after`` with ``run.threads=1`` (``--threads 1``), for comparison.
 
 ``OMP_NUM_THREADS`` & co. of the calling shell are removed for both, so that the defaults are
 measured. The result per setup is the median step time alone and loaded and their ratio,
@@ -33,6 +34,7 @@ from pathlib import Path
 _THREAD_ENV = ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS", "OMP_WAIT_POLICY", "KMP_BLOCKTIME",
                "GOMP_SPINCOUNT", "OPENBLAS_NUM_THREADS")
 _WARMUP_STEPS = 3
+SETUPS = ("before", "after", "one_thread")
 _RUN = ["geometry.name=example", "renderer.name=torch", "diffusion.name=sd15", "run.device=cpu",
         "schedule.low_resolution=64", "schedule.high_resolution=64", "schedule.low_resolution_steps=0",
         "camera.num_views=1", "run.texture_resolution=16", "run.turntable_resolution=32", "run.preview_every=0",
@@ -41,13 +43,13 @@ _RUN = ["geometry.name=example", "renderer.name=torch", "diffusion.name=sd15", "
 
 def _child(setup: str, models: str, output: str, steps: int) -> None:
     """In a fresh process: set threads up as ``setup`` says, run ``steps`` steps, print the step times."""
-    if setup == "after":
+    if setup != "before":
         from morph.threads import prepare_environment
 
         prepare_environment()  # before torch loads, as the CLI does
     import torch
 
-    threads = 0 if setup == "after" else torch.get_num_threads()  # before: torch's own default
+    threads = {"before": torch.get_num_threads(), "after": 0, "one_thread": 1}[setup]  # before: torch's default
     from morph.config import resolve_config
     from morph.run.engine import run
 
@@ -89,7 +91,7 @@ def run(quick: bool = False) -> dict:
                      "load_average_1min": round(os.getloadavg()[0], 2)}
     with tempfile.TemporaryDirectory(prefix="morph-bench-contention-") as tmp:
         models = write_tiny_models(Path(tmp) / "tiny").sd15
-        for setup in ("before", "after"):
+        for setup in SETUPS:
             alone = _measure(setup, models, Path(tmp), steps, loaded=False)
             loaded = _measure(setup, models, Path(tmp), steps, loaded=True)
             results[setup] = {"threads": alone["threads"], "alone_step_ms": alone["step_ms"],

@@ -20,13 +20,14 @@ def sds_step(prior, config, generator, views: int = VIEWS, render_size: int = RE
     """A closure running one SDS step of ``prior`` with backward into random renders."""
     import torch
 
+    from ..render.cameras import orbit_cameras
     from ..sds import score_distillation
-    from ..testing.diffusion import orbit_views
 
     device = getattr(prior, "device", torch.device("cpu"))
     # A short negative prompt: the tiny models tokenize bytes, so the default one would exceed 77 tokens.
     embedding = prior.encode_prompt("an old sea captain", "blurry, low quality")
-    cameras = orbit_views(views).to(device) if int(prior.num_views) > 1 else None
+    azimuths = [i * 360.0 / views for i in range(views)]  # morph.testing.diffusion needs pytest: not here
+    cameras = orbit_cameras(azimuths, 15.0, 40.0, 2.0, device) if int(prior.num_views) > 1 else None
     rgb = torch.rand(views, 3, render_size, render_size, device=device, requires_grad=True)
 
     def step() -> None:

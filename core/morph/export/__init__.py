@@ -10,7 +10,8 @@ from .gltf_read import GlbContents, GlbPrimitive, accessor_array, read_glb
 from .images import encode_png, read_png, texture_filename, to_uint8_rgb, write_png
 from .shape_keys import component_shape_keys
 from .skin import skin_influence_sets
-from .obj import ObjMesh, read_obj, write_obj
+from ..obj import ObjMesh, read_obj
+from .obj import write_obj
 from .usd import write_usd
 from .usd_check import UsdContents, read_usd, validate_usd
 from .udim import gltf_to_morph, morph_to_gltf, polygon_tiles, used_tiles

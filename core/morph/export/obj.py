@@ -11,14 +11,13 @@ the same rotation as the GLB — which a y-up importer (e.g. Blender's default "
 Forward: −Z") brings back to morph's z-up frame, front −y. ``up_axis="z"`` writes morph's world
 frame as is. Units: metres.
 
-``read_obj`` is a small reader of exactly this subset (v, vt, f, usemtl, mtllib): general
-loaders such as trimesh triangulate and re-index, so they cannot check that quads and per-corner
-UV indices survived.
+Files are read back with morph's one OBJ reader, :func:`morph.obj.read_obj` (also
+``morph.export.read_obj``): polygons and per-corner UV indices as written, materials, and
+:meth:`~morph.obj.ObjMesh.world_vertices` to undo the y-up rotation.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping
 
@@ -30,7 +29,7 @@ from ..types import MeshTopology
 from .images import texture_filename
 from .udim import MORPH_TO_Y_UP, as_numpy, polygon_tiles
 
-__all__ = ["write_obj", "read_obj", "ObjMesh", "material_name"]
+__all__ = ["write_obj", "material_name"]
 
 
 def material_name(tile: int) -> str:
@@ -106,80 +105,3 @@ def write_obj(path: str | Path, verts_world: Any, topology: MeshTopology,
     write_text(mtl_path, _mtl_text(tiles, material_for_tile))
     write_text(path, "\n".join(lines) + "\n")
     return path, mtl_path
-
-
-@dataclass
-class ObjMesh:
-    """What :func:`read_obj` returns; indices are 0-based, corners concatenated polygon by polygon.
-
-    verts_world [N, 3] float64 (morph world when read with the writer's ``up_axis``),
-    uvs [T, 2] float64, polygon_sizes [P], polygon_vertices [C], polygon_uvs [C] (−1 without vt),
-    polygon_materials [P] material names, material_textures: material -> map_Kd path.
-    """
-
-    verts_world: np.ndarray
-    uvs: np.ndarray
-    polygon_sizes: np.ndarray
-    polygon_vertices: np.ndarray
-    polygon_uvs: np.ndarray
-    polygon_materials: list[str]
-    material_textures: dict[str, str] = field(default_factory=dict)
-
-
-def _read_mtl(path: Path) -> dict[str, str]:
-    textures, current = {}, None
-    if not path.is_file():
-        return textures
-    for raw in path.read_text(encoding="utf-8").splitlines():
-        parts = raw.strip().split(maxsplit=1)
-        if len(parts) == 2 and parts[0] == "newmtl":
-            current = parts[1]
-        elif len(parts) == 2 and parts[0] == "map_Kd" and current is not None:
-            textures[current] = parts[1]
-    return textures
-
-
-def _corner_index(token: str, count: int) -> int:
-    index = int(token)
-    return index - 1 if index > 0 else count + index
-
-
-def read_obj(path: str | Path, up_axis: str = "y") -> ObjMesh:
-    """Read an OBJ written by :func:`write_obj` (or any OBJ using v/vt/f/usemtl) without re-indexing."""
-    _check_up_axis(up_axis)
-    path = Path(path)
-    if not path.is_file():
-        raise MorphError(f"OBJ file {path} does not exist")
-    verts, uvs, sizes, corner_v, corner_uv, materials = [], [], [], [], [], []
-    material, material_textures = "", {}
-    for number, raw in enumerate(path.read_text(encoding="utf-8").splitlines(), start=1):
-        parts = raw.split()
-        if not parts or parts[0].startswith("#"):
-            continue
-        try:
-            if parts[0] == "v":
-                verts.append([float(x) for x in parts[1:4]])
-            elif parts[0] == "vt":
-                uvs.append([float(x) for x in parts[1:3]])
-            elif parts[0] == "f":
-                for corner in parts[1:]:
-                    fields = corner.split("/")
-                    corner_v.append(_corner_index(fields[0], len(verts)))
-                    has_uv = len(fields) > 1 and fields[1] != ""
-                    corner_uv.append(_corner_index(fields[1], len(uvs)) if has_uv else -1)
-                sizes.append(len(parts) - 1)
-                materials.append(material)
-            elif parts[0] == "usemtl":
-                material = parts[1] if len(parts) > 1 else ""
-            elif parts[0] == "mtllib" and len(parts) > 1:
-                material_textures.update(_read_mtl(path.parent / " ".join(parts[1:])))
-        except (ValueError, IndexError) as exc:
-            raise MorphError(f"{path}:{number}: cannot parse {raw.strip()!r} ({exc})") from exc
-    verts_array = np.asarray(verts, dtype=np.float64).reshape(-1, 3)
-    if up_axis == "y":
-        verts_array = verts_array @ MORPH_TO_Y_UP
-    return ObjMesh(verts_world=verts_array, uvs=np.asarray(uvs, dtype=np.float64).reshape(-1, 2),
-                   polygon_sizes=np.asarray(sizes, dtype=np.int64),
-                   polygon_vertices=np.asarray(corner_v, dtype=np.int64),
-                   polygon_uvs=np.asarray(corner_uv, dtype=np.int64), polygon_materials=materials,
-                   material_textures=material_textures)

@@ -5,7 +5,7 @@ from .build import BASES, ShapeSet, build_linear_model, build_prior, project_sha
 from .file import FORMAT_VERSION, LinearModel, file_sha256, load_prior, prior_digest, save_prior
 from .info import describe_model, describe_prior, prior_info
 from .linear import LinearPrior
-from .obj_io import ObjMesh, read_obj, read_obj_vertices
+from ..obj import ObjMesh, read_obj, read_obj_vertices
 from .polygons import topology_from_polygons, triangulate_polygons
 from .progress import ProgressCallback, no_progress, rich_progress
 from .sources import fetch_prior, load_shape_source, shapes_from_obj_folder, shapes_from_sampler

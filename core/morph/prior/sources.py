@@ -19,7 +19,7 @@ import torch
 
 from ..errors import ConfigError, InvalidMeshError, PluginError, TopologyMismatchError
 from .build import ShapeSet
-from .obj_io import read_obj, read_obj_vertices
+from ..obj import read_obj, read_obj_vertices
 from .polygons import topology_from_polygons
 from .progress import ProgressCallback, no_progress
 

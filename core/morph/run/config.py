@@ -44,7 +44,7 @@ class RunConfig:
     keep_checkpoint: bool = False  # keep checkpoint.pt after the outputs are written (to extend the run later)
     preview_every: int = 250  # write a preview/ contact sheet every N steps (0: never)
     preview_resolution: int = 128  # side of each view in preview/ contact sheets
-    view_every: int = 50  # `morph run --view`: refresh the live view's shape and albedo bake every N steps
+    view_every: int = 50  # `morph run --view`: refresh shape and albedo every N steps (0: first and last only)
     view_texture_resolution: int = 128  # texels per UDIM tile of the live view's albedo bake
     texture_resolution: int = 1024  # texels per side of each baked UDIM texture
     turntable_resolution: int = 256  # side of each view in turntable.png

@@ -213,7 +213,8 @@ def render_run(run: str | Path | RunRecord, output: str | Path | None = None, re
     if size is not None:
         check_turntable_size(size)
     if output is not None and Path(output).is_dir():
-        raise OutputExistsError(f"-o {output} is a folder; name the PNG to write, e.g. -o {Path(output) / 'turntable.png'}")
+        raise OutputExistsError(f"-o {output} is a folder; name the PNG to write, e.g. "
+                                f"-o {Path(output) / 'turntable.png'}")
     record = _load(run)
     prior = rebuild_prior(record)
     sheet = _turntable(record, prior, record.coefficients, record.textures, renderer, size)

@@ -2,7 +2,7 @@
 
     run(config) ─► folder checks ─► session (plugins, objective, state) ─► config.yaml, plugins.lock.json
         ─► steps (log.jsonl, progress, preview/ sheets, checkpoint.pt) ─► bake textures, turntable
-        ─► write_run_outputs (OBJ+MTL, textures, GLB, coefficients.json, field.pt, …, run.json last)
+        ─► write_run_outputs (OBJ+MTL, textures, GLB, USD, coefficients.json, field.pt, …, run.json last)
 
 Defaults are the thesis recipe (§5.1; see ``morph.run.config``, ``morph.sds`` and docs/architecture.md). Long runs:
 
@@ -33,20 +33,20 @@ from omegaconf import DictConfig, OmegaConf
 from ..atomic import write_json, write_text
 from ..errors import CheckpointError, ConfigError, OutputExistsError, RunError
 from ..hooks import get_plugin_manager
+from ..owned_folder import check_replaceable, mark_folder, remove_owned_folder
 from ..render.bake import bake_textures
 from ..render.turntable import turntable_sheet
 from ..threads import configure_threads
 from .checkpoint import CHECKPOINT_NAME, Checkpoint, load_checkpoint, save_checkpoint
 from .config import RESUMABLE_KEYS
 from .interrupt import DeferredInterrupt
-from ..owned_folder import check_replaceable, mark_folder, remove_owned_folder
 from .outputs import RUN_FOLDER, RUN_MARKER, plugins_lock, write_run_outputs
-from .preview import PREVIEW_FOLDER, write_preview
+from .preview import write_preview
 from .progress import run_progress
 from .randomness import capture, deterministic_algorithms, restore, wants_determinism
 from .session import PluginFactory, RunSession, build_session, resolve_device
 from .step import optimisation_step
-from .steplog import LOG_NAME, StepLog
+from .steplog import StepLog
 
 __all__ = ["run", "output_folder", "RUN_FILES", "StepObserver"]
 
@@ -60,7 +60,7 @@ RUN_FILES = frozenset(path.split("/")[0] for path in RUN_FOLDER.patterns)
 def _console():
     from rich.console import Console
 
-    return Console(stderr=True, highlight=False, markup=False, soft_wrap=True)  # paths and prompts are printed literally
+    return Console(stderr=True, highlight=False, markup=False)  # paths and prompts are printed literally
 
 
 def output_folder(config: DictConfig) -> Path:

@@ -43,7 +43,7 @@ from ..export import encode_png, read_png, texture_filename, write_glb, write_ob
 from ..export.shape_keys import component_shape_keys
 from ..export.udim import as_numpy, used_tiles
 from ..export.usd import write_usd
-from ..owned_folder import MARKER_NAME, FolderKind, mark_folder
+from ..owned_folder import MARKER_NAME, FolderKind, mark_folder, record_owned_file
 
 __all__ = ["write_run_outputs", "load_run", "rebuild_prior", "RunRecord", "plugins_lock", "prior_joints", "record_file",
            "component_names", "is_complete", "verify_hashes", "RUN_MARKER", "RUN_FORMAT", "RUN_FORMAT_VERSION",
@@ -56,9 +56,9 @@ _COEFFICIENTS_FORMAT = "morph-coefficients"
 
 #: every file a run (or ``morph edit`` / ``swap-texture``) writes; ``--overwrite`` deletes nothing else
 RUN_FOLDER = FolderKind(
-    "run", ("mesh.obj", "mesh.mtl", "mesh.glb", "mesh.usdc", "textures/albedo.*.png", "preview/step_*.png", "coefficients.json",
-            "field.pt", "config.yaml", "plugins.lock.json", "turntable.png", RUN_MARKER, "log.jsonl",
-            "checkpoint.pt"),
+    "run", ("mesh.obj", "mesh.mtl", "mesh.glb", "mesh.usdc", "textures/albedo.*.png", "preview/step_*.png",
+            "coefficients.json", "field.pt", "config.yaml", "plugins.lock.json", "turntable.png", RUN_MARKER,
+            "log.jsonl", "checkpoint.pt"),
     legacy_proof="config.yaml", what="run folder")
 
 
@@ -201,6 +201,7 @@ def record_file(folder: str | Path, relative: str) -> None:
     manifest.setdefault("files", {})[Path(relative).as_posix()] = {"bytes": path.stat().st_size,
                                                                    "sha256": file_sha256(path)}
     write_json(marker, manifest)
+    record_owned_file(folder, relative)  # morph wrote it, so --overwrite may replace it
 
 
 @dataclass

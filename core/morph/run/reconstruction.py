@@ -31,8 +31,9 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from ..atomic import atomic_directory, write_json
+from ..atomic import write_json
 from ..errors import ConfigError
+from ..owned_folder import FolderKind, replace_folder
 from ..render.cameras import normalization
 from ..render.views import render_views
 from ..render.shading import PointLights, ViewConditions, camera_lights
@@ -44,6 +45,9 @@ __all__ = ["REFERENCE_FORMAT", "Reference", "load_reference", "write_reference",
            "ReconstructionObjective"]
 
 REFERENCE_FORMAT = "morph-reference"
+#: what ``overwrite`` may replace: a reference folder written here, holding only its views and cameras.json
+REFERENCE_FOLDER = FolderKind("reference", ("view_*.png", "cameras.json"), legacy_proof="cameras.json",
+                              what="reference folder")
 _CAMERA_FIELDS = ("world_to_clip", "camera_to_world", "fov_y_deg", "azimuth_deg", "elevation_deg", "distance")
 _LOSSES = ("l2", "l1")
 
@@ -137,7 +141,7 @@ def write_reference(folder: str | Path, prior, coefficients: torch.Tensor, camer
         rendered = render_views(verts_world, prior.topology, cameras, renderer, (resolution, resolution),
                                 albedo=albedo, background=background_rgb, light=light)
     views = []
-    with atomic_directory(folder, overwrite=overwrite) as tmp:
+    with replace_folder(folder, REFERENCE_FOLDER, overwrite=overwrite) as tmp:
         for index in range(cameras.num_views):
             name = f"view_{index:03d}.png"
             rgba = torch.cat([rendered.rgb[index], rendered.alpha[index]])

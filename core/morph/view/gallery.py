@@ -92,8 +92,14 @@ class Gallery:
                 self.captions.append(gui.add_markdown(entry.caption))
                 button = gui.add_button(f"Open {entry.row:04d}",
                                         disabled=not (entry.folder / "coefficients.json").is_file())
-                button.on_click(lambda _, row=entry.row: self.open(row))
+                button.on_click(lambda _, row=entry.row: self._open_clicked(row))
                 self.open_buttons.append(button)
+
+    def _open_clicked(self, row: int) -> None:
+        try:
+            self.open(row)
+        except MorphError as exc:  # a damaged row folder: say so in the panel, keep serving
+            self.status.content = f"**Cannot open row {row:04d}:** {exc}"
 
     def open(self, row: int) -> RunView:
         """Show row ``row`` (its index number) in place of the asset shown so far."""

@@ -29,6 +29,7 @@ class LiveView:
 
     def __init__(self, server: Any, every: int | None = None, texture_resolution: int | None = None):
         self.server, self._every, self._resolution = server, every, texture_resolution
+        self._total: int | None = None
         self.steps: list[int] = []
         self.losses: list[float] = []
         self.ts: list[float] = []
@@ -42,8 +43,11 @@ class LiveView:
         loss, t = record.get("loss"), record.get("t")
         self.losses.append(float(loss) if loss is not None and not record.get("skipped") else math.nan)
         self.ts.append(float(np.mean(t)) if t is not None else math.nan)
-        run_config, total = session.config.run, int(session.config.optim.iterations)
-        every = self._every if self._every is not None else int(run_config.get("view_every", 50))
+        if self._total is None:  # read once: config lookups every step would be most of the cost
+            self._total = int(session.config.optim.iterations)
+            if self._every is None:
+                self._every = int(session.config.run.get("view_every", 50))
+        every, total = self._every, self._total
         if step == 1 or step >= total or (every > 0 and step % every == 0):
             self.refresh(session, step, total)
 

@@ -39,7 +39,7 @@ def frame_camera(server: Any, verts_world: np.ndarray) -> None:
     lower, upper = verts_world.min(axis=0), verts_world.max(axis=0)
     center = (lower + upper) / 2
     radius = max(float(np.linalg.norm(upper - lower)) / 2, 1e-3)
-    position = center + radius * np.array([1.8, -4.0, 1.3])
+    position = center + radius * np.array([1.3, -3.0, 1.0])
     server.initial_camera.position = tuple(position)
     server.initial_camera.look_at = tuple(center)
     server.initial_camera.up = (0.0, 0.0, 1.0)
@@ -126,7 +126,7 @@ class MeshScene:
         children = np.nonzero(parents >= 0)[0]
         segments = np.stack([self.joints_world[parents[children]], self.joints_world[children]], axis=1)
         self._bones = self.server.scene.add_line_segments(f"{self.root}/skeleton", segments, _SKELETON_COLOUR,
-                                                          line_width=3.0)
+                                                          thickness=3.0, thickness_units="screen")
 
     def remove(self) -> None:
         self.server.scene.remove_by_name(self.root)

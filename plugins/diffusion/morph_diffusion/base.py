@@ -18,10 +18,10 @@ import warnings
 
 import torch
 
-from morph.errors import RunError
+from morph.errors import ConfigError, RunError
 from morph.types import Cameras, NoisePrediction, PromptEmbedding
 
-from .runtime import out_of_memory_hint, quiet_loading
+from .runtime import COMPILE_MODES, out_of_memory_hint, quiet_loading
 
 __all__ = ["DiffusersPrior"]
 
@@ -35,14 +35,31 @@ class DiffusersPrior:
                    "keep diffusion.dtype=auto (fp16 on CUDA), or render fewer views per step (camera.num_views)")
 
     def _setup(self, *, tokenizer, text_encoder, vae, unet, alphas_cumprod: torch.Tensor, prediction_type: str,
-               device: torch.device, dtype: torch.dtype, gradient_checkpointing: bool = False) -> None:
+               device: torch.device, dtype: torch.dtype, gradient_checkpointing: bool = False,
+               memory_format: torch.memory_format = torch.contiguous_format, compile_unet: bool = False,
+               compile_mode: str = "default") -> None:
+        """Freeze the modules and put them on ``device`` in ``dtype`` (text encoder, VAE and UNet alike).
+
+        ``memory_format`` applies to the convolutional UNet and VAE; ``gradient_checkpointing``
+        recomputes the VAE encoder's blocks in backward (the only module the SDS gradient flows
+        through) instead of keeping their activations; ``compile_unet`` wraps the UNet's forward in
+        ``torch.compile`` (compiled on the first step: tens of seconds; the module stays the same
+        object, so LoRA fusing and ``save_pretrained`` keep working).
+        """
+        if compile_mode not in COMPILE_MODES:
+            raise ConfigError(f"diffusion.compile_mode={compile_mode!r} is not one of {', '.join(COMPILE_MODES)}")
         with quiet_loading():
             for module in (text_encoder, vae, unet):
                 module.requires_grad_(False)
                 module.eval()
                 module.to(device=device, dtype=dtype)
+            for module in (vae, unet):
+                module.to(memory_format=memory_format)
         if gradient_checkpointing:
             vae.enable_gradient_checkpointing()
+        if compile_unet:
+            unet.compile(mode=compile_mode)
+        self.memory_format = memory_format
         self.tokenizer, self.text_encoder, self.vae, self.unet = tokenizer, text_encoder, vae, unet
         self.device, self.dtype = device, dtype
         self.alphas_cumprod = alphas_cumprod.detach().to(device=device, dtype=torch.float32)
@@ -101,7 +118,7 @@ class DiffusersPrior:
             raise RunError(f"{type(self).__name__} scores groups of {self.num_views} views of one object, "
                            f"but got a batch of {batch}; use camera.num_views={self.num_views}")
         t = torch.as_tensor(t, device=self.device).long().reshape(-1).expand(batch)
-        x = latents_t.to(device=self.device, dtype=self.dtype)
+        x = latents_t.to(device=self.device, dtype=self.dtype).contiguous(memory_format=self.memory_format)
         context = torch.cat([embedding.uncond.expand(batch, -1, -1), embedding.cond.expand(batch, -1, -1)])
         kwargs = {key: torch.cat([value, value]) for key, value in self._unet_kwargs(cameras, batch).items()}
         with torch.no_grad(), out_of_memory_hint(f"running the UNet on {2 * batch} latents "

@@ -24,6 +24,7 @@ def tiny_models_command(
 ) -> None:
     """Write tiny SD1.5 / LoRA / MVDream models in their real on-disk formats (no download)."""
     from rich.console import Console
+    from rich.markup import escape
     from rich.table import Table
 
     from .tiny import write_tiny_models
@@ -35,7 +36,7 @@ def tiny_models_command(
         return
     table = Table("--diffusion", "overrides (also in manifest.json)")
     for name, values in overrides.items():
-        table.add_row(name, " ".join(f"diffusion.{key}={json.dumps(value)}" for key, value in values.items()))
+        table.add_row(name, escape(" ".join(f"diffusion.{key}={json.dumps(value)}" for key, value in values.items())))
     console = Console()
-    console.print(f"tiny models written to [bold]{models.root}[/]")
+    console.print(f"tiny models written to [bold]{escape(str(models.root))}[/]")  # a path prints literally
     console.print(table)

@@ -27,7 +27,7 @@ from .base import DiffusersPrior
 from .cameras import mvdream_camera_input
 from .multiview import attach_multiview_attention
 from .mvdream_checkpoint import check_mvdream_keys, convert_unet, convert_vae, load_unet_config
-from .runtime import quiet_loading, resolve_device, resolve_dtype
+from .runtime import quiet_loading, resolve_device, resolve_dtype, resolve_memory_format
 from .sd_loading import read_checkpoint
 from .weights import Missing, WeightSource, locate, raise_missing
 
@@ -61,33 +61,42 @@ class MVDreamPrior(DiffusersPrior):
         text_encoder: str = SD21_BASE_REPO  # Hub id or folder with tokenizer/ and text_encoder/
         unet_config: str = ""  # diffusers UNet config.json for checkpoints of non-standard size
         device: str = ""  # "" = cuda if available, else cpu
-        dtype: str = "auto"  # auto = fp16 on CUDA, fp32 on CPU
+        dtype: str = "auto"  # auto = fp16 on CUDA, fp32 on CPU; or fp16, bf16 (Ampere and later), fp32
         gradient_checkpointing: bool = False  # recompute the VAE encoder in backward: less memory
+        memory_format: str = "auto"  # auto = channels_last UNet and VAE on CUDA; channels_last, contiguous
+        compile: bool = False  # torch.compile the UNet (first step compiles: tens of seconds)
+        compile_mode: str = "default"  # torch.compile mode: default, reduce-overhead, max-autotune
 
     def __init__(self, config: "MVDreamPrior.Config | None" = None) -> None:
         self.config = config or self.Config()
         device = resolve_device(self.config.device)
         dtype = resolve_dtype(self.config.dtype, device)
         unet, vae, tokenizer, text_encoder = self._load()
-        self._init_modules(unet, vae, tokenizer, text_encoder, device, dtype, self.config.gradient_checkpointing)
+        self._init_modules(unet, vae, tokenizer, text_encoder, device, dtype)
 
     @classmethod
     def from_modules(cls, unet, vae, tokenizer, text_encoder, device: str = "", dtype: str = "auto",
-                     gradient_checkpointing: bool = False) -> "MVDreamPrior":
-        """A prior around already-built diffusers/transformers modules (random-init benchmarks)."""
+                     gradient_checkpointing: bool = False, **settings) -> "MVDreamPrior":
+        """A prior around already-built diffusers/transformers modules (random-init benchmarks).
+
+        ``settings``: other Config fields (memory_format, compile, compile_mode).
+        """
         prior = cls.__new__(cls)
-        prior.config = cls.Config(model="", device=device, dtype=dtype, gradient_checkpointing=gradient_checkpointing)
+        prior.config = cls.Config(model="", device=device, dtype=dtype, gradient_checkpointing=gradient_checkpointing,
+                                  **settings)
         resolved = resolve_device(device)
-        prior._init_modules(unet, vae, tokenizer, text_encoder, resolved, resolve_dtype(dtype, resolved),
-                            gradient_checkpointing)
+        prior._init_modules(unet, vae, tokenizer, text_encoder, resolved, resolve_dtype(dtype, resolved))
         return prior
 
-    def _init_modules(self, unet, vae, tokenizer, text_encoder, device, dtype, gradient_checkpointing) -> None:
+    def _init_modules(self, unet, vae, tokenizer, text_encoder, device, dtype) -> None:
         attach_multiview_attention(unet, self.num_views)
         scheduler = mvdream_scheduler()
+        config = self.config
         self._setup(tokenizer=tokenizer, text_encoder=text_encoder, vae=vae, unet=unet,
                     alphas_cumprod=scheduler.alphas_cumprod, prediction_type=scheduler.config.prediction_type,
-                    device=device, dtype=dtype, gradient_checkpointing=gradient_checkpointing)
+                    device=device, dtype=dtype, gradient_checkpointing=config.gradient_checkpointing,
+                    memory_format=resolve_memory_format(config.memory_format, device),
+                    compile_unet=config.compile, compile_mode=config.compile_mode)
 
     # -- loading ------------------------------------------------------------------------------
 
@@ -154,10 +163,15 @@ class MVDreamPrior(DiffusersPrior):
         return convert_unet(state_dict, unet_config, path), convert_vae(state_dict, unet_config["sample_size"], path)
 
     def save_pretrained(self, directory: str | Path, overwrite: bool = False) -> Path:
-        """Write the converted model as a diffusers folder (unet/, vae/, text_encoder/, tokenizer/)."""
-        from morph.atomic import atomic_directory
+        """Write the converted model as a diffusers folder (unet/, vae/, text_encoder/, tokenizer/).
 
-        with atomic_directory(directory, overwrite=overwrite) as tmp:
+        ``overwrite`` replaces only a folder written here (``morph.owned_folder``).
+        """
+        from morph.owned_folder import FolderKind, replace_folder
+
+        kind = FolderKind("mvdream-diffusers", ("unet/**", "vae/**", "text_encoder/**", "tokenizer/**", "scheduler/**"),
+                          legacy_proof="unet/config.json", what="converted MVDream folder")
+        with replace_folder(directory, kind, overwrite=overwrite) as tmp:
             self.unet.save_pretrained(tmp / "unet")
             self.vae.save_pretrained(tmp / "vae")
             self.text_encoder.save_pretrained(tmp / "text_encoder")

@@ -1,7 +1,10 @@
 """Device and dtype selection, out-of-memory messages and quiet loading for the diffusion priors.
 
-Every prior's Config has ``device`` ("" = cuda when available, else cpu) and ``dtype``
-("auto" = fp16 on CUDA, fp32 on CPU; or fp16 / bf16 / fp32).
+Every prior's Config has ``device`` ("" = cuda when available, else cpu), ``dtype`` ("auto" =
+fp16 on CUDA, fp32 on CPU; or fp16 / bf16 / fp32: bf16 has fp32's range, so no overflow, at
+fp16's speed on GPUs that have it, Ampere and later), ``memory_format`` ("auto" = channels-last
+UNet and VAE on CUDA, where cuDNN's fp16/bf16 convolutions run NHWC natively; "channels_last" /
+"contiguous") and ``compile`` (``torch.compile`` the UNet, mode ``compile_mode``).
 """
 
 from __future__ import annotations
@@ -14,7 +17,7 @@ import torch
 from morph.devices import resolve_device as core_resolve_device
 from morph.errors import ConfigError, RunError
 
-__all__ = ["resolve_device", "resolve_dtype", "out_of_memory_hint", "quiet_loading"]
+__all__ = ["resolve_device", "resolve_dtype", "resolve_memory_format", "out_of_memory_hint", "quiet_loading"]
 
 _DTYPES = {"fp16": torch.float16, "float16": torch.float16, "half": torch.float16,
            "bf16": torch.bfloat16, "bfloat16": torch.bfloat16,
@@ -32,7 +35,29 @@ def resolve_dtype(value: str, device: torch.device) -> torch.dtype:
         return torch.float16 if device.type == "cuda" else torch.float32
     if value not in _DTYPES:
         raise ConfigError(f"diffusion.dtype={value!r} is not one of auto, fp16, bf16, fp32")
-    return _DTYPES[value]
+    dtype = _DTYPES[value]
+    if dtype == torch.bfloat16 and device.type == "cuda" and not torch.cuda.is_bf16_supported():
+        raise ConfigError(f"diffusion.dtype={value}: {torch.cuda.get_device_name(device)} has no bf16; "
+                          f"use diffusion.dtype=fp16 (or auto)")
+    return dtype
+
+
+_MEMORY_FORMATS = {"channels_last": torch.channels_last, "contiguous": torch.contiguous_format}
+
+
+def resolve_memory_format(value: str, device: torch.device) -> torch.memory_format:
+    """``diffusion.memory_format`` -> the UNet's and VAE's; "auto" is channels-last on CUDA only.
+
+    On the CPU, oneDNN converts NHWC back and forth around its own layouts, so it gains nothing there.
+    """
+    if value == "auto":
+        return torch.channels_last if device.type == "cuda" else torch.contiguous_format
+    if value not in _MEMORY_FORMATS:
+        raise ConfigError(f"diffusion.memory_format={value!r} is not one of auto, channels_last, contiguous")
+    return _MEMORY_FORMATS[value]
+
+
+COMPILE_MODES = ("default", "reduce-overhead", "max-autotune", "max-autotune-no-cudagraphs")
 
 
 @contextlib.contextmanager

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 from diffusers import DDIMScheduler
 
 from .base import DiffusersPrior
-from .runtime import resolve_device, resolve_dtype
+from .runtime import resolve_device, resolve_dtype, resolve_memory_format
 from .sd_loading import SD15_REPO, load_sd_pipeline, locate_sd_weights
 
 __all__ = ["SD15Prior"]
@@ -30,8 +30,11 @@ class SD15Prior(DiffusersPrior):
         model: str = SD15_REPO  # Hub id, diffusers folder, or single-file .safetensors/.ckpt
         config: str = ""  # single files only: SD1.5 diffusers folder with the component configs
         device: str = ""  # "" = cuda if available, else cpu
-        dtype: str = "auto"  # auto = fp16 on CUDA, fp32 on CPU
+        dtype: str = "auto"  # auto = fp16 on CUDA, fp32 on CPU; or fp16, bf16 (Ampere and later), fp32
         gradient_checkpointing: bool = False  # recompute the VAE encoder in backward: less memory
+        memory_format: str = "auto"  # auto = channels_last UNet and VAE on CUDA; channels_last, contiguous
+        compile: bool = False  # torch.compile the UNet (first step compiles: tens of seconds)
+        compile_mode: str = "default"  # torch.compile mode: default, reduce-overhead, max-autotune
 
     @classmethod
     def locate_weights(cls, config: "SD15Prior.Config") -> None:
@@ -47,4 +50,6 @@ class SD15Prior(DiffusersPrior):
         self._setup(tokenizer=self.pipeline.tokenizer, text_encoder=self.pipeline.text_encoder,
                     vae=self.pipeline.vae, unet=self.pipeline.unet, alphas_cumprod=scheduler.alphas_cumprod,
                     prediction_type=scheduler.config.prediction_type, device=device, dtype=dtype,
-                    gradient_checkpointing=self.config.gradient_checkpointing)
+                    gradient_checkpointing=self.config.gradient_checkpointing,
+                    memory_format=resolve_memory_format(self.config.memory_format, device),
+                    compile_unet=self.config.compile, compile_mode=self.config.compile_mode)

@@ -29,6 +29,7 @@ def export_clip_command(
 ) -> None:
     """Export both CLIP towers to ONNX (opset 17), checked against torch before anything is written."""
     from rich.console import Console
+    from rich.markup import escape
 
     from morph.errors import PluginImportError
 
@@ -41,12 +42,13 @@ def export_clip_command(
     target = out if out is not None else default_model_folder()
     with Console(stderr=True).status("exporting CLIP") as status:
         manifest = export_clip(src, target, overwrite=overwrite, tolerance=tolerance,
-                               progress=lambda message: status.update(message))
+                               progress=lambda message: status.update(escape(message)))
     if as_json:
         typer.echo(json.dumps(manifest, indent=2))
         return
     check = manifest["export_check"]
-    Console().print(f"[green]exported[/] {manifest['source']} -> {target}: embed_dim {manifest['embed_dim']}, "
+    Console().print(f"[green]exported[/] {escape(str(manifest['source']))} -> {escape(str(target))}: "
+                    f"embed_dim {manifest['embed_dim']}, "
                     f"logit_scale {manifest['logit_scale']:.4g}, onnxruntime vs torch max |Δ| image "
                     f"{check['image_max_abs_difference']:.2g}, text {check['text_max_abs_difference']:.2g}",
                     highlight=False)

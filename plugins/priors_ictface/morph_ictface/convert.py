@@ -20,16 +20,23 @@ import numpy as np
 import torch
 
 from morph.errors import InvalidMeshError, PriorFileError, TopologyMismatchError
-from morph.prior import LinearModel, ObjMesh, read_obj
+from morph.prior import LinearModel, ObjMesh, read_obj, read_obj_vertices
 
 from . import layout
-from .obj import polygon_block, read_vertices
 from .source import REPOSITORY_URL, download_hint, read_vertex_indices, source_files
 from .topology import build_topology
 
 __all__ = ["BOUND", "convert_facekit"]
 
 BOUND = 6.0  # thesis: a = −6, b = 6 (±6σ)
+
+
+def polygon_block(data: bytes) -> bytes:
+    """Everything from the first ``f`` line on: equal blocks mean equal faces (checked before parsing)."""
+    if data.startswith(b"f "):
+        return data
+    start = data.find(b"\nf ")
+    return data[start + 1:] if start >= 0 else b""
 
 
 def _read_obj(path: Path) -> ObjMesh:
@@ -55,7 +62,7 @@ def _read_neutral(path: Path) -> ObjMesh:
 def _read_shape(path: Path, data: bytes, neutral: ObjMesh, neutral_polygons: bytes) -> np.ndarray:
     """[N, 3] float64 vertices of one identity/expression OBJ, checked against the neutral."""
     try:
-        vertices = read_vertices(data, path)
+        vertices = read_obj_vertices(path, data)  # one numpy parse of the contiguous `v` block
     except InvalidMeshError as exc:
         raise InvalidMeshError(f"{exc}. {download_hint()}") from exc
     fix = f"replace it with the published file. {download_hint()}"

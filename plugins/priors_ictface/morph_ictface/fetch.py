@@ -26,7 +26,8 @@ import zipfile
 from pathlib import Path, PurePosixPath
 from urllib.parse import urldefrag
 
-from morph.atomic import atomic_directory, write_json
+from morph.atomic import write_json
+from morph.owned_folder import FolderKind, replace_folder
 from morph.errors import ConfigError, PriorFileError
 
 from .source import NEUTRAL, REPOSITORY_URL, VERTEX_INDICES, fetch_root
@@ -36,6 +37,10 @@ __all__ = ["DEFAULT_COMMIT", "DEFAULT_URL", "fetch_facekit"]
 DEFAULT_COMMIT = "da5f95a607f5e6b37755b38d3385d7f2853732e5"
 DEFAULT_URL = f"{REPOSITORY_URL}/archive/{DEFAULT_COMMIT}.tar.gz"
 _CHUNK = 1 << 20
+
+
+#: a FaceXModel/ this module unpacked: only such a folder is replaced (never one unpacked by hand)
+_FETCHED = FolderKind("ict-facekit", ("**",), legacy_proof=".morph-fetch.json", what="fetched FaceXModel folder")
 
 
 def _split_checksum(url: str, sha256: str | None) -> tuple[str, str | None]:
@@ -134,7 +139,7 @@ def fetch_facekit(url: str | None = None, dest: str | os.PathLike | None = None,
             raise PriorFileError(f"sha256 mismatch for {url}: expected {expected}, got {actual}; "
                                  f"the download is damaged or the URL serves another archive. "
                                  f"Nothing was unpacked")
-        with atomic_directory(target, overwrite=True) as folder:
+        with replace_folder(target, _FETCHED, overwrite=True) as folder:
             count = _unpack(archive, folder, url)
             missing = [item for item in (NEUTRAL, VERTEX_INDICES) if not (folder / item).is_file()]
             if count == 0 or missing:

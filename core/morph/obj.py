@@ -1,26 +1,38 @@
-"""Read Wavefront OBJ files of one template topology, keeping what a 3DMM needs.
+"""The one Wavefront OBJ reader of morph: polygons, per-corner UVs, groups and materials as written.
 
 Why not trimesh: ``trimesh.load`` triangulates quads, merges vertices along UV seams and
 re-indexes them, so the per-corner UV indices and the quads that an artist template exports
 are lost, and two files of the same topology may come back with different vertex orders.
-A prior needs the file's own vertex order, its polygons as written (quads stay quads), its
-``vt`` list and the UV index of every polygon corner; this reader keeps exactly those.
+Prior templates (``morph.prior``) and the check that morph's own ``mesh.obj`` kept the prior's
+polygons (``morph.export.write_obj``) both need the file's own vertex order, its polygons as
+written (quads stay quads), its ``vt`` list and the UV index of every polygon corner; this reader
+keeps exactly those.
 
 Supported: ``v`` (positions, extra colour columns ignored), ``vt``, ``f`` with ``v``,
 ``v/vt``, ``v/vt/vn`` and ``v//vn`` corners, negative (relative) indices, ``g``/``o`` names
-(each becomes a vertex group). Other statements (``vn``, ``mtllib``, ``usemtl``, ``s``, ``l``)
-are skipped. Polygons of more than four corners are fan-split into triangles (MeshTopology
-keeps triangles and quads only) and counted in ``ObjMesh.ngons_split``.
+(each becomes a vertex group), ``usemtl`` (each polygon's material) and ``mtllib`` (each
+material's ``map_Kd``). Other statements (``vn``, ``s``, ``l``) are skipped. Polygons of more
+than four corners are fan-split into triangles (MeshTopology keeps triangles and quads only)
+and counted in ``ObjMesh.ngons_split``.
+
+Axes: positions come back in the file's axes. OBJ declares no up axis; morph writes it y-up
+(``morph.export.obj``), so :meth:`ObjMesh.world_vertices` turns such a file back into morph's
+z-up world.
+
+:func:`read_obj_vertices` reads only the ``v`` lines, for the many shapes of one template: when
+they form one contiguous block (files written by one tool: ICT FaceKit's 150 shapes of 26,719
+vertices) one regex finds it and one numpy call parses it (~25 ms a file instead of ~130 ms).
 """
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from ..errors import InvalidMeshError
+from .errors import InvalidMeshError
 
 __all__ = ["ObjMesh", "read_obj", "read_obj_vertices"]
 
@@ -37,6 +49,8 @@ class ObjMesh:
         polygon_uvs: [C] int64 UV index of each corner, or None when the file has no ``vt``.
         groups: group/object name -> sorted unique vertex indices of its polygons.
         ngons_split: number of polygons with more than four corners that were fan-split.
+        polygon_materials: [P] the ``usemtl`` name in force for each polygon ("" before any).
+        material_textures: material name -> its ``map_Kd`` path, from the ``mtllib`` files.
     """
 
     vertices: np.ndarray
@@ -46,6 +60,8 @@ class ObjMesh:
     polygon_uvs: np.ndarray | None
     groups: dict[str, np.ndarray] = field(default_factory=dict)
     ngons_split: int = 0
+    polygon_materials: list[str] = field(default_factory=list)
+    material_textures: dict[str, str] = field(default_factory=dict)
 
     @property
     def num_vertices(self) -> int:
@@ -54,6 +70,34 @@ class ObjMesh:
     @property
     def num_polygons(self) -> int:
         return int(self.polygon_sizes.shape[0])
+
+    def world_vertices(self, up_axis: str = "y") -> np.ndarray:
+        """[N, 3] float64 in morph's world (z-up, front −y) for a file written ``up_axis``-up.
+
+        ``"y"``: the OBJ convention and what ``write_obj`` writes by default (file (x, y, z) =
+        world (x, z, −y)); ``"z"``: the file is in morph's world already.
+        """
+        if up_axis == "z":
+            return self.vertices
+        if up_axis != "y":
+            raise InvalidMeshError(f"up_axis must be 'y' (OBJ convention) or 'z' (morph world), got {up_axis!r}")
+        from .export.udim import MORPH_TO_Y_UP
+
+        return self.vertices @ MORPH_TO_Y_UP
+
+
+def _read_mtl(path: Path) -> dict[str, str]:
+    """material name -> ``map_Kd`` of one MTL file ({} when it is missing)."""
+    textures, current = {}, None
+    if not path.is_file():
+        return textures
+    for raw in path.read_text(encoding="utf-8", errors="replace").splitlines():
+        parts = raw.strip().split(maxsplit=1)
+        if len(parts) == 2 and parts[0] == "newmtl":
+            current = parts[1]
+        elif len(parts) == 2 and parts[0] == "map_Kd" and current is not None:
+            textures[current] = parts[1]
+    return textures
 
 
 def _read_lines(path: Path) -> list[str]:
@@ -88,10 +132,30 @@ def _resolve(index: str, count: int, path: Path, what: str) -> int:
     return resolved
 
 
-def read_obj_vertices(path: str | Path) -> np.ndarray:
-    """Only the ``v`` positions of an OBJ: [N, 3] float64 (fast path for the shapes of a set)."""
+_VERTEX_BLOCK = re.compile(rb"(?:^v [^\n]*\n)+", re.M)
+
+
+def read_obj_vertices(path: str | Path, data: bytes | None = None) -> np.ndarray:
+    """Only the ``v`` positions of an OBJ: [N, 3] float64 in file order (see the module doc).
+
+    ``data``: the file's bytes when the caller has read them already (they are not read again).
+    """
     path = Path(path)
-    return _parse_vertices(path, _read_lines(path))
+    if data is None:
+        try:
+            data = path.read_bytes()
+        except OSError as exc:
+            raise InvalidMeshError(f"cannot read OBJ file {path}: {exc}") from exc
+    block = _VERTEX_BLOCK.search(data)
+    total = data.count(b"\nv ") + data.startswith(b"v ")
+    if block is not None and block.group().count(b"\n") == total:
+        try:
+            values = np.array(block.group().translate(None, b"v").split(), dtype=np.float64)
+        except ValueError:
+            values = np.empty(0)
+        if values.size == 3 * total and np.isfinite(values).all():
+            return values.reshape(total, 3)
+    return _parse_vertices(path, data.decode("utf-8", errors="replace").splitlines())
 
 
 def read_obj(path: str | Path) -> ObjMesh:
@@ -109,9 +173,16 @@ def read_obj(path: str | Path) -> ObjMesh:
     group_polygons: dict[str, list[int]] = {}
     current_groups: list[str] = []
     ngons = 0
+    material, materials, material_textures = "", [], {}
     for line in lines:
         if line.startswith(("g ", "o ")):
             current_groups = line.split()[1:2]
+            continue
+        if line.split(maxsplit=1)[:1] == ["usemtl"]:
+            material = line.split(maxsplit=1)[1].strip() if len(line.split()) > 1 else ""
+            continue
+        if line.startswith("mtllib ") and len(line.split()) > 1:
+            material_textures.update(_read_mtl(path.parent / line.split(maxsplit=1)[1].strip()))
             continue
         if not line.startswith("f "):
             continue
@@ -134,6 +205,7 @@ def read_obj(path: str | Path) -> ObjMesh:
             for name in current_groups:
                 group_polygons.setdefault(name, []).append(len(sizes))
             sizes.append(len(fan))
+            materials.append(material)
             corner_vertices.extend(face_vertices[i] for i in fan)
             corner_uvs.extend(face_uvs[i] for i in fan)
     if not sizes:
@@ -148,4 +220,5 @@ def read_obj(path: str | Path) -> ObjMesh:
               for name, polygons in group_polygons.items()}
     return ObjMesh(vertices=vertices, polygon_sizes=polygon_sizes, polygon_vertices=polygon_vertices,
                    uvs=uvs, polygon_uvs=np.asarray(corner_uvs, dtype=np.int64) if corners_with_uv else None,
-                   groups=groups, ngons_split=ngons)
+                   groups=groups, ngons_split=ngons, polygon_materials=materials,
+                   material_textures=material_textures)
