@@ -54,8 +54,10 @@ def _register_all() -> None:
 
 def _register_hook_commands() -> None:
     """Commands contributed by third-party plugins through the ``morph_register_commands`` hook."""
-    from morph.hooks import get_plugin_manager
+    from morph.hooks import get_plugin_manager, hook_load_errors
 
+    for error in hook_load_errors():
+        err_console.print(f"[yellow]warning:[/] {escape(error)}", highlight=False)
     try:
         get_plugin_manager().hook.morph_register_commands(app=app)
     except Exception as exc:  # a broken hook plugin must not take the CLI down

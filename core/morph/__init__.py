@@ -22,13 +22,15 @@ _EXPORTS = {
         "MeshTopology", "Cameras", "RasterOutput", "PromptEmbedding", "NoisePrediction")},
     # protocols
     **{name: "morph.protocols" for name in (
-        "API_VERSION", "GeometricPrior", "RiggedPrior", "Renderer", "DiffusionPrior", "Metric")},
+        "API_VERSION", "GeometricPrior", "RiggedPrior", "Renderer", "DiffusionPrior", "Metric", "is_rigged")},
     # registry and hooks
     **{name: "morph.registry" for name in ("list_plugins", "get_plugin_class", "register_plugin",
                                             "unregister_plugin", "PluginInfo")},
     **{name: "morph.hooks" for name in ("hookimpl", "hookspec", "get_plugin_manager")},
     # configuration
-    **{name: "morph.config" for name in ("resolve_config", "create_plugin", "plugin_config")},
+    **{name: "morph.config" for name in ("resolve_config", "create_plugin", "plugin_config", "section_config")},
+    # the one OBJ reader
+    **{name: "morph.obj" for name in ("read_obj", "read_obj_vertices", "ObjMesh")},
     # linear priors
     **{name: "morph.prior" for name in ("LinearPrior", "LinearModel", "load_prior", "save_prior",
                                          "box_activation", "box_inverse", "z_init")},

@@ -59,7 +59,9 @@ def atomic_directory(path: str | os.PathLike, overwrite: bool = False) -> Iterat
     """Build a whole folder under a temporary name, then move it into place.
 
     ``overwrite``: replace an existing folder (the old one is removed only after the new one is
-    complete). Without it an existing folder is an ``OutputExistsError``.
+    complete). Without it an existing folder is an ``OutputExistsError``. This replaces whatever
+    is there: commands that replace a user-named folder use ``morph.owned_folder.replace_folder``,
+    which replaces only a folder morph wrote.
     """
     from .errors import OutputExistsError
 

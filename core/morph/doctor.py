@@ -16,7 +16,7 @@ import os
 import subprocess
 import sys
 from dataclasses import asdict, dataclass
-from typing import Callable
+from typing import Any, Callable
 
 __all__ = ["Check", "run_checks", "core_checks"]
 
@@ -153,15 +153,19 @@ def core_checks() -> list[Check]:
     return checks
 
 
-def _plugin_checks() -> list[Check]:
-    from .hooks import get_plugin_manager
+def _plugin_checks(config: Any = None) -> list[Check]:
+    from .hooks import get_plugin_manager, hook_load_errors
 
-    checks: list[Check] = []
-    for result in get_plugin_manager().hook.morph_doctor_checks():
+    checks = [Check("hooks", False, error, "reinstall or fix that distribution (pip install --force-reinstall …)")
+              for error in hook_load_errors()]
+    for result in get_plugin_manager().hook.morph_doctor_checks(config=config):
         checks += [item if isinstance(item, Check) else Check(**item) for item in result or []]
     return checks
 
 
-def run_checks() -> list[Check]:
-    """Every core check, then those of the installed plugins (hook ``morph_doctor_checks``)."""
-    return core_checks() + _guarded("plugin checks", _plugin_checks)
+def run_checks(config: Any = None) -> list[Check]:
+    """Every core check, then those of the installed plugins (hook ``morph_doctor_checks``).
+
+    ``config``: a resolved run config, so plugins check the weights it names (else their defaults).
+    """
+    return core_checks() + _guarded("plugin checks", lambda: _plugin_checks(config))

@@ -21,7 +21,8 @@ from typing import Any
 
 import pluggy
 
-__all__ = ["hookspec", "hookimpl", "HookSpecs", "get_plugin_manager", "reset_plugin_manager", "hook_entry_points"]
+__all__ = ["hookspec", "hookimpl", "HookSpecs", "get_plugin_manager", "reset_plugin_manager", "hook_entry_points",
+           "hook_load_errors"]
 
 hookspec = pluggy.HookspecMarker("morph")
 hookimpl = pluggy.HookimplMarker("morph")
@@ -37,11 +38,12 @@ class HookSpecs:
         """Called after every optimisation step with the step's log record."""
 
     @hookspec
-    def morph_doctor_checks(self) -> list:
+    def morph_doctor_checks(self, config: Any) -> list:
         """Lines for ``morph doctor``: a list of :class:`morph.doctor.Check` (or dicts of its fields).
 
-        Offline and quick: look for files (e.g. weights in the Hugging Face cache), never
-        download or load a model.
+        ``config``: the resolved run config when doctor was given one (``--config``, KEY=VALUE),
+        else None (check the plugin's defaults). Offline and quick: look for files (e.g. weights
+        in the Hugging Face cache), never download or load a model.
         """
 
     @hookspec
@@ -51,19 +53,40 @@ class HookSpecs:
 
 
 _manager: pluggy.PluginManager | None = None
+_load_errors: list[str] = []
 
 
 def get_plugin_manager() -> pluggy.PluginManager:
+    """The manager with every allowed ``morph.hooks`` entry point registered.
+
+    A hooks module that fails to import is left out and remembered (:func:`hook_load_errors`,
+    shown by the CLI and ``morph doctor``): a broken plugin breaks nothing else.
+    """
     global _manager
     if _manager is None:
         manager = pluggy.PluginManager("morph")
         manager.add_hookspecs(HookSpecs)
+        _load_errors.clear()
         for ep in hook_entry_points():
-            if manager.get_plugin(ep.name) is None and not manager.is_blocked(ep.name):
-                manager.register(ep.load(), name=ep.name)
+            if manager.get_plugin(ep.name) is not None or manager.is_blocked(ep.name):
+                continue
+            try:
+                module = ep.load()
+            except Exception as exc:  # noqa: BLE001 - any import-time failure of third-party code
+                dist = ep.dist.name if ep.dist is not None else "<unknown>"
+                _load_errors.append(f"hooks {ep.name!r} of {dist} ({ep.value}) failed to import: "
+                                    f"{type(exc).__name__}: {exc}")
+                continue
+            manager.register(module, name=ep.name)
         manager.check_pending()
         _manager = manager
     return _manager
+
+
+def hook_load_errors() -> list[str]:
+    """Why hooks entry points were left out (empty when all loaded); loads them first."""
+    get_plugin_manager()
+    return list(_load_errors)
 
 
 def hook_entry_points() -> list[metadata.EntryPoint]:

@@ -7,6 +7,7 @@ import json
 from pathlib import Path
 
 import pytest
+import torch
 from typer.testing import CliRunner
 
 from morph.bench import BenchSuite, available_suites, run_suites
@@ -133,7 +134,7 @@ def test_the_checks_compare_the_field_kernel_with_torch_ops():
     checks = run_suites(["checks"], "cpu")["checks"]
     field = checks["field"]
     assert field["points"] > 1000 and field["agrees"], field  # numba (or torch ops) vs the torch reference
-    assert set(field["gradient_max_relative_difference"]) >= {"encoding.table"}
+    assert "encoding.table" in field["backends"]["auto"]["gradient_max_relative_difference"]
     # moderngl's parts hold an error string where EGL is missing, never an exception
     if "error" not in checks["moderngl"]:
         assert checks["moderngl"]["gl_renderer"] not in ("", "unknown")
@@ -141,3 +142,22 @@ def test_the_checks_compare_the_field_kernel_with_torch_ops():
         assert checks["rasterizer"]["same_triangle_fraction"] > 0.99
     else:
         assert isinstance(checks["rasterizer"]["error"], str)
+
+
+@pytest.mark.skipif(torch.cuda.is_available(), reason="checks the message for machines without CUDA")
+def test_bench_on_cuda_without_cuda_says_what_to_install(tmp_path):
+    from morph_cli.app import app
+
+    result = CliRunner().invoke(app, ["bench", "--device", "cuda", "--json", str(tmp_path / "b.json")])
+    assert isinstance(result.exception, ConfigError)  # the CLI's main() prints it as one line, exit 1
+    assert "no CUDA device" in str(result.exception) and "--device cpu" in str(result.exception)
+    assert not (tmp_path / "b.json").exists()
+
+
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a CUDA device")
+def test_the_cuda_path_agrees_with_the_cpu_path():
+    document = run_suites(["checks", "sds"], "cuda", {"quick": True})
+    checks = document["checks"]
+    assert checks["rasterizer"]["same_triangle_fraction"] > 0.999, checks["rasterizer"]
+    assert checks["field"]["agrees"], checks["field"]
+    assert document["sds"]["peak_memory_allocated_GiB"] > 0 and "error" not in document["sds"]

@@ -16,7 +16,7 @@ def morph(monkeypatch, *args) -> int:
     from morph_cli.app import main
 
     monkeypatch.setattr(sys, "argv", ["morph", *map(str, args)])
-    monkeypatch.delenv("MORPH_DEBUG", raising=False)  # `--debug` sets it; undone after the test
+    monkeypatch.setenv("MORPH_DEBUG", "0")  # recorded, so the "1" that `--debug` sets is undone after the test
     with pytest.raises(SystemExit) as exit_info:
         main()
     return exit_info.value.code or 0

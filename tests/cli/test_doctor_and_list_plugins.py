@@ -88,3 +88,16 @@ def test_list_plugins_name_json_and_errors():
     assert typo.returncode == 1 and "did you mean 'mvdream'" in typo.stderr
     wrong_kind = _morph("list-plugins", "torch", "--kind", "geometry")
     assert wrong_kind.returncode == 1 and "no geometry plugin named 'torch'" in wrong_kind.stderr
+
+
+def test_doctor_checks_the_weights_a_config_names(tmp_path):
+    (tmp_path / "sd15").mkdir()
+    result = _morph("doctor", "--json", "diffusion.name=sd15", f"diffusion.model={tmp_path / 'sd15'}",
+                    f"metric.model={tmp_path / 'no-clip'}")
+    assert result.returncode == 0, result.stderr
+    checks = {check["name"]: check for check in json.loads(result.stdout)}
+    assert checks["weights: sd15 (Stable Diffusion 1.5)"]["status"] == "ok"
+    assert str(tmp_path / "sd15") in checks["weights: sd15 (Stable Diffusion 1.5)"]["detail"]
+    assert not any("mvdream" in name for name in checks)  # only the selected prior's weights
+    clip = checks["weights: mvclip (ONNX CLIP)"]
+    assert clip["status"] == "missing" and str(tmp_path / "no-clip") in clip["fix"]

@@ -54,3 +54,15 @@ def test_morph_plugins_allow_list_also_selects_hook_commands():
     assert "metric" not in commands  # morph-metrics provides no allowed plugin
     assert "dev" in commands  # morph-diffusion provides sd15
     assert "metric" in _commands(_morph("--help", MORPH_PLUGINS="body,torch,sd15,hooks:metrics").stdout)
+
+
+def test_a_broken_hooks_module_is_reported_and_breaks_nothing_else(tmp_path):
+    from tests.core.distributions import write_distribution
+
+    write_distribution(tmp_path, "morph-broken", {"morph.hooks": {"broken": "morph_broken_hooks"}},
+                       {"morph_broken_hooks": "raise RuntimeError('half-installed')\n"})
+    env = {"PYTHONPATH": os.pathsep.join([str(tmp_path), os.environ.get("PYTHONPATH", "")])}
+    result = _morph("--help", **env)
+    assert result.returncode == 0
+    assert {"dev", "metric", "run"} <= _commands(result.stdout)  # the other plugins' commands stay
+    assert "morph-broken" in result.stderr and "half-installed" in result.stderr

@@ -98,6 +98,7 @@ def test_duplicate_names_name_both_distributions(site):
     assert get_plugin_class("renderer", "moderngl").name == "moderngl"  # other names are unaffected
 
 
+@pytest.mark.slow
 def test_a_duplicate_name_breaks_neither_listing_nor_other_plugins_runs(site, tmp_path):
     """A second distribution registering `torch`: listed twice, and only choosing `torch` fails."""
     write_distribution(site, "morph-rival", {"morph.renderer": {"torch": "morph_rival_mod:Renderer"}},

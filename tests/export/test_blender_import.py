@@ -8,6 +8,7 @@ morph's world frame.
 from __future__ import annotations
 
 import json
+import os
 import shutil
 import subprocess
 
@@ -39,7 +40,10 @@ print("RESULT " + json.dumps({"keys": [k.name for k in blocks], "bones": len(arm
 def blender():
     path = shutil.which("blender")
     if path is None:
-        pytest.skip("Blender is not installed (Debian: apt-get install blender)")
+        message = "Blender is not installed (Debian: apt-get install blender)"
+        if os.environ.get("MORPH_REQUIRE_BLENDER") == "1":  # CI installs it: a missing Blender is a failure there
+            pytest.fail(message)
+        pytest.skip(message)
     return path
 
 

@@ -72,7 +72,10 @@ def screenshot(url: str, tries: int = 3) -> np.ndarray:
     from PIL import Image
 
     if not Path(CHROMIUM).is_file():
-        pytest.skip(f"chromium not found at {CHROMIUM} (apt-get install chromium); browser tests need it")
+        message = f"chromium not found at {CHROMIUM} (apt-get install chromium); browser tests need it"
+        if os.environ.get("MORPH_REQUIRE_BROWSER") == "1":  # CI installs it: a missing browser is a failure there
+            pytest.fail(message)
+        pytest.skip(message)
     image = None
     for _ in range(tries):
         with tempfile.TemporaryDirectory(prefix="morph-chromium-") as profile:

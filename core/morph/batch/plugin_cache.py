@@ -49,6 +49,11 @@ class PluginCache:
         self.built += 1
         return instance
 
+    def holds(self, config: DictConfig, section: str) -> bool:
+        """True when the next call for ``section`` returns the cached instance (nothing to load or locate)."""
+        cached = self._instances.get(section)
+        return cached is not None and cached[0] == self.key(config, section)
+
     def __contains__(self, section: str) -> bool:
         return section in self._instances
 

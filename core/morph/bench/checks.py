@@ -76,7 +76,21 @@ def _moderngl(verts, topology, cameras) -> dict:
     return {"gl_renderer": name, "nvidia": "nvidia" in name.lower(), "software": "llvmpipe" in name.lower()}
 
 
+def _field_outputs(field, points, weights) -> tuple:
+    """(forward [P, 3], {parameter: gradient}) of ``field`` on ``points`` for loss Σ out · weights."""
+    field.zero_grad(set_to_none=True)
+    out = field(points)
+    (out * weights).sum().backward()
+    return out.detach(), {key: p.grad.detach() for key, p in field.named_parameters() if p.grad is not None}
+
+
+def _relative(a, b) -> float:
+    return float((a - b).abs().max() / b.abs().max().clamp_min(1e-30))
+
+
 def _field(device: str, verts, topology, cameras) -> dict:
+    """Each hash-grid backend the encoding accepts here ("auto" and any named one, e.g. a Triton
+    kernel) against ``backend="torch"``: forward values and gradients, relative max differences."""
     import torch
 
     from ..render.cameras import normalize_vertices
@@ -93,28 +107,30 @@ def _field(device: str, verts, topology, cameras) -> dict:
     reference = AlbedoField().to(device)
     with torch.no_grad():  # non-trivial table values: the initial ±1e-4 would hide index errors
         reference.encoding.table.uniform_(-1.0, 1.0)
-    fused = AlbedoField().to(device)
-    fused.load_state_dict(reference.state_dict())
-    reference.encoding.backend, fused.encoding.backend = "torch", "auto"
+    reference.encoding.backend = "torch"
     weights = torch.randn(points.shape[0], 3, generator=torch.Generator().manual_seed(1)).to(device)
-    results = {}
-    for name, field in (("torch", reference), ("auto", fused)):
-        field.zero_grad(set_to_none=True)
-        out = field(points)
-        (out * weights).sum().backward()
-        results[name] = (out.detach(), {key: p.grad.detach() for key, p in field.named_parameters()
-                                         if p.grad is not None})
-
-    def difference(a, b) -> float:
-        return float((a - b).abs().max() / b.abs().max().clamp_min(1e-30))
-
-    (out_ref, grads_ref), (out_fused, grads_fused) = results["torch"], results["auto"]
-    report = {"points": int(points.shape[0]), "device": device, "auto_backend": _backend_name(fused.encoding, points),
-              "forward_max_relative_difference": difference(out_fused, out_ref),
-              "gradient_max_relative_difference": {key: difference(grads_fused[key], grads_ref[key])
-                                                   for key in grads_ref if key in grads_fused}}
-    worst = max([report["forward_max_relative_difference"], *report["gradient_max_relative_difference"].values()])
-    report["tolerance"], report["agrees"] = TOLERANCE, worst <= TOLERANCE
+    out_ref, grads_ref = _field_outputs(reference, points, weights)
+    report: dict = {"points": int(points.shape[0]), "device": device, "tolerance": TOLERANCE, "backends": {}}
+    for backend in ("auto", "triton", "cuda", "numba"):
+        try:
+            field = AlbedoField().to(device)
+            field.load_state_dict(reference.state_dict())
+            field.encoding.backend = backend
+            resolved = _backend_name(field.encoding, points)
+            if backend != "auto" and resolved == "torch":
+                continue  # not a kernel of its own here
+            out, grads = _field_outputs(field, points, weights)
+        except Exception as exc:  # a backend this build or device does not have
+            if backend == "auto":
+                report["backends"][backend] = {"error": f"{type(exc).__name__}: {exc}"[:500]}
+            continue
+        part = {"runs": resolved, "forward_max_relative_difference": _relative(out, out_ref),
+                "gradient_max_relative_difference": {key: _relative(grads[key], grads_ref[key])
+                                                     for key in grads_ref if key in grads}}
+        worst = max([part["forward_max_relative_difference"], *part["gradient_max_relative_difference"].values()])
+        part["agrees"] = worst <= TOLERANCE
+        report["backends"][backend] = part
+    report["agrees"] = all(part.get("agrees", False) for part in report["backends"].values())
     return report
 
 

@@ -1,8 +1,9 @@
 """``morph bench contention``: how much a neighbouring busy process slows a run, before and after.
 
-A tiny real run (the ``example`` capsule prior, the torch rasterizer and the tiny SD1.5 of
-``morph dev tiny-models``, 64² renders, one view) is timed in fresh processes, alone and beside
-one busy single-threaded process (``while True: pass``), under two thread setups:
+A tiny real run (the ``example`` capsule prior, the torch rasterizer and the tiny SD1.5 that
+``morph dev tiny-models`` writes, 64² renders, one view; plugins chosen by name, so the core
+imports none) is timed in fresh processes, alone and beside one busy single-threaded process
+(``while True: pass``), under these thread setups:
 
 * ``before``: what morph did before ``morph.threads`` — torch's default thread count and
   libgomp's default wait policy (idle OpenMP threads spin);
@@ -60,7 +61,7 @@ def _child(setup: str, models: str, output: str, steps: int) -> None:
     print(json.dumps({"threads": torch.get_num_threads(), "seconds": seconds}))
 
 
-def _measure(setup: str, models: Path, folder: Path, steps: int, loaded: bool) -> dict:
+def _measure(setup: str, models: str, folder: Path, steps: int, loaded: bool) -> dict:
     env = {key: value for key, value in os.environ.items() if key not in _THREAD_ENV}
     busy = subprocess.Popen([sys.executable, "-c", "while True: pass"]) if loaded else None
     try:
@@ -80,17 +81,25 @@ def _measure(setup: str, models: Path, folder: Path, steps: int, loaded: bool) -
     return {"threads": report["threads"], "step_ms": round(statistics.median(timed) * 1e3, 2)}
 
 
+def _tiny_sd15(folder: Path) -> str:
+    """The tiny SD1.5 folder written by ``morph dev tiny-models`` (a command of morph-diffusion)."""
+    done = subprocess.run([sys.executable, "-m", "morph_cli", "dev", "tiny-models", str(folder), "--json"],
+                          capture_output=True, text=True)
+    if done.returncode != 0:
+        raise RuntimeError(f"`morph dev tiny-models` failed (is morph-diffusion installed?): "
+                           f"{done.stderr.strip()[-500:]}")
+    return json.loads(done.stdout)["sd15"]["model"]
+
+
 def run(quick: bool = False) -> dict:
     """Median step time alone / beside a busy process, for the ``before`` and ``after`` setups."""
-    from morph_diffusion.tiny import write_tiny_models
-
     from ..threads import available_cpus
 
     steps = _WARMUP_STEPS + (3 if quick else 10)
     results: dict = {"cpus": available_cpus(), "steps_timed": steps - _WARMUP_STEPS,
                      "load_average_1min": round(os.getloadavg()[0], 2)}
     with tempfile.TemporaryDirectory(prefix="morph-bench-contention-") as tmp:
-        models = write_tiny_models(Path(tmp) / "tiny").sd15
+        models = _tiny_sd15(Path(tmp) / "tiny")
         for setup in SETUPS:
             alone = _measure(setup, models, Path(tmp), steps, loaded=False)
             loaded = _measure(setup, models, Path(tmp), steps, loaded=True)

@@ -45,8 +45,8 @@ def _renderers() -> dict:
             instance = plugin(plugin.Config())
             getattr(instance, "gl_renderer", None)  # create the GL context now, not inside a timing
             found[name] = instance
-        except MorphError as error:
-            found[name] = str(error)
+        except Exception as error:  # e.g. no EGL on this machine: report it, time the others
+            found[name] = f"{type(error).__name__}: {error}" if not isinstance(error, MorphError) else str(error)
     return found
 
 

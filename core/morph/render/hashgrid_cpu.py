@@ -26,6 +26,7 @@ parallel reductions round differently. Python threads leave torch's settings alo
 
 from __future__ import annotations
 
+import os
 import threading
 from concurrent.futures import ThreadPoolExecutor
 
@@ -44,6 +45,15 @@ _PRIME_Y, _PRIME_Z = 2654435761, 805459861
 _threads: int | None = None  # None: follow torch.get_num_threads()
 _pool: ThreadPoolExecutor | None = None
 _pool_lock = threading.Lock()
+
+
+def _forget_pool() -> None:
+    global _pool
+    _pool = None  # a forked child has none of the parent's threads: start a new pool when needed
+
+
+if hasattr(os, "register_at_fork"):
+    os.register_at_fork(after_in_child=_forget_pool)
 
 
 def available() -> bool:
@@ -139,13 +149,12 @@ if numba is not None:
                         + fy * (gx * (v6 - v2) + fx * (v7 - v3))
 
     @numba.njit(cache=True, nogil=True)
-    def _backward_table_level(points, scales, resolutions, offsets, sizes, num_dense, table_size, grad_out,
+    def _backward_table_level(points, scales, resolutions, offsets, num_dense, table_size, grad_out,
                               grad_table, level):
-        """Zero this level's own rows of grad_table, then scatter grad_out's level columns into them."""
+        """Scatter grad_out's level columns into this level's own rows of grad_table (zeroed)."""
         mask = table_size - 1
         features = grad_table.shape[1]
         base = offsets[level]
-        grad_table[base:base + sizes[level]] = 0.0  # zeroed here: in parallel and while in cache
         rows = np.empty(8, dtype=np.int64)
         weights = np.empty(8, dtype=np.float32)
         for i in range(points.shape[0]):
@@ -205,13 +214,12 @@ class _FusedLookup(torch.autograd.Function):
         grad_np = grad_out.detach().to(torch.float32).contiguous().numpy()
         grad_table = grad_points = None
         if want_table:
-            offsets_np = offsets.numpy()
-            sizes = np.diff(np.append(offsets_np, ctx.table_shape[0]))
-            table_np = np.empty(ctx.table_shape, dtype=np.float32)  # each level zeroes its own rows
-            resolutions_np = resolutions.numpy()
+            offsets_np, resolutions_np = offsets.numpy(), resolutions.numpy()
+            # calloc: fresh zero pages, faulted in by the scatter (7 ms less CPU than a memset at 2^19)
+            table_np = np.zeros(ctx.table_shape, dtype=np.float32)
             _run_parallel(lambda level: _backward_table_level(points_np, scales_np, resolutions_np, offsets_np,
-                                                              sizes, ctx.num_dense, ctx.table_size, grad_np,
-                                                              table_np, level),
+                                                              ctx.num_dense, ctx.table_size, grad_np, table_np,
+                                                              level),
                           _level_order(scales_np.shape[0], ctx.num_dense))
             grad_table = torch.from_numpy(table_np)
         if want_points:

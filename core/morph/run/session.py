@@ -105,7 +105,9 @@ def build_session(config: DictConfig, plugin_factory: PluginFactory | None = Non
     seed = int(config.run.seed)
     seed_everything(seed)
     plugin_config = _plugin_config(config, device)
-    _locate_weights(plugin_config)  # a missing model fails now, not after the prior was built
+    holds = getattr(plugin_factory, "holds", None)  # a batch worker's cache: loaded weights need no search
+    if not (callable(holds) and holds(plugin_config, "diffusion")):
+        _locate_weights(plugin_config)  # a missing model fails now, not after the prior was built
     prior = plugin_factory(plugin_config, "geometry")
     if callable(getattr(prior, "to", None)):
         prior = prior.to(device) or prior

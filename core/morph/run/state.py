@@ -71,8 +71,9 @@ class RunState:
     def finite(self, loss: torch.Tensor) -> torch.Tensor:
         """0-dim bool tensor: the loss and every gradient entry are finite (a sum is finite only if
         all its terms are). Stays on the device: reading it would wait for the GPU."""
-        sums = [loss.detach().float().reshape(())] + [p.grad.sum().float() for p in self.parameters()
-                                                       if p.grad is not None]
+        # the loss may live on the diffusion model's device: moved (device to device, no host sync)
+        sums = [loss.detach().float().reshape(()).to(self.z.device)] + [
+            p.grad.sum().float() for p in self.parameters() if p.grad is not None]
         return torch.isfinite(torch.stack(sums)).all()
 
     def step_if_finite(self, loss: torch.Tensor) -> torch.Tensor:

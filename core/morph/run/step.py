@@ -81,7 +81,7 @@ def _outcome(loss: torch.Tensor, finite: torch.Tensor, result, resolution: int,
     an objective written before this contract, plain Python numbers, which need no transfer.
     """
     device = loss.device
-    tensors, layout = [loss.reshape(1), finite.reshape(1)], []
+    tensors, layout = [loss.reshape(1), finite.reshape(1).to(device)], []
     if sigma_z is not None:
         tensors.append(sigma_z.reshape(-1).to(device))
         layout.append(("sigma_z", sigma_z.numel()))

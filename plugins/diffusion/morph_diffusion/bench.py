@@ -26,6 +26,8 @@ from morph.devices import resolve_device
 
 __all__ = ["suites"]
 
+#: issue 14's targets for the recipe on one H100: the whole 7000-step run, the peak GPU memory
+TARGET_MINUTES, TARGET_PEAK_GIB = 5.0, 16.0
 _NEGATIVE = "blurry, low quality"  # the tiny tokenizer encodes bytes: the default would exceed 77 tokens
 
 
@@ -134,6 +136,7 @@ class RandomMVDream:
         size: str = "full"  # full: 867.57 M-parameter UNet and SD VAE; tiny: the test models' shapes
         device: str = ""  # "" = cuda if available, else cpu
         dtype: str = "auto"  # auto = fp16 on CUDA, fp32 on CPU
+        gradient_checkpointing: bool = False  # recompute the VAE encoder in backward: less memory
 
     def __new__(cls, config: "RandomMVDream.Config | None" = None):
         from .mvdream import MVDreamPrior
@@ -142,7 +145,8 @@ class RandomMVDream:
         config = config or cls.Config()
         device = str(resolve_device(config.device))
         modules = random_mvdream_modules(full_size=config.size != "tiny", device=device)
-        return MVDreamPrior.from_modules(*modules, device=device, dtype=config.dtype)
+        return MVDreamPrior.from_modules(*modules, device=device, dtype=config.dtype,
+                                         gradient_checkpointing=config.gradient_checkpointing)
 
 
 def _recipe(device: str, options: dict) -> dict:
@@ -155,15 +159,18 @@ def _recipe(device: str, options: dict) -> dict:
     size = "tiny" if option(options, "mvdream", "full") == "tiny" else "full"
     register_plugin("diffusion", RandomMVDream)  # bench_plugins() removes it afterwards
     overrides, prior_label = geometry_session_overrides(option(options, "geometry", "body"))
+    checkpointing = option(options, "gradient_checkpointing", False)
     session = build_bench_session([*overrides, "diffusion.name=mvdream-random", f"diffusion.size={size}",
-                                   f"diffusion.dtype={dtype}", f"sds.negative_prompt={_NEGATIVE}"], device)
+                                   f"diffusion.dtype={dtype}", f"diffusion.gradient_checkpointing={checkpointing}",
+                                   f"sds.negative_prompt={_NEGATIVE}"], device)
     parameters = round(sum(p.numel() for p in session.objective.diffusion.unet.parameters()) / 1e6, 2)
     schedule, total = session.config.schedule, int(session.config.optim.iterations)
     low_steps = int(schedule.low_resolution_steps)
     results: dict = {"prior": prior_label,
                      "diffusion": f"mvdream, {'tiny' if size == 'tiny' else 'full size'}, random weights "
                                   f"({parameters} M UNet)",
-                     "dtype": dtype, "views": int(session.config.camera.num_views), "device": device,
+                     "dtype": dtype, "gradient_checkpointing": checkpointing,
+                     "views": int(session.config.camera.num_views), "device": device,
                      "repeats": repeats}
     plain = device != "cpu"  # on the CPU one timed step per resolution is all there is time for
     for label, first in ((f"{int(schedule.low_resolution)}px", 0), (f"{int(schedule.high_resolution)}px", low_steps)):
@@ -174,9 +181,12 @@ def _recipe(device: str, options: dict) -> dict:
     low = results[f"{int(schedule.low_resolution)}px"]["step_ms"]
     high = results[f"{int(schedule.high_resolution)}px"]["step_ms"]
     seconds = (min(low_steps, total) * low + max(total - low_steps, 0) * high) / 1e3
+    peaks = [results[label]["peak_memory_allocated_GiB"] for label in results if label.endswith("px")]
     results["projected_run"] = {"iterations": total, "low_resolution_steps": min(low_steps, total),
                                 "seconds": round(seconds, 1), "minutes": round(seconds / 60, 2),
-                                "target_minutes_h100": 5.0, "target_peak_memory_GiB": 16.0}
+                                "target_minutes_h100": TARGET_MINUTES, "target_peak_memory_GiB": TARGET_PEAK_GIB,
+                                "within_time_target": seconds / 60 <= TARGET_MINUTES,
+                                "within_memory_target": None if None in peaks else max(peaks) <= TARGET_PEAK_GIB}
     return results
 
 

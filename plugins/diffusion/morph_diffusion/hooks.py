@@ -25,34 +25,52 @@ def _hub_file(repo: str, filename: str) -> str | None:
     return found if isinstance(found, str) else None
 
 
-@hookimpl
-def morph_doctor_checks() -> list:
-    """Which default weights of sd15 and mvdream are in the Hugging Face cache (offline)."""
+def _weights_check(label: str, value: str, filename: str, setting: str):
+    """ok when ``value`` is an existing path, or a Hub id whose ``filename`` is in the cache."""
+    from pathlib import Path
+
     from huggingface_hub import constants
 
     from morph.doctor import Check
 
-    from .mvdream import MVDREAM_FILE, MVDREAM_REPO, SD21_BASE_REPO
-    from .sd_loading import SD15_REPO
+    if Path(value).expanduser().exists():
+        return Check(label, True, f"configured path {value}")
+    path = _hub_file(value, filename) if "/" in value and not value.startswith((".", "/", "~")) else None
+    if path is not None:
+        return Check(label, True, f"{value} in the Hub cache ({path})")
+    if "/" not in value or value.startswith((".", "/", "~")):
+        return Check(label, False, f"{setting}={value} does not exist", f"pass an existing path with {setting}=PATH")
+    return Check(label, False, f"{value} is not in the Hub cache {constants.HF_HUB_CACHE}",
+                 f"hf download {value} (with network access), or pass a local copy with {setting}=PATH")
 
-    wanted = [("sd15", "Stable Diffusion 1.5", SD15_REPO, "unet/config.json", "--diffusion-path PATH"),
-              ("mvdream", "MVDream checkpoint", MVDREAM_REPO, MVDREAM_FILE, "--diffusion-path PATH"),
-              ("mvdream", "SD2.1-base text encoder", SD21_BASE_REPO, "text_encoder/config.json",
-               "diffusion.text_encoder=PATH")]
+
+@hookimpl
+def morph_doctor_checks(config) -> list:
+    """Whether the weights of sd15 and mvdream are in the Hugging Face cache or at the configured
+    paths (``config``: the run config doctor was given, else each prior's defaults); offline."""
+    from .mvdream import MVDreamPrior
+    from .sd15 import SD15Prior
+
+    selected = str(config.diffusion.name) if config is not None and "diffusion" in config else None
     checks = []
-    for prior, what, repo, filename, setting in wanted:
-        path = _hub_file(repo, filename)
-        if path is not None:
-            checks.append(Check(f"weights: {prior} ({what})", True, f"{repo} in the Hub cache ({path})"))
+    for name, cls in (("sd15", SD15Prior), ("mvdream", MVDreamPrior)):
+        if selected is not None and selected not in (name, "lora" if name == "sd15" else name):
+            continue
+        values = config.diffusion if selected is not None else cls.Config()
+        if name == "sd15":
+            checks.append(_weights_check(f"weights: {selected or name} (Stable Diffusion 1.5)", str(values.model),
+                                         "unet/config.json", "diffusion.model"))
         else:
-            checks.append(Check(f"weights: {prior} ({what})", False,
-                                f"{repo} is not in the Hub cache {constants.HF_HUB_CACHE}",
-                                f"hf download {repo} (with network access), or pass a local copy with {setting}"))
+            checks.append(_weights_check("weights: mvdream (MVDream checkpoint)", str(values.model),
+                                         str(values.file), "diffusion.model"))
+            checks.append(_weights_check("weights: mvdream (SD2.1-base text encoder)", str(values.text_encoder),
+                                         "text_encoder/config.json", "diffusion.text_encoder"))
     return checks
 
 
 @hookimpl
 def morph_bench_suites() -> list:
+    """``morph bench diffusion`` and ``morph bench recipe`` (full-size random-initialised MVDream)."""
     from .bench import suites
 
     return suites()

@@ -18,16 +18,20 @@ def morph_register_commands(app) -> None:
 
 
 @hookimpl
-def morph_doctor_checks() -> list:
-    """Whether the mvclip metric finds its exported CLIP folder (the default one)."""
+def morph_doctor_checks(config) -> list:
+    """Whether the mvclip metric finds its exported CLIP folder (``metric.model``, else the default)."""
+    from pathlib import Path
+
     from morph.doctor import Check
 
     from .folder import MANIFEST
     from .mvclip import default_model_folder
 
-    folder = default_model_folder()
+    configured = str(config.metric.model) if config is not None and "metric" in config else ""
+    folder = Path(configured).expanduser() if configured else default_model_folder()
     if (folder / MANIFEST).is_file():
         return [Check("weights: mvclip (ONNX CLIP)", True, f"{folder}")]
-    return [Check("weights: mvclip (ONNX CLIP)", False, f"no exported CLIP at {folder} (MORPH_CACHE_DIR)",
-                  "morph metric export-clip openai/clip-vit-base-patch32 (with network access once), "
+    where = f"metric.model={folder}" if configured else f"{folder} (MORPH_CACHE_DIR)"
+    return [Check("weights: mvclip (ONNX CLIP)", False, f"no exported CLIP at {where}",
+                  f"morph metric export-clip openai/clip-vit-base-patch32 {folder} (with network access once), "
                   "or pass metric.model=FOLDER")]

@@ -46,6 +46,7 @@ def test_a_corrupt_bin_in_a_diffusers_folder_names_the_file(monkeypatch, capsys,
     code = morph(monkeypatch, "run", "--geom", "tiny", "--diffusion", "sd15", "--diffusion-path", folder,
                  "-p", "a house", "-n", "1", "--device", "cpu", "-o", tmp_path / "run")
     err = capsys.readouterr().err
+    err = err[err.index("error:"):]  # before it: diffusers' own log lines
     assert code == 1 and "Traceback" not in err
     squashed = "".join(err.split())  # rich may wrap inside a long path
     assert f"({damaged}isdamaged" in squashed and "download it again" in one_line(err)
