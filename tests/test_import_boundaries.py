@@ -26,9 +26,6 @@ PLUGINS = {
     "morph_example_prior": ROOT / "examples/example_prior/morph_example_prior",
 }
 CORE, CLI = ROOT / "core/morph", ROOT / "cli/morph_cli"
-#: benchmarks still being moved to the registry (issue 13: a `morph_bench_suites` hook); remove
-#: this entry once core/morph/bench imports no plugin — the strict xfail then fails as a reminder
-BENCH_IN_PROGRESS = CORE / "bench"
 
 
 def imported_names(path: Path) -> list[tuple[int, str]]:
@@ -48,12 +45,10 @@ def imported_names(path: Path) -> list[tuple[int, str]]:
     return found
 
 
-def violations(folder: Path, forbidden: set[str], exclude: Path | None = None) -> list[str]:
+def violations(folder: Path, forbidden: set[str]) -> list[str]:
     """``file:line imports module`` for every import of a ``forbidden`` top-level package under ``folder``."""
     out = []
     for path in sorted(folder.rglob("*.py")):
-        if exclude is not None and exclude in path.parents:
-            continue
         for line, module in imported_names(path):
             if module.split(".")[0] in forbidden:
                 out.append(f"{path.relative_to(folder)}:{line} imports {module}")
@@ -76,13 +71,8 @@ def test_every_plugin_folder_exists():
 
 
 def test_core_imports_no_plugin():
-    assert violations(CORE, set(PLUGINS), exclude=BENCH_IN_PROGRESS) == []
-
-
-@pytest.mark.xfail(strict=True, reason="core/morph/bench still imports plugins (morph_diffusion.tiny); "
-                                       "being moved to the registry and a morph_bench_suites hook")
-def test_core_benchmarks_import_no_plugin():
-    assert violations(BENCH_IN_PROGRESS, set(PLUGINS)) == []
+    """Benchmarks included: they create plugins by name, and plugins add suites (morph_bench_suites)."""
+    assert violations(CORE, set(PLUGINS)) == []
 
 
 def test_cli_imports_no_plugin():

@@ -90,14 +90,8 @@ def test_morph_diffusion_contributes_its_suites():
     assert "recipe_on_cpu=true" in skipped["skipped"]  # 4 minutes a step: only when asked
 
 
-#: written by other work, not yet moved to morph-diffusion's suites (tell the lead when it is)
-_KNOWN = {"contention.py": "imports morph_diffusion.tiny (its tiny SD1.5 run); belongs in a morph-diffusion suite"}
-
-
 @pytest.mark.parametrize("path", sorted(BENCH.glob("*.py")), ids=lambda path: path.name)
-def test_the_core_benchmarks_import_no_plugin(path, request):
-    if path.name in _KNOWN:
-        request.applymarker(pytest.mark.xfail(reason=_KNOWN[path.name], strict=False))
+def test_the_core_benchmarks_import_no_plugin(path):
     plugins = {"morph_body", "morph_diffusion", "morph_ictface", "morph_metrics", "morph_renderers"}
     for node in ast.walk(ast.parse(path.read_text())):
         names = [a.name for a in node.names] if isinstance(node, ast.Import) else \

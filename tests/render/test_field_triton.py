@@ -38,7 +38,7 @@ _COMPARE = textwrap.dedent("""
         torch.nn.init.normal_(reference.table, generator=torch.Generator().manual_seed(0))
         fused.table.data.copy_(reference.table.data)
         points = torch.rand(count, 3, generator=torch.Generator().manual_seed(1))
-        assert fused.path(points) == "triton"
+        assert fused.active_backend(points) == "triton"
         points[:3] = torch.tensor([[0.0, 0.0, 0.0], [1.0, 1.0, 1.0], [0.5, 0.25, 1.0]])  # grid edges
         results = []
         for encoding in (reference, fused):

@@ -6,9 +6,12 @@
   the torch rasterizer (the cross-check the tests also make).
 * ``moderngl``: the OpenGL renderer string of moderngl's EGL context (``GL_RENDERER``): NVIDIA's
   driver on a GPU machine, Mesa's ``llvmpipe`` where EGL falls back to the CPU.
-* ``field``: the hash-grid albedo field with ``backend="auto"`` (the fused kernel the device
-  gets: numba on the CPU, the CUDA kernel where one exists) against ``backend="torch"`` (plain
-  torch ops, the reference) on the same points: forward values and the table / MLP gradients.
+* ``hash_grid``: :func:`morph.render.hashgrid_check.hashgrid_agreement` — the encoding's fused
+  kernel on this device (numba on the CPU, Triton on CUDA) against torch ops on random points.
+* ``field``: the whole albedo field (encoding + MLP) with each backend the encoding accepts here
+  (``"auto"`` and the named kernels) against ``backend="torch"`` (plain torch ops, the
+  reference) on the covered pixels of the bench frame: forward values and the table / MLP
+  gradients.
 
 Each part records an ``error`` string instead of failing the suite.
 """
@@ -111,7 +114,8 @@ def _field(device: str, verts, topology, cameras) -> dict:
     weights = torch.randn(points.shape[0], 3, generator=torch.Generator().manual_seed(1)).to(device)
     out_ref, grads_ref = _field_outputs(reference, points, weights)
     report: dict = {"points": int(points.shape[0]), "device": device, "tolerance": TOLERANCE, "backends": {}}
-    for backend in ("auto", "triton", "cuda", "numba"):
+    # the named kernels of this device (Triton under TRITON_INTERPRET=1 on the CPU would take minutes)
+    for backend in ("auto", "triton") if device == "cuda" else ("auto", "numba"):
         try:
             field = AlbedoField().to(device)
             field.load_state_dict(reference.state_dict())
@@ -142,4 +146,12 @@ def run(quick: bool = False, device: str = "cpu", options: dict | None = None) -
     return {"mesh": mesh_name, "size": SIZE, "views": 4, "device": device,
             "rasterizer": _part(lambda: _rasterizer(device, verts, topology, cameras)),
             "moderngl": _part(lambda: _moderngl(verts, topology, cameras)),
+            "hash_grid": _part(lambda: _hash_grid(device)),
             "field": _part(lambda: _field(device, verts, topology, cameras))}
+
+
+def _hash_grid(device: str) -> dict:
+    """The hash-grid module's own kernel-vs-torch check (the encoding alone, random points)."""
+    from ..render.hashgrid_check import hashgrid_agreement
+
+    return hashgrid_agreement(device)

@@ -135,18 +135,18 @@ class HashGridEncoding(nn.Module):
         features = _WeightedLookup.apply(self.table, index.reshape(count, 8), weights.reshape(count, 8))
         return features.reshape(points.shape[0], self.output_dim)
 
-    def path(self, points: torch.Tensor) -> str:
+    def active_backend(self, points: torch.Tensor) -> str:
         """The implementation :meth:`forward` uses for these points: "numba", "triton" or "torch"."""
         return hashgrid_backend(points.device, self.table.dtype, self.backend)
 
     def _use_fused(self, points: torch.Tensor) -> bool:
         """True when a fused kernel (numba or Triton) serves these points."""
-        return self.path(points) != "torch"
+        return self.active_backend(points) != "torch"
 
     def forward(self, points: torch.Tensor) -> torch.Tensor:
         """Encode [P, 3] points in [0, 1]³ (clamped) -> [P, levels · features_per_level] float32."""
         points = points.to(self.table.dtype).clamp(0.0, 1.0)
-        path = self.path(points)
+        path = self.active_backend(points)
         if path == "numba":
             return hashgrid_cpu.fused_lookup(points, self.table, self.scales, self.resolutions, self.level_offsets,
                                              self.num_dense, self.table_size)

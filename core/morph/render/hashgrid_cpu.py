@@ -21,7 +21,14 @@ and the cause was not the kernel: numba's default threading layer here is OpenMP
 torch's ``libgomp`` and calls ``omp_set_num_threads(numba threads)`` when it launches, silently
 changing torch's own intra-op thread count (1 -> 2) from the first field evaluation on. A run's
 first step then ran part of its torch ops with 1 thread and a resumed run with 2, and torch's
-parallel reductions round differently. Python threads leave torch's settings alone.
+parallel reductions round differently (reproduced: a 128² tiny run, Ctrl-C after step 0, resumed:
+loss 93351.828 vs 93351.836 with that kernel, identical with these). Python threads leave torch's
+settings alone.
+
+Speed: the hashed levels are bound by memory latency (random rows of a 4 MB slice per level), so
+two threads gain only when both cores are free: on the shared 2-core machine the field's forward +
+backward over a 4-view 256² frame took 107 -> 72 ms (best of 8; medians 108 -> 94) in a quieter
+moment, and nothing under load, where the threads evict each other's slices from the cache.
 """
 
 from __future__ import annotations
@@ -44,12 +51,13 @@ _PRIME_Y, _PRIME_Z = 2654435761, 805459861
 
 _threads: int | None = None  # None: follow torch.get_num_threads()
 _pool: ThreadPoolExecutor | None = None
+_pool_size = 0
 _pool_lock = threading.Lock()
 
 
 def _forget_pool() -> None:
-    global _pool
-    _pool = None  # a forked child has none of the parent's threads: start a new pool when needed
+    global _pool, _pool_size
+    _pool, _pool_size = None, 0  # a forked child has none of the parent's threads: start a new pool when needed
 
 
 if hasattr(os, "register_at_fork"):
@@ -68,7 +76,9 @@ def set_num_threads(count: int | None) -> None:
     """
     global _threads
     if count is not None and count < 1:
-        raise ValueError(f"hash-grid threads must be >= 1 or None; got {count}")
+        from ..errors import ConfigError
+
+        raise ConfigError(f"hash-grid threads must be >= 1, or None to follow torch's; got {count}")
     _threads = count
 
 
@@ -79,15 +89,17 @@ def get_num_threads() -> int:
 
 def _run_parallel(task, items: list[int]) -> None:
     """``task(item)`` for every item on up to get_num_threads() threads (dynamic: order is free)."""
-    global _pool
+    global _pool, _pool_size
     threads = min(get_num_threads(), len(items))
     if threads <= 1:
         for item in items:
             task(item)
         return
     with _pool_lock:
-        if _pool is None or _pool._max_workers < threads:
-            _pool = ThreadPoolExecutor(max_workers=threads, thread_name_prefix="morph-hashgrid")
+        if _pool is None or _pool_size < threads:
+            if _pool is not None:
+                _pool.shutdown(wait=False)
+            _pool, _pool_size = ThreadPoolExecutor(max_workers=threads, thread_name_prefix="morph-hashgrid"), threads
         pool = _pool
     for _ in pool.map(task, items):  # re-raises a worker's exception here
         pass
@@ -159,9 +171,21 @@ if numba is not None:
         weights = np.empty(8, dtype=np.float32)
         for i in range(points.shape[0]):
             _voxel(points, i, scales[level], base, resolutions[level], level < num_dense, mask, rows, weights)
-            for corner in range(8):
-                for f in range(features):
-                    grad_table[rows[corner], f] += weights[corner] * grad_out[i, level * features + f]
+            # rows and weights in registers: after every store into grad_table the compiler would
+            # otherwise reload them from their arrays (it cannot rule out aliasing); 23 % faster
+            r0, r1, r2, r3, r4, r5, r6, r7 = rows[0], rows[1], rows[2], rows[3], rows[4], rows[5], rows[6], rows[7]
+            w0, w1, w2, w3 = weights[0], weights[1], weights[2], weights[3]
+            w4, w5, w6, w7 = weights[4], weights[5], weights[6], weights[7]
+            for f in range(features):  # per table entry the corners still add in order 0..7
+                g = grad_out[i, level * features + f]
+                grad_table[r0, f] += w0 * g
+                grad_table[r1, f] += w1 * g
+                grad_table[r2, f] += w2 * g
+                grad_table[r3, f] += w3 * g
+                grad_table[r4, f] += w4 * g
+                grad_table[r5, f] += w5 * g
+                grad_table[r6, f] += w6 * g
+                grad_table[r7, f] += w7 * g
 
     @numba.njit(cache=True, nogil=True)
     def _backward_points(scales, grad_out, jacobian, grad_points, start, stop):

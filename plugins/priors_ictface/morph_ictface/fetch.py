@@ -15,7 +15,6 @@ because the archive is not on the Hugging Face Hub, and urllib also serves ``fil
 
 from __future__ import annotations
 
-import hashlib
 import os
 import shutil
 import tarfile
@@ -27,6 +26,7 @@ from pathlib import Path, PurePosixPath
 from urllib.parse import urldefrag
 
 from morph.atomic import write_json
+from morph.digest import file_sha256
 from morph.owned_folder import FolderKind, replace_folder
 from morph.errors import ConfigError, PriorFileError
 
@@ -55,10 +55,9 @@ def _split_checksum(url: str, sha256: str | None) -> tuple[str, str | None]:
 
 
 def _download(url: str, target: Path, progress: bool | None) -> str:
-    """Stream ``url`` into ``target``; returns the sha256 of the bytes."""
+    """Stream ``url`` into ``target``; returns the sha256 of the file written."""
     from tqdm.auto import tqdm
 
-    digest = hashlib.sha256()
     try:
         with urllib.request.urlopen(url, timeout=60) as response, open(target, "wb") as out:
             total = int(response.headers.get("Content-Length") or 0) or None
@@ -66,13 +65,12 @@ def _download(url: str, target: Path, progress: bool | None) -> str:
                       disable=None if progress is None else not progress, leave=False) as bar:
                 for chunk in iter(lambda: response.read(_CHUNK), b""):
                     out.write(chunk)
-                    digest.update(chunk)
                     bar.update(len(chunk))
     except (urllib.error.URLError, OSError, ValueError) as exc:
         raise PriorFileError(f"could not download {url} ({exc}); check the URL and the network, "
                              f"or download {REPOSITORY_URL} yourself and set $MORPH_ICT_FACEKIT "
                              f"to its FaceXModel folder") from exc
-    return digest.hexdigest()
+    return file_sha256(target)  # the one file hasher; the archive is read back from the page cache
 
 
 def _model_members(names: list[str]) -> dict[str, str]:
