@@ -1,12 +1,12 @@
-"""CPU threads: how many, and how they wait. One place for torch's and numba's thread pools.
+"""CPU threads: how many, and how they wait; one place that sizes torch's pool (the field kernels follow it).
 
-Why: torch (its bundled libgomp) and numba (its ``omp`` threading layer, on the system libgomp)
-each keep an OpenMP pool of one thread per CPU. By default a libgomp thread that finishes its
-share of a parallel region *spins* for a while instead of sleeping, so the two pools burn each
-other's cores, and a neighbouring busy process makes every barrier wait for a descheduled
-thread that its siblings are busy spinning against: a tiny run measured 1.8× (and up to 50×)
-slower beside one busy single-threaded process. ``OMP_WAIT_POLICY=PASSIVE`` makes idle threads
-sleep; it is read once, when the OpenMP runtime loads, so :func:`prepare_environment` must run
+Why: torch's OpenMP threads (libgomp) that finish their share of a parallel region *spin* for a
+while instead of sleeping. Beside a busy process, every barrier then waits for a descheduled
+thread while its siblings burn the remaining core spinning, and any other pool in the process
+(numba's OpenMP layer, the field kernels' threads) is starved the same way: a step of a tiny run
+took 27× longer beside one busy single-threaded process (``morph bench contention``).
+``OMP_WAIT_POLICY=PASSIVE`` makes idle threads sleep (no measurable slowdown beside that process
+then); it is read once, when the OpenMP runtime loads, so :func:`prepare_environment` must run
 before torch or numba is imported (the CLI's entry point and Ray workers' ``runtime_env`` do).
 
 Thread count: ``run.threads`` (``morph run --threads N``) when > 0, else ``OMP_NUM_THREADS``
@@ -17,7 +17,6 @@ on (``os.sched_getaffinity``: a container's or ``taskset``'s limit, not the host
 from __future__ import annotations
 
 import os
-import sys
 from typing import MutableMapping
 
 __all__ = ["QUIET_OPENMP_ENV", "prepare_environment", "available_cpus", "default_threads", "configure_threads"]
@@ -59,10 +58,12 @@ def default_threads() -> int:
 
 
 def configure_threads(requested: int = 0) -> int:
-    """Size torch's intra-op pool and numba's pool to ``requested`` (0: :func:`default_threads`).
+    """Size torch's intra-op pool to ``requested`` (0: :func:`default_threads`); returns the count used.
 
-    Returns the count used. numba's pool cannot grow past its size at import
-    (``NUMBA_NUM_THREADS``), so its count is capped there.
+    The hash-grid kernels (:mod:`morph.render.hashgrid_cpu`) follow torch's count. numba's own
+    pool is left alone on purpose: launching it (``numba.set_num_threads`` does) makes its OpenMP
+    layer call ``omp_set_num_threads`` on the libgomp it shares with torch, changing torch's count
+    behind this function's back.
     """
     from .errors import ConfigError
 
@@ -73,18 +74,4 @@ def configure_threads(requested: int = 0) -> int:
 
     if torch.get_num_threads() != threads:
         torch.set_num_threads(threads)
-    if "numba" in sys.modules or _numba_importable():
-        _configure_numba(threads)
     return threads
-
-
-def _numba_importable() -> bool:
-    from importlib.util import find_spec
-
-    return find_spec("numba") is not None
-
-
-def _configure_numba(threads: int) -> None:
-    import numba
-
-    numba.set_num_threads(max(1, min(threads, int(numba.config.NUMBA_NUM_THREADS))))

@@ -21,10 +21,10 @@ if cpus:
 import morph_cli  # what the `morph` command imports first
 loaded_before = "torch" in sys.modules
 from morph.threads import configure_threads
-import numba, torch
+import torch
 used = configure_threads(int(sys.argv[2]))
 print(json.dumps({"wait": os.environ.get("OMP_WAIT_POLICY"), "torch_loaded_first": loaded_before, "used": used,
-                  "torch": torch.get_num_threads(), "numba": numba.get_num_threads()}))
+                  "torch": torch.get_num_threads()}))
 """
 
 
@@ -52,12 +52,11 @@ def test_prepare_environment_keeps_what_the_user_set():
 @pytest.mark.slow
 @pytest.mark.skipif(not hasattr(os, "sched_setaffinity") or available_cpus() < 2, reason="needs 2 usable CPUs")
 def test_default_threads_follow_the_cpus_this_process_may_use_and_omp_num_threads():
-    assert _probe(cpus=[0]) | {"wait": None} == {"wait": None, "torch_loaded_first": False, "used": 1,
-                                                 "torch": 1, "numba": 1}
+    assert _probe(cpus=[0]) | {"wait": None} == {"wait": None, "torch_loaded_first": False, "used": 1, "torch": 1}
     both = _probe(cpus=[0, 1])
-    assert (both["used"], both["torch"], both["numba"]) == (2, 2, 2)
-    assert _probe(OMP_NUM_THREADS="1")["torch"] == 1
-    assert _probe(requested=1, cpus=[0, 1])["numba"] == 1  # run.threads wins over the CPUs
+    assert (both["used"], both["torch"]) == (2, 2)
+    assert _probe(OMP_NUM_THREADS="1", cpus=[0, 1])["torch"] == 1
+    assert _probe(requested=1, cpus=[0, 1])["torch"] == 1  # run.threads wins over the CPUs
 
 
 def test_negative_threads_are_refused_with_the_fix():

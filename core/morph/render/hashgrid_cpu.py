@@ -26,9 +26,10 @@ loss 93351.828 vs 93351.836 with that kernel, identical with these). Python thre
 settings alone.
 
 Speed: the hashed levels are bound by memory latency (random rows of a 4 MB slice per level), so
-two threads gain only when both cores are free: on the shared 2-core machine the field's forward +
-backward over a 4-view 256² frame took 107 -> 72 ms (best of 8; medians 108 -> 94) in a quieter
-moment, and nothing under load, where the threads evict each other's slices from the cache.
+two threads gain only where both cores are free: on the shared 2-core machine (load ≈ 2.7) the
+albedo field's forward + backward over a 4-view 256² frame (31k points, MLP included) took 89 ms
+serially and 64 ms with 2 threads (best of 12; medians 95 -> 74), and under heavy load nothing,
+where the threads evict each other's slices from the cache.
 """
 
 from __future__ import annotations
@@ -88,7 +89,11 @@ def get_num_threads() -> int:
 
 
 def _run_parallel(task, items: list[int]) -> None:
-    """``task(item)`` for every item on up to get_num_threads() threads (dynamic: order is free)."""
+    """``task(item)`` for every item on up to get_num_threads() threads, this one included.
+
+    Dynamic: each thread takes the next item when it is free, so which thread runs an item varies;
+    the results do not, since every item writes only its own outputs.
+    """
     global _pool, _pool_size
     threads = min(get_num_threads(), len(items))
     if threads <= 1:
@@ -96,13 +101,31 @@ def _run_parallel(task, items: list[int]) -> None:
             task(item)
         return
     with _pool_lock:
-        if _pool is None or _pool_size < threads:
+        if _pool is None or _pool_size < threads - 1:
             if _pool is not None:
                 _pool.shutdown(wait=False)
-            _pool, _pool_size = ThreadPoolExecutor(max_workers=threads, thread_name_prefix="morph-hashgrid"), threads
+            _pool, _pool_size = ThreadPoolExecutor(max_workers=threads - 1,
+                                                   thread_name_prefix="morph-hashgrid"), threads - 1
         pool = _pool
-    for _ in pool.map(task, items):  # re-raises a worker's exception here
-        pass
+    pending, lock = iter(items), threading.Lock()
+
+    def drain() -> None:
+        while True:
+            with lock:
+                item = next(pending, _DONE)
+            if item is _DONE:
+                return
+            task(item)
+
+    helpers = [pool.submit(drain) for _ in range(threads - 1)]
+    try:
+        drain()  # the calling thread works too rather than waiting
+    finally:
+        for helper in helpers:
+            helper.result()  # re-raises a helper's exception here
+
+
+_DONE = object()
 
 
 if numba is not None:

@@ -37,7 +37,7 @@ class RunConfig:
     seed: int = 0  # seed of z's initial noise, the cameras and the diffusion noise
     device: str = "auto"  # "auto" | "cpu" | "cuda" | "cuda:N"
     deterministic: str = "auto"  # torch's deterministic kernels: "auto" (CPU only), "on", "off"
-    # CPU threads of torch and numba: 0 = auto (OMP_NUM_THREADS if set, else the CPUs this process may use)
+    # CPU threads of torch and the field kernels: 0 = auto (OMP_NUM_THREADS if set, else the CPUs this process may use)
     threads: int = 0
     output: str = ""  # default: runs/<prompt slug>
     checkpoint_every: int = 500  # write checkpoint.pt every N steps (0: never), for --resume
