@@ -31,6 +31,7 @@ import torch
 from omegaconf import DictConfig, OmegaConf
 
 from ..atomic import write_json, write_text
+from ..config import section_config
 from ..errors import CheckpointError, ConfigError, OutputExistsError, RunError
 from ..hooks import get_plugin_manager
 from ..owned_folder import check_replaceable, mark_folder, remove_owned_folder
@@ -157,18 +158,18 @@ def _record(step: int, outcome, skipped_total: int, seconds: float) -> dict:
 
 def _between_steps(session: RunSession, folder: Path, counters: _Counters) -> None:
     """Give up on a run that only skips; write the periodic checkpoint and preview."""
-    run_config, total = session.config.run, int(session.config.optim.iterations)
-    if counters.consecutive >= int(run_config.max_consecutive_skipped):
+    run_config, total = session.run, session.optim.iterations
+    if counters.consecutive >= run_config.max_consecutive_skipped:
         path = _save(session, folder, counters)
         raise RunError(f"the last {counters.consecutive} steps all had a non-finite loss or gradient and were "
                        f"skipped; lower the learning rates (optim.lr_*) or check the prior and the diffusion "
                        f"model (checkpoint: {path})")
-    every = int(run_config.checkpoint_every)
+    every = run_config.checkpoint_every
     if every > 0 and counters.step % every == 0 and counters.step < total:
         _save(session, folder, counters)
-    every = int(run_config.preview_every)
+    every = run_config.preview_every
     if every > 0 and counters.step % every == 0:
-        write_preview(session, folder, counters.step, int(run_config.preview_resolution))
+        write_preview(session, folder, counters.step, run_config.preview_resolution)
 
 
 def _optimise(session: RunSession, folder: Path, counters: _Counters, progress: bool,
@@ -177,10 +178,9 @@ def _optimise(session: RunSession, folder: Path, counters: _Counters, progress: 
 
     ``resume_hint``: the command a Ctrl-C message tells the user to continue with.
     """
-    config = session.config
-    total = int(config.optim.iterations)
+    run_config, total = session.run, session.optim.iterations
     hook = get_plugin_manager().hook
-    label = (str(config.run.prompt) or str(config.run.objective))[:40]
+    label = (run_config.prompt or run_config.objective)[:40]
     notice = lambda: _console().print("stopping after this step (Ctrl-C again to stop now)…")  # noqa: E731
     at_boundary = True
     hint = resume_hint or f"morph run --resume -o {folder}"
@@ -210,9 +210,9 @@ def _optimise(session: RunSession, folder: Path, counters: _Counters, progress: 
                 _console().print(f"stopped in the middle of step {counters.step + 1}/{total}; resume from the "
                                  f"last checkpoint with: {hint}")
             raise
-    every = int(config.run.preview_every)
+    every = run_config.preview_every
     if 0 < total < every:  # a run shorter than the preview interval still gets one sheet, of its end
-        write_preview(session, folder, total, int(config.run.preview_resolution))
+        write_preview(session, folder, total, run_config.preview_resolution)
     _save(session, folder, counters)
 
 
@@ -223,10 +223,10 @@ def _finish(session: RunSession, folder: Path) -> Path:
     coefficients = state.coefficients()
     verts_world = session.prior_vertices(coefficients)
     topology = session.prior.topology
-    textures = bake_textures(topology, verts_world, state.field, int(config.run.texture_resolution),
+    textures = bake_textures(topology, verts_world, state.field, session.run.texture_resolution,
                              session.renderer)
     sheet = turntable_sheet(verts_world, topology, session.renderer, albedo=state.field,
-                            size=int(config.run.turntable_resolution))
+                            size=session.run.turntable_resolution)
     field_state = {key: value.detach().cpu() for key, value in state.field.state_dict().items()}
     return write_run_outputs(folder, session.prior, coefficients[0].cpu(), state.z[0].detach().cpu(), textures,
                              field_state, config, plugins_lock(config), sheet, prior_name=str(config.geometry.name),
@@ -267,9 +267,10 @@ def run(config: DictConfig, resume: bool = False, overwrite: bool = False, progr
     keeps failing, and lets ``KeyboardInterrupt`` through after checkpointing.
     """
     folder = output_folder(config)
-    deterministic = wants_determinism(str(config.run.deterministic), resolve_device(str(config.run.device)))
+    run_config = section_config(config, "run")  # typed: ints are ints, at the point of use
+    deterministic = wants_determinism(run_config.deterministic, resolve_device(run_config.device))
     checkpoint, clear = _plan(folder, config, resume, overwrite)
-    configure_threads(int(config.run.threads))
+    configure_threads(run_config.threads)
     session = build_session(config, plugin_factory)
     if progress:
         _announce_prompts(session)
@@ -285,7 +286,7 @@ def run(config: DictConfig, resume: bool = False, overwrite: bool = False, progr
     with deterministic_algorithms(deterministic):
         _optimise(session, folder, counters, progress, observers, resume_hint)
         _finish(session, folder)
-    if not bool(config.run.keep_checkpoint):
+    if not run_config.keep_checkpoint:
         (folder / CHECKPOINT_NAME).unlink(missing_ok=True)
     if progress:
         _console().print(f"{counters.step} steps, {counters.skipped} skipped (non-finite gradient); "

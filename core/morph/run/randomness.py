@@ -94,6 +94,9 @@ def wants_determinism(setting: str, device: torch.device) -> bool:
     """``run.deterministic``: "auto" (on for the CPU, off for CUDA, where it costs speed), "on" or "off"."""
     from ..errors import ConfigError
 
+    # YAML 1.1 reads a bare ``on``/``off`` on the command line as a boolean, which the str field
+    # then holds as "True"/"False": accept those spellings too.
+    setting = {"true": "on", "false": "off"}.get(str(setting).lower(), setting)
     if setting not in ("auto", "on", "off"):
         raise ConfigError(f"run.deterministic={setting!r} is not one of auto, on, off")
     return setting == "on" or (setting == "auto" and device.type == "cpu")

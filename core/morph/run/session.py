@@ -13,13 +13,14 @@ from dataclasses import dataclass
 from typing import Any, Callable
 
 import torch
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig
 
-from ..config import create_plugin
+from ..config import create_plugin, section_config
 from ..devices import resolve_device
 from ..errors import ConfigError
 from ..render.config import FieldConfig
 from ..render.field import AlbedoField, BackgroundField
+from .config import OptimConfig, RunConfig
 from .sds_objective import SDSObjective, templated_prompt
 from .randomness import RunGenerators, seed_everything
 from .state import RunState
@@ -31,7 +32,11 @@ OBJECTIVES = ("sds", "reconstruction")
 
 @dataclass
 class RunSession:
-    """A run ready to step. ``objective`` is an ``SDSObjective`` or a ``ReconstructionObjective``."""
+    """A run ready to step. ``objective`` is an ``SDSObjective`` or a ``ReconstructionObjective``.
+
+    ``run`` and ``optim``: the typed sections (``morph.config.section_config``), read at the point
+    of use (``session.run.preview_every`` is an int) instead of casting ``config.run`` values.
+    """
 
     config: DictConfig
     device: torch.device
@@ -41,6 +46,8 @@ class RunSession:
     state: RunState
     generators: RunGenerators
     cull_backfaces: bool
+    run: RunConfig
+    optim: OptimConfig
 
     def prior_vertices(self, coefficients: torch.Tensor) -> torch.Tensor:
         """[1, K] coefficients -> [N, 3] world vertices on the run's device."""
@@ -101,8 +108,9 @@ def build_session(config: DictConfig, plugin_factory: PluginFactory | None = Non
     a batch worker passes a cache so that weights load once for all the rows it runs.
     """
     plugin_factory = plugin_factory or create_plugin
-    device = resolve_device(str(config.run.device))
-    seed = int(config.run.seed)
+    run = section_config(config, "run")
+    device = resolve_device(run.device)
+    seed = run.seed
     seed_everything(seed)
     plugin_config = _plugin_config(config, device)
     holds = getattr(plugin_factory, "holds", None)  # a batch worker's cache: loaded weights need no search
@@ -114,11 +122,12 @@ def build_session(config: DictConfig, plugin_factory: PluginFactory | None = Non
     renderer = plugin_factory(plugin_config, "renderer")
     objective = _build_objective(config, plugin_config, prior, device, plugin_factory)
     seed_everything(seed)
-    field_config = FieldConfig(**OmegaConf.to_container(config.appearance, resolve=True))
+    field_config: FieldConfig = section_config(config, "appearance")
     albedo = AlbedoField(field_config)
     background = BackgroundField(field_config) if objective.uses_background_field else None
-    state = RunState(prior.bounds, albedo, background, config.optim, device)
+    optim = section_config(config, "optim")
+    state = RunState(prior.bounds, albedo, background, optim, device)
     seed_everything(seed)
     return RunSession(config=config, device=device, prior=prior, renderer=renderer, objective=objective,
                       state=state, generators=RunGenerators.from_seed(seed, device),
-                      cull_backfaces=bool(config.shading.cull_backfaces))
+                      cull_backfaces=section_config(config, "shading").cull_backfaces, run=run, optim=optim)

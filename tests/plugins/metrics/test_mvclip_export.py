@@ -17,8 +17,9 @@ pytestmark = pytest.mark.slow  # the session fixture exports a tiny CLIP (~10 s 
 
 def test_export_writes_towers_tokenizer_and_constants(exported_clip):
     manifest = json.loads((exported_clip / "clip.json").read_text())
+    # .morph-folder marks the folder as morph's own, so a later --overwrite may replace it
     assert sorted(p.name for p in exported_clip.iterdir()) == [
-        "clip.json", "image_tower.onnx", "text_tower.onnx", "tokenizer.json"]
+        ".morph-folder", "clip.json", "image_tower.onnx", "text_tower.onnx", "tokenizer.json"]
     assert manifest["logit_scale"] == pytest.approx(LOGIT_SCALE, rel=1e-6)
     assert manifest["logit_scale"] == pytest.approx(np.exp(manifest["logit_scale_parameter"]), rel=1e-6)
     assert manifest["preprocessing"] == {"shortest_edge": IMAGE_SIZE, "crop_size": [IMAGE_SIZE, IMAGE_SIZE],
