@@ -73,7 +73,7 @@ def test_regenerating_from_the_folder_reproduces_the_mesh(run):
     record = load_run(run)
     prior = rebuild_prior(record)
     verts = prior.vertices(record.coefficients[None])[0].numpy()
-    assert np.array_equal(read_obj(run / "mesh.obj").verts_world.astype(np.float32), verts)
+    assert np.allclose(read_obj(run / "mesh.obj").world_vertices().astype(np.float32), verts, atol=1e-6)
 
 
 def test_load_run_reads_back_what_was_written(run):

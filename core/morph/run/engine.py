@@ -39,12 +39,12 @@ from ..render.bake import bake_textures
 from ..render.turntable import turntable_sheet
 from ..threads import configure_threads
 from .checkpoint import CHECKPOINT_NAME, Checkpoint, load_checkpoint, save_checkpoint
-from .config import RESUMABLE_KEYS
 from .interrupt import DeferredInterrupt
 from .outputs import RUN_FOLDER, RUN_MARKER, plugins_lock, write_run_outputs
 from .preview import write_preview
 from .progress import run_progress
 from .randomness import capture, deterministic_algorithms, restore, wants_determinism
+from .resume import changed_keys
 from .session import PluginFactory, RunSession, build_session, resolve_device
 from .step import optimisation_step
 from .steplog import StepLog
@@ -73,25 +73,10 @@ def output_folder(config: DictConfig) -> Path:
     return Path("runs") / (slug or "run")
 
 
-def _flat(config: DictConfig) -> dict:
-    flat = {}
-
-    def walk(node, prefix: str) -> None:
-        for key, value in node.items():
-            if isinstance(value, dict):
-                walk(value, f"{prefix}{key}.")
-            else:
-                flat[f"{prefix}{key}"] = value
-    walk(OmegaConf.to_container(config, resolve=True), "")
-    return flat
-
-
 def _check_resumable(checkpoint: Checkpoint, config: DictConfig, folder: Path) -> None:
-    before, now = _flat(OmegaConf.create(checkpoint.config_yaml)), _flat(config)
-    changed = sorted(k for k in before.keys() | now.keys()
-                     if k not in RESUMABLE_KEYS and before.get(k, "<unset>") != now.get(k, "<unset>"))
+    changed = changed_keys(OmegaConf.create(checkpoint.config_yaml), config)
     if changed:
-        shown = "; ".join(f"{k}: {before.get(k, '<unset>')!r} -> {now.get(k, '<unset>')!r}" for k in changed[:5])
+        shown = "; ".join(f"{key}: {old!r} -> {new!r}" for key, old, new in changed[:5])
         more = f" (and {len(changed) - 5} more)" if len(changed) > 5 else ""
         raise ConfigError(f"cannot resume {folder}: its config differs from the one it started with in {shown}{more}. "
                           f"Resume with its own settings: `morph run --resume -o {folder}`")

@@ -17,7 +17,6 @@ import pickle
 from dataclasses import dataclass
 from pathlib import Path
 
-import torch
 from diffusers import DDIMScheduler
 
 from morph.errors import CheckpointError, RunError
