@@ -14,3 +14,21 @@ os.environ.setdefault("OMP_NUM_THREADS", os.environ.get("MORPH_TEST_THREADS", "1
 import torch  # noqa: E402  (after the environment is set)
 
 torch.set_num_threads(int(os.environ["OMP_NUM_THREADS"]))
+
+
+
+import pytest  # noqa: E402
+
+
+@pytest.fixture
+def tiny_plugins():
+    """The weight-free test plugins registered under their names: geometry ``tiny``, diffusion ``fake``."""
+    from morph.registry import register_plugin, unregister_plugin
+    from morph.testing.fakes import FakeDiffusionPrior
+    from morph.testing.tiny_prior import TinyPrior
+
+    register_plugin("geometry", TinyPrior)
+    register_plugin("diffusion", FakeDiffusionPrior)
+    yield
+    unregister_plugin("geometry", TinyPrior.name)
+    unregister_plugin("diffusion", FakeDiffusionPrior.name)

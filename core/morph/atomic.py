@@ -12,7 +12,7 @@ import os
 import shutil
 import tempfile
 from pathlib import Path
-from typing import Iterator
+from typing import Callable, Iterator
 
 __all__ = ["atomic_path", "write_bytes", "write_text", "write_json", "atomic_directory"]
 
@@ -55,11 +55,13 @@ def write_json(path: str | os.PathLike, obj, indent: int = 2) -> Path:
 
 
 @contextlib.contextmanager
-def atomic_directory(path: str | os.PathLike, overwrite: bool = False) -> Iterator[Path]:
+def atomic_directory(path: str | os.PathLike, overwrite: bool = False,
+                     before_swap: Callable[[Path], None] | None = None) -> Iterator[Path]:
     """Build a whole folder under a temporary name, then move it into place.
 
     ``overwrite``: replace an existing folder (the old one is removed only after the new one is
-    complete). Without it an existing folder is an ``OutputExistsError``. This replaces whatever
+    complete). Without it an existing folder is an ``OutputExistsError``. ``before_swap(tmp)``
+    runs once the body is done, just before the move (a last check may still refuse). This replaces whatever
     is there: commands that replace a user-named folder use ``morph.owned_folder.replace_folder``,
     which replaces only a folder morph wrote.
     """
@@ -72,6 +74,8 @@ def atomic_directory(path: str | os.PathLike, overwrite: bool = False) -> Iterat
     tmp = Path(tempfile.mkdtemp(prefix=f".tmp-{path.name}.", dir=path.parent))
     try:
         yield tmp
+        if before_swap is not None:
+            before_swap(tmp)
         if path.exists():
             old = path.with_name(f".old-{path.name}.{os.getpid()}")
             os.replace(path, old)

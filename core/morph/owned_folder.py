@@ -25,11 +25,11 @@ import fnmatch
 import json
 import os
 import shutil
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterator
 
+from .atomic import atomic_directory
 from .errors import OutputExistsError
 
 __all__ = ["MARKER_NAME", "FolderKind", "mark_folder", "check_replaceable", "replace_folder",
@@ -188,20 +188,12 @@ def replace_folder(folder: str | os.PathLike, kind: FolderKind, overwrite: bool 
     check_replaceable(folder, kind)
     if not folder.name:
         raise OutputExistsError(f"{folder} cannot be an output folder; choose a new folder")
-    folder.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".tmp-{folder.name}.", dir=folder.parent))
-    try:
-        mark_folder(tmp, kind)
-        yield tmp
+
+    def finish(tmp: Path) -> None:
         mark_folder(tmp, kind, _all_files(tmp))
         if folder.exists():
             check_replaceable(folder, kind)  # again: the user may have added files meanwhile
-            old = folder.with_name(f".old-{folder.name}.{os.getpid()}")
-            os.replace(folder, old)
-            os.replace(tmp, folder)
-            shutil.rmtree(old, ignore_errors=True)
-        else:
-            os.replace(tmp, folder)
-    finally:
-        if tmp.exists():
-            shutil.rmtree(tmp, ignore_errors=True)
+
+    with atomic_directory(folder, overwrite=True, before_swap=finish) as tmp:
+        mark_folder(tmp, kind)
+        yield tmp

@@ -5,9 +5,6 @@ from __future__ import annotations
 import pytest
 
 from morph.hooks import get_plugin_manager, hookimpl
-from morph.registry import register_plugin, unregister_plugin
-from morph.testing.fakes import FakeDiffusionPrior
-from morph.testing.tiny_prior import TinyPrior
 from tests.cli.helpers import folder_hash, morph, one_line
 
 #: a run of the tiny prior and the weight-free diffusion prior: not the default plugins
@@ -18,12 +15,8 @@ TINY = ["--geom", "tiny", "--diffusion", "fake", "-p", "a house", "-n", "3", "--
 
 
 @pytest.fixture(autouse=True)
-def tiny_plugins():
-    register_plugin("geometry", TinyPrior)
-    register_plugin("diffusion", FakeDiffusionPrior)
+def _with_tiny_plugins(tiny_plugins):  # every test here runs the tiny plugins (tests/conftest.py)
     yield
-    unregister_plugin("geometry", TinyPrior.name)
-    unregister_plugin("diffusion", FakeDiffusionPrior.name)
 
 
 class _CtrlCAtStep1:

@@ -11,9 +11,6 @@ import numpy as np
 import pytest
 
 from morph.hooks import get_plugin_manager, hookimpl
-from morph.registry import register_plugin, unregister_plugin
-from morph.testing.fakes import FakeDiffusionPrior
-from morph.testing.tiny_prior import TinyPrior
 
 # fixtures of the ictface tests: the FaceXModel folder, unpacked once per session
 from tests.plugins.ictface.conftest import facekit_dir  # noqa: F401
@@ -33,15 +30,6 @@ def morph(monkeypatch, *args: str) -> int:
     with pytest.raises(SystemExit) as exit_info:
         main()
     return exit_info.value.code or 0
-
-
-@pytest.fixture
-def tiny_plugins():
-    register_plugin("geometry", TinyPrior)
-    register_plugin("diffusion", FakeDiffusionPrior)
-    yield
-    unregister_plugin("geometry", TinyPrior.name)
-    unregister_plugin("diffusion", FakeDiffusionPrior.name)
 
 
 def test_a_typo_in_a_key_gets_a_suggestion(monkeypatch, capsys):

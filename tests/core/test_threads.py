@@ -64,19 +64,6 @@ def test_negative_threads_are_refused_with_the_fix():
         configure_threads(-2)
 
 
-@pytest.fixture
-def tiny_plugins():
-    from morph.registry import register_plugin, unregister_plugin
-    from morph.testing.fakes import FakeDiffusionPrior
-    from morph.testing.tiny_prior import TinyPrior
-
-    register_plugin("geometry", TinyPrior)
-    register_plugin("diffusion", FakeDiffusionPrior)
-    yield
-    unregister_plugin("geometry", TinyPrior.name)
-    unregister_plugin("diffusion", FakeDiffusionPrior.name)
-
-
 @pytest.mark.slow
 def test_run_threads_sizes_the_thread_pool_of_a_run(tiny_plugins, tmp_path):
     from morph.config import resolve_config

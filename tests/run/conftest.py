@@ -13,9 +13,6 @@ from pathlib import Path
 
 import pytest
 
-from morph.registry import register_plugin, unregister_plugin
-from morph.testing.fakes import FakeDiffusionPrior
-from morph.testing.tiny_prior import TinyPrior
 
 #: a run of 4 steps on the tiny prior, 32² for 2 steps then 64², a small hash table, no previews
 TINY_RUN = ("geometry.name=tiny", "diffusion.name=fake", "diffusion.num_views=4", "run.prompt=a small house",
@@ -29,12 +26,8 @@ SMALL_BODY = ("geometry.name=body", "geometry.num_shapes=16", "geometry.num_comp
 
 
 @pytest.fixture(autouse=True)
-def tiny_plugins():
-    register_plugin("geometry", TinyPrior)
-    register_plugin("diffusion", FakeDiffusionPrior)
+def _with_tiny_plugins(tiny_plugins):  # every test here runs the tiny plugins (tests/conftest.py)
     yield
-    unregister_plugin("geometry", TinyPrior.name)
-    unregister_plugin("diffusion", FakeDiffusionPrior.name)
 
 
 @pytest.fixture

@@ -23,6 +23,7 @@ import numpy as np
 import torch
 
 from ..errors import MorphError
+from ..protocols import is_rigged
 from ..run.outputs import RUN_MARKER, RunRecord, is_complete, load_run, prior_joints, rebuild_prior
 from .scene import DISPLAY_MODES, MeshScene, frame_camera
 
@@ -122,7 +123,7 @@ class RunView:
                 self.notice = None
             self.display = gui.add_dropdown("Display", DISPLAY_MODES, initial_value="albedo")
             self.display.on_update(lambda _: self.scene.set_mode(self.display.value))
-            self.skeleton = gui.add_checkbox("Skeleton", False, disabled=self.prior.topology.is_rigged is False)
+            self.skeleton = gui.add_checkbox("Skeleton", False, disabled=not is_rigged(self.prior))
             self.skeleton.on_update(lambda _: self.scene.show_skeleton(self.skeleton.value))
             self.shape_sliders = {}
             with gui.add_folder("Shape"):
