@@ -66,9 +66,10 @@ def _console():
 
 def output_folder(config: DictConfig) -> Path:
     """``run.output``, or ``runs/<prompt slug>`` (``runs/reconstruction-<reference>`` without a prompt)."""
-    if str(config.run.output).strip():
-        return Path(str(config.run.output))
-    text = str(config.run.prompt).strip() or f"reconstruction {Path(str(config.run.reference)).name}"
+    run = section_config(config, "run")
+    if run.output.strip():
+        return Path(run.output)
+    text = run.prompt.strip() or f"reconstruction {Path(run.reference).name}"
     slug = re.sub(r"[^a-z0-9]+", "-", text.lower()).strip("-")[:60].strip("-")
     return Path("runs") / (slug or "run")
 

@@ -32,6 +32,7 @@ import numpy as np
 import torch
 
 from ..atomic import write_json
+from ..config import section_config
 from ..errors import ConfigError
 from ..owned_folder import FolderKind, replace_folder
 from ..render.cameras import normalization
@@ -201,12 +202,13 @@ class ReconstructionObjective:
     uses_background_field = False
 
     def __init__(self, reference: Reference, config, device: torch.device) -> None:
-        if config.run.reconstruction_loss not in _LOSSES:
-            raise ConfigError(f"run.reconstruction_loss={config.run.reconstruction_loss!r} is not one of "
+        run = section_config(config, "run")
+        if run.reconstruction_loss not in _LOSSES:
+            raise ConfigError(f"run.reconstruction_loss={run.reconstruction_loss!r} is not one of "
                               f"{', '.join(_LOSSES)}")
         self.reference = reference.to(device)
-        self.loss_kind = config.run.reconstruction_loss
-        self.mask_weight = float(config.run.mask_weight)
+        self.loss_kind = run.reconstruction_loss
+        self.mask_weight = run.mask_weight
 
     def views(self, step: int, generators: RunGenerators, verts_world: torch.Tensor) -> StepViews:
         reference = self.reference

@@ -69,24 +69,23 @@ PluginFactory = Callable[[DictConfig, str], Any]
 
 def _build_objective(config: DictConfig, plugin_config: DictConfig, prior, device: torch.device,
                      plugin_factory: PluginFactory):
-    kind = config.run.objective
-    if kind == "sds":
-        if not str(config.run.prompt).strip():
+    run = section_config(config, "run")
+    if run.objective == "sds":
+        if not run.prompt.strip():
             raise ConfigError("run.prompt is empty; say what to make with --prompt 'an old sea captain'")
         diffusion = plugin_factory(plugin_config, "diffusion")
-        template = str(config.run.get("prompt_template", "") or "")
-        if template:
-            prompt = templated_prompt(template, str(config.run.prompt), key="run.prompt_template")
+        if run.prompt_template:
+            prompt = templated_prompt(run.prompt_template, run.prompt, key="run.prompt_template")
         else:
-            prompt = templated_prompt(getattr(prior, "prompt_template", "{prompt}"), str(config.run.prompt))
+            prompt = templated_prompt(getattr(prior, "prompt_template", "{prompt}"), run.prompt)
         return SDSObjective(diffusion, prompt, config, device)
-    if kind == "reconstruction":
+    if run.objective == "reconstruction":
         from .reconstruction import ReconstructionObjective, load_reference
 
-        if not str(config.run.reference).strip():
+        if not run.reference.strip():
             raise ConfigError("run.objective=reconstruction needs run.reference=FOLDER (views + cameras.json)")
-        return ReconstructionObjective(load_reference(config.run.reference), config, device)
-    raise ConfigError(f"run.objective={kind!r} is not one of {', '.join(OBJECTIVES)}")
+        return ReconstructionObjective(load_reference(run.reference), config, device)
+    raise ConfigError(f"run.objective={run.objective!r} is not one of {', '.join(OBJECTIVES)}")
 
 
 def _locate_weights(config: DictConfig) -> None:

@@ -43,10 +43,10 @@ class LiveView:
         loss, t = record.get("loss"), record.get("t")
         self.losses.append(float(loss) if loss is not None and not record.get("skipped") else math.nan)
         self.ts.append(float(np.mean(t)) if t is not None else math.nan)
-        if self._total is None:  # read once: config lookups every step would be most of the cost
-            self._total = int(session.config.optim.iterations)
+        if self._total is None:
+            self._total = session.optim.iterations
             if self._every is None:
-                self._every = int(session.config.run.get("view_every", 50))
+                self._every = session.run.view_every
         every, total = self._every, self._total
         if step == 1 or step >= total or (every > 0 and step % every == 0):
             self.refresh(session, step, total)
@@ -57,7 +57,7 @@ class LiveView:
         state, topology = session.state, session.prior.topology
         coefficients = state.coefficients()
         verts_world = session.prior_vertices(coefficients)
-        resolution = self._resolution or int(session.config.run.get("view_texture_resolution", 128))
+        resolution = self._resolution or session.run.view_texture_resolution
         textures = bake_textures(topology, verts_world, state.field, resolution, session.renderer)
         joints = prior_joints(session.prior, coefficients[0].to(session.prior.bounds[0].device))
         first = self.scene is None
