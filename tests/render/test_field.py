@@ -91,6 +91,38 @@ def test_fused_cpu_loops_give_bit_identical_results_with_any_thread_count():
     assert results[0][2].abs().sum() > 0 and results[0][1].abs().sum() > 0
 
 
+@pytest.mark.skipif(not hashgrid_cpu.available(), reason="numba is not installed")
+def test_reused_gradient_buffers_never_clobber_a_gradient_still_held():
+    # the table gradient and the Jacobian live in buffers reused across steps: a gradient still
+    # held (accumulation without zero_grad, a kept reference) must survive the next backward, and
+    # a reused buffer must start from zero again
+    encoding = HashGridEncoding(levels=6, base_resolution=8, log2_table_size=12, backend="numba")
+    torch.nn.init.normal_(encoding.table, generator=torch.Generator().manual_seed(0))
+    generator = torch.Generator().manual_seed(4)
+    first, second = torch.rand(2000, 3, generator=generator), torch.rand(2500, 3, generator=generator)
+
+    def backward(points: torch.Tensor) -> torch.Tensor:
+        query = points.clone().requires_grad_(True)
+        features = encoding(query)
+        (features * torch.linspace(-1, 1, features.numel()).reshape(features.shape)).sum().backward()
+        return query.grad
+
+    point_grad = backward(first)
+    alone = encoding.table.grad.clone()
+    held = encoding.table.grad  # dropped from the parameter but still referenced
+    encoding.table.grad = None
+    backward(second)
+    assert torch.equal(held, alone)  # its buffer was not handed out again
+    other = encoding.table.grad.clone()
+    encoding.table.grad = None
+    del held
+    assert torch.equal(backward(first), point_grad)  # the Jacobian buffer, reused, is rewritten whole
+    assert torch.equal(encoding.table.grad, alone)  # the table buffer, reused, was zeroed first
+    backward(second)  # accumulating (no zero_grad) into the gradient held by the parameter
+    assert torch.equal(encoding.table.grad, alone + other)
+    assert alone.abs().sum() > 0 and other.abs().sum() > 0 and not torch.equal(alone, other)
+
+
 def test_unknown_or_unavailable_backends_are_config_errors():
     with pytest.raises(ConfigError, match="auto, torch, numba or triton"):
         HashGridEncoding(backend="cuda")

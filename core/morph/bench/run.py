@@ -14,7 +14,8 @@ over a random colour, which skip the fields). Per resolution:
   synchronisation at stage boundaries;
 * ``all_but_diffusion_ms``: ``step − objective − objective_backward``;
 * ``syncs_per_step``: host synchronisation points of one step (:mod:`morph.bench.syncs`): the
-  total, those outside the rasterizer and CPU-only code (the step's own: at most 1), by place.
+  total, those outside the rasterizer and CPU-only code (the step's own: at most 1), by place,
+  and ``on_an_accelerator``: those that would wait for a GPU (all but ``syncs.CPU_ONLY``), by function.
 
 Target: everything but the diffusion model at most 100 ms per step at 256² on a 2-thread CPU.
 """
@@ -90,7 +91,7 @@ def measure_session(session, steps: list[int], warmup: int = 1, deterministic: b
     from ..run.randomness import deterministic_algorithms, wants_determinism
     from ..run.step import optimisation_step
     from .stages import Stopwatch, timed_step
-    from .syncs import FIELD_CPU, HOST_SIDE, RENDER_LAYER, count_syncs
+    from .syncs import FIELD_CPU, HOST_SIDE, RENDER_LAYER, count_syncs, device_syncs
 
     if deterministic is None:
         deterministic = wants_determinism("auto", session.device)
@@ -118,7 +119,7 @@ def measure_session(session, steps: list[int], warmup: int = 1, deterministic: b
               "skipped_steps": skipped}
     if plain:
         result["syncs_per_step"] = {"total": syncs.total, "outside_render_layer_and_cpu_only_code": len(own),
-                                    "by_place": syncs.summary()}
+                                    "by_place": syncs.summary(), "on_an_accelerator": device_syncs(syncs)}
     diffusion = result["stages_ms"].get("objective", 0.0) + result["stages_ms"].get("objective_backward", 0.0)
     result["all_but_diffusion_ms"] = round(result["step_ms"] - diffusion, 2)
     return result

@@ -23,7 +23,8 @@ from typing import Iterator
 import torch
 from torch.utils._python_dispatch import TorchDispatchMode
 
-__all__ = ["SyncEvent", "SyncCount", "count_syncs", "HOST_SIDE", "RENDER_LAYER", "FIELD_CPU"]
+__all__ = ["SyncEvent", "SyncCount", "count_syncs", "HOST_SIDE", "RENDER_LAYER", "RENDER_LAYER_SYNCS",
+           "RASTERIZER_SYNC_PLACES", "FIELD_CPU", "CPU_ONLY", "device_syncs"]
 
 #: operators that read a tensor's value on the host or size their output by its data
 _DATA_DEPENDENT = {"_local_scalar_dense", "nonzero", "nonzero_static", "masked_select", "unique",
@@ -34,24 +35,52 @@ _CONVERSIONS = ("tolist", "numpy", "item", "__bool__", "__float__", "__int__", "
 #: functions that draw a step's views from the run's CPU generator (``generators.views``): their
 #: tensors are on the CPU whatever the run's device, so their conversions never wait for a GPU
 HOST_SIDE = ("sample_cameras", "sample_view_conditions")
-#: the render layer's own sync points, left for the renderer's owners: the rasterizer and the
-#: screen-space passes size their work by the covered pixels (``nonzero``), and ``normalization``
-#: checks the vertices (finite, non-zero extent) before it frames them
+#: the render layer's own sync points (functions, for :meth:`SyncCount.outside`): the rasterizer
+#: and the screen-space passes size their work by the covered pixels and the silhouette edges
+#: (``nonzero``, ``repeat_interleave``); ``normalization`` checks the vertices on the CPU only
 RENDER_LAYER = ("rasterize", "barycentrics", "silhouette_pairs", "normalization")
+#: every device sync the core's render layer makes in one step, as "function name" → count
+#: (:meth:`SyncCount.by_function`), on an accelerator's path (``cameras.CHECKED_ON_HOST`` empty:
+#: ``normalization`` reads nothing). Each sizes the work by the data, which a compact list
+#: needs; a dense pass would do the downstream work for every pixel or half-edge instead:
+#:
+#: * ``barycentrics nonzero``: the covered pixels. Everything after it (interpolation, the
+#:   albedo field, shading) runs per fragment; at 256² the body covers about 13 % of the
+#:   pixels, so a dense pass would do ~8× the field's work, the largest stage of a CPU step.
+#: * ``_silhouette_half_edges nonzero``: the silhouette half-edges (a few % of V·F·3).
+#: * ``_crossings repeat_interleave``: one row per pixel-centre line an edge crosses (merging
+#:   this with the one above by counting every half-edge's crossings took the pass from 8 to
+#:   15 ms on the CPU: see ``render.antialias``).
+#: * ``silhouette_pairs nonzero``: the pairs that pass the depth test; the blend in
+#:   ``render.views._compose`` reads the inside pixel's fragment, which only a kept pair has.
+#:
+#: ``tests/bench/test_syncs.py`` asserts exactly this table, so a new sync fails there.
+RENDER_LAYER_SYNCS = {"barycentrics nonzero": 1, "_silhouette_half_edges nonzero": 1,
+                      "_crossings repeat_interleave": 1, "silhouette_pairs nonzero": 1}
+#: the places where the torch rasterizer plugin (``morph_renderers.torch_raster``) may sync: it
+#: compacts the triangles in view and the candidate (triangle, pixel) pairs, in chunks whose
+#: number depends on the mesh and the resolution (two ``int`` reads per extra chunk)
+RASTERIZER_SYNC_PLACES = frozenset({"_triangle_tables nonzero", "_rasterize_chunk repeat_interleave",
+                                    "_rasterize_chunk nonzero", "rasterize __int__"})
 #: the hash grid's numba kernel: CPU tensors only (CUDA runs the torch or Triton path)
 FIELD_CPU = ("hashgrid_cpu.py",)
+#: code whose syncs only ever read CPU tensors: the views' draws, the numba field, and the vertex
+#: checks of ``normalization``, which run on CPU vertices only (``cameras.CHECKED_ON_HOST``)
+CPU_ONLY = (*HOST_SIDE, *FIELD_CPU, "check_normalizable")
 
 
 @dataclass(frozen=True)
 class SyncEvent:
     """One sync point: ``kind`` "conversion" or "data-dependent", the method or operator ``name``,
-    ``where`` (file:line of the innermost caller outside torch) and ``functions`` (its call stack:
+    ``where`` (file:line of the innermost caller outside torch; ``function`` its name) and ``functions`` (its call stack:
     function names and file names)."""
 
     kind: str
     name: str
     where: str
     functions: tuple[str, ...]
+    #: the innermost caller's function name
+    function: str = "?"
 
 
 @dataclass
@@ -76,11 +105,22 @@ class SyncCount:
             counts[key] = counts.get(key, 0) + 1
         return counts
 
+    def by_function(self, *within: str) -> dict[str, int]:
+        """{"function name": count} by the innermost caller's function, for the events called
+        from any of ``within`` (function or file names; all events when none is given)."""
+        counts: dict[str, int] = {}
+        for event in self.events:
+            if not within or set(within) & set(event.functions):
+                key = f"{event.function} {event.name}"
+                counts[key] = counts.get(key, 0) + 1
+        return counts
+
     def add(self, kind: str, name: str) -> None:
         frames = [f for f in traceback.extract_stack()[:-2] if "/torch/" not in f.filename
                   and f.filename != __file__]
         where = f"{Path(frames[-1].filename).name}:{frames[-1].lineno}" if frames else "?"
-        self.events.append(SyncEvent(kind, name, where, tuple(f.name for f in frames) + tuple(Path(f.filename).name for f in frames)))
+        self.events.append(SyncEvent(kind, name, where, tuple(f.name for f in frames) + tuple(Path(f.filename).name for f in frames),
+                                     frames[-1].name if frames else "?"))
 
 
 class _Counter(TorchDispatchMode):
@@ -140,3 +180,10 @@ def count_syncs() -> Iterator[SyncCount]:
     finally:
         for name, original in originals.items():
             setattr(torch.Tensor, name, original)
+
+
+def device_syncs(count: SyncCount) -> dict:
+    """The events of a step counted on the CPU that would wait for an accelerator:
+    {"total": n, "by_function": {"function name": count}} (everything but ``CPU_ONLY``)."""
+    events = SyncCount(count.outside(*CPU_ONLY))
+    return {"total": events.total, "by_function": events.by_function()}

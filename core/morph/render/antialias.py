@@ -15,6 +15,15 @@ edge's sub-pixel position s (distance from the inside centre, in pixels):
 ``colour[target] += (s − ½) · (colour_inside − colour_outside)``, the target being the outside
 pixel when s > ½ (the edge reaches into it) and the inside pixel otherwise. Summed over a
 silhouette, d coverage / d shift is then the silhouette length: the exact area derivative.
+
+Three data-dependent sizes (each a host sync on an accelerator; ``morph.bench.syncs.RENDER_LAYER_SYNCS``)
+keep the work proportional to the silhouette: the silhouette half-edges (``nonzero``, ~3 % of the
+V·F·3 half-edges), their pixel-centre crossings (``repeat_interleave``) and the pairs that pass the
+depth test (``nonzero``). They are kept on purpose: counting the crossings of every half-edge
+densely, so that one ``repeat_interleave`` both selects and enumerates, gave identical pairs but
+took this pass from 8 to 15 ms for the body at 256² on the CPU (one sync saved, worth far less on
+a GPU); and the blend (``render.views``) reads the fragment of each pair's inside pixel, which
+only a kept pair is sure to have, so the last compaction cannot become a mask either.
 """
 
 from __future__ import annotations

@@ -8,6 +8,11 @@ For a pixel centre (x_p, y_p) in NDC the point Σ b_i c_i of the clip-space tria
 onto it when Σ b_i (x_i − x_p w_i) = 0 and Σ b_i (y_i − y_p w_i) = 0, so b is the normalised
 cross product of u = x − x_p w and v = y − y_p w over the three corners: perspective-correct
 without dividing by w, and exact for any w > 0.
+
+The covered pixels are compacted with one ``nonzero`` (a host sync on an accelerator;
+``morph.bench.syncs.RENDER_LAYER_SYNCS``) on purpose: everything downstream (interpolation, the
+albedo field, shading) runs per fragment, and the body covers about 13 % of a 256² frame (a
+sampled view), so a dense, masked pass would do ~8× the field's work, the largest stage of a step.
 """
 
 from __future__ import annotations

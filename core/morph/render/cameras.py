@@ -28,6 +28,7 @@ __all__ = [
     "sample_cameras",
     "orbit_cameras",
     "normalization",
+    "check_normalizable",
     "normalize_vertices",
     "project_to_clip",
     "ndc_focal",
@@ -153,13 +154,33 @@ def normalization(verts: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     """
     if verts.shape[-1] != 3 or verts.dim() not in (2, 3) or verts.shape[-2] == 0:
         raise InvalidMeshError(f"vertices must be [N, 3] or [V, N, 3] with N > 0; got {tuple(verts.shape)}")
-    if not torch.isfinite(verts.detach()).all():
-        raise InvalidMeshError("vertices contain NaN or infinite values; check the shape coefficients")
     low, high = verts.amin(dim=-2), verts.amax(dim=-2)
     scale = (high - low).amax(dim=-1)
+    if verts.device.type in CHECKED_ON_HOST:
+        check_normalizable(verts, scale)
+    return (low + high) / 2, scale
+
+
+#: devices whose vertices :func:`normalization` checks on every call: reading a CPU tensor costs
+#: nothing, while on an accelerator each check would make the host wait for the device (twice a
+#: step). There the run checks its prior's vertices once when the session is built
+#: (``morph.run.session``), and a vertex that turns non-finite later cannot reach the outputs:
+#: NaN/inf propagate through the bounding box (``amin``/``amax`` propagate NaN) and a zero extent
+#: divides 0 by 0, so every normalised vertex and the vertices' gradient are non-finite, the
+#: step's finiteness flag skips the update (``RunState.step_if_finite``), and after
+#: ``run.max_consecutive_skipped`` such steps the run stops (``tests/bench/test_syncs.py``).
+CHECKED_ON_HOST = ("cpu",)
+
+
+def check_normalizable(verts: torch.Tensor, scale: torch.Tensor | None = None) -> None:
+    """Raise ``InvalidMeshError`` unless ``verts`` ([N, 3] or [V, N, 3]) are finite with a non-zero
+    extent. On an accelerator this reads two values from the device (a host sync each)."""
+    if not torch.isfinite(verts.detach()).all():
+        raise InvalidMeshError("vertices contain NaN or infinite values; check the shape coefficients")
+    if scale is None:
+        scale = (verts.amax(dim=-2) - verts.amin(dim=-2)).amax(dim=-1)
     if (scale.detach() <= 0).any():
         raise InvalidMeshError("all vertices coincide (zero extent); the mesh cannot be normalised")
-    return (low + high) / 2, scale
 
 
 def normalize_vertices(verts: torch.Tensor, center: torch.Tensor, scale: torch.Tensor) -> torch.Tensor:

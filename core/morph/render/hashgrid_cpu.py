@@ -35,6 +35,7 @@ where the threads evict each other's slices from the cache.
 from __future__ import annotations
 
 import os
+import sys
 import threading
 from concurrent.futures import ThreadPoolExecutor
 
@@ -185,11 +186,18 @@ if numba is not None:
 
     @numba.njit(cache=True, nogil=True)
     def _backward_table_level(points, scales, resolutions, offsets, num_dense, table_size, grad_out,
-                              grad_table, level):
-        """Scatter grad_out's level columns into this level's own rows of grad_table (zeroed)."""
+                              grad_table, level, zero_first):
+        """Scatter grad_out's level columns into this level's own rows of grad_table.
+
+        ``zero_first``: zero the level's rows here first (a reused buffer): in this thread, just
+        before the scatter, so the zeroing runs in parallel and leaves the slice in cache.
+        """
         mask = table_size - 1
         features = grad_table.shape[1]
         base = offsets[level]
+        if zero_first:
+            end = offsets[level + 1] if level + 1 < offsets.shape[0] else grad_table.shape[0]
+            grad_table[base:end] = 0.0
         rows = np.empty(8, dtype=np.int64)
         weights = np.empty(8, dtype=np.float32)
         for i in range(points.shape[0]):
@@ -232,12 +240,47 @@ def _level_order(levels: int, num_dense: int) -> list[int]:
 def _forward(points_np, table_np, scales_np, resolutions_np, offsets_np, num_dense, table_size, want_jacobian):
     levels, features = scales_np.shape[0], table_np.shape[1]
     out = np.empty((points_np.shape[0], levels * features), dtype=np.float32)
-    jacobian = np.empty((levels, points_np.shape[0], features, 3) if want_jacobian else (1, 1, 1, 3),
-                        dtype=np.float32)
+    if want_jacobian:  # [L, P, F, 3], 12 MB at 256²: reused like the table gradient (no page faults)
+        shape = (levels, points_np.shape[0], features, 3)
+        jacobian = _free_buffer(("jacobian",), int(np.prod(shape)), zeroed=False)[0].reshape(shape)
+    else:
+        jacobian = np.empty((1, 1, 1, 3), dtype=np.float32)
     _run_parallel(lambda level: _forward_level(points_np, table_np, scales_np, resolutions_np, offsets_np,
                                                num_dense, table_size, out, jacobian, want_jacobian, level),
                   _level_order(levels, num_dense))
     return out, jacobian
+
+
+_grad_buffers: dict[tuple, np.ndarray] = {}  # _free_buffer's cache: key -> flat float32 buffer
+
+
+def _table_gradient_buffer(shape: tuple) -> tuple[np.ndarray, bool]:
+    """A [rows, F] float32 buffer for the table gradient and whether it is a reused one (not zeroed).
+
+    A fresh ``np.zeros`` of the table (50 MB at the defaults) is a new mmap every step, whose
+    ~12k pages the scatter then faults in (and the kernel zeroes) one by one; the gradient is
+    dropped after every step (``zero_grad(set_to_none=True)``), so the previous step's buffer is
+    free again and is reused, zeroed level by level inside the parallel kernel. Reused only when
+    nothing else holds it: the tensor handed to autograd keeps a reference to its array, so while
+    any ``.grad`` (or anything else) still views the old gradient, a fresh buffer is taken.
+    """
+    buffer, reused = _free_buffer(("table_gradient", shape), int(np.prod(shape)), zeroed=True)
+    return buffer.reshape(shape), reused
+
+
+def _free_buffer(key: tuple, size: int, zeroed: bool) -> tuple[np.ndarray, bool]:
+    """[size] float32: the buffer cached under ``key`` when nothing else references it and it is
+    large enough (then True: its contents are stale), else a new one (zero-filled when ``zeroed``)."""
+    with _pool_lock:
+        buffer = _grad_buffers.get(key)
+        # references: the dict, ``buffer`` here and getrefcount's argument; a view (a returned
+        # tensor, a saved Jacobian) holds one more, so a buffer in use is never handed out twice
+        if buffer is not None and buffer.shape[0] >= size and sys.getrefcount(buffer) <= 3:
+            return buffer[:size], True
+        capacity = size if zeroed else size + size // 4  # point counts vary from step to step
+        buffer = np.zeros(capacity, dtype=np.float32) if zeroed else np.empty(capacity, dtype=np.float32)
+        _grad_buffers[key] = buffer
+        return buffer[:size], False
 
 
 class _FusedLookup(torch.autograd.Function):
@@ -262,11 +305,10 @@ class _FusedLookup(torch.autograd.Function):
         grad_table = grad_points = None
         if want_table:
             offsets_np, resolutions_np = offsets.numpy(), resolutions.numpy()
-            # calloc: fresh zero pages, faulted in by the scatter (7 ms less CPU than a memset at 2^19)
-            table_np = np.zeros(ctx.table_shape, dtype=np.float32)
+            table_np, reused = _table_gradient_buffer(ctx.table_shape)
             _run_parallel(lambda level: _backward_table_level(points_np, scales_np, resolutions_np, offsets_np,
                                                               ctx.num_dense, ctx.table_size, grad_np, table_np,
-                                                              level),
+                                                              level, reused),
                           _level_order(scales_np.shape[0], ctx.num_dense))
             grad_table = torch.from_numpy(table_np)
         if want_points:

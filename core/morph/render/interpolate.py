@@ -11,10 +11,12 @@ __all__ = ["interpolate", "interpolate_corners", "to_image"]
 
 def interpolate_corners(corner_values: torch.Tensor, bary: torch.Tensor) -> torch.Tensor:
     """Σ_k bary[:, k] · corner_values[:, k]: [P, 3, C] per-corner values (e.g. UVs) -> [P, C]."""
-    bary = bary.to(corner_values.dtype)
-    # written out: einsum would run P batched 1×3 @ 3×C matrix products, 5× slower on CPU
-    return (bary[:, 0:1] * corner_values[:, 0] + bary[:, 1:2] * corner_values[:, 1]
-            + bary[:, 2:3] * corner_values[:, 2])
+    b0, b1, b2 = bary.to(corner_values.dtype)[:, :, None].unbind(1)
+    c0, c1, c2 = corner_values.unbind(1)
+    # written out: einsum would run P batched 1×3 @ 3×C matrix products, 5× slower on CPU; unbind,
+    # not indexing: its backward stacks the three gradients once, where three selects would each
+    # fill a zero [P, 3, C] tensor and add it up
+    return b0 * c0 + b1 * c1 + b2 * c2
 
 
 def interpolate(attributes: torch.Tensor, fragments: Fragments) -> torch.Tensor:

@@ -168,9 +168,11 @@ def _compose(color: torch.Tensor, background: Background, fragments: Fragments, 
                                     foreground.index_select(0, outside_fragment.clamp(min=0)),
                                     background_at(pairs.outside))
         delta = pairs.amount[:, None].to(dtype) * (inside_color - outside_color)
-    image = image.index_put((fragments.pixel,), foreground)
+    # in place: ``image`` is this function's own fresh tensor and no backward saves it, so the
+    # two 4-channel full-frame clones of the out-of-place forms are not needed
+    image.index_put_((fragments.pixel,), foreground)
     if delta is not None:
-        image = image.index_add(0, pairs.target, delta)
+        image.index_add_(0, pairs.target, delta)
     return image
 
 

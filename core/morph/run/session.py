@@ -18,6 +18,7 @@ from omegaconf import DictConfig
 from ..config import create_plugin, section_config
 from ..devices import resolve_device
 from ..errors import ConfigError
+from ..render.cameras import check_normalizable
 from ..render.config import FieldConfig
 from ..render.field import AlbedoField, BackgroundField
 from .config import OptimConfig, RunConfig
@@ -127,6 +128,11 @@ def build_session(config: DictConfig, plugin_factory: PluginFactory | None = Non
     optim = section_config(config, "optim")
     state = RunState(prior.bounds, albedo, background, optim, device)
     seed_everything(seed)
-    return RunSession(config=config, device=device, prior=prior, renderer=renderer, objective=objective,
-                      state=state, generators=RunGenerators.from_seed(seed, device),
-                      cull_backfaces=section_config(config, "shading").cull_backfaces, run=run, optim=optim)
+    session = RunSession(config=config, device=device, prior=prior, renderer=renderer, objective=objective,
+                         state=state, generators=RunGenerators.from_seed(seed, device),
+                         cull_backfaces=section_config(config, "shading").cull_backfaces, run=run, optim=optim)
+    # The steps do not check the vertices on an accelerator (a host sync each: see
+    # cameras.CHECKED_ON_HOST): a prior that gives NaN or coinciding vertices fails here, clearly.
+    with torch.no_grad():
+        check_normalizable(session.prior_vertices(state.coefficients()))
+    return session

@@ -32,30 +32,37 @@ def _triangle_tables(verts_clip: torch.Tensor, triangles: torch.Tensor, height: 
     num_views, num_vertices = verts_clip.shape[:2]
     w = verts_clip[..., 3]
     inv_w = 1.0 / torch.where(w > 0, w, torch.ones_like(w))
-    # per vertex first (N < 3F): pixel x, y (y down), 1/w, and "in front of the camera"
+    # per vertex first (N < 3F): pixel x, y (y down), 1/w, "in front of the camera"; channels
+    # first and corners gathered corner-major, so every [V, F] operand below is contiguous
     per_vertex = torch.stack([(verts_clip[..., 0] * inv_w + 1) * (width / 2) - 0.5,
                               (1 - verts_clip[..., 1] * inv_w) * (height / 2) - 0.5,
-                              inv_w, (w > 0).to(verts_clip.dtype)], dim=-1)
-    corners = per_vertex.index_select(1, triangles.reshape(-1)).reshape(num_views, -1, 3, 4)
-    x, y, iw = corners[..., 0], corners[..., 1], corners[..., 2]
-    x0, x1, x2 = x.unbind(-1)
-    y0, y1, y2 = y.unbind(-1)
+                              inv_w, (w > 0).to(verts_clip.dtype)], dim=1)  # [V, 4, N]
+    # ([V·4, N] along dim 1: index_select on the last dim of the 3-d tensor is ~10× slower)
+    corners = per_vertex.reshape(num_views * 4, -1).index_select(1, triangles.T.reshape(-1))
+    corners = corners.reshape(num_views, 4, 3, -1)
+    x, y, iw = corners[:, 0], corners[:, 1], corners[:, 2]  # [V, 3, F]
+    x0, x1, x2 = x.unbind(1)
+    y0, y1, y2 = y.unbind(1)
     area = (x1 - x0) * (y2 - y0) - (x2 - x0) * (y1 - y0)  # pixel y points down: < 0 is CCW in NDC
-    valid = (corners[..., 3].amin(-1) > 0) & (area != 0) & torch.isfinite(area)
+    valid = (corners[:, 3].amin(1) > 0) & (area != 0) & torch.isfinite(area)
     if cull_backfaces:
         valid &= area < 0
-    x_low = torch.ceil(x.amin(-1)).clamp(min=0)
-    x_high = torch.floor(x.amax(-1)).clamp(max=width - 1)
-    y_low = torch.ceil(y.amin(-1)).clamp(min=0)
-    y_high = torch.floor(y.amax(-1)).clamp(max=height - 1)
+    x_low = torch.ceil(x.amin(1)).clamp(min=0)
+    x_high = torch.floor(x.amax(1)).clamp(max=width - 1)
+    y_low = torch.ceil(y.amin(1)).clamp(min=0)
+    y_high = torch.floor(y.amax(1)).clamp(max=height - 1)
     valid &= (x_low <= x_high) & (y_low <= y_high)
     kept = torch.nonzero(valid.reshape(-1)).squeeze(1)
+
+    def pick(values: torch.Tensor) -> torch.Tensor:  # [V, F] -> [M]: the table is built for kept ones only
+        return values.reshape(-1).index_select(0, kept)
+
+    x0, x1, x2, y0, y1, y2, area = (pick(v) for v in (x0, x1, x2, y0, y1, y2, area))
+    iw0, iw1, iw2 = (pick(v) for v in iw.unbind(1))
     # barycentric b_i = a_i (x − x2) + c_i (y − y2) for i = 0, 1 (b_2 = 1 − b_0 − b_1)
-    iw0, iw1, iw2 = iw.unbind(-1)
     table = torch.stack([x2, y2, (y1 - y2) / area, (x2 - x1) / area, (y2 - y0) / area, (x0 - x2) / area,
-                         iw0 - iw2, iw1 - iw2, iw2], dim=-1).reshape(-1, 9).index_select(0, kept)
-    box = torch.stack([x_low, y_low, x_high - x_low + 1, y_high - y_low + 1], dim=-1)
-    box = box.reshape(-1, 4).index_select(0, kept).long()
+                         iw0 - iw2, iw1 - iw2, iw2], dim=-1)
+    box = torch.stack([pick(x_low), pick(y_low), pick(x_high - x_low + 1), pick(y_high - y_low + 1)], dim=-1).long()
     return kept, table, box
 
 
