@@ -76,6 +76,21 @@ if triton is not None:
         return gx.to(tl.int64), gy.to(tl.int64), gz.to(tl.int64), qx - gx, qy - gy, qz - gz
 
     @triton.jit
+    def _load_points(points, constants, index64, valid):
+        """Coordinates [BLOCK] of the block's points, and the hash mask and primes."""
+        px = tl.load(points + index64 * 3, mask=valid, other=0.0)
+        py = tl.load(points + index64 * 3 + 1, mask=valid, other=0.0)
+        pz = tl.load(points + index64 * 3 + 2, mask=valid, other=0.0)
+        return px, py, pz, tl.load(constants), tl.load(constants + 1), tl.load(constants + 2)
+
+    @triton.jit
+    def _level(scales, resolutions, offsets, level, px, py, pz):
+        """One level's scale, resolution and table offset, and the points' voxel corners and fractions."""
+        scale = tl.load(scales + level)
+        ix, iy, iz, fx, fy, fz = _position(px, py, pz, scale)
+        return scale, tl.load(resolutions + level), tl.load(offsets + level), ix, iy, iz, fx, fy, fz
+
+    @triton.jit
     def _forward_kernel(points, table, scales, resolutions, offsets, constants, out, count, num_dense,
                         LEVELS: tl.constexpr, FEATURES: tl.constexpr, FEATURES_POW2: tl.constexpr,
                         BLOCK: tl.constexpr):
@@ -84,18 +99,11 @@ if triton is not None:
         index64 = index.to(tl.int64)
         feature = tl.arange(0, FEATURES_POW2)
         valid2 = valid[:, None] & (feature < FEATURES)[None, :]  # [BLOCK, F]: a point's F features at once
-        px = tl.load(points + index64 * 3, mask=valid, other=0.0)
-        py = tl.load(points + index64 * 3 + 1, mask=valid, other=0.0)
-        pz = tl.load(points + index64 * 3 + 2, mask=valid, other=0.0)
-        mask = tl.load(constants)
-        prime_y = tl.load(constants + 1)
-        prime_z = tl.load(constants + 2)
+        px, py, pz, mask, prime_y, prime_z = _load_points(points, constants, index64, valid)
         for level in range(LEVELS):
-            scale = tl.load(scales + level)
-            resolution = tl.load(resolutions + level)
-            base = tl.load(offsets + level)
+            scale, resolution, base, ix, iy, iz, fx, fy, fz = _level(scales, resolutions, offsets, level,
+                                                                     px, py, pz)
             dense = level < num_dense
-            ix, iy, iz, fx, fy, fz = _position(px, py, pz, scale)
             total = tl.zeros([BLOCK, FEATURES_POW2], dtype=tl.float32)
             for corner in tl.static_range(8):
                 row, weight, wx, wy, wz = _corner(ix, iy, iz, resolution, base, dense, mask, prime_y, prime_z,
@@ -115,21 +123,14 @@ if triton is not None:
         index64 = index.to(tl.int64)
         feature = tl.arange(0, FEATURES_POW2)
         valid2 = valid[:, None] & (feature < FEATURES)[None, :]
-        px = tl.load(points + index64 * 3, mask=valid, other=0.0)
-        py = tl.load(points + index64 * 3 + 1, mask=valid, other=0.0)
-        pz = tl.load(points + index64 * 3 + 2, mask=valid, other=0.0)
-        mask = tl.load(constants)
-        prime_y = tl.load(constants + 1)
-        prime_z = tl.load(constants + 2)
+        px, py, pz, mask, prime_y, prime_z = _load_points(points, constants, index64, valid)
         gpx = tl.zeros([BLOCK], dtype=tl.float32)
         gpy = tl.zeros([BLOCK], dtype=tl.float32)
         gpz = tl.zeros([BLOCK], dtype=tl.float32)
         for level in range(LEVELS):
-            scale = tl.load(scales + level)
-            resolution = tl.load(resolutions + level)
-            base = tl.load(offsets + level)
+            scale, resolution, base, ix, iy, iz, fx, fy, fz = _level(scales, resolutions, offsets, level,
+                                                                     px, py, pz)
             dense = level < num_dense
-            ix, iy, iz, fx, fy, fz = _position(px, py, pz, scale)
             grad = tl.load(grad_out + index64[:, None] * (LEVELS * FEATURES) + level * FEATURES + feature[None, :],
                            mask=valid2, other=0.0)
             for corner in tl.static_range(8):
