@@ -17,9 +17,14 @@ on (``os.sched_getaffinity``: a container's or ``taskset``'s limit, not the host
 from __future__ import annotations
 
 import os
-from typing import MutableMapping
+import threading
+from concurrent.futures import ThreadPoolExecutor
+from typing import Callable, MutableMapping, Sequence, TypeVar
 
-__all__ = ["QUIET_OPENMP_ENV", "prepare_environment", "available_cpus", "default_threads", "configure_threads"]
+__all__ = ["QUIET_OPENMP_ENV", "prepare_environment", "available_cpus", "default_threads", "configure_threads",
+           "run_parallel"]
+
+Item = TypeVar("Item")
 
 #: set (unless the user set them) before an OpenMP runtime loads: idle threads sleep, not spin
 QUIET_OPENMP_ENV = {"OMP_WAIT_POLICY": "PASSIVE", "KMP_BLOCKTIME": "0"}
@@ -75,3 +80,58 @@ def configure_threads(requested: int = 0) -> int:
     if torch.get_num_threads() != threads:
         torch.set_num_threads(threads)
     return threads
+
+
+# The pool of run_parallel: Python threads for numba's ``nogil`` kernels (the hash grid, the CPU
+# rasterizer). Not numba's own ``parallel=True`` pool: see configure_threads.
+_pool: ThreadPoolExecutor | None = None
+_pool_size = 0
+_pool_lock = threading.Lock()
+_DONE = object()
+
+
+def _forget_pool() -> None:
+    global _pool, _pool_size
+    _pool, _pool_size = None, 0  # a forked child has none of the parent's threads: start a new pool when needed
+
+
+if hasattr(os, "register_at_fork"):
+    os.register_at_fork(after_in_child=_forget_pool)
+
+
+def run_parallel(task: Callable[[Item], object], items: Sequence[Item], threads: int) -> None:
+    """``task(item)`` for every item on up to ``threads`` threads, this one included.
+
+    Dynamic: each thread takes the next item when it is free, so which thread runs an item
+    varies; results do not when every item writes only its own outputs (the callers' contract).
+    A task's exception is re-raised here once all threads have stopped.
+    """
+    global _pool, _pool_size
+    threads = min(threads, len(items))
+    if threads <= 1:
+        for item in items:
+            task(item)
+        return
+    with _pool_lock:
+        if _pool is None or _pool_size < threads - 1:
+            if _pool is not None:
+                _pool.shutdown(wait=False)
+            _pool, _pool_size = ThreadPoolExecutor(max_workers=threads - 1,
+                                                   thread_name_prefix="morph-kernels"), threads - 1
+        pool = _pool
+    pending, lock = iter(items), threading.Lock()
+
+    def drain() -> None:
+        while True:
+            with lock:
+                item = next(pending, _DONE)
+            if item is _DONE:
+                return
+            task(item)
+
+    helpers = [pool.submit(drain) for _ in range(threads - 1)]
+    try:
+        drain()  # the calling thread works too rather than waiting
+    finally:
+        for helper in helpers:
+            helper.result()  # re-raises a helper's exception here

@@ -39,10 +39,13 @@ def _step_syncs(session, step: int):
 
 
 def _torch_field(session) -> None:
-    # CUDA runs the field as torch ops (or a fused GPU kernel): count that path, not numba's CPU one
+    # CUDA runs the field and the rasterizer as torch ops (or a fused GPU kernel): count that
+    # path, not numba's CPU kernels
     for module in (session.state.field, session.state.background):
         if module is not None and hasattr(module, "encoding"):
             module.encoding.backend = "torch"
+    if hasattr(session.renderer, "config") and hasattr(session.renderer.config, "kernel"):
+        session.renderer.config.kernel = "torch"
 
 
 def test_a_step_synchronises_once(tiny_session):

@@ -61,9 +61,10 @@ RENDER_LAYER_SYNCS = {"barycentrics nonzero": 1, "_silhouette_half_edges nonzero
 #: compacts the triangles in view and the candidate (triangle, pixel) pairs, in chunks whose
 #: number depends on the mesh and the resolution (two ``int`` reads per extra chunk)
 RASTERIZER_SYNC_PLACES = frozenset({"_triangle_tables nonzero", "_rasterize_chunk repeat_interleave",
-                                    "_rasterize_chunk nonzero", "rasterize __int__"})
-#: the hash grid's numba kernel: CPU tensors only (CUDA runs the torch or Triton path)
-FIELD_CPU = ("hashgrid_cpu.py",)
+                                    "_rasterize_chunk nonzero", "_rasterize_torch __int__"})
+#: the numba kernels of the hash grid and of the torch rasterizer plugin: CPU tensors only (CUDA
+#: runs the torch or Triton path)
+FIELD_CPU = ("hashgrid_cpu.py", "raster_cpu.py")
 #: code whose syncs only ever read CPU tensors: the views' draws, the numba field, and the vertex
 #: checks of ``normalization``, which run on CPU vertices only (``cameras.CHECKED_ON_HOST``)
 CPU_ONLY = (*HOST_SIDE, *FIELD_CPU, "check_normalizable")

@@ -34,13 +34,13 @@ where the threads evict each other's slices from the cache.
 
 from __future__ import annotations
 
-import os
 import sys
 import threading
-from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 import torch
+
+from ..threads import run_parallel
 
 try:
     import numba
@@ -49,21 +49,11 @@ except ImportError:  # optional: the torch path serves without it
 
 __all__ = ["available", "fused_lookup", "get_num_threads", "set_num_threads"]
 
-_PRIME_Y, _PRIME_Z = 2654435761, 805459861
+# numpy scalars, so the kernels' hash arithmetic stays unsigned (a Python int would mix in int64)
+_PRIME_Y, _PRIME_Z = np.uint32(2654435761), np.uint32(805459861)
 
 _threads: int | None = None  # None: follow torch.get_num_threads()
-_pool: ThreadPoolExecutor | None = None
-_pool_size = 0
-_pool_lock = threading.Lock()
-
-
-def _forget_pool() -> None:
-    global _pool, _pool_size
-    _pool, _pool_size = None, 0  # a forked child has none of the parent's threads: start a new pool when needed
-
-
-if hasattr(os, "register_at_fork"):
-    os.register_at_fork(after_in_child=_forget_pool)
+_buffer_lock = threading.Lock()
 
 
 def available() -> bool:
@@ -90,146 +80,172 @@ def get_num_threads() -> int:
 
 
 def _run_parallel(task, items: list[int]) -> None:
-    """``task(item)`` for every item on up to get_num_threads() threads, this one included.
-
-    Dynamic: each thread takes the next item when it is free, so which thread runs an item varies;
-    the results do not, since every item writes only its own outputs.
-    """
-    global _pool, _pool_size
-    threads = min(get_num_threads(), len(items))
-    if threads <= 1:
-        for item in items:
-            task(item)
-        return
-    with _pool_lock:
-        if _pool is None or _pool_size < threads - 1:
-            if _pool is not None:
-                _pool.shutdown(wait=False)
-            _pool, _pool_size = ThreadPoolExecutor(max_workers=threads - 1,
-                                                   thread_name_prefix="morph-hashgrid"), threads - 1
-        pool = _pool
-    pending, lock = iter(items), threading.Lock()
-
-    def drain() -> None:
-        while True:
-            with lock:
-                item = next(pending, _DONE)
-            if item is _DONE:
-                return
-            task(item)
-
-    helpers = [pool.submit(drain) for _ in range(threads - 1)]
-    try:
-        drain()  # the calling thread works too rather than waiting
-    finally:
-        for helper in helpers:
-            helper.result()  # re-raises a helper's exception here
-
-
-_DONE = object()
+    run_parallel(task, items, get_num_threads())
 
 
 if numba is not None:
     @numba.njit(cache=True, nogil=True, inline="always")
-    def _voxel(points, i, scale, base, resolution, dense, mask, rows, weights):
-        """The 8 table rows and trilinear weights of point i on one level; returns the fractions."""
-        half, one = np.float32(0.5), np.float32(1.0)
-        px, py, pz = points[i, 0] * scale + half, points[i, 1] * scale + half, points[i, 2] * scale + half
+    def _corners(x, y, z, scale, base, resolution, dense, mask):
+        """The 8 table rows (corner bits z, y, x) of a point's voxel on one level, and its fractions.
+
+        Returned as scalars, not written to an array: stores into arrays that may alias the
+        table made the compiler reload them after every table access (about 2x slower).
+        """
+        half = np.float32(0.5)
+        px, py, pz = x * scale + half, y * scale + half, z * scale + half
+        # points are clamped to [0, 1], so p >= ½ but for NaN (a collapsed shape): read a valid
+        # row instead of an arbitrary address (the step is skipped as non-finite anyway)
+        if not px >= half:
+            px = half
+        if not py >= half:
+            py = half
+        if not pz >= half:
+            pz = half
         fx, fy, fz = np.floor(px), np.floor(py), np.floor(pz)
-        gx, gy, gz = np.int64(fx), np.int64(fy), np.int64(fz)
+        gx, gy, gz = np.uint32(np.int32(fx)), np.uint32(np.int32(fy)), np.uint32(np.int32(fz))
         fx, fy, fz = px - fx, py - fy, pz - fz
+        gx1 = gx + np.uint32(1)
         if dense:
-            y0, y1 = gy * resolution, (gy + 1) * resolution
-            z0, z1 = gz * resolution * resolution, (gz + 1) * resolution * resolution
-        else:
-            y0, y1 = (gy * _PRIME_Y) & mask, ((gy + 1) * _PRIME_Y) & mask
-            z0, z1 = (gz * _PRIME_Z) & mask, ((gz + 1) * _PRIME_Z) & mask
-        for corner in range(8):
-            x = gx + (corner & 1)
-            y = y1 if (corner >> 1) & 1 else y0
-            z = z1 if (corner >> 2) & 1 else z0
-            rows[corner] = base + (x + y + z if dense else (x ^ y ^ z) & mask)
-            wx = fx if corner & 1 else one - fx
-            wy = fy if (corner >> 1) & 1 else one - fy
-            wz = fz if (corner >> 2) & 1 else one - fz
-            weights[corner] = wz * wy * wx
-        return fx, fy, fz
+            y0 = gy * resolution
+            y1 = y0 + resolution
+            z0 = gz * resolution * resolution
+            z1 = z0 + resolution * resolution
+            r0, r1, r2, r3 = gx + y0 + z0, gx1 + y0 + z0, gx + y1 + z0, gx1 + y1 + z0
+            r4, r5, r6, r7 = gx + y0 + z1, gx1 + y0 + z1, gx + y1 + z1, gx1 + y1 + z1
+        else:  # the spatial hash; only the low bits survive the mask, so uint32 products suffice
+            y0 = gy * _PRIME_Y
+            y1 = y0 + _PRIME_Y
+            z0 = gz * _PRIME_Z
+            z1 = z0 + _PRIME_Z
+            r0, r1 = (gx ^ y0 ^ z0) & mask, (gx1 ^ y0 ^ z0) & mask
+            r2, r3 = (gx ^ y1 ^ z0) & mask, (gx1 ^ y1 ^ z0) & mask
+            r4, r5 = (gx ^ y0 ^ z1) & mask, (gx1 ^ y0 ^ z1) & mask
+            r6, r7 = (gx ^ y1 ^ z1) & mask, (gx1 ^ y1 ^ z1) & mask
+        return (base + r0, base + r1, base + r2, base + r3, base + r4, base + r5, base + r6, base + r7,
+                fx, fy, fz)
+
+    @numba.njit(cache=True, nogil=True, inline="always")
+    def _prefetch_rows(table, start, stop):
+        """Read one value per 64-byte line of table[start:stop] in address order; returns their sum.
+
+        The accesses of a hashed level are random over its whole slice (4 MB at the defaults),
+        which on a cold cache costs one memory latency per line; a sequential sweep first lets
+        the hardware prefetcher stream the slice into cache at full bandwidth.
+        """
+        step = max(1, 16 // table.shape[1])
+        total = np.float32(0.0)
+        for row in range(start, stop, step):
+            total += table[row, 0]
+        return total
+
+    @numba.njit(cache=True, nogil=True, inline="always")
+    def _level_end(offsets, rows, level):
+        return offsets[level + 1] if level + 1 < offsets.shape[0] else rows
 
     @numba.njit(cache=True, nogil=True)
-    def _forward_level(points, table, scales, resolutions, offsets, num_dense, table_size, out, jacobian,
-                       want_jacobian, level):
-        """One level: out[:, level · F : (level + 1) · F] and jacobian[level] [P, F, 3] when wanted."""
+    def _forward_level(points, table, scales, resolutions, offsets, num_dense, table_size, out, level):
+        """One level: out[:, level · F : (level + 1) · F], trilinear along x, then y, then z.
+
+        Returns the prefetch sweep's sum (returned so that the sweep is not optimised away).
+        """
+        warm = _prefetch_rows(table, offsets[level], _level_end(offsets, table.shape[0], level))
         one = np.float32(1.0)
-        mask = table_size - 1
+        mask = np.uint32(table_size - 1)
+        scale, base, resolution = scales[level], np.uint32(offsets[level]), np.uint32(resolutions[level])
+        dense = level < num_dense
         features = table.shape[1]
-        rows = np.empty(8, dtype=np.int64)
-        weights = np.empty(8, dtype=np.float32)
         for i in range(points.shape[0]):
-            fx, fy, fz = _voxel(points, i, scales[level], offsets[level], resolutions[level],
-                                level < num_dense, mask, rows, weights)
-            gx, gy, gz = one - fx, one - fy, one - fz
+            r0, r1, r2, r3, r4, r5, r6, r7, fx, fy, fz = _corners(points[i, 0], points[i, 1], points[i, 2],
+                                                                  scale, base, resolution, dense, mask)
+            ex, ey, ez = one - fx, one - fy, one - fz
             for f in range(features):
-                v0, v1 = table[rows[0], f], table[rows[1], f]
-                v2, v3 = table[rows[2], f], table[rows[3], f]
-                v4, v5 = table[rows[4], f], table[rows[5], f]
-                v6, v7 = table[rows[6], f], table[rows[7], f]
-                out[i, level * features + f] = (weights[0] * v0 + weights[1] * v1 + weights[2] * v2
-                                                + weights[3] * v3 + weights[4] * v4 + weights[5] * v5
-                                                + weights[6] * v6 + weights[7] * v7)
-                if want_jacobian:  # trilinear derivative: corner differences along each axis
-                    jacobian[level, i, f, 0] = gz * (gy * (v1 - v0) + fy * (v3 - v2)) \
-                        + fz * (gy * (v5 - v4) + fy * (v7 - v6))
-                    jacobian[level, i, f, 1] = gz * (gx * (v2 - v0) + fx * (v3 - v1)) \
-                        + fz * (gx * (v6 - v4) + fx * (v7 - v5))
-                    jacobian[level, i, f, 2] = gy * (gx * (v4 - v0) + fx * (v5 - v1)) \
-                        + fy * (gx * (v6 - v2) + fx * (v7 - v3))
+                x0 = table[r0, f] * ex + table[r1, f] * fx
+                x1 = table[r2, f] * ex + table[r3, f] * fx
+                x2 = table[r4, f] * ex + table[r5, f] * fx
+                x3 = table[r6, f] * ex + table[r7, f] * fx
+                out[i, level * features + f] = (x0 * ey + x1 * fy) * ez + (x2 * ey + x3 * fy) * fz
+        return warm
 
     @numba.njit(cache=True, nogil=True)
-    def _backward_table_level(points, scales, resolutions, offsets, num_dense, table_size, grad_out,
-                              grad_table, level, zero_first):
+    def _backward_table_level(points, scales, resolutions, offsets, num_dense, table_size, grad_out, grad_table,
+                              zero_first, level):
         """Scatter grad_out's level columns into this level's own rows of grad_table.
 
         ``zero_first``: zero the level's rows here first (a reused buffer): in this thread, just
         before the scatter, so the zeroing runs in parallel and leaves the slice in cache.
         """
-        mask = table_size - 1
+        one = np.float32(1.0)
+        mask = np.uint32(table_size - 1)
+        scale, base, resolution = scales[level], np.uint32(offsets[level]), np.uint32(resolutions[level])
+        dense = level < num_dense
         features = grad_table.shape[1]
-        base = offsets[level]
-        if zero_first:
-            end = offsets[level + 1] if level + 1 < offsets.shape[0] else grad_table.shape[0]
-            grad_table[base:end] = 0.0
-        rows = np.empty(8, dtype=np.int64)
-        weights = np.empty(8, dtype=np.float32)
+        end = _level_end(offsets, grad_table.shape[0], level)
+        warm = np.float32(0.0)
+        if zero_first:  # also brings the slice into cache
+            grad_table[offsets[level]:end] = 0.0
+        else:
+            warm = _prefetch_rows(grad_table, offsets[level], end)
         for i in range(points.shape[0]):
-            _voxel(points, i, scales[level], base, resolutions[level], level < num_dense, mask, rows, weights)
-            # rows and weights in registers: after every store into grad_table the compiler would
-            # otherwise reload them from their arrays (it cannot rule out aliasing); 23 % faster
-            r0, r1, r2, r3, r4, r5, r6, r7 = rows[0], rows[1], rows[2], rows[3], rows[4], rows[5], rows[6], rows[7]
-            w0, w1, w2, w3 = weights[0], weights[1], weights[2], weights[3]
-            w4, w5, w6, w7 = weights[4], weights[5], weights[6], weights[7]
+            r0, r1, r2, r3, r4, r5, r6, r7, fx, fy, fz = _corners(points[i, 0], points[i, 1], points[i, 2],
+                                                                  scale, base, resolution, dense, mask)
+            ex, ey, ez = one - fx, one - fy, one - fz
             for f in range(features):  # per table entry the corners still add in order 0..7
                 g = grad_out[i, level * features + f]
-                grad_table[r0, f] += w0 * g
-                grad_table[r1, f] += w1 * g
-                grad_table[r2, f] += w2 * g
-                grad_table[r3, f] += w3 * g
-                grad_table[r4, f] += w4 * g
-                grad_table[r5, f] += w5 * g
-                grad_table[r6, f] += w6 * g
-                grad_table[r7, f] += w7 * g
+                gz0, gz1 = g * ez, g * fz
+                g00, g01, g10, g11 = gz0 * ey, gz0 * fy, gz1 * ey, gz1 * fy
+                grad_table[r0, f] += g00 * ex
+                grad_table[r1, f] += g00 * fx
+                grad_table[r2, f] += g01 * ex
+                grad_table[r3, f] += g01 * fx
+                grad_table[r4, f] += g10 * ex
+                grad_table[r5, f] += g10 * fx
+                grad_table[r6, f] += g11 * ex
+                grad_table[r7, f] += g11 * fx
+        return warm
+
+    @numba.njit(cache=True, nogil=True)
+    def _forward_jacobian_level(points, table, scales, resolutions, offsets, num_dense, table_size, out, jacobian,
+                                level):
+        """``_forward_level`` that also writes jacobian[level] [P, F, 3], d feature / d fraction.
+
+        Taken here, while the level's rows are in cache: computed in the backward pass instead,
+        the rows had to come from memory a third time, which cost more than this Jacobian does.
+        A kernel of its own rather than a flag: flags inside the loop made numba's code 2x slower.
+        """
+        warm = _prefetch_rows(table, offsets[level], _level_end(offsets, table.shape[0], level))
+        one = np.float32(1.0)
+        mask = np.uint32(table_size - 1)
+        scale, base, resolution = scales[level], np.uint32(offsets[level]), np.uint32(resolutions[level])
+        dense = level < num_dense
+        features = table.shape[1]
+        for i in range(points.shape[0]):
+            r0, r1, r2, r3, r4, r5, r6, r7, fx, fy, fz = _corners(points[i, 0], points[i, 1], points[i, 2],
+                                                                  scale, base, resolution, dense, mask)
+            ex, ey, ez = one - fx, one - fy, one - fz
+            for f in range(features):
+                v0, v1, v2, v3 = table[r0, f], table[r1, f], table[r2, f], table[r3, f]
+                v4, v5, v6, v7 = table[r4, f], table[r5, f], table[r6, f], table[r7, f]
+                x0, x1, x2, x3 = v0 * ex + v1 * fx, v2 * ex + v3 * fx, v4 * ex + v5 * fx, v6 * ex + v7 * fx
+                y0, y1 = x0 * ey + x1 * fy, x2 * ey + x3 * fy
+                out[i, level * features + f] = y0 * ez + y1 * fz
+                jacobian[level, i, f, 0] = ((v1 - v0) * ey + (v3 - v2) * fy) * ez + ((v5 - v4) * ey + (v7 - v6) * fy) * fz
+                jacobian[level, i, f, 1] = (x1 - x0) * ez + (x3 - x2) * fz
+                jacobian[level, i, f, 2] = y1 - y0
+        return warm
 
     @numba.njit(cache=True, nogil=True)
     def _backward_points(scales, grad_out, jacobian, grad_points, start, stop):
         """grad_points[start:stop] = Σ over levels (in order) of grad_out · scale · Jacobian."""
         levels, features = jacobian.shape[0], jacobian.shape[2]
         for i in range(start, stop):
-            for d in range(3):
-                grad_points[i, d] = 0.0
+            x = y = z = np.float32(0.0)
             for level in range(levels):  # d fraction / d point = the level's scale
                 for f in range(features):
                     g = grad_out[i, level * features + f] * scales[level]
-                    for d in range(3):
-                        grad_points[i, d] += g * jacobian[level, i, f, d]
+                    x += g * jacobian[level, i, f, 0]
+                    y += g * jacobian[level, i, f, 1]
+                    z += g * jacobian[level, i, f, 2]
+            grad_points[i, 0], grad_points[i, 1], grad_points[i, 2] = x, y, z
 
 
 def _level_order(levels: int, num_dense: int) -> list[int]:
@@ -238,17 +254,20 @@ def _level_order(levels: int, num_dense: int) -> list[int]:
 
 
 def _forward(points_np, table_np, scales_np, resolutions_np, offsets_np, num_dense, table_size, want_jacobian):
+    """Features [P, L · F] and, when wanted, the Jacobian [L, P, F, 3] (else None)."""
     levels, features = scales_np.shape[0], table_np.shape[1]
     out = np.empty((points_np.shape[0], levels * features), dtype=np.float32)
     if want_jacobian:  # [L, P, F, 3], 12 MB at 256²: reused like the table gradient (no page faults)
         shape = (levels, points_np.shape[0], features, 3)
         jacobian = _free_buffer(("jacobian",), int(np.prod(shape)), zeroed=False)[0].reshape(shape)
-    else:
-        jacobian = np.empty((1, 1, 1, 3), dtype=np.float32)
+        _run_parallel(lambda level: _forward_jacobian_level(points_np, table_np, scales_np, resolutions_np,
+                                                            offsets_np, num_dense, table_size, out, jacobian, level),
+                      _level_order(levels, num_dense))
+        return out, jacobian
     _run_parallel(lambda level: _forward_level(points_np, table_np, scales_np, resolutions_np, offsets_np,
-                                               num_dense, table_size, out, jacobian, want_jacobian, level),
+                                               num_dense, table_size, out, level),
                   _level_order(levels, num_dense))
-    return out, jacobian
+    return out, None
 
 
 _grad_buffers: dict[tuple, np.ndarray] = {}  # _free_buffer's cache: key -> flat float32 buffer
@@ -271,7 +290,7 @@ def _table_gradient_buffer(shape: tuple) -> tuple[np.ndarray, bool]:
 def _free_buffer(key: tuple, size: int, zeroed: bool) -> tuple[np.ndarray, bool]:
     """[size] float32: the buffer cached under ``key`` when nothing else references it and it is
     large enough (then True: its contents are stale), else a new one (zero-filled when ``zeroed``)."""
-    with _pool_lock:
+    with _buffer_lock:
         buffer = _grad_buffers.get(key)
         # references: the dict, ``buffer`` here and getrefcount's argument; a view (a returned
         # tensor, a saved Jacobian) holds one more, so a buffer in use is never handed out twice
@@ -288,11 +307,10 @@ class _FusedLookup(torch.autograd.Function):
 
     @staticmethod
     def forward(ctx, points, table, scales, resolutions, offsets, num_dense, table_size):
-        want_jacobian = ctx.needs_input_grad[0]
         out, jacobian = _forward(points.detach().contiguous().numpy(), table.detach().numpy(), scales.numpy(),
-                                 resolutions.numpy(), offsets.numpy(), num_dense, table_size, want_jacobian)
+                                 resolutions.numpy(), offsets.numpy(), num_dense, table_size, ctx.needs_input_grad[0])
         ctx.save_for_backward(points, scales, resolutions, offsets)
-        ctx.jacobian = jacobian if want_jacobian else None
+        ctx.jacobian = jacobian
         ctx.num_dense, ctx.table_size, ctx.table_shape = num_dense, table_size, tuple(table.shape)
         return torch.from_numpy(out)
 
@@ -308,7 +326,7 @@ class _FusedLookup(torch.autograd.Function):
             table_np, reused = _table_gradient_buffer(ctx.table_shape)
             _run_parallel(lambda level: _backward_table_level(points_np, scales_np, resolutions_np, offsets_np,
                                                               ctx.num_dense, ctx.table_size, grad_np, table_np,
-                                                              level, reused),
+                                                              reused, level),
                           _level_order(scales_np.shape[0], ctx.num_dense))
             grad_table = torch.from_numpy(table_np)
         if want_points:
@@ -319,6 +337,7 @@ class _FusedLookup(torch.autograd.Function):
             _run_parallel(lambda k: _backward_points(scales_np, grad_np, ctx.jacobian, points_grad_np,
                                                      bounds[k], bounds[k + 1]), list(range(chunks)))
             grad_points = torch.from_numpy(points_grad_np)
+        ctx.jacobian = None  # its buffer is free for the next step's forward pass
         return grad_points, grad_table, None, None, None, None, None
 
 

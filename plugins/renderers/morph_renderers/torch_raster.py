@@ -9,6 +9,10 @@ winding are dropped); a small table of edge functions and the 1/w plane per tria
 A pixel centre on an edge counts as inside both triangles (the z-buffer then picks one). There
 is no near/far clipping: a triangle whose corners all have w > 0 is drawn whole, one with any
 corner at w <= 0 is dropped (as the ``Renderer`` protocol says).
+
+On the CPU (float32, numba installed) the same rasterizer runs as compiled loops
+(:mod:`.raster_cpu`, bit-identical, about 10x faster); ``kernel="torch"`` forces the vectorised
+formulation, which CUDA always runs.
 """
 
 from __future__ import annotations
@@ -18,12 +22,28 @@ from typing import ClassVar
 
 import torch
 
-from morph.errors import InvalidMeshError
+from morph.errors import ConfigError, InvalidMeshError
 from morph.types import RasterOutput
 
-__all__ = ["TorchRenderer", "rasterize"]
+from . import raster_cpu
+
+__all__ = ["TorchRenderer", "rasterize", "raster_kernel"]
 
 _EMPTY = torch.iinfo(torch.int64).max
+KERNELS = ("auto", "torch", "numba")
+
+
+def raster_kernel(verts_clip: torch.Tensor, kernel: str = "auto") -> str:
+    """Which implementation rasterizes ``verts_clip``: "numba" (CPU float32 with numba) or "torch"."""
+    if kernel not in KERNELS:
+        raise ConfigError(f"renderer.kernel={kernel!r}: use auto, torch or numba")
+    fits = verts_clip.device.type == "cpu" and verts_clip.dtype == torch.float32
+    if kernel == "numba":
+        if not raster_cpu.available() or not fits:
+            raise ConfigError(f"renderer.kernel='numba' needs numba and float32 CPU vertices (got "
+                              f"{verts_clip.dtype} on {verts_clip.device}); use kernel='auto'")
+        return "numba"
+    return "numba" if kernel == "auto" and fits and raster_cpu.available() else "torch"
 
 
 def _triangle_tables(verts_clip: torch.Tensor, triangles: torch.Tensor, height: int, width: int,
@@ -91,8 +111,12 @@ def _rasterize_chunk(zbuffer: torch.Tensor, kept: torch.Tensor, table: torch.Ten
 
 
 def rasterize(verts_clip: torch.Tensor, triangles: torch.Tensor, resolution: tuple[int, int],
-              cull_backfaces: bool = False, max_candidates: int = 1 << 22) -> RasterOutput:
-    """Triangle id and view depth per pixel centre (see :class:`TorchRenderer`)."""
+              cull_backfaces: bool = False, max_candidates: int = 1 << 22, kernel: str = "auto") -> RasterOutput:
+    """Triangle id and view depth per pixel centre (see :class:`TorchRenderer`).
+
+    ``kernel``: "auto" (the numba loops for float32 CPU vertices where numba is installed, else
+    the torch formulation), "torch" or "numba" — the same raster either way.
+    """
     height, width = (int(r) for r in resolution)
     if verts_clip.dim() != 3 or verts_clip.shape[-1] != 4:
         raise InvalidMeshError(f"verts_clip must be [V, N, 4]; got {tuple(verts_clip.shape)}")
@@ -102,24 +126,36 @@ def rasterize(verts_clip: torch.Tensor, triangles: torch.Tensor, resolution: tup
         verts_clip = verts_clip.detach()
         triangles = triangles.to(device=verts_clip.device, dtype=torch.int64)
         num_views = verts_clip.shape[0]
-        zbuffer = torch.full((num_views * height * width,), _EMPTY, dtype=torch.int64, device=verts_clip.device)
-        kept, table, box = _triangle_tables(verts_clip, triangles, height, width, cull_backfaces)
-        ends = torch.cumsum(box[:, 2] * box[:, 3], 0)
-        start = 0
-        while start < kept.numel():
-            # the next chunk ends where the running candidate count passes the budget
-            limit = (int(ends[start - 1]) if start else 0) + max_candidates
-            limit = torch.tensor(limit, device=ends.device)
-            stop = max(start + 1, int(torch.searchsorted(ends, limit, right=True)))
-            part = slice(start, stop)
-            _rasterize_chunk(zbuffer, kept[part], table[part], box[part], triangles.shape[0], height, width)
-            start = stop
+        if raster_kernel(verts_clip, kernel) == "numba":
+            zbuffer = raster_cpu.rasterize_views(verts_clip, triangles, height, width, cull_backfaces,
+                                                 torch.get_num_threads())
+        else:
+            zbuffer = _rasterize_torch(verts_clip, triangles, height, width, cull_backfaces, max_candidates)
         empty = zbuffer == _EMPTY
         triangle_id = torch.where(empty, -1, zbuffer & 0xFFFFFFFF)
         depth = (zbuffer >> 32).int().view(torch.float32)
         depth = torch.where(empty, torch.inf, depth)
     shape = (num_views, height, width)
     return RasterOutput(triangle_id=triangle_id.reshape(shape), depth=depth.reshape(shape))
+
+
+def _rasterize_torch(verts_clip: torch.Tensor, triangles: torch.Tensor, height: int, width: int,
+                     cull_backfaces: bool, max_candidates: int) -> torch.Tensor:
+    """[V·H·W] int64 z-buffer keys by the vectorised formulation (CPU or CUDA)."""
+    zbuffer = torch.full((verts_clip.shape[0] * height * width,), _EMPTY, dtype=torch.int64,
+                         device=verts_clip.device)
+    kept, table, box = _triangle_tables(verts_clip, triangles, height, width, cull_backfaces)
+    ends = torch.cumsum(box[:, 2] * box[:, 3], 0)
+    start = 0
+    while start < kept.numel():
+        # the next chunk ends where the running candidate count passes the budget
+        limit = (int(ends[start - 1]) if start else 0) + max_candidates
+        limit = torch.tensor(limit, device=ends.device)
+        stop = max(start + 1, int(torch.searchsorted(ends, limit, right=True)))
+        part = slice(start, stop)
+        _rasterize_chunk(zbuffer, kept[part], table[part], box[part], triangles.shape[0], height, width)
+        start = stop
+    return zbuffer
 
 
 class TorchRenderer:
@@ -131,12 +167,16 @@ class TorchRenderer:
 
     @dataclass
     class Config:
-        max_candidates: int = 1 << 22  # (triangle, pixel) candidates per chunk: bounds memory
+        max_candidates: int = 1 << 22  # (triangle, pixel) candidates per chunk of the torch kernel: bounds memory
+        kernel: str = "auto"  # auto: compiled numba loops for CPU tensors (bit-identical), torch ops elsewhere; torch; numba
 
     def __init__(self, config: "TorchRenderer.Config | None" = None):
         self.config = config or self.Config()
+        if self.config.kernel not in KERNELS:
+            raise ConfigError(f"renderer.kernel={self.config.kernel!r}: use auto, torch or numba")
 
     def rasterize(self, verts_clip: torch.Tensor, triangles: torch.Tensor, resolution: tuple[int, int],
                   cull_backfaces: bool = False) -> RasterOutput:
         """``verts_clip`` [V, N, 4], ``triangles`` [F, 3] int64, ``resolution`` (H, W) -> RasterOutput."""
-        return rasterize(verts_clip, triangles, resolution, cull_backfaces, self.config.max_candidates)
+        return rasterize(verts_clip, triangles, resolution, cull_backfaces, self.config.max_candidates,
+                         self.config.kernel)

@@ -17,5 +17,12 @@ class TestTorchRendererInSmallChunks(RendererTests):
     config_overrides = {"max_candidates": 512}
 
 
+class TestTorchRendererTorchKernel(RendererTests):
+    """The vectorised torch formulation on the CPU (CUDA's path; the CPU default is numba's loops)."""
+
+    plugin = get_plugin_class("renderer", "torch")
+    config_overrides = {"kernel": "torch"}
+
+
 class TestModernGLRenderer(RendererTests):
     plugin = get_plugin_class("renderer", "moderngl")

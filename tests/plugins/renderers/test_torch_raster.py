@@ -5,9 +5,13 @@ from __future__ import annotations
 import pytest
 import torch
 
+from morph.errors import ConfigError
 from morph.render.cameras import normalization, normalize_vertices, orbit_cameras, project_to_clip
 from morph.render.meshes import probe_mesh
-from morph_renderers.torch_raster import TorchRenderer, rasterize
+from morph_renderers import raster_cpu
+from morph_renderers.torch_raster import TorchRenderer, rasterize, raster_kernel
+
+needs_numba = pytest.mark.skipif(not raster_cpu.available(), reason="numba is not installed")
 
 
 def _clip():
@@ -17,10 +21,14 @@ def _clip():
     return project_to_clip(normalize_vertices(verts, center, scale), cameras.world_to_clip), topology.triangles
 
 
+def _same(a, b) -> bool:
+    return torch.equal(a.triangle_id, b.triangle_id) and torch.equal(a.depth, b.depth)
+
+
 def test_chunked_candidates_give_the_same_raster():
     clip, triangles = _clip()
-    whole = rasterize(clip, triangles, (96, 80), max_candidates=1 << 30)
-    chunked = rasterize(clip, triangles, (96, 80), max_candidates=100)
+    whole = rasterize(clip, triangles, (96, 80), max_candidates=1 << 30, kernel="torch")
+    chunked = rasterize(clip, triangles, (96, 80), max_candidates=100, kernel="torch")
     assert torch.equal(whole.triangle_id, chunked.triangle_id) and torch.equal(whole.depth, chunked.depth)
 
 
@@ -29,6 +37,53 @@ def test_ties_go_to_the_lowest_triangle_id():
     doubled = torch.cat([triangles, triangles])  # every triangle twice: same depth everywhere
     raster = TorchRenderer().rasterize(clip, doubled, (64, 64))
     assert (raster.triangle_id[raster.mask] < triangles.shape[0]).all()
+
+
+def _awkward_clip(seed: int) -> tuple[torch.Tensor, torch.Tensor]:
+    """Random triangles of all sizes, partly off screen, some behind the camera, some degenerate."""
+    generator = torch.Generator().manual_seed(seed)
+    clip = torch.rand(2, 300, 4, generator=generator) * 2.4 - 1.2
+    clip[..., 3] = torch.rand(2, 300, generator=generator) * 1.5 - 0.1  # some w <= 0
+    clip[:, :40, 3] = 1.0
+    clip[:, :40, :2] = torch.round(clip[:, :40, :2] * 16) / 16  # corners on pixel centres and edges
+    triangles = torch.randint(0, 300, (500, 3), generator=generator)
+    triangles[:20, 2] = triangles[:20, 1]  # zero-area triangles
+    triangles = torch.cat([triangles, triangles[:50]])  # exact ties: the lower id must win
+    return clip, triangles
+
+
+@needs_numba
+@pytest.mark.parametrize("cull", [False, True])
+@pytest.mark.parametrize("resolution", [(64, 64), (37, 53)])
+def test_the_numba_kernel_is_bit_identical_to_the_torch_one(cull, resolution):
+    for clip, triangles in (_clip(), _awkward_clip(0), _awkward_clip(1)):
+        compiled = rasterize(clip, triangles, resolution, cull, kernel="numba")
+        vectorised = rasterize(clip, triangles, resolution, cull, kernel="torch")
+        assert compiled.mask.any() and _same(compiled, vectorised)
+
+
+@needs_numba
+def test_the_numba_kernel_does_not_depend_on_the_thread_count():
+    clip, triangles = _awkward_clip(2)
+    threads = torch.get_num_threads()
+    try:
+        torch.set_num_threads(1)
+        one = rasterize(clip, triangles, (64, 64), kernel="numba")
+        torch.set_num_threads(2)
+        two = rasterize(clip, triangles, (64, 64), kernel="numba")
+    finally:
+        torch.set_num_threads(threads)
+    assert _same(one, two)
+
+
+def test_auto_picks_numba_for_cpu_float32_and_names_bad_choices():
+    clip, _ = _clip()
+    assert raster_kernel(clip) == ("numba" if raster_cpu.available() else "torch")
+    assert raster_kernel(clip.double()) == "torch"  # the compiled loops are float32 only
+    with pytest.raises(ConfigError, match="kernel='numba'"):
+        raster_kernel(clip.double(), "numba")
+    with pytest.raises(ConfigError, match="use auto, torch or numba"):
+        TorchRenderer(TorchRenderer.Config(kernel="fast"))
 
 
 @pytest.mark.gpu
