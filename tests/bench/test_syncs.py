@@ -8,7 +8,7 @@ import torch
 from morph.bench.syncs import (HOST_SIDE, RASTERIZER_SYNC_PLACES, RENDER_LAYER, RENDER_LAYER_SYNCS, SyncCount,
                                count_syncs, device_syncs)
 from morph.errors import InvalidMeshError
-from morph.render import cameras
+from morph.render import antialias_cpu, cameras
 from morph.run.step import optimisation_step
 from morph.testing.tiny_prior import TinyPrior
 
@@ -38,9 +38,10 @@ def _step_syncs(session, step: int):
     return outcome, syncs.outside(*HOST_SIDE, *RENDER_LAYER)
 
 
-def _torch_field(session) -> None:
-    # CUDA runs the field and the rasterizer as torch ops (or a fused GPU kernel): count that
-    # path, not numba's CPU kernels
+def _torch_field(session, monkeypatch) -> None:
+    # CUDA runs the field, the rasterizer and the silhouette search as torch ops (or a fused GPU
+    # kernel): count that path, not numba's CPU kernels
+    monkeypatch.setattr(antialias_cpu, "available", lambda: False)
     for module in (session.state.field, session.state.background):
         if module is not None and hasattr(module, "encoding"):
             module.encoding.backend = "torch"
@@ -48,9 +49,9 @@ def _torch_field(session) -> None:
         session.renderer.config.kernel = "torch"
 
 
-def test_a_step_synchronises_once(tiny_session):
+def test_a_step_synchronises_once(tiny_session, monkeypatch):
     session = tiny_session()
-    _torch_field(session)
+    _torch_field(session, monkeypatch)
     optimisation_step(session, 0)  # first-call set-up (lazy caches) is not the steady state
     outcome, own = _step_syncs(session, 3)
     assert [(e.name, e.where.split(":")[0]) for e in own] == [("tolist", "step.py")], own
@@ -60,7 +61,7 @@ def test_a_step_synchronises_once(tiny_session):
 
 def test_a_skipped_step_synchronises_once_and_changes_nothing(tiny_session, monkeypatch):
     session = tiny_session()
-    _torch_field(session)
+    _torch_field(session, monkeypatch)
     optimisation_step(session, 0)
     z, table = session.state.z.detach().clone(), session.state.field.encoding.table.detach().clone()
     moments = {k: v.clone() for k, v in session.state.optimizer.state[session.state.z].items()}
@@ -88,7 +89,7 @@ def test_the_render_layer_syncs_only_where_it_sizes_its_work(tiny_session, monke
     # an accelerator's path: normalization reads nothing from the vertices (CPU tensors it checks)
     monkeypatch.setattr(cameras, "CHECKED_ON_HOST", ())
     session = tiny_session()
-    _torch_field(session)
+    _torch_field(session, monkeypatch)
     optimisation_step(session, 0)
     with count_syncs() as syncs:
         optimisation_step(session, 3)

@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import pytest
 import torch
 
-from morph.render.antialias import half_edges, silhouette_antialias
+from morph.render import antialias_cpu
+from morph.render.antialias import half_edges, silhouette_antialias, silhouette_pairs
 from morph.render.cameras import normalization, normalize_vertices, orbit_cameras, project_to_clip
 from morph.render.meshes import icosphere
 
@@ -81,3 +83,30 @@ def test_depth_tolerance_keeps_occluded_edges_out(renderer):
                                       half_edges(faces, verts.shape[0]), alone, True)
     assert torch.equal(raster.mask, alone.mask)  # the back sphere is fully hidden
     assert torch.allclose(with_back, front_only)
+
+
+@pytest.mark.skipif(not antialias_cpu.available(), reason="numba is not installed")
+@pytest.mark.parametrize("cull", [True, False])
+def test_the_compiled_search_finds_the_torch_paths_pairs_and_gradients(renderer, monkeypatch, cull):
+    from morph.render.meshes import probe_mesh
+
+    verts, topology = probe_mesh(4, 3)
+    triangles = topology.triangles
+    if not cull:  # an open mesh: its boundary edges are silhouettes from both sides
+        triangles = triangles[40:]
+    verts = verts.clone().requires_grad_(True)
+    cameras = orbit_cameras([0.0, 75.0, 180.0], 15.0, 40.0, 1.6)
+    center, scale = normalization(verts.detach())
+    clip = project_to_clip(normalize_vertices(verts, center, scale), cameras.world_to_clip)
+    raster = renderer.rasterize(clip.detach(), triangles, (70, 90), cull_backfaces=cull)
+    edges = half_edges(triangles, clip.shape[1])
+    compiled = silhouette_pairs(clip, triangles, edges, raster, cull_backfaces=cull)
+    monkeypatch.setattr(antialias_cpu, "available", lambda: False)
+    vectorised = silhouette_pairs(clip, triangles, edges, raster, cull_backfaces=cull)
+    assert compiled.inside.numel() > 50
+    for name in ("inside", "outside", "amount"):
+        assert torch.equal(getattr(compiled, name), getattr(vectorised, name)), name
+    weights = torch.rand(compiled.amount.shape[0], generator=torch.Generator().manual_seed(0))
+    ours, = torch.autograd.grad((compiled.amount * weights).sum(), verts, retain_graph=True)
+    theirs, = torch.autograd.grad((vectorised.amount * weights).sum(), verts)
+    assert torch.allclose(ours, theirs, rtol=1e-5, atol=1e-6 * theirs.abs().max().item())

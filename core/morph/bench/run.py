@@ -91,7 +91,7 @@ def measure_session(session, steps: list[int], warmup: int = 1, deterministic: b
     from ..run.randomness import deterministic_algorithms, wants_determinism
     from ..run.step import optimisation_step
     from .stages import Stopwatch, timed_step
-    from .syncs import FIELD_CPU, HOST_SIDE, RENDER_LAYER, count_syncs, device_syncs
+    from .syncs import CPU_KERNELS, HOST_SIDE, RENDER_LAYER, count_syncs, device_syncs
 
     if deterministic is None:
         deterministic = wants_determinism("auto", session.device)
@@ -112,7 +112,7 @@ def measure_session(session, steps: list[int], warmup: int = 1, deterministic: b
         with count_syncs() as syncs:  # counting slows the step: not timed
             if plain:
                 optimisation_step(session, steps[0])
-    own = syncs.outside(*HOST_SIDE, *RENDER_LAYER, *FIELD_CPU)
+    own = syncs.outside(*HOST_SIDE, *RENDER_LAYER, *CPU_KERNELS)
     result = {"step_ms": round(statistics.median(plain_ms or timed_ms), 2),
               "timed_step_ms": round(statistics.median(timed_ms), 2),
               "stages_ms": {name: round(statistics.median(values), 2) for name, values in stages.items()},

@@ -24,7 +24,7 @@ import torch
 from torch.utils._python_dispatch import TorchDispatchMode
 
 __all__ = ["SyncEvent", "SyncCount", "count_syncs", "HOST_SIDE", "RENDER_LAYER", "RENDER_LAYER_SYNCS",
-           "RASTERIZER_SYNC_PLACES", "FIELD_CPU", "CPU_ONLY", "device_syncs"]
+           "RASTERIZER_SYNC_PLACES", "CPU_KERNELS", "CPU_ONLY", "device_syncs"]
 
 #: operators that read a tensor's value on the host or size their output by its data
 _DATA_DEPENDENT = {"_local_scalar_dense", "nonzero", "nonzero_static", "masked_select", "unique",
@@ -62,12 +62,12 @@ RENDER_LAYER_SYNCS = {"barycentrics nonzero": 1, "_silhouette_half_edges nonzero
 #: number depends on the mesh and the resolution (two ``int`` reads per extra chunk)
 RASTERIZER_SYNC_PLACES = frozenset({"_triangle_tables nonzero", "_rasterize_chunk repeat_interleave",
                                     "_rasterize_chunk nonzero", "_rasterize_torch __int__"})
-#: the numba kernels of the hash grid and of the torch rasterizer plugin: CPU tensors only (CUDA
-#: runs the torch or Triton path)
-FIELD_CPU = ("hashgrid_cpu.py", "raster_cpu.py")
+#: the numba kernels (hash grid, silhouette search, the torch rasterizer plugin's loops): CPU
+#: tensors only (CUDA runs the torch or Triton path)
+CPU_KERNELS = ("hashgrid_cpu.py", "antialias_cpu.py", "raster_cpu.py")
 #: code whose syncs only ever read CPU tensors: the views' draws, the numba field, and the vertex
 #: checks of ``normalization``, which run on CPU vertices only (``cameras.CHECKED_ON_HOST``)
-CPU_ONLY = (*HOST_SIDE, *FIELD_CPU, "check_normalizable")
+CPU_ONLY = (*HOST_SIDE, *CPU_KERNELS, "check_normalizable")
 
 
 @dataclass(frozen=True)

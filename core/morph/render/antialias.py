@@ -24,6 +24,10 @@ densely, so that one ``repeat_interleave`` both selects and enumerates, gave ide
 took this pass from 8 to 15 ms for the body at 256² on the CPU (one sync saved, worth far less on
 a GPU); and the blend (``render.views``) reads the fragment of each pair's inside pixel, which
 only a kept pair is sure to have, so the last compaction cannot become a mask either.
+
+On the CPU (float32 vertices, numba installed) the search runs as compiled loops
+(:mod:`.antialias_cpu`: the same pairs and the same ``amount``), and only the kept pairs'
+sub-pixel positions are computed in torch, for their gradient.
 """
 
 from __future__ import annotations
@@ -33,6 +37,7 @@ from dataclasses import dataclass
 import torch
 
 from ..types import RasterOutput
+from . import antialias_cpu
 
 __all__ = ["HalfEdges", "SilhouettePairs", "half_edges", "silhouette_pairs", "silhouette_antialias",
            "screen_coordinates"]
@@ -161,6 +166,8 @@ def silhouette_pairs(verts_clip: torch.Tensor, triangles: torch.Tensor, edges: H
     num_views, height, width = raster.triangle_id.shape
     num_vertices, num_faces = verts_clip.shape[1], triangles.shape[0]
     triangles = triangles.to(verts_clip.device)
+    if verts_clip.device.type == "cpu" and verts_clip.dtype == torch.float32 and antialias_cpu.available():
+        return _silhouette_pairs_cpu(verts_clip, triangles, edges, raster, cull_backfaces, depth_tolerance)
     detached = verts_clip.detach()
     screen = screen_coordinates(detached, height, width)
     found = _silhouette_half_edges(screen, detached[..., 3] > 0, triangles, edges, cull_backfaces)
@@ -199,6 +206,26 @@ def silhouette_pairs(verts_clip: torch.Tensor, triangles: torch.Tensor, edges: H
         & (depth_outside > edge_depth)
     keep = torch.nonzero(keep).squeeze(1)
     return SilhouettePairs(inside=inside[keep], outside=outside[keep], amount=s[keep] - 0.5)
+
+
+def _silhouette_pairs_cpu(verts_clip: torch.Tensor, triangles: torch.Tensor, edges: HalfEdges, raster: RasterOutput,
+                          cull_backfaces: bool, depth_tolerance: float) -> SilhouettePairs:
+    """``silhouette_pairs`` with the search in compiled loops (:mod:`.antialias_cpu`) and only the
+    kept pairs' sub-pixel positions, the differentiable part, in torch (the formulas above)."""
+    height, width = raster.triangle_id.shape[1:]
+    found = antialias_cpu.silhouette_pair_indices(verts_clip, triangles, edges.twin_face, raster.depth,
+                                                  cull_backfaces, depth_tolerance, torch.get_num_threads())
+    rows = torch.stack([found.start, found.end], dim=1).reshape(-1)
+    endpoints = screen_coordinates(verts_clip.reshape(-1, 4).index_select(0, rows).reshape(-1, 2, 4), height, width)
+    major = found.steep.long()[:, None]
+    a, b = endpoints[:, 0], endpoints[:, 1]
+    a_major, b_major = a.gather(1, major)[:, 0], b.gather(1, major)[:, 0]
+    a_minor, b_minor = a.gather(1, 1 - major)[:, 0], b.gather(1, 1 - major)[:, 0]
+    t = (found.line.to(verts_clip.dtype) - a_major) / (b_major - a_major)
+    crossing = a_minor + t * (b_minor - a_minor)
+    low_float = found.low.to(verts_clip.dtype)
+    s = torch.where(found.interior_positive, low_float + 1 - crossing, crossing - low_float)
+    return SilhouettePairs(inside=found.inside, outside=found.outside, amount=s - 0.5)
 
 
 def silhouette_antialias(image: torch.Tensor, verts_clip: torch.Tensor, triangles: torch.Tensor,
