@@ -104,11 +104,23 @@ def wants_determinism(setting: str, device: torch.device) -> bool:
 
 @contextlib.contextmanager
 def deterministic_algorithms(enabled: bool) -> Iterator[None]:
-    """Use torch's deterministic kernels inside the block (warning, not failing, where none exists)."""
-    before = torch.are_deterministic_algorithms_enabled(), torch.is_deterministic_algorithms_warn_only_enabled()
+    """Use torch's deterministic kernels inside the block (warning, not failing, where none exists).
+
+    Without torch's NaN-filling of new tensors, which the switch also turns on
+    (``torch.utils.deterministic.fill_uninitialized_memory``): it writes every freshly allocated
+    tensor once more (about 700 fills and 30 ms of a 256² CPU step, measured by ``morph bench
+    run``) to expose reads of uninitialised memory, a debugging aid that changes no result of
+    code that reads only what it wrote.
+    """
+    import torch.utils.deterministic as deterministic
+
+    before = (torch.are_deterministic_algorithms_enabled(), torch.is_deterministic_algorithms_warn_only_enabled(),
+              deterministic.fill_uninitialized_memory)
     if enabled:
         torch.use_deterministic_algorithms(True, warn_only=True)
+        deterministic.fill_uninitialized_memory = False
     try:
         yield
     finally:
         torch.use_deterministic_algorithms(before[0], warn_only=before[1])
+        deterministic.fill_uninitialized_memory = before[2]
