@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import pytest
 import torch
 
+from morph.render import fragments_cpu
 from morph.render.barycentrics import barycentrics, pixel_centers_ndc
 from morph.render.interpolate import interpolate, to_image
 from morph.testing.renderer import clip_from_ndc
@@ -47,3 +49,50 @@ def test_interpolate_and_to_image_lay_attributes_out_per_pixel(renderer):
     assert (image[0].reshape(3, -1)[:, ~covered] == 0.5).all()
     per_view = interpolate(corner_colors[None].expand(1, 3, 3), fragments)
     assert torch.allclose(per_view, values)
+
+
+def _probe_fragments(renderer, dtype=torch.float32, size=(40, 48)):
+    from morph.render.cameras import normalization, normalize_vertices, orbit_cameras, project_to_clip
+    from morph.render.meshes import probe_mesh
+
+    verts, topology = probe_mesh(3, 2)
+    center, scale = normalization(verts)
+    cameras = orbit_cameras([10.0, 200.0], 10.0, 40.0, 1.6)
+    clip = project_to_clip(normalize_vertices(verts, center, scale), cameras.world_to_clip).to(dtype)
+    raster = renderer.rasterize(clip.float(), topology.triangles, size, cull_backfaces=True)
+    return clip.requires_grad_(True), verts.to(dtype).requires_grad_(True), topology.triangles, raster
+
+
+@pytest.mark.skipif(not fragments_cpu.available(), reason="numba is not installed")
+def test_the_compiled_kernels_match_the_torch_formulas_and_their_gradients(renderer, monkeypatch):
+    clip, verts, triangles, raster = _probe_fragments(renderer)
+    attributes = torch.cat([verts, verts.detach() ** 2], dim=1).requires_grad_(True)  # [N, 6]
+    weights = torch.randn(4000, 6, generator=torch.Generator().manual_seed(1))
+
+    def run():
+        fragments = barycentrics(clip, triangles, raster)
+        values = interpolate(attributes, fragments)
+        loss = (values * weights[:values.shape[0]]).sum() + (fragments.bary ** 2).sum()
+        return (fragments.bary, values, *torch.autograd.grad(loss, (clip, attributes)))
+
+    compiled = run()
+    monkeypatch.setattr(fragments_cpu, "fits", lambda *tensors: False)
+    reference = run()
+    assert compiled[0].shape[0] > 300
+    for ours, theirs, name in zip(compiled, reference, ("bary", "values", "d clip", "d attributes")):
+        assert torch.allclose(ours, theirs, rtol=1e-4, atol=1e-5 * theirs.abs().max().item()), name
+
+
+@pytest.mark.skipif(not fragments_cpu.available(), reason="numba is not installed")
+def test_the_compiled_kernels_pass_gradcheck_in_float64(renderer):
+    clip, triangles = _slanted_triangle()
+    clip = torch.cat([clip, clip * 1.1]).requires_grad_(True)  # two views
+    raster = renderer.rasterize(clip.detach().float(), triangles, (12, 12))
+    per_view = torch.rand(2, 3, 4, dtype=torch.float64, generator=torch.Generator().manual_seed(0))
+
+    def pipeline(clip, per_view):
+        fragments = barycentrics(clip, triangles, raster)
+        assert fragments_cpu.fits(clip, per_view)  # the compiled path is the one checked
+        return interpolate(per_view, fragments)
+
+    assert torch.autograd.gradcheck(pipeline, (clip, per_view.requires_grad_(True)), eps=1e-6, atol=1e-6)

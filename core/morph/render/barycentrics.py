@@ -13,6 +13,9 @@ The covered pixels are compacted with one ``nonzero`` (a host sync on an acceler
 ``morph.bench.syncs.RENDER_LAYER_SYNCS``) on purpose: everything downstream (interpolation, the
 albedo field, shading) runs per fragment, and the body covers about 13 % of a 256² frame (a
 sampled view), so a dense, masked pass would do ~8× the field's work, the largest stage of a step.
+
+On the CPU the formula below runs as compiled loops with a hand-written backward
+(:mod:`.fragments_cpu`); this torch formulation is the reference and the CUDA path.
 """
 
 from __future__ import annotations
@@ -22,6 +25,7 @@ from dataclasses import dataclass
 import torch
 
 from ..types import RasterOutput
+from . import fragments_cpu
 
 __all__ = ["Fragments", "pixel_centers_ndc", "barycentrics"]
 
@@ -79,9 +83,13 @@ def barycentrics(verts_clip: torch.Tensor, triangles: torch.Tensor, raster: Rast
     triangle = triangle_id[pixel]
     view = pixel // (height * width)
     corners = triangles.to(verts_clip.device).index_select(0, triangle)
-    rows = (view[:, None] * num_vertices + corners).reshape(-1)
-    clip = verts_clip.reshape(-1, 4).index_select(0, rows).reshape(-1, 3, 4)
+    rows = view[:, None] * num_vertices + corners
     x_ndc, y_ndc = pixel_centers_ndc(pixel, height, width, verts_clip.dtype)
+    if fragments_cpu.fits(verts_clip):  # the same formula as compiled loops (CPU), with its gradient
+        bary = fragments_cpu.barycentrics_cpu(verts_clip.reshape(-1, 4), rows, x_ndc, y_ndc)
+        return Fragments(pixel=pixel, view=view, triangle=triangle, corners=corners, bary=bary,
+                         num_views=num_views, height=height, width=width)
+    clip = verts_clip.reshape(-1, 4).index_select(0, rows.reshape(-1)).reshape(-1, 3, 4)
     w = clip[..., 3]
     u = clip[..., 0] - x_ndc[:, None] * w
     v = clip[..., 1] - y_ndc[:, None] * w

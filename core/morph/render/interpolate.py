@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import torch
 
+from . import fragments_cpu
 from .barycentrics import Fragments
 
 __all__ = ["interpolate", "interpolate_corners", "to_image"]
@@ -29,11 +30,12 @@ def interpolate(attributes: torch.Tensor, fragments: Fragments) -> torch.Tensor:
         [P, C], differentiable w.r.t. ``attributes`` and the barycentrics.
     """
     channels = attributes.shape[-1]
-    if attributes.dim() == 3:
-        rows = fragments.view[:, None] * attributes.shape[1] + fragments.corners
-        corner_values = attributes.reshape(-1, channels).index_select(0, rows.reshape(-1))
-    else:
-        corner_values = attributes.index_select(0, fragments.corners.reshape(-1))
+    rows = fragments.view[:, None] * attributes.shape[1] + fragments.corners if attributes.dim() == 3 \
+        else fragments.corners
+    flat = attributes.reshape(-1, channels)
+    if fragments_cpu.fits(flat, fragments.bary):  # compiled loops with their gradient (CPU)
+        return fragments_cpu.interpolate_cpu(flat, rows, fragments.bary)
+    corner_values = flat.index_select(0, rows.reshape(-1))
     return interpolate_corners(corner_values.reshape(-1, 3, channels), fragments.bary)
 
 
