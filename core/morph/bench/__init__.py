@@ -96,10 +96,13 @@ def environment(device: str) -> dict:
 
     import torch
 
+    from .. import allocator
+
     info = {"platform": platform.platform(), "processor": platform.processor() or platform.machine(),
             "python": platform.python_version(), "torch": torch.__version__, "cuda": torch.version.cuda,
             "torch_threads": torch.get_num_threads(), "cpu_count": os.cpu_count(),
-            "load_average_1min": round(os.getloadavg()[0], 2), "device": device}
+            "load_average_1min": round(os.getloadavg()[0], 2), "device": device,
+            "keeps_freed_memory": allocator.keep_freed_memory()}
     if torch.cuda.is_available():
         info["gpu"] = torch.cuda.get_device_name()
         info["gpu_memory_GiB"] = round(torch.cuda.get_device_properties(0).total_memory / 2**30, 1)
@@ -133,6 +136,9 @@ def run_suites(names: list[str] | None, device: str = "cpu", options: dict | Non
                           f"(torch {torch.__version__}, built for CUDA {torch.version.cuda or 'none'}); "
                           "install a CUDA build of torch or use --device cpu")
     chosen = list(names) if names else [name for name, suite in suites.items() if device in suite.devices]
+    from ..allocator import keep_freed_memory
+
+    keep_freed_memory()  # as a run does (morph.allocator): every suite measures the same allocator
     document: dict = {"environment": environment(device), "options": dict(options or {}),
                       "skipped_suites": {name: "not asked for" if names else f"measures {', '.join(suite.devices)} only"
                                          for name, suite in suites.items() if name not in chosen}}

@@ -15,6 +15,7 @@ from typing import Any, Callable
 import torch
 from omegaconf import DictConfig
 
+from ..allocator import keep_freed_memory
 from ..config import create_plugin, section_config
 from ..devices import resolve_device
 from ..errors import ConfigError
@@ -108,6 +109,7 @@ def build_session(config: DictConfig, plugin_factory: PluginFactory | None = Non
     a batch worker passes a cache so that weights load once for all the rows it runs.
     """
     plugin_factory = plugin_factory or create_plugin
+    keep_freed_memory()  # a step's tensors are not faulted in again every step (morph.allocator)
     run = section_config(config, "run")
     device = resolve_device(run.device)
     seed = run.seed
