@@ -5,6 +5,8 @@ from __future__ import annotations
 import pytest
 import torch
 
+from morph.render import upsample_cpu
+
 from morph.errors import InvalidMeshError, TopologyMismatchError
 from morph.render import FieldConfig
 from morph.render.bake import bake_textures
@@ -128,3 +130,17 @@ def test_background_field_on_the_coarse_grid_matches_the_exact_one(renderer, sma
             frame.BACKGROUND_GRID = grid
     assert (coarse - exact).abs().max() < 1 / 255
     assert exact.std() > 0.01  # the comparison is not between two flat images
+
+
+@pytest.mark.skipif(not upsample_cpu.available(), reason="numba is not installed")
+@pytest.mark.parametrize("size", [(256, 256), (192, 128), (64, 64)])
+def test_the_compiled_upsampling_is_torchs_bilinear_with_its_gradient(size):
+    grid = torch.rand(2, 32, 32, 3, generator=torch.Generator().manual_seed(0)).requires_grad_(True)
+    weights = torch.rand(2, *size, 3, generator=torch.Generator().manual_seed(1))
+    ours = upsample_cpu.upsample_bilinear(grid, *size, threads=2)
+    theirs = torch.nn.functional.interpolate(grid.permute(0, 3, 1, 2), size=size, mode="bilinear",
+                                             align_corners=False).permute(0, 2, 3, 1)
+    assert ours.shape == (2, *size, 3) and torch.allclose(ours, theirs, atol=1e-6)
+    grad_ours, = torch.autograd.grad((ours * weights).sum(), grid)
+    grad_theirs, = torch.autograd.grad((theirs * weights).sum(), grid)
+    assert torch.allclose(grad_ours, grad_theirs, rtol=1e-5, atol=1e-5)

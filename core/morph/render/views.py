@@ -29,10 +29,11 @@ from ..errors import InvalidMeshError, TopologyMismatchError
 from ..protocols import Renderer
 from ..types import Cameras, MeshTopology, RasterOutput
 from .antialias import HalfEdges, SilhouettePairs, half_edges, silhouette_pairs
-from .barycentrics import Fragments, barycentrics, pixel_centers_ndc
+from .barycentrics import Fragments, barycentrics
 from .cameras import ndc_focal, normalization, normalize_vertices, project_to_clip
 from .interpolate import interpolate, interpolate_corners
 from .shading import PointLights, camera_lights, lambertian, vertex_normals
+from . import upsample_cpu
 from .texture import TextureAlbedo
 
 __all__ = ["render_views", "RenderedViews", "TextureAlbedo"]
@@ -93,15 +94,20 @@ def _check_inputs(verts_world: torch.Tensor, topology: MeshTopology, cameras: Ca
     return verts_world
 
 
-def _view_directions(pixel: torch.Tensor, cameras: Cameras, height: int, width: int,
-                     dtype: torch.dtype) -> torch.Tensor:
-    """[Q, 3] world directions of the camera rays through flat pixel indices."""
-    x_ndc, y_ndc = pixel_centers_ndc(pixel, height, width, dtype)
-    view = pixel // (height * width)
-    focal = ndc_focal(cameras.fov_y_deg.to(dtype))[view]
-    rays = torch.stack([x_ndc * (width / height) / focal, y_ndc / focal, -torch.ones_like(x_ndc)], dim=-1)
-    rotation = cameras.camera_to_world[:, :3, :3].to(dtype).index_select(0, view)
-    return torch.nn.functional.normalize((rotation * rays[:, None, :]).sum(-1), dim=-1)
+def _grid_directions(cameras: Cameras, height: int, width: int, dtype: torch.dtype) -> torch.Tensor:
+    """[V, H, W, 3] unit world directions of the camera rays through every pixel centre (row 0 = top)."""
+    device = cameras.world_to_clip.device
+    x_ndc = (2 * torch.arange(width, device=device) + 1).to(dtype) / width - 1
+    y_ndc = 1 - (2 * torch.arange(height, device=device) + 1).to(dtype) / height
+    focal = ndc_focal(cameras.fov_y_deg.to(device=device, dtype=dtype))[:, None, None]  # [V, 1, 1]
+    views = focal.shape[0]
+    shape = (views, height, width)
+    rays = torch.stack([((x_ndc * (width / height))[None, None, :] / focal).expand(shape),
+                        (y_ndc[None, :, None] / focal).expand(shape),
+                        -torch.ones(shape, dtype=dtype, device=device)], dim=-1).reshape(views, -1, 3)
+    rotation = cameras.camera_to_world[:, :3, :3].to(dtype)
+    return torch.nn.functional.normalize(torch.bmm(rays, rotation.transpose(1, 2)), dim=-1).reshape(
+        views, height, width, 3)
 
 
 #: side of the grid on which a background callable is evaluated before bilinear upsampling
@@ -116,17 +122,21 @@ def _background_image(background: Callable[[torch.Tensor], torch.Tensor], camera
     encoding), so above ``BACKGROUND_GRID`` pixels it is evaluated on a grid an integer stride
     coarser, with the same cameras, and upsampled bilinearly (pixel centres aligned): at 256² that is 1/16 of the
     MLP work for a difference far below one 8-bit level (``tests/render/test_views.py``).
+    On the CPU the upsampling runs as compiled loops on the channels-last grid (:mod:`.upsample_cpu`).
     """
-    views, device = cameras.num_views, cameras.world_to_clip.device
+    views = cameras.num_views
     stride = max(1, min(height, width) // BACKGROUND_GRID)
     if height % stride or width % stride:
         stride = 1  # keep the exact aspect ratio: only whole strides are coarsened
     coarse_h, coarse_w = height // stride, width // stride
-    pixel = torch.arange(views * coarse_h * coarse_w, device=device)
-    colors = background(_view_directions(pixel, cameras, coarse_h, coarse_w, dtype)).to(dtype)
+    directions = _grid_directions(cameras, coarse_h, coarse_w, dtype)
+    colors = background(directions.reshape(-1, 3)).to(dtype)
     if (coarse_h, coarse_w) != (height, width):
-        grid = colors.reshape(views, coarse_h, coarse_w, 3).permute(0, 3, 1, 2)
-        grid = torch.nn.functional.interpolate(grid, size=(height, width), mode="bilinear", align_corners=False)
+        grid = colors.reshape(views, coarse_h, coarse_w, 3)
+        if grid.device.type == "cpu" and grid.dtype == torch.float32 and upsample_cpu.available():
+            return upsample_cpu.upsample_bilinear(grid, height, width, torch.get_num_threads()).reshape(-1, 3)
+        grid = torch.nn.functional.interpolate(grid.permute(0, 3, 1, 2), size=(height, width), mode="bilinear",
+                                               align_corners=False)
         colors = grid.permute(0, 2, 3, 1).reshape(-1, 3)
     return colors
 
