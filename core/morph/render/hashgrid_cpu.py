@@ -254,20 +254,35 @@ def _level_order(levels: int, num_dense: int) -> list[int]:
 
 
 def _forward(points_np, table_np, scales_np, resolutions_np, offsets_np, num_dense, table_size, want_jacobian):
-    """Features [P, L · F] and, when wanted, the Jacobian [L, P, F, 3] (else None)."""
+    """Features [P, L · F] and, when wanted, the Jacobian [L, P, F, 3] (else None).
+
+    Split by points, not by levels: every thread walks the levels in the same order over its
+    own points, so the threads read the same level's slice of the table at about the same
+    time and share it in cache (level-parallel, two threads needed two slices at once). Each
+    point's outputs are its own, so the split changes no value.
+    """
     levels, features = scales_np.shape[0], table_np.shape[1]
-    out = np.empty((points_np.shape[0], levels * features), dtype=np.float32)
+    count = points_np.shape[0]
+    out = np.empty((count, levels * features), dtype=np.float32)
+    jacobian = None
     if want_jacobian:  # [L, P, F, 3], 12 MB at 256²: reused like the table gradient (no page faults)
-        shape = (levels, points_np.shape[0], features, 3)
+        shape = (levels, count, features, 3)
         jacobian = _free_buffer(("jacobian",), int(np.prod(shape)), zeroed=False)[0].reshape(shape)
-        _run_parallel(lambda level: _forward_jacobian_level(points_np, table_np, scales_np, resolutions_np,
-                                                            offsets_np, num_dense, table_size, out, jacobian, level),
-                      _level_order(levels, num_dense))
-        return out, jacobian
-    _run_parallel(lambda level: _forward_level(points_np, table_np, scales_np, resolutions_np, offsets_np,
-                                               num_dense, table_size, out, level),
-                  _level_order(levels, num_dense))
-    return out, None
+    chunks = max(1, min(get_num_threads(), count // 1024))
+    bounds = [count * k // chunks for k in range(chunks + 1)]
+
+    def chunk_forward(k: int) -> None:
+        part = slice(bounds[k], bounds[k + 1])
+        for level in range(levels):
+            if want_jacobian:
+                _forward_jacobian_level(points_np[part], table_np, scales_np, resolutions_np, offsets_np, num_dense,
+                                        table_size, out[part], jacobian[:, part], level)
+            else:
+                _forward_level(points_np[part], table_np, scales_np, resolutions_np, offsets_np, num_dense,
+                               table_size, out[part], level)
+
+    _run_parallel(chunk_forward, list(range(chunks)))
+    return out, jacobian
 
 
 _grad_buffers: dict[tuple, np.ndarray] = {}  # _free_buffer's cache: key -> flat float32 buffer
