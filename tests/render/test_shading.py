@@ -6,7 +6,7 @@ import pytest
 import torch
 
 from morph.errors import ConfigError
-from morph.render import ShadingConfig
+from morph.render import ShadingConfig, shading_cpu
 from morph.render.cameras import orbit_cameras
 from morph.render.meshes import icosphere
 from morph.render.shading import camera_lights, lambertian, sample_view_conditions, vertex_normals
@@ -122,3 +122,52 @@ def test_draws_do_not_depend_on_the_coins():
 def test_camera_lights_sit_at_the_cameras():
     cameras = orbit_cameras([0.0, 90.0], 0.0, 40.0, 2.0)
     assert torch.equal(camera_lights(cameras).position, cameras.eye_world)
+
+
+def _torch_path(monkeypatch):
+    monkeypatch.setattr(shading_cpu, "fits", lambda *tensors: False)
+
+
+@pytest.mark.skipif(shading_cpu.numba is None, reason="numba is not installed")
+def test_compiled_normals_and_shading_match_the_torch_formulas_with_gradients(monkeypatch):
+    from morph.render.meshes import probe_mesh
+
+    verts, topology = probe_mesh(3, 2)
+    verts = verts.requires_grad_(True)
+    generator = torch.Generator().manual_seed(0)
+    picked = torch.randint(0, verts.shape[0], (500,), generator=generator)
+    light = torch.randn(500, 3, generator=generator) * 2
+    eye = torch.randn(500, 3, generator=generator) * 2
+    weights = torch.randn(verts.shape[0], 3, generator=generator)
+
+    def run():
+        normals = vertex_normals(verts, topology.triangles)
+        per_view = vertex_normals(torch.stack([verts, verts * 1.5]), topology.triangles)
+        points = verts[picked] * 1.1
+        shade = lambertian(normals[picked] * 3.0, points, light, eye, 0.25, 0.75)
+        loss = (normals * weights).sum() + (per_view[1] * weights).sum() + (shade ** 2).sum()
+        return normals, per_view, shade, torch.autograd.grad(loss, verts)[0]
+
+    compiled = run()
+    _torch_path(monkeypatch)
+    reference = run()
+    assert (compiled[2] > 0.25).any() and (compiled[2] == 0.25).any()  # lit and unlit fragments
+    for ours, theirs, name in zip(compiled, reference, ("normals", "per-view normals", "shading", "d verts")):
+        assert torch.allclose(ours, theirs, rtol=1e-4, atol=1e-5 * theirs.abs().max().item()), name
+
+
+@pytest.mark.skipif(shading_cpu.numba is None, reason="numba is not installed")
+def test_compiled_normals_and_shading_pass_gradcheck_in_float64():
+    from morph.render.meshes import icosphere
+
+    verts, faces = icosphere(1)
+    verts = (verts.double() * torch.tensor([1.0, 0.7, 1.3], dtype=torch.float64)).requires_grad_(True)
+    assert torch.autograd.gradcheck(lambda v: vertex_normals(v, faces), (verts,), eps=1e-6, atol=1e-6)
+    generator = torch.Generator().manual_seed(1)
+    normals = torch.randn(40, 3, dtype=torch.float64, generator=generator).requires_grad_(True)
+    points = torch.randn(40, 3, dtype=torch.float64, generator=generator).requires_grad_(True)
+    light = torch.randn(40, 3, dtype=torch.float64, generator=generator) * 3
+    eye = torch.randn(40, 3, dtype=torch.float64, generator=generator) * 3
+    assert shading_cpu.fits(normals, points, light, eye)
+    assert torch.autograd.gradcheck(lambda n, p: lambertian(n, p, light, eye, 0.3, 0.7), (normals, points),
+                                    eps=1e-6, atol=1e-6)

@@ -16,6 +16,7 @@ import torch
 
 from ..errors import ConfigError
 from ..types import Cameras
+from . import shading_cpu
 from .config import ShadingConfig
 
 __all__ = ["PointLights", "ViewConditions", "camera_lights", "sample_view_conditions",
@@ -90,7 +91,13 @@ def sample_view_conditions(config: ShadingConfig, cameras: Cameras, generator: t
 
 
 def vertex_normals(verts: torch.Tensor, triangles: torch.Tensor) -> torch.Tensor:
-    """Area-weighted unit vertex normals of [N, 3] or [V, N, 3] vertices (counter-clockwise = outside)."""
+    """Area-weighted unit vertex normals of [N, 3] or [V, N, 3] vertices (counter-clockwise = outside).
+
+    On the CPU these formulas run as compiled loops with their gradient (:mod:`.shading_cpu`).
+    """
+    if shading_cpu.fits(verts):
+        batched = shading_cpu.vertex_normals_cpu(verts if verts.dim() == 3 else verts[None], triangles)
+        return batched if verts.dim() == 3 else batched[0]
     # [..., F, 3, 3]; index_select, whose backward is an index_add (advanced indexing's is an
     # accumulating index_put): same values, 25 % less time forward + backward on the CPU
     corners = verts.index_select(-2, triangles.reshape(-1)).unflatten(-2, (triangles.shape[0], 3))
@@ -110,7 +117,12 @@ def lambertian(normals: torch.Tensor, points: torch.Tensor, light_position: torc
     Args:
         normals: [P, 3] interpolated normals (need not be unit); points: [P, 3];
         light_position, eye: [P, 3] (per fragment, usually gathered by view). All in one frame.
+
+    On the CPU (constant light and eye) these formulas run as compiled loops (:mod:`.shading_cpu`).
     """
+    if shading_cpu.fits(normals, points, light_position, eye) and not (light_position.requires_grad
+                                                                       or eye.requires_grad):
+        return shading_cpu.lambertian_cpu(normals, points, light_position, eye, ambient, diffuse)
     normals = torch.nn.functional.normalize(normals, dim=-1, eps=1e-20)
     facing = ((eye - points) * normals).sum(-1, keepdim=True)
     normals = torch.where(facing < 0, -normals, normals)
