@@ -226,6 +226,7 @@ def render_views(verts_world: torch.Tensor, topology: MeshTopology, cameras: Cam
     verts_clip = project_to_clip(verts_frame, cameras.world_to_clip)
     if height != width:  # the cameras' projection is square; widen x so that pixels stay square
         verts_clip = verts_clip * torch.tensor([height / width, 1.0, 1.0, 1.0], dtype=dtype, device=device)
+    verts_clip = verts_clip.contiguous()  # once here: the rasterizer and the screen-space passes read it flat
     triangles = topology.triangles.to(device)
     raster = renderer.rasterize(verts_clip.detach(), triangles, (height, width), cull_backfaces=cull_backfaces)
     raster = RasterOutput(triangle_id=raster.triangle_id.to(device), depth=raster.depth.to(device))
