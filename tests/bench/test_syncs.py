@@ -8,7 +8,7 @@ import torch
 from morph.bench.syncs import (HOST_SIDE, RASTERIZER_SYNC_PLACES, RENDER_LAYER, RENDER_LAYER_SYNCS, SyncCount,
                                count_syncs, device_syncs)
 from morph.errors import InvalidMeshError
-from morph.render import antialias_cpu, cameras, fragments_cpu, shading_cpu, upsample_cpu
+from morph.render import antialias_cpu, cameras, compose_cpu, fragments_cpu, shading_cpu, upsample_cpu
 from morph.run.step import optimisation_step
 from morph.testing.tiny_prior import TinyPrior
 
@@ -45,6 +45,7 @@ def _torch_field(session, monkeypatch) -> None:
     monkeypatch.setattr(fragments_cpu, "fits", lambda *tensors: False)
     monkeypatch.setattr(shading_cpu, "fits", lambda *tensors: False)
     monkeypatch.setattr(upsample_cpu, "available", lambda: False)
+    monkeypatch.setattr(compose_cpu, "fits", lambda *tensors: False)
     for module in (session.state.field, session.state.background):
         if module is not None and hasattr(module, "encoding"):
             module.encoding.backend = "torch"

@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 import torch
 
-from morph.render import upsample_cpu
+from morph.render import compose_cpu, upsample_cpu
 
 from morph.errors import InvalidMeshError, TopologyMismatchError
 from morph.render import FieldConfig
@@ -144,3 +144,31 @@ def test_the_compiled_upsampling_is_torchs_bilinear_with_its_gradient(size):
     grad_ours, = torch.autograd.grad((ours * weights).sum(), grid)
     grad_theirs, = torch.autograd.grad((theirs * weights).sum(), grid)
     assert torch.allclose(grad_ours, grad_theirs, rtol=1e-5, atol=1e-5)
+
+
+@pytest.mark.skipif(compose_cpu.numba is None, reason="numba is not installed")
+@pytest.mark.parametrize("backdrop", ["field", "colour", "white"])
+def test_the_compiled_compositing_matches_the_torch_one_with_gradients(renderer, small_mesh, monkeypatch, backdrop):
+    verts, topology = small_mesh
+    verts = verts.clone().requires_grad_(True)
+    torch.manual_seed(4)
+    albedo = AlbedoField(FieldConfig(log2_table_size=12))
+    field = BackgroundField(FieldConfig())
+    colour = torch.tensor([0.2, 0.5, 0.9], requires_grad=True)
+    background = {"field": field, "colour": colour, "white": None}[backdrop]
+    weights = torch.rand(4, 4, 48, 48, generator=torch.Generator().manual_seed(0))
+    parameters = [verts, *albedo.mlp.parameters(), *(field.mlp.parameters() if backdrop == "field" else [])]
+    parameters += [colour] if backdrop == "colour" else []
+
+    def run():
+        views = render_views(verts, topology, FOUR, renderer, (48, 48), albedo=albedo, background=background)
+        loss = (views.rgb * weights[:, :3]).sum() + (views.alpha * weights[:, 3:]).sum()
+        return (views.rgb, views.alpha, *torch.autograd.grad(loss, parameters))
+
+    compiled = run()
+    monkeypatch.setattr(compose_cpu, "fits", lambda *tensors: False)
+    reference = run()
+    assert ((compiled[1] > 0) & (compiled[1] < 1)).any()  # silhouette pairs were blended
+    for k, (ours, theirs) in enumerate(zip(compiled, reference)):
+        assert ours.shape == theirs.shape and ours.is_contiguous()
+        assert torch.allclose(ours, theirs, rtol=1e-4, atol=1e-5 * theirs.abs().max().item() + 1e-7), k

@@ -33,7 +33,7 @@ from .barycentrics import Fragments, barycentrics
 from .cameras import ndc_focal, normalization, normalize_vertices, project_to_clip
 from .interpolate import interpolate, interpolate_corners
 from .shading import PointLights, camera_lights, lambertian, vertex_normals
-from . import upsample_cpu
+from . import compose_cpu, upsample_cpu
 from .texture import TextureAlbedo
 
 __all__ = ["render_views", "RenderedViews", "TextureAlbedo"]
@@ -186,6 +186,27 @@ def _compose(color: torch.Tensor, background: Background, fragments: Fragments, 
     return image
 
 
+def _composite(color: torch.Tensor, background: Background, fragments: Fragments, cameras: Cameras,
+               pairs: SilhouettePairs | None) -> tuple[torch.Tensor, torch.Tensor]:
+    """(rgb [V, 3, H, W], alpha [V, 1, H, W]): :func:`_compose`, or its compiled loops on the CPU."""
+    views, height, width = fragments.num_views, fragments.height, fragments.width
+    if compose_cpu.fits(color):
+        if callable(background) and not isinstance(background, torch.Tensor):
+            backdrop = _background_image(background, cameras, height, width, color.dtype)
+        else:
+            backdrop = torch.as_tensor(1.0 if background is None else background, dtype=color.dtype).expand(3)
+        if pairs is None:
+            empty = torch.zeros(0, dtype=torch.int64)
+            inside = outside = target = empty
+            amount = torch.zeros(0, dtype=color.dtype)
+        else:
+            inside, outside, target, amount = pairs.inside, pairs.outside, pairs.target, pairs.amount.to(color.dtype)
+        return compose_cpu.compose(color, backdrop.to(color.dtype), fragments.pixel, inside, outside, target, amount,
+                                   views, height, width)
+    image = _compose(color, background, fragments, cameras, pairs).reshape(-1, height, width, 4)
+    return image[..., :3].permute(0, 3, 1, 2).contiguous(), image[..., 3:].permute(0, 3, 1, 2).contiguous()
+
+
 def render_views(verts_world: torch.Tensor, topology: MeshTopology, cameras: Cameras, renderer: Renderer,
                  resolution: tuple[int, int], albedo: Albedo = None, background: Background = None,
                  light: PointLights | None = None, textureless: bool | None = None, *,
@@ -247,8 +268,7 @@ def render_views(verts_world: torch.Tensor, topology: MeshTopology, cameras: Cam
     if antialias:
         pairs = silhouette_pairs(verts_clip, triangles, _half_edges(topology, device), raster,
                                  cull_backfaces=cull_backfaces)
-    image = _compose(color, background, fragments, cameras, pairs).reshape(-1, height, width, 4)
-    rgb, alpha = image[..., :3].permute(0, 3, 1, 2).contiguous(), image[..., 3:].permute(0, 3, 1, 2).contiguous()
+    rgb, alpha = _composite(color, background, fragments, cameras, pairs)
     return RenderedViews(rgb=rgb, alpha=alpha, mask=raster.mask[:, None],
                          depth=raster.depth[:, None], raster=raster, fragments=fragments,
                          textureless=textureless, object_center=center.detach(),
