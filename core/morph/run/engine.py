@@ -237,6 +237,18 @@ def _announce_prompts(session: RunSession) -> None:
         console.print(f"  {direction} views: {text}", markup=False, soft_wrap=True)
 
 
+def _announce_compilation(session: RunSession) -> None:
+    """On the CPU, say that the first step compiles the numba kernels (first run after an install only)."""
+    if session.device.type != "cpu":
+        return
+    from ..render.kernels import uncached_kernels
+
+    missing = uncached_kernels()
+    if missing:
+        _console().print(f"compiling {len(missing)} CPU kernels with numba before the first step (first run after "
+                         f"an install only, about {len(missing)} s; cached for later runs)", markup=False)
+
+
 def run(config: DictConfig, resume: bool = False, overwrite: bool = False, progress: bool = True,
         plugin_factory: PluginFactory | None = None, observers: Sequence[StepObserver] = (),
         resume_hint: str | None = None) -> Path:
@@ -260,6 +272,7 @@ def run(config: DictConfig, resume: bool = False, overwrite: bool = False, progr
     session = build_session(config, plugin_factory)
     if progress:
         _announce_prompts(session)
+        _announce_compilation(session)
     if clear:
         remove_owned_folder(folder, RUN_FOLDER)
     mark_folder(folder, RUN_FOLDER)  # first, so that a half-written run can be replaced with --overwrite

@@ -1,0 +1,40 @@
+"""The CPU kernels' first compile: which numba kernels have no compiled code cached on disk yet.
+
+numba compiles a kernel on its first call and caches the machine code next to its module
+(``__pycache__``, or numba's user cache where that is read-only), so only the first run after an
+install or an upgrade pays for it: about a second per kernel, some 25 s for a first CPU step.
+The engine says so before that step (:func:`uncached_kernels`) rather than leaving a silent stall.
+"""
+
+from __future__ import annotations
+
+import importlib
+import os
+
+__all__ = ["KERNEL_MODULES", "uncached_kernels"]
+
+#: the core's modules of numba kernels (a renderer plugin's own kernels are its business)
+KERNEL_MODULES = ("morph.render.hashgrid_cpu", "morph.render.antialias_cpu", "morph.render.fragments_cpu",
+                  "morph.render.shading_cpu", "morph.render.upsample_cpu", "morph.render.compose_cpu")
+
+
+def uncached_kernels(modules: tuple[str, ...] = KERNEL_MODULES) -> list[str] | None:
+    """``module.function`` of each kernel with no cache index on disk; None when numba is missing or
+    its cache layout is not the one known here (then nothing can be said)."""
+    try:
+        from numba.core.registry import CPUDispatcher
+    except ImportError:
+        return None
+    missing: list[str] = []
+    for name in modules:
+        module = importlib.import_module(name)
+        for attribute, value in vars(module).items():
+            if not isinstance(value, CPUDispatcher) or value.targetoptions.get("inline") == "always":
+                continue  # inlined helpers are compiled into their callers, never on their own
+            try:
+                index = value._cache._cache_file._index_path  # numba's FunctionCache (private layout)
+            except AttributeError:
+                return None
+            if not os.path.exists(index):
+                missing.append(f"{name.rsplit('.', 1)[-1]}.{attribute}")
+    return missing
