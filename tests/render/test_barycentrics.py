@@ -75,9 +75,11 @@ def test_the_compiled_kernels_match_the_torch_formulas_and_their_gradients(rende
         loss = (values * weights[:values.shape[0]]).sum() + (fragments.bary ** 2).sum()
         return (fragments.bary, values, *torch.autograd.grad(loss, (clip, attributes)))
 
-    compiled = run()
+    compiled, compiled_fragments = run(), barycentrics(clip, triangles, raster)
     monkeypatch.setattr(fragments_cpu, "fits", lambda *tensors: False)
-    reference = run()
+    reference, reference_fragments = run(), barycentrics(clip, triangles, raster)
+    for name in ("pixel", "view", "triangle", "corners"):  # the same covered pixels, in the same order
+        assert torch.equal(getattr(compiled_fragments, name), getattr(reference_fragments, name)), name
     assert compiled[0].shape[0] > 300
     for ours, theirs, name in zip(compiled, reference, ("bary", "values", "d clip", "d attributes")):
         assert torch.allclose(ours, theirs, rtol=1e-4, atol=1e-5 * theirs.abs().max().item()), name

@@ -78,18 +78,20 @@ def barycentrics(verts_clip: torch.Tensor, triangles: torch.Tensor, raster: Rast
     """
     num_views, height, width = raster.triangle_id.shape
     num_vertices = verts_clip.shape[1]
+    if fragments_cpu.fits(verts_clip) and raster.triangle_id.device.type == "cpu":  # compiled loops (CPU)
+        pixel, view, triangle, corners, rows, x_ndc, y_ndc = fragments_cpu.covered_pixels(
+            raster.triangle_id, triangles, num_vertices, verts_clip.dtype)
+        bary = fragments_cpu.barycentrics_cpu(verts_clip.reshape(-1, 4), rows, x_ndc, y_ndc)
+        return Fragments(pixel=pixel, view=view, triangle=triangle, corners=corners, bary=bary,
+                         num_views=num_views, height=height, width=width)
     triangle_id = raster.triangle_id.reshape(-1).to(verts_clip.device)
     pixel = torch.nonzero(triangle_id >= 0).squeeze(1)
     triangle = triangle_id[pixel]
     view = pixel // (height * width)
     corners = triangles.to(verts_clip.device).index_select(0, triangle)
-    rows = view[:, None] * num_vertices + corners
+    rows = (view[:, None] * num_vertices + corners).reshape(-1)
     x_ndc, y_ndc = pixel_centers_ndc(pixel, height, width, verts_clip.dtype)
-    if fragments_cpu.fits(verts_clip):  # the same formula as compiled loops (CPU), with its gradient
-        bary = fragments_cpu.barycentrics_cpu(verts_clip.reshape(-1, 4), rows, x_ndc, y_ndc)
-        return Fragments(pixel=pixel, view=view, triangle=triangle, corners=corners, bary=bary,
-                         num_views=num_views, height=height, width=width)
-    clip = verts_clip.reshape(-1, 4).index_select(0, rows.reshape(-1)).reshape(-1, 3, 4)
+    clip = verts_clip.reshape(-1, 4).index_select(0, rows).reshape(-1, 3, 4)
     w = clip[..., 3]
     u = clip[..., 0] - x_ndc[:, None] * w
     v = clip[..., 1] - y_ndc[:, None] * w

@@ -20,7 +20,7 @@ try:
 except ImportError:  # optional: the torch formulation serves without it
     numba = None
 
-__all__ = ["available", "fits", "barycentrics_cpu", "interpolate_cpu"]
+__all__ = ["available", "fits", "covered_pixels", "barycentrics_cpu", "interpolate_cpu"]
 
 
 def available() -> bool:
@@ -35,6 +35,42 @@ def fits(*tensors: torch.Tensor) -> bool:
 
 
 if numba is not None:
+    @numba.njit(cache=True, nogil=True)
+    def _compact(triangle_id, triangles, num_vertices, height, width, dtype_probe):
+        """The covered pixels of a raster, as :func:`.barycentrics.barycentrics` lists them (pixel order).
+
+        Returns pixel, view, triangle [P] and corners, rows [P, 3] (int64), and x_ndc, y_ndc [P]
+        (the pixel centres, in the dtype of ``dtype_probe``, as ``pixel_centers_ndc`` computes them).
+        """
+        count = 0
+        for q in range(triangle_id.shape[0]):
+            if triangle_id[q] >= 0:
+                count += 1
+        pixel = np.empty(count, dtype=np.int64)
+        view = np.empty(count, dtype=np.int64)
+        triangle = np.empty(count, dtype=np.int64)
+        corners = np.empty((count, 3), dtype=np.int64)
+        rows = np.empty((count, 3), dtype=np.int64)
+        x_ndc = np.empty(count, dtype=dtype_probe.dtype)
+        y_ndc = np.empty(count, dtype=dtype_probe.dtype)
+        one = dtype_probe.dtype.type(1)
+        per_view = height * width
+        p = 0
+        for q in range(triangle_id.shape[0]):
+            face = triangle_id[q]
+            if face < 0:
+                continue
+            within = q % per_view
+            row, col = within // width, within % width
+            pixel[p], view[p], triangle[p] = q, q // per_view, face
+            for k in range(3):
+                corners[p, k] = triangles[face, k]
+                rows[p, k] = view[p] * num_vertices + triangles[face, k]
+            x_ndc[p] = dtype_probe.dtype.type(2 * col + 1) / dtype_probe.dtype.type(width) - one
+            y_ndc[p] = one - dtype_probe.dtype.type(2 * row + 1) / dtype_probe.dtype.type(height)
+            p += 1
+        return pixel, view, triangle, corners, rows, x_ndc, y_ndc
+
     @numba.njit(cache=True, nogil=True)
     def _bary_forward(clip, rows, x_ndc, y_ndc, bary):
         """bary[p] = cross(u, v) / Σ cross for the corners ``rows[p]`` of ``clip`` [V·N, 4]."""
@@ -146,6 +182,18 @@ class _Interpolate(torch.autograd.Function):
                               grad_attributes, grad_bary, want_attributes, want_bary)
         return (torch.from_numpy(grad_attributes) if want_attributes else None, None,
                 torch.from_numpy(grad_bary).to(bary.dtype) if want_bary else None)
+
+
+def covered_pixels(triangle_id: torch.Tensor, triangles: torch.Tensor, num_vertices: int, dtype: torch.dtype):
+    """(pixel, view, triangle, corners, rows, x_ndc, y_ndc) of the covered pixels of a [V, H, W] CPU raster.
+
+    ``rows`` [P, 3] index ``verts_clip.reshape(-1, 4)``; the centres are in ``dtype``.
+    """
+    height, width = triangle_id.shape[1:]
+    probe = np.empty(0, dtype=np.float32 if dtype == torch.float32 else np.float64)
+    arrays = _compact(_numpy(triangle_id.reshape(-1)), _numpy(triangles.to(torch.int64)), num_vertices, height,
+                      width, probe)
+    return tuple(torch.from_numpy(a) for a in arrays)
 
 
 def barycentrics_cpu(clip: torch.Tensor, rows: torch.Tensor, x_ndc: torch.Tensor, y_ndc: torch.Tensor) -> torch.Tensor:

@@ -97,13 +97,38 @@ if numba is not None:
                             zbuffer[pixel] = key
 
 
+    @numba.njit(cache=True, nogil=True)
+    def _unpack(zbuffer, triangle_id, depth):
+        """Triangle id (−1 where empty) and depth (+inf where empty) from the z-buffer keys."""
+        bits = np.empty(1, dtype=np.int32)
+        value = bits.view(np.float32)
+        for pixel in range(zbuffer.shape[0]):
+            key = zbuffer[pixel]
+            if key == _EMPTY:
+                triangle_id[pixel] = -1
+                depth[pixel] = np.inf
+            else:
+                triangle_id[pixel] = key & 0xFFFFFFFF
+                bits[0] = np.int32(key >> 32)
+                depth[pixel] = value[0]
+
+
 def rasterize_views(verts_clip: torch.Tensor, triangles: torch.Tensor, height: int, width: int,
-                    cull_backfaces: bool, threads: int) -> torch.Tensor:
-    """[V·H·W] int64 z-buffer keys (``iinfo(int64).max`` where empty) of float32 CPU ``verts_clip`` [V, N, 4]."""
+                    cull_backfaces: bool, threads: int) -> tuple[torch.Tensor, torch.Tensor]:
+    """(triangle id [V, H, W] int64, −1 where empty; view depth [V, H, W] float32, +inf where empty)
+    of float32 CPU ``verts_clip`` [V, N, 4]: the z-buffer of :mod:`.torch_raster`, unpacked."""
     clip = verts_clip.detach().contiguous().numpy()
     faces = triangles.detach().to(torch.int64).contiguous().numpy()
     num_views = clip.shape[0]
-    zbuffer = np.full((num_views, height * width), _EMPTY, dtype=np.int64)
-    run_parallel(lambda view: _rasterize_view(clip[view], faces, height, width, cull_backfaces, zbuffer[view]),
-                 list(range(num_views)), threads)
-    return torch.from_numpy(zbuffer.reshape(-1))
+    zbuffer = np.empty((num_views, height * width), dtype=np.int64)
+    triangle_id = np.empty((num_views, height * width), dtype=np.int64)
+    depth = np.empty((num_views, height * width), dtype=np.float32)
+
+    def one_view(view: int) -> None:
+        zbuffer[view] = _EMPTY
+        _rasterize_view(clip[view], faces, height, width, cull_backfaces, zbuffer[view])
+        _unpack(zbuffer[view], triangle_id[view], depth[view])
+
+    run_parallel(one_view, list(range(num_views)), threads)
+    shape = (num_views, height, width)
+    return torch.from_numpy(triangle_id).reshape(shape), torch.from_numpy(depth).reshape(shape)

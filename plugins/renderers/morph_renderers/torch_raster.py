@@ -127,10 +127,10 @@ def rasterize(verts_clip: torch.Tensor, triangles: torch.Tensor, resolution: tup
         triangles = triangles.to(device=verts_clip.device, dtype=torch.int64)
         num_views = verts_clip.shape[0]
         if raster_kernel(verts_clip, kernel) == "numba":
-            zbuffer = raster_cpu.rasterize_views(verts_clip, triangles, height, width, cull_backfaces,
-                                                 torch.get_num_threads())
-        else:
-            zbuffer = _rasterize_torch(verts_clip, triangles, height, width, cull_backfaces, max_candidates)
+            triangle_id, depth = raster_cpu.rasterize_views(verts_clip, triangles, height, width, cull_backfaces,
+                                                            torch.get_num_threads())
+            return RasterOutput(triangle_id=triangle_id, depth=depth)
+        zbuffer = _rasterize_torch(verts_clip, triangles, height, width, cull_backfaces, max_candidates)
         empty = zbuffer == _EMPTY
         triangle_id = torch.where(empty, -1, zbuffer & 0xFFFFFFFF)
         depth = (zbuffer >> 32).int().view(torch.float32)
