@@ -17,6 +17,9 @@ from __future__ import annotations
 import numpy as np
 import torch
 
+from .kernels import as_numpy
+from .kernels import numba_serves as fits  # the callers look it up here (tests monkeypatch it to force torch)
+
 try:
     import numba
 except ImportError:  # optional: the torch formulation serves without it
@@ -25,10 +28,6 @@ except ImportError:  # optional: the torch formulation serves without it
 __all__ = ["fits", "compose"]
 
 
-def fits(*tensors: torch.Tensor) -> bool:
-    """True when these kernels serve the tensors: numba installed, all on the CPU, one float32/float64 dtype."""
-    return (numba is not None and all(t.device.type == "cpu" for t in tensors)
-            and tensors[0].dtype in (torch.float32, torch.float64) and all(t.dtype == tensors[0].dtype for t in tensors))
 
 
 if numba is not None:
@@ -108,21 +107,17 @@ if numba is not None:
                 grad_background[q, 2] -= s * gb
 
 
-def _numpy(tensor: torch.Tensor) -> np.ndarray:
-    return tensor.detach().contiguous().numpy()
-
-
 class _Compose(torch.autograd.Function):
     @staticmethod
     def forward(ctx, color, background, pixel, inside, outside, target, amount, num_views, height, width):
-        colours, dense = _numpy(color), background.dim() == 2
-        backdrop = _numpy(background if dense else background.reshape(1, 3))
-        indices = [_numpy(t) for t in (pixel, inside, outside, target)]
+        colours, dense = as_numpy(color), background.dim() == 2
+        backdrop = as_numpy(background if dense else background.reshape(1, 3))
+        indices = [as_numpy(t) for t in (pixel, inside, outside, target)]
         size = num_views * height * width
         lookup = _lookup(indices[0], size)
         rgb = np.empty((num_views, 3, height * width), dtype=colours.dtype)
         alpha = np.empty((num_views, height * width), dtype=colours.dtype)
-        _forward(colours, backdrop, dense, *indices, _numpy(amount), rgb, alpha, lookup)
+        _forward(colours, backdrop, dense, *indices, as_numpy(amount), rgb, alpha, lookup)
         ctx.save_for_backward(color, background, pixel, inside, outside, target, amount)
         ctx.lookup, ctx.dense, ctx.views = lookup, dense, num_views
         shape = (num_views, 1, height, width)
@@ -131,19 +126,19 @@ class _Compose(torch.autograd.Function):
     @staticmethod
     def backward(ctx, grad_rgb, grad_alpha):
         color, background, pixel, inside, outside, target, amount = ctx.saved_tensors
-        colours = _numpy(color)
-        backdrop = _numpy(background if ctx.dense else background.reshape(1, 3))
+        colours = as_numpy(color)
+        backdrop = as_numpy(background if ctx.dense else background.reshape(1, 3))
         views, per_view = ctx.views, ctx.lookup.shape[0] // ctx.views
         # an output that reached no loss has no gradient (None): zeros
-        g_rgb = _numpy(grad_rgb.to(color.dtype)).reshape(views, 3, per_view) if grad_rgb is not None \
+        g_rgb = as_numpy(grad_rgb.to(color.dtype)).reshape(views, 3, per_view) if grad_rgb is not None \
             else np.zeros((views, 3, per_view), dtype=colours.dtype)
-        g_alpha = _numpy(grad_alpha.to(color.dtype)).reshape(views, per_view) if grad_alpha is not None \
+        g_alpha = as_numpy(grad_alpha.to(color.dtype)).reshape(views, per_view) if grad_alpha is not None \
             else np.zeros((views, per_view), dtype=colours.dtype)
         grad_color = np.empty_like(colours)
         grad_background = np.zeros_like(backdrop)
         grad_amount = np.empty(amount.shape[0], dtype=colours.dtype)
-        _backward(colours, backdrop, ctx.dense, *(_numpy(t) for t in (pixel, inside, outside, target)),
-                  _numpy(amount), ctx.lookup, g_rgb, g_alpha, grad_color, grad_background, grad_amount)
+        _backward(colours, backdrop, ctx.dense, *(as_numpy(t) for t in (pixel, inside, outside, target)),
+                  as_numpy(amount), ctx.lookup, g_rgb, g_alpha, grad_color, grad_background, grad_amount)
         grad_bg = torch.from_numpy(grad_background).reshape(background.shape) if ctx.needs_input_grad[1] else None
         return (torch.from_numpy(grad_color), grad_bg, None, None, None, None,
                 torch.from_numpy(grad_amount) if ctx.needs_input_grad[6] else None, None, None, None)

@@ -15,6 +15,9 @@ from __future__ import annotations
 import numpy as np
 import torch
 
+from .kernels import as_numpy
+from .kernels import numba_serves as fits  # the callers look it up here (tests monkeypatch it to force torch)
+
 try:
     import numba
 except ImportError:  # optional: the torch formulation serves without it
@@ -28,10 +31,6 @@ def available() -> bool:
     return numba is not None
 
 
-def fits(*tensors: torch.Tensor) -> bool:
-    """True when these kernels serve the tensors: numba installed, all on the CPU, float32 or float64, one dtype."""
-    return (numba is not None and all(t.device.type == "cpu" for t in tensors)
-            and tensors[0].dtype in (torch.float32, torch.float64) and all(t.dtype == tensors[0].dtype for t in tensors))
 
 
 if numba is not None:
@@ -140,15 +139,11 @@ if numba is not None:
                 grad_bary[p, 0], grad_bary[p, 1], grad_bary[p, 2] = s0, s1, s2
 
 
-def _numpy(tensor: torch.Tensor) -> np.ndarray:
-    return tensor.detach().contiguous().numpy()
-
-
 class _Barycentrics(torch.autograd.Function):
     @staticmethod
     def forward(ctx, clip, rows, x_ndc, y_ndc):
-        bary = np.empty((rows.shape[0], 3), dtype=_numpy(clip).dtype)
-        _bary_forward(_numpy(clip), _numpy(rows), _numpy(x_ndc), _numpy(y_ndc), bary)
+        bary = np.empty((rows.shape[0], 3), dtype=as_numpy(clip).dtype)
+        _bary_forward(as_numpy(clip), as_numpy(rows), as_numpy(x_ndc), as_numpy(y_ndc), bary)
         out = torch.from_numpy(bary)
         ctx.save_for_backward(clip, rows, x_ndc, y_ndc, out)
         return out
@@ -156,18 +151,18 @@ class _Barycentrics(torch.autograd.Function):
     @staticmethod
     def backward(ctx, grad_bary):
         clip, rows, x_ndc, y_ndc, bary = ctx.saved_tensors
-        grad_clip = np.zeros(tuple(clip.shape), dtype=_numpy(clip).dtype)
-        _bary_backward(_numpy(clip), _numpy(rows), _numpy(x_ndc), _numpy(y_ndc), _numpy(bary),
-                       _numpy(grad_bary.to(clip.dtype)), grad_clip)
+        grad_clip = np.zeros(tuple(clip.shape), dtype=as_numpy(clip).dtype)
+        _bary_backward(as_numpy(clip), as_numpy(rows), as_numpy(x_ndc), as_numpy(y_ndc), as_numpy(bary),
+                       as_numpy(grad_bary.to(clip.dtype)), grad_clip)
         return torch.from_numpy(grad_clip), None, None, None
 
 
 class _Interpolate(torch.autograd.Function):
     @staticmethod
     def forward(ctx, attributes, rows, bary):
-        values = _numpy(attributes)
+        values = as_numpy(attributes)
         out = np.empty((rows.shape[0], values.shape[1]), dtype=values.dtype)
-        _interpolate_forward(values, _numpy(rows), _numpy(bary), out)
+        _interpolate_forward(values, as_numpy(rows), as_numpy(bary), out)
         ctx.save_for_backward(attributes, rows, bary)
         return torch.from_numpy(out)
 
@@ -175,10 +170,10 @@ class _Interpolate(torch.autograd.Function):
     def backward(ctx, grad_out):
         attributes, rows, bary = ctx.saved_tensors
         want_attributes, want_bary = ctx.needs_input_grad[0], ctx.needs_input_grad[2]
-        values = _numpy(attributes)
+        values = as_numpy(attributes)
         grad_attributes = np.zeros(values.shape if want_attributes else (1, 1), dtype=values.dtype)
         grad_bary = np.empty((rows.shape[0] if want_bary else 1, 3), dtype=values.dtype)
-        _interpolate_backward(values, _numpy(rows), _numpy(bary), _numpy(grad_out.to(attributes.dtype)),
+        _interpolate_backward(values, as_numpy(rows), as_numpy(bary), as_numpy(grad_out.to(attributes.dtype)),
                               grad_attributes, grad_bary, want_attributes, want_bary)
         return (torch.from_numpy(grad_attributes) if want_attributes else None, None,
                 torch.from_numpy(grad_bary).to(bary.dtype) if want_bary else None)
@@ -191,7 +186,7 @@ def covered_pixels(triangle_id: torch.Tensor, triangles: torch.Tensor, num_verti
     """
     height, width = triangle_id.shape[1:]
     probe = np.empty(0, dtype=np.float32 if dtype == torch.float32 else np.float64)
-    arrays = _compact(_numpy(triangle_id.reshape(-1)), _numpy(triangles.to(torch.int64)), num_vertices, height,
+    arrays = _compact(as_numpy(triangle_id.reshape(-1)), as_numpy(triangles.to(torch.int64)), num_vertices, height,
                       width, probe)
     return tuple(torch.from_numpy(a) for a in arrays)
 

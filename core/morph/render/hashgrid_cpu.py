@@ -139,6 +139,12 @@ if numba is not None:
         return total
 
     @numba.njit(cache=True, nogil=True, inline="always")
+    def _level_constants(scales, resolutions, offsets, num_dense, table_size, level):
+        """(hash mask, scale, first row, resolution, dense?) of one level, typed for ``_corners``."""
+        return (np.uint32(table_size - 1), scales[level], np.uint32(offsets[level]), np.uint32(resolutions[level]),
+                level < num_dense)
+
+    @numba.njit(cache=True, nogil=True, inline="always")
     def _level_end(offsets, rows, level):
         return offsets[level + 1] if level + 1 < offsets.shape[0] else rows
 
@@ -150,9 +156,8 @@ if numba is not None:
         """
         warm = _prefetch_rows(table, offsets[level], _level_end(offsets, table.shape[0], level))
         one = np.float32(1.0)
-        mask = np.uint32(table_size - 1)
-        scale, base, resolution = scales[level], np.uint32(offsets[level]), np.uint32(resolutions[level])
-        dense = level < num_dense
+        mask, scale, base, resolution, dense = _level_constants(scales, resolutions, offsets, num_dense, table_size,
+                                                                level)
         features = table.shape[1]
         for i in range(points.shape[0]):
             r0, r1, r2, r3, r4, r5, r6, r7, fx, fy, fz = _corners(points[i, 0], points[i, 1], points[i, 2],
@@ -175,9 +180,8 @@ if numba is not None:
         before the scatter, so the zeroing runs in parallel and leaves the slice in cache.
         """
         one = np.float32(1.0)
-        mask = np.uint32(table_size - 1)
-        scale, base, resolution = scales[level], np.uint32(offsets[level]), np.uint32(resolutions[level])
-        dense = level < num_dense
+        mask, scale, base, resolution, dense = _level_constants(scales, resolutions, offsets, num_dense, table_size,
+                                                                level)
         features = grad_table.shape[1]
         end = _level_end(offsets, grad_table.shape[0], level)
         warm = np.float32(0.0)
@@ -214,9 +218,8 @@ if numba is not None:
         """
         warm = _prefetch_rows(table, offsets[level], _level_end(offsets, table.shape[0], level))
         one = np.float32(1.0)
-        mask = np.uint32(table_size - 1)
-        scale, base, resolution = scales[level], np.uint32(offsets[level]), np.uint32(resolutions[level])
-        dense = level < num_dense
+        mask, scale, base, resolution, dense = _level_constants(scales, resolutions, offsets, num_dense, table_size,
+                                                                level)
         features = table.shape[1]
         for i in range(points.shape[0]):
             r0, r1, r2, r3, r4, r5, r6, r7, fx, fy, fz = _corners(points[i, 0], points[i, 1], points[i, 2],

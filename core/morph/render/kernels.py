@@ -11,7 +11,10 @@ from __future__ import annotations
 import importlib
 import os
 
-__all__ = ["KERNEL_MODULES", "uncached_kernels"]
+import numpy as np
+import torch
+
+__all__ = ["KERNEL_MODULES", "uncached_kernels", "numba_serves", "as_numpy"]
 
 #: the core's modules of numba kernels (a renderer plugin's own kernels are its business)
 KERNEL_MODULES = ("morph.render.hashgrid_cpu", "morph.render.antialias_cpu", "morph.render.fragments_cpu",
@@ -38,3 +41,17 @@ def uncached_kernels(modules: tuple[str, ...] = KERNEL_MODULES) -> list[str] | N
             if not os.path.exists(index):
                 missing.append(f"{name.rsplit('.', 1)[-1]}.{attribute}")
     return missing
+
+
+def numba_serves(*tensors: torch.Tensor) -> bool:
+    """True when the differentiable CPU kernels serve these tensors: numba installed, all on the CPU,
+    one dtype, float32 or float64 (numba compiles one version of a kernel per dtype)."""
+    from importlib.util import find_spec
+
+    return (find_spec("numba") is not None and all(t.device.type == "cpu" for t in tensors)
+            and tensors[0].dtype in (torch.float32, torch.float64) and all(t.dtype == tensors[0].dtype for t in tensors))
+
+
+def as_numpy(tensor: torch.Tensor) -> np.ndarray:
+    """A CPU tensor's data as a contiguous numpy array (shared memory where it already is contiguous)."""
+    return tensor.detach().contiguous().numpy()

@@ -15,6 +15,9 @@ from __future__ import annotations
 import numpy as np
 import torch
 
+from .kernels import as_numpy
+from .kernels import numba_serves as fits  # the callers look it up here (tests monkeypatch it to force torch)
+
 try:
     import numba
 except ImportError:  # optional: the torch formulation serves without it
@@ -133,14 +136,10 @@ if numba is not None:
             grad_points[p, 0], grad_points[p, 1], grad_points[p, 2] = -glx, -gly, -glz  # l = light − x
 
 
-def _numpy(tensor: torch.Tensor) -> np.ndarray:
-    return tensor.detach().contiguous().numpy()
-
-
 class _VertexNormals(torch.autograd.Function):
     @staticmethod
     def forward(ctx, verts, triangles):
-        points, faces = _numpy(verts), _numpy(triangles)
+        points, faces = as_numpy(verts), as_numpy(triangles)
         sums = np.empty_like(points)
         normals = np.empty_like(points)
         for view in range(points.shape[0]):
@@ -153,7 +152,7 @@ class _VertexNormals(torch.autograd.Function):
     @staticmethod
     def backward(ctx, grad_normals):
         verts, triangles = ctx.saved_tensors
-        points, faces, gradient = _numpy(verts), _numpy(triangles), _numpy(grad_normals.to(verts.dtype))
+        points, faces, gradient = as_numpy(verts), as_numpy(triangles), as_numpy(grad_normals.to(verts.dtype))
         grad_verts = np.zeros_like(points)
         for view in range(points.shape[0]):
             _normals_backward(points[view], faces, ctx.sums[view], gradient[view], points.dtype.type(EPS),
@@ -164,9 +163,9 @@ class _VertexNormals(torch.autograd.Function):
 class _Lambertian(torch.autograd.Function):
     @staticmethod
     def forward(ctx, normals, points, light, eye, ambient, diffuse):
-        out = np.empty((normals.shape[0], 1), dtype=_numpy(normals).dtype)
+        out = np.empty((normals.shape[0], 1), dtype=as_numpy(normals).dtype)
         dtype = out.dtype.type
-        _lambertian_forward(_numpy(normals), _numpy(points), _numpy(light), _numpy(eye), dtype(ambient),
+        _lambertian_forward(as_numpy(normals), as_numpy(points), as_numpy(light), as_numpy(eye), dtype(ambient),
                             dtype(diffuse), dtype(EPS), out)
         ctx.save_for_backward(normals, points, light, eye)
         ctx.diffuse = diffuse
@@ -175,18 +174,14 @@ class _Lambertian(torch.autograd.Function):
     @staticmethod
     def backward(ctx, grad_out):
         normals, points, light, eye = ctx.saved_tensors
-        values = _numpy(normals)
+        values = as_numpy(normals)
         dtype = values.dtype.type
         grad_normals, grad_points = np.empty_like(values), np.empty_like(values)
-        _lambertian_backward(values, _numpy(points), _numpy(light), _numpy(eye), dtype(ctx.diffuse), dtype(EPS),
-                             _numpy(grad_out.to(normals.dtype)), grad_normals, grad_points)
+        _lambertian_backward(values, as_numpy(points), as_numpy(light), as_numpy(eye), dtype(ctx.diffuse), dtype(EPS),
+                             as_numpy(grad_out.to(normals.dtype)), grad_normals, grad_points)
         return torch.from_numpy(grad_normals), torch.from_numpy(grad_points), None, None, None, None
 
 
-def fits(*tensors: torch.Tensor) -> bool:
-    """True when these kernels serve the tensors: numba installed, all on the CPU, one float32/float64 dtype."""
-    return (numba is not None and all(t.device.type == "cpu" for t in tensors)
-            and tensors[0].dtype in (torch.float32, torch.float64) and all(t.dtype == tensors[0].dtype for t in tensors))
 
 
 def vertex_normals_cpu(verts: torch.Tensor, triangles: torch.Tensor) -> torch.Tensor:
