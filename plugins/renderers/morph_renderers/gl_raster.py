@@ -39,6 +39,21 @@ void main() { id_depth = ivec2(gl_PrimitiveID + 1, floatBitsToInt(1.0 / gl_FragC
 """
 
 
+
+def _load_triton_first() -> None:
+    """Load triton's native library (if installed) before an OpenGL context exists.
+
+    Mesa's llvmpipe and triton each carry their own LLVM: once an llvmpipe context is up,
+    loading ``triton._C.libtriton`` crashes the process (a segmentation fault; reproduced with
+    Debian's Mesa 22 / LLVM 15 and triton 3.9). torch imports triton lazily — creating the first
+    optimizer imports ``torch._dynamo``, which does — so a run or a benchmark that rasterized with
+    moderngl first died there. Loaded in this order, both work.
+    """
+    from importlib.util import find_spec
+
+    if find_spec("triton") is not None:
+        import triton  # noqa: F401
+
 class ModernGLRenderer:
     """Rasterizer on OpenGL 3.3+ through EGL (Mesa llvmpipe on CPU, the GPU where EGL exposes it)."""
 
@@ -73,6 +88,7 @@ class ModernGLRenderer:
         except ImportError as error:
             raise RendererUnavailableError(f"the moderngl renderer needs the moderngl package ({error}); "
                                            f"pip install moderngl, or select renderer.name=torch") from error
+        _load_triton_first()
         kwargs = {"backend": self.config.backend}
         if self.config.device_index:
             kwargs["device_index"] = self.config.device_index

@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+import importlib.util
+import subprocess
+import sys
+
 import pytest
 import torch
 
@@ -37,3 +41,27 @@ def test_reports_the_gl_renderer_and_reuses_one_context():
 def test_context_is_created_lazily():
     renderer = ModernGLRenderer()
     assert renderer._ctx is None
+
+
+_RASTERIZE_THEN_OPTIMISE = """
+import torch
+from morph.testing.renderer import clip_from_ndc
+from morph_renderers.gl_raster import ModernGLRenderer
+renderer = ModernGLRenderer()
+clip = clip_from_ndc([[-0.5, -0.5], [0.5, -0.5], [0.0, 0.5]], 2.0)[None]
+print(renderer.rasterize(clip, torch.tensor([[0, 1, 2]]), (8, 8)).mask.sum().item())
+torch.optim.AdamW([torch.zeros(2, requires_grad=True)])  # imports torch._dynamo, which imports triton
+print("optimiser built")
+"""
+
+
+@pytest.mark.skipif(importlib.util.find_spec("triton") is None, reason="triton is not installed")
+def test_an_optimiser_can_be_built_after_rasterizing_on_llvmpipe():
+    try:
+        ModernGLRenderer().gl_renderer
+    except RendererUnavailableError as error:
+        pytest.skip(str(error))
+    # in a fresh process: triton must not have been loaded before the GL context is created
+    done = subprocess.run([sys.executable, "-c", _RASTERIZE_THEN_OPTIMISE], capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr[-2000:]  # -11: Mesa's LLVM and triton's clashed
+    assert done.stdout.split()[-2:] == ["optimiser", "built"]
