@@ -8,7 +8,7 @@ import torch
 from morph.bench.syncs import (HOST_SIDE, RASTERIZER_SYNC_PLACES, RENDER_LAYER, RENDER_LAYER_SYNCS, SyncCount,
                                count_syncs, device_syncs)
 from morph.errors import InvalidMeshError
-from morph.render import antialias_cpu, cameras, compose_cpu, fragments_cpu, shading_cpu, upsample_cpu
+from morph.render import cameras, kernels
 from morph.run.step import optimisation_step
 from morph.testing.tiny_prior import TinyPrior
 
@@ -41,16 +41,10 @@ def _step_syncs(session, step: int):
 def _torch_field(session, monkeypatch) -> None:
     # CUDA runs the field, the rasterizer and the silhouette search as torch ops (or a fused GPU
     # kernel): count that path, not numba's CPU kernels
-    monkeypatch.setattr(antialias_cpu, "available", lambda: False)
-    monkeypatch.setattr(fragments_cpu, "fits", lambda *tensors: False)
-    monkeypatch.setattr(shading_cpu, "fits", lambda *tensors: False)
-    monkeypatch.setattr(upsample_cpu, "available", lambda: False)
-    monkeypatch.setattr(compose_cpu, "fits", lambda *tensors: False)
+    monkeypatch.setattr(kernels, "_torch_only", True)  # as inside kernels.torch_formulations()
     for module in (session.state.field, session.state.background):
         if module is not None and hasattr(module, "encoding"):
             module.encoding.backend = "torch"
-    if hasattr(session.renderer, "config") and hasattr(session.renderer.config, "kernel"):
-        session.renderer.config.kernel = "torch"
 
 
 def test_a_step_synchronises_once(tiny_session, monkeypatch):

@@ -88,6 +88,7 @@ def measure_session(session, steps: list[int], warmup: int = 1, deterministic: b
     Returns {"step_ms", "stages_ms", "all_but_diffusion_ms", "skipped_steps", "syncs_per_step"}:
     plain steps first (their median), then the same indices through the timed proxies.
     """
+    from ..render.kernels import torch_formulations
     from ..run.randomness import deterministic_algorithms, wants_determinism
     from ..run.step import optimisation_step
     from .stages import Stopwatch, timed_step
@@ -109,7 +110,9 @@ def measure_session(session, steps: list[int], warmup: int = 1, deterministic: b
             skipped += outcome.skipped
             for name, seconds in totals.items():
                 stages.setdefault(name, []).append(seconds * 1e3)
-        with count_syncs() as syncs:  # counting slows the step: not timed
+        # counted through the torch formulations, the code a GPU step runs (the CPU kernels read
+        # their inputs on the host by design); counting slows the step: not timed
+        with torch_formulations(), count_syncs() as syncs:
             if plain:
                 optimisation_step(session, steps[0])
     own = syncs.outside(*HOST_SIDE, *RENDER_LAYER, *CPU_KERNELS)

@@ -8,13 +8,18 @@ The engine says so before that step (:func:`uncached_kernels`) rather than leavi
 
 from __future__ import annotations
 
+import contextlib
 import importlib
 import os
+from typing import Iterator
 
 import numpy as np
 import torch
 
-__all__ = ["KERNEL_MODULES", "uncached_kernels", "numba_serves", "as_numpy"]
+__all__ = ["KERNEL_MODULES", "uncached_kernels", "numba_serves", "as_numpy", "cpu_kernels_enabled",
+           "torch_formulations"]
+
+_torch_only = False
 
 #: the core's modules of numba kernels (a renderer plugin's own kernels are its business)
 KERNEL_MODULES = ("morph.render.hashgrid_cpu", "morph.render.antialias_cpu", "morph.render.fragments_cpu",
@@ -43,12 +48,32 @@ def uncached_kernels(modules: tuple[str, ...] = KERNEL_MODULES) -> list[str] | N
     return missing
 
 
+def cpu_kernels_enabled() -> bool:
+    """False inside :func:`torch_formulations`: every CPU kernel then stands aside."""
+    return not _torch_only
+
+
+@contextlib.contextmanager
+def torch_formulations() -> Iterator[None]:
+    """Run the render layer's torch formulations (CUDA's code path) on the CPU too, inside the block.
+
+    For what only that path shows on a CPU: ``morph bench run`` counts the host syncs a GPU step
+    would have this way, and the tests compare each kernel with its formulation.
+    """
+    global _torch_only
+    before, _torch_only = _torch_only, True
+    try:
+        yield
+    finally:
+        _torch_only = before
+
+
 def numba_serves(*tensors: torch.Tensor) -> bool:
     """True when the differentiable CPU kernels serve these tensors: numba installed, all on the CPU,
     one dtype, float32 or float64 (numba compiles one version of a kernel per dtype)."""
     from importlib.util import find_spec
 
-    return (find_spec("numba") is not None and all(t.device.type == "cpu" for t in tensors)
+    return (not _torch_only and find_spec("numba") is not None and all(t.device.type == "cpu" for t in tensors)
             and tensors[0].dtype in (torch.float32, torch.float64) and all(t.dtype == tensors[0].dtype for t in tensors))
 
 

@@ -23,6 +23,7 @@ from typing import ClassVar
 import torch
 
 from morph.errors import ConfigError, InvalidMeshError
+from morph.render.kernels import cpu_kernels_enabled
 from morph.types import RasterOutput
 
 from . import raster_cpu
@@ -43,7 +44,8 @@ def raster_kernel(verts_clip: torch.Tensor, kernel: str = "auto") -> str:
             raise ConfigError(f"renderer.kernel='numba' needs numba and float32 CPU vertices (got "
                               f"{verts_clip.dtype} on {verts_clip.device}); use kernel='auto'")
         return "numba"
-    return "numba" if kernel == "auto" and fits and raster_cpu.available() else "torch"
+    # auto stands aside inside morph.render.kernels.torch_formulations (CUDA's path, on the CPU)
+    return "numba" if kernel == "auto" and fits and raster_cpu.available() and cpu_kernels_enabled() else "torch"
 
 
 def _triangle_tables(verts_clip: torch.Tensor, triangles: torch.Tensor, height: int, width: int,
