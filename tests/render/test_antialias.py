@@ -6,6 +6,7 @@ import pytest
 import torch
 
 from morph.render import antialias_cpu
+from morph.render.kernels import numba_serves, torch_formulations
 from morph.render.antialias import half_edges, silhouette_antialias, silhouette_pairs
 from morph.render.cameras import normalization, normalize_vertices, orbit_cameras, project_to_clip
 from morph.render.meshes import icosphere
@@ -87,7 +88,7 @@ def test_depth_tolerance_keeps_occluded_edges_out(renderer):
 
 @pytest.mark.skipif(not antialias_cpu.available(), reason="numba is not installed")
 @pytest.mark.parametrize("cull", [True, False])
-def test_the_compiled_search_finds_the_torch_paths_pairs_and_gradients(renderer, monkeypatch, cull):
+def test_the_compiled_search_finds_the_torch_paths_pairs_and_gradients(renderer, cull):
     from morph.render.meshes import probe_mesh
 
     verts, topology = probe_mesh(4, 3)
@@ -100,9 +101,10 @@ def test_the_compiled_search_finds_the_torch_paths_pairs_and_gradients(renderer,
     clip = project_to_clip(normalize_vertices(verts, center, scale), cameras.world_to_clip)
     raster = renderer.rasterize(clip.detach(), triangles, (70, 90), cull_backfaces=cull)
     edges = half_edges(triangles, clip.shape[1])
+    assert numba_serves(clip, float32_only=True)  # the compiled search is the one compared
     compiled = silhouette_pairs(clip, triangles, edges, raster, cull_backfaces=cull)
-    monkeypatch.setattr(antialias_cpu, "available", lambda: False)
-    vectorised = silhouette_pairs(clip, triangles, edges, raster, cull_backfaces=cull)
+    with torch_formulations():
+        vectorised = silhouette_pairs(clip, triangles, edges, raster, cull_backfaces=cull)
     assert compiled.inside.numel() > 50
     for name in ("inside", "outside", "amount"):
         assert torch.equal(getattr(compiled, name), getattr(vectorised, name)), name

@@ -213,3 +213,12 @@ def test_background_encodes_three_sh_bands_by_default():
     # MVDream-threestudio's neural environment map: SphericalHarmonics of degree 3 = 9 coefficients
     assert FieldConfig().background_sh_degree == 3
     assert BackgroundField(FieldConfig()).mlp[0].in_features == 9
+
+
+@pytest.mark.skipif(not hashgrid_cpu.available(), reason="numba is not installed")
+def test_nan_points_read_the_corner_row_not_an_arbitrary_address():
+    encoding = HashGridEncoding(log2_table_size=12)  # dense and hashed levels
+    with torch.no_grad():
+        encoding.table.normal_()
+    nan, origin = torch.full((4, 3), float("nan")), torch.zeros(4, 3)
+    assert torch.equal(encoding(nan), encoding(origin))  # the guarded kernel reads level rows at 0

@@ -32,3 +32,21 @@ def test_a_kernel_counts_as_uncached_until_its_first_call(tmp_path, monkeypatch)
     assert fresh_kernels.double(21) == 42  # compiles and writes the cache
     assert uncached_kernels(("fresh_kernels",)) == []
     assert uncached_kernels() is not None  # the core's own modules are readable too
+
+
+def test_a_first_cpu_run_says_it_compiles_the_kernels(monkeypatch, capsys):
+    from types import SimpleNamespace
+
+    import torch
+
+    from morph.render import kernels
+    from morph.run import engine
+
+    session = SimpleNamespace(device=torch.device("cpu"))
+    monkeypatch.setattr(kernels, "uncached_kernels", lambda: ["hashgrid_cpu._forward_level", "shading_cpu._face_sums"])
+    engine._announce_compilation(session)
+    assert "compiling 2 CPU kernels with numba before the first step" in capsys.readouterr().err
+    monkeypatch.setattr(kernels, "uncached_kernels", lambda: [])
+    engine._announce_compilation(session)
+    engine._announce_compilation(SimpleNamespace(device=torch.device("cuda")))  # GPU runs compile nothing here
+    assert capsys.readouterr().err == ""

@@ -102,7 +102,7 @@ def environment(device: str) -> dict:
             "python": platform.python_version(), "torch": torch.__version__, "cuda": torch.version.cuda,
             "torch_threads": torch.get_num_threads(), "cpu_count": os.cpu_count(),
             "load_average_1min": round(os.getloadavg()[0], 2), "device": device,
-            "keeps_freed_memory": allocator.keep_freed_memory()}
+            "keeps_freed_memory": allocator.keeps_freed_memory()}
     if torch.cuda.is_available():
         info["gpu"] = torch.cuda.get_device_name()
         info["gpu_memory_GiB"] = round(torch.cuda.get_device_properties(0).total_memory / 2**30, 1)

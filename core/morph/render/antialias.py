@@ -38,7 +38,7 @@ import torch
 
 from ..types import RasterOutput
 from . import antialias_cpu
-from .kernels import cpu_kernels_enabled
+from .kernels import numba_serves
 
 __all__ = ["HalfEdges", "SilhouettePairs", "half_edges", "silhouette_pairs", "silhouette_antialias",
            "screen_coordinates"]
@@ -167,8 +167,7 @@ def silhouette_pairs(verts_clip: torch.Tensor, triangles: torch.Tensor, edges: H
     num_views, height, width = raster.triangle_id.shape
     num_vertices, num_faces = verts_clip.shape[1], triangles.shape[0]
     triangles = triangles.to(verts_clip.device)
-    if verts_clip.device.type == "cpu" and verts_clip.dtype == torch.float32 and antialias_cpu.available() \
-            and cpu_kernels_enabled():
+    if numba_serves(verts_clip, float32_only=True):
         return _silhouette_pairs_cpu(verts_clip, triangles, edges, raster, cull_backfaces, depth_tolerance)
     detached = verts_clip.detach()
     screen = screen_coordinates(detached, height, width)

@@ -28,8 +28,6 @@ except ImportError:  # optional: the torch formulation serves without it
 __all__ = ["fits", "compose"]
 
 
-
-
 if numba is not None:
     @numba.njit(cache=True, nogil=True)
     def _lookup(pixel, size):

@@ -31,8 +31,6 @@ def available() -> bool:
     return numba is not None
 
 
-
-
 if numba is not None:
     @numba.njit(cache=True, nogil=True)
     def _compact(triangle_id, triangles, num_vertices, height, width, dtype_probe):

@@ -11,6 +11,7 @@ from __future__ import annotations
 import contextlib
 import importlib
 import os
+from importlib.util import find_spec
 from typing import Iterator
 
 import numpy as np
@@ -20,6 +21,7 @@ __all__ = ["KERNEL_MODULES", "uncached_kernels", "numba_serves", "as_numpy", "cp
            "torch_formulations"]
 
 _torch_only = False
+_NUMBA = find_spec("numba") is not None
 
 #: the core's modules of numba kernels (a renderer plugin's own kernels are its business)
 KERNEL_MODULES = ("morph.render.hashgrid_cpu", "morph.render.antialias_cpu", "morph.render.fragments_cpu",
@@ -57,6 +59,9 @@ def cpu_kernels_enabled() -> bool:
 def torch_formulations() -> Iterator[None]:
     """Run the render layer's torch formulations (CUDA's code path) on the CPU too, inside the block.
 
+    The hash grid keeps its own backend choice (``HashGridEncoding.backend``): on CUDA it runs
+    Triton, not the torch formulation, and its numba kernel reads nothing a GPU would wait for.
+
     For what only that path shows on a CPU: ``morph bench run`` counts the host syncs a GPU step
     would have this way, and the tests compare each kernel with its formulation.
     """
@@ -68,13 +73,13 @@ def torch_formulations() -> Iterator[None]:
         _torch_only = before
 
 
-def numba_serves(*tensors: torch.Tensor) -> bool:
-    """True when the differentiable CPU kernels serve these tensors: numba installed, all on the CPU,
-    one dtype, float32 or float64 (numba compiles one version of a kernel per dtype)."""
-    from importlib.util import find_spec
-
-    return (not _torch_only and find_spec("numba") is not None and all(t.device.type == "cpu" for t in tensors)
-            and tensors[0].dtype in (torch.float32, torch.float64) and all(t.dtype == tensors[0].dtype for t in tensors))
+def numba_serves(*tensors: torch.Tensor, float32_only: bool = False) -> bool:
+    """True when the CPU kernels serve these tensors: numba installed, kernels enabled (see
+    :func:`torch_formulations`), all on the CPU, one dtype, float32 or float64 (numba compiles one
+    version of a kernel per dtype; ``float32_only`` for kernels written for float32 alone)."""
+    allowed = (torch.float32,) if float32_only else (torch.float32, torch.float64)
+    return (_NUMBA and not _torch_only and all(t.device.type == "cpu" for t in tensors)
+            and tensors[0].dtype in allowed and all(t.dtype == tensors[0].dtype for t in tensors))
 
 
 def as_numpy(tensor: torch.Tensor) -> np.ndarray:

@@ -182,8 +182,6 @@ class _Lambertian(torch.autograd.Function):
         return torch.from_numpy(grad_normals), torch.from_numpy(grad_points), None, None, None, None
 
 
-
-
 def vertex_normals_cpu(verts: torch.Tensor, triangles: torch.Tensor) -> torch.Tensor:
     """[V, N, 3] unit area-weighted normals of [V, N, 3] vertices (differentiable)."""
     return _VertexNormals.apply(verts, triangles.to(torch.int64))

@@ -34,7 +34,7 @@ from .cameras import ndc_focal, normalization, normalize_vertices, project_to_cl
 from .interpolate import interpolate, interpolate_corners
 from .shading import PointLights, camera_lights, lambertian, vertex_normals
 from . import compose_cpu, upsample_cpu
-from .kernels import cpu_kernels_enabled
+from .kernels import numba_serves
 from .texture import TextureAlbedo
 
 __all__ = ["render_views", "RenderedViews", "TextureAlbedo"]
@@ -134,8 +134,7 @@ def _background_image(background: Callable[[torch.Tensor], torch.Tensor], camera
     colors = background(directions.reshape(-1, 3)).to(dtype)
     if (coarse_h, coarse_w) != (height, width):
         grid = colors.reshape(views, coarse_h, coarse_w, 3)
-        if grid.device.type == "cpu" and grid.dtype == torch.float32 and upsample_cpu.available() \
-                and cpu_kernels_enabled():
+        if numba_serves(grid, float32_only=True):
             return upsample_cpu.upsample_bilinear(grid, height, width, torch.get_num_threads()).reshape(-1, 3)
         grid = torch.nn.functional.interpolate(grid.permute(0, 3, 1, 2), size=(height, width), mode="bilinear",
                                                align_corners=False)
