@@ -125,17 +125,16 @@ if numba is not None:
                 fx, fy, fz)
 
     @numba.njit(cache=True, nogil=True, inline="always")
-    def _prefetch_rows(table, start, stop):
-        """Read one value per 64-byte line of table[start:stop] in address order; returns their sum.
+    def _prefetch_rows(flat, start, stop):
+        """Read one value per 64-byte line of flat[start:stop] in address order; returns their sum.
 
         The accesses of a hashed level are random over its whole slice (4 MB at the defaults),
         which on a cold cache costs one memory latency per line; a sequential sweep first lets
         the hardware prefetcher stream the slice into cache at full bandwidth.
         """
-        step = max(1, 16 // table.shape[1])
         total = np.float32(0.0)
-        for row in range(start, stop, step):
-            total += table[row, 0]
+        for at in range(start, stop, 16):
+            total += flat[at]
         return total
 
     @numba.njit(cache=True, nogil=True, inline="always")
@@ -148,33 +147,47 @@ if numba is not None:
     def _level_end(offsets, rows, level):
         return offsets[level + 1] if level + 1 < offsets.shape[0] else rows
 
+
+def _make_level_kernels(features: int):
+    """The per-level kernels for ``features`` values per table row, a compile-time constant.
+
+    The table is passed flat ([rows · F]): with F known to the compiler the feature loop unrolls
+    and a corner's F values load together; a run-time F (``table[row, f]`` with the row length
+    read from the array) cost 10–35 % more per level here. numba caches each F's machine code
+    separately (its cache key includes a closure's constants).
+    """
+    F = features
+
     @numba.njit(cache=True, nogil=True)
-    def _forward_level(points, table, scales, resolutions, offsets, num_dense, table_size, out, level):
+    def forward_level(points, flat, scales, resolutions, offsets, num_dense, table_size, out, level):
         """One level: out[:, level · F : (level + 1) · F], trilinear along x, then y, then z.
 
         Returns the prefetch sweep's sum (returned so that the sweep is not optimised away).
         """
-        warm = _prefetch_rows(table, offsets[level], _level_end(offsets, table.shape[0], level))
+        rows = flat.shape[0] // F
+        warm = _prefetch_rows(flat, offsets[level] * F, _level_end(offsets, rows, level) * F)
         one = np.float32(1.0)
         mask, scale, base, resolution, dense = _level_constants(scales, resolutions, offsets, num_dense, table_size,
                                                                 level)
-        features = table.shape[1]
+        column = level * F
         for i in range(points.shape[0]):
             r0, r1, r2, r3, r4, r5, r6, r7, fx, fy, fz = _corners(points[i, 0], points[i, 1], points[i, 2],
                                                                   scale, base, resolution, dense, mask)
+            a0, a1, a2, a3 = np.intp(r0) * F, np.intp(r1) * F, np.intp(r2) * F, np.intp(r3) * F
+            a4, a5, a6, a7 = np.intp(r4) * F, np.intp(r5) * F, np.intp(r6) * F, np.intp(r7) * F
             ex, ey, ez = one - fx, one - fy, one - fz
-            for f in range(features):
-                x0 = table[r0, f] * ex + table[r1, f] * fx
-                x1 = table[r2, f] * ex + table[r3, f] * fx
-                x2 = table[r4, f] * ex + table[r5, f] * fx
-                x3 = table[r6, f] * ex + table[r7, f] * fx
-                out[i, level * features + f] = (x0 * ey + x1 * fy) * ez + (x2 * ey + x3 * fy) * fz
+            for f in range(F):
+                x0 = flat[a0 + f] * ex + flat[a1 + f] * fx
+                x1 = flat[a2 + f] * ex + flat[a3 + f] * fx
+                x2 = flat[a4 + f] * ex + flat[a5 + f] * fx
+                x3 = flat[a6 + f] * ex + flat[a7 + f] * fx
+                out[i, column + f] = (x0 * ey + x1 * fy) * ez + (x2 * ey + x3 * fy) * fz
         return warm
 
     @numba.njit(cache=True, nogil=True)
-    def _backward_table_level(points, scales, resolutions, offsets, num_dense, table_size, grad_out, grad_table,
-                              zero_first, level):
-        """Scatter grad_out's level columns into this level's own rows of grad_table.
+    def backward_table_level(points, scales, resolutions, offsets, num_dense, table_size, grad_out, grad_flat,
+                             zero_first, level):
+        """Scatter grad_out's level columns into this level's own rows of the flat table gradient.
 
         ``zero_first``: zero the level's rows here first (a reused buffer): in this thread, just
         before the scatter, so the zeroing runs in parallel and leaves the slice in cache.
@@ -182,60 +195,72 @@ if numba is not None:
         one = np.float32(1.0)
         mask, scale, base, resolution, dense = _level_constants(scales, resolutions, offsets, num_dense, table_size,
                                                                 level)
-        features = grad_table.shape[1]
-        end = _level_end(offsets, grad_table.shape[0], level)
+        rows = grad_flat.shape[0] // F
+        start, end = offsets[level] * F, _level_end(offsets, rows, level) * F
         warm = np.float32(0.0)
         if zero_first:  # also brings the slice into cache
-            grad_table[offsets[level]:end] = 0.0
+            grad_flat[start:end] = 0.0
         else:
-            warm = _prefetch_rows(grad_table, offsets[level], end)
+            warm = _prefetch_rows(grad_flat, start, end)
+        column = level * F
+        # s − s is 0 for a finite s and NaN for ±inf or NaN: one running sum watches every write
+        check = np.float32(0.0)
         for i in range(points.shape[0]):
             r0, r1, r2, r3, r4, r5, r6, r7, fx, fy, fz = _corners(points[i, 0], points[i, 1], points[i, 2],
                                                                   scale, base, resolution, dense, mask)
+            a0, a1, a2, a3 = np.intp(r0) * F, np.intp(r1) * F, np.intp(r2) * F, np.intp(r3) * F
+            a4, a5, a6, a7 = np.intp(r4) * F, np.intp(r5) * F, np.intp(r6) * F, np.intp(r7) * F
             ex, ey, ez = one - fx, one - fy, one - fz
-            for f in range(features):  # per table entry the corners still add in order 0..7
-                g = grad_out[i, level * features + f]
+            for f in range(F):  # per table entry the corners still add in order 0..7
+                g = grad_out[i, column + f]
                 gz0, gz1 = g * ez, g * fz
                 g00, g01, g10, g11 = gz0 * ey, gz0 * fy, gz1 * ey, gz1 * fy
-                grad_table[r0, f] += g00 * ex
-                grad_table[r1, f] += g00 * fx
-                grad_table[r2, f] += g01 * ex
-                grad_table[r3, f] += g01 * fx
-                grad_table[r4, f] += g10 * ex
-                grad_table[r5, f] += g10 * fx
-                grad_table[r6, f] += g11 * ex
-                grad_table[r7, f] += g11 * fx
+                grad_flat[a0 + f] += g00 * ex
+                grad_flat[a1 + f] += g00 * fx
+                grad_flat[a2 + f] += g01 * ex
+                grad_flat[a3 + f] += g01 * fx
+                grad_flat[a4 + f] += g10 * ex
+                grad_flat[a5 + f] += g10 * fx
+                grad_flat[a6 + f] += g11 * ex
+                grad_flat[a7 + f] += g11 * fx
         return warm
 
     @numba.njit(cache=True, nogil=True)
-    def _forward_jacobian_level(points, table, scales, resolutions, offsets, num_dense, table_size, out, jacobian,
-                                level):
-        """``_forward_level`` that also writes jacobian[level] [P, F, 3], d feature / d fraction.
+    def forward_jacobian_level(points, flat, scales, resolutions, offsets, num_dense, table_size, out, jacobian,
+                               level):
+        """``forward_level`` that also writes jacobian[level] [P, F, 3], d feature / d fraction.
 
         Taken here, while the level's rows are in cache: computed in the backward pass instead,
         the rows had to come from memory a third time, which cost more than this Jacobian does.
         A kernel of its own rather than a flag: flags inside the loop made numba's code 2x slower.
         """
-        warm = _prefetch_rows(table, offsets[level], _level_end(offsets, table.shape[0], level))
+        rows = flat.shape[0] // F
+        warm = _prefetch_rows(flat, offsets[level] * F, _level_end(offsets, rows, level) * F)
         one = np.float32(1.0)
         mask, scale, base, resolution, dense = _level_constants(scales, resolutions, offsets, num_dense, table_size,
                                                                 level)
-        features = table.shape[1]
+        column = level * F
         for i in range(points.shape[0]):
             r0, r1, r2, r3, r4, r5, r6, r7, fx, fy, fz = _corners(points[i, 0], points[i, 1], points[i, 2],
                                                                   scale, base, resolution, dense, mask)
+            a0, a1, a2, a3 = np.intp(r0) * F, np.intp(r1) * F, np.intp(r2) * F, np.intp(r3) * F
+            a4, a5, a6, a7 = np.intp(r4) * F, np.intp(r5) * F, np.intp(r6) * F, np.intp(r7) * F
             ex, ey, ez = one - fx, one - fy, one - fz
-            for f in range(features):
-                v0, v1, v2, v3 = table[r0, f], table[r1, f], table[r2, f], table[r3, f]
-                v4, v5, v6, v7 = table[r4, f], table[r5, f], table[r6, f], table[r7, f]
+            for f in range(F):
+                v0, v1, v2, v3 = flat[a0 + f], flat[a1 + f], flat[a2 + f], flat[a3 + f]
+                v4, v5, v6, v7 = flat[a4 + f], flat[a5 + f], flat[a6 + f], flat[a7 + f]
                 x0, x1, x2, x3 = v0 * ex + v1 * fx, v2 * ex + v3 * fx, v4 * ex + v5 * fx, v6 * ex + v7 * fx
                 y0, y1 = x0 * ey + x1 * fy, x2 * ey + x3 * fy
-                out[i, level * features + f] = y0 * ez + y1 * fz
+                out[i, column + f] = y0 * ez + y1 * fz
                 jacobian[level, i, f, 0] = ((v1 - v0) * ey + (v3 - v2) * fy) * ez + ((v5 - v4) * ey + (v7 - v6) * fy) * fz
                 jacobian[level, i, f, 1] = (x1 - x0) * ez + (x3 - x2) * fz
                 jacobian[level, i, f, 2] = y1 - y0
         return warm
 
+    return forward_level, forward_jacobian_level, backward_table_level
+
+
+if numba is not None:
     @numba.njit(cache=True, nogil=True)
     def _backward_points(scales, grad_out, jacobian, grad_points, start, stop):
         """grad_points[start:stop] = Σ over levels (in order) of grad_out · scale · Jacobian."""
@@ -249,6 +274,21 @@ if numba is not None:
                     y += g * jacobian[level, i, f, 1]
                     z += g * jacobian[level, i, f, 2]
             grad_points[i, 0], grad_points[i, 1], grad_points[i, 2] = x, y, z
+
+
+_level_kernels: dict[int, tuple] = {}
+
+
+def level_kernels(features: int) -> tuple:
+    """(forward_level, forward_jacobian_level, backward_table_level) for ``features`` per row."""
+    kernels = _level_kernels.get(features)
+    if kernels is None:
+        kernels = _level_kernels[features] = _make_level_kernels(features)
+    return kernels
+
+
+if numba is not None:  # the default (the thesis' 2 features per level), module attributes for uncached_kernels()
+    _forward_level, _forward_jacobian_level, _backward_table_level = level_kernels(2)
 
 
 def _level_order(levels: int, num_dense: int) -> list[int]:
@@ -273,16 +313,18 @@ def _forward(points_np, table_np, scales_np, resolutions_np, offsets_np, num_den
         jacobian = _free_buffer(("jacobian",), int(np.prod(shape)), zeroed=False)[0].reshape(shape)
     chunks = max(1, min(get_num_threads(), count // 1024))
     bounds = [count * k // chunks for k in range(chunks + 1)]
+    forward_level, forward_jacobian_level, _ = level_kernels(features)
+    flat = table_np.reshape(-1)
 
     def chunk_forward(k: int) -> None:
         part = slice(bounds[k], bounds[k + 1])
         for level in range(levels):
             if want_jacobian:
-                _forward_jacobian_level(points_np[part], table_np, scales_np, resolutions_np, offsets_np, num_dense,
-                                        table_size, out[part], jacobian[:, part], level)
+                forward_jacobian_level(points_np[part], flat, scales_np, resolutions_np, offsets_np, num_dense,
+                                       table_size, out[part], jacobian[:, part], level)
             else:
-                _forward_level(points_np[part], table_np, scales_np, resolutions_np, offsets_np, num_dense,
-                               table_size, out[part], level)
+                forward_level(points_np[part], flat, scales_np, resolutions_np, offsets_np, num_dense,
+                              table_size, out[part], level)
 
     _run_parallel(chunk_forward, list(range(chunks)))
     return out, jacobian
@@ -342,9 +384,10 @@ class _FusedLookup(torch.autograd.Function):
         if want_table:
             offsets_np, resolutions_np = offsets.numpy(), resolutions.numpy()
             table_np, reused = _table_gradient_buffer(ctx.table_shape)
-            _run_parallel(lambda level: _backward_table_level(points_np, scales_np, resolutions_np, offsets_np,
-                                                              ctx.num_dense, ctx.table_size, grad_np, table_np,
-                                                              reused, level),
+            backward_table_level, flat = level_kernels(ctx.table_shape[1])[2], table_np.reshape(-1)
+            _run_parallel(lambda level: backward_table_level(points_np, scales_np, resolutions_np, offsets_np,
+                                                             ctx.num_dense, ctx.table_size, grad_np, flat,
+                                                             reused, level),
                           _level_order(scales_np.shape[0], ctx.num_dense))
             grad_table = torch.from_numpy(table_np)
         if want_points:
