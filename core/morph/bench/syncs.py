@@ -63,9 +63,10 @@ RENDER_LAYER_SYNCS = {"barycentrics nonzero": 1, "_silhouette_half_edges nonzero
 RASTERIZER_SYNC_PLACES = frozenset({"_triangle_tables nonzero", "_rasterize_chunk repeat_interleave",
                                     "_rasterize_chunk nonzero", "_rasterize_torch __int__"})
 #: the numba kernels (hash grid, silhouette search, fragments, shading, background upsampling,
-#: compositing, the torch rasterizer plugin's loops): CPU tensors only (CUDA runs the torch or Triton path)
+#: compositing, the fields' MLP backward, the torch rasterizer plugin's loops): CPU tensors only
+#: (CUDA runs the torch or Triton path)
 CPU_KERNELS = ("hashgrid_cpu.py", "antialias_cpu.py", "fragments_cpu.py", "shading_cpu.py", "upsample_cpu.py",
-               "compose_cpu.py", "raster_cpu.py")
+               "compose_cpu.py", "mlp_cpu.py", "raster_cpu.py")
 #: code whose syncs only ever read CPU tensors: the views' draws, the numba field, and the vertex
 #: checks of ``normalization``, which run on CPU vertices only (``cameras.CHECKED_ON_HOST``)
 CPU_ONLY = (*HOST_SIDE, *CPU_KERNELS, "check_normalizable")

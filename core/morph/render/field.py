@@ -7,8 +7,8 @@
   environment map in the style of MVDream's neural background.
 
 Both MLPs are one hidden layer of ``hidden`` units with ReLU (as tinycudann's fused MLP, but
-with biases). ``parameter_groups()`` splits encoding and MLP parameters for their learning
-rates (thesis: encoding 0.01, MLPs 0.001).
+with biases); on the CPU their backward is compiled (:mod:`.mlp_cpu`). ``parameter_groups()``
+splits encoding and MLP parameters for their learning rates (thesis: encoding 0.01, MLPs 0.001).
 """
 
 from __future__ import annotations
@@ -19,6 +19,7 @@ from torch import nn
 from ..errors import ConfigError
 from .config import FieldConfig
 from .hashgrid import HashGridEncoding
+from .mlp_cpu import sigmoid_mlp
 
 __all__ = ["AlbedoField", "BackgroundField", "spherical_harmonics"]
 
@@ -42,7 +43,7 @@ class AlbedoField(nn.Module):
         if not self.config.position_gradient:
             points = points.detach()
         features = self.encoding(points + 0.5)  # the unit cube onto the grid's [0, 1]³
-        return torch.sigmoid(self.mlp(features))
+        return sigmoid_mlp(self.mlp, features)
 
     def parameter_groups(self) -> list[dict]:
         """``[{"name": "encoding", "params": [...]}, {"name": "mlp", "params": [...]}]`` for an optimiser."""
@@ -84,7 +85,7 @@ class BackgroundField(nn.Module):
 
     def forward(self, directions: torch.Tensor) -> torch.Tensor:
         unit = nn.functional.normalize(directions.to(self.mlp[0].weight.dtype), dim=-1)
-        return torch.sigmoid(self.mlp(spherical_harmonics(unit, self.degree)))
+        return sigmoid_mlp(self.mlp, spherical_harmonics(unit, self.degree))
 
     def parameter_groups(self) -> list[dict]:
         """``[{"name": "mlp", "params": [...]}]``."""

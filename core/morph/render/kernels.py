@@ -25,7 +25,8 @@ _NUMBA = find_spec("numba") is not None
 
 #: the core's modules of numba kernels (a renderer plugin's own kernels are its business)
 KERNEL_MODULES = ("morph.render.hashgrid_cpu", "morph.render.antialias_cpu", "morph.render.fragments_cpu",
-                  "morph.render.shading_cpu", "morph.render.upsample_cpu", "morph.render.compose_cpu")
+                  "morph.render.shading_cpu", "morph.render.upsample_cpu", "morph.render.compose_cpu",
+                  "morph.render.mlp_cpu")
 
 
 def uncached_kernels(modules: tuple[str, ...] = KERNEL_MODULES) -> list[str] | None:
