@@ -18,7 +18,7 @@ import numpy as np
 import torch
 
 __all__ = ["KERNEL_MODULES", "uncached_kernels", "numba_serves", "as_numpy", "cpu_kernels_enabled",
-           "torch_formulations"]
+           "torch_formulations", "certify_finite", "certified_finite"]
 
 _torch_only = False
 _NUMBA = find_spec("numba") is not None
@@ -86,3 +86,33 @@ def numba_serves(*tensors: torch.Tensor, float32_only: bool = False) -> bool:
 def as_numpy(tensor: torch.Tensor) -> np.ndarray:
     """A CPU tensor's data as a contiguous numpy array (shared memory where it already is contiguous)."""
     return tensor.detach().contiguous().numpy()
+
+
+# Gradients whose finiteness a kernel established while writing them: data pointer -> (shape,
+# version, finite). Few entries (one per kernel-written gradient buffer in use).
+_certificates: dict[int, tuple[tuple[int, ...], int, bool]] = {}
+_MAX_CERTIFICATES = 16
+
+
+def certify_finite(tensor: torch.Tensor, finite: bool) -> None:
+    """Record that a kernel just wrote ``tensor`` (a CPU gradient) and whether every entry is finite.
+
+    Why: the step's finiteness check (``RunState.finite``) sums every gradient; for the hash
+    grid's table that is a second pass over 50 MB, while its backward kernel can say it exactly
+    on the way. The record is keyed by the tensor's memory and its version counter, so any
+    in-place change afterwards (an accumulation into ``.grad``, a clip) voids it.
+    """
+    if len(_certificates) >= _MAX_CERTIFICATES:
+        _certificates.clear()
+    _certificates[tensor.data_ptr()] = (tuple(tensor.shape), tensor._version, bool(finite))
+
+
+def certified_finite(tensor: torch.Tensor) -> bool | None:
+    """Whether every entry of ``tensor`` is finite, as certified by the kernel that wrote it; None
+    when no certificate covers the tensor as it is now (then the caller checks it itself)."""
+    if tensor.device.type != "cpu" or tensor.is_sparse:
+        return None
+    record = _certificates.get(tensor.data_ptr())
+    if record is None or record[0] != tuple(tensor.shape) or record[1] != tensor._version:
+        return None
+    return record[2]
