@@ -171,3 +171,23 @@ def test_compiled_normals_and_shading_pass_gradcheck_in_float64():
     assert shading_cpu.fits(normals, points, light, eye)
     assert torch.autograd.gradcheck(lambda n, p: lambertian(n, p, light, eye, 0.3, 0.7), (normals, points),
                                     eps=1e-6, atol=1e-6)
+
+
+@pytest.mark.parametrize("compiled", [True, False])
+def test_per_view_light_and_eye_equal_their_rows_gathered_per_point(monkeypatch, compiled):
+    # views pass [V, 3] lights and eyes with each fragment's view instead of [P, 3] copies
+    if not compiled:
+        _torch_path(monkeypatch)
+    elif shading_cpu.numba is None:
+        pytest.skip("numba is not installed")
+    generator = torch.Generator().manual_seed(3)
+    normals = torch.randn(400, 3, generator=generator).requires_grad_(True)
+    points = torch.randn(400, 3, generator=generator).requires_grad_(True)
+    light, eye = torch.randn(4, 3, generator=generator) * 3, torch.randn(4, 3, generator=generator) * 3
+    view = torch.randint(0, 4, (400,), generator=generator)
+    per_view = lambertian(normals, points, light, eye, 0.2, 0.8, view=view)
+    per_point = lambertian(normals, points, light[view], eye[view], 0.2, 0.8)
+    assert torch.equal(per_view, per_point) and (per_view > 0.2).any() and (per_view == 0.2).any()
+    weights = torch.randn(400, 1, generator=generator)
+    grads = [torch.autograd.grad((shade * weights).sum(), [normals, points]) for shade in (per_view, per_point)]
+    assert all(torch.equal(a, b) for a, b in zip(*grads))

@@ -111,18 +111,22 @@ def vertex_normals(verts: torch.Tensor, triangles: torch.Tensor) -> torch.Tensor
 
 
 def lambertian(normals: torch.Tensor, points: torch.Tensor, light_position: torch.Tensor,
-               eye: torch.Tensor, ambient: float, diffuse: float) -> torch.Tensor:
+               eye: torch.Tensor, ambient: float, diffuse: float, view: torch.Tensor | None = None) -> torch.Tensor:
     """[P, 1] shading at surface points; normals turned toward the eye (two-sided surfaces).
 
     Args:
         normals: [P, 3] interpolated normals (need not be unit); points: [P, 3];
-        light_position, eye: [P, 3] (per fragment, usually gathered by view). All in one frame.
+        light_position, eye: [P, 3] per point, or [V, 3] per view with ``view`` [P] (int64) the
+            view of each point. All in one frame.
 
-    On the CPU (constant light and eye) these formulas run as compiled loops (:mod:`.shading_cpu`).
+    On the CPU (constant light and eye) these formulas run as compiled loops (:mod:`.shading_cpu`),
+    which read a point's view's light and eye in place (no [P, 3] copies).
     """
     if shading_cpu.fits(normals, points, light_position, eye) and not (light_position.requires_grad
                                                                        or eye.requires_grad):
-        return shading_cpu.lambertian_cpu(normals, points, light_position, eye, ambient, diffuse)
+        return shading_cpu.lambertian_cpu(normals, points, light_position, eye, ambient, diffuse, view)
+    if view is not None:
+        light_position, eye = light_position.index_select(0, view), eye.index_select(0, view)
     normals = torch.nn.functional.normalize(normals, dim=-1, eps=1e-20)
     facing = ((eye - points) * normals).sum(-1, keepdim=True)
     normals = torch.where(facing < 0, -normals, normals)

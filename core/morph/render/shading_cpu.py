@@ -92,26 +92,29 @@ if numba is not None:
         return x / length, y / length, z / length, length
 
     @numba.njit(cache=True, nogil=True)
-    def _lambertian_forward(normals, points, light, eye, ambient, diffuse, eps, out):
+    def _lambertian_forward(normals, points, light, eye, row, ambient, diffuse, eps, out):
+        """out [P, 1]; point p is lit by light[row[p]] and seen from eye[row[p]]."""
         for p in range(normals.shape[0]):
+            r = row[p]
             nx, ny, nz, _ = _unit(normals[p, 0], normals[p, 1], normals[p, 2], eps)
-            facing = ((eye[p, 0] - points[p, 0]) * nx + (eye[p, 1] - points[p, 1]) * ny
-                      + (eye[p, 2] - points[p, 2]) * nz)
+            facing = ((eye[r, 0] - points[p, 0]) * nx + (eye[r, 1] - points[p, 1]) * ny
+                      + (eye[r, 2] - points[p, 2]) * nz)
             if facing < 0:  # two-sided: the normal turned toward the eye
                 nx, ny, nz = -nx, -ny, -nz
-            lx, ly, lz, _ = _unit(light[p, 0] - points[p, 0], light[p, 1] - points[p, 1], light[p, 2] - points[p, 2], eps)
+            lx, ly, lz, _ = _unit(light[r, 0] - points[p, 0], light[r, 1] - points[p, 1], light[r, 2] - points[p, 2], eps)
             out[p, 0] = ambient + diffuse * max(nx * lx + ny * ly + nz * lz, 0)
 
     @numba.njit(cache=True, nogil=True)
-    def _lambertian_backward(normals, points, light, eye, diffuse, eps, grad_out, grad_normals, grad_points):
+    def _lambertian_backward(normals, points, light, eye, row, diffuse, eps, grad_out, grad_normals, grad_points):
         """Gradients w.r.t. the (unnormalised) normals and the points; light and eye are constants."""
         for p in range(normals.shape[0]):
+            r = row[p]
             ux, uy, uz = normals[p, 0], normals[p, 1], normals[p, 2]
             nx, ny, nz, n_length = _unit(ux, uy, uz, eps)
-            facing = ((eye[p, 0] - points[p, 0]) * nx + (eye[p, 1] - points[p, 1]) * ny
-                      + (eye[p, 2] - points[p, 2]) * nz)
+            facing = ((eye[r, 0] - points[p, 0]) * nx + (eye[r, 1] - points[p, 1]) * ny
+                      + (eye[r, 2] - points[p, 2]) * nz)
             sign = -1.0 if facing < 0 else 1.0
-            vx, vy, vz = light[p, 0] - points[p, 0], light[p, 1] - points[p, 1], light[p, 2] - points[p, 2]
+            vx, vy, vz = light[r, 0] - points[p, 0], light[r, 1] - points[p, 1], light[r, 2] - points[p, 2]
             lx, ly, lz, l_length = _unit(vx, vy, vz, eps)
             dot = sign * (nx * lx + ny * ly + nz * lz)
             if dot < 0:  # clamped: no gradient (torch's clamp(min=0) still passes it at exactly 0)
@@ -162,24 +165,25 @@ class _VertexNormals(torch.autograd.Function):
 
 class _Lambertian(torch.autograd.Function):
     @staticmethod
-    def forward(ctx, normals, points, light, eye, ambient, diffuse):
+    def forward(ctx, normals, points, light, eye, row, ambient, diffuse):
         out = np.empty((normals.shape[0], 1), dtype=as_numpy(normals).dtype)
         dtype = out.dtype.type
-        _lambertian_forward(as_numpy(normals), as_numpy(points), as_numpy(light), as_numpy(eye), dtype(ambient),
-                            dtype(diffuse), dtype(EPS), out)
-        ctx.save_for_backward(normals, points, light, eye)
+        _lambertian_forward(as_numpy(normals), as_numpy(points), as_numpy(light), as_numpy(eye), as_numpy(row),
+                            dtype(ambient), dtype(diffuse), dtype(EPS), out)
+        ctx.save_for_backward(normals, points, light, eye, row)
         ctx.diffuse = diffuse
         return torch.from_numpy(out)
 
     @staticmethod
     def backward(ctx, grad_out):
-        normals, points, light, eye = ctx.saved_tensors
+        normals, points, light, eye, row = ctx.saved_tensors
         values = as_numpy(normals)
         dtype = values.dtype.type
         grad_normals, grad_points = np.empty_like(values), np.empty_like(values)
-        _lambertian_backward(values, as_numpy(points), as_numpy(light), as_numpy(eye), dtype(ctx.diffuse), dtype(EPS),
-                             as_numpy(grad_out.to(normals.dtype)), grad_normals, grad_points)
-        return torch.from_numpy(grad_normals), torch.from_numpy(grad_points), None, None, None, None
+        _lambertian_backward(values, as_numpy(points), as_numpy(light), as_numpy(eye), as_numpy(row),
+                             dtype(ctx.diffuse), dtype(EPS), as_numpy(grad_out.to(normals.dtype)), grad_normals,
+                             grad_points)
+        return torch.from_numpy(grad_normals), torch.from_numpy(grad_points), None, None, None, None, None
 
 
 def vertex_normals_cpu(verts: torch.Tensor, triangles: torch.Tensor) -> torch.Tensor:
@@ -188,6 +192,11 @@ def vertex_normals_cpu(verts: torch.Tensor, triangles: torch.Tensor) -> torch.Te
 
 
 def lambertian_cpu(normals: torch.Tensor, points: torch.Tensor, light: torch.Tensor, eye: torch.Tensor,
-                   ambient: float, diffuse: float) -> torch.Tensor:
-    """[P, 1] shading (see :func:`.shading.lambertian`); differentiable w.r.t. ``normals`` and ``points``."""
-    return _Lambertian.apply(normals, points, light, eye, float(ambient), float(diffuse))
+                   ambient: float, diffuse: float, view: torch.Tensor | None = None) -> torch.Tensor:
+    """[P, 1] shading (see :func:`.shading.lambertian`); differentiable w.r.t. ``normals`` and ``points``.
+
+    ``view``: [P] row of ``light`` and ``eye`` ([V, 3]) for each point, read inside the loop; None:
+    they are [P, 3], one row per point.
+    """
+    row = torch.arange(normals.shape[0]) if view is None else view.to(torch.int64)
+    return _Lambertian.apply(normals, points, light, eye, row, float(ambient), float(diffuse))

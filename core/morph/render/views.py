@@ -259,8 +259,8 @@ def render_views(verts_world: torch.Tensor, topology: MeshTopology, cameras: Cam
     points, frag_normals, *own = interpolate(torch.cat(attributes, dim=-1), fragments).split(3, dim=-1)
     albedo_points = own[0] if own else points
     light = light if light is not None else camera_lights(cameras)
-    shading = lambertian(frag_normals, points, light.position.to(device, dtype).index_select(0, fragments.view),
-                         cameras.eye_world.to(dtype).index_select(0, fragments.view), light.ambient, light.diffuse)
+    shading = lambertian(frag_normals, points, light.position.to(device, dtype), cameras.eye_world.to(dtype),
+                         light.ambient, light.diffuse, view=fragments.view)
     textureless = bool(textureless)
     color = shading.expand(-1, 3) if textureless or albedo is None else \
         shading * _albedo_at(albedo, fragments, albedo_points)
