@@ -8,8 +8,8 @@ against about 1 ms here). The sampling is torch's ``align_corners=False`` rule: 
 coordinate ``(dst + ½) · in / out − ½``, clamped at 0, the upper neighbour clamped to the edge
 (``tests/render/test_views.py`` compares with ``torch.nn.functional.interpolate``).
 
-The backward gathers instead of scattering: each coarse texel sums the output pixels that read
-it, in a fixed order, so the result is deterministic and the views run on parallel threads.
+Both passes are separable: along x on the coarse rows, then along y (the adjoint in the reverse
+order), each view on its own thread, every sum in a fixed order: deterministic on any thread count.
 """
 
 from __future__ import annotations
@@ -46,32 +46,50 @@ def _taps(size_in: int, size_out: int) -> tuple[np.ndarray, np.ndarray, np.ndarr
 if numba is not None:
     @numba.njit(cache=True, nogil=True)
     def _forward_view(grid, y_low, y_high, y_weight, x_low, x_high, x_weight, out):
-        """out [H, W, C] from grid [h, w, C] of one view."""
+        """out [H, W, C] from grid [h, w, C] of one view, separably: each coarse row along x once
+        ([h, W·C]), then every output row as a blend of two of those (contiguous, vectorised).
+
+        The floats are the ones of the direct formula ``(1 − wy) · top + wy · bottom`` with
+        ``top``/``bottom`` blended along x: 1/4 of its multiplications at 64² → 256².
+        """
         one = np.float32(1.0)
-        for y in range(out.shape[0]):
-            y0, y1, wy = y_low[y], y_high[y], y_weight[y]
+        channels = out.shape[2]
+        rows = np.empty((grid.shape[0], out.shape[1] * channels), dtype=out.dtype)
+        for j in range(grid.shape[0]):
             for x in range(out.shape[1]):
                 x0, x1, wx = x_low[x], x_high[x], x_weight[x]
-                for c in range(out.shape[2]):
-                    top = (one - wx) * grid[y0, x0, c] + wx * grid[y0, x1, c]
-                    bottom = (one - wx) * grid[y1, x0, c] + wx * grid[y1, x1, c]
-                    out[y, x, c] = (one - wy) * top + wy * bottom
+                for c in range(channels):
+                    rows[j, x * channels + c] = (one - wx) * grid[j, x0, c] + wx * grid[j, x1, c]
+        flat = out.reshape(out.shape[0], out.shape[1] * channels)
+        for y in range(out.shape[0]):
+            top, bottom, wy = rows[y_low[y]], rows[y_high[y]], y_weight[y]
+            line = flat[y]
+            for k in range(line.shape[0]):
+                line[k] = (one - wy) * top[k] + wy * bottom[k]
 
     @numba.njit(cache=True, nogil=True)
     def _backward_view(grad_out, y_low, y_high, y_weight, x_low, x_high, x_weight, grad_grid):
-        """grad_grid [h, w, C] += the adjoint of _forward_view, output rows then columns in order."""
+        """grad_grid [h, w, C] += the adjoint of _forward_view: the vertical blend's (output rows in
+        order), then the horizontal one's (coarse rows, then columns, in order)."""
         one = np.float32(1.0)
+        channels = grad_out.shape[2]
+        width = grad_out.shape[1] * channels
+        rows = np.zeros((grad_grid.shape[0], width), dtype=grad_grid.dtype)
+        flat = grad_out.reshape(grad_out.shape[0], width)
         for y in range(grad_out.shape[0]):
-            y0, y1, wy = y_low[y], y_high[y], y_weight[y]
+            top, bottom, wy = rows[y_low[y]], rows[y_high[y]], y_weight[y]
+            line = flat[y]
+            for k in range(width):
+                top[k] += (one - wy) * line[k]
+            for k in range(width):
+                bottom[k] += wy * line[k]
+        for j in range(grad_grid.shape[0]):
             for x in range(grad_out.shape[1]):
                 x0, x1, wx = x_low[x], x_high[x], x_weight[x]
-                for c in range(grad_out.shape[2]):
-                    g = grad_out[y, x, c]
-                    top, bottom = (one - wy) * g, wy * g
-                    grad_grid[y0, x0, c] += (one - wx) * top
-                    grad_grid[y0, x1, c] += wx * top
-                    grad_grid[y1, x0, c] += (one - wx) * bottom
-                    grad_grid[y1, x1, c] += wx * bottom
+                for c in range(channels):
+                    g = rows[j, x * channels + c]
+                    grad_grid[j, x0, c] += (one - wx) * g
+                    grad_grid[j, x1, c] += wx * g
 
 
 class _Upsample(torch.autograd.Function):
