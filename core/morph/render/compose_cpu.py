@@ -51,11 +51,11 @@ if numba is not None:
     def _forward(color, background, dense, pixel, inside, outside, target, amount, rgb, alpha, lookup):
         """rgb [V, 3, H·W], alpha [V, H·W] (flat pixel = view · H·W + row · W + column)."""
         per_view = rgb.shape[2]
-        for q in range(lookup.shape[0]):
-            v, i = q // per_view, q % per_view
-            source = q if dense else 0
-            rgb[v, 0, i], rgb[v, 1, i], rgb[v, 2, i] = background[source, 0], background[source, 1], background[source, 2]
-            alpha[v, i] = 0
+        for v in range(rgb.shape[0]):  # nested, not q // per_view: an integer division per pixel costs more
+            for i in range(per_view):
+                source = v * per_view + i if dense else 0
+                rgb[v, 0, i], rgb[v, 1, i], rgb[v, 2, i] = background[source, 0], background[source, 1], background[source, 2]
+                alpha[v, i] = 0
         for p in range(pixel.shape[0]):
             v, i = pixel[p] // per_view, pixel[p] % per_view
             rgb[v, 0, i], rgb[v, 1, i], rgb[v, 2, i] = color[p, 0], color[p, 1], color[p, 2]
@@ -74,12 +74,13 @@ if numba is not None:
                   grad_color, grad_background, grad_amount):
         per_view = grad_rgb.shape[2]
         # the background shows where no fragment was written
-        for q in range(lookup.shape[0]):
-            if lookup[q] < 0:
-                v, i = q // per_view, q % per_view
-                source = q if dense else 0
-                for c in range(3):
-                    grad_background[source, c] += grad_rgb[v, c, i]
+        for v in range(grad_rgb.shape[0]):
+            for i in range(per_view):
+                q = v * per_view + i
+                if lookup[q] < 0:
+                    source = q if dense else 0
+                    for c in range(3):
+                        grad_background[source, c] += grad_rgb[v, c, i]
         for p in range(pixel.shape[0]):
             v, i = pixel[p] // per_view, pixel[p] % per_view
             for c in range(3):
