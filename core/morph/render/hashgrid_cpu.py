@@ -467,7 +467,7 @@ class _FusedLookup(torch.autograd.Function):
             _run_parallel(scatter, _level_order(scales_np.shape[0], ctx.num_dense))
             grad_table = torch.from_numpy(table_np)
             # the step's finiteness check need not read these 50 MB again (RunState.finite)
-            certify_finite(grad_table, all(finite.values()))
+            certify_finite(grad_table, table_np, all(finite.values()))
         if want_points:
             points_grad_np = np.empty(tuple(points.shape), dtype=np.float32)
             count = points_np.shape[0]

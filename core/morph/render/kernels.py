@@ -11,6 +11,7 @@ from __future__ import annotations
 import contextlib
 import importlib
 import os
+import weakref
 from importlib.util import find_spec
 from typing import Iterator
 
@@ -89,22 +90,27 @@ def as_numpy(tensor: torch.Tensor) -> np.ndarray:
 
 
 # Gradients whose finiteness a kernel established while writing them: data pointer -> (shape,
-# version, finite). Few entries (one per kernel-written gradient buffer in use).
-_certificates: dict[int, tuple[tuple[int, ...], int, bool]] = {}
+# version, a weak reference to the array that owns the memory, finite). Few entries (one per
+# kernel-written gradient buffer in use).
+_certificates: dict[int, tuple] = {}
 _MAX_CERTIFICATES = 16
 
 
-def certify_finite(tensor: torch.Tensor, finite: bool) -> None:
-    """Record that a kernel just wrote ``tensor`` (a CPU gradient) and whether every entry is finite.
+def certify_finite(tensor: torch.Tensor, owner: np.ndarray, finite: bool) -> None:
+    """Record that a kernel just wrote ``tensor`` (a CPU gradient made from the numpy array
+    ``owner``'s memory) and whether every entry is finite.
 
     Why: the step's finiteness check (``RunState.finite``) sums every gradient; for the hash
     grid's table that is a second pass over 50 MB, while its backward kernel can say it exactly
-    on the way. The record is keyed by the tensor's memory and its version counter, so any
-    in-place change afterwards (an accumulation into ``.grad``, a clip) voids it.
+    on the way. The record is keyed by the tensor's memory and holds its version counter, so an
+    in-place change afterwards (an accumulation into ``.grad``, a clip) voids it, and a weak
+    reference to ``owner``, so it dies with the memory (a later tensor at the same address is
+    not covered).
     """
     if len(_certificates) >= _MAX_CERTIFICATES:
         _certificates.clear()
-    _certificates[tensor.data_ptr()] = (tuple(tensor.shape), tensor._version, bool(finite))
+    base = owner if owner.base is None else owner.base
+    _certificates[tensor.data_ptr()] = (tuple(tensor.shape), tensor._version, weakref.ref(base), bool(finite))
 
 
 def certified_finite(tensor: torch.Tensor) -> bool | None:
@@ -113,6 +119,6 @@ def certified_finite(tensor: torch.Tensor) -> bool | None:
     if tensor.device.type != "cpu" or tensor.is_sparse:
         return None
     record = _certificates.get(tensor.data_ptr())
-    if record is None or record[0] != tuple(tensor.shape) or record[1] != tensor._version:
+    if record is None or record[0] != tuple(tensor.shape) or record[1] != tensor._version or record[2]() is None:
         return None
-    return record[2]
+    return record[3]
