@@ -160,9 +160,10 @@ if numba is not None:
 
         numba has no prefetch of its own. The hashed levels' rows are random reads (and, in the
         backward pass, random read-modify-writes) over a slice that mostly misses the caches:
-        out-of-order execution overlaps only the misses of the next point or two, while asking
-        for the corners ``PREFETCH_AHEAD`` points ahead keeps some 30 lines in flight (forward
-        pass about 12 % faster on 37k points here). A hint only: results are unchanged.
+        out-of-order execution overlaps only the misses of the next point or two; asking for the
+        corners ``PREFETCH_AHEAD`` points ahead lets more of them overlap (on the 37k points of a
+        256² step, the forward pass 4 % faster with two threads and 12–15 % with one, on a cold
+        cache). A hint only: results are unchanged.
         """
         from llvmlite import binding, ir
         from numba.core import types
