@@ -146,6 +146,13 @@ if numba is not None:
         return total
 
     @numba.njit(cache=True, nogil=True, inline="always")
+    def _sweep_share(flat, start, stop, share, shares):
+        """``_prefetch_rows`` over part ``share`` of ``shares`` of flat[start:stop]: the threads that
+        split a level's points sweep its slice once between them, not once each."""
+        length = stop - start
+        return _prefetch_rows(flat, start + length * share // shares, start + length * (share + 1) // shares)
+
+    @numba.njit(cache=True, nogil=True, inline="always")
     def _level_constants(scales, resolutions, offsets, num_dense, table_size, level):
         """(hash mask, scale, first row, resolution, dense?) of one level, typed for ``_corners``."""
         return (np.uint32(table_size - 1), scales[level], np.uint32(offsets[level]), np.uint32(resolutions[level]),
@@ -216,13 +223,13 @@ def _make_level_kernels(features: int):
     F = features
 
     @numba.njit(cache=True, nogil=True)
-    def forward_level(points, flat, scales, resolutions, offsets, num_dense, table_size, out, level):
+    def forward_level(points, flat, scales, resolutions, offsets, num_dense, table_size, out, level, share, shares):
         """One level: out[:, level · F : (level + 1) · F], trilinear along x, then y, then z.
 
         Returns the prefetch sweep's sum (returned so that the sweep is not optimised away).
         """
         rows = flat.shape[0] // F
-        warm = _prefetch_rows(flat, offsets[level] * F, _level_end(offsets, rows, level) * F)
+        warm = _sweep_share(flat, offsets[level] * F, _level_end(offsets, rows, level) * F, share, shares)
         one = np.float32(1.0)
         mask, scale, base, resolution, dense = _level_constants(scales, resolutions, offsets, num_dense, table_size,
                                                                 level)
@@ -300,7 +307,7 @@ def _make_level_kernels(features: int):
 
     @numba.njit(cache=True, nogil=True)
     def forward_jacobian_level(points, flat, scales, resolutions, offsets, num_dense, table_size, out, jacobian,
-                               level):
+                               level, share, shares):
         """``forward_level`` that also writes jacobian[level] [P, F, 3], d feature / d fraction.
 
         Taken here, while the level's rows are in cache: computed in the backward pass instead,
@@ -308,7 +315,7 @@ def _make_level_kernels(features: int):
         A kernel of its own rather than a flag: flags inside the loop made numba's code 2x slower.
         """
         rows = flat.shape[0] // F
-        warm = _prefetch_rows(flat, offsets[level] * F, _level_end(offsets, rows, level) * F)
+        warm = _sweep_share(flat, offsets[level] * F, _level_end(offsets, rows, level) * F, share, shares)
         one = np.float32(1.0)
         mask, scale, base, resolution, dense = _level_constants(scales, resolutions, offsets, num_dense, table_size,
                                                                 level)
@@ -395,10 +402,10 @@ def _forward(points_np, table_np, scales_np, resolutions_np, offsets_np, num_den
         for level in range(levels):
             if want_jacobian:
                 forward_jacobian_level(points_np[part], flat, scales_np, resolutions_np, offsets_np, num_dense,
-                                       table_size, out[part], jacobian[:, part], level)
+                                       table_size, out[part], jacobian[:, part], level, k, chunks)
             else:
                 forward_level(points_np[part], flat, scales_np, resolutions_np, offsets_np, num_dense,
-                              table_size, out[part], level)
+                              table_size, out[part], level, k, chunks)
 
     _run_parallel(chunk_forward, list(range(chunks)))
     return out, jacobian
