@@ -40,9 +40,7 @@ def test_compiled_backward_matches_autograd_of_the_torch_formulation(inputs, poi
     weights = torch.randn(points, 3, generator=generator)
     ours = _values_and_gradients(mlp, x, weights, reference=False)
     theirs = _values_and_gradients(mlp, x, weights, reference=True)
-    names = ["output", "d x", "d W1", "d b1", "d W2", "d b2"][0 if input_gradient else 0:]
-    if not input_gradient:
-        names.remove("d x")
+    names = ["output", *(["d x"] if input_gradient else []), "d W1", "d b1", "d W2", "d b2"]
     assert len(ours) == len(theirs) == len(names)
     for a, b, name in zip(ours, theirs, names):
         assert a.shape == b.shape, name
@@ -53,11 +51,10 @@ def test_compiled_backward_matches_autograd_of_the_torch_formulation(inputs, poi
 
 @needs_numba
 def test_compiled_backward_passes_gradcheck_against_finite_differences():
-    mlp = _mlp(5).double()
-    x = torch.randn(40, 5, dtype=torch.float64, requires_grad=True)
+    mlp = _mlp(5)
     # the kernel is float32-only: check the Function itself in float32 against float64 differences
-    params = [p.detach().float().requires_grad_(True) for p in mlp.parameters()]
-    xf = x.detach().float().requires_grad_(True)
+    params = [p.detach().clone().requires_grad_(True) for p in mlp.parameters()]
+    xf = torch.randn(40, 5, generator=torch.Generator().manual_seed(2)).requires_grad_(True)
 
     def through(x32, w1, b1, w2, b2):
         return mlp_cpu._SigmoidMLP.apply(x32, w1, b1, w2, b2, 1)
