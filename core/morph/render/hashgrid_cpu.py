@@ -8,12 +8,13 @@ gradient comes from the trilinear Jacobian taken during the forward pass, so the
 scatters into the table. They compute what the torch path computes (same float32 arithmetic,
 same hash): ``tests/render/test_field.py``.
 
-Threads, deterministically. The levels run in parallel, each one start to finish in one thread:
-a level writes only its own output columns and Jacobian slice in the forward pass, and only its
-own table rows (every level owns a disjoint slice of the table) in the backward pass; the point
-gradient sums over levels in level order, with the points split between threads. So every
-output element is produced by the same sequence of float operations whatever the thread count
-or the scheduling: results are bit-identical with 1 or N threads (``tests/render/test_field.py``).
+Threads, deterministically. The forward pass splits the points between threads (every point's
+outputs and Jacobian rows are its own, each computed level by level in the same order); the
+backward pass runs the levels in parallel, each one start to finish in one thread, writing only
+its own table rows (every level owns a disjoint slice of the table); the point gradient sums
+over levels in level order, with the points split between threads. So every output element is
+produced by the same sequence of float operations whatever the thread count or the scheduling:
+results are bit-identical with 1 or N threads (``tests/render/test_field.py``).
 
 The threads are Python threads running the ``nogil`` kernels, not numba's ``parallel=True``.
 numba's parallel loops reverted once because resume after Ctrl-C stopped being bit-identical,
@@ -29,11 +30,10 @@ Memory: each level's slice of the table is first swept in address order (the har
 prefetcher streams it into cache), and the rows of the corners ``PREFETCH_AHEAD`` points ahead are
 requested with LLVM's prefetch hint while the current point is computed.
 
-Speed: the hashed levels are bound by memory latency (random rows of a 4 MB slice per level), so
-two threads gain only where both cores are free: on the shared 2-core machine (load ≈ 2.7) the
-albedo field's forward + backward over a 4-view 256² frame (31k points, MLP included) took 89 ms
-serially and 64 ms with 2 threads (best of 12; medians 95 -> 74), and under heavy load nothing,
-where the threads evict each other's slices from the cache.
+Speed: the hashed levels are bound by memory latency (random rows of a 4 MB slice per level).
+The albedo field's forward + backward over a 4-view 256² frame (31k points, MLP included;
+``morph bench render``) takes 28–44 ms with 2 threads on a shared 2-core VM, depending on what
+else the host runs, against about 300 ms for the torch formulation.
 """
 
 from __future__ import annotations

@@ -1,9 +1,17 @@
-"""The CPU kernels' first compile: which numba kernels have no compiled code cached on disk yet.
+"""What the render layer's CPU kernels share: when they serve, how they stand aside, their first
+compile, and the finiteness certificates of the gradients they write.
 
-numba compiles a kernel on its first call and caches the machine code next to its module
-(``__pycache__``, or numba's user cache where that is read-only), so only the first run after an
-install or an upgrade pays for it: about a second per kernel, some 25 s for a first CPU step.
-The engine says so before that step (:func:`uncached_kernels`) rather than leaving a silent stall.
+* :func:`numba_serves`: the one dispatch predicate (numba installed, CPU tensors, one float dtype,
+  not inside :func:`torch_formulations`); :func:`as_numpy` reads a tensor's memory for a kernel.
+* :func:`torch_formulations`: every CPU kernel stands aside inside the block, so the CPU runs the
+  torch formulations a GPU runs (the tests compare the two; ``morph bench run`` counts a GPU
+  step's syncs this way).
+* :func:`uncached_kernels`: numba compiles a kernel on its first call and caches the machine code
+  next to its module (``__pycache__``, or numba's user cache where that is read-only), so only the
+  first run after an install or an upgrade pays for it: about a second per kernel, some 25 s for a
+  first CPU step. The engine says so before that step rather than leaving a silent stall.
+* :func:`certify_finite` / :func:`certified_finite`: a kernel that knows whether the gradient it
+  wrote is finite says so, and the step's finiteness check need not read it again.
 """
 
 from __future__ import annotations
