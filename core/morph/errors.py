@@ -21,6 +21,7 @@ __all__ = [
     "RendererUnavailableError",
     "OutputExistsError",
     "RunError",
+    "InputFileError",
 ]
 
 
@@ -78,3 +79,7 @@ class OutputExistsError(MorphError, FileExistsError):
 
 class RunError(MorphError, RuntimeError):
     """A run cannot continue (e.g. every step produced a non-finite gradient)."""
+
+
+class InputFileError(MorphError, ValueError):
+    """A file given as input (a motion clip, a prompt table, a mesh to score) cannot be used as it is."""
