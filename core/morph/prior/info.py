@@ -15,7 +15,10 @@ from .file import LinearModel, load_prior, prior_digest
 __all__ = ["prior_info", "describe_prior", "describe_model"]
 
 _METADATA_KEYS = ("name", "source", "sampler", "seed", "num_shapes", "basis", "basis_units",
-                  "train_reconstruction_rms_m")
+                  "train_reconstruction_rms_m",
+                  # how the expression targets are named (ictface: ARKit's names or ICT's own)
+                  "expression_names_mode", "arkit_shapes", "arkit_missing", "arkit_summed",
+                  "ict_only_expressions")
 
 
 def _components_for(ratios: list[float], fraction: float) -> int | None:

@@ -19,11 +19,11 @@ from morph.paths import cache_dir
 from morph.prior import LinearModel, load_prior, save_prior
 
 from .convert import convert_facekit
-from .source import read_vertex_indices, source_files
+from .source import expression_shapes, read_vertex_indices, source_files
 
 __all__ = ["CONVERTER_VERSION", "cached_prior_path", "load_or_convert"]
 
-CONVERTER_VERSION = 1
+CONVERTER_VERSION = 2  # 2: the published shapes vertex_indices.json does not list are read too
 
 
 def cached_prior_path(folder: Path, num_identities: int) -> Path:
@@ -31,7 +31,7 @@ def cached_prior_path(folder: Path, num_identities: int) -> Path:
 
     Raises ``PriorFileError`` when a source file is missing, before anything is converted.
     """
-    expression_names = list(read_vertex_indices(folder)["expressions"])
+    expression_names = expression_shapes(folder, read_vertex_indices(folder))
     files = source_files(folder, num_identities, expression_names)
     stats = [(path.name, path.stat().st_size, path.stat().st_mtime_ns) for path in files]
     key = json.dumps({"converter": CONVERTER_VERSION, "folder": str(folder),

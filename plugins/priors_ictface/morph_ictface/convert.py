@@ -2,7 +2,9 @@
 
     mean      = W(neutral)                      [N, 3]    N = 26,719
     basis[k]  = W(identity{k:03d} − neutral)    [K, N, 3] σ-scaled modes: coefficient 1 = 1σ
-    deltas[e] = W(expression_e − neutral)       [E, N, 3] the 53 ARKit-named shapes
+    deltas[e] = W(expression_e − neutral)       [E, N, 3] ICT's expression shapes, ICT's names:
+                                                the 53 of vertex_indices.json, then the published
+                                                ones it does not list (cheekRaiser_L/R, PupilDilate_L/R)
     W         = the ICT -> world map of ``layout`` (rotation, cm -> m)
 
 Differences are taken in float64 before the float32 cast, so identity k at coefficient 1
@@ -23,7 +25,7 @@ from morph.errors import InvalidMeshError, PriorFileError, TopologyMismatchError
 from morph.prior import LinearModel, ObjMesh, read_obj, read_obj_vertices
 
 from . import layout
-from .source import REPOSITORY_URL, download_hint, read_vertex_indices, source_files
+from .source import REPOSITORY_URL, download_hint, expression_shapes, read_vertex_indices, source_files
 from .topology import build_topology
 
 __all__ = ["BOUND", "convert_facekit"]
@@ -100,7 +102,7 @@ def convert_facekit(folder: Path, num_identities: int = 100, progress: bool | No
     from tqdm.auto import tqdm
 
     indices = read_vertex_indices(folder)
-    expression_names = list(indices["expressions"])
+    expression_names = expression_shapes(folder, indices)
     files = source_files(folder, num_identities, expression_names)
     neutral_path, indices_path, shape_paths = files[0], files[1], files[2:]
     neutral_data = neutral_path.read_bytes()

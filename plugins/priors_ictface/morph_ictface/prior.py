@@ -2,14 +2,17 @@
 
     vertices(c) = neutral + Σ_k c_k (identity_k − neutral),   c in [−6, 6]^100 (±6σ)
 
-Expressions stay at 0 during synthesis; the 53 ARKit-named shapes ride along as
-``topology.expression_names`` / ``topology.expression_deltas`` [53, N, 3] (metres, world frame) so
-that exports carry them as morph targets. The first load converts the OBJ files (seconds) into a
+Expressions stay at 0 during synthesis; ICT's 57 expression shapes ride along as
+``topology.expression_names`` / ``topology.expression_deltas`` [E, N, 3] (metres, world frame) so
+that exports carry them as morph targets: by default under ARKit's names (51 of ARKit's 52 —
+ICT has no ``tongueOut`` — then ICT's 4 extra shapes, E = 55; see ``expressions``), or under
+ICT's own (E = 57) with ``expression_names: ict``. The first load converts the OBJ files (seconds) into a
 cached prior file; later loads read that file (milliseconds). See ``layout`` for the frame.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -18,6 +21,7 @@ from typing import ClassVar
 from morph.prior import LinearModel, LinearPrior
 
 from .cache import load_or_convert
+from .expressions import arkit_named, check_naming, naming_info
 from .fetch import fetch_facekit
 from .layout import DEFAULT_SUBMESHES, resolve_submeshes
 from .source import NUM_IDENTITIES, locate_facekit
@@ -31,7 +35,7 @@ class ICTFacePrior(LinearPrior):
 
     name: ClassVar[str] = "ictface"
     description: ClassVar[str] = ("ICT FaceKit face (ICT Face Model Light, MIT): 100 identity "
-                                  "modes, 53 ARKit expression targets, UDIM UVs")
+                                  "modes, expression targets under ARKit's names, UDIM UVs")
     prompt_template: ClassVar[str] = "portrait of {prompt}, shaved head"
     cache_path: Path | None = None  # the cached full-mesh prior file this instance was read from
 
@@ -46,20 +50,29 @@ class ICTFacePrior(LinearPrior):
         prefix of 11,248 vertices, 11,144 quads.
         ``num_identities``: identity files to read; fewer than 100 only for reduced models.
         ``rebuild``: convert the OBJ files again even when a cached prior exists.
+        ``expression_names``: ``arkit`` exports the expressions under ARKit's 52 names, what
+        face-capture apps (Live Link Face, ARKit) send (``eyeBlinkLeft``; ICT's split halves of
+        ``browInnerUp``/``cheekPuff`` summed; ``tongueOut`` missing; ICT-only shapes keep their
+        names after them); ``ict`` keeps ICT FaceKit's names (``eyeBlink_L``).
         """
 
         path: str = ""  # the FaceXModel folder; "" = $MORPH_ICT_FACEKIT, then the fetch cache
         submeshes: list[str] = field(default_factory=lambda: list(DEFAULT_SUBMESHES))  # submeshes rendered and exported (names of morph_ictface.layout.SUBMESHES, or [all])
         num_identities: int = NUM_IDENTITIES  # identity files to read (fewer than 100 only for reduced models)
         rebuild: bool = False  # convert the OBJ files again even when a cached prior exists
+        expression_names: str = "arkit"  # arkit (ARKit's 52 names, as face-capture apps send) or ict (ICT FaceKit's own)
 
     def load_model(self, config) -> tuple[LinearModel, str]:
         names = resolve_submeshes(config.submeshes)
+        naming = check_naming(config.expression_names)
         folder = locate_facekit(config.path)
         full, self.cache_path = load_or_convert(folder, int(config.num_identities), bool(config.rebuild))
         model = select_submeshes(full, names)
-        model.metadata.update(submeshes=list(names), source_path=str(folder))
-        key = f"{full.metadata['source_sha256']}|{','.join(names)}|{config.num_identities}"
+        ict_names = model.topology.expression_names
+        if naming == "arkit":
+            model = dataclasses.replace(model, topology=arkit_named(model.topology), metadata=dict(model.metadata))
+        model.metadata.update(submeshes=list(names), source_path=str(folder), **naming_info(naming, ict_names))
+        key = f"{full.metadata['source_sha256']}|{','.join(names)}|{config.num_identities}|{naming}"
         return model, hashlib.sha256(key.encode()).hexdigest()[:16]
 
     @classmethod

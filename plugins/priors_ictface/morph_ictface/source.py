@@ -17,7 +17,7 @@ from morph.paths import cache_dir
 
 __all__ = ["ENV_VAR", "REPOSITORY_URL", "NEUTRAL", "VERTEX_INDICES", "NUM_IDENTITIES",
            "download_hint", "identity_file", "fetch_root", "locate_facekit", "read_vertex_indices",
-           "source_files"]
+           "expression_shapes", "source_files"]
 
 ENV_VAR = "MORPH_ICT_FACEKIT"
 REPOSITORY_URL = "https://github.com/ICT-VGL/ICT-FaceKit"
@@ -83,6 +83,15 @@ def read_vertex_indices(folder: Path) -> dict:
     if not isinstance(names, list) or not all(isinstance(name, str) for name in names):
         raise PriorFileError(f"{path}: 'expressions' must be a list of names. {download_hint()}")
     return indices
+
+
+def expression_shapes(folder: Path, indices: dict) -> list[str]:
+    """The expression shapes to read: the ones ``vertex_indices.json`` lists (all required), then
+    the published shapes it does not list (``cheekRaiser_L/R``, ``PupilDilate_L/R``), where present."""
+    from morph.animation.arkit import ICT_ONLY
+
+    listed = list(indices["expressions"])
+    return listed + [name for name in ICT_ONLY if name not in listed and (folder / f"{name}.obj").is_file()]
 
 
 def source_files(folder: Path, num_identities: int, expression_names: list[str]) -> list[Path]:

@@ -95,5 +95,11 @@ def default_prior(facekit_dir, session_cache_dir):
 
 @pytest.fixture(scope="session")
 def full_prior(facekit_dir, session_cache_dir):
-    """Every submesh (26,719 vertices)."""
+    """Every submesh (26,719 vertices), expressions under ICT's own names (the files' names)."""
+    return _prior(facekit_dir, session_cache_dir, submeshes=["all"], expression_names="ict")
+
+
+@pytest.fixture(scope="session")
+def full_arkit_prior(facekit_dir, session_cache_dir):
+    """Every submesh, expressions under ARKit's names (the default naming)."""
     return _prior(facekit_dir, session_cache_dir, submeshes=["all"])

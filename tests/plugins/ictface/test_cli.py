@@ -27,7 +27,12 @@ def test_prior_info_json_agrees_with_the_plugin(default_prior, facekit_dir, sess
     topology = default_prior.topology
     assert (info["vertices"], info["quads"], info["polygon_triangles"]) == (23823, 23336, 548)
     assert info["triangles"] == topology.num_triangles and info["udim_tiles"] == [1001, 1002, 1003, 1004]
-    assert info["num_coefficients"] == 100 and info["expressions"] == 53
+    assert info["num_coefficients"] == 100 and info["expressions"] == 55  # 51 ARKit + 4 ICT-only
+    assert info["expression_names_mode"].startswith("arkit (") and info["arkit_missing"] == ["tongueOut"]
+    assert info["arkit_shapes"] == "51 of 52 mapped (2 summed from ICT halves)"
+    assert info["arkit_summed"] == ["browInnerUp = browInnerUp_L + browInnerUp_R",
+                                    "cheekPuff = cheekPuff_L + cheekPuff_R"]
+    assert info["ict_only_expressions"] == ["cheekRaiser_L", "cheekRaiser_R", "PupilDilate_L", "PupilDilate_R"]
     assert set(info["bounds"]["lower"]) == {-6.0} and set(info["bounds"]["upper"]) == {6.0}
     assert info["plugin"] == "ictface" and info["version"] == default_prior.version
     assert info["prompt_template"] == "portrait of {prompt}, shaved head"

@@ -57,7 +57,8 @@ def test_fetch_over_http_with_checksum_then_load(http_url, small_archive, tmp_pa
             "jawOpen.obj", "eyeBlink_L.obj"} <= names and "README.md" not in names
     assert [path.name for path in tmp_path.iterdir()] == ["FaceXModel"]  # no download left behind
     prior = ICTFacePrior(ICTFacePrior.Config(path=str(folder), num_identities=2))
-    assert prior.num_coefficients == 2 and prior.topology.expression_names == REDUCED_EXPRESSIONS
+    assert prior.num_coefficients == 2
+    assert prior.topology.expression_names == ("eyeBlinkLeft", "jawOpen")  # REDUCED_EXPRESSIONS, ARKit-named
 
 
 def test_checksum_mismatch_leaves_nothing(small_archive, tmp_path):

@@ -58,7 +58,7 @@ def test_zero_coefficients_give_the_neutral_mesh(face_prior, facekit_dir):
     assert np.abs(vertices_ict - expected).max() < 1e-4
 
 
-@pytest.mark.parametrize("name", ["jawOpen", "eyeBlink_L", "mouthSmile_R"])
+@pytest.mark.parametrize("name", ["jawOpen", "eyeBlink_L", "mouthSmile_R", "PupilDilate_L"])
 def test_expression_target_on_the_neutral_reproduces_its_obj(full_prior, facekit_dir, name):
     topology = full_prior.topology
     e = topology.expression_names.index(name)
@@ -67,11 +67,12 @@ def test_expression_target_on_the_neutral_reproduces_its_obj(full_prior, facekit
     assert np.abs(world_to_ict(vertices.double().numpy()) - expected).max() < 1e-4
 
 
-def test_expressions_are_the_53_listed_arkit_shapes(face_prior, facekit_dir):
+def test_ict_names_are_the_53_listed_shapes_then_the_4_unlisted_ones(full_prior, facekit_dir):
     listed = json.loads((facekit_dir / "vertex_indices.json").read_text())["expressions"]
-    topology = face_prior.topology
-    assert list(topology.expression_names) == listed and len(listed) == 53
-    assert topology.expression_deltas.shape == (53, 11248, 3)
+    topology = full_prior.topology
+    unlisted = ["cheekRaiser_L", "cheekRaiser_R", "PupilDilate_L", "PupilDilate_R"]
+    assert list(topology.expression_names) == listed + unlisted and len(listed) == 53
+    assert topology.expression_deltas.shape == (57, 26719, 3)
     jaw = topology.expression_deltas[topology.expression_names.index("jawOpen")]
     assert float(jaw.norm(dim=1).max()) > 0.01  # the jaw drops by centimetres (metres here)
 
