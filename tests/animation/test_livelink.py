@@ -59,7 +59,7 @@ def test_a_realistic_take_drives_every_arkit_shape_at_60_fps(tmp_path):
         e = clip.expression_names.index(name[0].lower() + name[1:])
         assert np.allclose(clip.expression_weights[:, e], values[:, column], atol=1e-9), name
     assert clip.expression_weights[-1, clip.expression_names.index("jawOpen")] == 1.0
-    assert "90 rows -> 90 frames at 60 fps (timecode rate 60)" in clip.source
+    assert "90 rows -> 90 frames at 60 fps (timecode rate 60, from the frame field)" in clip.source
     assert "head/eye rotation columns ignored (HeadYaw, HeadPitch, HeadRoll, LeftEyeYaw" in clip.source
     assert "not on this asset" not in clip.source and "dropped" not in clip.source
 
@@ -99,7 +99,7 @@ def test_a_30_fps_capture_on_a_60_fps_timecode(tmp_path):
     rows, values = _capture(frames=40, rate=60, step=2, start=(100, 0))
     clip = read_livelink_csv(_write(tmp_path / "take.csv", rows), ARKIT_TARGET)
     assert clip.fps == 30 and clip.num_frames == 40
-    assert "(timecode rate 60)" in clip.source
+    assert "(timecode rate 60, from the frame field)" in clip.source
 
 
 def test_dropped_frames_are_interpolated(tmp_path):
@@ -116,19 +116,17 @@ def test_dropped_frames_are_interpolated(tmp_path):
     assert "3 dropped frames filled by linear interpolation" in clip.source
 
 
-def test_a_short_take_needs_the_rate_and_takes_an_override(tmp_path):
-    rows, _ = _capture(frames=20, start=(100, 3))
+def test_a_short_take_assumes_60_fps_and_takes_an_override(tmp_path):
+    rows, _ = _capture(frames=20, start=(100, 3))  # within one second: FF never wraps
     path = _write(tmp_path / "short.csv", rows)
-    with pytest.raises(InputFileError) as info:
-        read_livelink_csv(path, ARKIT_TARGET)
-    assert _message(info) == (f"{path}: its 20 rows lie within one second of timecode (frames {float(rows[0][0].split(':')[-1]):g} "
-                              f"to {float(rows[-1][0].split(':')[-1]):g}), so the frame rate cannot be read from it; "
-                              f"give it explicitly (fps=60 for Live Link Face's default)")
-    clip = read_livelink_csv(path, ARKIT_TARGET, fps=60)
-    assert clip.fps == 60 and clip.num_frames == 20 and "(timecode rate 60, given)" in clip.source
+    clip = read_livelink_csv(path, ARKIT_TARGET)
+    assert clip.fps == 60 and "(timecode rate 60, assumed: the take stays within one second)" in clip.source
+    clip = read_livelink_csv(path, ARKIT_TARGET, fps=30)
+    assert clip.fps == 30 and clip.num_frames == 20 and "(timecode rate 30, given)" in clip.source
     with pytest.raises(InputFileError) as info:
         read_livelink_csv(path, ARKIT_TARGET, fps=20)
-    assert _message(info).startswith(f"{path} line 21: frame field 22.") and "is not below fps=20" in str(info.value)
+    assert _message(info) == (f"{path} line 21: frame field {float(rows[-1][0].split(':')[-1]):g} is not "
+                              f"below fps=20; give the rate the timecode counts frames at")
 
 
 def test_weights_are_clipped_to_the_unit_interval(tmp_path):
@@ -191,6 +189,8 @@ def test_malformed_files_are_one_line_errors_naming_the_line(tmp_path):
     assert message == f"{path} line 3, column EyeBlinkLeft: 'abc' is not a finite number; fix or delete the line"
     message, path = _error(tmp_path, good + row.replace(":01:00", ":02:00") + row)
     assert message == f"{path} line 3: timecode 00:00:01:00.000 is not after line 2's 00:00:02:00.000; rows must be in recording order (sort them by Timecode, drop repeats)"
+    message, path = _error(tmp_path, good + row + row.replace("00:00:01:00.000", "00:00:02:130.000"))
+    assert message == f"{path} line 3: frame field 130 is not below any standard timecode rate (24, 25, 30, 48, 50, 60, 100, 120); give the rate explicitly (fps=...)"
     message, path = _error(tmp_path, good + row, AnimationTarget((), (), np.zeros((0, 3))))
     assert message == f"{path}: none of its 52 ARKit columns names an expression of this asset (it has no expression targets); face captures drive assets with ARKit- or ICT-named expressions (ictface, body)"
 

@@ -24,7 +24,8 @@ Reading (:func:`read_livelink_csv`):
 * Frame rate. R is the rate the ``FF`` field counts at: given as ``fps``, or read from the file
   as the smallest standard timecode rate (24, 25, 30, 48, 50, 60, 100, 120) above the largest
   ``FF`` — which needs the recording to cross at least one whole second of timecode (``FF`` then
-  runs up to R − 1); a shorter file without ``fps`` is an error saying so. Consecutive rows are
+  runs up to R − 1); for a take within one second R is assumed to be 60 (Live Link Face's
+  default capture rate; 100 or 120 when ``FF`` reaches 60), and ``source`` says so. Consecutive rows are
   one clip frame apart at their median interval: each row's frame number is the previous one's
   plus its interval in such frames, rounded (sub-frame jitter never drifts), and the clip's rate
   is the least-squares slope of frame number over time, rounded to an integer when within 1 %
@@ -76,6 +77,8 @@ LIVELINK_ROTATION_COLUMNS: tuple[str, ...] = (
 )
 #: Standard timecode rates, the candidates for the rate of the ``FF`` field.
 TIMECODE_RATES: tuple[int, ...] = (24, 25, 30, 48, 50, 60, 100, 120)
+#: Live Link Face's default capture rate: assumed for a take within one second of timecode.
+DEFAULT_RATE = 60
 
 _TIMECODE = re.compile(r"^(\d{1,3}):(\d{2}):(\d{2})[:;](\d{1,3}(?:\.\d*)?)$")
 _LAYOUT = "Timecode,BlendShapeCount,EyeBlinkLeft,…"
@@ -153,14 +156,12 @@ def _timecode_rate(path: Path, lines: list[int], seconds: np.ndarray, frames: np
             raise InputFileError(f"{path} line {lines[top]}: frame field {frames[top]:g} is not below "
                                  f"fps={fps:g}; give the rate the timecode counts frames at")
         return float(fps)
-    if np.all(seconds == seconds[0]):
-        raise InputFileError(f"{path}: its {len(frames)} rows lie within one second of timecode "
-                             f"(frames {frames.min():g} to {frames.max():g}), so the frame rate cannot "
-                             f"be read from it; give it explicitly (fps=60 for Live Link Face's default)")
+    if np.all(seconds == seconds[0]):  # FF never wraps: any rate above the largest FF fits; assume 60
+        return float(next((r for r in TIMECODE_RATES if r >= DEFAULT_RATE and frames[top] < r), TIMECODE_RATES[-1]))
     for rate in TIMECODE_RATES:
         if frames[top] < rate:
             return float(rate)
-    raise InputFileError(f"{path} line {lines[top]}: frame field {frames[top]:g} is above every standard "
+    raise InputFileError(f"{path} line {lines[top]}: frame field {frames[top]:g} is not below any standard "
                          f"timecode rate ({', '.join(map(str, TIMECODE_RATES))}); give the rate "
                          f"explicitly (fps=...)")
 
@@ -261,6 +262,8 @@ def read_livelink_csv(path: Path, target: AnimationTarget, *, fps: float | None 
     shapes = list(arkit)
     values = _values(path, rows, [arkit[s] for s in shapes], names)
     rate = _timecode_rate(path, lines, seconds, frame_field, fps)
+    how = "given" if fps is not None else "assumed: the take stays within one second" \
+        if np.all(seconds == seconds[0]) else "from the frame field"
     times = (seconds - seconds[0]) + frame_field / rate
     intervals = np.diff(times)
     backwards = np.nonzero(intervals <= 0)[0]
@@ -281,7 +284,7 @@ def read_livelink_csv(path: Path, target: AnimationTarget, *, fps: float | None 
     expression_weights = np.stack([weights[:, column_of[drives[name][0]]] for name in driven], axis=1)
 
     notes = [f"{path.name}: Live Link Face CSV, {len(rows)} rows -> {len(weights)} frames at {clip_fps:g} fps "
-             f"(timecode rate {rate:g}{'' if fps is None else ', given'}); drives {len(driven)} expressions "
+             f"(timecode rate {rate:g}, {how}); drives {len(driven)} expressions "
              f"from {len(arkit) - len(missing)} ARKit columns"]
     if missing:
         notes.append(f"not on this asset: {', '.join(missing)}")
