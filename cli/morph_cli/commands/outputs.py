@@ -1,4 +1,4 @@
-"""``morph render``, ``morph edit`` and ``morph swap-texture``: work on finished run folders."""
+"""``morph render``, ``morph edit``, ``morph swap-texture`` and ``morph vrm``: work on finished run folders."""
 
 from __future__ import annotations
 
@@ -82,7 +82,23 @@ def swap_texture_command(
     console.print(f"[green]wrote[/] {escape(str(folder))}", highlight=False)
 
 
+def vrm_command(
+    run: Path = typer.Argument(..., help="Finished run folder of a humanoid prior (e.g. body)."),
+    output: Path = typer.Option(..., "--output", "-o", help="VRM file to write (.vrm)."),
+    overwrite: bool = typer.Option(False, "--overwrite", help="Replace an existing file."),
+    author: list[str] = typer.Option(None, "--author", help="Author named in the VRM meta (repeat for several; "
+                                                            "default: morph)."),
+) -> None:
+    """The run's asset as a VRM 1.0 avatar: humanoid bones, expression presets from ARKit's shapes, licences."""
+    from morph.run.vrm import export_run_vrm
+
+    with _warnings_to_stderr():
+        path = export_run_vrm(run, output, overwrite=overwrite, authors=list(author) if author else None)
+    console.print(f"[green]wrote[/] {escape(str(path))}", highlight=False)
+
+
 def register(app: typer.Typer) -> None:
     app.command("render")(render_command)
     app.command("edit")(edit_command)
     app.command("swap-texture")(swap_texture_command)
+    app.command("vrm")(vrm_command)

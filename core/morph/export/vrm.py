@@ -1,0 +1,184 @@
+"""VRM 1.0 avatar export: morph's GLB plus the ``VRMC_vrm`` extension (humanoid, expressions, meta).
+
+A ``.vrm`` file is a GLB whose ``extensions.VRMC_vrm`` says which nodes are the humanoid's bones,
+which morph-target mixtures are the standard expressions, and under which terms the avatar may be
+used. VRM apps (VTuber tools, VRChat converters, three-vrm, UniVRM) read it; everything else in
+the file is :func:`~morph.export.glb.write_glb`'s GLB unchanged (glTF frame: y-up, the front
+toward +z, which is also VRM 1.0's required facing).
+
+* **Humanoid.** ``humanoid_bones`` (VRM 1.0 / Unity bone name -> joint name, the prior's
+  humanoid map) becomes ``humanoid.humanBones[bone].node``. VRM needs the 15 bones of
+  :data:`VRM_REQUIRED_BONES`; a map without one of them is refused. morph's joint nodes carry
+  translations only (identity rotation and scale), as VRM 1.0 asks of the rest pose; VRM expects
+  that rest pose to be a T-pose — an A-pose rig loads, but VRM motion plays relative to it.
+* **Expressions.** The 18 presets (visemes ``aa ih ou ee oh``, ``blink``, ``blinkLeft``,
+  ``blinkRight``, emotions ``happy angry sad relaxed surprised``, ``lookUp/Down/Left/Right``,
+  ``neutral``) as morph-target binds on the mesh node, mixed from ARKit's shapes by
+  :data:`EXPRESSION_PRESETS` (an asset named in ICT FaceKit's way through
+  :func:`morph.animation.arkit.arkit_sources`). A preset whose shapes the asset lacks keeps only
+  the binds it can have; ``neutral`` binds nothing (the rest face). VRM's ``Left`` is the
+  avatar's left, like ARKit's: ``blinkLeft`` = ``eyeBlinkLeft``, ``lookLeft`` turns both eyes
+  toward the avatar's left (left eye out, right eye in).
+* **Meta.** ``name``, ``authors``, ``licenseUrl`` (the VRM Public License 1.0 URL the
+  specification requires), the usage permissions (``avatarPermission`` etc., permissive
+  defaults that the caller overrides), and ``thirdPartyLicenses``: the licences of the data the
+  prior was built from (MakeHuman CC0 for ``body``, ICT FaceKit MIT for ``ictface``), which apply
+  to every avatar made from it.
+
+Written by hand on top of pygltflib: no installed library writes VRM 1.0.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any, Mapping
+
+import pygltflib as gl
+
+from ..atomic import atomic_path
+from ..errors import MorphError
+from ..types import MeshTopology
+
+__all__ = ["VRM_HUMAN_BONES", "VRM_REQUIRED_BONES", "EXPRESSION_PRESETS", "VRM_LICENSE_URL", "vrm_expressions",
+           "vrm_meta", "write_vrm"]
+
+VRM_LICENSE_URL = "https://vrm.dev/licenses/1.0/"
+
+#: VRM 1.0's humanoid bones (``VRMC_vrm.humanoid.humanBones`` keys).
+VRM_HUMAN_BONES: tuple[str, ...] = (
+    "hips", "spine", "chest", "upperChest", "neck", "head", "leftEye", "rightEye", "jaw",
+    "leftUpperLeg", "leftLowerLeg", "leftFoot", "leftToes", "rightUpperLeg", "rightLowerLeg", "rightFoot",
+    "rightToes", "leftShoulder", "leftUpperArm", "leftLowerArm", "leftHand", "rightShoulder", "rightUpperArm",
+    "rightLowerArm", "rightHand",
+    *(f"{side}{finger}" for side in ("left", "right") for finger in (
+        "ThumbMetacarpal", "ThumbProximal", "ThumbDistal", "IndexProximal", "IndexIntermediate", "IndexDistal",
+        "MiddleProximal", "MiddleIntermediate", "MiddleDistal", "RingProximal", "RingIntermediate", "RingDistal",
+        "LittleProximal", "LittleIntermediate", "LittleDistal")),
+)
+#: The bones VRM 1.0 requires.
+VRM_REQUIRED_BONES: tuple[str, ...] = (
+    "hips", "spine", "head", "leftUpperLeg", "leftLowerLeg", "leftFoot", "rightUpperLeg", "rightLowerLeg",
+    "rightFoot", "leftUpperArm", "leftLowerArm", "leftHand", "rightUpperArm", "rightLowerArm", "rightHand",
+)
+
+#: VRM preset -> ARKit shape -> bind weight. Visemes after the usual ARKit-to-viseme mixes
+#: (jaw opening plus lip shape), emotions as the FACS-like mixes ARKit's shapes are made of.
+EXPRESSION_PRESETS: dict[str, dict[str, float]] = {
+    "aa": {"jawOpen": 0.9},
+    "ih": {"jawOpen": 0.2, "mouthStretchLeft": 0.5, "mouthStretchRight": 0.5},
+    "ou": {"jawOpen": 0.2, "mouthPucker": 1.0},
+    "ee": {"jawOpen": 0.1, "mouthSmileLeft": 0.4, "mouthSmileRight": 0.4, "mouthStretchLeft": 0.4,
+           "mouthStretchRight": 0.4},
+    "oh": {"jawOpen": 0.5, "mouthFunnel": 0.8},
+    "blink": {"eyeBlinkLeft": 1.0, "eyeBlinkRight": 1.0},
+    "blinkLeft": {"eyeBlinkLeft": 1.0},
+    "blinkRight": {"eyeBlinkRight": 1.0},
+    "happy": {"mouthSmileLeft": 1.0, "mouthSmileRight": 1.0, "cheekSquintLeft": 0.5, "cheekSquintRight": 0.5,
+              "eyeSquintLeft": 0.4, "eyeSquintRight": 0.4},
+    "angry": {"browDownLeft": 1.0, "browDownRight": 1.0, "mouthFrownLeft": 0.6, "mouthFrownRight": 0.6,
+              "noseSneerLeft": 0.4, "noseSneerRight": 0.4, "eyeSquintLeft": 0.3, "eyeSquintRight": 0.3},
+    "sad": {"browInnerUp": 1.0, "mouthFrownLeft": 0.8, "mouthFrownRight": 0.8, "mouthShrugLower": 0.3},
+    "relaxed": {"mouthSmileLeft": 0.4, "mouthSmileRight": 0.4, "eyeSquintLeft": 0.3, "eyeSquintRight": 0.3},
+    "surprised": {"eyeWideLeft": 1.0, "eyeWideRight": 1.0, "browInnerUp": 1.0, "browOuterUpLeft": 1.0,
+                  "browOuterUpRight": 1.0, "jawOpen": 0.4},
+    "lookUp": {"eyeLookUpLeft": 1.0, "eyeLookUpRight": 1.0},
+    "lookDown": {"eyeLookDownLeft": 1.0, "eyeLookDownRight": 1.0},
+    "lookLeft": {"eyeLookOutLeft": 1.0, "eyeLookInRight": 1.0},
+    "lookRight": {"eyeLookInLeft": 1.0, "eyeLookOutRight": 1.0},
+    "neutral": {},
+}
+_EMOTIONS = ("happy", "angry", "sad", "relaxed", "surprised")
+
+
+def vrm_expressions(target_names: list[str], node: int) -> dict:
+    """``VRMC_vrm.expressions``: every preset of :data:`EXPRESSION_PRESETS` as binds on ``node``.
+
+    ``target_names``: the mesh's morph-target names in target order (``mesh.extras.targetNames``).
+    """
+    from ..animation.arkit import arkit_sources
+
+    index = {name: i for i, name in enumerate(target_names)}
+    presets = {}
+    for preset, mix in EXPRESSION_PRESETS.items():
+        binds = []
+        for arkit, weight in mix.items():
+            for source in arkit_sources(arkit, target_names):
+                binds.append({"node": node, "index": index[source], "weight": weight})
+        expression: dict[str, Any] = {"morphTargetBinds": binds, "isBinary": False}
+        if preset in _EMOTIONS:
+            # an emotion already sets the eyelids and the mouth: blinks and visemes blend on top
+            expression.update(overrideBlink="blend", overrideMouth="blend", overrideLookAt="none")
+        else:
+            expression.update(overrideBlink="none", overrideMouth="none", overrideLookAt="none")
+        presets[preset] = expression
+    return {"preset": presets}
+
+
+def vrm_meta(name: str, third_party_licenses: str, authors: list[str] | None = None, version: str = "",
+             **permissions: Any) -> dict:
+    """``VRMC_vrm.meta`` (permissions: ``avatarPermission``, ``commercialUsage``, … override the defaults)."""
+    meta = {
+        "name": name, "authors": authors or ["morph"], "licenseUrl": VRM_LICENSE_URL,
+        "thirdPartyLicenses": third_party_licenses, "avatarPermission": "everyone",
+        "allowExcessivelyViolentUsage": False, "allowExcessivelySexualUsage": False,
+        "commercialUsage": "corporation", "allowPoliticalOrReligiousUsage": False,
+        "allowAntisocialOrHateUsage": False, "creditNotation": "unnecessary", "allowRedistribution": True,
+        "modification": "allowModificationRedistribution",
+    }
+    if version:
+        meta["version"] = version
+    meta.update(permissions)
+    return meta
+
+
+def _check_humanoid(humanoid_bones: Mapping[str, str], topology: MeshTopology) -> None:
+    unknown = sorted(set(humanoid_bones) - set(VRM_HUMAN_BONES))
+    if unknown:
+        raise MorphError(f"humanoid bones {unknown} are not VRM 1.0 bone names; use "
+                         f"{', '.join(VRM_HUMAN_BONES[:6])}, … (morph.export.vrm.VRM_HUMAN_BONES)")
+    absent = sorted(joint for joint in humanoid_bones.values() if joint not in topology.joint_names)
+    if absent:
+        raise MorphError(f"the humanoid map names joints {absent} that the skeleton does not have; "
+                         f"map onto topology.joint_names")
+    missing = [bone for bone in VRM_REQUIRED_BONES if bone not in humanoid_bones]
+    if missing:
+        raise MorphError(f"the humanoid map lacks VRM's required bones {missing}; a VRM avatar needs all of "
+                         f"{', '.join(VRM_REQUIRED_BONES)}")
+
+
+def write_vrm(path: str | Path, verts_world: Any, topology: MeshTopology, textures: Mapping[int, Any] | None,
+              joints_world: Any, humanoid_bones: Mapping[str, str], meta: Mapping[str, Any],
+              name: str = "morph", shape_keys: Mapping[str, Any] | None = None) -> Path:
+    """Write one shape of a rigged humanoid prior as a VRM 1.0 file, atomically (see the module doc).
+
+    Args:
+        verts_world, topology, textures, joints_world, name, shape_keys: as for
+            :func:`~morph.export.glb.write_glb` (the skin is required).
+        humanoid_bones: VRM bone name -> joint name of ``topology.joint_names``.
+        meta: ``VRMC_vrm.meta`` (:func:`vrm_meta`).
+    """
+    from .glb import write_glb
+
+    if not topology.is_rigged or joints_world is None:
+        raise MorphError("VRM needs a skinned humanoid: this topology has no skeleton (or no joint positions were "
+                         "given); export a rigged prior such as body")
+    _check_humanoid(humanoid_bones, topology)
+    path = Path(path)
+    with atomic_path(path) as tmp:
+        write_glb(tmp, verts_world, topology, textures, joints_world, name=name, shape_keys=shape_keys)
+        gltf = gl.GLTF2.load_binary(str(tmp))
+        mesh_node = next(i for i, node in enumerate(gltf.nodes) if node.mesh is not None)
+        skin_joints = gltf.skins[gltf.nodes[mesh_node].skin].joints
+        node_of = {gltf.nodes[n].name: n for n in skin_joints}
+        mesh = gltf.meshes[gltf.nodes[mesh_node].mesh]
+        targets = list((mesh.extras or {}).get("targetNames", []))
+        gltf.extensionsUsed = sorted(set(gltf.extensionsUsed or []) | {"VRMC_vrm"})
+        gltf.extensions = dict(gltf.extensions or {})
+        gltf.extensions["VRMC_vrm"] = {
+            "specVersion": "1.0",
+            "meta": dict(meta),
+            "humanoid": {"humanBones": {bone: {"node": node_of[joint]} for bone, joint in humanoid_bones.items()}},
+            "expressions": vrm_expressions(targets, mesh_node),
+        }
+        gltf.save_binary(str(tmp))
+    return path
