@@ -192,7 +192,10 @@ def test_malformed_files_are_one_line_errors_naming_the_line(tmp_path):
     message, path = _error(tmp_path, good + row + row.replace("00:00:01:00.000", "00:00:02:130.000"))
     assert message == f"{path} line 3: frame field 130 is not below any standard timecode rate (24, 25, 30, 48, 50, 60, 100, 120); give the rate explicitly (fps=...)"
     message, path = _error(tmp_path, good + row, AnimationTarget((), (), np.zeros((0, 3))))
-    assert message == f"{path}: none of its 52 ARKit columns names an expression of this asset (it has no expression targets); face captures drive assets with ARKit- or ICT-named expressions (ictface, body)"
+    assert message == f"{path} holds nothing this asset has: none of its 52 ARKit columns names one of its expressions (it has none); face captures drive assets with ARKit- or ICT-named expressions (ictface, body)"
+    other = AnimationTarget((), (), np.zeros((0, 3)), expression_names=("jawOpen", "roofUp"))
+    message, path = _error(tmp_path, "Timecode,BlendShapeCount,EyeBlinkLeft\n00:00:00:00.000,1,0.5\n", other)
+    assert message == f"{path} holds nothing this asset has: none of its 1 ARKit columns names one of its expressions (they are jawOpen, roofUp); face captures drive assets with ARKit- or ICT-named expressions (ictface, body)"
 
 
 def test_round_trip_through_the_writer(tmp_path):

@@ -251,9 +251,9 @@ def read_livelink_csv(path: Path, target: AnimationTarget, *, fps: float | None 
             drives.setdefault(source, []).append(shape)
     if not drives:
         have = ", ".join(target.expression_names[:6]) + (", …" if len(target.expression_names) > 6 else "")
-        raise InputFileError(f"{path}: none of its {len(arkit)} ARKit columns names an expression of this "
-                             f"asset ({'its expressions: ' + have if have else 'it has no expression targets'}); "
-                             f"face captures drive assets with ARKit- or ICT-named expressions (ictface, body)")
+        raise InputFileError(f"{path} holds nothing this asset has: none of its {len(arkit)} ARKit columns names "
+                             f"one of its expressions ({'they are ' + have if have else 'it has none'}); face "
+                             f"captures drive assets with ARKit- or ICT-named expressions (ictface, body)")
 
     lines = [line for line, _ in rows]
     stamps = [_timecode(path, line, fields[0]) for line, fields in rows]
