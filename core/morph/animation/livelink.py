@@ -108,7 +108,7 @@ def _read_rows(path: Path) -> list[tuple[int, list[str]]]:
 def _header(path: Path, line: int, names: list[str]) -> tuple[int, dict[str, int], list[str], list[str]]:
     """(first value column, ARKit name -> column, ignored rotation columns, unknown columns)."""
     if not names or names[0].lower() != "timecode":
-        raise InputFileError(f"{path} line {line}: the first column is {names[0]!r}, not 'Timecode'; "
+        raise InputFileError(f"{path} line {line}: the first column is {(names or [''])[0]!r}, not 'Timecode'; "
                              f"a Live Link Face CSV starts with the header {_LAYOUT}")
     first = 2 if len(names) > 1 and names[1].lower() == "blendshapecount" else 1
     arkit, rotations, unknown, seen = {}, [], [], set()
