@@ -20,7 +20,7 @@ import torch
 
 from morph.animation.livelink import LIVELINK_BLENDSHAPE_COLUMNS
 
-from .test_face_capture import FRAMES, write_capture
+from .helpers import FRAMES, write_capture
 
 pytestmark = pytest.mark.slow  # the real ICT model, morph animate's previews, Blender's start
 
