@@ -85,16 +85,18 @@ class MeshTopology:
 
 @dataclass(frozen=True, eq=False)
 class Cameras:
-    """V pinhole cameras looking at the origin of a normalised object.
+    """V cameras looking at the origin of a normalised object: pinhole, or orthographic.
 
     Attributes:
-        world_to_clip: [V, 4, 4] float32, projection @ view (OpenGL convention).
+        world_to_clip: [V, 4, 4] float32, projection @ view (OpenGL convention); clip w = 1
+            for orthographic cameras (an affine projection).
         camera_to_world: [V, 4, 4] float32, camera pose with OpenGL axes (right, up, back).
-        fov_y_deg: [V] float32, vertical field of view in degrees.
+        fov_y_deg: [V] float32, vertical field of view in degrees (0 for orthographic cameras).
         azimuth_deg: [V] float32, morph azimuth: 0 = in front of the object (on −y), 90 = on +x.
         elevation_deg: [V] float32, above the xy plane.
         distance: [V] float32, camera distance from the origin in normalised object units.
-        object_center: [3] float32 and object_scale: float — world = normalised·scale + center.
+        ortho_half_height: [V] float32, half the image height in normalised object units for
+            orthographic (parallel-projection) cameras; None for pinhole cameras.
     """
 
     world_to_clip: torch.Tensor
@@ -103,6 +105,12 @@ class Cameras:
     azimuth_deg: torch.Tensor
     elevation_deg: torch.Tensor
     distance: torch.Tensor
+    ortho_half_height: torch.Tensor | None = None
+
+    @property
+    def is_orthographic(self) -> bool:
+        """Whether these are parallel-projection cameras (``morph.render.cameras.orthographic_cameras``)."""
+        return self.ortho_half_height is not None
 
     @property
     def num_views(self) -> int:
@@ -114,9 +122,10 @@ class Cameras:
         return self.camera_to_world[:, :3, 3]
 
     def to(self, device: torch.device | str) -> "Cameras":
+        half_height = None if self.ortho_half_height is None else self.ortho_half_height.to(device)
         return Cameras(*(getattr(self, f).to(device) for f in
                          ("world_to_clip", "camera_to_world", "fov_y_deg", "azimuth_deg",
-                          "elevation_deg", "distance")))
+                          "elevation_deg", "distance")), ortho_half_height=half_height)
 
 
 @dataclass(frozen=True, eq=False)

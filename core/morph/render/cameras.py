@@ -12,6 +12,21 @@ Conventions (pinned by ``tests/render/test_cameras.py``):
   up. ``world_to_clip = projection @ inverse(camera_to_world)`` with clip w = view depth.
 * A diffusion prior that is conditioned on cameras converts them into its own convention
   (e.g. ``morph_diffusion.cameras`` for MVDream).
+
+**Orthographic cameras** (:func:`orthographic_cameras`; the thesis' evaluation views, Fig. 5.1/5.2)
+project in parallel along the view axis: clip = (x_cam / h, y_cam / h, z_ndc, 1) with h half the
+image height in normalised object units, so w = 1 and the barycentrics of
+:mod:`morph.render.barycentrics` are the plain affine ones (its formula is exact for any w > 0).
+An image of an object is the same at any camera distance. A rasterizer orders fragments by w
+(the ``Renderer`` protocol: depth = clip w), which is 1 everywhere here, so
+:func:`raster_clip` hands it the same points in other homogeneous coordinates: every clip vector
+scaled by w' = D² / (2D − d) (D the camera distance, d the point's view depth). Scaling a clip
+vector does not move its NDC point, so coverage is unchanged; 1/w' = (2D − d)/D² is affine in d
+and d is affine across a triangle's screen under a parallel projection, so the rasterizer's
+perspective-correct depth (1 / interpolated 1/w) is exactly w' of the visible point, which grows
+with d: the nearest surface wins, and w' ≈ d near the object keeps the silhouette antialiasing's
+depth tolerance (a fraction of the view depth) meaningful. Points at d ≥ 2D would get w' <= 0
+and be dropped; the object lies within ±0.87 of the origin, so any D >= 1 sees all of it.
 """
 
 from __future__ import annotations
@@ -27,6 +42,9 @@ __all__ = [
     "FAR",
     "sample_cameras",
     "orbit_cameras",
+    "orthographic_cameras",
+    "raster_clip",
+    "view_depth_from_raster",
     "normalization",
     "check_normalizable",
     "normalize_vertices",
@@ -106,6 +124,73 @@ def orbit_cameras(azimuth_deg, elevation_deg, fov_deg, distance,
     cameras = Cameras(world_to_clip=world_to_clip, camera_to_world=camera_to_world, fov_y_deg=fov,
                       azimuth_deg=azimuth, elevation_deg=elevation, distance=dist)
     return cameras.to(device)
+
+
+def _orthographic_projection(half_height: torch.Tensor) -> torch.Tensor:
+    """[V, 4, 4] OpenGL orthographic projections (aspect 1, planes ``NEAR``, ``FAR``): clip w = 1."""
+    projection = torch.zeros(half_height.shape[0], 4, 4)
+    projection[:, 0, 0] = 1.0 / half_height
+    projection[:, 1, 1] = 1.0 / half_height
+    projection[:, 2, 2] = -2.0 / (FAR - NEAR)
+    projection[:, 2, 3] = -(FAR + NEAR) / (FAR - NEAR)
+    projection[:, 3, 3] = 1.0
+    return projection
+
+
+def orthographic_cameras(azimuth_deg, elevation_deg, half_height, distance=2.0,
+                         device: torch.device | str = "cpu") -> Cameras:
+    """Parallel-projection cameras on an orbit around the normalised object (thesis Fig. 5.1/5.2).
+
+    Args:
+        azimuth_deg: V morph azimuths (0 = front on −y, 90 = on +x); elevation_deg: one or V.
+        half_height: one or V values, half the image height in normalised object units (the
+            object's longest side is 1: ``0.5 · margin`` frames it with that margin).
+        distance: one or V values >= 1, where the eye (and a camera light) sits; it does not
+            change the image of the object (see the module docstring).
+    """
+    azimuth = _as_views(azimuth_deg, torch.as_tensor(azimuth_deg).numel(), "azimuth_deg")
+    num_views = azimuth.numel()
+    elevation = _as_views(elevation_deg, num_views, "elevation_deg")
+    half = _as_views(half_height, num_views, "half_height")
+    dist = _as_views(distance, num_views, "distance")
+    if not (half > 0).all():
+        raise ConfigError(f"orthographic half_height must be > 0; got {half.tolist()}")
+    if not (dist >= 1.0).all():
+        raise ConfigError(f"orthographic camera distance must be >= 1 (the object lies within 0.87 of the "
+                          f"origin); got {dist.tolist()}")
+    camera_to_world = _camera_to_world(azimuth, elevation, dist)
+    world_to_clip = _orthographic_projection(half) @ torch.linalg.inv(camera_to_world)
+    cameras = Cameras(world_to_clip=world_to_clip, camera_to_world=camera_to_world,
+                      fov_y_deg=torch.zeros(num_views), azimuth_deg=azimuth, elevation_deg=elevation,
+                      distance=dist, ortho_half_height=half)
+    return cameras.to(device)
+
+
+def _ortho_view_depth(verts_clip: torch.Tensor) -> torch.Tensor:
+    """[V, N] view depth d of orthographic clip coordinates (inverse of the projection's z row)."""
+    return ((FAR - NEAR) * verts_clip[..., 2] + (FAR + NEAR)) / 2
+
+
+def raster_clip(verts_clip: torch.Tensor, cameras: Cameras) -> torch.Tensor:
+    """The clip coordinates to hand a rasterizer: ``verts_clip`` itself for pinhole cameras; for
+    orthographic ones the same points with w' = D² / (2D − d) (module docstring), differentiable.
+
+    Args:
+        verts_clip: [V, N, 4] from :func:`project_to_clip` with ``cameras.world_to_clip``.
+    """
+    if not cameras.is_orthographic:
+        return verts_clip
+    distance = cameras.distance.to(device=verts_clip.device, dtype=verts_clip.dtype)[:, None]
+    weight = distance ** 2 / (2 * distance - _ortho_view_depth(verts_clip))
+    return verts_clip * weight[..., None]
+
+
+def view_depth_from_raster(depth: torch.Tensor, cameras: Cameras) -> torch.Tensor:
+    """A raster's depth [V, H, W] (w of :func:`raster_clip`'s coordinates) -> view depth d (+inf stays)."""
+    if not cameras.is_orthographic:
+        return depth
+    distance = cameras.distance.to(device=depth.device, dtype=depth.dtype)[:, None, None]
+    return torch.where(torch.isfinite(depth), 2 * distance - distance ** 2 / depth, depth)
 
 
 def _uniform(bounds, generator: torch.Generator, name: str) -> float:

@@ -30,7 +30,8 @@ from ..protocols import Renderer
 from ..types import Cameras, MeshTopology, RasterOutput
 from .antialias import HalfEdges, SilhouettePairs, half_edges, silhouette_pairs
 from .barycentrics import Fragments, barycentrics
-from .cameras import ndc_focal, normalization, normalize_vertices, project_to_clip
+from .cameras import (ndc_focal, normalization, normalize_vertices, project_to_clip, raster_clip,
+                      view_depth_from_raster)
 from .interpolate import interpolate, interpolate_corners
 from .shading import PointLights, camera_lights, lambertian, vertex_normals
 from . import compose_cpu, upsample_cpu
@@ -98,6 +99,9 @@ def _check_inputs(verts_world: torch.Tensor, topology: MeshTopology, cameras: Ca
 def _grid_directions(cameras: Cameras, height: int, width: int, dtype: torch.dtype) -> torch.Tensor:
     """[V, H, W, 3] unit world directions of the camera rays through every pixel centre (row 0 = top)."""
     device = cameras.world_to_clip.device
+    if cameras.is_orthographic:  # parallel rays: every pixel looks along the camera's −z axis
+        forward = -cameras.camera_to_world[:, :3, 2].to(dtype)
+        return forward[:, None, None, :].expand(forward.shape[0], height, width, 3)
     x_ndc = (2 * torch.arange(width, device=device) + 1).to(dtype) / width - 1
     y_ndc = 1 - (2 * torch.arange(height, device=device) + 1).to(dtype) / height
     focal = ndc_focal(cameras.fov_y_deg.to(device=device, dtype=dtype))[:, None, None]  # [V, 1, 1]
@@ -218,7 +222,8 @@ def render_views(verts_world: torch.Tensor, topology: MeshTopology, cameras: Cam
     Args:
         verts_world: [N, 3] (one shape for all views) or [V, N, 3], world frame (z-up, metres).
         topology: the mesh's topology (``triangles``; ``uvs`` for texture albedo).
-        cameras: V cameras in normalised object coordinates (``sample_cameras``, ``orbit_cameras``).
+        cameras: V cameras in normalised object coordinates (``sample_cameras``, ``orbit_cameras``,
+            ``orthographic_cameras``).
         renderer: any ``Renderer`` plugin (rasterizes only).
         resolution: (H, W) in pixels; H != W widens the view horizontally (fov is vertical).
         albedo: None (white: shading only), a callable on [P, 3] normalised object coordinates
@@ -249,8 +254,10 @@ def render_views(verts_world: torch.Tensor, topology: MeshTopology, cameras: Cam
     if height != width:  # the cameras' projection is square; widen x so that pixels stay square
         verts_clip = verts_clip * torch.tensor([height / width, 1.0, 1.0, 1.0], dtype=dtype, device=device)
     verts_clip = verts_clip.contiguous()  # once here: the rasterizer and the screen-space passes read it flat
+    # the same points with w carrying depth for orthographic cameras (w = 1 there; see cameras.py)
+    depth_clip = raster_clip(verts_clip, cameras).contiguous() if cameras.is_orthographic else verts_clip
     triangles = topology.triangles.to(device)
-    raster = renderer.rasterize(verts_clip.detach(), triangles, (height, width), cull_backfaces=cull_backfaces)
+    raster = renderer.rasterize(depth_clip.detach(), triangles, (height, width), cull_backfaces=cull_backfaces)
     raster = RasterOutput(triangle_id=raster.triangle_id.to(device), depth=raster.depth.to(device))
     fragments = barycentrics(verts_clip, triangles, raster)
 
@@ -267,10 +274,11 @@ def render_views(verts_world: torch.Tensor, topology: MeshTopology, cameras: Cam
 
     pairs = None
     if antialias:
-        pairs = silhouette_pairs(verts_clip, triangles, _half_edges(topology, device), raster,
+        pairs = silhouette_pairs(depth_clip, triangles, _half_edges(topology, device), raster,
                                  cull_backfaces=cull_backfaces)
     rgb, alpha = _composite(color, background, fragments, cameras, pairs)
     return RenderedViews(rgb=rgb, alpha=alpha, mask=raster.mask[:, None],
-                         depth=raster.depth[:, None], raster=raster, fragments=fragments,
+                         depth=view_depth_from_raster(raster.depth, cameras)[:, None], raster=raster,
+                         fragments=fragments,
                          textureless=textureless, object_center=center.detach(),
                          object_scale=scale.detach())

@@ -108,7 +108,9 @@ def reframe(cameras: Cameras, light: PointLights, source: tuple[torch.Tensor, to
     camera_to_world[:, :3, 3] = to_target(cameras.camera_to_world[:, :3, 3])
     moved = Cameras(world_to_clip=cameras.world_to_clip @ to_source, camera_to_world=camera_to_world,
                     fov_y_deg=cameras.fov_y_deg, azimuth_deg=cameras.azimuth_deg,
-                    elevation_deg=cameras.elevation_deg, distance=cameras.distance * scale_s / scale_t)
+                    elevation_deg=cameras.elevation_deg, distance=cameras.distance * scale_s / scale_t,
+                    ortho_half_height=None if cameras.ortho_half_height is None
+                    else cameras.ortho_half_height * scale_s / scale_t)
     return moved, PointLights(to_target(light.position.to(device)), light.ambient, light.diffuse)
 
 
