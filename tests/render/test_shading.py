@@ -58,9 +58,8 @@ def _draws(config=None, count=1000, seed=0):
 
 def test_coins_follow_their_probabilities():
     _, draws = _draws(count=2000)
-    textureless = sum(d.textureless for d in draws) / len(draws)
     random_background = sum(d.background_color is not None for d in draws) / len(draws)
-    assert abs(textureless - 0.5) < 0.05 and abs(random_background - 0.5) < 0.05
+    assert abs(random_background - 0.5) < 0.05
     colors = torch.stack([d.background_color for d in draws if d.background_color is not None])
     assert colors.min() >= 0 and colors.max() <= 1 and colors.std() > 0.2
 
@@ -91,8 +90,52 @@ def test_light_distance_is_uniform_in_its_range_and_shared_by_the_views():
     assert _ks_distance(distance[:, 0], lambda x: ((x - 0.8) / 0.7).clamp(0, 1)) < KS_BOUND
 
 
+def _five_sigma(probability: float, count: int) -> float:
+    """Half-width of the 5-sigma band of a binomial frequency (misses with probability < 6e-7)."""
+    return 5.0 * (probability * (1.0 - probability) / count) ** 0.5
+
+
+@pytest.mark.parametrize("config, expected", [
+    # MVDream-threestudio's material (threestudio diffuse_prob 0.75, textureless_prob 0.5): the default
+    (ShadingConfig(), {"albedo": 0.25, "textureless": 0.375, "diffuse": 0.375}),
+    # the thesis' reading (§4.3): half textureless, half shaded, never the albedo alone
+    (ShadingConfig(diffuse_probability=1.0), {"albedo": 0.0, "textureless": 0.5, "diffuse": 0.5}),
+])
+def test_shading_modes_over_1000_steps_follow_the_mix(config, expected):
+    count = 1000
+    _, draws = _draws(config, count=count, seed=7)
+    for mode, probability in expected.items():
+        frequency = sum(d.mode == mode for d in draws) / count
+        assert abs(frequency - probability) <= _five_sigma(probability, count), (mode, frequency)
+    for draw in draws:
+        assert draw.textureless == (draw.mode == "textureless")
+        if draw.mode == "albedo":  # shading 1: the render is the albedo itself
+            assert (draw.light.ambient, draw.light.diffuse) == (1.0, 0.0)
+
+
+def test_the_shading_mix_is_the_default_and_refuses_non_probabilities():
+    assert (ShadingConfig().diffuse_probability, ShadingConfig().textureless_probability) == (0.75, 0.5)
+    with pytest.raises(ConfigError, match=r"shading.diffuse_probability=1.5 is not a probability"):
+        _draws(ShadingConfig(diffuse_probability=1.5), count=1)
+
+
+def test_an_albedo_step_renders_the_albedo_unshaded(renderer, small_mesh):
+    from morph.render import render_views
+
+    verts, topology = small_mesh
+    cameras = orbit_cameras([0.0], 10.0, 40.0, 2.0)
+    draws = _draws(count=40)[1]
+    albedo_step = next(d for d in draws if d.mode == "albedo")
+    color = torch.tensor([0.2, 0.6, 0.9])
+    rendered = render_views(verts, topology, cameras, renderer, (32, 32), albedo=color.expand(verts.shape[0], 3),
+                            light=camera_lights(cameras, albedo_step.light.ambient, albedo_step.light.diffuse),
+                            antialias=False)
+    inside = rendered.mask[0, 0]
+    assert torch.allclose(rendered.rgb[0][:, inside], color[:, None].expand(3, int(inside.sum())), atol=1e-6)
+
+
 def test_soft_shading_draws_the_diffuse_share_uniformly_and_ambient_is_the_rest():
-    _, draws = _draws()
+    _, draws = _draws(ShadingConfig(diffuse_probability=1.0))  # no albedo-only steps (diffuse 0 there)
     diffuse = torch.tensor([d.light.diffuse for d in draws])
     ambient = torch.tensor([d.light.ambient for d in draws])
     assert torch.allclose(ambient + diffuse, torch.ones(len(draws), dtype=diffuse.dtype))
@@ -101,7 +144,8 @@ def test_soft_shading_draws_the_diffuse_share_uniformly_and_ambient_is_the_rest(
 
 
 def test_the_fixed_split_stays_available():
-    _, draws = _draws(ShadingConfig(soft_shading=False, ambient=0.25, diffuse=0.75), count=20)
+    _, draws = _draws(ShadingConfig(soft_shading=False, ambient=0.25, diffuse=0.75, diffuse_probability=1.0),
+                      count=20)
     assert {(d.light.ambient, d.light.diffuse) for d in draws} == {(0.25, 0.75)}
 
 
@@ -114,7 +158,8 @@ def test_draws_do_not_depend_on_the_coins():
     cameras = orbit_cameras([0.0], 10.0, 40.0, 2.0)
     never, always = torch.Generator().manual_seed(5), torch.Generator().manual_seed(5)
     for probability, generator in ((0.0, never), (1.0, always)):
-        config = ShadingConfig(textureless_probability=probability, random_background_probability=probability)
+        config = ShadingConfig(diffuse_probability=probability, textureless_probability=probability,
+                               random_background_probability=probability)
         sample_view_conditions(config, cameras, generator)
     assert torch.equal(torch.rand(4, generator=never), torch.rand(4, generator=always))
 

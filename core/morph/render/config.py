@@ -25,7 +25,13 @@ class ShadingConfig:
     soft_shading: bool = True
     ambient: float = 0.3  # fixed split (soft_shading=false, and turntables/previews)
     diffuse: float = 0.7  # fixed diffuse share (soft_shading=false, and turntables/previews)
-    textureless_probability: float = 0.5  # thesis §4.3: shading alone on half the steps
+    # the per-step shading mode, as threestudio's diffuse-with-point-light material (kept by
+    # MVDream-threestudio) draws it: with probability 1 − diffuse_probability "albedo" (the albedo
+    # alone, unshaded); else with probability textureless_probability "textureless" (shading
+    # alone); else "diffuse" (albedo × shading). Defaults 0.75 and 0.5: 25 % albedo, 37.5 %
+    # textureless, 37.5 % shaded. diffuse_probability=1.0 is the thesis' reading (§4.3): 50 % / 50 %.
+    diffuse_probability: float = 0.75
+    textureless_probability: float = 0.5  # of the steps that are not albedo-only (see diffuse_probability)
     random_background_probability: float = 0.5  # probability of a random solid background instead of the learnt one
     # light direction = normalise(camera position / object_radius + N(0, perturb²)), light
     # distance = object_radius · U(light_distance_range): threestudio's light_position_perturb

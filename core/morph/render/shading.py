@@ -1,8 +1,11 @@
 """Lambertian shading with a random point light, and the per-step random conditions (thesis §4.3).
 
 shading = ambient + diffuse · max(0, n · l̂), l̂ = normalise(light − x_pos), with white light.
-With probability ``textureless_probability`` a step renders the shading alone (textureless),
-otherwise shading ⊙ albedo; shading is what stops SDS from painting geometry into the texture.
+Each step renders in one of three modes (:data:`SHADING_MODES`), drawn as threestudio's
+``diffuse-with-point-light`` material does: "albedo" (the albedo alone) with probability
+1 − ``diffuse_probability``, else "textureless" (shading alone) with probability
+``textureless_probability``, else "diffuse" (shading ⊙ albedo) — 25 / 37.5 / 37.5 % by default.
+Shading is what stops SDS from painting geometry into the texture.
 With probability ``random_background_probability`` the background is one random uniform colour
 instead of the background field. Both coins are tossed once per step, for all its views, so
 the views of one multi-view batch stay consistent.
@@ -19,8 +22,11 @@ from ..types import Cameras
 from . import shading_cpu
 from .config import ShadingConfig
 
-__all__ = ["PointLights", "ViewConditions", "camera_lights", "sample_view_conditions",
+__all__ = ["PointLights", "ViewConditions", "SHADING_MODES", "camera_lights", "sample_view_conditions",
            "vertex_normals", "lambertian"]
+
+#: a step's shading modes, in threestudio's names
+SHADING_MODES = ("albedo", "textureless", "diffuse")
 
 
 @dataclass(frozen=True, eq=False)
@@ -42,14 +48,17 @@ class ViewConditions:
     """The random choices of one step: light, textureless coin, background colour.
 
     Attributes:
-        light: point lights near the cameras.
+        light: point lights near the cameras (ambient 1, diffuse 0 in "albedo" mode, so that
+            shading is 1 and the render is the albedo itself).
         textureless: render shading alone (no albedo) for every view of the step.
         background_color: [3] in [0, 1], or None to use the background field.
+        mode: the step's shading mode, one of :data:`SHADING_MODES`.
     """
 
     light: PointLights
     textureless: bool
     background_color: torch.Tensor | None
+    mode: str = "diffuse"
 
 
 def camera_lights(cameras: Cameras, ambient: float = 0.3, diffuse: float = 0.7) -> PointLights:
@@ -66,6 +75,7 @@ def sample_view_conditions(config: ShadingConfig, cameras: Cameras, generator: t
     both in units of ``object_radius`` (threestudio's scene radius); each view's light sits at
     ``object_radius · r · normalise(eye / object_radius + n)``. With ``soft_shading`` the diffuse
     share is U(0, 1) and ambient = 1 − diffuse; otherwise the fixed ``ambient``/``diffuse``.
+    The shading mode follows the module docstring (one diffuse coin, then one textureless coin).
     Always draws the same number of values from ``generator`` (on the CPU), whatever the coins
     and switches say, so that the stream of later draws does not depend on them.
     """
@@ -74,7 +84,11 @@ def sample_view_conditions(config: ShadingConfig, cameras: Cameras, generator: t
         raise ConfigError(f"shading.light_distance_range={list(config.light_distance_range)} must be "
                           f"[low, high] with 0 < low <= high (units of camera.object_radius)")
     perturbation = torch.randn(3, generator=generator) * float(config.light_position_perturb)
-    distance_draw, share_draw, textureless_coin, background_coin = torch.rand(4, generator=generator).tolist()
+    for name in ("diffuse_probability", "textureless_probability"):
+        if not 0.0 <= float(getattr(config, name)) <= 1.0:
+            raise ConfigError(f"shading.{name}={getattr(config, name)} is not a probability; give a value in [0, 1]")
+    distance_draw, share_draw, textureless_coin, background_coin, diffuse_coin = \
+        torch.rand(5, generator=generator).tolist()
     color = torch.rand(3, generator=generator)
     device = cameras.camera_to_world.device
     eye = cameras.eye_world / object_radius
@@ -84,10 +98,17 @@ def sample_view_conditions(config: ShadingConfig, cameras: Cameras, generator: t
         ambient, diffuse = 1.0 - share_draw, share_draw
     else:
         ambient, diffuse = float(config.ambient), float(config.diffuse)
+    # threestudio: `if random() > diffuse_prob: albedo; elif random() < textureless_prob: textureless`
+    if diffuse_coin >= config.diffuse_probability:
+        mode, ambient, diffuse = "albedo", 1.0, 0.0
+    elif textureless_coin < config.textureless_probability:
+        mode = "textureless"
+    else:
+        mode = "diffuse"
     light = PointLights(position=direction * distance, ambient=ambient, diffuse=diffuse)
     random_background = background_coin < config.random_background_probability
-    return ViewConditions(light=light, textureless=textureless_coin < config.textureless_probability,
-                          background_color=color.to(device) if random_background else None)
+    return ViewConditions(light=light, textureless=mode == "textureless",
+                          background_color=color.to(device) if random_background else None, mode=mode)
 
 
 def vertex_normals(verts: torch.Tensor, triangles: torch.Tensor) -> torch.Tensor:
