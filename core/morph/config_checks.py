@@ -48,7 +48,22 @@ def check_values(config: DictConfig) -> DictConfig:
             raise ConfigError(f"{key}={value:g} is out of range: it must be {_describe(low, high)}; "
                               f"set it with e.g. {example}")
     _check_prompting(config)
+    _check_view_groups(config)
     return config
+
+
+def _check_view_groups(config: DictConfig) -> None:
+    """camera.num_views must be whole groups of camera.views_per_group (``sample_cameras``' rule)."""
+    views = OmegaConf.select(config, "camera.num_views", default=None)
+    group = OmegaConf.select(config, "camera.views_per_group", default=None)
+    if not isinstance(views, int) or not isinstance(group, int) or isinstance(group, bool):
+        return
+    if group < 1:
+        raise ConfigError(f"camera.views_per_group must be >= 1; got {group}")
+    group = min(views, group)
+    if views % group:
+        raise ConfigError(f"camera.num_views={views} is not a whole number of camera.views_per_group={group} "
+                          f"view groups; use a multiple of {group}")
 
 
 def _check_prompting(config: DictConfig) -> None:

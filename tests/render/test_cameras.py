@@ -113,3 +113,54 @@ def test_normalization_maps_into_the_unit_cube_and_hides_scale_and_shift_from_th
 def test_normalization_rejects_unusable_meshes(verts, message):
     with pytest.raises(InvalidMeshError, match=message):
         normalization(verts)
+
+
+def _groups(cameras, size: int = 4):
+    return cameras.azimuth_deg.reshape(-1, size), cameras.elevation_deg.reshape(-1, size), \
+        cameras.fov_y_deg.reshape(-1, size), cameras.distance.reshape(-1, size)
+
+
+def test_eight_views_are_two_groups_of_four_90_degrees_apart_with_independent_starts():
+    """MVDream sees each 4-view group: it must span the circle (90° steps), not 135° (45° steps)."""
+    config = CameraConfig(num_views=8)
+    generator = torch.Generator().manual_seed(3)
+    starts = []
+    for _ in range(200):
+        cameras = sample_cameras(config, generator)
+        assert cameras.num_views == 8
+        azimuth, elevation, fov, distance = _groups(cameras)
+        steps = torch.remainder(azimuth[:, 1:] - azimuth[:, :-1], 360.0)
+        assert torch.allclose(steps, torch.full_like(steps, 90.0), atol=1e-3)
+        for values in (elevation, fov, distance):  # shared within a group
+            assert torch.equal(values, values[:, :1].expand_as(values))
+        starts.append(azimuth[:, 0])
+    starts = torch.stack(starts)  # [200, 2]
+    offset = torch.remainder(starts[:, 1] - starts[:, 0], 360.0)
+    # independent uniform starts: the offset between the groups is itself uniform over the circle,
+    # not a constant (45° would be the old evenly spaced 8 views)
+    assert offset.std() > 60.0 and (offset < 180).float().mean().item() == pytest.approx(0.5, abs=0.2)
+    assert abs(float(torch.corrcoef(starts.T)[0, 1])) < 0.3
+
+
+def test_four_views_draw_exactly_as_one_group():
+    """The 4-view recipe is unchanged: one group, the same draws as before groups existed."""
+    generator = torch.Generator().manual_seed(11)
+    cameras = sample_cameras(CameraConfig(), generator)
+    reference = torch.Generator().manual_seed(11)
+    fov, elevation, factor, first = (float(v) for v in torch.rand(4, generator=reference))
+    fov, elevation, factor, first = 15 + 45 * fov, 30 * elevation, 1.0 + 0.2 * factor, -180 + 360 * first
+    assert torch.allclose(cameras.fov_y_deg, torch.full((4,), fov))
+    assert torch.allclose(cameras.elevation_deg, torch.full((4,), elevation))
+    expected = torch.remainder(torch.tensor([first, first + 90, first + 180, first + 270]) + 180, 360) - 180
+    assert torch.allclose(cameras.azimuth_deg, expected, atol=1e-4)
+    assert torch.allclose(cameras.distance, torch.full((4,), 0.5 * float(ndc_focal(torch.tensor(fov))) * factor))
+
+
+def test_views_that_are_not_whole_groups_are_refused():
+    with pytest.raises(ConfigError, match=r"camera.num_views=6 is not a whole number of camera.views_per_group=4"):
+        sample_cameras(CameraConfig(num_views=6), torch.Generator())
+    from morph.config import resolve_config
+
+    with pytest.raises(ConfigError, match=r"camera.num_views=6 is not a whole number"):
+        resolve_config(None, ["camera.num_views=6"])
+    assert sample_cameras(CameraConfig(num_views=2), torch.Generator()).num_views == 2  # one group of 2

@@ -202,23 +202,37 @@ def _uniform(bounds, generator: torch.Generator, name: str) -> float:
 
 def sample_cameras(config: CameraConfig, generator: torch.Generator,
                    device: torch.device | str = "cpu") -> Cameras:
-    """The thesis' random views (§5.1): ``num_views`` views spaced evenly in azimuth.
+    """The thesis' random views (§5.1), in groups of ``views_per_group`` views.
 
-    All views share one fov ~ U(config.fov_deg), one elevation ~ U(config.elevation_deg) and
-    one distance = object_radius · ndc_focal(fov) · U(config.distance_factor); the first azimuth
-    is U(−180, 180) and the others follow at 360 / num_views steps (90° for 4 views).
+    Within a group the views share one fov ~ U(config.fov_deg), one elevation ~
+    U(config.elevation_deg) and one distance = object_radius · ndc_focal(fov) · U(config.distance_factor);
+    the first azimuth is U(−180, 180) and the others follow at 360 / group steps (90° for 4 views).
+    Each group draws its own (as MVDream-threestudio's batch of several objects' 4 views does), so
+    ``num_views: 8`` is two 4-view groups, each spanning the full circle. A group is
+    min(num_views, views_per_group) views; views of one group are contiguous.
     Draws come from ``generator`` on the CPU, so a seed gives the same views on every device.
     """
     if config.num_views < 1:
         raise ConfigError(f"camera.num_views must be >= 1; got {config.num_views}")
-    fov = _uniform(config.fov_deg, generator, "fov_deg")
-    elevation = _uniform(config.elevation_deg, generator, "elevation_deg")
-    factor = _uniform(config.distance_factor, generator, "distance_factor")
-    first = _uniform((-180.0, 180.0), generator, "azimuth")
-    steps = torch.arange(config.num_views, dtype=torch.float32) * (360.0 / config.num_views)
-    azimuth = torch.remainder(first + steps + 180.0, 360.0) - 180.0
-    focal = float(ndc_focal(torch.tensor(fov)))
-    return orbit_cameras(azimuth, elevation, fov, config.object_radius * focal * factor, device)
+    if config.views_per_group < 1:
+        raise ConfigError(f"camera.views_per_group must be >= 1; got {config.views_per_group}")
+    group = min(config.num_views, config.views_per_group)
+    if config.num_views % group:
+        raise ConfigError(f"camera.num_views={config.num_views} is not a whole number of "
+                          f"camera.views_per_group={group} view groups; use a multiple of {group}")
+    steps = torch.arange(group, dtype=torch.float32) * (360.0 / group)
+    azimuths, elevations, fovs, distances = [], [], [], []
+    for _ in range(config.num_views // group):
+        fov = _uniform(config.fov_deg, generator, "fov_deg")
+        elevation = _uniform(config.elevation_deg, generator, "elevation_deg")
+        factor = _uniform(config.distance_factor, generator, "distance_factor")
+        first = _uniform((-180.0, 180.0), generator, "azimuth")
+        azimuths.append(torch.remainder(first + steps + 180.0, 360.0) - 180.0)
+        focal = float(ndc_focal(torch.tensor(fov)))
+        elevations += [elevation] * group
+        fovs += [fov] * group
+        distances += [config.object_radius * focal * factor] * group
+    return orbit_cameras(torch.cat(azimuths), elevations, fovs, distances, device)
 
 
 def normalization(verts: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:

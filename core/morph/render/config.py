@@ -10,6 +10,10 @@ __all__ = ["CameraConfig", "ShadingConfig", "FieldConfig"]
 @dataclass
 class CameraConfig:
     num_views: int = 4  # views rendered per step (4 for MVDream; more is slower)
+    # views come in groups of this many (fewer when num_views is smaller), spaced 360 / group
+    # degrees apart; each group draws its own start azimuth, fov, elevation and distance, as
+    # MVDream-threestudio's batches do (8 views = two objects' 4 views, each 90° apart)
+    views_per_group: int = 4
     fov_deg: list[float] = field(default_factory=lambda: [15.0, 60.0])  # vertical field of view range (degrees), one draw per step for all views
     elevation_deg: list[float] = field(default_factory=lambda: [0.0, 30.0])  # camera elevation range (degrees), one draw per step
     distance_factor: list[float] = field(default_factory=lambda: [1.0, 1.2])  # camera distance range as a factor of the framing distance (see object_radius)
