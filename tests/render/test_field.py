@@ -254,3 +254,21 @@ def test_the_table_gradient_comes_with_an_exact_finiteness_certificate():
     grad.mul_(2.0)  # changed in place: the certificate no longer covers it
     assert certified_finite(grad) is None
     assert certified_finite(grad.clone()) is None
+
+
+def test_grid_extent_2_spans_threestudios_box_at_half_the_texel_density():
+    """appearance.grid_extent=2: the field at p is the unit-extent field at p / 2 (same weights)."""
+    from morph.errors import ConfigError
+
+    torch.manual_seed(0)
+    unit = AlbedoField(FieldConfig(levels=4, log2_table_size=10))
+    with torch.no_grad():  # the initial table is near zero: randomise it so that positions matter
+        for parameter in unit.parameters():
+            parameter.uniform_(-1.0, 1.0)
+    wide = AlbedoField(FieldConfig(levels=4, log2_table_size=10, grid_extent=2.0))
+    wide.load_state_dict(unit.state_dict())
+    points = torch.rand(64, 3) - 0.5
+    assert torch.allclose(wide(points), unit(points / 2), atol=1e-6)
+    assert not torch.allclose(wide(points), unit(points), atol=1e-3)
+    with pytest.raises(ConfigError, match="appearance.grid_extent=0.5 must be >= 1"):
+        AlbedoField(FieldConfig(grid_extent=0.5))

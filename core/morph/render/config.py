@@ -53,6 +53,10 @@ class FieldConfig:
     per_level_scale: float = 1.447  # resolution factor between consecutive levels
     log2_table_size: int = 19  # log2 of the hash-table size per level (memory ~ levels * 2^this)
     hidden: int = 64  # hidden width of the fields' MLPs
+    # side of the cube the albedo's hash grid spans, in normalised object units (the object's
+    # longest side is 1): 1 = the object spans the whole grid; 2 = threestudio's radius-1 box
+    # [−1, 1]³ around an object of about unit size (half the texel density)
+    grid_extent: float = 1.0
     # bands of the background's spherical-harmonics direction encoding (3 = 9 coefficients, as
     # MVDream-threestudio's neural environment map: dir_encoding_config degree 3)
     background_sh_degree: int = 3

@@ -34,6 +34,9 @@ class AlbedoField(nn.Module):
     def __init__(self, config: FieldConfig | None = None):
         super().__init__()
         config = config or FieldConfig()
+        if not config.grid_extent >= 1.0:
+            raise ConfigError(f"appearance.grid_extent={config.grid_extent} must be >= 1 (the object's longest side "
+                              f"is 1 and must fit the grid); use 1 (morph) or 2 (threestudio's radius-1 box)")
         self.config = config
         self.encoding = HashGridEncoding(config.levels, config.features_per_level, config.base_resolution,
                                          config.per_level_scale, config.log2_table_size)
@@ -42,7 +45,9 @@ class AlbedoField(nn.Module):
     def forward(self, points: torch.Tensor) -> torch.Tensor:
         if not self.config.position_gradient:
             points = points.detach()
-        features = self.encoding(points + 0.5)  # the unit cube onto the grid's [0, 1]³
+        if self.config.grid_extent != 1.0:  # (the default skips the division: bit-identical to before)
+            points = points / self.config.grid_extent
+        features = self.encoding(points + 0.5)  # the unit cube (or the grid_extent cube) onto the grid's [0, 1]³
         return sigmoid_mlp(self.mlp, features)
 
     def parameter_groups(self) -> list[dict]:
