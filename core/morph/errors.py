@@ -83,3 +83,7 @@ class RunError(MorphError, RuntimeError):
 
 class InputFileError(MorphError, ValueError):
     """A file given as input (a motion clip, a prompt table, a mesh to score) cannot be used as it is."""
+
+
+class EvaluationError(MorphError):
+    """An evaluation (``morph eval``) cannot be made as asked: a baseline lacks a mesh for a prompt, a run failed."""

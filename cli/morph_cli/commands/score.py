@@ -29,6 +29,20 @@ def _overrides(values: list[str] | None, section: str) -> dict:
     return out
 
 
+#: --views values -> turntable projections
+VIEWS = {"ortho": "orthographic", "orthographic": "orthographic", "perspective": "perspective"}
+
+
+def projection_option(views: str) -> str:
+    """``--views`` text -> the turntable projection, or a one-line error naming the choices."""
+    from morph.errors import ConfigError
+
+    if views not in VIEWS:
+        raise ConfigError(f"--views {views!r} is not ortho or perspective; use --views ortho (the thesis' "
+                          f"orthographic views) or --views perspective")
+    return VIEWS[views]
+
+
 def _print_rows(rows: list[dict]) -> None:
     from rich.table import Table
 
@@ -75,6 +89,8 @@ def score_command(
     model: str = typer.Option(None, "--model", help="Metric model folder (mvclip: an export-clip folder)."),
     renderer_name: str = typer.Option("torch", "--renderer", help="Renderer plugin for the turntables."),
     size: int = typer.Option(224, "--size", help="Render side in pixels (>= 224)."),
+    views: str = typer.Option("ortho", "--views", help="ortho: the thesis' orthographic front/left/back/right "
+                                                        "(default); perspective: fov 30°, elevation 10° turntables."),
     up: str = typer.Option("y", "--up", help="Up axis of mesh files: y (glTF, most OBJ) or z (morph world); USD files declare their own."),
     settings: list[str] = typer.Option(None, "--set", help="Plugin setting SECTION.KEY=VALUE, e.g. metric.device=cuda."),
     json_path: Path = typer.Option(None, "--json", help="Write the scores (and comparison summary) as JSON."),
@@ -82,7 +98,8 @@ def score_command(
 ) -> None:
     """Score meshes against prompts with MV-CLIP on color (albedo) and shape (textureless) turntables.
 
-    Each run folder or mesh file is rendered from the front, left, back and right, with and without albedo.
+    Each run folder or mesh file is rendered from the front, left, back and right (orthographic, as the thesis;
+    --views perspective for pinhole turntables), with albedo × shading (color) and textureless (shape).
 
     Mesh files from other tools use their texture, vertex colours or material colour, else grey.
 
@@ -96,6 +113,7 @@ def score_command(
     from morph.scoring.score import plugin_from_overrides, score_targets
     from morph.scoring.targets import build_targets
 
+    projection = projection_option(views)
     targets = build_targets(list(paths or []), prompt, prompts_file, compare)
     metric_settings = _overrides(settings, "metric")
     if model is not None:
@@ -103,11 +121,11 @@ def score_command(
     metric = plugin_from_overrides("metric", metric_name, metric_settings)
     renderer = plugin_from_overrides("renderer", renderer_name, _overrides(settings, "renderer"))
     with err_console.status("scoring") as status:
-        rows = score_targets(targets, metric, renderer, size=size, up=up,
+        rows = score_targets(targets, metric, renderer, size=size, up=up, projection=projection,
                              progress=lambda i, t: status.update(
                                  f"scoring {i + 1}/{len(targets)}: {escape(str(t.path))}"))
     _print_rows(rows)
-    result = {"metric": metric_name, "renderer": renderer_name, "size": size, "results": rows}
+    result = {"metric": metric_name, "renderer": renderer_name, "size": size, "views": projection, "results": rows}
     if compare is not None:
         result["summary"] = summarise_methods(rows)
         _print_summary(result["summary"])

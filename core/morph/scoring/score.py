@@ -4,6 +4,8 @@ Every target — a morph run folder or a mesh file (:mod:`.mesh_file`) — is re
 way: the four turntable views (front, left, back, right) at ``size`` pixels, once with the
 albedo ("color": albedo × shading) and once textureless ("shape": shading alone), through
 :func:`morph.render.turntable_views`; then the metric scores both sets against the prompt.
+The views are orthographic by default, as the thesis renders them (§5.3, Fig. 5.1/5.2);
+``projection="perspective"`` gives the turntable's pinhole views (fov 30°, elevation 10°).
 The metric and renderer are ordinary plugins (``mvclip`` and ``torch`` by default), so a third
 party's metric scores the same renders.
 """
@@ -22,10 +24,12 @@ from ..errors import ConfigError, MorphError
 from ..types import MeshTopology
 
 __all__ = ["ScoreTarget", "ScoringInput", "plugin_from_overrides", "load_scoring_input", "render_color_and_shape",
-           "score_targets", "MIN_SIZE"]
+           "score_targets", "score_pair", "check_size", "MIN_SIZE", "DEFAULT_PROJECTION"]
 
 #: CLIP's input side; smaller renders would be upsampled and blur the comparison
 MIN_SIZE = 224
+#: the views metrics score by default: the thesis' orthographic front/left/back/right
+DEFAULT_PROJECTION = "orthographic"
 
 
 @dataclass(frozen=True)
@@ -98,16 +102,21 @@ def load_scoring_input(path: str | Path, up: str = "y") -> ScoringInput:
                         "+".join(dict.fromkeys(mesh.albedo_sources)))
 
 
-def render_color_and_shape(item: ScoringInput, renderer: Any, size: int = MIN_SIZE) -> tuple[torch.Tensor, torch.Tensor]:
-    """(color, shape) turntables, each [4, 3, size, size] float in [0, 1] (front, left, back, right)."""
+def render_color_and_shape(item: ScoringInput, renderer: Any, size: int = MIN_SIZE,
+                           projection: str = DEFAULT_PROJECTION) -> tuple[torch.Tensor, torch.Tensor]:
+    """(color, shape) turntables, each [4, 3, size, size] float in [0, 1] (front, left, back, right).
+
+    color = albedo × shading, shape = shading alone; ``projection``: "orthographic" or "perspective".
+    """
     from ..render.views import TextureAlbedo
     from ..render.turntable import turntable_views
 
     albedo = TextureAlbedo.from_topology(item.topology, item.textures)
-    return turntable_views(item.verts_world, item.topology, renderer, albedo, size)
+    return turntable_views(item.verts_world, item.topology, renderer, albedo, size, projection=projection)
 
 
-def _score_pair(metric: Any, color: torch.Tensor, shape: torch.Tensor, prompt: str) -> dict[str, float]:
+def score_pair(metric: Any, color: torch.Tensor, shape: torch.Tensor, prompt: str) -> dict[str, float]:
+    """{"color": …, "shape": …}: the metric's scores of one object's two view sets against ``prompt``."""
     helper = getattr(metric, "score_color_and_shape", None)
     if callable(helper):
         return {k: float(v) for k, v in helper(color, shape, prompt).items()}
@@ -115,11 +124,17 @@ def _score_pair(metric: Any, color: torch.Tensor, shape: torch.Tensor, prompt: s
     return {"color": float(color_score), "shape": float(shape_score)}
 
 
-def score_targets(targets: Sequence[ScoreTarget], metric: Any, renderer: Any, size: int = MIN_SIZE,
-                  up: str = "y", progress: Callable[[int, ScoreTarget], None] | None = None) -> list[dict]:
-    """Score every target; one row per target: path, method, prompt, kind, albedo, color, shape."""
+def check_size(size: int) -> None:
+    """Refuse render sides below CLIP's input (they would be upsampled and blur the comparison)."""
     if size < MIN_SIZE:
         raise ConfigError(f"render size {size} is below {MIN_SIZE} px, CLIP's input; use --size {MIN_SIZE} or more")
+
+
+def score_targets(targets: Sequence[ScoreTarget], metric: Any, renderer: Any, size: int = MIN_SIZE,
+                  up: str = "y", progress: Callable[[int, ScoreTarget], None] | None = None,
+                  projection: str = DEFAULT_PROJECTION) -> list[dict]:
+    """Score every target; one row per target: path, method, prompt, kind, albedo, color, shape."""
+    check_size(size)
     rows = []
     for index, target in enumerate(targets):
         if progress is not None:
@@ -129,7 +144,7 @@ def score_targets(targets: Sequence[ScoreTarget], metric: Any, renderer: Any, si
         if not prompt:
             raise MorphError(f"no prompt for {target.path}: pass --prompt, or a --prompts file that names it "
                              f"(only run folders carry their own prompt)")
-        color, shape = render_color_and_shape(item, renderer, size)
+        color, shape = render_color_and_shape(item, renderer, size, projection)
         rows.append({"path": str(target.path), "method": target.method, "prompt": prompt, "kind": item.kind,
-                     "albedo": item.albedo, **_score_pair(metric, color, shape, prompt)})
+                     "albedo": item.albedo, **score_pair(metric, color, shape, prompt)})
     return rows

@@ -77,6 +77,9 @@ class BodyPrior(LinearPrior):
     description: ClassVar[str] = ("Adult humanoid bodies from MakeHuman (CC0) via anny: quads, UVs, "
                                   "104-bone rig with per-shape joints, ARKit expressions")
     prompt_template: ClassVar[str] = "{prompt}, shaved head, wearing a tank top"
+    #: ``morph eval``'s default prompt set (prompt, seed): humanoids; the first is Table 5.1's,
+    #: the next three are the prompts of the thesis' Fig. 4.9 and 5.6
+    eval_prompts: ClassVar[str] = str(Path(__file__).with_name("eval_prompts.csv"))
     Config: ClassVar[type] = BodyConfig
 
     def load_model(self, config: BodyConfig) -> tuple[LinearModel, str]:

@@ -33,6 +33,8 @@ class ICTFacePrior(LinearPrior):
     description: ClassVar[str] = ("ICT FaceKit face (ICT Face Model Light, MIT): 100 identity "
                                   "modes, 53 ARKit expression targets, UDIM UVs")
     prompt_template: ClassVar[str] = "portrait of {prompt}, shaved head"
+    #: ``morph eval``'s default prompt set (prompt, seed): faces, for the template "portrait of …"
+    eval_prompts: ClassVar[str] = str(Path(__file__).with_name("eval_prompts.csv"))
     cache_path: Path | None = None  # the cached full-mesh prior file this instance was read from
 
     @dataclass

@@ -1,0 +1,173 @@
+"""``morph eval``: the thesis' evaluation protocol (§5.2, §5.3, Table 5.1, Fig. 5.2) as one call.
+
+    result = run_evaluation("prompts.csv", "eval/", baselines=[Baseline("mvdream", Path("meshes/mvdream"))],
+                            metric=metric, renderer=renderer, resolve=resolve)
+
+1. The prompt set (a ``morph batch`` prompts file: one prompt a line, or a CSV/JSONL table with
+   ``prompt`` and ``seed`` columns; :func:`default_prompt_set` gives a geometric prior's own) is
+   run with :func:`morph.batch.run_batch` into ``OUT/runs/``, so finished runs are reused,
+   interrupted ones resumed and failed ones retried, exactly as ``morph batch`` does (on Ray
+   with a ``RayExecutor``).
+2. Every baseline's mesh for every prompt is found by the naming rule of :mod:`.baselines`
+   before anything runs, so a missing mesh is reported in seconds, not after the runs.
+3. Every system's mesh for every prompt is rendered from the front, left, back and right
+   (orthographic by default), with albedo × shading ("color") and textureless ("shape"), and
+   scored by the metric (MV-CLIP, Eq. 5.5) against the prompt as written in the set (not the
+   prior's template).
+4. ``OUT/report.json``, ``OUT/report.md`` (Table 5.1 and a per-prompt table, :mod:`.report`)
+   and ``OUT/grids/<row name>.png`` (Fig. 5.2's layout, :mod:`.grid`) are written atomically.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Sequence
+
+from ..atomic import write_json, write_text
+from ..batch.plan import Resolve, row_dotlist
+from ..batch.prompts import BatchRow, read_prompts
+from ..errors import EvaluationError
+from .baselines import Baseline, find_baseline_meshes, missing_message
+from .grid import GridRow, write_comparison_grid
+from .report import KINDS, evaluation_table, prompt_winners, report_markdown
+from .score import DEFAULT_PROJECTION, MIN_SIZE, check_size, load_scoring_input, render_color_and_shape, score_pair
+
+__all__ = ["EvaluationSettings", "EvaluationResult", "run_evaluation", "default_prompt_set", "RUNS_FOLDER",
+           "REPORT_JSON", "REPORT_MD", "GRIDS_FOLDER"]
+
+RUNS_FOLDER, GRIDS_FOLDER = "runs", "grids"
+REPORT_JSON, REPORT_MD = "report.json", "report.md"
+
+
+@dataclass(frozen=True)
+class EvaluationSettings:
+    """How meshes are rendered and named in the report.
+
+    ``size``: render side in pixels (>= 224, CLIP's input); ``projection``: "orthographic" (the
+    thesis) or "perspective"; ``up``: up axis of baseline mesh files without one ("y": glTF and
+    most OBJ, "z"); ``system``: morph's name in the tables; ``skip_missing``: leave out the
+    prompts some system has no mesh for (else that is an error).
+    """
+
+    size: int = MIN_SIZE
+    projection: str = DEFAULT_PROJECTION
+    up: str = "y"
+    system: str = "morph"
+    skip_missing: bool = False
+
+
+@dataclass
+class EvaluationResult:
+    """What :func:`run_evaluation` wrote: the report's paths and its content (as in report.json)."""
+
+    out_dir: Path
+    report: dict
+    report_json: Path
+    report_md: Path
+    grids: list[Path] = field(default_factory=list)
+
+    @property
+    def table(self) -> list[dict]:
+        return self.report["table"]
+
+
+def default_prompt_set(geometry: str) -> Path:
+    """A geometric prior's own evaluation prompts (its class attribute ``eval_prompts``)."""
+    from ..registry import get_plugin_class
+
+    cls = get_plugin_class("geometry", geometry)
+    path = getattr(cls, "eval_prompts", None)
+    if not path or not Path(path).is_file():
+        raise EvaluationError(f"geometry {geometry!r} ships no evaluation prompt set; pass a prompts file "
+                              f"(one prompt a line, or a CSV with prompt,seed columns): morph eval PROMPTS.csv")
+    return Path(path)
+
+
+def _seed(row: BatchRow, folder: Path, resolve: Resolve) -> int:
+    return int(resolve(row_dotlist(row, folder)).run.seed)
+
+
+def _metric_model(metric: Any) -> str:
+    model = getattr(getattr(metric, "config", None), "model", None)
+    return str(model) if model else "its default model"
+
+
+def run_evaluation(prompts_file: str | Path, out_dir: str | Path, baselines: Sequence[Baseline], metric: Any,
+                   renderer: Any, *, resolve: Resolve, executor: Any = None, retries: int = 1,
+                   settings: EvaluationSettings = EvaluationSettings(), progress: bool = True,
+                   on_score: Callable[[int, int, str], None] | None = None) -> EvaluationResult:
+    """Run, score and report; see the module docstring. ``on_score(done, total, what)`` reports progress."""
+    from ..batch import run_batch
+
+    check_size(settings.size)
+    prompts_file = Path(prompts_file)
+    rows = read_prompts(prompts_file)
+    out_dir = Path(out_dir).expanduser().resolve()
+    systems = [b.name for b in baselines] + [settings.system]
+    if settings.system in systems[:-1]:
+        raise EvaluationError(f"baseline name {settings.system!r} is morph's own; rename the baseline or pass "
+                              f"--name for morph's row")
+    meshes = find_baseline_meshes(baselines, rows)
+    message = missing_message(baselines, meshes, rows)
+    if message and not settings.skip_missing:
+        raise EvaluationError(message)
+
+    runs_dir = out_dir / RUNS_FOLDER
+    summary = run_batch(prompts_file, runs_dir, resolve=resolve, executor=executor, retries=retries,
+                        progress=progress)
+    finished = {outcome.row: Path(outcome.output) for outcome in summary.rows if outcome.status == "complete"}
+    if len(finished) < len(rows) and not settings.skip_missing:
+        failed = [o for o in summary.rows if o.status != "complete"]
+        raise EvaluationError(f"{len(failed)} of {len(rows)} runs did not finish (first: {failed[0].name}: "
+                              f"{failed[0].error.strip().splitlines()[0] if failed[0].error.strip() else failed[0].status}); "
+                              f"the errors are in {summary.index}. Run the same command again to retry them, "
+                              f"or pass --skip-missing to evaluate the rest")
+
+    paths = {name: dict(found) for name, found in meshes.items()}
+    paths[settings.system] = {row.index: finished.get(row.index) for row in rows}
+    prompts, left_out, grids, scores = [], [], [], []
+    total, done = sum(p is not None for found in paths.values() for p in found.values()), 0
+    for row in rows:
+        grid_rows, row_scores = [], []
+        for system in systems:
+            path = paths[system][row.index]
+            if path is None:
+                grid_rows.append(GridRow(system, None, None))
+                continue
+            if on_score is not None:
+                on_score(done, total, f"{system}: {row.prompt}")
+            item = load_scoring_input(path, up=settings.up)
+            color, shape = render_color_and_shape(item, renderer, settings.size, settings.projection)
+            pair = score_pair(metric, color, shape, row.prompt)
+            done += 1
+            grid_rows.append(GridRow(system, color, shape, pair))
+            row_scores.append({"system": system, "path": str(path), "kind": item.kind, "albedo": item.albedo, **pair})
+        grid = write_comparison_grid(out_dir / GRIDS_FOLDER / f"{row.name}.png", row.prompt, grid_rows, settings.size)
+        grids.append(grid)
+        missing = [s for s in systems if paths[s][row.index] is None]
+        entry = {"row": row.index, "name": row.name, "prompt": row.prompt,
+                 "seed": _seed(row, runs_dir / row.name, resolve), "scores": row_scores,
+                 "grid": str(grid.relative_to(out_dir))}
+        if missing:
+            left_out.append({**entry, "missing": missing})
+            continue
+        entry.update({f"best_{kind}": prompt_winners(row_scores, kind) for kind in KINDS})
+        prompts.append(entry)
+        scores += [{**s, "row": row.index, "name": row.name, "prompt": row.prompt} for s in row_scores]
+    if not prompts:
+        raise EvaluationError(f"no prompt of {prompts_file} has a mesh from every system ({', '.join(systems)}); "
+                              f"nothing to compare")
+
+    protocol = {"prompt_set": str(prompts_file), "prompts": len(prompts), "views": settings.projection,
+                "view_names": ["front", "left", "back", "right"], "size": settings.size,
+                "color": "albedo × shading", "shape": "textureless shading",
+                "metric": str(getattr(metric, "name", type(metric).__name__)), "metric_model": _metric_model(metric),
+                "logit_scale": getattr(metric, "logit_scale", None),
+                "renderer": str(getattr(renderer, "name", type(renderer).__name__)), "up": settings.up}
+    table = evaluation_table(scores, systems)
+    report = {"protocol": protocol, "systems": systems, "table": table, "prompts": prompts, "left_out": left_out,
+              "runs": {"folder": str(runs_dir), **summary.counts}}
+    report_json = write_json(out_dir / REPORT_JSON, report)
+    report_md = write_text(out_dir / REPORT_MD, report_markdown(protocol, table, prompts, left_out))
+    return EvaluationResult(out_dir, report, report_json, report_md, grids)
