@@ -34,6 +34,7 @@ def eval_command(
     num_gpus: float = typer.Option(None, "--num-gpus-per-task", help="GPUs each Ray worker asks for (as morph batch)."),
     resources: str = typer.Option(None, "--resources", help='Ray resources per worker as JSON, e.g. \'{"CPU": 4}\'.'),
     workers: int = typer.Option(None, "--workers", help="Ray workers (default: as many as the cluster fits)."),
+    runtime_env: str = typer.Option(None, "--runtime-env", help="Ray runtime_env of the workers as JSON."),
     retries: int = typer.Option(1, "--retries", help="Extra attempts for a failed run."),
     seed: int = typer.Option(None, "--seed", help="run.seed of every prompt without its own seed column."),
     geom: str = GEOM,
@@ -76,7 +77,8 @@ def eval_command(
         from morph.batch.ray_executor import RayExecutor
 
         executor = RayExecutor(ray_address, num_gpus=num_gpus, resources=_json_option(resources, "--resources"),
-                               workers=workers, device=str(base.run.device))
+                               workers=workers, runtime_env=_json_option(runtime_env, "--runtime-env"),
+                               device=str(base.run.device))
     settings = EvaluationSettings(size=size, projection=projection, up=up, system=name, skip_missing=skip_missing)
     scorer, score_renderer = create_plugin(base, "metric"), create_plugin(base, "renderer")
     with err_console.status("scoring") as status:
