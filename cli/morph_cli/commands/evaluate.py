@@ -56,7 +56,7 @@ def eval_command(
     """
     from morph.config import create_plugin
     from morph.scoring.baselines import parse_baseline
-    from morph.scoring.evaluate import EvaluationSettings, default_prompt_set, run_evaluation
+    from morph.scoring.evaluate import EvaluationSettings, check_inputs, default_prompt_set, run_evaluation
 
     projection = projection_option(views)
     parsed = [parse_baseline(text) for text in baselines or []]
@@ -72,6 +72,8 @@ def eval_command(
         prompts_file = default_prompt_set(str(base.geometry.name))
         err_console.print(f"prompt set: {escape(str(prompts_file))} (geometry {escape(str(base.geometry.name))}'s own)",
                           highlight=False)
+    settings = EvaluationSettings(size=size, projection=projection, up=up, system=name, skip_missing=skip_missing)
+    check_inputs(prompts_file, parsed, settings)  # a missing baseline mesh fails before any model loads
     executor = None
     if ray_address is not None:
         from morph.batch.ray_executor import RayExecutor
@@ -79,19 +81,38 @@ def eval_command(
         executor = RayExecutor(ray_address, num_gpus=num_gpus, resources=_json_option(resources, "--resources"),
                                workers=workers, runtime_env=_json_option(runtime_env, "--runtime-env"),
                                device=str(base.run.device))
-    settings = EvaluationSettings(size=size, projection=projection, up=up, system=name, skip_missing=skip_missing)
     scorer, score_renderer = create_plugin(base, "metric"), create_plugin(base, "renderer")
-    with err_console.status("scoring") as status:
+    status = _ScoringStatus()
+    try:
         result = run_evaluation(prompts_file, out_dir, parsed, scorer, score_renderer, resolve=resolve,
                                 executor=executor, retries=retries, settings=settings, progress=not as_json,
-                                on_score=lambda done, total, what: status.update(
-                                    f"scoring {done + 1}/{total}: {escape(what)}"))
+                                on_score=status)
+    finally:
+        status.stop()
     if as_json:
         import json
 
         typer.echo(json.dumps({"table": result.table, "report": str(result.report_json)}, indent=2))
         return
     _print_table(result)
+
+
+class _ScoringStatus:
+    """A spinner for the scoring stage, started at its first item: the runs before it show
+    ``morph batch``'s own progress bar, and rich allows one live display at a time."""
+
+    def __init__(self) -> None:
+        self._status = None
+
+    def __call__(self, done: int, total: int, what: str) -> None:
+        if self._status is None:
+            self._status = err_console.status("scoring")
+            self._status.start()
+        self._status.update(f"scoring {done + 1}/{total}: {escape(what)}")
+
+    def stop(self) -> None:
+        if self._status is not None:
+            self._status.stop()
 
 
 def _print_table(result) -> None:

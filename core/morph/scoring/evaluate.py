@@ -33,7 +33,7 @@ from .grid import GridRow, write_comparison_grid
 from .report import KINDS, evaluation_table, prompt_winners, report_markdown
 from .score import DEFAULT_PROJECTION, MIN_SIZE, check_size, load_scoring_input, render_color_and_shape, score_pair
 
-__all__ = ["EvaluationSettings", "EvaluationResult", "run_evaluation", "default_prompt_set", "RUNS_FOLDER",
+__all__ = ["EvaluationSettings", "EvaluationResult", "check_inputs", "run_evaluation", "default_prompt_set", "RUNS_FOLDER",
            "REPORT_JSON", "REPORT_MD", "GRIDS_FOLDER"]
 
 RUNS_FOLDER, GRIDS_FOLDER = "runs", "grids"
@@ -93,6 +93,26 @@ def _metric_model(metric: Any) -> str:
     return str(model) if model else "its default model"
 
 
+def check_inputs(prompts_file: str | Path, baselines: Sequence[Baseline],
+                 settings: EvaluationSettings = EvaluationSettings()) -> tuple[list[BatchRow], dict]:
+    """The checks that need no model: the prompt set, the settings, every baseline's mesh per prompt.
+
+    Returns (rows, {baseline: {row index: path or None}}); raises ``EvaluationError`` for a missing
+    mesh unless ``settings.skip_missing``. :func:`run_evaluation` calls it first; a command may call
+    it before loading the metric, so that such a mistake costs seconds.
+    """
+    check_size(settings.size)
+    rows = read_prompts(prompts_file)
+    if settings.system in [b.name for b in baselines]:
+        raise EvaluationError(f"baseline name {settings.system!r} is morph's own; rename the baseline or pass "
+                              f"--name for morph's row")
+    meshes = find_baseline_meshes(baselines, rows)
+    message = missing_message(baselines, meshes, rows)
+    if message and not settings.skip_missing:
+        raise EvaluationError(message)
+    return rows, meshes
+
+
 def run_evaluation(prompts_file: str | Path, out_dir: str | Path, baselines: Sequence[Baseline], metric: Any,
                    renderer: Any, *, resolve: Resolve, executor: Any = None, retries: int = 1,
                    settings: EvaluationSettings = EvaluationSettings(), progress: bool = True,
@@ -100,18 +120,10 @@ def run_evaluation(prompts_file: str | Path, out_dir: str | Path, baselines: Seq
     """Run, score and report; see the module docstring. ``on_score(done, total, what)`` reports progress."""
     from ..batch import run_batch
 
-    check_size(settings.size)
     prompts_file = Path(prompts_file)
-    rows = read_prompts(prompts_file)
+    rows, meshes = check_inputs(prompts_file, baselines, settings)
     out_dir = Path(out_dir).expanduser().resolve()
     systems = [b.name for b in baselines] + [settings.system]
-    if settings.system in systems[:-1]:
-        raise EvaluationError(f"baseline name {settings.system!r} is morph's own; rename the baseline or pass "
-                              f"--name for morph's row")
-    meshes = find_baseline_meshes(baselines, rows)
-    message = missing_message(baselines, meshes, rows)
-    if message and not settings.skip_missing:
-        raise EvaluationError(message)
 
     runs_dir = out_dir / RUNS_FOLDER
     summary = run_batch(prompts_file, runs_dir, resolve=resolve, executor=executor, retries=retries,
