@@ -41,14 +41,14 @@ def coloured_box(path, rgb):
     return path
 
 
-def score_by_hand(path, prompt, exported_clip):
+def score_by_hand(path, prompt, exported_clip, projection="orthographic"):
     """The same pipeline through the library: load, render turntables, score both sets."""
     from morph.registry import get_plugin_class
     from morph.scoring.score import load_scoring_input, render_color_and_shape
     from morph_metrics.mvclip import MVCLIPMetric
 
     renderer = get_plugin_class("renderer", "torch")(get_plugin_class("renderer", "torch").Config())
-    color, shape = render_color_and_shape(load_scoring_input(path), renderer, 224)
+    color, shape = render_color_and_shape(load_scoring_input(path), renderer, 224, projection)
     metric = MVCLIPMetric(MVCLIPMetric.Config(model=str(exported_clip)))
     return color, shape, metric.score(color, prompt), metric.score(shape, prompt)
 
@@ -69,6 +69,21 @@ def test_a_glb_written_by_trimesh_is_scored(exported_clip, tmp_path):
         (csv_row,) = list(csv.DictReader(handle))
     assert float(csv_row["color"]) == pytest.approx(row["color"])
     assert "an old cat" in result.output
+
+
+@pytest.mark.parametrize("views, projection", [("ortho", "orthographic"), ("perspective", "perspective")])
+def test_views_are_orthographic_by_default_and_perspective_on_request(exported_clip, tmp_path, views, projection):
+    mesh = coloured_box(tmp_path / "box.glb", (200, 60, 40))
+    args = ["score", mesh, "-p", "an old cat", "--model", exported_clip, "--json", tmp_path / "scores.json"]
+    result = run_cli(*(args + ["--views", views] if views == "perspective" else args))
+    assert result.exit_code == 0, (result.output, result.exception)
+    report = json.loads((tmp_path / "scores.json").read_text())
+    assert report["views"] == projection
+    color, shape, expected_color, expected_shape = score_by_hand(mesh, "an old cat", exported_clip, projection)
+    assert report["results"][0]["color"] == pytest.approx(expected_color, rel=1e-6)
+    other = "perspective" if projection == "orthographic" else "orthographic"
+    assert report["results"][0]["color"] != pytest.approx(score_by_hand(mesh, "an old cat", exported_clip, other)[2],
+                                                           rel=1e-6)
 
 
 def test_an_obj_with_its_texture_is_scored(exported_clip, tmp_path):
@@ -141,6 +156,7 @@ def test_prompts_file_maps_paths_to_prompts(exported_clip, tmp_path):
     ([], "nothing to score"),
     (["mesh.glb"], "no prompt for"),
     (["mesh.glb", "-p", "x", "--size", "128"], "below 224"),
+    (["mesh.glb", "-p", "x", "--views", "fisheye"], "--views 'fisheye' is not ortho or perspective"),
 ])
 def test_usage_errors_say_what_to_do(exported_clip, tmp_path, monkeypatch, args, message):
     monkeypatch.chdir(tmp_path)
