@@ -61,13 +61,15 @@ def test_the_box_fills_the_stated_margin(renderer):
     assert covered.sum().item() == pytest.approx(size / ORTHO_MARGIN, abs=1.0)
 
 
-@pytest.mark.parametrize("renderer_name", ["torch", "moderngl"])
-def test_the_nearest_surface_wins_and_depth_is_the_view_depth(renderer_name):
+@pytest.mark.parametrize("renderer_name, settings", [("torch", {}), ("torch", {"kernel": "torch"}), ("moderngl", {})],
+                         ids=["torch-numba", "torch-formulation", "moderngl"])
+def test_the_nearest_surface_wins_and_depth_is_the_view_depth(renderer_name, settings):
+    """Every rasterizer (the torch formulation is CUDA's path) orders by the w that raster_clip sets."""
     from morph.registry import get_plugin_class
 
     cls = get_plugin_class("renderer", renderer_name)
     try:
-        renderer = cls(cls.Config())
+        renderer = cls(cls.Config(**settings))
         renderer.rasterize(torch.tensor([[[0.0, 0.0, 0.0, 1.0]] * 3]), torch.tensor([[0, 1, 2]]), (4, 4))
     except Exception as exc:  # noqa: BLE001 - no EGL on this machine
         pytest.skip(f"{renderer_name} unavailable: {exc}")

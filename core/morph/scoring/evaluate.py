@@ -84,8 +84,14 @@ def default_prompt_set(geometry: str) -> Path:
     return Path(path)
 
 
-def _seed(row: BatchRow, folder: Path, resolve: Resolve) -> int:
-    return int(resolve(row_dotlist(row, folder)).run.seed)
+def _seed(row: BatchRow, folder: Path, resolve: Resolve) -> int | None:
+    """The row's resolved ``run.seed`` (None for a row whose configuration does not resolve)."""
+    from ..errors import MorphError
+
+    try:
+        return int(resolve(row_dotlist(row, folder)).run.seed)
+    except MorphError:
+        return None
 
 
 def _metric_model(metric: Any) -> str:
@@ -113,6 +119,45 @@ def check_inputs(prompts_file: str | Path, baselines: Sequence[Baseline],
     return rows, meshes
 
 
+def _failed_runs_message(summary, total: int) -> str:
+    failed = [o for o in summary.rows if o.status != "complete"]
+    first = failed[0]
+    reason = first.error.strip().splitlines()[0] if first.error.strip() else first.status
+    return (f"{len(failed)} of {total} runs did not finish (first: {first.name}: {reason}); the errors are in "
+            f"{summary.index}. Run the same command again to retry them, or pass --skip-missing to evaluate the rest")
+
+
+class _Counter:
+    """Counts scored meshes and reports each start to ``on_score(done, total, what)``."""
+
+    def __init__(self, total: int, on_score: Callable[[int, int, str], None] | None) -> None:
+        self.total, self.done, self.on_score = total, 0, on_score
+
+    def start(self, what: str) -> None:
+        if self.on_score is not None:
+            self.on_score(self.done, self.total, what)
+        self.done += 1
+
+
+def _score_prompt(row: BatchRow, systems: Sequence[str], paths: dict, metric: Any, renderer: Any,
+                  settings: EvaluationSettings, out_dir: Path, counter: _Counter) -> tuple[list[dict], Path]:
+    """Every system's mesh for one prompt rendered and scored; its Fig. 5.2 grid written."""
+    grid_rows, row_scores = [], []
+    for system in systems:
+        path = paths[system][row.index]
+        if path is None:
+            grid_rows.append(GridRow(system, None, None))
+            continue
+        counter.start(f"{system}: {row.prompt}")
+        item = load_scoring_input(path, up=settings.up)
+        color, shape = render_color_and_shape(item, renderer, settings.size, settings.projection)
+        pair = score_pair(metric, color, shape, row.prompt)
+        grid_rows.append(GridRow(system, color, shape, pair))
+        row_scores.append({"system": system, "path": str(path), "kind": item.kind, "albedo": item.albedo, **pair})
+    grid = write_comparison_grid(out_dir / GRIDS_FOLDER / f"{row.name}.png", row.prompt, grid_rows, settings.size)
+    return row_scores, grid
+
+
 def run_evaluation(prompts_file: str | Path, out_dir: str | Path, baselines: Sequence[Baseline], metric: Any,
                    renderer: Any, *, resolve: Resolve, executor: Any = None, retries: int = 1,
                    settings: EvaluationSettings = EvaluationSettings(), progress: bool = True,
@@ -130,32 +175,14 @@ def run_evaluation(prompts_file: str | Path, out_dir: str | Path, baselines: Seq
                         progress=progress)
     finished = {outcome.row: Path(outcome.output) for outcome in summary.rows if outcome.status == "complete"}
     if len(finished) < len(rows) and not settings.skip_missing:
-        failed = [o for o in summary.rows if o.status != "complete"]
-        raise EvaluationError(f"{len(failed)} of {len(rows)} runs did not finish (first: {failed[0].name}: "
-                              f"{failed[0].error.strip().splitlines()[0] if failed[0].error.strip() else failed[0].status}); "
-                              f"the errors are in {summary.index}. Run the same command again to retry them, "
-                              f"or pass --skip-missing to evaluate the rest")
+        raise EvaluationError(_failed_runs_message(summary, len(rows)))
 
     paths = {name: dict(found) for name, found in meshes.items()}
     paths[settings.system] = {row.index: finished.get(row.index) for row in rows}
+    counter = _Counter(sum(p is not None for found in paths.values() for p in found.values()), on_score)
     prompts, left_out, grids, scores = [], [], [], []
-    total, done = sum(p is not None for found in paths.values() for p in found.values()), 0
     for row in rows:
-        grid_rows, row_scores = [], []
-        for system in systems:
-            path = paths[system][row.index]
-            if path is None:
-                grid_rows.append(GridRow(system, None, None))
-                continue
-            if on_score is not None:
-                on_score(done, total, f"{system}: {row.prompt}")
-            item = load_scoring_input(path, up=settings.up)
-            color, shape = render_color_and_shape(item, renderer, settings.size, settings.projection)
-            pair = score_pair(metric, color, shape, row.prompt)
-            done += 1
-            grid_rows.append(GridRow(system, color, shape, pair))
-            row_scores.append({"system": system, "path": str(path), "kind": item.kind, "albedo": item.albedo, **pair})
-        grid = write_comparison_grid(out_dir / GRIDS_FOLDER / f"{row.name}.png", row.prompt, grid_rows, settings.size)
+        row_scores, grid = _score_prompt(row, systems, paths, metric, renderer, settings, out_dir, counter)
         grids.append(grid)
         missing = [s for s in systems if paths[s][row.index] is None]
         entry = {"row": row.index, "name": row.name, "prompt": row.prompt,
