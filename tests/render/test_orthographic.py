@@ -9,7 +9,8 @@ import torch
 from morph.errors import ConfigError
 from morph.render import render_views
 from morph.render.barycentrics import barycentrics, pixel_centers_ndc
-from morph.render.cameras import orthographic_cameras, project_to_clip, raster_clip, view_depth_from_raster
+from morph.render.cameras import (orbit_cameras, orthographic_cameras, project_to_clip, raster_clip,
+                                  view_depth_from_raster)
 from morph.render.turntable import ORTHO_MARGIN, turntable_cameras, turntable_views
 from morph.types import MeshTopology
 
@@ -50,6 +51,9 @@ def test_an_objects_image_does_not_change_with_camera_distance(renderer, small_m
         masks.append(render_views(verts, topology, cameras, renderer, (64, 64), textureless=True).mask)
     assert masks[0].sum() > 400
     assert torch.equal(masks[0], masks[1])
+    pinhole = [render_views(verts, topology, orbit_cameras([0.0, 90.0], 0.0, 30.0, distance), renderer, (64, 64),
+                            textureless=True).mask.sum() for distance in (2.0, 4.0)]
+    assert pinhole[1] < 0.4 * pinhole[0]  # a pinhole's image shrinks about with the square of the distance
 
 
 def test_the_box_fills_the_stated_margin(renderer):

@@ -63,6 +63,10 @@ def report_markdown(protocol: Mapping, table: Sequence[Mapping], prompts: Sequen
         lines.append(f"| {prompt['row']} | {_escape(prompt['prompt'])} | {prompt['seed']} | " + " | ".join(cells)
                      + f" | {', '.join(prompt['best_color'])} | {', '.join(prompt['best_shape'])} | "
                      + f"[png]({prompt['grid']}) |")
+    if prompts:
+        lines += ["", "## Grids", "", "Rows: systems; columns: front, left, back, right in color, then the same "
+                  "four textureless (shape).", ""]
+        lines += [f"![{_escape(prompt['prompt'])}]({prompt['grid']})" for prompt in prompts]
     if left_out:
         lines += ["", "## Left out", "", "Prompts without a mesh from every system (not in the tables above):", ""]
         lines += [f"- {entry['row']} {_escape(entry['prompt'])}: no mesh from {', '.join(entry['missing'])}"
