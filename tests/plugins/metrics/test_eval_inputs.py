@@ -88,7 +88,8 @@ def test_baseline_options_are_name_equals_folder(tmp_path):
         find_baseline_meshes([Baseline("a", tmp_path), Baseline("a", tmp_path)], [])
 
 
-def test_eval_without_a_prompts_file_uses_the_geometrys_set(tmp_path, monkeypatch):
+@pytest.mark.slow  # the CLI resolves the body prior's config (imports anny): ~12 s on 2 cores
+def test_eval_without_a_prompts_file_uses_the_geometrys_set(tmp_path):
     """The body prior's set is read (its prompts are what the baseline lacks) before any run starts."""
     from .helpers import run_cli
 
