@@ -16,7 +16,7 @@ from .score import projection_option
 def eval_command(
     overrides: list[str] = typer.Argument(None, help="Config overrides KEY=VALUE for every run (and metric.*)."),
     out_dir: Path = typer.Option(..., "--output", "-o", help="Evaluation folder: runs/, grids/, report.json, report.md."),
-    prompts_file: Path = typer.Option(None, "--prompts", "-p",
+    prompts_file: Path = typer.Option(None, "--prompts",
                                       help="Prompt set: .txt (one a line) or .csv/.jsonl with prompt and seed columns "
                                            "(default: the geometric prior's own set)."),
     baselines: list[str] = typer.Option(None, "--baseline", "-b",
