@@ -7,8 +7,8 @@ The naming rule: for the prompt set's row ``r`` (prompt text ``p``), baseline fo
   threestudio's ``it10000-export/`` holding ``model.obj``, ``model.mtl`` and its texture),
 
 where ``<name>`` is, tried in this order, the row's batch folder name ``<index>-<slug>`` (e.g.
-``0000-a-young-peruvian-soccer-player-with-an``: needed when one prompt appears twice, with two
-seeds), the slug alone (``a-young-peruvian-soccer-player-with-an``: :func:`morph.batch.prompts.slugify`,
+``0000-a-young-peruvian-soccer-player-with-an-a``: needed when one prompt appears twice, with two
+seeds), the slug alone (``a-young-peruvian-soccer-player-with-an-a``: :func:`morph.batch.prompts.slugify`,
 ASCII, lowercase, dashes, at most 40 characters) or the prompt text exactly as written.
 ``<ext>`` is one of :data:`MESH_SUFFIXES` (any case). Two candidates for one row is an error
 naming both, so that a stray export is never scored by accident.
