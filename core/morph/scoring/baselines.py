@@ -10,8 +10,10 @@ where ``<name>`` is, tried in this order, the row's batch folder name ``<index>-
 ``0000-a-young-peruvian-soccer-player-with-an-a``: needed when one prompt appears twice, with two
 seeds), the slug alone (``a-young-peruvian-soccer-player-with-an-a``: :func:`morph.batch.prompts.slugify`,
 ASCII, lowercase, dashes, at most 40 characters) or the prompt text exactly as written.
-``<ext>`` is one of :data:`MESH_SUFFIXES` (any case). Two candidates for one row is an error
-naming both, so that a stray export is never scored by accident.
+``<ext>`` is one of :data:`MESH_SUFFIXES` (any case). The first name that finds a mesh decides;
+two meshes under that name (``a-knight.obj`` and ``a-knight.glb``, or two in its folder) is an
+error naming both, so that a stray export is never scored by accident. Rows whose prompts share
+a slug (one prompt with two seeds) share ``<slug>.<ext>`` unless ``<index>-<slug>.<ext>`` exists.
 """
 
 from __future__ import annotations
