@@ -16,7 +16,8 @@ from .config import CameraConfig, FieldConfig, ShadingConfig
 
 _EXPORTS = {
     **{name: "morph.render.cameras" for name in (
-        "sample_cameras", "orbit_cameras", "normalization", "normalize_vertices", "project_to_clip")},
+        "sample_cameras", "orbit_cameras", "orthographic_cameras", "normalization", "normalize_vertices",
+        "project_to_clip")},
     **{name: "morph.render.views" for name in ("render_views", "RenderedViews")},
     "TextureAlbedo": "morph.render.texture",
     **{name: "morph.render.field" for name in ("AlbedoField", "BackgroundField")},
