@@ -7,7 +7,8 @@ channels, usually 4):
 * ``encode_prompt(prompt, negative)`` -> ``PromptEmbedding`` (cond/uncond [1, 77, D]).
 * ``encode_images(rgb [B, 3, R, R] in [0, 1])`` -> latents [B, C, R/f, R/f], differentiable
   w.r.t. ``rgb``: ``latent_dist.sample() × vae.config.scaling_factor`` (minus ``shift_factor``
-  where the VAE has one).
+  where the VAE has one); fp32 unless ``encoder_precision`` is "model" (see
+  :mod:`morph_diffusion.precision`: the encoder is the only module the gradient flows through).
 * ``predict_noise(latents_t [B, C, h, w], t [B] int64, embedding, cameras)`` -> raw UNet
   outputs of both CFG branches, run as one batch [uncond × B, cond × B] under ``no_grad``.
 """
@@ -21,9 +22,12 @@ import torch
 from morph.errors import ConfigError, RunError
 from morph.types import Cameras, NoisePrediction, PromptEmbedding
 
+from .precision import DynamicGradientScale, resolve_encoder_precision
 from .runtime import COMPILE_MODES, out_of_memory_hint, quiet_loading
 
 __all__ = ["DiffusersPrior"]
+
+_ENCODER_PARTS = ("encoder", "quant_conv")  # AutoencoderKL.encode: encoder -> quant_conv -> moments
 
 
 class DiffusersPrior:
@@ -37,8 +41,11 @@ class DiffusersPrior:
     def _setup(self, *, tokenizer, text_encoder, vae, unet, alphas_cumprod: torch.Tensor, prediction_type: str,
                device: torch.device, dtype: torch.dtype, gradient_checkpointing: bool = False,
                memory_format: torch.memory_format = torch.contiguous_format, compile_unet: bool = False,
-               compile_mode: str = "default") -> None:
+               compile_mode: str = "default", encoder_precision: str = "fp32") -> None:
         """Freeze the modules and put them on ``device`` in ``dtype`` (text encoder, VAE and UNet alike).
+
+        ``encoder_precision`` (:mod:`morph_diffusion.precision`): "fp32" and "autocast" keep the
+        VAE encoder (and ``quant_conv``) in fp32 weights when ``dtype`` is a half type.
 
         ``memory_format`` applies to the convolutional UNet and VAE; ``gradient_checkpointing``
         recomputes the VAE encoder's blocks in backward (the only module the SDS gradient flows
@@ -48,11 +55,17 @@ class DiffusersPrior:
         """
         if compile_mode not in COMPILE_MODES:
             raise ConfigError(f"diffusion.compile_mode={compile_mode!r} is not one of {', '.join(COMPILE_MODES)}")
+        self.encoder_precision = resolve_encoder_precision(encoder_precision, dtype)
+        # the encoder is cast from the loaded weights straight to its own dtype, never through fp16
+        fp32_parts = _ENCODER_PARTS if self.encoder_precision != "model" else ()
         with quiet_loading():
             for module in (text_encoder, vae, unet):
                 module.requires_grad_(False)
                 module.eval()
+            for module in (text_encoder, unet):
                 module.to(device=device, dtype=dtype)
+            for name, part in vae.named_children():
+                part.to(device=device, dtype=torch.float32 if name in fp32_parts else dtype)
             for module in (vae, unet):
                 module.to(memory_format=memory_format)
         if gradient_checkpointing:
@@ -62,6 +75,7 @@ class DiffusersPrior:
         self.memory_format = memory_format
         self.tokenizer, self.text_encoder, self.vae, self.unet = tokenizer, text_encoder, vae, unet
         self.device, self.dtype = device, dtype
+        self.gradient_scale = DynamicGradientScale(device) if self.encoder_precision == "autocast" else None
         self.alphas_cumprod = alphas_cumprod.detach().to(device=device, dtype=torch.float32)
         self.prediction_type = prediction_type
         self.vae_scale_factor = 2 ** (len(vae.config.block_out_channels) - 1)
@@ -87,15 +101,26 @@ class DiffusersPrior:
     # -- images -------------------------------------------------------------------------------
 
     def encode_images(self, rgb: torch.Tensor) -> torch.Tensor:
-        """rgb [B, 3, H, W] in [0, 1] -> latents [B, C, H/f, W/f] (prior dtype, differentiable)."""
+        """rgb [B, 3, H, W] in [0, 1] -> latents [B, C, H/f, W/f], differentiable.
+
+        fp32 latents from an fp32 or autocast encoder, the prior's dtype with ``encoder_precision="model"``.
+        """
         if rgb.ndim != 4 or rgb.shape[1] != 3:
             raise RunError(f"encode_images expects rgb [B, 3, H, W], got shape {tuple(rgb.shape)}")
         if rgb.shape[-1] % self.vae_scale_factor or rgb.shape[-2] % self.vae_scale_factor:
             raise RunError(f"image size {tuple(rgb.shape[-2:])} is not a multiple of the VAE factor "
                            f"{self.vae_scale_factor}; resize to {self.resolution}×{self.resolution}")
-        images = rgb.to(device=self.device, dtype=self.dtype) * 2.0 - 1.0
+        half = self.encoder_precision == "model"
+        images = rgb.to(device=self.device, dtype=self.dtype if half else torch.float32) * 2.0 - 1.0
         with out_of_memory_hint(f"VAE-encoding {rgb.shape[0]} images of {rgb.shape[-1]} px", self.memory_hint):
-            latents = self.vae.encode(images).latent_dist.sample()
+            if self.gradient_scale is None:
+                latents = self.vae.encode(images).latent_dist.sample()
+            else:
+                box = self.gradient_scale.box()
+                images = self.gradient_scale.unscale_input(images, box)
+                with torch.autocast(self.device.type, dtype=self.dtype):
+                    latents = self.vae.encode(images).latent_dist.sample()
+                latents = self.gradient_scale.scale_output(latents, box)
         shift = getattr(self.vae.config, "shift_factor", None)
         if shift is not None:
             latents = latents - shift

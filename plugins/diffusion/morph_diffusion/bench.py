@@ -137,6 +137,7 @@ class RandomMVDream:
         device: str = ""  # "" = cuda if available, else cpu
         dtype: str = "auto"  # auto = fp16 on CUDA, fp32 on CPU
         gradient_checkpointing: bool = False  # recompute the VAE encoder in backward: less memory
+        encoder_precision: str = "fp32"  # VAE encoder: fp32, autocast (fp32 weights, half compute, scaled gradient), model
 
     def __new__(cls, config: "RandomMVDream.Config | None" = None):
         from .mvdream import MVDreamPrior
@@ -146,7 +147,8 @@ class RandomMVDream:
         device = str(resolve_device(config.device))
         modules = random_mvdream_modules(full_size=config.size != "tiny", device=device)
         return MVDreamPrior.from_modules(*modules, device=device, dtype=config.dtype,
-                                         gradient_checkpointing=config.gradient_checkpointing)
+                                         gradient_checkpointing=config.gradient_checkpointing,
+                                         encoder_precision=config.encoder_precision)
 
 
 def _recipe(device: str, options: dict) -> dict:

@@ -62,6 +62,7 @@ class MVDreamPrior(DiffusersPrior):
         device: str = ""  # "" = cuda if available, else cpu
         dtype: str = "auto"  # auto = fp16 on CUDA, fp32 on CPU; or fp16, bf16 (Ampere and later), fp32
         gradient_checkpointing: bool = False  # recompute the VAE encoder in backward: less memory
+        encoder_precision: str = "fp32"  # VAE encoder: fp32, autocast (fp32 weights, half compute, scaled gradient), model
         memory_format: str = "auto"  # auto = channels_last UNet and VAE on CUDA; channels_last, contiguous
         compile: bool = False  # torch.compile the UNet (first step compiles: tens of seconds)
         compile_mode: str = "default"  # torch.compile mode: default, reduce-overhead, max-autotune
@@ -78,7 +79,7 @@ class MVDreamPrior(DiffusersPrior):
                      gradient_checkpointing: bool = False, **settings) -> "MVDreamPrior":
         """A prior around already-built diffusers/transformers modules (random-init benchmarks).
 
-        ``settings``: other Config fields (memory_format, compile, compile_mode).
+        ``settings``: other Config fields (memory_format, compile, compile_mode, encoder_precision).
         """
         prior = cls.__new__(cls)
         prior.config = cls.Config(model="", device=device, dtype=dtype, gradient_checkpointing=gradient_checkpointing,
@@ -95,7 +96,8 @@ class MVDreamPrior(DiffusersPrior):
                     alphas_cumprod=scheduler.alphas_cumprod, prediction_type=scheduler.config.prediction_type,
                     device=device, dtype=dtype, gradient_checkpointing=config.gradient_checkpointing,
                     memory_format=resolve_memory_format(config.memory_format, device),
-                    compile_unet=config.compile, compile_mode=config.compile_mode)
+                    compile_unet=config.compile, compile_mode=config.compile_mode,
+                    encoder_precision=config.encoder_precision)
 
     # -- loading ------------------------------------------------------------------------------
 

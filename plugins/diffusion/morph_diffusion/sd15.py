@@ -32,6 +32,7 @@ class SD15Prior(DiffusersPrior):
         device: str = ""  # "" = cuda if available, else cpu
         dtype: str = "auto"  # auto = fp16 on CUDA, fp32 on CPU; or fp16, bf16 (Ampere and later), fp32
         gradient_checkpointing: bool = False  # recompute the VAE encoder in backward: less memory
+        encoder_precision: str = "fp32"  # VAE encoder: fp32, autocast (fp32 weights, half compute, scaled gradient), model
         memory_format: str = "auto"  # auto = channels_last UNet and VAE on CUDA; channels_last, contiguous
         compile: bool = False  # torch.compile the UNet (first step compiles: tens of seconds)
         compile_mode: str = "default"  # torch.compile mode: default, reduce-overhead, max-autotune
@@ -52,4 +53,5 @@ class SD15Prior(DiffusersPrior):
                     prediction_type=scheduler.config.prediction_type, device=device, dtype=dtype,
                     gradient_checkpointing=self.config.gradient_checkpointing,
                     memory_format=resolve_memory_format(self.config.memory_format, device),
-                    compile_unet=self.config.compile, compile_mode=self.config.compile_mode)
+                    compile_unet=self.config.compile, compile_mode=self.config.compile_mode,
+                    encoder_precision=self.config.encoder_precision)

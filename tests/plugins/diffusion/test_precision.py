@@ -53,7 +53,9 @@ def test_auto_is_fp16_and_channels_last_on_cuda_and_fp32_contiguous_on_the_cpu()
 
 
 def test_every_module_and_output_has_the_configured_dtype(tiny_models, sd15_prior, noisy_latents) -> None:
-    for prior, dtype in ((sd15_prior, torch.float32), (_sd15(tiny_models, dtype="bf16"), torch.bfloat16)):
+    # encoder_precision=model: the VAE encoder too; its default (fp32) is test_encoder_precision's
+    bf16 = _sd15(tiny_models, dtype="bf16", encoder_precision="model")
+    for prior, dtype in ((sd15_prior, torch.float32), (bf16, torch.bfloat16)):
         for module in (prior.text_encoder, prior.vae, prior.unet):
             assert {p.dtype for p in module.parameters()} == {dtype}
         assert prior.encode_images(smooth_images(0, 2, 64)).dtype == dtype
