@@ -30,6 +30,13 @@ __all__ = ["DiffusersPrior"]
 _ENCODER_PARTS = ("encoder", "quant_conv")  # AutoencoderKL.encode: encoder -> quant_conv -> moments
 
 
+def _sample(distribution, dtype: torch.dtype) -> torch.Tensor:
+    """mean + std · ε of the VAE's posterior in ``dtype``, ε drawn in fp32 from torch's global generator
+    (as diffusers draws it for an fp32 VAE): one seed, the same ε whatever the encoder's precision."""
+    noise = torch.randn(distribution.mean.shape, device=distribution.mean.device, dtype=torch.float32)
+    return distribution.mean.to(dtype) + distribution.std.to(dtype) * noise.to(dtype)
+
+
 class DiffusersPrior:
     """Base class of the diffusers-backed priors; subclasses load components and call ``_setup``."""
 
@@ -114,13 +121,13 @@ class DiffusersPrior:
         images = rgb.to(device=self.device, dtype=self.dtype if half else torch.float32) * 2.0 - 1.0
         with out_of_memory_hint(f"VAE-encoding {rgb.shape[0]} images of {rgb.shape[-1]} px", self.memory_hint):
             if self.gradient_scale is None:
-                latents = self.vae.encode(images).latent_dist.sample()
+                latents = _sample(self.vae.encode(images).latent_dist, images.dtype)
             else:
                 box = self.gradient_scale.box()
                 images = self.gradient_scale.unscale_input(images, box)
                 with torch.autocast(self.device.type, dtype=self.dtype):
-                    latents = self.vae.encode(images).latent_dist.sample()
-                latents = self.gradient_scale.scale_output(latents, box)
+                    distribution = self.vae.encode(images).latent_dist
+                latents = self.gradient_scale.scale_output(_sample(distribution, torch.float32), box)
         shift = getattr(self.vae.config, "shift_factor", None)
         if shift is not None:
             latents = latents - shift

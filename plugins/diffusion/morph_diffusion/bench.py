@@ -10,6 +10,12 @@
   the whole run (``schedule.low_resolution_steps`` steps at low resolution, the rest of
   ``optim.iterations`` at high: 500 + 6500 by default). On the CPU (about 4 minutes per fp32
   step on 2 threads) it runs only with ``--option recipe_on_cpu=true`` (one step per resolution).
+* ``vae_precision``: the VAE encoder's forward + backward for 4 renders of 256 px (the SD VAE on
+  CUDA, the tiny one on the CPU or with ``--option mvdream=tiny``; ``--option size=N`` px) in each
+  ``diffusion.encoder_precision`` (fp32, autocast, model) with the prior in half precision:
+  time, peak memory, and the render gradient against a float64 reference with the same noise,
+  for an arriving latent gradient of ordinary size (N(0, 1)) and one far below fp16's range
+  (1e-9 · N(0, 1)): relative L2 error and the fraction of entries that came out exactly zero.
 
 Random weights make the loss meaningless (a step may even be skipped as non-finite); the cost
 of a step does not depend on the weights' values.
@@ -192,10 +198,102 @@ def _recipe(device: str, options: dict) -> dict:
     return results
 
 
+_PRECISION_SCALES = {"ordinary": 1.0, "below_fp16": 1e-9}
+
+
+def _precision_prior(vae, encoder_precision: str, device: str, dtype: str):
+    """An MVDream prior around ``vae`` (a deep copy) and the tiny UNet: only its encoder is measured."""
+    import copy
+
+    from .mvdream import MVDreamPrior
+    from .tiny import random_mvdream_modules
+
+    unet, _, tokenizer, text_encoder = random_mvdream_modules(full_size=False, device="cpu")
+    return MVDreamPrior.from_modules(unet, copy.deepcopy(vae), tokenizer, text_encoder, device=device, dtype=dtype,
+                                     encoder_precision=encoder_precision)
+
+
+def _render_gradient(prior, rgb, upstream, seed: int = 0):
+    import torch
+
+    rgb = rgb.detach().clone().requires_grad_(True)
+    torch.manual_seed(seed)
+    latents = prior.encode_images(rgb)
+    (latents.double() * upstream).sum().backward()
+    return rgb.grad
+
+
+def _float64_gradient(vae, rgb, upstream, seed: int = 0):
+    """The same gradient through a float64 copy of the encoder, with the fp32 noise draw of encode_images."""
+    import copy
+
+    import torch
+
+    vae = copy.deepcopy(vae).to(device=rgb.device, dtype=torch.float64)
+    rgb = rgb.detach().double().requires_grad_(True)
+    moments = vae.quant_conv(vae.encoder(rgb * 2.0 - 1.0))
+    mean, logvar = moments.chunk(2, dim=1)
+    torch.manual_seed(seed)
+    noise = torch.randn(mean.shape, device=rgb.device, dtype=torch.float32).double()
+    latents = (mean + torch.exp(0.5 * logvar.clamp(-30.0, 20.0)) * noise) * vae.config.scaling_factor
+    (latents * upstream).sum().backward()
+    return rgb.grad
+
+
+def vae_precision_suite(device: str, options: dict) -> dict:
+    import torch
+
+    from morph.bench.timing import measure_ms
+
+    from .tiny import random_mvdream_modules
+
+    quick = bool(options.get("quick"))
+    full_size = option(options, "mvdream", "full" if device == "cuda" else "tiny") != "tiny"
+    dtype = option(options, "dtype", "fp16")
+    size = option(options, "size", 256 if full_size else 64)  # render px, a multiple of 8
+    _, vae, _, _ = random_mvdream_modules(full_size=full_size, device="cpu")
+    generator = torch.Generator().manual_seed(0)
+    rgb = torch.rand(4, 3, size, size, generator=generator).to(device)
+    latent_shape = (4, int(vae.config.latent_channels), size // 8, size // 8)
+    upstream = torch.randn(latent_shape, generator=generator, dtype=torch.float64).to(device)
+    references = {name: _float64_gradient(vae, rgb, scale * upstream) for name, scale in _PRECISION_SCALES.items()}
+    results: dict = {"vae": "SD VAE (full size)" if full_size else "tiny VAE", "renders": f"4 × {size}²",
+                     "dtype": dtype, "device": device, "modes": {}}
+    for mode in ("fp32", "autocast", "model"):
+        try:
+            prior = _precision_prior(vae, mode, device, dtype)
+            part: dict = {}
+            for name, scale in _PRECISION_SCALES.items():
+                gradient = _render_gradient(prior, rgb, scale * upstream).double()
+                reference = references[name]
+                part[name] = {"relative_error": float((gradient - reference).norm() / reference.norm()),
+                              "zero_fraction": float((gradient == 0).double().mean()),
+                              "reference_max_abs": float(reference.abs().max())}
+            _reset_peak(device)
+
+            def step(prior=prior) -> None:
+                _render_gradient(prior, rgb, upstream)
+            part["forward_backward"] = measure_ms(step, repeats=3 if quick else 10, warmup=1)
+            part["peak_memory_allocated_GiB"] = _peak_gib(device)
+            if prior.gradient_scale is not None:
+                part["gradient_scale_overflows"] = int(prior.gradient_scale.overflows)
+            results["modes"][mode] = part
+            del prior
+        except Exception as exc:  # e.g. a half-precision kernel this device lacks
+            results["modes"][mode] = {"error": f"{type(exc).__name__}: {exc}"[:1000]}
+    timed = {mode: part["forward_backward"]["median_ms"] for mode, part in results["modes"].items()
+             if "forward_backward" in part}
+    if "fp32" in timed and "autocast" in timed:
+        results["autocast_time_ratio_to_fp32"] = round(timed["autocast"] / timed["fp32"], 3)
+    return results
+
+
 def suites() -> list[BenchSuite]:
     return [
         BenchSuite("diffusion", diffusion_suite, ("cpu", "cuda"),
                    "SDS step of each diffusers prior on tiny models; full-size MVDream on CUDA"),
         BenchSuite("recipe", recipe_suite, ("cpu", "cuda"),
                    "the thesis recipe's step (body, full-size MVDream) and the projected 7000-step time"),
+        BenchSuite("vae_precision", vae_precision_suite, ("cpu", "cuda"),
+                   "VAE encoder backward in fp32 / autocast + gradient scale / fp16: time and gradient error"),
     ]
