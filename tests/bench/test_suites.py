@@ -60,6 +60,16 @@ def test_a_plugin_suite_runs_and_a_failing_suite_is_recorded(contribute):
     json.dumps(document)  # one JSON document
 
 
+def test_a_suite_needing_a_missing_package_is_skipped_with_the_reason(contribute):
+    # a lean install (the GPU-check kit) may leave a package out: its suites say so, the rest run
+    contribute(BenchSuite("usd", _broken, requires=(("morph_no_such_module", "usd-core"),)), BenchSuite("echo", _echo))
+    document = run_suites(["usd", "echo"], "cpu")
+    assert document["usd"] == {"skipped": "needs usd-core (module morph_no_such_module is not installed): "
+                                          "pip install usd-core"}
+    assert document["echo"]["device"] == "cpu"
+    assert available_suites()["export"].missing() is None  # installed here
+
+
 def test_the_default_suites_follow_the_device(contribute, monkeypatch):
     contribute(BenchSuite("gpu-only", _echo, ("cuda",)))
     chosen = []

@@ -8,8 +8,11 @@ imports a plugin: suites create plugins by name through :mod:`morph.registry`.
 
 :func:`run_suites` runs the chosen suites on one device: each in isolation (an exception is
 recorded as the suite's ``error``, the others still run), with its wall time and, on CUDA, its
-peak ``torch.cuda.max_memory_allocated`` (reset before each suite). Ratios are computed inside
-one run so that a shared or throttled machine affects both sides alike.
+peak ``torch.cuda.max_memory_allocated`` (reset before each suite). A suite whose ``requires``
+names a module that is not installed is recorded as ``{"skipped": "needs DIST (module M is not
+installed): pip install DIST"}`` instead of failing (a lean install, e.g. the GPU-check kit,
+may leave a large package out). Ratios are computed inside one run so that a shared or
+throttled machine affects both sides alike.
 """
 
 from __future__ import annotations
@@ -35,12 +38,28 @@ class BenchSuite:
         devices: the devices it measures; on another device ``morph bench`` skips it unless
             it is named explicitly.
         description: one line for ``morph bench --list``.
+        requires: (module, distribution) pairs the suite imports; when one is missing the suite
+            is skipped with that reason.
     """
 
     name: str
     run: Callable[[str, dict], dict]
     devices: tuple[str, ...] = DEVICES
     description: str = ""
+    requires: tuple[tuple[str, str], ...] = ()
+
+    def missing(self) -> str | None:
+        """Why the suite cannot run here (a required module is not installed), or None."""
+        import importlib.util
+
+        for module, distribution in self.requires:
+            try:
+                found = importlib.util.find_spec(module) is not None
+            except (ImportError, ValueError):
+                found = False
+            if not found:
+                return f"needs {distribution} (module {module} is not installed): pip install {distribution}"
+        return None
 
 
 def option(options: dict, key: str, default):
@@ -51,14 +70,15 @@ def option(options: dict, key: str, default):
     return type(default)(value) if default is not None and not isinstance(value, type(default)) else value
 
 
-def _module_suite(name: str, module: str, devices: tuple[str, ...], description: str) -> BenchSuite:
+def _module_suite(name: str, module: str, devices: tuple[str, ...], description: str,
+                  requires: tuple[tuple[str, str], ...] = ()) -> BenchSuite:
     """A suite from a module's ``run(quick)`` (CPU-only suites) or ``run(quick, device, options)``."""
     def run(device: str, options: dict) -> dict:
         target = importlib.import_module(module)
         if devices == ("cpu",):
             return target.run(quick=bool(options.get("quick")))
         return target.run(quick=bool(options.get("quick")), device=device, options=options)
-    return BenchSuite(name, run, devices, description)
+    return BenchSuite(name, run, devices, description, requires)
 
 
 CORE_SUITES: tuple[BenchSuite, ...] = (
@@ -69,7 +89,8 @@ CORE_SUITES: tuple[BenchSuite, ...] = (
     _module_suite("run", "morph.bench.run", DEVICES, "one engine step split into stages, 64² and 256²"),
     _module_suite("checks", "morph.bench.checks", DEVICES,
                   "CUDA vs CPU rasterizer, moderngl's GL_RENDERER, field kernel vs torch ops"),
-    _module_suite("export", "morph.export.bench", ("cpu",), "OBJ / GLB / validator on a body-sized mesh"),
+    _module_suite("export", "morph.export.bench", ("cpu",), "OBJ / GLB / validator on a body-sized mesh",
+                  (("trimesh", "trimesh"), ("pygltflib", "pygltflib"))),
     _module_suite("contention", "morph.bench.contention", ("cpu",),
                   "a tiny run alone and beside a busy process, torch's thread defaults vs morph's"),
 )
@@ -144,7 +165,8 @@ def run_suites(names: list[str] | None, device: str = "cpu", options: dict | Non
                                          for name, suite in suites.items() if name not in chosen}}
     for name in chosen:
         progress(name)
-        document[name] = _run_one(suites[name], device, dict(options or {}))
+        reason = suites[name].missing()
+        document[name] = {"skipped": reason} if reason else _run_one(suites[name], device, dict(options or {}))
     return document
 
 

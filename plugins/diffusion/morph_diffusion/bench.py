@@ -288,12 +288,16 @@ def vae_precision_suite(device: str, options: dict) -> dict:
     return results
 
 
+_REQUIRES = (("diffusers", "diffusers"), ("transformers", "transformers"))
+
+
 def suites() -> list[BenchSuite]:
     return [
         BenchSuite("diffusion", diffusion_suite, ("cpu", "cuda"),
-                   "SDS step of each diffusers prior on tiny models; full-size MVDream on CUDA"),
+                   "SDS step of each diffusers prior on tiny models; full-size MVDream on CUDA", _REQUIRES),
         BenchSuite("recipe", recipe_suite, ("cpu", "cuda"),
-                   "the thesis recipe's step (body, full-size MVDream) and the projected 7000-step time"),
+                   "the thesis recipe's step (body, full-size MVDream) and the projected 7000-step time", _REQUIRES),
         BenchSuite("vae_precision", vae_precision_suite, ("cpu", "cuda"),
-                   "VAE encoder backward in fp32 / autocast + gradient scale / fp16: time and gradient error"),
+                   "VAE encoder backward in fp32 / autocast + gradient scale / fp16: time and gradient error",
+                   _REQUIRES),
     ]
