@@ -110,7 +110,7 @@ def plan(have: dict[str, str | None], python: str = "3.12", full: bool = False,
          without: tuple[str, ...] = ()) -> dict:
     """What to carry: {"carry": {name: {version, reason, needed_by}}, "present": {…}, "left_out": {…}}.
 
-    ``full``: carry every dependency, as if the target had nothing but its CUDA stack.
+    ``full``: plan as if the target had nothing but its CUDA stack.
     ``without``: packages left out on purpose (their suites skip on the target and say why).
     """
     env = target_environment(python)
@@ -232,7 +232,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("dir", type=Path)
     parser.add_argument("--have", type=Path, default=Path(__file__).with_name("cuda-image-packages.txt"),
                         help="the target's package list (default: the CUDA image's)")
-    parser.add_argument("--full", action="store_true", help="carry every dependency (the target has only torch)")
+    parser.add_argument("--full", action="store_true",
+                        help="the wheels of every package of this environment are in DIR already (gpu-check.sh)")
     parser.add_argument("--python", default="3.12", help="the target's CPython major.minor (default 3.12)")
     parser.add_argument("--without", action="append", default=[], help="leave a package out (repeatable)")
     parser.add_argument("--prior", type=Path, help="the built body prior to carry (default: the cached build)")
@@ -248,10 +249,14 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     folder = args.dir
     wheels = folder / "wheels"
-    download_wheels(kit["carry"], args.python, wheels)
+    if args.full:  # gpu-check.sh wrote requirements.txt and its wheels: every package of this environment
+        kit["carry"] = {line.partition("==")[0]: {"version": line.partition("==")[2], "reason": "--full"}
+                        for line in (folder / "requirements.txt").read_text().split()}
+    else:
+        download_wheels(kit["carry"], args.python, wheels)
+        (folder / "requirements.txt").write_text(
+            "".join(f"{name}=={info['version']}\n" for name, info in sorted(kit["carry"].items())))
     build_project(root, wheels)
-    (folder / "requirements.txt").write_text(
-        "".join(f"{name}=={info['version']}\n" for name, info in sorted(kit["carry"].items())))
     if args.prior is not None or _default_prior() is not None:
         prior = args.prior or _default_prior()
         kit["prior"] = {"file": prior.name, "bytes": prior.stat().st_size,
