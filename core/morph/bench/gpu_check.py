@@ -40,9 +40,10 @@ from pathlib import Path
 
 __all__ = ["TASK_SHARES", "main", "headline", "run_tasks"]
 
-#: seconds of the default 330 s budget per task (scaled to --budget-s), most important first
-TASK_SHARES = {"recipe": 90, "checks": 30, "vae_precision": 30, "run_check": 65, "run": 40, "diffusion": 45,
-               "render": 20, "sds": 10}
+#: seconds of the default 330 s budget per task (scaled to --budget-s), most important first; first
+#: compiles (numba's CPU kernels for the CPU references, Triton's) fall into the first task using them
+TASK_SHARES = {"recipe": 90, "checks": 50, "vae_precision": 25, "run_check": 60, "run": 40, "diffusion": 40,
+               "render": 15, "sds": 10}
 OTHER_SUITE_SHARE = 15
 DEFAULT_BUDGET_S = 330.0
 RUN_STEPS = 50
