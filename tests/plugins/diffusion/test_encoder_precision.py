@@ -121,3 +121,16 @@ def test_an_overflow_halves_the_headroom_and_finite_steps_grow_it_back() -> None
     _amplified_backward(scaler, 1.0)
     _amplified_backward(scaler, 1.0)
     assert float(scaler.headroom) == 2.0**10
+
+
+def test_the_scaled_backward_waits_for_the_device_nowhere(tiny_models) -> None:
+    # the scale, its update and the overflow check stay tensors: no host sync is added to a step
+    from morph.bench.syncs import count_syncs
+
+    prior = _prior(tiny_models, dtype="fp16", encoder_precision="autocast")
+    rgb = smooth_images(1, 2, 64).requires_grad_(True)
+    with count_syncs() as syncs:
+        latents = prior.encode_images(rgb)
+        (latents * 1e-9).sum().backward()
+    assert syncs.total == 0, syncs.summary()
+    assert rgb.grad.abs().max() > 0
