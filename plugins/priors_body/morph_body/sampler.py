@@ -55,7 +55,19 @@ _RACES = ("african", "asian", "caucasian")
 
 
 def anny_version() -> str:
-    return importlib.metadata.version("anny")
+    """anny's version: the installed one, else the one morph-body pins (``anny==X``).
+
+    The cached prior's file name covers it, and a machine that only loads the built prior (the
+    GPU-check kit leaves anny and its 150 MB of warp-lang out) must find the same file.
+    """
+    try:
+        return importlib.metadata.version("anny")
+    except importlib.metadata.PackageNotFoundError:
+        for requirement in importlib.metadata.requires("morph-body") or ():
+            name, _, version = requirement.partition("==")
+            if name.strip().lower() == "anny" and version:
+                return version.split(";")[0].strip()
+        raise
 
 
 @functools.lru_cache(maxsize=1)
