@@ -40,8 +40,8 @@ def test_the_headline_gathers_the_numbers_to_report() -> None:
                              "syncs_per_step": {"total": 4, "on_an_accelerator": {"total": 1}}},
                    "projected_run": {"minutes": 4.5}},
         "checks": {"rasterizer": {"same_triangle_fraction_of_covered": 0.9995}, "moderngl": {
-            "gl_renderer": "NVIDIA H100/PCIe/SSE2", "nvidia": True}, "hash_grid": {"agrees": True},
-            "field": {"agrees": True}},
+            "gl_renderer": "NVIDIA H100/PCIe/SSE2", "nvidia": True}, "hash_grid": {"backend": "triton", "agree": True},
+            "field": {"agrees": True, "backends": {"triton": {"runs": "triton", "agrees": True}}}},
         "run_check": {"passed": True, "validators": {"usd_validation": {"passed": True},
                                                      "gltf_validator": {"skipped": "no Node.js"}}},
         "sds": {"timed_out": True}}}
@@ -50,7 +50,10 @@ def test_the_headline_gathers_the_numbers_to_report() -> None:
     assert line["peak_memory_GiB"] == 9.25 and line["within_memory_target"] is True
     assert line["step_ms"] == {"64px": 20.0, "256px": 40.0} and line["stages_ms_high_resolution"] == {"render": 3.0}
     assert line["syncs_per_step"] == 4 and line["syncs_per_step_on_an_accelerator"] == 1
-    assert line["agreement"]["gl_on_nvidia"] is True and line["agreement"]["field_backends_agree"] is True
+    agreement = line["agreement"]
+    assert agreement["gl_on_nvidia"] is True and agreement["field_backends_agree"] is True
+    assert agreement["hash_grid_backend"] == "triton" and agreement["hash_grid_agrees_with_torch_ops"] is True
+    assert agreement["field_backends"] == {"triton": {"runs": "triton", "agrees": True}}
     assert line["run_check_validators"] == {"usd_validation": "passed", "gltf_validator": "skipped: no Node.js"}
     assert line["tasks_not_finished"] == ["sds"]
     assert headline({"tasks": {}})["projected_7000_step_minutes"] is None  # nothing finished: no numbers

@@ -318,7 +318,10 @@ def headline(document: dict) -> dict:
             "gl_renderer": _get(tasks, "checks", "moderngl", "gl_renderer")
             or _get(tasks, "checks", "moderngl", "error"),
             "gl_on_nvidia": _get(tasks, "checks", "moderngl", "nvidia"),
-            "hash_grid": _get(tasks, "checks", "hash_grid", "agrees"),
+            "hash_grid_backend": _get(tasks, "checks", "hash_grid", "backend"),
+            "hash_grid_agrees_with_torch_ops": _get(tasks, "checks", "hash_grid", "agree"),
+            "field_backends": {name: {"runs": part.get("runs"), "agrees": part.get("agrees")}
+                               for name, part in (_get(tasks, "checks", "field", "backends") or {}).items()},
             "field_backends_agree": _get(tasks, "checks", "field", "agrees"),
         },
         "vae_precision": vae, "autocast_time_ratio_to_fp32": _get(tasks, "vae_precision", "autocast_time_ratio_to_fp32"),
