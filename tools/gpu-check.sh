@@ -8,7 +8,7 @@
 #       tools/cuda-image-packages.txt unless --have names another machine's list (`pip freeze` there).
 #       --full carries every dependency of the closure (a machine with nothing but torch), as a
 #       pip-freeze of this environment would. --no-gl leaves out the EGL/GL loader .debs (libglvnd).
-#   DIR/gpu-check.sh run [DIR] [--device cuda|cpu] [--budget-s 330] [--out FILE] [--tiny] [--tasks a,b]
+#   DIR/gpu-check.sh run [DIR] [--device cuda|cpu] [--budget-s 300] [--out FILE] [--tiny] [--tasks a,b]
 #       there (torch installed, no network): installs the kit into DIR/venv on top of the Python that
 #       holds torch (`PYTHON`, default python3; nothing outside DIR is changed), unpacks the prior,
 #       then `python -m morph.bench.gpu_check`: every bench suite for the device, the CUDA checks, a

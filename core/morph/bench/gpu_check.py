@@ -40,12 +40,12 @@ from pathlib import Path
 
 __all__ = ["TASK_SHARES", "main", "headline", "run_tasks"]
 
-#: seconds of the default 330 s budget per task (scaled to --budget-s), most important first; first
+#: the tasks' shares of --budget-s (seconds of a 330 s budget), most important first; first
 #: compiles (numba's CPU kernels for the CPU references, Triton's) fall into the first task using them
 TASK_SHARES = {"recipe": 90, "checks": 50, "vae_precision": 25, "run_check": 60, "run": 40, "diffusion": 40,
                "render": 15, "sds": 10}
 OTHER_SUITE_SHARE = 15
-DEFAULT_BUDGET_S = 330.0
+DEFAULT_BUDGET_S = 300.0
 RUN_STEPS = 50
 TARGET_MINUTES, TARGET_PEAK_GIB = 5.0, 16.0
 TINY_OPTIONS = {"quick": True, "geometry": "tiny", "mvdream": "tiny", "recipe_on_cpu": "true", "repeats": "1",

@@ -86,8 +86,8 @@ def test_fp32_encoder_keeps_the_gradient_beside_an_fp16_unet(tiny_models, refere
 def test_autocast_with_a_dynamic_scale_keeps_the_gradient(tiny_models, reference) -> None:
     prior = _prior(tiny_models, dtype="fp16", encoder_precision="autocast")
     gradient = _render_gradient(prior)
-    # fp16 arithmetic inside the encoder (11 significant bits): measured 6.0e-3 relative, and 3 of
-    # 24576 entries 4e-4 times the largest rounded to zero (cancellation, not underflow)
+    # fp16 arithmetic inside the encoder (11 significant bits): measured 5.9e-3 relative, and 2 of
+    # 24576 entries, about 4e-4 times the largest, rounded to zero (cancellation, not underflow)
     assert float((gradient == 0).double().mean()) < 1e-3
     assert _relative_error(gradient, reference) < 2e-2
     assert int(prior.gradient_scale.overflows) == 0 and float(prior.gradient_scale.headroom) == 2.0**10
