@@ -83,12 +83,18 @@ run() {
         shift
     done
     out=$(realpath -m "${out:-$dir/gpu-check.json}")
-    DEVICE=$device "$py" - <<'PY'
-import os, sys
+    DEVICE=$device KIT=$dir "$py" - <<'PY'
+import json, os, sys
 try:
     import torch
 except ImportError:
     sys.exit("gpu-check: this Python has no torch; run with PYTHON=/path/to/python that has it")
+kit = os.path.join(os.environ["KIT"], "kit.json")
+if os.path.isfile(kit):
+    wanted = json.load(open(kit))["python"]
+    if wanted != "%d.%d" % sys.version_info[:2]:
+        sys.exit(f"gpu-check: the kit was prepared for Python {wanted}, this is {sys.version.split()[0]}; "
+                 f"prepare it again with --python {sys.version_info[0]}.{sys.version_info[1]}")
 if os.environ["DEVICE"] == "cuda" and not torch.cuda.is_available():
     sys.exit(f"gpu-check: torch {torch.__version__} sees no CUDA device (built for CUDA {torch.version.cuda})")
 print(f"gpu-check: torch {torch.__version__}, CUDA {torch.version.cuda}, "

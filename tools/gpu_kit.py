@@ -74,6 +74,9 @@ def read_have(path: str | Path) -> dict[str, str | None]:
         line = line.split("#", 1)[0].strip()
         if not line or line.startswith("-"):
             continue
+        if " @ " in line:  # pip freeze's `name @ file:///…` for a local install: the version is unknown
+            have[canonical(line.split(" @ ", 1)[0].strip())] = None
+            continue
         name, _, version = line.partition("==")
         have[canonical(name.strip())] = version.strip() or None
     return have

@@ -33,6 +33,12 @@ def test_the_image_list_is_read_with_names_canonical_and_known_versions(image) -
     assert len(image) == 197
 
 
+def test_a_pip_freeze_of_another_machine_is_a_package_list(tmp_path) -> None:
+    freeze = tmp_path / "freeze.txt"
+    freeze.write_text("Pillow==11.0.0\ntyping_extensions==4.12.2\nmylib @ file:///src/mylib\n-e git+https://x/y#egg=z\n")
+    assert gpu_kit.read_have(freeze) == {"pillow": "11.0.0", "typing-extensions": "4.12.2", "mylib": None}
+
+
 def test_the_kit_carries_what_the_image_lacks_and_nothing_it_has(image) -> None:
     kit = gpu_kit.plan(image, "3.12")
     carried = set(kit["carry"])
