@@ -30,8 +30,9 @@ def bench_command(
     quick: bool = typer.Option(False, "--quick", help="Fewer repeats and smaller sizes (smoke test)."),
     options: list[str] = typer.Option(None, "--option", help="KEY=VALUE for the suites, repeatable: "
                                       "recipe_on_cpu=true, full_size_on_cpu=true, geometry=NAME, repeats=N, "
-                                      "dtype=fp16|bf16|fp32, gradient_checkpointing=true, mvdream=tiny, "
-                                      "size=N (vae_precision's renders)."),
+                                      "dtype=fp16|bf16|fp32, gradient_checkpointing=true, "
+                                      "encoder_precision=fp32|autocast|model (the recipe's VAE encoder), "
+                                      "mvdream=tiny, size=N (vae_precision's renders)."),
     list_suites: bool = typer.Option(False, "--list", help="List the suites (the core's and the plugins') and exit."),
 ) -> None:
     """Measure speed and memory per stage; prints JSON (ratios are measured within one run).

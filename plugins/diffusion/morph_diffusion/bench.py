@@ -168,8 +168,10 @@ def _recipe(device: str, options: dict) -> dict:
     register_plugin("diffusion", RandomMVDream)  # bench_plugins() removes it afterwards
     overrides, prior_label = geometry_session_overrides(option(options, "geometry", "body"))
     checkpointing = option(options, "gradient_checkpointing", False)
+    encoder_precision = option(options, "encoder_precision", "fp32")
     session = build_bench_session([*overrides, "diffusion.name=mvdream-random", f"diffusion.size={size}",
                                    f"diffusion.dtype={dtype}", f"diffusion.gradient_checkpointing={checkpointing}",
+                                   f"diffusion.encoder_precision={encoder_precision}",
                                    f"sds.negative_prompt={_NEGATIVE}"], device)
     parameters = round(sum(p.numel() for p in session.objective.diffusion.unet.parameters()) / 1e6, 2)
     schedule, total = session.config.schedule, int(session.config.optim.iterations)
@@ -178,6 +180,7 @@ def _recipe(device: str, options: dict) -> dict:
                      "diffusion": f"mvdream, {'tiny' if size == 'tiny' else 'full size'}, random weights "
                                   f"({parameters} M UNet)",
                      "dtype": dtype, "gradient_checkpointing": checkpointing,
+                     "encoder_precision": session.objective.diffusion.encoder_precision,
                      "views": int(session.config.camera.num_views), "device": device,
                      "repeats": repeats}
     plain = device != "cpu"  # on the CPU one timed step per resolution is all there is time for
