@@ -33,6 +33,24 @@ def test_a_task_past_its_deadline_is_killed_and_recorded(tmp_path) -> None:
     assert document["tasks_planned"] == ["sds", "render"]
 
 
+def test_a_worker_that_dies_is_recorded_once_per_task(tmp_path) -> None:
+    # a worker that cannot start (here: an unknown device for its bench) is not restarted in a loop
+    out = tmp_path / "gpu-check.json"
+    work = tmp_path / "work"
+    work.mkdir()
+    (work / "worker.log").write_text("")
+    from types import SimpleNamespace
+
+    from morph.bench.gpu_check import run_tasks
+
+    args = SimpleNamespace(work=str(work), budget_s=60.0, device="no-such-device", tiny=False, run_option=None)
+    document = {"tasks": {}}
+    run_tasks(["sds"], args, document, out)
+    assert "invalid choice: 'no-such-device'" in document["tasks"]["sds"]["log_tail"]
+    assert document["tasks"]["sds"]["error"] == "the worker exited with 2"
+    assert json.loads(out.read_text())["tasks"]["sds"]["error"] == "the worker exited with 2"
+
+
 def test_the_headline_gathers_the_numbers_to_report() -> None:
     document = {"environment": {"summary": "NVIDIA H100 80GB HBM3 · torch 2.11.0"}, "tasks": {
         "recipe": {"64px": {"step_ms": 20.0, "peak_memory_allocated_GiB": 6.5},

@@ -270,9 +270,10 @@ def run_tasks(tasks: list[str], args, document: dict, out: Path) -> None:
                 break
             time.sleep(_POLL_S)
         log.close()
-        if not killed and process.returncode and current:  # the worker died inside a task
-            results[current] = {"error": f"the worker exited with {process.returncode}",
-                                "log_tail": _tail(work / "worker.log")}
+        unfinished = current or next((t for t in pending if t not in results), None)
+        if not killed and unfinished:  # the worker died inside a task (or before the first): not again
+            results[unfinished] = {"error": f"the worker exited with {process.returncode}",
+                                   "log_tail": _tail(work / "worker.log")}
         pending = [task for task in pending if task not in results]
         document["headline"] = headline(document)
         _write(out, document)
