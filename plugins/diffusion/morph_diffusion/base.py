@@ -49,7 +49,7 @@ class DiffusersPrior:
                device: torch.device, dtype: torch.dtype, gradient_checkpointing: bool = False,
                memory_format: torch.memory_format = torch.contiguous_format, compile_unet: bool = False,
                compile_mode: str = "default", encoder_precision: str = "fp32") -> None:
-        """Freeze the modules and put them on ``device`` in ``dtype`` (text encoder, VAE and UNet alike).
+        """Freeze the modules and put them on ``device`` in ``dtype`` (the VAE encoder: see below).
 
         ``encoder_precision`` (:mod:`morph_diffusion.precision`): "fp32" and "autocast" keep the
         VAE encoder (and ``quant_conv``) in fp32 weights when ``dtype`` is a half type.
@@ -117,8 +117,8 @@ class DiffusersPrior:
         if rgb.shape[-1] % self.vae_scale_factor or rgb.shape[-2] % self.vae_scale_factor:
             raise RunError(f"image size {tuple(rgb.shape[-2:])} is not a multiple of the VAE factor "
                            f"{self.vae_scale_factor}; resize to {self.resolution}×{self.resolution}")
-        half = self.encoder_precision == "model"
-        images = rgb.to(device=self.device, dtype=self.dtype if half else torch.float32) * 2.0 - 1.0
+        in_model_dtype = self.encoder_precision == "model"
+        images = rgb.to(device=self.device, dtype=self.dtype if in_model_dtype else torch.float32) * 2.0 - 1.0
         with out_of_memory_hint(f"VAE-encoding {rgb.shape[0]} images of {rgb.shape[-1]} px", self.memory_hint):
             if self.gradient_scale is None:
                 latents = _sample(self.vae.encode(images).latent_dist, images.dtype)
