@@ -5,8 +5,8 @@ many common packages (by default the CUDA image whose package list is
 ``tools/cuda-image-packages.txt``; ``--have FILE`` names another list, one ``name`` or
 ``name==version`` a line, as ``pip freeze`` or ``pip list --format=freeze`` write it).
 
-Planning walks the dependency closure of morph's distributions from *this* environment's
-installed metadata, with the markers evaluated for the target (CPython ``--python``, Linux
+Planning walks the dependency closure of morph's distributions (their pyproject.toml files in
+this checkout, then *this* environment's installed metadata), with the markers evaluated for the target (CPython ``--python``, Linux
 x86-64). A package the target has is not carried, and its own dependencies are the target's
 business; where the list gives its version, every specifier of the closure on it must admit that
 version, or this environment's version is carried instead (it then shadows the target's). A
@@ -91,10 +91,30 @@ def target_environment(python: str) -> dict[str, str]:
     return env
 
 
+def _project_requirements(distribution: str) -> list[str]:
+    """``distribution``'s requirements as this checkout's pyproject.toml declares them (extras marked)."""
+    try:
+        import tomllib
+    except ImportError:  # Python 3.10
+        from pip._vendor import tomli as tomllib
+    pyproject = Path(__file__).resolve().parents[1] / PROJECT_FOLDERS[distribution] / "pyproject.toml"
+    project = tomllib.loads(pyproject.read_text())["project"]
+    texts = list(project.get("dependencies", []))
+    for extra, requirements in project.get("optional-dependencies", {}).items():
+        for text in requirements:
+            requirement, _, marker = text.partition(";")
+            condition = f'extra == "{extra}"' + (f" and ({marker.strip()})" if marker.strip() else "")
+            texts.append(f"{requirement.strip()}; {condition}")
+    return texts
+
+
 def _requirements(distribution: str, extras: tuple[str, ...], env: dict[str, str]) -> list[Requirement]:
-    """The requirements of installed ``distribution`` (with ``extras``) whose markers hold on the target."""
+    """The requirements of ``distribution`` (with ``extras``) whose markers hold on the target: the
+    project's from this checkout, the others' from their installed metadata."""
     wanted = []
-    for text in metadata.requires(distribution) or []:
+    key = canonical(distribution)
+    texts = _project_requirements(key) if key in PROJECT_FOLDERS else metadata.requires(distribution)
+    for text in texts or []:
         requirement = Requirement(text)
         if requirement.marker is None or any(requirement.marker.evaluate({**env, "extra": extra})
                                              for extra in ("", *extras)):

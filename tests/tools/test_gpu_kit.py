@@ -69,6 +69,13 @@ def test_without_leaves_a_package_out_and_full_plans_for_a_bare_machine(image) -
     assert {"transformers", "numpy", "huggingface-hub"} <= set(bare["carry"]) and "torch" not in bare["carry"]
 
 
+def test_the_project_requirements_come_from_this_checkout() -> None:
+    # not from an older install's metadata: a dependency added to a pyproject.toml is planned at once
+    morph = gpu_kit._project_requirements("morph")
+    assert "usd-core>=26.11" in morph and any(text.startswith("pytest") and 'extra == "test"' in text for text in morph)
+    assert gpu_kit._project_requirements("morph-body") == ["morph>=0.1", "anny==0.6.2"]
+
+
 def test_the_prior_is_packed_losslessly(tmp_path) -> None:
     source = tmp_path / "body-test.safetensors"
     source.write_bytes(bytes(range(256)) * 1000 + b"\0" * 100_000)
