@@ -22,7 +22,8 @@ _EXPORTS = {
         "MeshTopology", "Cameras", "RasterOutput", "PromptEmbedding", "NoisePrediction")},
     # protocols
     **{name: "morph.protocols" for name in (
-        "API_VERSION", "GeometricPrior", "RiggedPrior", "Renderer", "DiffusionPrior", "Metric", "is_rigged")},
+        "API_VERSION", "GeometricPrior", "RiggedPrior", "HumanoidPrior", "Renderer", "DiffusionPrior", "Metric",
+        "is_rigged", "is_humanoid")},
     # registry and hooks
     **{name: "morph.registry" for name in ("list_plugins", "get_plugin_class", "register_plugin",
                                             "unregister_plugin", "PluginInfo")},

@@ -6,15 +6,17 @@ Every plugin class has class-level ``name``, ``api_version`` (== ``morph.API_VER
 ``PluginClass(config)`` where ``config`` is an instance of ``PluginClass.Config``, and
 ``device`` is a field of the config where it matters.
 
-One optional capability is a protocol of its own: ``RiggedPrior`` (a prior with ``joints``);
-whether a given prior is rigged is answered by :func:`is_rigged`, everywhere. The others are
+Two optional capabilities are protocols of their own: ``RiggedPrior`` (a prior with ``joints``);
+whether a given prior is rigged is answered by :func:`is_rigged`, everywhere; and
+``HumanoidPrior`` (a rigged prior that names its rig, its rest pose and maps the standard
+humanoid bones onto its joints), answered by :func:`is_humanoid`. The others are
 data, not protocols: expression targets are ``topology.expression_names``/``expression_deltas``,
 and a multi-view diffusion prior is one with ``num_views > 1``.
 """
 
 from __future__ import annotations
 
-from typing import Any, ClassVar, Protocol, runtime_checkable
+from typing import Any, ClassVar, Mapping, Protocol, runtime_checkable
 
 import torch
 
@@ -25,10 +27,12 @@ __all__ = [
     "Plugin",
     "GeometricPrior",
     "RiggedPrior",
+    "HumanoidPrior",
     "Renderer",
     "DiffusionPrior",
     "Metric",
     "is_rigged",
+    "is_humanoid",
 ]
 
 API_VERSION = 1
@@ -65,6 +69,22 @@ class RiggedPrior(GeometricPrior, Protocol):
     """A prior whose skeleton follows the shape: joints(coeffs [B, K]) -> [B, J, 3] world."""
 
     def joints(self, coeffs: torch.Tensor) -> torch.Tensor: ...
+
+
+@runtime_checkable
+class HumanoidPrior(RiggedPrior, Protocol):
+    """A rigged prior whose skeleton is a humanoid's (optional for third-party priors).
+
+    * ``rig``: the rig's name (``"game_engine"``, ``"cmu_mb"``, ``"anny"``, …).
+    * ``rest_pose``: ``"T"`` or ``"A"``, the arms' direction at rest.
+    * ``humanoid_bones``: standard humanoid bone name (VRM 1.0 / Unity: ``hips``,
+      ``leftUpperLeg``, …, :data:`morph.animation.humanoid.HUMANOID_BONES`) -> a joint name of
+      ``topology.joint_names``. ``morph.testing`` checks the map where a prior has one.
+    """
+
+    rig: str
+    rest_pose: str
+    humanoid_bones: Mapping[str, str]
 
 
 @runtime_checkable
@@ -128,3 +148,9 @@ def is_rigged(prior: Any) -> bool:
     ``is_rigged`` is False for a prior file without a joint basis)."""
     return (isinstance(prior, RiggedPrior) and prior.topology.is_rigged
             and getattr(prior, "is_rigged", True) is not False)
+
+
+def is_humanoid(prior: Any) -> bool:
+    """Whether ``prior`` is rigged and maps the humanoid bones onto its joints (a non-empty map)."""
+    return (is_rigged(prior) and isinstance(prior, HumanoidPrior)
+            and bool(getattr(prior, "humanoid_bones", None)))

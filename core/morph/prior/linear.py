@@ -88,3 +88,20 @@ class LinearPrior:
     @property
     def is_rigged(self) -> bool:
         return self._joint_mean is not None
+
+    # The humanoid capability (morph.protocols.HumanoidPrior), read from the prior file's
+    # metadata where its builder recorded it; "" / {} otherwise (then is_humanoid() is False).
+    @property
+    def rig(self) -> str:
+        """The rig's name (metadata ``rig``), "" if the file does not say."""
+        return str(self.model.metadata.get("rig", ""))
+
+    @property
+    def rest_pose(self) -> str:
+        """``"T"`` or ``"A"`` (metadata ``rest_pose``), "" if the file does not say."""
+        return str(self.model.metadata.get("rest_pose", ""))
+
+    @property
+    def humanoid_bones(self) -> dict[str, str]:
+        """Humanoid bone name -> joint name (metadata ``humanoid_bones``), {} without a map."""
+        return dict(self.model.metadata.get("humanoid_bones", {}))
