@@ -8,8 +8,10 @@ made with ``morph prior build sampler:body -o body.safetensors``).
 
 What a generated body carries: 13,718 vertices; 13,710 quads for export (27,420 render
 triangles, a fan split of the same quads, so both index one vertex set); one UV tile (1001)
-with per-corner UVs; the 104-bone ``anny`` rig with up to 9 skin influences per vertex and bone
-heads that follow the shape; the 52 ARKit facial actions as expression targets; vertex groups
+with per-corner UVs; the rig chosen by ``rig`` (default the 104-bone ``anny`` rig; also
+MPFB2's ``default``, ``game_engine`` (Unreal mannequin names), ``mixamo`` and ``cmu_mb``, each
+with its own skin weights, all influences kept) whose bone heads follow the shape, its
+humanoid bone map and its measured rest pose (``rig``, ``humanoid_bones``, ``rest_pose``); the 52 ARKit facial actions as expression targets; vertex groups
 (``nose_tip``, ``head``, ``body``, ``hand.L``/``hand.R``, ``foot.L``/``foot.R``, ``eye.L``/``eye.R``,
 ``mouth_cavity``, ``tongue``). Frame: z-up, metres, facing −y, feet on z = 0.
 """
@@ -37,10 +39,12 @@ DEFAULT_NUM_SHAPES = 500
 
 @dataclass
 class BodyConfig:
-    """path: explicit prior file ("" = the cached build); num_shapes, seed: the sampled dataset;
-    num_components: K; rebuild: rebuild the cached prior even if it exists."""
+    """path: explicit prior file ("" = the cached build); rig: the skeleton and skin weights;
+    num_shapes, seed: the sampled dataset; num_components: K; rebuild: rebuild the cached prior
+    even if it exists."""
 
     path: str = ""  # explicit prior file; "" = the cached build of the settings below
+    rig: str = "anny"  # skeleton: anny (104 bones), default (MPFB2, 163), game_engine (Unreal, 53), mixamo (52), cmu_mb (31)
     num_shapes: int = DEFAULT_NUM_SHAPES  # bodies sampled from MakeHuman (through anny) to build the prior
     num_components: int = 100  # K: principal components kept (the coefficients optimised)
     seed: int = 0  # seed of the sampled bodies
@@ -51,11 +55,21 @@ def cached_prior_path(config: BodyConfig) -> Path:
     """Cache file of the prior these settings build (the key covers sampler and anny versions)."""
     from .sampler import SAMPLER_VERSION, anny_version
 
+    check_rig(config.rig)
     settings = {"sampler_version": SAMPLER_VERSION, "anny": anny_version(), "num_shapes": config.num_shapes,
-                "num_components": config.num_components, "seed": config.seed}
+                "num_components": config.num_components, "seed": config.seed, "rig": config.rig}
     key = hashlib.sha256(json.dumps(settings, sort_keys=True).encode()).hexdigest()[:12]
-    name = f"body-n{config.num_shapes}-k{config.num_components}-s{config.seed}-{key}.safetensors"
+    rig = "" if config.rig == "anny" else f"-{config.rig}"
+    name = f"body{rig}-n{config.num_shapes}-k{config.num_components}-s{config.seed}-{key}.safetensors"
     return cache_dir("priors") / name
+
+
+def check_rig(rig: str) -> None:
+    """ConfigError unless ``rig`` is one of the body prior's rigs."""
+    from .sampler import RIGS
+
+    if rig not in RIGS:
+        raise ConfigError(f"geometry.rig={rig!r} is not a body rig; choose one of {', '.join(RIGS)}")
 
 
 def build_body_prior(config: BodyConfig, output: Path, progress: ProgressCallback = no_progress) -> LinearModel:
@@ -63,19 +77,25 @@ def build_body_prior(config: BodyConfig, output: Path, progress: ProgressCallbac
     if config.num_shapes < 2 or config.num_components < 1:
         raise ConfigError(f"body prior needs num_shapes >= 2 and num_components >= 1, got "
                           f"num_shapes={config.num_shapes}, num_components={config.num_components}")
-    shapes = BodyPrior.sample_shapes(config.num_shapes, config.seed, progress=progress)
+    check_rig(config.rig)
+    shapes = BodyPrior.sample_shapes(config.num_shapes, config.seed, progress=progress, rig=config.rig)
     model = build_linear_model(shapes, num_components=config.num_components, name="body", progress=progress)
     save_prior(output, model)
     return model
 
 
 class BodyPrior(LinearPrior):
-    """Humanoid adults (MakeHuman via anny): quads, UVs, 104-bone rig, per-shape skeleton."""
+    """Humanoid adults (MakeHuman via anny): quads, UVs, a chosen rig, per-shape skeleton.
+
+    ``rig``, ``rest_pose``, ``humanoid_bones`` (:class:`morph.protocols.HumanoidPrior`) come
+    from the prior file's metadata (``LinearPrior``).
+    """
 
     name: ClassVar[str] = "body"
     api_version: ClassVar[int] = 1
     description: ClassVar[str] = ("Adult humanoid bodies from MakeHuman (CC0) via anny: quads, UVs, "
-                                  "104-bone rig with per-shape joints, ARKit expressions")
+                                  "anny/MPFB2 rigs (anny, game_engine, mixamo, cmu_mb…) with per-shape joints, "
+                                  "ARKit expressions")
     prompt_template: ClassVar[str] = "{prompt}, shaved head, wearing a tank top"
     Config: ClassVar[type] = BodyConfig
 
@@ -91,8 +111,10 @@ class BodyPrior(LinearPrior):
         return model, prior_digest(path, model)[:16]
 
     @classmethod
-    def sample_shapes(cls, num_shapes: int, seed: int, progress: ProgressCallback = no_progress) -> ShapeSet:
+    def sample_shapes(cls, num_shapes: int, seed: int, progress: ProgressCallback = no_progress,
+                      rig: str = "anny") -> ShapeSet:
         """The sampled dataset (``morph prior build sampler:body``); imports anny."""
         from .sampler import sample_shapes
 
-        return sample_shapes(num_shapes, seed, progress)
+        check_rig(rig)
+        return sample_shapes(num_shapes, seed, progress, rig=rig)

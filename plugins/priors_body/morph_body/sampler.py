@@ -17,9 +17,11 @@ prefix of a larger sample equals the smaller one:
 
 Each shape is anny's rest pose (``out["rest_vertices"]``, bone heads from
 ``out["rest_bone_poses"]``) on the ``anny-quads`` topology (13,718 vertices, 13,710 quads:
-body, eyes and tongue; the same vertex set as anny's triangle topology) with the default
-104-bone ``anny`` rig, translated so the lowest vertex lies on the ground plane z = 0.
-Frame: z-up, metres, facing −y (anny's own).
+body, eyes and tongue; the same vertex set as anny's triangle topology) with one of the rigs
+in :data:`RIGS` (default: anny's own 104-bone ``anny`` rig), translated so the lowest vertex
+lies on the ground plane z = 0. Every rig is an MPFB2 rig placed on MakeHuman's joint cubes,
+so its bone heads are linear in the blend shapes and follow each shape; its skin weights are
+the rig's own MPFB2 weights (all influences). Frame: z-up, metres, facing −y (anny's own).
 
 anny is imported only here, only when shapes are sampled (its first construction unpacks
 ~0.9 GB of MakeHuman data into ``ANNY_CACHE_DIR``, default ``~/.cache/anny``, in about a minute).
@@ -35,12 +37,18 @@ import torch
 
 from morph.prior import ProgressCallback, ShapeSet, no_progress, topology_from_polygons
 
-__all__ = ["SAMPLER_VERSION", "ANNY_SETTINGS", "sample_parameters", "sample_shapes", "anny_model"]
+__all__ = ["SAMPLER_VERSION", "ANNY_SETTINGS", "RIGS", "anny_settings", "sample_parameters", "sample_shapes",
+           "anny_model"]
 
 #: bump when the samples or the template attributes change (it is part of the prior cache key)
-SAMPLER_VERSION = 2
+SAMPLER_VERSION = 3
 ANNY_SETTINGS = dict(rig="anny", topology="anny-quads", local_changes="default", phenotypes="all",
                      facial_actions="all", phenotype_blendshapes="original", skinning_method="lbs")
+#: morph's rig name -> anny's rig spec. ``default`` is MPFB2's full default rig (anny calls it
+#: ``makehuman``); ``anny`` is that rig pruned by anny (no tongue, breast, face or unweighted bones).
+#: MPFB2's ``default_no_toes`` ships no weights, so it is not offered.
+RIGS = {"anny": "anny", "default": "makehuman", "game_engine": "game_engine", "mixamo": "mixamo",
+        "cmu_mb": "cmu_mb"}
 LOCAL_CHANGE_SIGMA = 0.3
 ASYMMETRY_SIGMA = 0.05
 AGE_RANGE = (2 / 3, 1.0)
@@ -58,12 +66,17 @@ def anny_version() -> str:
     return importlib.metadata.version("anny")
 
 
-@functools.lru_cache(maxsize=1)
-def anny_model():
-    """The anny model used for sampling (float64 as anny builds it; cached per process)."""
+def anny_settings(rig: str = "anny") -> dict:
+    """The arguments of ``anny.Anny`` for a rig of :data:`RIGS`."""
+    return {**ANNY_SETTINGS, "rig": RIGS[rig]}
+
+
+@functools.lru_cache(maxsize=2)
+def anny_model(rig: str = "anny"):
+    """The anny model used for sampling with ``rig`` (float64 as anny builds it; cached per process)."""
     from anny import Anny
 
-    return Anny(**ANNY_SETTINGS).eval()
+    return Anny(**anny_settings(rig)).eval()
 
 
 def _pair_key(label: str) -> str:
@@ -118,11 +131,27 @@ def _topology(model):
         expression_deltas=model.blendshapes[expressions].float())
 
 
-def sample_shapes(num_shapes: int, seed: int, progress: ProgressCallback = no_progress) -> ShapeSet:
+def rig_metadata(rig: str, joint_names: tuple[str, ...], joint_parents: tuple[int, ...],
+                 mean_heads: np.ndarray) -> dict:
+    """The humanoid capability recorded in the prior file: rig name, humanoid map, rest pose
+    (measured from the mean shape's upper arms) and the arms' angle below the horizontal."""
+    from morph.animation.humanoid import arm_angle_deg, humanoid_for, humanoid_map_problems
+
+    humanoid = humanoid_for(rig, joint_names)
+    problems = humanoid_map_problems(humanoid, joint_names, joint_parents)
+    if problems:  # the tables are morph's own: a problem here is a bug, not a user error
+        raise AssertionError(f"humanoid map of rig {rig!r}: {problems}")
+    angle = arm_angle_deg(mean_heads, joint_names, humanoid)
+    return {"rig": rig, "humanoid_bones": humanoid, "rest_pose": "T" if abs(angle) < 25.0 else "A",
+            "rest_arm_angle_deg": round(angle, 2)}
+
+
+def sample_shapes(num_shapes: int, seed: int, progress: ProgressCallback = no_progress,
+                  rig: str = "anny") -> ShapeSet:
     """Sample ``num_shapes`` adult bodies (see the module doc) with the template's attributes."""
-    stage = "anny: loading MakeHuman data (first time ~1 min)"
+    stage = f"anny: loading MakeHuman data and the {rig!r} rig (first time ~1 min)"
     progress(stage, 0, 0)
-    model = anny_model()
+    model = anny_model(rig)
     progress(stage, 1, 1)
     params = [sample_parameters(i, seed, model.phenotype_labels, model.local_change_labels)
               for i in range(num_shapes)]
@@ -143,9 +172,10 @@ def sample_shapes(num_shapes: int, seed: int, progress: ProgressCallback = no_pr
             joints[start:start + len(chunk)] = out["rest_bone_poses"][..., :3, 3].double() - offset
             progress(stage, start + len(chunk), num_shapes)
     topology = _topology(model)
+    metadata = {"source": f"MakeHuman via anny {anny_version()}", "sampler": "body",
+                "sampler_version": SAMPLER_VERSION, "seed": seed, "anny_settings": anny_settings(rig),
+                "local_change_sigma": LOCAL_CHANGE_SIGMA, "age_range": list(AGE_RANGE)}
+    metadata.update(rig_metadata(rig, topology.joint_names, topology.joint_parents,
+                                 joints.mean(dim=0).numpy()))
     return ShapeSet(vertices=vertices, topology=topology, joints=joints,
-                    names=tuple(f"body seed {seed} #{i}" for i in range(num_shapes)),
-                    metadata={"source": f"MakeHuman via anny {anny_version()}", "sampler": "body",
-                              "sampler_version": SAMPLER_VERSION, "seed": seed,
-                              "anny_settings": ANNY_SETTINGS,
-                              "local_change_sigma": LOCAL_CHANGE_SIGMA, "age_range": list(AGE_RANGE)})
+                    names=tuple(f"body seed {seed} #{i}" for i in range(num_shapes)), metadata=metadata)

@@ -1,0 +1,272 @@
+"""One retargeting core for every motion reader: a :class:`SourceMotion` -> a morph ``Clip``.
+
+Method: *world-space rotation transfer relative to each skeleton's rest*, with a per-bone
+rest-alignment rotation, and root motion scaled by the ratio of leg lengths.
+
+1. Correspondence: a target joint takes the source joint of the same name; the remaining
+   target joints with a humanoid bone take the source joint of that humanoid bone (both maps;
+   a source without a map gets one from the known naming tables, :func:`guess_humanoid`).
+2. Source forward kinematics gives each source joint's world rotation *relative to its rest*,
+   ``D_s(t) = P_s(t) · O_s⁻¹`` (P: posed world orientation, O: rest world orientation of the
+   joint's frame; so any source convention — BVH's identity rests, Blender's bone matrices —
+   comes out the same).
+3. A matched target joint gets ``D_t(t) = D_s(t) · C``, where C is the smallest rotation taking
+   the target bone's rest direction onto the source bone's (bone direction: from the joint to
+   the next matched joint down its humanoid chain, e.g. upperArm -> lowerArm). An A-pose target
+   playing a T-pose source thus points its bones where the source's point, frame by frame;
+   with equal rest poses C is (nearly) the identity. An unmatched target joint keeps its rest
+   pose relative to its parent (``D_t = D_parent``: local identity).
+4. Local rotations in morph's convention (rest = identity, world-aligned axes):
+   ``q_j = D_parent⁻¹ · D_j``.
+5. Root motion: the target's hips follow the source's hips' displacement from rest, scaled by
+   ``target leg length / source leg length`` (so a short body takes short steps and its feet
+   do not slide); the clip's root translation is what puts the target's hips there.
+6. Frame rate: the clip is resampled to ``fps`` (default: the source's) by slerp of the local
+   rotations and linear interpolation of the root translation.
+
+Chosen over copying local rotations (wrong whenever bone rest frames differ, e.g. Blender's
+rolled bone axes vs BVH's identity rests, or T vs A) and over full-body IK (needs contact
+labels a BVH does not carry); readers with IK targets (the MPFB2 walk cycle) re-solve their
+limbs on the target afterwards (:mod:`morph.animation.ik`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Mapping, Sequence
+
+import numpy as np
+
+from .clip import AnimationTarget, Clip
+from .humanoid import HUMANOID_PARENT, guess_humanoid
+from .rotations import matrix_quaternions, quaternion_matrices, rotation_between, slerp
+from .skinning import _parents_first, joint_world_transforms
+
+__all__ = ["SourceMotion", "retarget", "correspondence", "source_world", "resample", "skeleton_leg_length"]
+
+
+@dataclass(frozen=True, eq=False)
+class SourceMotion:
+    """Motion on a source skeleton, in morph's world frame (z-up, metres, front −y).
+
+    Attributes:
+        joint_names, joint_parents: S source joints (parents −1 for roots).
+        rest_heads: [S, 3] float64 world rest positions of the joints.
+        rest_orientations: [S, 3, 3] world rest frame of each joint (columns: its local axes);
+            identity for BVH, Blender's bone matrices for MPFB2 rigs.
+        rotations: [T, S, 4] quaternions (x, y, z, w): each joint's rotation relative to its
+            rest, in its own rest frame (BVH channels, Blender pose-bone ``rotation``):
+            posed world orientation ``P_j = P_parent · O_parent⁻¹ · O_j · R_j``.
+        root_translation: [T, 3] metres, world: the root joints' heads' offset from rest.
+        fps: frames per second of the source.
+        humanoid: humanoid bone -> source joint name ({}: guessed from the known namings).
+        leg_length: hips-to-ground height at rest in metres (0: measured from the skeleton,
+            :func:`skeleton_leg_length`).
+        source: provenance (file name and format).
+    """
+
+    joint_names: tuple[str, ...]
+    joint_parents: tuple[int, ...]
+    rest_heads: np.ndarray
+    rest_orientations: np.ndarray
+    rotations: np.ndarray
+    root_translation: np.ndarray
+    fps: float
+    humanoid: Mapping[str, str] = field(default_factory=dict)
+    leg_length: float = 0.0
+    source: str = ""
+
+    @property
+    def num_frames(self) -> int:
+        return int(self.rotations.shape[0])
+
+
+def source_world(motion: SourceMotion) -> tuple[np.ndarray, np.ndarray]:
+    """Source forward kinematics: (D [T, S, 3, 3] world rotations relative to rest,
+    heads [T, S, 3] world joint positions)."""
+    rest = np.asarray(motion.rest_orientations, dtype=np.float64)
+    local = quaternion_matrices(motion.rotations)                       # [T, S, 3, 3]
+    frames, count = local.shape[:2]
+    posed = np.empty((frames, count, 3, 3))
+    heads = np.empty((frames, count, 3))
+    delta = np.empty((frames, count, 3, 3))
+    for j in _parents_first(tuple(motion.joint_parents)):
+        parent = motion.joint_parents[j]
+        if parent == -1:
+            posed[:, j] = rest[j] @ local[:, j]
+            heads[:, j] = motion.rest_heads[j] + motion.root_translation
+        else:
+            posed[:, j] = posed[:, parent] @ (rest[parent].T @ rest[j]) @ local[:, j]
+            heads[:, j] = heads[:, parent] + np.einsum("tab,b->ta", delta[:, parent],
+                                                       motion.rest_heads[j] - motion.rest_heads[parent])
+        delta[:, j] = posed[:, j] @ rest[j].T
+    return delta, heads
+
+
+def skeleton_leg_length(rest_heads: np.ndarray, joint_names: Sequence[str], humanoid: Mapping[str, str]) -> float:
+    """Hips height above the lowest joint at rest: the leg length of a skeleton without a mesh."""
+    heads = np.asarray(rest_heads, dtype=np.float64)
+    names = list(joint_names)
+    hips = names.index(humanoid["hips"]) if humanoid.get("hips") in names else 0
+    return float(heads[hips, 2] - heads[:, 2].min())
+
+
+def _humanoid(names: Sequence[str], given: Mapping[str, str]) -> dict[str, str]:
+    if given:
+        return {bone: joint for bone, joint in given.items() if joint in set(names)}
+    return guess_humanoid(names)[1]
+
+
+def correspondence(target: AnimationTarget, source_names: Sequence[str],
+                   source_humanoid: Mapping[str, str]) -> dict[int, int]:
+    """target joint index -> source joint index: exact names first, then through both humanoid maps."""
+    source_index = {name: i for i, name in enumerate(source_names)}
+    matched = {j: source_index[name] for j, name in enumerate(target.joint_names) if name in source_index}
+    target_index = {name: i for i, name in enumerate(target.joint_names)}
+    used = set(matched.values())
+    for bone, joint in _humanoid(target.joint_names, target.humanoid).items():
+        source_joint = source_humanoid.get(bone)
+        j, s = target_index.get(joint), source_index.get(source_joint) if source_joint else None
+        if j is not None and s is not None and j not in matched and s not in used:
+            matched[j] = s
+            used.add(s)
+    return matched
+
+
+def _chain_children() -> dict[str, list[str]]:
+    """humanoid bone -> its humanoid children, the main chain first (spine before legs, middle
+    finger first on the hand), for picking each bone's direction."""
+    children: dict[str, list[str]] = {}
+    for bone, parent in HUMANOID_PARENT.items():
+        children.setdefault(parent, []).append(bone)
+    first = {"hips": "spine", "upperChest": "neck", "chest": "upperChest", "leftHand": "leftMiddleProximal",
+             "rightHand": "rightMiddleProximal"}
+    for bone, preferred in first.items():
+        children[bone].remove(preferred)
+        children[bone].insert(0, preferred)
+    return children
+
+
+_CHAIN_CHILDREN = _chain_children()
+
+
+def _direction_joint(joint: int, bone: str | None, target: AnimationTarget, target_humanoid: dict[str, str],
+                     matched: dict[int, int]) -> int | None:
+    """The matched target joint whose head gives ``joint``'s bone direction (None: none)."""
+    index = {name: i for i, name in enumerate(target.joint_names)}
+    if bone is not None:
+        pending = list(_CHAIN_CHILDREN.get(bone, []))
+        while pending:
+            child = pending.pop(0)
+            candidate = index.get(target_humanoid.get(child, ""))
+            if candidate is not None and candidate in matched:
+                return candidate
+            if child not in target_humanoid:
+                pending[0:0] = _CHAIN_CHILDREN.get(child, [])
+    # not a humanoid bone (matched by name): its nearest matched descendant
+    children = [[] for _ in target.joint_names]
+    for j, parent in enumerate(target.joint_parents):
+        if parent >= 0:
+            children[parent].append(j)
+    frontier = list(children[joint])
+    while frontier:
+        hits = [j for j in frontier if j in matched]
+        if hits:
+            return hits[0]
+        frontier = [c for j in frontier for c in children[j]]
+    return None
+
+
+def _alignments(target: AnimationTarget, motion: SourceMotion, matched: dict[int, int],
+                target_humanoid: dict[str, str]) -> dict[int, np.ndarray]:
+    """target joint -> C [3, 3], the rest-alignment rotation of step 3 of the module doc."""
+    bones = {joint: bone for bone, joint in target_humanoid.items()}
+    heads_t = np.asarray(target.rest_heads, dtype=np.float64)
+    heads_s = np.asarray(motion.rest_heads, dtype=np.float64)
+    out = {}
+    for j, s in matched.items():
+        child = _direction_joint(j, bones.get(target.joint_names[j]), target, target_humanoid, matched)
+        if child is None:
+            out[j] = np.eye(3)
+            continue
+        along_t, along_s = heads_t[child] - heads_t[j], heads_s[matched[child]] - heads_s[s]
+        if np.linalg.norm(along_t) < 1e-9 or np.linalg.norm(along_s) < 1e-9:
+            out[j] = np.eye(3)
+            continue
+        out[j] = rotation_between(along_t, along_s)
+    return out
+
+
+def resample(clip: Clip, fps: float) -> Clip:
+    """``clip`` at ``fps`` frames per second over the same duration (slerp / linear)."""
+    if fps <= 0:
+        raise ValueError(f"fps must be > 0, got {fps}")
+    if abs(fps - clip.fps) < 1e-9 or clip.num_frames < 2:
+        return Clip(fps=fps, joint_names=clip.joint_names, rotations=clip.rotations,
+                    root_translation=clip.root_translation, expression_names=clip.expression_names,
+                    expression_weights=clip.expression_weights, source=clip.source)
+    count = int(np.floor(clip.duration * fps + 1e-6)) + 1
+    position = np.arange(count) / fps * clip.fps                       # in source frames
+    lower = np.minimum(np.floor(position).astype(int), clip.num_frames - 2)
+    fraction = position - lower
+    rotations = clip.rotations
+    if len(clip.joint_names):
+        rotations = slerp(clip.rotations[lower], clip.rotations[lower + 1],
+                          np.broadcast_to(fraction[:, None], (count, len(clip.joint_names))))
+    root = clip.root_translation
+    if len(root):
+        root = root[lower] + fraction[:, None] * (root[lower + 1] - root[lower])
+    weights = clip.expression_weights
+    if weights.size:
+        weights = weights[lower] + fraction[:, None] * (weights[lower + 1] - weights[lower])
+    return Clip(fps=fps, joint_names=clip.joint_names, rotations=rotations, root_translation=root,
+                expression_names=clip.expression_names, expression_weights=weights, source=clip.source)
+
+
+def retarget(motion: SourceMotion, target: AnimationTarget, fps: float | None = None) -> Clip:
+    """The clip of ``motion`` on ``target`` (module docstring), at ``fps`` (default the source's)."""
+    source_humanoid = _humanoid(motion.joint_names, motion.humanoid)
+    target_humanoid = _humanoid(target.joint_names, target.humanoid)
+    matched = correspondence(target, motion.joint_names, source_humanoid)
+    if not matched:
+        raise ValueError(f"no joint of {motion.source or 'the source'} matches the target rig "
+                         f"{target.rig or ''} by name or humanoid bone")
+    delta_s, heads_s = source_world(motion)
+    alignment = _alignments(target, motion, matched, target_humanoid)
+    frames, count = motion.num_frames, len(target.joint_names)
+    delta_t = np.empty((frames, count, 3, 3))
+    local = np.empty((frames, count, 3, 3))
+    for j in _parents_first(tuple(target.joint_parents)):
+        parent = target.joint_parents[j]
+        if j in matched:
+            delta_t[:, j] = delta_s[:, matched[j]] @ alignment[j]
+        else:
+            delta_t[:, j] = delta_t[:, parent] if parent >= 0 else np.eye(3)
+        local[:, j] = delta_t[:, j] if parent < 0 else np.swapaxes(delta_t[:, parent], -1, -2) @ delta_t[:, j]
+    rotations = matrix_quaternions(local)
+    clip = Clip(fps=motion.fps, joint_names=tuple(target.joint_names), rotations=rotations,
+                root_translation=np.zeros((frames, 3)), source=motion.source)
+    clip = Clip(fps=motion.fps, joint_names=clip.joint_names, rotations=rotations,
+                root_translation=_root_translation(motion, target, clip, heads_s, source_humanoid,
+                                                   target_humanoid, matched),
+                source=motion.source)
+    return resample(clip, fps) if fps else clip
+
+
+def _root_translation(motion: SourceMotion, target: AnimationTarget, clip: Clip, heads_s: np.ndarray,
+                      source_humanoid: dict[str, str], target_humanoid: dict[str, str],
+                      matched: dict[int, int]) -> np.ndarray:
+    """[T, 3] root translation putting the target's hips at the source hips' scaled displacement."""
+    names_t = list(target.joint_names)
+    hips_t = names_t.index(target_humanoid["hips"]) if target_humanoid.get("hips") in names_t else \
+        next(iter(sorted(matched)))
+    hips_s = matched.get(hips_t, 0)
+    source_leg = motion.leg_length or skeleton_leg_length(motion.rest_heads, motion.joint_names, source_humanoid)
+    if motion.leg_length and target.leg_length:
+        target_leg = target.leg_length
+    else:
+        target_leg = skeleton_leg_length(target.rest_heads, target.joint_names, target_humanoid)
+    scale = target_leg / source_leg if source_leg > 1e-6 and target_leg > 1e-6 else 1.0
+    wanted = target.rest_heads[hips_t] + scale * (heads_s[:, hips_s] - motion.rest_heads[hips_s])
+    unmoved = joint_world_transforms(clip, target)[:, hips_t, :3, 3]   # hips with zero root translation
+    return wanted - unmoved
