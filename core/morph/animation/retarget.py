@@ -11,11 +11,15 @@ rest-alignment rotation, and root motion scaled by the ratio of leg lengths.
    joint's frame; so any source convention — BVH's identity rests, Blender's bone matrices —
    comes out the same).
 3. A matched target joint gets ``D_t(t) = D_s(t) · C``, where C is the smallest rotation taking
-   the target bone's rest direction onto the source bone's (bone direction: from the joint to
-   the next matched joint down its humanoid chain, e.g. upperArm -> lowerArm). An A-pose target
-   playing a T-pose source thus points its bones where the source's point, frame by frame;
-   with equal rest poses C is (nearly) the identity. An unmatched target joint keeps its rest
-   pose relative to its parent (``D_t = D_parent``: local identity).
+   the target bone's rest direction onto the source bone's, for the limb segments (upper and
+   lower arm and leg: from the joint to the next one down the limb, e.g. upperArm -> lowerArm,
+   whose ends are the same anatomical joints in every rig); every other joint takes the C of its
+   nearest aligned ancestor (a hand turns with its forearm; the spine's is the identity, since
+   rigs disagree on where spine, toe and finger joints sit, and aligning those would tilt
+   bones that are not posed differently at all). An A-pose target playing a T-pose source thus
+   points its limbs where the source's point, frame by frame; with equal rest poses C is
+   (nearly) the identity. An unmatched target joint keeps its rest pose relative to its parent
+   (``D_t = D_parent``: local identity).
 4. Local rotations in morph's convention (rest = identity, world-aligned axes):
    ``q_j = D_parent⁻¹ · D_j``.
 5. Root motion: the target's hips follow the source's hips' displacement from rest, scaled by
@@ -38,7 +42,7 @@ from typing import Mapping, Sequence
 import numpy as np
 
 from .clip import AnimationTarget, Clip
-from .humanoid import HUMANOID_PARENT, guess_humanoid
+from .humanoid import guess_humanoid
 from .rotations import matrix_quaternions, quaternion_matrices, rotation_between, slerp
 from .skinning import _parents_first, joint_world_transforms
 
@@ -133,67 +137,36 @@ def correspondence(target: AnimationTarget, source_names: Sequence[str],
     return matched
 
 
-def _chain_children() -> dict[str, list[str]]:
-    """humanoid bone -> its humanoid children, the main chain first (spine before legs, middle
-    finger first on the hand), for picking each bone's direction."""
-    children: dict[str, list[str]] = {}
-    for bone, parent in HUMANOID_PARENT.items():
-        children.setdefault(parent, []).append(bone)
-    first = {"hips": "spine", "upperChest": "neck", "chest": "upperChest", "leftHand": "leftMiddleProximal",
-             "rightHand": "rightMiddleProximal"}
-    for bone, preferred in first.items():
-        children[bone].remove(preferred)
-        children[bone].insert(0, preferred)
-    return children
-
-
-_CHAIN_CHILDREN = _chain_children()
-
-
-def _direction_joint(joint: int, bone: str | None, target: AnimationTarget, target_humanoid: dict[str, str],
-                     matched: dict[int, int]) -> int | None:
-    """The matched target joint whose head gives ``joint``'s bone direction (None: none)."""
-    index = {name: i for i, name in enumerate(target.joint_names)}
-    if bone is not None:
-        pending = list(_CHAIN_CHILDREN.get(bone, []))
-        while pending:
-            child = pending.pop(0)
-            candidate = index.get(target_humanoid.get(child, ""))
-            if candidate is not None and candidate in matched:
-                return candidate
-            if child not in target_humanoid:
-                pending[0:0] = _CHAIN_CHILDREN.get(child, [])
-    # not a humanoid bone (matched by name): its nearest matched descendant
-    children = [[] for _ in target.joint_names]
-    for j, parent in enumerate(target.joint_parents):
-        if parent >= 0:
-            children[parent].append(j)
-    frontier = list(children[joint])
-    while frontier:
-        hits = [j for j in frontier if j in matched]
-        if hits:
-            return hits[0]
-        frontier = [c for j in frontier for c in children[j]]
-    return None
+#: the limb segments whose rest directions are aligned, and the joint each points to: their ends
+#: are the same anatomical joints (shoulder, elbow, wrist, hip, knee, ankle) in every rig, so a
+#: difference in direction is a difference in rest pose (T vs A), not in where a rig puts a joint
+ALIGNED_SEGMENTS = {f"{side}{bone}": f"{side}{child}" for side in ("left", "right")
+                    for bone, child in (("UpperArm", "LowerArm"), ("LowerArm", "Hand"),
+                                        ("UpperLeg", "LowerLeg"), ("LowerLeg", "Foot"))}
 
 
 def _alignments(target: AnimationTarget, motion: SourceMotion, matched: dict[int, int],
                 target_humanoid: dict[str, str]) -> dict[int, np.ndarray]:
-    """target joint -> C [3, 3], the rest-alignment rotation of step 3 of the module doc."""
-    bones = {joint: bone for bone, joint in target_humanoid.items()}
+    """target joint -> C [3, 3], the rest-alignment rotation of step 3 of the module doc.
+
+    Computed for :data:`ALIGNED_SEGMENTS`; every other joint takes its nearest aligned
+    ancestor's (a hand turns with its forearm, toes with their foot; the spine's is the identity).
+    """
+    index = {name: i for i, name in enumerate(target.joint_names)}
+    bones = {index[joint]: bone for bone, joint in target_humanoid.items() if joint in index}
     heads_t = np.asarray(target.rest_heads, dtype=np.float64)
     heads_s = np.asarray(motion.rest_heads, dtype=np.float64)
-    out = {}
-    for j, s in matched.items():
-        child = _direction_joint(j, bones.get(target.joint_names[j]), target, target_humanoid, matched)
-        if child is None:
-            out[j] = np.eye(3)
+    out: dict[int, np.ndarray] = {}
+    for j in _parents_first(tuple(target.joint_parents)):
+        parent = target.joint_parents[j]
+        out[j] = out[parent] if parent >= 0 else np.eye(3)
+        child_bone = ALIGNED_SEGMENTS.get(bones.get(j, ""))
+        child = index.get(target_humanoid.get(child_bone, "")) if child_bone else None
+        if j not in matched or child is None or child not in matched:
             continue
-        along_t, along_s = heads_t[child] - heads_t[j], heads_s[matched[child]] - heads_s[s]
-        if np.linalg.norm(along_t) < 1e-9 or np.linalg.norm(along_s) < 1e-9:
-            out[j] = np.eye(3)
-            continue
-        out[j] = rotation_between(along_t, along_s)
+        along_t, along_s = heads_t[child] - heads_t[j], heads_s[matched[child]] - heads_s[matched[j]]
+        if np.linalg.norm(along_t) > 1e-9 and np.linalg.norm(along_s) > 1e-9:
+            out[j] = rotation_between(along_t, along_s)
     return out
 
 
@@ -223,8 +196,13 @@ def resample(clip: Clip, fps: float) -> Clip:
                 expression_names=clip.expression_names, expression_weights=weights, source=clip.source)
 
 
-def retarget(motion: SourceMotion, target: AnimationTarget, fps: float | None = None) -> Clip:
-    """The clip of ``motion`` on ``target`` (module docstring), at ``fps`` (default the source's)."""
+def retarget(motion: SourceMotion, target: AnimationTarget, fps: float | None = None,
+             root_scale: float | None = None) -> Clip:
+    """The clip of ``motion`` on ``target`` (module docstring), at ``fps`` (default the source's).
+
+    ``root_scale``: the factor on the hips' displacement (default: the leg-length ratio; 1.0
+    for a source already scaled to the target, as the walk-cycle reader's is).
+    """
     source_humanoid = _humanoid(motion.joint_names, motion.humanoid)
     target_humanoid = _humanoid(target.joint_names, target.humanoid)
     matched = correspondence(target, motion.joint_names, source_humanoid)
@@ -248,14 +226,14 @@ def retarget(motion: SourceMotion, target: AnimationTarget, fps: float | None = 
                 root_translation=np.zeros((frames, 3)), source=motion.source)
     clip = Clip(fps=motion.fps, joint_names=clip.joint_names, rotations=rotations,
                 root_translation=_root_translation(motion, target, clip, heads_s, source_humanoid,
-                                                   target_humanoid, matched),
+                                                   target_humanoid, matched, root_scale),
                 source=motion.source)
     return resample(clip, fps) if fps else clip
 
 
 def _root_translation(motion: SourceMotion, target: AnimationTarget, clip: Clip, heads_s: np.ndarray,
                       source_humanoid: dict[str, str], target_humanoid: dict[str, str],
-                      matched: dict[int, int]) -> np.ndarray:
+                      matched: dict[int, int], root_scale: float | None) -> np.ndarray:
     """[T, 3] root translation putting the target's hips at the source hips' scaled displacement."""
     names_t = list(target.joint_names)
     hips_t = names_t.index(target_humanoid["hips"]) if target_humanoid.get("hips") in names_t else \
@@ -267,6 +245,7 @@ def _root_translation(motion: SourceMotion, target: AnimationTarget, clip: Clip,
     else:
         target_leg = skeleton_leg_length(target.rest_heads, target.joint_names, target_humanoid)
     scale = target_leg / source_leg if source_leg > 1e-6 and target_leg > 1e-6 else 1.0
+    scale = scale if root_scale is None else root_scale
     wanted = target.rest_heads[hips_t] + scale * (heads_s[:, hips_s] - motion.rest_heads[hips_s])
     unmoved = joint_world_transforms(clip, target)[:, hips_t, :3, 3]   # hips with zero root translation
     return wanted - unmoved
