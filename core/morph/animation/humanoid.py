@@ -112,7 +112,7 @@ def _cmu() -> dict[str, str]:
     # Hips and LeftUpLeg; one thumb bone (LThumb) and one finger bone (LeftHandIndex1 in the
     # original files, LeftHandFinger1 in MPFB2's cmu_mb rig).
     table = {"hips": "Hips", "spine": "LowerBack", "chest": "Spine", "upperChest": "Spine1", "neck": "Neck",
-             "head": "Head", "leftThumbProximal": "LThumb", "rightThumbProximal": "RThumb"}
+             "head": "Head", "leftThumbMetacarpal": "LThumb", "rightThumbMetacarpal": "RThumb"}
     sided = {"UpperLeg": "{S}UpLeg", "LowerLeg": "{S}Leg", "Foot": "{S}Foot", "Toes": "{S}ToeBase",
              "Shoulder": "{S}Shoulder", "UpperArm": "{S}Arm", "LowerArm": "{S}ForeArm", "Hand": "{S}Hand"}
     table.update(_sided(sided, "", ""))

@@ -20,6 +20,9 @@ rest-alignment rotation, and root motion scaled by the ratio of leg lengths.
    points its limbs where the source's point, frame by frame; with equal rest poses C is
    (nearly) the identity. An unmatched target joint keeps its rest pose relative to its parent
    (``D_t = D_parent``: local identity).
+   3b. The trunk: the target's top spine joint turns so that its neck follows the source's
+   neck relative to the hips (rigs split the spine into segments of different lengths;
+   :func:`_fit_trunk`).
 4. Local rotations in morph's convention (rest = identity, world-aligned axes):
    ``q_j = D_parent⁻¹ · D_j``.
 5. Root motion: the target's hips follow the source's hips' displacement from rest, scaled by
@@ -108,11 +111,15 @@ def source_world(motion: SourceMotion) -> tuple[np.ndarray, np.ndarray]:
 
 
 def skeleton_leg_length(rest_heads: np.ndarray, joint_names: Sequence[str], humanoid: Mapping[str, str]) -> float:
-    """Hips height above the lowest joint at rest: the leg length of a skeleton without a mesh."""
+    """Hips height above the ankles at rest (the humanoid feet's joints; without them the lowest
+    joint): the leg measure of a skeleton without a mesh. Ankles, not toes or a ground-level
+    root, because every rig puts its ankle joint at the same anatomical place."""
     heads = np.asarray(rest_heads, dtype=np.float64)
     names = list(joint_names)
     hips = names.index(humanoid["hips"]) if humanoid.get("hips") in names else 0
-    return float(heads[hips, 2] - heads[:, 2].min())
+    feet = [names.index(humanoid[bone]) for bone in ("leftFoot", "rightFoot") if humanoid.get(bone) in names]
+    ground = float(heads[feet, 2].mean()) if feet else float(heads[:, 2].min())
+    return float(heads[hips, 2]) - ground
 
 
 def _humanoid(names: Sequence[str], given: Mapping[str, str]) -> dict[str, str]:
@@ -170,6 +177,47 @@ def _alignments(target: AnimationTarget, motion: SourceMotion, matched: dict[int
     return out
 
 
+def _heads(delta: np.ndarray, parents: Sequence[int], rest_heads: np.ndarray) -> np.ndarray:
+    """[T, J, 3] joint positions from world rotations relative to rest (roots at rest)."""
+    heads = np.empty(delta.shape[:2] + (3,))
+    for j in _parents_first(tuple(parents)):
+        parent = parents[j]
+        heads[:, j] = rest_heads[j] if parent < 0 else \
+            heads[:, parent] + np.einsum("tab,b->ta", delta[:, parent], rest_heads[j] - rest_heads[parent])
+    return heads
+
+
+def _fit_trunk(delta_t: np.ndarray, target: AnimationTarget, motion: SourceMotion, matched: dict[int, int],
+               target_humanoid: dict[str, str], source_humanoid: dict[str, str], delta_s: np.ndarray,
+               heads_s: np.ndarray) -> int | None:
+    """Step 3b: put the target's neck where the source's trunk bends it (in place, on delta_t).
+
+    Rigs split the spine differently (CMU's three spine joints sit up to 14 cm from the Unreal
+    mannequin's), so the same rotations on other segment lengths move the neck, and with it
+    the head and arms, by about a centimetre. The neck's offset from the hips, in the hips'
+    frame, changes by the source's; the target's top spine joint (the neck's parent) turns by
+    the smallest rotation that brings its neck there. Children keep their world rotations."""
+    names_t, names_s = list(target.joint_names), list(motion.joint_names)
+    try:
+        hips_t, neck_t = names_t.index(target_humanoid["hips"]), names_t.index(target_humanoid["neck"])
+        hips_s, neck_s = names_s.index(source_humanoid["hips"]), names_s.index(source_humanoid["neck"])
+    except (KeyError, ValueError):
+        return None
+    top = target.joint_parents[neck_t]
+    if neck_t not in matched or hips_t not in matched or top < 0 or top == hips_t:
+        return None
+    rest_s = np.asarray(motion.rest_heads, dtype=np.float64)
+    rest_t = np.asarray(target.rest_heads, dtype=np.float64)
+    offset_s = np.einsum("tba,tb->ta", delta_s[:, hips_s], heads_s[:, neck_s] - heads_s[:, hips_s])
+    change = offset_s - (rest_s[neck_s] - rest_s[hips_s])              # [T, 3] in the hips' rest frame
+    scale = np.linalg.norm(rest_t[neck_t] - rest_t[hips_t]) / max(np.linalg.norm(rest_s[neck_s] - rest_s[hips_s]), 1e-9)
+    heads = _heads(delta_t, target.joint_parents, rest_t)
+    wanted = heads[:, hips_t] + np.einsum("tab,tb->ta", delta_t[:, hips_t], rest_t[neck_t] - rest_t[hips_t] + scale * change)
+    turn = rotation_between(heads[:, neck_t] - heads[:, top], wanted - heads[:, top])
+    delta_t[:, top] = turn @ delta_t[:, top]
+    return top
+
+
 def resample(clip: Clip, fps: float) -> Clip:
     """``clip`` at ``fps`` frames per second over the same duration (slerp / linear)."""
     if fps <= 0:
@@ -220,6 +268,13 @@ def retarget(motion: SourceMotion, target: AnimationTarget, fps: float | None = 
             delta_t[:, j] = delta_s[:, matched[j]] @ alignment[j]
         else:
             delta_t[:, j] = delta_t[:, parent] if parent >= 0 else np.eye(3)
+    turned = _fit_trunk(delta_t, target, motion, matched, target_humanoid, source_humanoid, delta_s, heads_s)
+    for j in _parents_first(tuple(target.joint_parents)):  # unmatched joints follow their turned parents
+        parent = target.joint_parents[j]
+        if j not in matched and j != turned and parent >= 0:
+            delta_t[:, j] = delta_t[:, parent]
+    for j in range(count):
+        parent = target.joint_parents[j]
         local[:, j] = delta_t[:, j] if parent < 0 else np.swapaxes(delta_t[:, parent], -1, -2) @ delta_t[:, j]
     rotations = matrix_quaternions(local)
     clip = Clip(fps=motion.fps, joint_names=tuple(target.joint_names), rotations=rotations,

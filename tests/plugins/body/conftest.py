@@ -45,3 +45,15 @@ def body_prior(body_cache_dir):
 def small_body_prior(body_cache_dir):
     """A quick build from a few shapes (same topology and rig as the default)."""
     return _prior(body_cache_dir, **SMALL)
+
+
+@pytest.fixture(scope="session")
+def rig_prior(body_cache_dir):
+    """rig name -> a quick build of the body prior on that rig (built once per session)."""
+    built: dict = {}
+
+    def get(rig: str):
+        if rig not in built:
+            built[rig] = _prior(body_cache_dir, rig=rig, **SMALL)
+        return built[rig]
+    return get
