@@ -47,12 +47,24 @@ def build_command(
 @prior_app.command("info")
 def info_command(
     prior: str = typer.Argument(..., help="A prior file (.safetensors) or a geometry plugin name."),
+    settings: list[str] = typer.Argument(None, help="Plugin settings geometry.KEY=VALUE, e.g. geometry.rig=game_engine."),
     as_json: bool = typer.Option(False, "--json", help="Print JSON instead of a table."),
 ) -> None:
-    """Counts of a prior: vertices, triangles, quads, UVs, UDIM tiles, K, bounds, joints…"""
+    """Counts of a prior: vertices, triangles, quads, UVs, UDIM tiles, K, bounds, joints, rig and rest pose…"""
+    from morph.errors import ConfigError
     from morph.prior import prior_info
 
-    info = prior_info(prior)
+    if settings and (Path(prior).suffix == ".safetensors" or Path(prior).is_file()):
+        raise ConfigError(f"settings {' '.join(settings)} apply to a geometry plugin, not to the prior file {prior}")
+    overrides = {}
+    if settings:
+        from morph.testing.runner import parse_settings
+
+        try:
+            overrides = parse_settings("geometry", prior, settings)
+        except ConfigError as error:  # its messages speak of check-plugin's --set
+            raise ConfigError(str(error).replace("--set ", "setting ", 1)) from None
+    info = prior_info(prior, overrides)
     if as_json:
         typer.echo(json.dumps(info, indent=2))
         return

@@ -16,6 +16,8 @@ __all__ = ["prior_info", "describe_prior", "describe_model"]
 
 _METADATA_KEYS = ("name", "source", "sampler", "seed", "num_shapes", "basis", "basis_units",
                   "train_reconstruction_rms_m")
+#: the humanoid capability (morph.protocols.HumanoidPrior), where the file records it
+_RIG_KEYS = ("rig", "rest_pose", "rest_arm_angle_deg", "humanoid_bones")
 
 
 def _components_for(ratios: list[float], fraction: float) -> int | None:
@@ -54,6 +56,9 @@ def _describe(topology, lower: torch.Tensor, upper: torch.Tensor, mean: torch.Te
         "components_for_99_99_percent": _components_for(ratios, 0.9999) if ratios else None,
     }
     info.update({key: metadata[key] for key in _METADATA_KEYS if key in metadata})
+    info.update({key: metadata[key] for key in _RIG_KEYS if key in metadata})
+    if topology.joint_names:
+        info["joint_names"] = list(topology.joint_names)
     return info
 
 
@@ -72,13 +77,18 @@ def describe_prior(prior) -> dict:
         mean = prior.vertices(torch.zeros(1, prior.num_coefficients, device=lower.device))[0].cpu()
     joints = len(prior.topology.joint_names)
     info = _describe(prior.topology, lower.cpu(), upper.cpu(), mean, joints, metadata)
+    for key in ("rig", "rest_pose", "humanoid_bones"):  # a plugin's own HumanoidPrior attributes
+        value = getattr(prior, key, None)
+        if value:
+            info[key] = dict(value) if key == "humanoid_bones" else value
     info.update(plugin=prior.name, version=getattr(prior, "version", ""),
                 prompt_template=prior.prompt_template)
     return info
 
 
-def prior_info(name_or_path: str) -> dict:
-    """A prior file path, or the name of a geometry plugin (constructed with its default config)."""
+def prior_info(name_or_path: str, settings: dict | None = None) -> dict:
+    """A prior file path, or the name of a geometry plugin (constructed with its default config,
+    updated by ``settings``: Config field -> value, e.g. ``{"rig": "game_engine"}``)."""
     path = Path(name_or_path)
     if path.suffix == ".safetensors" or path.is_file():
         model = load_prior(path)
@@ -89,4 +99,4 @@ def prior_info(name_or_path: str) -> dict:
     from ..registry import get_plugin_class
 
     cls = get_plugin_class("geometry", name_or_path)
-    return describe_prior(cls(cls.Config()))
+    return describe_prior(cls(cls.Config(**(settings or {}))))

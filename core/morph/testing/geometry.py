@@ -10,7 +10,9 @@ The prior is constructed once per class as ``plugin(plugin.Config(**config_overr
 Checks what users of a prior rely on: class attributes, topology invariants (triangles, quads,
 per-corner UVs, UDIM tiles), bounds, differentiable vertices in the world frame (z-up, metres,
 front towards −y), the box activation around the mean, and — where the prior has them — the
-skeleton and skin weights, expression targets and vertex groups. Capabilities a prior lacks are
+skeleton and skin weights, the humanoid bone map and rest pose (:class:`morph.protocols.HumanoidPrior`:
+known VRM 1.0 names, every required bone mapped, real joints, a hierarchy that agrees),
+expression targets and vertex groups. Capabilities a prior lacks are
 skipped. Assets that do not stand upright (z-up but wider than tall) set ``upright = False``.
 """
 
@@ -264,6 +266,19 @@ class GeometricPriorTests(PluginContractTests):
         assert bool(((joints[0] >= low - margin) & (joints[0] <= high + margin)).all()), \
             "mean-shape joints lie outside the mesh's bounding box"
         assert float((joints[1] - joints[2]).abs().max()) > 1e-4, "joints do not move with the shape"
+
+    def test_humanoid_bones(self, prior):
+        from morph.animation.humanoid import humanoid_map_problems
+        from morph.protocols import HumanoidPrior, is_rigged
+
+        mapping = getattr(prior, "humanoid_bones", None)
+        if not is_rigged(prior) or not mapping:
+            pytest.skip("prior has no humanoid bone map")
+        assert isinstance(prior, HumanoidPrior), "a humanoid prior also names its rig and rest_pose"
+        assert prior.rest_pose in ("T", "A"), f"rest_pose is {prior.rest_pose!r}; say 'T' or 'A'"
+        topo = prior.topology
+        problems = humanoid_map_problems(mapping, topo.joint_names, topo.joint_parents)
+        assert not problems, "humanoid_bones: " + "; ".join(problems)
 
     def test_expressions(self, prior):
         topo = prior.topology

@@ -162,3 +162,26 @@ def test_fk_t_pose_file_puts_the_arms_level(rig_prior, rig):
     posed = joint_world_transforms(clip, target)[0, :, :3, 3]
     assert arm_angle_deg(target.rest_heads, target.joint_names, target.humanoid) > 40  # A at rest
     assert abs(arm_angle_deg(posed, target.joint_names, target.humanoid)) < 12       # T after the pose
+
+
+def test_prior_info_shows_rig_rest_pose_and_joints(rig_prior, body_cache_dir):
+    import json
+    import os
+    import subprocess
+    import sys
+
+    rig_prior("cmu_mb")
+    env = {**os.environ, "MORPH_CACHE_DIR": str(body_cache_dir)}
+    result = subprocess.run([sys.executable, "-m", "morph_cli", "prior", "info", "body", "geometry.rig=cmu_mb",
+                             "geometry.num_shapes=16", "geometry.num_components=8", "--json"],
+                            capture_output=True, text=True, env=env, timeout=300)
+    assert result.returncode == 0, result.stderr
+    info = json.loads(result.stdout)
+    assert (info["rig"], info["rest_pose"], info["joints"]) == ("cmu_mb", "A", 31)
+    assert info["joint_names"][0] == "Hips" and "LeftToeBase" in info["joint_names"]
+    assert info["humanoid_bones"]["leftUpperLeg"] == "LeftUpLeg" and info["rest_arm_angle_deg"] > 40
+    bad = subprocess.run([sys.executable, "-m", "morph_cli", "prior", "info", "body", "geometry.rigg=cmu_mb"],
+                         capture_output=True, text=True, env=env, timeout=300)
+    message = " ".join(bad.stderr.split())
+    assert bad.returncode != 0 and "Traceback" not in bad.stderr
+    assert "setting 'geometry.rigg=cmu_mb': geometry:body has no setting 'rigg'; did you mean geometry.rig?" in message
