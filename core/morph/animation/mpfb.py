@@ -132,12 +132,16 @@ def _helpers(rig: BlenderRig) -> dict[str, tuple[np.ndarray, np.ndarray, str]]:
 
 
 def _channels(curves, bone: str, channel: str, frames: np.ndarray, period: tuple[float, float],
-              scale: float = 1.0, rest_frame: np.ndarray | None = None) -> np.ndarray | None:
+              scale: float = 1.0, rest_frame: np.ndarray | None = None,
+              advance_world: np.ndarray | None = None) -> np.ndarray | None:
     """[T, 3] values of a bone's channel at looped ``frames`` (None: not animated).
 
     A location advances by its change over one cycle per cycle; with the bone's ``rest_frame``
     (local -> world) only the horizontal part of that advance is kept, so repeated cycles do not
-    climb (the file's root travels along its bone's 3° tilt on MPFB2's base mesh: +4 cm a cycle).
+    climb (the file's root travels along its bone's 3° tilt on MPFB2's base mesh: +4 cm a cycle);
+    ``advance_world`` (file units, world) replaces it: world-space IK targets travel with the
+    root, so every cycle repeats the first one a stride ahead (the file's knee poles drift 13 cm
+    sideways over its cycle, which would otherwise accumulate).
     """
     if not any((bone, channel, i) in curves for i in range(3)):
         return None
@@ -154,7 +158,9 @@ def _channels(curves, bone: str, channel: str, frames: np.ndarray, period: tuple
         out[:, i] = curve(local)
         advance[i] = curve(np.array([end]))[0] - curve(np.array([start]))[0]
     if channel == "location":  # the travel of one cycle, added per cycle
-        if rest_frame is not None:
+        if advance_world is not None and rest_frame is not None:
+            advance = rest_frame.T @ advance_world
+        elif rest_frame is not None:
             world = rest_frame @ advance
             advance = rest_frame.T @ np.array([world[0], world[1], 0.0])
         out += cycle[:, None] * advance
@@ -238,8 +244,12 @@ def walk_cycle_source(path: Path, scale: float = 1.0, cycles: int = 1) -> tuple[
         euler = _channels(curves, name, "rotation_euler", frames, period)
         if euler is not None:
             rotation[:, b] = euler_matrices(euler[:, ::-1], "ZYX")
-    root_location = _channels(curves, rig.names[0], "location", frames, period, scale, _levelled(rig.rest[0, :3, :3]))
+    root_frame = _levelled(rig.rest[0, :3, :3])
+    root_location = _channels(curves, rig.names[0], "location", frames, period, scale, root_frame)
     root_location = np.zeros((len(frames), 3)) if root_location is None else root_location
+    one_cycle = _channels(curves, rig.names[0], "location", np.array(period), period, 1.0, root_frame)
+    stride = np.zeros(3) if one_cycle is None else root_frame @ (one_cycle[1] - one_cycle[0])
+    stride[2] = 0.0  # the root's world advance per cycle, level
     delta, heads = _blender_deltas(rig, rotation, root_location, {})
     goals, overrides = {}, {}
     for side, suffix in _SIDES.items():
@@ -249,8 +259,9 @@ def walk_cycle_source(path: Path, scale: float = 1.0, cycles: int = 1) -> tuple[
             positions, orientations = {}, {}
             for helper in (target, pole):
                 frame_rest, head_rest, parent = _helpers(rig)[f"{side}_{helper}"]
+                # a target parented to the root travels with it: no advance of its own
                 location = _channels(curves, f"{side}_{helper}", "location", frames, period, scale,
-                                     None if parent else frame_rest)
+                                     frame_rest, np.zeros(3) if parent else stride)
                 euler = _channels(curves, f"{side}_{helper}", "rotation_euler", frames, period)
                 offset = 0.0 if location is None else location @ frame_rest.T
                 basis = np.eye(3) if euler is None else euler_matrices(euler[:, ::-1], "ZYX")
