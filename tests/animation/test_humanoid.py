@@ -43,3 +43,9 @@ def test_problems_are_named():
     assert "humanoid bones 'leftHand' and 'rightHand' both map to joint 'hand_l'" in problems
     assert "humanoid bone 'leftLowerLeg' -> 'calf_r' does not descend from 'leftUpperLeg' -> 'thigh_l' " \
            "in the rig's hierarchy" in problems
+
+
+def test_namespaced_names_are_recognised():
+    names = [f"mixamorig1:{joint.split(':')[1]}" for joint in skeleton("mixamo").joint_names]
+    naming, mapping = guess_humanoid(names)
+    assert naming in ("mixamo_plain", "mixamo") and mapping["leftUpperLeg"] == "mixamorig1:LeftUpLeg"

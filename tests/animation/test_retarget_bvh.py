@@ -190,3 +190,12 @@ def _as_motion(clip, target, keep=None):
                         rotations=matrix_quaternions(local), root_translation=clip.root_translation, fps=clip.fps,
                         humanoid={b: j for b, j in target.humanoid.items() if j in {target.joint_names[i] for i in keep}},
                         source="test")
+
+
+def test_a_bvh_with_no_joint_in_common_is_refused(tmp_path):
+    alien = skeleton("cmu_mb")
+    renamed = {name: f"bone{i}" for i, name in enumerate(alien.joint_names)}
+    path = write_bvh(tmp_path / "alien.bvh", _wave(alien), alien, joint_names=renamed)
+    with pytest.raises(InputFileError, match=r"alien\.bvh: no joint of alien\.bvh \(BVH\) matches the target rig "
+                                             r"game_engine by name or humanoid bone; rename the BVH joints"):
+        read_bvh(path, skeleton("game_engine"))

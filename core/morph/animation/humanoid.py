@@ -136,12 +136,17 @@ def humanoid_for(naming: str, joint_names: Sequence[str]) -> dict[str, str]:
 
 def guess_humanoid(joint_names: Sequence[str]) -> tuple[str, dict[str, str]]:
     """(naming, map) of the known naming covering most of the required bones of ``joint_names``;
-    ("", {}) when none covers them all."""
+    ("", {}) when none covers them all. Namespaces are ignored (``mixamorig1:Hips``,
+    ``Armature|Hips``: what exporters prefix), the map keeps the full names."""
+    plain = {name.replace("|", ":").rsplit(":", 1)[-1]: name for name in joint_names}
     best = ("", {})
     for naming in RIG_HUMANOID:
-        mapping = humanoid_for(naming, joint_names)
-        if all(bone in mapping for bone in REQUIRED_HUMANOID_BONES) and len(mapping) > len(best[1]):
-            best = (naming, mapping)
+        for names, back in ((joint_names, None), (list(plain), plain)):
+            mapping = humanoid_for(naming, names)
+            if back is not None:
+                mapping = {bone: back[joint] for bone, joint in mapping.items()}
+            if all(bone in mapping for bone in REQUIRED_HUMANOID_BONES) and len(mapping) > len(best[1]):
+                best = (naming, mapping)
     return best
 
 
