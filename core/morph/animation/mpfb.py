@@ -32,7 +32,12 @@ the rest of the body is FK. The result is retargeted onto the target
 (:mod:`morph.animation.retarget`) and the legs are solved again *on the target*, with ankle and
 pole targets moved by the walk's displacements scaled to the target's leg, so its feet stay
 planted on a body of any height: locations scale by ``target hip-to-ankle length / metadata
-leg_length`` (MPFB2's own scaling rule). The cycle loops (``cycles``): location channels
+leg_length`` (MPFB2's own scaling rule). In stance (the foot's IK target slower than
+``STANCE_SPEED``, blended out up to twice that) the lower of the target's own ankle and toe
+joints is then put at its rest height, the leg solved again: the file's stance feet float 0.8-2
+cm (at its scale) and a foot of other proportions pivots about another ball, which on a 2.5 m
+body lifted the stance foot up to 3.7 cm; where the leg cannot reach the planted foot, the
+hips come down by what it lacks. The cycle loops (``cycles``): location channels
 advance by their per-cycle change (the root and the feet travel), rotations repeat.
 
 FK poses (``anny/data/mpfb2/poses/<rig>_fk/*.json``): ``skeleton_type`` (the rig),
@@ -58,10 +63,13 @@ from .retarget import SourceMotion, retarget
 from .rotations import euler_matrices, matrix_quaternions, quaternion_matrices
 from .skinning import _parents_first, joint_world_transforms
 
-__all__ = ["read_walk_cycle", "read_fk_pose", "walk_cycle_source", "WALK_FPS", "KNEE_POLE_DISTANCE",
-           "ELBOW_POLE_DISTANCE"]
+__all__ = ["read_walk_cycle", "read_fk_pose", "walk_cycle_source", "stance_weights", "WALK_FPS", "STANCE_SPEED",
+           "KNEE_POLE_DISTANCE", "ELBOW_POLE_DISTANCE"]
 
 WALK_FPS = 24.0
+#: a foot is in stance while its IK target moves slower than this (m/s at the file's scale;
+#: measured on the walk cycle: 0.01-0.10 m/s in stance, up to 1.9 m/s in swing, the root 0.5 m/s)
+STANCE_SPEED = 0.15
 KNEE_POLE_DISTANCE = 0.5   # metres in front of the knee
 ELBOW_POLE_DISTANCE = 0.5  # metres behind the elbow
 _FORWARD = np.array([0.0, -1.0, 0.0])
@@ -220,7 +228,8 @@ def _hip_to_ankle(heads: np.ndarray, names, humanoid: Mapping[str, str]) -> floa
 def walk_cycle_source(path: Path, scale: float = 1.0, cycles: int = 1) -> tuple[SourceMotion, dict]:
     """The walk cycle on its own rig (MPFB2's base mesh), locations times ``scale``.
 
-    Returns the motion and its IK goals: ``{"<side>_ankle"|"<side>_knee_pole": [T, 3]}`` world.
+    Returns the motion and its IK goals: ``{"<side>_ankle"|"<side>_knee_pole": [T, 3]}`` world,
+    and ``"period"``: the cycle's length in frames.
     """
     data = _load(path, "walk cycle")
     animation, metadata = data.get("animation_data"), data.get("metadata", {})
@@ -278,6 +287,7 @@ def walk_cycle_source(path: Path, scale: float = 1.0, cycles: int = 1) -> tuple[
                                                            positions[target], positions[pole], bend)
             overrides.update({u: upper_rotation, l: lower_rotation, e: np.array(orientations[target])})
             if limb == "leg":
+                goals["period"] = int(round(period[1] - period[0]))
                 goals[f"{side}_ankle"] = positions[target]
                 goals[f"{side}_knee_pole"] = positions[pole]
     delta, heads = _blender_deltas(rig, rotation, root_location, overrides)
@@ -298,7 +308,7 @@ def read_walk_cycle(path: Path, target: AnimationTarget, cycles: int = 1, fps: f
     scale = target_leg / file_leg if file_leg > 0 else 1.0
     motion, goals = walk_cycle_source(path, scale=scale, cycles=cycles)
     clip = retarget(motion, target, root_scale=1.0)
-    clip = _solve_legs_on_target(clip, target, motion, goals)
+    clip = _solve_legs_on_target(clip, target, motion, goals, scale)
     return clip if fps is None else _resampled(clip, fps)
 
 
@@ -308,18 +318,66 @@ def _resampled(clip: Clip, fps: float) -> Clip:
     return resample(clip, fps)
 
 
-def _solve_legs_on_target(clip: Clip, target: AnimationTarget, motion: SourceMotion, goals: dict) -> Clip:
-    """Two-bone IK of both legs on the target: ankles and knee poles at the walk's displacements."""
+def stance_weights(goal: np.ndarray, scale: float, period: int, fps: float = WALK_FPS) -> np.ndarray:
+    """[T] 1 while a foot's IK target is still (horizontal speed below ``STANCE_SPEED`` m/s at the
+    file's scale), 0 above twice that, linear between: how much the contact is planted. The
+    cycle is ``period`` frames long; speeds wrap around it, so every cycle plants alike."""
+    step = np.linalg.norm(np.diff(goal[:period + 1, :2], axis=0), axis=1) * fps / max(scale, 1e-9)  # [period]
+    speed = np.maximum(step, np.roll(step, 1))            # frame f: the steps into and out of it
+    weights = np.clip((2 * STANCE_SPEED - speed) / STANCE_SPEED, 0.0, 1.0)
+    return weights[np.arange(len(goal)) % period]
+
+
+def _solve_legs_on_target(clip: Clip, target: AnimationTarget, motion: SourceMotion, goals: dict,
+                          scale: float) -> Clip:
+    """Two-bone IK of both legs on the target: ankles and knee poles at the walk's displacements,
+    then the stance contact planted (module docstring)."""
     names = list(target.joint_names)
     world = joint_world_transforms(clip, target)
-    delta = world[..., :3, :3]
-    heads = world[..., :3, 3]
+    delta, heads = world[..., :3, :3], world[..., :3, 3]
     source_index = list(motion.joint_names).index
-    overrides = {}
+    limbs = {}
     for side, suffix in _SIDES.items():
         hip, knee, foot = (names.index(target.humanoid[f"{side}{bone}"]) for bone in ("UpperLeg", "LowerLeg", "Foot"))
         ankle_goal = target.rest_heads[foot] + goals[f"{side}_ankle"] - motion.rest_heads[source_index(f"foot{suffix}")]
         pole = target.rest_heads[knee] + goals[f"{side}_knee_pole"] - motion.rest_heads[source_index(f"lowerleg01{suffix}")]
+        limbs[side] = (hip, knee, foot, ankle_goal, pole)
+    solved = _with_legs(clip, target, delta, heads, limbs)
+    # plant: in stance, the lower of the target's own ankle and toes goes to its rest height
+    posed = joint_world_transforms(solved, target)[..., :3, 3]
+    for side, (hip, knee, foot, ankle_goal, pole) in limbs.items():
+        contacts = [foot] + [names.index(target.humanoid[f"{side}Toes"])] if f"{side}Toes" in target.humanoid \
+            else [foot]
+        above = np.min([posed[:, j, 2] - target.rest_heads[j, 2] for j in contacts], axis=0)
+        ankle_goal = ankle_goal.copy()
+        ankle_goal[:, 2] -= stance_weights(goals[f"{side}_ankle"], scale, goals["period"]) * above
+        limbs[side] = (hip, knee, foot, ankle_goal, pole)
+    # a planted foot the leg cannot reach lowers the hips (the walk's pelvis height is the
+    # authoring body's; a body of other proportions may need its knees to give a little)
+    drop = np.zeros(len(heads))
+    for side, (hip, knee, foot, ankle_goal, pole) in limbs.items():
+        reach = (np.linalg.norm(target.rest_heads[knee] - target.rest_heads[hip])
+                 + np.linalg.norm(target.rest_heads[foot] - target.rest_heads[knee])) * (1 - 1e-4)
+        to_goal = ankle_goal - heads[:, hip]
+        gap = np.sum(to_goal ** 2, axis=1) - reach ** 2                     # > 0: out of reach
+        lowest = -to_goal[:, 2] - np.sqrt(np.maximum(to_goal[:, 2] ** 2 - gap, 0.0))
+        stance = stance_weights(goals[f"{side}_ankle"], scale, goals["period"])
+        drop = np.maximum(drop, np.where(gap > 0, lowest, 0.0) * stance)
+    if drop.any():
+        root = clip.root_translation.copy()
+        root[:, 2] -= drop
+        clip = Clip(fps=clip.fps, joint_names=clip.joint_names, rotations=clip.rotations, root_translation=root,
+                    source=clip.source)
+        world = joint_world_transforms(clip, target)
+        delta, heads = world[..., :3, :3], world[..., :3, 3]
+    return _with_legs(clip, target, delta, heads, limbs)
+
+
+def _with_legs(clip: Clip, target: AnimationTarget, delta: np.ndarray, heads: np.ndarray, limbs: dict) -> Clip:
+    """``clip`` with each leg of ``limbs`` (hip, knee, foot, ankle goal, pole) solved by IK; the
+    feet keep their world rotations, every other joint its local rotation."""
+    overrides = {}
+    for hip, knee, foot, ankle_goal, pole in limbs.values():
         upper, lower, _ = two_bone_ik(heads[:, hip], target.rest_heads[hip], target.rest_heads[knee],
                                       target.rest_heads[foot], ankle_goal, pole, _FORWARD)
         overrides.update({hip: upper, knee: lower, foot: np.array(delta[:, foot])})

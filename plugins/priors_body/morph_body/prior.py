@@ -44,7 +44,7 @@ class BodyConfig:
     even if it exists."""
 
     path: str = ""  # explicit prior file; "" = the cached build of the settings below
-    rig: str = "anny"  # skeleton: anny (104 bones), default (MPFB2, 163), game_engine (Unreal, 53), mixamo (52), cmu_mb (31)
+    rig: str = "anny"  # skeleton and skin weights: anny, default, game_engine, mixamo or cmu_mb (README, Rigs)
     num_shapes: int = DEFAULT_NUM_SHAPES  # bodies sampled from MakeHuman (through anny) to build the prior
     num_components: int = 100  # K: principal components kept (the coefficients optimised)
     seed: int = 0  # seed of the sampled bodies
