@@ -108,3 +108,9 @@ def test_malformed_mpfb_files(tmp_path, content, message):
     with pytest.raises(InputFileError, match=message) as raised:
         read_motion(path, skeleton("game_engine"))
     assert "\n" not in str(raised.value)
+
+
+def test_read_motion_passes_options_on():
+    target = skeleton("game_engine")
+    assert read_motion(WALK, target, cycles=2, fps=12.0).num_frames == 41  # 80 frames at 24 fps -> 12 fps
+    assert read_motion(MPFB / "poses" / "game_engine_fk" / "t-pose.json", target, frames=3).num_frames == 3

@@ -396,14 +396,16 @@ def _with_legs(clip: Clip, target: AnimationTarget, delta: np.ndarray, heads: np
                 root_translation=clip.root_translation, source=clip.source)
 
 
-def read_fk_pose(path: Path, target: AnimationTarget, frames: int = 1) -> Clip:
-    """An anny/MPFB2 FK pose file as a clip of ``frames`` equal frames (30 fps) on ``target``."""
+def read_fk_pose(path: Path, target: AnimationTarget, frames: int = 1, fps: float = 30.0) -> Clip:
+    """An anny/MPFB2 FK pose file as a clip of ``frames`` equal frames (at ``fps``) on ``target``."""
     path = Path(path)
     data = _load(path, "FK pose")
     rig_name, rotations = data.get("skeleton_type"), data.get("bone_rotations")
     if not isinstance(rig_name, str) or not isinstance(rotations, dict):
         raise InputFileError(f"{path}: an FK pose needs 'skeleton_type' (the rig) and 'bone_rotations' "
                              f"(bone -> XYZ Euler); give a file from anny/data/mpfb2/poses/<rig>_fk")
+    if frames < 1:
+        raise InputFileError(f"{path}: frames={frames}; an FK pose clip needs at least one frame")
     rig = _rig(rig_name)
     basis = np.tile(np.eye(3), (frames, len(rig.names), 1, 1))
     for bone, euler in rotations.items():
@@ -417,5 +419,5 @@ def read_fk_pose(path: Path, target: AnimationTarget, frames: int = 1) -> Clip:
     root = rig.names[0]
     translation = np.array(data.get("bone_translations", {}).get(root, [0.0, 0.0, 0.0]), dtype=np.float64)
     delta, heads = _blender_deltas(rig, basis, np.tile(translation, (frames, 1)), {})
-    motion = _to_source(rig, delta, heads, 30.0, f"{path.name} (MPFB2 FK pose, {rig_name})", rig_name)
+    motion = _to_source(rig, delta, heads, fps, f"{path.name} (MPFB2 FK pose, {rig_name})", rig_name)
     return retarget(motion, target)

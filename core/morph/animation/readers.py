@@ -1,8 +1,11 @@
 """Which reader turns a motion file into a :class:`~morph.animation.clip.Clip`, by its format.
 
-Every reader has the signature ``read(path: Path, target: AnimationTarget) -> Clip`` and raises
-a :class:`morph.errors.MorphError` subclass naming the file and the fix for input it cannot use.
-Readers are imported only when their format is used.
+Every reader has the signature ``read(path: Path, target: AnimationTarget, **options) -> Clip``
+and raises a :class:`morph.errors.MorphError` subclass naming the file and the fix for input it
+cannot use. Options every skeletal reader takes: ``fps`` (resample to it; default the file's,
+24 for the walk cycle, 30 for glTF and FK poses); per format: ``scale``/``up`` (BVH),
+``cycles`` (walk cycle), ``frames`` (FK pose), ``animation`` (glTF). Readers are imported only
+when their format is used.
 """
 
 from __future__ import annotations
@@ -51,9 +54,8 @@ def motion_format(path: Path) -> str:
                          f"Live Link Face .csv, MPFB2 walk-cycle and FK-pose .json")
 
 
-def read_motion(path: Path, target: AnimationTarget) -> Clip:
-    """Read ``path`` into a clip retargeted onto ``target``."""
+def read_motion(path: Path, target: AnimationTarget, **options) -> Clip:
+    """Read ``path`` into a clip retargeted onto ``target`` (``options``: the module docstring)."""
     module_name, function_name = READERS[motion_format(path)].split(":")
-    reader: Callable[[Path, AnimationTarget], Clip] = getattr(
-        importlib.import_module(module_name, __package__), function_name)
-    return reader(path, target)
+    reader: Callable[..., Clip] = getattr(importlib.import_module(module_name, __package__), function_name)
+    return reader(path, target, **options)
