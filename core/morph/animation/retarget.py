@@ -67,8 +67,9 @@ class SourceMotion:
         root_translation: [T, 3] metres, world: the root joints' heads' offset from rest.
         fps: frames per second of the source.
         humanoid: humanoid bone -> source joint name ({}: guessed from the known namings).
-        leg_length: hips-to-ground height at rest in metres (0: measured from the skeleton,
-            :func:`skeleton_leg_length`).
+        leg_length: hips-to-ground height at rest in metres; the root scaling uses it with the
+            target's ``leg_length`` when both are known (> 0), else hips-above-ankles on both
+            skeletons (:func:`skeleton_leg_length`).
         source: provenance (file name and format).
     """
 
@@ -277,11 +278,10 @@ def retarget(motion: SourceMotion, target: AnimationTarget, fps: float | None = 
         parent = target.joint_parents[j]
         local[:, j] = delta_t[:, j] if parent < 0 else np.swapaxes(delta_t[:, parent], -1, -2) @ delta_t[:, j]
     rotations = matrix_quaternions(local)
-    clip = Clip(fps=motion.fps, joint_names=tuple(target.joint_names), rotations=rotations,
-                root_translation=np.zeros((frames, 3)), source=motion.source)
-    clip = Clip(fps=motion.fps, joint_names=clip.joint_names, rotations=rotations,
-                root_translation=_root_translation(motion, target, clip, heads_s, source_humanoid,
-                                                   target_humanoid, matched, root_scale),
+    in_place = Clip(fps=motion.fps, joint_names=tuple(target.joint_names), rotations=rotations,
+                    root_translation=np.zeros((frames, 3)), source=motion.source)
+    root = _root_translation(motion, target, in_place, heads_s, source_humanoid, target_humanoid, matched, root_scale)
+    clip = Clip(fps=motion.fps, joint_names=in_place.joint_names, rotations=rotations, root_translation=root,
                 source=motion.source)
     return resample(clip, fps) if fps else clip
 
@@ -294,10 +294,10 @@ def _root_translation(motion: SourceMotion, target: AnimationTarget, clip: Clip,
     hips_t = names_t.index(target_humanoid["hips"]) if target_humanoid.get("hips") in names_t else \
         next(iter(sorted(matched)))
     hips_s = matched.get(hips_t, 0)
-    source_leg = motion.leg_length or skeleton_leg_length(motion.rest_heads, motion.joint_names, source_humanoid)
-    if motion.leg_length and target.leg_length:
-        target_leg = target.leg_length
-    else:
+    if motion.leg_length and target.leg_length:  # both hips-to-ground
+        source_leg, target_leg = motion.leg_length, target.leg_length
+    else:  # one measure on both skeletons: hips above the ankles
+        source_leg = skeleton_leg_length(motion.rest_heads, motion.joint_names, source_humanoid)
         target_leg = skeleton_leg_length(target.rest_heads, target.joint_names, target_humanoid)
     scale = target_leg / source_leg if source_leg > 1e-6 and target_leg > 1e-6 else 1.0
     scale = scale if root_scale is None else root_scale
