@@ -161,7 +161,7 @@ def test_fk_t_pose_file_puts_the_arms_level(rig_prior, rig):
     clip = read_fk_pose(pose, target)
     posed = joint_world_transforms(clip, target)[0, :, :3, 3]
     assert arm_angle_deg(target.rest_heads, target.joint_names, target.humanoid) > 40  # A at rest
-    assert abs(arm_angle_deg(posed, target.joint_names, target.humanoid)) < 12       # T after the pose
+    assert abs(arm_angle_deg(posed, target.joint_names, target.humanoid)) < 5        # T after it (measured 1.3-2.3°)
 
 
 def test_prior_info_shows_rig_rest_pose_and_joints(rig_prior, body_cache_dir):
