@@ -11,6 +11,7 @@ import torch
 from morph.animation import Clip, animation_target
 from morph.animation.gltf_motion import read_gltf_motion
 from morph.animation.rotations import matrix_quaternions, quaternion_matrices
+from morph.animation.skinning import joint_world_transforms
 from morph.errors import InputFileError
 from morph.export import write_glb
 from morph.export.udim import MORPH_TO_Y_UP
@@ -119,3 +120,44 @@ def test_errors_name_the_file(tmp_path):
     path = _animated_glb(tmp_path / "anim.glb", prior, target, _clip(target), "LINEAR")
     with pytest.raises(InputFileError, match=r"anim\.glb: no animation named 'run'; it has 'walk'"):
         read_gltf_motion(path, target, animation="run")
+
+
+def test_joints_with_rest_rotations_read_as_the_same_motion(tmp_path):
+    """A glTF from another tool has rotated joint frames at rest (Blender's bone axes): the same
+    world motion must come out, whatever each node's rest rotation."""
+    prior = TinyPrior()
+    target = animation_target(prior, torch.zeros(prior.num_coefficients))
+    clip = _clip(target)
+    path = _animated_glb(tmp_path / "anim.glb", prior, target, clip, "LINEAR")
+    gltf = gl.GLTF2().load(str(path))
+    axes = MORPH_TO_Y_UP
+    nodes = {node.name: i for i, node in enumerate(gltf.nodes)}
+    rng = np.random.default_rng(5)
+    rest_local = quaternion_matrices(rng.normal(size=(len(target.joint_names), 4)))
+    heads = target.rest_heads @ axes.T                                               # glTF frame
+    world_rest, delta = {}, axes @ joint_world_transforms(clip, target)[..., :3, :3] @ axes.T
+    for j, name in enumerate(target.joint_names):  # parents come first in the tiny rig
+        parent = target.joint_parents[j]
+        parent_rest = world_rest[parent] if parent >= 0 else np.eye(3)
+        world_rest[j] = parent_rest @ rest_local[j]
+        node = gltf.nodes[nodes[name]]
+        node.rotation = matrix_quaternions(rest_local[j]).tolist()
+        node.translation = (parent_rest.T @ (heads[j] - (heads[parent] if parent >= 0 else 0.0))).tolist()
+    blob = bytearray(gltf.binary_blob())
+    rotation_channels = [c for c in gltf.animations[0].channels if c.target.path == "rotation"]
+    for channel in rotation_channels:
+        j = target.joint_names.index(gltf.nodes[channel.target.node].name)
+        parent = target.joint_parents[j]
+        posed = delta[:, j] @ world_rest[j]                                         # P_j = D_j O_j
+        parent_posed = delta[:, parent] @ world_rest[parent] if parent >= 0 else np.eye(3)
+        values = matrix_quaternions(np.swapaxes(parent_posed, -1, -2) @ posed).astype(np.float32)
+        view = gltf.bufferViews[gltf.accessors[gltf.animations[0].samplers[channel.sampler].output].bufferView]
+        blob[view.byteOffset:view.byteOffset + view.byteLength] = values.tobytes()
+    root = next(c for c in gltf.animations[0].channels if c.target.path == "translation")
+    view = gltf.bufferViews[gltf.accessors[gltf.animations[0].samplers[root.sampler].output].bufferView]
+    blob[view.byteOffset:view.byteOffset + view.byteLength] = \
+        ((heads[0] + clip.root_translation @ axes.T)).astype(np.float32).tobytes()
+    gltf.set_binary_blob(bytes(blob))
+    gltf.save(str(path))
+    back = read_gltf_motion(path, target, fps=FPS)
+    np.testing.assert_allclose(joint_world_transforms(back, target), joint_world_transforms(clip, target), atol=1e-5)

@@ -58,7 +58,8 @@ def test_bone_matrix_is_blenders():
 def test_walk_cycle_on_a_hand_made_skeleton(naming, arms):
     target = skeleton(naming, arm_angle_deg=arms)
     clip = read_walk_cycle(WALK, target, cycles=2)
-    assert clip.fps == 24.0 and clip.num_frames == 81
+    assert clip.fps == 24.0 and clip.num_frames == 81 and clip.joint_names == target.joint_names
+    assert np.isfinite(clip.rotations).all() and np.allclose(np.linalg.norm(clip.rotations, axis=-1), 1.0)
     world = joint_world_transforms(clip, target)
     # a loop: frame 40 repeats frame 0's pose one stride ahead
     np.testing.assert_allclose(world[40, :, :3, :3], world[0, :, :3, :3], atol=1e-6)
