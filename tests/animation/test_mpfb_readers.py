@@ -115,3 +115,20 @@ def test_read_motion_passes_options_on():
     target = skeleton("game_engine")
     assert read_motion(WALK, target, cycles=2, fps=12.0).num_frames == 41  # 80 frames at 24 fps -> 12 fps
     assert read_motion(MPFB / "poses" / "game_engine_fk" / "t-pose.json", target, frames=3).num_frames == 3
+
+
+def test_world_aligned_fk_equals_blenders_pose_matrices():
+    """mpfb's FK (D_b = D_p · R_b B_b R_bᵀ) is Blender's P_b = P_p · R_p⁻¹ R_b · B_b, rewritten."""
+    from morph.animation.blender import basis_matrices, load_mpfb_rig, mpfb_rig_path, pose_world
+    from morph.animation.mpfb import _blender_deltas
+
+    rig = load_mpfb_rig(mpfb_rig_path("game_engine"))
+    rng = np.random.default_rng(2)
+    euler = rng.uniform(-0.6, 0.6, size=(3, len(rig.names), 3))
+    location = np.zeros((3, len(rig.names), 3))
+    location[:, 0] = rng.normal(scale=0.1, size=(3, 3))
+    basis = basis_matrices(3, len(rig.names), euler, location)
+    blender = pose_world(rig, basis)
+    delta, heads = _blender_deltas(rig, basis[..., :3, :3], location[:, 0], {})
+    np.testing.assert_allclose(delta, blender[..., :3, :3] @ np.swapaxes(rig.rest[:, :3, :3], -1, -2), atol=1e-12)
+    np.testing.assert_allclose(heads, blender[..., :3, 3], atol=1e-12)

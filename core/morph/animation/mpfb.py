@@ -185,7 +185,7 @@ def _levelled(frame: np.ndarray) -> np.ndarray:
 
 
 def _blender_deltas(rig: BlenderRig, rotation: np.ndarray, root_location: np.ndarray,
-                    overrides: Mapping[int, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+                    overrides: Mapping[int, np.ndarray], level_root: bool = False) -> tuple[np.ndarray, np.ndarray]:
     """FK in world-aligned terms: (D [T, B, 3, 3] world rotation of each bone relative to rest,
     heads [T, B, 3]). ``rotation`` [T, B, 3, 3]: pose-bone basis rotations (bone-local); a
     bone in ``overrides`` takes that world rotation instead. Blender's ``P_b = P_p · R_p⁻¹R_b · B_b``
@@ -199,7 +199,8 @@ def _blender_deltas(rig: BlenderRig, rotation: np.ndarray, root_location: np.nda
         local = rest[b] @ rotation[:, b] @ rest[b].T
         if parent < 0:
             delta[:, b] = overrides.get(b, local)
-            heads[:, b] = rig.heads[b] + root_location @ _levelled(rest[b]).T
+            frame = _levelled(rest[b]) if level_root else rest[b]  # the walk's root: module docstring
+            heads[:, b] = rig.heads[b] + root_location @ frame.T
         else:
             delta[:, b] = overrides[b] if b in overrides else delta[:, parent] @ local
             heads[:, b] = heads[:, parent] + np.einsum("tab,b->ta", delta[:, parent], rig.heads[b] - rig.heads[parent])
@@ -259,7 +260,7 @@ def walk_cycle_source(path: Path, scale: float = 1.0, cycles: int = 1) -> tuple[
     one_cycle = _channels(curves, rig.names[0], "location", np.array(period), period, 1.0, root_frame)
     stride = np.zeros(3) if one_cycle is None else root_frame @ (one_cycle[1] - one_cycle[0])
     stride[2] = 0.0  # the root's world advance per cycle, level
-    delta, heads = _blender_deltas(rig, rotation, root_location, {})
+    delta, heads = _blender_deltas(rig, rotation, root_location, {}, level_root=True)
     goals, overrides = {}, {}
     for side, suffix in _SIDES.items():
         for limb, (upper, lower, end, target, pole, bend) in {
@@ -290,7 +291,7 @@ def walk_cycle_source(path: Path, scale: float = 1.0, cycles: int = 1) -> tuple[
                 goals["period"] = int(round(period[1] - period[0]))
                 goals[f"{side}_ankle"] = positions[target]
                 goals[f"{side}_knee_pole"] = positions[pole]
-    delta, heads = _blender_deltas(rig, rotation, root_location, overrides)
+    delta, heads = _blender_deltas(rig, rotation, root_location, overrides, level_root=True)
     return _to_source(rig, delta, heads, WALK_FPS, f"{Path(path).name} (MPFB2 walk cycle)", rig_name), goals
 
 
