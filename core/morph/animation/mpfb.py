@@ -23,8 +23,7 @@ foot stays put while the root travels, and one cycle's foot and root advances ag
   travel along it (0.785 m a cycle) would then climb 4 cm per cycle, lifting the hips until the
   stance leg cannot reach its planted foot (measured: the stance foot hung 3-8 cm above the
   ground late in the cycle); levelled, the root keeps the file's ±2 cm bob and travels like
-  the feet do (0.785 m a cycle, 1 cm rise). Repeated cycles keep the horizontal part of each
-  cycle's advance only.
+  the feet do (0.785 m a cycle, 1 cm rise).
 
 Legs and arms are solved with :func:`morph.animation.ik.two_bone_ik` (upper bones
 ``upperleg01``/``upperarm01``, lower ``lowerleg01``/``lowerarm01``; the twist bones follow);
@@ -32,13 +31,16 @@ the rest of the body is FK. The result is retargeted onto the target
 (:mod:`morph.animation.retarget`) and the legs are solved again *on the target*, with ankle and
 pole targets moved by the walk's displacements scaled to the target's leg, so its feet stay
 planted on a body of any height: locations scale by ``target hip-to-ankle length / metadata
-leg_length`` (MPFB2's own scaling rule). In stance (the foot's IK target slower than
+leg_length`` (the file's ``leg_length`` read as the hip-to-ankle length of the body it was made
+on: 0.76 m, against 0.80 m measured on MPFB2's base mesh, which fits the smaller body the cycle
+was recorded on; MPFB2's code that applies it is not in anny). In stance (the foot's IK target slower than
 ``STANCE_SPEED``, blended out up to twice that) the lower of the target's own ankle and toe
 joints is then put at its rest height, the leg solved again: the file's stance feet float 0.8-2
 cm (at its scale) and a foot of other proportions pivots about another ball, which on a 2.5 m
 body lifted the stance foot up to 3.7 cm; where the leg cannot reach the planted foot, the
-hips come down by what it lacks. The cycle loops (``cycles``): location channels
-advance by their per-cycle change (the root and the feet travel), rotations repeat.
+hips come down by what it lacks. The cycle loops (``cycles``): the root advances by the level
+part of its per-cycle travel, the world-space IK targets by the same stride, the root-parented
+ones not at all, rotations repeat; so cycle n is cycle 0 n strides ahead.
 
 FK poses (``anny/data/mpfb2/poses/<rig>_fk/*.json``): ``skeleton_type`` (the rig),
 ``bone_rotations`` (bone -> Blender XYZ Euler, pose space), ``bone_translations``: a
