@@ -11,6 +11,9 @@ section (a run does not score) is left out when no layer mentions it and its def
 not installed, so ``MORPH_PLUGINS=body,torch,sd15`` runs without a metric plugin. The schema
 is struct-mode, so an unknown key or a wrong type fails here — before any model loads — with
 a close-match suggestion.
+
+Text values are literal (:mod:`morph.config_text`): never interpolated, and on the command line
+a ``str`` key's value is the text after ``=``, not YAML; control characters are refused.
 """
 
 from __future__ import annotations
@@ -25,6 +28,7 @@ from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import ConfigKeyError, OmegaConfBaseException, ValidationError
 
 from .config_checks import check_values
+from .config_text import dotlist_layer, literal_layer, split_dotlist, unquote
 from .config_schema import DEFAULT_PLUGINS, OPTIONAL_SECTIONS, PLUGIN_SECTIONS, CoreConfig
 from .errors import ConfigError, PluginNotFoundError
 from .registry import get_plugin_class, has_plugin, install_hint
@@ -60,17 +64,6 @@ def load_config_file(path: str | Path, _depth: int = 0) -> DictConfig:
     for item in parents:
         base = OmegaConf.merge(base, load_config_file(path.parent / str(item), _depth + 1))
     return OmegaConf.merge(base, data)
-
-
-def _parse_dotlist(dotlist: Iterable[str]) -> DictConfig:
-    items = list(dotlist)
-    for item in items:
-        if "=" not in item:
-            raise ConfigError(f"override {item!r} is not KEY=VALUE (e.g. sds.cfg_scale=7.5)")
-    try:
-        return OmegaConf.from_dotlist(items)
-    except OmegaConfBaseException as exc:
-        raise ConfigError(f"cannot parse overrides {items}: {exc}") from exc
 
 
 def _section_schema(kind: str, name: str) -> DictConfig:
@@ -134,11 +127,13 @@ def resolve_config(config_file: str | Path | None = None, overrides: Iterable[st
     """
     user_layers: list[tuple[str, DictConfig]] = []
     if config_file is not None:
-        user_layers.append((f"config file {config_file}", load_config_file(config_file)))
+        where = f"config file {config_file}"
+        user_layers.append((where, literal_layer(load_config_file(config_file), where)))
     shorthand = {section: {"name": name} for section, name in (plugins or {}).items() if name}
     if shorthand:
-        user_layers.append(("command-line options", OmegaConf.create(shorthand)))
-    user_layers.append(("command-line overrides", _parse_dotlist(overrides)))
+        user_layers.append(("command-line options", literal_layer(OmegaConf.create(shorthand),
+                                                                  "command-line options")))
+    pairs = split_dotlist(list(overrides))  # values are parsed once the schema says which keys are text
 
     names = dict(DEFAULT_PLUGINS)
     mentioned: set[str] = set()
@@ -149,6 +144,12 @@ def resolve_config(config_file: str | Path | None = None, overrides: Iterable[st
             value = OmegaConf.select(layer, f"{section}.name")
             if value is not None:
                 names[section] = str(value)
+    for key, raw in pairs:
+        section = key.split(".")[0]
+        if section in PLUGIN_SECTIONS:
+            mentioned.add(section)
+            if key == f"{section}.name":
+                names[section] = unquote(raw)
 
     schema = OmegaConf.structured(CoreConfig)
     OmegaConf.set_struct(schema, False)
@@ -157,6 +158,8 @@ def resolve_config(config_file: str | Path | None = None, overrides: Iterable[st
             continue  # e.g. no metric plugin installed: a run does not need one
         schema[section] = _section_schema(kind, names[section])
     OmegaConf.set_struct(schema, True)
+    user_layers.append(("command-line overrides",
+                        dotlist_layer(pairs, schema, expected=lambda key: _expected(schema, key))))
 
     resolved = schema
     for layer_name, layer in user_layers:
@@ -205,4 +208,5 @@ def create_plugin(config: DictConfig, section: str) -> Any:
 
 
 def to_yaml(config: DictConfig) -> str:
+    """The resolved config as YAML, every text value literal (read it back with ``load_config_file``)."""
     return OmegaConf.to_yaml(config, resolve=True)

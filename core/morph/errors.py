@@ -22,6 +22,9 @@ __all__ = [
     "OutputExistsError",
     "RunError",
     "InputFileError",
+    "FolderInUseError",
+    "OutputPathError",
+    "ControlCharacterError",
 ]
 
 
@@ -83,3 +86,15 @@ class RunError(MorphError, RuntimeError):
 
 class InputFileError(MorphError, ValueError):
     """A file given as input (a motion clip, a prompt table, a mesh to score) cannot be used as it is."""
+
+
+class FolderInUseError(OutputExistsError):
+    """Another morph process holds the output folder's lock (``morph.owned_folder.claim_folder``)."""
+
+
+class OutputPathError(MorphError, OSError):
+    """An output path cannot be written at all: a file on the way, a read-only folder, ``/proc``."""
+
+
+class ControlCharacterError(ConfigError):
+    """A text value (prompt, template, path) holds a control character (ESC, BEL, U+0001, …)."""

@@ -16,26 +16,38 @@ whole by :func:`replace_folder`). Replacing a folder is allowed only when
 
 Otherwise :func:`check_replaceable` raises ``OutputExistsError`` listing what would have been
 deleted, so a user's ``notes.txt`` or ``textures/my_hand_painted.png`` is never lost.
+
+One writer per folder: every command that writes an owned folder first claims it with
+:func:`claim_folder`, which holds an exclusive lock on ``FOLDER/.morph-lock`` for as long as the
+command writes (see its docstring). :func:`replace_folder` claims for its callers.
 """
 
 from __future__ import annotations
 
 import contextlib
+import errno
+import fcntl
 import fnmatch
 import json
 import os
 import shutil
+import socket
+import sys
 from dataclasses import dataclass
+from datetime import datetime, timezone
 from pathlib import Path
-from typing import Iterator
+from typing import Callable, Iterator
 
 from .atomic import atomic_directory
-from .errors import OutputExistsError
+from .errors import FolderInUseError, OutputExistsError, OutputPathError
 
-__all__ = ["MARKER_NAME", "FolderKind", "mark_folder", "check_replaceable", "replace_folder",
+__all__ = ["MARKER_NAME", "LOCK_NAME", "FolderKind", "FolderClaim", "claim_folder", "is_occupied",
+           "check_output_path", "check_output_file", "kind_holds", "mark_folder", "check_replaceable", "replace_folder",
            "remove_owned_folder", "record_owned_file"]
 
 MARKER_NAME = ".morph-folder"
+#: the lock file of :func:`claim_folder`; it exists only while a command writes the folder
+LOCK_NAME = ".morph-lock"
 _FORMAT = "morph-folder"
 _SHOWN = 5  # foreign files named in a refusal
 
@@ -69,11 +81,16 @@ def _match(parts: list[str], pattern: list[str]) -> bool:
 
 def _allowed(relative: str, kind: FolderKind, listed: set[str] | None) -> bool:
     parts = relative.split("/")
-    if relative == MARKER_NAME or parts[-1].startswith((".tmp-", ".old-")):
-        return True  # the marker, and leftovers of interrupted atomic writes
+    if relative in (MARKER_NAME, LOCK_NAME) or parts[-1].startswith((".tmp-", ".old-")):
+        return True  # the marker, the lock, and leftovers of interrupted atomic writes
     if listed is not None:
         return relative in listed
     return any(_match(parts, pattern.split("/")) for pattern in kind.patterns)
+
+
+def kind_holds(kind: FolderKind, relative: str) -> bool:
+    """Whether ``relative`` (a POSIX path inside the folder) is a file ``kind`` writes (its patterns)."""
+    return _allowed(relative, kind, None)
 
 
 def _read_marker(folder: Path) -> dict | None:
@@ -143,7 +160,7 @@ def check_replaceable(folder: str | os.PathLike, kind: FolderKind) -> None:
                                                          Path.cwd().resolve()):
         raise OutputExistsError(f"refusing to replace {folder} with --overwrite: it is the root, your home or "
                                 f"the current folder (or holds it); choose a new output folder")
-    if not any(folder.iterdir()):
+    if not is_occupied(folder):
         return
     marker = _read_marker(folder)
     if marker is None:
@@ -162,38 +179,293 @@ def check_replaceable(folder: str | os.PathLike, kind: FolderKind) -> None:
 
 
 def remove_owned_folder(folder: str | os.PathLike, kind: FolderKind) -> None:
-    """Delete ``folder`` after :func:`check_replaceable` (which raises instead when it is not morph's)."""
+    """Delete ``folder`` after :func:`check_replaceable` (which raises instead when it is not morph's).
+
+    A folder claimed by :func:`claim_folder` keeps its lock file (and so stays claimed): only
+    its other contents are deleted.
+    """
     folder = Path(folder)
     check_replaceable(folder, kind)
-    if folder.is_dir():
+    if not folder.is_dir():
+        return
+    if not (folder / LOCK_NAME).exists():
         shutil.rmtree(folder)
+        return
+    for entry in folder.iterdir():
+        if entry.name == LOCK_NAME:
+            continue
+        if entry.is_dir() and not entry.is_symlink():
+            shutil.rmtree(entry)
+        else:
+            entry.unlink()
 
 
 def _all_files(folder: Path) -> list[str]:
-    return [p.relative_to(folder).as_posix() for p in folder.rglob("*") if p.is_file() and p.name != MARKER_NAME]
+    return [p.relative_to(folder).as_posix() for p in folder.rglob("*")
+            if p.is_file() and p.name not in (MARKER_NAME, LOCK_NAME)]
 
 
 @contextlib.contextmanager
-def replace_folder(folder: str | os.PathLike, kind: FolderKind, overwrite: bool = False) -> Iterator[Path]:
+def replace_folder(folder: str | os.PathLike, kind: FolderKind, overwrite: bool = False,
+                   command: str = "") -> Iterator[Path]:
     """Build a whole ``kind`` folder under a temporary name (marked first), then move it into place.
 
-    An existing ``folder`` is an ``OutputExistsError`` without ``overwrite``, and with it unless
-    :func:`check_replaceable` allows it; it is checked before the body runs (nothing is built
-    for a refusal) and removed only after the new folder is complete.
+    ``folder`` is claimed (:func:`claim_folder`, ``command`` names the holder in a refusal) for
+    the whole block. An existing ``folder`` is an ``OutputExistsError`` without ``overwrite``,
+    and with it unless :func:`check_replaceable` allows it; it is checked (under the claim)
+    before the body runs, so nothing is built for a refusal, and removed only after the new
+    folder is complete.
     """
     folder = Path(folder)
-    if folder.exists() and not overwrite:
-        raise OutputExistsError(f"output folder {folder} exists; pass --overwrite to replace it or choose "
-                                f"another output folder")
-    check_replaceable(folder, kind)
     if not folder.name:
         raise OutputExistsError(f"{folder} cannot be an output folder; choose a new folder")
+    if folder.exists() and not folder.is_symlink() and not folder.is_dir():
+        check_replaceable(folder, kind)  # a file: refused before a lock is tried inside it
+    with claim_folder(folder, command or f"morph (writing a {kind.what})"):
+        if is_occupied(folder) and not overwrite:
+            raise OutputExistsError(f"output folder {folder} exists; pass --overwrite to replace it or choose "
+                                    f"another output folder")
+        check_replaceable(folder, kind)
 
-    def finish(tmp: Path) -> None:
-        mark_folder(tmp, kind, _all_files(tmp))
-        if folder.exists():
-            check_replaceable(folder, kind)  # again: the user may have added files meanwhile
+        def finish(tmp: Path) -> None:
+            mark_folder(tmp, kind, _all_files(tmp))
+            if is_occupied(folder):
+                check_replaceable(folder, kind)  # again: the user may have added files meanwhile
 
-    with atomic_directory(folder, overwrite=True, before_swap=finish) as tmp:
-        mark_folder(tmp, kind)
-        yield tmp
+        with atomic_directory(folder, overwrite=True, before_swap=finish) as tmp:
+            mark_folder(tmp, kind)
+            yield tmp
+
+
+# --- one writer per folder -------------------------------------------------------------------
+
+#: errno values of file systems without ``flock`` (some network mounts): the lock falls back to
+#: the holder's pid, checked on this host only
+_NO_FLOCK = {errno.ENOLCK, errno.EOPNOTSUPP, errno.ENOSYS, errno.EINVAL}
+_PSEUDO_ROOTS = (Path("/proc"), Path("/sys"))
+
+
+@dataclass
+class FolderClaim:
+    """A folder held by :func:`claim_folder`. ``created``: the claim made it (it did not exist)."""
+
+    folder: Path
+    created: bool
+
+    def occupied(self) -> bool:
+        """Whether the folder holds anything besides the lock (:func:`is_occupied`)."""
+        return is_occupied(self.folder)
+
+
+@dataclass
+class _Held:
+    fd: int
+    count: int
+    created: list[Path]
+
+
+_held: dict[str, _Held] = {}  # folders this process holds, so a nested claim of the same folder is allowed
+
+
+def is_occupied(folder: str | os.PathLike) -> bool:
+    """True when ``folder`` exists and holds an entry other than the lock file (a file counts as occupied)."""
+    folder = Path(folder)
+    if not folder.is_dir():
+        return folder.exists() or folder.is_symlink()
+    return any(entry.name != LOCK_NAME for entry in folder.iterdir())
+
+
+def _unwritable(path: Path, exc: OSError | None, what: str) -> OutputPathError:
+    reason = {errno.ENOTDIR: "a part of the path is a file, not a folder",
+              errno.EEXIST: "it is a file, not a folder",
+              errno.EROFS: "the file system is read-only",
+              errno.EACCES: "permission denied", errno.EPERM: "permission denied",
+              errno.ENOENT: "that place cannot hold files"}.get(exc.errno if exc else None,
+                                                               exc.strerror if exc and exc.strerror else "")
+    return OutputPathError(f"cannot write {what} {path}: {reason or 'not a writable place'}; choose another "
+                           f"output path (-o) in a folder you can write to")
+
+
+def check_output_path(path: str | os.PathLike, what: str = "output folder") -> list[Path]:
+    """Fail at once (``OutputPathError``) when folder ``path`` cannot be created and written.
+
+    The one check where output paths enter, run before anything loads: a file on the way
+    (``-o notes.txt/run``), a read-only folder, a pseudo file system (``/proc``, ``/sys``).
+    Returns the missing folders, outermost first (they are created by :func:`claim_folder`).
+    """
+    path = Path(os.path.abspath(path))
+    for root in _PSEUDO_ROOTS:
+        if path == root or root in path.parents:
+            raise OutputPathError(f"cannot write {what} {path}: {root} is a system file system, not a place for "
+                                  f"outputs; choose another output path (-o)")
+    missing = []
+    probe = path
+    while not probe.exists() and not probe.is_symlink():
+        missing.append(probe)
+        probe = probe.parent
+    if not probe.is_dir():
+        on_the_way = "it is a file" if probe == path else f"{probe} on the way is a file"
+        raise OutputPathError(f"cannot write {what} {path}: {on_the_way}, not a folder; check the path, or choose "
+                              f"another output path (-o)")
+    if not os.access(probe, os.W_OK | os.X_OK):
+        raise _unwritable(path, OSError(errno.EACCES, os.strerror(errno.EACCES)), what)
+    return list(reversed(missing))
+
+
+def check_output_file(path: str | os.PathLike, overwrite: bool, option: str = "-o") -> Path:
+    """An output file's path, checked before any work: its folder must be writable (see
+    :func:`check_output_path`); an existing file is an ``OutputExistsError`` unless ``overwrite``,
+    and a folder always is."""
+    path = Path(path)
+    if path.is_dir():
+        raise OutputExistsError(f"{option} {path} is a folder; name the file to write, e.g. "
+                                f"{option} {path / 'turntable.png'}")
+    if path.exists() and not overwrite:
+        raise OutputExistsError(f"{path} exists; pass --overwrite to replace it, or choose another {option}")
+    check_output_path(path.parent, "output file in")
+    return path
+
+
+def _holder_text(text: str) -> str:
+    """What a lock file says about its holder, in words: ``morph run (pid 12 on host, since …)``."""
+    try:
+        data = json.loads(text)
+    except ValueError:
+        return text.strip()[:120] or "another process"
+    if not isinstance(data, dict):
+        return "another process"
+    return (f"{data.get('command', 'morph')} (pid {data.get('pid', '?')} on {data.get('host', '?')}, "
+            f"since {data.get('since', '?')})")
+
+
+def _holder_alive(text: str) -> bool:
+    """For file systems without ``flock``: whether the recorded holder still runs (unknowable on another host)."""
+    try:
+        data = json.loads(text)
+        pid, host = int(data["pid"]), str(data["host"])
+    except (ValueError, KeyError, TypeError):
+        return False
+    if host != socket.gethostname():
+        return True
+    if pid == os.getpid():
+        return False
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def _refuse_in_use(folder: Path, text: str) -> FolderInUseError:
+    return FolderInUseError(f"output folder {folder} is in use: {_holder_text(text)} is writing to it; wait for "
+                            f"it to finish, or choose another output folder (-o)")
+
+
+def _lock(folder: Path, path: Path) -> tuple[int, str]:
+    """Open and lock ``path``; returns (fd, what it said before: the previous holder, or "")."""
+    for _ in range(20):  # retried only when a releasing holder unlinked the file between open and lock
+        fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                raise _refuse_in_use(folder, os.pread(fd, 4096, 0).decode("utf-8", "replace")) from None
+            except OSError as exc:
+                if exc.errno not in _NO_FLOCK:
+                    raise
+                before = os.pread(fd, 4096, 0).decode("utf-8", "replace")
+                if before.strip() and _holder_alive(before):
+                    raise _refuse_in_use(folder, before) from None
+                return fd, before
+            try:
+                same = os.stat(path).st_ino == os.fstat(fd).st_ino
+            except FileNotFoundError:
+                same = False
+            if same:
+                return fd, os.pread(fd, 4096, 0).decode("utf-8", "replace")
+        except BaseException:
+            os.close(fd)
+            raise
+        os.close(fd)
+    raise FolderInUseError(f"output folder {folder} is in use: its lock keeps changing hands; wait for the other "
+                           f"morph commands to finish, or choose another output folder (-o)")
+
+
+def _notice(text: str) -> None:
+    print(f"notice: {text}", file=sys.stderr, flush=True)
+
+
+@contextlib.contextmanager
+def claim_folder(folder: str | os.PathLike, command: str = "morph",
+                 notice: Callable[[str], None] | None = None) -> Iterator[FolderClaim]:
+    """Hold ``folder`` (created if needed) for one writer for the duration of the block.
+
+    Every command that writes an owned folder (a run, ``edit``, ``swap-texture``, ``batch``,
+    ``dev tiny-models``, ``metric export-clip``, …) enters this before anything loads, and does
+    its existence and ``--overwrite`` checks inside it (:meth:`FolderClaim.occupied`), so that
+    two commands started together cannot both pass them::
+
+        with claim_folder(out, "morph animate") as claim:
+            if claim.occupied() and not overwrite:
+                raise OutputExistsError(...)
+            ...  # load models, write files
+
+    (:func:`replace_folder` does this for folders built whole.) The claim is an exclusive
+    ``flock`` on ``FOLDER/.morph-lock``, which records the holder (command, pid, host, since
+    when). A second writer gets ``FolderInUseError`` at once, one line naming the folder and the
+    holder. The operating system releases the lock when its process dies, however it dies, so a
+    lock file left by a killed process is taken over with a notice (``notice``, default: a line
+    on stderr). On file systems without ``flock`` the recorded pid decides (a live pid on this
+    host, or any holder on another host, refuses). Claims nest within one process. On leaving,
+    the lock file is removed, and so are the folders the claim created if they are still empty
+    (a command that failed early leaves nothing behind). Bad paths (a file on the way, a
+    read-only folder, ``/proc``) are ``OutputPathError`` before anything is created
+    (:func:`check_output_path`).
+    """
+    folder = Path(folder)
+    key = os.path.abspath(folder)
+    held = _held.get(key)
+    if held is not None:
+        held.count += 1
+        try:
+            yield FolderClaim(folder, created=False)
+        finally:
+            held.count -= 1
+        return
+    missing = check_output_path(folder)
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        fd, before = _lock(folder, folder / LOCK_NAME)
+    except OSError as exc:
+        if isinstance(exc, (FolderInUseError, OutputPathError)):
+            raise
+        for made in reversed(missing):
+            with contextlib.suppress(OSError):
+                made.rmdir()
+        raise _unwritable(folder, exc, "output folder") from exc
+    if before.strip():
+        (notice or _notice)(f"taking over the lock of {folder} left by {_holder_text(before)}, which is no "
+                            f"longer running")
+    record = {"command": command, "pid": os.getpid(), "host": socket.gethostname(),
+              "since": datetime.now(timezone.utc).isoformat(timespec="seconds")}
+    os.ftruncate(fd, 0)
+    os.pwrite(fd, (json.dumps(record) + "\n").encode("utf-8"), 0)
+    _held[key] = _Held(fd, 1, missing)
+    try:
+        yield FolderClaim(folder, created=bool(missing))
+    finally:
+        del _held[key]
+        path = folder / LOCK_NAME
+        try:
+            if os.stat(path).st_ino == os.fstat(fd).st_ino:
+                os.ftruncate(fd, 0)  # whoever opened it meanwhile sees no holder, retries and locks a new file
+                path.unlink()
+        except FileNotFoundError:
+            pass  # the folder was replaced as a whole (replace_folder) or deleted
+        finally:
+            os.close(fd)
+        for made in reversed(missing):
+            with contextlib.suppress(OSError):
+                made.rmdir()  # only while empty

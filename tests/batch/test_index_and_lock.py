@@ -47,7 +47,8 @@ def test_a_second_driver_on_the_same_folder_is_refused_until_the_first_ends(tmp_
     holder.start()
     try:
         assert ready.wait(30)
-        with pytest.raises(OutputExistsError, match=r"another morph batch is writing to .* \(pid \d+"):
+        with pytest.raises(OutputExistsError, match=r"^output folder .* is in use: morph batch \(pid \d+ on .*, since .*\) is writing to it; "
+                                                      r"wait for it to finish, or choose another output folder \(-o\)$"):
             with batch_lock(tmp_path):
                 pass
     finally:

@@ -7,7 +7,7 @@
 
 Layout of ``OUT_DIR``: one run folder per row (``<index>-<prompt slug>/``, complete when its
 ``run.json`` exists), ``index.jsonl`` (one record per attempt; a row's state is its last record),
-``contact_sheet.png`` (one turntable per row) and ``.batch.lock`` (one driver at a time).
+``contact_sheet.png`` (one turntable per row) and, while a driver runs, ``.morph-lock`` (one driver at a time).
 See ``README.md`` in this folder for running on a real cluster.
 
 Ray is imported only by :class:`RayExecutor` (``pip install morph[batch]``).

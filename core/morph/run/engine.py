@@ -31,10 +31,10 @@ import torch
 from omegaconf import DictConfig, OmegaConf
 
 from ..atomic import write_json, write_text
-from ..config import section_config
+from ..config import section_config, to_yaml
 from ..errors import CheckpointError, ConfigError, OutputExistsError, RunError
 from ..hooks import get_plugin_manager
-from ..owned_folder import check_replaceable, mark_folder, remove_owned_folder
+from ..owned_folder import check_replaceable, claim_folder, is_occupied, mark_folder, remove_owned_folder
 from ..render.bake import bake_textures
 from ..render.turntable import turntable_sheet
 from ..threads import configure_threads
@@ -75,7 +75,9 @@ def output_folder(config: DictConfig) -> Path:
 
 
 def _check_resumable(checkpoint: Checkpoint, config: DictConfig, folder: Path) -> None:
-    changed = changed_keys(OmegaConf.create(checkpoint.config_yaml), config)
+    from ..config_text import read_yaml_literal
+
+    changed = changed_keys(read_yaml_literal(checkpoint.config_yaml, f"{folder}/checkpoint.pt"), config)
     if changed:
         shown = "; ".join(f"{key}: {old!r} -> {new!r}" for key, old, new in changed[:5])
         more = f" (and {len(changed) - 5} more)" if len(changed) > 5 else ""
@@ -85,7 +87,7 @@ def _check_resumable(checkpoint: Checkpoint, config: DictConfig, folder: Path) -
 
 def _plan(folder: Path, config: DictConfig, resume: bool, overwrite: bool) -> tuple[Checkpoint | None, bool]:
     """(checkpoint to resume from or None, whether the folder must be cleared first)."""
-    occupied = folder.exists() and (not folder.is_dir() or any(folder.iterdir()))
+    occupied = is_occupied(folder)  # the claim's own lock file does not count
     if resume and not occupied:
         raise CheckpointError(f"nothing to resume: {folder} does not exist (or is empty); check -o, or drop "
                               f"--resume to start a new run")
@@ -130,7 +132,7 @@ class _Counters:
 def _save(session: RunSession, folder: Path, counters: _Counters) -> Path:
     return save_checkpoint(folder, Checkpoint(step=counters.step, skipped=counters.skipped,
                                               consecutive_skipped=counters.consecutive,
-                                              config_yaml=OmegaConf.to_yaml(session.config, resolve=True),
+                                              config_yaml=to_yaml(session.config),
                                               state=session.state.state_dict(), random=capture(session.generators)))
 
 
@@ -203,7 +205,7 @@ def _optimise(session: RunSession, folder: Path, counters: _Counters, progress: 
 
 
 @torch.no_grad()
-def _finish(session: RunSession, folder: Path) -> Path:
+def _finish(session: RunSession, folder: Path, keep_checkpoint: bool) -> Path:
     """Bake the field into textures, draw the turntable and write every output (run.json last)."""
     config, state = session.config, session.state
     coefficients = state.coefficients()
@@ -216,7 +218,8 @@ def _finish(session: RunSession, folder: Path) -> Path:
     field_state = {key: value.detach().cpu() for key, value in state.field.state_dict().items()}
     return write_run_outputs(folder, session.prior, coefficients[0].cpu(), state.z[0].detach().cpu(), textures,
                              field_state, config, plugins_lock(config), sheet, prior_name=str(config.geometry.name),
-                             provenance=_prompts_sent(session) or None)
+                             provenance=_prompts_sent(session) or None,
+                             unrecorded=() if keep_checkpoint else (CHECKPOINT_NAME,))
 
 
 def _prompts_sent(session: RunSession) -> dict:
@@ -267,26 +270,30 @@ def run(config: DictConfig, resume: bool = False, overwrite: bool = False, progr
     folder = output_folder(config)
     run_config = section_config(config, "run")  # typed: ints are ints, at the point of use
     deterministic = wants_determinism(run_config.deterministic, resolve_device(run_config.device))
-    checkpoint, clear = _plan(folder, config, resume, overwrite)
-    configure_threads(run_config.threads)
-    session = build_session(config, plugin_factory)
-    if progress:
-        _announce_prompts(session)
-        _announce_compilation(session)
-    if clear:
-        remove_owned_folder(folder, RUN_FOLDER)
-    mark_folder(folder, RUN_FOLDER)  # first, so that a half-written run can be replaced with --overwrite
-    write_text(folder / "config.yaml", OmegaConf.to_yaml(config, resolve=True))
-    write_json(folder / "plugins.lock.json", plugins_lock(config))
-    if checkpoint is not None:
-        session.state.load_state_dict(checkpoint.state)
-        restore(session.generators, checkpoint.random)
-    counters = _Counters.from_checkpoint(checkpoint)
-    with deterministic_algorithms(deterministic):
-        _optimise(session, folder, counters, progress, observers, resume_hint)
-        _finish(session, folder)
-    if not run_config.keep_checkpoint:
-        (folder / CHECKPOINT_NAME).unlink(missing_ok=True)
+    if folder.exists() and not folder.is_dir():
+        check_replaceable(folder, RUN_FOLDER)  # a file: refused before a lock is tried inside it
+    with claim_folder(folder, "morph run"):  # one writer: before any check of the folder, and before models load
+        checkpoint, clear = _plan(folder, config, resume, overwrite)
+        configure_threads(run_config.threads)
+        session = build_session(config, plugin_factory)
+        if progress:
+            _announce_prompts(session)
+            _announce_compilation(session)
+        if clear:
+            remove_owned_folder(folder, RUN_FOLDER)
+        mark_folder(folder, RUN_FOLDER)  # first, so that a half-written run can be replaced with --overwrite
+        (folder / RUN_MARKER).unlink(missing_ok=True)  # a resumed (extended) run is incomplete until it is written
+        write_text(folder / "config.yaml", to_yaml(config))
+        write_json(folder / "plugins.lock.json", plugins_lock(config))
+        if checkpoint is not None:
+            session.state.load_state_dict(checkpoint.state)
+            restore(session.generators, checkpoint.random)
+        counters = _Counters.from_checkpoint(checkpoint)
+        with deterministic_algorithms(deterministic):
+            _optimise(session, folder, counters, progress, observers, resume_hint)
+            _finish(session, folder, keep_checkpoint=run_config.keep_checkpoint)
+        if not run_config.keep_checkpoint:
+            (folder / CHECKPOINT_NAME).unlink(missing_ok=True)
     if progress:
         _console().print(f"{counters.step} steps, {counters.skipped} skipped (non-finite gradient); "
                          f"outputs in {folder}")

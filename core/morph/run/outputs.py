@@ -111,7 +111,8 @@ def _shape_key_count(config: Any | None) -> int:
 def write_run_outputs(folder: str | Path, prior: Any, coefficients: Any, z: Any,
                       textures: Mapping[int, Any] | None, field_state_dict: Mapping[str, Any] | None = None,
                       config: Any | None = None, lock: dict | None = None, turntable: Any | None = None,
-                      *, prior_name: str | None = None, provenance: dict | None = None) -> Path:
+                      *, prior_name: str | None = None, provenance: dict | None = None,
+                      unrecorded: tuple[str, ...] = ()) -> Path:
     """Write every output of one shape of ``prior`` into ``folder``; ``run.json`` goes last.
 
     Args:
@@ -124,6 +125,13 @@ def write_run_outputs(folder: str | Path, prior: Any, coefficients: Any, z: Any,
         turntable: PIL image (``turntable.png``), or None.
         prior_name: registry name of the prior; default ``config.geometry.name`` or ``prior.name``.
         provenance: extra facts for ``run.json`` (e.g. what an edit started from).
+        unrecorded: files of the folder left out of ``run.json`` because the caller deletes them
+            next (a run's ``checkpoint.pt`` unless ``run.keep_checkpoint``).
+
+    ``run.json`` records every file of the folder that a run folder may hold (``RUN_FOLDER``),
+    those written here and those written before (``log.jsonl``, ``preview/``, a kept
+    ``checkpoint.pt``), with sizes and SHA-256, so :func:`is_complete` notices any of them
+    changing afterwards (e.g. a second run appending to ``log.jsonl``).
 
     Inputs are checked before anything is written; an existing ``run.json`` is removed first, so
     a failure part-way leaves a folder that is visibly incomplete, never a stale "complete".
@@ -166,24 +174,41 @@ def write_run_outputs(folder: str | Path, prior: Any, coefficients: Any, z: Any,
             torch.save(dict(field_state_dict), tmp)
         written.append(folder / "field.pt")
     if config is not None:
-        from omegaconf import OmegaConf
+        from ..config import to_yaml
 
-        written.append(write_text(folder / "config.yaml", OmegaConf.to_yaml(config, resolve=True)))
+        written.append(write_text(folder / "config.yaml", to_yaml(config)))
     if lock is not None:
         written.append(write_json(folder / "plugins.lock.json", lock))
     if turntable is not None:
         written.append(write_bytes(folder / "turntable.png", encode_png(turntable)))
     from .. import __version__
 
+    recorded = {p.relative_to(folder).as_posix(): p for p in written}
+    for relative in _run_files(folder):
+        if relative not in unrecorded:
+            recorded.setdefault(relative, folder / relative)
     manifest = {"format": RUN_FORMAT, "format_version": RUN_FORMAT_VERSION, "status": "complete",
                 "created": datetime.now(timezone.utc).isoformat(timespec="seconds"), "morph_version": __version__,
                 "prior": {"name": prior_name, "version": str(getattr(prior, "version", ""))},
-                "files": {p.relative_to(folder).as_posix(): {"bytes": p.stat().st_size, "sha256": file_sha256(p)}
-                          for p in written}}
+                "files": {name: {"bytes": p.stat().st_size, "sha256": file_sha256(p)}
+                          for name, p in sorted(recorded.items())}}
     if provenance:
         manifest["provenance"] = provenance
     write_json(folder / RUN_MARKER, manifest)
     return folder
+
+
+def _run_files(folder: Path) -> list[str]:
+    """Every file under ``folder`` (relative POSIX paths) that a run folder holds, but ``run.json``."""
+    from ..owned_folder import kind_holds
+
+    found = []
+    for path in sorted(folder.rglob("*")):
+        relative = path.relative_to(folder).as_posix()
+        if (path.is_file() and not path.is_symlink() and relative != RUN_MARKER and not path.name.startswith(".")
+                and kind_holds(RUN_FOLDER, relative)):
+            found.append(relative)
+    return found
 
 
 def record_file(folder: str | Path, relative: str) -> None:
@@ -288,10 +313,13 @@ def load_run(folder: str | Path, require_complete: bool = True) -> RunRecord:
             textures[int(tile)] = read_png(png)
     config = None
     if (folder / "config.yaml").is_file():
-        from omegaconf import OmegaConf
+        from ..config_text import read_yaml_literal
 
         try:
-            config = OmegaConf.load(folder / "config.yaml")
+            config = read_yaml_literal((folder / "config.yaml").read_text(encoding="utf-8"),
+                                       str(folder / "config.yaml"))
+        except MorphError:
+            raise
         except Exception as exc:  # omegaconf/yaml raise many types for bad files
             raise MorphError(f"{folder / 'config.yaml'} is not valid YAML ({exc}); the run folder is damaged") from exc
     lock = _read_json(folder / "plugins.lock.json", "") if (folder / "plugins.lock.json").is_file() else None
