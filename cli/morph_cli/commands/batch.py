@@ -53,7 +53,8 @@ def batch_command(
                                workers=workers, runtime_env=_json_option(runtime_env, "--runtime-env"),
                                device=str(base.run.device))
     summary = run_batch(prompts_file, out_dir, resolve=resolve, executor=executor, retries=retries,
-                        score=score, progress=not as_json)
+                        score=score, progress=not as_json,
+                        warn=lambda text: err_console.print(f"[yellow]warning:[/] {escape(text)}", highlight=False))
     if as_json:
         typer.echo(json.dumps(summary.as_dict(), indent=2))
     else:

@@ -31,12 +31,13 @@ def render_command(
     output: Path = typer.Option(None, "--output", "-o", help="PNG to write (default: RUN/turntable.png)."),
     renderer: str = typer.Option(None, "--renderer", help="Renderer plugin (default: the run's, else torch)."),
     size: int = typer.Option(None, "--size", help="Pixels per view (default: the run's run.turntable_resolution)."),
+    overwrite: bool = typer.Option(False, "--overwrite", help="Replace an existing -o file."),
 ) -> None:
     """Turntable contact sheet of a run: front, left, back, right; albedo above, textureless below."""
     from morph.run.editing import render_run
 
     with _warnings_to_stderr():
-        path = render_run(run, output, renderer=renderer, size=size)
+        path = render_run(run, output, renderer=renderer, size=size, overwrite=overwrite)
     console.print(f"[green]wrote[/] {escape(str(path))}", highlight=False)
 
 

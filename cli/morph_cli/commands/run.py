@@ -33,6 +33,10 @@ def run_command(
     port: int = typer.Option(8080, "--port", help="With --view: port to listen on (an error if it is taken)."),
 ) -> None:
     """Optimise a prior's shape and an albedo field so renders match the prompt."""
+    if resume and overwrite:
+        from morph.run.engine import refuse_resume_and_overwrite
+
+        refuse_resume_and_overwrite(output)
     extra = {"run.prompt": quote(prompt), "diffusion.model": quote(diffusion_path),
              "run.output": quote(str(output) if output else None), "optim.iterations": iterations,
              "run.seed": seed, "run.device": device,

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import time
 from collections import deque
+from typing import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -29,7 +30,7 @@ from .index import INDEX_NAME, BatchIndex, IndexRecord, invocation_id
 from .lock import batch_lock
 from .plan import Resolve, plan_rows
 from .progress import batch_progress
-from .prompts import BatchRow, read_prompts
+from .prompts import BatchRow, duplicates_warning, read_prompts
 from .worker import RowResult, RowTask
 
 __all__ = ["run_batch", "BatchSummary", "RowOutcome", "CONTACT_SHEET_NAME"]
@@ -86,6 +87,12 @@ class BatchSummary:
                 "rows": [row.as_dict() for row in self.rows]}
 
 
+def _warn(message: str) -> None:
+    import warnings
+
+    warnings.warn(message, stacklevel=3)
+
+
 def _default_resolve(dotlist: list[str]) -> DictConfig:
     from ..config import resolve_config
 
@@ -94,13 +101,16 @@ def _default_resolve(dotlist: list[str]) -> DictConfig:
 
 def run_batch(prompts_file: str | Path, out_dir: str | Path, *, resolve: Resolve | None = None,
               executor: Executor | None = None, retries: int = 1, score: bool = False,
-              progress: bool = True, contact_sheet: bool = True) -> BatchSummary:
+              progress: bool = True, contact_sheet: bool = True,
+              warn: Callable[[str], None] | None = None) -> BatchSummary:
     """Generate every row of ``prompts_file`` into ``out_dir``; see the module docstring.
 
     ``resolve``: the batch-wide config layering (extra dotlist -> resolved config), e.g. built
     from ``--config`` and ``KEY=VALUE``; default: core defaults and plugin defaults only.
     ``executor``: default :class:`~morph.batch.local.LocalExecutor`. ``retries``: extra attempts
     per failed row (0 = try once). ``score``: MV-CLIP of each finished row into the index.
+    ``warn``: how a warning about the prompts file (repeated prompts) is shown (default
+    ``warnings.warn``).
     """
     if retries < 0:
         from ..errors import ConfigError
@@ -108,6 +118,9 @@ def run_batch(prompts_file: str | Path, out_dir: str | Path, *, resolve: Resolve
         raise ConfigError(f"retries={retries}; pass 0 (try each row once) or more")
     started = time.perf_counter()
     rows = read_prompts(prompts_file)
+    repeated = duplicates_warning(prompts_file, rows)
+    if repeated:
+        (warn or _warn)(repeated)
     out_dir = Path(out_dir).expanduser().resolve()
     if executor is None:
         from .local import LocalExecutor

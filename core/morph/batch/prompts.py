@@ -14,6 +14,12 @@ Override keys are config keys (``sds.cfg_scale``, ``geometry.path``) or the shor
 :data:`SHORTHANDS` (``geometry``, ``seed`` …). A key that is neither is an error raised while the
 file is read — before any row runs — naming the key, its line and the closest shorthand.
 
+Prompts and text values are taken literally (:mod:`morph.config_text`): ``{prompt}``, ``${…}``,
+``#`` inside a prompt, ``:`` and brackets reach the text encoder as written; a control character
+(ESC, BEL, U+0001 …; tab is allowed) is an error naming its line, character and code point.
+Rows with the same prompt and the same overrides but no seed of their own would make the same
+asset twice: :func:`duplicate_rows` finds them, and ``morph batch`` warns.
+
 A row's *index* counts prompts (not lines) from 0, so comments and blank lines can be added to a
 file without renaming its run folders. The folder name is ``<index>-<prompt slug>``.
 """
@@ -28,10 +34,12 @@ import unicodedata
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from ..config_text import check_text
 from ..dotlist import yaml_quote
 from ..errors import ConfigError
 
-__all__ = ["BatchRow", "SHORTHANDS", "read_prompts", "slugify", "yaml_quote"]
+__all__ = ["BatchRow", "SHORTHANDS", "read_prompts", "slugify", "yaml_quote", "duplicate_rows",
+           "duplicates_warning"]
 
 #: column or key -> config key it sets
 SHORTHANDS = {
@@ -104,6 +112,10 @@ def read_prompts(path: str | Path) -> list[BatchRow]:
         items = _read_text(text, path)
     if not items:
         raise ConfigError(f"prompts file {path} holds no prompts")
+    for prompt, overrides, source in items:  # before OUT_DIR is made: a bad file leaves nothing behind
+        check_text(prompt, f"{source}: the prompt")
+        for key, value in overrides.items():
+            check_text(str(value), f"{source}: {key}")
     width = max(4, len(str(len(items) - 1)))
     return [BatchRow(index, prompt, overrides, source, width)
             for index, (prompt, overrides, source) in enumerate(items)]
@@ -192,3 +204,29 @@ def _expand(overrides: dict, source: str) -> dict:
                               f"(the prompt column and -o OUT_DIR); remove that column")
         expanded[key] = value
     return expanded
+
+
+def duplicate_rows(rows: list[BatchRow]) -> list[list[BatchRow]]:
+    """Groups (2 rows or more) with the same prompt and overrides and no ``run.seed`` of their own.
+
+    Such rows get the same seed, so they make the same asset twice under two folder names.
+    """
+    groups: dict[tuple, list[BatchRow]] = {}
+    for row in rows:
+        if "run.seed" in row.overrides:
+            continue
+        groups.setdefault((row.prompt, tuple(sorted(row.overrides.items()))), []).append(row)
+    return [group for group in groups.values() if len(group) > 1]
+
+
+def duplicates_warning(path: str | Path, rows: list[BatchRow]) -> str | None:
+    """One line about the rows :func:`duplicate_rows` finds, or None."""
+    groups = duplicate_rows(rows)
+    if not groups:
+        return None
+    first = groups[0]
+    lines = ", ".join(row.source.rpartition(":")[2] for row in first)
+    more = f" (and {len(groups) - 1} more repeated prompts)" if len(groups) > 1 else ""
+    return (f"{path}: lines {lines} repeat the prompt {first[0].prompt!r} with the same settings{more}; they get the "
+            f"same seed and make the same asset — give each row its own seed (a seed column or key) or remove the "
+            f"copies")

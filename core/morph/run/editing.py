@@ -20,6 +20,7 @@ failure never leaves a half-written output.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import re
 import warnings
@@ -200,26 +201,32 @@ def _turntable(record: RunRecord, prior, coefficients: torch.Tensor, textures: d
 
 
 def render_run(run: str | Path | RunRecord, output: str | Path | None = None, renderer: str | None = None,
-               size: int | None = None) -> Path:
+               size: int | None = None, overwrite: bool = False) -> Path:
     """Render a run's turntable sheet (4·size × 2·size PNG) to ``output`` (default ``RUN/turntable.png``).
 
     ``size``: side of each view (8 to ``MAX_TURNTABLE_SIZE``); default the run's
-    ``run.turntable_resolution``, else 256. Writing into the run folder updates its ``run.json``
-    so the folder stays complete.
+    ``run.turntable_resolution``, else 256. An existing ``output`` is an ``OutputExistsError``
+    unless ``overwrite`` (checked, with the path, before anything loads); the default output is
+    the run's own ``turntable.png``, re-rendered under the run folder's claim, and its
+    ``run.json`` is updated so the folder stays complete.
     """
-    from ..errors import OutputExistsError
     from ..export import write_png
+    from ..owned_folder import check_output_file, claim_folder
 
     if size is not None:
         check_turntable_size(size)
-    if output is not None and Path(output).is_dir():
-        raise OutputExistsError(f"-o {output} is a folder; name the PNG to write, e.g. "
-                                f"-o {Path(output) / 'turntable.png'}")
+    given = output is not None
+    if given:
+        check_output_file(output, overwrite)
     record = _load(run)
     prior = rebuild_prior(record)
     sheet = _turntable(record, prior, record.coefficients, record.textures, renderer, size)
     output = Path(output) if output is not None else record.folder / "turntable.png"
-    write_png(output, sheet)
-    if output.resolve().parent == record.folder.resolve():
-        record_file(record.folder, output.name)
+    inside = output.resolve().parent == record.folder.resolve()
+    with claim_folder(record.folder, "morph render") if inside else contextlib.nullcontext():
+        if given and not overwrite:
+            check_output_file(output, overwrite)  # again: it may have appeared while rendering
+        write_png(output, sheet)
+        if inside:
+            record_file(record.folder, output.name)
     return output

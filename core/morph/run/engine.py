@@ -49,7 +49,7 @@ from .session import PluginFactory, RunSession, build_session, resolve_device
 from .step import optimisation_step
 from .steplog import StepLog
 
-__all__ = ["run", "output_folder", "RUN_FILES", "StepObserver"]
+__all__ = ["run", "output_folder", "RUN_FILES", "StepObserver", "refuse_resume_and_overwrite"]
 
 #: ``observer(session, steps_done, record)``, called after every step (see ``run``)
 StepObserver = Callable[[RunSession, int, dict], Any]
@@ -72,6 +72,13 @@ def output_folder(config: DictConfig) -> Path:
     text = run.prompt.strip() or f"reconstruction {Path(run.reference).name}"
     slug = re.sub(r"[^a-z0-9]+", "-", text.lower()).strip("-")[:60].strip("-")
     return Path("runs") / (slug or "run")
+
+
+def refuse_resume_and_overwrite(folder: Path | str | None) -> None:
+    """``--resume`` with ``--overwrite``: one keeps the folder's work, the other deletes it; refuse both together."""
+    shown = f" {folder}" if folder else ""
+    raise ConfigError(f"--resume and --overwrite contradict each other: --resume continues the run in{shown or ' -o'}, "
+                      f"--overwrite deletes it and starts again; pass only one of them")
 
 
 def _check_resumable(checkpoint: Checkpoint, config: DictConfig, folder: Path) -> None:
@@ -268,6 +275,8 @@ def run(config: DictConfig, resume: bool = False, overwrite: bool = False, progr
     keeps failing, and lets ``KeyboardInterrupt`` through after checkpointing.
     """
     folder = output_folder(config)
+    if resume and overwrite:
+        refuse_resume_and_overwrite(folder)
     run_config = section_config(config, "run")  # typed: ints are ints, at the point of use
     deterministic = wants_determinism(run_config.deterministic, resolve_device(run_config.device))
     if folder.exists() and not folder.is_dir():

@@ -11,7 +11,22 @@ from .gallery import Gallery, is_batch_folder
 from .run_view import RunView
 from .server import DEFAULT_HOST, DEFAULT_PORT, server_url, start_server, stopped_on_exit, wait_forever
 
-__all__ = ["open_path", "view"]
+__all__ = ["check_viewable", "open_path", "view"]
+
+
+def check_viewable(path: Path) -> None:
+    """``MorphError`` unless ``path`` is a folder ``morph view`` can show (checked before a server starts)."""
+    if not path.exists():
+        raise MorphError(f"{path} does not exist; `morph view` takes a run folder or a batch folder (with "
+                         f"index.jsonl)")
+    if not path.is_dir():
+        raise MorphError(f"{path} is not a folder; `morph view` takes a run folder or a batch folder (with "
+                         f"index.jsonl)")
+    if is_batch_folder(path) or any((path / name).is_file() for name in (RUN_MARKER, "coefficients.json",
+                                                                           "config.yaml")):
+        return
+    raise MorphError(f"{path} is neither a morph run folder nor a batch folder (no config.yaml, "
+                     f"coefficients.json or index.jsonl)")
 
 
 def open_path(server: Any, path: str | Path, components: int = 10) -> Any:
@@ -21,15 +36,10 @@ def open_path(server: Any, path: str | Path, components: int = 10) -> Any:
     gets a read-only notice in the panel rather than an error, so a viewer can be left open on it.
     """
     path = Path(path)
-    if not path.is_dir():
-        raise MorphError(f"{path} is not a folder; `morph view` takes a run folder or a batch folder (with "
-                         f"index.jsonl)")
+    check_viewable(path)
     if is_batch_folder(path):
         return Gallery(server, path, components)
     if not (path / RUN_MARKER).is_file() and not (path / "coefficients.json").is_file():
-        if not (path / "config.yaml").is_file():
-            raise MorphError(f"{path} is neither a morph run folder nor a batch folder (no config.yaml, "
-                             f"coefficients.json or index.jsonl)")
         return server.gui.add_markdown(
             f"**Read-only:** `{path}` is an incomplete run (no `{RUN_MARKER}`, no shape written yet). Watch a run "
             f"live with `morph run --view`, or finish it with `morph run --resume -o {path}`.")
@@ -41,6 +51,7 @@ def view(path: str | Path, host: str = DEFAULT_HOST, port: int = DEFAULT_PORT, c
     """Serve ``path`` until Ctrl-C (``morph view``)."""
     if components < 0:
         raise MorphError(f"--components {components} must be 0 or more")
+    check_viewable(Path(path))  # before a server (and its port) is started
     server = start_server(host, port, label=f"morph · {Path(path).name}")
     with stopped_on_exit(server):  # Ctrl-C at any point from here on closes the viewer cleanly
         shown = open_path(server, path, components)

@@ -39,8 +39,8 @@ def identity_file(index: int) -> str:
 
 
 def fetch_root() -> Path:
-    """The folder ``fetch`` unpacks ``FaceXModel/`` into by default."""
-    return cache_dir("ict-facekit")
+    """The folder ``fetch`` unpacks ``FaceXModel/`` into by default (not created here: a failed fetch leaves none)."""
+    return cache_dir("ict-facekit", create=False)
 
 
 def _as_model_folder(path: Path) -> Path:
