@@ -28,7 +28,7 @@ from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import ConfigKeyError, OmegaConfBaseException, ValidationError
 
 from .config_checks import check_values
-from .config_text import dotlist_layer, literal_layer, split_dotlist, unquote
+from .config_text import check_text, dotlist_layer, literal_layer, load_yaml_text, split_dotlist, unquote
 from .config_schema import DEFAULT_PLUGINS, OPTIONAL_SECTIONS, PLUGIN_SECTIONS, CoreConfig
 from .errors import ConfigError, PluginNotFoundError
 from .registry import get_plugin_class, has_plugin, install_hint
@@ -46,7 +46,7 @@ def load_config_file(path: str | Path, _depth: int = 0) -> DictConfig:
     if _depth > _MAX_EXTENDS_DEPTH:
         raise ConfigError(f"config file {path}: `extends:` chain deeper than {_MAX_EXTENDS_DEPTH} (a cycle?)")
     try:
-        data = OmegaConf.load(path)
+        data = load_yaml_text(path.read_text(encoding="utf-8"))
     except Exception as exc:
         raise ConfigError(f"config file {path} is not valid YAML: {exc}") from exc
     if not isinstance(data, DictConfig):
@@ -149,7 +149,7 @@ def resolve_config(config_file: str | Path | None = None, overrides: Iterable[st
         if section in PLUGIN_SECTIONS:
             mentioned.add(section)
             if key == f"{section}.name":
-                names[section] = unquote(raw)
+                names[section] = check_text(unquote(raw), f"command-line overrides: {key}")
 
     schema = OmegaConf.structured(CoreConfig)
     OmegaConf.set_struct(schema, False)

@@ -16,6 +16,10 @@ a flow mapping, ``[`` a parse error, ``#`` a comment). The rules, applied where 
   wrapped whole in one pair of quotes (``'…'`` or ``"…"``, e.g. from a shell's double quotes or
   ``sds.negative_prompt=''``) is unquoted once, YAML's way. Other keys (numbers, switches, lists)
   are read as YAML, as before.
+* **Files are YAML as every YAML library writes it.** Config files and morph's own
+  ``config.yaml`` are read with YAML 1.1's plain resolvers (PyYAML's ``SafeLoader``, without
+  dates), not omegaconf's loader, which reads ``1e3`` as a number: ``prompt: 1e3`` as
+  ``yaml.safe_dump`` writes it is the text ``1e3`` (typed keys still convert ``lr: 1e-3``).
 * **Control characters are refused** (:func:`check_text`): every character of Unicode category
   ``Cc`` (C0 U+0000–U+001F, DEL U+007F, C1 U+0080–U+009F) but tab and newline, which text
   encoders read as spaces. They are invisible in a terminal, ESC and C1 sequences rewrite the
@@ -33,13 +37,14 @@ import re
 import unicodedata
 from typing import Any
 
+import yaml
 from omegaconf import DictConfig, ListConfig, OmegaConf
 from omegaconf.nodes import AnyNode, StringNode
 
 from .errors import ConfigError, ControlCharacterError
 
 __all__ = ["check_text", "escape_interpolation", "literal_layer", "split_dotlist", "dotlist_layer", "unquote",
-           "is_text_key", "read_yaml_literal"]
+           "is_text_key", "load_yaml_text", "read_yaml_literal"]
 
 #: control characters text values may hold: whitespace to a tokenizer
 ALLOWED_CONTROL = frozenset("\t\n")
@@ -99,21 +104,34 @@ def literal_layer(layer: Any, where: str) -> Any:
     return layer
 
 
+class _TextLoader(yaml.SafeLoader):
+    """PyYAML's safe loader without the timestamp resolver (``prompt: 2024-01-01`` stays text)."""
+
+
+_TextLoader.yaml_implicit_resolvers = {
+    first: [(tag, regexp) for tag, regexp in resolvers if tag != "tag:yaml.org,2002:timestamp"]
+    for first, resolvers in yaml.SafeLoader.yaml_implicit_resolvers.items()}
+
+
+def load_yaml_text(text: str) -> Any:
+    """A YAML document as a DictConfig/ListConfig (empty document: an empty DictConfig); see the module docstring."""
+    data = yaml.load(text, Loader=_TextLoader)
+    return OmegaConf.create({} if data is None else data)
+
+
 def read_yaml_literal(text: str, where: str) -> DictConfig:
     """A YAML document morph wrote (``config.yaml``, a checkpoint's config) read with every string literal."""
-    return literal_layer(OmegaConf.create(text), where)
+    return literal_layer(load_yaml_text(text), where)
 
 
 def split_dotlist(items: list[str], where: str = "command-line overrides") -> list[tuple[str, str]]:
-    """``["a.b=c", …]`` -> ``[("a.b", "c"), …]``: split at the first ``=``; values checked, not parsed."""
+    """``["a.b=c", …]`` -> ``[("a.b", "c"), …]``: split at the first ``=``; values are read by :func:`dotlist_layer`."""
     pairs = []
     for item in items:
         key, sep, raw = str(item).partition("=")
         if not sep or not key.strip():
             raise ConfigError(f"override {item!r} is not KEY=VALUE (e.g. sds.cfg_scale=7.5)")
-        key = key.strip()
-        check_text(raw, f"{where}: {key}")
-        pairs.append((key, raw))
+        pairs.append((key.strip(), raw))
     return pairs
 
 
@@ -152,7 +170,6 @@ def dotlist_layer(pairs: list[tuple[str, str]], schema: DictConfig, where: str =
     Keys not in ``schema`` keep their text, so that merging reports them as unknown keys.
     ``expected(key)``: what a key takes, in words, for the message of an unreadable value.
     """
-    import yaml
     try:
         from omegaconf._yaml import get_yaml_loader
     except ImportError:  # omegaconf < 2.4
@@ -164,6 +181,7 @@ def dotlist_layer(pairs: list[tuple[str, str]], schema: DictConfig, where: str =
         if is_text_key(schema, key) or _schema_node(schema, key) is None:
             value: Any = check_text(unquote(raw), f"{where}: {key}")
         else:
+            check_text(raw, f"{where}: {key}")
             try:
                 value = yaml.load(raw, Loader=get_yaml_loader())
             except yaml.YAMLError as exc:
