@@ -128,6 +128,34 @@ def test_claims_nest_in_one_process_and_a_failed_claim_leaves_no_folder(tmp_path
     assert not (tmp_path / "a").exists()  # created by the claim, still empty: removed
 
 
+def test_without_flock_the_recorded_pid_decides(monkeypatch, tmp_path):
+    import errno
+    import fcntl
+
+    from morph.errors import FolderInUseError
+
+    def no_flock(fd, operation):  # a network mount without locks
+        raise OSError(errno.ENOLCK, "No locks available")
+
+    monkeypatch.setattr(fcntl, "flock", no_flock)
+    folder = tmp_path / "run"
+    folder.mkdir()
+    live = {"command": "morph batch", "pid": os.getppid(), "host": socket.gethostname(),
+            "since": "2026-01-01T00:00:00+00:00"}
+    (folder / LOCK_NAME).write_text(json.dumps(live))
+    with pytest.raises(FolderInUseError, match=re.escape(f"morph batch (pid {os.getppid()} on ")):
+        with claim_folder(folder, "morph run"):
+            pass
+    assert json.loads((folder / LOCK_NAME).read_text()) == live  # the holder's file is left alone
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True)
+    (folder / LOCK_NAME).write_text(json.dumps(dict(live, pid=int(dead.stdout))))
+    notices = []
+    with claim_folder(folder, "morph run", notice=notices.append):
+        assert json.loads((folder / LOCK_NAME).read_text())["pid"] == os.getpid()
+    assert len(notices) == 1 and f"pid {int(dead.stdout)}" in notices[0]
+    assert not (folder / LOCK_NAME).exists()
+
+
 def test_run_json_records_every_file_and_a_changed_log_is_noticed(monkeypatch, tmp_path):
     folder = tmp_path / "run"
     assert morph(monkeypatch, "run", *TINY, "run.preview_every=1", "-o", folder) == 0

@@ -198,16 +198,28 @@ def export_clip(src: str, out: str | os.PathLike, overwrite: bool = False, toler
 
     Returns the manifest written to ``out/clip.json``. Raises ``WeightsNotFoundError`` when the
     source cannot be found, ``CheckpointError`` when it is not CLIP or the export check fails,
-    ``OutputExistsError`` when ``out`` exists and ``overwrite`` is False.
+    ``OutputExistsError`` when ``out`` exists and ``overwrite`` is False, ``FolderInUseError``
+    when another morph command writes ``out`` (claimed before the model loads).
     """
+    from morph.owned_folder import claim_folder, is_occupied
+
+    target = Path(out).expanduser()
+    if target.exists() and not target.is_dir():
+        check_replaceable(target, _FOLDER)  # a file: refused before a lock is tried inside it
+    with claim_folder(target, "morph metric export-clip"):
+        if is_occupied(target) and not overwrite:  # before the model loads
+            raise OutputExistsError(f"output folder {target} exists; pass --overwrite to replace it or choose "
+                                    f"another")
+        check_replaceable(target, _FOLDER)
+        return _export_clip(src, target, overwrite, tolerance, progress)
+
+
+def _export_clip(src: str, target: Path, overwrite: bool, tolerance: float,
+                 progress: Callable[[str], None] | None) -> dict:
     import torch
     import transformers
 
     say = progress or (lambda message: None)
-    target = Path(out).expanduser()
-    if target.exists() and not overwrite:  # before the model loads
-        raise OutputExistsError(f"output folder {target} exists; pass --overwrite to replace it or choose another")
-    check_replaceable(target, _FOLDER)
     path = Path(src).expanduser()
     local = path.is_dir()
     if not local and (path.exists() or src.startswith((".", "/", "~")) or src.count("/") > 1):
