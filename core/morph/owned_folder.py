@@ -221,8 +221,8 @@ def replace_folder(folder: str | os.PathLike, kind: FolderKind, overwrite: bool 
         raise OutputExistsError(f"{folder} cannot be an output folder; choose a new folder")
     if folder.exists() and not folder.is_symlink() and not folder.is_dir():
         check_replaceable(folder, kind)  # a file: refused before a lock is tried inside it
-    with claim_folder(folder, command or f"morph (writing a {kind.what})"):
-        if is_occupied(folder) and not overwrite:
+    with claim_folder(folder, command or f"morph (writing a {kind.what})") as claim:
+        if claim.existed() and not overwrite:
             raise OutputExistsError(f"output folder {folder} exists; pass --overwrite to replace it or choose "
                                     f"another output folder")
         check_replaceable(folder, kind)
@@ -247,14 +247,23 @@ _PSEUDO_ROOTS = (Path("/proc"), Path("/sys"))
 
 @dataclass
 class FolderClaim:
-    """A folder held by :func:`claim_folder`. ``created``: the claim made it (it did not exist)."""
+    """A folder held by :func:`claim_folder`.
+
+    ``created``: the claim made it (it did not exist); ``found_lock``: it held the lock file of
+    an earlier holder that is gone (a killed command). A nested claim reports the outer one's.
+    """
 
     folder: Path
     created: bool
+    found_lock: bool = False
 
     def occupied(self) -> bool:
         """Whether the folder holds anything besides the lock (:func:`is_occupied`)."""
         return is_occupied(self.folder)
+
+    def existed(self) -> bool:
+        """Whether the folder was there before the claim; one holding only a dead command's lock was not."""
+        return not self.created and (self.occupied() or not self.found_lock)
 
 
 @dataclass
@@ -262,6 +271,7 @@ class _Held:
     fd: int
     count: int
     created: list[Path]
+    found_lock: bool
 
 
 _held: dict[str, _Held] = {}  # folders this process holds, so a nested claim of the same folder is allowed
@@ -430,7 +440,7 @@ def claim_folder(folder: str | os.PathLike, command: str = "morph",
     if held is not None:
         held.count += 1
         try:
-            yield FolderClaim(folder, created=False)
+            yield FolderClaim(folder, created=bool(held.created), found_lock=held.found_lock)
         finally:
             held.count -= 1
         return
@@ -452,9 +462,9 @@ def claim_folder(folder: str | os.PathLike, command: str = "morph",
               "since": datetime.now(timezone.utc).isoformat(timespec="seconds")}
     os.ftruncate(fd, 0)
     os.pwrite(fd, (json.dumps(record) + "\n").encode("utf-8"), 0)
-    _held[key] = _Held(fd, 1, missing)
+    _held[key] = _Held(fd, 1, missing, bool(before.strip()))
     try:
-        yield FolderClaim(folder, created=bool(missing))
+        yield FolderClaim(folder, created=bool(missing), found_lock=bool(before.strip()))
     finally:
         del _held[key]
         path = folder / LOCK_NAME

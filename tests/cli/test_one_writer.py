@@ -122,10 +122,31 @@ def test_claims_nest_in_one_process_and_a_failed_claim_leaves_no_folder(tmp_path
     folder = tmp_path / "a" / "b"
     with claim_folder(folder, "morph run") as outer:
         assert outer.created and not outer.occupied() and (folder / LOCK_NAME).is_file()
-        with claim_folder(folder, "morph run") as inner:  # e.g. render inside an edit of the same folder
-            assert not inner.created
-        assert (folder / LOCK_NAME).is_file()
+        with claim_folder(folder, "morph run") as inner:  # e.g. replace_folder inside export-clip's claim
+            assert inner.created and not inner.existed()
+        assert (folder / LOCK_NAME).is_file()  # the inner claim did not release it
     assert not (tmp_path / "a").exists()  # created by the claim, still empty: removed
+
+
+def test_a_folder_holding_only_a_dead_commands_lock_counts_as_new(monkeypatch, tmp_path):
+    from morph.owned_folder import FolderKind, replace_folder
+
+    kind = FolderKind("test", ("a.txt",))
+    left = tmp_path / "left"
+    left.mkdir()
+    (left / LOCK_NAME).write_text(json.dumps({"command": "morph edit", "pid": 0, "host": "elsewhere"}))
+    notices = []
+    import morph.owned_folder as owned
+
+    monkeypatch.setattr(owned, "_notice", notices.append)
+    with replace_folder(left, kind) as tmp:  # no --overwrite needed: nothing of the user's is there
+        (tmp / "a.txt").write_text("new")
+    assert (left / "a.txt").read_text() == "new" and not (left / LOCK_NAME).exists()
+    assert notices and "left by morph edit (pid 0 on elsewhere" in notices[0]
+    (tmp_path / "empty").mkdir()  # an existing folder, even empty, still needs --overwrite
+    with pytest.raises(Exception, match="exists; pass --overwrite"):
+        with replace_folder(tmp_path / "empty", kind):
+            pass
 
 
 def test_without_flock_the_recorded_pid_decides(monkeypatch, tmp_path):

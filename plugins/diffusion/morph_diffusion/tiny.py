@@ -222,12 +222,12 @@ def write_tiny_models(directory: str | Path, seed: int = 0, overwrite: bool = Fa
     holding anything else is an ``OutputExistsError`` naming those files.
     """
     from morph.errors import OutputExistsError
-    from morph.owned_folder import is_occupied, replace_folder
+    from morph.owned_folder import replace_folder
 
     from .runtime import quiet_loading
 
     directory = Path(directory)
-    if is_occupied(directory) and not overwrite:
+    if directory.exists() and not overwrite:
         raise OutputExistsError(f"{directory} exists; choose a new folder or overwrite it "
                                 f"(morph dev tiny-models --overwrite)")
     with replace_folder(directory, _folder_kind(), overwrite=overwrite, command="morph dev tiny-models") as tmp, quiet_loading(), \

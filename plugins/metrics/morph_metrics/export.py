@@ -201,13 +201,13 @@ def export_clip(src: str, out: str | os.PathLike, overwrite: bool = False, toler
     ``OutputExistsError`` when ``out`` exists and ``overwrite`` is False, ``FolderInUseError``
     when another morph command writes ``out`` (claimed before the model loads).
     """
-    from morph.owned_folder import claim_folder, is_occupied
+    from morph.owned_folder import claim_folder
 
     target = Path(out).expanduser()
     if target.exists() and not target.is_dir():
         check_replaceable(target, _FOLDER)  # a file: refused before a lock is tried inside it
-    with claim_folder(target, "morph metric export-clip"):
-        if is_occupied(target) and not overwrite:  # before the model loads
+    with claim_folder(target, "morph metric export-clip") as claim:
+        if claim.existed() and not overwrite:  # before the model loads
             raise OutputExistsError(f"output folder {target} exists; pass --overwrite to replace it or choose "
                                     f"another")
         check_replaceable(target, _FOLDER)
