@@ -135,3 +135,31 @@ def test_tabs_and_newlines_are_text(monkeypatch, capsys, tmp_path, recording):
     text = "a knight\tin armour\non a horse"
     assert morph(monkeypatch, "run", *TINY, "-p", text, "-o", tmp_path / "run") == 0
     assert {prompt for prompt, _ in recording} == {text}
+
+
+#: README examples that pass a text value, as bash hands them over (shlex), and what the key must hold
+_README_EXAMPLES = [("run.prompt_template='{prompt}'", "run.prompt_template", "{prompt}"),
+                    ("'run.prompt_template={prompt}, studio lighting'", "run.prompt_template",
+                     "{prompt}, studio lighting"),
+                    ("'sds.negative_prompt=ugly: bad'", "sds.negative_prompt", "ugly: bad"),
+                    ("sds.negative_prompt=''", "sds.negative_prompt", ""),
+                    ("run.deterministic=on", "run.deterministic", "on"),
+                    ("-p '${oc.env:HOME}'", "run.prompt", "${oc.env:HOME}"),
+                    ("\"run.prompt='a b'\"", "run.prompt", "a b")]
+
+
+@pytest.mark.parametrize("typed, key, expected", _README_EXAMPLES)
+def test_readme_examples_work_as_typed_in_bash(monkeypatch, capsys, typed, key, expected):
+    import shlex
+    from pathlib import Path
+
+    from omegaconf import OmegaConf
+
+    from morph.config_text import read_yaml_literal
+
+    readme = (Path(__file__).parents[2] / "README.md").read_text(encoding="utf-8")
+    assert typed.replace("-p ", "") in readme.replace("\n  ", " ")
+    assert morph(monkeypatch, "run", "--print-config", "--geom", "tiny", "--diffusion", "fake",
+                 *shlex.split(typed)) == 0
+    printed = read_yaml_literal(capsys.readouterr().out, "--print-config")
+    assert OmegaConf.select(printed, key) == expected
