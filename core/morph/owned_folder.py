@@ -368,9 +368,10 @@ def _holder_alive(text: str) -> bool:
     return True
 
 
-def _refuse_in_use(folder: Path, text: str) -> FolderInUseError:
+def _refuse_in_use(folder: Path, text: str, by_pid: bool = False) -> FolderInUseError:
+    gone = f" (if it is no longer running, delete {folder / LOCK_NAME})" if by_pid else ""
     return FolderInUseError(f"output folder {folder} is in use: {_holder_text(text)} is writing to it; wait for "
-                            f"it to finish, or choose another output folder (-o)")
+                            f"it to finish{gone}, or choose another output folder (-o)")
 
 
 def _lock(folder: Path, path: Path) -> tuple[int, str]:
@@ -387,7 +388,7 @@ def _lock(folder: Path, path: Path) -> tuple[int, str]:
                     raise
                 before = os.pread(fd, 4096, 0).decode("utf-8", "replace")
                 if before.strip() and _holder_alive(before):
-                    raise _refuse_in_use(folder, before) from None
+                    raise _refuse_in_use(folder, before, by_pid=True) from None
                 return fd, before
             try:
                 same = os.stat(path).st_ino == os.fstat(fd).st_ino
