@@ -78,6 +78,7 @@ def test_a_text_reaches_the_encoder_as_typed_from_every_source(monkeypatch, caps
     assert set(recording) == {(text, text)}
 
 
+@pytest.mark.slow
 def test_batch_files_of_every_format_pass_prompts_and_cells_literally(monkeypatch, capsys, tmp_path, recording):
     settings = [arg for arg in TINY if "=" in arg]
     (tmp_path / "p.txt").write_text("\n".join(TEXTS) + "\n", encoding="utf-8")

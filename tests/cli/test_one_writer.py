@@ -83,6 +83,7 @@ def test_a_second_run_into_a_held_folder_is_refused_at_once(monkeypatch, capsys,
     assert folder_hash(folder) == before
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("command", [["edit", "{run}", "--set", "pc1=0.5", "-o", "{out}"],
                                      ["swap-texture", "{run}", "{run}", "-o", "{out}"],
                                      ["render", "{out}"]])
