@@ -30,7 +30,7 @@ from omegaconf.errors import ConfigKeyError, OmegaConfBaseException, ValidationE
 from .config_checks import check_values
 from .config_text import check_text, dotlist_layer, literal_layer, load_yaml_text, split_dotlist, unquote
 from .config_schema import DEFAULT_PLUGINS, OPTIONAL_SECTIONS, PLUGIN_SECTIONS, CoreConfig
-from .errors import ConfigError, PluginNotFoundError
+from .errors import ConfigError, ControlCharacterError, PluginNotFoundError
 from .registry import get_plugin_class, has_plugin, install_hint
 
 __all__ = ["resolve_config", "load_config_file", "plugin_config", "section_config", "create_plugin", "to_yaml"]
@@ -46,7 +46,9 @@ def load_config_file(path: str | Path, _depth: int = 0) -> DictConfig:
     if _depth > _MAX_EXTENDS_DEPTH:
         raise ConfigError(f"config file {path}: `extends:` chain deeper than {_MAX_EXTENDS_DEPTH} (a cycle?)")
     try:
-        data = load_yaml_text(path.read_text(encoding="utf-8"))
+        data = load_yaml_text(path.read_text(encoding="utf-8"), f"config file {path}")
+    except ControlCharacterError:
+        raise
     except Exception as exc:
         raise ConfigError(f"config file {path} is not valid YAML: {exc}") from exc
     if not isinstance(data, DictConfig):

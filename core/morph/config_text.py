@@ -113,15 +113,28 @@ _TextLoader.yaml_implicit_resolvers = {
     for first, resolvers in yaml.SafeLoader.yaml_implicit_resolvers.items()}
 
 
-def load_yaml_text(text: str) -> Any:
-    """A YAML document as a DictConfig/ListConfig (empty document: an empty DictConfig); see the module docstring."""
-    data = yaml.load(text, Loader=_TextLoader)
+def load_yaml_text(text: str, where: str = "the YAML document") -> Any:
+    """A YAML document as a DictConfig/ListConfig (empty document: an empty DictConfig); see the module docstring.
+
+    A control character (which YAML refuses anywhere) is a ``ControlCharacterError`` naming
+    ``where``, the code point and its line and column.
+    """
+    try:
+        data = yaml.load(text, Loader=_TextLoader)
+    except yaml.reader.ReaderError as exc:
+        position = int(exc.position)
+        line = text.count("\n", 0, position) + 1
+        column = position - (text.rfind("\n", 0, position) + 1) + 1
+        char = chr(exc.character) if isinstance(exc.character, int) else str(exc.character)
+        raise ControlCharacterError(
+            f"{where} holds the control character U+{ord(char):04X} ({_character_name(char)}) at line {line}, "
+            f"column {column}; remove it (text may hold tabs and newlines, no other control characters)") from None
     return OmegaConf.create({} if data is None else data)
 
 
 def read_yaml_literal(text: str, where: str) -> DictConfig:
     """A YAML document morph wrote (``config.yaml``, a checkpoint's config) read with every string literal."""
-    return literal_layer(load_yaml_text(text), where)
+    return literal_layer(load_yaml_text(text, where), where)
 
 
 def split_dotlist(items: list[str], where: str = "command-line overrides") -> list[tuple[str, str]]:

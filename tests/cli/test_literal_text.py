@@ -120,6 +120,10 @@ def test_control_characters_are_refused_naming_the_character_and_where(monkeypat
     cases.append((["run", *TINY, "-c", config, "-o", tmp_path / "a"],
                   f"error: config file {config}: run.prompt holds the control character {named} at character 2"
                   f"{_RULE}"))
+    raw = tmp_path / "raw.yaml"  # the character itself in the file, which YAML refuses
+    raw.write_text(f"run:\n  prompt: a{char}b\n", encoding="utf-8")
+    cases.append((["run", *TINY, "-c", raw, "-o", tmp_path / "a"],
+                  f"error: config file {raw} holds the control character {named} at line 2, column 12{_RULE}"))
     prompts = tmp_path / "p.txt"
     prompts.write_text(f"a fine prompt\nbad {char} one\n", encoding="utf-8")
     cases.append((["batch", prompts, "-o", tmp_path / "batch", "--geom", "tiny", "--diffusion", "recording"],
@@ -127,7 +131,7 @@ def test_control_characters_are_refused_naming_the_character_and_where(monkeypat
     for args, message in cases:
         assert morph(monkeypatch, *args) == 1
         assert one_line(capsys.readouterr().err) == message
-        config_and_prompts = {"c.yaml", "p.txt"}
+        config_and_prompts = {"c.yaml", "raw.yaml", "p.txt"}
         assert {k: v for k, v in folder_hash(tmp_path).items() if k not in config_and_prompts} == before
         assert not (tmp_path / "a").exists() and not (tmp_path / "batch").exists()  # no folder, no lone lock
 
