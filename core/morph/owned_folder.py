@@ -131,6 +131,8 @@ def _foreign_files(folder: Path, kind: FolderKind | None, listed: set[str] | Non
         base = Path(root).relative_to(folder)
         for name in sorted(files) + [d for d in dirs if os.path.islink(os.path.join(root, d))]:
             relative = (base / name).as_posix()
+            if relative == LOCK_NAME:
+                continue  # the claim's own lock, not a file anyone would lose
             if kind is None or os.path.islink(os.path.join(root, name)) or not _allowed(relative, kind, listed):
                 foreign.append(relative)
                 if len(foreign) > _SHOWN:
