@@ -99,10 +99,12 @@ def run_with_view(config: Any, resume: bool = False, overwrite: bool = False, ho
     Ctrl-C during the optimisation stops the run as without ``--view`` (checkpoint, exit 130)
     and closes the server; ``keep_serving=False`` returns as soon as the run is written.
     """
-    from ..run.engine import run
+    from ..owned_folder import check_output_path
+    from ..run.engine import output_folder, run
     from .run_view import RunView
     from .server import serve_until_interrupted, server_url, start_server
 
+    check_output_path(output_folder(config), "output folder")  # a bad -o fails before a server starts
     server = start_server(host, port, label="morph run")
     try:
         announce(f"live view: {server_url(server)}")
