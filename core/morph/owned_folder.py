@@ -324,14 +324,15 @@ def check_output_path(path: str | os.PathLike, what: str = "output folder") -> l
     return list(reversed(missing))
 
 
-def check_output_file(path: str | os.PathLike, overwrite: bool, option: str = "-o") -> Path:
+def check_output_file(path: str | os.PathLike, overwrite: bool, option: str = "-o", noun: str = "file",
+                      example: str = "turntable.png") -> Path:
     """An output file's path, checked before any work: its folder must be writable (see
     :func:`check_output_path`); an existing file is an ``OutputExistsError`` unless ``overwrite``,
     and a folder always is."""
     path = Path(path)
     if path.is_dir():
-        raise OutputExistsError(f"{option} {path} is a folder; name the file to write, e.g. "
-                                f"{option} {path / 'turntable.png'}")
+        raise OutputExistsError(f"{option} {path} is a folder; name the {noun} to write, e.g. "
+                                f"{option} {path / example}")
     if path.exists() and not overwrite:
         raise OutputExistsError(f"{path} exists; pass --overwrite to replace it, or choose another {option}")
     check_output_path(path.parent, "output file in")

@@ -83,11 +83,7 @@ def test_a_bad_output_folder_fails_before_any_model_loads(monkeypatch, capsys, t
         began = time.perf_counter()
         assert morph(monkeypatch, "run", *COUNTING, "-o", path) == 1
         err = _error(capsys)
-        if str(path) == str(tmp_path / "notes.txt"):
-            # an existing file named as the run folder: the run folder rule speaks first
-            assert err == f"error: output {path} exists and is not a folder; choose another output folder", err
-        else:
-            assert err == f"error: cannot write output folder {path}: {reason}", err
+        assert err == f"error: cannot write output folder {path}: {reason}", err
         assert CountingDiffusion.built == 0 and time.perf_counter() - began < 5
         assert folder_hash(tmp_path) == before
 

@@ -50,8 +50,10 @@ def edit_command(
     as_json: bool = typer.Option(False, "--json", help="Print the changes as JSON."),
 ) -> None:
     """New shape from a run's coefficients (clamped to the prior's box): skeleton refitted, textures kept."""
+    from morph.owned_folder import check_output_path
     from morph.run.editing import edit_run, parse_set_values
 
+    check_output_path(output)  # before the run and its prior load
     with _warnings_to_stderr():
         result = edit_run(run, parse_set_values(set_values), output, overwrite=overwrite)
     if as_json:
@@ -76,8 +78,10 @@ def swap_texture_command(
     overwrite: bool = typer.Option(False, "--overwrite", help="Replace an existing output folder."),
 ) -> None:
     """A's shape with B's textures, written as a new run folder."""
+    from morph.owned_folder import check_output_path
     from morph.run.editing import swap_texture
 
+    check_output_path(output)  # before the runs and their prior load
     with _warnings_to_stderr():
         folder = swap_texture(shape_run, texture_run, output, overwrite=overwrite)
     console.print(f"[green]wrote[/] {escape(str(folder))}", highlight=False)

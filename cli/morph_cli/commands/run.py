@@ -37,6 +37,10 @@ def run_command(
         from morph.run.engine import refuse_resume_and_overwrite
 
         refuse_resume_and_overwrite(output)
+    if not print_config:
+        from morph.owned_folder import check_output_path
+
+        check_output_path(output or "runs")  # in a second, before plugins import (the engine checks again)
     extra = {"run.prompt": quote(prompt), "diffusion.model": quote(diffusion_path),
              "run.output": quote(str(output) if output else None), "optim.iterations": iterations,
              "run.seed": seed, "run.device": device,

@@ -217,7 +217,7 @@ def render_run(run: str | Path | RunRecord, output: str | Path | None = None, re
         check_turntable_size(size)
     given = output is not None
     if given:
-        check_output_file(output, overwrite)
+        check_output_file(output, overwrite, noun="PNG")
     record = _load(run)
     prior = rebuild_prior(record)
     sheet = _turntable(record, prior, record.coefficients, record.textures, renderer, size)
@@ -225,7 +225,7 @@ def render_run(run: str | Path | RunRecord, output: str | Path | None = None, re
     inside = output.resolve().parent == record.folder.resolve()
     with claim_folder(record.folder, "morph render") if inside else contextlib.nullcontext():
         if given and not overwrite:
-            check_output_file(output, overwrite)  # again: it may have appeared while rendering
+            check_output_file(output, overwrite, noun="PNG")  # again: it may have appeared while rendering
         write_png(output, sheet)
         if inside:
             record_file(record.folder, output.name)
