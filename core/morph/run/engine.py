@@ -76,8 +76,8 @@ def output_folder(config: DictConfig) -> Path:
 
 def refuse_resume_and_overwrite(folder: Path | str | None) -> None:
     """``--resume`` with ``--overwrite``: one keeps the folder's work, the other deletes it; refuse both together."""
-    shown = f" {folder}" if folder else ""
-    raise ConfigError(f"--resume and --overwrite contradict each other: --resume continues the run in{shown or ' -o'}, "
+    shown = str(folder) if folder else "the -o folder"
+    raise ConfigError(f"--resume and --overwrite contradict each other: --resume continues the run in {shown}, "
                       f"--overwrite deletes it and starts again; pass only one of them")
 
 
