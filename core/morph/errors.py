@@ -22,6 +22,10 @@ __all__ = [
     "OutputExistsError",
     "RunError",
     "InputFileError",
+    "FolderInUseError",
+    "OutputPathError",
+    "ControlCharacterError",
+    "EvaluationError",
 ]
 
 
@@ -87,3 +91,15 @@ class InputFileError(MorphError, ValueError):
 
 class EvaluationError(MorphError):
     """An evaluation (``morph eval``) cannot be made as asked: a baseline lacks a mesh for a prompt, a run failed."""
+
+
+class FolderInUseError(OutputExistsError):
+    """Another morph process holds the output folder's lock (``morph.owned_folder.claim_folder``)."""
+
+
+class OutputPathError(MorphError, OSError):
+    """An output path cannot be written at all: a file on the way, a read-only folder, ``/proc``."""
+
+
+class ControlCharacterError(ConfigError):
+    """A text value (prompt, template, path) holds a control character (ESC, BEL, U+0001, …)."""
