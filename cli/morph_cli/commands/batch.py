@@ -35,6 +35,9 @@ def batch_command(
 ) -> None:
     """Generate one asset per prompt; re-running skips finished rows and retries the rest."""
     from morph.batch import run_batch
+    from morph.owned_folder import check_output_path
+
+    check_output_path(out_dir)  # in a second, before plugins import (the claim checks again)
 
     # batch-wide shorthands go before a row's own overrides, so that the row's win
     shorthands = [f"{key}={value}" for key, value in {"diffusion.model": quote(diffusion_path),
@@ -53,7 +56,8 @@ def batch_command(
                                workers=workers, runtime_env=_json_option(runtime_env, "--runtime-env"),
                                device=str(base.run.device))
     summary = run_batch(prompts_file, out_dir, resolve=resolve, executor=executor, retries=retries,
-                        score=score, progress=not as_json)
+                        score=score, progress=not as_json,
+                        warn=lambda text: err_console.print(f"[yellow]warning:[/] {escape(text)}", highlight=False))
     if as_json:
         typer.echo(json.dumps(summary.as_dict(), indent=2))
     else:

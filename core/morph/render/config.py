@@ -10,6 +10,10 @@ __all__ = ["CameraConfig", "ShadingConfig", "FieldConfig"]
 @dataclass
 class CameraConfig:
     num_views: int = 4  # views rendered per step (4 for MVDream; more is slower)
+    # views come in groups of this many (fewer when num_views is smaller), spaced 360 / group
+    # degrees apart; each group draws its own start azimuth, fov, elevation and distance, as
+    # MVDream-threestudio's batches do (8 views = two objects' 4 views, each 90° apart)
+    views_per_group: int = 4
     fov_deg: list[float] = field(default_factory=lambda: [15.0, 60.0])  # vertical field of view range (degrees), one draw per step for all views
     elevation_deg: list[float] = field(default_factory=lambda: [0.0, 30.0])  # camera elevation range (degrees), one draw per step
     distance_factor: list[float] = field(default_factory=lambda: [1.0, 1.2])  # camera distance range as a factor of the framing distance (see object_radius)
@@ -25,7 +29,13 @@ class ShadingConfig:
     soft_shading: bool = True
     ambient: float = 0.3  # fixed split (soft_shading=false, and turntables/previews)
     diffuse: float = 0.7  # fixed diffuse share (soft_shading=false, and turntables/previews)
-    textureless_probability: float = 0.5  # thesis §4.3: shading alone on half the steps
+    # the per-step shading mode, as threestudio's diffuse-with-point-light material (kept by
+    # MVDream-threestudio) draws it: with probability 1 − diffuse_probability "albedo" (the albedo
+    # alone, unshaded); else with probability textureless_probability "textureless" (shading
+    # alone); else "diffuse" (albedo × shading). Defaults 0.75 and 0.5: 25 % albedo, 37.5 %
+    # textureless, 37.5 % shaded. diffuse_probability=1.0 is the thesis' reading (§4.3): 50 % / 50 %.
+    diffuse_probability: float = 0.75
+    textureless_probability: float = 0.5  # of the steps that are not albedo-only (see diffuse_probability)
     random_background_probability: float = 0.5  # probability of a random solid background instead of the learnt one
     # light direction = normalise(camera position / object_radius + N(0, perturb²)), light
     # distance = object_radius · U(light_distance_range): threestudio's light_position_perturb
@@ -43,6 +53,10 @@ class FieldConfig:
     per_level_scale: float = 1.447  # resolution factor between consecutive levels
     log2_table_size: int = 19  # log2 of the hash-table size per level (memory ~ levels * 2^this)
     hidden: int = 64  # hidden width of the fields' MLPs
+    # side of the cube the albedo's hash grid spans, in normalised object units (the object's
+    # longest side is 1): 1 = the object spans the whole grid; 2 = threestudio's radius-1 box
+    # [−1, 1]³ around an object of about unit size (half the texel density)
+    grid_extent: float = 1.0
     # bands of the background's spherical-harmonics direction encoding (3 = 9 coefficients, as
     # MVDream-threestudio's neural environment map: dir_encoding_config degree 3)
     background_sh_degree: int = 3

@@ -230,7 +230,7 @@ def write_tiny_models(directory: str | Path, seed: int = 0, overwrite: bool = Fa
     if directory.exists() and not overwrite:
         raise OutputExistsError(f"{directory} exists; choose a new folder or overwrite it "
                                 f"(morph dev tiny-models --overwrite)")
-    with replace_folder(directory, _folder_kind(), overwrite=overwrite) as tmp, quiet_loading(), \
+    with replace_folder(directory, _folder_kind(), overwrite=overwrite, command="morph dev tiny-models") as tmp, quiet_loading(), \
             torch.random.fork_rng(devices=[]):
         torch.manual_seed(seed)
         pipeline = _sd15_pipeline()
