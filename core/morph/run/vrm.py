@@ -63,6 +63,7 @@ def export_run_vrm(run: str | Path, output: str | Path, overwrite: bool = False,
     from ..export import encode_png
     from ..export.shape_keys import component_shape_keys
     from ..export.vrm import vrm_meta, write_vrm
+    from ..owned_folder import check_output_path
     from .outputs import _shape_key_count, load_run, rebuild_prior
 
     output = Path(output)
@@ -70,6 +71,7 @@ def export_run_vrm(run: str | Path, output: str | Path, overwrite: bool = False,
         raise MorphError(f"{output}: a VRM file ends in .vrm; give e.g. -o {output.with_suffix('.vrm')}")
     if output.exists() and not overwrite:
         raise OutputExistsError(f"{output} exists; pass --overwrite to replace it")
+    check_output_path(output.parent, "folder of the VRM file")  # before the run and its prior load
     record = load_run(run)
     prior = rebuild_prior(record)
     humanoid = dict(getattr(prior, "humanoid_bones", None) or {})
