@@ -20,6 +20,9 @@ What a game engine or Blender gets:
 * **Morph targets.** Expression shapes become POSITION-delta targets on every primitive, with
   names in ``mesh.extras.targetNames`` (the convention Blender and three.js read) and default
   weights 0; optional shape keys (``pc1``…, :mod:`.shape_keys`) follow them as more targets.
+* **Animation.** ``animation=`` a :class:`~morph.animation.clip.Clip` adds one glTF animation
+  (rotation channels on the joints, translation on the roots, ``weights`` on the mesh node;
+  :mod:`.glb_animation`); without it the file holds the rest pose only, as before.
 
 Built with pygltflib; the binary buffer is assembled here (pygltflib has no array helpers).
 """
@@ -35,6 +38,7 @@ import pygltflib as gl
 from ..atomic import atomic_path
 from ..errors import InvalidMeshError, MorphError, TopologyMismatchError
 from ..types import MeshTopology
+from .glb_animation import add_animation
 from .images import encode_png
 from .skin import skin_influence_sets
 from .udim import as_numpy, morph_to_gltf, polygon_tiles, tile_origin
@@ -203,7 +207,7 @@ def _tile_primitive(buffer: _Buffer, tile: int, triangles: np.ndarray, triangle_
 def write_glb(path: str | Path, verts_world: Any, topology: MeshTopology,
               textures: Mapping[int, Any] | None = None, joints_world: Any | None = None,
               expression_deltas: Any | None = None, name: str = "morph",
-              shape_keys: Mapping[str, Any] | None = None) -> Path:
+              shape_keys: Mapping[str, Any] | None = None, animation: Any | None = None) -> Path:
     """Write one shape of a prior as a GLB file, atomically. See the module docstring.
 
     Args:
@@ -218,6 +222,8 @@ def write_glb(path: str | Path, verts_world: Any, topology: MeshTopology,
         name: mesh and node name.
         shape_keys: name -> [N, 3] world-frame offsets written as extra morph targets after the
             expressions (e.g. ``pc1``… from :func:`~morph.export.shape_keys.component_shape_keys`).
+        animation: a :class:`~morph.animation.clip.Clip` on this asset's joints and expression
+            targets (:mod:`.glb_animation`); None writes no animation.
     """
     verts = as_numpy(verts_world, np.float64)
     joints = None if joints_world is None or not topology.is_rigged else as_numpy(joints_world, np.float64)
@@ -270,6 +276,16 @@ def write_glb(path: str | Path, verts_world: Any, topology: MeshTopology,
     if skin is not None:
         gltf.nodes[0].skin, skeleton_roots = _add_skeleton(gltf, buffer, topology, morph_to_gltf(joints))
         roots += skeleton_roots
+    if animation is not None:
+        if len(animation.joint_names) and skin is None:
+            raise TopologyMismatchError("the clip moves joints but this mesh has no skeleton (an unrigged prior, "
+                                        "or no joints_world); a skeletal clip needs a rigged asset")
+        if len(animation.joint_names) and tuple(animation.joint_names) != tuple(topology.joint_names):
+            raise TopologyMismatchError("the clip's joints are not this asset's joints (names and order of "
+                                        "topology.joint_names); retarget the clip onto this asset first")
+        joint_nodes = gltf.skins[0].joints if skin is not None else []
+        add_animation(gltf, buffer, animation, joint_nodes, [int(p) for p in topology.joint_parents] if skin else [],
+                      0, target_names, name=f"{name} animation")
     gltf.scenes.append(gl.Scene(name=name, nodes=roots))
     gltf.scene = 0
     buffer.finish()

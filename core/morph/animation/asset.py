@@ -1,0 +1,89 @@
+"""One finished asset as an animation target, and its posed vertices under a clip.
+
+:func:`asset_target` describes a prior's rig at one shape (:class:`~.clip.AnimationTarget`);
+:func:`posed_vertices` is what every animated output must show at a frame: expression offsets
+added to the rest shape first, then linear blend skinning (:mod:`.skinning`) — the order glTF
+(morph targets, then skin) and UsdSkel (blend shapes, then skinning) both use.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Sequence
+
+import numpy as np
+import torch
+
+from ..export.udim import as_numpy
+from ..protocols import is_rigged
+from .clip import AnimationTarget, Clip
+from .skinning import joint_world_transforms, skin_vertices
+
+__all__ = ["asset_target", "posed_vertices", "rest_vertices"]
+
+
+def rest_vertices(prior: Any, coefficients: torch.Tensor) -> np.ndarray:
+    """[N, 3] float64 world vertices of ``prior`` at coefficients [K] (the bind pose)."""
+    device = prior.bounds[0].device
+    with torch.no_grad():
+        return as_numpy(prior.vertices(torch.as_tensor(coefficients, dtype=torch.float32)[None].to(device))[0],
+                        np.float64)
+
+
+def _builtin_target(prior: Any, coefficients: torch.Tensor) -> AnimationTarget:
+    """The target from the GeometricPrior protocol alone: joints, parents, rest heads, expressions."""
+    topology = prior.topology
+    names = tuple(topology.expression_names)
+    if not is_rigged(prior) or not topology.is_rigged:
+        return AnimationTarget(joint_names=(), joint_parents=(), rest_heads=np.zeros((0, 3)), expression_names=names)
+    device = prior.bounds[0].device
+    with torch.no_grad():
+        heads = as_numpy(prior.joints(torch.as_tensor(coefficients, dtype=torch.float32)[None].to(device))[0],
+                         np.float64)
+    parents = tuple(int(p) for p in topology.joint_parents)
+    roots = [j for j, p in enumerate(parents) if p == -1]
+    ground = float(rest_vertices(prior, coefficients)[:, 2].min())
+    return AnimationTarget(joint_names=tuple(topology.joint_names), joint_parents=parents, rest_heads=heads,
+                           rig=str(getattr(getattr(prior, "config", None), "rig", "") or ""),
+                           expression_names=names, leg_length=float(heads[roots, 2].max() - ground))
+
+
+def asset_target(prior: Any, coefficients: torch.Tensor) -> AnimationTarget:
+    """The :class:`~.clip.AnimationTarget` of ``prior`` at coefficients [K].
+
+    The rig module's ``animation_target`` (rig name, rest pose, humanoid map) when it is
+    installed, else the protocol's facts alone (joint names, parents, rest heads, expression
+    names, leg length).
+    """
+    try:
+        from .target import animation_target
+    except ImportError:
+        return _builtin_target(prior, coefficients)
+    return animation_target(prior, coefficients)
+
+
+def posed_vertices(rest: np.ndarray, topology: Any, clip: Clip, target: AnimationTarget,
+                   frames: Sequence[int] | None = None) -> np.ndarray:
+    """[F, N, 3] world vertices of ``frames`` (default all) of ``clip`` on the rest shape [N, 3].
+
+    Expression weights add ``topology.expression_deltas`` first; then the skin moves the result
+    (an unrigged asset, or a clip without joints, only gets the expressions).
+    """
+    rest = np.asarray(rest, dtype=np.float64)
+    frames = list(range(clip.num_frames)) if frames is None else [int(f) for f in frames]
+    shapes = np.repeat(rest[None], len(frames), axis=0)
+    if len(clip.expression_names):
+        index = {name: e for e, name in enumerate(topology.expression_names)}
+        deltas = as_numpy(topology.expression_deltas, np.float64)[[index[n] for n in clip.expression_names]]
+        weights = np.asarray(clip.expression_weights, dtype=np.float64)[frames]
+        shapes += np.einsum("fe,enc->fnc", weights, deltas)
+    if not len(clip.joint_names):
+        return shapes
+    sub = Clip(fps=clip.fps, joint_names=clip.joint_names, rotations=np.asarray(clip.rotations)[frames],
+               root_translation=np.asarray(clip.root_translation)[frames])
+    world = joint_world_transforms(sub, target)
+    joints, weights = as_numpy(topology.skin_joints, np.int64), as_numpy(topology.skin_weights, np.float64)
+    weights = weights / weights.sum(axis=1, keepdims=True)
+    if not len(clip.expression_names):
+        return skin_vertices(rest, joints, weights, world, target.rest_heads)
+    return np.concatenate([skin_vertices(shapes[f], joints, weights, world[f:f + 1], target.rest_heads)
+                           for f in range(len(frames))])
