@@ -25,6 +25,14 @@ What a film/VFX pipeline (Solaris, Maya, Omniverse, Unreal's USD stage) gets fro
   :mod:`.shape_keys`) as ``UsdSkelBlendShape`` children of the mesh (offsets in metres; sparse
   ``pointIndices`` where fewer than ¾ of the vertices move). An unrigged prior with blend shapes
   gets a joint-less ``Skeleton``, which UsdSkel needs to apply them.
+* **Animation.** ``animation=`` a :class:`~morph.animation.clip.Clip` adds a ``UsdSkelAnimation``
+  (``<root>/Animation``) bound to the skeleton through ``skel:animationSource``: ``joints`` as
+  the skeleton's, time-sampled ``translations`` (each joint's rest offset; the roots' plus the
+  clip's root translation), ``rotations`` (quatf, the clip's local rotations — USD keeps morph's
+  axes, so no conversion) and ``scales`` (1), and for expressions ``blendShapes`` (every blend
+  shape of the mesh) with time-sampled ``blendShapeWeights`` (0 for shapes the clip does not
+  drive). Time code k is frame k; ``timeCodesPerSecond`` = ``framesPerSecond`` = the clip's
+  fps, start 0, end T − 1.
 
 Why ``.usdc`` (binary crate) and not ``.usda``: measured on the ICT face (23,823 vertices, 53
 blend shapes) the crate file is 3× smaller (7.2 vs 21.3 MB), written 2.5× and read 8× faster;
@@ -218,10 +226,75 @@ def _blend_shapes(topology: MeshTopology, expression_deltas, shape_keys) -> dict
     return shapes
 
 
+def _check_animation(clip, topology: MeshTopology, joints, shapes: Mapping[str, np.ndarray]) -> None:
+    from ..errors import InputFileError
+
+    if clip is None:
+        return
+    if len(clip.joint_names):
+        if joints is None:
+            raise TopologyMismatchError("the clip moves joints but this mesh has no skeleton (an unrigged prior, "
+                                        "or no joints_world); a skeletal clip needs a rigged asset")
+        if tuple(clip.joint_names) != tuple(topology.joint_names):
+            raise TopologyMismatchError("the clip's joints are not this asset's joints (names and order of "
+                                        "topology.joint_names); retarget the clip onto this asset first")
+    unknown = [n for n in clip.expression_names if n not in shapes]
+    if unknown:
+        raise InputFileError(f"the clip drives expression targets {unknown[:5]} that the asset does not have; "
+                             f"its blend shapes are {list(shapes)[:8]}{'…' if len(shapes) > 8 else ''}")
+    if clip.num_frames < 1 or not (len(clip.joint_names) or len(clip.expression_names)):
+        raise InputFileError("the clip moves no joint and drives no expression of this asset; nothing to animate")
+
+
+def _add_animation(stage, path: str, skeleton, remap, topology: MeshTopology, joints_world, shape_names: list[str],
+                   clip) -> None:
+    """The UsdSkelAnimation of ``clip`` at ``path``, bound to ``skeleton`` (module docstring)."""
+    from pxr import Gf, UsdSkel, Vt
+
+    animation = UsdSkel.Animation.Define(stage, path)
+    count = clip.num_frames
+    stage.SetStartTimeCode(0)
+    stage.SetEndTimeCode(max(count - 1, 0))
+    stage.SetTimeCodesPerSecond(float(clip.fps))
+    stage.SetFramesPerSecond(float(clip.fps))
+    if remap is not None:
+        animation.CreateJointsAttr(skeleton.GetJointsAttr().Get())
+        order = np.argsort(remap)  # new (USD) index -> prior's joint index
+        parents = np.asarray(topology.joint_parents, dtype=np.int64)[order]
+        heads = joints_world[order]
+        rest = heads - np.where((parents >= 0)[:, None], joints_world[np.maximum(parents, 0)], 0.0)
+        roots = parents < 0
+        translations, rotations = animation.CreateTranslationsAttr(), animation.CreateRotationsAttr()
+        animation.CreateScalesAttr(Vt.Vec3hArray([Gf.Vec3h(1, 1, 1)] * len(order)))
+        if len(clip.joint_names):
+            quaternions = np.asarray(clip.rotations, dtype=np.float64)[:, order]
+            quaternions = quaternions / np.linalg.norm(quaternions, axis=-1, keepdims=True)
+            travel = np.asarray(clip.root_translation, dtype=np.float64)
+        else:  # expressions only, on a rigged asset: the skeleton stays at rest
+            quaternions = np.tile([0.0, 0.0, 0.0, 1.0], (count, len(order), 1))
+            travel = np.zeros((count, 3))
+        for t in range(count):
+            offsets = rest + np.where(roots[:, None], travel[t], 0.0)
+            translations.Set(Vt.Vec3fArray.FromNumpy(offsets.astype(np.float32)), t)
+            rotations.Set(Vt.QuatfArray([Gf.Quatf(float(q[3]), float(q[0]), float(q[1]), float(q[2]))
+                                         for q in quaternions[t]]), t)
+    else:
+        animation.CreateJointsAttr(Vt.TokenArray([]))
+    if len(clip.expression_names):
+        index = {name: b for b, name in enumerate(shape_names)}
+        table = np.zeros((count, len(shape_names)), dtype=np.float32)
+        table[:, [index[n] for n in clip.expression_names]] = np.asarray(clip.expression_weights, dtype=np.float32)
+        animation.CreateBlendShapesAttr(Vt.TokenArray(shape_names))
+        weights = animation.CreateBlendShapeWeightsAttr()
+        for t in range(count):
+            weights.Set(Vt.FloatArray.FromNumpy(table[t]), t)
+    UsdSkel.BindingAPI.Apply(skeleton.GetPrim()).CreateAnimationSourceRel().SetTargets([animation.GetPath()])
+
+
 def write_usd(path: str | Path, verts_world: Any, topology: MeshTopology,
               texture_for_tile: Mapping[int, str] | None = None, joints_world: Any | None = None,
               expression_deltas: Any | None = None, shape_keys: Mapping[str, Any] | None = None,
-              name: str = "morph") -> Path:
+              name: str = "morph", animation: Any | None = None) -> Path:
     """Write one shape of a prior as a USD layer (``.usdc``, ``.usda`` or ``.usd``), atomically.
 
     Args:
@@ -236,6 +309,8 @@ def write_usd(path: str | Path, verts_world: Any, topology: MeshTopology,
         shape_keys: name -> [N, 3] extra blend shapes (e.g. ``pc1``… from
             :func:`~morph.export.shape_keys.component_shape_keys`), after the expressions.
         name: root prim name (made path-safe).
+        animation: a :class:`~morph.animation.clip.Clip` on this asset's joints and blend shapes;
+            None writes no animation.
     """
     import_pxr()
     from pxr import Kind, Sdf, Usd, UsdGeom, UsdShade, UsdSkel, Vt
@@ -257,6 +332,7 @@ def write_usd(path: str | Path, verts_world: Any, topology: MeshTopology,
     stage = Usd.Stage.CreateInMemory()
     UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.z)
     UsdGeom.SetStageMetersPerUnit(stage, 1.0)
+    _check_animation(animation, topology, joints, shapes)
     skinned = joints is not None or bool(shapes)
     root_path = "/" + _identifier(name, set())
     root = (UsdSkel.Root if skinned else UsdGeom.Xform).Define(stage, root_path)
@@ -301,6 +377,8 @@ def write_usd(path: str | Path, verts_world: Any, topology: MeshTopology,
             binding.CreateGeomBindTransformAttr(_translation((0.0, 0.0, 0.0)))
         if shapes:
             _add_blend_shapes(stage, mesh_path, binding, shapes, mesh_children)
+        if animation is not None:
+            _add_animation(stage, f"{root_path}/Animation", skeleton, remap, topology, joints, list(shapes), animation)
 
     layer = stage.GetRootLayer()
     layer.documentation = (f"morph: one shape of prior {name!r}; z-up metres; source polygons; "

@@ -5,7 +5,8 @@ of them — UsdSkel binding, geometry subsets, material bindings, shader/Sdr com
 metadata, composition, …) through one ``ValidationContext``. ``read_usd`` returns the arrays of
 the first mesh as numpy, with the points UsdSkel itself computes at the skeleton's rest pose
 (``UsdSkel.SkinningQuery.ComputeSkinnedPoints``), so tests and tools can check the skin without
-a 3D package.
+a 3D package. ``usd_posed_points`` evaluates an animated file at a time code the same way
+(blend shapes through ``UsdSkel.BlendShapeQuery``, then ``SkinningQuery``).
 """
 
 from __future__ import annotations
@@ -18,7 +19,7 @@ import numpy as np
 from ..errors import MorphError
 from .usd import import_pxr
 
-__all__ = ["validate_usd", "read_usd", "UsdContents"]
+__all__ = ["validate_usd", "read_usd", "UsdContents", "usd_posed_points"]
 
 
 def _open(path: str | Path):
@@ -164,3 +165,40 @@ def read_usd(path: str | Path) -> UsdContents:
         contents.subset_textures[name] = _texture_of(material)
     _skin(contents, stage, mesh)
     return contents
+
+
+def usd_posed_points(path: str | Path, time_code: float) -> np.ndarray:
+    """[N, 3] points of the first mesh as UsdSkel poses them at ``time_code`` (its bound animation).
+
+    Blend-shape weights of that time are applied first (``BlendShapeQuery``), then the skin
+    (``SkinningQuery.ComputeSkinnedPoints`` with the skeleton's skinning transforms).
+    """
+    from pxr import Usd, UsdGeom, UsdSkel, Vt
+
+    stage = _open(path)
+    mesh = next((p for p in stage.Traverse() if p.IsA(UsdGeom.Mesh)), None)
+    if mesh is None:
+        raise MorphError(f"{path} holds no Mesh prim")
+    time = Usd.TimeCode(float(time_code))
+    cache = UsdSkel.Cache()
+    cache.Populate(UsdSkel.Root.Find(mesh), Usd.PrimDefaultPredicate)
+    query = cache.GetSkinningQuery(mesh)
+    skeleton = cache.GetSkelQuery(UsdSkel.BindingAPI(mesh).GetInheritedSkeleton())
+    points = Vt.Vec3fArray(UsdGeom.Mesh(mesh).GetPointsAttr().Get())
+    shapes = UsdSkel.BlendShapeQuery(UsdSkel.BindingAPI(mesh))
+    animation = skeleton.GetAnimQuery()
+    if shapes.GetNumBlendShapes() and animation:
+        weights = animation.ComputeBlendShapeWeights(time)
+        mapper = query.GetBlendShapeMapper()
+        if mapper is not None and not mapper.IsIdentity():
+            weights = mapper.Remap(weights)
+        if len(weights):
+            sub_weights, blend_indices, sub_indices = shapes.ComputeSubShapeWeights(weights)
+            shapes.ComputeDeformedPoints(sub_weights, blend_indices, sub_indices,
+                                         shapes.ComputeBlendShapePointIndices(), shapes.ComputeSubShapePointOffsets(),
+                                         points)
+    if len(skeleton.GetJointOrder()):
+        transforms = skeleton.ComputeSkinningTransforms(time)
+        if not query.ComputeSkinnedPoints(transforms, points, time):
+            raise MorphError(f"UsdSkel could not skin the mesh of {path} at time code {time_code}")
+    return np.array(points, dtype=np.float64)
