@@ -29,7 +29,7 @@ app = typer.Typer(
 
 #: modules of this package that each define ``register(app)``; commands that need one plugin
 #: (``morph dev``, ``morph metric``) come from that plugin through ``morph_register_commands``
-COMMAND_MODULES = ("run", "plugins", "prior", "outputs", "score", "bench", "batch", "doctor", "view")
+COMMAND_MODULES = ("run", "plugins", "prior", "outputs", "animate", "score", "bench", "batch", "doctor", "view")
 
 
 @app.callback()
