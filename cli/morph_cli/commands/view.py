@@ -13,12 +13,12 @@ PORT = typer.Option(8080, "--port", help="Port to listen on (an error if it is t
 
 
 def view_command(
-    path: Path = typer.Argument(..., help="Run folder, or batch folder (with index.jsonl) for a gallery."),
+    path: Path = typer.Argument(..., help="Run folder; animation folder (morph animate) to play it; batch folder (with index.jsonl) for a gallery."),
     host: str = HOST,
     port: int = PORT,
     components: int = typer.Option(10, "--components", help="Shape sliders for the first N coefficients."),
 ) -> None:
-    """Look at a run in the browser: turn it, re-shape it, swap textures, save as a new run."""
+    """Look at a run in the browser: turn it, re-shape it, swap textures, save as a new run; play an animation."""
     from morph.view.launch import view
 
     view(path, host=host, port=port, components=components, announce=console.print)

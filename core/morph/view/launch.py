@@ -1,4 +1,5 @@
-"""What ``morph view PATH`` shows: a batch folder's gallery, a run folder's viewer, or a notice."""
+"""What ``morph view PATH`` shows: a batch folder's gallery, a run folder's viewer, an animation
+folder's player, or a notice."""
 
 from __future__ import annotations
 
@@ -6,6 +7,7 @@ from pathlib import Path
 from typing import Any, Callable
 
 from ..errors import MorphError
+from ..animation.animate import ANIMATION_MARKER
 from ..run.outputs import RUN_MARKER
 from .gallery import Gallery, is_batch_folder
 from .run_view import RunView
@@ -15,17 +17,22 @@ __all__ = ["open_path", "view"]
 
 
 def open_path(server: Any, path: str | Path, components: int = 10) -> Any:
-    """Show ``path`` on ``server``: ``Gallery`` for a batch folder, ``RunView`` for a run folder.
+    """Show ``path`` on ``server``: ``Gallery`` for a batch folder, ``AnimationView`` for an animation
+    folder (``morph animate``), ``RunView`` for a run folder.
 
     A run folder that holds no shape yet (no ``coefficients.json``: the run is still optimising)
     gets a read-only notice in the panel rather than an error, so a viewer can be left open on it.
     """
     path = Path(path)
     if not path.is_dir():
-        raise MorphError(f"{path} is not a folder; `morph view` takes a run folder or a batch folder (with "
-                         f"index.jsonl)")
+        raise MorphError(f"{path} is not a folder; `morph view` takes a run folder, an animation folder or a "
+                         f"batch folder (with index.jsonl)")
     if is_batch_folder(path):
         return Gallery(server, path, components)
+    if (path / ANIMATION_MARKER).is_file():
+        from .animation_view import AnimationView
+
+        return AnimationView(server, path)
     if not (path / RUN_MARKER).is_file() and not (path / "coefficients.json").is_file():
         if not (path / "config.yaml").is_file():
             raise MorphError(f"{path} is neither a morph run folder nor a batch folder (no config.yaml, "
