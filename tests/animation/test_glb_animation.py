@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pygltflib
 import pytest
@@ -148,3 +150,16 @@ def test_clips_that_do_not_fit_the_asset_are_refused(tmp_path, prior):
     with pytest.raises(InputFileError, match="eyeBlinkLeft"):
         _write(tmp_path / "b.glb", prior, expression_clip(["eyeBlinkLeft"]))
     assert not list(tmp_path.iterdir())
+
+
+def test_quaternion_keys_stay_in_one_hemisphere_so_clients_take_the_short_arc(tmp_path, prior):
+    target = asset_target(prior, COEFFS)
+    clip = swing_clip(target, frames=6)
+    flipped = clip.rotations.copy()
+    flipped[1::2] *= -1  # the same rotations, every other key on the far side of the sphere
+    clip = dataclasses.replace(clip, rotations=flipped)
+    gltf = pygltflib.GLTF2.load_binary(str(_write(tmp_path / "mesh.glb", prior, clip)))
+    for channel in gltf.animations[0].channels:
+        if channel.target.path == "rotation":
+            keys = accessor_array(gltf, gltf.animations[0].samplers[channel.sampler].output).astype(float)
+            assert (np.sum(keys[1:] * keys[:-1], axis=1) > 0).all()

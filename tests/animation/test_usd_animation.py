@@ -8,11 +8,13 @@ import torch
 
 from morph.animation.asset import asset_target, posed_vertices, rest_vertices
 from morph.errors import TopologyMismatchError
-from morph.export import validate_usd, write_usd
+from morph.export import (error_messages, validate_gltf, validate_usd, validator_unavailable_reason, write_glb,
+                          write_usd)
 from morph.export.usd_check import usd_posed_points
 from morph.testing.tiny_prior import TinyPrior
 
 from .clips import expression_clip, swing_clip
+from .conftest import RIGS
 
 COEFFS = torch.tensor([0.5, -0.3, 0.2, 0.1])
 
@@ -81,8 +83,9 @@ def test_expression_only_clip_on_an_unrigged_mesh(tmp_path, prior):
 
 
 @pytest.mark.slow
-def test_usdskel_matches_morph_on_the_body_within_0_1_mm(tmp_path, body_priors):
-    prior, _ = body_priors("anny")
+@pytest.mark.parametrize("rig", RIGS)
+def test_body_outputs_are_valid_and_usdskel_matches_morph_within_0_1_mm(rig, tmp_path, body_priors):
+    prior, _ = body_priors(rig)
     coefficients = 0.5 * prior.bounds[1].detach().float()
     target = asset_target(prior, coefficients)
     clip = swing_clip(target, frames=5, expressions={"jawOpen": (0.0, 1.0), "eyeBlinkLeft": (1.0, 0.0)})
@@ -91,5 +94,13 @@ def test_usdskel_matches_morph_on_the_body_within_0_1_mm(tmp_path, body_priors):
     assert validate_usd(path) == []
     expected = posed_vertices(rest, prior.topology, clip, target)
     error = max(np.abs(usd_posed_points(path, frame) - expected[frame]).max() for frame in (0, 2, 4))
-    print(f"UsdSkel vs morph skinning, body (anny rig), max vertex error {error * 1000:.4f} mm")
+    print(f"UsdSkel vs morph skinning, body ({rig} rig), max vertex error {error * 1000:.4f} mm")
     assert error < 1e-4
+    assert np.abs(expected[2] - rest).max() > 0.05
+    glb = write_glb(tmp_path / "mesh.glb", rest, prior.topology, None, target.rest_heads, animation=clip)
+    reason = validator_unavailable_reason()
+    if reason:
+        pytest.skip(reason)
+    report = validate_gltf(glb)
+    assert report["issues"]["numErrors"] == 0, error_messages(report)
+    assert report["info"]["animationCount"] == 1

@@ -73,6 +73,11 @@ def check_clip(clip: Clip, target: AnimationTarget, motion: Path) -> None:
     if clip.num_frames < 1 or not (len(clip.joint_names) or len(clip.expression_names)):
         raise InputFileError(f"{motion} holds nothing this asset has (no joint it moves, no expression it drives); "
                              f"give a clip for this rig or its expressions")
+    if len(clip.joint_names) and len(clip.expression_names) and \
+            np.asarray(clip.expression_weights).shape[0] != clip.num_frames:
+        raise InputFileError(f"{motion}: the reader gave {clip.num_frames} skeletal frames but "
+                             f"{np.asarray(clip.expression_weights).shape[0]} frames of expression weights; "
+                             f"this is a reader bug, please report it with the file")
     if not np.isfinite(np.asarray(clip.rotations, dtype=np.float64)).all() or \
             not np.isfinite(np.asarray(clip.expression_weights, dtype=np.float64)).all() or \
             not np.isfinite(np.asarray(clip.root_translation, dtype=np.float64)).all():

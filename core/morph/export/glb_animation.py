@@ -30,7 +30,7 @@ import pygltflib as gl
 from ..errors import InputFileError
 from .udim import morph_to_gltf
 
-__all__ = ["add_animation", "driven_joints", "gltf_quaternions"]
+__all__ = ["add_animation", "driven_joints", "gltf_quaternions", "hemisphere_continuous"]
 
 _FLOAT = 5126
 
@@ -41,12 +41,17 @@ def gltf_quaternions(quaternions: np.ndarray) -> np.ndarray:
     return np.concatenate([morph_to_gltf(q[..., :3]), q[..., 3:]], axis=-1)
 
 
-def _continuous(quaternions: np.ndarray) -> np.ndarray:
-    """[T, 4] unit quaternions, each flipped into the hemisphere of the previous one."""
-    q = quaternions / np.linalg.norm(quaternions, axis=-1, keepdims=True)
+def hemisphere_continuous(quaternions: np.ndarray) -> np.ndarray:
+    """[T, ..., 4] unit quaternions, each frame's flipped into the hemisphere of the previous frame's.
+
+    q and −q are one rotation, but a client interpolating between keys takes the short arc only
+    when neighbouring keys lie in one hemisphere.
+    """
+    q = np.array(quaternions, dtype=np.float64)
+    q /= np.linalg.norm(q, axis=-1, keepdims=True)
     for t in range(1, len(q)):
-        if np.dot(q[t], q[t - 1]) < 0:
-            q[t] = -q[t]
+        flip = np.sum(q[t] * q[t - 1], axis=-1) < 0
+        q[t][flip] = -q[t][flip]
     return q
 
 
@@ -104,7 +109,7 @@ def add_animation(gltf: gl.GLTF2, buffer: Any, clip: Any, joint_nodes: Sequence[
                                  f"{len(joint_nodes)}; a clip must be retargeted onto this asset")
         rotations = gltf_quaternions(np.asarray(clip.rotations, dtype=np.float64))
         for j in np.nonzero(driven_joints(clip.rotations))[0]:
-            channel(joint_nodes[j], "rotation", _continuous(rotations[:, j]), "VEC4")
+            channel(joint_nodes[j], "rotation", hemisphere_continuous(rotations[:, j]), "VEC4")
         offsets = morph_to_gltf(np.asarray(clip.root_translation, dtype=np.float64))
         for j, parent in enumerate(joint_parents):
             if parent == -1:

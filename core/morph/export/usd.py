@@ -50,6 +50,7 @@ import numpy as np
 from ..atomic import atomic_path
 from ..errors import InvalidMeshError, MorphError, TopologyMismatchError
 from ..types import MeshTopology
+from .glb_animation import hemisphere_continuous
 from .skin import skin_influence_sets
 from .udim import as_numpy, polygon_tiles, tile_origin
 
@@ -267,8 +268,7 @@ def _add_animation(stage, path: str, skeleton, remap, topology: MeshTopology, jo
         translations, rotations = animation.CreateTranslationsAttr(), animation.CreateRotationsAttr()
         animation.CreateScalesAttr(Vt.Vec3hArray([Gf.Vec3h(1, 1, 1)] * len(order)))
         if len(clip.joint_names):
-            quaternions = np.asarray(clip.rotations, dtype=np.float64)[:, order]
-            quaternions = quaternions / np.linalg.norm(quaternions, axis=-1, keepdims=True)
+            quaternions = hemisphere_continuous(np.asarray(clip.rotations, dtype=np.float64)[:, order])
             travel = np.asarray(clip.root_translation, dtype=np.float64)
         else:  # expressions only, on a rigged asset: the skeleton stays at rest
             quaternions = np.tile([0.0, 0.0, 0.0, 1.0], (count, len(order), 1))
