@@ -50,10 +50,13 @@ def _builtin_target(prior: Any, coefficients: torch.Tensor) -> AnimationTarget:
 def asset_target(prior: Any, coefficients: torch.Tensor) -> AnimationTarget:
     """The :class:`~.clip.AnimationTarget` of ``prior`` at coefficients [K].
 
-    The rig module's ``animation_target`` (rig name, rest pose, humanoid map) when it is
-    installed, else the protocol's facts alone (joint names, parents, rest heads, expression
-    names, leg length).
+    A rigged prior's comes from the rig module's ``animation_target`` (rig name, rest pose,
+    humanoid map) when it is installed, else from the protocol's facts alone (joint names,
+    parents, rest heads, expression names, leg length). An unrigged prior's has no joints, only
+    its expression names (a face capture can still drive it).
     """
+    if not is_rigged(prior):
+        return _builtin_target(prior, coefficients)
     try:
         from .target import animation_target
     except ImportError:
