@@ -21,7 +21,9 @@ from morph.testing.tiny_prior import TinyPrior, make_tiny_linear_model, write_ti
 from tests.cli.helpers import folder_hash, morph, one_line
 
 from .clips import swing_clip
+from .conftest import RIGS
 from .motion_files import use_readers, write_livelink_csv
+from .runs import write_body_run
 
 
 class UnriggedTiny(LinearPrior):
@@ -188,3 +190,32 @@ def test_face_capture_animates_an_unrigged_expressive_prior_and_a_skeletal_clip_
     only_other = write_livelink_csv(tmp_path / "other.csv", {"eyeBlinkLeft": ramp})
     assert morph(monkeypatch, "animate", run, only_other, "-o", tmp_path / "never") == 1
     assert one_line(capsys.readouterr().err).startswith(f"error: {only_other} holds nothing this asset has")
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("rig", RIGS)
+def test_animate_a_body_run_from_the_command_line(rig, body_priors, tmp_path, monkeypatch, capsys):
+    use_readers(monkeypatch)
+    prior, settings = body_priors(rig)
+    coefficients = 0.4 * prior.bounds[1].detach().float()
+    run = write_body_run(tmp_path / "run", prior, settings, coefficients)
+    target = asset_target(prior, coefficients)
+    clip = swing_clip(target, frames=10, fps=30.0, travel=0.5, expressions={"jawOpen": (0.0, 1.0)})
+    rest = rest_vertices(prior, coefficients)
+    write_glb(tmp_path / "motion.glb", rest, prior.topology, None, target.rest_heads, animation=clip)
+    out = tmp_path / "anim"
+    assert morph(monkeypatch, "animate", run, tmp_path / "motion.glb", "-o", out, "--size", "48") == 0
+    assert f"wrote {out}" in one_line(capsys.readouterr().out)
+    document = json.loads((out / ANIMATION_MARKER).read_text())
+    assert document["frames"] == 10 and document["expressions"]["driven"] == ["jawOpen"]
+    assert len(document["joints"]["driven"]) == len(target.joint_names)
+    reason = validator_unavailable_reason()
+    if not reason:
+        report = validate_gltf(out / "mesh.glb")
+        assert report["issues"]["numErrors"] == 0, error_messages(report)
+    assert validate_usd(out / "mesh.usdc") == []
+    written = load_clip(out / "clip.npz")
+    expected = posed_vertices(rest, prior.topology, written, target, [5])[0]
+    assert np.abs(usd_posed_points(out / "mesh.usdc", 5) - expected).max() < 1e-4
+    assert read_glb(out / "mesh.glb").target_names[-2:] == ["pc1", "pc2"]  # the run's shape keys kept
+    assert Image.open(out / "frames.png").size == (8 * 48, 2 * 48)

@@ -24,6 +24,7 @@ from morph.export import write_glb
 from morph.testing.tiny_prior import TinyPrior, tiny_textures
 
 from .clips import swing_clip
+from .runs import write_body_run
 from .conftest import RIGS
 
 pytestmark = pytest.mark.slow  # Blender starts in a few seconds; the body has 13,718 vertices
@@ -123,18 +124,6 @@ def test_blender_plays_the_glb_as_morph_skins_it(rig, blender, body_priors, tmp_
     for f in frames:  # the hips travel as the clip says
         np.testing.assert_allclose(seen["hips"][f], heads + clip.root_translation[f], atol=1e-5)
     assert np.linalg.norm(seen["hips"][frames[-1]] - seen["hips"][0]) > 0.45
-
-
-def write_body_run(folder, prior, settings: dict, coefficients):
-    """A complete run folder of the small body build (its config rebuilds the same prior), small textures."""
-    from omegaconf import OmegaConf
-
-    from morph.prior import box_inverse
-    from morph.run.outputs import write_run_outputs
-
-    config = OmegaConf.create({"geometry": {"name": "body", **settings}, "run": {"export_shape_keys": 2}})
-    return write_run_outputs(folder, prior, coefficients, box_inverse(coefficients, *prior.bounds),
-                             tiny_textures(prior.topology, size=64), None, config, None, prior_name="body")
 
 
 def test_a_face_capture_drives_the_body_shape_keys_in_blender(blender, body_priors, tmp_path, monkeypatch):
