@@ -42,6 +42,7 @@ ANIMATION_MARKER = "animation.json"
 ANIMATION_FORMAT = "morph-animation"
 #: motion formats that carry only skeletal motion (a glTF file may carry either)
 SKELETAL_FORMATS = ("bvh", "mpfb_walk", "mpfb_pose")
+_CHUNK = 16  # frames posed at once for the previews (the body: ~16 × 13,718 × 9 influences)
 
 ANIMATION_FOLDER = FolderKind(
     "animation", ("mesh.glb", "mesh.usdc", "textures/albedo.*.png", "coefficients.json", "config.yaml", "clip.npz",
@@ -163,7 +164,7 @@ def animate_run(run: str | Path, motion: str | Path, output: str | Path, overwri
     from ..run.editing import check_turntable_size
     from ..run.outputs import _shape_key_count, load_run, rebuild_prior
     from .asset import asset_target, posed_vertices, rest_vertices
-    from .preview import contact_sheet, gif_bytes, preview_frames, render_frames, sheet_frames
+    from .preview import contact_sheet, gif_bytes, motion_box, preview_frames, render_frames, sheet_frames
 
     check_turntable_size(size, "--size")
     record = load_run(run)
@@ -185,9 +186,15 @@ def animate_run(run: str | Path, motion: str | Path, output: str | Path, overwri
     shown = sheet_frames(clip.num_frames, sheet_columns)
     played, preview_fps = preview_frames(clip.num_frames, clip.fps)
     wanted = sorted(set(shown) | set(played))
-    posed = dict(zip(wanted, posed_vertices(rest, topology, clip, target, wanted)))
-    images = render_frames(np.stack([posed[f] for f in wanted]), topology, render_with, albedo, size, progress)
-    image_of = dict(zip(wanted, images))
+    chunks = [wanted[i:i + _CHUNK] for i in range(0, len(wanted), _CHUNK)]  # bounded memory on long clips
+    box = None
+    for chunk in chunks:
+        box = motion_box(posed_vertices(rest, topology, clip, target, chunk), box)
+    image_of = {}
+    for chunk in chunks:
+        images = render_frames(posed_vertices(rest, topology, clip, target, chunk), topology, render_with, albedo,
+                               size, box, progress, done=len(image_of), total=len(wanted))
+        image_of.update(zip(chunk, images))
 
     driven = [target.joint_names[j] for j in np.nonzero(driven_joints(clip.rotations))[0]] if len(
         clip.joint_names) else []

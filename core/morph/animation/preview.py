@@ -27,7 +27,7 @@ from ..prior import ProgressCallback, no_progress
 from ..render.cameras import ndc_focal, orbit_cameras
 from ..render.views import render_views
 
-__all__ = ["preview_frames", "sheet_frames", "render_frames", "contact_sheet", "gif_bytes", "MAX_PREVIEW_FPS",
+__all__ = ["preview_frames", "sheet_frames", "motion_box", "render_frames", "contact_sheet", "gif_bytes", "MAX_PREVIEW_FPS",
            "MAX_PREVIEW_FRAMES", "VIEW_AZIMUTHS"]
 
 #: front and side (the asset's left) views
@@ -54,22 +54,35 @@ def preview_frames(count: int, fps: float) -> tuple[list[int], float]:
     return frames.tolist(), rate
 
 
+def motion_box(posed: np.ndarray, box: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """(low [3], high [3]) of posed frames [F, N, 3], grown from ``box`` when given (chunk by chunk)."""
+    points = np.asarray(posed, dtype=np.float64).reshape(-1, 3)
+    low, high = points.min(axis=0), points.max(axis=0)
+    return (low, high) if box is None else (np.minimum(box[0], low), np.maximum(box[1], high))
+
+
 def render_frames(posed: np.ndarray, topology: Any, renderer: Any, albedo: Any = None, size: int = 256,
-                  progress: ProgressCallback = no_progress, stage: str = "rendering frames") -> np.ndarray:
-    """uint8 [F, V, size, size, 3]: each posed frame [F, N, 3] (world) from the views of :data:`VIEW_AZIMUTHS`."""
-    posed = torch.as_tensor(np.asarray(posed), dtype=torch.float32)
-    low, high = posed.reshape(-1, 3).amin(0), posed.reshape(-1, 3).amax(0)
+                  box: tuple[np.ndarray, np.ndarray] | None = None, progress: ProgressCallback = no_progress,
+                  stage: str = "rendering frames", done: int = 0, total: int | None = None) -> np.ndarray:
+    """uint8 [F, V, size, size, 3]: each posed frame [F, N, 3] (world) from the views of :data:`VIEW_AZIMUTHS`.
+
+    ``box``: the world box the cameras frame (default: these frames' :func:`motion_box`); pass the
+    whole motion's when rendering it in chunks. ``done``/``total`` place the chunk in the progress.
+    """
+    low, high = (torch.as_tensor(b, dtype=torch.float32) for b in (box or motion_box(posed)))
     frame = ((low + high) / 2, (high - low).max())  # the motion's box: one scale for every frame
     distance = 0.5 * float(ndc_focal(torch.tensor(_FOV_DEG))) * _MARGIN
     cameras = orbit_cameras(list(VIEW_AZIMUTHS), _ELEVATION_DEG, _FOV_DEG, distance)
+    posed = torch.as_tensor(np.asarray(posed), dtype=torch.float32)
+    total = len(posed) if total is None else total
     images = np.empty((len(posed), len(VIEW_AZIMUTHS), size, size, 3), dtype=np.uint8)
-    progress(stage, 0, len(posed))
+    progress(stage, done, total)
     with torch.no_grad():
         for f, verts in enumerate(posed):
             rgb = render_views(verts, topology, cameras, renderer, (size, size), albedo=albedo, background=1.0,
                                frame=frame).rgb
             images[f] = (rgb.clamp(0, 1).permute(0, 2, 3, 1).cpu().numpy() * 255).round().astype(np.uint8)
-            progress(stage, f + 1, len(posed))
+            progress(stage, done + f + 1, total)
     return images
 
 
