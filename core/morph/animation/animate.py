@@ -29,7 +29,7 @@ import numpy as np
 
 from ..atomic import atomic_path, write_bytes, write_json
 from ..digest import file_sha256
-from ..errors import InputFileError
+from ..errors import ConfigError, InputFileError
 from ..owned_folder import FolderKind, replace_folder
 from ..prior import ProgressCallback, no_progress
 from .clip import AnimationTarget, Clip
@@ -167,6 +167,8 @@ def animate_run(run: str | Path, motion: str | Path, output: str | Path, overwri
     from .preview import contact_sheet, gif_bytes, motion_box, preview_frames, render_frames, sheet_frames
 
     check_turntable_size(size, "--size")
+    if int(sheet_columns) < 1:
+        raise ConfigError(f"--sheet-frames {sheet_columns} must be at least 1 (frames on the contact sheet)")
     record = load_run(run)
     motion = Path(motion)
     prior = rebuild_prior(record)
