@@ -12,6 +12,7 @@ from PIL import Image
 
 from morph.animation.animate import ANIMATION_MARKER, is_animation_folder, load_clip
 from morph.animation.asset import asset_target, posed_vertices, rest_vertices
+from morph.animation.preview import LABEL_HEIGHT
 from morph.export import error_messages, read_glb, validate_gltf, validator_unavailable_reason, write_glb
 from morph.export.usd_check import usd_posed_points, validate_usd
 from morph.prior import LinearPrior
@@ -107,11 +108,11 @@ def test_animate_writes_a_complete_animation_folder(run, tmp_path, monkeypatch, 
     assert read_glb(out / "mesh.glb").target_names == ["jawOpen", "roofUp"]
 
     sheet = Image.open(out / "frames.png")
-    assert sheet.size == (8 * 32, 2 * 32)  # 8 frames × (front, side)
+    assert sheet.size == (8 * 32, LABEL_HEIGHT + 2 * 32)  # 8 frames × (front, side) under their labels
     gif = Image.open(out / "preview.gif")
     assert gif.format == "GIF" and gif.n_frames == document["previews"]["preview.gif"]["frames"] == 9
     assert gif.size == (2 * 32, 32)
-    first, last = np.asarray(sheet)[:, :32], np.asarray(sheet)[:, -32:]
+    first, last = np.asarray(sheet)[LABEL_HEIGHT:, :32], np.asarray(sheet)[LABEL_HEIGHT:, -32:]
     assert np.abs(first.astype(int) - last).max() > 50  # the asset moved between the first and the last frame
 
 
@@ -218,4 +219,4 @@ def test_animate_a_body_run_from_the_command_line(rig, body_priors, tmp_path, mo
     expected = posed_vertices(rest, prior.topology, written, target, [5])[0]
     assert np.abs(usd_posed_points(out / "mesh.usdc", 5) - expected).max() < 1e-4
     assert read_glb(out / "mesh.glb").target_names[-2:] == ["pc1", "pc2"]  # the run's shape keys kept
-    assert Image.open(out / "frames.png").size == (8 * 48, 2 * 48)
+    assert Image.open(out / "frames.png").size == (8 * 48, LABEL_HEIGHT + 2 * 48)

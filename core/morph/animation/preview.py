@@ -28,12 +28,13 @@ from ..render.cameras import ndc_focal, orbit_cameras
 from ..render.views import render_views
 
 __all__ = ["preview_frames", "sheet_frames", "motion_box", "render_frames", "contact_sheet", "gif_bytes", "MAX_PREVIEW_FPS",
-           "MAX_PREVIEW_FRAMES", "VIEW_AZIMUTHS"]
+           "MAX_PREVIEW_FRAMES", "VIEW_AZIMUTHS", "LABEL_HEIGHT"]
 
 #: front and side (the asset's left) views
 VIEW_AZIMUTHS = (0.0, 90.0)
 MAX_PREVIEW_FPS = 25.0  # GIF delays are centiseconds; 25 fps = 4 cs exactly
 MAX_PREVIEW_FRAMES = 250  # 10 s at 25 fps: longer clips play sped up in the preview, not in the files
+LABEL_HEIGHT = 14  # pixels of the band above the contact sheet's frames
 _FOV_DEG, _ELEVATION_DEG, _MARGIN = 30.0, 10.0, 1.15
 
 
@@ -87,13 +88,14 @@ def render_frames(posed: np.ndarray, topology: Any, renderer: Any, albedo: Any =
 
 
 def contact_sheet(images: np.ndarray, frames: Sequence[int], fps: float) -> Image.Image:
-    """Columns = frames, rows = views; each cell labelled with its frame and time."""
+    """Columns = frames, rows = views, under a :data:`LABEL_HEIGHT` band naming each frame and its time."""
     count, views, size = images.shape[:3]
     grid = images.transpose(1, 2, 0, 3, 4).reshape(views * size, count * size, 3)
-    sheet = Image.fromarray(np.ascontiguousarray(grid))
+    sheet = Image.new("RGB", (count * size, LABEL_HEIGHT + views * size), (255, 255, 255))
+    sheet.paste(Image.fromarray(np.ascontiguousarray(grid)), (0, LABEL_HEIGHT))
     draw = ImageDraw.Draw(sheet)
     for column, frame in enumerate(frames):
-        draw.text((column * size + 4, 3), f"frame {frame}  {frame / fps:.2f} s", fill=(60, 60, 60))
+        draw.text((column * size + 3, 2), f"{frame}  {frame / fps:.2f}s", fill=(60, 60, 60))
     return sheet
 
 
