@@ -125,12 +125,24 @@ def _read_clip(motion: Path, target: AnimationTarget) -> tuple[Clip, str]:
         raise InputFileError(f"motion file {motion} does not exist; give a .bvh, .glb/.gltf, Live Link Face .csv or "
                              f"MPFB2 .json file")
     fmt = motion_format(motion)
-    if fmt in SKELETAL_FORMATS and not len(target.joint_names):
-        raise InputFileError(f"{motion} is skeletal motion ({fmt}) but the asset has no skeleton (an unrigged prior); "
-                             f"animate a rigged run (e.g. --geom body) or give a face capture (.csv)")
+    if not len(target.joint_names) and (fmt in SKELETAL_FORMATS or (fmt == "gltf" and _gltf_moves_nodes(motion))):
+        raise InputFileError(f"{motion} moves a skeleton but the asset has none (an unrigged prior); animate a rigged "
+                             f"run (e.g. --geom body) or give a face capture (.csv) for its expressions")
     clip = read_motion(motion, target)
     check_clip(clip, target, motion)
     return clip, fmt
+
+
+def _gltf_moves_nodes(path: Path) -> bool:
+    """Whether the glTF file's animations move nodes (rotation/translation/scale), i.e. carry skeletal motion."""
+    import pygltflib
+
+    try:
+        gltf = pygltflib.GLTF2().load(str(path))
+    except Exception:  # unreadable: the reader names the problem
+        return False
+    return any(channel.target.path in ("rotation", "translation", "scale")
+               for animation in (gltf.animations or []) for channel in (animation.channels or []))
 
 
 def _retimed(clip: Clip, fps: float | None, frames: str | None) -> tuple[Clip, list[int]]:
