@@ -110,7 +110,9 @@ def test_animate_writes_a_complete_animation_folder(run, tmp_path, monkeypatch, 
     sheet = Image.open(out / "frames.png")
     assert sheet.size == (8 * 32, LABEL_HEIGHT + 2 * 32)  # 8 frames × (front, side) under their labels
     gif = Image.open(out / "preview.gif")
-    assert gif.format == "GIF" and gif.n_frames == document["previews"]["preview.gif"]["frames"] == 9
+    # 0.27 s at the GIF's 25 fps: 7 frames, 40 ms each
+    assert gif.format == "GIF" and gif.n_frames == document["previews"]["preview.gif"]["frames"] == 7
+    assert gif.info["duration"] == 40
     assert gif.size == (2 * 32, 32)
     first, last = np.asarray(sheet)[LABEL_HEIGHT:, :32], np.asarray(sheet)[LABEL_HEIGHT:, -32:]
     assert np.abs(first.astype(int) - last).max() > 50  # the asset moved between the first and the last frame
