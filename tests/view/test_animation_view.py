@@ -21,11 +21,11 @@ from .conftest import center_difference, drawn_fraction, screenshot
 
 @pytest.fixture(scope="module")
 def animation(runs, tiny_prior, tmp_path_factory):
-    """An animation folder of run ``a``: 12 frames at 24 fps, the house swinging and travelling 0.3 m."""
+    """An animation folder of run ``a``: 12 frames at 30 fps, the house swinging and travelling 0.3 m."""
     folder = tmp_path_factory.mktemp("animation")
     record = load_run(runs / "a")
     target = asset_target(tiny_prior, record.coefficients)
-    clip = swing_clip(target, frames=12, fps=24.0, travel=0.3, expressions={"roofUp": (0.0, 1.0)})
+    clip = swing_clip(target, frames=12, fps=30.0, travel=0.3, expressions={"roofUp": (0.0, 1.0)})
     write_glb(folder / "motion.glb", rest_vertices(tiny_prior, record.coefficients), tiny_prior.topology, None,
               target.rest_heads, animation=clip)
     with pytest.MonkeyPatch.context() as patch:
@@ -61,7 +61,7 @@ def test_play_advances_in_real_time_and_pause_stops(server, animation):
     view = AnimationView(server, animation[0])
     view.play_button.value = True  # a click
     assert view.playing and view.play_button.label == "Pause"
-    time.sleep(0.3)  # 24 fps: about 7 frames
+    time.sleep(0.3)  # 30 fps: about 9 frames
     view.play_button.value = True
     assert not view.playing and view.play_button.label == "Play"
     stopped = view.frame
