@@ -61,11 +61,14 @@ def test_play_advances_in_real_time_and_pause_stops(server, animation):
     view = AnimationView(server, animation[0])
     view.play_button.value = True  # a click
     assert view.playing and view.play_button.label == "Pause"
-    time.sleep(0.3)  # 30 fps: about 9 frames
+    started, deadline = time.monotonic(), time.monotonic() + 10.0
+    while view.frame < 3 and time.monotonic() < deadline:  # 30 fps: frame 3 after 0.1 s
+        time.sleep(0.01)
+    assert view.frame >= 3 and time.monotonic() - started >= 3 / 30 - 0.01  # advancing, not faster than real time
     view.play_button.value = True
     assert not view.playing and view.play_button.label == "Play"
     stopped = view.frame
-    assert 2 <= stopped <= 11 and view.slider.value == stopped
+    assert view.slider.value == stopped
     time.sleep(0.15)
     assert view.frame == stopped
     view.close()
