@@ -111,8 +111,8 @@ def test_view_of_a_missing_path_fails_before_a_server_starts(monkeypatch, capsys
     monkeypatch.setattr(launch, "start_server", lambda *a, **k: started.append(a) or pytest.fail("server started"))
     missing = tmp_path / "nosuch"
     assert morph(monkeypatch, "view", missing) == 1
-    assert _error(capsys) == (f"error: {missing} does not exist; `morph view` takes a run folder or a batch folder "
-                              f"(with index.jsonl)")
+    assert _error(capsys) == (f"error: {missing} does not exist; `morph view` takes a run folder, an animation "
+                              f"folder or a batch folder (with index.jsonl)")
     (tmp_path / "empty").mkdir()
     assert morph(monkeypatch, "view", tmp_path / "empty") == 1
     assert "is neither a morph run folder nor a batch folder" in _error(capsys)
