@@ -94,7 +94,8 @@ def test_animate_writes_a_complete_animation_folder(run, tmp_path, monkeypatch, 
 
     written = load_clip(out / "clip.npz")
     np.testing.assert_allclose(np.abs(np.sum(written.rotations * clip.rotations, axis=-1)), 1.0, atol=1e-5)
-    np.testing.assert_allclose(written.expression_weights, clip.expression_weights, atol=1e-5)
+    jaw = written.expression_weights[:, list(written.expression_names).index("jawOpen")]
+    np.testing.assert_allclose(jaw, clip.expression_weights[:, 0], atol=1e-5)
     reason = validator_unavailable_reason()
     if not reason:
         report = validate_gltf(out / "mesh.glb")

@@ -20,6 +20,7 @@ The folder is an owned folder of kind ``animation`` (``--overwrite`` replaces on
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
@@ -118,7 +119,7 @@ def is_animation_folder(folder: Path) -> bool:
     return isinstance(document, dict) and document.get("format") == ANIMATION_FORMAT
 
 
-def _read_clip(motion: Path, target: AnimationTarget) -> tuple[Clip, str]:
+def _read_clip(motion: Path, target: AnimationTarget, fps: float | None = None) -> tuple[Clip, str]:
     from .readers import motion_format, read_motion
 
     if not motion.is_file():
@@ -128,7 +129,9 @@ def _read_clip(motion: Path, target: AnimationTarget) -> tuple[Clip, str]:
     if not len(target.joint_names) and (fmt in SKELETAL_FORMATS or (fmt == "gltf" and _gltf_moves_nodes(motion))):
         raise InputFileError(f"{motion} moves a skeleton but the asset has none (an unrigged prior); animate a rigged "
                              f"run (e.g. --geom body) or give a face capture (.csv) for its expressions")
-    clip = read_motion(motion, target)
+    # skeletal readers sample the source at the rate asked for (finer than resampling their output)
+    options = {"fps": float(fps)} if fps is not None and fmt in (*SKELETAL_FORMATS, "gltf") else {}
+    clip = read_motion(motion, target, **options)
     check_clip(clip, target, motion)
     return clip, fmt
 
@@ -186,7 +189,9 @@ def animate_run(run: str | Path, motion: str | Path, output: str | Path, overwri
     prior = rebuild_prior(record)
     coefficients = record.coefficients
     target = asset_target(prior, coefficients)
-    clip, fmt = _read_clip(motion, target)
+    if fps is not None and not (math.isfinite(float(fps)) and float(fps) > 0):
+        raise ConfigError(f"--fps {fps} must be a positive number of frames per second (e.g. --fps 30)")
+    clip, fmt = _read_clip(motion, target, fps)
     clip, frame_range = _retimed(clip, fps, frames)
     topology = prior.topology
     rest = rest_vertices(prior, coefficients)
@@ -210,6 +215,9 @@ def animate_run(run: str | Path, motion: str | Path, output: str | Path, overwri
                                size, box, progress, done=len(image_of), total=len(wanted))
         image_of.update(zip(chunk, images))
 
+    # driven: moved away from the rest somewhere in the clip (a channel held at rest drives nothing)
+    weights = np.asarray(clip.expression_weights, dtype=np.float64)
+    expressions = [n for e, n in enumerate(clip.expression_names) if np.abs(weights[:, e]).max() > 0]
     driven = [target.joint_names[j] for j in np.nonzero(driven_joints(clip.rotations))[0]] if len(
         clip.joint_names) else []
     document = {
@@ -222,8 +230,8 @@ def animate_run(run: str | Path, motion: str | Path, output: str | Path, overwri
         "rig": target.rig, "rest_pose": target.rest_pose,
         "joints": {"driven": driven, "unmapped": [n for n in target.joint_names if n not in driven] if len(
             clip.joint_names) else list(target.joint_names), "root_travel_m": _travel(clip)},
-        "expressions": {"driven": list(clip.expression_names),
-                        "undriven": [n for n in target.expression_names if n not in clip.expression_names]},
+        "expressions": {"driven": expressions,
+                        "undriven": [n for n in target.expression_names if n not in expressions]},
         "previews": {"frames.png": {"frames": shown, "views": ["front", "side"]},
                      "preview.gif": {"encoder": "Pillow GIF", "fps": preview_fps, "frames": len(played)}},
     }
