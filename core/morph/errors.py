@@ -20,6 +20,7 @@ __all__ = [
     "CheckpointError",
     "RendererUnavailableError",
     "OutputExistsError",
+    "KernelRegistrationError",
     "RunError",
     "InputFileError",
 ]
@@ -75,6 +76,10 @@ class RendererUnavailableError(MorphError, RuntimeError):
 
 class OutputExistsError(MorphError, FileExistsError):
     """An output folder exists and neither overwrite nor resume was asked for."""
+
+
+class KernelRegistrationError(MorphError, ValueError):
+    """A compiled kernel is registered without what the registry needs (its equivalence test case)."""
 
 
 class RunError(MorphError, RuntimeError):

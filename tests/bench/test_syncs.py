@@ -5,10 +5,11 @@ from __future__ import annotations
 import pytest
 import torch
 
-from morph.bench.syncs import (HOST_SIDE, RASTERIZER_SYNC_PLACES, RENDER_LAYER, RENDER_LAYER_SYNCS, SyncCount,
-                               count_syncs, device_syncs)
+from morph.bench.syncs import (HOST_SIDE, RENDER_LAYER, RENDER_LAYER_SYNCS, SyncCount, count_syncs, device_syncs,
+                               kernel_sync_places)
 from morph.errors import InvalidMeshError
-from morph.render import cameras, kernels
+from morph.kernels import registry
+from morph.render import cameras
 from morph.run.step import optimisation_step
 from morph.testing.tiny_prior import TinyPrior
 
@@ -41,10 +42,7 @@ def _step_syncs(session, step: int):
 def _torch_field(session, monkeypatch) -> None:
     # CUDA runs the field, the rasterizer and the silhouette search as torch ops (or a fused GPU
     # kernel): count that path, not numba's CPU kernels
-    monkeypatch.setattr(kernels, "_torch_only", True)  # as inside kernels.torch_formulations()
-    for module in (session.state.field, session.state.background):
-        if module is not None and hasattr(module, "encoding"):
-            module.encoding.backend = "torch"
+    monkeypatch.setattr(registry, "_reference_only", True)  # as inside kernels.torch_formulations()
 
 
 def test_a_step_synchronises_once(tiny_session, monkeypatch):
@@ -96,7 +94,7 @@ def test_the_render_layer_syncs_only_where_it_sizes_its_work(tiny_session, monke
     core = SyncCount([e for e in events if "torch_raster.py" not in e.functions])
     # exactly the documented table (RENDER_LAYER_SYNCS): a new sync in the render layer fails here
     assert core.by_function("render_views") == RENDER_LAYER_SYNCS, core.by_function("render_views")
-    assert set(rasterizer.by_function()) <= RASTERIZER_SYNC_PLACES, rasterizer.by_function()
+    assert set(rasterizer.by_function()) <= kernel_sync_places("rasterize"), rasterizer.by_function()
     assert rasterizer.total >= 1  # the counter does see the plugin's rasterizer
     with count_syncs() as host_checked:
         monkeypatch.setattr(cameras, "CHECKED_ON_HOST", ("cpu",))

@@ -5,8 +5,8 @@ from __future__ import annotations
 import pytest
 import torch
 
-from morph.render import antialias_cpu
-from morph.render.kernels import numba_serves, torch_formulations
+from morph import kernels
+from morph.kernels import torch_formulations
 from morph.render.antialias import half_edges, silhouette_antialias, silhouette_pairs
 from morph.render.cameras import normalization, normalize_vertices, orbit_cameras, project_to_clip
 from morph.render.meshes import icosphere
@@ -86,7 +86,7 @@ def test_depth_tolerance_keeps_occluded_edges_out(renderer):
     assert torch.allclose(with_back, front_only)
 
 
-@pytest.mark.skipif(not antialias_cpu.available(), reason="numba is not installed")
+@pytest.mark.skipif(not kernels.available("cpu"), reason="numba is not installed")
 @pytest.mark.parametrize("cull", [True, False])
 def test_the_compiled_search_finds_the_torch_paths_pairs_and_gradients(renderer, cull):
     from morph.render.meshes import probe_mesh
@@ -101,7 +101,7 @@ def test_the_compiled_search_finds_the_torch_paths_pairs_and_gradients(renderer,
     clip = project_to_clip(normalize_vertices(verts, center, scale), cameras.world_to_clip)
     raster = renderer.rasterize(clip.detach(), triangles, (70, 90), cull_backfaces=cull)
     edges = half_edges(triangles, clip.shape[1])
-    assert numba_serves(clip, float32_only=True)  # the compiled search is the one compared
+    assert kernels.resolve("silhouette_pairs", clip.device, clip.dtype) == "cpu"  # the compiled search is the one compared
     compiled = silhouette_pairs(clip, triangles, edges, raster, cull_backfaces=cull)
     with torch_formulations():
         vectorised = silhouette_pairs(clip, triangles, edges, raster, cull_backfaces=cull)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 import torch
 
-from morph.render import fragments_cpu
+from morph import kernels
 from morph.render.barycentrics import barycentrics, pixel_centers_ndc
 from morph.render.interpolate import interpolate, to_image
 from morph.testing.renderer import clip_from_ndc
@@ -63,8 +63,8 @@ def _probe_fragments(renderer, dtype=torch.float32, size=(40, 48)):
     return clip.requires_grad_(True), verts.to(dtype).requires_grad_(True), topology.triangles, raster
 
 
-@pytest.mark.skipif(not fragments_cpu.available(), reason="numba is not installed")
-def test_the_compiled_kernels_match_the_torch_formulas_and_their_gradients(renderer, monkeypatch):
+@pytest.mark.skipif(not kernels.available("cpu"), reason="numba is not installed")
+def test_the_compiled_kernels_match_the_torch_formulas_and_their_gradients(renderer):
     clip, verts, triangles, raster = _probe_fragments(renderer)
     attributes = torch.cat([verts, verts.detach() ** 2], dim=1).requires_grad_(True)  # [N, 6]
     weights = torch.randn(4000, 6, generator=torch.Generator().manual_seed(1))
@@ -76,8 +76,8 @@ def test_the_compiled_kernels_match_the_torch_formulas_and_their_gradients(rende
         return (fragments.bary, values, *torch.autograd.grad(loss, (clip, attributes)))
 
     compiled, compiled_fragments = run(), barycentrics(clip, triangles, raster)
-    monkeypatch.setattr(fragments_cpu, "fits", lambda *tensors: False)
-    reference, reference_fragments = run(), barycentrics(clip, triangles, raster)
+    with kernels.torch_formulations():
+        reference, reference_fragments = run(), barycentrics(clip, triangles, raster)
     for name in ("pixel", "view", "triangle", "corners"):  # the same covered pixels, in the same order
         assert torch.equal(getattr(compiled_fragments, name), getattr(reference_fragments, name)), name
     assert compiled[0].shape[0] > 300
@@ -85,7 +85,7 @@ def test_the_compiled_kernels_match_the_torch_formulas_and_their_gradients(rende
         assert torch.allclose(ours, theirs, rtol=1e-4, atol=1e-5 * theirs.abs().max().item()), name
 
 
-@pytest.mark.skipif(not fragments_cpu.available(), reason="numba is not installed")
+@pytest.mark.skipif(not kernels.available("cpu"), reason="numba is not installed")
 def test_the_compiled_kernels_pass_gradcheck_in_float64(renderer):
     clip, triangles = _slanted_triangle()
     clip = torch.cat([clip, clip * 1.1]).requires_grad_(True)  # two views
@@ -94,7 +94,7 @@ def test_the_compiled_kernels_pass_gradcheck_in_float64(renderer):
 
     def pipeline(clip, per_view):
         fragments = barycentrics(clip, triangles, raster)
-        assert fragments_cpu.fits(clip, per_view)  # the compiled path is the one checked
+        assert kernels.resolve("interpolate", clip.device, clip.dtype) == "cpu"  # the compiled path is the one checked
         return interpolate(per_view, fragments)
 
     assert torch.autograd.gradcheck(pipeline, (clip, per_view.requires_grad_(True)), eps=1e-6, atol=1e-6)

@@ -10,7 +10,8 @@ import torch
 from morph.errors import ConfigError
 from morph.render import FieldConfig
 from morph.render.field import AlbedoField, BackgroundField, spherical_harmonics
-from morph.render import hashgrid_cpu
+from morph import kernels
+from morph.kernels import hashgrid_encode as hashgrid_cpu
 from morph.render.hashgrid import HashGridEncoding
 
 
@@ -50,7 +51,7 @@ def test_encoding_matches_the_reference_lookup():
     assert torch.allclose(encoding(points).double(), _reference_encoding(encoding, points), atol=1e-4)
 
 
-@pytest.mark.skipif(not hashgrid_cpu.available(), reason="numba is not installed")
+@pytest.mark.skipif(not kernels.available("cpu"), reason="numba is not installed")
 def test_fused_cpu_loops_compute_what_the_torch_formulation_computes():
     torch_path = HashGridEncoding(levels=8, base_resolution=8, log2_table_size=12, backend="torch")
     fused = HashGridEncoding(levels=8, base_resolution=8, log2_table_size=12, backend="numba")
@@ -67,7 +68,7 @@ def test_fused_cpu_loops_compute_what_the_torch_formulation_computes():
         assert torch.allclose(ours, theirs, rtol=1e-4, atol=1e-4 * theirs.abs().max().item()), name
 
 
-@pytest.mark.skipif(not hashgrid_cpu.available(), reason="numba is not installed")
+@pytest.mark.skipif(not kernels.available("cpu"), reason="numba is not installed")
 def test_fused_cpu_loops_give_bit_identical_results_with_any_thread_count():
     # resume after Ctrl-C must be bit-identical, so threads may change the speed, never a bit
     encoding = HashGridEncoding(levels=7, base_resolution=8, log2_table_size=12, backend="numba")
@@ -91,7 +92,7 @@ def test_fused_cpu_loops_give_bit_identical_results_with_any_thread_count():
     assert results[0][2].abs().sum() > 0 and results[0][1].abs().sum() > 0
 
 
-@pytest.mark.skipif(not hashgrid_cpu.available(), reason="numba is not installed")
+@pytest.mark.skipif(not kernels.available("cpu"), reason="numba is not installed")
 def test_reused_gradient_buffers_never_clobber_a_gradient_still_held():
     # the table gradient and the Jacobian live in buffers reused across steps: a gradient still
     # held (accumulation without zero_grad, a kept reference) must survive the next backward, and
@@ -215,42 +216,10 @@ def test_background_encodes_three_sh_bands_by_default():
     assert BackgroundField(FieldConfig()).mlp[0].in_features == 9
 
 
-@pytest.mark.skipif(not hashgrid_cpu.available(), reason="numba is not installed")
+@pytest.mark.skipif(not kernels.available("cpu"), reason="numba is not installed")
 def test_nan_points_read_the_corner_row_not_an_arbitrary_address():
     encoding = HashGridEncoding(log2_table_size=12)  # dense and hashed levels
     with torch.no_grad():
         encoding.table.normal_()
     nan, origin = torch.full((4, 3), float("nan")), torch.zeros(4, 3)
     assert torch.equal(encoding(nan), encoding(origin))  # the guarded kernel reads level rows at 0
-
-
-@pytest.mark.skipif(not hashgrid_cpu.available(), reason="numba is not installed")
-def test_the_table_gradient_comes_with_an_exact_finiteness_certificate():
-    # the step's finiteness check trusts the kernel's word instead of summing the 50 MB table
-    # gradient again: it must be right for NaN, inf and overflowing sums, and void once changed
-    from morph.render.kernels import certified_finite
-
-    encoding = HashGridEncoding(levels=6, base_resolution=8, log2_table_size=12, backend="numba")
-    points = torch.full((3000, 3), 0.5)  # every point in the same voxels: the sums pile up
-
-    def table_gradient(scale: float, poison: float | None = None) -> torch.Tensor:
-        encoding.table.grad = None
-        features = encoding(points)
-        weights = torch.full_like(features, scale)
-        if poison is not None:
-            weights[7, 3] = poison
-        (features * weights).sum().backward()
-        return encoding.table.grad
-
-    grad = table_gradient(1.0)
-    assert certified_finite(grad) is True and torch.isfinite(grad).all()
-    for poison in (float("nan"), float("inf")):
-        assert certified_finite(table_gradient(1.0, poison)) is False
-    huge = table_gradient(3e35)  # finite inputs whose sums overflow float32
-    assert not torch.isfinite(huge).all() and certified_finite(huge) is False
-    big = table_gradient(1e34)  # past the bound, still finite: checked row by row
-    assert torch.isfinite(big).all() and certified_finite(big) is True
-    grad = table_gradient(1.0)
-    grad.mul_(2.0)  # changed in place: the certificate no longer covers it
-    assert certified_finite(grad) is None
-    assert certified_finite(grad.clone()) is None

@@ -16,11 +16,11 @@ import pytest
 import torch
 
 from morph.errors import ConfigError
-from morph.render import hashgrid_cpu
-from morph.render.hashgrid import HashGridEncoding, hashgrid_backend, triton_available
+from morph import kernels
+from morph.render.hashgrid import HashGridEncoding, hashgrid_backend
 from morph.render.hashgrid_check import hashgrid_agreement
 
-needs_triton = pytest.mark.skipif(not triton_available(), reason="triton is not installed (pip install triton)")
+needs_triton = pytest.mark.skipif(not kernels.available("cuda"), reason="triton is not installed (pip install triton)")
 
 # Runs in the subprocess: features and both gradients of the Triton path and the torch path on
 # the same table and points, for a grid with dense and hashed levels, and max errors as JSON.
@@ -76,9 +76,9 @@ def test_triton_kernels_match_torch_ops_in_values_and_gradients(interpreted_erro
 
 
 def test_auto_picks_numba_on_the_cpu_and_triton_on_cuda_unless_deterministic(monkeypatch):
-    assert hashgrid_backend("cpu") == ("numba" if hashgrid_cpu.available() else "torch")
+    assert hashgrid_backend("cpu") == ("numba" if kernels.available("cpu") else "torch")
     assert hashgrid_backend("cpu", torch.float64) == "torch"
-    assert hashgrid_backend("cuda") == ("triton" if triton_available() else "torch")
+    assert hashgrid_backend("cuda") == ("triton" if kernels.available("cuda") else "torch")
     assert hashgrid_backend("cuda", backend="torch") == "torch"
     # a deterministic run (run.deterministic) keeps torch's index_add_: atomic adds land in any order
     # (the flag is faked: switching torch's mode on costs seconds on first use)
@@ -94,7 +94,7 @@ def test_triton_backend_refuses_where_it_cannot_run(monkeypatch):
 
 
 @pytest.mark.gpu
-@pytest.mark.skipif(not (torch.cuda.is_available() and triton_available()), reason="needs CUDA and triton")
+@pytest.mark.skipif(not (torch.cuda.is_available() and kernels.available("cuda")), reason="needs CUDA and triton")
 def test_triton_kernels_match_torch_ops_on_cuda():
     reference = HashGridEncoding(levels=16, log2_table_size=14, backend="torch").cuda()
     fused = HashGridEncoding(levels=16, log2_table_size=14, backend="triton").cuda()
@@ -112,7 +112,7 @@ def test_triton_kernels_match_torch_ops_on_cuda():
 
 def test_the_agreement_check_compares_the_kernel_of_this_device_with_torch_ops():
     report = hashgrid_agreement("cpu", points=3000, log2_table_size=12)
-    if not hashgrid_cpu.available():
+    if not kernels.available("cpu"):
         assert report["backend"] == "torch" and report["agree"] is None
         return
     assert report["backend"] == "numba" and report["agree"] is True

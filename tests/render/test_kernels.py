@@ -7,11 +7,11 @@ import textwrap
 
 import pytest
 
-from morph.render import hashgrid_cpu
-from morph.render.kernels import uncached_kernels
+from morph import kernels as kernel_room
+from morph.kernels import uncached_kernels
 
 
-@pytest.mark.skipif(not hashgrid_cpu.available(), reason="numba is not installed")
+@pytest.mark.skipif(not kernel_room.available("cpu"), reason="numba is not installed")
 def test_a_kernel_counts_as_uncached_until_its_first_call(tmp_path, monkeypatch):
     (tmp_path / "fresh_kernels.py").write_text(textwrap.dedent("""
         import numba
@@ -39,7 +39,7 @@ def test_a_first_cpu_run_says_it_compiles_the_kernels(monkeypatch, capsys):
 
     import torch
 
-    from morph.render import kernels
+    from morph.kernels import compile_cache as kernels
     from morph.run import engine
 
     session = SimpleNamespace(device=torch.device("cpu"))

@@ -5,13 +5,13 @@ from __future__ import annotations
 import pytest
 import torch
 
-from morph.render import mlp_cpu
+from morph import kernels
+from morph.kernels import sigmoid_mlp as mlp_cpu
+from morph.kernels import torch_formulations
 from morph.render.config import FieldConfig
-from morph.render.field import AlbedoField, BackgroundField
-from morph.render.kernels import torch_formulations
-from morph.render.mlp_cpu import sigmoid_mlp
+from morph.render.field import AlbedoField, BackgroundField, sigmoid_mlp
 
-needs_numba = pytest.mark.skipif(mlp_cpu.numba is None, reason="numba is not installed")
+needs_numba = pytest.mark.skipif(not kernels.available("cpu"), reason="numba is not installed")
 
 
 def _mlp(inputs: int, seed: int = 0) -> torch.nn.Sequential:

@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+import contextlib
+
 import pytest
 import torch
 
 from morph.errors import ConfigError
-from morph.render import ShadingConfig, shading_cpu
+from morph import kernels
+from morph.render import ShadingConfig
 from morph.render.cameras import orbit_cameras
 from morph.render.meshes import icosphere
 from morph.render.shading import camera_lights, lambertian, sample_view_conditions, vertex_normals
@@ -124,12 +127,11 @@ def test_camera_lights_sit_at_the_cameras():
     assert torch.equal(camera_lights(cameras).position, cameras.eye_world)
 
 
-def _torch_path(monkeypatch):
-    monkeypatch.setattr(shading_cpu, "fits", lambda *tensors: False)
+needs_numba = pytest.mark.skipif(not kernels.available("cpu"), reason="numba is not installed")
 
 
-@pytest.mark.skipif(shading_cpu.numba is None, reason="numba is not installed")
-def test_compiled_normals_and_shading_match_the_torch_formulas_with_gradients(monkeypatch):
+@needs_numba
+def test_compiled_normals_and_shading_match_the_torch_formulas_with_gradients():
     from morph.render.meshes import probe_mesh
 
     verts, topology = probe_mesh(3, 2)
@@ -149,14 +151,14 @@ def test_compiled_normals_and_shading_match_the_torch_formulas_with_gradients(mo
         return normals, per_view, shade, torch.autograd.grad(loss, verts)[0]
 
     compiled = run()
-    _torch_path(monkeypatch)
-    reference = run()
+    with kernels.torch_formulations():
+        reference = run()
     assert (compiled[2] > 0.25).any() and (compiled[2] == 0.25).any()  # lit and unlit fragments
     for ours, theirs, name in zip(compiled, reference, ("normals", "per-view normals", "shading", "d verts")):
         assert torch.allclose(ours, theirs, rtol=1e-4, atol=1e-5 * theirs.abs().max().item()), name
 
 
-@pytest.mark.skipif(shading_cpu.numba is None, reason="numba is not installed")
+@needs_numba
 def test_compiled_normals_and_shading_pass_gradcheck_in_float64():
     from morph.render.meshes import icosphere
 
@@ -168,18 +170,23 @@ def test_compiled_normals_and_shading_pass_gradcheck_in_float64():
     points = torch.randn(40, 3, dtype=torch.float64, generator=generator).requires_grad_(True)
     light = torch.randn(40, 3, dtype=torch.float64, generator=generator) * 3
     eye = torch.randn(40, 3, dtype=torch.float64, generator=generator) * 3
-    assert shading_cpu.fits(normals, points, light, eye)
+    # the compiled path is the one checked
+    assert kernels.implementation("lambertian_shading", normals, points, light, eye, 0.3, 0.7) \
+        is kernels.kernel("lambertian_shading").cpu
     assert torch.autograd.gradcheck(lambda n, p: lambertian(n, p, light, eye, 0.3, 0.7), (normals, points),
                                     eps=1e-6, atol=1e-6)
 
 
 @pytest.mark.parametrize("compiled", [True, False])
-def test_per_view_light_and_eye_equal_their_rows_gathered_per_point(monkeypatch, compiled):
+def test_per_view_light_and_eye_equal_their_rows_gathered_per_point(compiled):
     # views pass [V, 3] lights and eyes with each fragment's view instead of [P, 3] copies
-    if not compiled:
-        _torch_path(monkeypatch)
-    elif shading_cpu.numba is None:
+    if compiled and not kernels.available("cpu"):
         pytest.skip("numba is not installed")
+    with contextlib.nullcontext() if compiled else kernels.torch_formulations():
+        _per_view_equals_per_point()
+
+
+def _per_view_equals_per_point():
     generator = torch.Generator().manual_seed(3)
     normals = torch.randn(400, 3, generator=generator).requires_grad_(True)
     points = torch.randn(400, 3, generator=generator).requires_grad_(True)

@@ -5,7 +5,8 @@ from __future__ import annotations
 import pytest
 import torch
 
-from morph.render import compose_cpu, upsample_cpu
+from morph import kernels
+from morph.kernels import upsample_background
 
 from morph.errors import InvalidMeshError, TopologyMismatchError
 from morph.render import FieldConfig
@@ -132,12 +133,12 @@ def test_background_field_on_the_coarse_grid_matches_the_exact_one(renderer, sma
     assert exact.std() > 0.01  # the comparison is not between two flat images
 
 
-@pytest.mark.skipif(not upsample_cpu.available(), reason="numba is not installed")
+@pytest.mark.skipif(not kernels.available("cpu"), reason="numba is not installed")
 @pytest.mark.parametrize("size", [(256, 256), (192, 128), (64, 64)])
 def test_the_compiled_upsampling_is_torchs_bilinear_with_its_gradient(size):
     grid = torch.rand(2, 32, 32, 3, generator=torch.Generator().manual_seed(0)).requires_grad_(True)
     weights = torch.rand(2, *size, 3, generator=torch.Generator().manual_seed(1))
-    ours = upsample_cpu.upsample_bilinear(grid, *size, threads=2)
+    ours = upsample_background.upsample_bilinear(grid, *size, threads=2)
     theirs = torch.nn.functional.interpolate(grid.permute(0, 3, 1, 2), size=size, mode="bilinear",
                                              align_corners=False).permute(0, 2, 3, 1)
     assert ours.shape == (2, *size, 3) and torch.allclose(ours, theirs, atol=1e-6)
@@ -146,9 +147,9 @@ def test_the_compiled_upsampling_is_torchs_bilinear_with_its_gradient(size):
     assert torch.allclose(grad_ours, grad_theirs, rtol=1e-5, atol=1e-5)
 
 
-@pytest.mark.skipif(compose_cpu.numba is None, reason="numba is not installed")
+@pytest.mark.skipif(not kernels.available("cpu"), reason="numba is not installed")
 @pytest.mark.parametrize("backdrop", ["field", "colour", "white"])
-def test_the_compiled_compositing_matches_the_torch_one_with_gradients(renderer, small_mesh, monkeypatch, backdrop):
+def test_the_compiled_compositing_matches_the_torch_one_with_gradients(renderer, small_mesh, backdrop):
     verts, topology = small_mesh
     verts = verts.clone().requires_grad_(True)
     torch.manual_seed(4)
@@ -166,8 +167,8 @@ def test_the_compiled_compositing_matches_the_torch_one_with_gradients(renderer,
         return (views.rgb, views.alpha, *torch.autograd.grad(loss, parameters))
 
     compiled = run()
-    monkeypatch.setattr(compose_cpu, "fits", lambda *tensors: False)
-    reference = run()
+    with kernels.torch_formulations():
+        reference = run()
     assert ((compiled[1] > 0) & (compiled[1] < 1)).any()  # silhouette pairs were blended
     for k, (ours, theirs) in enumerate(zip(compiled, reference)):
         assert ours.shape == theirs.shape and ours.is_contiguous()

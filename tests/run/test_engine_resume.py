@@ -159,27 +159,19 @@ def test_a_non_finite_gradient_is_skipped_never_applied(tmp_path, tiny_config, p
     assert not optimisation_step(session, 2).skipped and not torch.equal(session.state.z, z)
 
 
-def test_a_non_finite_table_gradient_is_skipped_through_the_kernels_certificate(tmp_path, tiny_config, monkeypatch):
-    # the hash grid's CPU kernel certifies its table gradient, and RunState.finite trusts it
-    # instead of summing the table: a NaN reaching only the table must still skip the step
-    from morph.render import kernels
-
+def test_a_non_finite_table_gradient_alone_skips_the_step(tmp_path, tiny_config):
+    # a NaN reaching only the hash grid's table (through its compiled backward on the CPU) must
+    # still skip the step: RunState.finite sums every gradient
     session = build_session(tiny_config(tmp_path / "x", "shading.textureless_probability=0"))
     optimisation_step(session, 0)
     encoding = session.state.field.encoding
     table = encoding.table.detach().clone()
-    verdicts = []
-    original = kernels.certified_finite
-    monkeypatch.setattr("morph.run.state.certified_finite",
-                        lambda grad: verdicts.append(original(grad)) or verdicts[-1])
     hook = encoding.register_forward_hook(lambda module, inputs, output: _PoisonGradient.apply(output))
     try:
         assert optimisation_step(session, 1).skipped
     finally:
         hook.remove()
     assert torch.equal(encoding.table, table)
-    if encoding.active_backend(encoding.table) == "numba":
-        assert False in verdicts  # the kernel's certificate said so
     assert not optimisation_step(session, 2).skipped and not torch.equal(encoding.table, table)
 
 

@@ -15,7 +15,7 @@ over a random colour, which skip the fields). Per resolution:
 * ``all_but_diffusion_ms``: ``step − objective − objective_backward``;
 * ``syncs_per_step``: host synchronisation points of one step (:mod:`morph.bench.syncs`): the
   total, those outside the rasterizer and CPU-only code (the step's own: at most 1), by place,
-  and ``on_an_accelerator``: those that would wait for a GPU (all but ``syncs.CPU_ONLY``), by function.
+  and ``on_an_accelerator``: those that would wait for a GPU (all but ``syncs.cpu_only()``), by function.
 
 Target: everything but the diffusion model at most 100 ms per step at 256² on a 2-thread CPU.
 """
@@ -88,11 +88,11 @@ def measure_session(session, steps: list[int], warmup: int = 1, deterministic: b
     Returns {"step_ms", "stages_ms", "all_but_diffusion_ms", "skipped_steps", "syncs_per_step"}:
     plain steps first (their median), then the same indices through the timed proxies.
     """
-    from ..render.kernels import torch_formulations
+    from ..kernels import torch_formulations
     from ..run.randomness import deterministic_algorithms, wants_determinism
     from ..run.step import optimisation_step
     from .stages import Stopwatch, timed_step
-    from .syncs import CPU_KERNELS, HOST_SIDE, RENDER_LAYER, count_syncs, device_syncs
+    from .syncs import HOST_SIDE, RENDER_LAYER, count_syncs, cpu_kernel_files, device_syncs
 
     if deterministic is None:
         deterministic = wants_determinism("auto", session.device)
@@ -115,7 +115,7 @@ def measure_session(session, steps: list[int], warmup: int = 1, deterministic: b
         with torch_formulations(), count_syncs() as syncs:
             if plain:
                 optimisation_step(session, steps[0])
-    own = syncs.outside(*HOST_SIDE, *RENDER_LAYER, *CPU_KERNELS)
+    own = syncs.outside(*HOST_SIDE, *RENDER_LAYER, *cpu_kernel_files())
     result = {"step_ms": round(statistics.median(plain_ms or timed_ms), 2),
               "timed_step_ms": round(statistics.median(timed_ms), 2),
               "stages_ms": {name: round(statistics.median(values), 2) for name, values in stages.items()},

@@ -24,7 +24,7 @@ import torch
 from torch.utils._python_dispatch import TorchDispatchMode
 
 __all__ = ["SyncEvent", "SyncCount", "count_syncs", "HOST_SIDE", "RENDER_LAYER", "RENDER_LAYER_SYNCS",
-           "RASTERIZER_SYNC_PLACES", "CPU_KERNELS", "CPU_ONLY", "device_syncs"]
+           "kernel_sync_places", "cpu_kernel_files", "cpu_only", "device_syncs"]
 
 #: operators that read a tensor's value on the host or size their output by its data
 _DATA_DEPENDENT = {"_local_scalar_dense", "nonzero", "nonzero_static", "masked_select", "unique",
@@ -44,32 +44,42 @@ RENDER_LAYER = ("rasterize", "barycentrics", "silhouette_pairs", "normalization"
 #: ``normalization`` reads nothing). Each sizes the work by the data, which a compact list
 #: needs; a dense pass would do the downstream work for every pixel or half-edge instead:
 #:
-#: * ``barycentrics nonzero``: the covered pixels. Everything after it (interpolation, the
+#: * ``_barycentrics_reference nonzero``: the covered pixels. Everything after it (interpolation, the
 #:   albedo field, shading) runs per fragment; at 256² the body covers about 13 % of the
 #:   pixels, so a dense pass would do ~8× the field's work, the largest stage of a CPU step.
 #: * ``_silhouette_half_edges nonzero``: the silhouette half-edges (a few % of V·F·3).
 #: * ``_crossings repeat_interleave``: one row per pixel-centre line an edge crosses (merging
 #:   this with the one above by counting every half-edge's crossings took the pass from 8 to
 #:   15 ms on the CPU: see ``render.antialias``).
-#: * ``silhouette_pairs nonzero``: the pairs that pass the depth test; the blend in
+#: * ``_silhouette_pairs_reference nonzero``: the pairs that pass the depth test; the blend in
 #:   ``render.views._compose`` reads the inside pixel's fragment, which only a kept pair has.
 #:
 #: ``tests/bench/test_syncs.py`` asserts exactly this table, so a new sync fails there.
-RENDER_LAYER_SYNCS = {"barycentrics nonzero": 1, "_silhouette_half_edges nonzero": 1,
-                      "_crossings repeat_interleave": 1, "silhouette_pairs nonzero": 1}
-#: the places where the torch rasterizer plugin (``morph_renderers.torch_raster``) may sync: it
-#: compacts the triangles in view and the candidate (triangle, pixel) pairs, in chunks whose
-#: number depends on the mesh and the resolution (two ``int`` reads per extra chunk)
-RASTERIZER_SYNC_PLACES = frozenset({"_triangle_tables nonzero", "_rasterize_chunk repeat_interleave",
-                                    "_rasterize_chunk nonzero", "_rasterize_torch __int__"})
-#: the numba kernels (hash grid, silhouette search, fragments, shading, background upsampling,
-#: compositing, the fields' MLP backward, the torch rasterizer plugin's loops): CPU tensors only
-#: (CUDA runs the torch or Triton path)
-CPU_KERNELS = ("hashgrid_cpu.py", "antialias_cpu.py", "fragments_cpu.py", "shading_cpu.py", "upsample_cpu.py",
-               "compose_cpu.py", "mlp_cpu.py", "raster_cpu.py")
-#: code whose syncs only ever read CPU tensors: the views' draws, the numba field, and the vertex
-#: checks of ``normalization``, which run on CPU vertices only (``cameras.CHECKED_ON_HOST``)
-CPU_ONLY = (*HOST_SIDE, *CPU_KERNELS, "check_normalizable")
+RENDER_LAYER_SYNCS = {"_barycentrics_reference nonzero": 1, "_silhouette_half_edges nonzero": 1,
+                      "_crossings repeat_interleave": 1, "_silhouette_pairs_reference nonzero": 1}
+
+
+def kernel_sync_places(op: str) -> frozenset[str]:
+    """Where ``op``'s reference may sync, as its registration declares ("function operator"; e.g.
+    the ``torch`` renderer's ``rasterize``, whose chunks depend on the mesh and the resolution)."""
+    from ..kernels import kernel
+
+    return kernel(op).sync_places
+
+
+def cpu_kernel_files() -> tuple[str, ...]:
+    """The file names of the registered ops' compiled CPU kernels (the core's and the imported
+    plugins'): CPU tensors only, so their syncs never wait for an accelerator (CUDA runs the
+    reference or a Triton kernel)."""
+    from ..kernels import kernel_modules
+
+    return tuple(f"{name.rsplit('.', 1)[-1]}.py" for name in kernel_modules())
+
+
+def cpu_only() -> tuple[str, ...]:
+    """Code whose syncs only ever read CPU tensors: the views' draws, the compiled CPU kernels, and
+    the vertex checks of ``normalization``, which run on CPU vertices only (``cameras.CHECKED_ON_HOST``)."""
+    return (*HOST_SIDE, *cpu_kernel_files(), "check_normalizable")
 
 
 @dataclass(frozen=True)
@@ -187,6 +197,6 @@ def count_syncs() -> Iterator[SyncCount]:
 
 def device_syncs(count: SyncCount) -> dict:
     """The events of a step counted on the CPU that would wait for an accelerator:
-    {"total": n, "by_function": {"function name": count}} (everything but ``CPU_ONLY``)."""
-    events = SyncCount(count.outside(*CPU_ONLY))
+    {"total": n, "by_function": {"function name": count}} (everything but :func:`cpu_only`)."""
+    events = SyncCount(count.outside(*cpu_only()))
     return {"total": events.total, "by_function": events.by_function()}

@@ -26,7 +26,7 @@ a GPU); and the blend (``render.views``) reads the fragment of each pair's insid
 only a kept pair is sure to have, so the last compaction cannot become a mask either.
 
 On the CPU (float32 vertices, numba installed) the search runs as compiled loops
-(:mod:`.antialias_cpu`: the same pairs and the same ``amount``), and only the kept pairs'
+(:mod:`morph.kernels.silhouette_pairs`: the same pairs and the same ``amount``), and only the kept pairs'
 sub-pixel positions are computed in torch, for their gradient.
 """
 
@@ -37,8 +37,9 @@ from dataclasses import dataclass
 import torch
 
 from ..types import RasterOutput
-from . import antialias_cpu
-from .kernels import numba_serves
+from .. import kernels
+from ..kernels import cases
+from ..kernels import silhouette_pairs as silhouette_kernels
 
 __all__ = ["HalfEdges", "SilhouettePairs", "half_edges", "silhouette_pairs", "silhouette_antialias",
            "screen_coordinates"]
@@ -164,11 +165,14 @@ def silhouette_pairs(verts_clip: torch.Tensor, triangles: torch.Tensor, edges: H
         cull_backfaces: as passed to the rasterizer (back faces without a twin then show).
         depth_tolerance: occlusion tolerance as a fraction of the edge's view depth.
     """
+    triangles = triangles.to(verts_clip.device)
+    return kernels.dispatch("silhouette_pairs", verts_clip, triangles, edges, raster, cull_backfaces, depth_tolerance)
+
+
+def _silhouette_pairs_reference(verts_clip: torch.Tensor, triangles: torch.Tensor, edges: HalfEdges,
+                                raster: RasterOutput, cull_backfaces: bool, depth_tolerance: float) -> SilhouettePairs:
     num_views, height, width = raster.triangle_id.shape
     num_vertices, num_faces = verts_clip.shape[1], triangles.shape[0]
-    triangles = triangles.to(verts_clip.device)
-    if numba_serves(verts_clip, float32_only=True):
-        return _silhouette_pairs_cpu(verts_clip, triangles, edges, raster, cull_backfaces, depth_tolerance)
     detached = verts_clip.detach()
     screen = screen_coordinates(detached, height, width)
     found = _silhouette_half_edges(screen, detached[..., 3] > 0, triangles, edges, cull_backfaces)
@@ -211,10 +215,10 @@ def silhouette_pairs(verts_clip: torch.Tensor, triangles: torch.Tensor, edges: H
 
 def _silhouette_pairs_cpu(verts_clip: torch.Tensor, triangles: torch.Tensor, edges: HalfEdges, raster: RasterOutput,
                           cull_backfaces: bool, depth_tolerance: float) -> SilhouettePairs:
-    """``silhouette_pairs`` with the search in compiled loops (:mod:`.antialias_cpu`) and only the
+    """``silhouette_pairs`` with the search in compiled loops (:mod:`morph.kernels.silhouette_pairs`) and only the
     kept pairs' sub-pixel positions, the differentiable part, in torch (the formulas above)."""
     height, width = raster.triangle_id.shape[1:]
-    found = antialias_cpu.silhouette_pair_indices(verts_clip, triangles, edges.twin_face, raster.depth,
+    found = silhouette_kernels.silhouette_pair_indices(verts_clip, triangles, edges.twin_face, raster.depth,
                                                   cull_backfaces, depth_tolerance, torch.get_num_threads())
     rows = torch.stack([found.start, found.end], dim=1).reshape(-1)
     endpoints = screen_coordinates(verts_clip.reshape(-1, 4).index_select(0, rows).reshape(-1, 2, 4), height, width)
@@ -227,6 +231,11 @@ def _silhouette_pairs_cpu(verts_clip: torch.Tensor, triangles: torch.Tensor, edg
     low_float = found.low.to(verts_clip.dtype)
     s = torch.where(found.interior_positive, low_float + 1 - crossing, crossing - low_float)
     return SilhouettePairs(inside=found.inside, outside=found.outside, amount=s - 0.5)
+
+
+kernels.register(kernels.Kernel(
+    "silhouette_pairs", reference=_silhouette_pairs_reference, cpu=_silhouette_pairs_cpu, dtypes=(torch.float32,),
+    case=cases.silhouette_pairs, modules=("morph.kernels.silhouette_pairs",)))
 
 
 def silhouette_antialias(image: torch.Tensor, verts_clip: torch.Tensor, triangles: torch.Tensor,

@@ -15,7 +15,8 @@ albedo field, shading) runs per fragment, and the body covers about 13 % of a 25
 sampled view), so a dense, masked pass would do ~8× the field's work, the largest stage of a step.
 
 On the CPU the formula below runs as compiled loops with a hand-written backward
-(:mod:`.fragments_cpu`); this torch formulation is the reference and the CUDA path.
+(:mod:`morph.kernels.raster_fragments`, the op ``barycentrics``); this torch formulation is the
+reference and the CUDA path.
 """
 
 from __future__ import annotations
@@ -24,8 +25,9 @@ from dataclasses import dataclass
 
 import torch
 
+from .. import kernels
+from ..kernels import cases, raster_fragments
 from ..types import RasterOutput
-from . import fragments_cpu
 
 __all__ = ["Fragments", "pixel_centers_ndc", "barycentrics"]
 
@@ -76,14 +78,22 @@ def barycentrics(verts_clip: torch.Tensor, triangles: torch.Tensor, raster: Rast
         triangles: [F, 3] int64 vertex indices.
         raster: the renderer's output for these vertices.
     """
+    return kernels.dispatch("barycentrics", verts_clip, triangles, raster)
+
+
+def _barycentrics_cpu(verts_clip: torch.Tensor, triangles: torch.Tensor, raster: RasterOutput) -> Fragments:
+    """:func:`barycentrics` as compiled loops: the compaction and the formula with its gradient."""
+    num_views, height, width = raster.triangle_id.shape
+    pixel, view, triangle, corners, rows, x_ndc, y_ndc = raster_fragments.covered_pixels(
+        raster.triangle_id, triangles, verts_clip.shape[1], verts_clip.dtype)
+    bary = raster_fragments.barycentrics_cpu(verts_clip.reshape(-1, 4), rows, x_ndc, y_ndc)
+    return Fragments(pixel=pixel, view=view, triangle=triangle, corners=corners, bary=bary,
+                     num_views=num_views, height=height, width=width)
+
+
+def _barycentrics_reference(verts_clip: torch.Tensor, triangles: torch.Tensor, raster: RasterOutput) -> Fragments:
     num_views, height, width = raster.triangle_id.shape
     num_vertices = verts_clip.shape[1]
-    if fragments_cpu.fits(verts_clip) and raster.triangle_id.device.type == "cpu":  # compiled loops (CPU)
-        pixel, view, triangle, corners, rows, x_ndc, y_ndc = fragments_cpu.covered_pixels(
-            raster.triangle_id, triangles, num_vertices, verts_clip.dtype)
-        bary = fragments_cpu.barycentrics_cpu(verts_clip.reshape(-1, 4), rows, x_ndc, y_ndc)
-        return Fragments(pixel=pixel, view=view, triangle=triangle, corners=corners, bary=bary,
-                         num_views=num_views, height=height, width=width)
     triangle_id = raster.triangle_id.reshape(-1).to(verts_clip.device)
     pixel = torch.nonzero(triangle_id >= 0).squeeze(1)
     triangle = triangle_id[pixel]
@@ -101,3 +111,9 @@ def barycentrics(verts_clip: torch.Tensor, triangles: torch.Tensor, raster: Rast
     bary = cross / cross.sum(dim=1, keepdim=True)
     return Fragments(pixel=pixel, view=view, triangle=triangle, corners=corners, bary=bary,
                      num_views=num_views, height=height, width=width)
+
+
+kernels.register(kernels.Kernel(
+    "barycentrics", reference=_barycentrics_reference, cpu=_barycentrics_cpu,
+    serves=lambda verts_clip, triangles, raster: raster.triangle_id.device.type == verts_clip.device.type,
+    case=cases.barycentrics, modules=("morph.kernels.raster_fragments",)))

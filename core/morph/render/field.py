@@ -7,7 +7,7 @@
   environment map in the style of MVDream's neural background.
 
 Both MLPs are one hidden layer of ``hidden`` units with ReLU (as tinycudann's fused MLP, but
-with biases); on the CPU their backward is compiled (:mod:`.mlp_cpu`). ``parameter_groups()``
+with biases); on the CPU their backward is compiled (:mod:`morph.kernels.sigmoid_mlp`). ``parameter_groups()``
 splits encoding and MLP parameters for their learning rates (thesis: encoding 0.01, MLPs 0.001).
 """
 
@@ -16,12 +16,49 @@ from __future__ import annotations
 import torch
 from torch import nn
 
+from .. import kernels
 from ..errors import ConfigError
+from ..kernels import cases
+from ..kernels.sigmoid_mlp import sigmoid_mlp_cpu
 from .config import FieldConfig
 from .hashgrid import HashGridEncoding
-from .mlp_cpu import sigmoid_mlp
 
-__all__ = ["AlbedoField", "BackgroundField", "spherical_harmonics"]
+__all__ = ["AlbedoField", "BackgroundField", "spherical_harmonics", "sigmoid_mlp"]
+
+
+def _parts(mlp: nn.Sequential) -> tuple[nn.Linear, nn.Linear] | None:
+    """The two Linear layers of a ``Linear, ReLU, Linear`` stack with 3 outputs, or None for any other."""
+    if len(mlp) == 3 and isinstance(mlp[0], nn.Linear) and isinstance(mlp[1], nn.ReLU) and \
+            isinstance(mlp[2], nn.Linear) and mlp[2].out_features == 3 and mlp[0].bias is not None \
+            and mlp[2].bias is not None:
+        return mlp[0], mlp[2]
+    return None
+
+
+def _sigmoid_mlp_reference(mlp: nn.Sequential, x: torch.Tensor) -> torch.Tensor:
+    return torch.sigmoid(mlp(x))
+
+
+def _compiled_backward_serves(mlp: nn.Sequential, x: torch.Tensor) -> bool:
+    """A ``Linear, ReLU, Linear`` stack with 3 outputs (the fields' rgb) on [P, I] inputs, under
+    autograd, its tensors on one device with one dtype, one of them requiring grad."""
+    parts = _parts(mlp)
+    if parts is None or not torch.is_grad_enabled() or x.dim() != 2:
+        return False
+    tensors = (x, parts[0].weight, parts[0].bias, parts[1].weight, parts[1].bias)
+    return kernels.same_float(*tensors) and any(t.requires_grad for t in tensors)
+
+
+kernels.register(kernels.Kernel(
+    "sigmoid_mlp", reference=_sigmoid_mlp_reference, cpu=lambda mlp, x: sigmoid_mlp_cpu(*_parts(mlp), x),
+    dtypes=(torch.float32,), serves=_compiled_backward_serves, case=cases.sigmoid_mlp,
+    modules=("morph.kernels.sigmoid_mlp",)))
+
+
+def sigmoid_mlp(mlp: nn.Sequential, x: torch.Tensor) -> torch.Tensor:
+    """``torch.sigmoid(mlp(x))`` for [P, I] -> [P, O]; on float32 CPU tensors of a ``Linear, ReLU,
+    Linear`` stack with 3 outputs its backward is compiled (:mod:`morph.kernels.sigmoid_mlp`)."""
+    return kernels.dispatch("sigmoid_mlp", mlp, x)
 
 
 def _mlp(inputs: int, hidden: int) -> nn.Sequential:

@@ -10,8 +10,9 @@ scatters gradients with one ``index_add_`` (``embedding_bag``'s backward sorts a
 slower here). Gradients reach the table and, through the trilinear weights, the points.
 
 The torch formulation is bound by memory traffic, so fused kernels replace it where they can
-(:func:`hashgrid_backend` says which runs): on the CPU numba loops (:mod:`.hashgrid_cpu`, about
-10× faster, bit-identical for any thread count), on CUDA Triton kernels (:mod:`.hashgrid_triton`;
+(the op ``hashgrid_encode`` of :mod:`morph.kernels`; :func:`hashgrid_backend` says which runs):
+on the CPU numba loops (:mod:`morph.kernels.hashgrid_encode`, about 10× faster, bit-identical
+for any thread count), on CUDA Triton kernels (:mod:`morph.kernels.hashgrid_encode_triton`;
 the table gradient by atomic adds, so not bitwise deterministic — under
 ``torch.use_deterministic_algorithms`` the torch formulation, deterministic there, runs instead).
 """
@@ -23,12 +24,16 @@ import math
 import torch
 from torch import nn
 
+from .. import kernels
 from ..errors import ConfigError
-from . import hashgrid_cpu
+from ..kernels import cases, hashgrid_encode
 
-__all__ = ["HashGridEncoding", "hashgrid_backend", "triton_available"]
+__all__ = ["HashGridEncoding", "hashgrid_backend"]
 
 BACKENDS = ("auto", "torch", "numba", "triton")
+#: a backend as the registry's choice of implementation
+_CHOICES = {"auto": "auto", "torch": "reference", "numba": "cpu", "triton": "cuda"}
+_BACKENDS = {"reference": "torch", "cpu": "numba", "cuda": "triton"}
 
 _PRIMES = (1, 2654435761, 805459861)
 
@@ -76,9 +81,9 @@ class HashGridEncoding(nn.Module):
         super().__init__()
         if backend not in BACKENDS:
             raise ConfigError(f"hash grid backend must be auto, torch, numba or triton; got {backend!r}")
-        if backend == "numba" and not hashgrid_cpu.available():
+        if backend == "numba" and not kernels.available("cpu"):
             raise ConfigError("hash grid backend 'numba' needs numba: pip install numba, or use backend='auto'")
-        if backend == "triton" and not triton_available():
+        if backend == "triton" and not kernels.available("cuda"):
             raise ConfigError("hash grid backend 'triton' needs triton (PyTorch's CUDA wheels ship it; "
                               "else pip install triton), or use backend='auto'")
         self.backend = backend
@@ -139,33 +144,40 @@ class HashGridEncoding(nn.Module):
         """The implementation :meth:`forward` uses for these points: "numba", "triton" or "torch"."""
         return hashgrid_backend(points.device, self.table.dtype, self.backend)
 
-    def _use_fused(self, points: torch.Tensor) -> bool:
-        """True when a fused kernel (numba or Triton) serves these points."""
-        return self.active_backend(points) != "torch"
-
     def forward(self, points: torch.Tensor) -> torch.Tensor:
         """Encode [P, 3] points in [0, 1]³ (clamped) -> [P, levels · features_per_level] float32."""
         points = points.to(self.table.dtype).clamp(0.0, 1.0)
-        path = self.active_backend(points)
-        if path == "numba":
-            return hashgrid_cpu.fused_lookup(points, self.table, self.scales, self.resolutions, self.level_offsets,
-                                             self.num_dense, self.table_size)
-        if path == "triton":
-            from . import hashgrid_triton
+        if self.backend != "auto":
+            hashgrid_backend(points.device, self.table.dtype, self.backend)  # a forced kernel that cannot run raises
+        return kernels.dispatch("hashgrid_encode", self, points, choice=_CHOICES[self.backend])
 
-            return hashgrid_triton.fused_lookup(points, self.table, self.scales, self.resolutions,
-                                                self.level_offsets, self.num_dense, self.table_size)
+    def reference(self, points: torch.Tensor) -> torch.Tensor:
+        """The torch formulation of :meth:`forward` (clamped points of the table's dtype)."""
         needs_grad = torch.is_grad_enabled() and (self.table.requires_grad or points.requires_grad)
         if needs_grad or points.shape[0] <= self.chunk:
             return self._encode(points)
         return torch.cat([self._encode(part) for part in points.split(self.chunk)])
 
+    def fused(self, points: torch.Tensor) -> torch.Tensor:
+        """The numba kernels' :meth:`forward` (float32 CPU points)."""
+        return hashgrid_encode.fused_lookup(points, self.table, self.scales, self.resolutions, self.level_offsets,
+                                            self.num_dense, self.table_size)
 
-def triton_available() -> bool:
-    """True when triton is importable (without importing it: that takes a while and needs no GPU)."""
-    from importlib.util import find_spec
+    def fused_triton(self, points: torch.Tensor) -> torch.Tensor:
+        """The Triton kernels' :meth:`forward` (float32 CUDA points, or any under ``TRITON_INTERPRET=1``)."""
+        from ..kernels import hashgrid_encode_triton
 
-    return find_spec("triton") is not None
+        return hashgrid_encode_triton.fused_lookup(points, self.table, self.scales, self.resolutions,
+                                                   self.level_offsets, self.num_dense, self.table_size)
+
+
+kernels.register(kernels.Kernel(
+    "hashgrid_encode", reference=HashGridEncoding.reference, cpu=HashGridEncoding.fused,
+    cuda=HashGridEncoding.fused_triton, dtypes=(torch.float32,),
+    serves=lambda encoding, points: points.dtype == encoding.table.dtype,
+    # atomic adds are not deterministic; torch's index_add_ is under use_deterministic_algorithms
+    cuda_serves=lambda: not torch.are_deterministic_algorithms_enabled(),
+    case=cases.hashgrid_encode, modules=("morph.kernels.hashgrid_encode",)))
 
 
 def _triton_interpreted() -> bool:
@@ -193,10 +205,4 @@ def hashgrid_backend(device: torch.device | str = "cpu", dtype: torch.dtype = to
             raise ConfigError(f"hash grid backend 'triton' runs float32 on CUDA (or the CPU under "
                               f"TRITON_INTERPRET=1); got {device}, {dtype}; use backend='auto'")
         return "triton"
-    if backend == "auto" and float32:
-        if device.type == "cpu" and hashgrid_cpu.available():
-            return "numba"
-        # atomic adds are not deterministic; torch's index_add_ is under use_deterministic_algorithms
-        if device.type == "cuda" and triton_available() and not torch.are_deterministic_algorithms_enabled():
-            return "triton"
-    return "torch"
+    return _BACKENDS[kernels.resolve("hashgrid_encode", device, dtype, _CHOICES[backend])]

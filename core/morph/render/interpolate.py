@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import torch
 
-from . import fragments_cpu
+from .. import kernels
+from ..kernels import cases, raster_fragments
 from .barycentrics import Fragments
 
 __all__ = ["interpolate", "interpolate_corners", "to_image"]
@@ -32,11 +33,20 @@ def interpolate(attributes: torch.Tensor, fragments: Fragments) -> torch.Tensor:
     channels = attributes.shape[-1]
     rows = fragments.view[:, None] * attributes.shape[1] + fragments.corners if attributes.dim() == 3 \
         else fragments.corners
-    flat = attributes.reshape(-1, channels)
-    if fragments_cpu.fits(flat, fragments.bary):  # compiled loops with their gradient (CPU)
-        return fragments_cpu.interpolate_cpu(flat, rows, fragments.bary)
+    # on the CPU compiled loops with their gradient (:mod:`morph.kernels.raster_fragments`)
+    return kernels.dispatch("interpolate", attributes.reshape(-1, channels), rows, fragments.bary)
+
+
+def _interpolate_reference(flat: torch.Tensor, rows: torch.Tensor, bary: torch.Tensor) -> torch.Tensor:
+    """[N, C] attributes at [P, 3] corner rows with [P, 3] barycentrics -> [P, C]."""
     corner_values = flat.index_select(0, rows.reshape(-1))
-    return interpolate_corners(corner_values.reshape(-1, 3, channels), fragments.bary)
+    return interpolate_corners(corner_values.reshape(-1, 3, flat.shape[-1]), bary)
+
+
+kernels.register(kernels.Kernel(
+    "interpolate", reference=_interpolate_reference, cpu=raster_fragments.interpolate_cpu,
+    serves=lambda flat, rows, bary: kernels.same_float(flat, bary), case=cases.interpolate,
+    modules=("morph.kernels.raster_fragments",)))
 
 
 def to_image(values: torch.Tensor, fragments: Fragments, background: torch.Tensor | float = 0.0) -> torch.Tensor:

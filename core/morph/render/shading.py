@@ -16,7 +16,9 @@ import torch
 
 from ..errors import ConfigError
 from ..types import Cameras
-from . import shading_cpu
+from .. import kernels
+from ..kernels import cases
+from ..kernels import lambertian_shading, vertex_normals as vertex_normals_kernel
 from .config import ShadingConfig
 
 __all__ = ["PointLights", "ViewConditions", "camera_lights", "sample_view_conditions",
@@ -93,11 +95,17 @@ def sample_view_conditions(config: ShadingConfig, cameras: Cameras, generator: t
 def vertex_normals(verts: torch.Tensor, triangles: torch.Tensor) -> torch.Tensor:
     """Area-weighted unit vertex normals of [N, 3] or [V, N, 3] vertices (counter-clockwise = outside).
 
-    On the CPU these formulas run as compiled loops with their gradient (:mod:`.shading_cpu`).
+    On the CPU these formulas run as compiled loops with their gradient (:mod:`morph.kernels.vertex_normals`).
     """
-    if shading_cpu.fits(verts):
-        batched = shading_cpu.vertex_normals_cpu(verts if verts.dim() == 3 else verts[None], triangles)
-        return batched if verts.dim() == 3 else batched[0]
+    return kernels.dispatch("vertex_normals", verts, triangles)
+
+
+def _vertex_normals_cpu(verts: torch.Tensor, triangles: torch.Tensor) -> torch.Tensor:
+    batched = vertex_normals_kernel.vertex_normals_cpu(verts if verts.dim() == 3 else verts[None], triangles)
+    return batched if verts.dim() == 3 else batched[0]
+
+
+def _vertex_normals_reference(verts: torch.Tensor, triangles: torch.Tensor) -> torch.Tensor:
     # [..., F, 3, 3]; index_select, whose backward is an index_add (advanced indexing's is an
     # accumulating index_put): same values, 25 % less time forward + backward on the CPU
     corners = verts.index_select(-2, triangles.reshape(-1)).unflatten(-2, (triangles.shape[0], 3))
@@ -119,12 +127,15 @@ def lambertian(normals: torch.Tensor, points: torch.Tensor, light_position: torc
         light_position, eye: [P, 3] per point, or [V, 3] per view with ``view`` [P] (int64) the
             view of each point. All in one frame.
 
-    On the CPU (constant light and eye) these formulas run as compiled loops (:mod:`.shading_cpu`),
+    On the CPU (constant light and eye) these formulas run as compiled loops (:mod:`morph.kernels.lambertian_shading`),
     which read a point's view's light and eye in place (no [P, 3] copies).
     """
-    if shading_cpu.fits(normals, points, light_position, eye) and not (light_position.requires_grad
-                                                                       or eye.requires_grad):
-        return shading_cpu.lambertian_cpu(normals, points, light_position, eye, ambient, diffuse, view)
+    return kernels.dispatch("lambertian_shading", normals, points, light_position, eye, ambient, diffuse, view)
+
+
+def _lambertian_reference(normals: torch.Tensor, points: torch.Tensor, light_position: torch.Tensor,
+                          eye: torch.Tensor, ambient: float, diffuse: float,
+                          view: torch.Tensor | None = None) -> torch.Tensor:
     if view is not None:
         light_position, eye = light_position.index_select(0, view), eye.index_select(0, view)
     normals = torch.nn.functional.normalize(normals, dim=-1, eps=1e-20)
@@ -132,3 +143,14 @@ def lambertian(normals: torch.Tensor, points: torch.Tensor, light_position: torc
     normals = torch.where(facing < 0, -normals, normals)
     to_light = torch.nn.functional.normalize(light_position - points, dim=-1, eps=1e-20)
     return ambient + diffuse * (normals * to_light).sum(-1, keepdim=True).clamp(min=0)
+
+
+kernels.register(kernels.Kernel(
+    "vertex_normals", reference=_vertex_normals_reference, cpu=_vertex_normals_cpu,
+    case=cases.vertex_normals, modules=("morph.kernels.vertex_normals",)))
+kernels.register(kernels.Kernel(
+    "lambertian_shading", reference=_lambertian_reference, cpu=lambertian_shading.lambertian_cpu,
+    # the compiled backward has no gradient for the light and the eye
+    serves=lambda normals, points, light, eye, *rest: kernels.same_float(normals, points, light, eye)
+    and not (light.requires_grad or eye.requires_grad),
+    case=cases.lambertian_shading, modules=("morph.kernels.lambertian_shading",)))

@@ -33,8 +33,8 @@ from .barycentrics import Fragments, barycentrics
 from .cameras import ndc_focal, normalization, normalize_vertices, project_to_clip
 from .interpolate import interpolate, interpolate_corners
 from .shading import PointLights, camera_lights, lambertian, vertex_normals
-from . import compose_cpu, upsample_cpu
-from .kernels import numba_serves
+from .. import kernels
+from ..kernels import cases, composite, upsample_background
 from .texture import TextureAlbedo
 
 __all__ = ["render_views", "RenderedViews", "TextureAlbedo"]
@@ -123,7 +123,8 @@ def _background_image(background: Callable[[torch.Tensor], torch.Tensor], camera
     encoding), so above ``BACKGROUND_GRID`` pixels it is evaluated on a grid an integer stride
     coarser, with the same cameras, and upsampled bilinearly (pixel centres aligned): at 256² that is 1/16 of the
     MLP work for a difference far below one 8-bit level (``tests/render/test_views.py``).
-    On the CPU the upsampling runs as compiled loops on the channels-last grid (:mod:`.upsample_cpu`).
+    On the CPU the upsampling runs as compiled loops on the channels-last grid
+    (:mod:`morph.kernels.upsample_background`).
     """
     views = cameras.num_views
     stride = max(1, min(height, width) // BACKGROUND_GRID)
@@ -134,12 +135,24 @@ def _background_image(background: Callable[[torch.Tensor], torch.Tensor], camera
     colors = background(directions.reshape(-1, 3)).to(dtype)
     if (coarse_h, coarse_w) != (height, width):
         grid = colors.reshape(views, coarse_h, coarse_w, 3)
-        if numba_serves(grid, float32_only=True):
-            return upsample_cpu.upsample_bilinear(grid, height, width, torch.get_num_threads()).reshape(-1, 3)
-        grid = torch.nn.functional.interpolate(grid.permute(0, 3, 1, 2), size=(height, width), mode="bilinear",
-                                               align_corners=False)
-        colors = grid.permute(0, 2, 3, 1).reshape(-1, 3)
+        return kernels.dispatch("upsample_background", grid, height, width)
     return colors
+
+
+def _upsample_reference(grid: torch.Tensor, height: int, width: int) -> torch.Tensor:
+    """[V, h, w, C] channels-last grid -> [V·H·W, C], bilinear with pixel centres aligned."""
+    grid = torch.nn.functional.interpolate(grid.permute(0, 3, 1, 2), size=(height, width), mode="bilinear",
+                                           align_corners=False)
+    return grid.permute(0, 2, 3, 1).reshape(-1, grid.shape[1])
+
+
+def _upsample_cpu(grid: torch.Tensor, height: int, width: int) -> torch.Tensor:
+    return upsample_background.upsample_bilinear(grid, height, width, torch.get_num_threads()).reshape(-1, grid.shape[-1])
+
+
+kernels.register(kernels.Kernel(
+    "upsample_background", reference=_upsample_reference, cpu=_upsample_cpu, dtypes=(torch.float32,),
+    case=cases.upsample_background, modules=("morph.kernels.upsample_background",)))
 
 
 def _albedo_at(albedo: Albedo, fragments: Fragments, points: torch.Tensor) -> torch.Tensor:
@@ -190,20 +203,30 @@ def _compose(color: torch.Tensor, background: Background, fragments: Fragments, 
 def _composite(color: torch.Tensor, background: Background, fragments: Fragments, cameras: Cameras,
                pairs: SilhouettePairs | None) -> tuple[torch.Tensor, torch.Tensor]:
     """(rgb [V, 3, H, W], alpha [V, 1, H, W]): :func:`_compose`, or its compiled loops on the CPU."""
+    return kernels.dispatch("composite", color, background, fragments, cameras, pairs)
+
+
+def _composite_cpu(color: torch.Tensor, background: Background, fragments: Fragments, cameras: Cameras,
+                   pairs: SilhouettePairs | None) -> tuple[torch.Tensor, torch.Tensor]:
+    """:func:`_composite` as compiled loops (:mod:`morph.kernels.composite`)."""
     views, height, width = fragments.num_views, fragments.height, fragments.width
-    if compose_cpu.fits(color):
-        if callable(background) and not isinstance(background, torch.Tensor):
-            backdrop = _background_image(background, cameras, height, width, color.dtype)
-        else:
-            backdrop = torch.as_tensor(1.0 if background is None else background, dtype=color.dtype).expand(3)
-        if pairs is None:
-            empty = torch.zeros(0, dtype=torch.int64)
-            inside = outside = target = empty
-            amount = torch.zeros(0, dtype=color.dtype)
-        else:
-            inside, outside, target, amount = pairs.inside, pairs.outside, pairs.target, pairs.amount.to(color.dtype)
-        return compose_cpu.compose(color, backdrop.to(color.dtype), fragments.pixel, inside, outside, target, amount,
-                                   views, height, width)
+    if callable(background) and not isinstance(background, torch.Tensor):
+        backdrop = _background_image(background, cameras, height, width, color.dtype)
+    else:
+        backdrop = torch.as_tensor(1.0 if background is None else background, dtype=color.dtype).expand(3)
+    if pairs is None:
+        empty = torch.zeros(0, dtype=torch.int64)
+        inside = outside = target = empty
+        amount = torch.zeros(0, dtype=color.dtype)
+    else:
+        inside, outside, target, amount = pairs.inside, pairs.outside, pairs.target, pairs.amount.to(color.dtype)
+    return composite.compose(color, backdrop.to(color.dtype), fragments.pixel, inside, outside, target, amount,
+                             views, height, width)
+
+
+def _composite_reference(color: torch.Tensor, background: Background, fragments: Fragments, cameras: Cameras,
+                         pairs: SilhouettePairs | None) -> tuple[torch.Tensor, torch.Tensor]:
+    height, width = fragments.height, fragments.width
     image = _compose(color, background, fragments, cameras, pairs).reshape(-1, height, width, 4)
     return image[..., :3].permute(0, 3, 1, 2).contiguous(), image[..., 3:].permute(0, 3, 1, 2).contiguous()
 
@@ -274,3 +297,8 @@ def render_views(verts_world: torch.Tensor, topology: MeshTopology, cameras: Cam
                          depth=raster.depth[:, None], raster=raster, fragments=fragments,
                          textureless=textureless, object_center=center.detach(),
                          object_scale=scale.detach())
+
+
+kernels.register(kernels.Kernel(
+    "composite", reference=_composite_reference, cpu=_composite_cpu, case=cases.composite,
+    modules=("morph.kernels.composite",)))

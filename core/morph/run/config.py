@@ -37,6 +37,7 @@ class RunConfig:
     seed: int = 0  # seed of z's initial noise, the cameras and the diffusion noise
     device: str = "auto"  # "auto" | "cpu" | "cuda" | "cuda:N"
     deterministic: str = "auto"  # torch's deterministic kernels: "auto" (CPU only), "on", "off"
+    kernels: str = "auto"  # "auto": compiled kernels where they serve (numba on the CPU, Triton on CUDA); "reference": the torch formulations everywhere
     # CPU threads of torch and the field kernels: 0 = auto (OMP_NUM_THREADS if set, else the CPUs this process may use)
     threads: int = 0
     output: str = ""  # default: runs/<prompt slug>

@@ -34,6 +34,7 @@ from ..atomic import write_json, write_text
 from ..config import section_config
 from ..errors import CheckpointError, ConfigError, OutputExistsError, RunError
 from ..hooks import get_plugin_manager
+from ..kernels import check_selection, kernel_selection
 from ..owned_folder import check_replaceable, mark_folder, remove_owned_folder
 from ..render.bake import bake_textures
 from ..render.turntable import turntable_sheet
@@ -241,9 +242,9 @@ def _announce_compilation(session: RunSession) -> None:
     """On the CPU, say that the first step compiles the numba kernels (first run after an install only)."""
     if session.device.type != "cpu":
         return
-    from ..render.kernels import uncached_kernels
+    from ..kernels import compile_cache
 
-    missing = uncached_kernels()
+    missing = compile_cache.uncached_kernels()
     if missing:
         _console().print(f"compiling {len(missing)} CPU kernels with numba before the first step (first run after "
                          f"an install only, about {len(missing)} s; cached for later runs)", markup=False)
@@ -267,6 +268,7 @@ def run(config: DictConfig, resume: bool = False, overwrite: bool = False, progr
     folder = output_folder(config)
     run_config = section_config(config, "run")  # typed: ints are ints, at the point of use
     deterministic = wants_determinism(run_config.deterministic, resolve_device(run_config.device))
+    check_selection(run_config.kernels)
     checkpoint, clear = _plan(folder, config, resume, overwrite)
     configure_threads(run_config.threads)
     session = build_session(config, plugin_factory)
@@ -282,7 +284,7 @@ def run(config: DictConfig, resume: bool = False, overwrite: bool = False, progr
         session.state.load_state_dict(checkpoint.state)
         restore(session.generators, checkpoint.random)
     counters = _Counters.from_checkpoint(checkpoint)
-    with deterministic_algorithms(deterministic):
+    with deterministic_algorithms(deterministic), kernel_selection(run_config.kernels):
         _optimise(session, folder, counters, progress, observers, resume_hint)
         _finish(session, folder)
     if not run_config.keep_checkpoint:

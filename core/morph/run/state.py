@@ -18,7 +18,6 @@ from typing import Iterator
 import torch
 
 from ..prior import box_activation, z_init
-from ..render.kernels import certified_finite
 from .config import OptimConfig
 
 __all__ = ["RunState"]
@@ -74,12 +73,7 @@ class RunState:
         all its terms are). Stays on the device: reading it would wait for the GPU."""
         # the loss may live on the diffusion model's device: moved (device to device, no host sync)
         sums = [loss.detach().float().reshape(()).to(self.z.device)]
-        for p in self.parameters():
-            if p.grad is None:
-                continue
-            known = certified_finite(p.grad)  # the hash grid's CPU kernel checks its table's on the way
-            sums.append(p.grad.sum().float() if known is None else
-                        torch.tensor(0.0 if known else float("nan"), device=self.z.device))
+        sums += [p.grad.sum().float() for p in self.parameters() if p.grad is not None]
         return torch.isfinite(torch.stack(sums)).all()
 
     def step_if_finite(self, loss: torch.Tensor) -> torch.Tensor:

@@ -11,8 +11,9 @@ is no near/far clipping: a triangle whose corners all have w > 0 is drawn whole,
 corner at w <= 0 is dropped (as the ``Renderer`` protocol says).
 
 On the CPU (float32, numba installed) the same rasterizer runs as compiled loops
-(:mod:`.raster_cpu`, bit-identical, about 10x faster); ``kernel="torch"`` forces the vectorised
-formulation, which CUDA always runs.
+(:mod:`.rasterize_kernel`, bit-identical, about 10x faster), registered as the op ``rasterize``
+of :mod:`morph.kernels`, which chooses between the two; ``kernel="torch"`` forces the
+vectorised formulation (the reference), which CUDA always runs.
 """
 
 from __future__ import annotations
@@ -22,16 +23,18 @@ from typing import ClassVar
 
 import torch
 
+from morph import kernels
 from morph.errors import ConfigError, InvalidMeshError
-from morph.render.kernels import cpu_kernels_enabled
 from morph.types import RasterOutput
 
-from . import raster_cpu
+from . import rasterize_kernel
 
 __all__ = ["TorchRenderer", "rasterize", "raster_kernel"]
 
 _EMPTY = torch.iinfo(torch.int64).max
 KERNELS = ("auto", "torch", "numba")
+#: ``kernel`` as the registry's choice of implementation
+_CHOICES = {"auto": "auto", "torch": "reference", "numba": "cpu"}
 
 
 def raster_kernel(verts_clip: torch.Tensor, kernel: str = "auto") -> str:
@@ -39,13 +42,12 @@ def raster_kernel(verts_clip: torch.Tensor, kernel: str = "auto") -> str:
     if kernel not in KERNELS:
         raise ConfigError(f"renderer.kernel={kernel!r}: use auto, torch or numba")
     fits = verts_clip.device.type == "cpu" and verts_clip.dtype == torch.float32
-    if kernel == "numba":
-        if not raster_cpu.available() or not fits:
-            raise ConfigError(f"renderer.kernel='numba' needs numba and float32 CPU vertices (got "
-                              f"{verts_clip.dtype} on {verts_clip.device}); use kernel='auto'")
-        return "numba"
-    # auto stands aside inside morph.render.kernels.torch_formulations (CUDA's path, on the CPU)
-    return "numba" if kernel == "auto" and fits and raster_cpu.available() and cpu_kernels_enabled() else "torch"
+    if kernel == "numba" and (not kernels.available("cpu") or not fits):
+        raise ConfigError(f"renderer.kernel='numba' needs numba and float32 CPU vertices (got "
+                          f"{verts_clip.dtype} on {verts_clip.device}); use kernel='auto'")
+    # auto stands aside inside morph.kernels.torch_formulations (CUDA's path, on the CPU)
+    path = kernels.resolve("rasterize", verts_clip.device, verts_clip.dtype, _CHOICES[kernel])
+    return "numba" if path == "cpu" else "torch"
 
 
 def _triangle_tables(verts_clip: torch.Tensor, triangles: torch.Tensor, height: int, width: int,
@@ -127,17 +129,28 @@ def rasterize(verts_clip: torch.Tensor, triangles: torch.Tensor, resolution: tup
     with torch.no_grad():
         verts_clip = verts_clip.detach()
         triangles = triangles.to(device=verts_clip.device, dtype=torch.int64)
-        num_views = verts_clip.shape[0]
-        if raster_kernel(verts_clip, kernel) == "numba":
-            triangle_id, depth = raster_cpu.rasterize_views(verts_clip, triangles, height, width, cull_backfaces,
-                                                            torch.get_num_threads())
-            return RasterOutput(triangle_id=triangle_id, depth=depth)
-        zbuffer = _rasterize_torch(verts_clip, triangles, height, width, cull_backfaces, max_candidates)
-        empty = zbuffer == _EMPTY
-        triangle_id = torch.where(empty, -1, zbuffer & 0xFFFFFFFF)
-        depth = (zbuffer >> 32).int().view(torch.float32)
-        depth = torch.where(empty, torch.inf, depth)
-    shape = (num_views, height, width)
+        raster_kernel(verts_clip, kernel)  # an unknown kernel, or numba where it cannot run, raises
+        return kernels.dispatch("rasterize", verts_clip, triangles, height, width, cull_backfaces, max_candidates,
+                                choice=_CHOICES[kernel])
+
+
+def _rasterize_cpu(verts_clip: torch.Tensor, triangles: torch.Tensor, height: int, width: int,
+                   cull_backfaces: bool, max_candidates: int) -> RasterOutput:
+    """The compiled loops (:mod:`.rasterize_kernel`; ``max_candidates`` bounds the torch formulation only)."""
+    triangle_id, depth = rasterize_kernel.rasterize_views(verts_clip, triangles, height, width, cull_backfaces,
+                                                          torch.get_num_threads())
+    return RasterOutput(triangle_id=triangle_id, depth=depth)
+
+
+def _rasterize_reference(verts_clip: torch.Tensor, triangles: torch.Tensor, height: int, width: int,
+                         cull_backfaces: bool, max_candidates: int) -> RasterOutput:
+    """The vectorised torch formulation (CPU or CUDA)."""
+    zbuffer = _rasterize_torch(verts_clip, triangles, height, width, cull_backfaces, max_candidates)
+    empty = zbuffer == _EMPTY
+    triangle_id = torch.where(empty, -1, zbuffer & 0xFFFFFFFF)
+    depth = (zbuffer >> 32).int().view(torch.float32)
+    depth = torch.where(empty, torch.inf, depth)
+    shape = (verts_clip.shape[0], height, width)
     return RasterOutput(triangle_id=triangle_id.reshape(shape), depth=depth.reshape(shape))
 
 
@@ -158,6 +171,30 @@ def _rasterize_torch(verts_clip: torch.Tensor, triangles: torch.Tensor, height: 
         _rasterize_chunk(zbuffer, kept[part], table[part], box[part], triangles.shape[0], height, width)
         start = stop
     return zbuffer
+
+
+def _case() -> kernels.KernelCase:
+    """The equivalence test's inputs: a sphere seen by two cameras, one corner behind one of them."""
+    generator = torch.Generator().manual_seed(0)
+    from morph.render.meshes import icosphere
+
+    verts, triangles = icosphere(2)
+    verts = torch.as_tensor(verts, dtype=torch.float32)
+    clip = torch.stack([torch.cat([verts * scale + shift, torch.ones(len(verts), 1)], dim=1)
+                        for scale, shift in ((0.6, 0.0), (0.9, 0.05))])
+    clip[..., 3] += 2.0 + 0.1 * torch.rand(clip.shape[:2], generator=generator)
+    clip[1, 0, 3] = -1.0  # a corner behind the camera: its triangles are dropped
+    return kernels.KernelCase(args=(clip, torch.as_tensor(triangles, dtype=torch.int64), 48, 40, True, 1 << 22),
+                              rtol=0.0, atol=0.0, thread_identical=True, outputs=lambda r: (r.triangle_id, r.depth))
+
+
+kernels.register(kernels.Kernel(
+    "rasterize", reference=_rasterize_reference, cpu=_rasterize_cpu, dtypes=(torch.float32,), case=_case,
+    modules=("morph_renderers.rasterize_kernel",),
+    # it compacts the triangles in view and the candidate (triangle, pixel) pairs, in chunks whose
+    # number depends on the mesh and the resolution (two ``int`` reads per extra chunk)
+    sync_places=frozenset({"_triangle_tables nonzero", "_rasterize_chunk repeat_interleave",
+                           "_rasterize_chunk nonzero", "_rasterize_torch __int__"})))
 
 
 class TorchRenderer:

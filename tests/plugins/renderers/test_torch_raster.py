@@ -8,10 +8,10 @@ import torch
 from morph.errors import ConfigError
 from morph.render.cameras import normalization, normalize_vertices, orbit_cameras, project_to_clip
 from morph.render.meshes import probe_mesh
-from morph_renderers import raster_cpu
+from morph import kernels
 from morph_renderers.torch_raster import TorchRenderer, rasterize, raster_kernel
 
-needs_numba = pytest.mark.skipif(not raster_cpu.available(), reason="numba is not installed")
+needs_numba = pytest.mark.skipif(not kernels.available("cpu"), reason="numba is not installed")
 
 
 def _clip():
@@ -78,7 +78,7 @@ def test_the_numba_kernel_does_not_depend_on_the_thread_count():
 
 def test_auto_picks_numba_for_cpu_float32_and_names_bad_choices():
     clip, _ = _clip()
-    assert raster_kernel(clip) == ("numba" if raster_cpu.available() else "torch")
+    assert raster_kernel(clip) == ("numba" if kernels.available("cpu") else "torch")
     assert raster_kernel(clip.double()) == "torch"  # the compiled loops are float32 only
     with pytest.raises(ConfigError, match="kernel='numba'"):
         raster_kernel(clip.double(), "numba")

@@ -17,15 +17,14 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from .kernels import as_numpy
-from .kernels import numba_serves as fits  # the callers look it up here (tests monkeypatch it to force torch)
+from .registry import as_numpy
 
 try:
     import numba
 except ImportError:  # optional: the torch formulation serves without it
     numba = None
 
-__all__ = ["fits", "compose"]
+__all__ = ["compose"]
 
 
 if numba is not None:

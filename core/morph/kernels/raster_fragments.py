@@ -15,20 +15,15 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from .kernels import as_numpy
-from .kernels import numba_serves as fits  # the callers look it up here (tests monkeypatch it to force torch)
+from .registry import as_numpy
 
 try:
     import numba
 except ImportError:  # optional: the torch formulation serves without it
     numba = None
 
-__all__ = ["available", "fits", "covered_pixels", "barycentrics_cpu", "interpolate_cpu"]
+__all__ = ["covered_pixels", "barycentrics_cpu", "interpolate_cpu"]
 
-
-def available() -> bool:
-    """True when numba is importable."""
-    return numba is not None
 
 
 if numba is not None:

@@ -12,8 +12,8 @@ thin input (the background's 9 SH coefficients: 0.5 ms instead of 2.2 ms).
 
 Deterministic on any thread count: the points are cut into fixed chunks (``CHUNK``, not one
 per thread), each chunk accumulates its own partial sums in point order, and the partials add
-up in chunk order. The torch formulation (``sigmoid(mlp(x))``) stays the reference and the
-CUDA path (``tests/render/test_mlp.py`` compares values and all five gradients).
+up in chunk order. The torch formulation (``sigmoid(mlp(x))``, :func:`morph.render.field.sigmoid_mlp`) stays the
+reference and the CUDA path (``tests/render/test_mlp.py`` compares values and all five gradients).
 """
 
 from __future__ import annotations
@@ -23,14 +23,14 @@ import torch
 from torch import nn
 
 from ..threads import run_parallel
-from .kernels import as_numpy, numba_serves
+from .registry import as_numpy
 
 try:
     import numba
 except ImportError:  # optional: the torch formulation serves without it
     numba = None
 
-__all__ = ["sigmoid_mlp", "CHUNK"]
+__all__ = ["sigmoid_mlp_cpu", "CHUNK"]
 
 #: points per partial sum of the backward (fixed, so that the sums do not depend on the thread count)
 CHUNK = 2048
@@ -101,27 +101,6 @@ class _SigmoidMLP(torch.autograd.Function):
                 torch.from_numpy(partial_b2.sum(0)), None)
 
 
-def _parts(mlp: nn.Sequential) -> tuple[nn.Linear, nn.Linear] | None:
-    """The two Linear layers of a ``Linear, ReLU, Linear`` stack with 3 outputs, or None for any other."""
-    if len(mlp) == 3 and isinstance(mlp[0], nn.Linear) and isinstance(mlp[1], nn.ReLU) and \
-            isinstance(mlp[2], nn.Linear) and mlp[2].out_features == 3 and mlp[0].bias is not None \
-            and mlp[2].bias is not None:
-        return mlp[0], mlp[2]
-    return None
-
-
-def sigmoid_mlp(mlp: nn.Sequential, x: torch.Tensor) -> torch.Tensor:
-    """``torch.sigmoid(mlp(x))`` for [P, I] -> [P, O]; the compiled backward where it serves.
-
-    It serves float32 CPU tensors with numba installed (see :func:`.kernels.numba_serves`) and a
-    ``Linear, ReLU, Linear`` stack with 3 outputs (the fields' rgb), under autograd; elsewhere the
-    torch formulation runs.
-    """
-    parts = _parts(mlp)
-    if parts is None or not torch.is_grad_enabled() or x.dim() != 2:
-        return torch.sigmoid(mlp(x))
-    first, second = parts
-    tensors = (x, first.weight, first.bias, second.weight, second.bias)
-    if not (numba_serves(*tensors, float32_only=True) and any(t.requires_grad for t in tensors)):
-        return torch.sigmoid(mlp(x))
+def sigmoid_mlp_cpu(first: nn.Linear, second: nn.Linear, x: torch.Tensor) -> torch.Tensor:
+    """``sigmoid(second(relu(first(x))))`` for float32 CPU [P, I] -> [P, 3], with the compiled backward."""
     return _SigmoidMLP.apply(x, first.weight, first.bias, second.weight, second.bias, torch.get_num_threads())

@@ -26,12 +26,8 @@ try:
 except ImportError:  # optional: the torch formulation serves without it
     numba = None
 
-__all__ = ["available", "PairIndices", "silhouette_pair_indices"]
+__all__ = ["PairIndices", "silhouette_pair_indices"]
 
-
-def available() -> bool:
-    """True when numba is importable."""
-    return numba is not None
 
 
 if numba is not None:

@@ -45,7 +45,6 @@ import numpy as np
 import torch
 
 from ..threads import run_parallel
-from .kernels import certify_finite
 
 try:
     import numba
@@ -55,7 +54,7 @@ except ImportError:  # optional: the torch path serves without it
 #: points ahead whose corner rows a kernel asks the cache for while it computes the current one
 PREFETCH_AHEAD = 8
 
-__all__ = ["available", "fused_lookup", "get_num_threads", "set_num_threads"]
+__all__ = ["fused_lookup", "get_num_threads", "set_num_threads"]
 
 # numpy scalars, so the kernels' hash arithmetic stays unsigned (a Python int would mix in int64)
 _PRIME_Y, _PRIME_Z = np.uint32(2654435761), np.uint32(805459861)
@@ -63,10 +62,6 @@ _PRIME_Y, _PRIME_Z = np.uint32(2654435761), np.uint32(805459861)
 _threads: int | None = None  # None: follow torch.get_num_threads()
 _buffer_lock = threading.Lock()
 
-
-def available() -> bool:
-    """True when numba is importable (``pip install numba``)."""
-    return numba is not None
 
 
 def set_num_threads(count: int | None) -> None:
@@ -256,12 +251,6 @@ def _make_level_kernels(features: int):
 
         ``zero_first``: zero the level's rows here first (a reused buffer): in this thread, just
         before the scatter, so the zeroing runs in parallel and leaves the slice in cache.
-
-        Returns whether the level's rows are all finite, exactly and without reading them again:
-        a non-finite g makes every one of its 8 contributions non-finite (the weights lie in
-        [0, 1], and inf · 0 is NaN), and finite ones of at most ``largest`` in magnitude cannot
-        overflow a row's sum of at most 8 · P terms while 16 · P · largest stays below float32's
-        range; past that bound (never in practice) the rows are checked one by one.
         """
         one = np.float32(1.0)
         mask, scale, base, resolution, dense = _level_constants(scales, resolutions, offsets, num_dense, table_size,
@@ -273,8 +262,6 @@ def _make_level_kernels(features: int):
         else:
             _prefetch_rows(grad_flat, start, end)
         column = level * F
-        poison = np.float32(0.0)  # g − g is 0 for a finite g and NaN otherwise, and NaN stays NaN
-        largest = np.float32(0.0)
         for i in range(points.shape[0]):
             _prefetch_point(points, i + PREFETCH_AHEAD, grad_flat, F, scale, base, resolution, dense, mask, True)
             r0, r1, r2, r3, r4, r5, r6, r7, fx, fy, fz = _corners(points[i, 0], points[i, 1], points[i, 2],
@@ -284,8 +271,6 @@ def _make_level_kernels(features: int):
             ex, ey, ez = one - fx, one - fy, one - fz
             for f in range(F):  # per table entry the corners still add in order 0..7
                 g = grad_out[i, column + f]
-                poison += g - g
-                largest = max(largest, abs(g))
                 gz0, gz1 = g * ez, g * fz
                 g00, g01, g10, g11 = gz0 * ey, gz0 * fy, gz1 * ey, gz1 * fy
                 grad_flat[a0 + f] += g00 * ex
@@ -296,14 +281,6 @@ def _make_level_kernels(features: int):
                 grad_flat[a5 + f] += g10 * fx
                 grad_flat[a6 + f] += g11 * ex
                 grad_flat[a7 + f] += g11 * fx
-        if poison != 0.0:  # NaN: some g was not finite
-            return False
-        if np.float64(largest) * 16.0 * points.shape[0] < 3.0e38:
-            return True
-        for at in range(start, end):
-            if not np.isfinite(grad_flat[at]):
-                return False
-        return True
 
     @numba.njit(cache=True, nogil=True)
     def forward_jacobian_level(points, flat, scales, resolutions, offsets, num_dense, table_size, out, jacobian,
@@ -466,16 +443,13 @@ class _FusedLookup(torch.autograd.Function):
             offsets_np, resolutions_np = offsets.numpy(), resolutions.numpy()
             table_np, reused = _table_gradient_buffer(ctx.table_shape)
             backward_table_level, flat = level_kernels(ctx.table_shape[1])[2], table_np.reshape(-1)
-            finite = {}
 
             def scatter(level: int) -> None:
-                finite[level] = backward_table_level(points_np, scales_np, resolutions_np, offsets_np, ctx.num_dense,
+                backward_table_level(points_np, scales_np, resolutions_np, offsets_np, ctx.num_dense,
                                                      ctx.table_size, grad_np, flat, reused, level)
 
             _run_parallel(scatter, _level_order(scales_np.shape[0], ctx.num_dense))
             grad_table = torch.from_numpy(table_np)
-            # the step's finiteness check need not read these 50 MB again (RunState.finite)
-            certify_finite(grad_table, table_np, all(finite.values()))
         if want_points:
             points_grad_np = np.empty(tuple(points.shape), dtype=np.float32)
             count = points_np.shape[0]

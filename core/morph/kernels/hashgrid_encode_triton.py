@@ -29,15 +29,10 @@ try:
 except ImportError:  # optional: CUDA wheels of torch ship it; CPU machines need not have it
     triton = None
 
-__all__ = ["available", "interpreted", "fused_lookup"]
+__all__ = ["interpreted", "fused_lookup"]
 
 _PRIME_Y, _PRIME_Z = 2654435761, 805459861
 _BLOCK = 128
-
-
-def available() -> bool:
-    """True when triton is importable (its kernels run on CUDA tensors, or anywhere interpreted)."""
-    return triton is not None
 
 
 def interpreted() -> bool:

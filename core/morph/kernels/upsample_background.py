@@ -24,12 +24,8 @@ try:
 except ImportError:  # optional: torch's interpolate serves without it
     numba = None
 
-__all__ = ["available", "upsample_bilinear"]
+__all__ = ["upsample_bilinear"]
 
-
-def available() -> bool:
-    """True when numba is importable."""
-    return numba is not None
 
 
 def _taps(size_in: int, size_out: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
