@@ -65,7 +65,7 @@ def default_threads() -> int:
 def configure_threads(requested: int = 0) -> int:
     """Size torch's intra-op pool to ``requested`` (0: :func:`default_threads`); returns the count used.
 
-    The hash-grid kernels (:mod:`morph.render.hashgrid_cpu`) follow torch's count. numba's own
+    The hash-grid kernels (:mod:`morph.kernels.hashgrid_encode`) follow torch's count. numba's own
     pool is left alone on purpose: launching it (``numba.set_num_threads`` does) makes its OpenMP
     layer call ``omp_set_num_threads`` on the libgomp it shares with torch, changing torch's count
     behind this function's back.

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import math
 
 import pytest
@@ -42,28 +43,30 @@ def _reference_encoding(encoding: HashGridEncoding, points: torch.Tensor) -> tor
 
 
 def test_encoding_matches_the_reference_lookup():
-    encoding = HashGridEncoding(levels=6, base_resolution=4, per_level_scale=2.0, log2_table_size=10,
-                                backend="torch")
+    encoding = HashGridEncoding(levels=6, base_resolution=4, per_level_scale=2.0, log2_table_size=10)
     torch.nn.init.normal_(encoding.table, generator=torch.Generator().manual_seed(0))
     assert 0 < encoding.num_dense < encoding.levels  # both index kinds are exercised
     points = torch.rand(200, 3, generator=torch.Generator().manual_seed(0))
+    with kernels.torch_formulations():  # the torch formulation (the fused kernels against it: below)
+        assert encoding.active_backend(points) == "torch"
+        features = encoding(points)
     # float32 positions at scale ~128 leave fractions ~1e-5 off the float64 reference
-    assert torch.allclose(encoding(points).double(), _reference_encoding(encoding, points), atol=1e-4)
+    assert torch.allclose(features.double(), _reference_encoding(encoding, points), atol=1e-4)
 
 
 @pytest.mark.skipif(not kernels.available("cpu"), reason="numba is not installed")
 def test_fused_cpu_loops_compute_what_the_torch_formulation_computes():
-    torch_path = HashGridEncoding(levels=8, base_resolution=8, log2_table_size=12, backend="torch")
-    fused = HashGridEncoding(levels=8, base_resolution=8, log2_table_size=12, backend="numba")
-    torch.nn.init.normal_(torch_path.table, generator=torch.Generator().manual_seed(0))
-    fused.table.data.copy_(torch_path.table.data)
+    encoding = HashGridEncoding(levels=8, base_resolution=8, log2_table_size=12)
+    torch.nn.init.normal_(encoding.table, generator=torch.Generator().manual_seed(0))
     points = torch.rand(300, 3, generator=torch.Generator().manual_seed(2))
+    assert encoding.active_backend(points) == "numba"
     results = []
-    for encoding in (torch_path, fused):
+    for path in (kernels.torch_formulations, contextlib.nullcontext):
         query = points.clone().requires_grad_(True)
-        features = encoding(query)
-        weights = torch.linspace(-1, 1, features.numel()).reshape(features.shape)
-        results.append((features, *torch.autograd.grad((features * weights).sum(), [query, encoding.table])))
+        with path():
+            features = encoding(query)
+            weights = torch.linspace(-1, 1, features.numel()).reshape(features.shape)
+            results.append((features, *torch.autograd.grad((features * weights).sum(), [query, encoding.table])))
     for ours, theirs, name in zip(results[1], results[0], ("features", "point gradient", "table gradient")):
         assert torch.allclose(ours, theirs, rtol=1e-4, atol=1e-4 * theirs.abs().max().item()), name
 

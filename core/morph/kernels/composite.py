@@ -1,6 +1,6 @@
 """Compositing over the background with the silhouette blend, as compiled CPU loops (numba).
 
-What :func:`.views._compose` does with torch — fragment colours over the background, then each
+What :func:`morph.render.views._compose` does with torch — fragment colours over the background, then each
 silhouette pair's ``amount · (colour_inside − colour_outside)`` added to its target pixel — and
 the channels-first ``rgb`` [V, 3, H, W] and ``alpha`` [V, 1, H, W] the renderer returns, in one
 pass each way. Why by hand: in torch that is a pixel → fragment lookup table, four gathers, two

@@ -11,7 +11,7 @@ each corner's row and weight in registers and touch the table once per corner:
   deterministic: float additions land in any order), and the point gradient from the trilinear
   derivative, summed over levels in registers (no atomics, no stored Jacobian).
 
-Same float32 arithmetic and hash as :mod:`.hashgrid` (``tests/render/test_field_triton.py`` runs
+Same float32 arithmetic and hash as :mod:`morph.render.hashgrid` (``tests/render/test_field_triton.py`` runs
 the kernels in Triton's interpreter, ``TRITON_INTERPRET=1``, on CPU tensors against the torch
 formulation). ``triton`` is optional: it ships with PyTorch's CUDA wheels; without it (or on the
 CPU, or when torch's deterministic algorithms are requested) the encoding keeps its other paths.

@@ -5,7 +5,7 @@ and [P, 3, C] temporaries, and their backward a matching chain of zero-filled se
 ``index_add``s (about 12 ms forward + backward for 40k fragments of the body at 4 × 256² on two
 cores). Here one loop over the fragments does each direction, and the scatters into the vertex
 gradients run in fragment order on one thread, so they are deterministic. The formulas are those
-of :func:`.barycentrics.barycentrics` and :func:`.interpolate.interpolate`, which stay the
+of :func:`morph.render.barycentrics.barycentrics` and :func:`morph.render.interpolate.interpolate`, which stay the
 reference (CUDA runs them): ``tests/render/test_barycentrics.py`` compares values and gradients
 and runs ``gradcheck`` on these kernels in float64 (numba compiles one version per dtype).
 """
@@ -29,7 +29,7 @@ __all__ = ["covered_pixels", "barycentrics_cpu", "interpolate_cpu"]
 if numba is not None:
     @numba.njit(cache=True, nogil=True)
     def _compact(triangle_id, triangles, num_vertices, height, width, dtype_probe):
-        """The covered pixels of a raster, as :func:`.barycentrics.barycentrics` lists them (pixel order).
+        """The covered pixels of a raster, as :func:`morph.render.barycentrics.barycentrics` lists them (pixel order).
 
         Returns pixel, view, triangle [P] and corners, rows [P, 3] (int64), and x_ndc, y_ndc [P]
         (the pixel centres, in the dtype of ``dtype_probe``, as ``pixel_centers_ndc`` computes them).

@@ -1,11 +1,11 @@
-"""The silhouette search of :mod:`.antialias` as compiled CPU loops (numba), for CPU float32 vertices.
+"""The silhouette search of :mod:`morph.render.antialias` as compiled CPU loops (numba), for CPU float32 vertices.
 
 Why by hand: the torch formulation classifies all V·F·3 half-edges with dense temporaries and
 then enumerates the pixel-centre crossings of the ~3 % that are silhouettes with a dozen more
 tensor passes (about 10 ms for the body at 4 × 256² on two cores); these loops do the same
 decisions in one pass per view and keep only the pairs that pass the depth test. What needs a
 gradient — each kept pair's sub-pixel position, a function of its edge's two clip-space
-endpoints — is then computed in torch from those endpoints (:func:`.antialias.silhouette_pairs`),
+endpoints — is then computed in torch from those endpoints (:func:`morph.render.antialias.silhouette_pairs`),
 with the formulas of the torch path, so the two paths give the same pairs and the same
 ``amount`` (``tests/render/test_antialias.py`` compares them).
 
@@ -33,7 +33,7 @@ __all__ = ["PairIndices", "silhouette_pair_indices"]
 if numba is not None:
     @numba.njit(cache=True, nogil=True, inline="always")
     def _screen_xy(clip, row, height, width):
-        """Pixel coordinates of one clip-space vertex, as :func:`.antialias.screen_coordinates`."""
+        """Pixel coordinates of one clip-space vertex, as :func:`morph.render.antialias.screen_coordinates`."""
         one, half = np.float32(1.0), np.float32(0.5)
         inv_w = one / clip[row, 3]
         return ((clip[row, 0] * inv_w + one) * np.float32(width / 2) - half,
@@ -148,7 +148,7 @@ class PairIndices:
 def silhouette_pair_indices(verts_clip: torch.Tensor, triangles: torch.Tensor, twin_face: torch.Tensor,
                             depth: torch.Tensor, cull_backfaces: bool, depth_tolerance: float,
                             threads: int) -> PairIndices:
-    """The pairs :func:`.antialias.silhouette_pairs` keeps, from float32 CPU ``verts_clip`` [V, N, 4].
+    """The pairs :func:`morph.render.antialias.silhouette_pairs` keeps, from float32 CPU ``verts_clip`` [V, N, 4].
 
     ``triangles`` [F, 3], ``twin_face`` [F, 3] (``HalfEdges``), ``depth`` [V, H, W] (the raster's).
     """
