@@ -27,8 +27,9 @@ def _same(a, b) -> bool:
 
 def test_chunked_candidates_give_the_same_raster():
     clip, triangles = _clip()
-    whole = rasterize(clip, triangles, (96, 80), max_candidates=1 << 30, kernel="torch")
-    chunked = rasterize(clip, triangles, (96, 80), max_candidates=100, kernel="torch")
+    with kernels.torch_formulations():  # the chunks bound the torch formulation's memory
+        whole = rasterize(clip, triangles, (96, 80), max_candidates=1 << 30)
+        chunked = rasterize(clip, triangles, (96, 80), max_candidates=100)
     assert torch.equal(whole.triangle_id, chunked.triangle_id) and torch.equal(whole.depth, chunked.depth)
 
 
@@ -58,7 +59,9 @@ def _awkward_clip(seed: int) -> tuple[torch.Tensor, torch.Tensor]:
 def test_the_numba_kernel_is_bit_identical_to_the_torch_one(cull, resolution):
     for clip, triangles in (_clip(), _awkward_clip(0), _awkward_clip(1)):
         compiled = rasterize(clip, triangles, resolution, cull, kernel="numba")
-        vectorised = rasterize(clip, triangles, resolution, cull, kernel="torch")
+        with kernels.torch_formulations():
+            assert raster_kernel(clip) == "torch"
+            vectorised = rasterize(clip, triangles, resolution, cull)
         assert compiled.mask.any() and _same(compiled, vectorised)
 
 
@@ -80,6 +83,7 @@ def test_auto_picks_numba_for_cpu_float32_and_names_bad_choices():
     clip, _ = _clip()
     assert raster_kernel(clip) == ("numba" if kernels.available("cpu") else "torch")
     assert raster_kernel(clip.double()) == "torch"  # the compiled loops are float32 only
+    assert raster_kernel(clip, "torch") == "torch"  # renderer.kernel=torch: the registry's reference
     with pytest.raises(ConfigError, match="kernel='numba'"):
         raster_kernel(clip.double(), "numba")
     with pytest.raises(ConfigError, match="use auto, torch or numba"):
