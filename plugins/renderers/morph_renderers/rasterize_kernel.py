@@ -29,14 +29,9 @@ try:
 except ImportError:  # optional: the torch formulation serves without it
     numba = None
 
-__all__ = ["available", "rasterize_views"]
+__all__ = ["rasterize_views"]
 
 _EMPTY = np.iinfo(np.int64).max
-
-
-def available() -> bool:
-    """True when numba is importable."""
-    return numba is not None
 
 
 if numba is not None:
