@@ -2,7 +2,9 @@
 
 For each op (the core's and the ``torch`` renderer's): values and gradients of the CPU kernel
 against the reference on the registration's own test case, within its stated tolerances, and,
-where the registration claims it, the same bits with 1 and 2 threads. A kernel cannot be
+where the registration claims it, the same bits with 1 and 2 threads; on a CUDA machine with triton, the CUDA kernels
+the same way (the Triton kernels also run interpreted on the CPU in
+``tests/render/test_field_triton.py``). A kernel cannot be
 registered without a case (``test_registry.py``), so none escapes this file.
 """
 
@@ -79,3 +81,28 @@ def test_the_cpu_kernel_gives_the_same_bits_with_one_and_two_threads(op):
         torch.set_num_threads(before)
     for k, (one, two) in enumerate(zip(*results)):
         assert torch.equal(one, two), f"{op}: output/gradient {k} depends on the thread count"
+
+
+def _on(device: str, value):
+    """A case argument on ``device``: tensors as leaves again (keeping requires_grad), modules moved."""
+    if isinstance(value, torch.Tensor):
+        return value.detach().to(device).requires_grad_(value.requires_grad)
+    if isinstance(value, torch.nn.Module):
+        return value.to(device)
+    return value
+
+
+@pytest.mark.gpu
+@pytest.mark.skipif(not (torch.cuda.is_available() and kernels.available("cuda")), reason="needs CUDA and triton")
+@pytest.mark.parametrize("op", [op for op in OPS if kernels.kernel(op).cuda is not None])
+def test_the_cuda_kernel_matches_its_torch_reference_in_values_and_gradients(op):
+    entry = kernels.kernel(op)
+    built = entry.case()
+    case = kernels.KernelCase(args=tuple(_on("cuda", a) for a in built.args), grad=built.grad,
+                              parameters=built.parameters, rtol=built.rtol, atol=built.atol, outputs=built.outputs)
+    assert kernels.implementation(op, *case.args) is entry.cuda
+    ours = _run(entry, case, entry.cuda)
+    with kernels.torch_formulations():
+        theirs = _run(entry, case, entry.reference)
+    for k, (a, b) in enumerate(zip(ours, theirs)):
+        assert _close(a, b, case), f"{op}: output/gradient {k} differs beyond rtol={case.rtol}, atol={case.atol}"
