@@ -2,10 +2,10 @@
 
 For each op (the core's and the ``torch`` renderer's): values and gradients of the CPU kernel
 against the reference on the registration's own test case, within its stated tolerances, and,
-where the registration claims it, the same bits with 1 and 2 threads; on a CUDA machine with triton, the CUDA kernels
-the same way (the Triton kernels also run interpreted on the CPU in
-``tests/render/test_field_triton.py``). A kernel cannot be
-registered without a case (``test_registry.py``), so none escapes this file.
+where the registration claims it, the same bits with 1 and 2 threads; on a CUDA machine with
+triton, the CUDA kernels the same way (the Triton kernels also run interpreted on the CPU in
+``tests/render/test_field_triton.py``). A kernel cannot be registered without a case
+(``test_registry.py``), so none escapes this file.
 """
 
 from __future__ import annotations
