@@ -226,3 +226,41 @@ def test_nan_points_read_the_corner_row_not_an_arbitrary_address():
         encoding.table.normal_()
     nan, origin = torch.full((4, 3), float("nan")), torch.zeros(4, 3)
     assert torch.equal(encoding(nan), encoding(origin))  # the guarded kernel reads level rows at 0
+
+
+@pytest.mark.skipif(not kernels.available("cpu"), reason="numba is not installed")
+def test_the_table_gradient_comes_with_an_exact_finiteness_certificate():
+    # the step's finiteness check trusts the kernel's word instead of summing the 50 MB table
+    # gradient again: it must be right for NaN, inf and overflowing sums, and void once changed
+    encoding = HashGridEncoding(levels=6, base_resolution=8, log2_table_size=12)
+
+    def certified_finite(grad: torch.Tensor) -> bool | None:
+        assert grad is encoding.table.grad
+        return encoding.gradient_finiteness().get(encoding.table)
+
+    points = torch.full((3000, 3), 0.5)  # every point in the same voxels: the sums pile up
+
+    def table_gradient(scale: float, poison: float | None = None) -> torch.Tensor:
+        encoding.table.grad = None
+        features = encoding(points)
+        weights = torch.full_like(features, scale)
+        if poison is not None:
+            weights[7, 3] = poison
+        (features * weights).sum().backward()
+        return encoding.table.grad
+
+    grad = table_gradient(1.0)
+    assert certified_finite(grad) is True and torch.isfinite(grad).all()
+    for poison in (float("nan"), float("inf")):
+        assert certified_finite(table_gradient(1.0, poison)) is False
+    huge = table_gradient(3e35)  # finite inputs whose sums overflow float32
+    assert not torch.isfinite(huge).all() and certified_finite(huge) is False
+    big = table_gradient(1e34)  # past the bound, still finite: checked row by row
+    assert torch.isfinite(big).all() and certified_finite(big) is True
+    grad = table_gradient(1.0)
+    grad.mul_(2.0)  # changed in place: the certificate no longer covers it
+    assert certified_finite(grad) is None
+    encoding.table.grad = grad.clone()  # another tensor: not covered either
+    assert certified_finite(encoding.table.grad) is None
+    with kernels.torch_formulations():  # the torch formulation says nothing: the caller sums
+        assert certified_finite(table_gradient(1.0)) is None

@@ -159,19 +159,25 @@ def test_a_non_finite_gradient_is_skipped_never_applied(tmp_path, tiny_config, p
     assert not optimisation_step(session, 2).skipped and not torch.equal(session.state.z, z)
 
 
-def test_a_non_finite_table_gradient_alone_skips_the_step(tmp_path, tiny_config):
-    # a NaN reaching only the hash grid's table (through its compiled backward on the CPU) must
-    # still skip the step: RunState.finite sums every gradient
+def test_a_non_finite_table_gradient_is_skipped_through_the_kernels_report(tmp_path, tiny_config, monkeypatch):
+    # the hash grid's CPU backward reports its table gradient's finiteness, and RunState.finite
+    # trusts it instead of summing the table: a NaN reaching only the table must still skip the step
     session = build_session(tiny_config(tmp_path / "x", "shading.textureless_probability=0"))
     optimisation_step(session, 0)
     encoding = session.state.field.encoding
     table = encoding.table.detach().clone()
+    verdicts = []
+    original = type(encoding).gradient_finiteness
+    monkeypatch.setattr(type(encoding), "gradient_finiteness",
+                        lambda self: verdicts.append(original(self)) or verdicts[-1])
     hook = encoding.register_forward_hook(lambda module, inputs, output: _PoisonGradient.apply(output))
     try:
         assert optimisation_step(session, 1).skipped
     finally:
         hook.remove()
     assert torch.equal(encoding.table, table)
+    if encoding.active_backend(encoding.table) == "numba":
+        assert {encoding.table: False} in verdicts  # the kernel's report said so
     assert not optimisation_step(session, 2).skipped and not torch.equal(encoding.table, table)
 
 

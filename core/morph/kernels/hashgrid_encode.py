@@ -40,6 +40,7 @@ from __future__ import annotations
 
 import sys
 import threading
+import weakref
 
 import numpy as np
 import torch
@@ -54,14 +55,13 @@ except ImportError:  # optional: the torch path serves without it
 #: points ahead whose corner rows a kernel asks the cache for while it computes the current one
 PREFETCH_AHEAD = 8
 
-__all__ = ["fused_lookup", "get_num_threads", "set_num_threads"]
+__all__ = ["fused_lookup", "TableGradientReport", "get_num_threads", "set_num_threads"]
 
 # numpy scalars, so the kernels' hash arithmetic stays unsigned (a Python int would mix in int64)
 _PRIME_Y, _PRIME_Z = np.uint32(2654435761), np.uint32(805459861)
 
 _threads: int | None = None  # None: follow torch.get_num_threads()
 _buffer_lock = threading.Lock()
-
 
 
 def set_num_threads(count: int | None) -> None:
@@ -251,6 +251,12 @@ def _make_level_kernels(features: int):
 
         ``zero_first``: zero the level's rows here first (a reused buffer): in this thread, just
         before the scatter, so the zeroing runs in parallel and leaves the slice in cache.
+
+        Returns whether the level's rows are all finite, exactly and without reading them again:
+        a non-finite g makes every one of its 8 contributions non-finite (the weights lie in
+        [0, 1], and inf · 0 is NaN), and finite ones of at most ``largest`` in magnitude cannot
+        overflow a row's sum of at most 8 · P terms while 16 · P · largest stays below float32's
+        range; past that bound (never in practice) the rows are checked one by one.
         """
         one = np.float32(1.0)
         mask, scale, base, resolution, dense = _level_constants(scales, resolutions, offsets, num_dense, table_size,
@@ -262,6 +268,8 @@ def _make_level_kernels(features: int):
         else:
             _prefetch_rows(grad_flat, start, end)
         column = level * F
+        poison = np.float32(0.0)  # g − g is 0 for a finite g and NaN otherwise, and NaN stays NaN
+        largest = np.float32(0.0)
         for i in range(points.shape[0]):
             _prefetch_point(points, i + PREFETCH_AHEAD, grad_flat, F, scale, base, resolution, dense, mask, True)
             r0, r1, r2, r3, r4, r5, r6, r7, fx, fy, fz = _corners(points[i, 0], points[i, 1], points[i, 2],
@@ -271,6 +279,8 @@ def _make_level_kernels(features: int):
             ex, ey, ez = one - fx, one - fy, one - fz
             for f in range(F):  # per table entry the corners still add in order 0..7
                 g = grad_out[i, column + f]
+                poison += g - g
+                largest = max(largest, abs(g))
                 gz0, gz1 = g * ez, g * fz
                 g00, g01, g10, g11 = gz0 * ey, gz0 * fy, gz1 * ey, gz1 * fy
                 grad_flat[a0 + f] += g00 * ex
@@ -281,6 +291,14 @@ def _make_level_kernels(features: int):
                 grad_flat[a5 + f] += g10 * fx
                 grad_flat[a6 + f] += g11 * ex
                 grad_flat[a7 + f] += g11 * fx
+        if poison != 0.0:  # NaN: some g was not finite
+            return False
+        if np.float64(largest) * 16.0 * points.shape[0] < 3.0e38:
+            return True
+        for at in range(start, end):
+            if not np.isfinite(grad_flat[at]):
+                return False
+        return True
 
     @numba.njit(cache=True, nogil=True)
     def forward_jacobian_level(points, flat, scales, resolutions, offsets, num_dense, table_size, out, jacobian,
@@ -420,16 +438,54 @@ def _free_buffer(key: tuple, size: int, zeroed: bool) -> tuple[np.ndarray, bool]
         return buffer[:size], False
 
 
+class TableGradientReport:
+    """What the backward found about the table gradient it wrote: whether every entry is finite.
+
+    The encoding owns one and passes it to :func:`fused_lookup`; the backward records into it, and
+    the step's finiteness check (``RunState.finite``, through ``HashGridEncoding.gradient_finiteness``)
+    reads it instead of summing the table gradient again (48 MiB at the defaults: 2.6–3 ms on one
+    thread, 8 ms on two, against the ~93 ms that ``morph bench`` measured for a 256² step without the
+    diffusion model).
+
+    The record holds the gradient's address, shape and version counter, so an in-place change
+    afterwards (an accumulation into ``.grad``, a clip) voids it, and a weak reference to the
+    array that owns the memory, so it dies with the memory (a later tensor at that address is not
+    covered). A copy of the encoding (``deepcopy``, pickling) starts with no record.
+    """
+
+    def __init__(self) -> None:
+        self._record: tuple | None = None
+
+    def record(self, gradient: torch.Tensor, owner: np.ndarray, finite: bool) -> None:
+        base = owner if owner.base is None else owner.base
+        self._record = (gradient.data_ptr(), tuple(gradient.shape), gradient._version, weakref.ref(base), bool(finite))
+
+    def finite(self, gradient: torch.Tensor) -> bool | None:
+        """Whether every entry of ``gradient`` is finite, if it is the one recorded, unchanged; else None."""
+        record = self._record
+        if record is None or gradient.device.type != "cpu" or gradient.is_sparse:
+            return None
+        address, shape, version, owner, finite = record
+        if gradient.data_ptr() != address or tuple(gradient.shape) != shape or gradient._version != version \
+                or owner() is None:
+            return None
+        return finite
+
+    def __getstate__(self) -> dict:
+        return {"_record": None}
+
+
 class _FusedLookup(torch.autograd.Function):
     """Features [P, L · F]; the point gradient comes from a Jacobian taken during the forward."""
 
     @staticmethod
-    def forward(ctx, points, table, scales, resolutions, offsets, num_dense, table_size):
+    def forward(ctx, points, table, scales, resolutions, offsets, num_dense, table_size, report):
         out, jacobian = _forward(points.detach().contiguous().numpy(), table.detach().numpy(), scales.numpy(),
                                  resolutions.numpy(), offsets.numpy(), num_dense, table_size, ctx.needs_input_grad[0])
         ctx.save_for_backward(points, scales, resolutions, offsets)
         ctx.jacobian = jacobian
         ctx.num_dense, ctx.table_size, ctx.table_shape = num_dense, table_size, tuple(table.shape)
+        ctx.report = report
         return torch.from_numpy(out)
 
     @staticmethod
@@ -443,13 +499,16 @@ class _FusedLookup(torch.autograd.Function):
             offsets_np, resolutions_np = offsets.numpy(), resolutions.numpy()
             table_np, reused = _table_gradient_buffer(ctx.table_shape)
             backward_table_level, flat = level_kernels(ctx.table_shape[1])[2], table_np.reshape(-1)
+            finite = {}
 
             def scatter(level: int) -> None:
-                backward_table_level(points_np, scales_np, resolutions_np, offsets_np, ctx.num_dense,
+                finite[level] = backward_table_level(points_np, scales_np, resolutions_np, offsets_np, ctx.num_dense,
                                                      ctx.table_size, grad_np, flat, reused, level)
 
             _run_parallel(scatter, _level_order(scales_np.shape[0], ctx.num_dense))
             grad_table = torch.from_numpy(table_np)
+            if ctx.report is not None:  # the step's finiteness check need not read these 50 MB again
+                ctx.report.record(grad_table, table_np, all(finite.values()))
         if want_points:
             points_grad_np = np.empty(tuple(points.shape), dtype=np.float32)
             count = points_np.shape[0]
@@ -459,14 +518,16 @@ class _FusedLookup(torch.autograd.Function):
                                                      bounds[k], bounds[k + 1]), list(range(chunks)))
             grad_points = torch.from_numpy(points_grad_np)
         ctx.jacobian = None  # its buffer is free for the next step's forward pass
-        return grad_points, grad_table, None, None, None, None, None
+        return grad_points, grad_table, None, None, None, None, None, None
 
 
 def fused_lookup(points: torch.Tensor, table: torch.Tensor, scales: torch.Tensor, resolutions: torch.Tensor,
-                 offsets: torch.Tensor, num_dense: int, table_size: int) -> torch.Tensor:
-    """[P, 3] float32 CPU points in [0, 1]³ -> [P, L · F] features (differentiable w.r.t. both)."""
+                 offsets: torch.Tensor, num_dense: int, table_size: int,
+                 report: TableGradientReport | None = None) -> torch.Tensor:
+    """[P, 3] float32 CPU points in [0, 1]³ -> [P, L · F] features (differentiable w.r.t. both);
+    the backward records the table gradient's finiteness into ``report``."""
     if torch.is_grad_enabled() and (points.requires_grad or table.requires_grad):
-        return _FusedLookup.apply(points, table, scales, resolutions, offsets, num_dense, table_size)
+        return _FusedLookup.apply(points, table, scales, resolutions, offsets, num_dense, table_size, report)
     out, _ = _forward(points.detach().contiguous().numpy(), table.detach().numpy(), scales.numpy(),
                       resolutions.numpy(), offsets.numpy(), num_dense, table_size, False)
     return torch.from_numpy(out)

@@ -107,6 +107,7 @@ class HashGridEncoding(nn.Module):
         self.register_buffer("level_offsets", torch.tensor(offsets, dtype=torch.int64), persistent=False)
         # InstantNGP's initialisation: small uniform features, so the MLP starts near its bias.
         self.table = nn.Parameter(torch.empty(sum(sizes), features_per_level).uniform_(-1e-4, 1e-4))
+        self._table_report = hashgrid_encode.TableGradientReport()  # what the CPU backward found
 
     @property
     def output_dim(self) -> int:
@@ -161,7 +162,15 @@ class HashGridEncoding(nn.Module):
     def fused(self, points: torch.Tensor) -> torch.Tensor:
         """The numba kernels' :meth:`forward` (float32 CPU points)."""
         return hashgrid_encode.fused_lookup(points, self.table, self.scales, self.resolutions, self.level_offsets,
-                                            self.num_dense, self.table_size)
+                                            self.num_dense, self.table_size, self._table_report)
+
+    def gradient_finiteness(self) -> dict[nn.Parameter, bool]:
+        """{table: whether its gradient is all finite} when the CPU backward wrote ``table.grad`` as
+        it is now and said so on the way (:class:`morph.kernels.hashgrid_encode.TableGradientReport`);
+        else {} (then the caller checks the gradient itself)."""
+        grad = self.table.grad
+        finite = None if grad is None else self._table_report.finite(grad)
+        return {} if finite is None else {self.table: finite}
 
     def fused_triton(self, points: torch.Tensor) -> torch.Tensor:
         """The Triton kernels' :meth:`forward` (float32 CUDA points, or any under ``TRITON_INTERPRET=1``)."""

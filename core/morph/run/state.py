@@ -73,8 +73,24 @@ class RunState:
         all its terms are). Stays on the device: reading it would wait for the GPU."""
         # the loss may live on the diffusion model's device: moved (device to device, no host sync)
         sums = [loss.detach().float().reshape(()).to(self.z.device)]
-        sums += [p.grad.sum().float() for p in self.parameters() if p.grad is not None]
+        known = self._known_finiteness()
+        for p in self.parameters():
+            if p.grad is None:
+                continue
+            sums.append(p.grad.sum().float() if p not in known else
+                        torch.tensor(0.0 if known[p] else float("nan"), device=self.z.device))
         return torch.isfinite(torch.stack(sums)).all()
+
+    def _known_finiteness(self) -> dict[torch.nn.Parameter, bool]:
+        """What the fields' modules know about their gradients without reading them
+        (``gradient_finiteness()``, e.g. the hash grid's CPU backward checks its table's on the way)."""
+        known: dict[torch.nn.Parameter, bool] = {}
+        for field in (self.field, self.background):
+            for module in field.modules() if field is not None else ():
+                report = getattr(module, "gradient_finiteness", None)
+                if callable(report):
+                    known.update(report())
+        return known
 
     def step_if_finite(self, loss: torch.Tensor) -> torch.Tensor:
         """Apply one AdamW update unless the loss or a gradient is non-finite; drop the gradients.
