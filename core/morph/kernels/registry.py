@@ -128,7 +128,8 @@ def kernel(op: str) -> Kernel:
     try:
         return _registry[op]
     except KeyError:
-        raise ConfigError(f"no kernel op {op!r} is registered; registered: {', '.join(sorted(_registry))}") from None
+        raise ConfigError(f"no kernel op {op!r} is registered (registered: {', '.join(sorted(_registry))}); "
+                          "register it with morph.kernels.register, or import the plugin that does") from None
 
 
 def available(device: torch.device | str) -> bool:
