@@ -34,6 +34,7 @@ from ..atomic import write_json, write_text
 from ..config import section_config, to_yaml
 from ..errors import CheckpointError, ConfigError, OutputExistsError, RunError
 from ..hooks import get_plugin_manager
+from ..kernels import check_selection, kernel_selection
 from ..owned_folder import check_replaceable, claim_folder, is_occupied, mark_folder, remove_owned_folder
 from ..render.bake import bake_textures
 from ..render.turntable import turntable_sheet
@@ -251,9 +252,9 @@ def _announce_compilation(session: RunSession) -> None:
     """On the CPU, say that the first step compiles the numba kernels (first run after an install only)."""
     if session.device.type != "cpu":
         return
-    from ..render.kernels import uncached_kernels
+    from ..kernels import compile_cache
 
-    missing = uncached_kernels()
+    missing = compile_cache.uncached_kernels()
     if missing:
         _console().print(f"compiling {len(missing)} CPU kernels with numba before the first step (first run after "
                          f"an install only, about {len(missing)} s; cached for later runs)", markup=False)
@@ -279,6 +280,7 @@ def run(config: DictConfig, resume: bool = False, overwrite: bool = False, progr
         refuse_resume_and_overwrite(folder)
     run_config = section_config(config, "run")  # typed: ints are ints, at the point of use
     deterministic = wants_determinism(run_config.deterministic, resolve_device(run_config.device))
+    check_selection(run_config.kernels)
     if folder.exists() and not folder.is_dir():
         check_replaceable(folder, RUN_FOLDER)  # a file: refused before a lock is tried inside it
     with claim_folder(folder, "morph run"):  # one writer: before any check of the folder, and before models load
@@ -298,7 +300,7 @@ def run(config: DictConfig, resume: bool = False, overwrite: bool = False, progr
             session.state.load_state_dict(checkpoint.state)
             restore(session.generators, checkpoint.random)
         counters = _Counters.from_checkpoint(checkpoint)
-        with deterministic_algorithms(deterministic):
+        with deterministic_algorithms(deterministic), kernel_selection(run_config.kernels):
             _optimise(session, folder, counters, progress, observers, resume_hint)
             _finish(session, folder, keep_checkpoint=run_config.keep_checkpoint)
         if not run_config.keep_checkpoint:
