@@ -73,12 +73,13 @@ def main() -> None:
     except MorphError as exc:
         if os.environ.get("MORPH_DEBUG") == "1":
             raise
-        err_console.print(f"[bold red]error:[/] {escape(str(exc))}", highlight=False)  # paths print literally
+        # paths print literally, and are never broken across lines (soft wrap: copyable)
+        err_console.print(f"[bold red]error:[/] {escape(str(exc))}", highlight=False, soft_wrap=True)
         sys.exit(1)
     except OSError as exc:  # disk full, permissions, a missing path: the machine's faults, not morph's
         if os.environ.get("MORPH_DEBUG") == "1":
             raise
-        err_console.print(f"[bold red]error:[/] {escape(os_error_line(exc))}", highlight=False)
+        err_console.print(f"[bold red]error:[/] {escape(os_error_line(exc))}", highlight=False, soft_wrap=True)
         sys.exit(1)
     except KeyboardInterrupt:
         err_console.print("interrupted")

@@ -22,6 +22,7 @@ __all__ = [
     "OutputExistsError",
     "RunError",
     "InputFileError",
+    "DiskFullError",
 ]
 
 
@@ -83,3 +84,24 @@ class RunError(MorphError, RuntimeError):
 
 class InputFileError(MorphError, ValueError):
     """A file given as input (a motion clip, a prompt table, a mesh to score) cannot be used as it is."""
+
+
+class DiskFullError(MorphError):
+    """A write failed because the disk (or the user's quota) is full.
+
+    Attributes:
+        path: the file or folder being written.
+        needed: bytes the write needs (an estimate; at least what was written before it failed).
+        free: bytes free on that disk once the failed write was cleaned up.
+    """
+
+    def __init__(self, path, needed: int, free: int, fix: str = "", estimated: bool = True) -> None:
+        self.path, self.needed, self.free = path, int(needed), int(free)
+        amount = f"about {needed / 1e6:.1f} MB" if estimated else f"more than {needed / 1e6:.1f} MB"
+        fix = fix or "free some space there, or choose a folder on another disk"
+        super().__init__(f"the disk is full: writing {path} needs {amount} and {free / 1e6:.1f} MB are free; {fix}")
+        self.estimated = estimated
+
+    def with_fix(self, fix: str) -> "DiskFullError":
+        """The same fault with another fix (e.g. the command that continues an interrupted run)."""
+        return DiskFullError(self.path, self.needed, self.free, fix, self.estimated)

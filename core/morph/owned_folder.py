@@ -174,12 +174,14 @@ def _all_files(folder: Path) -> list[str]:
 
 
 @contextlib.contextmanager
-def replace_folder(folder: str | os.PathLike, kind: FolderKind, overwrite: bool = False) -> Iterator[Path]:
+def replace_folder(folder: str | os.PathLike, kind: FolderKind, overwrite: bool = False,
+                   expected_bytes: int | None = None) -> Iterator[Path]:
     """Build a whole ``kind`` folder under a temporary name (marked first), then move it into place.
 
     An existing ``folder`` is an ``OutputExistsError`` without ``overwrite``, and with it unless
     :func:`check_replaceable` allows it; it is checked before the body runs (nothing is built
-    for a refusal) and removed only after the new folder is complete.
+    for a refusal) and removed only after the new folder is complete. ``expected_bytes``: about
+    how large the folder will be, for the message of a full disk (``morph.atomic``).
     """
     folder = Path(folder)
     if folder.exists() and not overwrite:
@@ -194,6 +196,6 @@ def replace_folder(folder: str | os.PathLike, kind: FolderKind, overwrite: bool 
         if folder.exists():
             check_replaceable(folder, kind)  # again: the user may have added files meanwhile
 
-    with atomic_directory(folder, overwrite=True, before_swap=finish) as tmp:
+    with atomic_directory(folder, overwrite=True, before_swap=finish, expected_bytes=expected_bytes) as tmp:
         mark_folder(tmp, kind)
         yield tmp

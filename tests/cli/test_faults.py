@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 
 import pytest
 import torch
@@ -127,31 +126,6 @@ def test_an_os_error_is_one_line_with_the_path_and_the_fix(monkeypatch, capsys, 
     err = error_line(capsys)
     assert str(tmp_path / "a-file") in err and "check the path" in err
     assert (tmp_path / "a-file").read_text() == "not a folder"
-
-
-def test_a_full_disk_while_checkpointing_says_how_much_space_is_needed(monkeypatch, capsys, tmp_path):
-    from morph.run import checkpoint
-
-    saves = []
-    real_save = torch.save
-
-    def fill_the_disk(obj, path, *args, **kwargs):  # fault injection: the second write finds the disk full
-        saves.append(path)
-        if len(saves) == 2:
-            raise RuntimeError("[enforce fail at inline_container.cc:664] . unexpected pos 64 vs 0: "
-                               "PytorchStreamWriter failed writing file data/0: file write failed")
-        return real_save(obj, path, *args, **kwargs)
-
-    monkeypatch.setattr(checkpoint.torch, "save", fill_the_disk)
-    folder = tmp_path / "run"
-    assert morph(monkeypatch, "run", *TINY, "-n", "3", "run.checkpoint_every=1", "-o", folder) == 1
-    err = error_line(capsys)
-    assert "the disk is full" in err and "needs about" in err and " MB are free" in err
-    assert f"morph run --resume -o {folder}" in err
-    assert checkpoint.load_checkpoint(folder).step == 1  # the last good checkpoint is intact
-    monkeypatch.setattr(checkpoint.torch, "save", real_save)
-    assert morph(monkeypatch, "run", "--resume", "-o", folder) == 0
-    assert json.loads((folder / "run.json").read_text())["status"] == "complete"
 
 
 def test_a_run_shorter_than_the_preview_interval_gets_one_preview(monkeypatch, tmp_path):

@@ -2,21 +2,19 @@
 
 ``<run>/checkpoint.pt`` holds the step to run next, the skip counters, the latent z, the albedo
 and background field states, the optimiser state, every random state (``randomness.capture``)
-and the resolved config the run started with. It is written with :func:`morph.atomic.atomic_path`
-so a crash while saving leaves the previous checkpoint intact, and read with
+and the resolved config the run started with. It is written with :func:`morph.atomic.write_torch`
+so a crash (or a full disk: ``DiskFullError``) while saving leaves the previous checkpoint intact, and read with
 ``torch.load(weights_only=True)`` so a checkpoint cannot run code.
 """
 
 from __future__ import annotations
 
-import errno
-import shutil
 from dataclasses import dataclass
 from pathlib import Path
 
 import torch
 
-from ..atomic import atomic_path
+from ..atomic import write_torch
 from ..errors import CheckpointError
 
 __all__ = ["CHECKPOINT_NAME", "Checkpoint", "save_checkpoint", "load_checkpoint"]
@@ -58,34 +56,16 @@ def _tensor_bytes(value) -> int:
     return 0
 
 
-def _disk_full(exc: BaseException) -> bool:
-    """An ENOSPC/EDQUOT ``OSError``, or the ``RuntimeError`` torch.save's zip writer raises for one."""
-    if isinstance(exc, OSError):
-        return exc.errno in (errno.ENOSPC, errno.EDQUOT)
-    return isinstance(exc, RuntimeError) and ("file write failed" in str(exc) or "No space left" in str(exc))
-
-
 def save_checkpoint(folder: str | Path, checkpoint: Checkpoint) -> Path:
-    """Write ``<folder>/checkpoint.pt`` atomically; a full disk is a ``CheckpointError`` saying how much is needed.
+    """Write ``<folder>/checkpoint.pt`` atomically; a full disk is a ``DiskFullError`` saying how much is needed.
 
-    The previous checkpoint survives a failed write (``atomic_path``), so the run resumes from it
-    once there is room.
+    The previous checkpoint survives a failed write, so the run resumes from it once there is room.
     """
     path = Path(folder) / CHECKPOINT_NAME
     payload = {"format": _FORMAT, "version": _VERSION}
     payload.update({key: getattr(checkpoint, key) for key in _KEYS})
-    try:
-        with atomic_path(path) as tmp:
-            torch.save(payload, tmp)
-    except (OSError, RuntimeError) as exc:
-        if not _disk_full(exc):
-            raise
-        needed = _tensor_bytes(payload) + (1 << 20)  # tensors plus the pickle and zip overhead
-        free = shutil.disk_usage(path.parent).free
-        raise CheckpointError(f"the disk is full: writing {path} needs about {needed / 1e6:.1f} MB and "
-                              f"{free / 1e6:.1f} MB are free. Free some space, then continue the run with "
-                              f"`morph run --resume -o {path.parent}` (the last checkpoint is intact)") from exc
-    return path
+    # tensors plus the pickle and zip overhead
+    return write_torch(path, payload, expected_bytes=_tensor_bytes(payload) + (1 << 16))
 
 
 def load_checkpoint(folder: str | Path) -> Checkpoint:

@@ -21,6 +21,7 @@ Defaults are the thesis recipe (§5.1; see ``morph.run.config``, ``morph.sds`` a
 
 from __future__ import annotations
 
+import contextlib
 import re
 import time
 from dataclasses import dataclass
@@ -30,9 +31,9 @@ from typing import Any, Callable, Sequence
 import torch
 from omegaconf import DictConfig, OmegaConf
 
-from ..atomic import write_json, write_text
+from ..atomic import FULL_MARGIN, disk_is_full, free_bytes, write_json, write_text
 from ..config import section_config
-from ..errors import CheckpointError, ConfigError, OutputExistsError, RunError
+from ..errors import CheckpointError, ConfigError, DiskFullError, OutputExistsError, RunError
 from ..hooks import get_plugin_manager
 from ..owned_folder import check_replaceable, mark_folder, remove_owned_folder
 from ..render.bake import bake_textures
@@ -105,6 +106,27 @@ def _plan(folder: Path, config: DictConfig, resume: bool, overwrite: bool) -> tu
     if occupied:
         check_replaceable(folder, RUN_FOLDER)
     return None, occupied
+
+
+@contextlib.contextmanager
+def _full_disk_fix(folder: Path):
+    """A full disk anywhere in a run (outputs, checkpoint, ``log.jsonl``) says how to go on from there."""
+    try:
+        yield
+    except DiskFullError as exc:
+        raise exc.with_fix(_after_full_disk(folder)) from exc
+    except OSError as exc:  # the streamed log.jsonl: not an atomic write
+        if not disk_is_full(exc, folder):
+            raise
+        raise DiskFullError(exc.filename or folder, FULL_MARGIN, free_bytes(folder), _after_full_disk(folder),
+                            estimated=False) from exc
+
+
+def _after_full_disk(folder: Path) -> str:
+    if (folder / CHECKPOINT_NAME).is_file():
+        return (f"free some space, then continue the run with `morph run --resume -o {folder}` "
+                f"(its last checkpoint is intact)")
+    return "free some space, then start the run again with --overwrite"
 
 
 @dataclass
@@ -275,16 +297,20 @@ def run(config: DictConfig, resume: bool = False, overwrite: bool = False, progr
         _announce_compilation(session)
     if clear:
         remove_owned_folder(folder, RUN_FOLDER)
-    mark_folder(folder, RUN_FOLDER)  # first, so that a half-written run can be replaced with --overwrite
-    write_text(folder / "config.yaml", OmegaConf.to_yaml(config, resolve=True))
-    write_json(folder / "plugins.lock.json", plugins_lock(config))
-    if checkpoint is not None:
-        session.state.load_state_dict(checkpoint.state)
-        restore(session.generators, checkpoint.random)
-    counters = _Counters.from_checkpoint(checkpoint)
-    with deterministic_algorithms(deterministic):
-        _optimise(session, folder, counters, progress, observers, resume_hint)
-        _finish(session, folder)
+    with _full_disk_fix(folder):
+        mark_folder(folder, RUN_FOLDER)  # first, so that a half-written run can be replaced with --overwrite
+        write_text(folder / "config.yaml", OmegaConf.to_yaml(config, resolve=True))
+        write_json(folder / "plugins.lock.json", plugins_lock(config))
+        if checkpoint is not None:
+            session.state.load_state_dict(checkpoint.state)
+            restore(session.generators, checkpoint.random)
+            if progress:
+                _console().print(f"resuming {folder} from step {checkpoint.step}/{session.optim.iterations} "
+                                 f"({CHECKPOINT_NAME})")
+        counters = _Counters.from_checkpoint(checkpoint)
+        with deterministic_algorithms(deterministic):
+            _optimise(session, folder, counters, progress, observers, resume_hint)
+            _finish(session, folder)
     if not run_config.keep_checkpoint:
         (folder / CHECKPOINT_NAME).unlink(missing_ok=True)
     if progress:

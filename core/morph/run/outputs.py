@@ -36,7 +36,7 @@ from typing import Any, Mapping
 import numpy as np
 import torch
 
-from ..atomic import atomic_path, write_bytes, write_json, write_text
+from ..atomic import write_bytes, write_json, write_text, write_torch
 from ..digest import file_sha256
 from ..errors import MorphError, TopologyMismatchError
 from ..export import encode_png, read_png, texture_filename, write_glb, write_obj
@@ -162,9 +162,8 @@ def write_run_outputs(folder: str | Path, prior: Any, coefficients: Any, z: Any,
                              shape_keys=shape_keys, name=prior_name))
     written.append(write_json(folder / "coefficients.json", _coefficients_document(prior_name, prior, coefficients, z)))
     if field_state_dict is not None:
-        with atomic_path(folder / "field.pt") as tmp:
-            torch.save(dict(field_state_dict), tmp)
-        written.append(folder / "field.pt")
+        field_bytes = sum(v.numel() * v.element_size() for v in field_state_dict.values() if torch.is_tensor(v))
+        written.append(write_torch(folder / "field.pt", dict(field_state_dict), expected_bytes=field_bytes + (1 << 16)))
     if config is not None:
         from omegaconf import OmegaConf
 

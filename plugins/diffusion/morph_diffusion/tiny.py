@@ -33,6 +33,8 @@ __all__ = ["TinyModels", "write_tiny_models", "tiny_tokenizer", "tiny_unet_confi
 SD15_TEXT_WIDTH = 32
 SD21_TEXT_WIDTH = 48
 LORA_RANK, LORA_ALPHA = 4, 8
+#: bytes the folder takes (17.3 MB measured, seed 0), for the message of a full disk
+TINY_MODELS_BYTES = 17_400_000
 _UNET_LORA_TARGETS = ["to_q", "to_k", "to_v", "to_out.0"]
 _TEXT_LORA_TARGETS = ["q_proj", "k_proj", "v_proj", "out_proj"]
 
@@ -230,7 +232,7 @@ def write_tiny_models(directory: str | Path, seed: int = 0, overwrite: bool = Fa
     if directory.exists() and not overwrite:
         raise OutputExistsError(f"{directory} exists; choose a new folder or overwrite it "
                                 f"(morph dev tiny-models --overwrite)")
-    with replace_folder(directory, _folder_kind(), overwrite=overwrite) as tmp, quiet_loading(), \
+    with replace_folder(directory, _folder_kind(), overwrite=overwrite, expected_bytes=TINY_MODELS_BYTES) as tmp, quiet_loading(), \
             torch.random.fork_rng(devices=[]):
         torch.manual_seed(seed)
         pipeline = _sd15_pipeline()
