@@ -24,6 +24,7 @@ from morph.types import Cameras
 
 from .base import DiffusersPrior
 from .cameras import mvdream_camera_input
+from .file_checks import check_json_files, check_weight_file
 from .multiview import attach_multiview_attention
 from .mvdream_checkpoint import check_mvdream_keys, convert_unet, convert_vae, load_unet_config
 from .runtime import quiet_loading, resolve_device, resolve_dtype, resolve_memory_format
@@ -125,6 +126,13 @@ class MVDreamPrior(DiffusersPrior):
         text = locate(WeightSource("SD2.1-base text encoder and tokenizer", config.text_encoder, _TEXT_FILES,
                                    "diffusion.text_encoder", origin=SD21_BASE_REPO))
         raise_missing("mvdream", [item for item in (model, text) if isinstance(item, Missing)])
+        if model.is_file():
+            check_weight_file(model, f"(the official {MVDREAM_FILE} is at https://huggingface.co/{MVDREAM_REPO})")
+        for folder, what in ((model, "the converted MVDream folder"), (text, "the text-encoder folder")):
+            if folder is not None and folder.is_dir():
+                check_json_files(folder, what, f"restore it from the model's download (e.g. `hf download "
+                                               f"{MVDREAM_REPO if folder == model else SD21_BASE_REPO}`) or pass "
+                                               f"another folder")
         return model, text
 
     def _load(self):
@@ -135,8 +143,14 @@ class MVDreamPrior(DiffusersPrior):
         text = text or model
         with quiet_loading():
             if model.is_dir():
-                unet = UNet2DConditionModel.from_pretrained(model, subfolder="unet", local_files_only=True)
-                vae = AutoencoderKL.from_pretrained(model, subfolder="vae", local_files_only=True)
+                try:
+                    unet = UNet2DConditionModel.from_pretrained(model, subfolder="unet", local_files_only=True)
+                    vae = AutoencoderKL.from_pretrained(model, subfolder="vae", local_files_only=True)
+                except (OSError, ValueError, RuntimeError, EOFError, pickle.UnpicklingError, TypeError,
+                        KeyError) as exc:
+                    raise CheckpointError(f"cannot load the converted MVDream folder {model} ({type(exc).__name__}: "
+                                          f"{str(exc).strip().splitlines()[0][:200]}); write it again with "
+                                          f"save_pretrained or pass the official .pt") from exc
                 if unet.config.class_embed_type != "projection":
                     raise CheckpointError(f"{model}/unet has no camera embedding (class_embed_type="
                                           f"{unet.config.class_embed_type!r}, MVDream's is 'projection'): it is "
@@ -146,9 +160,12 @@ class MVDreamPrior(DiffusersPrior):
             try:
                 tokenizer = CLIPTokenizer.from_pretrained(text, subfolder="tokenizer", local_files_only=True)
                 text_encoder = CLIPTextModel.from_pretrained(text, subfolder="text_encoder", local_files_only=True)
-            except (OSError, ValueError, RuntimeError, EOFError, pickle.UnpicklingError) as exc:
+            except (OSError, ValueError, RuntimeError, EOFError, pickle.UnpicklingError, TypeError,
+                    KeyError) as exc:
+                first = (str(exc).strip().splitlines() or [type(exc).__name__])[0][:200]
                 raise CheckpointError(f"{text} is not a Stable Diffusion 2.1-base folder with tokenizer/ and "
-                                      f"text_encoder/: {exc}") from exc
+                                      f"text_encoder/ ({first}); pass diffusion.text_encoder=FOLDER of "
+                                      f"{SD21_BASE_REPO}") from exc
         if text_encoder.config.hidden_size != unet.config.cross_attention_dim:
             raise CheckpointError(f"the text encoder in {text} gives {text_encoder.config.hidden_size}-wide "
                                   f"embeddings but the UNet attends to {unet.config.cross_attention_dim}; MVDream "

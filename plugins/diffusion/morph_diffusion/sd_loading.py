@@ -16,6 +16,7 @@ import torch
 
 from morph.errors import CheckpointError
 
+from .file_checks import check_json_files, check_weight_file, torch_load_problem
 from .ldm_layout import CLIP_PREFIX, UNET_PREFIX, VAE_PREFIX
 from .runtime import quiet_loading
 from .weights import Missing, WeightSource, locate, raise_missing
@@ -36,12 +37,16 @@ def read_checkpoint(path: Path) -> dict[str, torch.Tensor]:
     if path.suffix == ".safetensors":
         from safetensors.torch import load_file
 
-        return load_file(str(path))
+        check_weight_file(path)
+        try:
+            return load_file(str(path))
+        except Exception as exc:  # noqa: BLE001 - a header that reads but tensors that do not (cut short)
+            raise CheckpointError(f"{path} is damaged: its header reads but its tensors do not "
+                                  f"({str(exc).splitlines()[0]}); download it again") from exc
     try:
         data = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as exc:  # noqa: BLE001 - pickles fail in many ways; all mean "not loadable safely"
-        raise CheckpointError(f"{path} cannot be read as a weights-only torch checkpoint "
-                              f"({type(exc).__name__}: {str(exc)[:200]}); convert it to .safetensors") from exc
+    except Exception as exc:  # noqa: BLE001 - pickles fail in many ways: say which one this is
+        raise torch_load_problem(path, exc) from exc
     if isinstance(data, dict) and isinstance(data.get("state_dict"), dict):
         data = data["state_dict"]
     if not isinstance(data, dict):
@@ -54,11 +59,9 @@ def checkpoint_shapes(path: Path) -> dict[str, tuple[int, ...]]:
     if path.suffix == ".safetensors":
         from safetensors import safe_open
 
-        try:
-            with safe_open(str(path), framework="pt") as handle:
-                return {key: tuple(handle.get_slice(key).get_shape()) for key in handle.keys()}
-        except Exception as exc:  # noqa: BLE001 - a corrupt header surfaces as several error types
-            raise CheckpointError(f"{path} is not a readable .safetensors file: {exc}") from exc
+        check_weight_file(path)
+        with safe_open(str(path), framework="pt") as handle:
+            return {key: tuple(handle.get_slice(key).get_shape()) for key in handle.keys()}
     return {key: tuple(value.shape) for key, value in read_checkpoint(path).items()}
 
 
@@ -87,10 +90,17 @@ def _check_cross_attention(path: Path, shapes: dict, unet_config: dict) -> None:
             f"pass the matching diffusers folder as diffusion.config")
 
 
+#: what to do about a damaged file in a downloaded model folder
+_REFETCH = f"restore it from the model's download (e.g. `hf download {SD15_REPO}`) or pass another folder"
+
+
 def _config_folder(config_value: str) -> Path | Missing:
     source = WeightSource("component configs for a single-file checkpoint", config_value or SD15_REPO,
                           SD15_CONFIG_FILES, "diffusion.config", origin=SD15_REPO)
-    return locate(source)
+    located = locate(source)
+    if isinstance(located, Path) and located.is_dir():
+        check_json_files(located, "the component-config folder", _REFETCH)
+    return located
 
 
 def locate_sd_weights(model: str, config: str = "") -> Path:
@@ -105,6 +115,7 @@ def locate_sd_weights(model: str, config: str = "") -> Path:
     if isinstance(located, Missing):
         raise_missing("sd15", [located])
     if located.is_file() and located.suffix in _SINGLE_FILE_SUFFIXES:
+        check_weight_file(located)  # a damaged file is reported as such, before its configs are looked for
         folder = _config_folder(config)
         if isinstance(folder, Missing):
             raise_missing("sd15", [folder])
@@ -145,10 +156,12 @@ def load_sd_pipeline(model: str, config: str):
         raise CheckpointError(f"{located} is not a diffusers pipeline folder (no model_index.json); pass a "
                               f"folder with model_index.json, unet/, vae/, text_encoder/, tokenizer/, scheduler/ "
                               f"or a single-file checkpoint ({', '.join(_SINGLE_FILE_SUFFIXES)})")
+    check_json_files(located, "the diffusers folder", _REFETCH)
     with quiet_loading():
         try:
             return StableDiffusionPipeline.from_pretrained(str(located), **kwargs)
-        except (OSError, ValueError, RuntimeError, EOFError, pickle.UnpicklingError) as exc:
+        except (OSError, ValueError, RuntimeError, EOFError, pickle.UnpicklingError, TypeError, KeyError,
+                AttributeError) as exc:
             damaged = _damaged_file(located, exc)
             where = f" ({damaged} is damaged or not a weight file: download it again)" if damaged else ""
             first = (str(exc).strip().splitlines() or [type(exc).__name__])[0][:300]
