@@ -47,6 +47,17 @@ class HookSpecs:
         """
 
     @hookspec
+    def morph_tiny_models(self, folder: Any, seed: int) -> dict | None:
+        """Write this plugin's tiny random-weight models for ``morph dev tiny-models DIR``.
+
+        ``folder``: the (temporary) tiny-models folder; write one subfolder of it. Return
+        ``{"path": subfolder name, "what": one line saying what it is (and that its weights are
+        random), "use": a command that uses it, with {path} standing for the subfolder's full path}``,
+        or None when this plugin has nothing to add here (e.g. an optional dependency is missing:
+        then ``"skipped"``: why, instead of "path").
+        """
+
+    @hookspec
     def morph_bench_suites(self) -> list:
         """Benchmark suites this plugin adds to ``morph bench``: a list of ``morph.bench.BenchSuite``
         (name, ``run(device, options) -> dict``); e.g. morph-diffusion's full-size MVDream step."""

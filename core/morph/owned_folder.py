@@ -170,7 +170,9 @@ def remove_owned_folder(folder: str | os.PathLike, kind: FolderKind) -> None:
 
 
 def _all_files(folder: Path) -> list[str]:
-    return [p.relative_to(folder).as_posix() for p in folder.rglob("*") if p.is_file() and p.name != MARKER_NAME]
+    """Every file under ``folder`` but its own marker (a morph folder nested inside keeps its marker listed)."""
+    return [p.relative_to(folder).as_posix() for p in folder.rglob("*")
+            if p.is_file() and p.relative_to(folder).as_posix() != MARKER_NAME]
 
 
 @contextlib.contextmanager

@@ -101,6 +101,8 @@ def score_command(
     if model is not None:
         metric_settings["model"] = model
     metric = plugin_from_overrides("metric", metric_name, metric_settings)
+    if getattr(metric, "notice", ""):
+        err_console.print(f"note: {metric.notice}", highlight=False, markup=False, soft_wrap=True)
     renderer = plugin_from_overrides("renderer", renderer_name, _overrides(settings, "renderer"))
     with err_console.status("scoring") as status:
         rows = score_targets(targets, metric, renderer, size=size, up=up,

@@ -141,15 +141,28 @@ def _mesh_parts(mesh, world: np.ndarray, to_metres: float, z_up: bool, folder: P
     return parts
 
 
+def _first_reason(exc: BaseException) -> str:
+    """The readable part of a pxr error: its last quoted message (e.g. 'Failed to open layer @a.usdc@')."""
+    text = str(exc)
+    quoted = [part for part in text.split("'")[1::2] if part.strip()]
+    return (quoted[-1] if quoted else text.strip().splitlines()[0] if text.strip() else type(exc).__name__)[:200]
+
+
 def read_usd_parts(path: str | Path) -> list[UsdPart]:
     """Every visible mesh of a USD file as :class:`UsdPart`; ``InvalidMeshError`` when unusable."""
     import_pxr()
     from pxr import Usd, UsdGeom
 
     path = Path(path)
-    stage = Usd.Stage.Open(str(path))
+    try:
+        stage = Usd.Stage.Open(str(path))
+    except Exception as exc:  # noqa: BLE001 - pxr raises Tf.ErrorException, whose text is its C++ call stack
+        stage, reason = None, f" ({_first_reason(exc)})"
+    else:
+        reason = ""
     if stage is None:
-        raise InvalidMeshError(f"cannot read {path} as USD; the file is damaged or not USD")
+        raise InvalidMeshError(f"cannot read {path} as USD{reason}: the file is damaged or not USD "
+                               f"({path.stat().st_size} bytes); export it again, or score an OBJ/GLB export of it")
     z_up = UsdGeom.GetStageUpAxis(stage) == UsdGeom.Tokens.z
     to_metres = float(UsdGeom.GetStageMetersPerUnit(stage))
     folder = Path(os.path.dirname(stage.GetRootLayer().realPath or str(path)))

@@ -11,6 +11,10 @@
     sd21-text/                     SD2.1-style tokenizer/ and text_encoder/ for MVDream
     manifest.json                  config overrides that select each model
 
+and, with ``extras=True`` (the command's default), what other installed plugins add through the
+``morph_tiny_models`` hook, listed in ``extras.json`` (morph-metrics: ``clip-random-weights/``,
+a random-weight CLIP export for trying ``morph score``).
+
 Shapes (≈1 M UNet parameters): UNet sample 8, channels (32, 64), one layer per block,
 attention in the second level, head dim 8; VAE four 32-channel levels (factor 8: 64 px ->
 8×8 latents); CLIP text encoder hidden 32 (SD1.5) or 48 (SD2.1-style, gelu), 2 layers,
@@ -44,6 +48,8 @@ class TinyModels:
     """Paths written by :func:`write_tiny_models`."""
 
     root: Path
+    #: what other plugins added (hook ``morph_tiny_models``): {"path", "what", "use"} or {"skipped"}
+    extras: tuple = ()
 
     @property
     def sd15(self) -> Path:
@@ -213,15 +219,17 @@ def _folder_kind():
 
     return FolderKind("tiny-models", ("sd15/**", "sd15-single.safetensors", "lora-kohya.safetensors",
                                       "lora-peft/pytorch_lora_weights.safetensors", "mvdream/sd-v2.1-base-4view.pt",
-                                      "mvdream/unet_config.json", "sd21-text/**", "manifest.json"),
+                                      "mvdream/unet_config.json", "sd21-text/**", "manifest.json", "extras.json"),
                       legacy_proof="manifest.json", what="tiny-models folder")
 
 
-def write_tiny_models(directory: str | Path, seed: int = 0, overwrite: bool = False) -> TinyModels:
+def write_tiny_models(directory: str | Path, seed: int = 0, overwrite: bool = False,
+                      extras: bool = False) -> TinyModels:
     """Write every tiny model under ``directory`` (atomically, as one folder); same seed, same bytes.
 
     ``overwrite`` replaces only a folder this function wrote (``morph.owned_folder``): a folder
-    holding anything else is an ``OutputExistsError`` naming those files.
+    holding anything else is an ``OutputExistsError`` naming those files. ``extras``: also the
+    tiny models other installed plugins add (hook ``morph_tiny_models``; listed in ``extras.json``).
     """
     from morph.errors import OutputExistsError
     from morph.owned_folder import replace_folder
@@ -232,8 +240,8 @@ def write_tiny_models(directory: str | Path, seed: int = 0, overwrite: bool = Fa
     if directory.exists() and not overwrite:
         raise OutputExistsError(f"{directory} exists; choose a new folder or overwrite it "
                                 f"(morph dev tiny-models --overwrite)")
-    with replace_folder(directory, _folder_kind(), overwrite=overwrite, expected_bytes=TINY_MODELS_BYTES) as tmp, quiet_loading(), \
-            torch.random.fork_rng(devices=[]):
+    with replace_folder(directory, _folder_kind(), overwrite=overwrite, expected_bytes=TINY_MODELS_BYTES) as tmp, \
+            quiet_loading(), torch.random.fork_rng(devices=[]):
         torch.manual_seed(seed)
         pipeline = _sd15_pipeline()
         pipeline.save_pretrained(tmp / "sd15")
@@ -243,7 +251,18 @@ def write_tiny_models(directory: str | Path, seed: int = 0, overwrite: bool = Fa
         _write_sd21_text(tmp)
         models = TinyModels(directory)
         (tmp / "manifest.json").write_text(json.dumps(models.overrides(), indent=2) + "\n")
-    return models
+        added = _write_extras(tmp, seed) if extras else ()
+    return TinyModels(directory, added)
+
+
+def _write_extras(folder: Path, seed: int) -> tuple:
+    """Every ``morph_tiny_models`` hook's models in ``folder``; their descriptions go to ``extras.json``."""
+    from morph.hooks import get_plugin_manager
+
+    added = tuple(result for result in get_plugin_manager().hook.morph_tiny_models(folder=folder, seed=seed)
+                  if result)
+    (folder / "extras.json").write_text(json.dumps(list(added), indent=2) + "\n")
+    return added
 
 
 def random_mvdream_modules(full_size: bool = True, device: str | torch.device = "cpu", seed: int = 0):

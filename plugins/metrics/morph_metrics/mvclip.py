@@ -58,6 +58,10 @@ class MVCLIPMetric:
         self.config = config if config is not None else self.Config()
         folder = Path(self.config.model).expanduser() if self.config.model else default_model_folder()
         self.clip = read_clip_folder(folder)
+        #: one line a command prints before scoring ("" when there is nothing to say)
+        self.notice = (f"{folder} is a CLIP with random weights (morph dev tiny-models): its scores mean nothing; "
+                       f"export a real one with `morph metric export-clip`"
+                       if self.clip.manifest.get("random_weights") else "")
         providers = onnx_providers(self.config.device, list(self.config.providers))
         self.towers = ClipTowers(self.clip, providers, self.config.num_threads)
         self._text_cache: dict[str, np.ndarray] = {}
