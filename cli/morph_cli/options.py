@@ -36,9 +36,8 @@ def resolve_from_options(config_file: Path | None, overrides: list[str] | None, 
             dotlist.append(f"{key}={value}")
     plugins = {"geometry": geom, "renderer": renderer, "diffusion": diffusion, "metric": metric}
     if resume:
-        from morph.run.engine import output_folder
-        from morph.run.resume import resume_config
+        from morph.run.resume import resume_config, resume_folder
 
-        folder = output_folder(resolve_config(config_file, dotlist, plugins=plugins))
+        folder = resume_folder(resolve_config(config_file, dotlist, plugins=plugins))
         return resume_config(folder, config_file, dotlist, plugins)
     return resolve_config(config_file, dotlist, plugins=plugins)

@@ -106,7 +106,24 @@ def _expected(schema: DictConfig, key: str) -> str:
     return f"{words}, e.g. {key}={default}" if words else ""
 
 
-def _explain(exc: OmegaConfBaseException, schema: DictConfig, layer: str) -> ConfigError:
+def _given(layer: DictConfig | None, key: str, scalar_said: bool = False) -> str:
+    """``; the value given reads as …`` for the value ``layer`` holds at ``key`` (YAML may have made a mapping of it)."""
+    if layer is None or not key:
+        return ""
+    try:
+        value = OmegaConf.select(layer, key, default=None, throw_on_missing=False)
+    except OmegaConfBaseException:
+        return ""
+    if isinstance(value, DictConfig):
+        return (f"; the value given reads as a mapping {OmegaConf.to_container(value)!r} (YAML reads `a: b` "
+                f"as one)")
+    if OmegaConf.is_list(value):
+        return f"; the value given reads as a list {OmegaConf.to_container(value)!r}"
+    return f"; the value given is {value!r}" if value is not None and not scalar_said else ""
+
+
+def _explain(exc: OmegaConfBaseException, schema: DictConfig, layer: str,
+             values: DictConfig | None = None) -> ConfigError:
     key = str(getattr(exc, "full_key", None) or "")
     shown = key if len(key) <= 80 else f"{key[:40]}… ({len(key)} characters)"  # never a whole file
     if isinstance(exc, ConfigKeyError) or "not in struct" in str(exc) or "Key '" in str(exc):
@@ -120,7 +137,7 @@ def _explain(exc: OmegaConfBaseException, schema: DictConfig, layer: str) -> Con
         detail = "" if "Node" in first or "Config" in first else f" ({first})"
         expected = _expected(schema, key)
         return ConfigError(f"config key {shown!r} in {layer} has a value of the wrong type{detail}"
-                           + (f"; it takes {expected}" if expected else ""))
+                           + _given(values, key, bool(detail)) + (f"; it takes {expected}" if expected else ""))
     first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
     return ConfigError(f"invalid configuration in {layer}: {first[:200]}")
 
@@ -163,7 +180,7 @@ def resolve_config(config_file: str | Path | None = None, overrides: Iterable[st
         try:
             resolved = OmegaConf.merge(resolved, layer)
         except OmegaConfBaseException as exc:
-            raise _explain(exc, schema, layer_name) from exc
+            raise _explain(exc, schema, layer_name, layer) from exc
     return check_values(resolved)
 
 

@@ -33,7 +33,7 @@ from .atomic import atomic_directory
 from .errors import OutputExistsError
 
 __all__ = ["MARKER_NAME", "FolderKind", "mark_folder", "check_replaceable", "replace_folder",
-           "remove_owned_folder", "record_owned_file"]
+           "remove_owned_folder", "record_owned_file", "marker_kind"]
 
 MARKER_NAME = ".morph-folder"
 _FORMAT = "morph-folder"
@@ -82,6 +82,21 @@ def _read_marker(folder: Path) -> dict | None:
     except (OSError, ValueError):
         return None
     return data if isinstance(data, dict) and data.get("format") == _FORMAT else None
+
+
+def marker_kind(folder: str | os.PathLike, kind: FolderKind | None = None) -> str | None:
+    """The ``kind`` of morph folder ``folder`` is (its marker's), or None when morph did not make it.
+
+    With ``kind``, an unmarked folder from before markers counts as that kind when it holds the
+    kind's ``legacy_proof`` file.
+    """
+    folder = Path(folder)
+    marker = _read_marker(folder) if folder.is_dir() else None
+    if marker is not None:
+        return str(marker.get("kind"))
+    if kind is not None and kind.legacy_proof and (folder / kind.legacy_proof).is_file():
+        return kind.name
+    return None
 
 
 def mark_folder(folder: str | os.PathLike, kind: FolderKind, files: list[str] | None = None) -> Path:

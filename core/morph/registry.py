@@ -163,9 +163,25 @@ def unregister_plugin(kind: str, name: str) -> None:
     _loaded.pop((kind, name), None)
 
 
+#: difflib similarity from which a name counts as a typo of another ("torc"/"torch" 0.89, "sd21"/"sd15" 0.75)
+CLOSE_MATCH_CUTOFF = 0.8
+
+
 def closest_match(name: str, candidates) -> str | None:
-    matches = difflib.get_close_matches(name, list(candidates), n=1, cutoff=0.5)
-    return matches[0] if matches else None
+    """The candidate ``name`` is most likely a typo of, or None: only close matches are suggested.
+
+    Close: difflib similarity of at least :data:`CLOSE_MATCH_CUTOFF` (case-insensitive), or the
+    one candidate that starts with ``name`` ("sd" -> "sd15"). A different model's name
+    ("pytorch3d", "sd21") gets no suggestion rather than a wrong one.
+    """
+    candidates = sorted(set(candidates))
+    lowered = {c.lower(): c for c in candidates}
+    key = name.strip().lower()
+    matches = difflib.get_close_matches(key, list(lowered), n=1, cutoff=CLOSE_MATCH_CUTOFF)
+    if matches:
+        return lowered[matches[0]]
+    prefixed = [c for c in candidates if len(key) >= 2 and c.lower().startswith(key)]
+    return prefixed[0] if len(prefixed) == 1 else None
 
 
 def install_hint(kind: str, name: str) -> str:

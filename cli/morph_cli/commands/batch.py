@@ -59,9 +59,27 @@ def batch_command(
     else:
         _print_summary(summary)
     if summary.failed:
-        err_console.print(f"[red]{len(summary.failed)} of {len(summary.rows)} rows failed[/]; the errors are in "
-                          f"{escape(str(summary.index))}. Run the same command again to retry them.", highlight=False)
+        for line in failure_advice(summary, prompts_file):
+            err_console.print(line, highlight=False, markup=False, soft_wrap=True)
         raise typer.Exit(1)
+
+
+def failure_advice(summary, prompts_file: Path) -> list[str]:
+    """What to do about the rows that did not finish: an invalid row needs fixing, a failed one another try."""
+    total = len(summary.rows)
+    invalid = [row for row in summary.rows if row.status == "invalid"]
+    failed = [row for row in summary.rows if row.status == "failed"]
+    lines = []
+    if invalid:
+        first = invalid[0]
+        error = first.error.strip().splitlines()[0] if first.error.strip() else "invalid"
+        lines.append(f"{len(invalid)} of {total} rows are invalid ({error}); fix "
+                     f"{'it' if len(invalid) == 1 else 'them'} in {prompts_file}, then run the command again "
+                     f"(finished rows are skipped)")
+    if failed:
+        lines.append(f"{len(failed)} of {total} rows failed; the errors are in {summary.index}. Run the same "
+                     f"command again to retry {'it' if len(failed) == 1 else 'them'}")
+    return lines
 
 
 def _json_option(text: str | None, option: str) -> dict | None:

@@ -101,8 +101,7 @@ def _plan(folder: Path, config: DictConfig, resume: bool, overwrite: bool) -> tu
         raise CheckpointError(f"{folder} has no {CHECKPOINT_NAME} (the run stopped before its first checkpoint); "
                               f"pass --overwrite to start it again")
     if occupied and not overwrite:
-        raise OutputExistsError(f"run folder {folder} exists; pass --resume to continue it, --overwrite to start "
-                                f"again, or choose another -o")
+        raise OutputExistsError(_occupied_advice(folder))
     if occupied:
         check_replaceable(folder, RUN_FOLDER)
     return None, occupied
@@ -127,6 +126,29 @@ def _after_full_disk(folder: Path) -> str:
         return (f"free some space, then continue the run with `morph run --resume -o {folder}` "
                 f"(its last checkpoint is intact)")
     return "free some space, then start the run again with --overwrite"
+
+
+def _occupied_advice(folder: Path) -> str:
+    """Why ``-o folder`` is refused, suggesting only what morph will then accept."""
+    from ..owned_folder import marker_kind
+
+    if not folder.is_dir():
+        return f"-o {folder} is a file, not a run folder; choose a new folder (or a run folder) with -o"
+    kind = marker_kind(folder, RUN_FOLDER)
+    if kind is None:
+        shown = ", ".join(sorted(p.name for p in folder.iterdir())[:3])
+        return (f"-o {folder} is a folder morph did not make (it holds {shown}); morph writes only into a new "
+                f"folder or a run folder: choose another -o")
+    if kind != RUN_FOLDER.name:
+        return f"-o {folder} is a morph {kind!r} folder, not a run folder; choose another -o"
+    if (folder / CHECKPOINT_NAME).is_file():
+        return (f"run folder {folder} exists; pass --resume to continue it, --overwrite to start again, or choose "
+                f"another -o")
+    if (folder / RUN_MARKER).is_file():
+        return (f"run folder {folder} holds a finished run; pass --overwrite to make it again, or choose another -o "
+                f"(it has no {CHECKPOINT_NAME} to resume: run.keep_checkpoint=false)")
+    return (f"run folder {folder} holds a run that stopped before its first checkpoint; pass --overwrite to start it "
+            f"again, or choose another -o")
 
 
 @dataclass

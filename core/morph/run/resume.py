@@ -15,9 +15,10 @@ from typing import Iterable, Mapping
 from omegaconf import DictConfig, OmegaConf
 
 from ..errors import CheckpointError, ConfigError
+from .checkpoint import CHECKPOINT_NAME
 from .config import RESUMABLE_KEYS
 
-__all__ = ["resume_config", "changed_keys"]
+__all__ = ["resume_config", "resume_folder", "changed_keys"]
 
 _UNSET = "<unset>"
 
@@ -42,24 +43,94 @@ def changed_keys(before: DictConfig, after: DictConfig) -> list[tuple[str, objec
             if key not in RESUMABLE_KEYS and old.get(key, _UNSET) != new.get(key, _UNSET)]
 
 
+def resume_folder(config: DictConfig) -> Path:
+    """The folder ``morph run --resume`` continues: ``run.output``, else ``runs/<prompt slug>``.
+
+    Without either there is nothing to name it by (the default would be ``runs/reconstruction``,
+    a folder the user never made): a ``CheckpointError`` asks for ``-o``, naming resumable runs.
+    """
+    from .engine import output_folder
+
+    run = config.run
+    if str(run.output).strip() or str(run.prompt).strip() or str(run.reference).strip():
+        return output_folder(config)
+    runs = sorted(p.parent for p in Path("runs").glob(f"*/{CHECKPOINT_NAME}"))[:3] if Path("runs").is_dir() else []
+    example = runs[0] if runs else Path("runs") / "an-old-sea-captain"
+    listed = f" (resumable here: {', '.join(map(str, runs))})" if runs else ""
+    raise CheckpointError(f"--resume needs the run folder to continue: pass it with -o, e.g. "
+                          f"`morph run --resume -o {example}`{listed}")
+
+
+def _plugin_changes(saved: DictConfig, overrides: Iterable[str], plugins: Mapping[str, str | None] | None) -> list:
+    """(section, saved name, asked name, how it was asked) for every plugin the command line would swap."""
+    from ..config_schema import PLUGIN_SECTIONS
+
+    flags = {"geometry": "--geom", "renderer": "--renderer", "diffusion": "--diffusion", "metric": "--metric"}
+    asked = {section: (name, f"{flags[section]} {name}") for section, name in (plugins or {}).items() if name}
+    for item in overrides:
+        key, _, value = item.partition("=")
+        section, _, field = key.strip().partition(".")
+        if field == "name" and section in PLUGIN_SECTIONS:
+            asked[section] = (value.strip().strip("'\""), item)
+    changes = []
+    for section, (name, how) in asked.items():
+        before = OmegaConf.select(saved, f"{section}.name", default=None)
+        if before is not None and str(before) != name:
+            changes.append((section, str(before), name, how))
+    return changes
+
+
+def _saved_config(folder: Path) -> Path:
+    """``folder/config.yaml``; restored from ``checkpoint.pt`` (which holds the same) when it is empty or damaged."""
+    from ..atomic import write_text
+    from .checkpoint import load_checkpoint
+
+    saved = folder / "config.yaml"
+    try:
+        readable = bool(saved.read_text(encoding="utf-8").strip()) and OmegaConf.load(saved) is not None
+    except Exception:  # noqa: BLE001 - unreadable YAML of any kind: the checkpoint's copy is the run's config
+        readable = False
+    if readable:
+        return saved
+    if not (folder / CHECKPOINT_NAME).is_file():
+        raise CheckpointError(f"nothing to resume in {folder}: its config.yaml is empty or damaged and it has no "
+                              f"{CHECKPOINT_NAME} (the run stopped before its first checkpoint); start it again with "
+                              f"`morph run -p PROMPT -o {folder} --overwrite`")
+    write_text(saved, load_checkpoint(folder).config_yaml)
+    return saved
+
+
 def resume_config(folder: str | Path, config_file: str | Path | None = None, overrides: Iterable[str] = (),
                   plugins: Mapping[str, str | None] | None = None) -> DictConfig:
     """The config to resume ``folder`` with: its ``config.yaml`` (or ``config_file``) plus ``overrides``.
 
     Raises ``CheckpointError`` when ``folder`` is not a run folder to resume, ``ConfigError`` when
-    the command line changes a key outside ``RESUMABLE_KEYS``.
+    the command line changes a key outside ``RESUMABLE_KEYS`` (a plugin swap, e.g. ``--geom``,
+    is named as such, before the other plugin's settings could be blamed on the run's own config).
     """
     from ..config import resolve_config
+    from ..owned_folder import marker_kind
+    from .outputs import RUN_FOLDER
 
     folder = Path(folder)
-    saved = folder / "config.yaml"
+    overrides = list(overrides)
+    if folder.exists() and not folder.is_dir():
+        raise CheckpointError(f"nothing to resume: -o {folder} is a file, not a run folder; check -o")
     if not folder.is_dir():
         raise CheckpointError(f"nothing to resume: {folder} does not exist; check -o, or drop --resume to start "
                               f"a new run")
-    if not saved.is_file():
-        raise CheckpointError(f"nothing to resume in {folder}: it has no config.yaml (the run never started); "
-                              f"drop --resume, and pass --overwrite to start it again")
+    if marker_kind(folder, RUN_FOLDER) is None and not (folder / CHECKPOINT_NAME).is_file():
+        raise CheckpointError(f"nothing to resume: {folder} is not a run folder (morph did not make it: no "
+                              f".morph-folder, config.yaml or {CHECKPOINT_NAME}); check -o")
+    saved = _saved_config(folder)
     base = resolve_config(saved)
+    swaps = _plugin_changes(base, overrides, plugins)
+    if swaps:
+        shown = "; ".join(f"{how} would change {section}.name from {before!r} to {name!r}"
+                          for section, before, name, how in swaps)
+        dropped = " and ".join(how for *_, how in swaps)
+        raise ConfigError(f"--resume continues {folder} with its own plugins ({saved}); {shown}, which a resumed run "
+                          f"cannot change: drop {dropped}, or start a new run with another -o")
     resolved = resolve_config(config_file or saved, overrides, plugins)
     changed = changed_keys(base, resolved)
     if changed:

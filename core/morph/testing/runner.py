@@ -8,7 +8,6 @@ the report counts the tests that were skipped because the weights were missing a
 from __future__ import annotations
 
 import dataclasses
-import difflib
 import json
 import tempfile
 from dataclasses import dataclass
@@ -76,9 +75,11 @@ def parse_settings(kind: str, name: str, items: list[str]) -> dict:
             raise ConfigError(f"--set {item!r} is not {kind}.KEY=VALUE (e.g. --set {kind}.{fields[0]}=VALUE)"
                               if fields else f"--set {item!r}: {kind}:{name} has no settings")
         if field_name not in fields:
-            hint = difflib.get_close_matches(field_name, fields, n=1, cutoff=0.5)
+            from ..registry import closest_match
+
+            hint = closest_match(field_name, fields)
             raise ConfigError(f"--set {item!r}: {kind}:{name} has no setting {field_name!r}"
-                              + (f"; did you mean {kind}.{hint[0]}?" if hint else f"; it has {', '.join(fields)}"))
+                              + (f"; did you mean {kind}.{hint}?" if hint else f"; it has {', '.join(fields)}"))
         settings[field_name] = OmegaConf.to_container(OmegaConf.from_dotlist([f"v={value}"]))["v"]
         try:
             OmegaConf.merge(OmegaConf.structured(plugin.Config), {field_name: settings[field_name]})
