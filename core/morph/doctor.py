@@ -18,7 +18,7 @@ import sys
 from dataclasses import asdict, dataclass
 from typing import Any, Callable
 
-__all__ = ["Check", "run_checks", "core_checks"]
+__all__ = ["Check", "run_checks", "core_checks", "cuda_install_command"]
 
 
 @dataclass(frozen=True)
@@ -63,12 +63,25 @@ def _torch() -> list[Check]:
     if torch.cuda.is_available():
         devices = [f"cuda:{i} {torch.cuda.get_device_name(i)}" for i in range(torch.cuda.device_count())]
         checks.append(Check("CUDA", True, f"CUDA {torch.version.cuda}: " + ", ".join(devices)))
+    elif torch.version.cuda:
+        checks.append(Check("CUDA", False, f"no CUDA device visible (torch built for CUDA {torch.version.cuda}); "
+                                           f"runs use the CPU (much slower)",
+                            "check the NVIDIA driver with `nvidia-smi`, and that CUDA_VISIBLE_DEVICES is unset "
+                            "or names a GPU"))
     else:
-        build = f"torch built for CUDA {torch.version.cuda}" if torch.version.cuda else "a CPU-only torch build"
-        checks.append(Check("CUDA", False, f"no CUDA device ({build}); runs use the CPU (much slower)",
-                            "on a machine with an NVIDIA GPU: pip install torch --index-url "
-                            "https://download.pytorch.org/whl/cu124"))
+        checks.append(Check("CUDA", False, "no CUDA device (a CPU-only torch build); runs use the CPU (much slower)",
+                            f"on a machine with an NVIDIA GPU, replace it with PyPI's CUDA build (README, Install): "
+                            f"{cuda_install_command(torch.__version__)}"))
     return checks
+
+
+def cuda_install_command(version: str) -> str:
+    """The command that swaps a CPU-only torch for PyPI's CUDA build of the same version (README, Install).
+
+    ``pip install -r requirements.txt`` alone keeps an installed ``2.13.0+cpu``: it satisfies the
+    ``torch==2.13.0`` pin, so the CPU build is removed first.
+    """
+    return f"pip uninstall -y torch && pip install torch=={version.split('+')[0]}"
 
 
 _GL_PROBE = """

@@ -6,7 +6,6 @@ import json
 from pathlib import Path
 
 import typer
-from rich.markup import escape
 
 from ..console import console
 from ..options import CONFIG_FILE
@@ -30,13 +29,27 @@ def doctor_command(
     if as_json:
         typer.echo(json.dumps([check.as_dict() for check in checks], indent=2))
         return
-    from rich.table import Table
+    print_checks(checks)
 
-    table = Table("status", "check", "found", "fix")
+
+def print_checks(checks) -> None:
+    """One entry per check: status, name and what was found, wrapped to the terminal; then the fix.
+
+    A fix is a command to copy: it is printed whole on its own line (soft-wrapped by the terminal,
+    never cut or broken by rich), which a table column narrower than the command could not do.
+    """
+    from rich.table import Table
+    from rich.text import Text
+
     for check in checks:
-        status = "[green]ok[/]" if check.ok else "[yellow]missing[/]"
-        table.add_row(status, *(escape(str(text)) for text in (check.name, check.detail, check.fix)))
-    console.print(table)
+        grid = Table.grid(padding=(0, 1))
+        grid.add_column(width=7, no_wrap=True)
+        grid.add_column(ratio=1, overflow="fold")
+        status = Text("ok", style="green") if check.ok else Text("missing", style="yellow")
+        grid.add_row(status, Text.assemble((str(check.name), "bold"), ": ", str(check.detail)))
+        console.print(grid)
+        if check.fix:
+            console.print(f"        fix: {check.fix}", markup=False, highlight=False, soft_wrap=True)
 
 
 def register(app: typer.Typer) -> None:

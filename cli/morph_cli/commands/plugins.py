@@ -57,15 +57,35 @@ def list_plugins_command(
     if as_json:
         typer.echo(json.dumps([info.as_dict() for info in infos], indent=2))
         return
+    console.print(plugins_table(infos))
+
+
+def plugins_table(infos):
+    """The listing as a rich table that wraps, never cuts: names whole, descriptions and errors wrapped.
+
+    Short columns keep their full width (``no_wrap``, ``min_width`` of their longest entry); the
+    distribution shares its cell with the version, and the description takes what is left.
+    """
+    from rich import box
     from rich.table import Table
 
-    table = Table("kind", "name", "distribution", "version", "status", "description / error")
+    def widest(values, header: str) -> int:
+        return max([len(header), *(len(v) for v in values)])
+
+    kinds, names = [i.kind for i in infos], [i.name for i in infos]
+    distributions = [str(i.distribution) for i in infos]
+    table = Table(box=box.SIMPLE_HEAD, pad_edge=False)
+    table.add_column("kind", no_wrap=True, min_width=widest(kinds, "kind"))
+    table.add_column("name", no_wrap=True, min_width=widest(names, "name"))
+    table.add_column("distribution", min_width=widest(distributions, "distribution"), overflow="fold")
+    table.add_column("status", no_wrap=True)
+    table.add_column("description / error", ratio=1, overflow="fold")
     for info in infos:
         style = {"ok": "green", "error": "red"}.get(info.status, "")
-        table.add_row(*map(escape, (info.kind, info.name, str(info.distribution), str(info.version))),
+        table.add_row(escape(info.kind), escape(info.name), escape(f"{info.distribution} {info.version}"),
                       f"[{style}]{info.status}[/]" if style else info.status,
                       escape(str(info.error or info.description)))
-    console.print(table)
+    return table
 
 
 def check_plugin_command(

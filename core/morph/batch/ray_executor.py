@@ -22,6 +22,8 @@ Ray is imported only here, when ``--ray`` is given (``pip install morph[batch]``
 from __future__ import annotations
 
 import math
+import os
+import sys
 import time
 
 from ..errors import ConfigError, MorphError
@@ -76,6 +78,10 @@ class RayExecutor:
 
     def __enter__(self) -> "RayExecutor":
         ray = _import_ray()
+        if not sys.stderr.isatty():
+            # Ray colours the "(BatchWorker pid=…)" prefix of every forwarded worker line, terminal or
+            # not; a log file gets plain text (the driver reads this at each line it prints)
+            os.environ.setdefault("RAY_COLOR_PREFIX", "0")
         if not ray.is_initialized():
             local = self.address in (None, "", "local")
             try:

@@ -279,6 +279,8 @@ def _announce_prompts(session: RunSession) -> None:
     console.print(f"negative prompt sent: {sent['negative_prompt_sent']}", markup=False, soft_wrap=True)
     for direction, text in sent.get("view_prompts_sent", {}).items():
         console.print(f"  {direction} views: {text}", markup=False, soft_wrap=True)
+    for line in session.objective.conditioning.too_long():
+        console.print(f"note: {line}", markup=False, soft_wrap=True)
 
 
 def _announce_compilation(session: RunSession) -> None:

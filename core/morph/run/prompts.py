@@ -90,6 +90,11 @@ class PromptConditioning:
             self.view_prompts = {direction: view_prompt(prompt, direction) for direction in DIRECTIONS}
             encoded = [diffusion.encode_prompt(text, negative_prompt) for text in self.view_prompts.values()]
             self._table = torch.cat([embedding.cond for embedding in encoded])  # [4, L, D]
+        self._too_long = _too_long(diffusion, prompt, negative_prompt, self.view_prompts)
+
+    def too_long(self) -> list[str]:
+        """One line per text the prior's text encoder reads only in part (empty when all fit)."""
+        return list(self._too_long)
 
     def embedding_for(self, cameras: Cameras) -> PromptEmbedding:
         """The embedding for a step's V views: cond [V, L, D] by direction, or the one [1, L, D]."""
@@ -106,3 +111,30 @@ class PromptConditioning:
         if self.view_dependent:
             document["view_prompts_sent"] = dict(self.view_prompts)
         return document
+
+
+def _too_long(diffusion, prompt: str, negative_prompt: str, view_prompts: dict[str, str]) -> list[str]:
+    """Lines naming each text longer than the text encoder reads, counted with the prior's own tokenizer.
+
+    Needs the prior's optional ``prompt_tokens(text) -> (tokens, limit)``; a view prompt is named
+    only when the prompt itself fits (otherwise every view prompt is cut as well).
+    """
+    count = getattr(diffusion, "prompt_tokens", None)
+    if not callable(count):
+        return []
+    encoder = getattr(diffusion, "text_encoder_name", "the text encoder")
+    texts = [("the prompt sent", prompt, "shorten --prompt (or run.prompt_template)"),
+             ("the negative prompt", negative_prompt, "shorten it with sds.negative_prompt='…'")]
+    lines = []
+    for which, text, fix in texts:
+        tokens, limit = count(text)
+        if tokens > limit:
+            lines.append(f"{which} is {tokens} tokens long; {encoder} reads only the first {limit}, so the rest "
+                         f"of it is ignored: {fix}")
+    if view_prompts and count(prompt)[0] <= count(prompt)[1]:
+        for direction, text in view_prompts.items():
+            tokens, limit = count(text)
+            if tokens > limit:
+                lines.append(f"the {direction}-view prompt is {tokens} tokens long; {encoder} reads only the first "
+                             f"{limit}, so its end (', {direction} view') is cut: shorten --prompt")
+    return lines

@@ -14,8 +14,6 @@ channels, usually 4):
 
 from __future__ import annotations
 
-import warnings
-
 import torch
 
 from morph.errors import ConfigError, RunError
@@ -73,16 +71,26 @@ class DiffusersPrior:
     def encode_prompt(self, prompt: str, negative_prompt: str = "") -> PromptEmbedding:
         """Both CFG slots through the text encoder; the negative prompt fills the unconditional one."""
         max_length = self.tokenizer.model_max_length
+        # texts longer than max_length are cut here; the run says so once (``prompt_tokens``), not per call
         tokens = self.tokenizer([prompt, negative_prompt], padding="max_length", max_length=max_length,
                                 truncation=True, return_tensors="pt")
-        for text in (prompt, negative_prompt):
-            length = len(self.tokenizer(text, verbose=False).input_ids)
-            if length > max_length:
-                warnings.warn(f"prompt has {length} tokens; the text encoder reads the first {max_length}: "
-                              f"{text[:60]!r}…", stacklevel=2)
         with torch.no_grad():
             hidden = self.text_encoder(tokens.input_ids.to(self.device))[0]
         return PromptEmbedding(cond=hidden[:1], uncond=hidden[1:], prompt=prompt, negative_prompt=negative_prompt)
+
+    def prompt_tokens(self, text: str) -> tuple[int, int]:
+        """(tokens ``text`` becomes, start and end included; how many the text encoder reads).
+
+        The second is the tokenizer's ``model_max_length`` (77 for CLIP); ``encode_prompt`` cuts
+        longer texts there. The run reports a cut text once (``PromptConditioning.too_long``).
+        """
+        return len(self.tokenizer(text, verbose=False).input_ids), int(self.tokenizer.model_max_length)
+
+    @property
+    def text_encoder_name(self) -> str:
+        """How messages name the text encoder, e.g. "the sd15 text encoder (CLIPTokenizer, model_max_length 77)"."""
+        return (f"the {getattr(self, 'name', type(self).__name__)} text encoder ({type(self.tokenizer).__name__}, "
+                f"model_max_length {self.tokenizer.model_max_length})")
 
     # -- images -------------------------------------------------------------------------------
 
