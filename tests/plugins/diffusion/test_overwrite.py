@@ -20,7 +20,7 @@ def test_tiny_models_overwrite_keeps_a_users_notes(monkeypatch, capsys, tmp_path
 def test_tiny_models_overwrite_replaces_its_own_folder(monkeypatch, tmp_path, tiny_models):
     folder = shutil.copytree(tiny_models.root, tmp_path / "tiny")
     before = folder_hash(folder)
-    assert morph(monkeypatch, "dev", "tiny-models", folder, "--overwrite") == 0
+    assert morph(monkeypatch, "dev", "tiny-models", folder, "--overwrite", "--no-extras") == 0  # as the fixture
     after = folder_hash(folder)
     assert after.keys() == before.keys() and after["manifest.json"] != before["manifest.json"]  # new paths
 
