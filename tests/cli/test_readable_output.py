@@ -144,3 +144,20 @@ def test_a_ray_batch_logged_to_a_file_has_no_ansi_codes_and_no_raw_warnings(tmp_
     assert done.returncode == 0, text
     assert not ANSI.search(text), [line for line in text.splitlines() if ANSI.search(line)]
     assert "UserWarning" not in text and "tokens" not in text
+
+
+def test_the_run_progress_bar_keeps_its_numbers_at_80_columns(monkeypatch, capsys, tmp_path, tiny_geometry):
+    from morph.testing.fakes import FakeDiffusionPrior
+
+    from tests.cli.test_faults import TINY
+
+    monkeypatch.setenv("COLUMNS", "80")
+    register_plugin("diffusion", FakeDiffusionPrior)
+    try:
+        args = [a for a in TINY if a not in ("-p", "a house")]
+        assert morph(monkeypatch, "run", *args, "-p", "a very detailed old sea captain", "-o", tmp_path / "r") == 0
+    finally:
+        unregister_plugin("diffusion", FakeDiffusionPrior.name)
+    (bar,) = [line for line in capsys.readouterr().err.splitlines() if "ETA" in line]
+    assert re.search(r"2/2 loss \S+ skipped 0 \d:\d\d:\d\d ETA \d:\d\d:\d\d", bar), bar
+    assert bar.startswith("a very detailed… ") and len(bar.rstrip()) <= 80

@@ -33,10 +33,16 @@ def run_progress(total: int, start: int, description: str, enabled: bool = True)
     from rich.progress import (BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn,
                                TimeRemainingColumn)
 
-    columns = (TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
-               TextColumn("loss {task.fields[loss]}"), TextColumn("skipped {task.fields[skipped]}"),
-               TimeElapsedColumn(), TextColumn("ETA"), TimeRemainingColumn(), TextColumn("{task.fields[note]}"))
-    with Progress(*columns, console=Console(stderr=True), transient=False) as progress:
+    console = Console(stderr=True)
+    # below 120 columns the prompt and the bar give way, so that the numbers are never cut with "…"
+    narrow = console.width < 120
+    columns = (TextColumn("[bold]{task.description}"), BarColumn(bar_width=10 if narrow else 40),
+               MofNCompleteColumn(), TextColumn("loss {task.fields[loss]}"),
+               TextColumn("skipped {task.fields[skipped]}"), TimeElapsedColumn(), TextColumn("ETA"),
+               TimeRemainingColumn(), TextColumn("{task.fields[note]}"))
+    if narrow and len(description) > 16:
+        description = description[:15] + "…"
+    with Progress(*columns, console=console, transient=False) as progress:
         # the description is the user's prompt: escaped, so "[/]" in it prints literally
         task = progress.add_task(escape(description), total=total, completed=start, loss="–", skipped=0, note="")
         yield _Bar(progress, task)
