@@ -145,3 +145,21 @@ def test_enospc_from_the_file_torch_writes_through_is_a_full_disk(monkeypatch, c
     monkeypatch.setattr(torch, "save", real_save)
     assert morph(monkeypatch, "run", "--resume", "-o", folder) == 0
     assert json.loads((folder / "run.json").read_text())["status"] == "complete"
+
+
+def test_a_full_disk_while_saving_a_prior_file(small_disk):
+    """safetensors removes its partial file before raising: the free space left is what gives it away."""
+    import shutil
+
+    from morph.errors import DiskFullError
+    from morph.prior import save_prior
+    from morph.testing.tiny_prior import make_tiny_linear_model
+
+    disk = small_disk.mount("64k")
+    free = shutil.disk_usage(disk).free
+    (disk / "ballast").write_bytes(b"\0" * (free - 4096))  # one page left: the file needs two
+    before = folder_hash(disk)
+    with pytest.raises(DiskFullError, match=rf"^the disk is full: writing {disk}/tiny.safetensors needs about "
+                                            rf"0\.\d MB and 0\.0 MB are free; free some space there"):
+        save_prior(disk / "tiny.safetensors", make_tiny_linear_model())
+    assert folder_hash(disk) == before

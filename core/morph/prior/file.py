@@ -110,7 +110,9 @@ def save_prior(path: str | Path, model: LinearModel) -> Path:
     header = {"format": FORMAT, "format_version": str(FORMAT_VERSION), "json": info_json,
               "content_sha256": _content_sha256(tensors, info_json)}
     path = Path(path)
-    with atomic_path(path) as tmp:
+    # safetensors removes its partial file before it raises: the size lets a full disk be recognised
+    expected = sum(v.numel() * v.element_size() for v in tensors.values()) + len(info_json) + (1 << 16)
+    with atomic_path(path, expected_bytes=expected) as tmp:
         save_file(tensors, str(tmp), metadata=header)
     return path
 

@@ -187,7 +187,9 @@ class MVDreamPrior(DiffusersPrior):
 
         kind = FolderKind("mvdream-diffusers", ("unet/**", "vae/**", "text_encoder/**", "tokenizer/**", "scheduler/**"),
                           legacy_proof="unet/config.json", what="converted MVDream folder")
-        with replace_folder(directory, kind, overwrite=overwrite) as tmp:
+        size = sum(p.numel() * p.element_size() for module in (self.unet, self.vae, self.text_encoder)
+                   for p in module.parameters())
+        with replace_folder(directory, kind, overwrite=overwrite, expected_bytes=size) as tmp:
             self.unet.save_pretrained(tmp / "unet")
             self.vae.save_pretrained(tmp / "vae")
             self.text_encoder.save_pretrained(tmp / "text_encoder")
