@@ -27,6 +27,7 @@ __all__ = [
     "RiggedPrior",
     "Renderer",
     "DiffusionPrior",
+    "CountsPromptTokens",
     "Metric",
     "is_rigged",
 ]
@@ -107,6 +108,20 @@ class DiffusionPrior(Plugin, Protocol):
 
     def predict_noise(self, latents_t: torch.Tensor, t: torch.Tensor,
                       embedding: PromptEmbedding, cameras: Cameras | None = None) -> NoisePrediction: ...
+
+
+@runtime_checkable
+class CountsPromptTokens(Protocol):
+    """Optional capability of a ``DiffusionPrior`` whose text encoder reads a bounded number of tokens.
+
+    ``prompt_tokens(text) -> (tokens text becomes, tokens the encoder reads)``; ``text_encoder_name``
+    names the encoder in messages. The run counts each text once with it and prints one note per
+    text that is cut (``morph.run.prompts.PromptConditioning.too_long``).
+    """
+
+    text_encoder_name: str
+
+    def prompt_tokens(self, text: str) -> tuple[int, int]: ...
 
 
 @runtime_checkable

@@ -116,13 +116,14 @@ class PromptConditioning:
 def _too_long(diffusion, prompt: str, negative_prompt: str, view_prompts: dict[str, str]) -> list[str]:
     """Lines naming each text longer than the text encoder reads, counted with the prior's own tokenizer.
 
-    Needs the prior's optional ``prompt_tokens(text) -> (tokens, limit)``; a view prompt is named
+    Needs the prior's optional capability ``CountsPromptTokens``; a view prompt is named
     only when the prompt itself fits (otherwise every view prompt is cut as well).
     """
-    count = getattr(diffusion, "prompt_tokens", None)
-    if not callable(count):
+    from ..protocols import CountsPromptTokens
+
+    if not isinstance(diffusion, CountsPromptTokens):
         return []
-    encoder = getattr(diffusion, "text_encoder_name", "the text encoder")
+    count, encoder = diffusion.prompt_tokens, diffusion.text_encoder_name
     texts = [("the prompt sent", prompt, "shorten --prompt (or run.prompt_template)"),
              ("the negative prompt", negative_prompt, "shorten it with sds.negative_prompt='…'")]
     lines = []
