@@ -5,10 +5,11 @@ that the next write replaces.
 
 A full disk is recognised here, once, for every output morph writes: a write that fails with
 ``ENOSPC``/``EDQUOT`` anywhere in its exception chain, or fails (with any error) while less than
-:data:`FULL_MARGIN` is free on that disk, becomes a ``DiskFullError`` that says how much the write
-needs and how much is free. The free-space test is needed because writers implemented outside
-Python (torch's zip writer given a path, safetensors, USD) report a full disk with their own
-exception types and texts, which differ between file systems; messages are never matched.
+:data:`FULL_MARGIN` — or less than the write still needed (``expected_bytes``) — is free on that
+disk, becomes a ``DiskFullError`` that says how much the write needs and how much is free. The
+free-space test is needed because writers implemented outside Python (torch's zip writer given a
+path, safetensors, USD) report a full disk with their own exception types and texts, which differ
+between file systems, and some remove their partial file first; messages are never matched.
 """
 
 from __future__ import annotations
@@ -128,7 +129,7 @@ def atomic_path(path: str | os.PathLike, suffix: str | None = None,
 
 
 def write_bytes(path: str | os.PathLike, data: bytes) -> Path:
-    with atomic_path(path) as tmp:
+    with atomic_path(path, expected_bytes=len(data)) as tmp:
         tmp.write_bytes(data)
     return Path(path)
 
