@@ -97,11 +97,20 @@ class DiskFullError(MorphError):
 
     def __init__(self, path, needed: int, free: int, fix: str = "", estimated: bool = True) -> None:
         self.path, self.needed, self.free = path, int(needed), int(free)
-        amount = f"about {needed / 1e6:.1f} MB" if estimated else f"more than {needed / 1e6:.1f} MB"
+        amount = f"about {_amount(needed)}" if estimated else f"more than {_amount(needed)}"
         fix = fix or "free some space there, or choose a folder on another disk"
-        super().__init__(f"the disk is full: writing {path} needs {amount} and {free / 1e6:.1f} MB are free; {fix}")
+        super().__init__(f"the disk is full: writing {path} needs {amount} and {_amount(free)} are free; {fix}")
         self.estimated = estimated
 
     def with_fix(self, fix: str) -> "DiskFullError":
         """The same fault with another fix (e.g. the command that continues an interrupted run)."""
         return DiskFullError(self.path, self.needed, self.free, fix, self.estimated)
+
+
+def _amount(size: int) -> str:
+    """Bytes in the unit a person reads them in: "4 kB", "0.6 MB", "12.3 GB"."""
+    if size < 100_000:
+        return f"{size / 1e3:.0f} kB"
+    if size < 10**9:
+        return f"{size / 1e6:.1f} MB"
+    return f"{size / 1e9:.1f} GB"

@@ -23,7 +23,13 @@ from morph.testing.tiny_prior import TinyPrior
 from tests.cli.helpers import folder_hash, morph, one_line
 from tests.cli.test_faults import TINY, error_line
 
-FULL = re.compile(r"the disk is full: writing (\S+) needs about (\d+\.\d) MB and (\d+\.\d) MB are free; (.*)$")
+FULL = re.compile(r"the disk is full: writing (\S+) needs about ([\d.]+ [kMG]B) and ([\d.]+ [kMG]B) are free; (.*)$")
+UNITS = {"kB": 1e3, "MB": 1e6, "GB": 1e9}
+
+
+def megabytes(amount: str) -> float:
+    number, unit = amount.split()
+    return float(number) * UNITS[unit] / 1e6
 
 
 @pytest.fixture(autouse=True)
@@ -70,8 +76,8 @@ def full_disk_line(capsys, small: bool = True) -> tuple[str, float, float, str]:
     match = FULL.search(line)
     assert match, line
     path, needed, free, fix = match.groups()
-    assert float(needed) > float(free) or not small  # on the small disk: it does not fit
-    return path, float(needed), float(free), fix
+    assert megabytes(needed) > megabytes(free) or not small  # on the small disk: it does not fit
+    return path, megabytes(needed), megabytes(free), fix
 
 
 def test_a_full_disk_while_writing_field_pt_resumes_once_there_is_room(monkeypatch, capsys, small_disk):
@@ -160,6 +166,6 @@ def test_a_full_disk_while_saving_a_prior_file(small_disk):
     (disk / "ballast").write_bytes(b"\0" * (free - 4096))  # one page left: the file needs two
     before = folder_hash(disk)
     with pytest.raises(DiskFullError, match=rf"^the disk is full: writing {disk}/tiny.safetensors needs about "
-                                            rf"0\.\d MB and 0\.0 MB are free; free some space there"):
+                                            rf"\d+ kB and 4 kB are free; free some space there"):
         save_prior(disk / "tiny.safetensors", make_tiny_linear_model())
     assert folder_hash(disk) == before
