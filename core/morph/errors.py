@@ -23,6 +23,10 @@ __all__ = [
     "RunError",
     "InputFileError",
     "DiskFullError",
+    "FolderInUseError",
+    "OutputPathError",
+    "ControlCharacterError",
+    "EvaluationError",
 ]
 
 
@@ -114,3 +118,19 @@ def _amount(size: int) -> str:
     if size < 10**9:
         return f"{size / 1e6:.1f} MB"
     return f"{size / 1e9:.1f} GB"
+
+
+class EvaluationError(MorphError):
+    """An evaluation (``morph eval``) cannot be made as asked: a baseline lacks a mesh for a prompt, a run failed."""
+
+
+class FolderInUseError(OutputExistsError):
+    """Another morph process holds the output folder's lock (``morph.owned_folder.claim_folder``)."""
+
+
+class OutputPathError(MorphError, OSError):
+    """An output path cannot be written at all: a file on the way, a read-only folder, ``/proc``."""
+
+
+class ControlCharacterError(ConfigError):
+    """A text value (prompt, template, path) holds a control character (ESC, BEL, U+0001, …)."""

@@ -12,6 +12,21 @@ Conventions (pinned by ``tests/render/test_cameras.py``):
   up. ``world_to_clip = projection @ inverse(camera_to_world)`` with clip w = view depth.
 * A diffusion prior that is conditioned on cameras converts them into its own convention
   (e.g. ``morph_diffusion.cameras`` for MVDream).
+
+**Orthographic cameras** (:func:`orthographic_cameras`; the thesis' evaluation views, Fig. 5.1/5.2)
+project in parallel along the view axis: clip = (x_cam / h, y_cam / h, z_ndc, 1) with h half the
+image height in normalised object units, so w = 1 and the barycentrics of
+:mod:`morph.render.barycentrics` are the plain affine ones (its formula is exact for any w > 0).
+An image of an object is the same at any camera distance. A rasterizer orders fragments by w
+(the ``Renderer`` protocol: depth = clip w), which is 1 everywhere here, so
+:func:`raster_clip` hands it the same points in other homogeneous coordinates: every clip vector
+scaled by w' = D² / (2D − d) (D the camera distance, d the point's view depth). Scaling a clip
+vector does not move its NDC point, so coverage is unchanged; 1/w' = (2D − d)/D² is affine in d
+and d is affine across a triangle's screen under a parallel projection, so the rasterizer's
+perspective-correct depth (1 / interpolated 1/w) is exactly w' of the visible point, which grows
+with d: the nearest surface wins, and w' ≈ d near the object keeps the silhouette antialiasing's
+depth tolerance (a fraction of the view depth) meaningful. Points at d ≥ 2D would get w' <= 0
+and be dropped; the object lies within ±0.87 of the origin, so any D >= 1 sees all of it.
 """
 
 from __future__ import annotations
@@ -27,6 +42,9 @@ __all__ = [
     "FAR",
     "sample_cameras",
     "orbit_cameras",
+    "orthographic_cameras",
+    "raster_clip",
+    "view_depth_from_raster",
     "normalization",
     "check_normalizable",
     "normalize_vertices",
@@ -108,6 +126,73 @@ def orbit_cameras(azimuth_deg, elevation_deg, fov_deg, distance,
     return cameras.to(device)
 
 
+def _orthographic_projection(half_height: torch.Tensor) -> torch.Tensor:
+    """[V, 4, 4] OpenGL orthographic projections (aspect 1, planes ``NEAR``, ``FAR``): clip w = 1."""
+    projection = torch.zeros(half_height.shape[0], 4, 4)
+    projection[:, 0, 0] = 1.0 / half_height
+    projection[:, 1, 1] = 1.0 / half_height
+    projection[:, 2, 2] = -2.0 / (FAR - NEAR)
+    projection[:, 2, 3] = -(FAR + NEAR) / (FAR - NEAR)
+    projection[:, 3, 3] = 1.0
+    return projection
+
+
+def orthographic_cameras(azimuth_deg, elevation_deg, half_height, distance=2.0,
+                         device: torch.device | str = "cpu") -> Cameras:
+    """Parallel-projection cameras on an orbit around the normalised object (thesis Fig. 5.1/5.2).
+
+    Args:
+        azimuth_deg: V morph azimuths (0 = front on −y, 90 = on +x); elevation_deg: one or V.
+        half_height: one or V values, half the image height in normalised object units (the
+            object's longest side is 1: ``0.5 · margin`` frames it with that margin).
+        distance: one or V values >= 1, where the eye (and a camera light) sits; it does not
+            change the image of the object (see the module docstring).
+    """
+    azimuth = _as_views(azimuth_deg, torch.as_tensor(azimuth_deg).numel(), "azimuth_deg")
+    num_views = azimuth.numel()
+    elevation = _as_views(elevation_deg, num_views, "elevation_deg")
+    half = _as_views(half_height, num_views, "half_height")
+    dist = _as_views(distance, num_views, "distance")
+    if not (half > 0).all():
+        raise ConfigError(f"orthographic half_height must be > 0; got {half.tolist()}")
+    if not (dist >= 1.0).all():
+        raise ConfigError(f"orthographic camera distance must be >= 1 (the object lies within 0.87 of the "
+                          f"origin); got {dist.tolist()}")
+    camera_to_world = _camera_to_world(azimuth, elevation, dist)
+    world_to_clip = _orthographic_projection(half) @ torch.linalg.inv(camera_to_world)
+    cameras = Cameras(world_to_clip=world_to_clip, camera_to_world=camera_to_world,
+                      fov_y_deg=torch.zeros(num_views), azimuth_deg=azimuth, elevation_deg=elevation,
+                      distance=dist, ortho_half_height=half)
+    return cameras.to(device)
+
+
+def _ortho_view_depth(verts_clip: torch.Tensor) -> torch.Tensor:
+    """[V, N] view depth d of orthographic clip coordinates (inverse of the projection's z row)."""
+    return ((FAR - NEAR) * verts_clip[..., 2] + (FAR + NEAR)) / 2
+
+
+def raster_clip(verts_clip: torch.Tensor, cameras: Cameras) -> torch.Tensor:
+    """The clip coordinates to hand a rasterizer: ``verts_clip`` itself for pinhole cameras; for
+    orthographic ones the same points with w' = D² / (2D − d) (module docstring), differentiable.
+
+    Args:
+        verts_clip: [V, N, 4] from :func:`project_to_clip` with ``cameras.world_to_clip``.
+    """
+    if not cameras.is_orthographic:
+        return verts_clip
+    distance = cameras.distance.to(device=verts_clip.device, dtype=verts_clip.dtype)[:, None]
+    weight = distance ** 2 / (2 * distance - _ortho_view_depth(verts_clip))
+    return verts_clip * weight[..., None]
+
+
+def view_depth_from_raster(depth: torch.Tensor, cameras: Cameras) -> torch.Tensor:
+    """A raster's depth [V, H, W] (w of :func:`raster_clip`'s coordinates) -> view depth d (+inf stays)."""
+    if not cameras.is_orthographic:
+        return depth
+    distance = cameras.distance.to(device=depth.device, dtype=depth.dtype)[:, None, None]
+    return torch.where(torch.isfinite(depth), 2 * distance - distance ** 2 / depth, depth)
+
+
 def _uniform(bounds, generator: torch.Generator, name: str) -> float:
     low, high = (float(b) for b in bounds)
     if high < low:
@@ -117,23 +202,37 @@ def _uniform(bounds, generator: torch.Generator, name: str) -> float:
 
 def sample_cameras(config: CameraConfig, generator: torch.Generator,
                    device: torch.device | str = "cpu") -> Cameras:
-    """The thesis' random views (§5.1): ``num_views`` views spaced evenly in azimuth.
+    """The thesis' random views (§5.1), in groups of ``views_per_group`` views.
 
-    All views share one fov ~ U(config.fov_deg), one elevation ~ U(config.elevation_deg) and
-    one distance = object_radius · ndc_focal(fov) · U(config.distance_factor); the first azimuth
-    is U(−180, 180) and the others follow at 360 / num_views steps (90° for 4 views).
+    Within a group the views share one fov ~ U(config.fov_deg), one elevation ~
+    U(config.elevation_deg) and one distance = object_radius · ndc_focal(fov) · U(config.distance_factor);
+    the first azimuth is U(−180, 180) and the others follow at 360 / group steps (90° for 4 views).
+    Each group draws its own (as MVDream-threestudio's batch of several objects' 4 views does), so
+    ``num_views: 8`` is two 4-view groups, each spanning the full circle. A group is
+    min(num_views, views_per_group) views; views of one group are contiguous.
     Draws come from ``generator`` on the CPU, so a seed gives the same views on every device.
     """
     if config.num_views < 1:
         raise ConfigError(f"camera.num_views must be >= 1; got {config.num_views}")
-    fov = _uniform(config.fov_deg, generator, "fov_deg")
-    elevation = _uniform(config.elevation_deg, generator, "elevation_deg")
-    factor = _uniform(config.distance_factor, generator, "distance_factor")
-    first = _uniform((-180.0, 180.0), generator, "azimuth")
-    steps = torch.arange(config.num_views, dtype=torch.float32) * (360.0 / config.num_views)
-    azimuth = torch.remainder(first + steps + 180.0, 360.0) - 180.0
-    focal = float(ndc_focal(torch.tensor(fov)))
-    return orbit_cameras(azimuth, elevation, fov, config.object_radius * focal * factor, device)
+    if config.views_per_group < 1:
+        raise ConfigError(f"camera.views_per_group must be >= 1; got {config.views_per_group}")
+    group = min(config.num_views, config.views_per_group)
+    if config.num_views % group:
+        raise ConfigError(f"camera.num_views={config.num_views} is not a whole number of "
+                          f"camera.views_per_group={group} view groups; use a multiple of {group}")
+    steps = torch.arange(group, dtype=torch.float32) * (360.0 / group)
+    azimuths, elevations, fovs, distances = [], [], [], []
+    for _ in range(config.num_views // group):
+        fov = _uniform(config.fov_deg, generator, "fov_deg")
+        elevation = _uniform(config.elevation_deg, generator, "elevation_deg")
+        factor = _uniform(config.distance_factor, generator, "distance_factor")
+        first = _uniform((-180.0, 180.0), generator, "azimuth")
+        azimuths.append(torch.remainder(first + steps + 180.0, 360.0) - 180.0)
+        focal = float(ndc_focal(torch.tensor(fov)))
+        elevations += [elevation] * group
+        fovs += [fov] * group
+        distances += [config.object_radius * focal * factor] * group
+    return orbit_cameras(torch.cat(azimuths), elevations, fovs, distances, device)
 
 
 def normalization(verts: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:

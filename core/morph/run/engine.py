@@ -32,10 +32,10 @@ import torch
 from omegaconf import DictConfig, OmegaConf
 
 from ..atomic import FULL_MARGIN, disk_is_full, free_bytes, write_json, write_text
-from ..config import section_config
+from ..config import section_config, to_yaml
 from ..errors import CheckpointError, ConfigError, DiskFullError, OutputExistsError, RunError
 from ..hooks import get_plugin_manager
-from ..owned_folder import check_replaceable, mark_folder, remove_owned_folder
+from ..owned_folder import LOCK_NAME, check_replaceable, claim_folder, is_occupied, mark_folder, remove_owned_folder
 from ..render.bake import bake_textures
 from ..render.turntable import turntable_sheet
 from ..threads import configure_threads
@@ -50,7 +50,7 @@ from .session import PluginFactory, RunSession, build_session, resolve_device
 from .step import optimisation_step
 from .steplog import StepLog
 
-__all__ = ["run", "output_folder", "RUN_FILES", "StepObserver"]
+__all__ = ["run", "output_folder", "RUN_FILES", "StepObserver", "refuse_resume_and_overwrite"]
 
 #: ``observer(session, steps_done, record)``, called after every step (see ``run``)
 StepObserver = Callable[[RunSession, int, dict], Any]
@@ -75,8 +75,17 @@ def output_folder(config: DictConfig) -> Path:
     return Path("runs") / (slug or "run")
 
 
+def refuse_resume_and_overwrite(folder: Path | str | None) -> None:
+    """``--resume`` with ``--overwrite``: one keeps the folder's work, the other deletes it; refuse both together."""
+    shown = str(folder) if folder else "the -o folder"
+    raise ConfigError(f"--resume and --overwrite contradict each other: --resume continues the run in {shown}, "
+                      f"--overwrite deletes it and starts again; pass only one of them")
+
+
 def _check_resumable(checkpoint: Checkpoint, config: DictConfig, folder: Path) -> None:
-    changed = changed_keys(OmegaConf.create(checkpoint.config_yaml), config)
+    from ..config_text import read_yaml_literal
+
+    changed = changed_keys(read_yaml_literal(checkpoint.config_yaml, f"{folder}/checkpoint.pt"), config)
     if changed:
         shown = "; ".join(f"{key}: {old!r} -> {new!r}" for key, old, new in changed[:5])
         more = f" (and {len(changed) - 5} more)" if len(changed) > 5 else ""
@@ -86,7 +95,7 @@ def _check_resumable(checkpoint: Checkpoint, config: DictConfig, folder: Path) -
 
 def _plan(folder: Path, config: DictConfig, resume: bool, overwrite: bool) -> tuple[Checkpoint | None, bool]:
     """(checkpoint to resume from or None, whether the folder must be cleared first)."""
-    occupied = folder.exists() and (not folder.is_dir() or any(folder.iterdir()))
+    occupied = is_occupied(folder)  # the claim's own lock file does not count
     if resume and not occupied:
         raise CheckpointError(f"nothing to resume: {folder} does not exist (or is empty); check -o, or drop "
                               f"--resume to start a new run")
@@ -136,7 +145,7 @@ def _occupied_advice(folder: Path) -> str:
         return f"-o {folder} is a file, not a run folder; choose a new folder (or a run folder) with -o"
     kind = marker_kind(folder, RUN_FOLDER)
     if kind is None:
-        shown = ", ".join(sorted(p.name for p in folder.iterdir())[:3])
+        shown = ", ".join(sorted(p.name for p in folder.iterdir() if p.name != LOCK_NAME)[:3])
         return (f"-o {folder} is a folder morph did not make (it holds {shown}); morph writes only into a new "
                 f"folder or a run folder: choose another -o")
     if kind != RUN_FOLDER.name:
@@ -174,7 +183,7 @@ class _Counters:
 def _save(session: RunSession, folder: Path, counters: _Counters) -> Path:
     return save_checkpoint(folder, Checkpoint(step=counters.step, skipped=counters.skipped,
                                               consecutive_skipped=counters.consecutive,
-                                              config_yaml=OmegaConf.to_yaml(session.config, resolve=True),
+                                              config_yaml=to_yaml(session.config),
                                               state=session.state.state_dict(), random=capture(session.generators)))
 
 
@@ -247,7 +256,7 @@ def _optimise(session: RunSession, folder: Path, counters: _Counters, progress: 
 
 
 @torch.no_grad()
-def _finish(session: RunSession, folder: Path) -> Path:
+def _finish(session: RunSession, folder: Path, keep_checkpoint: bool) -> Path:
     """Bake the field into textures, draw the turntable and write every output (run.json last)."""
     config, state = session.config, session.state
     coefficients = state.coefficients()
@@ -260,7 +269,8 @@ def _finish(session: RunSession, folder: Path) -> Path:
     field_state = {key: value.detach().cpu() for key, value in state.field.state_dict().items()}
     return write_run_outputs(folder, session.prior, coefficients[0].cpu(), state.z[0].detach().cpu(), textures,
                              field_state, config, plugins_lock(config), sheet, prior_name=str(config.geometry.name),
-                             provenance=_prompts_sent(session) or None)
+                             provenance=_prompts_sent(session) or None,
+                             unrecorded=() if keep_checkpoint else (CHECKPOINT_NAME,))
 
 
 def _prompts_sent(session: RunSession) -> dict:
@@ -311,19 +321,24 @@ def run(config: DictConfig, resume: bool = False, overwrite: bool = False, progr
     keeps failing, and lets ``KeyboardInterrupt`` through after checkpointing.
     """
     folder = output_folder(config)
+    if resume and overwrite:
+        refuse_resume_and_overwrite(folder)
     run_config = section_config(config, "run")  # typed: ints are ints, at the point of use
     deterministic = wants_determinism(run_config.deterministic, resolve_device(run_config.device))
-    checkpoint, clear = _plan(folder, config, resume, overwrite)
-    configure_threads(run_config.threads)
-    session = build_session(config, plugin_factory)
-    if progress:
-        _announce_prompts(session)
-        _announce_compilation(session)
-    if clear:
-        remove_owned_folder(folder, RUN_FOLDER)
-    with _full_disk_fix(folder):
+    if folder.exists() and not folder.is_dir():
+        check_replaceable(folder, RUN_FOLDER)  # a file: refused before a lock is tried inside it
+    with claim_folder(folder, "morph run"), _full_disk_fix(folder):  # one writer, before models load
+        checkpoint, clear = _plan(folder, config, resume, overwrite)
+        configure_threads(run_config.threads)
+        session = build_session(config, plugin_factory)
+        if progress:
+            _announce_prompts(session)
+            _announce_compilation(session)
+        if clear:
+            remove_owned_folder(folder, RUN_FOLDER)
         mark_folder(folder, RUN_FOLDER)  # first, so that a half-written run can be replaced with --overwrite
-        write_text(folder / "config.yaml", OmegaConf.to_yaml(config, resolve=True))
+        (folder / RUN_MARKER).unlink(missing_ok=True)  # a resumed (extended) run is incomplete until it is written
+        write_text(folder / "config.yaml", to_yaml(config))
         write_json(folder / "plugins.lock.json", plugins_lock(config))
         if checkpoint is not None:
             session.state.load_state_dict(checkpoint.state)
@@ -334,9 +349,9 @@ def run(config: DictConfig, resume: bool = False, overwrite: bool = False, progr
         counters = _Counters.from_checkpoint(checkpoint)
         with deterministic_algorithms(deterministic):
             _optimise(session, folder, counters, progress, observers, resume_hint)
-            _finish(session, folder)
-    if not run_config.keep_checkpoint:
-        (folder / CHECKPOINT_NAME).unlink(missing_ok=True)
+            _finish(session, folder, keep_checkpoint=run_config.keep_checkpoint)
+        if not run_config.keep_checkpoint:
+            (folder / CHECKPOINT_NAME).unlink(missing_ok=True)
     if progress:
         _console().print(f"{counters.step} steps, {counters.skipped} skipped (non-finite gradient); "
                          f"outputs in {folder}")
