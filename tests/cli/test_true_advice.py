@@ -79,10 +79,11 @@ def test_o_an_existing_file_suggests_nothing_that_is_refused(monkeypatch, capsys
     before = folder_hash(tmp_path)
     assert morph(monkeypatch, "run", *TINY, "-o", tmp_path / "essay.txt") == 1
     line = message(capsys)
-    assert line == f"-o {tmp_path / 'essay.txt'} is a file, not a run folder; choose a new folder (or a run folder) with -o"
+    assert line == (f"cannot write output folder {tmp_path / 'essay.txt'}: it is a file, not a folder; check the "
+                    f"path, or choose another output path (-o)")
     assert "--resume" not in line and "--overwrite" not in line
     assert morph(monkeypatch, "run", *TINY, "-o", tmp_path / "essay.txt", "--resume") == 1
-    assert message(capsys) == f"nothing to resume: -o {tmp_path / 'essay.txt'} is a file, not a run folder; check -o"
+    assert message(capsys) == line  # the same fault, the same words
     assert folder_hash(tmp_path) == before
 
 

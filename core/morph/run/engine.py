@@ -141,9 +141,7 @@ def _occupied_advice(folder: Path) -> str:
     """Why ``-o folder`` is refused, suggesting only what morph will then accept."""
     from ..owned_folder import marker_kind
 
-    if not folder.is_dir():
-        return f"-o {folder} is a file, not a run folder; choose a new folder (or a run folder) with -o"
-    kind = marker_kind(folder, RUN_FOLDER)
+    kind = marker_kind(folder, RUN_FOLDER)  # a file was refused before (``check_output_path``)
     if kind is None:
         shown = ", ".join(sorted(p.name for p in folder.iterdir() if p.name != LOCK_NAME)[:3])
         return (f"-o {folder} is a folder morph did not make (it holds {shown}); morph writes only into a new "
