@@ -150,3 +150,10 @@ def test_invalid_batch_rows_are_told_to_be_fixed_not_rerun(monkeypatch, capsys, 
     records = [json.loads(line) for line in (tmp_path / "out" / "index.jsonl").read_text().splitlines()]
     assert records[-1]["status"] == "complete"
     assert torch.tensor([r["status"] == "complete" for r in records]).sum() >= 2
+
+
+def test_a_negative_prompt_with_a_colon_is_text_not_a_type_error(monkeypatch, tmp_path):
+    """Free text reaches the config literally (the typed-value message above is for typed keys only)."""
+    folder = tmp_path / "r"
+    assert morph(monkeypatch, "run", *TINY, "sds.negative_prompt=ugly: bad", "-o", folder) == 0
+    assert json.loads((folder / "run.json").read_text())["provenance"]["negative_prompt_sent"] == "ugly: bad"
