@@ -169,3 +169,24 @@ def test_a_full_disk_while_saving_a_prior_file(small_disk):
                                             rf"\d+ kB and 4 kB are free; free some space there"):
         save_prior(disk / "tiny.safetensors", make_tiny_linear_model())
     assert folder_hash(disk) == before
+
+
+def test_enospc_while_writing_tiny_models_is_one_line_and_leaves_nothing(monkeypatch, capsys, tmp_path):
+    """Any machine: the last file of the folder (manifest.json) finds the disk full."""
+    from pathlib import Path
+
+    real_write_text = Path.write_text
+
+    def fill_the_disk(self, *args, **kwargs):
+        if self.name == "manifest.json":
+            raise OSError(errno.ENOSPC, "No space left on device", str(self))
+        return real_write_text(self, *args, **kwargs)
+
+    monkeypatch.setattr(Path, "write_text", fill_the_disk)
+    (tmp_path / "notes.txt").write_text("mine\n")
+    before = folder_hash(tmp_path)
+    assert morph(monkeypatch, "dev", "tiny-models", tmp_path / "tiny", "--no-extras") == 1
+    path, needed, _, fix = full_disk_line(capsys, small=False)
+    assert path == str(tmp_path / "tiny") and needed == pytest.approx(17.4)
+    assert fix == "free some space there, or choose a folder on another disk"
+    assert folder_hash(tmp_path) == before and sorted(p.name for p in tmp_path.iterdir()) == ["notes.txt"]
