@@ -157,3 +157,15 @@ def test_a_negative_prompt_with_a_colon_is_text_not_a_type_error(monkeypatch, tm
     folder = tmp_path / "r"
     assert morph(monkeypatch, "run", *TINY, "sds.negative_prompt=ugly: bad", "-o", folder) == 0
     assert json.loads((folder / "run.json").read_text())["provenance"]["negative_prompt_sent"] == "ugly: bad"
+
+
+def test_resume_after_config_yaml_was_edited_names_the_edit_not_the_command_just_run(monkeypatch, capsys, kept_run):
+    saved = kept_run / "config.yaml"
+    saved.write_text(saved.read_text().replace("cfg_scale: 10.0", "cfg_scale: 3.0"))
+    assert morph(monkeypatch, "run", "--resume", "-o", kept_run, "-n", "3") == 1
+    line = message(capsys)
+    assert line == (f"{saved} differs from the config {kept_run / 'checkpoint.pt'} was written with (sds.cfg_scale: "
+                    f"10.0 -> 3.0); a resumed run keeps its settings: undo the edit (or delete {saved}: it is "
+                    f"restored from the checkpoint), or start a new run with another -o")
+    saved.unlink()  # the advice works
+    assert morph(monkeypatch, "run", "--resume", "-o", kept_run, "-n", "3") == 0

@@ -29,7 +29,7 @@ from pathlib import Path
 from typing import Any, Callable, Sequence
 
 import torch
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig
 
 from ..atomic import FULL_MARGIN, disk_is_full, free_bytes, write_json, write_text
 from ..config import section_config, to_yaml

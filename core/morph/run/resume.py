@@ -100,6 +100,22 @@ def _saved_config(folder: Path) -> Path:
     return saved
 
 
+def _check_saved_matches_checkpoint(folder: Path, saved: Path, base: DictConfig) -> None:
+    """An edited ``config.yaml`` is named as such (the run continues with the config its checkpoint holds)."""
+    if not (folder / CHECKPOINT_NAME).is_file():
+        return
+    from ..config_text import read_yaml_literal
+    from .checkpoint import load_checkpoint
+
+    started = read_yaml_literal(load_checkpoint(folder).config_yaml, str(folder / CHECKPOINT_NAME))
+    edited = changed_keys(started, base)
+    if edited:
+        shown = "; ".join(f"{key}: {old!r} -> {new!r}" for key, old, new in edited[:3])
+        raise ConfigError(f"{saved} differs from the config {folder / CHECKPOINT_NAME} was written with ({shown}); a "
+                          f"resumed run keeps its settings: undo the edit (or delete {saved}: it is restored from "
+                          f"the checkpoint), or start a new run with another -o")
+
+
 def resume_config(folder: str | Path, config_file: str | Path | None = None, overrides: Iterable[str] = (),
                   plugins: Mapping[str, str | None] | None = None) -> DictConfig:
     """The config to resume ``folder`` with: its ``config.yaml`` (or ``config_file``) plus ``overrides``.
@@ -124,6 +140,7 @@ def resume_config(folder: str | Path, config_file: str | Path | None = None, ove
                               f".morph-folder, config.yaml or {CHECKPOINT_NAME}); check -o")
     saved = _saved_config(folder)
     base = resolve_config(saved)
+    _check_saved_matches_checkpoint(folder, saved, base)
     swaps = _plugin_changes(base, overrides, plugins)
     if swaps:
         shown = "; ".join(f"{how} would change {section}.name from {before!r} to {name!r}"
