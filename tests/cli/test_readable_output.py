@@ -119,6 +119,7 @@ def test_a_long_prompt_is_one_morph_line_per_text_and_no_warning(monkeypatch, ca
         f"ignored: shorten --prompt (or run.prompt_template)",
         f"note: the negative prompt is {counts[1]} tokens long; {encoder} reads only the first 77, so the rest of it "
         f"is ignored: shorten it with sds.negative_prompt='…'"]
+    assert sent["prompts_cut"] == [note.removeprefix("note: ") for note in notes]  # batch rows keep it too
 
 
 @pytest.mark.slow

@@ -272,9 +272,13 @@ def _finish(session: RunSession, folder: Path, keep_checkpoint: bool) -> Path:
 
 
 def _prompts_sent(session: RunSession) -> dict:
-    """The texts the diffusion prior was given (empty for objectives without text)."""
+    """The texts the diffusion prior was given (empty for objectives without text); ``prompts_cut``:
+    the notes on texts its text encoder read only in part (so a batch row's run.json has them too)."""
     conditioning = getattr(session.objective, "conditioning", None)
-    return conditioning.sent() if conditioning is not None else {}
+    if conditioning is None:
+        return {}
+    cut = conditioning.too_long()
+    return {**conditioning.sent(), **({"prompts_cut": cut} if cut else {})}
 
 
 def _announce_prompts(session: RunSession) -> None:
