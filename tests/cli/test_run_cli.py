@@ -43,7 +43,9 @@ def test_an_existing_run_folder_is_refused_with_the_fix(monkeypatch, capsys, tmp
     (tmp_path / "run" / "log.jsonl").write_text("")
     assert morph(monkeypatch, "run", "--geom", "tiny", "--diffusion", "fake", "-p", "a house",
                  "-o", str(tmp_path / "run")) == 1
-    assert "--resume" in capsys.readouterr().err
+    err = " ".join(capsys.readouterr().err.split())
+    # morph did not make it (no marker, no config.yaml): --resume and --overwrite would both be refused
+    assert "is a folder morph did not make (it holds log.jsonl)" in err and "--resume" not in err
 
 
 class _CtrlC:
