@@ -34,6 +34,7 @@ def assert_nothing_cut(text: str) -> None:
     assert not cut, cut
 
 
+@pytest.mark.slow  # a subprocess or tiny models: 7-17 s on 2 shared cores
 def test_doctor_at_80_columns_prints_every_fix_whole():
     checks = json.loads(morph_at_80_columns("doctor", "--json").stdout)
     shown = morph_at_80_columns("doctor")
@@ -46,6 +47,7 @@ def test_doctor_at_80_columns_prints_every_fix_whole():
         assert " ".join(check["detail"].split()) in " ".join(shown.stdout.split())
 
 
+@pytest.mark.slow  # a subprocess or tiny models: 7-17 s on 2 shared cores
 def test_doctors_cuda_advice_is_the_readme_install_command():
     import torch
 
@@ -61,6 +63,7 @@ def test_doctors_cuda_advice_is_the_readme_install_command():
     assert command.endswith(f"torch=={pin}")
 
 
+@pytest.mark.slow  # a subprocess or tiny models: 7-17 s on 2 shared cores
 def test_list_plugins_at_80_columns_names_everything_whole():
     infos = json.loads(morph_at_80_columns("list-plugins", "--json").stdout)
     shown = morph_at_80_columns("list-plugins", "--check")
@@ -71,6 +74,7 @@ def test_list_plugins_at_80_columns_names_everything_whole():
         assert info["distribution"] in shown.stdout
 
 
+@pytest.mark.slow  # a subprocess or tiny models: 7-17 s on 2 shared cores
 def test_tiny_models_at_80_columns_prints_each_setting_whole(tmp_path):
     folder = tmp_path / "a folder with a long name so that settings are wider than eighty columns"
     shown = morph_at_80_columns("dev", "tiny-models", str(folder), "--no-extras")
@@ -94,6 +98,7 @@ def tiny_geometry():
     unregister_plugin("geometry", TinyPrior.name)
 
 
+@pytest.mark.slow  # a subprocess or tiny models: 7-17 s on 2 shared cores
 def test_a_long_prompt_is_one_morph_line_per_text_and_no_warning(monkeypatch, capsys, tmp_path, tiny_geometry):
     from morph_diffusion.tiny import write_tiny_models
     from transformers import CLIPTokenizer
