@@ -23,6 +23,7 @@ __all__ = [
     "KernelRegistrationError",
     "RunError",
     "InputFileError",
+    "DiskFullError",
     "FolderInUseError",
     "OutputPathError",
     "ControlCharacterError",
@@ -92,6 +93,36 @@ class RunError(MorphError, RuntimeError):
 
 class InputFileError(MorphError, ValueError):
     """A file given as input (a motion clip, a prompt table, a mesh to score) cannot be used as it is."""
+
+
+class DiskFullError(MorphError):
+    """A write failed because the disk (or the user's quota) is full.
+
+    Attributes:
+        path: the file or folder being written.
+        needed: bytes the write needs (an estimate; at least what was written before it failed).
+        free: bytes free on that disk once the failed write was cleaned up.
+    """
+
+    def __init__(self, path, needed: int, free: int, fix: str = "", estimated: bool = True) -> None:
+        self.path, self.needed, self.free = path, int(needed), int(free)
+        amount = f"about {_amount(needed)}" if estimated else f"more than {_amount(needed)}"
+        fix = fix or "free some space there, or choose a folder on another disk"
+        super().__init__(f"the disk is full: writing {path} needs {amount} and {_amount(free)} are free; {fix}")
+        self.estimated = estimated
+
+    def with_fix(self, fix: str) -> "DiskFullError":
+        """The same fault with another fix (e.g. the command that continues an interrupted run)."""
+        return DiskFullError(self.path, self.needed, self.free, fix, self.estimated)
+
+
+def _amount(size: int) -> str:
+    """Bytes in the unit a person reads them in: "4 kB", "0.6 MB", "12.3 GB"."""
+    if size < 100_000:
+        return f"{size / 1e3:.0f} kB"
+    if size < 10**9:
+        return f"{size / 1e6:.1f} MB"
+    return f"{size / 1e9:.1f} GB"
 
 
 class EvaluationError(MorphError):
