@@ -40,12 +40,12 @@ from __future__ import annotations
 
 import sys
 import threading
+import weakref
 
 import numpy as np
 import torch
 
 from ..threads import run_parallel
-from .kernels import certify_finite
 
 try:
     import numba
@@ -55,18 +55,13 @@ except ImportError:  # optional: the torch path serves without it
 #: points ahead whose corner rows a kernel asks the cache for while it computes the current one
 PREFETCH_AHEAD = 8
 
-__all__ = ["available", "fused_lookup", "get_num_threads", "set_num_threads"]
+__all__ = ["fused_lookup", "TableGradientReport", "get_num_threads", "set_num_threads"]
 
 # numpy scalars, so the kernels' hash arithmetic stays unsigned (a Python int would mix in int64)
 _PRIME_Y, _PRIME_Z = np.uint32(2654435761), np.uint32(805459861)
 
 _threads: int | None = None  # None: follow torch.get_num_threads()
 _buffer_lock = threading.Lock()
-
-
-def available() -> bool:
-    """True when numba is importable (``pip install numba``)."""
-    return numba is not None
 
 
 def set_num_threads(count: int | None) -> None:
@@ -443,16 +438,54 @@ def _free_buffer(key: tuple, size: int, zeroed: bool) -> tuple[np.ndarray, bool]
         return buffer[:size], False
 
 
+class TableGradientReport:
+    """What the backward found about the table gradient it wrote: whether every entry is finite.
+
+    The encoding owns one and passes it to :func:`fused_lookup`; the backward records into it, and
+    the step's finiteness check (``RunState.finite``, through ``HashGridEncoding.gradient_finiteness``)
+    reads it instead of summing the table gradient again (48 MiB at the defaults: 2.6–3 ms on one
+    thread, 8 ms on two, against the ~93 ms that ``morph bench`` measured for a 256² step without the
+    diffusion model).
+
+    The record holds the gradient's address, shape and version counter, so an in-place change
+    afterwards (an accumulation into ``.grad``, a clip) voids it, and a weak reference to the
+    array that owns the memory, so it dies with the memory (a later tensor at that address is not
+    covered). A copy of the encoding (``deepcopy``, pickling) starts with no record.
+    """
+
+    def __init__(self) -> None:
+        self._record: tuple | None = None
+
+    def record(self, gradient: torch.Tensor, owner: np.ndarray, finite: bool) -> None:
+        base = owner if owner.base is None else owner.base
+        self._record = (gradient.data_ptr(), tuple(gradient.shape), gradient._version, weakref.ref(base), bool(finite))
+
+    def finite(self, gradient: torch.Tensor) -> bool | None:
+        """Whether every entry of ``gradient`` is finite, if it is the one recorded, unchanged; else None."""
+        record = self._record
+        if record is None or gradient.device.type != "cpu" or gradient.is_sparse:
+            return None
+        address, shape, version, owner, finite = record
+        if gradient.data_ptr() != address or tuple(gradient.shape) != shape or gradient._version != version \
+                or owner() is None:
+            return None
+        return finite
+
+    def __getstate__(self) -> dict:
+        return {"_record": None}
+
+
 class _FusedLookup(torch.autograd.Function):
     """Features [P, L · F]; the point gradient comes from a Jacobian taken during the forward."""
 
     @staticmethod
-    def forward(ctx, points, table, scales, resolutions, offsets, num_dense, table_size):
+    def forward(ctx, points, table, scales, resolutions, offsets, num_dense, table_size, report):
         out, jacobian = _forward(points.detach().contiguous().numpy(), table.detach().numpy(), scales.numpy(),
                                  resolutions.numpy(), offsets.numpy(), num_dense, table_size, ctx.needs_input_grad[0])
         ctx.save_for_backward(points, scales, resolutions, offsets)
         ctx.jacobian = jacobian
         ctx.num_dense, ctx.table_size, ctx.table_shape = num_dense, table_size, tuple(table.shape)
+        ctx.report = report
         return torch.from_numpy(out)
 
     @staticmethod
@@ -474,8 +507,8 @@ class _FusedLookup(torch.autograd.Function):
 
             _run_parallel(scatter, _level_order(scales_np.shape[0], ctx.num_dense))
             grad_table = torch.from_numpy(table_np)
-            # the step's finiteness check need not read these 50 MB again (RunState.finite)
-            certify_finite(grad_table, table_np, all(finite.values()))
+            if ctx.report is not None:  # the step's finiteness check need not read these 50 MB again
+                ctx.report.record(grad_table, table_np, all(finite.values()))
         if want_points:
             points_grad_np = np.empty(tuple(points.shape), dtype=np.float32)
             count = points_np.shape[0]
@@ -485,14 +518,16 @@ class _FusedLookup(torch.autograd.Function):
                                                      bounds[k], bounds[k + 1]), list(range(chunks)))
             grad_points = torch.from_numpy(points_grad_np)
         ctx.jacobian = None  # its buffer is free for the next step's forward pass
-        return grad_points, grad_table, None, None, None, None, None
+        return grad_points, grad_table, None, None, None, None, None, None
 
 
 def fused_lookup(points: torch.Tensor, table: torch.Tensor, scales: torch.Tensor, resolutions: torch.Tensor,
-                 offsets: torch.Tensor, num_dense: int, table_size: int) -> torch.Tensor:
-    """[P, 3] float32 CPU points in [0, 1]³ -> [P, L · F] features (differentiable w.r.t. both)."""
+                 offsets: torch.Tensor, num_dense: int, table_size: int,
+                 report: TableGradientReport | None = None) -> torch.Tensor:
+    """[P, 3] float32 CPU points in [0, 1]³ -> [P, L · F] features (differentiable w.r.t. both);
+    the backward records the table gradient's finiteness into ``report``."""
     if torch.is_grad_enabled() and (points.requires_grad or table.requires_grad):
-        return _FusedLookup.apply(points, table, scales, resolutions, offsets, num_dense, table_size)
+        return _FusedLookup.apply(points, table, scales, resolutions, offsets, num_dense, table_size, report)
     out, _ = _forward(points.detach().contiguous().numpy(), table.detach().numpy(), scales.numpy(),
                       resolutions.numpy(), offsets.numpy(), num_dense, table_size, False)
     return torch.from_numpy(out)
