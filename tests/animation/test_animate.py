@@ -139,6 +139,9 @@ def test_existing_output_needs_overwrite_and_only_replaces_an_animation_folder(r
     assert one_line(capsys.readouterr().err) == (f"error: output folder {out} exists; pass --overwrite to replace it "
                                                  f"or choose another output folder")
     assert folder_hash(out) == before
+    (tmp_path / "clip.fbx").write_bytes(b"Kaydara FBX Binary")  # refused for the folder before the file is read
+    assert morph(monkeypatch, "animate", run, tmp_path / "clip.fbx", "-o", out) == 1
+    assert "exists; pass --overwrite" in one_line(capsys.readouterr().err)
     assert morph(monkeypatch, "animate", run, tmp_path / "walk.glb", "-o", out, "--size", "16", "--overwrite") == 0
     capsys.readouterr()
     other = tmp_path / "other"  # a run folder is not an animation folder: --overwrite refuses it

@@ -31,7 +31,7 @@ import numpy as np
 from ..atomic import atomic_path, write_bytes, write_json
 from ..digest import file_sha256
 from ..errors import ConfigError, InputFileError
-from ..owned_folder import FolderKind, replace_folder
+from ..owned_folder import FolderKind, check_output_path, replace_folder
 from ..prior import ProgressCallback, no_progress
 from .clip import AnimationTarget, Clip
 from ..export.glb_animation import driven_joints
@@ -122,9 +122,6 @@ def is_animation_folder(folder: Path) -> bool:
 def _read_clip(motion: Path, target: AnimationTarget, fps: float | None = None) -> tuple[Clip, str]:
     from .readers import motion_format, read_motion
 
-    if not motion.is_file():
-        raise InputFileError(f"motion file {motion} does not exist; give a .bvh, .glb/.gltf, Live Link Face .csv or "
-                             f"MPFB2 .json file")
     fmt = motion_format(motion)
     if not len(target.joint_names) and (fmt in SKELETAL_FORMATS or (fmt == "gltf" and _gltf_moves_nodes(motion))):
         raise InputFileError(f"{motion} moves a skeleton but the asset has none (an unrigged prior); animate a rigged "
@@ -184,58 +181,63 @@ def animate_run(run: str | Path, motion: str | Path, output: str | Path, overwri
     check_turntable_size(size, "--size")
     if int(sheet_columns) < 1:
         raise ConfigError(f"--sheet-frames {sheet_columns} must be at least 1 (frames on the contact sheet)")
-    record = load_run(run)
-    motion = Path(motion)
-    prior = rebuild_prior(record)
-    coefficients = record.coefficients
-    target = asset_target(prior, coefficients)
     if fps is not None and not (math.isfinite(float(fps)) and float(fps) > 0):
         raise ConfigError(f"--fps {fps} must be a positive number of frames per second (e.g. --fps 30)")
-    clip, fmt = _read_clip(motion, target, fps)
-    clip, frame_range = _retimed(clip, fps, frames)
-    topology = prior.topology
-    rest = rest_vertices(prior, coefficients)
-    joints_world = target.rest_heads if len(target.joint_names) else None
-    shape_keys = component_shape_keys(prior, _shape_key_count(record.config))
-    texture_files = sorted((record.folder / "textures").glob("albedo.*.png"))
-    pngs = {tile: encode_png(image) for tile, image in record.textures.items()}
-    albedo = TextureAlbedo.from_topology(topology, record.textures) if record.textures else None
-    render_with = run_renderer(record, renderer)
+    check_output_path(output, "animation folder")
+    record = load_run(run)
+    motion = Path(motion)
+    if not motion.is_file():
+        raise InputFileError(f"motion file {motion} does not exist; give a .bvh, .glb/.gltf, Live Link Face .csv or "
+                             f"MPFB2 .json file")
+    # claimed (and an existing folder refused) before anything is read or drawn; built under a temporary name
+    with replace_folder(output, ANIMATION_FOLDER, overwrite=overwrite, command="morph animate") as tmp:
+        prior = rebuild_prior(record)
+        coefficients = record.coefficients
+        target = asset_target(prior, coefficients)
+        clip, fmt = _read_clip(motion, target, fps)
+        clip, frame_range = _retimed(clip, fps, frames)
+        topology = prior.topology
+        rest = rest_vertices(prior, coefficients)
+        joints_world = target.rest_heads if len(target.joint_names) else None
+        shape_keys = component_shape_keys(prior, _shape_key_count(record.config))
+        texture_files = sorted((record.folder / "textures").glob("albedo.*.png"))
+        pngs = {tile: encode_png(image) for tile, image in record.textures.items()}
+        albedo = TextureAlbedo.from_topology(topology, record.textures) if record.textures else None
+        render_with = run_renderer(record, renderer)
 
-    shown = sheet_frames(clip.num_frames, sheet_columns)
-    played, preview_fps = preview_frames(clip.num_frames, clip.fps)
-    wanted = sorted(set(shown) | set(played))
-    chunks = [wanted[i:i + _CHUNK] for i in range(0, len(wanted), _CHUNK)]  # bounded memory on long clips
-    box = None
-    for chunk in chunks:
-        box = motion_box(posed_vertices(rest, topology, clip, target, chunk), box)
-    image_of = {}
-    for chunk in chunks:
-        images = render_frames(posed_vertices(rest, topology, clip, target, chunk), topology, render_with, albedo,
-                               size, box, progress, done=len(image_of), total=len(wanted))
-        image_of.update(zip(chunk, images))
+        shown = sheet_frames(clip.num_frames, sheet_columns)
+        played, preview_fps = preview_frames(clip.num_frames, clip.fps)
+        wanted = sorted(set(shown) | set(played))
+        chunks = [wanted[i:i + _CHUNK] for i in range(0, len(wanted), _CHUNK)]  # bounded memory on long clips
+        box = None
+        for chunk in chunks:
+            box = motion_box(posed_vertices(rest, topology, clip, target, chunk), box)
+        image_of = {}
+        for chunk in chunks:
+            images = render_frames(posed_vertices(rest, topology, clip, target, chunk), topology, render_with, albedo,
+                                   size, box, progress, done=len(image_of), total=len(wanted))
+            image_of.update(zip(chunk, images))
 
-    # driven: moved away from the rest somewhere in the clip (a channel held at rest drives nothing)
-    weights = np.asarray(clip.expression_weights, dtype=np.float64)
-    expressions = [n for e, n in enumerate(clip.expression_names) if np.abs(weights[:, e]).max() > 0]
-    driven = [target.joint_names[j] for j in np.nonzero(driven_joints(clip.rotations))[0]] if len(
-        clip.joint_names) else []
-    document = {
-        "format": ANIMATION_FORMAT, "format_version": 1,
-        "created": datetime.now(timezone.utc).isoformat(timespec="seconds"), "morph_version": __version__,
-        "run": {"folder": str(record.folder.resolve()), "prior": record.prior_name, "prior_version": record.prior_version,
-                "run_json_sha256": file_sha256(record.folder / "run.json")},
-        "motion": {"file": str(motion.resolve()), "sha256": file_sha256(motion), "format": fmt, "source": clip.source},
-        "fps": clip.fps, "frames": clip.num_frames, "frame_range": frame_range, "duration_s": clip.duration,
-        "rig": target.rig, "rest_pose": target.rest_pose,
-        "joints": {"driven": driven, "unmapped": [n for n in target.joint_names if n not in driven] if len(
-            clip.joint_names) else list(target.joint_names), "root_travel_m": _travel(clip)},
-        "expressions": {"driven": expressions,
-                        "undriven": [n for n in target.expression_names if n not in expressions]},
-        "previews": {"frames.png": {"frames": shown, "views": ["front", "side"]},
-                     "preview.gif": {"encoder": "Pillow GIF", "fps": preview_fps, "frames": len(played)}},
-    }
-    with replace_folder(output, ANIMATION_FOLDER, overwrite=overwrite) as tmp:
+        # driven: moved away from the rest somewhere in the clip (a channel held at rest drives nothing)
+        weights = np.asarray(clip.expression_weights, dtype=np.float64)
+        expressions = [n for e, n in enumerate(clip.expression_names) if np.abs(weights[:, e]).max() > 0]
+        driven = [target.joint_names[j] for j in np.nonzero(driven_joints(clip.rotations))[0]] if len(
+            clip.joint_names) else []
+        document = {
+            "format": ANIMATION_FORMAT, "format_version": 1,
+            "created": datetime.now(timezone.utc).isoformat(timespec="seconds"), "morph_version": __version__,
+            "run": {"folder": str(record.folder.resolve()), "prior": record.prior_name, "prior_version": record.prior_version,
+                    "run_json_sha256": file_sha256(record.folder / "run.json")},
+            "motion": {"file": str(motion.resolve()), "sha256": file_sha256(motion), "format": fmt, "source": clip.source},
+            "fps": clip.fps, "frames": clip.num_frames, "frame_range": frame_range, "duration_s": clip.duration,
+            "rig": target.rig, "rest_pose": target.rest_pose,
+            "joints": {"driven": driven, "unmapped": [n for n in target.joint_names if n not in driven] if len(
+                clip.joint_names) else list(target.joint_names), "root_travel_m": _travel(clip)},
+            "expressions": {"driven": expressions,
+                            "undriven": [n for n in target.expression_names if n not in expressions]},
+            "previews": {"frames.png": {"frames": shown, "views": ["front", "side"]},
+                         "preview.gif": {"encoder": "Pillow GIF", "fps": preview_fps, "frames": len(played)}},
+        }
         for path in texture_files:
             write_bytes(tmp / "textures" / path.name, path.read_bytes())
         write_glb(tmp / "mesh.glb", rest, topology, pngs or None, joints_world, name=record.prior_name,
