@@ -29,7 +29,8 @@ app = typer.Typer(
 
 #: modules of this package that each define ``register(app)``; commands that need one plugin
 #: (``morph dev``, ``morph metric``) come from that plugin through ``morph_register_commands``
-COMMAND_MODULES = ("run", "plugins", "prior", "outputs", "score", "evaluate", "bench", "batch", "doctor", "view")
+COMMAND_MODULES = ("run", "plugins", "prior", "outputs", "animate", "score", "evaluate", "bench", "batch", "doctor",
+                   "view")
 
 
 @app.callback()
@@ -73,12 +74,13 @@ def main() -> None:
     except MorphError as exc:
         if os.environ.get("MORPH_DEBUG") == "1":
             raise
-        err_console.print(f"[bold red]error:[/] {escape(str(exc))}", highlight=False)  # paths print literally
+        # paths print literally, and are never broken across lines (soft wrap: copyable)
+        err_console.print(f"[bold red]error:[/] {escape(str(exc))}", highlight=False, soft_wrap=True)
         sys.exit(1)
     except OSError as exc:  # disk full, permissions, a missing path: the machine's faults, not morph's
         if os.environ.get("MORPH_DEBUG") == "1":
             raise
-        err_console.print(f"[bold red]error:[/] {escape(os_error_line(exc))}", highlight=False)
+        err_console.print(f"[bold red]error:[/] {escape(os_error_line(exc))}", highlight=False, soft_wrap=True)
         sys.exit(1)
     except KeyboardInterrupt:
         err_console.print("interrupted")

@@ -43,7 +43,7 @@ from .errors import FolderInUseError, OutputExistsError, OutputPathError
 
 __all__ = ["MARKER_NAME", "LOCK_NAME", "FolderKind", "FolderClaim", "claim_folder", "is_occupied",
            "check_output_path", "check_output_file", "kind_holds", "mark_folder", "check_replaceable", "replace_folder",
-           "remove_owned_folder", "record_owned_file"]
+           "remove_owned_folder", "record_owned_file", "marker_kind"]
 
 MARKER_NAME = ".morph-folder"
 #: the lock file of :func:`claim_folder`; it exists only while a command writes the folder
@@ -99,6 +99,21 @@ def _read_marker(folder: Path) -> dict | None:
     except (OSError, ValueError):
         return None
     return data if isinstance(data, dict) and data.get("format") == _FORMAT else None
+
+
+def marker_kind(folder: str | os.PathLike, kind: FolderKind | None = None) -> str | None:
+    """The ``kind`` of morph folder ``folder`` is (its marker's), or None when morph did not make it.
+
+    With ``kind``, an unmarked folder from before markers counts as that kind when it holds the
+    kind's ``legacy_proof`` file.
+    """
+    folder = Path(folder)
+    marker = _read_marker(folder) if folder.is_dir() else None
+    if marker is not None:
+        return str(marker.get("kind"))
+    if kind is not None and kind.legacy_proof and (folder / kind.legacy_proof).is_file():
+        return kind.name
+    return None
 
 
 def mark_folder(folder: str | os.PathLike, kind: FolderKind, files: list[str] | None = None) -> Path:
@@ -203,20 +218,22 @@ def remove_owned_folder(folder: str | os.PathLike, kind: FolderKind) -> None:
 
 
 def _all_files(folder: Path) -> list[str]:
+    """Every file under ``folder`` but its own marker and any lock (a morph folder nested inside keeps its marker)."""
     return [p.relative_to(folder).as_posix() for p in folder.rglob("*")
-            if p.is_file() and p.name not in (MARKER_NAME, LOCK_NAME)]
+            if p.is_file() and p.relative_to(folder).as_posix() != MARKER_NAME and p.name != LOCK_NAME]
 
 
 @contextlib.contextmanager
 def replace_folder(folder: str | os.PathLike, kind: FolderKind, overwrite: bool = False,
-                   command: str = "") -> Iterator[Path]:
+                   command: str = "", expected_bytes: int | None = None) -> Iterator[Path]:
     """Build a whole ``kind`` folder under a temporary name (marked first), then move it into place.
 
     ``folder`` is claimed (:func:`claim_folder`, ``command`` names the holder in a refusal) for
     the whole block. An existing ``folder`` is an ``OutputExistsError`` without ``overwrite``,
     and with it unless :func:`check_replaceable` allows it; it is checked (under the claim)
     before the body runs, so nothing is built for a refusal, and removed only after the new
-    folder is complete.
+    folder is complete. ``expected_bytes``: about how large the folder will be, for the message
+    of a full disk (``morph.atomic``).
     """
     folder = Path(folder)
     if not folder.name:
@@ -234,7 +251,7 @@ def replace_folder(folder: str | os.PathLike, kind: FolderKind, overwrite: bool 
             if is_occupied(folder):
                 check_replaceable(folder, kind)  # again: the user may have added files meanwhile
 
-        with atomic_directory(folder, overwrite=True, before_swap=finish) as tmp:
+        with atomic_directory(folder, overwrite=True, before_swap=finish, expected_bytes=expected_bytes) as tmp:
             mark_folder(tmp, kind)
             yield tmp
 

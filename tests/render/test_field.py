@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import math
 
 import pytest
@@ -10,7 +11,8 @@ import torch
 from morph.errors import ConfigError
 from morph.render import FieldConfig
 from morph.render.field import AlbedoField, BackgroundField, spherical_harmonics
-from morph.render import hashgrid_cpu
+from morph import kernels
+from morph.kernels import hashgrid_encode as hashgrid_cpu
 from morph.render.hashgrid import HashGridEncoding
 
 
@@ -41,33 +43,35 @@ def _reference_encoding(encoding: HashGridEncoding, points: torch.Tensor) -> tor
 
 
 def test_encoding_matches_the_reference_lookup():
-    encoding = HashGridEncoding(levels=6, base_resolution=4, per_level_scale=2.0, log2_table_size=10,
-                                backend="torch")
+    encoding = HashGridEncoding(levels=6, base_resolution=4, per_level_scale=2.0, log2_table_size=10)
     torch.nn.init.normal_(encoding.table, generator=torch.Generator().manual_seed(0))
     assert 0 < encoding.num_dense < encoding.levels  # both index kinds are exercised
     points = torch.rand(200, 3, generator=torch.Generator().manual_seed(0))
+    with kernels.torch_formulations():  # the torch formulation (the fused kernels against it: below)
+        assert encoding.active_backend(points) == "torch"
+        features = encoding(points)
     # float32 positions at scale ~128 leave fractions ~1e-5 off the float64 reference
-    assert torch.allclose(encoding(points).double(), _reference_encoding(encoding, points), atol=1e-4)
+    assert torch.allclose(features.double(), _reference_encoding(encoding, points), atol=1e-4)
 
 
-@pytest.mark.skipif(not hashgrid_cpu.available(), reason="numba is not installed")
+@pytest.mark.skipif(not kernels.available("cpu"), reason="numba is not installed")
 def test_fused_cpu_loops_compute_what_the_torch_formulation_computes():
-    torch_path = HashGridEncoding(levels=8, base_resolution=8, log2_table_size=12, backend="torch")
-    fused = HashGridEncoding(levels=8, base_resolution=8, log2_table_size=12, backend="numba")
-    torch.nn.init.normal_(torch_path.table, generator=torch.Generator().manual_seed(0))
-    fused.table.data.copy_(torch_path.table.data)
+    encoding = HashGridEncoding(levels=8, base_resolution=8, log2_table_size=12)
+    torch.nn.init.normal_(encoding.table, generator=torch.Generator().manual_seed(0))
     points = torch.rand(300, 3, generator=torch.Generator().manual_seed(2))
+    assert encoding.active_backend(points) == "numba"
     results = []
-    for encoding in (torch_path, fused):
+    for path in (kernels.torch_formulations, contextlib.nullcontext):
         query = points.clone().requires_grad_(True)
-        features = encoding(query)
-        weights = torch.linspace(-1, 1, features.numel()).reshape(features.shape)
-        results.append((features, *torch.autograd.grad((features * weights).sum(), [query, encoding.table])))
+        with path():
+            features = encoding(query)
+            weights = torch.linspace(-1, 1, features.numel()).reshape(features.shape)
+            results.append((features, *torch.autograd.grad((features * weights).sum(), [query, encoding.table])))
     for ours, theirs, name in zip(results[1], results[0], ("features", "point gradient", "table gradient")):
         assert torch.allclose(ours, theirs, rtol=1e-4, atol=1e-4 * theirs.abs().max().item()), name
 
 
-@pytest.mark.skipif(not hashgrid_cpu.available(), reason="numba is not installed")
+@pytest.mark.skipif(not kernels.available("cpu"), reason="numba is not installed")
 def test_fused_cpu_loops_give_bit_identical_results_with_any_thread_count():
     # resume after Ctrl-C must be bit-identical, so threads may change the speed, never a bit
     encoding = HashGridEncoding(levels=7, base_resolution=8, log2_table_size=12, backend="numba")
@@ -91,7 +95,7 @@ def test_fused_cpu_loops_give_bit_identical_results_with_any_thread_count():
     assert results[0][2].abs().sum() > 0 and results[0][1].abs().sum() > 0
 
 
-@pytest.mark.skipif(not hashgrid_cpu.available(), reason="numba is not installed")
+@pytest.mark.skipif(not kernels.available("cpu"), reason="numba is not installed")
 def test_reused_gradient_buffers_never_clobber_a_gradient_still_held():
     # the table gradient and the Jacobian live in buffers reused across steps: a gradient still
     # held (accumulation without zero_grad, a kept reference) must survive the next backward, and
@@ -215,7 +219,7 @@ def test_background_encodes_three_sh_bands_by_default():
     assert BackgroundField(FieldConfig()).mlp[0].in_features == 9
 
 
-@pytest.mark.skipif(not hashgrid_cpu.available(), reason="numba is not installed")
+@pytest.mark.skipif(not kernels.available("cpu"), reason="numba is not installed")
 def test_nan_points_read_the_corner_row_not_an_arbitrary_address():
     encoding = HashGridEncoding(log2_table_size=12)  # dense and hashed levels
     with torch.no_grad():
@@ -224,13 +228,16 @@ def test_nan_points_read_the_corner_row_not_an_arbitrary_address():
     assert torch.equal(encoding(nan), encoding(origin))  # the guarded kernel reads level rows at 0
 
 
-@pytest.mark.skipif(not hashgrid_cpu.available(), reason="numba is not installed")
+@pytest.mark.skipif(not kernels.available("cpu"), reason="numba is not installed")
 def test_the_table_gradient_comes_with_an_exact_finiteness_certificate():
     # the step's finiteness check trusts the kernel's word instead of summing the 50 MB table
     # gradient again: it must be right for NaN, inf and overflowing sums, and void once changed
-    from morph.render.kernels import certified_finite
+    encoding = HashGridEncoding(levels=6, base_resolution=8, log2_table_size=12)
 
-    encoding = HashGridEncoding(levels=6, base_resolution=8, log2_table_size=12, backend="numba")
+    def certified_finite(grad: torch.Tensor) -> bool | None:
+        assert grad is encoding.table.grad
+        return encoding.gradient_finiteness().get(encoding.table)
+
     points = torch.full((3000, 3), 0.5)  # every point in the same voxels: the sums pile up
 
     def table_gradient(scale: float, poison: float | None = None) -> torch.Tensor:
@@ -253,7 +260,10 @@ def test_the_table_gradient_comes_with_an_exact_finiteness_certificate():
     grad = table_gradient(1.0)
     grad.mul_(2.0)  # changed in place: the certificate no longer covers it
     assert certified_finite(grad) is None
-    assert certified_finite(grad.clone()) is None
+    encoding.table.grad = grad.clone()  # another tensor: not covered either
+    assert certified_finite(encoding.table.grad) is None
+    with kernels.torch_formulations():  # the torch formulation says nothing: the caller sums
+        assert certified_finite(table_gradient(1.0)) is None
 
 
 def test_grid_extent_2_spans_threestudios_box_at_half_the_texel_density():

@@ -21,6 +21,7 @@ Defaults are the thesis recipe (§5.1; see ``morph.run.config``, ``morph.sds`` a
 
 from __future__ import annotations
 
+import contextlib
 import re
 import time
 from dataclasses import dataclass
@@ -28,13 +29,14 @@ from pathlib import Path
 from typing import Any, Callable, Sequence
 
 import torch
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig
 
-from ..atomic import write_json, write_text
+from ..atomic import FULL_MARGIN, disk_is_full, free_bytes, write_json, write_text
 from ..config import section_config, to_yaml
-from ..errors import CheckpointError, ConfigError, OutputExistsError, RunError
+from ..errors import CheckpointError, ConfigError, DiskFullError, OutputExistsError, RunError
 from ..hooks import get_plugin_manager
-from ..owned_folder import check_replaceable, claim_folder, is_occupied, mark_folder, remove_owned_folder
+from ..kernels import check_selection, kernel_selection
+from ..owned_folder import LOCK_NAME, check_replaceable, claim_folder, is_occupied, mark_folder, remove_owned_folder
 from ..render.bake import bake_textures
 from ..render.turntable import turntable_sheet
 from ..threads import configure_threads
@@ -109,11 +111,52 @@ def _plan(folder: Path, config: DictConfig, resume: bool, overwrite: bool) -> tu
         raise CheckpointError(f"{folder} has no {CHECKPOINT_NAME} (the run stopped before its first checkpoint); "
                               f"pass --overwrite to start it again")
     if occupied and not overwrite:
-        raise OutputExistsError(f"run folder {folder} exists; pass --resume to continue it, --overwrite to start "
-                                f"again, or choose another -o")
+        raise OutputExistsError(_occupied_advice(folder))
     if occupied:
         check_replaceable(folder, RUN_FOLDER)
     return None, occupied
+
+
+@contextlib.contextmanager
+def _full_disk_fix(folder: Path):
+    """A full disk anywhere in a run (outputs, checkpoint, ``log.jsonl``) says how to go on from there."""
+    try:
+        yield
+    except DiskFullError as exc:
+        raise exc.with_fix(_after_full_disk(folder)) from exc
+    except OSError as exc:  # the streamed log.jsonl: not an atomic write
+        if not disk_is_full(exc, folder):
+            raise
+        raise DiskFullError(exc.filename or folder, FULL_MARGIN, free_bytes(folder), _after_full_disk(folder),
+                            estimated=False) from exc
+
+
+def _after_full_disk(folder: Path) -> str:
+    if (folder / CHECKPOINT_NAME).is_file():
+        return (f"free some space, then continue the run with `morph run --resume -o {folder}` "
+                f"(its last checkpoint is intact)")
+    return "free some space, then start the run again with --overwrite"
+
+
+def _occupied_advice(folder: Path) -> str:
+    """Why ``-o folder`` is refused, suggesting only what morph will then accept."""
+    from ..owned_folder import marker_kind
+
+    kind = marker_kind(folder, RUN_FOLDER)  # a file was refused before (``check_output_path``)
+    if kind is None:
+        shown = ", ".join(sorted(p.name for p in folder.iterdir() if p.name != LOCK_NAME)[:3])
+        return (f"-o {folder} is a folder morph did not make (it holds {shown}); morph writes only into a new "
+                f"folder or a run folder: choose another -o")
+    if kind != RUN_FOLDER.name:
+        return f"-o {folder} is a morph {kind!r} folder, not a run folder; choose another -o"
+    if (folder / CHECKPOINT_NAME).is_file():
+        return (f"run folder {folder} exists; pass --resume to continue it, --overwrite to start again, or choose "
+                f"another -o")
+    if (folder / RUN_MARKER).is_file():
+        return (f"run folder {folder} holds a finished run; pass --overwrite to make it again, or choose another -o "
+                f"(it has no {CHECKPOINT_NAME} to resume: run.keep_checkpoint=false)")
+    return (f"run folder {folder} holds a run that stopped before its first checkpoint; pass --overwrite to start it "
+            f"again, or choose another -o")
 
 
 @dataclass
@@ -230,9 +273,13 @@ def _finish(session: RunSession, folder: Path, keep_checkpoint: bool) -> Path:
 
 
 def _prompts_sent(session: RunSession) -> dict:
-    """The texts the diffusion prior was given (empty for objectives without text)."""
+    """The texts the diffusion prior was given (empty for objectives without text); ``prompts_cut``:
+    the notes on texts its text encoder read only in part (so a batch row's run.json has them too)."""
     conditioning = getattr(session.objective, "conditioning", None)
-    return conditioning.sent() if conditioning is not None else {}
+    if conditioning is None:
+        return {}
+    cut = conditioning.too_long()
+    return {**conditioning.sent(), **({"prompts_cut": cut} if cut else {})}
 
 
 def _announce_prompts(session: RunSession) -> None:
@@ -245,15 +292,17 @@ def _announce_prompts(session: RunSession) -> None:
     console.print(f"negative prompt sent: {sent['negative_prompt_sent']}", markup=False, soft_wrap=True)
     for direction, text in sent.get("view_prompts_sent", {}).items():
         console.print(f"  {direction} views: {text}", markup=False, soft_wrap=True)
+    for line in session.objective.conditioning.too_long():
+        console.print(f"note: {line}", markup=False, soft_wrap=True)
 
 
 def _announce_compilation(session: RunSession) -> None:
     """On the CPU, say that the first step compiles the numba kernels (first run after an install only)."""
     if session.device.type != "cpu":
         return
-    from ..render.kernels import uncached_kernels
+    from ..kernels import compile_cache
 
-    missing = uncached_kernels()
+    missing = compile_cache.uncached_kernels()
     if missing:
         _console().print(f"compiling {len(missing)} CPU kernels with numba before the first step (first run after "
                          f"an install only, about {len(missing)} s; cached for later runs)", markup=False)
@@ -279,9 +328,10 @@ def run(config: DictConfig, resume: bool = False, overwrite: bool = False, progr
         refuse_resume_and_overwrite(folder)
     run_config = section_config(config, "run")  # typed: ints are ints, at the point of use
     deterministic = wants_determinism(run_config.deterministic, resolve_device(run_config.device))
+    check_selection(run_config.kernels)
     if folder.exists() and not folder.is_dir():
         check_replaceable(folder, RUN_FOLDER)  # a file: refused before a lock is tried inside it
-    with claim_folder(folder, "morph run"):  # one writer: before any check of the folder, and before models load
+    with claim_folder(folder, "morph run"), _full_disk_fix(folder):  # one writer, before models load
         checkpoint, clear = _plan(folder, config, resume, overwrite)
         configure_threads(run_config.threads)
         session = build_session(config, plugin_factory)
@@ -297,8 +347,11 @@ def run(config: DictConfig, resume: bool = False, overwrite: bool = False, progr
         if checkpoint is not None:
             session.state.load_state_dict(checkpoint.state)
             restore(session.generators, checkpoint.random)
+            if progress:
+                _console().print(f"resuming {folder} from step {checkpoint.step}/{session.optim.iterations} "
+                                 f"({CHECKPOINT_NAME})")
         counters = _Counters.from_checkpoint(checkpoint)
-        with deterministic_algorithms(deterministic):
+        with deterministic_algorithms(deterministic), kernel_selection(run_config.kernels):
             _optimise(session, folder, counters, progress, observers, resume_hint)
             _finish(session, folder, keep_checkpoint=run_config.keep_checkpoint)
         if not run_config.keep_checkpoint:

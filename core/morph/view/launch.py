@@ -1,10 +1,12 @@
-"""What ``morph view PATH`` shows: a batch folder's gallery, a run folder's viewer, or a notice."""
+"""What ``morph view PATH`` shows: a batch folder's gallery, a run folder's viewer, an animation
+folder's player, or a notice."""
 
 from __future__ import annotations
 
 from pathlib import Path
 from typing import Any, Callable
 
+from ..animation.animate import ANIMATION_MARKER
 from ..errors import MorphError
 from ..run.outputs import RUN_MARKER
 from .gallery import Gallery, is_batch_folder
@@ -17,20 +19,21 @@ __all__ = ["check_viewable", "open_path", "view"]
 def check_viewable(path: Path) -> None:
     """``MorphError`` unless ``path`` is a folder ``morph view`` can show (checked before a server starts)."""
     if not path.exists():
-        raise MorphError(f"{path} does not exist; `morph view` takes a run folder or a batch folder (with "
-                         f"index.jsonl)")
+        raise MorphError(f"{path} does not exist; `morph view` takes a run folder, an animation folder or a "
+                         f"batch folder (with index.jsonl)")
     if not path.is_dir():
-        raise MorphError(f"{path} is not a folder; `morph view` takes a run folder or a batch folder (with "
-                         f"index.jsonl)")
-    if is_batch_folder(path) or any((path / name).is_file() for name in (RUN_MARKER, "coefficients.json",
-                                                                           "config.yaml")):
+        raise MorphError(f"{path} is not a folder; `morph view` takes a run folder, an animation folder or a "
+                         f"batch folder (with index.jsonl)")
+    if is_batch_folder(path) or any((path / name).is_file() for name in (RUN_MARKER, ANIMATION_MARKER,
+                                                                           "coefficients.json", "config.yaml")):
         return
     raise MorphError(f"{path} is neither a morph run folder nor a batch folder (no config.yaml, "
                      f"coefficients.json or index.jsonl)")
 
 
 def open_path(server: Any, path: str | Path, components: int = 10) -> Any:
-    """Show ``path`` on ``server``: ``Gallery`` for a batch folder, ``RunView`` for a run folder.
+    """Show ``path`` on ``server``: ``Gallery`` for a batch folder, ``AnimationView`` for an animation
+    folder (``morph animate``), ``RunView`` for a run folder.
 
     A run folder that holds no shape yet (no ``coefficients.json``: the run is still optimising)
     gets a read-only notice in the panel rather than an error, so a viewer can be left open on it.
@@ -39,6 +42,10 @@ def open_path(server: Any, path: str | Path, components: int = 10) -> Any:
     check_viewable(path)
     if is_batch_folder(path):
         return Gallery(server, path, components)
+    if (path / ANIMATION_MARKER).is_file():
+        from .animation_view import AnimationView
+
+        return AnimationView(server, path)
     if not (path / RUN_MARKER).is_file() and not (path / "coefficients.json").is_file():
         return server.gui.add_markdown(
             f"**Read-only:** `{path}` is an incomplete run (no `{RUN_MARKER}`, no shape written yet). Watch a run "
