@@ -74,7 +74,6 @@ def _ictface_run(folder, facekit_dir):
 
 def test_a_live_link_take_drives_blenders_shape_keys_frame_by_frame(tmp_path, blender, facekit_dir,
                                                                     session_cache_dir):
-    pytest.importorskip("morph.animation.animate", reason="morph animate (the animated GLB writer) is not here")
     run = _ictface_run(tmp_path / "run", facekit_dir)
     values = write_capture(tmp_path / "take.csv")
     env = {**os.environ, "MORPH_CACHE_DIR": str(session_cache_dir), "MORPH_ICT_FACEKIT": str(facekit_dir)}
