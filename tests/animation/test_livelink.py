@@ -121,12 +121,12 @@ def test_a_short_take_assumes_60_fps_and_takes_an_override(tmp_path):
     path = _write(tmp_path / "short.csv", rows)
     clip = read_livelink_csv(path, ARKIT_TARGET)
     assert clip.fps == 60 and "(timecode rate 60, assumed: the take stays within one second)" in clip.source
-    clip = read_livelink_csv(path, ARKIT_TARGET, fps=30)
+    clip = read_livelink_csv(path, ARKIT_TARGET, timecode_rate=30)
     assert clip.fps == 30 and clip.num_frames == 20 and "(timecode rate 30, given)" in clip.source
     with pytest.raises(InputFileError) as info:
-        read_livelink_csv(path, ARKIT_TARGET, fps=20)
+        read_livelink_csv(path, ARKIT_TARGET, timecode_rate=20)
     assert _message(info) == (f"{path} line 21: frame field {float(rows[-1][0].split(':')[-1]):g} is not "
-                              f"below fps=20; give the rate the timecode counts frames at")
+                              f"below timecode_rate=20; give the rate the timecode counts frames at")
 
 
 def test_weights_are_clipped_to_the_unit_interval(tmp_path):
@@ -190,7 +190,7 @@ def test_malformed_files_are_one_line_errors_naming_the_line(tmp_path):
     message, path = _error(tmp_path, good + row.replace(":01:00", ":02:00") + row)
     assert message == f"{path} line 3: timecode 00:00:01:00.000 is not after line 2's 00:00:02:00.000; rows must be in recording order (sort them by Timecode, drop repeats)"
     message, path = _error(tmp_path, good + row + row.replace("00:00:01:00.000", "00:00:02:130.000"))
-    assert message == f"{path} line 3: frame field 130 is not below any standard timecode rate (24, 25, 30, 48, 50, 60, 100, 120); give the rate explicitly (fps=...)"
+    assert message == f"{path} line 3: frame field 130 is not below any standard timecode rate (24, 25, 30, 48, 50, 60, 100, 120); give the rate explicitly (timecode_rate=...)"
     message, path = _error(tmp_path, good + row, AnimationTarget((), (), np.zeros((0, 3))))
     assert message == f"{path} holds nothing this asset has: none of its 52 ARKit columns names one of its expressions (it has none); face captures drive assets with ARKit- or ICT-named expressions (ictface, body)"
     other = AnimationTarget((), (), np.zeros((0, 3)), expression_names=("jawOpen", "roofUp"))

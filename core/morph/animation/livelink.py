@@ -21,7 +21,7 @@ Reading (:func:`read_livelink_csv`):
   :data:`morph.animation.arkit.ICT_FACEKIT` (ARKit's ``browInnerUp`` drives both ICT halves with
   its weight, whose sum is ARKit's shape). Shapes the asset lacks (``tongueOut`` on ictface) and
   columns morph does not use are named in the clip's ``source``.
-* Frame rate. R is the rate the ``FF`` field counts at: given as ``fps``, or read from the file
+* Frame rate. R is the rate the ``FF`` field counts at: given as ``timecode_rate``, or read from the file
   as the smallest standard timecode rate (24, 25, 30, 48, 50, 60, 100, 120) above the largest
   ``FF`` — which needs the recording to cross at least one whole second of timecode (``FF`` then
   runs up to R − 1); for a take within one second R is assumed to be 60 (Live Link Face's
@@ -145,17 +145,17 @@ def _timecode(path: Path, line: int, text: str) -> tuple[int, float]:
 
 
 def _timecode_rate(path: Path, lines: list[int], seconds: np.ndarray, frames: np.ndarray,
-                   fps: float | None) -> float:
+                   given: float | None) -> float:
     """R, the rate the frame field counts at (see the module doc)."""
     top = int(np.argmax(frames))
-    if fps is not None:
-        if not (fps > 0 and math.isfinite(fps)):
-            raise InputFileError(f"{path}: fps={fps} is not a positive frame rate; give the capture's "
-                                 f"rate, e.g. fps=60")
-        if frames[top] >= fps:
+    if given is not None:
+        if not (given > 0 and math.isfinite(given)):
+            raise InputFileError(f"{path}: timecode_rate={given} is not a positive frame rate; give the "
+                                 f"capture's rate, e.g. timecode_rate=60")
+        if frames[top] >= given:
             raise InputFileError(f"{path} line {lines[top]}: frame field {frames[top]:g} is not below "
-                                 f"fps={fps:g}; give the rate the timecode counts frames at")
-        return float(fps)
+                                 f"timecode_rate={given:g}; give the rate the timecode counts frames at")
+        return float(given)
     if np.all(seconds == seconds[0]):  # FF never wraps: any rate above the largest FF fits; assume 60
         return float(next((r for r in TIMECODE_RATES if r >= DEFAULT_RATE and frames[top] < r), TIMECODE_RATES[-1]))
     for rate in TIMECODE_RATES:
@@ -163,7 +163,7 @@ def _timecode_rate(path: Path, lines: list[int], seconds: np.ndarray, frames: np
             return float(rate)
     raise InputFileError(f"{path} line {lines[top]}: frame field {frames[top]:g} is not below any standard "
                          f"timecode rate ({', '.join(map(str, TIMECODE_RATES))}); give the rate "
-                         f"explicitly (fps=...)")
+                         f"explicitly (timecode_rate=...)")
 
 
 def _values(path: Path, rows: list[tuple[int, list[str]]], columns: list[int], names: list[str]) -> np.ndarray:
@@ -212,14 +212,15 @@ def _on_frames(numbers: np.ndarray, values: np.ndarray) -> tuple[np.ndarray, int
     return frames, int(empty.sum()), replaced
 
 
-def read_livelink_csv(path: Path, target: AnimationTarget, *, fps: float | None = None) -> Clip:
+def read_livelink_csv(path: Path, target: AnimationTarget, *, timecode_rate: float | None = None) -> Clip:
     """A Live Link Face CSV -> a clip of ``target``'s expression weights (module doc for the rules).
 
     Args:
         path: the CSV file.
         target: the asset; its ``expression_names`` are what the capture can drive.
-        fps: the rate the timecode's frame field counts at (Live Link Face: its capture rate,
-            e.g. 60); ``None`` reads it from the file.
+        timecode_rate: the rate the timecode's frame field counts at (Live Link Face: its
+            capture rate, e.g. 60); ``None`` reads it from the file. (Resampling the clip to
+            another rate is ``morph animate --fps``'s business, not the reader's.)
 
     Returns:
         ``Clip`` with ``expression_names`` (the driven targets, in the target's order) and
@@ -261,8 +262,8 @@ def read_livelink_csv(path: Path, target: AnimationTarget, *, fps: float | None 
     frame_field = np.array([f for _, f in stamps], dtype=np.float64)
     shapes = list(arkit)
     values = _values(path, rows, [arkit[s] for s in shapes], names)
-    rate = _timecode_rate(path, lines, seconds, frame_field, fps)
-    how = "given" if fps is not None else "assumed: the take stays within one second" \
+    rate = _timecode_rate(path, lines, seconds, frame_field, timecode_rate)
+    how = "given" if timecode_rate is not None else "assumed: the take stays within one second" \
         if np.all(seconds == seconds[0]) else "from the frame field"
     times = (seconds - seconds[0]) + frame_field / rate
     intervals = np.diff(times)
