@@ -45,6 +45,7 @@ def test_the_table_knows_every_shape_the_published_folder_has(facekit_dir):
     assert shapes == set(ICT_ORDER)  # no other shape files in FaceXModel
 
 
+@pytest.mark.slow  # the real ICT model (converted on the session's first use)
 def test_default_names_are_arkit_then_the_ict_only_shapes(default_prior, facekit_dir):
     topology = default_prior.topology
     assert list(topology.expression_names) == EXPECTED_ARKIT_ORDER and len(EXPECTED_ARKIT_ORDER) == 55
@@ -52,6 +53,7 @@ def test_default_names_are_arkit_then_the_ict_only_shapes(default_prior, facekit
     assert "tongueOut" not in topology.expression_names
 
 
+@pytest.mark.slow  # the real ICT model (converted on the session's first use)
 @pytest.mark.parametrize("arkit", ["eyeBlinkLeft", "jawOpen", "mouthSmileRight", "browInnerUp", "cheekPuff"])
 def test_an_arkit_target_is_the_sum_of_its_ict_files(full_arkit_prior, facekit_dir, arkit):
     topology = full_arkit_prior.topology
@@ -74,6 +76,7 @@ def _weighted_mean_x(topology, mean: torch.Tensor, name: str) -> tuple[float, fl
     return float((weight * mean[:, 0].double()).sum()), float((weight * delta[:, 0]).sum())
 
 
+@pytest.mark.slow  # the real ICT model (converted on the session's first use)
 def test_left_is_the_subjects_left_plus_x(default_prior):
     # the face looks toward -y, z up: the subject's left is +x (forward x up = (0,-1,0) x (0,0,1) = -x is right)
     topology, mean = default_prior.topology, default_prior.model.mean
@@ -92,6 +95,7 @@ def test_left_is_the_subjects_left_plus_x(default_prior):
     assert abs(x_blink - 0.0327) < 0.002  # measured: 3.27 cm to the subject's left
 
 
+@pytest.mark.slow  # the real ICT model (converted on the session's first use)
 def test_ict_switch_keeps_the_files_names_and_changes_the_version(facekit_dir, session_cache_dir, monkeypatch,
                                                                  default_prior):
     monkeypatch.setenv("MORPH_CACHE_DIR", str(session_cache_dir))
@@ -112,6 +116,7 @@ def test_an_unknown_naming_is_a_config_error(facekit_dir):
                                "face-capture apps send) or ict (ICT FaceKit's own names)")
 
 
+@pytest.mark.slow  # the real ICT model (converted on the session's first use)
 def test_a_reduced_model_maps_what_it_has(facekit_dir, tmp_path, monkeypatch):
     monkeypatch.setenv("MORPH_CACHE_DIR", str(tmp_path / "cache"))
     folder = reduced_folder(facekit_dir, tmp_path / "FaceXModel")  # jawOpen, eyeBlink_L
