@@ -7,7 +7,6 @@ import json
 
 import numpy as np
 import pytest
-import torch
 from PIL import Image
 
 from morph.animation.animate import ANIMATION_MARKER, is_animation_folder, load_clip
@@ -23,7 +22,7 @@ from tests.cli.helpers import folder_hash, morph, one_line
 
 from .clips import swing_clip
 from .conftest import RIGS
-from .motion_files import use_readers, write_livelink_csv
+from .motion_files import write_livelink_csv
 from .runs import write_body_run
 
 
@@ -57,7 +56,6 @@ def plugins():
 
 @pytest.fixture
 def run(tmp_path, plugins, monkeypatch):
-    use_readers(monkeypatch)
     return write_tiny_run(tmp_path / "run")
 
 
@@ -173,7 +171,6 @@ def test_refusals_are_one_line_errors(run, tmp_path, monkeypatch, capsys):
 
 def test_face_capture_animates_an_unrigged_expressive_prior_and_a_skeletal_clip_is_refused(tmp_path, plugins,
                                                                                              monkeypatch, capsys):
-    use_readers(monkeypatch)
     run = write_tiny_run(tmp_path / "face", prior=UnriggedTiny())
     ramp = np.linspace(0.0, 1.0, 6)
     csv_path = write_livelink_csv(tmp_path / "capture.csv", {"jawOpen": ramp, "eyeBlinkLeft": ramp[::-1]})
@@ -202,7 +199,6 @@ def test_face_capture_animates_an_unrigged_expressive_prior_and_a_skeletal_clip_
 @pytest.mark.slow
 @pytest.mark.parametrize("rig", RIGS)
 def test_animate_a_body_run_from_the_command_line(rig, body_priors, tmp_path, monkeypatch, capsys):
-    use_readers(monkeypatch)
     prior, settings = body_priors(rig)
     coefficients = 0.4 * prior.bounds[1].detach().float()
     run = write_body_run(tmp_path / "run", prior, settings, coefficients)

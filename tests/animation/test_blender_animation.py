@@ -132,9 +132,8 @@ def test_a_face_capture_drives_the_body_shape_keys_in_blender(blender, body_prio
     from morph.export import error_messages, validate_gltf, validator_unavailable_reason
     from morph.export.usd_check import validate_usd
 
-    from .motion_files import use_readers, write_livelink_csv
+    from .motion_files import write_livelink_csv
 
-    use_readers(monkeypatch)
     prior, settings = body_priors("anny")
     monkeypatch.setenv("MORPH_CACHE_DIR", os.environ.get("MORPH_CACHE_DIR") or str(tmp_path / "cache"))
     run = write_body_run(tmp_path / "run", prior, settings, 0.3 * prior.bounds[0].detach().float())

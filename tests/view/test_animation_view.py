@@ -14,7 +14,6 @@ from morph.run.outputs import load_run
 from morph.view.server import server_url
 
 from tests.animation.clips import swing_clip
-from tests.animation.motion_files import use_readers
 
 from .conftest import center_difference, drawn_fraction, screenshot
 
@@ -28,9 +27,7 @@ def animation(runs, tiny_prior, tmp_path_factory):
     clip = swing_clip(target, frames=12, fps=30.0, travel=0.3, expressions={"roofUp": (0.0, 1.0)})
     write_glb(folder / "motion.glb", rest_vertices(tiny_prior, record.coefficients), tiny_prior.topology, None,
               target.rest_heads, animation=clip)
-    with pytest.MonkeyPatch.context() as patch:
-        use_readers(patch)
-        animate_run(runs / "a", folder / "motion.glb", folder / "played", size=16)
+    animate_run(runs / "a", folder / "motion.glb", folder / "played", size=16)
     return folder / "played", clip, target, rest_vertices(tiny_prior, record.coefficients)
 
 
