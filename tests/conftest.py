@@ -32,3 +32,17 @@ def tiny_plugins():
     yield
     unregister_plugin("geometry", TinyPrior.name)
     unregister_plugin("diffusion", FakeDiffusionPrior.name)
+
+
+@pytest.fixture(scope="session")
+def blender() -> str:
+    """Path of Debian's ``blender``; skips without it, fails with ``MORPH_REQUIRE_BLENDER=1`` (as in CI)."""
+    import shutil
+
+    path = shutil.which("blender")
+    if path is None:
+        message = "Blender is not installed (Debian: apt-get install blender)"
+        if os.environ.get("MORPH_REQUIRE_BLENDER") == "1":  # CI installs it: a missing Blender is a failure there
+            pytest.fail(message)
+        pytest.skip(message)
+    return path

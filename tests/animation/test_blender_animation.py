@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import json
 import os
-import shutil
 import subprocess
 
 import numpy as np
@@ -56,16 +55,6 @@ print("RESULT " + json.dumps({"rest": rest, "frames": frames, "hips": hips, "key
                               "actions": [a.name for a in bpy.data.actions]}))
 """
 
-
-@pytest.fixture(scope="module")
-def blender():
-    path = shutil.which("blender")
-    if path is None:
-        message = "Blender is not installed (Debian: apt-get install blender)"
-        if os.environ.get("MORPH_REQUIRE_BLENDER") == "1":
-            pytest.fail(message)
-        pytest.skip(message)
-    return path
 
 
 def run_blender(blender, tmp_path, glb, fps: float, frames: list[int], root: str = "") -> dict:

@@ -8,8 +8,6 @@ morph's world frame.
 from __future__ import annotations
 
 import json
-import os
-import shutil
 import subprocess
 
 import numpy as np
@@ -35,16 +33,6 @@ print("RESULT " + json.dumps({"keys": [k.name for k in blocks], "bones": len(arm
                               "groups": len(mesh.vertex_groups), "basis": basis, "offsets": offsets}))
 """
 
-
-@pytest.fixture(scope="module")
-def blender():
-    path = shutil.which("blender")
-    if path is None:
-        message = "Blender is not installed (Debian: apt-get install blender)"
-        if os.environ.get("MORPH_REQUIRE_BLENDER") == "1":  # CI installs it: a missing Blender is a failure there
-            pytest.fail(message)
-        pytest.skip(message)
-    return path
 
 
 def test_blender_imports_the_glb_with_every_shape_key(tmp_path, blender):

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import json
 import os
-import shutil
 import subprocess
 import sys
 
@@ -41,16 +40,6 @@ print("RESULT " + json.dumps({"keys": [k.name for k in key.key_blocks], "curves"
                               "fps": scene.render.fps / scene.render.fps_base}))
 """
 
-
-@pytest.fixture(scope="module")
-def blender():
-    path = shutil.which("blender")
-    if path is None:
-        message = "Blender is not installed (Debian: apt-get install blender)"
-        if os.environ.get("MORPH_REQUIRE_BLENDER") == "1":
-            pytest.fail(message)
-        pytest.skip(message)
-    return path
 
 
 def _ictface_run(folder, facekit_dir):
