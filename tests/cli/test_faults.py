@@ -7,9 +7,7 @@ import pytest
 import torch
 
 from morph.errors import ConfigError
-from morph.registry import register_plugin, unregister_plugin
-from morph.testing.fakes import FakeDiffusionPrior
-from morph.testing.tiny_prior import TinyPrior, registered_tiny_prior, write_tiny_run
+from morph.testing.tiny_prior import registered_tiny_prior, write_tiny_run
 from tests.cli.helpers import folder_hash, morph, one_line
 
 #: a 2-step run of the tiny prior with the weight-free diffusion prior, at a few pixels
@@ -20,13 +18,9 @@ TINY = ["--geom", "tiny", "--diffusion", "fake", "-p", "a house", "-n", "2", "--
 
 
 @pytest.fixture(autouse=True)
-def tiny_plugins(monkeypatch, tmp_path):
+def _tiny_plugins_here(tiny_plugins, monkeypatch, tmp_path):
+    """The tiny test plugins registered (tests/conftest.py), in a fresh current folder."""
     monkeypatch.chdir(tmp_path)  # a run that gets past its checks writes runs/… here, not into the checkout
-    register_plugin("geometry", TinyPrior)
-    register_plugin("diffusion", FakeDiffusionPrior)
-    yield
-    unregister_plugin("geometry", TinyPrior.name)
-    unregister_plugin("diffusion", FakeDiffusionPrior.name)
 
 
 def error_line(capsys) -> str:

@@ -16,10 +16,7 @@ import subprocess
 import pytest
 import torch
 
-from morph.registry import register_plugin, unregister_plugin
 from morph.run.checkpoint import load_checkpoint
-from morph.testing.fakes import FakeDiffusionPrior
-from morph.testing.tiny_prior import TinyPrior
 from tests.cli.helpers import folder_hash, morph, one_line
 from tests.cli.test_faults import TINY, error_line
 
@@ -33,13 +30,9 @@ def megabytes(amount: str) -> float:
 
 
 @pytest.fixture(autouse=True)
-def tiny_plugins(monkeypatch, tmp_path):
+def _tiny_plugins_here(tiny_plugins, monkeypatch, tmp_path):
+    """The tiny test plugins registered (tests/conftest.py), in a fresh current folder."""
     monkeypatch.chdir(tmp_path)
-    register_plugin("geometry", TinyPrior)
-    register_plugin("diffusion", FakeDiffusionPrior)
-    yield
-    unregister_plugin("geometry", TinyPrior.name)
-    unregister_plugin("diffusion", FakeDiffusionPrior.name)
 
 
 @pytest.fixture

@@ -7,21 +7,15 @@ import json
 import pytest
 import torch
 
-from morph.registry import closest_match, register_plugin, unregister_plugin
-from morph.testing.fakes import FakeDiffusionPrior
-from morph.testing.tiny_prior import TinyPrior
+from morph.registry import closest_match
 from tests.cli.helpers import folder_hash, morph
 from tests.cli.test_faults import TINY, error_line
 
 
 @pytest.fixture(autouse=True)
-def tiny_plugins(monkeypatch, tmp_path):
+def _tiny_plugins_here(tiny_plugins, monkeypatch, tmp_path):
+    """The tiny test plugins registered (tests/conftest.py), in a fresh current folder."""
     monkeypatch.chdir(tmp_path)
-    register_plugin("geometry", TinyPrior)
-    register_plugin("diffusion", FakeDiffusionPrior)
-    yield
-    unregister_plugin("geometry", TinyPrior.name)
-    unregister_plugin("diffusion", FakeDiffusionPrior.name)
 
 
 def message(capsys) -> str:
