@@ -28,6 +28,12 @@ __all__ = [
     "OutputPathError",
     "ControlCharacterError",
     "EvaluationError",
+    "RunFolderError",
+    "ExportError",
+    "UsageError",
+    "MissingDependencyError",
+    "ExternalToolError",
+    "ServiceError",
 ]
 
 
@@ -139,3 +145,33 @@ class OutputPathError(MorphError, OSError):
 
 class ControlCharacterError(ConfigError):
     """A text value (prompt, template, path) holds a control character (ESC, BEL, U+0001, …)."""
+
+
+class RunFolderError(MorphError):
+    """A run, animation or batch folder is missing, incomplete, damaged, or lacks a file the command
+    needs (its completion marker, coefficients, field state, baked textures, index rows)."""
+
+
+class ExportError(MorphError):
+    """An export cannot be written as asked: a shape key named like an expression, a UDIM tile
+    without its texture, an up axis or file suffix the format does not have."""
+
+
+class UsageError(MorphError):
+    """A command or call got arguments it cannot take: options that cannot be combined, a missing
+    or out-of-range value, a name (slider, row, menu entry) that is not there, data of the wrong
+    shape or range; the message says what to pass."""
+
+
+class MissingDependencyError(MorphError):
+    """An optional dependency is not installed (``ray``, ``pxr``, ``viser``, Node.js, the Khronos
+    glTF validator); the message names how to install it."""
+
+
+class ExternalToolError(MorphError):
+    """An external tool morph runs (the Khronos glTF validator) failed on a file or took too long."""
+
+
+class ServiceError(MorphError):
+    """A service morph connects to or starts cannot be used: a Ray cluster that cannot be reached or
+    is too small, a viewer port that is taken or cannot be listened on."""

@@ -34,7 +34,9 @@ PLUGIN_API: dict[str, tuple[str, ...]] = {
     "morph.errors": ("MorphError", "ConfigError", "PluginError", "PluginNotFoundError", "DuplicatePluginError",
                      "PluginImportError", "PriorFileError", "TopologyMismatchError", "InvalidMeshError",
                      "WeightsNotFoundError", "CheckpointError", "RendererUnavailableError", "OutputExistsError",
-                     "RunError", "InputFileError", "OutputPathError", "DiskFullError", "EvaluationError"),
+                     "RunError", "InputFileError", "OutputPathError", "DiskFullError", "EvaluationError",
+                     "RunFolderError", "ExportError", "UsageError", "MissingDependencyError", "ExternalToolError",
+                     "ServiceError"),
     # data passed between plugins
     "morph.types": ("MeshTopology", "Cameras", "RasterOutput", "PromptEmbedding", "NoisePrediction"),
     "morph.protocols": ("API_VERSION", "GeometricPrior", "RiggedPrior", "HumanoidPrior", "Renderer",

@@ -26,7 +26,7 @@ import os
 import sys
 import time
 
-from ..errors import ConfigError, MorphError
+from ..errors import ConfigError, MissingDependencyError, MorphError, ServiceError
 from ..threads import QUIET_OPENMP_ENV
 from .worker import BatchWorker, RowResult, RowTask
 
@@ -90,7 +90,7 @@ class RayExecutor:
                 else:
                     ray.init(address=self.address, logging_level="WARNING")
             except ConnectionError as exc:
-                raise MorphError(f"cannot connect to a Ray cluster at {self.address!r} ({exc}); start one "
+                raise ServiceError(f"cannot connect to a Ray cluster at {self.address!r} ({exc}); start one "
                                  f"with `ray start --head` or pass --ray ray://HOST:10001") from exc
             self._owns_connection = True
         if self.num_gpus is None or self.workers is None:
@@ -140,7 +140,7 @@ class RayExecutor:
         count = min(fits) if fits else 1
         if count < 1:
             have = {name: total.get(name, 0.0) for name in needs}
-            raise MorphError(f"the Ray cluster has {have}, too little for one worker asking for {needs}; "
+            raise ServiceError(f"the Ray cluster has {have}, too little for one worker asking for {needs}; "
                              f"lower --num-gpus-per-task/--resources, add nodes, or pass --workers N to wait "
                              f"for an autoscaler to add them")
         return count
@@ -185,5 +185,5 @@ def _import_ray():
     try:
         import ray
     except ImportError as exc:
-        raise MorphError("--ray needs the `ray` package: pip install 'morph[batch]' (or pip install ray)") from exc
+        raise MissingDependencyError("--ray needs the `ray` package: pip install 'morph[batch]' (or pip install ray)") from exc
     return ray

@@ -36,7 +36,7 @@ import numpy as np
 import pygltflib as gl
 
 from ..atomic import atomic_path
-from ..errors import InvalidMeshError, MorphError, TopologyMismatchError
+from ..errors import ExportError, InvalidMeshError, TopologyMismatchError
 from ..types import MeshTopology
 from .glb_animation import add_animation
 from .images import encode_png
@@ -124,7 +124,7 @@ def _with_shape_keys(deltas: np.ndarray | None, names: list[str], shape_keys: Ma
     keys = {str(k): as_numpy(v, np.float64) for k, v in shape_keys.items()}
     for key, offsets in keys.items():
         if key in names:
-            raise MorphError(f"shape key {key!r} has the name of one of the prior's expressions; rename it")
+            raise ExportError(f"shape key {key!r} has the name of one of the prior's expressions; rename it")
         if offsets.shape != (count, 3) or not np.isfinite(offsets).all():
             raise InvalidMeshError(f"shape key {key!r} must be finite [{count}, 3] offsets, got shape "
                                    f"{tuple(offsets.shape)}")
@@ -244,7 +244,7 @@ def write_glb(path: str | Path, verts_world: Any, topology: MeshTopology,
     if textures is not None:
         missing = [tile for tile in tiles if tile not in textures]
         if missing:
-            raise MorphError(f"no texture for UDIM tiles {missing}; pass one image per tile in {tiles}")
+            raise ExportError(f"no texture for UDIM tiles {missing}; pass one image per tile in {tiles}")
 
     positions = morph_to_gltf(verts)
     normals = morph_to_gltf(_vertex_normals(verts, triangles))

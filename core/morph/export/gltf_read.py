@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pygltflib as gl
 
-from ..errors import MorphError
+from ..errors import InputFileError
 from .udim import gltf_to_morph
 
 __all__ = ["accessor_array", "read_glb", "GlbPrimitive", "GlbContents"]
@@ -29,7 +29,7 @@ def accessor_array(gltf: gl.GLTF2, index: int) -> np.ndarray:
     dtype = np.dtype(_DTYPES[accessor.componentType])
     width = _WIDTHS[accessor.type]
     if view.byteStride not in (None, 0, dtype.itemsize * width):
-        raise MorphError(f"accessor {index} is interleaved (byteStride {view.byteStride}); not a morph GLB")
+        raise InputFileError(f"accessor {index} is interleaved (byteStride {view.byteStride}); not a morph GLB")
     start = (view.byteOffset or 0) + (accessor.byteOffset or 0)
     data = np.frombuffer(gltf.binary_blob(), dtype=dtype, count=accessor.count * width, offset=start)
     return data.reshape(accessor.count, width) if width > 1 else data.copy()
@@ -91,7 +91,7 @@ def read_glb(path: str | Path) -> GlbContents:
     """Decode the first mesh (and its skin) of a GLB written by morph."""
     gltf = gl.GLTF2.load_binary(str(path))
     if not gltf.meshes:
-        raise MorphError(f"{path} has no mesh")
+        raise InputFileError(f"{path} has no mesh")
     mesh = gltf.meshes[0]
     primitives = []
     for primitive in mesh.primitives:

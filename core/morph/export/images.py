@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 
 from ..atomic import write_bytes
-from ..errors import InvalidMeshError, MorphError
+from ..errors import InputFileError, InvalidMeshError
 from .udim import as_numpy
 
 __all__ = ["to_uint8_rgb", "encode_png", "write_png", "read_png", "texture_filename"]
@@ -63,4 +63,4 @@ def read_png(path: str | Path) -> np.ndarray:
         with Image.open(path) as image:
             return np.array(image.convert("RGB"), dtype=np.uint8)  # a writable copy
     except (OSError, UnidentifiedImageError) as exc:
-        raise MorphError(f"cannot read image {path}: {exc}; the file is damaged or not a PNG") from exc
+        raise InputFileError(f"cannot read image {path}: {exc}; the file is damaged or not a PNG") from exc

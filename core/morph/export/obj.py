@@ -24,7 +24,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from ..atomic import write_text
-from ..errors import InvalidMeshError, MorphError
+from ..errors import ExportError, InvalidMeshError
 from ..types import MeshTopology
 from .images import texture_filename
 from .udim import MORPH_TO_Y_UP, as_numpy, polygon_tiles
@@ -38,7 +38,7 @@ def material_name(tile: int) -> str:
 
 def _check_up_axis(up_axis: str) -> None:
     if up_axis not in ("y", "z"):
-        raise MorphError(f"up_axis must be 'y' (OBJ convention) or 'z' (morph world), got {up_axis!r}")
+        raise ExportError(f"up_axis must be 'y' (OBJ convention) or 'z' (morph world), got {up_axis!r}")
 
 
 def _mtl_text(tiles: list[int], material_for_tile: Mapping[int, str]) -> str:
@@ -75,7 +75,7 @@ def write_obj(path: str | Path, verts_world: Any, topology: MeshTopology,
         material_for_tile = {tile: f"textures/{texture_filename(tile)}" for tile in tiles}
     missing = [tile for tile in tiles if tile not in material_for_tile]
     if missing:
-        raise MorphError(f"material_for_tile has no texture for UDIM tiles {missing}; "
+        raise ExportError(f"material_for_tile has no texture for UDIM tiles {missing}; "
                          f"give one path per tile in {tiles}")
     if up_axis == "y":
         verts = verts @ MORPH_TO_Y_UP.T

@@ -48,7 +48,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from ..atomic import atomic_path
-from ..errors import InvalidMeshError, MorphError, TopologyMismatchError
+from ..errors import ExportError, InvalidMeshError, MissingDependencyError, OutputPathError, TopologyMismatchError
 from ..types import MeshTopology
 from .glb_animation import hemisphere_continuous
 from .skin import skin_influence_sets
@@ -69,7 +69,7 @@ def import_pxr():
         import pxr  # noqa: F401
         from pxr import Usd  # noqa: F401
     except ImportError as exc:
-        raise MorphError(f"USD export/import needs the `pxr` package ({exc}); {INSTALL_HINT}") from exc
+        raise MissingDependencyError(f"USD export/import needs the `pxr` package ({exc}); {INSTALL_HINT}") from exc
     return pxr
 
 
@@ -222,7 +222,7 @@ def _blend_shapes(topology: MeshTopology, expression_deltas, shape_keys) -> dict
         shapes.update(zip(topology.expression_names, deltas))
     for name, offsets in (shape_keys or {}).items():
         if name in shapes:
-            raise MorphError(f"shape key {name!r} has the name of one of the prior's expressions; rename it")
+            raise ExportError(f"shape key {name!r} has the name of one of the prior's expressions; rename it")
         shapes[name] = as_numpy(offsets, np.float32)
     return shapes
 
@@ -317,7 +317,7 @@ def write_usd(path: str | Path, verts_world: Any, topology: MeshTopology,
 
     path = Path(path)
     if path.suffix not in USD_SUFFIXES:
-        raise MorphError(f"{path} must end in one of {', '.join(USD_SUFFIXES)} (the USD file formats)")
+        raise ExportError(f"{path} must end in one of {', '.join(USD_SUFFIXES)} (the USD file formats)")
     verts = as_numpy(verts_world, np.float64)
     joints = None if joints_world is None or not topology.is_rigged else as_numpy(joints_world, np.float64)
     shapes = _blend_shapes(topology, expression_deltas, shape_keys)
@@ -327,7 +327,7 @@ def write_usd(path: str | Path, verts_world: Any, topology: MeshTopology,
     if texture_for_tile is not None:
         missing = [tile for tile in tiles if tile not in texture_for_tile]
         if missing:
-            raise MorphError(f"texture_for_tile has no texture for UDIM tiles {missing}; give one per tile in {tiles}")
+            raise ExportError(f"texture_for_tile has no texture for UDIM tiles {missing}; give one per tile in {tiles}")
 
     stage = Usd.Stage.CreateInMemory()
     UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.z)
@@ -385,5 +385,5 @@ def write_usd(path: str | Path, verts_world: Any, topology: MeshTopology,
                            f"UsdSkel skeleton placed for this shape")
     with atomic_path(path) as tmp:
         if not layer.Export(str(tmp)):
-            raise MorphError(f"USD could not write {path}; is the folder writable?")
+            raise OutputPathError(f"USD could not write {path}; is the folder writable?")
     return path

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import MorphError
+from ..errors import InputFileError
 from .usd import import_pxr
 
 __all__ = ["validate_usd", "read_usd", "UsdContents", "usd_posed_points"]
@@ -28,10 +28,10 @@ def _open(path: str | Path):
 
     path = Path(path)
     if not path.is_file():
-        raise MorphError(f"USD file {path} does not exist")
+        raise InputFileError(f"USD file {path} does not exist")
     stage = Usd.Stage.Open(str(path))
     if stage is None:
-        raise MorphError(f"USD cannot open {path}; the file is damaged or not USD")
+        raise InputFileError(f"USD cannot open {path}; the file is damaged or not USD")
     return stage
 
 
@@ -147,7 +147,7 @@ def read_usd(path: str | Path) -> UsdContents:
     stage = _open(path)
     mesh = next((UsdGeom.Mesh(p) for p in stage.Traverse() if p.IsA(UsdGeom.Mesh)), None)
     if mesh is None:
-        raise MorphError(f"{path} holds no Mesh prim")
+        raise InputFileError(f"{path} holds no Mesh prim")
     st = UsdGeom.PrimvarsAPI(mesh).GetPrimvar("st")
     corners = len(mesh.GetFaceVertexIndicesAttr().Get())
     contents = UsdContents(
@@ -178,7 +178,7 @@ def usd_posed_points(path: str | Path, time_code: float) -> np.ndarray:
     stage = _open(path)
     mesh = next((p for p in stage.Traverse() if p.IsA(UsdGeom.Mesh)), None)
     if mesh is None:
-        raise MorphError(f"{path} holds no Mesh prim")
+        raise InputFileError(f"{path} holds no Mesh prim")
     time = Usd.TimeCode(float(time_code))
     cache = UsdSkel.Cache()
     cache.Populate(UsdSkel.Root.Find(mesh), Usd.PrimDefaultPredicate)
@@ -200,5 +200,5 @@ def usd_posed_points(path: str | Path, time_code: float) -> np.ndarray:
     if len(skeleton.GetJointOrder()):
         transforms = skeleton.ComputeSkinningTransforms(time)
         if not query.ComputeSkinnedPoints(transforms, points, time):
-            raise MorphError(f"UsdSkel could not skin the mesh of {path} at time code {time_code}")
+            raise InputFileError(f"UsdSkel could not skin the mesh of {path} at time code {time_code}")
     return np.array(points, dtype=np.float64)

@@ -22,7 +22,7 @@ import shutil
 import subprocess
 from pathlib import Path
 
-from ..errors import MorphError
+from ..errors import ExternalToolError, InputFileError, MissingDependencyError, MorphError
 
 __all__ = ["validate_gltf", "find_validator", "find_node", "error_messages", "validator_unavailable_reason",
            "INSTALL_HINT"]
@@ -64,7 +64,7 @@ def find_validator() -> Path:
             return folder
         found = _package_in(folder)
         if found is None:
-            raise MorphError(f"$MORPH_GLTF_VALIDATOR={configured} holds no node_modules/gltf-validator; "
+            raise MissingDependencyError(f"$MORPH_GLTF_VALIDATOR={configured} holds no node_modules/gltf-validator; "
                              + INSTALL_HINT)
         return found
     for start in (Path.cwd().resolve(), Path(__file__).resolve().parent):
@@ -72,14 +72,14 @@ def find_validator() -> Path:
             found = _package_in(folder)
             if found is not None:
                 return found
-    raise MorphError("the Khronos glTF validator (npm package gltf-validator) was not found; " + INSTALL_HINT)
+    raise MissingDependencyError("the Khronos glTF validator (npm package gltf-validator) was not found; " + INSTALL_HINT)
 
 
 def find_node() -> str:
     """Path of the Node.js executable; ``MorphError`` if none."""
     node = os.environ.get("MORPH_NODE", "").strip() or shutil.which("node")
     if not node:
-        raise MorphError("Node.js (`node`) is not on PATH; the glTF validator runs under it: install Node.js "
+        raise MissingDependencyError("Node.js (`node`) is not on PATH; the glTF validator runs under it: install Node.js "
                          "(e.g. `apt-get install nodejs`) or set $MORPH_NODE")
     return node
 
@@ -115,15 +115,15 @@ def validate_gltf(path: str | Path, timeout: float = 120.0) -> dict:
     """
     path = Path(path)
     if not path.is_file():
-        raise MorphError(f"glTF file {path} does not exist")
+        raise InputFileError(f"glTF file {path} does not exist")
     package = find_validator()
     try:
         result = subprocess.run([find_node(), "-e", _SCRIPT, str(package.resolve()), str(path.resolve())],
                                 capture_output=True, text=True, timeout=timeout, check=False)
     except subprocess.TimeoutExpired as exc:
-        raise MorphError(f"the glTF validator took more than {timeout:.0f} s on {path}") from exc
+        raise ExternalToolError(f"the glTF validator took more than {timeout:.0f} s on {path}") from exc
     if result.returncode != 0:
-        raise MorphError(f"the glTF validator could not read {path}: {result.stderr.strip() or result.stdout.strip()}")
+        raise ExternalToolError(f"the glTF validator could not read {path}: {result.stderr.strip() or result.stdout.strip()}")
     return json.loads(result.stdout)
 
 

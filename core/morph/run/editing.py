@@ -31,7 +31,7 @@ from typing import Mapping
 import torch
 
 from ..config_checks import MAX_IMAGE_SIDE
-from ..errors import ConfigError, MorphError, TopologyMismatchError
+from ..errors import ConfigError, RunFolderError, TopologyMismatchError
 from ..export.udim import used_tiles
 from ..owned_folder import replace_folder
 from ..prior import box_inverse
@@ -93,7 +93,7 @@ def _field_state(record: RunRecord) -> dict | None:
     try:
         return torch.load(record.field_path, map_location="cpu", weights_only=True)
     except Exception as exc:  # torch raises several types for damaged pickles
-        raise MorphError(f"{record.field_path} is not a readable field state ({exc}); the run folder is damaged") from exc
+        raise RunFolderError(f"{record.field_path} is not a readable field state ({exc}); the run folder is damaged") from exc
 
 
 def _clip_box(record: RunRecord) -> bool:
@@ -148,7 +148,7 @@ def swap_texture(a: str | Path | RunRecord, b: str | Path | RunRecord, output: s
     prior = rebuild_prior(shape)
     missing = [tile for tile in used_tiles(prior.topology) if tile not in look.textures]
     if missing:
-        raise MorphError(f"{look.folder} has no textures for UDIM tiles {missing} that prior "
+        raise RunFolderError(f"{look.folder} has no textures for UDIM tiles {missing} that prior "
                          f"{shape.prior_name!r} uses; is textures/ complete?")
     provenance = {"swap_texture": {"shape_from": str(shape.folder), "textures_from": str(look.folder)}}
     field_state = _field_state(look)

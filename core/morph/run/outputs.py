@@ -38,7 +38,7 @@ import torch
 
 from ..atomic import write_bytes, write_json, write_text, write_torch
 from ..digest import file_sha256
-from ..errors import MorphError, TopologyMismatchError
+from ..errors import ExportError, MorphError, RunError, RunFolderError, TopologyMismatchError
 from ..export import encode_png, read_png, texture_filename, write_glb, write_obj
 from ..export.shape_keys import component_shape_keys
 from ..export.udim import as_numpy, used_tiles
@@ -82,7 +82,7 @@ def _vector(values: Any, count: int, what: str) -> torch.Tensor:
     if vector.numel() != count:
         raise TopologyMismatchError(f"{what} has {vector.numel()} values; the prior has {count} components")
     if not torch.isfinite(vector).all():
-        raise MorphError(f"{what} has non-finite values (NaN or inf); refusing to write a broken run folder")
+        raise RunError(f"{what} has non-finite values (NaN or inf); refusing to write a broken run folder")
     return vector
 
 
@@ -148,7 +148,7 @@ def write_run_outputs(folder: str | Path, prior: Any, coefficients: Any, z: Any,
     if textures is not None:
         missing = [tile for tile in tiles if tile not in textures]
         if missing:
-            raise MorphError(f"no baked texture for UDIM tiles {missing}; the prior uses tiles {tiles}")
+            raise ExportError(f"no baked texture for UDIM tiles {missing}; the prior uses tiles {tiles}")
         pngs = {tile: encode_png(textures[tile]) for tile in tiles}
     device = prior.bounds[0].device
     with torch.no_grad():
@@ -260,13 +260,13 @@ class RunRecord:
 
 def _read_json(path: Path, what: str) -> dict:
     if not path.is_file():
-        raise MorphError(f"{path.parent} has no {path.name}; it is not a complete morph run folder ({what})")
+        raise RunFolderError(f"{path.parent} has no {path.name}; it is not a complete morph run folder ({what})")
     try:
         data = json.loads(path.read_text(encoding="utf-8"))
     except (ValueError, UnicodeDecodeError) as exc:
-        raise MorphError(f"{path} is not valid JSON ({exc}); the run folder is damaged") from exc
+        raise RunFolderError(f"{path} is not valid JSON ({exc}); the run folder is damaged") from exc
     if not isinstance(data, dict):
-        raise MorphError(f"{path} must hold a JSON object; the run folder is damaged")
+        raise RunFolderError(f"{path} must hold a JSON object; the run folder is damaged")
     return data
 
 
@@ -278,10 +278,10 @@ def _parse_coefficients(path: Path, document: dict) -> tuple[str, str, list[torc
         prior = document["prior"]
         name, version = str(prior["name"]), str(prior.get("version", ""))
     except (KeyError, TypeError, ValueError, IndexError) as exc:
-        raise MorphError(f"{path} lacks or garbles {exc}; it was not written by morph (or is damaged)") from exc
+        raise RunFolderError(f"{path} lacks or garbles {exc}; it was not written by morph (or is damaged)") from exc
     vectors = [torch.tensor(v, dtype=torch.float32) for v in values + bounds]
     if not all(math.isfinite(x) for v in values + bounds for x in v):
-        raise MorphError(f"{path} holds non-finite coefficients; the run folder is damaged")
+        raise RunFolderError(f"{path} holds non-finite coefficients; the run folder is damaged")
     return name, version, vectors
 
 
@@ -289,19 +289,19 @@ def load_run(folder: str | Path, require_complete: bool = True) -> RunRecord:
     """Read a run folder; missing, incomplete or garbled folders raise ``MorphError`` saying which file."""
     folder = Path(folder)
     if not folder.is_dir():
-        raise MorphError(f"run folder {folder} does not exist")
+        raise RunFolderError(f"run folder {folder} does not exist")
     manifest = {}
     if require_complete:
         if not (folder / RUN_MARKER).is_file():
-            raise MorphError(f"run folder {folder} is incomplete (no {RUN_MARKER}): the run was interrupted or is "
+            raise RunFolderError(f"run folder {folder} is incomplete (no {RUN_MARKER}): the run was interrupted or is "
                              f"still writing; finish it with `morph run --resume -o {folder}`")
         manifest = _read_json(folder / RUN_MARKER, "the completion marker")
         if manifest.get("format") != RUN_FORMAT or manifest.get("status") != "complete":
-            raise MorphError(f"{folder / RUN_MARKER} is not a complete morph run marker "
+            raise RunFolderError(f"{folder / RUN_MARKER} is not a complete morph run marker "
                              f"(format={manifest.get('format')!r}, status={manifest.get('status')!r})")
         damaged = verify_hashes(folder, manifest)
         if damaged:
-            raise MorphError(f"run folder {folder}: {damaged} since the run finished; re-create the folder "
+            raise RunFolderError(f"run folder {folder}: {damaged} since the run finished; re-create the folder "
                              f"(e.g. `morph edit` from a good copy)")
     path = folder / "coefficients.json"
     name, version, (coefficients, z, lower, upper) = _parse_coefficients(path, _read_json(path, "shape"))
@@ -320,7 +320,7 @@ def load_run(folder: str | Path, require_complete: bool = True) -> RunRecord:
         except MorphError:
             raise
         except Exception as exc:  # omegaconf/yaml raise many types for bad files
-            raise MorphError(f"{folder / 'config.yaml'} is not valid YAML ({exc}); the run folder is damaged") from exc
+            raise RunFolderError(f"{folder / 'config.yaml'} is not valid YAML ({exc}); the run folder is damaged") from exc
     lock = _read_json(folder / "plugins.lock.json", "") if (folder / "plugins.lock.json").is_file() else None
     return RunRecord(folder=folder, prior_name=name, prior_version=version, coefficients=coefficients, z=z,
                      lower=lower, upper=upper, textures=textures, config=config, lock=lock, manifest=manifest)

@@ -23,7 +23,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterable, Mapping, Sequence
 
-from ..errors import MorphError
+from ..errors import EvaluationError, InputFileError
 
 __all__ = ["ComparisonEntry", "read_comparison_table", "win_ratios", "summarise_methods", "TABLE_COLUMNS"]
 
@@ -45,15 +45,15 @@ def _rows(path: Path) -> list[dict]:
         try:
             data = json.loads(text)
         except ValueError as exc:
-            raise MorphError(f"comparison table {path} is not valid JSON: {exc}") from exc
+            raise InputFileError(f"comparison table {path} is not valid JSON: {exc}") from exc
         if not isinstance(data, list) or not all(isinstance(row, dict) for row in data):
-            raise MorphError(f"comparison table {path} must be a JSON list of objects with keys "
+            raise InputFileError(f"comparison table {path} must be a JSON list of objects with keys "
                              f"{', '.join(TABLE_COLUMNS)}")
         return data
     reader = csv.DictReader(text.splitlines())
     missing = [c for c in TABLE_COLUMNS if c not in (reader.fieldnames or [])]
     if missing:
-        raise MorphError(f"comparison table {path} lacks the column(s) {missing}; its first row must be the "
+        raise InputFileError(f"comparison table {path} lacks the column(s) {missing}; its first row must be the "
                          f"header `{','.join(TABLE_COLUMNS)}`")
     return list(reader)
 
@@ -62,16 +62,16 @@ def read_comparison_table(path: str | Path) -> list[ComparisonEntry]:
     """Read a CSV or JSON comparison table; every method must have exactly one mesh per prompt."""
     path = Path(path)
     if not path.is_file():
-        raise MorphError(f"comparison table {path} does not exist")
+        raise InputFileError(f"comparison table {path} does not exist")
     entries = []
     for number, row in enumerate(_rows(path), start=1):
         values = {c: str(row.get(c) or "").strip() for c in TABLE_COLUMNS}
         empty = [c for c, v in values.items() if not v]
         if empty:
-            raise MorphError(f"comparison table {path}, row {number}: empty {', '.join(empty)}")
+            raise InputFileError(f"comparison table {path}, row {number}: empty {', '.join(empty)}")
         entries.append(ComparisonEntry(values["method"], values["prompt"], (path.parent / values["path"]).resolve()))
     if not entries:
-        raise MorphError(f"comparison table {path} has no rows")
+        raise InputFileError(f"comparison table {path} has no rows")
     check_complete((e.method, e.prompt) for e in entries)
     return entries
 
@@ -82,7 +82,7 @@ def check_complete(pairs: Iterable[tuple[str, str]]) -> None:
     seen: set[tuple[str, str]] = set()
     for method, prompt in pairs:
         if (method, prompt) in seen:
-            raise MorphError(f"method {method!r} has more than one mesh for prompt {prompt!r}; a comparison "
+            raise EvaluationError(f"method {method!r} has more than one mesh for prompt {prompt!r}; a comparison "
                              f"takes one mesh per method and prompt")
         seen.add((method, prompt))
     methods = sorted({m for m, _ in pairs})
@@ -90,7 +90,7 @@ def check_complete(pairs: Iterable[tuple[str, str]]) -> None:
     missing = [(m, p) for m in methods for p in prompts if (m, p) not in seen]
     if missing:
         method, prompt = missing[0]
-        raise MorphError(f"method {method!r} has no mesh for prompt {prompt!r} ({len(missing)} pair(s) missing); "
+        raise EvaluationError(f"method {method!r} has no mesh for prompt {prompt!r} ({len(missing)} pair(s) missing); "
                          f"every method needs one mesh for every prompt")
 
 

@@ -20,7 +20,7 @@ from typing import Any, Callable, Mapping, Sequence
 import numpy as np
 import torch
 
-from ..errors import ConfigError, MorphError
+from ..errors import ConfigError, MorphError, RunFolderError, UsageError
 from ..types import MeshTopology
 
 __all__ = ["ScoreTarget", "ScoringInput", "plugin_from_overrides", "load_scoring_input", "render_color_and_shape",
@@ -85,13 +85,13 @@ def load_scoring_input(path: str | Path, up: str = "y") -> ScoringInput:
         try:
             prior = rebuild_prior(record)
         except MorphError as exc:
-            raise MorphError(f"cannot rebuild the prior of run {path}: {exc}. To score its exported mesh "
+            raise RunFolderError(f"cannot rebuild the prior of run {path}: {exc}. To score its exported mesh "
                              f"instead, pass {path / 'mesh.glb'}") from exc
         with torch.no_grad():
             device = prior.bounds[0].device
             verts_world = prior.vertices(record.coefficients[None].to(device))[0].detach().cpu()
         if not record.textures:
-            raise MorphError(f"run {path} has no baked textures (textures/albedo.<UDIM>.png); it cannot be "
+            raise RunFolderError(f"run {path} has no baked textures (textures/albedo.<UDIM>.png); it cannot be "
                              f"scored in colour")
         textures = {tile: np.array(image) for tile, image in record.textures.items()}  # writable copies for torch
         return ScoringInput("run", verts_world, prior.topology, textures, _run_prompt(record), "texture")
@@ -142,7 +142,7 @@ def score_targets(targets: Sequence[ScoreTarget], metric: Any, renderer: Any, si
         item = load_scoring_input(target.path, up=up)
         prompt = target.prompt if target.prompt is not None else item.prompt
         if not prompt:
-            raise MorphError(f"no prompt for {target.path}: pass --prompt, or a --prompts file that names it "
+            raise UsageError(f"no prompt for {target.path}: pass --prompt, or a --prompts file that names it "
                              f"(only run folders carry their own prompt)")
         color, shape = render_color_and_shape(item, renderer, size, projection)
         rows.append({"path": str(target.path), "method": target.method, "prompt": prompt, "kind": item.kind,

@@ -24,7 +24,7 @@ import numpy as np
 from ..animation.animate import ANIMATION_MARKER, is_animation_folder, load_clip
 from ..animation.asset import asset_target, posed_vertices, rest_vertices
 from ..animation.skinning import joint_world_transforms
-from ..errors import MorphError
+from ..errors import RunFolderError
 from ..run.outputs import load_run, rebuild_prior, verify_hashes
 from .scene import DISPLAY_MODES, MeshScene, frame_camera
 
@@ -37,12 +37,12 @@ class AnimationView:
     def __init__(self, server: Any, folder: str | Path, root: str = "/asset"):
         self.server, self.folder = server, Path(folder)
         if not is_animation_folder(self.folder):
-            raise MorphError(f"{self.folder} is not a finished animation folder (no {ANIMATION_MARKER}); write one "
+            raise RunFolderError(f"{self.folder} is not a finished animation folder (no {ANIMATION_MARKER}); write one "
                              f"with `morph animate RUN MOTION -o {self.folder}`")
         self.document = json.loads((self.folder / ANIMATION_MARKER).read_text(encoding="utf-8"))
         damaged = verify_hashes(self.folder, self.document)
         if damaged:
-            raise MorphError(f"animation folder {self.folder}: {damaged} since it was written; write it again with "
+            raise RunFolderError(f"animation folder {self.folder}: {damaged} since it was written; write it again with "
                              f"`morph animate … --overwrite`")
         self.record = load_run(self.folder, require_complete=False)
         self.prior = rebuild_prior(self.record)

@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 
 from ..batch.index import INDEX_NAME, BatchIndex
-from ..errors import MorphError
+from ..errors import MorphError, RunFolderError, UsageError
 from .run_view import RunView
 
 __all__ = ["Gallery", "GalleryRow", "batch_rows", "is_batch_folder"]
@@ -79,7 +79,7 @@ class Gallery:
         self.server, self.batch_dir, self.components = server, Path(batch_dir), components
         self.rows = batch_rows(self.batch_dir)
         if not self.rows:
-            raise MorphError(f"{self.batch_dir / INDEX_NAME} lists no rows; run `morph batch PROMPTS -o "
+            raise RunFolderError(f"{self.batch_dir / INDEX_NAME} lists no rows; run `morph batch PROMPTS -o "
                              f"{self.batch_dir}` first")
         self.view: RunView | None = None
         self.status = None
@@ -105,7 +105,7 @@ class Gallery:
         """Show row ``row`` (its index number) in place of the asset shown so far."""
         entry = next((e for e in self.rows if e.row == row), None)
         if entry is None:
-            raise MorphError(f"batch {self.batch_dir} has no row {row}; its rows are {[e.row for e in self.rows]}")
+            raise UsageError(f"batch {self.batch_dir} has no row {row}; its rows are {[e.row for e in self.rows]}")
         if self.view is not None:
             self.view.close()
             self.view = None

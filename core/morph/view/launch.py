@@ -7,7 +7,7 @@ from pathlib import Path
 from typing import Any, Callable
 
 from ..animation.animate import ANIMATION_MARKER
-from ..errors import MorphError
+from ..errors import RunFolderError, UsageError
 from ..run.outputs import RUN_MARKER
 from .gallery import Gallery, is_batch_folder
 from .run_view import RunView
@@ -19,15 +19,15 @@ __all__ = ["check_viewable", "open_path", "view"]
 def check_viewable(path: Path) -> None:
     """``MorphError`` unless ``path`` is a folder ``morph view`` can show (checked before a server starts)."""
     if not path.exists():
-        raise MorphError(f"{path} does not exist; `morph view` takes a run folder, an animation folder or a "
+        raise RunFolderError(f"{path} does not exist; `morph view` takes a run folder, an animation folder or a "
                          f"batch folder (with index.jsonl)")
     if not path.is_dir():
-        raise MorphError(f"{path} is not a folder; `morph view` takes a run folder, an animation folder or a "
+        raise RunFolderError(f"{path} is not a folder; `morph view` takes a run folder, an animation folder or a "
                          f"batch folder (with index.jsonl)")
     if is_batch_folder(path) or any((path / name).is_file() for name in (RUN_MARKER, ANIMATION_MARKER,
                                                                            "coefficients.json", "config.yaml")):
         return
-    raise MorphError(f"{path} is neither a morph run folder nor a batch folder (no config.yaml, "
+    raise RunFolderError(f"{path} is neither a morph run folder nor a batch folder (no config.yaml, "
                      f"coefficients.json or index.jsonl)")
 
 
@@ -57,7 +57,7 @@ def view(path: str | Path, host: str = DEFAULT_HOST, port: int = DEFAULT_PORT, c
          announce: Callable[[str], None] = print) -> None:
     """Serve ``path`` until Ctrl-C (``morph view``)."""
     if components < 0:
-        raise MorphError(f"--components {components} must be 0 or more")
+        raise UsageError(f"--components {components} must be 0 or more")
     check_viewable(Path(path))  # before a server (and its port) is started
     server = start_server(host, port, label=f"morph · {Path(path).name}")
     with stopped_on_exit(server):  # Ctrl-C at any point from here on closes the viewer cleanly

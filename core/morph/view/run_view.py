@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from ..errors import MorphError
+from ..errors import MorphError, RunFolderError, UsageError
 from ..protocols import is_rigged
 from ..run.outputs import RUN_MARKER, RunRecord, is_complete, load_run, prior_joints, rebuild_prior
 from .scene import DISPLAY_MODES, MeshScene, frame_camera
@@ -92,20 +92,20 @@ class RunView:
     def set_coefficient(self, name: str, value: float) -> float:
         """Move slider ``name`` (``pc1``…) to ``value`` clamped into the prior's box; returns the value set."""
         if name not in self.shape_sliders:
-            raise MorphError(f"no slider {name!r}; this view has {', '.join(self.shape_sliders)} "
+            raise UsageError(f"no slider {name!r}; this view has {', '.join(self.shape_sliders)} "
                              f"(open it with more --components)")
         self.shape_sliders[name].value = float(value)  # its callback clamps and re-shapes
         return float(self.coefficients[int(name[2:]) - 1])
 
     def set_expression(self, name: str, weight: float) -> None:
         if name not in self.expression_sliders:
-            raise MorphError(f"no expression {name!r}; this prior has {', '.join(self.expression_sliders) or 'none'}")
+            raise UsageError(f"no expression {name!r}; this prior has {', '.join(self.expression_sliders) or 'none'}")
         self.expression_sliders[name].value = float(weight)
 
     def set_texture_source(self, label: str) -> None:
         """Show the textures of the run ``label`` of the texture menu (``THIS_RUN`` for this run's own)."""
         if label not in self.texture_menu.options:
-            raise MorphError(f"{label!r} is not in the texture menu; choose one of {list(self.texture_menu.options)}")
+            raise UsageError(f"{label!r} is not in the texture menu; choose one of {list(self.texture_menu.options)}")
         self.texture_menu.value = label
 
     # -- GUI ----------------------------------------------------------------------------------------
@@ -189,11 +189,11 @@ class RunView:
         from ..run.editing import edit_run, swap_texture
 
         if self.read_only:
-            raise MorphError(f"{self.folder} is incomplete (no {RUN_MARKER}); it opens read-only and cannot be saved "
+            raise RunFolderError(f"{self.folder} is incomplete (no {RUN_MARKER}); it opens read-only and cannot be saved "
                              f"from — finish it first with `morph run --resume -o {self.folder}`")
         output, changes = Path(output), self.changed_coefficients()
         if self.texture_source is None and not changes:
-            raise MorphError("nothing to save: move a shape slider or pick other textures first")
+            raise UsageError("nothing to save: move a shape slider or pick other textures first")
         if changes:
             edit_run(self.record, changes, output, overwrite=overwrite)
         if self.texture_source is not None:

@@ -14,7 +14,7 @@ import socket
 import time
 from typing import Any, Iterator
 
-from ..errors import MorphError
+from ..errors import MissingDependencyError, ServiceError, UsageError
 
 __all__ = ["import_viser", "start_server", "serve_until_interrupted", "stopped_on_exit", "wait_forever", "server_url", "DEFAULT_HOST", "DEFAULT_PORT"]
 
@@ -27,14 +27,14 @@ def import_viser():
     try:
         import viser
     except ImportError as exc:
-        raise MorphError(f"the viewer needs the viser package ({exc}); install it with "
+        raise MissingDependencyError(f"the viewer needs the viser package ({exc}); install it with "
                          f"`pip install 'morph[view]'` (or `pip install -r requirements.txt`)") from exc
     return viser
 
 
 def _check_port_free(host: str, port: int) -> None:
     if not 0 < port < 65536:
-        raise MorphError(f"--port {port} is not a TCP port; choose one in 1..65535 (e.g. --port {DEFAULT_PORT})")
+        raise UsageError(f"--port {port} is not a TCP port; choose one in 1..65535 (e.g. --port {DEFAULT_PORT})")
     with socket.socket(socket.AF_INET6 if ":" in host else socket.AF_INET, socket.SOCK_STREAM) as probe:
         # the same option the server sets, so a port left in TIME_WAIT by a viewer just closed is free
         probe.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
@@ -42,9 +42,9 @@ def _check_port_free(host: str, port: int) -> None:
             probe.bind((host, port))
         except OSError as exc:
             if exc.errno in (errno.EADDRINUSE, errno.EACCES):
-                raise MorphError(f"port {port} on {host} is already in use (or not allowed); stop what is using "
+                raise ServiceError(f"port {port} on {host} is already in use (or not allowed); stop what is using "
                                  f"it or choose another with --port, e.g. --port {port + 1}") from exc
-            raise MorphError(f"cannot listen on {host}:{port} ({exc.strerror}); check --host") from exc
+            raise ServiceError(f"cannot listen on {host}:{port} ({exc.strerror}); check --host") from exc
 
 
 def server_url(server: Any) -> str:
@@ -60,7 +60,7 @@ def start_server(host: str = DEFAULT_HOST, port: int = DEFAULT_PORT, label: str 
     server = viser.ViserServer(host=host, port=port, label=label, verbose=False)
     if server.get_port() != port:  # lost a race for the port between the check and the bind
         server.stop()
-        raise MorphError(f"port {port} on {host} was taken while the viewer started; choose another with --port")
+        raise ServiceError(f"port {port} on {host} was taken while the viewer started; choose another with --port")
     server.scene.set_up_direction("+z")
     return server
 

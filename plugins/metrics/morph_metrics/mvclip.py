@@ -17,7 +17,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from morph.errors import MorphError
+from morph.errors import UsageError
 
 from .folder import read_clip_folder
 from .formula import mv_clip
@@ -90,7 +90,7 @@ class MVCLIPMetric:
     def score_batch(self, views: list[Any], prompts: list[str]) -> list[float]:
         """One score per (views, prompt) pair; the image tower runs once over all views."""
         if len(views) != len(prompts):
-            raise MorphError(f"score_batch got {len(views)} view sets but {len(prompts)} prompts; "
+            raise UsageError(f"score_batch got {len(views)} view sets but {len(prompts)} prompts; "
                              f"pass one prompt per object")
         if not views:
             return []

@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 from PIL import Image
 
-from morph.errors import MorphError
+from morph.errors import CheckpointError, UsageError
 
 from .folder import Preprocessing
 
@@ -47,17 +47,17 @@ def views_to_uint8(views: Any) -> np.ndarray:
     if array.ndim == 3:
         array = array[None]
     if array.ndim != 4 or array.shape[1] != 3 or array.shape[0] == 0 or min(array.shape[2:]) == 0:
-        raise MorphError(f"views must be [V, 3, H, W] (RGB, channels first, V >= 1); got shape "
+        raise UsageError(f"views must be [V, 3, H, W] (RGB, channels first, V >= 1); got shape "
                          f"{tuple(array.shape)}. Pass renders as [V, 3, H, W] floats in [0, 1]")
     if array.dtype == np.uint8:
         return np.ascontiguousarray(array.transpose(0, 2, 3, 1))
     if not np.issubdtype(array.dtype, np.floating):
-        raise MorphError(f"views of dtype {array.dtype} are not supported; pass floats in [0, 1] or uint8")
+        raise UsageError(f"views of dtype {array.dtype} are not supported; pass floats in [0, 1] or uint8")
     if not np.isfinite(array).all():
-        raise MorphError("views contain NaN or inf values; check the renderer output")
+        raise UsageError("views contain NaN or inf values; check the renderer output")
     low, high = float(array.min()), float(array.max())
     if low < -_RANGE_SLACK or high > 1 + _RANGE_SLACK:
-        raise MorphError(f"float views must lie in [0, 1]; got values in [{low:.4g}, {high:.4g}]. "
+        raise UsageError(f"float views must lie in [0, 1]; got values in [{low:.4g}, {high:.4g}]. "
                          f"Divide 0–255 images by 255 or pass them as uint8")
     quantised = np.rint(np.clip(array, 0.0, 1.0) * 255.0).astype(np.uint8)
     return np.ascontiguousarray(quantised.transpose(0, 2, 3, 1))
@@ -89,7 +89,7 @@ def pixel_values(views: Any, preprocessing: Preprocessing) -> np.ndarray:
     """Views (see :func:`views_to_uint8`) -> ``[V, 3, crop_h, crop_w]`` float32, normalised for CLIP."""
     resample = _RESAMPLE.get(preprocessing.resample)
     if resample is None:
-        raise MorphError(f"unknown resample filter {preprocessing.resample!r} in clip.json; "
+        raise CheckpointError(f"unknown resample filter {preprocessing.resample!r} in clip.json; "
                          f"use one of {sorted(_RESAMPLE)}")
     mean = np.asarray(preprocessing.mean, dtype=np.float32)
     std = np.asarray(preprocessing.std, dtype=np.float32)

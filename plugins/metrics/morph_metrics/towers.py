@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from morph.errors import CheckpointError, ConfigError, MorphError
+from morph.errors import CheckpointError, ConfigError, UsageError
 
 from .folder import IMAGE_INPUTS, IMAGE_OUTPUT, TEXT_INPUTS, TEXT_OUTPUT, ClipFolder
 
@@ -106,7 +106,7 @@ class ClipTowers:
         end-of-text token, as CLIP's tokenizer does with truncation; a warning names them.
         """
         if not prompts or not all(isinstance(p, str) for p in prompts):
-            raise MorphError(f"prompts must be a non-empty list of strings; got {prompts!r}")
+            raise UsageError(f"prompts must be a non-empty list of strings; got {prompts!r}")
         limit = self.clip.context_length
         rows = []
         for prompt, encoding in zip(prompts, self.tokenizer.encode_batch(prompts)):
