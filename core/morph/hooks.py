@@ -58,6 +58,17 @@ class HookSpecs:
         """
 
     @hookspec
+    def morph_bench_models(self, folder: Any, seed: int) -> dict | None:
+        """Tiny random-weight models a benchmark runs with (``morph bench contention``, the GPU
+        check's run), so the bench asks the plugin instead of naming its command or files.
+
+        ``folder``: a folder for the benchmark's models (``pathlib.Path``, absent or empty); write
+        this plugin's under a subfolder of it. Return ``{plugin name: {dotted config key: value}}``,
+        the overrides that select each model (e.g. ``{"sd15": {"diffusion.model": PATH}}``), or None
+        when this plugin has none.
+        """
+
+    @hookspec
     def morph_bench_suites(self) -> list:
         """Benchmark suites this plugin adds to ``morph bench``: a list of ``morph.bench.BenchSuite``
         (name, ``run(device, options) -> dict``); e.g. morph-diffusion's full-size MVDream step."""

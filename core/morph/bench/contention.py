@@ -1,8 +1,8 @@
 """``morph bench contention``: how much a neighbouring busy process slows a run, before and after.
 
-A tiny real run (the ``example`` capsule prior, the torch rasterizer and the tiny SD1.5 that
-``morph dev tiny-models`` writes, 64² renders, one view; plugins chosen by name, so the core
-imports none) is timed in a fresh process per thread setup: its first steps alone, the rest
+A tiny real run (the ``example`` capsule prior, the torch rasterizer and the tiny SD1.5 that a
+plugin declares for benchmarks, hook ``morph_bench_models``; 64² renders, one view; plugins chosen
+by name, so the core imports none) is timed in a fresh process per thread setup: its first steps alone, the rest
 beside one busy single-threaded process (``while True: pass``, started by a ``morph_on_step``
 hook), so both phases of a setup are measured back to back. The setups:
 
@@ -105,13 +105,10 @@ def _measure(setup: str, models: str, folder: Path, steps: int) -> dict:
 
 
 def _tiny_sd15(folder: Path) -> str:
-    """The tiny SD1.5 folder written by ``morph dev tiny-models`` (a command of morph-diffusion)."""
-    done = subprocess.run([sys.executable, "-m", "morph_cli", "dev", "tiny-models", str(folder), "--json"],
-                          capture_output=True, text=True)
-    if done.returncode != 0:
-        raise RuntimeError(f"`morph dev tiny-models` failed (is morph-diffusion installed?): "
-                           f"{done.stderr.strip()[-500:]}")
-    return json.loads(done.stdout)["sd15"]["model"]
+    """The tiny SD1.5 a plugin declares for benchmarks (hook ``morph_bench_models``; morph-diffusion's)."""
+    from .models import bench_model
+
+    return bench_model(folder, "sd15")["diffusion.model"]
 
 
 def run(quick: bool = False) -> dict:

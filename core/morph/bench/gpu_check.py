@@ -93,16 +93,18 @@ def _morph(*arguments: str, timeout: float | None = None) -> subprocess.Complete
 
 def _run_check(args) -> dict:
     """A ``morph run`` of ``RUN_STEPS`` steps with the tiny MVDream, then the output validators."""
+    from .models import bench_model
+
     work = Path(args.work)
     models = work / "tiny-models"
-    made = _morph("dev", "tiny-models", str(models), "--overwrite")
-    if made.returncode:
-        return {"error": f"morph dev tiny-models failed: {made.stderr.strip()[-1000:]}"}
-    tiny = json.loads((models / "manifest.json").read_text())["mvdream"]
+    try:  # the tiny MVDream a plugin declares for benchmarks (hook morph_bench_models)
+        tiny = bench_model(models, "mvdream")
+    except Exception as exc:  # noqa: BLE001 - recorded; the validators need the run
+        return {"error": f"the tiny models could not be written: {type(exc).__name__}: {exc}"[:1000]}
     folder = work / "run"
     steps = 2 if args.tiny else RUN_STEPS
     command = ["run", "--geom", "body", "--diffusion", "mvdream", "-p", "a tall basketball player", "-o", str(folder),
-               "--overwrite", "-n", str(steps), "--device", args.device, *(f"diffusion.{k}={v}" for k, v in tiny.items()),
+               "--overwrite", "-n", str(steps), "--device", args.device, *(f"{k}={v}" for k, v in tiny.items()),
                "sds.negative_prompt=blurry", "run.preview_every=0"]
     if args.tiny:
         command += ["schedule.low_resolution=32", "schedule.high_resolution=64", "schedule.low_resolution_steps=1",

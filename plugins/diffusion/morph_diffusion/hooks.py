@@ -69,6 +69,19 @@ def morph_doctor_checks(config) -> list:
 
 
 @hookimpl
+def morph_bench_models(folder, seed: int) -> dict:
+    """The tiny models of ``morph dev tiny-models`` (``folder/diffusion``), as the bench's config
+    overrides per plugin: ``{"sd15": {"diffusion.model": …}, "lora": {…}, "mvdream": {…}}``."""
+    from pathlib import Path
+
+    from .tiny import write_tiny_models
+
+    models = write_tiny_models(Path(folder) / "diffusion", seed=seed, overwrite=True)
+    return {name: {f"diffusion.{key}": value for key, value in overrides.items()}
+            for name, overrides in models.overrides().items()}
+
+
+@hookimpl
 def morph_bench_suites() -> list:
     """``morph bench diffusion`` and ``morph bench recipe`` (full-size random-initialised MVDream)."""
     from .bench import suites
