@@ -7,8 +7,8 @@ order of what matters most when time runs short:
   MVDream recipe at 64² and 256², its projected 7000-step time and peak memory; then ``checks``:
   rasterizer CUDA vs CPU, moderngl's ``GL_RENDERER``, hash-grid kernels vs torch ops; then
   ``vae_precision``, ``run``, ``diffusion``, ``render``, ``sds`` and any plugin's suite);
-* ``run_check``: a 50-step ``morph run`` with the tiny MVDream of ``morph dev tiny-models`` on
-  the body prior, whose outputs then go through the validators the CPU tests use (the OBJ's
+* ``run_check``: a 50-step ``morph run`` with the tiny MVDream a plugin declares (hook
+  ``morph_bench_models``) on the body prior, whose outputs then go through the validators the CPU tests use (the OBJ's
   polygons, the GLB's primitives and joints, the Khronos glTF validator where Node.js is
   installed, ``pxr.UsdValidation`` on ``mesh.usdc``); a validator that cannot run here is
   recorded with its reason.
