@@ -49,7 +49,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import InputFileError, MorphError
+from ..errors import ExportError, InputFileError
 from .arkit import ARKIT_BLENDSHAPES, arkit_sources
 from .clip import AnimationTarget, Clip
 
@@ -331,7 +331,7 @@ def write_livelink_csv(clip: Clip, path: Path) -> Path:
 
     rate = next((r for r in TIMECODE_RATES if r >= clip.fps - 1e-9), None)
     if rate is None:
-        raise MorphError(f"clip at {clip.fps:g} fps: Live Link Face timecodes run at "
+        raise ExportError(f"clip at {clip.fps:g} fps: Live Link Face timecodes run at "
                          f"{', '.join(map(str, TIMECODE_RATES))} fps at most; resample the clip")
     weights = np.asarray(clip.expression_weights, dtype=np.float64)
     index = {name: e for e, name in enumerate(clip.expression_names)}

@@ -36,7 +36,7 @@ from typing import Any, Mapping
 import pygltflib as gl
 
 from ..atomic import atomic_path
-from ..errors import MorphError
+from ..errors import ExportError
 from ..types import MeshTopology
 
 __all__ = ["VRM_HUMAN_BONES", "VRM_REQUIRED_BONES", "EXPRESSION_PRESETS", "VRM_LICENSE_URL", "vrm_expressions",
@@ -134,15 +134,15 @@ def vrm_meta(name: str, third_party_licenses: str, authors: list[str] | None = N
 def _check_humanoid(humanoid_bones: Mapping[str, str], topology: MeshTopology) -> None:
     unknown = sorted(set(humanoid_bones) - set(VRM_HUMAN_BONES))
     if unknown:
-        raise MorphError(f"humanoid bones {unknown} are not VRM 1.0 bone names; use "
+        raise ExportError(f"humanoid bones {unknown} are not VRM 1.0 bone names; use "
                          f"{', '.join(VRM_HUMAN_BONES[:6])}, … (morph.export.vrm.VRM_HUMAN_BONES)")
     absent = sorted(joint for joint in humanoid_bones.values() if joint not in topology.joint_names)
     if absent:
-        raise MorphError(f"the humanoid map names joints {absent} that the skeleton does not have; "
+        raise ExportError(f"the humanoid map names joints {absent} that the skeleton does not have; "
                          f"map onto topology.joint_names")
     missing = [bone for bone in VRM_REQUIRED_BONES if bone not in humanoid_bones]
     if missing:
-        raise MorphError(f"the humanoid map lacks VRM's required bones {missing}; a VRM avatar needs all of "
+        raise ExportError(f"the humanoid map lacks VRM's required bones {missing}; a VRM avatar needs all of "
                          f"{', '.join(VRM_REQUIRED_BONES)}")
 
 
@@ -160,7 +160,7 @@ def write_vrm(path: str | Path, verts_world: Any, topology: MeshTopology, textur
     from .glb import write_glb
 
     if not topology.is_rigged or joints_world is None:
-        raise MorphError("VRM needs a skinned humanoid: this topology has no skeleton (or no joint positions were "
+        raise ExportError("VRM needs a skinned humanoid: this topology has no skeleton (or no joint positions were "
                          "given); export a rigged prior such as body")
     _check_humanoid(humanoid_bones, topology)
     path = Path(path)

@@ -17,7 +17,7 @@ from typing import Any
 
 import torch
 
-from ..errors import MorphError, OutputExistsError
+from ..errors import ExportError, OutputExistsError
 
 __all__ = ["export_run_vrm", "data_licenses"]
 
@@ -68,7 +68,7 @@ def export_run_vrm(run: str | Path, output: str | Path, overwrite: bool = False,
 
     output = Path(output)
     if output.suffix.lower() != ".vrm":
-        raise MorphError(f"{output}: a VRM file ends in .vrm; give e.g. -o {output.with_suffix('.vrm')}")
+        raise ExportError(f"{output}: a VRM file ends in .vrm; give e.g. -o {output.with_suffix('.vrm')}")
     if output.exists() and not overwrite:
         raise OutputExistsError(f"{output} exists; pass --overwrite to replace it")
     check_output_path(output.parent, "folder of the VRM file")  # before the run and its prior load
@@ -76,7 +76,7 @@ def export_run_vrm(run: str | Path, output: str | Path, overwrite: bool = False,
     prior = rebuild_prior(record)
     humanoid = dict(getattr(prior, "humanoid_bones", None) or {})
     if not humanoid:
-        raise MorphError(f"prior {record.prior_name!r} has no humanoid bone map (humanoid_bones), so VRM cannot be "
+        raise ExportError(f"prior {record.prior_name!r} has no humanoid bone map (humanoid_bones), so VRM cannot be "
                          f"told which joint is the hips; a VRM needs a rigged humanoid prior such as body")
     coefficients = torch.as_tensor(record.coefficients, dtype=torch.float32)[None]
     with torch.no_grad():
