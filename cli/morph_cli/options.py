@@ -15,6 +15,15 @@ DIFFUSION_PATH = typer.Option(None, "--diffusion-path",
                               help="Local weights (folder or file) or Hub id of the diffusion prior.")
 CONFIG_FILE = typer.Option(None, "--config", "-c", help="YAML config file (may use `extends:`).")
 
+# Ray options of the commands that run many prompts (`morph batch`, `morph eval`)
+RAY_ADDRESS = typer.Option(None, "--ray", help="Run the prompts on Ray: 'auto', 'ray://HOST:10001' or 'local'.")
+NUM_GPUS = typer.Option(None, "--num-gpus-per-task",
+                        help="GPUs each Ray worker asks for (default: 1 where the cluster has GPUs "
+                             "and run.device is auto or cuda, else 0).")
+RESOURCES = typer.Option(None, "--resources", help='Ray resources per worker as JSON, e.g. \'{"CPU": 4}\'.')
+WORKERS = typer.Option(None, "--workers", help="Ray workers (default: as many as the cluster fits).")
+RUNTIME_ENV = typer.Option(None, "--runtime-env", help="Ray runtime_env of the workers as JSON.")
+
 
 def quote(value: str | None) -> str | None:
     """Free text (or None) as a dotlist value: see :func:`morph.dotlist.yaml_quote`."""

@@ -9,20 +9,19 @@ import typer
 from rich.markup import escape
 
 from ..console import console, err_console
-from ..options import CONFIG_FILE, DIFFUSION, DIFFUSION_PATH, GEOM, RENDERER, quote, resolve_from_options
+from ..options import (CONFIG_FILE, DIFFUSION, DIFFUSION_PATH, GEOM, NUM_GPUS, RAY_ADDRESS, RENDERER, RESOURCES,
+                       RUNTIME_ENV, WORKERS, quote, resolve_from_options)
 
 
 def batch_command(
     prompts_file: Path = typer.Argument(..., help="Prompts: .txt (one a line), .csv or .jsonl (per-row overrides)."),
     overrides: list[str] = typer.Argument(None, help="Config overrides KEY=VALUE for every row."),
     out_dir: Path = typer.Option(..., "--output", "-o", help="Batch folder: one run folder per row, index.jsonl."),
-    ray_address: str = typer.Option(None, "--ray", help="Run rows on Ray: 'auto', 'ray://HOST:10001' or 'local'."),
-    num_gpus: float = typer.Option(None, "--num-gpus-per-task",
-                                   help="GPUs each Ray worker asks for (default: 1 where the cluster has GPUs "
-                                        "and run.device is auto or cuda, else 0)."),
-    resources: str = typer.Option(None, "--resources", help='Ray resources per worker as JSON, e.g. \'{"CPU": 4}\'.'),
-    workers: int = typer.Option(None, "--workers", help="Ray workers (default: as many as the cluster fits)."),
-    runtime_env: str = typer.Option(None, "--runtime-env", help="Ray runtime_env of the workers as JSON."),
+    ray_address: str = RAY_ADDRESS,
+    num_gpus: float = NUM_GPUS,
+    resources: str = RESOURCES,
+    workers: int = WORKERS,
+    runtime_env: str = RUNTIME_ENV,
     retries: int = typer.Option(1, "--retries", help="Extra attempts for a failed row."),
     score: bool = typer.Option(False, "--score", help="MV-CLIP of every finished row into the index."),
     seed: int = typer.Option(None, "--seed", help="Shorthand for run.seed of every row (a row's seed wins)."),

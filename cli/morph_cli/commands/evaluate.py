@@ -8,7 +8,8 @@ import typer
 from rich.markup import escape
 
 from ..console import console, err_console
-from ..options import CONFIG_FILE, DIFFUSION, DIFFUSION_PATH, GEOM, RENDERER, quote, resolve_from_options
+from ..options import (CONFIG_FILE, DIFFUSION, DIFFUSION_PATH, GEOM, NUM_GPUS, RAY_ADDRESS, RENDERER, RESOURCES,
+                       RUNTIME_ENV, WORKERS, quote, resolve_from_options)
 from .batch import _json_option
 from .score import projection_option
 
@@ -30,11 +31,11 @@ def eval_command(
     up: str = typer.Option("y", "--up", help="Up axis of baseline mesh files: y (glTF, most OBJ) or z; USD declares its own."),
     metric: str = typer.Option(None, "--metric", help="Metric plugin (default: mvclip)."),
     model: str = typer.Option(None, "--model", help="Metric model folder (mvclip: a `morph metric export-clip` folder)."),
-    ray_address: str = typer.Option(None, "--ray", help="Run the prompts on Ray: 'auto', 'ray://HOST:10001' or 'local'."),
-    num_gpus: float = typer.Option(None, "--num-gpus-per-task", help="GPUs each Ray worker asks for (as morph batch)."),
-    resources: str = typer.Option(None, "--resources", help='Ray resources per worker as JSON, e.g. \'{"CPU": 4}\'.'),
-    workers: int = typer.Option(None, "--workers", help="Ray workers (default: as many as the cluster fits)."),
-    runtime_env: str = typer.Option(None, "--runtime-env", help="Ray runtime_env of the workers as JSON."),
+    ray_address: str = RAY_ADDRESS,
+    num_gpus: float = NUM_GPUS,
+    resources: str = RESOURCES,
+    workers: int = WORKERS,
+    runtime_env: str = RUNTIME_ENV,
     retries: int = typer.Option(1, "--retries", help="Extra attempts for a failed run."),
     seed: int = typer.Option(None, "--seed", help="run.seed of every prompt without its own seed column."),
     geom: str = GEOM,
