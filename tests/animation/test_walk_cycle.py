@@ -17,7 +17,7 @@ from morph.export import error_messages, validate_gltf, validator_unavailable_re
 from morph.export.usd_check import usd_posed_points, validate_usd
 
 from .runs import write_body_run
-from .test_blender_animation import blender, nearest_vertices, run_blender  # noqa: F401 (fixture)
+from .test_blender_animation import nearest_vertices, run_blender
 
 pytestmark = pytest.mark.slow
 
