@@ -171,9 +171,9 @@ def animate_run(run: str | Path, motion: str | Path, output: str | Path, overwri
     from ..export import encode_png, texture_filename, write_glb, write_usd
     from ..export.shape_keys import component_shape_keys
     from ..render.views import TextureAlbedo
-    from ..run.editing import _renderer as run_renderer
+    from ..run.editing import run_renderer
     from ..run.editing import check_turntable_size
-    from ..run.outputs import _shape_key_count, load_run, rebuild_prior
+    from ..run.outputs import shape_key_count, load_run, rebuild_prior
     from .asset import asset_target, posed_vertices, rest_vertices
     from .preview import contact_sheet, gif_bytes, motion_box, preview_frames, render_frames, sheet_frames
 
@@ -198,7 +198,7 @@ def animate_run(run: str | Path, motion: str | Path, output: str | Path, overwri
         topology = prior.topology
         rest = rest_vertices(prior, coefficients)
         joints_world = target.rest_heads if len(target.joint_names) else None
-        shape_keys = component_shape_keys(prior, _shape_key_count(record.config))
+        shape_keys = component_shape_keys(prior, shape_key_count(record.config))
         texture_files = sorted((record.folder / "textures").glob("albedo.*.png"))
         pngs = {tile: encode_png(image) for tile, image in record.textures.items()}
         albedo = TextureAlbedo.from_topology(topology, record.textures) if record.textures else None

@@ -37,7 +37,7 @@ from ..owned_folder import replace_folder
 from ..prior import box_inverse
 from .outputs import RUN_FOLDER, RunRecord, load_run, rebuild_prior, record_file, write_run_outputs
 
-__all__ = ["edit_run", "swap_texture", "render_run", "parse_set_values", "EditResult", "CoefficientChange",
+__all__ = ["edit_run", "run_renderer", "swap_texture", "render_run", "parse_set_values", "EditResult", "CoefficientChange",
            "MAX_TURNTABLE_SIZE", "check_turntable_size"]
 
 _NAME = re.compile(r"^pc(\d+)$")
@@ -159,7 +159,7 @@ def swap_texture(a: str | Path | RunRecord, b: str | Path | RunRecord, output: s
     return Path(output)
 
 
-def _renderer(record: RunRecord, name: str | None):
+def run_renderer(record: RunRecord, name: str | None):
     """The renderer plugin ``name``, else the run's, else ``torch``, with the run's settings when they apply."""
     from ..config import plugin_config
     from ..registry import get_plugin_class
@@ -197,7 +197,7 @@ def _turntable(record: RunRecord, prior, coefficients: torch.Tensor, textures: d
     with torch.no_grad():
         verts_world = prior.vertices(coefficients[None].to(prior.bounds[0].device))[0]
     albedo = TextureAlbedo.from_topology(prior.topology, textures) if textures else None
-    return turntable_sheet(verts_world, prior.topology, _renderer(record, renderer), albedo, size)
+    return turntable_sheet(verts_world, prior.topology, run_renderer(record, renderer), albedo, size)
 
 
 def render_run(run: str | Path | RunRecord, output: str | Path | None = None, renderer: str | None = None,

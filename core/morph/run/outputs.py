@@ -45,7 +45,7 @@ from ..export.udim import as_numpy, used_tiles
 from ..export.usd import write_usd
 from ..owned_folder import MARKER_NAME, FolderKind, mark_folder, record_owned_file
 
-__all__ = ["write_run_outputs", "load_run", "rebuild_prior", "RunRecord", "plugins_lock", "prior_joints", "record_file",
+__all__ = ["write_run_outputs", "shape_key_count", "load_run", "rebuild_prior", "RunRecord", "plugins_lock", "prior_joints", "record_file",
            "component_names", "is_complete", "verify_hashes", "RUN_MARKER", "RUN_FORMAT", "RUN_FORMAT_VERSION",
            "RUN_FOLDER"]
 
@@ -102,7 +102,7 @@ def _coefficients_document(prior_name: str, prior: Any, coefficients: torch.Tens
             "z": dict(zip(names, _short(z)))}
 
 
-def _shape_key_count(config: Any | None) -> int:
+def shape_key_count(config: Any | None) -> int:
     """``run.export_shape_keys`` of a run's config (0 without a config, or for configs older than the key)."""
     section = config.get("run") if config is not None else None
     return int(section.get("export_shape_keys", 0) or 0) if section is not None else 0
@@ -154,7 +154,7 @@ def write_run_outputs(folder: str | Path, prior: Any, coefficients: Any, z: Any,
     with torch.no_grad():
         verts_world = prior.vertices(coefficients[None].to(device))[0]
     joints_world = prior_joints(prior, coefficients.to(device))
-    shape_keys = component_shape_keys(prior, _shape_key_count(config))
+    shape_keys = component_shape_keys(prior, shape_key_count(config))
 
     if not (folder / MARKER_NAME).is_file():
         mark_folder(folder, RUN_FOLDER)  # first: the folder is morph's, so --overwrite may replace it

@@ -64,7 +64,7 @@ def export_run_vrm(run: str | Path, output: str | Path, overwrite: bool = False,
     from ..export.shape_keys import component_shape_keys
     from ..export.vrm import vrm_meta, write_vrm
     from ..owned_folder import check_output_path
-    from .outputs import _shape_key_count, load_run, rebuild_prior
+    from .outputs import shape_key_count, load_run, rebuild_prior
 
     output = Path(output)
     if output.suffix.lower() != ".vrm":
@@ -86,4 +86,4 @@ def export_run_vrm(run: str | Path, output: str | Path, overwrite: bool = False,
     meta = vrm_meta(_run_name(record), data_licenses(prior, record.prior_name), authors=authors,
                     version=f"morph {__version__}, prior {record.prior_name} {record.prior_version}".strip())
     return write_vrm(output, verts, prior.topology, pngs, joints, humanoid, meta, name=record.prior_name,
-                     shape_keys=component_shape_keys(prior, _shape_key_count(record.config)))
+                     shape_keys=component_shape_keys(prior, shape_key_count(record.config)))
