@@ -16,7 +16,7 @@ from morph.render.cameras import orbit_cameras
 from morph.render.field import AlbedoField
 from morph.render.meshes import probe_mesh
 from morph.render.shading import PointLights
-from morph.render.views import render_views
+from morph.render.pipeline import render_views
 
 CAMERAS = orbit_cameras([20.0, 110.0, 200.0, 290.0], 15.0, 40.0, 1.6)
 

@@ -9,7 +9,7 @@ import torch
 
 from morph.errors import ConfigError
 from morph.render.cameras import normalization, normalize_vertices, orbit_cameras, project_to_clip
-from morph.render.views import TextureAlbedo, render_views
+from morph.render.pipeline import TextureAlbedo, render_views
 from morph.render.shading import camera_lights
 from morph.run.engine import run
 from morph.run.reconstruction import load_reference, reframe, write_reference

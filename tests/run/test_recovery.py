@@ -13,7 +13,7 @@ import torch
 
 from morph.config import create_plugin, resolve_config
 from morph.render.cameras import orbit_cameras
-from morph.render.views import TextureAlbedo
+from morph.render.pipeline import TextureAlbedo
 from morph.run.engine import run
 from morph.run.outputs import load_run
 from morph.run.reconstruction import write_reference

@@ -170,7 +170,7 @@ def animate_run(run: str | Path, motion: str | Path, output: str | Path, overwri
     from .. import __version__
     from ..export import encode_png, texture_filename, write_glb, write_usd
     from ..export.shape_keys import component_shape_keys
-    from ..render.views import TextureAlbedo
+    from ..render.pipeline import TextureAlbedo
     from ..run.editing import run_renderer
     from ..run.editing import check_turntable_size
     from ..run.outputs import shape_key_count, load_run, rebuild_prior

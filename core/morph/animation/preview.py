@@ -1,7 +1,7 @@
 """Pictures of a clip on an asset: a contact sheet of frames and an animated GIF.
 
 Both draw the posed mesh (:func:`~.asset.posed_vertices`) with morph's own renderer path
-(:func:`morph.render.views.render_views`) and the run's baked textures, from the front
+(:func:`morph.render.pipeline.render_views`) and the run's baked textures, from the front
 (azimuth 0) and the side (azimuth 90, the asset's left), as the turntable does (fov 30°,
 elevation 10°, light at the camera). The cameras are anchored to the world box that holds
 every frame of the motion, not to each frame's own box, so the body is drawn at one scale and
@@ -25,7 +25,7 @@ from PIL import Image, ImageDraw
 
 from ..prior import ProgressCallback, no_progress
 from ..render.cameras import ndc_focal, orbit_cameras
-from ..render.views import render_views
+from ..render.pipeline import render_views
 
 __all__ = ["preview_frames", "sheet_frames", "motion_box", "render_frames", "contact_sheet", "gif_bytes", "MAX_PREVIEW_FPS",
            "MAX_PREVIEW_FRAMES", "VIEW_AZIMUTHS", "LABEL_HEIGHT"]

@@ -99,7 +99,7 @@ def _field(device: str, verts, topology, cameras) -> dict:
     from ..render.cameras import normalize_vertices
     from ..render.field import AlbedoField
     from ..render.interpolate import interpolate
-    from ..render.views import render_views
+    from ..render.pipeline import render_views
     from .render import _backend_name
 
     with torch.no_grad():

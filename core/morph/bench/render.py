@@ -52,7 +52,7 @@ def _renderers() -> dict:
 
 def _bench_renderer(renderer, verts, topology, cameras, repeats: int, device: str) -> dict:
     from ..render.cameras import normalization, normalize_vertices, project_to_clip
-    from ..render.views import render_views
+    from ..render.pipeline import render_views
     from .timing import measure_ms
 
     verts = verts.to(device)
@@ -90,7 +90,7 @@ def _bench_field(verts, topology, cameras, renderer, repeats: int, device: str) 
 
     from ..render.cameras import normalize_vertices
     from ..render.field import AlbedoField
-    from ..render.views import render_views
+    from ..render.pipeline import render_views
     from ..render.interpolate import interpolate
     from .timing import measure_ms
 

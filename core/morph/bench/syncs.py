@@ -52,7 +52,7 @@ RENDER_LAYER = ("rasterize", "barycentrics", "silhouette_pairs", "normalization"
 #:   this with the one above by counting every half-edge's crossings took the pass from 8 to
 #:   15 ms on the CPU: see ``render.antialias``).
 #: * ``_silhouette_pairs_reference nonzero``: the pairs that pass the depth test; the blend in
-#:   ``render.views._compose`` reads the inside pixel's fragment, which only a kept pair has.
+#:   ``render.pipeline._compose`` reads the inside pixel's fragment, which only a kept pair has.
 #:
 #: ``tests/bench/test_syncs.py`` asserts exactly this table, so a new sync fails there.
 RENDER_LAYER_SYNCS = {"_barycentrics_reference nonzero": 1, "_silhouette_half_edges nonzero": 1,

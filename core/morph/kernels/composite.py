@@ -1,12 +1,12 @@
 """Compositing over the background with the silhouette blend, as compiled CPU loops (numba).
 
-What :func:`morph.render.views._compose` does with torch — fragment colours over the background, then each
+What :func:`morph.render.pipeline._compose` does with torch — fragment colours over the background, then each
 silhouette pair's ``amount · (colour_inside − colour_outside)`` added to its target pixel — and
 the channels-first ``rgb`` [V, 3, H, W] and ``alpha`` [V, 1, H, W] the renderer returns, in one
 pass each way. Why by hand: in torch that is a pixel → fragment lookup table, four gathers, two
 concatenations, an ``index_put_``, an ``index_add_`` and two strided copies to channels-first,
 plus the backward of each (about 7 ms at 4 × 256² on two cores). The torch path stays the
-reference and the CUDA path (``tests/render/test_views.py`` compares images and gradients).
+reference and the CUDA path (``tests/render/test_pipeline.py`` compares images and gradients).
 
 Deterministic: every loop runs on one thread in a fixed order (pairs in their order, as
 ``index_add_`` adds them on the CPU).

@@ -243,4 +243,4 @@ def as_numpy(tensor: torch.Tensor) -> np.ndarray:
 #: its own when it is imported
 _CORE_CALL_SITES = ("morph.render.hashgrid", "morph.render.field", "morph.render.barycentrics",
                     "morph.render.interpolate", "morph.render.shading", "morph.render.antialias",
-                    "morph.render.views")
+                    "morph.render.pipeline")

@@ -1,12 +1,12 @@
 """Bilinear upsampling of a channels-last grid as compiled CPU loops (numba), with its adjoint.
 
 Why by hand: the background field is evaluated on a 64² grid per view and upsampled to the
-render's size (:func:`morph.render.views._background_image`). torch's ``upsample_bilinear2d`` wants
+render's size (:func:`morph.render.pipeline._background_image`). torch's ``upsample_bilinear2d`` wants
 channels-first images, so the upsampled [V, H, W, 3] colours took two permuted copies, and its
 CPU backward is a slow scatter (about 12 ms forward + backward at 4 × 256² on two cores,
 against about 1 ms here). The sampling is torch's ``align_corners=False`` rule: source
 coordinate ``(dst + ½) · in / out − ½``, clamped at 0, the upper neighbour clamped to the edge
-(``tests/render/test_views.py`` compares with ``torch.nn.functional.interpolate``).
+(``tests/render/test_pipeline.py`` compares with ``torch.nn.functional.interpolate``).
 
 Both passes are separable: along x on the coarse rows, then along y (the adjoint in the reverse
 order), each view on its own thread, every sum in a fixed order: deterministic on any thread count.

@@ -4,7 +4,7 @@ A renderer plugin only rasterizes (triangle id and depth per pixel). Everything 
 happens here, once, in torch: perspective-correct barycentrics from the clip-space vertices
 (:mod:`.barycentrics`), attribute interpolation (:mod:`.interpolate`), silhouette-edge
 antialiasing (:mod:`.antialias`), Lambertian shading (:mod:`.shading`), the hash-grid albedo
-field and background (:mod:`.field`), composed by :func:`render_views` (:mod:`.views`).
+field and background (:mod:`.field`), composed by :func:`render_views` (:mod:`.pipeline`).
 
 Names are imported lazily so that importing the configuration does not import torch.
 """
@@ -18,7 +18,7 @@ _EXPORTS = {
     **{name: "morph.render.cameras" for name in (
         "sample_cameras", "orbit_cameras", "orthographic_cameras", "normalization", "normalize_vertices",
         "project_to_clip")},
-    **{name: "morph.render.views" for name in ("render_views", "RenderedViews")},
+    **{name: "morph.render.pipeline" for name in ("render_views", "RenderedViews")},
     "TextureAlbedo": "morph.render.texture",
     **{name: "morph.render.field" for name in ("AlbedoField", "BackgroundField")},
     **{name: "morph.render.shading" for name in ("PointLights", "ViewConditions", "sample_view_conditions")},

@@ -22,7 +22,7 @@ V·F·3 half-edges), their pixel-centre crossings (``repeat_interleave``) and th
 depth test (``nonzero``). They are kept on purpose: counting the crossings of every half-edge
 densely, so that one ``repeat_interleave`` both selects and enumerates, gave identical pairs but
 took this pass from 8 to 15 ms for the body at 256² on the CPU (one sync saved, worth far less on
-a GPU); and the blend (``render.views``) reads the fragment of each pair's inside pixel, which
+a GPU); and the blend (``render.pipeline``) reads the fragment of each pair's inside pixel, which
 only a kept pair is sure to have, so the last compaction cannot become a mask either.
 
 On the CPU (float32 vertices, numba installed) the search runs as compiled loops

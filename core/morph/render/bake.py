@@ -51,7 +51,7 @@ def bake_textures(topology: MeshTopology, verts_world: torch.Tensor,
     Args:
         topology: triangles and per-corner UVs (``triangle_uvs`` into ``uvs``).
         verts_world: [N, 3] the shape to bake on, world frame; the field is queried at its
-            normalised object coordinates, as :func:`~morph.render.views.render_views` does.
+            normalised object coordinates, as :func:`~morph.render.pipeline.render_views` does.
         albedo_fn: [P, 3] normalised positions -> [P, 3] rgb in [0, 1] (e.g. an ``AlbedoField``).
         resolution: texels per tile side. renderer: any ``Renderer`` plugin.
         padding: texels of island dilation. chunk: points per field query.

@@ -22,7 +22,7 @@ from ..protocols import Renderer
 from ..types import Cameras, MeshTopology
 from ..errors import ConfigError
 from .cameras import ndc_focal, orbit_cameras, orthographic_cameras
-from .views import Albedo, render_views
+from .pipeline import Albedo, render_views
 
 __all__ = ["TURNTABLE_AZIMUTHS", "PROJECTIONS", "ORTHO_MARGIN", "turntable_cameras", "turntable_views",
            "turntable_sheet"]

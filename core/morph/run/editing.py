@@ -188,7 +188,7 @@ def _turntable(record: RunRecord, prior, coefficients: torch.Tensor, textures: d
                size: int | None = None):
     """The turntable sheet (PIL image) of ``coefficients`` [K] with ``textures``, at the run's size by default."""
     from ..render.turntable import turntable_sheet
-    from ..render.views import TextureAlbedo
+    from ..render.pipeline import TextureAlbedo
 
     if size is None:
         section = record.config.get("run") if record.config is not None else None

@@ -36,7 +36,7 @@ from ..config import section_config
 from ..errors import ConfigError
 from ..owned_folder import FolderKind, replace_folder
 from ..render.cameras import normalization
-from ..render.views import render_views
+from ..render.pipeline import render_views
 from ..render.shading import PointLights, ViewConditions, camera_lights
 from ..types import Cameras
 from .sds_objective import StepLoss, StepViews

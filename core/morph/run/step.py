@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 import torch
 
 from ..errors import RunError
-from ..render.views import render_views
+from ..render.pipeline import render_views
 from .session import RunSession
 
 __all__ = ["StepOutcome", "optimisation_step"]

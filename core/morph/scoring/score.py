@@ -108,7 +108,7 @@ def render_color_and_shape(item: ScoringInput, renderer: Any, size: int = MIN_SI
 
     color = albedo × shading, shape = shading alone; ``projection``: "orthographic" or "perspective".
     """
-    from ..render.views import TextureAlbedo
+    from ..render.pipeline import TextureAlbedo
     from ..render.turntable import turntable_views
 
     albedo = TextureAlbedo.from_topology(item.topology, item.textures)

@@ -26,7 +26,7 @@ from ..render.antialias import half_edges, silhouette_antialias
 from ..render.bake import bake_textures
 from ..render.barycentrics import barycentrics
 from ..render.cameras import FAR, NEAR, normalization, normalize_vertices, orbit_cameras, project_to_clip
-from ..render.views import render_views
+from ..render.pipeline import render_views
 from ..render.meshes import icosphere, probe_mesh
 from ..types import RasterOutput
 from .contract import PluginContractTests

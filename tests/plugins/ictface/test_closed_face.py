@@ -7,7 +7,7 @@ import pytest
 import torch
 
 from morph.render.turntable import turntable_cameras
-from morph.render.views import render_views
+from morph.render.pipeline import render_views
 from morph_renderers.torch_raster import TorchRenderer
 
 pytestmark = pytest.mark.slow  # the session's first prior converts 153 OBJ files (~6 s)

@@ -126,7 +126,7 @@ def _background_image(background: Callable[[torch.Tensor], torch.Tensor], camera
     A background field is a smooth function of the direction (a low-degree spherical-harmonics
     encoding), so above ``BACKGROUND_GRID`` pixels it is evaluated on a grid an integer stride
     coarser, with the same cameras, and upsampled bilinearly (pixel centres aligned): at 256² that is 1/16 of the
-    MLP work for a difference far below one 8-bit level (``tests/render/test_views.py``).
+    MLP work for a difference far below one 8-bit level (``tests/render/test_pipeline.py``).
     On the CPU the upsampling runs as compiled loops on the channels-last grid
     (:mod:`morph.kernels.upsample_background`).
     """

@@ -13,7 +13,7 @@ from morph.render import FieldConfig
 from morph.render.bake import bake_textures
 from morph.render.cameras import orbit_cameras
 from morph.render.field import AlbedoField, BackgroundField
-from morph.render.views import TextureAlbedo, render_views
+from morph.render.pipeline import TextureAlbedo, render_views
 from morph.render.shading import PointLights
 
 FOUR = orbit_cameras([0.0, 90.0, 180.0, 270.0], 10.0, 35.0, 1.8)
@@ -114,7 +114,7 @@ def test_mismatched_inputs_raise_clear_errors(renderer, small_mesh):
 
 def test_background_field_on_the_coarse_grid_matches_the_exact_one(renderer, small_mesh):
     """Above 64 px the background field is evaluated on a coarser grid; it must look the same."""
-    import morph.render.views as frame
+    import morph.render.pipeline as frame
 
     verts, topology = small_mesh
     torch.manual_seed(3)
