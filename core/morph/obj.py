@@ -81,7 +81,7 @@ class ObjMesh:
             return self.vertices
         if up_axis != "y":
             raise InvalidMeshError(f"up_axis must be 'y' (OBJ convention) or 'z' (morph world), got {up_axis!r}")
-        from .export.udim import MORPH_TO_Y_UP
+        from .frames import MORPH_TO_Y_UP
 
         return self.vertices @ MORPH_TO_Y_UP
 

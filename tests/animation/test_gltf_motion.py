@@ -14,7 +14,7 @@ from morph.animation.rotations import matrix_quaternions, quaternion_matrices
 from morph.animation.skinning import joint_world_transforms
 from morph.errors import InputFileError
 from morph.export import write_glb
-from morph.export.udim import MORPH_TO_Y_UP
+from morph.frames import MORPH_TO_Y_UP
 from morph.testing.tiny_prior import TinyPrior
 
 FPS = 10.0

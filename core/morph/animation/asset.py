@@ -13,7 +13,7 @@ from typing import Any, Sequence
 import numpy as np
 import torch
 
-from ..export.udim import as_numpy
+from ..arrays import as_numpy
 from ..protocols import is_rigged
 from .clip import AnimationTarget, Clip
 from .skinning import joint_world_transforms, skin_vertices

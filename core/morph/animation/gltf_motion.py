@@ -11,7 +11,7 @@
   stored tangents, the spec's formula, rotations normalised) sampled at ``fps`` (default 30)
   from the first to the last key of the animation; before and after a channel's keys its
   first and last values hold.
-* Axes: glTF is y-up, front +z; morph is z-up, front −y (:func:`morph.export.udim.gltf_to_morph`).
+* Axes: glTF is y-up, front +z; morph is z-up, front −y (:func:`morph.frames.gltf_to_morph`).
 * Names: exact joint names where they match the target rig, else through the humanoid map.
 * Morph targets: ``weights`` channels of a mesh node drive the target's expressions whose
   names match ``mesh.extras.targetNames`` (the convention Blender and three.js read).
@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputFileError
-from ..export.udim import MORPH_TO_Y_UP
+from ..frames import MORPH_TO_Y_UP
 from .clip import AnimationTarget, Clip
 from .retarget import SourceMotion, retarget
 from .rotations import matrix_quaternions, quaternion_matrices, slerp

@@ -14,7 +14,8 @@ from ..obj import ObjMesh, read_obj
 from .obj import write_obj
 from .usd import write_usd
 from .usd_check import UsdContents, read_usd, validate_usd
-from .udim import gltf_to_morph, morph_to_gltf, polygon_tiles, used_tiles
+from ..frames import gltf_to_morph, morph_to_gltf
+from .udim import polygon_tiles, used_tiles
 from .validate import error_messages, validate_gltf, validator_unavailable_reason
 
 __all__ = ["write_obj", "read_obj", "ObjMesh", "write_glb", "skin_influence_sets", "read_glb", "GlbContents",

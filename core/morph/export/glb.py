@@ -41,7 +41,9 @@ from ..types import MeshTopology
 from .glb_animation import add_animation
 from .images import encode_png
 from .skin import skin_influence_sets
-from .udim import as_numpy, morph_to_gltf, polygon_tiles, tile_origin
+from ..arrays import as_numpy
+from ..frames import morph_to_gltf
+from .udim import polygon_tiles, tile_origin
 
 __all__ = ["write_glb"]
 

@@ -8,7 +8,7 @@ Added to the GLB that :func:`~morph.export.write_glb` builds, before it is writt
 * **Rotations.** One sampler and channel per joint the clip moves (a joint whose rotation stays
   the identity in every frame needs no channel: it stays at its rest, which is its bind pose).
   A rotation R in morph's world becomes ``M R Mᵀ`` in glTF's, M the axis change of
-  :data:`~morph.export.udim.MORPH_TO_Y_UP` (a proper rotation), so a quaternion's vector part
+  :data:`~morph.frames.MORPH_TO_Y_UP` (a proper rotation), so a quaternion's vector part
   turns like a point: glTF (x, y, z) = morph (x, z, −y), w unchanged. Quaternions are written
   unit length in float32, hemisphere-continuous (q and −q are one rotation; flipping to the
   side nearer the previous frame keeps a client's slerp on the short arc).
@@ -28,7 +28,7 @@ import numpy as np
 import pygltflib as gl
 
 from ..errors import InputFileError
-from .udim import morph_to_gltf
+from ..frames import morph_to_gltf
 
 __all__ = ["add_animation", "driven_joints", "gltf_quaternions", "hemisphere_continuous"]
 

@@ -14,7 +14,7 @@ import numpy as np
 import pygltflib as gl
 
 from ..errors import InputFileError
-from .udim import gltf_to_morph
+from ..frames import gltf_to_morph
 
 __all__ = ["accessor_array", "read_glb", "GlbPrimitive", "GlbContents"]
 

@@ -14,7 +14,7 @@ import numpy as np
 
 from ..atomic import write_bytes
 from ..errors import InputFileError, InvalidMeshError
-from .udim import as_numpy
+from ..arrays import as_numpy
 
 __all__ = ["to_uint8_rgb", "encode_png", "write_png", "read_png", "texture_filename"]
 

@@ -27,7 +27,9 @@ from ..atomic import write_text
 from ..errors import ExportError, InvalidMeshError
 from ..types import MeshTopology
 from .images import texture_filename
-from .udim import MORPH_TO_Y_UP, as_numpy, polygon_tiles
+from ..arrays import as_numpy
+from ..frames import MORPH_TO_Y_UP
+from .udim import polygon_tiles
 
 __all__ = ["write_obj", "material_name"]
 

@@ -16,7 +16,7 @@ import numpy as np
 import torch
 
 from ..errors import ConfigError
-from .udim import as_numpy
+from ..arrays import as_numpy
 
 __all__ = ["component_shape_keys"]
 

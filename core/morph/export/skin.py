@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import InvalidMeshError
-from .udim import as_numpy
+from ..arrays import as_numpy
 
 __all__ = ["skin_influence_sets"]
 

@@ -1,4 +1,4 @@
-"""UDIM tiles of polygons and the array conversions shared by the exporters.
+"""UDIM tiles of polygons: which tile each polygon belongs to, and where a tile lies in UV space.
 
 A polygon belongs to the tile containing the centroid of its corner UVs (tile
 1001 + ⌊u⌋ + 10·⌊v⌋), so a corner lying exactly on a tile edge (u = 1.0) stays with its polygon
@@ -7,34 +7,12 @@ instead of spilling into the next tile.
 
 from __future__ import annotations
 
-from typing import Any
-
 import numpy as np
 
+from ..arrays import as_numpy
 from ..types import MeshTopology
 
-__all__ = ["as_numpy", "polygon_tiles", "used_tiles", "tile_origin", "morph_to_gltf", "gltf_to_morph", "MORPH_TO_Y_UP"]
-
-#: rotation taking morph world (z-up, front −y) to a y-up frame whose front faces +z
-#: (glTF's convention, and what OBJ importers assume): (x, y, z) -> (x, z, −y).
-MORPH_TO_Y_UP = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])
-
-
-def as_numpy(array: Any, dtype=None) -> np.ndarray:
-    """torch tensor (any device, with or without grad) or array-like -> numpy array."""
-    if hasattr(array, "detach"):
-        array = array.detach().cpu().numpy()
-    return np.asarray(array, dtype=dtype)
-
-
-def morph_to_gltf(points: Any) -> np.ndarray:
-    """[..., 3] morph world (z-up) -> y-up (glTF +y = morph +z, glTF +z = morph −y)."""
-    return as_numpy(points, np.float64) @ MORPH_TO_Y_UP.T
-
-
-def gltf_to_morph(points: Any) -> np.ndarray:
-    """Inverse of :func:`morph_to_gltf`."""
-    return as_numpy(points, np.float64) @ MORPH_TO_Y_UP
+__all__ = ["polygon_tiles", "used_tiles", "tile_origin"]
 
 
 def tile_origin(tile: int) -> tuple[int, int]:

@@ -52,7 +52,8 @@ from ..errors import ExportError, InvalidMeshError, MissingDependencyError, Outp
 from ..types import MeshTopology
 from .glb_animation import hemisphere_continuous
 from .skin import skin_influence_sets
-from .udim import as_numpy, polygon_tiles, tile_origin
+from ..arrays import as_numpy
+from .udim import polygon_tiles, tile_origin
 
 __all__ = ["write_usd", "USD_SUFFIXES", "INSTALL_HINT", "import_pxr"]
 

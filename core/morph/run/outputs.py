@@ -41,7 +41,8 @@ from ..digest import file_sha256
 from ..errors import ExportError, MorphError, RunError, RunFolderError, TopologyMismatchError
 from ..export import encode_png, read_png, texture_filename, write_glb, write_obj
 from ..export.shape_keys import component_shape_keys
-from ..export.udim import as_numpy, used_tiles
+from ..arrays import as_numpy
+from ..export.udim import used_tiles
 from ..export.usd import write_usd
 from ..owned_folder import MARKER_NAME, FolderKind, mark_folder, record_owned_file
 

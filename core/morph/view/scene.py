@@ -23,7 +23,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from ..export import encode_png, write_glb
-from ..export.udim import as_numpy
+from ..arrays import as_numpy
 from ..types import MeshTopology
 
 __all__ = ["MeshScene", "DISPLAY_MODES", "frame_camera"]
