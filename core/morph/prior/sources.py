@@ -18,10 +18,10 @@ import numpy as np
 import torch
 
 from ..errors import ConfigError, InvalidMeshError, PluginError, TopologyMismatchError
-from .build import ShapeSet
 from ..obj import read_obj, read_obj_vertices
 from .polygons import topology_from_polygons
 from .progress import ProgressCallback, no_progress
+from .shapes import ShapeSet
 
 __all__ = ["SAMPLER_PREFIX", "load_shape_source", "shapes_from_obj_folder", "shapes_from_sampler",
            "fetch_prior"]
