@@ -12,7 +12,7 @@ def write_body_run(folder, prior, settings: dict, coefficients, shape_keys: int 
     from omegaconf import OmegaConf
 
     from morph.prior import box_inverse
-    from morph.run.outputs import write_run_outputs
+    from morph.run.writer import write_run_outputs
 
     config = OmegaConf.create({"geometry": {"name": "body", **settings}, "run": {"export_shape_keys": shape_keys}})
     return write_run_outputs(folder, prior, coefficients, box_inverse(coefficients, *prior.bounds),

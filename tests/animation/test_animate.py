@@ -16,7 +16,7 @@ from morph.export import error_messages, read_glb, validate_gltf, validator_unav
 from morph.export.usd_check import usd_posed_points, validate_usd
 from morph.prior import LinearPrior
 from morph.registry import register_plugin, unregister_plugin
-from morph.run.outputs import load_run
+from morph.run.folder import load_run
 from morph.testing.tiny_prior import TinyPrior, make_tiny_linear_model, write_tiny_run
 from tests.cli.helpers import folder_hash, morph, one_line
 

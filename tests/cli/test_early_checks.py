@@ -55,7 +55,7 @@ def test_render_refuses_to_overwrite_a_file_without_overwrite(monkeypatch, capsy
     assert morph(monkeypatch, "render", run, "-o", essay, "--size", "16", "--overwrite") == 0
     assert essay.read_bytes().startswith(b"\x89PNG")
     assert morph(monkeypatch, "render", run, "--size", "16") == 0  # the run's own turntable.png: its default
-    from morph.run.outputs import is_complete
+    from morph.run.folder import is_complete
 
     assert is_complete(run)
 

@@ -94,7 +94,7 @@ def test_render_size_is_capped_before_anything_renders(monkeypatch, capsys, tmp_
 
 
 def test_a_changed_file_is_caught_by_its_hash(monkeypatch, capsys, tmp_path, finished):
-    from morph.run.outputs import is_complete
+    from morph.run.folder import is_complete
 
     path = finished / "coefficients.json"
     text = path.read_text()

@@ -21,7 +21,7 @@ from pathlib import Path
 import pytest
 
 from morph.owned_folder import LOCK_NAME, claim_folder
-from morph.run.outputs import is_complete, load_run
+from morph.run.folder import is_complete, load_run
 from tests.cli.helpers import folder_hash, morph, one_line
 from tests.cli.test_resume import TINY
 

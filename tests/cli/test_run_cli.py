@@ -125,7 +125,7 @@ def test_body_with_sd15(monkeypatch, tmp_path, tiny_models, morph_cache):
                  *SMALL_RUN, *small) == 0
     assert _files(folder) == RUN_FILES
     from morph.config import create_plugin
-    from morph.run.outputs import load_run
+    from morph.run.folder import load_run
 
     record = load_run(folder)
     prior = create_plugin(record.config, "geometry")
@@ -144,7 +144,7 @@ def test_ictface_with_mvdream(monkeypatch, tmp_path, tiny_models, morph_cache, f
                  f"diffusion.unet_config={mvdream['unet_config']}", f"geometry.path={facekit_dir}",
                  "-p", "an old sea captain", "-o", str(folder), *SMALL_RUN) == 0
     from morph.config import create_plugin
-    from morph.run.outputs import load_run
+    from morph.run.folder import load_run
 
     record = load_run(folder)
     prior = create_plugin(record.config, "geometry")

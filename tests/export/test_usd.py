@@ -16,7 +16,7 @@ from morph.export import (component_shape_keys, error_messages, read_glb, valida
                           write_glb, write_usd)
 from morph.export.usd_check import read_usd, validate_usd
 from morph.prior import box_inverse
-from morph.run.outputs import plugins_lock, write_run_outputs
+from morph.run.writer import plugins_lock, write_run_outputs
 from morph.testing.tiny_prior import (TINY_EXPRESSION_NAMES, TinyPrior, registered_tiny_prior, tiny_textures,
                                       write_tiny_run)
 from tests.export.usd_checks import check_run_usd

@@ -100,7 +100,7 @@ def stick_run(tmp_path_factory):
     from omegaconf import OmegaConf
 
     from morph.prior import box_inverse
-    from morph.run.outputs import write_run_outputs
+    from morph.run.writer import write_run_outputs
     from morph.testing.tiny_prior import tiny_textures
 
     register_plugin("geometry", StickHumanoid)

@@ -82,7 +82,7 @@ def write_prior_run(folder: Path, prior, name: str, coefficients, shape_keys: in
     from omegaconf import OmegaConf
 
     from morph.prior import box_inverse
-    from morph.run.outputs import write_run_outputs
+    from morph.run.writer import write_run_outputs
     from morph.testing.tiny_prior import tiny_textures
 
     coefficients = torch.as_tensor(coefficients, dtype=torch.float32)

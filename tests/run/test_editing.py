@@ -12,7 +12,7 @@ from typer.testing import CliRunner
 from morph.errors import ConfigError, OutputExistsError, TopologyMismatchError
 from morph.export import error_messages, read_glb, read_obj, validate_gltf, validator_unavailable_reason
 from morph.run.editing import edit_run, parse_set_values, swap_texture
-from morph.run.outputs import load_run
+from morph.run.folder import load_run
 from morph.testing.tiny_prior import TinyPrior, registered_tiny_prior, write_tiny_run
 
 COEFFS = torch.tensor([0.5, -0.3, 0.2, 0.1])

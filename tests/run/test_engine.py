@@ -13,7 +13,7 @@ from morph.export import read_obj
 from morph.registry import register_plugin, unregister_plugin
 from morph.owned_folder import MARKER_NAME
 from morph.run.engine import run
-from morph.run.outputs import RUN_MARKER, load_run
+from morph.run.folder import RUN_MARKER, load_run
 from morph.run.session import build_session
 from morph.run.steplog import read_log
 from morph.testing.tiny_prior import TinyPrior

@@ -14,7 +14,7 @@ from morph.hooks import get_plugin_manager, hookimpl
 from morph.registry import register_plugin, unregister_plugin
 from morph.run.checkpoint import CHECKPOINT_NAME, load_checkpoint
 from morph.run.engine import run
-from morph.run.outputs import load_run
+from morph.run.folder import load_run
 from morph.run.session import build_session
 from morph.run.step import optimisation_step
 from morph.run.steplog import read_log

@@ -10,7 +10,7 @@ import torch
 from morph.errors import OutputExistsError
 from morph.owned_folder import MARKER_NAME, FolderKind, check_replaceable, replace_folder
 from morph.run.engine import run
-from morph.run.outputs import RUN_FOLDER, is_complete, load_run
+from morph.run.folder import RUN_FOLDER, is_complete, load_run
 from morph.testing.tiny_prior import registered_tiny_prior, write_tiny_run
 from tests.cli.helpers import folder_hash, morph, one_line
 

@@ -15,7 +15,7 @@ from morph.config import create_plugin, resolve_config
 from morph.render.cameras import orbit_cameras
 from morph.render.pipeline import TextureAlbedo
 from morph.run.engine import run
-from morph.run.outputs import load_run
+from morph.run.folder import load_run
 from morph.run.reconstruction import write_reference
 from morph.testing.tiny_prior import tiny_textures
 from morph_renderers.torch_raster import TorchRenderer

@@ -10,7 +10,7 @@ import pytest
 from morph.animation.animate import animate_run
 from morph.animation.asset import asset_target, posed_vertices, rest_vertices
 from morph.export import write_glb
-from morph.run.outputs import load_run
+from morph.run.folder import load_run
 from morph.view.server import server_url
 
 from tests.animation.clips import swing_clip

@@ -30,7 +30,7 @@ def test_observers_see_every_step_with_its_log_record(tiny_config):
 
 def test_the_live_view_shows_the_current_shape_albedo_and_loss(server, tiny_config, tiny_prior):
     from morph.run.engine import run
-    from morph.run.outputs import load_run
+    from morph.run.folder import load_run
     from morph.view.live import LiveView
 
     live = LiveView(server, every=2)

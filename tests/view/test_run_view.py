@@ -8,7 +8,7 @@ import torch
 
 from morph.errors import MorphError
 from morph.export import read_glb
-from morph.run.outputs import is_complete, load_run
+from morph.run.folder import is_complete, load_run
 
 
 def _glb_positions(scene) -> np.ndarray:

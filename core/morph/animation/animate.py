@@ -173,7 +173,7 @@ def animate_run(run: str | Path, motion: str | Path, output: str | Path, overwri
     from ..render.pipeline import TextureAlbedo
     from ..run.editing import run_renderer
     from ..run.editing import check_turntable_size
-    from ..run.outputs import shape_key_count, load_run, rebuild_prior
+    from ..run.folder import shape_key_count, load_run, rebuild_prior
     from .asset import asset_target, posed_vertices, rest_vertices
     from .preview import contact_sheet, gif_bytes, motion_box, preview_frames, render_frames, sheet_frames
 

@@ -1,6 +1,6 @@
 """What batch needs to know about a run folder: is it complete, can it be resumed.
 
-"Complete" is :func:`morph.run.outputs.is_complete` (``run.json`` written last, listing every
+"Complete" is :func:`morph.run.folder.is_complete` (``run.json`` written last, listing every
 file with its size), re-exported here so batch code has one place to ask.
 """
 
@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from ..run.outputs import is_complete
+from ..run.folder import is_complete
 
 __all__ = ["is_complete", "has_checkpoint"]
 

@@ -131,7 +131,7 @@ def validate_run(folder: Path) -> dict:
 
     from ..config import create_plugin
     from ..export import error_messages, read_glb, read_obj, validate_gltf, validator_unavailable_reason
-    from ..run.outputs import load_run
+    from ..run.folder import load_run
 
     record = load_run(folder)
     prior = create_plugin(record.config, "geometry")

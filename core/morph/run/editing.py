@@ -35,7 +35,8 @@ from ..errors import ConfigError, RunFolderError, TopologyMismatchError
 from ..export.udim import used_tiles
 from ..owned_folder import replace_folder
 from ..prior import box_inverse
-from .outputs import RUN_FOLDER, RunRecord, load_run, rebuild_prior, record_file, write_run_outputs
+from .folder import RUN_FOLDER, RunRecord, load_run, rebuild_prior
+from .writer import record_file, write_run_outputs
 
 __all__ = ["edit_run", "run_renderer", "swap_texture", "render_run", "parse_set_values", "EditResult", "CoefficientChange",
            "MAX_TURNTABLE_SIZE", "check_turntable_size"]

@@ -42,7 +42,8 @@ from ..render.turntable import turntable_sheet
 from ..threads import configure_threads
 from .checkpoint import CHECKPOINT_NAME, Checkpoint, load_checkpoint, save_checkpoint
 from .interrupt import DeferredInterrupt
-from .outputs import RUN_FOLDER, RUN_MARKER, plugins_lock, write_run_outputs
+from .folder import RUN_FOLDER, RUN_MARKER
+from .writer import plugins_lock, write_run_outputs
 from .preview import write_preview
 from .progress import run_progress
 from .randomness import capture, deterministic_algorithms, restore, wants_determinism

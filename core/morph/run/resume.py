@@ -126,7 +126,7 @@ def resume_config(folder: str | Path, config_file: str | Path | None = None, ove
     """
     from ..config import resolve_config
     from ..owned_folder import marker_kind
-    from .outputs import RUN_FOLDER
+    from .folder import RUN_FOLDER
 
     folder = Path(folder)
     overrides = list(overrides)

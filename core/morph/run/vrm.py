@@ -64,7 +64,7 @@ def export_run_vrm(run: str | Path, output: str | Path, overwrite: bool = False,
     from ..export.shape_keys import component_shape_keys
     from ..export.vrm import vrm_meta, write_vrm
     from ..owned_folder import check_output_path
-    from .outputs import shape_key_count, load_run, rebuild_prior
+    from .folder import shape_key_count, load_run, rebuild_prior
 
     output = Path(output)
     if output.suffix.lower() != ".vrm":

@@ -77,7 +77,7 @@ def _run_prompt(record) -> str | None:
 
 def load_scoring_input(path: str | Path, up: str = "y") -> ScoringInput:
     """A run folder (its prior rebuilt from the registry, its baked textures) or a mesh file."""
-    from ..run.outputs import load_run, rebuild_prior
+    from ..run.folder import load_run, rebuild_prior
 
     path = Path(path)
     if path.is_dir():

@@ -186,7 +186,7 @@ def tiny_textures(topology: MeshTopology, size: int = 16, seed: int = 0) -> dict
 
 def write_tiny_run(folder, coefficients=None, texture_seed: int = 0, prior: LinearPrior | None = None,
                    run_seed: int = 0):
-    """A complete run folder of the tiny prior (``morph.run.outputs`` layout) without optimising.
+    """A complete run folder of the tiny prior (``morph.run.folder`` layout) without optimising.
 
     The prior must be registered (``registered_tiny_prior()``) for the folder to be loaded back.
     ``coefficients``: [K] (default: a fixed non-zero shape). Returns the folder.
@@ -194,7 +194,7 @@ def write_tiny_run(folder, coefficients=None, texture_seed: int = 0, prior: Line
     from omegaconf import OmegaConf
 
     from ..prior import box_inverse
-    from ..run.outputs import plugins_lock, write_run_outputs
+    from ..run.writer import plugins_lock, write_run_outputs
 
     prior = prior or TinyPrior()
     if coefficients is None:

@@ -25,7 +25,7 @@ from ..animation.animate import ANIMATION_MARKER, is_animation_folder, load_clip
 from ..animation.asset import asset_target, posed_vertices, rest_vertices
 from ..animation.skinning import joint_world_transforms
 from ..errors import RunFolderError
-from ..run.outputs import load_run, rebuild_prior, verify_hashes
+from ..run.folder import load_run, rebuild_prior, verify_hashes
 from .scene import DISPLAY_MODES, MeshScene, frame_camera
 
 __all__ = ["AnimationView"]

@@ -8,7 +8,7 @@ from typing import Any, Callable
 
 from ..animation.animate import ANIMATION_MARKER
 from ..errors import RunFolderError, UsageError
-from ..run.outputs import RUN_MARKER
+from ..run.folder import RUN_MARKER
 from .gallery import Gallery, is_batch_folder
 from .run_view import RunView
 from .server import DEFAULT_HOST, DEFAULT_PORT, server_url, start_server, stopped_on_exit, wait_forever

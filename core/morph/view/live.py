@@ -18,7 +18,7 @@ import numpy as np
 import torch
 
 from ..render.bake import bake_textures
-from ..run.outputs import prior_joints
+from ..run.folder import prior_joints
 from .scene import MeshScene, frame_camera
 
 __all__ = ["LiveView", "run_with_view"]

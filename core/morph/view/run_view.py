@@ -24,7 +24,7 @@ import torch
 
 from ..errors import MorphError, RunFolderError, UsageError
 from ..protocols import is_rigged
-from ..run.outputs import RUN_MARKER, RunRecord, is_complete, load_run, prior_joints, rebuild_prior
+from ..run.folder import RUN_MARKER, RunRecord, is_complete, load_run, prior_joints, rebuild_prior
 from .scene import DISPLAY_MODES, MeshScene, frame_camera
 
 __all__ = ["RunView", "same_prior_runs", "THIS_RUN"]

@@ -15,7 +15,7 @@ def test_a_body_run_exports_as_a_vrm_avatar(small_body_prior, tmp_path):
     from omegaconf import OmegaConf
 
     from morph.prior import box_inverse
-    from morph.run.outputs import write_run_outputs
+    from morph.run.writer import write_run_outputs
     from morph.run.vrm import export_run_vrm
     from morph.testing.tiny_prior import tiny_textures
 

@@ -47,7 +47,7 @@ def _ictface_run(folder, facekit_dir):
     from omegaconf import OmegaConf
 
     from morph.prior import box_inverse
-    from morph.run.outputs import plugins_lock, write_run_outputs
+    from morph.run.writer import plugins_lock, write_run_outputs
     from morph.testing.tiny_prior import tiny_textures
     from morph_ictface import ICTFacePrior
 

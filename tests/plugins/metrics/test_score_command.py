@@ -102,7 +102,7 @@ def test_a_run_folder_is_scored_with_its_own_prompt(exported_clip, tmp_path):
     from omegaconf import OmegaConf
 
     from morph.prior import box_inverse
-    from morph.run.outputs import write_run_outputs
+    from morph.run.writer import write_run_outputs
     from morph.testing.tiny_prior import TinyPrior, registered_tiny_prior, tiny_textures
 
     prior = TinyPrior()

@@ -14,7 +14,8 @@ from morph.errors import MorphError, TopologyMismatchError
 from morph.export import error_messages, read_obj, validate_gltf, validator_unavailable_reason
 from morph.prior import box_inverse
 from morph.owned_folder import MARKER_NAME
-from morph.run.outputs import RUN_MARKER, load_run, plugins_lock, rebuild_prior, write_run_outputs
+from morph.run.folder import RUN_MARKER, load_run, rebuild_prior
+from morph.run.writer import plugins_lock, write_run_outputs
 from morph.testing.tiny_prior import (TinyPrior, make_tiny_linear_model, registered_tiny_prior, tiny_textures,
                                       write_tiny_run)
 

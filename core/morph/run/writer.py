@@ -1,0 +1,208 @@
+"""Writing a run folder (:mod:`morph.run.folder` is its format): every output of one shape, each
+file written atomically, ``run.json`` last; ``record_file`` refreshes one file's entry afterwards.
+"""
+
+from __future__ import annotations
+
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Any, Mapping
+
+import numpy as np
+import torch
+
+from ..arrays import as_numpy
+from ..atomic import write_bytes, write_json, write_text, write_torch
+from ..digest import file_sha256
+from ..errors import ExportError, RunError, TopologyMismatchError
+from ..export import encode_png, texture_filename, write_glb, write_obj
+from ..export.shape_keys import component_shape_keys
+from ..export.udim import used_tiles
+from ..export.usd import write_usd
+from ..owned_folder import MARKER_NAME, mark_folder, record_owned_file
+from .folder import (COEFFICIENTS_FORMAT, RUN_FOLDER, RUN_FORMAT, RUN_FORMAT_VERSION, RUN_MARKER, component_names,
+                     prior_joints, read_json, shape_key_count)
+
+__all__ = ["write_run_outputs", "record_file", "plugins_lock"]
+
+
+def _vector(values: Any, count: int, what: str) -> torch.Tensor:
+    vector = torch.as_tensor(as_numpy(values, np.float64), dtype=torch.float32).reshape(-1)
+    if vector.numel() != count:
+        raise TopologyMismatchError(f"{what} has {vector.numel()} values; the prior has {count} components")
+    if not torch.isfinite(vector).all():
+        raise RunError(f"{what} has non-finite values (NaN or inf); refusing to write a broken run folder")
+    return vector
+
+
+def _short(values: Any) -> list[float]:
+    """float32 values as the shortest decimals that read back to the same float32 (0.3, not 0.30000001)."""
+    return [float(str(np.float32(v))) for v in as_numpy(values, np.float32).reshape(-1)]
+
+
+def _coefficients_document(prior_name: str, prior: Any, coefficients: torch.Tensor, z: torch.Tensor) -> dict:
+    names = component_names(len(coefficients))
+    lower, upper = (_short(b) for b in prior.bounds)
+    return {"format": COEFFICIENTS_FORMAT, "format_version": 1,
+            "prior": {"name": prior_name, "version": str(getattr(prior, "version", ""))},
+            "num_coefficients": len(names),
+            "coefficients": dict(zip(names, _short(coefficients))),
+            "bounds": {n: [a, b] for n, a, b in zip(names, lower, upper)},
+            "z": dict(zip(names, _short(z)))}
+
+
+def write_run_outputs(folder: str | Path, prior: Any, coefficients: Any, z: Any,
+                      textures: Mapping[int, Any] | None, field_state_dict: Mapping[str, Any] | None = None,
+                      config: Any | None = None, lock: dict | None = None, turntable: Any | None = None,
+                      *, prior_name: str | None = None, provenance: dict | None = None,
+                      unrecorded: tuple[str, ...] = ()) -> Path:
+    """Write every output of one shape of ``prior`` into ``folder``; ``run.json`` goes last.
+
+    Args:
+        prior: the GeometricPrior (rigged priors also get a skeleton in the GLB).
+        coefficients: [K] bounded coefficients σ(z); z: [K] latents.
+        textures: tile -> uint8 [H, W, 3] (or float in [0, 1]) baked albedo, row 0 = tile top.
+        field_state_dict: albedo field state (``field.pt``), or None.
+        config: resolved DictConfig (``config.yaml``), or None.
+        lock: ``plugins_lock(config)`` (``plugins.lock.json``), or None.
+        turntable: PIL image (``turntable.png``), or None.
+        prior_name: registry name of the prior; default ``config.geometry.name`` or ``prior.name``.
+        provenance: extra facts for ``run.json`` (e.g. what an edit started from).
+        unrecorded: files of the folder left out of ``run.json`` because the caller deletes them
+            next (a run's ``checkpoint.pt`` unless ``run.keep_checkpoint``).
+
+    ``run.json`` records every file of the folder that a run folder may hold (``RUN_FOLDER``),
+    those written here and those written before (``log.jsonl``, ``preview/``, a kept
+    ``checkpoint.pt``), with sizes and SHA-256, so :func:`is_complete` notices any of them
+    changing afterwards (e.g. a second run appending to ``log.jsonl``).
+
+    Inputs are checked before anything is written; an existing ``run.json`` is removed first, so
+    a failure part-way leaves a folder that is visibly incomplete, never a stale "complete".
+    """
+    folder = Path(folder)
+    topology = prior.topology
+    count = int(prior.num_coefficients)
+    coefficients, z = _vector(coefficients, count, "coefficients"), _vector(z, count, "z")
+    if prior_name is None:
+        selected = config.get("geometry", {}).get("name") if config is not None else None
+        prior_name = str(selected or prior.name)
+    tiles = used_tiles(topology)
+    pngs = {}
+    if textures is not None:
+        missing = [tile for tile in tiles if tile not in textures]
+        if missing:
+            raise ExportError(f"no baked texture for UDIM tiles {missing}; the prior uses tiles {tiles}")
+        pngs = {tile: encode_png(textures[tile]) for tile in tiles}
+    device = prior.bounds[0].device
+    with torch.no_grad():
+        verts_world = prior.vertices(coefficients[None].to(device))[0]
+    joints_world = prior_joints(prior, coefficients.to(device))
+    shape_keys = component_shape_keys(prior, shape_key_count(config))
+
+    if not (folder / MARKER_NAME).is_file():
+        mark_folder(folder, RUN_FOLDER)  # first: the folder is morph's, so --overwrite may replace it
+    (folder / RUN_MARKER).unlink(missing_ok=True)
+    written = []
+    for tile, png in pngs.items():
+        written.append(write_bytes(folder / "textures" / texture_filename(tile), png))
+    written += write_obj(folder / "mesh.obj", verts_world, topology)
+    written.append(write_glb(folder / "mesh.glb", verts_world, topology, pngs or None, joints_world,
+                             name=prior_name, shape_keys=shape_keys))
+    usd_textures = {tile: f"./textures/{texture_filename(tile)}" for tile in pngs} or None
+    written.append(write_usd(folder / "mesh.usdc", verts_world, topology, usd_textures, joints_world,
+                             shape_keys=shape_keys, name=prior_name))
+    written.append(write_json(folder / "coefficients.json", _coefficients_document(prior_name, prior, coefficients, z)))
+    if field_state_dict is not None:
+        field_bytes = sum(v.numel() * v.element_size() for v in field_state_dict.values() if torch.is_tensor(v))
+        written.append(write_torch(folder / "field.pt", dict(field_state_dict), expected_bytes=field_bytes + (1 << 16)))
+    if config is not None:
+        from ..config import to_yaml
+
+        written.append(write_text(folder / "config.yaml", to_yaml(config)))
+    if lock is not None:
+        written.append(write_json(folder / "plugins.lock.json", lock))
+    if turntable is not None:
+        written.append(write_bytes(folder / "turntable.png", encode_png(turntable)))
+    from .. import __version__
+
+    recorded = {p.relative_to(folder).as_posix(): p for p in written}
+    for relative in _run_files(folder):
+        if relative not in unrecorded:
+            recorded.setdefault(relative, folder / relative)
+    manifest = {"format": RUN_FORMAT, "format_version": RUN_FORMAT_VERSION, "status": "complete",
+                "created": datetime.now(timezone.utc).isoformat(timespec="seconds"), "morph_version": __version__,
+                "prior": {"name": prior_name, "version": str(getattr(prior, "version", ""))},
+                "files": {name: {"bytes": p.stat().st_size, "sha256": file_sha256(p)}
+                          for name, p in sorted(recorded.items())}}
+    if provenance:
+        manifest["provenance"] = provenance
+    write_json(folder / RUN_MARKER, manifest)
+    return folder
+
+
+def _run_files(folder: Path) -> list[str]:
+    """Every file under ``folder`` (relative POSIX paths) that a run folder holds, but ``run.json``."""
+    from ..owned_folder import kind_holds
+
+    found = []
+    for path in sorted(folder.rglob("*")):
+        relative = path.relative_to(folder).as_posix()
+        if (path.is_file() and not path.is_symlink() and relative != RUN_MARKER and not path.name.startswith(".")
+                and kind_holds(RUN_FOLDER, relative)):
+            found.append(relative)
+    return found
+
+
+def record_file(folder: str | Path, relative: str) -> None:
+    """Add (or refresh) one file in a complete folder's ``run.json`` after it was (re)written.
+
+    Without it a re-rendered ``turntable.png`` would no longer match the recorded size and the
+    folder would read as damaged. Folders without a marker are left alone (still incomplete).
+    """
+    folder = Path(folder)
+    marker = folder / RUN_MARKER
+    if not marker.is_file():
+        return
+    manifest = read_json(marker, "the completion marker")
+    path = folder / relative
+    manifest.setdefault("files", {})[Path(relative).as_posix()] = {"bytes": path.stat().st_size,
+                                                                   "sha256": file_sha256(path)}
+    write_json(marker, manifest)
+    record_owned_file(folder, relative)  # morph wrote it, so --overwrite may replace it
+
+
+def _plugin_entry(kind: str, name: str) -> dict:
+    from ..errors import PluginError
+    from ..registry import list_plugins
+
+    try:
+        infos = {info.name: info for info in list_plugins(kind)}
+    except PluginError as exc:
+        return {"name": name, "error": str(exc)}
+    info = infos.get(name)
+    if info is None:
+        return {"name": name, "error": "not installed"}
+    return {"name": name, "distribution": info.distribution, "version": info.version, "target": info.target}
+
+
+def plugins_lock(config: Any) -> dict:
+    """What a run depended on: each selected plugin's distribution and version, torch/CUDA, seed."""
+    import platform
+
+    from .. import __version__
+    from ..config_schema import PLUGIN_SECTIONS
+
+    plugins = {}
+    for section, kind in PLUGIN_SECTIONS.items():
+        name = config.get(section, {}).get("name") if config is not None else None
+        if name:
+            plugins[section] = _plugin_entry(kind, str(name))
+    cuda = torch.cuda.is_available()
+    return {"format": "morph-plugins-lock", "format_version": 1, "morph": __version__,
+            "python": platform.python_version(), "platform": platform.platform(), "numpy": np.__version__,
+            "torch": torch.__version__, "cuda": torch.version.cuda,
+            "cudnn": torch.backends.cudnn.version() if cuda else None,
+            "gpu": torch.cuda.get_device_name(0) if cuda else None,
+            "seed": config.get("run", {}).get("seed") if config is not None else None,
+            "plugins": plugins}
+
