@@ -34,6 +34,7 @@ __all__ = [
     "MissingDependencyError",
     "ExternalToolError",
     "ServiceError",
+    "PromptTableError",
 ]
 
 
@@ -175,3 +176,10 @@ class ExternalToolError(MorphError):
 class ServiceError(MorphError):
     """A service morph connects to or starts cannot be used: a Ray cluster that cannot be reached or
     is too small, a viewer port that is taken or cannot be listened on."""
+
+
+class PromptTableError(InputFileError, ConfigError):
+    """A prompt table (``morph batch`` / ``morph eval`` prompts, ``morph score --prompts`` or
+    ``--compare``) cannot be read: missing, not UTF-8 text, bad CSV or JSON, a needed column missing,
+    no rows (:mod:`morph.prompt_table`). Both an input-file and a configuration error, as the
+    commands reading these tables raised either before."""

@@ -1,14 +1,12 @@
-"""Prompts files for ``morph batch``: one row per object to generate.
+"""Prompts files for ``morph batch`` (and ``morph eval``): one row per object to generate.
 
-Three formats, chosen by the file's suffix:
-
-* ``.txt`` (or any other suffix): one prompt a line; blank lines and lines starting with ``#``
-  are ignored.
-* ``.csv``: a header row with a ``prompt`` column; every other column is a per-row override.
-  An empty cell means "no override for this row".
-* ``.jsonl``: one JSON object a line with a ``"prompt"`` key; every other key is an override.
-  Nested objects flatten into dotted keys (``{"optim": {"iterations": 3}}`` is
-  ``optim.iterations=3``); ``"overrides": {...}`` is accepted as an explicit container.
+A prompts file is a prompt table (:mod:`morph.prompt_table`, README "Prompt tables") with a
+``prompt`` column: one prompt a line (``.txt`` or any suffix but those below; blank lines and
+lines starting with ``#`` are ignored), CSV with a header row (``.csv``; an empty cell means "no
+override for this row"), one JSON object a line (``.jsonl``, ``.ndjson``) or a JSON list of such
+objects (``.json``). Every other column or key is a per-row override. In JSON, nested objects
+flatten into dotted keys (``{"optim": {"iterations": 3}}`` is ``optim.iterations=3``) and
+``"overrides": {...}`` is accepted as an explicit container.
 
 Override keys are config keys (``sds.cfg_scale``, ``geometry.path``) or the shorthands in
 :data:`SHORTHANDS` (``geometry``, ``seed`` …). A key that is neither is an error raised while the
@@ -26,7 +24,6 @@ file without renaming its run folders. The folder name is ``<index>-<prompt slug
 
 from __future__ import annotations
 
-import csv
 import difflib
 import json
 import re
@@ -37,6 +34,7 @@ from pathlib import Path
 from ..config_text import check_text
 from ..dotlist import yaml_quote
 from ..errors import ConfigError
+from ..prompt_table import TableRow, read_table
 
 __all__ = ["BatchRow", "SHORTHANDS", "read_prompts", "slugify", "yaml_quote", "duplicate_rows",
            "duplicates_warning"]
@@ -90,28 +88,9 @@ def slugify(text: str, max_length: int = _SLUG_LENGTH) -> str:
 
 
 def read_prompts(path: str | Path) -> list[BatchRow]:
-    """Read a prompts file (format from its suffix). Raises ``ConfigError`` for bad rows."""
+    """Read a prompts file (a prompt table with a ``prompt`` column). Raises ``ConfigError`` for bad rows."""
     path = Path(path)
-    if not path.is_file():
-        raise ConfigError(f"prompts file {path} does not exist; pass a .txt (one prompt a line), "
-                          f".csv (with a 'prompt' column) or .jsonl file")
-    try:
-        text = path.read_text(encoding="utf-8-sig")
-    except UnicodeDecodeError as exc:
-        raise ConfigError(f"prompts file {path} is not UTF-8 text (undecodable byte at offset {exc.start}; is it "
-                          f"a binary file?): save it as UTF-8 .txt, .csv or .jsonl") from exc
-    if "\x00" in text:
-        raise ConfigError(f"prompts file {path} holds NUL bytes, so it is a binary file, not a prompts file: "
-                          f"pass a UTF-8 .txt, .csv or .jsonl file")
-    suffix = path.suffix.lower()
-    if suffix == ".csv":
-        items = _read_csv(text, path)
-    elif suffix in (".jsonl", ".ndjson"):
-        items = _read_jsonl(text, path)
-    else:
-        items = _read_text(text, path)
-    if not items:
-        raise ConfigError(f"prompts file {path} holds no prompts")
+    items = [_item(row) for row in read_table(path, ("prompt",), "prompts file", example="prompt,geometry,seed")]
     for prompt, overrides, source in items:  # before OUT_DIR is made: a bad file leaves nothing behind
         check_text(prompt, f"{source}: the prompt")
         for key, value in overrides.items():
@@ -121,56 +100,24 @@ def read_prompts(path: str | Path) -> list[BatchRow]:
             for index, (prompt, overrides, source) in enumerate(items)]
 
 
-def _read_text(text: str, path: Path) -> list[tuple[str, dict, str]]:
-    items = []
-    for number, line in enumerate(text.splitlines(), start=1):
-        prompt = line.strip()
-        if prompt and not prompt.startswith("#"):
-            items.append((prompt, {}, f"{path}:{number}"))
-    return items
-
-
-def _read_csv(text: str, path: Path) -> list[tuple[str, dict, str]]:
-    reader = csv.DictReader(text.splitlines())
-    columns = [c.strip() for c in (reader.fieldnames or [])]
-    if "prompt" not in columns:
-        raise ConfigError(f"prompts file {path}: the CSV header {columns} has no 'prompt' column; "
-                          f"the first line must name the columns, e.g. prompt,geometry,seed")
-    items = []
-    for row in reader:
-        source = f"{path}:{reader.line_num}"
-        cells = {(k or "").strip(): (v or "").strip() for k, v in row.items() if k is not None}
-        if None in row:
-            raise ConfigError(f"{source}: more cells than the header has columns ({columns}); "
-                              f"quote cells that contain commas")
+def _item(row: TableRow) -> tuple[str, dict, str]:
+    """(prompt, overrides as dotlist text with config keys, source) of one row."""
+    source = row.source
+    if not row.from_json:
+        cells = dict(row.cells)
         prompt = cells.pop("prompt")
         if not prompt:
             raise ConfigError(f"{source}: empty prompt")
-        overrides = {key: value for key, value in cells.items() if value != ""}
-        items.append((prompt, _expand(overrides, source), source))
-    return items
-
-
-def _read_jsonl(text: str, path: Path) -> list[tuple[str, dict, str]]:
-    items = []
-    for number, line in enumerate(text.splitlines(), start=1):
-        if not line.strip():
-            continue
-        source = f"{path}:{number}"
-        try:
-            obj = json.loads(line)
-        except json.JSONDecodeError as exc:
-            raise ConfigError(f"{source}: not valid JSON ({exc.msg}); each line must be one object "
-                              f'such as {{"prompt": "a knight", "seed": 3}}') from exc
-        if not isinstance(obj, dict) or not isinstance(obj.get("prompt"), str) or not obj["prompt"].strip():
-            raise ConfigError(f'{source}: each line must be an object with a non-empty "prompt" string')
-        prompt = obj.pop("prompt").strip()
-        nested = obj.pop("overrides", {})
-        if not isinstance(nested, dict):
-            raise ConfigError(f'{source}: "overrides" must be an object of config keys, not {nested!r}')
-        flat = {key: _dotlist_value(value) for key, value in {**_flatten(obj), **_flatten(nested)}.items()}
-        items.append((prompt, _expand(flat, source), source))
-    return items
+        return prompt, _expand({key: value for key, value in cells.items() if value != ""}, source), source
+    obj = dict(row.cells)
+    if not isinstance(obj["prompt"], str) or not obj["prompt"].strip():
+        raise ConfigError(f'{source}: each row must be an object with a non-empty "prompt" string')
+    prompt = obj.pop("prompt").strip()
+    nested = obj.pop("overrides", {})
+    if not isinstance(nested, dict):
+        raise ConfigError(f'{source}: "overrides" must be an object of config keys, not {nested!r}')
+    flat = {key: _dotlist_value(value) for key, value in {**_flatten(obj), **_flatten(nested)}.items()}
+    return prompt, _expand(flat, source), source
 
 
 def _flatten(obj: dict, prefix: str = "") -> dict:

@@ -6,8 +6,9 @@ A comparison table lists one mesh per method and prompt, as CSV with a header ro
     morph,an old sea captain,runs/captain
     mvdream,an old sea captain,baselines/mvdream/captain.glb
 
-or as JSON, a list of ``{"method": …, "prompt": …, "path": …}`` objects. ``path`` is a morph run
-folder or a mesh file (OBJ/GLB/…) and is resolved relative to the table's own folder.
+or as JSON, a list of ``{"method": …, "prompt": …, "path": …}`` objects (or JSONL): a prompt table
+(:mod:`morph.prompt_table`, README "Prompt tables"). ``path`` is a morph run folder or a mesh file
+(OBJ/GLB/…) and is resolved relative to the table's own folder.
 
 Win ratio of a method (per render kind, "color" or "shape"): the fraction of prompts for which
 its mesh has the highest score among all methods' meshes for that prompt — a retrieval
@@ -17,13 +18,12 @@ equally, so the ratios of all methods sum to 1.
 
 from __future__ import annotations
 
-import csv
-import json
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterable, Mapping, Sequence
 
 from ..errors import EvaluationError, InputFileError
+from ..prompt_table import read_table
 
 __all__ = ["ComparisonEntry", "read_comparison_table", "win_ratios", "summarise_methods", "TABLE_COLUMNS"]
 
@@ -39,39 +39,16 @@ class ComparisonEntry:
     path: Path
 
 
-def _rows(path: Path) -> list[dict]:
-    text = path.read_text(encoding="utf-8")
-    if path.suffix.lower() == ".json":
-        try:
-            data = json.loads(text)
-        except ValueError as exc:
-            raise InputFileError(f"comparison table {path} is not valid JSON: {exc}") from exc
-        if not isinstance(data, list) or not all(isinstance(row, dict) for row in data):
-            raise InputFileError(f"comparison table {path} must be a JSON list of objects with keys "
-                             f"{', '.join(TABLE_COLUMNS)}")
-        return data
-    reader = csv.DictReader(text.splitlines())
-    missing = [c for c in TABLE_COLUMNS if c not in (reader.fieldnames or [])]
-    if missing:
-        raise InputFileError(f"comparison table {path} lacks the column(s) {missing}; its first row must be the "
-                         f"header `{','.join(TABLE_COLUMNS)}`")
-    return list(reader)
-
-
 def read_comparison_table(path: str | Path) -> list[ComparisonEntry]:
-    """Read a CSV or JSON comparison table; every method must have exactly one mesh per prompt."""
+    """Read a comparison table (CSV, JSON, JSONL); every method must have exactly one mesh per prompt."""
     path = Path(path)
-    if not path.is_file():
-        raise InputFileError(f"comparison table {path} does not exist")
     entries = []
-    for number, row in enumerate(_rows(path), start=1):
-        values = {c: str(row.get(c) or "").strip() for c in TABLE_COLUMNS}
+    for row in read_table(path, TABLE_COLUMNS, "comparison table"):
+        values = {c: row.text(c) for c in TABLE_COLUMNS}
         empty = [c for c, v in values.items() if not v]
         if empty:
-            raise InputFileError(f"comparison table {path}, row {number}: empty {', '.join(empty)}")
+            raise InputFileError(f"comparison table {row.source}: empty {', '.join(empty)}")
         entries.append(ComparisonEntry(values["method"], values["prompt"], (path.parent / values["path"]).resolve()))
-    if not entries:
-        raise InputFileError(f"comparison table {path} has no rows")
     check_complete((e.method, e.prompt) for e in entries)
     return entries
 

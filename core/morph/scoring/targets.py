@@ -1,18 +1,18 @@
 """What ``morph score`` scores: paths with one prompt, a prompts file, or a comparison table.
 
-A prompts file maps run folders or mesh files to prompts, as JSON — an object
-``{"runs/captain": "an old sea captain", …}`` or a list of ``{"path": …, "prompt": …}`` — or as
-CSV with the header ``path,prompt``. Paths are relative to the file's folder.
+A prompts file maps run folders or mesh files to prompts: a prompt table (:mod:`morph.prompt_table`,
+README "Prompt tables") with ``path`` and ``prompt`` columns — CSV with the header ``path,prompt``
+(``.csv`` or any suffix but the JSON ones), a JSON object ``{"runs/captain": "an old sea captain", …}``
+or list of ``{"path": …, "prompt": …}`` (``.json``), or JSONL. Paths are relative to the file's folder.
 """
 
 from __future__ import annotations
 
-import csv
-import json
 from pathlib import Path
 from typing import Sequence
 
 from ..errors import InputFileError, UsageError
+from ..prompt_table import read_table
 from .compare import read_comparison_table
 from .score import ScoreTarget
 
@@ -20,35 +20,14 @@ __all__ = ["read_prompts_file", "build_targets"]
 
 
 def read_prompts_file(path: str | Path) -> dict[Path, str]:
-    """{resolved path: prompt} from a JSON or CSV prompts file."""
+    """{resolved path: prompt} from a prompt table with ``path`` and ``prompt`` columns."""
     path = Path(path)
-    if not path.is_file():
-        raise InputFileError(f"prompts file {path} does not exist")
-    text = path.read_text(encoding="utf-8")
-    if path.suffix.lower() == ".json":
-        try:
-            data = json.loads(text)
-        except ValueError as exc:
-            raise InputFileError(f"prompts file {path} is not valid JSON: {exc}") from exc
-        if isinstance(data, dict):
-            pairs = list(data.items())
-        elif isinstance(data, list) and all(isinstance(r, dict) and {"path", "prompt"} <= set(r) for r in data):
-            pairs = [(r["path"], r["prompt"]) for r in data]
-        else:
-            raise InputFileError(f"prompts file {path} must be a JSON object {{path: prompt}} or a list of "
-                             f"{{\"path\": …, \"prompt\": …}} objects")
-    else:
-        reader = csv.DictReader(text.splitlines())
-        if not {"path", "prompt"} <= set(reader.fieldnames or []):
-            raise InputFileError(f"prompts file {path} needs the CSV header `path,prompt`")
-        pairs = [(r["path"], r["prompt"]) for r in reader]
     prompts = {}
-    for where, prompt in pairs:
-        if not str(where).strip() or not isinstance(prompt, str) or not prompt.strip():
-            raise InputFileError(f"prompts file {path}: entry {where!r} needs a path and a non-empty prompt")
-        prompts[(path.parent / str(where).strip()).resolve()] = prompt.strip()
-    if not prompts:
-        raise InputFileError(f"prompts file {path} is empty")
+    for row in read_table(path, ("path", "prompt"), "prompts file"):
+        where, prompt = row.text("path"), row.text("prompt")
+        if not where or not prompt:
+            raise InputFileError(f"{row.source}: entry {where!r} needs a path and a non-empty prompt")
+        prompts[(path.parent / where).resolve()] = prompt
     return prompts
 
 

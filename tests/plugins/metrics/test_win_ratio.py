@@ -65,9 +65,9 @@ def test_csv_and_json_tables_read_alike_with_paths_relative_to_the_table(tmp_pat
 
 
 @pytest.mark.parametrize("text, message", [
-    ("method,path\nours,x\n", "lacks the column"),
+    ("method,path\nours,x\n", r"compare.csv:1: the header \[.method., .path.\] has no 'prompt' column"),
     ("method,prompt,path\nours,a cat,x\nours,a cat,y\n", "more than one mesh"),
-    ("method,prompt,path\nours,,x\n", "empty prompt"),
+    ("method,prompt,path\nours,,x\n", "compare.csv:2: empty prompt"),
 ])
 def test_bad_tables_are_refused_with_the_reason(tmp_path, text, message):
     path = tmp_path / "compare.csv"
