@@ -1,8 +1,8 @@
-"""The modules of ``morph`` import each other without cycles (top-level imports, read with ``ast``).
+"""The modules of each package (``morph``, the CLI, the plugins) import each other without cycles.
 
 A cycle among top-level imports works or breaks depending on which module a user imports first
 (a name half-defined while the other module runs); function-level imports hide a cycle rather than
-open it. This test reads every module's top-level imports (``import x``, ``from x import y``,
+open it. This test reads (``ast``) every module's top-level imports (``import x``, ``from x import y``,
 relative or absolute; ``if TYPE_CHECKING:`` blocks left out, nothing is imported), builds the graph
 module -> imported module (importing ``a.b.c`` also runs the packages ``a.b`` and ``a`` that the
 importer is not already inside) and fails naming the modules of a cycle, in order.
@@ -12,6 +12,8 @@ from __future__ import annotations
 
 import ast
 from pathlib import Path
+
+import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 CORE = ROOT / "core/morph"
@@ -112,8 +114,23 @@ def _described(cycle: list[str] | None) -> str:
     return "import cycle: " + " -> ".join(cycle or [])
 
 
-def test_morph_has_no_cycle_among_top_level_imports():
-    cycle = find_cycle(import_graph(CORE, "morph"))
+#: every package of the repository: the core, the CLI, the in-tree plugins and the example prior
+PACKAGES = {
+    "morph": CORE,
+    "morph_cli": ROOT / "cli/morph_cli",
+    "morph_body": ROOT / "plugins/priors_body/morph_body",
+    "morph_ictface": ROOT / "plugins/priors_ictface/morph_ictface",
+    "morph_renderers": ROOT / "plugins/renderers/morph_renderers",
+    "morph_diffusion": ROOT / "plugins/diffusion/morph_diffusion",
+    "morph_metrics": ROOT / "plugins/metrics/morph_metrics",
+    "morph_example_prior": ROOT / "examples/example_prior/morph_example_prior",
+}
+
+
+@pytest.mark.parametrize("package", sorted(PACKAGES))
+def test_no_package_has_a_cycle_among_top_level_imports(package):
+    assert (PACKAGES[package] / "__init__.py").is_file(), f"{package} moved? update PACKAGES"
+    cycle = find_cycle(import_graph(PACKAGES[package], package))
     assert cycle is None, _described(cycle)
 
 
