@@ -23,9 +23,14 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import time
-from typing import Callable, Iterator
+from typing import TYPE_CHECKING, Callable, Iterator
 
 import torch
+
+if TYPE_CHECKING:
+    from ..render.views import RenderedViews
+    from ..run.objective import StepLoss, StepViews
+    from ..run.randomness import RunGenerators
 
 __all__ = ["Stopwatch", "STAGES", "timed_session", "timed_step"]
 
@@ -105,7 +110,17 @@ class _TimedPrior(_Proxy):
 
 
 class _TimedObjective(_Proxy):
-    def loss(self, rendered, views, step, generators):
+    """An :class:`~morph.run.objective.Objective` itself: ``views`` and ``uses_background_field``
+    pass through (their time stays in ``render``), ``loss`` is timed."""
+
+    @property
+    def uses_background_field(self) -> bool:
+        return self._inner.uses_background_field
+
+    def views(self, step: int, generators: RunGenerators, verts_world: torch.Tensor) -> StepViews:
+        return self._inner.views(step, generators, verts_world)
+
+    def loss(self, rendered: RenderedViews, views: StepViews, step: int, generators: RunGenerators) -> StepLoss:
         self._watch.stop("render")
         with self._watch.stage("objective"):
             result = self._inner.loss(rendered, views, step, generators)

@@ -292,7 +292,7 @@ def _announce_prompts(session: RunSession) -> None:
     console.print(f"negative prompt sent: {sent['negative_prompt_sent']}", markup=False, soft_wrap=True)
     for direction, text in sent.get("view_prompts_sent", {}).items():
         console.print(f"  {direction} views: {text}", markup=False, soft_wrap=True)
-    for line in session.objective.conditioning.too_long():
+    for line in sent.get("prompts_cut", ()):  # the objective's own notes (Objective declares no conditioning)
         console.print(f"note: {line}", markup=False, soft_wrap=True)
 
 

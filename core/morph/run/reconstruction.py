@@ -36,10 +36,10 @@ from ..config import section_config
 from ..errors import ConfigError
 from ..owned_folder import FolderKind, replace_folder
 from ..render.cameras import normalization
-from ..render.views import render_views
+from ..render.views import RenderedViews, render_views
 from ..render.shading import PointLights, ViewConditions, camera_lights
 from ..types import Cameras
-from .sds_objective import StepLoss, StepViews
+from .objective import StepLoss, StepViews
 from .randomness import RunGenerators
 
 __all__ = ["REFERENCE_FORMAT", "Reference", "load_reference", "write_reference", "reframe",
@@ -199,7 +199,8 @@ def load_reference(folder: str | Path) -> Reference:
 
 
 class ReconstructionObjective:
-    """Fit renders to a :class:`Reference` (see the module docstring for the loss)."""
+    """Fit renders to a :class:`Reference` (see the module docstring for the loss): an
+    :class:`~morph.run.objective.Objective` whose views are the reference's, every step."""
 
     uses_background_field = False
 
@@ -220,7 +221,7 @@ class ReconstructionObjective:
                                                    background_color=reference.background),
                          frame=(reference.center, reference.scale))
 
-    def loss(self, rendered, views: StepViews, step: int, generators: RunGenerators) -> StepLoss:
+    def loss(self, rendered: RenderedViews, views: StepViews, step: int, generators: RunGenerators) -> StepLoss:
         difference = rendered.rgb - self.reference.rgb
         color = difference.square().mean() if self.loss_kind == "l2" else difference.abs().mean()
         mask = (rendered.alpha - self.reference.alpha).square().mean()

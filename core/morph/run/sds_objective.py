@@ -1,15 +1,10 @@
-"""What a run optimises against: the views to render at a step, and the loss of those renders.
+"""The thesis' text-to-3D objective (``run.objective=sds``), an :class:`~morph.run.objective.Objective`.
 
-An objective has two methods the engine calls every step:
+An objective gives the views of each step (``views(step, generators, verts_world) -> StepViews``)
+and the loss of their renders (``loss(rendered, views, step, generators) -> StepLoss``); the
+protocol and both data types live in :mod:`morph.run.objective` (re-exported here).
 
-* ``views(step, generators, verts_world) -> StepViews``: cameras, resolution, light, textureless
-  coin and background for this step (``verts_world``: [N, 3] detached, the shape about to be
-  rendered);
-* ``loss(rendered, views, step, generators) -> StepLoss``: a scalar to minimise plus what the
-  log records.
-
-:class:`SDSObjective` is the thesis' text-to-3D objective: random views (thesis §5.1) at the
-scheduled resolution, scored by a frozen diffusion prior through
+:class:`SDSObjective`: random views (thesis §5.1) at the scheduled resolution, scored by a frozen diffusion prior through
 :func:`morph.sds.score_distillation`. A one-view prior gets the V views as a batch of V
 independent images (no cameras); a multi-view prior gets them as groups with their cameras.
 The image-reconstruction objective lives in :mod:`morph.run.reconstruction`.
@@ -17,51 +12,23 @@ The image-reconstruction objective lives in :mod:`morph.run.reconstruction`.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import torch
 
 from ..errors import ConfigError
 from ..render.cameras import sample_cameras
-from ..render.shading import ViewConditions, sample_view_conditions
+from ..render.shading import sample_view_conditions
 from ..sds.distillation import score_distillation
-from ..types import Cameras
+from .objective import StepLoss, StepViews
 from .prompts import PromptConditioning, templated_prompt
 from .randomness import RunGenerators
 
+if TYPE_CHECKING:
+    from ..protocols import DiffusionPrior
+    from ..render.views import RenderedViews
+
 __all__ = ["StepViews", "StepLoss", "SDSObjective", "scheduled_resolution", "templated_prompt"]
-
-
-@dataclass(frozen=True, eq=False)
-class StepViews:
-    """What one step renders.
-
-    Attributes:
-        cameras: V cameras in normalised object coordinates of the shape being rendered.
-        resolution: render side in pixels (square renders).
-        conditions: light, textureless coin and background colour (None: the background field).
-        frame: None when the cameras live in the rendered shape's own normalised frame (renders
-            invariant to its size and position: SDS), or the fixed (center [3], scale []) they live
-            in (world-anchored cameras: reconstruction); see ``render_views``.
-    """
-
-    cameras: Cameras
-    resolution: int
-    conditions: ViewConditions
-    frame: tuple[torch.Tensor, torch.Tensor] | None = None
-
-
-@dataclass(frozen=True, eq=False)
-class StepLoss:
-    """loss: scalar tensor to minimise; t: timestep per object ([objects] int64 tensor, or an
-    empty list when not diffusion-based); grad_norm_uncond / grad_norm_cond: the two SDS gradient
-    parts (0-dim tensors; None otherwise). Tensors stay on the device: the step reads every
-    logged number in one transfer (plain Python numbers are accepted too)."""
-
-    loss: torch.Tensor
-    t: torch.Tensor | list[int]
-    grad_norm_uncond: torch.Tensor | float | None = None
-    grad_norm_cond: torch.Tensor | float | None = None
 
 
 def scheduled_resolution(step: int, schedule) -> int:
@@ -79,7 +46,7 @@ class SDSObjective:
 
     uses_background_field = True
 
-    def __init__(self, diffusion, prompt: str, config, device: torch.device) -> None:
+    def __init__(self, diffusion: DiffusionPrior, prompt: str, config, device: torch.device) -> None:
         from ..render.config import CameraConfig, ShadingConfig
         from ..sds.config import SDSConfig
 
@@ -106,7 +73,7 @@ class SDSObjective:
         return StepViews(cameras=cameras, resolution=scheduled_resolution(step, self.schedule),
                          conditions=conditions)
 
-    def loss(self, rendered, views: StepViews, step: int, generators: RunGenerators) -> StepLoss:
+    def loss(self, rendered: RenderedViews, views: StepViews, step: int, generators: RunGenerators) -> StepLoss:
         cameras = views.cameras if int(self.diffusion.num_views) > 1 else None
         embedding = self.conditioning.embedding_for(views.cameras)
         result = score_distillation(self.diffusion, rendered.rgb, embedding, cameras, step,

@@ -19,10 +19,12 @@ from ..allocator import keep_freed_memory
 from ..config import create_plugin, section_config
 from ..devices import resolve_device
 from ..errors import ConfigError
+from ..protocols import GeometricPrior, Renderer
 from ..render.cameras import check_normalizable
 from ..render.config import FieldConfig
 from ..render.field import AlbedoField, BackgroundField
 from .config import OptimConfig, RunConfig
+from .objective import Objective
 from .sds_objective import SDSObjective, templated_prompt
 from .randomness import RunGenerators, seed_everything
 from .state import RunState
@@ -34,17 +36,20 @@ OBJECTIVES = ("sds", "reconstruction")
 
 @dataclass
 class RunSession:
-    """A run ready to step. ``objective`` is an ``SDSObjective`` or a ``ReconstructionObjective``.
+    """A run ready to step.
 
-    ``run`` and ``optim``: the typed sections (``morph.config.section_config``), read at the point
-    of use (``session.run.preview_every`` is an int) instead of casting ``config.run`` values.
+    ``prior``, ``renderer``: the loaded geometry and renderer plugins (``prior`` moved to the run's
+    device where it has ``to``). ``objective``: an ``SDSObjective`` or a ``ReconstructionObjective``
+    (``run.objective``), which the step calls only through the :class:`~morph.run.objective.Objective`
+    protocol. ``run`` and ``optim``: the typed sections (``morph.config.section_config``), read at
+    the point of use (``session.run.preview_every`` is an int) instead of casting ``config.run`` values.
     """
 
     config: DictConfig
     device: torch.device
-    prior: Any
-    renderer: Any
-    objective: Any
+    prior: GeometricPrior
+    renderer: Renderer
+    objective: Objective
     state: RunState
     generators: RunGenerators
     cull_backfaces: bool
@@ -69,8 +74,8 @@ def _plugin_config(config: DictConfig, device: torch.device) -> DictConfig:
 PluginFactory = Callable[[DictConfig, str], Any]
 
 
-def _build_objective(config: DictConfig, plugin_config: DictConfig, prior, device: torch.device,
-                     plugin_factory: PluginFactory):
+def _build_objective(config: DictConfig, plugin_config: DictConfig, prior: GeometricPrior, device: torch.device,
+                     plugin_factory: PluginFactory) -> Objective:
     run = section_config(config, "run")
     if run.objective == "sds":
         if not run.prompt.strip():
