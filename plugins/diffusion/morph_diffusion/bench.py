@@ -158,6 +158,7 @@ class RandomMVDream:
 
 
 def _recipe(device: str, options: dict) -> dict:
+    from morph import create_plugin
     from morph.bench.run import build_bench_session, geometry_session_overrides, measure_session
     from morph.registry import register_plugin
 
@@ -169,18 +170,25 @@ def _recipe(device: str, options: dict) -> dict:
     overrides, prior_label = geometry_session_overrides(option(options, "geometry", "body"))
     checkpointing = option(options, "gradient_checkpointing", False)
     encoder_precision = option(options, "encoder_precision", "fp32")
+    built: dict = {}
+
+    def keep(config, section: str):  # the diffusion prior as built: a session's objective need not expose it
+        built[section] = create_plugin(config, section)
+        return built[section]
+
     session = build_bench_session([*overrides, "diffusion.name=mvdream-random", f"diffusion.size={size}",
                                    f"diffusion.dtype={dtype}", f"diffusion.gradient_checkpointing={checkpointing}",
                                    f"diffusion.encoder_precision={encoder_precision}",
-                                   f"sds.negative_prompt={_NEGATIVE}"], device)
-    parameters = round(sum(p.numel() for p in session.objective.diffusion.unet.parameters()) / 1e6, 2)
+                                   f"sds.negative_prompt={_NEGATIVE}"], device, plugin_factory=keep)
+    diffusion = built["diffusion"]
+    parameters = round(sum(p.numel() for p in diffusion.unet.parameters()) / 1e6, 2)
     schedule, total = session.config.schedule, int(session.config.optim.iterations)
     low_steps = int(schedule.low_resolution_steps)
     results: dict = {"prior": prior_label,
                      "diffusion": f"mvdream, {'tiny' if size == 'tiny' else 'full size'}, random weights "
                                   f"({parameters} M UNet)",
                      "dtype": dtype, "gradient_checkpointing": checkpointing,
-                     "encoder_precision": session.objective.diffusion.encoder_precision,
+                     "encoder_precision": diffusion.encoder_precision,
                      "views": int(session.config.camera.num_views), "device": device,
                      "repeats": repeats}
     plain = device != "cpu"  # on the CPU one timed step per resolution is all there is time for
