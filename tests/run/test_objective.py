@@ -26,6 +26,7 @@ from morph_renderers.torch_raster import TorchRenderer
 def protocol_members(protocol: type) -> tuple[set[str], dict[str, inspect.Signature]]:
     """(data members, {method: signature without ``self``}) that ``protocol`` declares itself."""
     data = set(protocol.__dict__.get("__annotations__", {}))
+    data |= {name for name, value in vars(protocol).items() if isinstance(value, property)}
     methods = {name: inspect.signature(value) for name, value in vars(protocol).items()
                if inspect.isfunction(value) and not name.startswith("_")}
     return data, {name: sig.replace(parameters=list(sig.parameters.values())[1:]) for name, sig in methods.items()}

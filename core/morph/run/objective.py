@@ -93,7 +93,8 @@ class Objective(Protocol):
       read on the host (the step makes the one transfer).
     """
 
-    uses_background_field: bool
+    @property
+    def uses_background_field(self) -> bool: ...  # read only: a class attribute satisfies it
 
     def views(self, step: int, generators: RunGenerators, verts_world: torch.Tensor) -> StepViews: ...
 
