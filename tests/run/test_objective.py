@@ -8,6 +8,7 @@ and check that the step calls nothing on an objective beyond what the protocol s
 from __future__ import annotations
 
 import inspect
+import typing
 
 import pytest
 import torch
@@ -36,7 +37,8 @@ def mismatches(candidate: object, protocol: type) -> list[str]:
     """What ``candidate`` (an instance, or a class) lacks or declares differently; empty when it conforms.
 
     Methods must take the protocol's parameters by the same names, kinds and defaults (the step
-    passes some by keyword); annotations are not compared (an implementation may be narrower).
+    passes some by keyword), and where an implementation annotates a parameter or its return,
+    the annotation must resolve to the protocol's.
     """
     data, methods = protocol_members(protocol)
     problems = [f"no attribute {name!r}" for name in sorted(data) if not hasattr(candidate, name)]
@@ -51,6 +53,11 @@ def mismatches(candidate: object, protocol: type) -> list[str]:
         shape = [(p.name, p.kind, p.default) for p in actual.parameters.values()]
         if shape != [(p.name, p.kind, p.default) for p in expected.parameters.values()]:
             problems.append(f"{name}{actual} differs from the protocol's {name}{expected}")
+            continue
+        wanted = typing.get_type_hints(getattr(protocol, name))
+        for key, hint in typing.get_type_hints(method).items():
+            if hint != wanted[key]:
+                problems.append(f"{name}: {key} is {hint} where the protocol has {wanted[key]}")
     return problems
 
 
@@ -65,6 +72,8 @@ def test_the_protocol_states_what_the_engine_calls():
 def test_both_objective_classes_have_the_protocols_members(objective):
     assert mismatches(objective, Objective) == []
     assert isinstance(objective.uses_background_field, bool)
+    # annotated as the protocol is: every parameter and the return
+    assert set(typing.get_type_hints(objective.loss)) == {"rendered", "views", "step", "generators", "return"}
 
 
 class _RenamedViews:
@@ -89,7 +98,17 @@ class _NoBackgroundAnswer:
     def loss(self, rendered, views, step, generators): ...
 
 
-def test_a_renamed_method_a_lost_parameter_or_a_missing_attribute_fails():
+class _LossOfATensor:
+    uses_background_field = True
+
+    def views(self, step, generators, verts_world): ...
+
+    def loss(self, rendered: torch.Tensor, views, step, generators): ...
+
+
+def test_a_renamed_method_a_lost_parameter_a_wrong_type_or_a_missing_attribute_fails():
+    assert mismatches(_LossOfATensor, Objective) == [
+        "loss: rendered is <class 'torch.Tensor'> where the protocol has <class 'morph.render.views.RenderedViews'>"]
     assert mismatches(_RenamedViews, Objective) == ["no method 'views'"]
     assert mismatches(_LossWithoutGenerators(), Objective) == [
         "loss(rendered, views, step) differs from the protocol's "

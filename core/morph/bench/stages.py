@@ -23,17 +23,16 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import time
-from typing import TYPE_CHECKING, Callable, Iterator, cast
+from typing import Callable, Iterator, cast
 
 import torch
 
-if TYPE_CHECKING:
-    from ..protocols import GeometricPrior
-    from ..render.views import RenderedViews
-    from ..run.objective import StepLoss, StepViews
-    from ..run.randomness import RunGenerators
-    from ..run.session import RunSession
-    from ..run.state import RunState
+from ..protocols import GeometricPrior
+from ..render.views import RenderedViews
+from ..run.objective import StepLoss, StepViews
+from ..run.randomness import RunGenerators
+from ..run.session import RunSession
+from ..run.state import RunState
 
 __all__ = ["Stopwatch", "STAGES", "timed_session", "timed_step"]
 
@@ -152,9 +151,9 @@ class _TimedState(_Proxy):
 def timed_session(session: RunSession, watch: Stopwatch) -> RunSession:
     """A copy of ``session`` (sharing its state, plugins and generators) with timed components."""
     # the prior and state proxies forward every other attribute (``_Proxy``): they stand in for the real ones
-    return dataclasses.replace(session, prior=cast("GeometricPrior", _TimedPrior(session.prior, watch)),
+    return dataclasses.replace(session, prior=cast(GeometricPrior, _TimedPrior(session.prior, watch)),
                                objective=_TimedObjective(session.objective, watch),
-                               state=cast("RunState", _TimedState(session.state, watch)))
+                               state=cast(RunState, _TimedState(session.state, watch)))
 
 
 def timed_step(session, step: int, watch: Stopwatch | None = None):

@@ -26,16 +26,14 @@ the bottom-layer ``protocols`` module, importing only ``morph.types``, must not.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Protocol, runtime_checkable
+from typing import Protocol, runtime_checkable
 
 import torch
 
 from ..render.shading import ViewConditions
+from ..render.views import RenderedViews
 from ..types import Cameras
 from .randomness import RunGenerators
-
-if TYPE_CHECKING:
-    from ..render.views import RenderedViews
 
 __all__ = ["Objective", "StepViews", "StepLoss"]
 

@@ -12,21 +12,17 @@ The image-reconstruction objective lives in :mod:`morph.run.reconstruction`.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
 import torch
 
 from ..errors import ConfigError
+from ..protocols import DiffusionPrior
 from ..render.cameras import sample_cameras
 from ..render.shading import sample_view_conditions
+from ..render.views import RenderedViews
 from ..sds.distillation import score_distillation
 from .objective import StepLoss, StepViews
 from .prompts import PromptConditioning, templated_prompt
 from .randomness import RunGenerators
-
-if TYPE_CHECKING:
-    from ..protocols import DiffusionPrior
-    from ..render.views import RenderedViews
 
 __all__ = ["StepViews", "StepLoss", "SDSObjective", "scheduled_resolution", "templated_prompt"]
 
