@@ -4,9 +4,10 @@ An objective gives the views of each step (``views(step, generators, verts_world
 and the loss of their renders (``loss(rendered, views, step, generators) -> StepLoss``); the
 protocol and both data types live in :mod:`morph.run.objective` (re-exported here).
 
-:class:`SDSObjective`: random views (thesis §5.1) at the scheduled resolution, scored by a frozen diffusion prior through
-:func:`morph.sds.score_distillation`. A one-view prior gets the V views as a batch of V
-independent images (no cameras); a multi-view prior gets them as groups with their cameras.
+:class:`SDSObjective`: random views (thesis §5.1) at the scheduled resolution, scored by a
+frozen diffusion prior through :func:`morph.sds.score_distillation`. A one-view prior gets the
+V views as a batch of V independent images (no cameras); a multi-view prior gets them as
+groups with their cameras.
 The image-reconstruction objective lives in :mod:`morph.run.reconstruction`.
 """
 
