@@ -240,11 +240,12 @@ def subpackages(nodes: list[str], root: Path = ROOT) -> set[str]:
             and (root / PACKAGES["morph"] / node.removeprefix("morph.")).is_dir()}
 
 
-def svg(nodes: list[str], edges: dict[tuple[str, str], str], root: Path = ROOT) -> str:
-    """The diagram as SVG text (deterministic: same graph, same bytes)."""
-    folders = subpackages(nodes, root)
-    rows = ordered(layers(nodes, edges), edges)
-    boxes: dict[str, tuple[float, float, float, int]] = {}  # node -> (x, y, width, layer)
+Box = tuple[float, float, float, int]  # x, y (top left), width, layer
+
+
+def _boxes(rows: list[list[str]], folders: set[str]) -> dict[str, Box]:
+    """Each node's box: the boxes of a row spread evenly over the width right of the layer titles."""
+    boxes: dict[str, Box] = {}
     usable = WIDTH - LEFT - RIGHT
     for index, row in enumerate(rows):
         widths = [len(label(node, folders)) * CHAR_WIDTH + 22 for node in row]
@@ -253,16 +254,23 @@ def svg(nodes: list[str], edges: dict[tuple[str, str], str], root: Path = ROOT) 
         for node, width in zip(row, widths):
             boxes[node] = (x, y, width, index)
             x += width + gap
-    height = TOP + len(rows) * (NODE_HEIGHT + ROW_GAP) - ROW_GAP + 40
+    return boxes
 
-    # ports: each box's outgoing edges leave its bottom (incoming enter its top) spread by the far end's x
+
+def _ports(boxes: dict[str, Box], edges: dict[tuple[str, str], str]) -> dict[tuple[str, str, str], float]:
+    """x of each edge's ends: a box's outgoing edges leave its bottom (incoming enter its top)
+    side by side, ordered by the far end's x, so that lines fan out instead of meeting in a point."""
     ports: dict[tuple[str, str, str], float] = {}
-    for node, (x, y, width, layer) in boxes.items():
+    for node, (x, _, width, _) in boxes.items():
         for side, ends in (("out", [b for (a, b) in edges if a == node]), ("in", [a for (a, b) in edges if b == node])):
             ends.sort(key=lambda other: (boxes[other][0] + boxes[other][2] / 2, other))
             for i, other in enumerate(ends):
                 ports[(side, node, other)] = x + width * (i + 1) / (len(ends) + 1)
+    return ports
 
+
+def _frame(height: float) -> list[str]:
+    """The SVG's opening, the title, the legend and one band per layer with its name."""
     out = [f'<svg xmlns="http://www.w3.org/2000/svg" width="{WIDTH}" height="{height:.0f}" '
            f'viewBox="0 0 {WIDTH} {height:.0f}" font-family="DejaVu Sans Mono, Menlo, Consolas, monospace" '
            f'font-size="{FONT}">',
@@ -281,32 +289,47 @@ def svg(nodes: list[str], edges: dict[tuple[str, str], str], root: Path = ROOT) 
             baseline = y + NODE_HEIGHT / 2 + 5 + 16 * (line - (len(lines) - 1) / 2)
             out.append(f'<text x="20" y="{baseline:.0f}" font-size="13" font-weight="bold" '
                        f'fill="{PALETTE[index % len(PALETTE)]}">{escape(text)}</text>')
+    return out
+
+
+def _edge(a: str, b: str, kind: str, boxes: dict[str, Box], ports: dict[tuple[str, str, str], float]) -> list[str]:
+    """One edge: a curve from A's box to B's (down, along the row, or up in red) and its arrow head."""
+    _, ay, _, al = boxes[a]
+    _, by, _, bl = boxes[b]
+    x1, x2 = ports[("out", a, b)], ports[("in", b, a)]
+    color, faint = PALETTE[al % len(PALETTE)], bl == len(LAYERS) - 1
+    if faint:  # everything imports the foundation: its edges stay in the background
+        color = "#9aa3ab"
+    if bl > al:  # downwards: bottom of a to top of b
+        y1, y2 = ay + NODE_HEIGHT, by
+        bend = (y2 - y1) * 0.5
+        path = f"M{x1:.1f},{y1:.1f} C{x1:.1f},{y1 + bend:.1f} {x2:.1f},{y2 - bend:.1f} {x2:.1f},{y2 - 4:.1f}"
+    elif bl == al:  # within a layer: an arc under the row
+        y1 = y2 = ay + NODE_HEIGHT
+        path = f"M{x1:.1f},{y1:.1f} C{x1:.1f},{y1 + 40:.1f} {x2:.1f},{y2 + 40:.1f} {x2:.1f},{y2 + 4:.1f}"
+    else:  # upwards, against the layering
+        color, y1, y2 = "#d62728", ay, by + NODE_HEIGHT
+        bend = (y1 - y2) * 0.5
+        path = f"M{x1:.1f},{y1:.1f} C{x1:.1f},{y1 - bend:.1f} {x2:.1f},{y2 + bend:.1f} {x2:.1f},{y2 + 4:.1f}"
+    opacity = ' stroke-opacity="0.3"' if faint else ""
+    tip = y2 - 4 if bl > al else y2 + 4
+    direction = 1 if bl > al else -1
+    return [f'<path d="{path}" stroke="{color}"{opacity}{DASH[kind]}><title>{escape(a)} → {escape(b)} '
+            f'({kind})</title></path>',
+            f'<path d="M{x2 - 3.5:.1f},{tip - 5 * direction:.1f} L{x2:.1f},{tip + 3 * direction:.1f} '
+            f'L{x2 + 3.5:.1f},{tip - 5 * direction:.1f}" stroke="{color}"{opacity} stroke-width="1.6"/>']
+
+
+def svg(nodes: list[str], edges: dict[tuple[str, str], str], root: Path = ROOT) -> str:
+    """The diagram as SVG text (deterministic: same graph, same bytes): bands, edges, then boxes on top."""
+    folders = subpackages(nodes, root)
+    rows = ordered(layers(nodes, edges), edges)
+    boxes = _boxes(rows, folders)
+    ports = _ports(boxes, edges)
+    out = _frame(TOP + len(rows) * (NODE_HEIGHT + ROW_GAP) - ROW_GAP + 40)
     out.append('<g fill="none" stroke-width="1.3" stroke-opacity="0.55">')
     for (a, b), kind in edges.items():
-        ax, ay, aw, al = boxes[a]
-        bx, by, bw, bl = boxes[b]
-        x1, x2 = ports[("out", a, b)], ports[("in", b, a)]
-        color, faint = PALETTE[al % len(PALETTE)], bl == len(LAYERS) - 1
-        if faint:  # everything imports the foundation: its edges stay in the background
-            color = "#9aa3ab"
-        if bl > al:  # downwards: bottom of a to top of b
-            y1, y2 = ay + NODE_HEIGHT, by
-            bend = (y2 - y1) * 0.5
-            path = f"M{x1:.1f},{y1:.1f} C{x1:.1f},{y1 + bend:.1f} {x2:.1f},{y2 - bend:.1f} {x2:.1f},{y2 - 4:.1f}"
-        elif bl == al:  # within a layer: an arc under the row
-            y1 = y2 = ay + NODE_HEIGHT
-            path = f"M{x1:.1f},{y1:.1f} C{x1:.1f},{y1 + 40:.1f} {x2:.1f},{y2 + 40:.1f} {x2:.1f},{y2 + 4:.1f}"
-        else:  # upwards, against the layering
-            color, y1, y2 = "#d62728", ay, by + NODE_HEIGHT
-            bend = (y1 - y2) * 0.5
-            path = f"M{x1:.1f},{y1:.1f} C{x1:.1f},{y1 - bend:.1f} {x2:.1f},{y2 + bend:.1f} {x2:.1f},{y2 + 4:.1f}"
-        opacity = ' stroke-opacity="0.3"' if faint else ""
-        out.append(f'<path d="{path}" stroke="{color}"{opacity}{DASH[kind]}><title>{escape(a)} → {escape(b)} '
-                   f'({kind})</title></path>')
-        tip = y2 - 4 if bl > al else y2 + 4
-        direction = 1 if bl > al else -1
-        out.append(f'<path d="M{x2 - 3.5:.1f},{tip - 5 * direction:.1f} L{x2:.1f},{tip + 3 * direction:.1f} '
-                   f'L{x2 + 3.5:.1f},{tip - 5 * direction:.1f}" stroke="{color}"{opacity} stroke-width="1.6"/>')
+        out += _edge(a, b, kind, boxes, ports)
     out.append("</g>")
     for node, (x, y, width, layer) in boxes.items():
         color = PALETTE[layer % len(PALETTE)]
@@ -325,7 +348,7 @@ def edge_list(nodes: list[str], edges: dict[tuple[str, str], str]) -> str:
              "# A -> B: a module of A imports one of B. module: at import time; deferred: inside a function or a",
              "# lazy re-export (morph.lazy.attach); type: only under `if TYPE_CHECKING:`.", ""]
     for (title, _), row in zip(LAYERS, rows):
-        lines.append(f"layer {title}: {' '.join(row)}")
+        lines.append(f"layer {title.replace(chr(10), ' ')}: {' '.join(row)}")
     lines.append("")
     lines += [f"{a} -> {b} [{kind}]" for (a, b), kind in edges.items()]
     return "\n".join(lines) + "\n"

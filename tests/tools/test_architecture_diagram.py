@@ -8,6 +8,7 @@ re-exports), then the real source is regenerated into a temporary folder and com
 from __future__ import annotations
 
 import importlib.util
+import re
 import sys
 from pathlib import Path
 
@@ -94,3 +95,10 @@ def test_the_checked_in_diagram_is_up_to_date(tmp_path, capsys, generated):
 @pytest.mark.parametrize("edge", ["morph_cli -> morph.run", "morph.run -> morph.render", "morph.render -> morph.kernels"])
 def test_the_edge_list_holds_the_houses_main_roads(edge, generated):
     assert any(line.startswith(edge + " [") for line in generated[diagram.GRAPH_NAME].splitlines())
+
+
+def test_every_line_of_the_edge_list_is_a_comment_a_layer_or_an_edge(generated):
+    lines = generated[diagram.GRAPH_NAME].splitlines()
+    pattern = re.compile(r"(#.*|layer [A-Za-z ,]+: [a-z_. ]+|[a-z_.]+ -> [a-z_.]+ \[(module|deferred|type)\]|)")
+    assert [line for line in lines if not pattern.fullmatch(line)] == []
+    assert sum(line.startswith("layer ") for line in lines) == len(diagram.LAYERS)
