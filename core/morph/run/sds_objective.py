@@ -16,7 +16,6 @@ from __future__ import annotations
 import torch
 
 from ..errors import ConfigError
-from ..protocols import DiffusionPrior
 from ..render.cameras import sample_cameras
 from ..render.shading import sample_view_conditions
 from ..render.views import RenderedViews
@@ -43,7 +42,7 @@ class SDSObjective:
 
     uses_background_field = True
 
-    def __init__(self, diffusion: DiffusionPrior, prompt: str, config, device: torch.device) -> None:
+    def __init__(self, diffusion, prompt: str, config, device: torch.device) -> None:
         from ..render.config import CameraConfig, ShadingConfig
         from ..sds.config import SDSConfig
 
