@@ -107,8 +107,9 @@ class _LossOfATensor:
 
 
 def test_a_renamed_method_a_lost_parameter_a_wrong_type_or_a_missing_attribute_fails():
+    rendered = typing.get_type_hints(Objective.loss)["rendered"]  # RenderedViews, wherever it lives
     assert mismatches(_LossOfATensor, Objective) == [
-        "loss: rendered is <class 'torch.Tensor'> where the protocol has <class 'morph.render.views.RenderedViews'>"]
+        f"loss: rendered is <class 'torch.Tensor'> where the protocol has {rendered}"]
     assert mismatches(_RenamedViews, Objective) == ["no method 'views'"]
     assert mismatches(_LossWithoutGenerators(), Objective) == [
         "loss(rendered, views, step) differs from the protocol's "
