@@ -58,8 +58,9 @@ LAYERS = (
     ("kernels, config,\nplugin contract", ("morph.kernels", "morph.config", "morph.config_schema", "morph.config_checks",
                                    "morph.config_describe", "morph.config_text", "morph.dotlist", "morph.registry",
                                    "morph.hooks", "morph.protocols", "morph.plugin_api")),
-    ("foundation", ("morph.errors", "morph.types", "morph.atomic", "morph.owned_folder", "morph.paths",
-                    "morph.threads", "morph.devices", "morph.digest", "morph.lazy", "morph.allocator", "morph.obj")),
+    ("foundation", ("morph.errors", "morph.types", "morph.frames", "morph.arrays", "morph.atomic",
+                    "morph.owned_folder", "morph.paths", "morph.threads", "morph.devices", "morph.digest",
+                    "morph.lazy", "morph.allocator", "morph.obj", "morph.prompt_table")),
 )
 
 KINDS = ("module", "deferred", "type")  # strongest first
