@@ -41,15 +41,15 @@ def test_the_reader_tells_module_deferred_type_and_lazy_imports_apart(tmp_path):
         "render/shading.py": "import importlib\nimportlib.import_module('morph.types')\n",
         "run/__init__.py": "",
         "run/engine.py": "from ..render import views\n",
-        "prompt_table.py": "from .errors import MorphError\n",  # named by no layer
+        "house_rules.py": "from .errors import MorphError\n",  # named by no layer
     })
     nodes, edges = diagram.import_graph(tmp_path)
-    assert nodes == ["morph", "morph.errors", "morph.lazy", "morph.prompt_table", "morph.render", "morph.run",
+    assert nodes == ["morph", "morph.errors", "morph.house_rules", "morph.lazy", "morph.render", "morph.run",
                      "morph.types"]
     assert edges == {
         ("morph", "morph.errors"): "deferred",          # the lazy table
         ("morph", "morph.lazy"): "module",
-        ("morph.prompt_table", "morph.errors"): "module",
+        ("morph.house_rules", "morph.errors"): "module",
         ("morph.render", "morph.errors"): "module",
         ("morph.render", "morph.run"): "deferred",      # inside a function; `from .. import` the package: no edge
         ("morph.render", "morph.types"): "module",      # import_module with a literal
@@ -59,7 +59,7 @@ def test_the_reader_tells_module_deferred_type_and_lazy_imports_apart(tmp_path):
     # a node no layer names goes one layer above the highest it imports
     rows = diagram.layers(nodes, edges)
     at = {node: index for index, row in enumerate(rows) for node in row}
-    assert at["morph.prompt_table"] == at["morph.errors"] - 1
+    assert at["morph.house_rules"] == at["morph.errors"] - 1
     assert at["morph.run"] < at["morph.render"] < at["morph.errors"]
 
 
