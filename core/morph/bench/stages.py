@@ -23,9 +23,16 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import time
-from typing import Callable, Iterator
+from typing import Callable, Iterator, cast
 
 import torch
+
+from ..protocols import GeometricPrior
+from ..render.pipeline import RenderedViews
+from ..run.objective import StepLoss, StepViews
+from ..run.randomness import RunGenerators
+from ..run.session import RunSession
+from ..run.state import RunState
 
 __all__ = ["Stopwatch", "STAGES", "timed_session", "timed_step"]
 
@@ -105,7 +112,17 @@ class _TimedPrior(_Proxy):
 
 
 class _TimedObjective(_Proxy):
-    def loss(self, rendered, views, step, generators):
+    """An :class:`~morph.run.objective.Objective` itself: ``views`` and ``uses_background_field``
+    pass through (their time stays in ``render``), ``loss`` is timed."""
+
+    @property
+    def uses_background_field(self) -> bool:
+        return self._inner.uses_background_field
+
+    def views(self, step: int, generators: RunGenerators, verts_world: torch.Tensor) -> StepViews:
+        return self._inner.views(step, generators, verts_world)
+
+    def loss(self, rendered: RenderedViews, views: StepViews, step: int, generators: RunGenerators) -> StepLoss:
         self._watch.stop("render")
         with self._watch.stage("objective"):
             result = self._inner.loss(rendered, views, step, generators)
@@ -131,11 +148,12 @@ class _TimedState(_Proxy):
             return self._inner.step_if_finite(loss)
 
 
-def timed_session(session, watch: Stopwatch):
+def timed_session(session: RunSession, watch: Stopwatch) -> RunSession:
     """A copy of ``session`` (sharing its state, plugins and generators) with timed components."""
-    return dataclasses.replace(session, prior=_TimedPrior(session.prior, watch),
+    # the prior and state proxies forward every other attribute (``_Proxy``): they stand in for the real ones
+    return dataclasses.replace(session, prior=cast(GeometricPrior, _TimedPrior(session.prior, watch)),
                                objective=_TimedObjective(session.objective, watch),
-                               state=_TimedState(session.state, watch))
+                               state=cast(RunState, _TimedState(session.state, watch)))
 
 
 def timed_step(session, step: int, watch: Stopwatch | None = None):
