@@ -37,13 +37,13 @@ def resolve_from_options(config_file: Path | None, overrides: list[str] | None, 
 
     ``resume``: start from the run folder's own ``config.yaml`` (:func:`morph.run.resume.resume_config`).
     """
-    from morph.config import resolve_config
+    from morph.config import PLUGIN_FLAGS, resolve_config
 
     dotlist = list(overrides or [])
     for key, value in (extra or {}).items():
         if value is not None:
             dotlist.append(f"{key}={value}")
-    plugins = {"geometry": geom, "renderer": renderer, "diffusion": diffusion, "metric": metric}
+    plugins = dict(zip(PLUGIN_FLAGS, (geom, renderer, diffusion, metric)))  # section -> plugin name
     if resume:
         from morph.run.resume import resume_config, resume_folder
 

@@ -160,7 +160,7 @@ def test_readme_examples_work_as_typed_in_bash(monkeypatch, capsys, typed, key, 
 
     from omegaconf import OmegaConf
 
-    from morph.config_text import read_yaml_literal
+    from morph.config.text import read_yaml_literal
 
     readme = (Path(__file__).parents[2] / "README.md").read_text(encoding="utf-8")
     assert typed.replace("-p ", "") in readme.replace("\n  ", " ")

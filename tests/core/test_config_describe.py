@@ -8,7 +8,7 @@ import pytest
 from omegaconf import OmegaConf
 
 from morph.config import resolve_config
-from morph.config_describe import describe_yaml, field_descriptions, missing_descriptions
+from morph.config.describe import describe_yaml, field_descriptions, missing_descriptions
 from morph.registry import list_plugins
 
 

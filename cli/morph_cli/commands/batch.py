@@ -34,13 +34,13 @@ def batch_command(
 ) -> None:
     """Generate one asset per prompt; re-running skips finished rows and retries the rest."""
     from morph.batch import run_batch
+    from morph.config import shorthand_dotlist
     from morph.owned_folder import check_output_path
 
     check_output_path(out_dir)  # in a second, before plugins import (the claim checks again)
 
     # batch-wide shorthands go before a row's own overrides, so that the row's win
-    shorthands = [f"{key}={value}" for key, value in {"diffusion.model": quote(diffusion_path),
-                                                      "run.seed": seed}.items() if value is not None]
+    shorthands = shorthand_dotlist({"diffusion_path": quote(diffusion_path), "seed": seed})
 
     def resolve(row_dotlist: list[str]):
         return resolve_from_options(config_file, list(overrides or []) + shorthands + row_dotlist, geom,

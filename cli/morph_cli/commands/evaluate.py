@@ -55,14 +55,14 @@ def eval_command(
 
     Writes OUT/report.json, OUT/report.md (Table 5.1 and a per-prompt table) and OUT/grids/<row>.png (Fig. 5.2).
     """
-    from morph.config import create_plugin
+    from morph.config import create_plugin, shorthand_dotlist
     from morph.scoring.baselines import parse_baseline
     from morph.scoring.evaluate import EvaluationSettings, check_inputs, default_prompt_set, run_evaluation
 
     projection = projection_option(views)
     parsed = [parse_baseline(text) for text in baselines or []]
-    shorthands = [f"{key}={value}" for key, value in {"diffusion.model": quote(diffusion_path), "run.seed": seed,
-                                                      "metric.model": quote(model)}.items() if value is not None]
+    shorthands = shorthand_dotlist({"diffusion_path": quote(diffusion_path), "seed": seed})
+    shorthands += [f"metric.model={quote(model)}"] if model is not None else []
 
     def resolve(row_dotlist: list[str]):
         return resolve_from_options(config_file, list(overrides or []) + shorthands + row_dotlist, geom, renderer,

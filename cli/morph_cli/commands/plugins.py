@@ -14,7 +14,7 @@ def _show_one(name: str, kind: str | None, as_json: bool) -> None:
     """``morph list-plugins NAME``: description, where it comes from, and its default config as YAML."""
     from omegaconf import OmegaConf
 
-    from morph.config_describe import describe_yaml
+    from morph.config.describe import describe_yaml
     from morph.errors import PluginError, PluginNotFoundError
     from morph.registry import closest_match, get_plugin_class, list_plugins
 

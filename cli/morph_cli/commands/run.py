@@ -41,14 +41,17 @@ def run_command(
         from morph.owned_folder import check_output_path
 
         check_output_path(output or "runs")  # in a second, before plugins import (the engine checks again)
-    extra = {"run.prompt": quote(prompt), "diffusion.model": quote(diffusion_path),
-             "run.output": quote(str(output) if output else None), "optim.iterations": iterations,
-             "run.seed": seed, "run.device": device,
+    from morph.config import shorthand_dotlist
+
+    extra = {"run.prompt": quote(prompt), "run.output": quote(str(output) if output else None),
              "run.threads": threads}
+    # options go after the KEY=VALUE overrides, so that an option wins
+    overrides = list(overrides or []) + shorthand_dotlist({"diffusion_path": quote(diffusion_path),
+                                                           "iterations": iterations, "seed": seed, "device": device})
     config = resolve_from_options(config_file, overrides, geom, renderer, diffusion, extra=extra, resume=resume)
     if print_config:
         from morph.config import to_yaml
-        from morph.config_describe import describe_yaml
+        from morph.config.describe import describe_yaml
 
         typer.echo(describe_yaml(config) if describe else to_yaml(config), nl=False)
         return

@@ -11,10 +11,10 @@ Three formats, chosen by the file's suffix:
   ``optim.iterations=3``); ``"overrides": {...}`` is accepted as an explicit container.
 
 Override keys are config keys (``sds.cfg_scale``, ``geometry.path``) or the shorthands in
-:data:`SHORTHANDS` (``geometry``, ``seed`` …). A key that is neither is an error raised while the
+:data:`morph.config.shorthands.SHORTHANDS` (``geometry``, ``seed`` …). A key that is neither is an error raised while the
 file is read — before any row runs — naming the key, its line and the closest shorthand.
 
-Prompts and text values are taken literally (:mod:`morph.config_text`): ``{prompt}``, ``${…}``,
+Prompts and text values are taken literally (:mod:`morph.config.text`): ``{prompt}``, ``${…}``,
 ``#`` inside a prompt, ``:`` and brackets reach the text encoder as written; a control character
 (ESC, BEL, U+0001 …; tab is allowed) is an error naming its line, character and code point.
 Rows with the same prompt and the same overrides but no seed of their own would make the same
@@ -34,25 +34,13 @@ import unicodedata
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from ..config_text import check_text
+from ..config.shorthands import SHORTHANDS
+from ..config.text import check_text
 from ..dotlist import yaml_quote
 from ..errors import ConfigError
 
-__all__ = ["BatchRow", "SHORTHANDS", "read_prompts", "slugify", "yaml_quote", "duplicate_rows",
+__all__ = ["BatchRow", "read_prompts", "slugify", "yaml_quote", "duplicate_rows",
            "duplicates_warning"]
-
-#: column or key -> config key it sets
-SHORTHANDS = {
-    "geometry": "geometry.name",
-    "geom": "geometry.name",
-    "renderer": "renderer.name",
-    "diffusion": "diffusion.name",
-    "diffusion_path": "diffusion.model",
-    "metric": "metric.name",
-    "seed": "run.seed",
-    "iterations": "optim.iterations",
-    "device": "run.device",
-}
 
 #: keys batch sets itself for every row; a prompts file may not override them
 _RESERVED = ("run.prompt", "run.output")

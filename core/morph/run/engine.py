@@ -84,7 +84,7 @@ def refuse_resume_and_overwrite(folder: Path | str | None) -> None:
 
 
 def _check_resumable(checkpoint: Checkpoint, config: DictConfig, folder: Path) -> None:
-    from ..config_text import read_yaml_literal
+    from ..config.text import read_yaml_literal
 
     changed = changed_keys(read_yaml_literal(checkpoint.config_yaml, f"{folder}/checkpoint.pt"), config)
     if changed:

@@ -312,7 +312,7 @@ def load_run(folder: str | Path, require_complete: bool = True) -> RunRecord:
             textures[int(tile)] = read_png(png)
     config = None
     if (folder / "config.yaml").is_file():
-        from ..config_text import read_yaml_literal
+        from ..config.text import read_yaml_literal
 
         try:
             config = read_yaml_literal((folder / "config.yaml").read_text(encoding="utf-8"),
@@ -368,7 +368,7 @@ def plugins_lock(config: Any) -> dict:
     import platform
 
     from .. import __version__
-    from ..config_schema import PLUGIN_SECTIONS
+    from ..config.schema import PLUGIN_SECTIONS
 
     plugins = {}
     for section, kind in PLUGIN_SECTIONS.items():

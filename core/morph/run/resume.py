@@ -63,10 +63,10 @@ def resume_folder(config: DictConfig) -> Path:
 
 def _plugin_changes(saved: DictConfig, overrides: Iterable[str], plugins: Mapping[str, str | None] | None) -> list:
     """(section, saved name, asked name, how it was asked) for every plugin the command line would swap."""
-    from ..config_schema import PLUGIN_SECTIONS
+    from ..config.schema import PLUGIN_SECTIONS
+    from ..config.shorthands import PLUGIN_FLAGS
 
-    flags = {"geometry": "--geom", "renderer": "--renderer", "diffusion": "--diffusion", "metric": "--metric"}
-    asked = {section: (name, f"{flags[section]} {name}") for section, name in (plugins or {}).items() if name}
+    asked = {section: (name, f"{PLUGIN_FLAGS[section]} {name}") for section, name in (plugins or {}).items() if name}
     for item in overrides:
         key, _, value = item.partition("=")
         section, _, field = key.strip().partition(".")
@@ -104,7 +104,7 @@ def _check_saved_matches_checkpoint(folder: Path, saved: Path, base: DictConfig)
     """An edited ``config.yaml`` is named as such (the run continues with the config its checkpoint holds)."""
     if not (folder / CHECKPOINT_NAME).is_file():
         return
-    from ..config_text import read_yaml_literal
+    from ..config.text import read_yaml_literal
     from .checkpoint import load_checkpoint
 
     started = read_yaml_literal(load_checkpoint(folder).config_yaml, str(folder / CHECKPOINT_NAME))

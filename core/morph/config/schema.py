@@ -4,9 +4,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from .render.config import CameraConfig, FieldConfig, ShadingConfig
-from .run.config import OptimConfig, RunConfig, ScheduleConfig
-from .sds.config import SDSConfig
+from ..render.config import CameraConfig, FieldConfig, ShadingConfig
+from ..run.config import OptimConfig, RunConfig, ScheduleConfig
+from ..sds.config import SDSConfig
 
 __all__ = ["CoreConfig", "PLUGIN_SECTIONS", "DEFAULT_PLUGINS", "OPTIONAL_SECTIONS"]
 

@@ -12,7 +12,7 @@ not installed, so ``MORPH_PLUGINS=body,torch,sd15`` runs without a metric plugin
 is struct-mode, so an unknown key or a wrong type fails here — before any model loads — with
 a close-match suggestion.
 
-Text values are literal (:mod:`morph.config_text`): never interpolated, and on the command line
+Text values are literal (:mod:`morph.config.text`): never interpolated, and on the command line
 a ``str`` key's value is the text after ``=``, not YAML; control characters are refused.
 """
 
@@ -27,11 +27,11 @@ from typing import Any, Iterable, Mapping
 from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import ConfigKeyError, OmegaConfBaseException, ValidationError
 
-from .config_checks import check_values
-from .config_text import check_text, dotlist_layer, literal_layer, load_yaml_text, split_dotlist, unquote
-from .config_schema import DEFAULT_PLUGINS, OPTIONAL_SECTIONS, PLUGIN_SECTIONS, CoreConfig
-from .errors import ConfigError, ControlCharacterError, PluginNotFoundError
-from .registry import get_plugin_class, has_plugin, install_hint
+from .checks import check_values
+from .text import check_text, dotlist_layer, literal_layer, load_yaml_text, split_dotlist, unquote
+from .schema import DEFAULT_PLUGINS, OPTIONAL_SECTIONS, PLUGIN_SECTIONS, CoreConfig
+from ..errors import ConfigError, ControlCharacterError, PluginNotFoundError
+from ..registry import get_plugin_class, has_plugin, install_hint
 
 __all__ = ["resolve_config", "load_config_file", "plugin_config", "section_config", "create_plugin", "to_yaml"]
 

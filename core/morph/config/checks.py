@@ -12,7 +12,7 @@ from typing import Any
 
 from omegaconf import DictConfig, OmegaConf
 
-from .errors import ConfigError
+from ..errors import ConfigError
 
 __all__ = ["check_values", "RANGES", "MAX_IMAGE_SIDE"]
 
@@ -68,7 +68,7 @@ def _check_view_groups(config: DictConfig) -> None:
 
 def _check_prompting(config: DictConfig) -> None:
     """run.prompt_template must keep {prompt}; sds.view_dependent_prompting is auto/true/false."""
-    from .run.prompts import templated_prompt, wants_view_prompts
+    from ..run.prompts import templated_prompt, wants_view_prompts
 
     template = OmegaConf.select(config, "run.prompt_template", default="")
     if template:

@@ -41,7 +41,7 @@ import yaml
 from omegaconf import DictConfig, ListConfig, OmegaConf
 from omegaconf.nodes import AnyNode, StringNode
 
-from .errors import ConfigError, ControlCharacterError
+from ..errors import ConfigError, ControlCharacterError
 
 __all__ = ["check_text", "escape_interpolation", "literal_layer", "split_dotlist", "dotlist_layer", "unquote",
            "is_text_key", "load_yaml_text", "read_yaml_literal"]

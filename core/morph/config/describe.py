@@ -84,8 +84,8 @@ def _own_descriptions(cls: type) -> dict[str, str]:
 
 
 def _section_classes(config: DictConfig) -> dict[str, type]:
-    from .config_schema import PLUGIN_SECTIONS, CoreConfig
-    from .registry import get_plugin_class
+    from .schema import PLUGIN_SECTIONS, CoreConfig
+    from ..registry import get_plugin_class
 
     classes = {f.name: f.default_factory for f in dataclasses.fields(CoreConfig)}  # type: ignore[misc]
     classes = {name: factory for name, factory in classes.items() if isinstance(factory, type)}
@@ -97,7 +97,7 @@ def _section_classes(config: DictConfig) -> dict[str, type]:
 
 def config_descriptions(config: DictConfig) -> dict[str, str]:
     """``section.key`` -> description for every key of a resolved run config."""
-    from .config_schema import PLUGIN_SECTIONS
+    from .schema import PLUGIN_SECTIONS
 
     out: dict[str, str] = {}
     for section, cls in _section_classes(config).items():
