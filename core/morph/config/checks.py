@@ -2,51 +2,40 @@
 
 The schema fixes each key's type; these fix the values a run cannot use (``-n 0`` would
 write a "complete" run of no steps, ``camera.num_views=0`` used to fail only after the models
-loaded, ``render --size 100000`` tried to allocate 320 GB). Each message names the key, the
-value, the range and how to set it.
+loaded, ``render --size 100000`` tried to allocate 320 GB). The ranges are declared on the
+fields (:func:`morph.config.fields.setting`) of the core sections and of the selected plugins'
+``Config``. Each message names the key, the value, the range and how to set it.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Any
 
 from omegaconf import DictConfig, OmegaConf
 
 from ..errors import ConfigError
+from .fields import MAX_IMAGE_SIDE, value_range
+from .schema import section_classes
 
-__all__ = ["check_values", "RANGES", "MAX_IMAGE_SIDE"]
-
-#: largest side, in pixels, of one rendered view (turntable, preview, optimisation resolution)
-MAX_IMAGE_SIDE = 2048
-
-#: key -> (smallest, largest or None, how a user sets it)
-RANGES: dict[str, tuple[float, float | None, str]] = {
-    "optim.iterations": (1, None, "-n 500"),
-    "camera.num_views": (1, 64, "camera.num_views=4"),
-    "sds.cfg_scale": (0, None, "sds.cfg_scale=7.5"),
-    "run.checkpoint_every": (0, None, "run.checkpoint_every=500 (0: only at the end)"),
-    "run.preview_every": (0, None, "run.preview_every=250 (0: no previews)"),
-    "run.turntable_resolution": (8, MAX_IMAGE_SIDE, "run.turntable_resolution=256"),
-    "run.preview_resolution": (8, MAX_IMAGE_SIDE, "run.preview_resolution=128"),
-    "run.texture_resolution": (8, 8192, "run.texture_resolution=1024"),
-    "schedule.low_resolution": (8, MAX_IMAGE_SIDE, "schedule.low_resolution=64"),
-    "schedule.high_resolution": (8, MAX_IMAGE_SIDE, "schedule.high_resolution=256"),
-}
-
-
-def _describe(low: float, high: float | None) -> str:
-    return f"at least {low:g}" if high is None else f"from {low:g} to {high:g}"
+__all__ = ["check_values", "MAX_IMAGE_SIDE"]
 
 
 def check_values(config: DictConfig) -> DictConfig:
-    """Raise ``ConfigError`` for the first key of :data:`RANGES` outside its range; returns ``config``."""
-    for key, (low, high, example) in RANGES.items():
-        value: Any = OmegaConf.select(config, key, default=None)
-        if value is None or isinstance(value, bool) or not isinstance(value, (int, float)):
-            continue
-        if value < low or (high is not None and value > high):
-            raise ConfigError(f"{key}={value:g} is out of range: it must be {_describe(low, high)}; "
-                              f"set it with e.g. {example}")
+    """Raise ``ConfigError`` for the first field outside its declared range; returns ``config``."""
+    for section, cls in section_classes(config).items():
+        for field in dataclasses.fields(cls):
+            bounds = value_range(field)
+            if bounds is None:
+                continue
+            key = f"{section}.{field.name}"
+            value: Any = OmegaConf.select(config, key, default=None)
+            if value is None or isinstance(value, bool) or not isinstance(value, (int, float)):
+                continue
+            if not bounds.contains(value):
+                example = bounds.example or f"{key}={field.default}"
+                raise ConfigError(f"{key}={value:g} is out of range: it must be {bounds.words()}; "
+                                  f"set it with e.g. {example}")
     _check_prompting(config)
     _check_view_groups(config)
     return config

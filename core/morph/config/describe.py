@@ -10,7 +10,8 @@ lines right above it (``#:`` or ``#``), the way the config dataclasses are writt
         lr_coefficients: float = 0.01
 
 ``morph run --print-config --describe`` and ``morph list-plugins NAME`` print the YAML with these
-as comments; ``tests/core/test_config_describe.py`` fails when a key has none.
+as comments, followed by the field's range (:func:`morph.config.fields.setting`) or, for an
+enumerated field, its choices; ``tests/core/test_config_describe.py`` fails when a key has none.
 """
 
 from __future__ import annotations
@@ -22,11 +23,14 @@ import io
 import re
 import textwrap
 import tokenize
+import typing
 from typing import Any
 
 from omegaconf import DictConfig, OmegaConf
 
-__all__ = ["field_descriptions", "config_descriptions", "describe_yaml"]
+from .fields import choices, value_range
+
+__all__ = ["field_descriptions", "field_notes", "config_descriptions", "describe_yaml", "missing_descriptions"]
 
 _FIELD = re.compile(r"^(\w+)\s*:")
 
@@ -42,6 +46,29 @@ def field_descriptions(cls: type) -> dict[str, str]:
         if dataclasses.is_dataclass(base):
             out.update(_own_descriptions(base))
     return {**out, **_own_descriptions(cls)}
+
+
+@functools.lru_cache(maxsize=None)
+def field_notes(cls: type) -> dict[str, str]:
+    """field name -> what values it takes, for the fields that say: ``range: at least 1``, ``one of: auto, reference``."""
+    try:
+        hints = typing.get_type_hints(cls)
+    except Exception:  # an annotation that does not resolve here: ranges only
+        hints = {}
+    out: dict[str, str] = {}
+    for field in dataclasses.fields(cls):
+        bounds, values = value_range(field), choices(hints.get(field.name))
+        if bounds is not None:
+            out[field.name] = f"range: {bounds.words()}"
+        elif values is not None:
+            out[field.name] = f"one of: {', '.join(values)}"
+    return out
+
+
+def _with_notes(cls: type) -> dict[str, str]:
+    """Descriptions of ``cls``'s fields, each followed by its note (:func:`field_notes`) in parentheses."""
+    notes = field_notes(cls)
+    return {key: f"{text} ({notes[key]})" if key in notes else text for key, text in field_descriptions(cls).items()}
 
 
 def _own_descriptions(cls: type) -> dict[str, str]:
@@ -83,25 +110,13 @@ def _own_descriptions(cls: type) -> dict[str, str]:
     return out
 
 
-def _section_classes(config: DictConfig) -> dict[str, type]:
-    from .schema import PLUGIN_SECTIONS, CoreConfig
-    from ..registry import get_plugin_class
-
-    classes = {f.name: f.default_factory for f in dataclasses.fields(CoreConfig)}  # type: ignore[misc]
-    classes = {name: factory for name, factory in classes.items() if isinstance(factory, type)}
-    for section, kind in PLUGIN_SECTIONS.items():
-        if section in config and config[section].get("name"):
-            classes[section] = get_plugin_class(kind, str(config[section].name)).Config
-    return classes
-
-
 def config_descriptions(config: DictConfig) -> dict[str, str]:
     """``section.key`` -> description for every key of a resolved run config."""
-    from .schema import PLUGIN_SECTIONS
+    from .schema import PLUGIN_SECTIONS, section_classes
 
     out: dict[str, str] = {}
-    for section, cls in _section_classes(config).items():
-        for key, text in field_descriptions(cls).items():
+    for section, cls in section_classes(config).items():
+        for key, text in _with_notes(cls).items():
             out[f"{section}.{key}"] = text
         if section in PLUGIN_SECTIONS:
             kind = PLUGIN_SECTIONS[section]
@@ -138,7 +153,7 @@ def _annotate(yaml_text: str, descriptions: dict[str, str]) -> str:
 def describe_yaml(config: DictConfig | type, descriptions: dict[str, str] | None = None) -> str:
     """YAML of a resolved run config (or of one config dataclass's defaults) with each key's description."""
     if isinstance(config, type):
-        descriptions = {**field_descriptions(config), **(descriptions or {})}
+        descriptions = {**_with_notes(config), **(descriptions or {})}
         config = OmegaConf.structured(config)
     elif descriptions is None:
         descriptions = config_descriptions(config)

@@ -2,13 +2,15 @@
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
+from typing import Any
 
 from ..render.config import CameraConfig, FieldConfig, ShadingConfig
 from ..run.config import OptimConfig, RunConfig, ScheduleConfig
 from ..sds.config import SDSConfig
 
-__all__ = ["CoreConfig", "PLUGIN_SECTIONS", "DEFAULT_PLUGINS", "OPTIONAL_SECTIONS"]
+__all__ = ["CoreConfig", "PLUGIN_SECTIONS", "DEFAULT_PLUGINS", "OPTIONAL_SECTIONS", "section_classes"]
 
 #: config section -> registry kind
 PLUGIN_SECTIONS = {"geometry": "geometry", "renderer": "renderer", "diffusion": "diffusion", "metric": "metric"}
@@ -27,3 +29,15 @@ class CoreConfig:
     camera: CameraConfig = field(default_factory=CameraConfig)
     shading: ShadingConfig = field(default_factory=ShadingConfig)
     appearance: FieldConfig = field(default_factory=FieldConfig)
+
+
+def section_classes(config: Any) -> dict[str, type]:
+    """section -> its dataclass for a resolved config: ``CoreConfig``'s, and each selected plugin's ``Config``."""
+    from ..registry import get_plugin_class
+
+    classes = {f.name: f.default_factory for f in dataclasses.fields(CoreConfig)}
+    classes = {name: factory for name, factory in classes.items() if isinstance(factory, type)}
+    for section, kind in PLUGIN_SECTIONS.items():
+        if section in config and config[section].get("name"):
+            classes[section] = get_plugin_class(kind, str(config[section].name)).Config
+    return classes

@@ -4,12 +4,14 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from ..config.fields import setting
+
 __all__ = ["CameraConfig", "ShadingConfig", "FieldConfig"]
 
 
 @dataclass
 class CameraConfig:
-    num_views: int = 4  # views rendered per step (4 for MVDream; more is slower)
+    num_views: int = setting(4, low=1, high=64)  # views rendered per step (4 for MVDream; more is slower)
     # views come in groups of this many (fewer when num_views is smaller), spaced 360 / group
     # degrees apart; each group draws its own start azimuth, fov, elevation and distance, as
     # MVDream-threestudio's batches do (8 views = two objects' 4 views, each 90° apart)

@@ -4,12 +4,14 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from ..config.fields import MAX_IMAGE_SIDE, setting
+
 __all__ = ["OptimConfig", "ScheduleConfig", "RunConfig", "RESUMABLE_KEYS"]
 
 
 @dataclass
 class OptimConfig:
-    iterations: int = 7000  # optimisation steps
+    iterations: int = setting(7000, low=1, example="-n 500")  # optimisation steps
     lr_coefficients: float = 0.01  # AdamW learning rate of the shape coefficients z
     lr_encoding: float = 0.01  # learning rate of the hash-grid encodings (albedo and background fields)
     lr_mlp: float = 0.001  # learning rate of the fields' MLPs
@@ -21,8 +23,8 @@ class OptimConfig:
 
 @dataclass
 class ScheduleConfig:
-    low_resolution: int = 64  # render side (pixels) of the first low_resolution_steps steps
-    high_resolution: int = 256  # render side (pixels) after that
+    low_resolution: int = setting(64, low=8, high=MAX_IMAGE_SIDE)  # render side (pixels) of the first low_resolution_steps steps
+    high_resolution: int = setting(256, low=8, high=MAX_IMAGE_SIDE)  # render side (pixels) after that
     low_resolution_steps: int = 500  # steps rendered at low_resolution
 
 
@@ -41,14 +43,16 @@ class RunConfig:
     # CPU threads of torch and the field kernels: 0 = auto (OMP_NUM_THREADS if set, else the CPUs this process may use)
     threads: int = 0
     output: str = ""  # default: runs/<prompt slug>
-    checkpoint_every: int = 500  # write checkpoint.pt every N steps (0: never), for --resume
+    # write checkpoint.pt every N steps (0: never), for --resume
+    checkpoint_every: int = setting(500, low=0, example="run.checkpoint_every=500 (0: only at the end)")
     keep_checkpoint: bool = False  # keep checkpoint.pt after the outputs are written (to extend the run later)
-    preview_every: int = 250  # write a preview/ contact sheet every N steps (0: never)
-    preview_resolution: int = 128  # side of each view in preview/ contact sheets
+    # write a preview/ contact sheet every N steps (0: never)
+    preview_every: int = setting(250, low=0, example="run.preview_every=250 (0: no previews)")
+    preview_resolution: int = setting(128, low=8, high=MAX_IMAGE_SIDE)  # side of each view in preview/ contact sheets
     view_every: int = 50  # `morph run --view`: refresh shape and albedo every N steps (0: first and last only)
     view_texture_resolution: int = 128  # texels per UDIM tile of the live view's albedo bake
-    texture_resolution: int = 1024  # texels per side of each baked UDIM texture
-    turntable_resolution: int = 256  # side of each view in turntable.png
+    texture_resolution: int = setting(1024, low=8, high=8192)  # texels per side of each baked UDIM texture
+    turntable_resolution: int = setting(256, low=8, high=MAX_IMAGE_SIDE)  # side of each view in turntable.png
     # write the first N shape components as extra morph targets / blend shapes pc1..pcN in
     # mesh.glb and mesh.usdc (weight 1 adds the box's upper bound to pc_k); 0: none
     export_shape_keys: int = 0

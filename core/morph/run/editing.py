@@ -30,7 +30,7 @@ from typing import Mapping
 
 import torch
 
-from ..config.checks import MAX_IMAGE_SIDE
+from ..config.fields import MAX_IMAGE_SIDE
 from ..errors import ConfigError, RunFolderError, TopologyMismatchError
 from ..export.udim import used_tiles
 from ..owned_folder import replace_folder

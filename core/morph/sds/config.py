@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from ..config.fields import setting
+
 __all__ = ["SDSConfig", "DEFAULT_NEGATIVE_PROMPT"]
 
 DEFAULT_NEGATIVE_PROMPT = (
@@ -18,7 +20,7 @@ class SDSConfig:
     # "auto": x0 for multi-view priors, sds otherwise.
     objective: str = "auto"
     # Thesis convention (Eq. 3.10): ε̂ = (1 + w)·ε_c − w·ε_u. diffusers' guidance_scale = w + 1.
-    cfg_scale: float = 10.0
+    cfg_scale: float = setting(10.0, low=0, example="sds.cfg_scale=7.5")
     cfg_rescale: float = 0.5  # x0 objective only; 0 disables
     grad_clip: float = 0.0  # 0 = no clamp
     timestep_per_sample: bool = False  # False: one t per batch (MVDream)
