@@ -50,3 +50,44 @@ def test_describe_shows_the_range():
     assert "  num_views: 4  # views rendered per step (4 for MVDream; more is slower) (range: from 1 to 64)" in text
     with registered_tiny_prior(RangedPrior):
         assert "seed: 0  # seeds the two random components (range: from 0 to 5)" in describe_yaml(RangedPrior.Config)
+
+
+def test_an_enumerated_value_reads_and_writes_as_its_text(tmp_path):
+    from morph.config import load_config_file, section_config, to_yaml
+    from morph.run.config import KernelSelection
+
+    config = resolve_config(overrides=["run.kernels=reference", "sds.objective=x0"])
+    run = section_config(config, "run")
+    assert run.kernels is KernelSelection.reference and run.kernels == "reference" and f"{run.kernels}" == "reference"
+    text = to_yaml(config)
+    assert "  kernels: reference\n" in text and "  objective: x0\n" in text  # config.yaml as with plain strings
+    (tmp_path / "config.yaml").write_text(text)
+    again = resolve_config(tmp_path / "config.yaml")
+    assert to_yaml(again) == text
+
+
+@pytest.mark.parametrize("overrides, message", [
+    (["run.kernels=fast"], "config key 'run.kernels' in command-line overrides takes one of auto, reference; "
+                           "the value given is 'fast'; use e.g. run.kernels=auto"),
+    (["renderer.kernel=cuda"], "config key 'renderer.kernel' in command-line overrides takes one of auto, torch, "
+                               "numba; the value given is 'cuda'; use e.g. renderer.kernel=auto"),
+])
+def test_a_wrong_choice_fails_at_resolve_time_naming_the_choices(overrides, message):
+    with pytest.raises(ConfigError) as caught:
+        resolve_config(overrides=overrides)
+    assert str(caught.value) == message
+
+
+def test_a_wrong_choice_in_a_file_names_the_file(tmp_path):
+    (tmp_path / "a.yaml").write_text("sds:\n  objective: x1\n")
+    with pytest.raises(ConfigError) as caught:
+        resolve_config(tmp_path / "a.yaml")
+    assert str(caught.value) == (f"config key 'sds.objective' in config file {tmp_path / 'a.yaml'} takes one of "
+                                 f"auto, sds, x0; the value given is 'x1'; use e.g. sds.objective=auto")
+
+
+def test_describe_shows_the_choices():
+    text = describe_yaml(resolve_config(overrides=["diffusion.name=sd15"]))
+    assert "(one of: auto, reference)" in next(line for line in text.splitlines() if line.startswith("  kernels:"))
+    assert "(one of: fp32, autocast, model)" in next(line for line in text.splitlines()
+                                                     if line.startswith("  encoder_precision:"))

@@ -26,6 +26,7 @@ from typing import Any, Iterable, Mapping
 
 from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import ConfigKeyError, OmegaConfBaseException, ValidationError
+from omegaconf.nodes import EnumNode
 
 from .checks import check_values
 from .text import check_text, dotlist_layer, literal_layer, load_yaml_text, split_dotlist, unquote
@@ -101,6 +102,16 @@ def _expected(schema: DictConfig, key: str) -> str:
     return f"{words}, e.g. {key}={default}" if words else ""
 
 
+def _choices(schema: DictConfig, key: str) -> list[str]:
+    """The values of an enumerated key (its schema node is an ``EnumNode``), else ``[]``."""
+    node: Any = schema
+    for part in key.split(".") if key else ():
+        if not isinstance(node, DictConfig) or part not in node:
+            return []
+        node = node._get_node(part)
+    return [member.name for member in node.enum_type] if isinstance(node, EnumNode) else []
+
+
 def _given(layer: DictConfig | None, key: str, scalar_said: bool = False) -> str:
     """``; the value given reads as …`` for the value ``layer`` holds at ``key`` (YAML may have made a mapping of it)."""
     if layer is None or not key:
@@ -126,6 +137,11 @@ def _explain(exc: OmegaConfBaseException, schema: DictConfig, layer: str,
         suggestion = f"; did you mean {hint[0]!r}?" if hint else ""
         return ConfigError(f"unknown config key {shown!r} in {layer}{suggestion} "
                            f"(see `morph run --print-config` for every key)")
+    choices = _choices(schema, key)
+    if isinstance(exc, ValidationError) and choices:
+        given = _given(values, key)
+        return ConfigError(f"config key {shown!r} in {layer} takes one of {', '.join(choices)}{given}; "
+                           f"use e.g. {key}={choices[0]}")
     if isinstance(exc, ValidationError):
         # omegaconf's message ends in lines of its internals (full_key, object_type): keep the first
         first = str(getattr(exc, "msg", None) or exc).strip().splitlines()[0]

@@ -39,7 +39,7 @@ from typing import Any
 
 import yaml
 from omegaconf import DictConfig, ListConfig, OmegaConf
-from omegaconf.nodes import AnyNode, StringNode
+from omegaconf.nodes import AnyNode, EnumNode, StringNode
 
 from ..errors import ConfigError, ControlCharacterError
 
@@ -171,9 +171,13 @@ def _schema_node(schema: DictConfig, key: str) -> Any:
 
 
 def is_text_key(schema: DictConfig, key: str) -> bool:
-    """Whether ``key`` is a ``str`` field of ``schema`` (a plugin section's ``name`` included)."""
+    """Whether ``key`` is a ``str`` field of ``schema`` (a plugin section's ``name`` included).
+
+    An enumerated field (a ``StrEnum``, whose member names are its values) is text too: its
+    value is a member's name as typed.
+    """
     node = _schema_node(schema, key)
-    return isinstance(node, StringNode) or (isinstance(node, AnyNode) and isinstance(node._value(), str))
+    return isinstance(node, (StringNode, EnumNode)) or (isinstance(node, AnyNode) and isinstance(node._value(), str))
 
 
 def dotlist_layer(pairs: list[tuple[str, str]], schema: DictConfig, where: str = "command-line overrides",

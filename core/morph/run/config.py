@@ -3,10 +3,36 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from enum import StrEnum
 
 from ..config.fields import MAX_IMAGE_SIDE, setting
 
-__all__ = ["OptimConfig", "ScheduleConfig", "RunConfig", "RESUMABLE_KEYS"]
+__all__ = ["OptimConfig", "ScheduleConfig", "RunConfig", "RESUMABLE_KEYS", "ObjectiveName", "KernelSelection",
+           "ReconstructionLoss"]
+
+
+# Enumerated settings: each member's name is its value, because omegaconf reads and writes an
+# Enum field by member name (config.yaml keeps `objective: sds`) and a StrEnum member compares
+# equal to, hashes and formats as its text (``run.objective == "sds"`` keeps working).
+class ObjectiveName(StrEnum):
+    """``run.objective``: what the rendered views are compared with."""
+
+    sds = "sds"
+    reconstruction = "reconstruction"
+
+
+class KernelSelection(StrEnum):
+    """``run.kernels``: compiled kernels where they serve, or the torch references everywhere."""
+
+    auto = "auto"
+    reference = "reference"
+
+
+class ReconstructionLoss(StrEnum):
+    """``run.reconstruction_loss``: the rgb term of the reconstruction objective."""
+
+    l2 = "l2"
+    l1 = "l1"
 
 
 @dataclass
@@ -30,16 +56,19 @@ class ScheduleConfig:
 
 @dataclass
 class RunConfig:
+    """Section ``run``. ``device`` and ``deterministic`` are text, not Enums: ``cuda:N`` is an open set,
+    and YAML 1.1 reads a bare ``on``/``off`` as a boolean, whose spellings ``wants_determinism`` accepts."""
+
     prompt: str = ""  # what to make, e.g. 'an old sea captain'
     # what the text encoder gets: a format string with {prompt}; "" = the geometric prior's own
     # (body: "{prompt}, shaved head, wearing a tank top"), "{prompt}" = the prompt as typed
     prompt_template: str = ""
-    objective: str = "sds"  # "sds" (diffusion prior) or "reconstruction" (fit given views)
+    objective: ObjectiveName = ObjectiveName.sds  # "sds" (diffusion prior) or "reconstruction" (fit given views)
     reference: str = ""  # reconstruction: folder of reference views + cameras.json
     seed: int = 0  # seed of z's initial noise, the cameras and the diffusion noise
     device: str = "auto"  # "auto" | "cpu" | "cuda" | "cuda:N"
     deterministic: str = "auto"  # torch's deterministic kernels: "auto" (CPU only), "on", "off"
-    kernels: str = "auto"  # "auto": compiled kernels where they serve (numba on the CPU, Triton on CUDA); "reference": the torch formulations everywhere
+    kernels: KernelSelection = KernelSelection.auto  # "auto": compiled kernels where they serve (numba on the CPU, Triton on CUDA); "reference": the torch formulations everywhere
     # CPU threads of torch and the field kernels: 0 = auto (OMP_NUM_THREADS if set, else the CPUs this process may use)
     threads: int = 0
     output: str = ""  # default: runs/<prompt slug>
@@ -57,7 +86,7 @@ class RunConfig:
     # mesh.glb and mesh.usdc (weight 1 adds the box's upper bound to pc_k); 0: none
     export_shape_keys: int = 0
     # reconstruction objective: "l2" or "l1" on rgb; the mask (alpha) term is weighted by mask_weight
-    reconstruction_loss: str = "l2"
+    reconstruction_loss: ReconstructionLoss = ReconstructionLoss.l2
     mask_weight: float = 1.0  # reconstruction objective: weight of the mask (alpha) term
     # give up (RunError) after this many consecutive steps with a non-finite gradient
     max_consecutive_skipped: int = 100

@@ -3,10 +3,11 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from enum import StrEnum
 
 from ..config.fields import setting
 
-__all__ = ["SDSConfig", "DEFAULT_NEGATIVE_PROMPT"]
+__all__ = ["SDSConfig", "DEFAULT_NEGATIVE_PROMPT", "DistillationObjective"]
 
 DEFAULT_NEGATIVE_PROMPT = (
     "ugly, bad anatomy, blurry, pixelated obscure, unnatural colors, poor lighting, dull, and unclear, "
@@ -14,11 +15,22 @@ DEFAULT_NEGATIVE_PROMPT = (
     "dehydrated, bad proportions")
 
 
+class DistillationObjective(StrEnum):
+    """``sds.objective`` (member name = value: omegaconf writes an Enum field by name)."""
+
+    auto = "auto"
+    sds = "sds"
+    x0 = "x0"
+
+
 @dataclass
 class SDSConfig:
+    """Section ``sds``. ``view_dependent_prompting`` is text, not an Enum: YAML reads a bare
+    ``true``/``false`` as a boolean, which ``morph.run.prompts.wants_view_prompts`` accepts."""
+
     # "sds": w(t) = 1 − ᾱ (DreamFusion); "x0": MVDream's x̂₀-reconstruction objective;
     # "auto": x0 for multi-view priors, sds otherwise.
-    objective: str = "auto"
+    objective: DistillationObjective = DistillationObjective.auto
     # Thesis convention (Eq. 3.10): ε̂ = (1 + w)·ε_c − w·ε_u. diffusers' guidance_scale = w + 1.
     cfg_scale: float = setting(10.0, low=0, example="sds.cfg_scale=7.5")
     cfg_rescale: float = 0.5  # x0 objective only; 0 disables

@@ -27,13 +27,13 @@ import torch.nn.functional as F
 
 from ..errors import ConfigError, RunError
 from ..types import Cameras, PromptEmbedding
-from .config import SDSConfig
+from .config import DistillationObjective, SDSConfig
 from .guidance import alpha_sigma, apply_cfg, decompose, epsilon_from_output, predict_x0, rescale_x0
 from .schedule import sample_timesteps
 
 __all__ = ["OBJECTIVES", "SDSResult", "resolve_objective", "score_distillation", "distillation_loss"]
 
-OBJECTIVES = ("auto", "sds", "x0")
+OBJECTIVES = tuple(DistillationObjective)
 
 
 @dataclass(frozen=True, eq=False)
@@ -65,7 +65,7 @@ def resolve_objective(config: SDSConfig, num_views: int) -> str:
         raise ConfigError(f"sds.objective={config.objective!r} is not one of {', '.join(OBJECTIVES)}")
     if config.objective == "auto":
         return "x0" if num_views > 1 else "sds"
-    return config.objective
+    return str(config.objective)
 
 
 def score_distillation(prior, rgb: torch.Tensor, embedding: PromptEmbedding, cameras: Cameras | None, step: int,

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from enum import StrEnum
 
 import torch
 import torch.nn.functional as F
@@ -27,11 +28,18 @@ import torch.nn.functional as F
 from ..errors import ConfigError, RunError
 from ..types import Cameras, NoisePrediction, PromptEmbedding
 
-__all__ = ["FakeDiffusionPrior"]
+__all__ = ["FakeDiffusionPrior", "PredictionType"]
 
 _VAE_FACTOR = 8
 _HIDDEN = 16
 _TIME_FEATURES = 8
+
+
+class PredictionType(StrEnum):
+    """``diffusion.prediction_type`` of the fake (member name = value, as omegaconf writes an Enum field)."""
+
+    epsilon = "epsilon"
+    v_prediction = "v_prediction"
 
 
 class FakeDiffusionPrior:
@@ -47,7 +55,7 @@ class FakeDiffusionPrior:
         num_views: int = 1  # 1: views independent; >1: groups of views of one object, with cameras
         resolution: int = 64  # image side; latents are resolution / 8
         latent_channels: int = 4
-        prediction_type: str = "epsilon"  # or "v_prediction"
+        prediction_type: PredictionType = PredictionType.epsilon  # or "v_prediction"
         embedding_tokens: int = 8
         embedding_dim: int = 16
         num_train_timesteps: int = 1000
@@ -58,7 +66,7 @@ class FakeDiffusionPrior:
         if config.num_views < 1 or config.resolution % _VAE_FACTOR:
             raise ConfigError(f"fake prior: num_views must be >= 1 and resolution a multiple of {_VAE_FACTOR}; "
                               f"got num_views={config.num_views}, resolution={config.resolution}")
-        if config.prediction_type not in ("epsilon", "v_prediction"):
+        if config.prediction_type not in tuple(PredictionType):
             raise ConfigError(f"fake prior: prediction_type={config.prediction_type!r}; use epsilon or v_prediction")
         if config.device in ("", "auto"):
             self.device = torch.device("cuda" if torch.cuda.is_available() else "cpu")
@@ -67,7 +75,7 @@ class FakeDiffusionPrior:
         self.dtype = torch.float32
         self.num_views = config.num_views
         self.resolution = config.resolution
-        self.prediction_type = config.prediction_type
+        self.prediction_type = str(config.prediction_type)
         betas = torch.linspace(0.00085**0.5, 0.012**0.5, config.num_train_timesteps, dtype=torch.float64) ** 2
         self.alphas_cumprod = torch.cumprod(1.0 - betas, dim=0).float().to(self.device)
         self._init_weights()

@@ -25,10 +25,14 @@ from __future__ import annotations
 
 import tempfile
 from dataclasses import dataclass
+from enum import StrEnum
 from pathlib import Path
 
 from morph.bench import BenchSuite, option
 from morph.devices import resolve_device
+
+from .precision import EncoderPrecision
+from .runtime import DType
 
 __all__ = ["suites"]
 
@@ -128,6 +132,13 @@ def recipe_suite(device: str, options: dict) -> dict:
         return _recipe(device, options)
 
 
+class ModelSize(StrEnum):
+    """``diffusion.size`` of the random-weight MVDream (member name = value, as omegaconf writes it)."""
+
+    full = "full"
+    tiny = "tiny"
+
+
 class RandomMVDream:
     """Plugin ``diffusion: mvdream-random`` (registered only while the recipe runs): an MVDream prior
     with random weights, ``size`` "full" (the real shapes) or "tiny", built without any file."""
@@ -139,11 +150,11 @@ class RandomMVDream:
 
     @dataclass
     class Config:
-        size: str = "full"  # full: 867.57 M-parameter UNet and SD VAE; tiny: the test models' shapes
+        size: ModelSize = ModelSize.full  # full: 867.57 M-parameter UNet and SD VAE; tiny: the test models' shapes
         device: str = ""  # "" = cuda if available, else cpu
-        dtype: str = "auto"  # auto = fp16 on CUDA, fp32 on CPU
+        dtype: DType = DType.auto  # auto = fp16 on CUDA, fp32 on CPU
         gradient_checkpointing: bool = False  # recompute the VAE encoder in backward: less memory
-        encoder_precision: str = "fp32"  # VAE encoder: fp32, autocast (fp32 weights, half compute, scaled gradient), model
+        encoder_precision: EncoderPrecision = EncoderPrecision.fp32  # VAE encoder: fp32, autocast (fp32 weights, half compute, scaled gradient), model
 
     def __new__(cls, config: "RandomMVDream.Config | None" = None):
         from .mvdream import MVDreamPrior

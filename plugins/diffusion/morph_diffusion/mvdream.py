@@ -27,7 +27,8 @@ from .cameras import mvdream_camera_input
 from .file_checks import check_json_files, check_weight_file
 from .multiview import attach_multiview_attention
 from .mvdream_checkpoint import check_mvdream_keys, convert_unet, convert_vae, load_unet_config
-from .runtime import quiet_loading, resolve_device, resolve_dtype, resolve_memory_format
+from .precision import EncoderPrecision
+from .runtime import DType, MemoryFormat, quiet_loading, resolve_device, resolve_dtype, resolve_memory_format
 from .sd_loading import read_checkpoint
 from .weights import Missing, WeightSource, locate, raise_missing
 
@@ -56,15 +57,17 @@ class MVDreamPrior(DiffusersPrior):
 
     @dataclass
     class Config:
+        """``compile_mode`` is text, not an Enum: torch's mode names have hyphens (``reduce-overhead``)."""
+
         model: str = MVDREAM_REPO  # Hub repo, official .pt, folder holding it, or converted diffusers folder
         file: str = MVDREAM_FILE  # checkpoint file inside a Hub repo or folder
         text_encoder: str = SD21_BASE_REPO  # Hub id or folder with tokenizer/ and text_encoder/
         unet_config: str = ""  # diffusers UNet config.json for checkpoints of non-standard size
         device: str = ""  # "" = cuda if available, else cpu
-        dtype: str = "auto"  # auto = fp16 on CUDA, fp32 on CPU; or fp16, bf16 (Ampere and later), fp32
+        dtype: DType = DType.auto  # auto = fp16 on CUDA, fp32 on CPU; or fp16, bf16 (Ampere and later), fp32
         gradient_checkpointing: bool = False  # recompute the VAE encoder in backward: less memory
-        encoder_precision: str = "fp32"  # VAE encoder: fp32, autocast (fp32 weights, half compute, scaled gradient), model
-        memory_format: str = "auto"  # auto = channels_last UNet and VAE on CUDA; channels_last, contiguous
+        encoder_precision: EncoderPrecision = EncoderPrecision.fp32  # VAE encoder: fp32, autocast (fp32 weights, half compute, scaled gradient), model
+        memory_format: MemoryFormat = MemoryFormat.auto  # auto = channels_last UNet and VAE on CUDA; channels_last, contiguous
         compile: bool = False  # torch.compile the UNet (first step compiles: tens of seconds)
         compile_mode: str = "default"  # torch.compile mode: default, reduce-overhead, max-autotune
 

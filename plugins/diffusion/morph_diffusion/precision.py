@@ -32,13 +32,24 @@ no host synchronisation is added to a step.
 
 from __future__ import annotations
 
+from enum import StrEnum
+
 import torch
 
 from morph.errors import ConfigError
 
-__all__ = ["ENCODER_PRECISIONS", "DynamicGradientScale", "resolve_encoder_precision"]
+__all__ = ["EncoderPrecision", "ENCODER_PRECISIONS", "DynamicGradientScale", "resolve_encoder_precision"]
 
-ENCODER_PRECISIONS = ("fp32", "autocast", "model")
+
+class EncoderPrecision(StrEnum):
+    """``diffusion.encoder_precision`` (member name = value: omegaconf writes an Enum field by name)."""
+
+    fp32 = "fp32"
+    autocast = "autocast"
+    model = "model"
+
+
+ENCODER_PRECISIONS = tuple(EncoderPrecision)
 _MAX_EXPONENT = 100.0  # the scale stays a finite fp32 number (2**100 ≈ 1.3e30) whatever the gradient
 
 
@@ -46,7 +57,7 @@ def resolve_encoder_precision(value: str, dtype: torch.dtype) -> str:
     """``diffusion.encoder_precision`` -> "fp32", "autocast" or "model" (all one path for fp32 priors)."""
     if value not in ENCODER_PRECISIONS:
         raise ConfigError(f"diffusion.encoder_precision={value!r} is not one of {', '.join(ENCODER_PRECISIONS)}")
-    return "model" if dtype == torch.float32 else value
+    return "model" if dtype == torch.float32 else str(value)
 
 
 class DynamicGradientScale:

@@ -14,7 +14,8 @@ from dataclasses import dataclass
 from diffusers import DDIMScheduler
 
 from .base import DiffusersPrior
-from .runtime import resolve_device, resolve_dtype, resolve_memory_format
+from .precision import EncoderPrecision
+from .runtime import DType, MemoryFormat, resolve_device, resolve_dtype, resolve_memory_format
 from .sd_loading import SD15_REPO, load_sd_pipeline, locate_sd_weights
 
 __all__ = ["SD15Prior"]
@@ -27,13 +28,15 @@ class SD15Prior(DiffusersPrior):
 
     @dataclass
     class Config:
+        """``compile_mode`` is text, not an Enum: torch's mode names have hyphens (``reduce-overhead``)."""
+
         model: str = SD15_REPO  # Hub id, diffusers folder, or single-file .safetensors/.ckpt
         config: str = ""  # single files only: SD1.5 diffusers folder with the component configs
         device: str = ""  # "" = cuda if available, else cpu
-        dtype: str = "auto"  # auto = fp16 on CUDA, fp32 on CPU; or fp16, bf16 (Ampere and later), fp32
+        dtype: DType = DType.auto  # auto = fp16 on CUDA, fp32 on CPU; or fp16, bf16 (Ampere and later), fp32
         gradient_checkpointing: bool = False  # recompute the VAE encoder in backward: less memory
-        encoder_precision: str = "fp32"  # VAE encoder: fp32, autocast (fp32 weights, half compute, scaled gradient), model
-        memory_format: str = "auto"  # auto = channels_last UNet and VAE on CUDA; channels_last, contiguous
+        encoder_precision: EncoderPrecision = EncoderPrecision.fp32  # VAE encoder: fp32, autocast (fp32 weights, half compute, scaled gradient), model
+        memory_format: MemoryFormat = MemoryFormat.auto  # auto = channels_last UNet and VAE on CUDA; channels_last, contiguous
         compile: bool = False  # torch.compile the UNet (first step compiles: tens of seconds)
         compile_mode: str = "default"  # torch.compile mode: default, reduce-overhead, max-autotune
 

@@ -19,6 +19,7 @@ see the same names. ``geometry.expression_names: ict`` keeps ICT's own names.
 from __future__ import annotations
 
 import dataclasses
+from enum import StrEnum
 
 import torch
 
@@ -26,17 +27,24 @@ from morph.animation.arkit import ARKIT_BLENDSHAPES, ICT_FACEKIT, arkit_coverage
 from morph.errors import ConfigError
 from morph.types import MeshTopology
 
-__all__ = ["NAMING_MODES", "check_naming", "arkit_named", "naming_info"]
+__all__ = ["ExpressionNames", "NAMING_MODES", "check_naming", "arkit_named", "naming_info"]
+
+class ExpressionNames(StrEnum):
+    """``geometry.expression_names`` (member name = value: omegaconf writes an Enum field by name)."""
+
+    arkit = "arkit"
+    ict = "ict"
+
 
 #: ``geometry.expression_names`` values.
-NAMING_MODES = ("arkit", "ict")
+NAMING_MODES = tuple(ExpressionNames)
 
 
 def check_naming(mode: str) -> str:
     if mode not in NAMING_MODES:
         raise ConfigError(f"geometry.expression_names={mode!r}; choose arkit (ARKit's 52 names, what "
                           f"face-capture apps send) or ict (ICT FaceKit's own names)")
-    return mode
+    return str(mode)
 
 
 def arkit_named(topology: MeshTopology) -> MeshTopology:

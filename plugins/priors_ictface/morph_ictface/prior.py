@@ -21,7 +21,7 @@ from typing import ClassVar
 from morph.prior import LinearModel, LinearPrior
 
 from .cache import load_or_convert
-from .expressions import arkit_named, check_naming, naming_info
+from .expressions import ExpressionNames, arkit_named, check_naming, naming_info
 from .fetch import fetch_facekit
 from .layout import DEFAULT_SUBMESHES, resolve_submeshes
 from .source import NUM_IDENTITIES, locate_facekit
@@ -62,7 +62,7 @@ class ICTFacePrior(LinearPrior):
         submeshes: list[str] = field(default_factory=lambda: list(DEFAULT_SUBMESHES))  # submeshes rendered and exported (names of morph_ictface.layout.SUBMESHES, or [all])
         num_identities: int = NUM_IDENTITIES  # identity files to read (fewer than 100 only for reduced models)
         rebuild: bool = False  # convert the OBJ files again even when a cached prior exists
-        expression_names: str = "arkit"  # arkit (ARKit's 52 names, as face-capture apps send) or ict (ICT FaceKit's own)
+        expression_names: ExpressionNames = ExpressionNames.arkit  # arkit (ARKit's 52 names, as face-capture apps send) or ict (ICT FaceKit's own)
 
     def load_model(self, config) -> tuple[LinearModel, str]:
         names = resolve_submeshes(config.submeshes)

@@ -19,6 +19,7 @@ vectorised formulation (the reference), which CUDA always runs.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from enum import StrEnum
 from typing import ClassVar
 
 import torch
@@ -29,10 +30,20 @@ from morph.types import RasterOutput
 
 from . import rasterize_kernel
 
-__all__ = ["TorchRenderer", "rasterize", "raster_kernel"]
+__all__ = ["TorchRenderer", "RasterKernel", "rasterize", "raster_kernel"]
 
 _EMPTY = torch.iinfo(torch.int64).max
-KERNELS = ("auto", "torch", "numba")
+
+
+class RasterKernel(StrEnum):
+    """``renderer.kernel`` (member name = value: omegaconf writes an Enum field by name)."""
+
+    auto = "auto"
+    torch = "torch"
+    numba = "numba"
+
+
+KERNELS = tuple(RasterKernel)
 #: ``kernel`` as the registry's choice of implementation
 _CHOICES = {"auto": "auto", "torch": "reference", "numba": "cpu"}
 
@@ -207,7 +218,7 @@ class TorchRenderer:
     @dataclass
     class Config:
         max_candidates: int = 1 << 22  # (triangle, pixel) candidates per chunk of the torch kernel: bounds memory
-        kernel: str = "auto"  # auto: compiled numba loops for CPU tensors (bit-identical), torch ops elsewhere; torch; numba
+        kernel: RasterKernel = RasterKernel.auto  # auto: compiled numba loops for CPU tensors (bit-identical), torch ops elsewhere; torch; numba
 
     def __init__(self, config: "TorchRenderer.Config | None" = None):
         self.config = config or self.Config()
