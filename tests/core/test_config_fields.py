@@ -53,7 +53,7 @@ def test_describe_shows_the_range():
 
 
 def test_an_enumerated_value_reads_and_writes_as_its_text(tmp_path):
-    from morph.config import load_config_file, section_config, to_yaml
+    from morph.config import section_config, to_yaml
     from morph.run.config import KernelSelection
 
     config = resolve_config(overrides=["run.kernels=reference", "sds.objective=x0"])

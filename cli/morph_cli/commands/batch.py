@@ -34,7 +34,7 @@ def batch_command(
 ) -> None:
     """Generate one asset per prompt; re-running skips finished rows and retries the rest."""
     from morph.batch import run_batch
-    from morph.config import shorthand_dotlist
+    from morph.config import section_config, shorthand_dotlist
     from morph.owned_folder import check_output_path
 
     check_output_path(out_dir)  # in a second, before plugins import (the claim checks again)
@@ -53,7 +53,7 @@ def batch_command(
 
         executor = RayExecutor(ray_address, num_gpus=num_gpus, resources=_json_option(resources, "--resources"),
                                workers=workers, runtime_env=_json_option(runtime_env, "--runtime-env"),
-                               device=str(base.run.device))
+                               device=section_config(base, "run").device)
     summary = run_batch(prompts_file, out_dir, resolve=resolve, executor=executor, retries=retries,
                         score=score, progress=not as_json,
                         warn=lambda text: err_console.print(f"[yellow]warning:[/] {escape(text)}", highlight=False))

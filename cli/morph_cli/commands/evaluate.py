@@ -55,7 +55,7 @@ def eval_command(
 
     Writes OUT/report.json, OUT/report.md (Table 5.1 and a per-prompt table) and OUT/grids/<row>.png (Fig. 5.2).
     """
-    from morph.config import create_plugin, shorthand_dotlist
+    from morph.config import create_plugin, section_config, shorthand_dotlist
     from morph.scoring.baselines import parse_baseline
     from morph.scoring.evaluate import EvaluationSettings, check_inputs, default_prompt_set, run_evaluation
 
@@ -81,7 +81,7 @@ def eval_command(
 
         executor = RayExecutor(ray_address, num_gpus=num_gpus, resources=_json_option(resources, "--resources"),
                                workers=workers, runtime_env=_json_option(runtime_env, "--runtime-env"),
-                               device=str(base.run.device))
+                               device=section_config(base, "run").device)
     scorer, score_renderer = create_plugin(base, "metric"), create_plugin(base, "renderer")
     status = _ScoringStatus()
     try:

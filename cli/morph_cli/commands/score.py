@@ -10,23 +10,25 @@ from rich.markup import escape
 from ..console import console, err_console
 
 
-def _overrides(values: list[str] | None, section: str) -> dict:
-    """``--set metric.model=…`` style values -> {key: value} for one section (YAML-typed values)."""
-    from omegaconf import OmegaConf
+#: the sections ``morph score`` builds (and ``--set`` may configure)
+SECTIONS = ("metric", "renderer")
 
+
+def score_config(metric: str, renderer: str, model: str | None = None, settings: list[str] | None = None):
+    """The resolved config of ``morph score``: the metric and renderer sections, ``--set`` as dotlist overrides."""
+    from morph.config import resolve_config
     from morph.errors import ConfigError
 
-    out = {}
-    for item in values or []:
-        key, sep, value = item.partition("=")
+    from ..options import quote
+
+    for item in settings or []:
+        key, sep, _ = item.partition("=")
         if not sep or "." not in key:
             raise ConfigError(f"--set {item!r} is not SECTION.KEY=VALUE (e.g. metric.num_threads=2)")
-        head, _, name = key.partition(".")
-        if head not in ("metric", "renderer"):
+        if key.partition(".")[0] not in SECTIONS:
             raise ConfigError(f"--set {item!r}: morph score configures only the metric and renderer sections")
-        if head == section:
-            out[name] = OmegaConf.from_dotlist([f"v={value}"]).v
-    return out
+    dotlist = list(settings or []) + ([f"metric.model={quote(model)}"] if model is not None else [])
+    return resolve_config(overrides=dotlist, plugins={"metric": metric, "renderer": renderer}, sections=SECTIONS)
 
 
 #: --views values -> turntable projections
@@ -109,19 +111,18 @@ def score_command(
 
     --compare prints each method's mean score and win ratio: the fraction of prompts it wins (ties share).
     """
+    from morph.config import create_plugin
     from morph.scoring.compare import summarise_methods
-    from morph.scoring.score import plugin_from_overrides, score_targets
+    from morph.scoring.score import score_targets
     from morph.scoring.targets import build_targets
 
     projection = projection_option(views)
     targets = build_targets(list(paths or []), prompt, prompts_file, compare)
-    metric_settings = _overrides(settings, "metric")
-    if model is not None:
-        metric_settings["model"] = model
-    metric = plugin_from_overrides("metric", metric_name, metric_settings)
+    config = score_config(metric_name, renderer_name, model, settings)
+    metric = create_plugin(config, "metric")
     if getattr(metric, "notice", ""):
         err_console.print(f"note: {metric.notice}", highlight=False, markup=False, soft_wrap=True)
-    renderer = plugin_from_overrides("renderer", renderer_name, _overrides(settings, "renderer"))
+    renderer = create_plugin(config, "renderer")
     with err_console.status("scoring") as status:
         rows = score_targets(targets, metric, renderer, size=size, up=up, projection=projection,
                              progress=lambda i, t: status.update(

@@ -45,7 +45,9 @@ class RowTask:
 
     @property
     def folder(self) -> Path:
-        return Path(self.config.run.output)
+        from ..config import section_config
+
+        return Path(section_config(self.config, "run").output)
 
 
 @dataclass

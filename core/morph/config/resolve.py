@@ -34,7 +34,8 @@ from .schema import DEFAULT_PLUGINS, OPTIONAL_SECTIONS, PLUGIN_SECTIONS, CoreCon
 from ..errors import ConfigError, ControlCharacterError, PluginNotFoundError
 from ..registry import get_plugin_class, has_plugin, install_hint
 
-__all__ = ["resolve_config", "load_config_file", "plugin_config", "section_config", "create_plugin", "to_yaml"]
+__all__ = ["resolve_config", "load_config_file", "plugin_config", "section_config", "recorded_value", "create_plugin",
+           "to_yaml"]
 
 _MAX_EXTENDS_DEPTH = 16
 
@@ -154,12 +155,16 @@ def _explain(exc: OmegaConfBaseException, schema: DictConfig, layer: str,
 
 
 def resolve_config(config_file: str | Path | None = None, overrides: Iterable[str] = (),
-                   plugins: Mapping[str, str | None] | None = None) -> DictConfig:
+                   plugins: Mapping[str, str | None] | None = None,
+                   sections: Iterable[str] | None = None) -> DictConfig:
     """Resolve every layer into one struct-mode DictConfig.
 
     ``plugins``: shorthands such as ``{"geometry": "ictface"}`` (from ``--geom``), applied
-    above the file and below the dotlist.
+    above the file and below the dotlist. ``sections``: the plugin sections to build (default
+    all of them); ``morph score`` builds only ``metric`` and ``renderer``, so it imports no
+    geometry or diffusion plugin.
     """
+    wanted = set(PLUGIN_SECTIONS if sections is None else sections)
     user_layers: list[tuple[str, DictConfig]] = []
     if config_file is not None:
         where = f"config file {config_file}"
@@ -189,6 +194,8 @@ def resolve_config(config_file: str | Path | None = None, overrides: Iterable[st
     schema = OmegaConf.structured(CoreConfig)
     OmegaConf.set_struct(schema, False)
     for section, kind in PLUGIN_SECTIONS.items():
+        if section not in wanted:
+            continue
         if section in OPTIONAL_SECTIONS and section not in mentioned and not has_plugin(kind, names[section]):
             continue  # e.g. no metric plugin installed: a run does not need one
         schema[section] = _section_schema(kind, names[section])
@@ -220,6 +227,21 @@ def section_config(config: DictConfig, section: str) -> Any:
         cls = {f.name: f.default_factory for f in dataclasses.fields(CoreConfig)}[section]
         node = OmegaConf.merge(OmegaConf.structured(cls), node)
     return OmegaConf.to_object(node)
+
+
+def recorded_value(config: Any, key: str, default: Any = None) -> Any:
+    """``section.key`` of a run's recorded config (its ``config.yaml`` read back), or ``default`` when absent or null.
+
+    A recorded config is read as written, not merged with the schema as :func:`section_config`
+    does: runs of older versions lack newer keys, and reading a run folder needs none of the
+    plugins that made it. ``config`` may be None (a run folder without ``config.yaml``).
+    """
+    node = config
+    for part in key.split("."):
+        if node is None or not hasattr(node, "get"):
+            return default
+        node = node.get(part)
+    return default if node is None else node
 
 
 def plugin_config(config: DictConfig, section: str) -> Any:

@@ -30,6 +30,7 @@ from typing import Mapping
 
 import torch
 
+from ..config import recorded_value
 from ..config.fields import MAX_IMAGE_SIDE
 from ..errors import ConfigError, RunFolderError, TopologyMismatchError
 from ..export.udim import used_tiles
@@ -97,8 +98,7 @@ def _field_state(record: RunRecord) -> dict | None:
 
 
 def _clip_box(record: RunRecord) -> bool:
-    optim = record.config.get("optim") if record.config is not None else None
-    return bool(optim.get("clip_box", True)) if optim is not None else True
+    return bool(recorded_value(record.config, "optim.clip_box", True))
 
 
 def edit_run(run: str | Path | RunRecord, set_values: Mapping[str, float], output: str | Path,
@@ -191,8 +191,7 @@ def _turntable(record: RunRecord, prior, coefficients: torch.Tensor, textures: d
     from ..render.views import TextureAlbedo
 
     if size is None:
-        section = record.config.get("run") if record.config is not None else None
-        size = int(section.get("turntable_resolution", 256)) if section is not None else 256
+        size = int(recorded_value(record.config, "run.turntable_resolution", 256))
     check_turntable_size(size, "turntable size")
     with torch.no_grad():
         verts_world = prior.vertices(coefficients[None].to(prior.bounds[0].device))[0]

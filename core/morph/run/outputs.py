@@ -104,8 +104,9 @@ def _coefficients_document(prior_name: str, prior: Any, coefficients: torch.Tens
 
 def shape_key_count(config: Any | None) -> int:
     """``run.export_shape_keys`` of a run's config (0 without a config, or for configs older than the key)."""
-    section = config.get("run") if config is not None else None
-    return int(section.get("export_shape_keys", 0) or 0) if section is not None else 0
+    from ..config import recorded_value
+
+    return int(recorded_value(config, "run.export_shape_keys", 0))
 
 
 def write_run_outputs(folder: str | Path, prior: Any, coefficients: Any, z: Any,
@@ -368,6 +369,7 @@ def plugins_lock(config: Any) -> dict:
     import platform
 
     from .. import __version__
+    from ..config import recorded_value
     from ..config.schema import PLUGIN_SECTIONS
 
     plugins = {}
@@ -381,7 +383,7 @@ def plugins_lock(config: Any) -> dict:
             "torch": torch.__version__, "cuda": torch.version.cuda,
             "cudnn": torch.backends.cudnn.version() if cuda else None,
             "gpu": torch.cuda.get_device_name(0) if cuda else None,
-            "seed": config.get("run", {}).get("seed") if config is not None else None,
+            "seed": recorded_value(config, "run.seed"),
             "plugins": plugins}
 
 

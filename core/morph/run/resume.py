@@ -49,9 +49,10 @@ def resume_folder(config: DictConfig) -> Path:
     Without either there is nothing to name it by (the default would be ``runs/reconstruction``,
     a folder the user never made): a ``CheckpointError`` asks for ``-o``, naming resumable runs.
     """
+    from ..config import section_config
     from .engine import output_folder
 
-    run = config.run
+    run = section_config(config, "run")
     if str(run.output).strip() or str(run.prompt).strip() or str(run.reference).strip():
         return output_folder(config)
     runs = sorted(p.parent for p in Path("runs").glob(f"*/{CHECKPOINT_NAME}"))[:3] if Path("runs").is_dir() else []

@@ -80,16 +80,15 @@ class SDSObjective:
     uses_background_field = True
 
     def __init__(self, diffusion, prompt: str, config, device: torch.device) -> None:
-        from ..render.config import CameraConfig, ShadingConfig
-        from ..sds.config import SDSConfig
+        from ..config import section_config
 
         self.diffusion = diffusion
         self.prompt = prompt
         self.device = device
-        self.camera_config = CameraConfig(**_plain(config.camera))
-        self.shading_config = ShadingConfig(**_plain(config.shading))
-        self.sds_config = SDSConfig(**_plain(config.sds))
-        self.schedule = config.schedule
+        self.camera_config = section_config(config, "camera")
+        self.shading_config = section_config(config, "shading")
+        self.sds_config = section_config(config, "sds")
+        self.schedule = section_config(config, "schedule")
         views = self.camera_config.num_views
         if views % int(diffusion.num_views):
             raise ConfigError(f"camera.num_views={views} is not a whole number of {diffusion.num_views}-view "
@@ -114,9 +113,3 @@ class SDSObjective:
         per_object = result.t.reshape(-1, int(self.diffusion.num_views))[:, 0]
         return StepLoss(loss=result.loss, t=per_object,
                         grad_norm_uncond=result.grad_norm_uncond, grad_norm_cond=result.grad_norm_cond)
-
-
-def _plain(node) -> dict:
-    from omegaconf import OmegaConf
-
-    return OmegaConf.to_container(node, resolve=True)

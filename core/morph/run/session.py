@@ -95,7 +95,7 @@ def _locate_weights(config: DictConfig) -> None:
     from ..config import plugin_config
     from ..registry import get_plugin_class
 
-    if config.run.objective != "sds" or "diffusion" not in config:
+    if section_config(config, "run").objective != "sds" or "diffusion" not in config:
         return
     locate = getattr(get_plugin_class("diffusion", config.diffusion.name), "locate_weights", None)
     if callable(locate):

@@ -50,11 +50,9 @@ def data_licenses(prior: Any, prior_name: str) -> str:
 
 def _run_name(record) -> str:
     config = record.config
-    prompt = ""
-    if config is not None:
-        run = config.get("run") or {}
-        prompt = str(run.get("prompt") or "") if hasattr(run, "get") else ""
-    return prompt or record.folder.name
+    from ..config import recorded_value
+
+    return str(recorded_value(config, "run.prompt", "")) or record.folder.name
 
 
 def export_run_vrm(run: str | Path, output: str | Path, overwrite: bool = False, authors: list[str] | None = None) -> Path:

@@ -86,10 +86,11 @@ def default_prompt_set(geometry: str) -> Path:
 
 def _seed(row: BatchRow, folder: Path, resolve: Resolve) -> int | None:
     """The row's resolved ``run.seed`` (None for a row whose configuration does not resolve)."""
+    from ..config import section_config
     from ..errors import MorphError
 
     try:
-        return int(resolve(row_dotlist(row, folder)).run.seed)
+        return section_config(resolve(row_dotlist(row, folder)), "run").seed
     except MorphError:
         return None
 

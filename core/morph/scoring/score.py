@@ -12,10 +12,9 @@ party's metric scores the same renders.
 
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable, Mapping, Sequence
+from typing import Any, Callable, Sequence
 
 import numpy as np
 import torch
@@ -23,7 +22,7 @@ import torch
 from ..errors import ConfigError, MorphError, RunFolderError, UsageError
 from ..types import MeshTopology
 
-__all__ = ["ScoreTarget", "ScoringInput", "plugin_from_overrides", "load_scoring_input", "render_color_and_shape",
+__all__ = ["ScoreTarget", "ScoringInput", "load_scoring_input", "render_color_and_shape",
            "score_targets", "score_pair", "check_size", "MIN_SIZE", "DEFAULT_PROJECTION"]
 
 #: CLIP's input side; smaller renders would be upsampled and blur the comparison
@@ -53,25 +52,10 @@ class ScoringInput:
     albedo: str  # where the albedo came from, for the report
 
 
-def plugin_from_overrides(kind: str, name: str, overrides: Mapping[str, Any] | None = None) -> Any:
-    """Construct one plugin from its ``Config`` defaults and typed overrides (no full run config needed)."""
-    from omegaconf import OmegaConf
-    from omegaconf.errors import OmegaConfBaseException
-
-    from ..registry import get_plugin_class
-
-    cls = get_plugin_class(kind, name)
-    try:
-        merged = OmegaConf.merge(OmegaConf.structured(cls.Config), dict(overrides or {}))
-    except OmegaConfBaseException as exc:
-        known = ", ".join(f.name for f in dataclasses.fields(cls.Config))
-        raise ConfigError(f"{kind} {name!r}: {exc.msg if hasattr(exc, 'msg') else exc} (its keys: {known})") from exc
-    return cls(OmegaConf.to_object(merged))
-
-
 def _run_prompt(record) -> str | None:
-    config = record.config
-    prompt = config.get("run", {}).get("prompt") if config is not None else None
+    from ..config import recorded_value
+
+    prompt = recorded_value(record.config, "run.prompt")
     return str(prompt) if prompt else None
 
 

@@ -28,6 +28,7 @@ from dataclasses import dataclass
 from enum import StrEnum
 from pathlib import Path
 
+from morph import section_config
 from morph.bench import BenchSuite, option
 from morph.devices import resolve_device
 
@@ -185,14 +186,14 @@ def _recipe(device: str, options: dict) -> dict:
                                    f"diffusion.encoder_precision={encoder_precision}",
                                    f"sds.negative_prompt={_NEGATIVE}"], device)
     parameters = round(sum(p.numel() for p in session.objective.diffusion.unet.parameters()) / 1e6, 2)
-    schedule, total = session.config.schedule, int(session.config.optim.iterations)
+    schedule, total = section_config(session.config, "schedule"), session.optim.iterations
     low_steps = int(schedule.low_resolution_steps)
     results: dict = {"prior": prior_label,
                      "diffusion": f"mvdream, {'tiny' if size == 'tiny' else 'full size'}, random weights "
                                   f"({parameters} M UNet)",
                      "dtype": dtype, "gradient_checkpointing": checkpointing,
                      "encoder_precision": session.objective.diffusion.encoder_precision,
-                     "views": int(session.config.camera.num_views), "device": device,
+                     "views": section_config(session.config, "camera").num_views, "device": device,
                      "repeats": repeats}
     plain = device != "cpu"  # on the CPU one timed step per resolution is all there is time for
     for label, first in ((f"{int(schedule.low_resolution)}px", 0), (f"{int(schedule.high_resolution)}px", low_steps)):

@@ -1,0 +1,82 @@
+"""A resolved config's core sections are read only through ``morph.config.section_config``.
+
+``section_config(config, "run").output`` is the typed ``RunConfig`` value; a raw read
+(``config.run.output``, ``config["sds"]``, ``OmegaConf.select(config, "run.seed")``,
+``config.get("optim")``) is an untyped node that each caller would cast on its own. A run's
+recorded ``config.yaml`` (read back without the schema) goes through
+``morph.config.recorded_value``. This test reads every module of the core (outside the config
+package), the CLI, the plugins and the example prior (``ast``, nothing is imported) and names
+each raw read by file and line.
+"""
+
+from __future__ import annotations
+
+import ast
+import re
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+SOURCES = [ROOT / "core/morph", ROOT / "cli/morph_cli", ROOT / "plugins", ROOT / "examples"]
+CONFIG_PACKAGE = ROOT / "core/morph/config"
+
+#: the core sections (fields of morph.config.schema.CoreConfig)
+SECTIONS = ("run", "optim", "schedule", "sds", "camera", "shading", "appearance")
+#: what holds a config: ``config``, ``self.config``, ``session.config``, ``run_config``, ``base``, a call's result
+_HOLDER = re.compile(r"(^|\.|_)(config|cfg)$|^(base|resolved)$")
+
+
+def raw_reads(source: str) -> list[tuple[int, str]]:
+    """(line, expression) of every raw read of a core section in ``source``."""
+    found = []
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, ast.Attribute) and node.attr in SECTIONS and isinstance(node.ctx, ast.Load):
+            if isinstance(node.value, ast.Call) or _HOLDER.search(ast.unparse(node.value)):
+                found.append((node.lineno, ast.unparse(node)))
+        elif isinstance(node, ast.Subscript) and isinstance(node.slice, ast.Constant) and node.slice.value in SECTIONS:
+            found.append((node.lineno, ast.unparse(node)))
+        elif isinstance(node, ast.Call) and isinstance(node.func, (ast.Attribute, ast.Name)):
+            name = node.func.attr if isinstance(node.func, ast.Attribute) else node.func.id
+            texts = [a.value for a in node.args if isinstance(a, ast.Constant) and isinstance(a.value, str)]
+            if (name == "get" and texts and texts[0] in SECTIONS) or \
+                    (name == "select" and texts and texts[0].split(".")[0] in SECTIONS):
+                found.append((node.lineno, ast.unparse(node)))
+    return sorted(set(found))
+
+
+def test_core_sections_are_read_through_section_config():
+    offences = []
+    for root in SOURCES:
+        for path in sorted(root.rglob("*.py")):
+            if CONFIG_PACKAGE in path.parents:
+                continue
+            offences += [f"{path.relative_to(ROOT)}:{line}: {text}"
+                         for line, text in raw_reads(path.read_text(encoding="utf-8"))]
+    assert offences == [], ("read these with morph.config.section_config(config, SECTION).KEY (or, for a run's "
+                            "recorded config, morph.config.recorded_value):\n" + "\n".join(offences))
+
+
+def test_the_check_finds_each_kind_of_raw_read():
+    source = (
+        "a = config.run.objective\n"                     # attribute chain
+        "b = self.config.schedule\n"                     # a whole section
+        "c = int(session.config.optim.iterations)\n"     # through another object
+        "d = config['sds']['cfg_scale']\n"               # subscript
+        "e = OmegaConf.select(config, 'run.output')\n"   # select
+        "f = record.config.get('camera')\n"              # get
+        "g = resolve([]).run.seed\n"                     # a call's result
+        "h = base.run.device\n"
+    )
+    assert [line for line, _ in raw_reads(source)] == [1, 2, 3, 4, 5, 6, 7, 8]
+
+
+def test_typed_values_and_other_objects_named_like_sections_pass():
+    source = (
+        "from morph.config import section_config\n"
+        "a = section_config(config, 'run').objective\n"
+        "b = session.run.preview_every\n"                # RunSession's typed section
+        "c = subprocess.run(['true'])\n"
+        "d = torch.optim.AdamW\n"
+        "e = client.camera.position\n"
+        "f = config.geometry.name\n"                     # a plugin section: its name selects the plugin
+    )
+    assert raw_reads(source) == []
