@@ -1,4 +1,6 @@
-"""A resolved config's core sections are read only through ``morph.config.section_config``.
+"""One way through the config: sections are read through ``section_config``, plugins built through ``create_plugin``.
+
+A resolved config's core sections are read only through ``morph.config.section_config``.
 
 ``section_config(config, "run").output`` is the typed ``RunConfig`` value; a raw read
 (``config.run.output``, ``config["sds"]``, ``OmegaConf.select(config, "run.seed")``,
@@ -7,6 +9,10 @@ recorded ``config.yaml`` (read back without the schema) goes through
 ``morph.config.recorded_value``. This test reads every module of the core (outside the config
 package), the CLI, the plugins and the example prior (``ast``, nothing is imported) and names
 each raw read by file and line.
+
+Plugins are built only in the config package: ``create_plugin(config, section)`` for a config,
+``default_plugin(section, name)`` for code without one (benchmarks, ``morph prior info``); a
+``get_plugin_class(...)(...)`` or ``cls(cls.Config(...))`` elsewhere fails here.
 """
 
 from __future__ import annotations
@@ -80,3 +86,46 @@ def test_typed_values_and_other_objects_named_like_sections_pass():
         "f = config.geometry.name\n"                     # a plugin section: its name selects the plugin
     )
     assert raw_reads(source) == []
+
+
+def plugin_constructions(source: str) -> list[tuple[int, str]]:
+    """(line, expression) of every plugin built by hand: ``get_plugin_class(…)(…)``, ``cls(cls.Config(…))``."""
+    found = []
+    for node in ast.walk(ast.parse(source)):
+        if not isinstance(node, ast.Call):
+            continue
+        func = node.func
+        if isinstance(func, ast.Call) and getattr(func.func, "id", getattr(func.func, "attr", "")) == "get_plugin_class":
+            found.append((node.lineno, ast.unparse(node)))
+        elif isinstance(func, ast.Name) and func.id.islower() and node.args and isinstance(node.args[0], ast.Call):
+            # a class looked up at run time (``cls``, ``plugin``); ``TorchRenderer(TorchRenderer.Config())`` names its class
+            inner = node.args[0].func
+            if isinstance(inner, ast.Attribute) and inner.attr == "Config" and ast.unparse(inner.value) == func.id:
+                found.append((node.lineno, ast.unparse(node)))
+    return sorted(set(found))
+
+
+def test_plugins_are_built_through_the_config_package():
+    offences = []
+    for root in SOURCES:
+        for path in sorted(root.rglob("*.py")):
+            if CONFIG_PACKAGE in path.parents:
+                continue
+            offences += [f"{path.relative_to(ROOT)}:{line}: {text}"
+                         for line, text in plugin_constructions(path.read_text(encoding="utf-8"))]
+    assert offences == [], ("build these with morph.config.create_plugin(config, SECTION) or "
+                            "morph.config.default_plugin(SECTION, NAME):\n" + "\n".join(offences))
+
+
+def test_the_check_finds_plugins_built_by_hand():
+    source = (
+        "a = get_plugin_class('renderer', 'torch')(config)\n"
+        "cls = registry.get_plugin_class('geometry', name)\n"
+        "b = cls(cls.Config())\n"
+        "c = registry.get_plugin_class('metric', 'mvclip')(typed)\n"
+        "d = create_plugin(config, 'renderer')\n"       # the way
+        "e = default_plugin('geometry', 'body')\n"
+        "f = cls.Config(**settings)\n"                  # a Config alone builds no plugin
+        "g = FakeDiffusionPrior(FakeDiffusionPrior.Config())\n"  # a class by its own name, not a lookup
+    )
+    assert [line for line, _ in plugin_constructions(source)] == [1, 3, 4]

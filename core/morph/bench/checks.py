@@ -53,10 +53,9 @@ def _agreement(ours, theirs) -> dict:
 
 
 def _renderer(name: str):
-    from ..registry import get_plugin_class
+    from ..config import default_plugin
 
-    cls = get_plugin_class("renderer", name)
-    return cls(cls.Config())
+    return default_plugin("renderer", name)
 
 
 def _rasterizer(device: str, verts, topology, cameras) -> dict:

@@ -89,6 +89,7 @@ def _bench_geometry(name: str, quick: bool) -> dict:
             return {"status": "skipped", "error": cold["error"]}
         cold.pop("imports_anny")
         warm = _subprocess_json(_LOAD.format(name=name), cache)
+        from ..config import default_plugin
         from ..registry import get_plugin_class
 
         cls = get_plugin_class("geometry", name)
@@ -97,7 +98,7 @@ def _bench_geometry(name: str, quick: bool) -> dict:
         previous = os.environ.get("MORPH_CACHE_DIR")
         os.environ["MORPH_CACHE_DIR"] = cache
         try:
-            prior = cls(cls.Config())
+            prior = default_plugin("geometry", name)
         finally:
             if previous is None:
                 os.environ.pop("MORPH_CACHE_DIR")

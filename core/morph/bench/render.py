@@ -20,13 +20,12 @@ RENDERERS = ("torch", "moderngl")
 def _mesh():
     import torch
 
+    from ..config import default_plugin
     from ..errors import MorphError
-    from ..registry import get_plugin_class
     from ..render.meshes import probe_mesh
 
     try:
-        body = get_plugin_class("geometry", "body")
-        prior = body(body.Config())
+        prior = default_plugin("geometry", "body")
         verts = prior.vertices(torch.zeros(1, prior.num_coefficients))[0].detach()
         return verts, prior.topology, "body prior"
     except (MorphError, ImportError, OSError) as error:
@@ -35,14 +34,13 @@ def _mesh():
 
 
 def _renderers() -> dict:
+    from ..config import default_plugin
     from ..errors import MorphError
-    from ..registry import get_plugin_class
 
     found = {}
     for name in RENDERERS:
         try:
-            plugin = get_plugin_class("renderer", name)
-            instance = plugin(plugin.Config())
+            instance = default_plugin("renderer", name)
             getattr(instance, "gl_renderer", None)  # create the GL context now, not inside a timing
             found[name] = instance
         except Exception as error:  # e.g. no EGL on this machine: report it, time the others

@@ -54,14 +54,13 @@ def bench_plugins() -> Iterator[None]:
 def geometry_session_overrides(name: str) -> tuple[list[str], str]:
     """Config overrides selecting geometry plugin ``name`` and a label; the core's TinyPrior when it
     cannot load (call inside :func:`bench_plugins`)."""
+    from ..config import default_plugin
     from ..errors import MorphError
-    from ..registry import get_plugin_class
 
     if name == "tiny":
         return ["geometry.name=tiny"], "tiny (morph.testing.TinyPrior)"
     try:
-        cls = get_plugin_class("geometry", name)
-        cls(cls.Config())  # builds or loads the default prior now, not inside a timing
+        default_plugin("geometry", name)  # builds or loads the default prior now, not inside a timing
         return [f"geometry.name={name}"], f"{name} (default config)"
     except (MorphError, ImportError, OSError) as exc:  # plugins are optional: fall back and say so
         return ["geometry.name=tiny"], f"tiny ({name} unavailable: {type(exc).__name__}: {str(exc)[:200]})"

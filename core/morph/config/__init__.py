@@ -22,7 +22,7 @@ from ..lazy import attach
 _EXPORTS = {
     **{name: "morph.config.resolve" for name in (
         "resolve_config", "load_config_file", "plugin_config", "section_config", "recorded_value", "create_plugin",
-        "to_yaml")},
+        "default_plugin", "to_yaml")},
     **{name: "morph.config.schema" for name in ("CoreConfig", "PLUGIN_SECTIONS", "DEFAULT_PLUGINS",
                                                  "OPTIONAL_SECTIONS")},
     **{name: "morph.config.checks" for name in ("check_values",)},

@@ -35,7 +35,7 @@ from ..errors import ConfigError, ControlCharacterError, PluginNotFoundError
 from ..registry import get_plugin_class, has_plugin, install_hint
 
 __all__ = ["resolve_config", "load_config_file", "plugin_config", "section_config", "recorded_value", "create_plugin",
-           "to_yaml"]
+           "default_plugin", "to_yaml"]
 
 _MAX_EXTENDS_DEPTH = 16
 
@@ -262,6 +262,16 @@ def create_plugin(config: DictConfig, section: str) -> Any:
     """Instantiate the plugin selected in ``config[section]`` with its typed config."""
     typed = plugin_config(config, section)
     return get_plugin_class(PLUGIN_SECTIONS[section], config[section].name)(typed)
+
+
+def default_plugin(section: str, name: str, settings: Mapping[str, Any] | None = None) -> Any:
+    """The plugin ``name`` of ``section`` built from its ``Config`` defaults, ``settings`` (field -> value) on top.
+
+    For code without a run config: benchmarks, ``morph prior info``, a run folder whose
+    config names another plugin. Everything else builds plugins with :func:`create_plugin`.
+    """
+    cls = get_plugin_class(PLUGIN_SECTIONS[section], name)
+    return cls(cls.Config(**dict(settings or {})))
 
 
 def to_yaml(config: DictConfig) -> str:

@@ -99,7 +99,6 @@ def prior_info(name_or_path: str, settings: dict | None = None) -> dict:
         info.update(path=str(path.resolve()), content_sha256=prior_digest(path, model),
                     file_mb=round(path.stat().st_size / 2**20, 2))
         return info
-    from ..registry import get_plugin_class
+    from ..config import default_plugin
 
-    cls = get_plugin_class("geometry", name_or_path)
-    return describe_prior(cls(cls.Config(**(settings or {}))))
+    return describe_prior(default_plugin("geometry", name_or_path, settings))

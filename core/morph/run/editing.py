@@ -161,15 +161,13 @@ def swap_texture(a: str | Path | RunRecord, b: str | Path | RunRecord, output: s
 
 def run_renderer(record: RunRecord, name: str | None):
     """The renderer plugin ``name``, else the run's, else ``torch``, with the run's settings when they apply."""
-    from ..config import plugin_config
-    from ..registry import get_plugin_class
+    from ..config import create_plugin, default_plugin
 
     section = record.config.get("renderer") if record.config is not None else None
     name = name or (section.get("name") if section is not None else None) or "torch"
-    cls = get_plugin_class("renderer", name)
     if section is not None and section.get("name") == name:
-        return cls(plugin_config(record.config, "renderer"))
-    return cls(cls.Config())
+        return create_plugin(record.config, "renderer")
+    return default_plugin("renderer", name)
 
 
 #: largest side of one turntable view (the sheet is 4·size × 2·size; 2048 -> 8192 × 4096 pixels)

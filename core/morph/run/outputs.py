@@ -329,15 +329,13 @@ def load_run(folder: str | Path, require_complete: bool = True) -> RunRecord:
 
 def rebuild_prior(record: RunRecord) -> Any:
     """The run's prior from the registry (``geometry`` section of its config); warns on a version change."""
-    from ..config import plugin_config
-    from ..registry import get_plugin_class
+    from ..config import create_plugin, default_plugin
 
-    cls = get_plugin_class("geometry", record.prior_name)
     section = record.config.get("geometry") if record.config is not None else None
     if section is not None and section.get("name") == record.prior_name:
-        prior = cls(plugin_config(record.config, "geometry"))
+        prior = create_plugin(record.config, "geometry")
     else:
-        prior = cls(cls.Config())
+        prior = default_plugin("geometry", record.prior_name)
     if int(prior.num_coefficients) != record.num_coefficients:
         raise TopologyMismatchError(
             f"run {record.folder} has {record.num_coefficients} coefficients but the installed prior "

@@ -93,7 +93,7 @@ def diffusion_suite(device: str, options: dict) -> dict:
 
     from morph.bench.sds import RENDER_SIZE, VIEWS, sds_step
     from morph.bench.timing import measure_ms
-    from morph.registry import get_plugin_class
+    from morph.config import default_plugin
     from morph.sds import SDSConfig
 
     from .tiny import write_tiny_models
@@ -105,8 +105,7 @@ def diffusion_suite(device: str, options: dict) -> dict:
         models = write_tiny_models(Path(folder) / "tiny")
         for name, overrides in models.overrides().items():
             try:
-                cls = get_plugin_class("diffusion", name)
-                prior = cls(cls.Config(**overrides, device=device))
+                prior = default_plugin("diffusion", name, {**overrides, "device": device})
                 generator = torch.Generator(device).manual_seed(0)
                 timing = measure_ms(sds_step(prior, SDSConfig(), generator), repeats=repeats, warmup=2)
                 results["tiny"][name] = {**timing, "device": str(prior.device)}
