@@ -1,7 +1,7 @@
 """Run a conformance suite against an installed plugin (``morph check-plugin KIND:NAME``).
 
-``--set diffusion.model=PATH`` style settings become the suite's ``config_overrides`` (checked
-against the plugin's ``Config`` first), so a plugin whose tests need weights can run them all;
+``--set diffusion.model=PATH`` style settings become the suite's ``config_overrides`` (read and
+checked as every command's ``KEY=VALUE`` overrides, through :func:`morph.config.resolve_config`), so a plugin whose tests need weights can run them all;
 the report counts the tests that were skipped because the weights were missing anyway.
 """
 
@@ -60,14 +60,14 @@ class _SkipCounter:
 
 
 def parse_settings(kind: str, name: str, items: list[str]) -> dict:
-    """``["diffusion.model=PATH", …]`` (or ``model=PATH``) -> ``{"model": "PATH"}`` (YAML-typed values),
-    checked against the plugin's ``Config`` fields and types."""
-    from omegaconf import OmegaConf
-    from omegaconf.errors import OmegaConfBaseException
+    """``["diffusion.model=PATH", …]`` (or ``model=PATH``) -> ``{"model": "PATH"}``, checked against the plugin's
+    ``Config`` fields and read as every command reads ``KEY=VALUE`` (:func:`morph.config.resolve_config`)."""
+    from ..config import plugin_config, resolve_config
 
     plugin = get_plugin_class(kind, name)
     fields = [field.name for field in dataclasses.fields(plugin.Config)]
-    settings: dict = {}
+    dotlist: list[str] = []
+    given: list[str] = []
     for item in items:
         key, sep, value = item.partition("=")
         section, dot, field_name = key.strip().rpartition(".")
@@ -80,13 +80,16 @@ def parse_settings(kind: str, name: str, items: list[str]) -> dict:
             hint = closest_match(field_name, fields)
             raise ConfigError(f"--set {item!r}: {kind}:{name} has no setting {field_name!r}"
                               + (f"; did you mean {kind}.{hint}?" if hint else f"; it has {', '.join(fields)}"))
-        settings[field_name] = OmegaConf.to_container(OmegaConf.from_dotlist([f"v={value}"]))["v"]
-        try:
-            OmegaConf.merge(OmegaConf.structured(plugin.Config), {field_name: settings[field_name]})
-        except OmegaConfBaseException as exc:
-            reason = str(exc).strip().splitlines()[0]  # omegaconf appends full_key/object_type lines
-            raise ConfigError(f"--set {item!r}: {reason}; give a value of that setting's type") from exc
-    return settings
+        dotlist.append(f"{kind}.{field_name}={value}")
+        given.append(field_name)
+        try:  # one item at a time, so that the message names it
+            resolve_config(overrides=dotlist[-1:], plugins={kind: name}, sections=(kind,))
+        except ConfigError as exc:
+            raise ConfigError(f"--set {item!r}: {exc}") from exc
+    if not dotlist:
+        return {}
+    typed = plugin_config(resolve_config(overrides=dotlist, plugins={kind: name}, sections=(kind,)), kind)
+    return {field_name: getattr(typed, field_name) for field_name in given}
 
 
 def run_conformance(kind: str, name: str, pytest_args: list[str], overrides: dict | None = None) -> ConformanceReport:

@@ -33,7 +33,6 @@ from morph.bench import BenchSuite, option
 from morph.devices import resolve_device
 
 from .precision import EncoderPrecision
-from .runtime import DType
 
 __all__ = ["suites"]
 
@@ -152,7 +151,7 @@ class RandomMVDream:
     class Config:
         size: ModelSize = ModelSize.full  # full: 867.57 M-parameter UNet and SD VAE; tiny: the test models' shapes
         device: str = ""  # "" = cuda if available, else cpu
-        dtype: DType = DType.auto  # auto = fp16 on CUDA, fp32 on CPU
+        dtype: str = "auto"  # auto = fp16 on CUDA, fp32 on CPU
         gradient_checkpointing: bool = False  # recompute the VAE encoder in backward: less memory
         encoder_precision: EncoderPrecision = EncoderPrecision.fp32  # VAE encoder: fp32, autocast (fp32 weights, half compute, scaled gradient), model
 

@@ -28,7 +28,7 @@ from .file_checks import check_json_files, check_weight_file
 from .multiview import attach_multiview_attention
 from .mvdream_checkpoint import check_mvdream_keys, convert_unet, convert_vae, load_unet_config
 from .precision import EncoderPrecision
-from .runtime import DType, MemoryFormat, quiet_loading, resolve_device, resolve_dtype, resolve_memory_format
+from .runtime import MemoryFormat, quiet_loading, resolve_device, resolve_dtype, resolve_memory_format
 from .sd_loading import read_checkpoint
 from .weights import Missing, WeightSource, locate, raise_missing
 
@@ -57,14 +57,16 @@ class MVDreamPrior(DiffusersPrior):
 
     @dataclass
     class Config:
-        """``compile_mode`` is text, not an Enum: torch's mode names have hyphens (``reduce-overhead``)."""
+        """``dtype`` and ``compile_mode`` are text, not Enums: ``model``, ``device`` and ``dtype`` are ``str`` in
+        every diffusion plugin's contract (``morph.testing.DiffusionPriorTests``), and torch's compile modes
+        have hyphens (``reduce-overhead``). ``resolve_dtype`` checks the dtype when the prior is built."""
 
         model: str = MVDREAM_REPO  # Hub repo, official .pt, folder holding it, or converted diffusers folder
         file: str = MVDREAM_FILE  # checkpoint file inside a Hub repo or folder
         text_encoder: str = SD21_BASE_REPO  # Hub id or folder with tokenizer/ and text_encoder/
         unet_config: str = ""  # diffusers UNet config.json for checkpoints of non-standard size
         device: str = ""  # "" = cuda if available, else cpu
-        dtype: DType = DType.auto  # auto = fp16 on CUDA, fp32 on CPU; or fp16, bf16 (Ampere and later), fp32
+        dtype: str = "auto"  # auto = fp16 on CUDA, fp32 on CPU; or fp16, bf16 (Ampere and later), fp32
         gradient_checkpointing: bool = False  # recompute the VAE encoder in backward: less memory
         encoder_precision: EncoderPrecision = EncoderPrecision.fp32  # VAE encoder: fp32, autocast (fp32 weights, half compute, scaled gradient), model
         memory_format: MemoryFormat = MemoryFormat.auto  # auto = channels_last UNet and VAE on CUDA; channels_last, contiguous

@@ -18,20 +18,18 @@ import torch
 from morph.devices import resolve_device as core_resolve_device
 from morph.errors import ConfigError, RunError
 
-__all__ = ["DType", "MemoryFormat", "resolve_device", "resolve_dtype", "resolve_memory_format", "out_of_memory_hint", "quiet_loading"]
+__all__ = ["MemoryFormat", "resolve_device", "resolve_dtype", "resolve_memory_format", "out_of_memory_hint", "quiet_loading"]
 
 _DTYPES = {"fp16": torch.float16, "float16": torch.float16, "half": torch.float16,
            "bf16": torch.bfloat16, "bfloat16": torch.bfloat16,
            "fp32": torch.float32, "float32": torch.float32, "float": torch.float32}
 
-# Enumerated settings of every prior's Config; member name = value, because omegaconf reads and
-# writes an Enum field by member name (config.yaml keeps `dtype: auto`)
-DType = StrEnum("DType", [(name, name) for name in ("auto", *_DTYPES)])
-DType.__doc__ = "``diffusion.dtype``: auto (fp16 on CUDA, fp32 on CPU) or a precision, with torch's spellings."
-
-
 class MemoryFormat(StrEnum):
-    """``diffusion.memory_format``: auto (channels-last on CUDA only), channels_last, contiguous."""
+    """``diffusion.memory_format``: auto (channels-last on CUDA only), channels_last, contiguous.
+
+    Member name = value: omegaconf reads and writes an Enum field by member name (config.yaml keeps
+    ``memory_format: auto``). ``dtype`` stays text: it is ``str`` in every diffusion plugin's contract.
+    """
 
     auto = "auto"
     channels_last = "channels_last"

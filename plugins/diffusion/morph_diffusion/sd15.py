@@ -15,7 +15,7 @@ from diffusers import DDIMScheduler
 
 from .base import DiffusersPrior
 from .precision import EncoderPrecision
-from .runtime import DType, MemoryFormat, resolve_device, resolve_dtype, resolve_memory_format
+from .runtime import MemoryFormat, resolve_device, resolve_dtype, resolve_memory_format
 from .sd_loading import SD15_REPO, load_sd_pipeline, locate_sd_weights
 
 __all__ = ["SD15Prior"]
@@ -28,12 +28,14 @@ class SD15Prior(DiffusersPrior):
 
     @dataclass
     class Config:
-        """``compile_mode`` is text, not an Enum: torch's mode names have hyphens (``reduce-overhead``)."""
+        """``dtype`` and ``compile_mode`` are text, not Enums: ``model``, ``device`` and ``dtype`` are ``str`` in
+        every diffusion plugin's contract (``morph.testing.DiffusionPriorTests``), and torch's compile modes
+        have hyphens (``reduce-overhead``). ``resolve_dtype`` checks the dtype when the prior is built."""
 
         model: str = SD15_REPO  # Hub id, diffusers folder, or single-file .safetensors/.ckpt
         config: str = ""  # single files only: SD1.5 diffusers folder with the component configs
         device: str = ""  # "" = cuda if available, else cpu
-        dtype: DType = DType.auto  # auto = fp16 on CUDA, fp32 on CPU; or fp16, bf16 (Ampere and later), fp32
+        dtype: str = "auto"  # auto = fp16 on CUDA, fp32 on CPU; or fp16, bf16 (Ampere and later), fp32
         gradient_checkpointing: bool = False  # recompute the VAE encoder in backward: less memory
         encoder_precision: EncoderPrecision = EncoderPrecision.fp32  # VAE encoder: fp32, autocast (fp32 weights, half compute, scaled gradient), model
         memory_format: MemoryFormat = MemoryFormat.auto  # auto = channels_last UNet and VAE on CUDA; channels_last, contiguous
