@@ -23,7 +23,8 @@ def test_every_step_runs_the_selected_implementations(tmp_path, tiny_config, set
 
 
 def test_an_unknown_setting_is_refused_before_the_run_folder_exists(tmp_path, tiny_config):
-    with pytest.raises(ConfigError, match=r"^run.kernels='fast': use auto \(compiled kernels where they serve\) "
-                                          r"or reference \(the torch formulations everywhere\)$"):
+    # the schema refuses it while the config resolves (run.kernels is an Enum), naming the choices
+    with pytest.raises(ConfigError, match=r"^config key 'run.kernels' in command-line overrides takes one of auto, "
+                                          r"reference; the value given is 'fast'; use e.g. run.kernels=auto$"):
         run(tiny_config(tmp_path / "x", "run.kernels=fast"), progress=False)
     assert not (tmp_path / "x").exists()
