@@ -22,6 +22,7 @@ import hashlib
 import json
 from dataclasses import dataclass
 from pathlib import Path
+from enum import StrEnum
 from typing import ClassVar
 
 from morph.errors import ConfigError
@@ -29,12 +30,23 @@ from morph.paths import cache_dir
 from morph.prior import (LinearModel, LinearPrior, ProgressCallback, ShapeSet, build_linear_model,
                          load_prior, no_progress, prior_digest, rich_progress, save_prior)
 
-__all__ = ["BodyPrior", "cached_prior_path", "build_body_prior"]
+__all__ = ["BodyPrior", "BodyRig", "cached_prior_path", "build_body_prior"]
 
 #: The thesis had 236 artist-made shapes. Sampling is cheap, and more shapes generalise better:
 #: the K=100 PCA's mean error on 50 held-out bodies is 1.80 mm from 236 shapes, 1.54 mm from 500,
 #: 1.42 mm from 1000 (whose SVD takes ~10x longer); 500 is the default.
 DEFAULT_NUM_SHAPES = 500
+
+
+class BodyRig(StrEnum):
+    """``geometry.rig``: the keys of :data:`morph_body.sampler.RIGS` (member name = value: omegaconf
+    writes an Enum field by name, so config.yaml keeps ``rig: anny``)."""
+
+    anny = "anny"
+    default = "default"
+    game_engine = "game_engine"
+    mixamo = "mixamo"
+    cmu_mb = "cmu_mb"
 
 
 @dataclass
@@ -44,7 +56,7 @@ class BodyConfig:
     even if it exists."""
 
     path: str = ""  # explicit prior file; "" = the cached build of the settings below
-    rig: str = "anny"  # skeleton and skin weights: anny, default, game_engine, mixamo or cmu_mb (README, Rigs)
+    rig: BodyRig = BodyRig.anny  # skeleton and skin weights: anny, default, game_engine, mixamo or cmu_mb (README, Rigs)
     num_shapes: int = DEFAULT_NUM_SHAPES  # bodies sampled from MakeHuman (through anny) to build the prior
     num_components: int = 100  # K: principal components kept (the coefficients optimised)
     seed: int = 0  # seed of the sampled bodies
@@ -120,4 +132,4 @@ class BodyPrior(LinearPrior):
         from .sampler import sample_shapes
 
         check_rig(rig)
-        return sample_shapes(num_shapes, seed, progress, rig=rig)
+        return sample_shapes(num_shapes, seed, progress, rig=str(rig))
