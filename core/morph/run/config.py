@@ -3,13 +3,41 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from enum import StrEnum
 
-__all__ = ["OptimConfig", "ScheduleConfig", "RunConfig", "RESUMABLE_KEYS"]
+from ..config.fields import MAX_IMAGE_SIDE, setting
+
+__all__ = ["OptimConfig", "ScheduleConfig", "RunConfig", "RESUMABLE_KEYS", "ObjectiveName", "KernelSelection",
+           "ReconstructionLoss"]
+
+
+# Enumerated settings: each member's name is its value, because omegaconf reads and writes an
+# Enum field by member name (config.yaml keeps `objective: sds`) and a StrEnum member compares
+# equal to, hashes and formats as its text (``run.objective == "sds"`` keeps working).
+class ObjectiveName(StrEnum):
+    """``run.objective``: what the rendered views are compared with."""
+
+    sds = "sds"
+    reconstruction = "reconstruction"
+
+
+class KernelSelection(StrEnum):
+    """``run.kernels``: compiled kernels where they serve, or the torch references everywhere."""
+
+    auto = "auto"
+    reference = "reference"
+
+
+class ReconstructionLoss(StrEnum):
+    """``run.reconstruction_loss``: the rgb term of the reconstruction objective."""
+
+    l2 = "l2"
+    l1 = "l1"
 
 
 @dataclass
 class OptimConfig:
-    iterations: int = 7000  # optimisation steps
+    iterations: int = setting(7000, low=1, example="-n 500")  # optimisation steps
     lr_coefficients: float = 0.01  # AdamW learning rate of the shape coefficients z
     lr_encoding: float = 0.01  # learning rate of the hash-grid encodings (albedo and background fields)
     lr_mlp: float = 0.001  # learning rate of the fields' MLPs
@@ -21,39 +49,44 @@ class OptimConfig:
 
 @dataclass
 class ScheduleConfig:
-    low_resolution: int = 64  # render side (pixels) of the first low_resolution_steps steps
-    high_resolution: int = 256  # render side (pixels) after that
+    low_resolution: int = setting(64, low=8, high=MAX_IMAGE_SIDE)  # render side (pixels) of the first low_resolution_steps steps
+    high_resolution: int = setting(256, low=8, high=MAX_IMAGE_SIDE)  # render side (pixels) after that
     low_resolution_steps: int = 500  # steps rendered at low_resolution
 
 
 @dataclass
 class RunConfig:
+    """Section ``run``. ``device`` and ``deterministic`` are text, not Enums: ``cuda:N`` is an open set,
+    and YAML 1.1 reads a bare ``on``/``off`` as a boolean, whose spellings ``wants_determinism`` accepts."""
+
     prompt: str = ""  # what to make, e.g. 'an old sea captain'
     # what the text encoder gets: a format string with {prompt}; "" = the geometric prior's own
     # (body: "{prompt}, shaved head, wearing a tank top"), "{prompt}" = the prompt as typed
     prompt_template: str = ""
-    objective: str = "sds"  # "sds" (diffusion prior) or "reconstruction" (fit given views)
+    objective: ObjectiveName = ObjectiveName.sds  # "sds" (diffusion prior) or "reconstruction" (fit given views)
     reference: str = ""  # reconstruction: folder of reference views + cameras.json
     seed: int = 0  # seed of z's initial noise, the cameras and the diffusion noise
     device: str = "auto"  # "auto" | "cpu" | "cuda" | "cuda:N"
     deterministic: str = "auto"  # torch's deterministic kernels: "auto" (CPU only), "on", "off"
-    kernels: str = "auto"  # "auto": compiled kernels where they serve (numba on the CPU, Triton on CUDA); "reference": the torch formulations everywhere
+    kernels: KernelSelection = KernelSelection.auto  # "auto": compiled kernels where they serve (numba on the CPU, Triton on CUDA); "reference": the torch formulations everywhere
     # CPU threads of torch and the field kernels: 0 = auto (OMP_NUM_THREADS if set, else the CPUs this process may use)
     threads: int = 0
     output: str = ""  # default: runs/<prompt slug>
-    checkpoint_every: int = 500  # write checkpoint.pt every N steps (0: never), for --resume
+    # write checkpoint.pt every N steps (0: never), for --resume
+    checkpoint_every: int = setting(500, low=0, example="run.checkpoint_every=500 (0: only at the end)")
     keep_checkpoint: bool = False  # keep checkpoint.pt after the outputs are written (to extend the run later)
-    preview_every: int = 250  # write a preview/ contact sheet every N steps (0: never)
-    preview_resolution: int = 128  # side of each view in preview/ contact sheets
+    # write a preview/ contact sheet every N steps (0: never)
+    preview_every: int = setting(250, low=0, example="run.preview_every=250 (0: no previews)")
+    preview_resolution: int = setting(128, low=8, high=MAX_IMAGE_SIDE)  # side of each view in preview/ contact sheets
     view_every: int = 50  # `morph run --view`: refresh shape and albedo every N steps (0: first and last only)
     view_texture_resolution: int = 128  # texels per UDIM tile of the live view's albedo bake
-    texture_resolution: int = 1024  # texels per side of each baked UDIM texture
-    turntable_resolution: int = 256  # side of each view in turntable.png
+    texture_resolution: int = setting(1024, low=8, high=8192)  # texels per side of each baked UDIM texture
+    turntable_resolution: int = setting(256, low=8, high=MAX_IMAGE_SIDE)  # side of each view in turntable.png
     # write the first N shape components as extra morph targets / blend shapes pc1..pcN in
     # mesh.glb and mesh.usdc (weight 1 adds the box's upper bound to pc_k); 0: none
     export_shape_keys: int = 0
     # reconstruction objective: "l2" or "l1" on rgb; the mask (alpha) term is weighted by mask_weight
-    reconstruction_loss: str = "l2"
+    reconstruction_loss: ReconstructionLoss = ReconstructionLoss.l2
     mask_weight: float = 1.0  # reconstruction objective: weight of the mask (alpha) term
     # give up (RunError) after this many consecutive steps with a non-finite gradient
     max_consecutive_skipped: int = 100

@@ -30,7 +30,8 @@ from typing import Mapping
 
 import torch
 
-from ..config_checks import MAX_IMAGE_SIDE
+from ..config import recorded_value
+from ..config.fields import MAX_IMAGE_SIDE
 from ..errors import ConfigError, RunFolderError, TopologyMismatchError
 from ..export.udim import used_tiles
 from ..owned_folder import replace_folder
@@ -98,8 +99,7 @@ def _field_state(record: RunRecord) -> dict | None:
 
 
 def _clip_box(record: RunRecord) -> bool:
-    optim = record.config.get("optim") if record.config is not None else None
-    return bool(optim.get("clip_box", True)) if optim is not None else True
+    return bool(recorded_value(record.config, "optim.clip_box", True))
 
 
 def edit_run(run: str | Path | RunRecord, set_values: Mapping[str, float], output: str | Path,
@@ -162,15 +162,13 @@ def swap_texture(a: str | Path | RunRecord, b: str | Path | RunRecord, output: s
 
 def run_renderer(record: RunRecord, name: str | None):
     """The renderer plugin ``name``, else the run's, else ``torch``, with the run's settings when they apply."""
-    from ..config import plugin_config
-    from ..registry import get_plugin_class
+    from ..config import create_plugin, default_plugin
 
     section = record.config.get("renderer") if record.config is not None else None
     name = name or (section.get("name") if section is not None else None) or "torch"
-    cls = get_plugin_class("renderer", name)
     if section is not None and section.get("name") == name:
-        return cls(plugin_config(record.config, "renderer"))
-    return cls(cls.Config())
+        return create_plugin(record.config, "renderer")
+    return default_plugin("renderer", name)
 
 
 #: largest side of one turntable view (the sheet is 4·size × 2·size; 2048 -> 8192 × 4096 pixels)
@@ -192,8 +190,7 @@ def _turntable(record: RunRecord, prior, coefficients: torch.Tensor, textures: d
     from ..render.pipeline import TextureAlbedo
 
     if size is None:
-        section = record.config.get("run") if record.config is not None else None
-        size = int(section.get("turntable_resolution", 256)) if section is not None else 256
+        size = int(recorded_value(record.config, "run.turntable_resolution", 256))
     check_turntable_size(size, "turntable size")
     with torch.no_grad():
         verts_world = prior.vertices(coefficients[None].to(prior.bounds[0].device))[0]

@@ -76,8 +76,9 @@ def prior_joints(prior: Any, coefficients: torch.Tensor) -> torch.Tensor | None:
 
 def shape_key_count(config: Any | None) -> int:
     """``run.export_shape_keys`` of a run's config (0 without a config, or for configs older than the key)."""
-    section = config.get("run") if config is not None else None
-    return int(section.get("export_shape_keys", 0) or 0) if section is not None else 0
+    from ..config import recorded_value
+
+    return int(recorded_value(config, "run.export_shape_keys", 0))
 
 
 @dataclass
@@ -164,7 +165,7 @@ def load_run(folder: str | Path, require_complete: bool = True) -> RunRecord:
             textures[int(tile)] = read_png(png)
     config = None
     if (folder / "config.yaml").is_file():
-        from ..config_text import read_yaml_literal
+        from ..config.text import read_yaml_literal
 
         try:
             config = read_yaml_literal((folder / "config.yaml").read_text(encoding="utf-8"),
@@ -180,15 +181,13 @@ def load_run(folder: str | Path, require_complete: bool = True) -> RunRecord:
 
 def rebuild_prior(record: RunRecord) -> Any:
     """The run's prior from the registry (``geometry`` section of its config); warns on a version change."""
-    from ..config import plugin_config
-    from ..registry import get_plugin_class
+    from ..config import create_plugin, default_plugin
 
-    cls = get_plugin_class("geometry", record.prior_name)
     section = record.config.get("geometry") if record.config is not None else None
     if section is not None and section.get("name") == record.prior_name:
-        prior = cls(plugin_config(record.config, "geometry"))
+        prior = create_plugin(record.config, "geometry")
     else:
-        prior = cls(cls.Config())
+        prior = default_plugin("geometry", record.prior_name)
     if int(prior.num_coefficients) != record.num_coefficients:
         raise TopologyMismatchError(
             f"run {record.folder} has {record.num_coefficients} coefficients but the installed prior "

@@ -190,7 +190,8 @@ def plugins_lock(config: Any) -> dict:
     import platform
 
     from .. import __version__
-    from ..config_schema import PLUGIN_SECTIONS
+    from ..config import recorded_value
+    from ..config.schema import PLUGIN_SECTIONS
 
     plugins = {}
     for section, kind in PLUGIN_SECTIONS.items():
@@ -203,6 +204,6 @@ def plugins_lock(config: Any) -> dict:
             "torch": torch.__version__, "cuda": torch.version.cuda,
             "cudnn": torch.backends.cudnn.version() if cuda else None,
             "gpu": torch.cuda.get_device_name(0) if cuda else None,
-            "seed": config.get("run", {}).get("seed") if config is not None else None,
+            "seed": recorded_value(config, "run.seed"),
             "plugins": plugins}
 

@@ -25,10 +25,14 @@ from __future__ import annotations
 
 import tempfile
 from dataclasses import dataclass
+from enum import StrEnum
 from pathlib import Path
 
+from morph import section_config
 from morph.bench import BenchSuite, option
 from morph.devices import resolve_device
+
+from .precision import EncoderPrecision
 
 __all__ = ["suites"]
 
@@ -88,7 +92,7 @@ def diffusion_suite(device: str, options: dict) -> dict:
 
     from morph.bench.sds import RENDER_SIZE, VIEWS, sds_step
     from morph.bench.timing import measure_ms
-    from morph.registry import get_plugin_class
+    from morph.config import default_plugin
     from morph.sds import SDSConfig
 
     from .tiny import write_tiny_models
@@ -100,8 +104,7 @@ def diffusion_suite(device: str, options: dict) -> dict:
         models = write_tiny_models(Path(folder) / "tiny")
         for name, overrides in models.overrides().items():
             try:
-                cls = get_plugin_class("diffusion", name)
-                prior = cls(cls.Config(**overrides, device=device))
+                prior = default_plugin("diffusion", name, {**overrides, "device": device})
                 generator = torch.Generator(device).manual_seed(0)
                 timing = measure_ms(sds_step(prior, SDSConfig(), generator), repeats=repeats, warmup=2)
                 results["tiny"][name] = {**timing, "device": str(prior.device)}
@@ -128,6 +131,13 @@ def recipe_suite(device: str, options: dict) -> dict:
         return _recipe(device, options)
 
 
+class ModelSize(StrEnum):
+    """``diffusion.size`` of the random-weight MVDream (member name = value, as omegaconf writes it)."""
+
+    full = "full"
+    tiny = "tiny"
+
+
 class RandomMVDream:
     """Plugin ``diffusion: mvdream-random`` (registered only while the recipe runs): an MVDream prior
     with random weights, ``size`` "full" (the real shapes) or "tiny", built without any file."""
@@ -139,11 +149,11 @@ class RandomMVDream:
 
     @dataclass
     class Config:
-        size: str = "full"  # full: 867.57 M-parameter UNet and SD VAE; tiny: the test models' shapes
+        size: ModelSize = ModelSize.full  # full: 867.57 M-parameter UNet and SD VAE; tiny: the test models' shapes
         device: str = ""  # "" = cuda if available, else cpu
         dtype: str = "auto"  # auto = fp16 on CUDA, fp32 on CPU
         gradient_checkpointing: bool = False  # recompute the VAE encoder in backward: less memory
-        encoder_precision: str = "fp32"  # VAE encoder: fp32, autocast (fp32 weights, half compute, scaled gradient), model
+        encoder_precision: EncoderPrecision = EncoderPrecision.fp32  # VAE encoder: fp32, autocast (fp32 weights, half compute, scaled gradient), model
 
     def __new__(cls, config: "RandomMVDream.Config | None" = None):
         from .mvdream import MVDreamPrior
@@ -182,14 +192,14 @@ def _recipe(device: str, options: dict) -> dict:
                                    f"sds.negative_prompt={_NEGATIVE}"], device, plugin_factory=keep)
     diffusion = built["diffusion"]
     parameters = round(sum(p.numel() for p in diffusion.unet.parameters()) / 1e6, 2)
-    schedule, total = session.config.schedule, int(session.config.optim.iterations)
+    schedule, total = section_config(session.config, "schedule"), session.optim.iterations
     low_steps = int(schedule.low_resolution_steps)
     results: dict = {"prior": prior_label,
                      "diffusion": f"mvdream, {'tiny' if size == 'tiny' else 'full size'}, random weights "
                                   f"({parameters} M UNet)",
                      "dtype": dtype, "gradient_checkpointing": checkpointing,
                      "encoder_precision": diffusion.encoder_precision,
-                     "views": int(session.config.camera.num_views), "device": device,
+                     "views": section_config(session.config, "camera").num_views, "device": device,
                      "repeats": repeats}
     plain = device != "cpu"  # on the CPU one timed step per resolution is all there is time for
     for label, first in ((f"{int(schedule.low_resolution)}px", 0), (f"{int(schedule.high_resolution)}px", low_steps)):

@@ -12,7 +12,7 @@ not installed, so ``MORPH_PLUGINS=body,torch,sd15`` runs without a metric plugin
 is struct-mode, so an unknown key or a wrong type fails here — before any model loads — with
 a close-match suggestion.
 
-Text values are literal (:mod:`morph.config_text`): never interpolated, and on the command line
+Text values are literal (:mod:`morph.config.text`): never interpolated, and on the command line
 a ``str`` key's value is the text after ``=``, not YAML; control characters are refused.
 """
 
@@ -26,14 +26,16 @@ from typing import Any, Iterable, Mapping
 
 from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import ConfigKeyError, OmegaConfBaseException, ValidationError
+from omegaconf.nodes import EnumNode
 
-from .config_checks import check_values
-from .config_text import check_text, dotlist_layer, literal_layer, load_yaml_text, split_dotlist, unquote
-from .config_schema import DEFAULT_PLUGINS, OPTIONAL_SECTIONS, PLUGIN_SECTIONS, CoreConfig
-from .errors import ConfigError, ControlCharacterError, PluginNotFoundError
-from .registry import get_plugin_class, has_plugin, install_hint
+from .checks import check_values
+from .text import check_text, dotlist_layer, literal_layer, load_yaml_text, split_dotlist, unquote
+from .schema import DEFAULT_PLUGINS, OPTIONAL_SECTIONS, PLUGIN_SECTIONS, CoreConfig
+from ..errors import ConfigError, ControlCharacterError, PluginNotFoundError
+from ..registry import get_plugin_class, has_plugin, install_hint
 
-__all__ = ["resolve_config", "load_config_file", "plugin_config", "section_config", "create_plugin", "to_yaml"]
+__all__ = ["resolve_config", "load_config_file", "plugin_config", "section_config", "recorded_value", "create_plugin",
+           "default_plugin", "to_yaml"]
 
 _MAX_EXTENDS_DEPTH = 16
 
@@ -101,6 +103,16 @@ def _expected(schema: DictConfig, key: str) -> str:
     return f"{words}, e.g. {key}={default}" if words else ""
 
 
+def _choices(schema: DictConfig, key: str) -> list[str]:
+    """The values of an enumerated key (its schema node is an ``EnumNode``), else ``[]``."""
+    node: Any = schema
+    for part in key.split(".") if key else ():
+        if not isinstance(node, DictConfig) or part not in node:
+            return []
+        node = node._get_node(part)
+    return [member.name for member in node.enum_type] if isinstance(node, EnumNode) else []
+
+
 def _given(layer: DictConfig | None, key: str, scalar_said: bool = False) -> str:
     """``; the value given reads as …`` for the value ``layer`` holds at ``key`` (YAML may have made a mapping of it)."""
     if layer is None or not key:
@@ -126,6 +138,11 @@ def _explain(exc: OmegaConfBaseException, schema: DictConfig, layer: str,
         suggestion = f"; did you mean {hint[0]!r}?" if hint else ""
         return ConfigError(f"unknown config key {shown!r} in {layer}{suggestion} "
                            f"(see `morph run --print-config` for every key)")
+    choices = _choices(schema, key)
+    if isinstance(exc, ValidationError) and choices:
+        given = _given(values, key)
+        return ConfigError(f"config key {shown!r} in {layer} takes one of {', '.join(choices)}{given}; "
+                           f"use e.g. {key}={choices[0]}")
     if isinstance(exc, ValidationError):
         # omegaconf's message ends in lines of its internals (full_key, object_type): keep the first
         first = str(getattr(exc, "msg", None) or exc).strip().splitlines()[0]
@@ -138,12 +155,16 @@ def _explain(exc: OmegaConfBaseException, schema: DictConfig, layer: str,
 
 
 def resolve_config(config_file: str | Path | None = None, overrides: Iterable[str] = (),
-                   plugins: Mapping[str, str | None] | None = None) -> DictConfig:
+                   plugins: Mapping[str, str | None] | None = None,
+                   sections: Iterable[str] | None = None) -> DictConfig:
     """Resolve every layer into one struct-mode DictConfig.
 
     ``plugins``: shorthands such as ``{"geometry": "ictface"}`` (from ``--geom``), applied
-    above the file and below the dotlist.
+    above the file and below the dotlist. ``sections``: the plugin sections to build (default
+    all of them); ``morph score`` builds only ``metric`` and ``renderer``, so it imports no
+    geometry or diffusion plugin.
     """
+    wanted = set(PLUGIN_SECTIONS if sections is None else sections)
     user_layers: list[tuple[str, DictConfig]] = []
     if config_file is not None:
         where = f"config file {config_file}"
@@ -173,6 +194,8 @@ def resolve_config(config_file: str | Path | None = None, overrides: Iterable[st
     schema = OmegaConf.structured(CoreConfig)
     OmegaConf.set_struct(schema, False)
     for section, kind in PLUGIN_SECTIONS.items():
+        if section not in wanted:
+            continue
         if section in OPTIONAL_SECTIONS and section not in mentioned and not has_plugin(kind, names[section]):
             continue  # e.g. no metric plugin installed: a run does not need one
         schema[section] = _section_schema(kind, names[section])
@@ -206,6 +229,21 @@ def section_config(config: DictConfig, section: str) -> Any:
     return OmegaConf.to_object(node)
 
 
+def recorded_value(config: Any, key: str, default: Any = None) -> Any:
+    """``section.key`` of a run's recorded config (its ``config.yaml`` read back), or ``default`` when absent or null.
+
+    A recorded config is read as written, not merged with the schema as :func:`section_config`
+    does: runs of older versions lack newer keys, and reading a run folder needs none of the
+    plugins that made it. ``config`` may be None (a run folder without ``config.yaml``).
+    """
+    node = config
+    for part in key.split("."):
+        if node is None or not hasattr(node, "get"):
+            return default
+        node = node.get(part)
+    return default if node is None else node
+
+
 def plugin_config(config: DictConfig, section: str) -> Any:
     """The selected plugin's ``Config`` instance for one section (``name`` stripped)."""
     kind = PLUGIN_SECTIONS[section]
@@ -224,6 +262,16 @@ def create_plugin(config: DictConfig, section: str) -> Any:
     """Instantiate the plugin selected in ``config[section]`` with its typed config."""
     typed = plugin_config(config, section)
     return get_plugin_class(PLUGIN_SECTIONS[section], config[section].name)(typed)
+
+
+def default_plugin(section: str, name: str, settings: Mapping[str, Any] | None = None) -> Any:
+    """The plugin ``name`` of ``section`` built from its ``Config`` defaults, ``settings`` (field -> value) on top.
+
+    For code without a run config: benchmarks, ``morph prior info``, a run folder whose
+    config names another plugin. Everything else builds plugins with :func:`create_plugin`.
+    """
+    cls = get_plugin_class(PLUGIN_SECTIONS[section], name)
+    return cls(cls.Config(**dict(settings or {})))
 
 
 def to_yaml(config: DictConfig) -> str:
