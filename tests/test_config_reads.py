@@ -19,11 +19,10 @@ from __future__ import annotations
 
 import ast
 import re
-from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-SOURCES = [ROOT / "core/morph", ROOT / "cli/morph_cli", ROOT / "plugins", ROOT / "examples"]
-CONFIG_PACKAGE = ROOT / "core/morph/config"
+from tests.source_tree import CORE, ROOT, SOURCES
+
+CONFIG_PACKAGE = CORE / "config"
 
 #: the core sections (fields of morph.config.schema.CoreConfig)
 SECTIONS = ("run", "optim", "schedule", "sds", "camera", "shading", "appearance")
@@ -49,14 +48,15 @@ def raw_reads(source: str) -> list[tuple[int, str]]:
     return sorted(set(found))
 
 
+def offences_outside_the_config_package(find) -> list[str]:
+    """``path:line: expression`` for each hit of ``find(source)`` in every module outside the config package."""
+    return [f"{path.relative_to(ROOT)}:{line}: {text}"
+            for root in SOURCES for path in sorted(root.rglob("*.py")) if CONFIG_PACKAGE not in path.parents
+            for line, text in find(path.read_text(encoding="utf-8"))]
+
+
 def test_core_sections_are_read_through_section_config():
-    offences = []
-    for root in SOURCES:
-        for path in sorted(root.rglob("*.py")):
-            if CONFIG_PACKAGE in path.parents:
-                continue
-            offences += [f"{path.relative_to(ROOT)}:{line}: {text}"
-                         for line, text in raw_reads(path.read_text(encoding="utf-8"))]
+    offences = offences_outside_the_config_package(raw_reads)
     assert offences == [], ("read these with morph.config.section_config(config, SECTION).KEY (or, for a run's "
                             "recorded config, morph.config.recorded_value):\n" + "\n".join(offences))
 
@@ -106,13 +106,7 @@ def plugin_constructions(source: str) -> list[tuple[int, str]]:
 
 
 def test_plugins_are_built_through_the_config_package():
-    offences = []
-    for root in SOURCES:
-        for path in sorted(root.rglob("*.py")):
-            if CONFIG_PACKAGE in path.parents:
-                continue
-            offences += [f"{path.relative_to(ROOT)}:{line}: {text}"
-                         for line, text in plugin_constructions(path.read_text(encoding="utf-8"))]
+    offences = offences_outside_the_config_package(plugin_constructions)
     assert offences == [], ("build these with morph.config.create_plugin(config, SECTION) or "
                             "morph.config.default_plugin(SECTION, NAME):\n" + "\n".join(offences))
 

@@ -14,18 +14,8 @@ from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
+from tests.source_tree import CLI, CORE, PLUGINS, ROOT
 
-#: plugin import name -> its source folder
-PLUGINS = {
-    "morph_body": ROOT / "plugins/priors_body/morph_body",
-    "morph_ictface": ROOT / "plugins/priors_ictface/morph_ictface",
-    "morph_renderers": ROOT / "plugins/renderers/morph_renderers",
-    "morph_diffusion": ROOT / "plugins/diffusion/morph_diffusion",
-    "morph_metrics": ROOT / "plugins/metrics/morph_metrics",
-    "morph_example_prior": ROOT / "examples/example_prior/morph_example_prior",
-}
-CORE, CLI = ROOT / "core/morph", ROOT / "cli/morph_cli"
 
 
 def imported_names(path: Path) -> list[tuple[int, str]]:

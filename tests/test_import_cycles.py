@@ -15,8 +15,7 @@ from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
-CORE = ROOT / "core/morph"
+from tests.source_tree import CORE, PACKAGES
 
 
 def module_names(root: Path, package: str) -> dict[str, Path]:
@@ -114,17 +113,6 @@ def _described(cycle: list[str] | None) -> str:
     return "import cycle: " + " -> ".join(cycle or [])
 
 
-#: every package of the repository: the core, the CLI, the in-tree plugins and the example prior
-PACKAGES = {
-    "morph": CORE,
-    "morph_cli": ROOT / "cli/morph_cli",
-    "morph_body": ROOT / "plugins/priors_body/morph_body",
-    "morph_ictface": ROOT / "plugins/priors_ictface/morph_ictface",
-    "morph_renderers": ROOT / "plugins/renderers/morph_renderers",
-    "morph_diffusion": ROOT / "plugins/diffusion/morph_diffusion",
-    "morph_metrics": ROOT / "plugins/metrics/morph_metrics",
-    "morph_example_prior": ROOT / "examples/example_prior/morph_example_prior",
-}
 
 
 @pytest.mark.parametrize("package", sorted(PACKAGES))
