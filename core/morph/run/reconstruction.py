@@ -39,6 +39,7 @@ from ..render.cameras import normalization
 from ..render.pipeline import RenderedViews, render_views
 from ..render.shading import PointLights, ViewConditions, camera_lights
 from ..types import Cameras
+from .config import ReconstructionLoss
 from .objective import StepLoss, StepViews
 from .randomness import RunGenerators
 
@@ -50,7 +51,7 @@ REFERENCE_FORMAT = "morph-reference"
 REFERENCE_FOLDER = FolderKind("reference", ("view_*.png", "cameras.json"), legacy_proof="cameras.json",
                               what="reference folder")
 _CAMERA_FIELDS = ("world_to_clip", "camera_to_world", "fov_y_deg", "azimuth_deg", "elevation_deg", "distance")
-_LOSSES = ("l2", "l1")
+_LOSSES = tuple(ReconstructionLoss)
 
 
 @dataclass(frozen=True, eq=False)

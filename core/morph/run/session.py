@@ -23,7 +23,7 @@ from ..protocols import GeometricPrior, Renderer
 from ..render.cameras import check_normalizable
 from ..render.config import FieldConfig
 from ..render.field import AlbedoField, BackgroundField
-from .config import OptimConfig, RunConfig
+from .config import ObjectiveName, OptimConfig, RunConfig
 from .objective import Objective
 from .sds_objective import SDSObjective, templated_prompt
 from .randomness import RunGenerators, seed_everything
@@ -31,7 +31,7 @@ from .state import RunState
 
 __all__ = ["RunSession", "resolve_device", "build_session", "OBJECTIVES"]
 
-OBJECTIVES = ("sds", "reconstruction")
+OBJECTIVES = tuple(ObjectiveName)
 
 
 @dataclass
