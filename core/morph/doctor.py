@@ -86,9 +86,8 @@ def cuda_install_command(version: str) -> str:
 
 _GL_PROBE = """
 import json
-from morph.registry import get_plugin_class
-cls = get_plugin_class("renderer", "moderngl")
-print(json.dumps({"renderer": cls(cls.Config()).gl_renderer}))
+from morph.config import default_plugin
+print(json.dumps({"renderer": default_plugin("renderer", "moderngl").gl_renderer}))
 """
 
 

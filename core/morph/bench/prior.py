@@ -35,11 +35,10 @@ _LOAD = """
 import json, resource, sys, time
 start = time.perf_counter()
 import torch
-from morph.registry import get_plugin_class
+from morph.config import default_plugin
 imported = time.perf_counter()
 cpu = resource.getrusage(resource.RUSAGE_SELF)
-cls = get_plugin_class("geometry", {name!r})
-prior = cls(cls.Config())
+prior = default_plugin("geometry", {name!r})
 done = time.perf_counter()
 used = resource.getrusage(resource.RUSAGE_SELF)
 print(json.dumps({{"import_s": round(imported - start, 3), "construct_s": round(done - imported, 3),
