@@ -96,34 +96,33 @@ def test_table_rows_keep_json_types_and_text_cells_stay_text(tmp_path):
 
 # --- errors name the file and the line ---------------------------------------------------------
 
-@pytest.mark.parametrize("name, text, line, message", [
-    ("p.csv", "prompt,seed\na knight,3\na horse, in armour,4\n", 3, "more cells than the header has columns"),
-    ("p.csv", "seed\n3\n", 1, "the header ['seed'] has no 'prompt' column; the first line must name the columns, "
-                                "e.g. prompt,geometry,seed"),
-    ("p.jsonl", '{"prompt": "a"}\n\n{"seed": 3}\n', 3, 'the object has no "prompt" key'),
-    ("p.jsonl", '{"prompt": "a"}\n[1, 2]\n', 2, "each row must be a JSON object such as"),
-    ("p.json", '[\n {"prompt": "a"},\n {"seed": 3}\n]', 3, 'the object has no "prompt" key'),
-    ("p.json", '[\n {"prompt": "a"},\n {"prompt": }\n]', 3, "not valid JSON (Expecting value, column 13)"),
-])
-def test_batch_errors_name_the_file_and_line(tmp_path, name, text, line, message):
+#: (reader, file name, text, line, message): the batch/eval reader and the score --prompts reader
+ROW_ERRORS = [
+    (read_prompts, "p.csv", "prompt,seed\na knight,3\na horse, in armour,4\n", 3,
+     "more cells than the header has columns"),
+    (read_prompts, "p.csv", "seed\n3\n", 1, "the header ['seed'] has no 'prompt' column; the first line must name "
+                                             "the columns, e.g. prompt,geometry,seed"),
+    (read_prompts, "p.jsonl", '{"prompt": "a"}\n\n{"seed": 3}\n', 3, 'the object has no "prompt" key'),
+    (read_prompts, "p.jsonl", '{"prompt": "a"}\n[1, 2]\n', 2, "each row must be a JSON object such as"),
+    (read_prompts, "p.json", '[\n {"prompt": "a"},\n {"seed": 3}\n]', 3, 'the object has no "prompt" key'),
+    (read_prompts, "p.json", '[\n {"prompt": "a"},\n {"prompt": }\n]', 3, "not valid JSON (Expecting value, column 13)"),
+    (read_prompts_file, "p.json", '[{"path": "a.glb", "prompt": "a"},\n {"path": "b.glb"}]', 2,
+     'the object has no "prompt" key'),
+    (read_prompts_file, "p.json", '{"a.glb": "a red thing",\n "b.glb": "  "}', 2,
+     "entry 'b.glb' needs a path and a non-empty prompt"),
+    (read_prompts_file, "p.csv", "path,prompt\na.glb,a\n\nb.glb,\n", 4, "entry 'b.glb' needs a path and a non-empty prompt"),
+    (read_prompts_file, "p.json", '{"a.glb": ["a"]}', 1, 'prompt must be text, not ["a"]'),
+]
+
+
+@pytest.mark.parametrize("reader, name, text, line, message", ROW_ERRORS,
+                         ids=[f"{case[0].__name__}-{index}" for index, case in enumerate(ROW_ERRORS)])
+def test_row_errors_name_the_file_and_line_in_one_line(tmp_path, reader, name, text, line, message):
     path = _write(tmp_path, name, text)
     with pytest.raises(PromptTableError) as caught:
-        read_prompts(path)
+        reader(path)
     assert str(caught.value).startswith(f"{path}:{line}: {message}"), str(caught.value)
     assert "\n" not in str(caught.value)
-
-
-@pytest.mark.parametrize("name, text, line, message", [
-    ("p.json", '[{"path": "a.glb", "prompt": "a"},\n {"path": "b.glb"}]', 2, 'the object has no "prompt" key'),
-    ("p.json", '{"a.glb": "a red thing",\n "b.glb": "  "}', 2, "entry 'b.glb' needs a path and a non-empty prompt"),
-    ("p.csv", "path,prompt\na.glb,a\n\nb.glb,\n", 4, "entry 'b.glb' needs a path and a non-empty prompt"),
-    ("p.json", '{"a.glb": ["a"]}', 1, 'prompt must be text, not ["a"]'),
-])
-def test_score_prompts_errors_name_the_file_and_line(tmp_path, name, text, line, message):
-    path = _write(tmp_path, name, text)
-    with pytest.raises(InputFileError) as caught:
-        read_prompts_file(path)
-    assert str(caught.value).startswith(f"{path}:{line}: {message}"), str(caught.value)
 
 
 def test_file_level_errors_name_the_file_and_are_config_and_input_file_errors(tmp_path):

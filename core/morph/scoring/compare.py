@@ -22,7 +22,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterable, Mapping, Sequence
 
-from ..errors import EvaluationError, InputFileError
+from ..errors import EvaluationError, PromptTableError
 from ..prompt_table import read_table
 
 __all__ = ["ComparisonEntry", "read_comparison_table", "win_ratios", "summarise_methods", "TABLE_COLUMNS"]
@@ -47,7 +47,7 @@ def read_comparison_table(path: str | Path) -> list[ComparisonEntry]:
         values = {c: row.text(c) for c in TABLE_COLUMNS}
         empty = [c for c, v in values.items() if not v]
         if empty:
-            raise InputFileError(f"comparison table {row.source}: empty {', '.join(empty)}")
+            raise PromptTableError(f"comparison table {row.source}: empty {', '.join(empty)}")
         entries.append(ComparisonEntry(values["method"], values["prompt"], (path.parent / values["path"]).resolve()))
     check_complete((e.method, e.prompt) for e in entries)
     return entries

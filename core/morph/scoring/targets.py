@@ -11,7 +11,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Sequence
 
-from ..errors import InputFileError, UsageError
+from ..errors import InputFileError, PromptTableError, UsageError
 from ..prompt_table import read_table
 from .compare import read_comparison_table
 from .score import ScoreTarget
@@ -26,7 +26,7 @@ def read_prompts_file(path: str | Path) -> dict[Path, str]:
     for row in read_table(path, ("path", "prompt"), "prompts file"):
         where, prompt = row.text("path"), row.text("prompt")
         if not where or not prompt:
-            raise InputFileError(f"{row.source}: entry {where!r} needs a path and a non-empty prompt")
+            raise PromptTableError(f"{row.source}: entry {where!r} needs a path and a non-empty prompt")
         prompts[(path.parent / where).resolve()] = prompt
     return prompts
 
