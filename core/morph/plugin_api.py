@@ -67,7 +67,7 @@ PLUGIN_API: dict[str, tuple[str, ...]] = {
     # the SDS settings a diffusion plugin reads; a line of ``morph doctor``
     # a plugin's Config declares a field's range with ``setting(default, low=…, high=…)``; a
     # plugin's bench builds other plugins from their defaults with ``default_plugin``
-    "morph.config": ("setting", "default_plugin"),
+    "morph.config": ("setting", "StrEnum", "default_plugin"),
     "morph.sds": ("SDSConfig",),
     "morph.doctor": ("Check",),
     # a test mesh (kernel equivalence cases)

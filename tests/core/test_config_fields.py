@@ -3,11 +3,15 @@
 from __future__ import annotations
 
 import dataclasses
+import enum
+import json
 
 import pytest
+from omegaconf import OmegaConf
 
 from morph.config import resolve_config
 from morph.config.describe import describe_yaml
+from morph.config import fields
 from morph.config.fields import setting, value_range
 from morph.errors import ConfigError
 from morph.run.config import RunConfig
@@ -91,3 +95,40 @@ def test_describe_shows_the_choices():
     assert "(one of: auto, reference)" in next(line for line in text.splitlines() if line.startswith("  kernels:"))
     assert "(one of: fp32, autocast, model)" in next(line for line in text.splitlines()
                                                      if line.startswith("  encoder_precision:"))
+
+
+class StdlibChoice(enum.StrEnum):
+    auto = "auto"
+    reference = "reference"
+
+
+class FallbackChoice(fields._StrEnum):
+    auto = "auto"
+    reference = "reference"
+
+
+@dataclasses.dataclass
+class StdlibSection:
+    kernels: StdlibChoice = StdlibChoice.auto
+
+
+@dataclasses.dataclass
+class FallbackSection:
+    kernels: FallbackChoice = FallbackChoice.auto
+
+
+@pytest.mark.parametrize("choice, section", [(StdlibChoice, StdlibSection), (FallbackChoice, FallbackSection)],
+                         ids=["stdlib", "python-3.10-fallback"])
+def test_enumerated_settings_behave_as_their_text_on_every_python(choice, section):
+    """morph supports Python 3.10, whose enum has no StrEnum: its fallback must act as 3.11's does."""
+    member = choice.reference
+    assert member == "reference" and str(member) == "reference" and f"{member}" == "reference"
+    assert "{}".format(member) == "reference" and json.dumps({"k": member}) == '{"k": "reference"}'
+    assert hash(member) == hash("reference") and member in ("reference",)
+    node = OmegaConf.merge(OmegaConf.structured(section), OmegaConf.create({"kernels": "reference"}))
+    assert OmegaConf.to_yaml(node) == "kernels: reference\n"  # config.yaml writes the name, which is the value
+    assert OmegaConf.to_object(node).kernels is choice.reference
+
+
+def test_morph_exports_the_stdlib_strenum_where_python_has_one():
+    assert fields.StrEnum is getattr(enum, "StrEnum", fields._StrEnum)

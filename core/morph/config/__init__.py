@@ -26,7 +26,7 @@ _EXPORTS = {
     **{name: "morph.config.schema" for name in ("CoreConfig", "PLUGIN_SECTIONS", "DEFAULT_PLUGINS",
                                                  "OPTIONAL_SECTIONS")},
     **{name: "morph.config.checks" for name in ("check_values",)},
-    **{name: "morph.config.fields" for name in ("setting", "MAX_IMAGE_SIDE")},
+    **{name: "morph.config.fields" for name in ("setting", "StrEnum", "MAX_IMAGE_SIDE")},
     **{name: "morph.config.describe" for name in ("describe_yaml", "field_descriptions", "config_descriptions",
                                                    "missing_descriptions")},
     **{name: "morph.config.text" for name in ("check_text", "read_yaml_literal", "literal_layer",

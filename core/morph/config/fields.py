@@ -20,7 +20,20 @@ import enum
 from dataclasses import dataclass
 from typing import Any, Callable
 
-__all__ = ["setting", "ValueRange", "value_range", "choices", "MAX_IMAGE_SIDE"]
+__all__ = ["setting", "ValueRange", "value_range", "choices", "StrEnum", "MAX_IMAGE_SIDE"]
+
+
+class _StrEnum(str, enum.Enum):
+    """Python 3.11's :class:`enum.StrEnum` for Python 3.10 (morph supports 3.10): members are
+    ``str``, and ``str()`` and ``format()`` give the value (``f"{ObjectiveName.sds}"`` is ``sds``)."""
+
+    __str__ = str.__str__
+    __format__ = str.__format__
+
+
+#: the base of every enumerated setting (``class RigName(StrEnum): anny = "anny"``); name each
+#: member after its value, since omegaconf reads and writes an Enum field by member name
+StrEnum = getattr(enum, "StrEnum", _StrEnum)
 
 #: largest side, in pixels, of one rendered view (turntable, preview, optimisation resolution)
 MAX_IMAGE_SIDE = 2048

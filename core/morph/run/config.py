@@ -3,9 +3,8 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from enum import StrEnum
 
-from ..config.fields import MAX_IMAGE_SIDE, setting
+from ..config.fields import MAX_IMAGE_SIDE, StrEnum, setting
 
 __all__ = ["OptimConfig", "ScheduleConfig", "RunConfig", "RESUMABLE_KEYS", "ObjectiveName", "KernelSelection",
            "ReconstructionLoss"]

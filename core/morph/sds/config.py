@@ -3,9 +3,8 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from enum import StrEnum
 
-from ..config.fields import setting
+from ..config.fields import StrEnum, setting
 
 __all__ = ["SDSConfig", "DEFAULT_NEGATIVE_PROMPT", "DistillationObjective"]
 

@@ -20,11 +20,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from enum import StrEnum
 
 import torch
 import torch.nn.functional as F
 
+from ..config.fields import StrEnum
 from ..errors import ConfigError, RunError
 from ..types import Cameras, NoisePrediction, PromptEmbedding
 

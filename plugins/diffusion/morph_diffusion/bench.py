@@ -25,11 +25,11 @@ from __future__ import annotations
 
 import tempfile
 from dataclasses import dataclass
-from enum import StrEnum
 from pathlib import Path
 
 from morph import section_config
 from morph.bench import BenchSuite, option
+from morph.config import StrEnum
 from morph.devices import resolve_device
 
 from .precision import EncoderPrecision

@@ -32,10 +32,10 @@ no host synchronisation is added to a step.
 
 from __future__ import annotations
 
-from enum import StrEnum
 
 import torch
 
+from morph.config import StrEnum
 from morph.errors import ConfigError
 
 __all__ = ["EncoderPrecision", "ENCODER_PRECISIONS", "DynamicGradientScale", "resolve_encoder_precision"]

@@ -10,11 +10,11 @@ UNet and VAE on CUDA, where cuDNN's fp16/bf16 convolutions run NHWC natively; "c
 from __future__ import annotations
 
 import contextlib
-from enum import StrEnum
 from typing import Iterator
 
 import torch
 
+from morph.config import StrEnum
 from morph.devices import resolve_device as core_resolve_device
 from morph.errors import ConfigError, RunError
 

@@ -22,9 +22,9 @@ import hashlib
 import json
 from dataclasses import dataclass
 from pathlib import Path
-from enum import StrEnum
 from typing import ClassVar
 
+from morph.config import StrEnum
 from morph.errors import ConfigError
 from morph.paths import cache_dir
 from morph.prior import (LinearModel, LinearPrior, ProgressCallback, ShapeSet, build_linear_model,

@@ -19,11 +19,11 @@ see the same names. ``geometry.expression_names: ict`` keeps ICT's own names.
 from __future__ import annotations
 
 import dataclasses
-from enum import StrEnum
 
 import torch
 
 from morph.animation.arkit import ARKIT_BLENDSHAPES, ICT_FACEKIT, arkit_coverage
+from morph.config import StrEnum
 from morph.errors import ConfigError
 from morph.types import MeshTopology
 

@@ -19,12 +19,12 @@ vectorised formulation (the reference), which CUDA always runs.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from enum import StrEnum
 from typing import ClassVar
 
 import torch
 
 from morph import kernels
+from morph.config import StrEnum
 from morph.errors import ConfigError, InvalidMeshError
 from morph.types import RasterOutput
 
