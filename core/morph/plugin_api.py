@@ -52,7 +52,7 @@ PLUGIN_API: dict[str, tuple[str, ...]] = {
     # calls it through the one dispatch
     "morph.kernels": ("register", "Kernel", "KernelCase", "dispatch", "resolve", "available"),
     # the humanoid bone map (a rigged prior names its bones)
-    "morph.animation.humanoid": ("humanoid_for", "humanoid_map_problems", "arm_angle_deg"),
+    "morph.animation.humanoid": ("humanoid_for", "humanoid_map_problems", "arm_angle_deg", "rest_pose_of"),
     # the ARKit blend-shape names and their ICT FaceKit counterparts (a face prior names its expressions)
     "morph.animation.arkit": ("ARKIT_BLENDSHAPES", "ICT_FACEKIT", "ICT_ONLY", "arkit_coverage"),
     # writing outputs: atomically, into folders morph owns (marker, --overwrite rules)

@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from morph.animation import Clip
-from morph.animation.timing import parse_frame_range, resample, select_frames, slerp
+from morph.animation.rotations import slerp
+from morph.animation.timing import parse_frame_range, resample, select_frames
 from morph.errors import ConfigError
 
 from .clips import axis_angle_quaternions

@@ -22,7 +22,7 @@ from __future__ import annotations
 
 from typing import Iterable, Sequence
 
-__all__ = ["ARKIT_BLENDSHAPES", "ICT_FACEKIT", "ICT_ONLY", "ICT_ORDER", "arkit_sources", "arkit_coverage"]
+__all__ = ["ARKIT_BLENDSHAPES", "ICT_FACEKIT", "ICT_ONLY", "ICT_ORDER", "arkit_key", "arkit_sources", "arkit_coverage"]
 
 #: The 52 shapes in the order of Apple's ``ARFaceAnchor.BlendShapeLocation`` documentation
 #: (left eye, right eye, mouth and jaw, brows, cheeks and nose, tongue).
@@ -96,7 +96,8 @@ ICT_ORDER: tuple[str, ...] = (
 ) + ICT_ONLY
 
 
-def _first_lower(name: str) -> str:
+def arkit_key(name: str) -> str:
+    """``EyeBlinkLeft`` -> ``eyeBlinkLeft``: the spelling lookups use (Live Link's CSV capitalises names)."""
     return name[:1].lower() + name[1:]
 
 
@@ -108,13 +109,13 @@ def arkit_sources(arkit_name: str, target_names: Sequence[str]) -> tuple[str, ..
     them must be there: a split shape is driven by giving both halves the ARKit weight, whose
     sum is the ARKit shape).
     """
-    by_key = {_first_lower(name): name for name in target_names}
-    direct = by_key.get(_first_lower(arkit_name))
+    by_key = {arkit_key(name): name for name in target_names}
+    direct = by_key.get(arkit_key(arkit_name))
     if direct is not None:
         return (direct,)
-    ict = ICT_FACEKIT.get(_first_lower(arkit_name), ())
-    if ict and all(_first_lower(name) in by_key for name in ict):
-        return tuple(by_key[_first_lower(name)] for name in ict)
+    ict = ICT_FACEKIT.get(arkit_key(arkit_name), ())
+    if ict and all(arkit_key(name) in by_key for name in ict):
+        return tuple(by_key[arkit_key(name)] for name in ict)
     return ()
 
 

@@ -17,6 +17,7 @@ from ..arrays import as_numpy
 from ..protocols import is_rigged
 from .clip import AnimationTarget, Clip
 from .skinning import joint_world_transforms, skin_vertices
+from .target import animation_target
 
 __all__ = ["asset_target", "posed_vertices", "rest_vertices"]
 
@@ -29,24 +30,6 @@ def rest_vertices(prior: Any, coefficients: torch.Tensor) -> np.ndarray:
                         np.float64)
 
 
-def _builtin_target(prior: Any, coefficients: torch.Tensor) -> AnimationTarget:
-    """The target from the GeometricPrior protocol alone: joints, parents, rest heads, expressions."""
-    topology = prior.topology
-    names = tuple(topology.expression_names)
-    if not is_rigged(prior) or not topology.is_rigged:
-        return AnimationTarget(joint_names=(), joint_parents=(), rest_heads=np.zeros((0, 3)), expression_names=names)
-    device = prior.bounds[0].device
-    with torch.no_grad():
-        heads = as_numpy(prior.joints(torch.as_tensor(coefficients, dtype=torch.float32)[None].to(device))[0],
-                         np.float64)
-    parents = tuple(int(p) for p in topology.joint_parents)
-    roots = [j for j, p in enumerate(parents) if p == -1]
-    ground = float(rest_vertices(prior, coefficients)[:, 2].min())
-    return AnimationTarget(joint_names=tuple(topology.joint_names), joint_parents=parents, rest_heads=heads,
-                           rig=str(getattr(getattr(prior, "config", None), "rig", "") or ""),
-                           expression_names=names, leg_length=float(heads[roots, 2].max() - ground))
-
-
 def asset_target(prior: Any, coefficients: torch.Tensor) -> AnimationTarget:
     """The :class:`~.clip.AnimationTarget` of ``prior`` at coefficients [K].
 
@@ -55,13 +38,10 @@ def asset_target(prior: Any, coefficients: torch.Tensor) -> AnimationTarget:
     parents, rest heads, expression names, leg length). An unrigged prior's has no joints, only
     its expression names (a face capture can still drive it).
     """
-    if not is_rigged(prior):
-        return _builtin_target(prior, coefficients)
-    try:
-        from .target import animation_target
-    except ImportError:
-        return _builtin_target(prior, coefficients)
-    return animation_target(prior, coefficients)
+    if is_rigged(prior):
+        return animation_target(prior, coefficients)
+    return AnimationTarget(joint_names=(), joint_parents=(), rest_heads=np.zeros((0, 3)),
+                           expression_names=tuple(prior.topology.expression_names))
 
 
 def posed_vertices(rest: np.ndarray, topology: Any, clip: Clip, target: AnimationTarget,

@@ -31,7 +31,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..atomic import atomic_path
+from ..atomic import write_text
+from ..frames import MORPH_TO_Y_UP
 from ..errors import InputFileError
 from .clip import AnimationTarget, Clip
 from .retarget import SourceMotion, retarget
@@ -39,8 +40,8 @@ from .rotations import axis_angle_matrices, matrix_euler, matrix_quaternions, qu
 
 __all__ = ["read_bvh", "read_bvh_source", "write_bvh", "BVH_TO_MORPH"]
 
-#: rotation taking BVH's y-up, front +z axes to morph's z-up, front −y axes
-BVH_TO_MORPH = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
+#: rotation taking BVH's y-up, front +z axes to morph's z-up, front −y axes (the inverse of glTF's)
+BVH_TO_MORPH = MORPH_TO_Y_UP.T
 _CHANNELS = {"xposition", "yposition", "zposition", "xrotation", "yrotation", "zrotation"}
 _UNITS = (("metres", 1.0), ("centimetres", 0.01), ("inches", 0.0254), ("millimetres", 0.001))
 WRITE_ROTATION_ORDER = "ZXY"
@@ -242,7 +243,7 @@ def write_bvh(path: Path, clip: Clip, target: AnimationTarget, joint_names: dict
     if tuple(clip.joint_names) != tuple(target.joint_names):
         raise ValueError("the clip's joints must be the target's joints")
     rename = joint_names or {}
-    to_bvh = BVH_TO_MORPH.T
+    to_bvh = MORPH_TO_Y_UP
     heads = np.asarray(target.rest_heads, dtype=np.float64) @ to_bvh.T * 100.0
     children = [[] for _ in target.joint_names]
     roots = []
@@ -285,7 +286,6 @@ def write_bvh(path: Path, clip: Clip, target: AnimationTarget, joint_names: dict
             values += list(angles[t, j])
         lines.append(_format(values))
     path = Path(path)
-    with atomic_path(path) as tmp:
-        Path(tmp).write_text("\n".join(lines) + "\n", encoding="utf-8")
+    write_text(path, "\n".join(lines) + "\n")
     return path
 

@@ -50,7 +50,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import ExportError, InputFileError
-from .arkit import ARKIT_BLENDSHAPES, arkit_sources
+from .arkit import ARKIT_BLENDSHAPES, arkit_key, arkit_sources
 from .clip import AnimationTarget, Clip
 
 __all__ = ["LIVELINK_BLENDSHAPE_COLUMNS", "LIVELINK_ROTATION_COLUMNS", "TIMECODE_RATES",
@@ -86,10 +86,6 @@ _ARKIT_BY_KEY = {name.lower(): name for name in ARKIT_BLENDSHAPES}
 _ROTATION_KEYS = {name.lower() for name in LIVELINK_ROTATION_COLUMNS}
 
 
-def _first_lower(name: str) -> str:
-    return name[:1].lower() + name[1:]
-
-
 def _read_rows(path: Path) -> list[tuple[int, list[str]]]:
     """(line number, fields) of every non-blank line."""
     try:
@@ -119,7 +115,7 @@ def _header(path: Path, line: int, names: list[str]) -> tuple[int, dict[str, int
             raise InputFileError(f"{path} line {line}: column {name!r} appears twice; keep one of them")
         seen.add(name.lower())
         shape = _ARKIT_BY_KEY.get(name.lower())
-        if shape is not None and _first_lower(name) == shape:
+        if shape is not None and arkit_key(name) == shape:
             arkit[shape] = column
         elif name.lower() in _ROTATION_KEYS:
             rotations.append(name)
@@ -337,7 +333,7 @@ def write_livelink_csv(clip: Clip, path: Path) -> Path:
     index = {name: e for e, name in enumerate(clip.expression_names)}
     columns = []
     for column in LIVELINK_BLENDSHAPE_COLUMNS:
-        sources = arkit_sources(_first_lower(column), clip.expression_names)
+        sources = arkit_sources(arkit_key(column), clip.expression_names)
         columns.append(weights[:, [index[s] for s in sources]].mean(axis=1) if sources
                        else np.zeros(clip.num_frames))
     header = ["Timecode", "BlendShapeCount", *LIVELINK_BLENDSHAPE_COLUMNS, *LIVELINK_ROTATION_COLUMNS]

@@ -62,6 +62,7 @@ from .clip import AnimationTarget, Clip
 from .humanoid import humanoid_for
 from .ik import two_bone_ik
 from .retarget import SourceMotion, retarget
+from .timing import resample
 from .rotations import euler_matrices, matrix_quaternions, quaternion_matrices
 from .skinning import _parents_first, joint_world_transforms
 
@@ -312,13 +313,7 @@ def read_walk_cycle(path: Path, target: AnimationTarget, cycles: int = 1, fps: f
     motion, goals = walk_cycle_source(path, scale=scale, cycles=cycles)
     clip = retarget(motion, target, root_scale=1.0)
     clip = _solve_legs_on_target(clip, target, motion, goals, scale)
-    return clip if fps is None else _resampled(clip, fps)
-
-
-def _resampled(clip: Clip, fps: float) -> Clip:
-    from .retarget import resample
-
-    return resample(clip, fps)
+    return clip if fps is None else resample(clip, fps)
 
 
 def stance_weights(goal: np.ndarray, scale: float, period: int, fps: float = WALK_FPS) -> np.ndarray:

@@ -46,10 +46,11 @@ import numpy as np
 
 from .clip import AnimationTarget, Clip
 from .humanoid import guess_humanoid
-from .rotations import matrix_quaternions, quaternion_matrices, rotation_between, slerp
+from .rotations import matrix_quaternions, quaternion_matrices, rotation_between
 from .skinning import _parents_first, joint_world_transforms
+from .timing import resample
 
-__all__ = ["SourceMotion", "retarget", "correspondence", "source_world", "resample", "skeleton_leg_length"]
+__all__ = ["SourceMotion", "retarget", "correspondence", "source_world", "skeleton_leg_length"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -217,32 +218,6 @@ def _fit_trunk(delta_t: np.ndarray, target: AnimationTarget, motion: SourceMotio
     turn = rotation_between(heads[:, neck_t] - heads[:, top], wanted - heads[:, top])
     delta_t[:, top] = turn @ delta_t[:, top]
     return top
-
-
-def resample(clip: Clip, fps: float) -> Clip:
-    """``clip`` at ``fps`` frames per second over the same duration (slerp / linear)."""
-    if fps <= 0:
-        raise ValueError(f"fps must be > 0, got {fps}")
-    if abs(fps - clip.fps) < 1e-9 or clip.num_frames < 2:
-        return Clip(fps=fps, joint_names=clip.joint_names, rotations=clip.rotations,
-                    root_translation=clip.root_translation, expression_names=clip.expression_names,
-                    expression_weights=clip.expression_weights, source=clip.source)
-    count = int(np.floor(clip.duration * fps + 1e-6)) + 1
-    position = np.arange(count) / fps * clip.fps                       # in source frames
-    lower = np.minimum(np.floor(position).astype(int), clip.num_frames - 2)
-    fraction = position - lower
-    rotations = clip.rotations
-    if len(clip.joint_names):
-        rotations = slerp(clip.rotations[lower], clip.rotations[lower + 1],
-                          np.broadcast_to(fraction[:, None], (count, len(clip.joint_names))))
-    root = clip.root_translation
-    if len(root):
-        root = root[lower] + fraction[:, None] * (root[lower + 1] - root[lower])
-    weights = clip.expression_weights
-    if weights.size:
-        weights = weights[lower] + fraction[:, None] * (weights[lower + 1] - weights[lower])
-    return Clip(fps=fps, joint_names=clip.joint_names, rotations=rotations, root_translation=root,
-                expression_names=clip.expression_names, expression_weights=weights, source=clip.source)
 
 
 def retarget(motion: SourceMotion, target: AnimationTarget, fps: float | None = None,

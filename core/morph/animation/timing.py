@@ -4,7 +4,8 @@ Resampling evaluates the clip at ``k / fps`` for every k up to its duration: rot
 spherical linear interpolation between the two neighbouring source frames (on the short arc),
 root translation and expression weights linearly — what a glTF client does between keys of a
 ``LINEAR`` sampler, so the resampled clip plays as the source does. Written here in numpy
-because no installed library interpolates quaternion arrays (scipy is not a dependency).
+because no installed library interpolates quaternion arrays (scipy is not a dependency); the
+slerp is :func:`morph.animation.rotations.slerp`. The retargeter and the walk cycle resample through here too.
 """
 
 from __future__ import annotations
@@ -16,39 +17,22 @@ import numpy as np
 
 from ..errors import ConfigError
 from .clip import Clip
+from .rotations import slerp
 
-__all__ = ["slerp", "resample", "select_frames", "parse_frame_range"]
+__all__ = ["resample", "select_frames", "parse_frame_range"]
 
 _RANGE = re.compile(r"^\s*(-?\d*)\s*:\s*(-?\d*)\s*$")
-
-
-def slerp(a: np.ndarray, b: np.ndarray, t: np.ndarray) -> np.ndarray:
-    """[..., 4] unit quaternions a, b and [...] fractions t -> [..., 4] on the short arc from a to b."""
-    a = a / np.linalg.norm(a, axis=-1, keepdims=True)
-    b = b / np.linalg.norm(b, axis=-1, keepdims=True)
-    dot = np.sum(a * b, axis=-1)
-    b = np.where((dot < 0)[..., None], -b, b)
-    dot = np.abs(dot)
-    t = np.asarray(t, dtype=np.float64)[..., None]
-    angle = np.arccos(np.clip(dot, -1.0, 1.0))[..., None]
-    sin = np.sin(angle)
-    near = sin < 1e-9  # (almost) the same rotation: linear blend, renormalised
-    safe = np.where(near, 1.0, sin)
-    wa = np.where(near, 1.0 - t, np.sin((1.0 - t) * angle) / safe)
-    wb = np.where(near, t, np.sin(t * angle) / safe)
-    out = wa * a + wb * b
-    return out / np.linalg.norm(out, axis=-1, keepdims=True)
 
 
 def resample(clip: Clip, fps: float) -> Clip:
     """``clip`` evaluated at ``fps`` frames per second over its duration (see module docstring)."""
     if not math.isfinite(fps) or fps <= 0:
         raise ConfigError(f"--fps {fps} must be a positive number of frames per second (e.g. --fps 30)")
-    if fps == clip.fps or clip.num_frames < 2:
+    if abs(fps - clip.fps) < 1e-9 or clip.num_frames < 2:
         return Clip(fps=float(fps), joint_names=clip.joint_names, rotations=clip.rotations,
                     root_translation=clip.root_translation, expression_names=clip.expression_names,
                     expression_weights=clip.expression_weights, source=clip.source)
-    count = int(math.floor(clip.duration * fps + 1e-9)) + 1
+    count = int(math.floor(clip.duration * fps + 1e-6)) + 1  # a duration a rounding short of a frame keeps it
     position = np.arange(count) / fps * clip.fps  # in source frames
     low = np.minimum(np.floor(position).astype(np.int64), clip.num_frames - 2)
     t = position - low

@@ -35,6 +35,7 @@ from typing import Any, Mapping
 
 import pygltflib as gl
 
+from ..animation.humanoid import HUMANOID_BONES, REQUIRED_HUMANOID_BONES
 from ..atomic import atomic_path
 from ..errors import ExportError
 from ..types import MeshTopology
@@ -44,22 +45,10 @@ __all__ = ["VRM_HUMAN_BONES", "VRM_REQUIRED_BONES", "EXPRESSION_PRESETS", "VRM_L
 
 VRM_LICENSE_URL = "https://vrm.dev/licenses/1.0/"
 
-#: VRM 1.0's humanoid bones (``VRMC_vrm.humanoid.humanBones`` keys).
-VRM_HUMAN_BONES: tuple[str, ...] = (
-    "hips", "spine", "chest", "upperChest", "neck", "head", "leftEye", "rightEye", "jaw",
-    "leftUpperLeg", "leftLowerLeg", "leftFoot", "leftToes", "rightUpperLeg", "rightLowerLeg", "rightFoot",
-    "rightToes", "leftShoulder", "leftUpperArm", "leftLowerArm", "leftHand", "rightShoulder", "rightUpperArm",
-    "rightLowerArm", "rightHand",
-    *(f"{side}{finger}" for side in ("left", "right") for finger in (
-        "ThumbMetacarpal", "ThumbProximal", "ThumbDistal", "IndexProximal", "IndexIntermediate", "IndexDistal",
-        "MiddleProximal", "MiddleIntermediate", "MiddleDistal", "RingProximal", "RingIntermediate", "RingDistal",
-        "LittleProximal", "LittleIntermediate", "LittleDistal")),
-)
-#: The bones VRM 1.0 requires.
-VRM_REQUIRED_BONES: tuple[str, ...] = (
-    "hips", "spine", "head", "leftUpperLeg", "leftLowerLeg", "leftFoot", "rightUpperLeg", "rightLowerLeg",
-    "rightFoot", "leftUpperArm", "leftLowerArm", "leftHand", "rightUpperArm", "rightLowerArm", "rightHand",
-)
+#: VRM 1.0's humanoid bones (``VRMC_vrm.humanoid.humanBones`` keys) and the ones it requires:
+#: the humanoid map's own tables (:mod:`morph.animation.humanoid`), which are VRM's names
+VRM_HUMAN_BONES: tuple[str, ...] = HUMANOID_BONES
+VRM_REQUIRED_BONES: tuple[str, ...] = REQUIRED_HUMANOID_BONES
 
 #: VRM preset -> ARKit shape -> bind weight. Visemes after the usual ARKit-to-viseme mixes
 #: (jaw opening plus lip shape), emotions as the FACS-like mixes ARKit's shapes are made of.

@@ -147,14 +147,14 @@ def rig_metadata(rig: str, joint_names: tuple[str, ...], joint_parents: tuple[in
                  mean_heads: np.ndarray) -> dict:
     """The humanoid capability recorded in the prior file: rig name, humanoid map, rest pose
     (measured from the mean shape's upper arms) and the arms' angle below the horizontal."""
-    from morph.animation.humanoid import arm_angle_deg, humanoid_for, humanoid_map_problems
+    from morph.animation.humanoid import arm_angle_deg, humanoid_for, humanoid_map_problems, rest_pose_of
 
     humanoid = humanoid_for(rig, joint_names)
     problems = humanoid_map_problems(humanoid, joint_names, joint_parents)
     if problems:  # the tables are morph's own: a problem here is a bug, not a user error
         raise AssertionError(f"humanoid map of rig {rig!r}: {problems}")
     angle = arm_angle_deg(mean_heads, joint_names, humanoid)
-    return {"rig": rig, "humanoid_bones": humanoid, "rest_pose": "T" if abs(angle) < 25.0 else "A",
+    return {"rig": rig, "humanoid_bones": humanoid, "rest_pose": rest_pose_of(mean_heads, joint_names, humanoid),
             "rest_arm_angle_deg": round(angle, 2)}
 
 

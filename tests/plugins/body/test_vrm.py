@@ -5,7 +5,6 @@ bones present, the ARKit presets bound, MakeHuman's CC0 named in the meta.
 from __future__ import annotations
 
 import pygltflib as gl
-import pytest
 import torch
 
 from morph.export.vrm import VRM_REQUIRED_BONES
@@ -21,8 +20,7 @@ def test_a_body_run_exports_as_a_vrm_avatar(small_body_prior, tmp_path):
 
     prior = small_body_prior
     humanoid = dict(getattr(prior, "humanoid_bones", None) or {})
-    if not humanoid:
-        pytest.skip("the body prior has no humanoid bone map (humanoid_bones) in this build")
+    assert humanoid, "the body prior lost its humanoid bone map (humanoid_bones): the sampler writes one"
     coefficients = torch.zeros(prior.num_coefficients)
     config = OmegaConf.create({"geometry": {"name": "body", "num_shapes": prior.config.num_shapes,
                                             "num_components": prior.config.num_components},
