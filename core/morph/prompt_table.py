@@ -17,7 +17,8 @@ The file type comes from the suffix:
 
 * ``.csv``: a header row naming the columns, then one row a line; cells holding a comma, a quote
   or a line break are double-quoted (``"a knight, in armour"``, ``""`` for a quote: RFC 4180, as
-  spreadsheets write it). Spaces around names and cells are dropped; an empty cell is no value;
+  spreadsheets write it; a line break inside a quoted cell reads as one space). Spaces around
+  names and cells are dropped; an empty cell is no value;
   blank lines are skipped. Empty cells past the header's columns are ignored, a filled one is an
   error (an unquoted comma would otherwise cut a prompt short).
 * ``.jsonl`` / ``.ndjson``: one JSON object a line (blank lines skipped), keys are the columns and
@@ -36,6 +37,7 @@ knows where it was read (``file:line``), and every error names the file and, for
 from __future__ import annotations
 
 import csv
+import io
 import json
 import re
 from dataclasses import dataclass, field
@@ -51,6 +53,7 @@ TEXT_COLUMN = "prompt"
 
 _JSONL_SUFFIXES = (".jsonl", ".ndjson")
 _SPACE = re.compile(r"[ \t\n\r]*")
+_LINE_BREAK = re.compile(r"[ \t]*(?:\r\n|\r|\n)[ \t]*")
 
 
 @dataclass(frozen=True)
@@ -143,7 +146,8 @@ def _kinds_hint(columns: tuple[str, ...]) -> str:
 def _csv_rows(text: str, path: Path, columns: tuple[str, ...], example: str) -> list[TableRow]:
     if not text.strip():
         return []
-    reader = csv.DictReader(text.splitlines())
+    # newline="": the csv module sees the line breaks, so a quoted cell may hold one (RFC 4180)
+    reader = csv.DictReader(io.StringIO(text, newline=""))
     try:
         names = [(name or "").strip() for name in (reader.fieldnames or [])]
         reader.fieldnames = names
@@ -152,18 +156,32 @@ def _csv_rows(text: str, path: Path, columns: tuple[str, ...], example: str) -> 
             raise PromptTableError(f"{path}:1: the header {names} has no {', '.join(repr(c) for c in missing)} "
                                    f"column{'s' if len(missing) > 1 else ''}; the first line must name the "
                                    f"columns, e.g. {example}")
-        rows = []
+        rows, end = [], reader.line_num
         for row in reader:
-            source = f"{path}:{reader.line_num}"
+            source, end = f"{path}:{_row_start(text, end, reader.line_num)}", reader.line_num
             extra = [cell for cell in (row.pop(None, None) or []) if (cell or "").strip()]
             if extra:
                 raise PromptTableError(f"{source}: more cells than the header has columns ({names}); "
                                        f"quote cells that contain commas")
-            rows.append(TableRow({name: (cell or "").strip() for name, cell in row.items()}, source))
+            rows.append(TableRow({name: _one_line(cell) for name, cell in row.items()}, source))
     except csv.Error as exc:
         raise PromptTableError(f"{path}:{reader.line_num}: not valid CSV ({exc}); quote cells that contain "
                                f"commas or quotes (\"a knight, in armour\")") from exc
     return rows
+
+
+def _one_line(cell: str | None) -> str:
+    """A CSV cell as text: spaces around it dropped, a line break inside it (a quoted cell) read as one space."""
+    return _LINE_BREAK.sub(" ", (cell or "").strip())
+
+
+def _row_start(text: str, previous_end: int, end: int) -> int:
+    """The line a CSV row starts on: the first non-blank line after the previous row's last (``end`` if none)."""
+    lines = text.splitlines()
+    for number in range(previous_end + 1, end + 1):
+        if lines[number - 1].strip():
+            return number
+    return end
 
 
 def _object(value: Any, source: str, columns: tuple[str, ...], example: str) -> TableRow:

@@ -143,3 +143,12 @@ def test_file_level_errors_name_the_file_and_are_config_and_input_file_errors(tm
             read_prompts(path)
         assert str(path) in str(caught.value) and message in str(caught.value), str(caught.value)
         assert isinstance(caught.value, ConfigError) and isinstance(caught.value, InputFileError)
+
+
+def test_a_quoted_line_break_in_a_csv_cell_reads_as_one_space_and_rows_keep_their_first_line(tmp_path):
+    """Spreadsheets write a cell typed over two lines as one quoted cell holding a line break."""
+    path = _write(tmp_path, "p.csv", 'prompt,seed\n"a knight\nin armour",3\n\n"a horse,\r\n  grey",4\nplain,5\n')
+    rows = read_table(path, ("prompt",), "prompts file")
+    assert [row.cells["prompt"] for row in rows] == ["a knight in armour", "a horse, grey", "plain"]
+    assert [row.source for row in rows] == [f"{path}:2", f"{path}:5", f"{path}:7"]
+    assert [row.prompt for row in read_prompts(path)] == ["a knight in armour", "a horse, grey", "plain"]
