@@ -97,30 +97,18 @@ def test_describe_shows_the_choices():
                                                      if line.startswith("  encoder_precision:"))
 
 
-class StdlibChoice(enum.StrEnum):
-    auto = "auto"
-    reference = "reference"
+#: the two bases of an enumerated setting: Python 3.11's StrEnum (absent on 3.10) and morph's fallback
+BASES = {"python-3.10-fallback": fields._StrEnum, **({"stdlib": enum.StrEnum} if hasattr(enum, "StrEnum") else {})}
+# built with the functional APIs: a field's type is the class itself, not an annotation string to resolve
+CHOICES = {name: base("Choice", {"auto": "auto", "reference": "reference"}) for name, base in BASES.items()}
+SECTIONS = {name: dataclasses.make_dataclass("Section", [("kernels", choice, dataclasses.field(default=choice.auto))])
+            for name, choice in CHOICES.items()}
 
 
-class FallbackChoice(fields._StrEnum):
-    auto = "auto"
-    reference = "reference"
-
-
-@dataclasses.dataclass
-class StdlibSection:
-    kernels: StdlibChoice = StdlibChoice.auto
-
-
-@dataclasses.dataclass
-class FallbackSection:
-    kernels: FallbackChoice = FallbackChoice.auto
-
-
-@pytest.mark.parametrize("choice, section", [(StdlibChoice, StdlibSection), (FallbackChoice, FallbackSection)],
-                         ids=["stdlib", "python-3.10-fallback"])
-def test_enumerated_settings_behave_as_their_text_on_every_python(choice, section):
+@pytest.mark.parametrize("base", sorted(BASES))
+def test_enumerated_settings_behave_as_their_text_on_every_python(base):
     """morph supports Python 3.10, whose enum has no StrEnum: its fallback must act as 3.11's does."""
+    choice, section = CHOICES[base], SECTIONS[base]
     member = choice.reference
     assert member == "reference" and str(member) == "reference" and f"{member}" == "reference"
     assert "{}".format(member) == "reference" and json.dumps({"k": member}) == '{"k": "reference"}'

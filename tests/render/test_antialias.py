@@ -102,6 +102,8 @@ def test_the_compiled_search_finds_the_torch_paths_pairs_and_gradients(renderer,
     raster = renderer.rasterize(clip.detach(), triangles, (70, 90), cull_backfaces=cull)
     edges = half_edges(triangles, clip.shape[1])
     assert kernels.resolve("silhouette_pairs", clip.device, clip.dtype) == "cpu"  # the compiled search is the one compared
+    assert kernels.implementation("silhouette_pairs", clip, triangles, edges, raster, cull, 0.06) \
+        is kernels.kernel("silhouette_pairs").cpu  # and it serves these arguments
     compiled = silhouette_pairs(clip, triangles, edges, raster, cull_backfaces=cull)
     with torch_formulations():
         vectorised = silhouette_pairs(clip, triangles, edges, raster, cull_backfaces=cull)

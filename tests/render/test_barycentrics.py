@@ -95,6 +95,9 @@ def test_the_compiled_kernels_pass_gradcheck_in_float64(renderer):
     def pipeline(clip, per_view):
         fragments = barycentrics(clip, triangles, raster)
         assert kernels.resolve("interpolate", clip.device, clip.dtype) == "cpu"  # the compiled path is the one checked
+        rows = fragments.view[:, None] * per_view.shape[1] + fragments.corners  # what interpolate hands the op
+        assert kernels.implementation("interpolate", per_view.reshape(-1, 4), rows, fragments.bary) \
+            is kernels.kernel("interpolate").cpu  # and it serves these arguments
         return interpolate(per_view, fragments)
 
     assert torch.autograd.gradcheck(pipeline, (clip, per_view.requires_grad_(True)), eps=1e-6, atol=1e-6)

@@ -10,7 +10,6 @@ from __future__ import annotations
 import importlib.util
 import json
 import os
-import shutil
 import sys
 from pathlib import Path
 
@@ -85,8 +84,8 @@ def test_a_folder_without_hashes_is_refused(tmp_path):
         hashes.compare(tmp_path / "a", tmp_path / "a")
 
 
-@pytest.mark.slow  # two tiny runs, about a minute on one core
-def test_the_reference_runs_record_every_output_and_a_changed_byte_fails(tmp_path):
+@pytest.mark.slow  # two records of two tiny runs each, about two minutes on one core
+def test_two_records_of_one_commit_compare_equal_and_a_changed_byte_fails(tmp_path):
     if not os.environ.get("MORPH_ICT_FACEKIT"):
         pytest.skip("the ictface run needs the ICT FaceKit: set MORPH_ICT_FACEKIT")
     before = tmp_path / "before"
@@ -101,7 +100,8 @@ def test_the_reference_runs_record_every_output_and_a_changed_byte_fails(tmp_pat
     assert f"output: {hashes.SCRATCH / 'body'}" in config  # the fixed path that makes two records comparable
 
     after = tmp_path / "after"
-    shutil.copytree(before, after)
+    hashes.record(after)  # the same code again: equal but for wall-clock time, which compare leaves out
+    assert hashes.main(["compare", str(before), str(after)]) == 0
     texture = after / "ictface/textures/albedo.1002.png"
     data = bytearray(texture.read_bytes())
     data[-20] ^= 1

@@ -7,7 +7,7 @@ from pathlib import Path
 import typer
 from rich.markup import escape
 
-from ..console import console, err_console
+from ..console import console, err_console, print_notice
 from ..options import (CONFIG_FILE, DIFFUSION, DIFFUSION_PATH, GEOM, NUM_GPUS, RAY_ADDRESS, RENDERER, RESOURCES,
                        RUNTIME_ENV, WORKERS, quote, resolve_from_options)
 from .batch import _json_option
@@ -83,6 +83,7 @@ def eval_command(
                                workers=workers, runtime_env=_json_option(runtime_env, "--runtime-env"),
                                device=section_config(base, "run").device)
     scorer, score_renderer = create_plugin(base, "metric"), create_plugin(base, "renderer")
+    print_notice(scorer)
     status = _ScoringStatus()
     try:
         result = run_evaluation(prompts_file, out_dir, parsed, scorer, score_renderer, resolve=resolve,

@@ -7,7 +7,7 @@ from pathlib import Path
 import typer
 from rich.markup import escape
 
-from ..console import console, err_console
+from ..console import console, err_console, print_notice
 
 
 #: the sections ``morph score`` builds (and ``--set`` may configure)
@@ -120,8 +120,7 @@ def score_command(
     targets = build_targets(list(paths or []), prompt, prompts_file, compare)
     config = score_config(metric_name, renderer_name, model, settings)
     metric = create_plugin(config, "metric")
-    if getattr(metric, "notice", ""):
-        err_console.print(f"note: {metric.notice}", highlight=False, markup=False, soft_wrap=True)
+    print_notice(metric)
     renderer = create_plugin(config, "renderer")
     with err_console.status("scoring") as status:
         rows = score_targets(targets, metric, renderer, size=size, up=up, projection=projection,

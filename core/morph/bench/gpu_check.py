@@ -190,10 +190,9 @@ def validate_run(folder: Path) -> dict:
 # -- the watcher ---------------------------------------------------------------------------------------
 
 def _write(path: Path, document: dict) -> None:
-    from ..atomic import atomic_path
+    from ..atomic import write_text
 
-    with atomic_path(path) as tmp:
-        tmp.write_text(json.dumps(document, indent=2, default=str) + "\n")
+    write_text(path, json.dumps(document, indent=2, default=str) + "\n")
 
 
 def _read_events(path: Path, offset: int) -> tuple[list[dict], int]:

@@ -40,6 +40,8 @@ SELECTIONS = ("auto", "reference")
 CHOICES = ("auto", "reference", "cpu", "cuda")
 
 _NUMBA = find_spec("numba") is not None
+#: whether triton is installed, looked up once (``find_spec`` reads the file system: 45-90 µs a call)
+_TRITON: bool | None = None
 _reference_only = False
 _registry: dict[str, "Kernel"] = {}
 
@@ -139,7 +141,10 @@ def available(device: torch.device | str) -> bool:
     if kind == "cpu":
         return _NUMBA
     if kind == "cuda":
-        return find_spec("triton") is not None
+        global _TRITON
+        if _TRITON is None:
+            _TRITON = find_spec("triton") is not None
+        return _TRITON
     return False
 
 

@@ -29,7 +29,7 @@ from ..batch.plan import Resolve, row_dotlist
 from ..batch.prompts import BatchRow, read_prompts
 from ..errors import EvaluationError
 from .baselines import Baseline, find_baseline_meshes, missing_message
-from .grid import GridRow, write_comparison_grid
+from .grid import VIEW_NAMES, GridRow, write_comparison_grid
 from .report import KINDS, evaluation_table, prompt_winners, report_markdown
 from .score import DEFAULT_PROJECTION, MIN_SIZE, check_size, load_scoring_input, render_color_and_shape, score_pair
 
@@ -200,7 +200,7 @@ def run_evaluation(prompts_file: str | Path, out_dir: str | Path, baselines: Seq
                               f"nothing to compare")
 
     protocol = {"prompt_set": str(prompts_file), "prompts": len(prompts), "views": settings.projection,
-                "view_names": ["front", "left", "back", "right"], "size": settings.size,
+                "view_names": list(VIEW_NAMES), "size": settings.size,
                 "color": "albedo × shading", "shape": "textureless shading",
                 "metric": str(getattr(metric, "name", type(metric).__name__)), "metric_model": _metric_model(metric),
                 "logit_scale": getattr(metric, "logit_scale", None),
