@@ -92,7 +92,7 @@ def undeclared_uses(path: Path, shown: Path | None = None) -> list[str]:
 
     def refuse(line: int, statement: str, what: str) -> None:
         out.append(f"{where}:{line}: `{statement}` uses {what}, which {DECLARATION} does not declare: "
-                   "import a declared name, or declare it there and in docs/architecture.md (The plugin API)")
+                   "import a declared name, or declare it there and in docs/plugins.md (How a plugin plugs in)")
 
     for node in ast.walk(tree):
         if isinstance(node, ast.ImportFrom) and node.level == 0 and node.module and node.module.split(".")[0] == "morph":
@@ -147,7 +147,7 @@ def test_an_undeclared_import_fails_naming_file_line_and_declaration(tmp_path):
         "import importlib\nimportlib.import_module('morph.bake.texture')\n")
     found = undeclared_uses(source, Path("plugin.py"))
     tail = ("which morph.plugin_api.PLUGIN_API (core/morph/plugin_api.py) does not declare: import a declared "
-            "name, or declare it there and in docs/architecture.md (The plugin API)")
+            "name, or declare it there and in docs/plugins.md (How a plugin plugs in)")
     assert found == [
         f"plugin.py:3: `from morph.run.engine import run_loop` uses the module morph.run.engine, {tail}",
         f"plugin.py:4: `from morph.owned_folder import _marker` uses morph.owned_folder._marker, {tail}",

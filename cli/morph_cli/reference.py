@@ -1,8 +1,9 @@
-"""The CLI reference in the README, generated from the commands' own help.
+"""The command reference of the docs site, generated from the commands' own help.
 
-``python -m morph_cli.reference --write README.md`` replaces the text between the
-``<!-- cli-reference:start -->`` and ``<!-- cli-reference:end -->`` markers; a test checks
-that the README matches, so the reference cannot drift from ``morph --help``.
+``python -m morph_cli.reference --write`` replaces the text between the
+``<!-- cli-reference:start -->`` and ``<!-- cli-reference:end -->`` markers of
+:data:`REFERENCE_PAGE` (``docs/reference/cli.md``; another file may be named after ``--write``);
+a test checks that the page matches, so the reference cannot drift from ``morph --help``.
 """
 
 from __future__ import annotations
@@ -13,6 +14,8 @@ from pathlib import Path
 import typer.main
 
 START, END = "<!-- cli-reference:start -->", "<!-- cli-reference:end -->"
+#: The page that holds the reference, relative to the repository root.
+REFERENCE_PAGE = Path("docs") / "reference" / "cli.md"
 
 
 def _param_line(param) -> str:
@@ -38,7 +41,7 @@ def _walk(command, path: list[str]) -> list[str]:
             if not sub.hidden:
                 lines += _walk(sub, path + [name])
         return lines
-    lines.append(f"### `{' '.join(path)}`\n")
+    lines.append(f"## `{' '.join(path)}`\n")
     lines.append((command.help or "").strip().split("\n\n")[0] + "\n")
     params = [p for p in command.params if not getattr(p, "hidden", False) and p.name != "help"]
     lines += [_param_line(p) for p in params]
@@ -68,7 +71,8 @@ def update_file(path: Path) -> bool:
 
 
 if __name__ == "__main__":
-    if len(sys.argv) == 3 and sys.argv[1] == "--write":
-        print("updated" if update_file(Path(sys.argv[2])) else "unchanged")
+    if len(sys.argv) in (2, 3) and sys.argv[1] == "--write":
+        target = Path(sys.argv[2]) if len(sys.argv) == 3 else Path(__file__).resolve().parents[2] / REFERENCE_PAGE
+        print("updated" if update_file(target) else "unchanged")
     else:
         print(render_reference())

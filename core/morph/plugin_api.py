@@ -5,7 +5,7 @@ rest of morph only through the names listed in :data:`PLUGIN_API`; everything el
 ``core/morph`` may change without notice. ``tests/test_import_boundaries.py`` reads every
 in-tree plugin's imports (``ast``) and fails, naming the file, line and import, on any module or
 name not declared here; extending the API means adding the name here and saying so in
-``docs/architecture.md`` ("The plugin API").
+``docs/plugins.md`` ("How a plugin plugs in").
 
 Why a module of its own rather than ``morph.__all__``: ``morph``'s top level is the user's API
 (lazily re-exported, imports no torch), while a plugin also needs helpers a user never calls

@@ -142,7 +142,7 @@ def test_tabs_and_newlines_are_text(monkeypatch, capsys, tmp_path, recording):
     assert {prompt for prompt, _ in recording} == {text}
 
 
-#: README examples that pass a text value, as bash hands them over (shlex), and what the key must hold
+#: Documented examples (docs/) that pass a text value, as bash hands them over (shlex), and what the key must hold
 _README_EXAMPLES = [("run.prompt_template='{prompt}'", "run.prompt_template", "{prompt}"),
                     ("'run.prompt_template={prompt}, studio lighting'", "run.prompt_template",
                      "{prompt}, studio lighting"),
@@ -154,7 +154,7 @@ _README_EXAMPLES = [("run.prompt_template='{prompt}'", "run.prompt_template", "{
 
 
 @pytest.mark.parametrize("typed, key, expected", _README_EXAMPLES)
-def test_readme_examples_work_as_typed_in_bash(monkeypatch, capsys, typed, key, expected):
+def test_documented_examples_work_as_typed_in_bash(monkeypatch, capsys, typed, key, expected):
     import shlex
     from pathlib import Path
 
@@ -162,8 +162,9 @@ def test_readme_examples_work_as_typed_in_bash(monkeypatch, capsys, typed, key, 
 
     from morph.config.text import read_yaml_literal
 
-    readme = (Path(__file__).parents[2] / "README.md").read_text(encoding="utf-8")
-    assert typed.replace("-p ", "") in readme.replace("\n  ", " ")
+    docs = Path(__file__).parents[2] / "docs"
+    pages = "\n".join(page.read_text(encoding="utf-8") for page in sorted(docs.rglob("*.md")))
+    assert typed.replace("-p ", "") in pages.replace("\n  ", " ")
     assert morph(monkeypatch, "run", "--print-config", "--geom", "tiny", "--diffusion", "fake",
                  *shlex.split(typed)) == 0
     printed = read_yaml_literal(capsys.readouterr().out, "--print-config")

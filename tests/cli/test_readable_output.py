@@ -1,6 +1,6 @@
 """Quiet, readable output: at 80 columns nothing is cut with "…" and every fix command appears whole;
 a prompt longer than the text encoder reads is one morph line, not a Python warning per call; logs
-written to files carry no ANSI codes; doctor's CUDA advice is the README's."""
+written to files carry no ANSI codes; doctor's CUDA advice is the getting-started page's."""
 
 from __future__ import annotations
 
@@ -56,8 +56,8 @@ def test_doctors_cuda_advice_is_the_readme_install_command():
     checks = {check["name"]: check for check in json.loads(morph_at_80_columns("doctor", "--json").stdout)}
     command = cuda_install_command(torch.__version__)
     assert checks["CUDA"]["fix"].endswith(command)
-    readme = (ROOT / "README.md").read_text()
-    install = readme[readme.index("## Install"):readme.index("## Make an asset")]
+    page = (ROOT / "docs" / "getting-started.md").read_text()
+    install = page[page.index("## Install"):page.index("## On a GPU")]
     assert command in install
     pin = re.search(r"^torch==(\S+)$", (ROOT / "requirements.txt").read_text(), re.M).group(1)
     assert command.endswith(f"torch=={pin}")

@@ -1,6 +1,6 @@
 """The run folder's format: its files, the completion marker, and reading a folder back.
 
-Layout (docs/architecture.md; the README lists every file)::
+Layout (docs/architecture.md; docs/guides/making-an-asset.md lists every file)::
 
     mesh.obj, mesh.mtl          source polygons (quads kept), UDIM UVs, one material per tile
     textures/albedo.<UDIM>.png  baked albedo, one PNG per tile
