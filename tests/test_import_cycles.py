@@ -5,7 +5,8 @@ A cycle among top-level imports works or breaks depending on which module a user
 open it. This test reads (``ast``) every module's top-level imports (``import x``, ``from x import y``,
 relative or absolute; ``if TYPE_CHECKING:`` blocks left out, nothing is imported), builds the graph
 module -> imported module (importing ``a.b.c`` also runs the packages ``a.b`` and ``a`` that the
-importer is not already inside) and fails naming the modules of a cycle, in order.
+importer is not already inside) and fails naming the modules of a cycle, in order. A second
+test reads the imports inside functions too: no cycle at any depth.
 """
 
 from __future__ import annotations
@@ -122,10 +123,13 @@ def test_no_package_has_a_cycle_among_top_level_imports(package):
     assert cycle is None, _described(cycle)
 
 
-def test_the_prior_package_has_no_cycle_even_through_function_level_imports():
-    """``prior.build`` once imported ``.sources`` inside ``build_prior`` while ``.sources`` imported
-    ``ShapeSet`` from ``.build``: hidden from the top-level check, so this one reads every import."""
-    cycle = find_cycle(import_graph(CORE, "morph", everywhere=True), "morph.prior")
+@pytest.mark.parametrize("package", sorted(PACKAGES))
+def test_no_package_has_a_cycle_even_through_function_level_imports(package):
+    """A function-level import hides a cycle rather than open it: ``prior.build`` once imported
+    ``.sources`` inside ``build_prior`` while ``.sources`` imported ``ShapeSet`` from ``.build``, and
+    the kernels' test cases built their inputs with the render modules that registered them. Every
+    import counts here, wherever it stands."""
+    cycle = find_cycle(import_graph(PACKAGES[package], package, everywhere=True))
     assert cycle is None, _described(cycle)
 
 

@@ -38,7 +38,6 @@ import torch
 
 from ..types import RasterOutput
 from .. import kernels
-from ..kernels import cases
 from ..kernels import silhouette_pairs as silhouette_kernels
 
 __all__ = ["HalfEdges", "SilhouettePairs", "half_edges", "silhouette_pairs", "silhouette_antialias",
@@ -233,9 +232,19 @@ def _silhouette_pairs_cpu(verts_clip: torch.Tensor, triangles: torch.Tensor, edg
     return SilhouettePairs(inside=found.inside, outside=found.outside, amount=s - 0.5)
 
 
+def _silhouette_pairs_case() -> kernels.KernelCase:
+    """The silhouette pairs of the probe scene."""
+    from .probe_scene import probe_scene
+
+    clip, triangles, raster, _ = probe_scene()
+    return kernels.KernelCase(args=(clip, triangles, half_edges(triangles, clip.shape[1]), raster, True, 0.06),
+                              grad=(0,), rtol=1e-5, atol=1e-6, thread_identical=True,
+                              outputs=lambda p: (p.inside, p.outside, p.amount))
+
+
 kernels.register(kernels.Kernel(
     "silhouette_pairs", reference=_silhouette_pairs_reference, cpu=_silhouette_pairs_cpu, dtypes=(torch.float32,),
-    case=cases.silhouette_pairs, modules=("morph.kernels.silhouette_pairs",)))
+    case=_silhouette_pairs_case, modules=("morph.kernels.silhouette_pairs",)))
 
 
 def silhouette_antialias(image: torch.Tensor, verts_clip: torch.Tensor, triangles: torch.Tensor,

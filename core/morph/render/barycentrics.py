@@ -26,7 +26,7 @@ from dataclasses import dataclass
 import torch
 
 from .. import kernels
-from ..kernels import cases, raster_fragments
+from ..kernels import raster_fragments
 from ..types import RasterOutput
 
 __all__ = ["Fragments", "pixel_centers_ndc", "barycentrics"]
@@ -113,7 +113,16 @@ def _barycentrics_reference(verts_clip: torch.Tensor, triangles: torch.Tensor, r
                      num_views=num_views, height=height, width=width)
 
 
+def _barycentrics_case() -> kernels.KernelCase:
+    """The fragments of the probe scene (two views, back faces culled)."""
+    from .probe_scene import probe_scene
+
+    clip, triangles, raster, _ = probe_scene()
+    return kernels.KernelCase(args=(clip, triangles, raster), grad=(0,), rtol=1e-4, atol=1e-5,
+                              outputs=lambda f: (f.pixel, f.view, f.triangle, f.corners, f.bary))
+
+
 kernels.register(kernels.Kernel(
     "barycentrics", reference=_barycentrics_reference, cpu=_barycentrics_cpu,
     serves=lambda verts_clip, triangles, raster: raster.triangle_id.device.type == verts_clip.device.type,
-    case=cases.barycentrics, modules=("morph.kernels.raster_fragments",)))
+    case=_barycentrics_case, modules=("morph.kernels.raster_fragments",)))

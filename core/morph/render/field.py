@@ -18,7 +18,6 @@ from torch import nn
 
 from .. import kernels
 from ..errors import ConfigError
-from ..kernels import cases
 from ..kernels.sigmoid_mlp import sigmoid_mlp_cpu
 from .config import FieldConfig
 from .hashgrid import HashGridEncoding
@@ -49,9 +48,20 @@ def _compiled_backward_serves(mlp: nn.Sequential, x: torch.Tensor) -> bool:
     return kernels.same_float(*tensors) and any(t.requires_grad for t in tensors)
 
 
+def _sigmoid_mlp_case() -> kernels.KernelCase:
+    """An albedo-like MLP (8 inputs, 16 hidden, rgb) on more points than one chunk of the backward."""
+    from .probe_scene import seeded
+
+    torch.manual_seed(0)
+    mlp = torch.nn.Sequential(torch.nn.Linear(8, 16), torch.nn.ReLU(inplace=True), torch.nn.Linear(16, 3))
+    x = (torch.randn(5000, 8, generator=seeded(1)) * 2).requires_grad_(True)
+    return kernels.KernelCase(args=(mlp, x), grad=(1,), parameters=tuple(mlp.parameters()), rtol=1e-4, atol=1e-5,
+                              thread_identical=True)
+
+
 kernels.register(kernels.Kernel(
     "sigmoid_mlp", reference=_sigmoid_mlp_reference, cpu=lambda mlp, x: sigmoid_mlp_cpu(*_parts(mlp), x),
-    dtypes=(torch.float32,), serves=_compiled_backward_serves, case=cases.sigmoid_mlp,
+    dtypes=(torch.float32,), serves=_compiled_backward_serves, case=_sigmoid_mlp_case,
     modules=("morph.kernels.sigmoid_mlp",)))
 
 

@@ -26,7 +26,7 @@ from torch import nn
 
 from .. import kernels
 from ..errors import ConfigError
-from ..kernels import cases, hashgrid_encode
+from ..kernels import hashgrid_encode
 
 __all__ = ["HashGridEncoding", "hashgrid_backend"]
 
@@ -180,13 +180,25 @@ class HashGridEncoding(nn.Module):
                                                    self.level_offsets, self.num_dense, self.table_size)
 
 
+def _hashgrid_encode_case() -> kernels.KernelCase:
+    """Dense and hashed levels, a random table (the default initialisation hides differences)."""
+    from .probe_scene import seeded
+
+    encoding = HashGridEncoding(levels=6, base_resolution=8, log2_table_size=12)
+    with torch.no_grad():
+        encoding.table.copy_(torch.randn(encoding.table.shape, generator=seeded(2)))
+    points = torch.rand(3000, 3, generator=seeded(3)).requires_grad_(True)
+    return kernels.KernelCase(args=(encoding, points), grad=(1,), parameters=(encoding.table,), rtol=1e-4,
+                              atol=1e-5, thread_identical=True)
+
+
 kernels.register(kernels.Kernel(
     "hashgrid_encode", reference=HashGridEncoding.reference, cpu=HashGridEncoding.fused,
     cuda=HashGridEncoding.fused_triton, dtypes=(torch.float32,),
     serves=lambda encoding, points: points.dtype == encoding.table.dtype,
     # atomic adds are not deterministic; torch's index_add_ is under use_deterministic_algorithms
     cuda_serves=lambda: not torch.are_deterministic_algorithms_enabled(),
-    case=cases.hashgrid_encode, modules=("morph.kernels.hashgrid_encode",)))
+    case=_hashgrid_encode_case, modules=("morph.kernels.hashgrid_encode",)))
 
 
 def _triton_interpreted() -> bool:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import torch
 
 from .. import kernels
-from ..kernels import cases, raster_fragments
+from ..kernels import raster_fragments
 from .barycentrics import Fragments
 
 __all__ = ["interpolate", "interpolate_corners", "to_image"]
@@ -43,9 +43,21 @@ def _interpolate_reference(flat: torch.Tensor, rows: torch.Tensor, bary: torch.T
     return interpolate_corners(corner_values.reshape(-1, 3, flat.shape[-1]), bary)
 
 
+def _interpolate_case() -> kernels.KernelCase:
+    """Six random attributes per vertex over the probe scene's fragments."""
+    from .barycentrics import _barycentrics_reference
+    from .probe_scene import probe_scene, seeded
+
+    clip, triangles, raster, _ = probe_scene()
+    fragments = _barycentrics_reference(clip.detach(), triangles, raster)
+    attributes = torch.randn(clip.shape[1], 6, generator=seeded(4)).requires_grad_(True)
+    bary = fragments.bary.detach().requires_grad_(True)
+    return kernels.KernelCase(args=(attributes, fragments.corners, bary), grad=(0, 2), rtol=1e-4, atol=1e-5)
+
+
 kernels.register(kernels.Kernel(
     "interpolate", reference=_interpolate_reference, cpu=raster_fragments.interpolate_cpu,
-    serves=lambda flat, rows, bary: kernels.same_float(flat, bary), case=cases.interpolate,
+    serves=lambda flat, rows, bary: kernels.same_float(flat, bary), case=_interpolate_case,
     modules=("morph.kernels.raster_fragments",)))
 
 

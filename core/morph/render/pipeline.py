@@ -35,7 +35,7 @@ from .cameras import (ndc_focal, normalization, normalize_vertices, project_to_c
 from .interpolate import interpolate, interpolate_corners
 from .shading import PointLights, camera_lights, lambertian, vertex_normals
 from .. import kernels
-from ..kernels import cases, composite, upsample_background
+from ..kernels import composite, upsample_background
 from .texture import TextureAlbedo
 
 __all__ = ["render_views", "RenderedViews", "TextureAlbedo"]
@@ -154,9 +154,17 @@ def _upsample_cpu(grid: torch.Tensor, height: int, width: int) -> torch.Tensor:
     return upsample_background.upsample_bilinear(grid, height, width, torch.get_num_threads()).reshape(-1, grid.shape[-1])
 
 
+def _upsample_background_case() -> kernels.KernelCase:
+    """A 6 × 5 background grid of two views upsampled to 24 × 20."""
+    from .probe_scene import seeded
+
+    grid = torch.rand(2, 6, 5, 3, generator=seeded(7)).requires_grad_(True)
+    return kernels.KernelCase(args=(grid, 24, 20), grad=(0,), rtol=1e-5, atol=1e-6, thread_identical=True)
+
+
 kernels.register(kernels.Kernel(
     "upsample_background", reference=_upsample_reference, cpu=_upsample_cpu, dtypes=(torch.float32,),
-    case=cases.upsample_background, modules=("morph.kernels.upsample_background",)))
+    case=_upsample_background_case, modules=("morph.kernels.upsample_background",)))
 
 
 def _albedo_at(albedo: Albedo, fragments: Fragments, points: torch.Tensor) -> torch.Tensor:
@@ -307,6 +315,22 @@ def render_views(verts_world: torch.Tensor, topology: MeshTopology, cameras: Cam
                          object_scale=scale.detach())
 
 
+def _composite_case() -> kernels.KernelCase:
+    """Fragment colours over a solid colour, blended across the probe scene's silhouette pairs."""
+    from .antialias import _silhouette_pairs_reference
+    from .barycentrics import _barycentrics_reference
+    from .probe_scene import probe_scene, seeded
+
+    clip, triangles, raster, cameras = probe_scene()
+    fragments = _barycentrics_reference(clip.detach(), triangles, raster)
+    pairs = _silhouette_pairs_reference(clip.detach(), triangles, half_edges(triangles, clip.shape[1]), raster,
+                                        True, 0.06)
+    color = torch.rand(fragments.pixel.shape[0], 3, generator=seeded(8)).requires_grad_(True)
+    backdrop = torch.tensor([0.2, 0.5, 0.9], requires_grad=True)
+    return kernels.KernelCase(args=(color, backdrop, fragments, cameras, pairs), grad=(0, 1), rtol=1e-4,
+                              atol=1e-5)
+
+
 kernels.register(kernels.Kernel(
-    "composite", reference=_composite_reference, cpu=_composite_cpu, case=cases.composite,
+    "composite", reference=_composite_reference, cpu=_composite_cpu, case=_composite_case,
     modules=("morph.kernels.composite",)))

@@ -20,7 +20,6 @@ import torch
 from ..errors import ConfigError
 from ..types import Cameras
 from .. import kernels
-from ..kernels import cases
 from ..kernels import lambertian_shading, vertex_normals as vertex_normals_kernel
 from .config import ShadingConfig
 
@@ -166,12 +165,36 @@ def _lambertian_reference(normals: torch.Tensor, points: torch.Tensor, light_pos
     return ambient + diffuse * (normals * to_light).sum(-1, keepdim=True).clamp(min=0)
 
 
+def _vertex_normals_case() -> kernels.KernelCase:
+    """The probe mesh and a scaled, jittered copy as two views."""
+    from .meshes import probe_mesh
+    from .probe_scene import seeded
+
+    verts, topology = probe_mesh(3, 2)
+    views = torch.stack([verts, verts * 1.1 + 0.01 * torch.randn(verts.shape, generator=seeded(5))])
+    return kernels.KernelCase(args=(views.float().requires_grad_(True), topology.triangles), grad=(0,),
+                              rtol=1e-4, atol=1e-5)
+
+
+def _lambertian_shading_case() -> kernels.KernelCase:
+    """Points of 3 views with their view's light and eye; normals facing either way (the flip)."""
+    from .probe_scene import seeded
+
+    generator = seeded(6)
+    normals = torch.randn(500, 3, generator=generator).requires_grad_(True)
+    points = (torch.randn(500, 3, generator=generator) * 0.3).requires_grad_(True)
+    light, eye = torch.randn(3, 3, generator=generator) * 2, torch.randn(3, 3, generator=generator) * 3
+    view = torch.randint(0, 3, (500,), generator=generator)
+    return kernels.KernelCase(args=(normals, points, light, eye, 0.3, 0.7, view), grad=(0, 1), rtol=1e-4,
+                              atol=1e-5)
+
+
 kernels.register(kernels.Kernel(
     "vertex_normals", reference=_vertex_normals_reference, cpu=_vertex_normals_cpu,
-    case=cases.vertex_normals, modules=("morph.kernels.vertex_normals",)))
+    case=_vertex_normals_case, modules=("morph.kernels.vertex_normals",)))
 kernels.register(kernels.Kernel(
     "lambertian_shading", reference=_lambertian_reference, cpu=lambertian_shading.lambertian_cpu,
     # the compiled backward has no gradient for the light and the eye
     serves=lambda normals, points, light, eye, *rest: kernels.same_float(normals, points, light, eye)
     and not (light.requires_grad or eye.requires_grad),
-    case=cases.lambertian_shading, modules=("morph.kernels.lambertian_shading",)))
+    case=_lambertian_shading_case, modules=("morph.kernels.lambertian_shading",)))

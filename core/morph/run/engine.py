@@ -22,7 +22,6 @@ Defaults are the thesis recipe (§5.1; see ``morph.run.config``, ``morph.sds`` a
 from __future__ import annotations
 
 import contextlib
-import re
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -42,7 +41,7 @@ from ..render.turntable import turntable_sheet
 from ..threads import configure_threads
 from .checkpoint import CHECKPOINT_NAME, Checkpoint, load_checkpoint, save_checkpoint
 from .interrupt import DeferredInterrupt
-from .folder import RUN_FOLDER, RUN_MARKER
+from .folder import RUN_FOLDER, RUN_MARKER, output_folder
 from .writer import plugins_lock, write_run_outputs
 from .preview import write_preview
 from .progress import run_progress
@@ -52,7 +51,7 @@ from .session import PluginFactory, RunSession, build_session, resolve_device
 from .step import optimisation_step
 from .steplog import StepLog
 
-__all__ = ["run", "output_folder", "RUN_FILES", "StepObserver", "refuse_resume_and_overwrite"]
+__all__ = ["run", "RUN_FILES", "StepObserver", "refuse_resume_and_overwrite"]
 
 #: ``observer(session, steps_done, record)``, called after every step (see ``run``)
 StepObserver = Callable[[RunSession, int, dict], Any]
@@ -65,16 +64,6 @@ def _console():
     from rich.console import Console
 
     return Console(stderr=True, highlight=False, markup=False)  # paths and prompts are printed literally
-
-
-def output_folder(config: DictConfig) -> Path:
-    """``run.output``, or ``runs/<prompt slug>`` (``runs/reconstruction-<reference>`` without a prompt)."""
-    run = section_config(config, "run")
-    if run.output.strip():
-        return Path(run.output)
-    text = run.prompt.strip() or f"reconstruction {Path(run.reference).name}"
-    slug = re.sub(r"[^a-z0-9]+", "-", text.lower()).strip("-")[:60].strip("-")
-    return Path("runs") / (slug or "run")
 
 
 def refuse_resume_and_overwrite(folder: Path | str | None) -> None:

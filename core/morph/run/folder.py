@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -42,7 +43,7 @@ from ..errors import MorphError, RunFolderError, TopologyMismatchError
 from ..export import read_png
 from ..owned_folder import FolderKind
 
-__all__ = ["RUN_MARKER", "RUN_FORMAT", "RUN_FORMAT_VERSION", "COEFFICIENTS_FORMAT", "RUN_FOLDER", "component_names",
+__all__ = ["output_folder", "RUN_MARKER", "RUN_FORMAT", "RUN_FORMAT_VERSION", "COEFFICIENTS_FORMAT", "RUN_FOLDER", "component_names",
            "prior_joints", "shape_key_count", "RunRecord", "read_json", "load_run", "rebuild_prior", "verify_hashes",
            "is_complete"]
 
@@ -229,3 +230,14 @@ def is_complete(folder: str | Path) -> bool:
         return False
     return verify_hashes(folder, manifest) is None
 
+
+def output_folder(config) -> Path:
+    """The folder a run with ``config`` (a resolved DictConfig) writes: ``run.output``, or ``runs/<prompt slug>`` (``runs/reconstruction-<reference>`` without a prompt)."""
+    from ..config import section_config
+
+    run = section_config(config, "run")
+    if run.output.strip():
+        return Path(run.output)
+    text = run.prompt.strip() or f"reconstruction {Path(run.reference).name}"
+    slug = re.sub(r"[^a-z0-9]+", "-", text.lower()).strip("-")[:60].strip("-")
+    return Path("runs") / (slug or "run")

@@ -50,7 +50,7 @@ def resume_folder(config: DictConfig) -> Path:
     a folder the user never made): a ``CheckpointError`` asks for ``-o``, naming resumable runs.
     """
     from ..config import section_config
-    from .engine import output_folder
+    from .folder import output_folder
 
     run = section_config(config, "run")
     if str(run.output).strip() or str(run.prompt).strip() or str(run.reference).strip():

@@ -100,7 +100,8 @@ def run_with_view(config: Any, resume: bool = False, overwrite: bool = False, ho
     and closes the server; ``keep_serving=False`` returns as soon as the run is written.
     """
     from ..owned_folder import check_output_path
-    from ..run.engine import output_folder, run
+    from ..run.engine import run
+    from ..run.folder import output_folder
     from .run_view import RunView
     from .server import serve_until_interrupted, server_url, start_server
 
