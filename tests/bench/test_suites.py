@@ -73,7 +73,7 @@ def test_a_suite_needing_a_missing_package_is_skipped_with_the_reason(contribute
 def test_the_default_suites_follow_the_device(contribute, monkeypatch):
     contribute(BenchSuite("gpu-only", _echo, ("cuda",)))
     chosen = []
-    monkeypatch.setattr("morph.bench._run_one", lambda suite, device, options: chosen.append(suite.name) or {})
+    monkeypatch.setattr("morph.bench.suites._run_one", lambda suite, device, options: chosen.append(suite.name) or {})
     document = run_suites(None, "cpu", {})
     assert "gpu-only" not in chosen and "run" in chosen and "startup" in chosen
     assert document["skipped_suites"]["gpu-only"] == "measures cuda only"

@@ -113,3 +113,5 @@ def test_getting_started_runs_as_written_on_the_tiny_models(tmp_path):
     walk = tmp_path / "runs" / "captain-walk"
     for name in ("mesh.glb", "frames.png"):
         assert (walk / name).exists(), f"{name} missing from the walk"
+    assert (tmp_path / "runs" / "keeper" / "run.json").exists(), "the Python example made no run"
+    assert result.stdout.strip().endswith("runs/keeper"), result.stdout[-500:]

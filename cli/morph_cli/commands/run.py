@@ -62,7 +62,7 @@ def run_command(
                                announce=console.print)
         console.print(f"[green]done:[/] {escape(str(result))}")
         return
-    from morph.run.engine import run
+    from morph.run import run
 
     result = run(config, resume=resume, overwrite=overwrite)
     console.print(f"[green]done:[/] {escape(str(result))}")

@@ -61,7 +61,7 @@ def _emit(events: Path, record: dict) -> None:
 
 
 def _worker(args) -> int:
-    from . import available_suites, environment
+    from .suites import available_suites, environment
 
     events = Path(args.events)
     _emit(events, {"event": "environment", "environment": environment(args.device)})
@@ -74,7 +74,7 @@ def _worker(args) -> int:
             if task == "run_check":
                 result = _run_check(args)
             else:
-                from . import run_suites
+                from .suites import run_suites
 
                 result = run_suites([task], args.device, options)[task] if task in suites else \
                     {"skipped": f"no suite {task!r} here"}
@@ -340,7 +340,7 @@ def headline(document: dict) -> dict:
 def _task_list(device: str, chosen: str | None) -> list[str]:
     if chosen:
         return [task for task in chosen.split(",") if task]
-    from . import available_suites
+    from .suites import available_suites
 
     suites = [name for name, suite in available_suites().items() if device in suite.devices]
     if device == "cpu":  # the CPU-only suites say nothing about a GPU: the dry run keeps to the GPU's

@@ -135,7 +135,7 @@ def run(quick: bool = False, device: str = "cpu", options: dict | None = None) -
 def _run(quick: bool, device: str, options: dict) -> dict:
     import torch
 
-    from . import option
+    from .suites import option
 
     repeats = option(options, "repeats", 3 if quick else 10)
     overrides, prior_label = geometry_session_overrides(option(options, "geometry", "body"))

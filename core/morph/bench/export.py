@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from ..bench.timing import measure_ms
+from .timing import measure_ms
 from ..types import MeshTopology
 
 __all__ = ["run", "synthetic_topology"]
@@ -51,7 +51,7 @@ def synthetic_topology(side: int, num_joints: int = 104, influences: int = 9, ex
 
 
 def run(quick: bool = False) -> dict:
-    from . import validate_gltf, validator_unavailable_reason, write_glb, write_obj
+    from ..export import validate_gltf, validator_unavailable_reason, write_glb, write_obj
 
     side, texture_side, repeats = (40, 256, 3) if quick else (117, 1024, 5)
     verts, topology, joints = synthetic_topology(side)
