@@ -43,7 +43,7 @@ from ..threads import configure_threads
 from .checkpoint import CHECKPOINT_NAME, Checkpoint, load_checkpoint, save_checkpoint
 from .interrupt import DeferredInterrupt
 from .folder import RUN_FOLDER, RUN_MARKER
-from .writer import plugins_lock, write_run_outputs
+from .writer import diffusion_weight_sources, plugins_lock, write_run_outputs
 from .preview import write_preview
 from .progress import run_progress
 from .randomness import capture, deterministic_algorithms, restore, wants_determinism
@@ -268,7 +268,8 @@ def _finish(session: RunSession, folder: Path, keep_checkpoint: bool) -> Path:
                             size=session.run.turntable_resolution)
     field_state = {key: value.detach().cpu() for key, value in state.field.state_dict().items()}
     return write_run_outputs(folder, session.prior, coefficients[0].cpu(), state.z[0].detach().cpu(), textures,
-                             field_state, config, plugins_lock(config), sheet, prior_name=str(config.geometry.name),
+                             field_state, config,
+                             plugins_lock(config, diffusion_weight_sources(session.objective)), sheet, prior_name=str(config.geometry.name),
                              provenance=_prompts_sent(session) or None,
                              unrecorded=() if keep_checkpoint else (CHECKPOINT_NAME,))
 
@@ -344,7 +345,7 @@ def run(config: DictConfig, resume: bool = False, overwrite: bool = False, progr
         mark_folder(folder, RUN_FOLDER)  # first, so that a half-written run can be replaced with --overwrite
         (folder / RUN_MARKER).unlink(missing_ok=True)  # a resumed (extended) run is incomplete until it is written
         write_text(folder / "config.yaml", to_yaml(config))
-        write_json(folder / "plugins.lock.json", plugins_lock(config))
+        write_json(folder / "plugins.lock.json", plugins_lock(config, diffusion_weight_sources(session.objective)))
         if checkpoint is not None:
             session.state.load_state_dict(checkpoint.state)
             restore(session.generators, checkpoint.random)

@@ -23,7 +23,7 @@ from ..owned_folder import MARKER_NAME, mark_folder, record_owned_file
 from .folder import (COEFFICIENTS_FORMAT, RUN_FOLDER, RUN_FORMAT, RUN_FORMAT_VERSION, RUN_MARKER, component_names,
                      prior_joints, read_json, shape_key_count)
 
-__all__ = ["write_run_outputs", "record_file", "plugins_lock"]
+__all__ = ["write_run_outputs", "record_file", "plugins_lock", "diffusion_weight_sources"]
 
 
 def _vector(values: Any, count: int, what: str) -> torch.Tensor:
@@ -185,8 +185,13 @@ def _plugin_entry(kind: str, name: str) -> dict:
     return {"name": name, "distribution": info.distribution, "version": info.version, "target": info.target}
 
 
-def plugins_lock(config: Any) -> dict:
-    """What a run depended on: each selected plugin's distribution and version, torch/CUDA, seed."""
+def plugins_lock(config: Any, weights: dict | None = None) -> dict:
+    """What a run depended on: each selected plugin's distribution and version, torch/CUDA, seed.
+
+    ``weights``: which source served each part of the diffusion prior, with file hashes (the
+    prior's optional ``weight_sources``, :func:`diffusion_weight_sources`); recorded under
+    ``plugins.diffusion.weights`` when given.
+    """
     import platform
 
     from .. import __version__
@@ -198,6 +203,8 @@ def plugins_lock(config: Any) -> dict:
         name = config.get(section, {}).get("name") if config is not None else None
         if name:
             plugins[section] = _plugin_entry(kind, str(name))
+    if weights and "diffusion" in plugins:
+        plugins["diffusion"]["weights"] = weights
     cuda = torch.cuda.is_available()
     return {"format": "morph-plugins-lock", "format_version": 1, "morph": __version__,
             "python": platform.python_version(), "platform": platform.platform(), "numpy": np.__version__,
@@ -207,3 +214,13 @@ def plugins_lock(config: Any) -> dict:
             "seed": recorded_value(config, "run.seed"),
             "plugins": plugins}
 
+
+
+def diffusion_weight_sources(objective: Any) -> dict | None:
+    """The run's diffusion prior's record of where each part's weights came from, or None.
+
+    A prior may expose ``weight_sources``: ``{part: {"source", "path", "files": {name: sha256}}}``
+    (morph-diffusion's priors do); objectives without a diffusion prior have none.
+    """
+    sources = getattr(getattr(objective, "diffusion", None), "weight_sources", None)
+    return dict(sources) if isinstance(sources, dict) and sources else None

@@ -3,10 +3,12 @@
 ``model`` is the Hub repository ``MVDream/MVDream`` (file ``file``), a local official ``.pt``,
 a folder holding it, or a converted diffusers folder (``unet/``, ``vae/``; written by
 :meth:`MVDreamPrior.save_pretrained`). The official checkpoint is converted in memory
-(``mvdream_checkpoint``); its OpenCLIP text tower is not used: the text encoder is
-SD2.1-base's HF ``text_encoder`` (OpenCLIP ViT-H/14 penultimate layer + final layer norm,
-[1, 77, 1024]) from ``text_encoder`` (Hub id or folder with ``tokenizer/`` and
-``text_encoder/``). ``unet_config`` (a diffusers UNet config.json) loads checkpoints of other
+(``mvdream_checkpoint``), its OpenCLIP text tower included (``sd2_text``: OpenCLIP ViT-H/14
+penultimate layer + final layer norm, [1, 77, 1024]); the tokenizer, and a text encoder for a
+checkpoint without a tower, come from ``mvdream_sources``' stated order, or from
+``text_encoder`` (Hub id or folder with ``tokenizer/`` and ``text_encoder/``) when it is set.
+Which source served each part, with file hashes, is ``weight_sources`` (``plugins.lock.json``).
+``unet_config`` (a diffusers UNet config.json) loads checkpoints of other
 sizes. Batches are groups of 4 views of one object with their cameras
 (:func:`morph_diffusion.cameras.mvdream_camera_input`); 256 px, i.e. 32² latents.
 """
@@ -30,14 +32,46 @@ from .mvdream_checkpoint import check_mvdream_keys, convert_unet, convert_vae, l
 from .precision import EncoderPrecision
 from .runtime import MemoryFormat, quiet_loading, resolve_device, resolve_dtype, resolve_memory_format
 from .sd_loading import read_checkpoint
-from .weights import Missing, WeightSource, locate, raise_missing
+from .mvdream_sources import (CHECKPOINT_TOWER, SD2_COMMUNITY_REPO, TEXT_ENCODER_FILES, TOKENIZER_FILES,
+                              text_encoder_sources, tokenizer_sources)
+from .sd2_text import has_text_tower, sd2_tokenizer, text_encoder_from_checkpoint
+from .weights import Missing, WeightSource, locate, locate_first, raise_missing, weight_record
 
-__all__ = ["MVDreamPrior", "MVDREAM_REPO", "MVDREAM_FILE", "SD21_BASE_REPO", "mvdream_scheduler"]
+__all__ = ["MVDreamPrior", "MVDREAM_REPO", "MVDREAM_FILE", "mvdream_scheduler"]
 
 MVDREAM_REPO = "MVDream/MVDream"
 MVDREAM_FILE = "sd-v2.1-base-4view.pt"
-SD21_BASE_REPO = "stabilityai/stable-diffusion-2-1-base"
-_TEXT_FILES = ("tokenizer/*", "text_encoder/config.json", "text_encoder/model.safetensors")
+_LOAD_ERRORS = (OSError, ValueError, RuntimeError, EOFError, pickle.UnpicklingError, TypeError, KeyError)
+
+
+@dataclass(frozen=True)
+class _TextParts:
+    """Where the tokenizer and text encoder come from: (folder, source) or Missing; text encoder None =
+    the checkpoint's own tower (or, if it has none, mvdream_sources' order, looked up at load)."""
+
+    tokenizer: "tuple[Path, str] | Missing"
+    text_encoder: "tuple[Path, str] | Missing | None"
+
+    def missing(self) -> list[Missing]:
+        return [part for part in (self.tokenizer, self.text_encoder) if isinstance(part, Missing)]
+
+    def folders(self) -> list[tuple[Path, str]]:
+        parts = {part[0] for part in (self.tokenizer, self.text_encoder) if isinstance(part, tuple)}
+        return [(folder, "the text-encoder folder") for folder in sorted(parts)]
+
+
+def _first(sources: list[WeightSource]) -> "tuple[Path, str] | Missing":
+    """(folder, the source's name for the lock) of the first source found; else the first source's Missing,
+    naming the others that were also looked for."""
+    found = locate_first(sources)
+    if isinstance(found, tuple):
+        path, source = found
+        return path, source.value if not Path(source.value).expanduser().exists() else f"folder {source.value}"
+    first, *others = found
+    if not others:
+        return first
+    return Missing(first.source, f"{first.reason}; also looked for: "
+                                 f"{'; '.join(item.source.value for item in others)}")
 
 
 def mvdream_scheduler() -> DDIMScheduler:
@@ -63,7 +97,7 @@ class MVDreamPrior(DiffusersPrior):
 
         model: str = MVDREAM_REPO  # Hub repo, official .pt, folder holding it, or converted diffusers folder
         file: str = MVDREAM_FILE  # checkpoint file inside a Hub repo or folder
-        text_encoder: str = SD21_BASE_REPO  # Hub id or folder with tokenizer/ and text_encoder/
+        text_encoder: str = ""  # "" = the checkpoint's own text tower + SD 2 tokenizer (docs/guides/weights.md); or a Hub id or folder with tokenizer/ and text_encoder/
         unet_config: str = ""  # diffusers UNet config.json for checkpoints of non-standard size
         device: str = ""  # "" = cuda if available, else cpu
         dtype: str = "auto"  # auto = fp16 on CUDA, fp32 on CPU; or fp16, bf16 (Ampere and later), fp32
@@ -114,73 +148,115 @@ class MVDreamPrior(DiffusersPrior):
         prior.config = config
         prior._locate()
 
-    def _locate(self) -> tuple[Path, Path | None]:
-        """(official checkpoint file or converted diffusers folder, text-encoder folder or None)."""
+    def _locate_model(self) -> Path | Missing:
+        """The official checkpoint file, or a converted diffusers folder (``unet/``, ``vae/``)."""
         config = self.config
         path = Path(config.model).expanduser()
         if path.is_dir() and (path / config.file).is_file():
-            model: Path | Missing = path / config.file
-        elif path.is_dir():
+            return path / config.file
+        if path.is_dir():
             if not (path / "unet" / "config.json").is_file():
                 raise CheckpointError(f"{path} holds neither {config.file} nor a converted diffusers folder "
                                       f"(unet/, vae/); pass the .pt file, its folder or a converted folder")
-            if (path / "text_encoder").is_dir():
-                return path, None  # a complete converted folder brings its own text encoder
-            model = path
+            return path
+        return locate(WeightSource("MVDream checkpoint", config.model, (config.file,), "diffusion.model",
+                                   flag="--diffusion-path", filename=config.file, origin=MVDREAM_REPO))
+
+    def _locate(self) -> tuple[Path, _TextParts]:
+        """The checkpoint (or converted folder) and the folders of the text parts (mvdream_sources' order)."""
+        config = self.config
+        model = self._locate_model()
+        if isinstance(model, Path) and model.is_dir() and (model / "text_encoder").is_dir():
+            text = _TextParts((model, "converted MVDream folder"), (model, "converted MVDream folder"))
+        elif config.text_encoder:
+            found = _first([WeightSource("SD 2 text encoder and tokenizer", config.text_encoder,
+                                         TOKENIZER_FILES + TEXT_ENCODER_FILES, "diffusion.text_encoder",
+                                         origin=SD2_COMMUNITY_REPO)])
+            text = _TextParts(found, found)
         else:
-            model = locate(WeightSource("MVDream checkpoint", config.model, (config.file,), "diffusion.model",
-                                        flag="--diffusion-path", filename=config.file, origin=MVDREAM_REPO))
-        text = locate(WeightSource("SD2.1-base text encoder and tokenizer", config.text_encoder, _TEXT_FILES,
-                                   "diffusion.text_encoder", origin=SD21_BASE_REPO))
-        raise_missing("mvdream", [item for item in (model, text) if isinstance(item, Missing)])
+            encoder = _first(text_encoder_sources()) if isinstance(model, Path) and model.is_dir() else None
+            text = _TextParts(_first(tokenizer_sources()), encoder)
+        raise_missing("mvdream", [item for item in (model, *text.missing()) if isinstance(item, Missing)])
         if model.is_file():
             check_weight_file(model, f"(the official {MVDREAM_FILE} is at https://huggingface.co/{MVDREAM_REPO})")
-        for folder, what in ((model, "the converted MVDream folder"), (text, "the text-encoder folder")):
-            if folder is not None and folder.is_dir():
-                check_json_files(folder, what, f"restore it from the model's download (e.g. `hf download "
-                                               f"{MVDREAM_REPO if folder == model else SD21_BASE_REPO}`) or pass "
-                                               f"another folder")
+        for folder, what in ((model, "the converted MVDream folder"), *text.folders()):
+            if folder.is_dir():
+                check_json_files(folder, what, f"restore it from the model's download (e.g. `morph weights fetch "
+                                               f"mvdream`) or pass another folder")
         return model, text
 
     def _load(self):
-        from diffusers import AutoencoderKL, UNet2DConditionModel
-        from transformers import CLIPTextModel, CLIPTokenizer
-
         model, text = self._locate()
-        text = text or model
+        records = {}
         with quiet_loading():
             if model.is_dir():
-                try:
-                    unet = UNet2DConditionModel.from_pretrained(model, subfolder="unet", local_files_only=True)
-                    vae = AutoencoderKL.from_pretrained(model, subfolder="vae", local_files_only=True)
-                except (OSError, ValueError, RuntimeError, EOFError, pickle.UnpicklingError, TypeError,
-                        KeyError) as exc:
-                    raise CheckpointError(f"cannot load the converted MVDream folder {model} ({type(exc).__name__}: "
-                                          f"{str(exc).strip().splitlines()[0][:200]}); write it again with "
-                                          f"save_pretrained or pass the official .pt") from exc
-                if unet.config.class_embed_type != "projection":
-                    raise CheckpointError(f"{model}/unet has no camera embedding (class_embed_type="
-                                          f"{unet.config.class_embed_type!r}, MVDream's is 'projection'): it is "
-                                          f"not a converted MVDream folder")
+                unet, vae = self._load_converted(model)
+                records["unet"] = weight_record("converted MVDream folder", model,
+                                                ("unet/config.json", "unet/diffusion_pytorch_model.safetensors"))
+                records["vae"] = weight_record("converted MVDream folder", model,
+                                               ("vae/config.json", "vae/diffusion_pytorch_model.safetensors"))
+                state_dict = None
             else:
-                unet, vae = self._convert(model)
-            try:
-                tokenizer = CLIPTokenizer.from_pretrained(text, subfolder="tokenizer", local_files_only=True)
-                text_encoder = CLIPTextModel.from_pretrained(text, subfolder="text_encoder", local_files_only=True)
-            except (OSError, ValueError, RuntimeError, EOFError, pickle.UnpicklingError, TypeError,
-                    KeyError) as exc:
-                first = (str(exc).strip().splitlines() or [type(exc).__name__])[0][:200]
-                raise CheckpointError(f"{text} is not a Stable Diffusion 2.1-base folder with tokenizer/ and "
-                                      f"text_encoder/ ({first}); pass diffusion.text_encoder=FOLDER of "
-                                      f"{SD21_BASE_REPO}") from exc
+                state_dict = read_checkpoint(model)
+                unet, vae = self._convert(model, state_dict)
+                records["unet"] = records["vae"] = weight_record(f"official checkpoint {model.name}", model)
+            tokenizer = self._tokenizer(*text.tokenizer)
+            records["tokenizer"] = weight_record(text.tokenizer[1], text.tokenizer[0], TOKENIZER_FILES)
+            text_encoder, records["text_encoder"] = self._text_encoder(model, state_dict, text.text_encoder)
         if text_encoder.config.hidden_size != unet.config.cross_attention_dim:
-            raise CheckpointError(f"the text encoder in {text} gives {text_encoder.config.hidden_size}-wide "
-                                  f"embeddings but the UNet attends to {unet.config.cross_attention_dim}; MVDream "
-                                  f"needs SD2.1-base's text encoder (diffusion.text_encoder)")
+            raise CheckpointError(f"the text encoder from {records['text_encoder']['path']} gives "
+                                  f"{text_encoder.config.hidden_size}-wide embeddings but the UNet attends to "
+                                  f"{unet.config.cross_attention_dim}; MVDream needs SD2.1-base's text encoder "
+                                  f"(diffusion.text_encoder)")
+        self.weight_sources = records
         return unet, vae, tokenizer, text_encoder
 
-    def _convert(self, path: Path):
-        state_dict = read_checkpoint(path)
+    def _load_converted(self, model: Path):
+        from diffusers import AutoencoderKL, UNet2DConditionModel
+
+        try:
+            unet = UNet2DConditionModel.from_pretrained(model, subfolder="unet", local_files_only=True)
+            vae = AutoencoderKL.from_pretrained(model, subfolder="vae", local_files_only=True)
+        except _LOAD_ERRORS as exc:
+            raise CheckpointError(f"cannot load the converted MVDream folder {model} ({type(exc).__name__}: "
+                                  f"{str(exc).strip().splitlines()[0][:200]}); write it again with "
+                                  f"save_pretrained or pass the official .pt") from exc
+        if unet.config.class_embed_type != "projection":
+            raise CheckpointError(f"{model}/unet has no camera embedding (class_embed_type="
+                                  f"{unet.config.class_embed_type!r}, MVDream's is 'projection'): it is "
+                                  f"not a converted MVDream folder")
+        return unet, vae
+
+    @staticmethod
+    def _tokenizer(folder: Path, source: str):
+        try:
+            return sd2_tokenizer(folder)
+        except _LOAD_ERRORS as exc:
+            first = (str(exc).strip().splitlines() or [type(exc).__name__])[0][:200]
+            raise CheckpointError(f"{folder} ({source}) has no readable tokenizer/ ({first}); pass "
+                                  f"diffusion.text_encoder=FOLDER of {SD2_COMMUNITY_REPO}") from exc
+
+    def _text_encoder(self, model: Path, state_dict: dict | None, found: tuple[Path, str] | None):
+        """(text encoder, its lock record): the checkpoint's own tower first, then mvdream_sources' order."""
+        from transformers import CLIPTextModel
+
+        if found is None and state_dict is not None and has_text_tower(state_dict):
+            return text_encoder_from_checkpoint(state_dict, model), weight_record(CHECKPOINT_TOWER, model)
+        if found is None:
+            located = _first(text_encoder_sources())
+            raise_missing("mvdream", [located] if isinstance(located, Missing) else [])
+            found = located
+        folder, source = found
+        try:
+            encoder = CLIPTextModel.from_pretrained(folder, subfolder="text_encoder", local_files_only=True)
+        except _LOAD_ERRORS as exc:
+            first = (str(exc).strip().splitlines() or [type(exc).__name__])[0][:200]
+            raise CheckpointError(f"{folder} is not a Stable Diffusion 2.1-base folder with tokenizer/ and "
+                                  f"text_encoder/ ({first}); pass diffusion.text_encoder=FOLDER of "
+                                  f"{SD2_COMMUNITY_REPO}") from exc
+        return encoder, weight_record(source, folder, TEXT_ENCODER_FILES)
+
+    def _convert(self, path: Path, state_dict: dict):
         check_mvdream_keys(path, list(state_dict))
         unet_config = load_unet_config(self.config.unet_config)
         return convert_unet(state_dict, unet_config, path), convert_vae(state_dict, unet_config["sample_size"], path)

@@ -99,6 +99,6 @@ def test_a_damaged_json_in_the_text_encoder_folder(monkeypatch, capsys, tmp_path
     line = error_line(capsys)
     assert line.startswith(f"{text / 'text_encoder' / 'config.json'} in the text-encoder folder {text} is not "
                            f"valid JSON (")
-    assert line.endswith("restore it from the model's download (e.g. `hf download "
-                         "stabilityai/stable-diffusion-2-1-base`) or pass another folder")
+    assert line.endswith("restore it from the model's download (e.g. `morph weights fetch mvdream`) or pass "
+                         "another folder")
     json.loads((tiny_models.sd21_text / "text_encoder" / "config.json").read_text())  # the source is intact
