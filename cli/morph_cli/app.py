@@ -30,7 +30,7 @@ app = typer.Typer(
 #: modules of this package that each define ``register(app)``; commands that need one plugin
 #: (``morph dev``, ``morph metric``) come from that plugin through ``morph_register_commands``
 COMMAND_MODULES = ("run", "plugins", "prior", "outputs", "animate", "score", "evaluate", "bench", "batch", "doctor",
-                   "view")
+                   "weights", "view")
 
 
 @app.callback()

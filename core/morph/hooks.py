@@ -69,6 +69,12 @@ class HookSpecs:
         """
 
     @hookspec
+    def morph_weight_sources(self, config: Any) -> list:
+        """The weights this plugin downloads by default: a list of :class:`morph.weight_sources.DefaultSource`
+        (``morph weights list|fetch``, ``morph doctor``). ``config``: a resolved run config whose
+        settings replace the defaults, else None. Building the list must not touch the network."""
+
+    @hookspec
     def morph_bench_suites(self) -> list:
         """Benchmark suites this plugin adds to ``morph bench``: a list of ``morph.bench.BenchSuite``
         (name, ``run(device, options) -> dict``); e.g. morph-diffusion's full-size MVDream step."""

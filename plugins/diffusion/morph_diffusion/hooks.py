@@ -1,7 +1,7 @@
 """morph-diffusion's broadcast hooks (entry point ``morph.hooks: diffusion``).
 
 Adds ``morph dev tiny-models``: the CLI knows nothing of this plugin, so uninstalling
-morph-diffusion removes the command. Imports only typer here; torch and diffusers load when
+morph-diffusion removes the command. Declares its default weights (``morph weights``, doctor). Imports only typer here; torch and diffusers load when
 the command runs (``morph --help`` imports this module).
 """
 
@@ -17,54 +17,31 @@ def morph_register_commands(app) -> None:
     app.add_typer(dev_app, name="dev")
 
 
-def _hub_file(repo: str, filename: str) -> str | None:
-    """The cached path of one Hub file, or None; offline (never downloads)."""
-    from huggingface_hub import try_to_load_from_cache
+@hookimpl
+def morph_weight_sources(config) -> list:
+    """The default weights of sd15, lora and mvdream (``morph weights list|fetch``): :mod:`.catalog`."""
+    from .catalog import diffusion_sources
 
-    found = try_to_load_from_cache(repo, filename)
-    return found if isinstance(found, str) else None
-
-
-def _weights_check(label: str, value: str, filename: str, setting: str):
-    """ok when ``value`` is an existing path, or a Hub id whose ``filename`` is in the cache."""
-    from pathlib import Path
-
-    from huggingface_hub import constants
-
-    from morph.doctor import Check
-
-    if Path(value).expanduser().exists():
-        return Check(label, True, f"configured path {value}")
-    path = _hub_file(value, filename) if "/" in value and not value.startswith((".", "/", "~")) else None
-    if path is not None:
-        return Check(label, True, f"{value} in the Hub cache ({path})")
-    if "/" not in value or value.startswith((".", "/", "~")):
-        return Check(label, False, f"{setting}={value} does not exist", f"pass an existing path with {setting}=PATH")
-    return Check(label, False, f"{value} is not in the Hub cache {constants.HF_HUB_CACHE}",
-                 f"hf download {value} (with network access), or pass a local copy with {setting}=PATH")
+    return diffusion_sources(config)
 
 
 @hookimpl
 def morph_doctor_checks(config) -> list:
-    """Whether the weights of sd15 and mvdream are in the Hugging Face cache or at the configured
-    paths (``config``: the run config doctor was given, else each prior's defaults); offline."""
-    from .mvdream import MVDreamPrior
-    from .sd15 import SD15Prior
+    """One line per default source of sd15 and mvdream (lora's base is sd15's): present or missing, from
+    the configured paths or the Hugging Face cache (``config``: the run config doctor was given, else
+    each prior's defaults); offline, the same lookups as ``morph weights list``."""
+    from morph.doctor import Check
 
-    selected = str(config.diffusion.name) if config is not None and "diffusion" in config else None
+    from .catalog import diffusion_sources
+
     checks = []
-    for name, cls in (("sd15", SD15Prior), ("mvdream", MVDreamPrior)):
-        if selected is not None and selected not in (name, "lora" if name == "sd15" else name):
-            continue
-        values = config.diffusion if selected is not None else cls.Config()
-        if name == "sd15":
-            checks.append(_weights_check(f"weights: {selected or name} (Stable Diffusion 1.5)", str(values.model),
-                                         "unet/config.json", "diffusion.model"))
-        else:
-            checks.append(_weights_check("weights: mvdream (MVDream checkpoint)", str(values.model),
-                                         str(values.file), "diffusion.model"))
-            checks.append(_weights_check("weights: mvdream (SD2.1-base text encoder)", str(values.text_encoder),
-                                         "text_encoder/config.json", "diffusion.text_encoder"))
+    for source in diffusion_sources(config):
+        if source.plugin == "lora" and (config is None or "diffusion" not in config):
+            continue  # the same files as sd15's line
+        state = source.status()
+        fix = "" if state.present else (f"morph weights fetch {source.plugin} (with network access), or pass "
+                                         f"{source.instead}")
+        checks.append(Check(f"weights: {source.plugin} {source.part}", state.present, state.detail, fix))
     return checks
 
 

@@ -19,7 +19,7 @@ from morph.errors import CheckpointError
 from .file_checks import check_json_files, check_weight_file, torch_load_problem
 from .ldm_layout import CLIP_PREFIX, UNET_PREFIX, VAE_PREFIX
 from .runtime import quiet_loading
-from .weights import Missing, WeightSource, locate, raise_missing
+from .weights import Missing, WeightSource, locate, locate_first, raise_missing
 
 __all__ = ["SD15_REPO", "SD15_FILES", "SD15_CONFIG_FILES", "load_sd_pipeline", "locate_sd_weights", "read_checkpoint",
            "checkpoint_shapes"]
@@ -109,9 +109,15 @@ def locate_sd_weights(model: str, config: str = "") -> Path:
     Cheap (no weights are read): the session calls it before building the geometric prior, so
     a cold first run without weights fails at once.
     """
-    source = WeightSource("Stable Diffusion 1.5 weights (a diffusers folder, Hub id or single-file checkpoint)",
-                          model, SD15_FILES, "diffusion.model", flag="--diffusion-path", origin=SD15_REPO)
-    located = locate(source)
+    from .catalog import sd15_weight_sources
+
+    sources = sd15_weight_sources(model)  # the default repository, then a cached copy of the removed one
+    found = locate_first(sources) if len(sources) > 1 else locate(sources[0])
+    if isinstance(found, list):
+        first, *others = found
+        found = Missing(first.source, first.reason + "".join(f"; also looked for {other.source.value}"
+                                                             for other in others))
+    located = found[0] if isinstance(found, tuple) else found
     if isinstance(located, Missing):
         raise_missing("sd15", [located])
     if located.is_file() and located.suffix in _SINGLE_FILE_SUFFIXES:
