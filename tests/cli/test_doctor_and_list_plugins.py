@@ -34,8 +34,8 @@ def test_doctor_reports_each_item_with_a_fix_where_missing(doctor):
     names = set(doctor)
     assert {"OpenGL/EGL (moderngl renderer)", "glTF validator", "Ray"} <= names
     assert any(name.startswith("prior") for name in names)  # a cached prior, or the empty cache
-    assert {"weights: sd15 (Stable Diffusion 1.5)", "weights: mvdream (MVDream checkpoint)",
-            "weights: mvclip (ONNX CLIP)"} <= names  # contributed by the plugins' doctor hooks
+    assert {"weights: sd15 pipeline", "weights: mvdream checkpoint", "weights: mvdream tokenizer",
+            "weights: mvdream text encoder", "weights: mvclip (ONNX CLIP)"} <= names  # contributed by the plugins' doctor hooks
     for check in doctor.values():
         assert check["status"] in ("ok", "missing") and check["detail"]
         assert bool(check["fix"]) == (check["status"] == "missing"), check
@@ -57,18 +57,22 @@ def test_doctor_reads_the_gl_renderer_string_of_this_machine(doctor):
 
 
 def test_doctor_finds_weights_in_the_hub_cache(tmp_path):
-    """A file in the Hub cache layout (what `hf download` leaves) turns the sd15 line ok."""
+    """Files in the Hub cache layout (what `hf download` leaves) turn the sd15 line ok; the same lookups
+    as `morph weights list`."""
+    from morph_diffusion.sd_loading import SD15_FILES
+
     snapshot = tmp_path / "hub" / "models--stable-diffusion-v1-5--stable-diffusion-v1-5" / "snapshots" / "abc"
-    (snapshot / "unet").mkdir(parents=True)
-    (snapshot / "unet" / "config.json").write_text("{}")
+    for name in SD15_FILES:
+        (snapshot / name.replace("*", "vocab.json")).parent.mkdir(parents=True, exist_ok=True)
+        (snapshot / name.replace("*", "vocab.json")).write_text("{}")
     (snapshot.parents[1] / "refs").mkdir()
     (snapshot.parents[1] / "refs" / "main").write_text("abc")
     result = subprocess.run([sys.executable, "-m", "morph_cli", "doctor", "--json"], capture_output=True,
                             text=True, env=dict(os.environ, HF_HUB_CACHE=str(tmp_path / "hub")))
     checks = {check["name"]: check for check in json.loads(result.stdout)}
-    assert checks["weights: sd15 (Stable Diffusion 1.5)"]["status"] == "ok"
-    assert checks["weights: mvdream (MVDream checkpoint)"]["status"] == "missing"
-    assert "hf download MVDream/MVDream" in checks["weights: mvdream (MVDream checkpoint)"]["fix"]
+    assert checks["weights: sd15 pipeline"]["status"] == "ok"
+    assert checks["weights: mvdream checkpoint"]["status"] == "missing"
+    assert "morph weights fetch mvdream" in checks["weights: mvdream checkpoint"]["fix"]
 
 
 def test_list_plugins_name_shows_description_and_default_config():
@@ -96,8 +100,8 @@ def test_doctor_checks_the_weights_a_config_names(tmp_path):
                     f"metric.model={tmp_path / 'no-clip'}")
     assert result.returncode == 0, result.stderr
     checks = {check["name"]: check for check in json.loads(result.stdout)}
-    assert checks["weights: sd15 (Stable Diffusion 1.5)"]["status"] == "ok"
-    assert str(tmp_path / "sd15") in checks["weights: sd15 (Stable Diffusion 1.5)"]["detail"]
+    assert checks["weights: sd15 pipeline"]["status"] == "ok"
+    assert str(tmp_path / "sd15") in checks["weights: sd15 pipeline"]["detail"]
     assert not any("mvdream" in name for name in checks)  # only the selected prior's weights
     clip = checks["weights: mvclip (ONNX CLIP)"]
     assert clip["status"] == "missing" and str(tmp_path / "no-clip") in clip["fix"]

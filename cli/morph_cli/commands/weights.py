@@ -104,11 +104,20 @@ def fetch_command(
             console.print(f"{source.plugin} {source.part}: nothing to download ({state.detail})", markup=False,
                           highlight=False, soft_wrap=True)
             continue
-        err_console.print(f"{escape(source.plugin)} {escape(source.part)}: {escape(source.sources[0])} "
-                          f"({escape(source.size)})", highlight=False)
+        if _online() and not source.status().present:  # offline, the fetch fails in one line instead
+            err_console.print(f"downloading {escape(source.plugin)} {escape(source.part)} from "
+                              f"{escape(source.sources[0])} ({escape(source.size)})", highlight=False)
         for fetched in source.fetch():
             console.print(f"{source.plugin} {source.part}: {human_size(fetched.size)} in {fetched.path} "
                           f"(from {fetched.source})", markup=False, highlight=False, soft_wrap=True)
+
+
+def _online() -> bool:
+    try:
+        from huggingface_hub import constants
+    except ImportError:
+        return True
+    return not constants.HF_HUB_OFFLINE
 
 
 def register(app: typer.Typer) -> None:
