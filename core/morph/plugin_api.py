@@ -70,6 +70,8 @@ PLUGIN_API: dict[str, tuple[str, ...]] = {
     "morph.config": ("setting", "StrEnum", "default_plugin"),
     "morph.sds": ("SDSConfig",),
     "morph.doctor": ("Check",),
+    # a plugin's default downloads, for `morph weights list|fetch` (hook morph_weight_sources)
+    "morph.weight_sources": ("DefaultSource", "SourceStatus", "Fetched", "human_size"),
     # a test mesh (kernel equivalence cases)
     "morph.render.meshes": ("icosphere",),
     # what a plugin's ``morph bench`` suite (hook ``morph_bench_suites``) builds on

@@ -119,3 +119,9 @@ def test_fetch_names_the_plugins_that_have_weights(hub_cache, monkeypatch, capsy
     assert morph(monkeypatch, "weights", "fetch", "mvdrem") == 1
     assert "no plugin named 'mvdrem' declares default weights; these do: sd15, lora, mvdream, mvclip" in one_line(
         capsys.readouterr().err)
+
+
+def test_fetch_without_names_fetches_the_default_recipes_weights(hub_cache, monkeypatch, capsys):
+    assert morph(monkeypatch, "weights", "fetch") == 1  # offline: the first missing part stops it, in one line
+    line = one_line(capsys.readouterr().err)
+    assert line.startswith("error: cannot download the mvdream checkpoint while HF_HUB_OFFLINE=1"), line

@@ -115,8 +115,14 @@ def _fetch_clip(folder) -> list:
             f"HF_HUB_OFFLINE and run `morph weights fetch mvclip` with network access, or pass metric.model=FOLDER")
     snapshot = Path(snapshot_download(CLIP_REPO, allow_patterns=list(CLIP_FILES)))
     fetched = [Fetched(snapshot, sum(p.stat().st_size for p in snapshot.iterdir() if p.is_file()), CLIP_REPO)]
-    from .export import export_clip
+    try:
+        from .export import export_clip
+    except ImportError as exc:
+        from morph.errors import PluginImportError
 
+        raise PluginImportError(f"downloaded {CLIP_REPO} to {snapshot}; exporting it to ONNX needs the export extra: "
+                                f"`pip install -e 'plugins/metrics[export]'`, then `morph weights fetch mvclip` "
+                                f"again ({exc})") from exc
     export_clip(CLIP_REPO, folder)  # from the cache just filled; the manifest records the Hub id
     return fetched + [Fetched(folder, sum(p.stat().st_size for p in folder.rglob("*") if p.is_file()),
                               f"ONNX export of {CLIP_REPO}")]
