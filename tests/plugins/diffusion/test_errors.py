@@ -27,7 +27,8 @@ def test_sd15_without_weights_says_what_where_and_how(offline_empty_cache) -> No
     message = str(info.value)
     for expected in ("stable-diffusion-v1-5/stable-diffusion-v1-5", "unet/diffusion_pytorch_model.safetensors",
                      "https://huggingface.co/stable-diffusion-v1-5/stable-diffusion-v1-5", "HF_HUB_OFFLINE=1",
-                     "--diffusion-path", "diffusion.model=", str(offline_empty_cache)):
+                     "--diffusion-path", "diffusion.model=", str(offline_empty_cache), "morph weights fetch sd15",
+                     "also looked for runwayml/stable-diffusion-v1-5"):
         assert expected in message, f"{expected!r} missing from: {message}"
 
 
