@@ -125,3 +125,21 @@ def test_fetch_without_names_fetches_the_default_recipes_weights(hub_cache, monk
     assert morph(monkeypatch, "weights", "fetch") == 1  # offline: the first missing part stops it, in one line
     line = one_line(capsys.readouterr().err)
     assert line.startswith("error: cannot download the mvdream checkpoint while HF_HUB_OFFLINE=1"), line
+
+
+@pytest.mark.slow
+def test_list_reads_the_cache_that_HF_HUB_CACHE_names(tmp_path):
+    """In a fresh process only the environment says where the cache is, as for a user."""
+    import os
+    import subprocess
+    import sys
+
+    cache = tmp_path / "hub"
+    put_in_hub_cache(cache, "MVDream/MVDream", _files(tmp_path / "mv", ["sd-v2.1-base-4view.pt"]))
+    env = dict(os.environ, HF_HUB_CACHE=str(cache), HF_HUB_OFFLINE="1", MORPH_CACHE_DIR=str(tmp_path / "mc"))
+    result = subprocess.run([sys.executable, "-m", "morph_cli", "weights", "list", "mvdream", "--json"],
+                            capture_output=True, text=True, env=env)
+    assert result.returncode == 0, result.stderr
+    rows = {row["part"]: row for row in json.loads(result.stdout)}
+    assert rows["checkpoint"]["status"] == "present" and str(cache) in rows["checkpoint"]["detail"]
+    assert rows["tokenizer"]["status"] == "missing" and str(cache) in rows["tokenizer"]["detail"]
