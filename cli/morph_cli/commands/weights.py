@@ -39,7 +39,8 @@ def _select(words: list[str] | None, config_file: Path | None, recipe_default: b
     if config is not None and names:
         # a named plugin other than the config's: its defaults (the overrides are for the config's plugins)
         chosen = {source.plugin for source in sources}
-        sources += [source for source in default_sources(None) if source.plugin in names and source.plugin not in chosen]
+        sources += [source for source in default_sources(None)
+                    if source.plugin in names and source.plugin not in chosen]
     known = list(dict.fromkeys(source.plugin for source in default_sources(None)))
     unknown = [name for name in names if name not in known]
     if unknown:
@@ -56,7 +57,7 @@ def list_command(
     config_file: Path = CONFIG_FILE,
     as_json: bool = typer.Option(False, "--json", help="Print JSON instead of a table."),
 ) -> None:
-    """Every default weight source per plugin: present or missing (offline), where it comes from, and what to pass instead."""
+    """Each plugin's default weights: present or missing (offline), where they come from, what to pass instead."""
     sources = _select(plugins, config_file, recipe_default=False)
     rows = [source.as_dict() for source in sources]
     if as_json:
@@ -94,7 +95,7 @@ def fetch_command(
     plugins: list[str] = _PLUGINS_ARG,
     config_file: Path = CONFIG_FILE,
 ) -> None:
-    """Download what the plugins need into the Hugging Face cache (resumable, with progress bars); prints sizes and folders."""
+    """Download what the plugins need into the Hugging Face cache (resumable, progress bars); prints sizes, folders."""
     from morph.weight_sources import human_size
 
     sources = _select(plugins, config_file, recipe_default=True)

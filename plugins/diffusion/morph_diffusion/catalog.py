@@ -14,8 +14,8 @@ from pathlib import Path
 from morph.errors import WeightsNotFoundError
 from morph.weight_sources import DefaultSource, Fetched, SourceStatus
 
-from .mvdream_sources import (CHECKPOINT_TOWER, MVDREAM_DIFFUSERS_REPO, REMOVED_SD21_REPO, SD2_COMMUNITY_REPO,
-                              TEXT_ENCODER_FILES, TOKENIZER_FILES)
+from .mvdream_sources import (CHECKPOINT_TOWER, REMOVED_SD21_REPO, TEXT_ENCODER_FILES, TOKENIZER_FILES,
+                              text_encoder_sources, tokenizer_sources)
 from .weights import REMOVED_REPOS, WeightSource, is_hub_id, locate
 
 __all__ = ["diffusion_sources", "sd15_weight_sources", "SD15_REMOVED"]
@@ -153,18 +153,11 @@ def _mvdream_checkpoint(config) -> tuple[DefaultSource, list[WeightSource]]:
     return source, sources
 
 
-def _text_sources(what: str, configured: str, files) -> list[WeightSource]:
-    if configured:
-        return [_source(f"MVDream {what}", configured, files, "diffusion.text_encoder", origin=SD2_COMMUNITY_REPO)]
-    return [_source(f"MVDream {what} ({repo})", repo, files, "diffusion.text_encoder")
-            for repo in (SD2_COMMUNITY_REPO, MVDREAM_DIFFUSERS_REPO, REMOVED_SD21_REPO)]
-
-
 def _mvdream(config) -> list[DefaultSource]:
     checkpoint, checkpoint_sources = _mvdream_checkpoint(config)
     configured = str(config.text_encoder)
     instead = "diffusion.text_encoder=PATH (a folder with tokenizer/ and text_encoder/)"
-    tokenizers = _text_sources("tokenizer", configured, TOKENIZER_FILES)
+    tokenizers = tokenizer_sources(configured)  # the order the prior itself follows
     order = tuple(s.value for s in tokenizers)
     removed = f"{REMOVED_SD21_REPO} (removed Nov. 2025) serves only from the cache"
     tokenizer = DefaultSource(
@@ -175,7 +168,7 @@ def _mvdream(config) -> list[DefaultSource]:
         fetch=lambda: _fetch("mvdream", "tokenizer", tokenizers, "1.6 MB", instead),
         note="" if configured else removed)
     if configured:
-        encoders = _text_sources("text encoder", configured, TEXT_ENCODER_FILES)
+        encoders = text_encoder_sources(configured)
         encoder = DefaultSource(
             plugin="mvdream", part="text encoder", model="SD 2.1-base text encoder (OpenCLIP ViT-H, penultimate "
                                                          "layer) from diffusion.text_encoder",
@@ -186,7 +179,7 @@ def _mvdream(config) -> list[DefaultSource]:
         encoder = DefaultSource(
             plugin="mvdream", part="text encoder", model="OpenCLIP ViT-H text tower, penultimate layer "
                                                          "(SD 2.1-base's text encoder)",
-            sources=(CHECKPOINT_TOWER,) + tuple(s.value for s in _text_sources("", "", ())), files=TEXT_ENCODER_FILES,
+            sources=(CHECKPOINT_TOWER,) + tuple(s.value for s in text_encoder_sources()), files=TEXT_ENCODER_FILES,
             size="in the checkpoint", licence=_MVDREAM_LICENCE,
             looks_first="the checkpoint's cond_stage_model.model.*; a checkpoint without it: the tokenizer's order",
             instead=instead, status=lambda: _tower_status(checkpoint_sources), fetch=None,

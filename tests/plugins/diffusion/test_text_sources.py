@@ -137,3 +137,23 @@ def test_the_lock_records_each_parts_source_with_file_hashes(layouts, tiny_model
     vocab = layouts["sd2"] / "tokenizer" / "vocab.json"
     assert weights["tokenizer"]["files"]["tokenizer/vocab.json"] == hashlib.sha256(vocab.read_bytes()).hexdigest()
     assert str(hub_cache) in weights["tokenizer"]["path"]
+
+
+def test_a_run_writes_the_sources_into_plugins_lock_json(layouts, tiny_models, hub_cache, tmp_path, tiny_plugins):
+    import json
+
+    from morph.config import resolve_config
+    from morph.run.engine import run
+
+    from tests.run.conftest import TINY_RUN
+
+    text_layouts.put_in_hub_cache(hub_cache, SD2_COMMUNITY_REPO, layouts["sd2"])
+    overrides = [item for item in TINY_RUN if not item.startswith("diffusion.")] + [
+        "diffusion.name=mvdream", f"diffusion.model={layouts['official']}",
+        f"diffusion.unet_config={tiny_models.mvdream_unet_config}", "diffusion.dtype=fp32", "optim.iterations=2",
+        "schedule.low_resolution_steps=1", f"run.output={tmp_path / 'run'}"]
+    folder = run(resolve_config(overrides=overrides), progress=False)
+    weights = json.loads((folder / "plugins.lock.json").read_text())["plugins"]["diffusion"]["weights"]
+    assert weights["text_encoder"]["source"] == CHECKPOINT_TOWER
+    assert weights["tokenizer"]["source"] == SD2_COMMUNITY_REPO
+    assert weights["unet"]["files"] == weights["text_encoder"]["files"]  # one file: the official checkpoint
