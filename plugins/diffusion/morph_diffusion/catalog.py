@@ -46,7 +46,7 @@ def _status(sources: list[WeightSource]) -> SourceStatus:
             continue
         looked.append(source.value)
     return SourceStatus(False, f"not in the Hugging Face cache {_hub_cache()} (looked for {'; '.join(looked)})"
-                        if all(is_hub_id(value) for value in looked) else f"{'; '.join(looked)} not found")
+                        if all(is_hub_id(source.value) for source in sources) else f"{'; '.join(looked)} not found")
 
 
 def _absent(found: Path, source: WeightSource) -> list[str]:
