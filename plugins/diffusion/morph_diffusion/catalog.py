@@ -18,9 +18,8 @@ from .mvdream_sources import (CHECKPOINT_TOWER, REMOVED_SD21_REPO, TEXT_ENCODER_
                               text_encoder_sources, tokenizer_sources)
 from .weights import REMOVED_REPOS, WeightSource, is_hub_id, locate
 
-__all__ = ["diffusion_sources", "sd15_weight_sources", "SD15_REMOVED"]
+__all__ = ["diffusion_sources"]
 
-SD15_REMOVED = "runwayml/stable-diffusion-v1-5"
 _MVDREAM_LICENCE = "CreativeML OpenRAIL-M"
 _SD2_LICENCE = "CreativeML OpenRAIL++-M"
 _SD15_LICENCE = "CreativeML OpenRAIL-M"
@@ -101,22 +100,8 @@ def _source(what: str, value: str, files, setting: str, flag: str = "", filename
 
 # -- sd15 / lora -----------------------------------------------------------------------------------
 
-def sd15_weight_sources(model: str) -> list[WeightSource]:
-    """Where the SD 1.5 weights may come from, first choice first: ``model``, and for the default
-    repository also a cached copy of the removed ``runwayml/stable-diffusion-v1-5``."""
-    from .sd_loading import SD15_FILES, SD15_REPO
-
-    what = "Stable Diffusion 1.5 weights (a diffusers folder, Hub id or single-file checkpoint)"
-    sources = [_source(what, model, SD15_FILES, "diffusion.model", flag="--diffusion-path", origin=SD15_REPO)]
-    if model in (SD15_REPO, SD15_REMOVED):
-        other = SD15_REMOVED if model == SD15_REPO else SD15_REPO
-        sources.append(_source(what, other, SD15_FILES, "diffusion.model", flag="--diffusion-path",
-                               origin=SD15_REPO))
-    return sources
-
-
 def _sd15(plugin: str, model: str) -> DefaultSource:
-    from .sd_loading import SD15_FILES, SD15_REPO
+    from .sd_loading import SD15_FILES, SD15_REMOVED, SD15_REPO, sd15_weight_sources
 
     sources = sd15_weight_sources(model)
     instead = "--diffusion-path PATH (a diffusers folder or a single .safetensors/.ckpt checkpoint)"

@@ -21,7 +21,8 @@ from .ldm_layout import CLIP_PREFIX, UNET_PREFIX, VAE_PREFIX
 from .runtime import quiet_loading
 from .weights import Missing, WeightSource, locate, locate_first, raise_missing
 
-__all__ = ["SD15_REPO", "SD15_FILES", "SD15_CONFIG_FILES", "load_sd_pipeline", "locate_sd_weights", "read_checkpoint",
+__all__ = ["SD15_REPO", "SD15_REMOVED", "sd15_weight_sources", "SD15_FILES", "SD15_CONFIG_FILES", "load_sd_pipeline",
+           "locate_sd_weights", "read_checkpoint",
            "checkpoint_shapes"]
 
 SD15_REPO = "stable-diffusion-v1-5/stable-diffusion-v1-5"
@@ -29,7 +30,21 @@ SD15_CONFIG_FILES = ("model_index.json", "scheduler/scheduler_config.json", "tok
                      "unet/config.json", "vae/config.json")
 SD15_FILES = SD15_CONFIG_FILES + ("text_encoder/model.safetensors", "unet/diffusion_pytorch_model.safetensors",
                                   "vae/diffusion_pytorch_model.safetensors")
+#: Runway's repository, removed from the Hub in 2024 (docs/guides/weights.md): a cached copy still serves
+SD15_REMOVED = "runwayml/stable-diffusion-v1-5"
 _SINGLE_FILE_SUFFIXES = (".safetensors", ".ckpt", ".pt", ".pth", ".bin")
+
+
+def sd15_weight_sources(model: str) -> list[WeightSource]:
+    """Where the SD 1.5 weights may come from, first choice first: ``model``, and for the default
+    repository also a cached copy of the removed ``runwayml/stable-diffusion-v1-5``."""
+    what = "Stable Diffusion 1.5 weights (a diffusers folder, Hub id or single-file checkpoint)"
+    sources = [WeightSource(what, model, SD15_FILES, "diffusion.model", flag="--diffusion-path", origin=SD15_REPO)]
+    if model in (SD15_REPO, SD15_REMOVED):
+        other = SD15_REMOVED if model == SD15_REPO else SD15_REPO
+        sources.append(WeightSource(what, other, SD15_FILES, "diffusion.model", flag="--diffusion-path",
+                                    origin=SD15_REPO))
+    return sources
 
 
 def read_checkpoint(path: Path) -> dict[str, torch.Tensor]:
@@ -109,8 +124,6 @@ def locate_sd_weights(model: str, config: str = "") -> Path:
     Cheap (no weights are read): the session calls it before building the geometric prior, so
     a cold first run without weights fails at once.
     """
-    from .catalog import sd15_weight_sources
-
     sources = sd15_weight_sources(model)  # the default repository, then a cached copy of the removed one
     found = locate_first(sources) if len(sources) > 1 else locate(sources[0])
     if isinstance(found, list):
