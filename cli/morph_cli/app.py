@@ -18,9 +18,11 @@ from morph.errors import MorphError
 
 from .console import err_console
 from .faults import os_error_line
+from .text_options import CheckedTextGroup
 
 app = typer.Typer(
     name="morph",
+    cls=CheckedTextGroup,  # every text value is checked as prompts are (text_options.py)
     help="Text prompt -> production-ready 3D mesh: score distillation on a 3D morphable model.",
     no_args_is_help=True,
     pretty_exceptions_enable=False,

@@ -27,6 +27,7 @@ __all__ = [
     "FolderInUseError",
     "OutputPathError",
     "ControlCharacterError",
+    "EmptyValueError",
     "EvaluationError",
     "RunFolderError",
     "ExportError",
@@ -146,6 +147,10 @@ class OutputPathError(MorphError, OSError):
 
 class ControlCharacterError(ConfigError):
     """A text value (prompt, template, path) holds a control character (ESC, BEL, U+0001, …)."""
+
+
+class EmptyValueError(ConfigError):
+    """A text value that must say something (a name, a path, an option's value) is empty."""
 
 
 class RunFolderError(MorphError):

@@ -110,7 +110,7 @@ def test_control_characters_are_refused_naming_the_character_and_where(monkeypat
     before = folder_hash(tmp_path)
     cases = [
         (["run", *TINY, "-p", f"ab{char}c", "-o", tmp_path / "a"],
-         f"error: command-line overrides: run.prompt holds the control character {named} at character 3{_RULE}"),
+         f"error: --prompt holds the control character {named} at character 3{_RULE}"),
         (["run", *TINY, "-p", "x", f"sds.negative_prompt={char}", "-o", tmp_path / "a"],
          f"error: command-line overrides: sds.negative_prompt holds the control character {named} at character 1"
          f"{_RULE}"),

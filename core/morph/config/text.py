@@ -20,7 +20,8 @@ a flow mapping, ``[`` a parse error, ``#`` a comment). The rules, applied where 
   ``config.yaml`` are read with YAML 1.1's plain resolvers (PyYAML's ``SafeLoader``, without
   dates), not omegaconf's loader, which reads ``1e3`` as a number: ``prompt: 1e3`` as
   ``yaml.safe_dump`` writes it is the text ``1e3`` (typed keys still convert ``lr: 1e-3``).
-* **Control characters are refused** (:func:`check_text`): every character of Unicode category
+* **Control characters are refused** (:func:`check_text`, which also refuses an empty value where
+  one means nothing, such as a name on the command line): every character of Unicode category
   ``Cc`` (C0 U+0000–U+001F, DEL U+007F, C1 U+0080–U+009F) but tab and newline, which text
   encoders read as spaces. They are invisible in a terminal, ESC and C1 sequences rewrite the
   screen when a prompt is printed, and no prompt needs them; refusing (rather than stripping)
@@ -41,7 +42,7 @@ import yaml
 from omegaconf import DictConfig, ListConfig, OmegaConf
 from omegaconf.nodes import AnyNode, EnumNode, StringNode
 
-from ..errors import ConfigError, ControlCharacterError
+from ..errors import ConfigError, ControlCharacterError, EmptyValueError
 
 __all__ = ["check_text", "escape_interpolation", "literal_layer", "split_dotlist", "dotlist_layer", "unquote",
            "is_text_key", "load_yaml_text", "read_yaml_literal"]
@@ -61,12 +62,15 @@ def _character_name(char: str) -> str:
     return "DEL" if code == 0x7F else "a C1 control"
 
 
-def check_text(value: str, what: str) -> str:
+def check_text(value: str, what: str, empty_hint: str | None = None) -> str:
     """``value`` when it holds no control character but tab and newline; else ``ControlCharacterError``.
 
     ``what`` names the value in the message (``"command-line overrides: run.prompt"``); the
-    position counts characters from 1.
+    position counts characters from 1. ``empty_hint``: where an empty value (or one of spaces
+    only) means nothing, say so: it is refused (``EmptyValueError``) with this fix.
     """
+    if empty_hint is not None and not value.strip():
+        raise EmptyValueError(f"{what} is empty; {empty_hint}")
     for index, char in enumerate(value):
         if char not in ALLOWED_CONTROL and unicodedata.category(char) == "Cc":
             raise ControlCharacterError(
