@@ -59,12 +59,12 @@ def run(tmp_path, plugins, monkeypatch):
     return write_tiny_run(tmp_path / "run")
 
 
-def _motion_glb(folder, path, frames=9):
+def _motion_glb(folder, path, frames=9, fps=30.0):
     """An animated GLB of the run's own asset, written by morph's writer: the motion file to read back."""
     record = load_run(folder)
     prior = TinyPrior()
     target = asset_target(prior, record.coefficients)
-    clip = swing_clip(target, frames=frames, fps=30.0, travel=0.3, expressions={"jawOpen": (0.0, 1.0)})
+    clip = swing_clip(target, frames=frames, fps=fps, travel=0.3, expressions={"jawOpen": (0.0, 1.0)})
     write_glb(path, rest_vertices(prior, record.coefficients), prior.topology, None, target.rest_heads,
               animation=clip)
     return clip
@@ -125,6 +125,17 @@ def test_fps_and_frames_resample_and_cut_the_clip(run, tmp_path, monkeypatch):
     document = json.loads((out / ANIMATION_MARKER).read_text())
     assert document["fps"] == 60.0 and document["frames"] == 8 and document["frame_range"] == [2, 10]
     assert load_clip(out / "clip.npz").num_frames == 8
+
+
+def test_morphs_own_glb_animation_keeps_its_frame_rate(run, tmp_path, monkeypatch, capsys):
+    _motion_glb(run, tmp_path / "walk.glb", frames=9, fps=24.0)
+    assert morph(monkeypatch, "animate", run, tmp_path / "walk.glb", "-o", tmp_path / "first", "--size", "16") == 0
+    assert "gltf clip: 9 frames at 24 fps (0.33 s)" in one_line(capsys.readouterr().out)
+    # the animation folder's own GLB read back: the same rate, the same frames
+    assert morph(monkeypatch, "animate", run, tmp_path / "first" / "mesh.glb", "-o", tmp_path / "again",
+                 "--size", "16") == 0
+    assert "gltf clip: 9 frames at 24 fps (0.33 s)" in one_line(capsys.readouterr().out)
+    assert json.loads((tmp_path / "again" / ANIMATION_MARKER).read_text())["fps"] == 24.0
 
 
 def test_existing_output_needs_overwrite_and_only_replaces_an_animation_folder(run, tmp_path, monkeypatch, capsys):

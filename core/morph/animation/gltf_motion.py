@@ -8,9 +8,10 @@
   The skeleton root's animated translation (with every ancestor's transform) moves the hips;
   other joints' translations and all scales are not retargeted (bone lengths are the target's).
 * Samplers: ``LINEAR`` (slerp for rotations), ``STEP`` and ``CUBICSPLINE`` (Hermite with the
-  stored tangents, the spec's formula, rotations normalised) sampled at ``fps`` (default 30)
-  from the first to the last key of the animation; before and after a channel's keys its
-  first and last values hold.
+  stored tangents, the spec's formula, rotations normalised) sampled at ``fps`` from the first
+  to the last key of the animation; before and after a channel's keys its first and last values
+  hold. glTF stores no frame rate: by default ``fps`` is the rate of the keys where they are
+  evenly spaced (a GLB morph wrote, most exports: :func:`key_rate`), else 30.
 * Axes: glTF is y-up, front +z; morph is z-up, front −y (:func:`morph.frames.gltf_to_morph`).
 * Names: exact joint names where they match the target rig, else through the humanoid map.
 * Morph targets: ``weights`` channels of a mesh node drive the target's expressions whose
@@ -32,9 +33,12 @@ from .clip import AnimationTarget, Clip
 from .retarget import SourceMotion, retarget
 from .rotations import matrix_quaternions, quaternion_matrices, slerp
 
-__all__ = ["read_gltf_motion", "read_gltf_source", "DEFAULT_FPS"]
+__all__ = ["read_gltf_motion", "read_gltf_source", "key_rate", "DEFAULT_FPS"]
 
+#: the sampling rate of an animation whose keys are not evenly spaced (glTF stores no frame rate)
 DEFAULT_FPS = 30.0
+#: key spacings this close (seconds) are one spacing: key times are float32 in the file
+_SPACING_TOLERANCE = 1e-4
 #: glTF (y-up, front +z) -> morph (z-up, front −y) for column vectors: morph = G · gltf
 _GLTF_TO_MORPH = MORPH_TO_Y_UP.T
 _NORMALIZED = {5120: 127.0, 5121: 255.0, 5122: 32767.0, 5123: 65535.0}
@@ -119,9 +123,30 @@ def _trs(translation: np.ndarray, rotation: np.ndarray, scale: np.ndarray) -> np
     return out
 
 
-def read_gltf_source(path: Path, animation: str | None = None, fps: float = DEFAULT_FPS
-                     ) -> tuple[SourceMotion | None, dict[str, np.ndarray], int]:
-    """(skeletal motion or None, morph-target name -> [T] weights, frame count) of a glTF file."""
+def key_rate(key_times: list[np.ndarray]) -> float:
+    """The frame rate of evenly spaced keys (every channel's ``key_times`` [K] on one grid), else ``DEFAULT_FPS``.
+
+    A rate within 0.001 of a whole number is that number (1/24 s in float32 is not exactly 1/24).
+    """
+    times = np.unique(np.concatenate([np.asarray(t, dtype=np.float64) for t in key_times]))
+    spacings = np.diff(times)
+    if len(spacings) == 0 or spacings.min() <= 0:
+        return DEFAULT_FPS
+    step = float(np.median(spacings))
+    # every key on the grid of the median spacing (a channel may skip frames, never fall between them)
+    offsets = (times - times[0]) / step
+    if np.abs(offsets - np.round(offsets)).max() * step > _SPACING_TOLERANCE:
+        return DEFAULT_FPS
+    rate = 1.0 / step
+    return float(round(rate)) if abs(rate - round(rate)) < 1e-3 else rate
+
+
+def read_gltf_source(path: Path, animation: str | None = None, fps: float | None = None
+                     ) -> tuple[SourceMotion | None, dict[str, np.ndarray], int, float]:
+    """(skeletal motion or None, morph-target name -> [T] weights, frame count, fps) of a glTF file.
+
+    ``fps``: the sampling rate; default the rate of the file's keys (:func:`key_rate`).
+    """
     path = Path(path)
     gltf = _load(path)
     if not gltf.animations:
@@ -157,6 +182,8 @@ def read_gltf_source(path: Path, animation: str | None = None, fps: float = DEFA
         raise InputFileError(f"{path}: animation {names[gltf.animations.index(chosen)]!r} animates no node")
     start = min(ch[2][0] for ch in channels)
     end = max(ch[2][-1] for ch in channels)
+    if fps is None:
+        fps = key_rate([ch[2] for ch in channels])
     frames = int(np.floor((end - start) * fps + 1e-6)) + 1
     at = start + np.arange(frames) / fps
 
@@ -169,7 +196,7 @@ def read_gltf_source(path: Path, animation: str | None = None, fps: float = DEFA
         sampled = _sample(times, values, interpolation, at, rotation=False)
         for e, name in enumerate(target_names[:sampled.shape[1]]):
             weights[name] = sampled[:, e]
-    return _skeleton_motion(path, gltf, channels, at, fps), weights, frames
+    return _skeleton_motion(path, gltf, channels, at, fps), weights, frames, fps
 
 
 def _skeleton_motion(path: Path, gltf, channels, at: np.ndarray, fps: float) -> SourceMotion | None:
@@ -221,10 +248,11 @@ def _skeleton_motion(path: Path, gltf, channels, at: np.ndarray, fps: float) -> 
 
 
 def read_gltf_motion(path: Path, target: AnimationTarget, animation: str | None = None,
-                     fps: float = DEFAULT_FPS) -> Clip:
-    """The (first, or named) animation of a glTF/GLB file retargeted onto ``target``."""
+                     fps: float | None = None) -> Clip:
+    """The (first, or named) animation of a glTF/GLB file retargeted onto ``target`` (``fps``: see
+    :func:`read_gltf_source`)."""
     path = Path(path)
-    motion, weights, frames = read_gltf_source(path, animation, fps)
+    motion, weights, frames, fps = read_gltf_source(path, animation, fps)
     expressions = tuple(name for name in target.expression_names if name in weights)
     if motion is None and not expressions:
         raise InputFileError(f"{path}: its animation moves no joint and no morph target named like the asset's "

@@ -3,8 +3,9 @@
 Every reader has the signature ``read(path: Path, target: AnimationTarget, **options) -> Clip``
 and raises a :class:`morph.errors.MorphError` subclass naming the file and the fix for input it
 cannot use. Options every skeletal reader takes: ``fps`` (resample to it; default the file's,
-24 for the walk cycle, 30 for glTF and FK poses); per format: ``scale``/``up`` (BVH),
-``cycles`` (walk cycle), ``frames`` (FK pose), ``animation`` (glTF). Readers are imported only
+24 for the walk cycle, 30 for FK poses; glTF stores no rate: the rate of its keys where they are
+evenly spaced, else 30); per format: ``scale``/``up`` (BVH), ``cycles`` (walk cycle), ``frames``
+(FK pose), ``animation`` (glTF). Readers are imported only
 when their format is used.
 """
 
