@@ -224,3 +224,21 @@ def test_round_trip_at_an_odd_rate_and_from_ict_names(tmp_path):
     brow = back.expression_weights[:, back.expression_names.index("browInnerUp")]
     assert np.allclose(brow, weights[:, :2].mean(axis=1), atol=1e-6)  # the mean of ICT's halves
     assert np.allclose(back.expression_weights[:, back.expression_names.index("eyeBlinkLeft")], weights[:, 2], atol=1e-6)
+
+
+def test_one_row_that_alone_sets_the_timecode_rate_is_named_in_one_warning(tmp_path):
+    rows, _ = _capture(frames=50, rate=30, start=(100, 0))
+    rows[-1][0] = _timecode(101, 45.0)  # a damaged frame field on the last row: 45 at a 30 fps take
+    path = _write(tmp_path / "take.csv", rows)
+    with pytest.warns(UserWarning) as caught:
+        clip = read_livelink_csv(path, ARKIT_TARGET)
+    assert [str(w.message) for w in caught] == [
+        f"{path} line 51: its frame field 45 alone sets the timecode rate to 48 (every other row fits 30), so the "
+        f"take is read at that rate; fix or delete the line if it is damaged"]
+    assert clip.fps == 48  # what the warning says happened
+    rows[-1][0] = _timecode(101, 19.2)  # the same take, undamaged: no warning, 30 fps
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert read_livelink_csv(_write(tmp_path / "good.csv", rows), ARKIT_TARGET).fps == 30

@@ -156,10 +156,35 @@ def _timecode_rate(path: Path, lines: list[int], seconds: np.ndarray, frames: np
         return float(next((r for r in TIMECODE_RATES if r >= DEFAULT_RATE and frames[top] < r), TIMECODE_RATES[-1]))
     for rate in TIMECODE_RATES:
         if frames[top] < rate:
+            _warn_if_one_row_sets(path, lines, frames, rate)
             return float(rate)
     raise InputFileError(f"{path} line {lines[top]}: frame field {frames[top]:g} is not below any standard "
                          f"timecode rate ({', '.join(map(str, TIMECODE_RATES))}); give the rate "
                          f"explicitly (timecode_rate=...)")
+
+
+def _warn_if_one_row_sets(path: Path, lines: list[int], frames: np.ndarray, rate: int) -> None:
+    """Say so (one line) when a single row's frame field alone raises the timecode rate read from the file.
+
+    A damaged ``FF`` (a 30 fps take with one ``…:45.000``) would otherwise read the whole take at
+    another rate (48), with every frame's time and the clip's rate changed and nothing said.
+    """
+    lower = [r for r in TIMECODE_RATES if r < rate]
+    if not lower or len(frames) < 3:
+        return
+    above = np.nonzero(frames >= lower[-1])[0]
+    if len(above) != 1:
+        return
+    row = int(above[0])
+    others = float(np.delete(frames, row).max())
+    fits = next(r for r in TIMECODE_RATES if others < r)
+    if fits == rate:
+        return
+    import warnings
+
+    warnings.warn(f"{path} line {lines[row]}: its frame field {frames[row]:g} alone sets the timecode rate to "
+                  f"{rate} (every other row fits {fits}), so the take is read at that rate; fix or delete the "
+                  f"line if it is damaged", stacklevel=4)
 
 
 def _values(path: Path, rows: list[tuple[int, list[str]]], columns: list[int], names: list[str]) -> np.ndarray:
