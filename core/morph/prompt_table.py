@@ -45,6 +45,7 @@ from pathlib import Path
 from typing import Any
 
 from .errors import PromptTableError
+from .input_paths import path_problem
 
 __all__ = ["TableRow", "read_table", "table_kind", "TEXT_COLUMN"]
 
@@ -110,8 +111,9 @@ def read_table(path: str | Path, columns: tuple[str, ...], what: str = "prompt t
     columns = tuple(columns)
     example = example or ",".join(columns)
     kinds = _kinds_hint(columns)
-    if not path.is_file():
-        raise PromptTableError(f"{what} {path} does not exist; pass {kinds}")
+    problem = path_problem(path)
+    if problem:
+        raise PromptTableError(f"{what} {path} {problem}; pass {kinds}")
     try:
         text = path.read_text(encoding="utf-8-sig")
     except UnicodeDecodeError as exc:
@@ -147,7 +149,9 @@ def _csv_rows(text: str, path: Path, columns: tuple[str, ...], example: str) -> 
     if not text.strip():
         return []
     # newline="": the csv module sees the line breaks, so a quoted cell may hold one (RFC 4180)
-    reader = csv.DictReader(io.StringIO(text, newline=""))
+    # strict: a quote left open is an error, not a cell running on to the end of the file
+    reader = csv.DictReader(io.StringIO(text, newline=""), strict=True)
+    end = 0
     try:
         names = [(name or "").strip() for name in (reader.fieldnames or [])]
         reader.fieldnames = names
@@ -165,6 +169,11 @@ def _csv_rows(text: str, path: Path, columns: tuple[str, ...], example: str) -> 
                                        f"quote cells that contain commas")
             rows.append(TableRow({name: _one_line(cell) for name, cell in row.items()}, source))
     except csv.Error as exc:
+        if "unexpected end of data" in str(exc):
+            start = _row_start(text, end, len(text.splitlines()))  # line_num stays put on this error
+            raise PromptTableError(f"{path}:{start}: a double quote opened on this line is never closed, so every "
+                                   f"line after it would read as one cell; close the quoted cell (\"a knight, in "
+                                   f"armour\"), or write a quote inside a cell as two (\"\")") from exc
         raise PromptTableError(f"{path}:{reader.line_num}: not valid CSV ({exc}); quote cells that contain "
                                f"commas or quotes (\"a knight, in armour\")") from exc
     return rows

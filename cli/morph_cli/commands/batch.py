@@ -8,7 +8,7 @@ from pathlib import Path
 import typer
 from rich.markup import escape
 
-from ..console import console, err_console
+from ..console import console, err_console, print_warning
 from ..options import (CONFIG_FILE, DIFFUSION, DIFFUSION_PATH, GEOM, NUM_GPUS, RAY_ADDRESS, RENDERER, RESOURCES,
                        RUNTIME_ENV, WORKERS, quote, resolve_from_options)
 
@@ -56,7 +56,7 @@ def batch_command(
                                device=section_config(base, "run").device)
     summary = run_batch(prompts_file, out_dir, resolve=resolve, executor=executor, retries=retries,
                         score=score, progress=not as_json,
-                        warn=lambda text: err_console.print(f"[yellow]warning:[/] {escape(text)}", highlight=False))
+                        warn=print_warning)
     if as_json:
         typer.echo(json.dumps(summary.as_dict(), indent=2))
     else:

@@ -7,7 +7,7 @@ from pathlib import Path
 import typer
 from rich.markup import escape
 
-from ..console import console, err_console, print_notice
+from ..console import console, err_console, print_notice, print_warning
 from ..options import (CONFIG_FILE, DIFFUSION, DIFFUSION_PATH, GEOM, NUM_GPUS, RAY_ADDRESS, RENDERER, RESOURCES,
                        RUNTIME_ENV, WORKERS, quote, resolve_from_options)
 from .batch import _json_option
@@ -88,7 +88,7 @@ def eval_command(
     try:
         result = run_evaluation(prompts_file, out_dir, parsed, scorer, score_renderer, resolve=resolve,
                                 executor=executor, retries=retries, settings=settings, progress=not as_json,
-                                on_score=status)
+                                on_score=status, warn=print_warning)
     finally:
         status.stop()
     if as_json:

@@ -30,6 +30,7 @@ import numpy as np
 from ..atomic import atomic_path, write_bytes, write_json
 from ..digest import file_sha256
 from ..errors import ConfigError, InputFileError
+from ..input_paths import path_problem
 from ..owned_folder import FolderKind, check_output_path, replace_folder
 from ..prior import ProgressCallback, no_progress
 from .clip import AnimationTarget, Clip
@@ -134,10 +135,14 @@ def _read_clip(motion: Path, target: AnimationTarget, fps: float | None = None) 
 
 def _gltf_moves_nodes(path: Path) -> bool:
     """Whether the glTF file's animations move nodes (rotation/translation/scale), i.e. carry skeletal motion."""
+    import warnings
+
     import pygltflib
 
     try:
-        gltf = pygltflib.GLTF2().load(str(path))
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # pygltflib's notes on odd buffers: the reader names the problem
+            gltf = pygltflib.GLTF2().load(str(path))
     except Exception:  # unreadable: the reader names the problem
         return False
     return any(channel.target.path in ("rotation", "translation", "scale")
@@ -185,8 +190,9 @@ def animate_run(run: str | Path, motion: str | Path, output: str | Path, overwri
     check_output_path(output, "animation folder")
     record = load_run(run)
     motion = Path(motion)
-    if not motion.is_file():
-        raise InputFileError(f"motion file {motion} does not exist; give a .bvh, .glb/.gltf, Live Link Face .csv or "
+    problem = path_problem(motion)
+    if problem:
+        raise InputFileError(f"motion file {motion} {problem}; give a .bvh, .glb/.gltf, Live Link Face .csv or "
                              f"MPFB2 .json file")
     # claimed (and an existing folder refused) before anything is read or drawn; built under a temporary name
     with replace_folder(output, ANIMATION_FOLDER, overwrite=overwrite, command="morph animate") as tmp:

@@ -54,6 +54,7 @@ class _Joint:
     offset: np.ndarray
     channels: list[str] = field(default_factory=list)
     end_sites: list[np.ndarray] = field(default_factory=list)
+    line: int = 0
 
 
 class _Tokens:
@@ -92,10 +93,16 @@ class _Tokens:
 
 def _parse_joint(tokens: _Tokens, joints: list[_Joint], parent: int) -> None:
     name = tokens.next()
+    line = tokens.line()
+    earlier = next((j for j in joints if j.name == name), None)
+    if earlier is not None:
+        # retargeting maps joints by name: a second joint of one name would take the first one's motion
+        raise InputFileError(f"{tokens.path}:{line}: joint name {name!r} is used twice (first on line "
+                             f"{earlier.line}); rename one of them, every joint of a BVH file needs its own name")
     tokens.next("{")
     tokens.next("OFFSET")
     offset = np.array([tokens.number(f"{name}'s OFFSET") for _ in range(3)])
-    joint = _Joint(name=name, parent=parent, offset=offset)
+    joint = _Joint(name=name, parent=parent, offset=offset, line=line)
     index = len(joints)
     joints.append(joint)
     while True:
@@ -124,7 +131,8 @@ def _parse_joint(tokens: _Tokens, joints: list[_Joint], parent: int) -> None:
 
 def _parse(path: Path) -> tuple[list[_Joint], np.ndarray, float]:
     try:
-        text = path.read_text(encoding="utf-8", errors="replace")
+        # utf-8-sig: a byte-order mark (Windows editors write one) is skipped, as the CSV readers do
+        text = path.read_text(encoding="utf-8-sig", errors="replace")
     except OSError as error:
         raise InputFileError(f"{path}: cannot read the BVH file ({error.strerror}); check the path") from None
     tokens = _Tokens(path, text)

@@ -45,22 +45,55 @@ _NORMALIZED = {5120: 127.0, 5121: 255.0, 5122: 32767.0, 5123: 65535.0}
 
 
 def _load(path: Path):
+    import warnings
+
     import pygltflib as gl
 
-    try:
-        gltf = gl.GLTF2().load(str(path))
-    except Exception as error:  # pygltflib raises several types for damaged files
-        raise InputFileError(f"{path}: not a readable glTF file ({type(error).__name__}: {error}); "
-                             f"export it again as glTF 2.0 (.glb or .gltf)") from None
-    if gltf is None:
-        raise InputFileError(f"{path}: not a readable glTF file; export it again as glTF 2.0 (.glb or .gltf)")
-    if path.suffix.lower() == ".gltf":
+    # pygltflib warns (as UserWarning, with its source path) about buffers it cannot identify and
+    # about .bin files "orphaned" by a conversion: noise in front of the one message below
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
         try:
-            gltf.convert_buffers(gl.BufferFormat.BINARYBLOB)
-        except Exception as error:
-            raise InputFileError(f"{path}: cannot read its buffers ({error}); keep the .bin files next to "
-                                 f"the .gltf or export a .glb") from None
+            gltf = gl.GLTF2().load(str(path))
+        except Exception as error:  # pygltflib raises several types for damaged files
+            raise InputFileError(f"{path}: not a readable glTF file ({type(error).__name__}: {error}); "
+                                 f"export it again as glTF 2.0 (.glb or .gltf)") from None
+        if gltf is None:
+            raise InputFileError(f"{path}: not a readable glTF file; export it again as glTF 2.0 (.glb or .gltf)")
+        _check_buffers(path, gltf)
+        if path.suffix.lower() == ".gltf":
+            try:
+                gltf.convert_buffers(gl.BufferFormat.BINARYBLOB)
+            except Exception as error:
+                raise InputFileError(f"{path}: cannot read its buffers ({error}); keep the .bin files next to "
+                                     f"the .gltf or export a .glb") from None
     return gltf
+
+
+def _check_buffers(path: Path, gltf) -> None:
+    """``InputFileError`` naming the missing or short file when a buffer holds fewer bytes than it declares
+    (a truncated .glb, a .gltf whose .bin is missing or cut): accessors would otherwise fail as unreadable."""
+    for number, buffer in enumerate(gltf.buffers or []):
+        declared = int(buffer.byteLength or 0)
+        uri = buffer.uri or ""
+        if uri.startswith("data:"):
+            continue
+        if not uri:  # the GLB's own binary chunk
+            have, where = len(gltf.binary_blob() or b""), path
+            if have < declared:
+                raise InputFileError(f"{path}: the file is cut short: its binary chunk holds {have} of the "
+                                     f"{declared} bytes it declares (a download or copy that stopped early?); "
+                                     f"copy or export the .glb again")
+            continue
+        where = path.parent / uri
+        if not where.is_file():
+            raise InputFileError(f"{path}: its buffer {number} is the file {uri}, which is missing ({where} "
+                                 f"{'is a folder' if where.is_dir() else 'does not exist'}); keep {uri} next to "
+                                 f"the .gltf, or export a .glb (one file)")
+        have = where.stat().st_size
+        if have < declared:
+            raise InputFileError(f"{path}: its buffer file {where} holds {have} of the {declared} bytes the "
+                                 f".gltf declares (cut short?); copy or export {uri} again")
 
 
 def _accessor(path: Path, gltf, index: int, what: str) -> np.ndarray:

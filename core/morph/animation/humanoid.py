@@ -20,7 +20,8 @@ from typing import Mapping, Sequence
 import numpy as np
 
 __all__ = ["HUMANOID_BONES", "REQUIRED_HUMANOID_BONES", "HUMANOID_PARENT", "RIG_HUMANOID",
-           "humanoid_for", "guess_humanoid", "humanoid_map_problems", "rest_pose_of", "arm_angle_deg"]
+           "humanoid_for", "guess_humanoid", "humanoid_map_problems", "unknown_bone_problem", "rest_pose_of",
+           "arm_angle_deg"]
 
 _SIDES = ("left", "right")
 _FINGERS = {"Thumb": ("Metacarpal", "Proximal", "Distal"), "Index": ("Proximal", "Intermediate", "Distal"),
@@ -158,6 +159,16 @@ def _ancestors(index: int, parents: Sequence[int]) -> set[int]:
     return found
 
 
+def unknown_bone_problem(bone: str, known) -> str:
+    """What to say of a humanoid bone name that is not a VRM 1.0 one: Unity's capitalised ``Hips`` or
+    ``LeftUpperLeg`` is named with its VRM spelling, anything else with examples."""
+    spelled = {name.lower(): name for name in known}.get(str(bone).lower())
+    if spelled:
+        return (f"humanoid bone {bone!r} is spelled {spelled!r} in VRM 1.0 (bone names start with a small "
+                f"letter: 'hips', 'leftUpperLeg'); rename it to {spelled!r}")
+    return f"unknown humanoid bone {bone!r} (known: VRM 1.0 names such as 'hips', 'leftUpperLeg')"
+
+
 def humanoid_map_problems(humanoid: Mapping[str, str], joint_names: Sequence[str],
                           joint_parents: Sequence[int]) -> list[str]:
     """What is wrong with a humanoid map for this skeleton (empty list: nothing).
@@ -166,8 +177,7 @@ def humanoid_map_problems(humanoid: Mapping[str, str], joint_names: Sequence[str
     skeleton, each used once; each bone's joint descends from the joint of its nearest mapped
     humanoid ancestor (``leftLowerLeg``'s from ``leftUpperLeg``'s).
     """
-    problems = [f"unknown humanoid bone {bone!r} (known: VRM 1.0 names such as 'hips', 'leftUpperLeg')"
-                for bone in humanoid if bone not in HUMANOID_PARENT]
+    problems = [unknown_bone_problem(bone, HUMANOID_PARENT) for bone in humanoid if bone not in HUMANOID_PARENT]
     problems += [f"required humanoid bone {bone!r} is not mapped" for bone in REQUIRED_HUMANOID_BONES
                  if bone not in humanoid]
     index = {name: i for i, name in enumerate(joint_names)}

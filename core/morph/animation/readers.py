@@ -43,7 +43,7 @@ def motion_format(path: Path) -> str:
         return "livelink"
     if suffix == ".json":
         try:
-            data = json.loads(path.read_text(encoding="utf-8"))
+            data = json.loads(path.read_text(encoding="utf-8-sig"))
         except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
             raise InputFileError(f"{path}: not a readable JSON motion file ({error}); give an MPFB2 walk cycle "
                                  f"or an anny FK pose file") from None
@@ -51,6 +51,11 @@ def motion_format(path: Path) -> str:
             return "mpfb_walk"
         if isinstance(data, dict):
             return "mpfb_pose"
+        kind = {list: "a list", str: "a string", bool: "true/false", type(None): "null"}.get(type(data), "a number")
+        raise InputFileError(f"{path}: this JSON file holds {kind} at its top level, but a motion .json is one "
+                             f"object: an MPFB2 walk cycle ({{\"animation_data\": …}}) or an anny FK pose "
+                             f"({{\"bone name\": rotation, …}}); give such a file, or a .bvh, .glb/.gltf or "
+                             f"Live Link Face .csv")
     raise InputFileError(f"{path}: unknown motion format {suffix!r}; morph reads .bvh, .glb/.gltf, "
                          f"Live Link Face .csv, MPFB2 walk-cycle and FK-pose .json")
 

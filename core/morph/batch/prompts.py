@@ -15,7 +15,7 @@ file is read — before any row runs — naming the key, its line and the closes
 Prompts and text values are taken literally (:mod:`morph.config.text`): ``{prompt}``, ``${…}``,
 ``#`` inside a prompt, ``:`` and brackets reach the text encoder as written; a control character
 (ESC, BEL, U+0001 …; tab is allowed) is an error naming its line, character and code point.
-Rows with the same prompt and the same overrides but no seed of their own would make the same
+Rows with the same prompt and the same overrides (the same seed, or none of their own) would make the same
 asset twice: :func:`duplicate_rows` finds them, and ``morph batch`` warns.
 
 A row's *index* counts prompts (not lines) from 0, so comments and blank lines can be added to a
@@ -142,14 +142,13 @@ def _expand(overrides: dict, source: str) -> dict:
 
 
 def duplicate_rows(rows: list[BatchRow]) -> list[list[BatchRow]]:
-    """Groups (2 rows or more) with the same prompt and overrides and no ``run.seed`` of their own.
+    """Groups (2 rows or more) with the same prompt and the same overrides, a ``run.seed`` included.
 
-    Such rows get the same seed, so they make the same asset twice under two folder names.
+    Such rows get the same seed (the batch's, or the one they both name), so they make the same
+    asset twice under two folder names.
     """
     groups: dict[tuple, list[BatchRow]] = {}
     for row in rows:
-        if "run.seed" in row.overrides:
-            continue
         groups.setdefault((row.prompt, tuple(sorted(row.overrides.items()))), []).append(row)
     return [group for group in groups.values() if len(group) > 1]
 
@@ -162,6 +161,8 @@ def duplicates_warning(path: str | Path, rows: list[BatchRow]) -> str | None:
     first = groups[0]
     lines = ", ".join(row.source.rpartition(":")[2] for row in first)
     more = f" (and {len(groups) - 1} more repeated prompts)" if len(groups) > 1 else ""
-    return (f"{path}: lines {lines} repeat the prompt {first[0].prompt!r} with the same settings{more}; they get the "
-            f"same seed and make the same asset — give each row its own seed (a seed column or key) or remove the "
-            f"copies")
+    seed = first[0].overrides.get("run.seed")
+    same = f"the same seed {seed}" if seed is not None else "the same seed"
+    fix = "give each row a different seed" if seed is not None else "give each row its own seed (a seed column or key)"
+    return (f"{path}: lines {lines} repeat the prompt {first[0].prompt!r} with the same settings{more}; they get "
+            f"{same} and make the same asset — {fix} or remove the copies")

@@ -32,6 +32,7 @@ from .checks import check_values
 from .text import check_text, dotlist_layer, literal_layer, load_yaml_text, split_dotlist, unquote
 from .schema import DEFAULT_PLUGINS, OPTIONAL_SECTIONS, PLUGIN_SECTIONS, CoreConfig
 from ..errors import ConfigError, ControlCharacterError, PluginNotFoundError
+from ..input_paths import path_problem
 from ..registry import get_plugin_class, has_plugin, install_hint
 
 __all__ = ["resolve_config", "load_config_file", "plugin_config", "section_config", "recorded_value", "create_plugin",
@@ -43,8 +44,9 @@ _MAX_EXTENDS_DEPTH = 16
 def load_config_file(path: str | Path, _depth: int = 0) -> DictConfig:
     """Read a YAML file; ``extends: other.yaml`` (relative to the file) is merged underneath."""
     path = Path(path)
-    if not path.is_file():
-        raise ConfigError(f"config file {path} does not exist")
+    problem = path_problem(path)
+    if problem:
+        raise ConfigError(f"config file {path} {problem}; pass a YAML file with --config")
     if _depth > _MAX_EXTENDS_DEPTH:
         raise ConfigError(f"config file {path}: `extends:` chain deeper than {_MAX_EXTENDS_DEPTH} (a cycle?)")
     try:

@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputFileError
+from ..input_paths import path_problem
 from .usd import import_pxr
 
 __all__ = ["validate_usd", "read_usd", "UsdContents", "usd_posed_points"]
@@ -27,8 +28,9 @@ def _open(path: str | Path):
     from pxr import Usd
 
     path = Path(path)
-    if not path.is_file():
-        raise InputFileError(f"USD file {path} does not exist")
+    problem = path_problem(path)
+    if problem:
+        raise InputFileError(f"USD file {path} {problem}; pass a .usd, .usda, .usdc or .usdz file")
     stage = Usd.Stage.Open(str(path))
     if stage is None:
         raise InputFileError(f"USD cannot open {path}; the file is damaged or not USD")

@@ -23,6 +23,7 @@ import subprocess
 from pathlib import Path
 
 from ..errors import ExternalToolError, InputFileError, MissingDependencyError, MorphError
+from ..input_paths import path_problem
 
 __all__ = ["validate_gltf", "find_validator", "find_node", "error_messages", "validator_unavailable_reason",
            "INSTALL_HINT"]
@@ -114,8 +115,9 @@ def validate_gltf(path: str | Path, timeout: float = 120.0) -> dict:
     lists the errors readably.
     """
     path = Path(path)
-    if not path.is_file():
-        raise InputFileError(f"glTF file {path} does not exist")
+    problem = path_problem(path)
+    if problem:
+        raise InputFileError(f"glTF file {path} {problem}; pass a .glb, .gltf or .vrm file")
     package = find_validator()
     try:
         result = subprocess.run([find_node(), "-e", _SCRIPT, str(package.resolve()), str(path.resolve())],

@@ -6,7 +6,7 @@ used. VRM apps (VTuber tools, VRChat converters, three-vrm, UniVRM) read it; eve
 the file is :func:`~morph.export.glb.write_glb`'s GLB unchanged (glTF frame: y-up, the front
 toward +z, which is also VRM 1.0's required facing).
 
-* **Humanoid.** ``humanoid_bones`` (VRM 1.0 / Unity bone name -> joint name, the prior's
+* **Humanoid.** ``humanoid_bones`` (VRM 1.0 bone name -> joint name, the prior's
   humanoid map) becomes ``humanoid.humanBones[bone].node``. VRM needs the 15 bones of
   :data:`VRM_REQUIRED_BONES`; a map without one of them is refused. morph's joint nodes carry
   translations only (identity rotation and scale), as VRM 1.0 asks of the rest pose; VRM expects
@@ -35,7 +35,7 @@ from typing import Any, Mapping
 
 import pygltflib as gl
 
-from ..animation.humanoid import HUMANOID_BONES, REQUIRED_HUMANOID_BONES
+from ..animation.humanoid import HUMANOID_BONES, REQUIRED_HUMANOID_BONES, unknown_bone_problem
 from ..atomic import atomic_path
 from ..errors import ExportError
 from ..types import MeshTopology
@@ -122,6 +122,10 @@ def vrm_meta(name: str, third_party_licenses: str, authors: list[str] | None = N
 
 def _check_humanoid(humanoid_bones: Mapping[str, str], topology: MeshTopology) -> None:
     unknown = sorted(set(humanoid_bones) - set(VRM_HUMAN_BONES))
+    respelled = [unknown_bone_problem(bone, VRM_HUMAN_BONES) for bone in unknown
+                 if bone.lower() in {name.lower() for name in VRM_HUMAN_BONES}]
+    if respelled:
+        raise ExportError("; ".join(respelled))
     if unknown:
         raise ExportError(f"humanoid bones {unknown} are not VRM 1.0 bone names; use "
                          f"{', '.join(VRM_HUMAN_BONES[:6])}, … (morph.export.vrm.VRM_HUMAN_BONES)")

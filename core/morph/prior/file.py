@@ -39,6 +39,7 @@ import torch
 from ..atomic import atomic_path
 from ..digest import file_sha256
 from ..errors import PriorFileError
+from ..input_paths import path_problem
 from ..types import MeshTopology
 
 __all__ = ["FORMAT", "FORMAT_VERSION", "LinearModel", "save_prior", "load_prior", "file_sha256", "prior_digest"]
@@ -122,8 +123,9 @@ def load_prior(path: str | Path) -> LinearModel:
     from safetensors import safe_open
 
     path = Path(path)
-    if not path.is_file():
-        raise PriorFileError(f"prior file {path} does not exist; build one with `morph prior build`")
+    problem = path_problem(path)
+    if problem:
+        raise PriorFileError(f"prior file {path} {problem}; pass a prior file, or build one with `morph prior build`")
     try:
         with safe_open(str(path), framework="pt") as handle:
             header = handle.metadata() or {}

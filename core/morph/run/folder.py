@@ -39,6 +39,7 @@ import torch
 
 from ..digest import file_sha256
 from ..errors import MorphError, RunFolderError, TopologyMismatchError
+from ..input_paths import path_problem
 from ..export import read_png
 from ..owned_folder import FolderKind
 
@@ -138,11 +139,26 @@ def _parse_coefficients(path: Path, document: dict) -> tuple[str, str, list[torc
     return name, version, vectors
 
 
+def _animation_folder_message(folder: Path) -> str:
+    """What to say of an animation folder (``morph animate``'s output) given where a run folder is expected."""
+    try:
+        made_from = json.loads((folder / "animation.json").read_text(encoding="utf-8"))["run"]["folder"]
+    except (OSError, ValueError, KeyError, TypeError):
+        made_from = None
+    source = f"the run it was made from: {made_from}" if made_from else "the run folder it was made from"
+    return (f"{folder} is an animation folder (written by `morph animate`), not a run folder; pass {source} "
+            f"(an animation folder is not resumed or overwritten by `morph run`)")
+
+
 def load_run(folder: str | Path, require_complete: bool = True) -> RunRecord:
     """Read a run folder; missing, incomplete or garbled folders raise ``MorphError`` saying which file."""
     folder = Path(folder)
-    if not folder.is_dir():
-        raise RunFolderError(f"run folder {folder} does not exist")
+    problem = path_problem(folder, "folder")
+    if problem:
+        raise RunFolderError(f"run folder {folder} {problem}; pass the folder `morph run -o` wrote (it holds "
+                             f"{RUN_MARKER})")
+    if require_complete and not (folder / RUN_MARKER).is_file() and (folder / "animation.json").is_file():
+        raise RunFolderError(_animation_folder_message(folder))
     manifest = {}
     if require_complete:
         if not (folder / RUN_MARKER).is_file():

@@ -162,8 +162,10 @@ def _score_prompt(row: BatchRow, systems: Sequence[str], paths: dict, metric: An
 def run_evaluation(prompts_file: str | Path, out_dir: str | Path, baselines: Sequence[Baseline], metric: Any,
                    renderer: Any, *, resolve: Resolve, executor: Any = None, retries: int = 1,
                    settings: EvaluationSettings = EvaluationSettings(), progress: bool = True,
-                   on_score: Callable[[int, int, str], None] | None = None) -> EvaluationResult:
-    """Run, score and report; see the module docstring. ``on_score(done, total, what)`` reports progress."""
+                   on_score: Callable[[int, int, str], None] | None = None,
+                   warn: Callable[[str], None] | None = None) -> EvaluationResult:
+    """Run, score and report; see the module docstring. ``on_score(done, total, what)`` reports progress;
+    ``warn`` shows a warning about the prompts file (repeated prompts), as ``run_batch``'s does."""
     from ..batch import run_batch
 
     prompts_file = Path(prompts_file)
@@ -173,7 +175,7 @@ def run_evaluation(prompts_file: str | Path, out_dir: str | Path, baselines: Seq
 
     runs_dir = out_dir / RUNS_FOLDER
     summary = run_batch(prompts_file, runs_dir, resolve=resolve, executor=executor, retries=retries,
-                        progress=progress)
+                        progress=progress, warn=warn, command="morph eval")
     finished = {outcome.row: Path(outcome.output) for outcome in summary.rows if outcome.status == "complete"}
     if len(finished) < len(rows) and not settings.skip_missing:
         raise EvaluationError(_failed_runs_message(summary, len(rows)))

@@ -28,6 +28,7 @@ import numpy as np
 import torch
 
 from ..errors import InvalidMeshError
+from ..input_paths import path_problem
 from ..types import MeshTopology
 from .color_atlas import bake_corner_colors
 
@@ -181,8 +182,9 @@ def load_mesh_file(path: str | Path, up: str = "y") -> LoadedMesh:
     path = Path(path)
     if up not in ("y", "z"):
         raise InvalidMeshError(f"up axis {up!r} is not 'y' or 'z'")
-    if not path.is_file():
-        raise InvalidMeshError(f"mesh file {path} does not exist")
+    problem = path_problem(path)
+    if problem:
+        raise InvalidMeshError(f"mesh file {path} {problem}; pass a mesh file (.obj, .glb, .ply, .usd …)")
     pieces = _usd_pieces(path) if path.suffix.lower() in USD_SUFFIXES else _trimesh_pieces(path, up)
     if not pieces:
         raise InvalidMeshError(f"{path} holds no triangles (point clouds and empty scenes cannot be scored)")
