@@ -18,7 +18,7 @@ import numpy as np
 
 from ..errors import InputFileError
 from ..input_paths import path_problem
-from .usd import import_pxr
+from .usd import import_pxr, pxr_error_reason
 
 __all__ = ["validate_usd", "read_usd", "UsdContents", "usd_posed_points"]
 
@@ -31,9 +31,13 @@ def _open(path: str | Path):
     problem = path_problem(path)
     if problem:
         raise InputFileError(f"USD file {path} {problem}; pass a .usd, .usda, .usdc or .usdz file")
-    stage = Usd.Stage.Open(str(path))
+    try:
+        stage = Usd.Stage.Open(str(path))
+    except Exception as exc:  # noqa: BLE001 - pxr raises Tf.ErrorException, whose text is its C++ call sites
+        raise InputFileError(f"USD cannot open {path} ({pxr_error_reason(exc)}); the file is damaged or not USD: "
+                             f"export it again") from None
     if stage is None:
-        raise InputFileError(f"USD cannot open {path}; the file is damaged or not USD")
+        raise InputFileError(f"USD cannot open {path}; the file is damaged or not USD: export it again")
     return stage
 
 

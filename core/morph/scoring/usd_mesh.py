@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InvalidMeshError
-from ..export.usd import import_pxr
+from ..export.usd import import_pxr, pxr_error_reason
 
 __all__ = ["read_usd_parts", "UsdPart"]
 
@@ -143,9 +143,7 @@ def _mesh_parts(mesh, world: np.ndarray, to_metres: float, z_up: bool, folder: P
 
 def _first_reason(exc: BaseException) -> str:
     """The readable part of a pxr error: its last quoted message (e.g. 'Failed to open layer @a.usdc@')."""
-    text = str(exc)
-    quoted = [part for part in text.split("'")[1::2] if part.strip()]
-    return (quoted[-1] if quoted else text.strip().splitlines()[0] if text.strip() else type(exc).__name__)[:200]
+    return pxr_error_reason(exc)
 
 
 def read_usd_parts(path: str | Path) -> list[UsdPart]:

@@ -21,7 +21,7 @@ from pathlib import Path
 
 from morph.errors import CheckpointError
 
-__all__ = ["check_json_files", "check_weight_file", "torch_load_problem"]
+__all__ = ["check_json_files", "check_weight_file", "check_given_checkpoint", "torch_load_problem"]
 
 _PICKLE_PROTOCOL = 0x80  # first byte of a pickle of protocol 2 or later (torch's legacy format)
 
@@ -70,6 +70,17 @@ def check_weight_file(path: Path, origin: str = "") -> None:
         return
     raise CheckpointError(f"{path} ({size} bytes) is not a complete torch checkpoint (no zip directory at its end: "
                           f"a download cut short, or another kind of file); {again}")
+
+
+def check_given_checkpoint(model, origin: str = "") -> None:
+    """``check_weight_file`` of the checkpoint the user named (``--diffusion-path FILE``), if it is a file.
+
+    Called before the other weights (the text encoder) are looked for: a damaged file the user gave
+    is the first thing to fix, not hidden behind "the text encoder is missing" (whose fix, a
+    download, would not help). ``model``: a path, or anything else (a Missing record) to skip.
+    """
+    if isinstance(model, Path) and model.is_file():
+        check_weight_file(model, origin)
 
 
 def torch_load_problem(path: Path, exc: BaseException) -> CheckpointError:

@@ -24,7 +24,7 @@ from morph.types import Cameras
 
 from .base import DiffusersPrior
 from .cameras import mvdream_camera_input
-from .file_checks import check_json_files, check_weight_file
+from .file_checks import check_given_checkpoint, check_json_files, check_weight_file
 from .multiview import attach_multiview_attention
 from .mvdream_checkpoint import check_mvdream_keys, convert_unet, convert_vae, load_unet_config
 from .precision import EncoderPrecision
@@ -130,6 +130,7 @@ class MVDreamPrior(DiffusersPrior):
         else:
             model = locate(WeightSource("MVDream checkpoint", config.model, (config.file,), "diffusion.model",
                                         flag="--diffusion-path", filename=config.file, origin=MVDREAM_REPO))
+        check_given_checkpoint(model, f"(the official {MVDREAM_FILE} is at https://huggingface.co/{MVDREAM_REPO})")
         text = locate(WeightSource("SD2.1-base text encoder and tokenizer", config.text_encoder, _TEXT_FILES,
                                    "diffusion.text_encoder", origin=SD21_BASE_REPO))
         raise_missing("mvdream", [item for item in (model, text) if isinstance(item, Missing)])

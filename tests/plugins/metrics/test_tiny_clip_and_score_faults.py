@@ -41,8 +41,12 @@ def test_the_tiny_clip_scores_a_mesh_offline_and_says_it_is_random(monkeypatch, 
     assert row["path"] == str(mesh) and isinstance(row["color"], float)
 
 
-@pytest.mark.parametrize("name, content", [("scene.usdc", bytes(range(256)) * 16), ("scene.usda", b"hello\n")])
-def test_a_garbage_usd_file_is_one_line(monkeypatch, capsys, tmp_path, tiny_folder, name, content):
+@pytest.mark.parametrize("name, content, reason", [
+    ("scene.usdc", bytes(range(256)) * 16, "Sdf crate bootstrap section corrupt"),
+    ("scene.usda", b"hello\n", "<{path}> is not a valid usda layer"),
+])
+def test_a_garbage_usd_file_is_one_line(monkeypatch, capsys, tmp_path, tiny_folder, name, content, reason):
+    """The reason is USD's own message about the file, not its C++ call sites nor "Failed to open layer"."""
     path = tmp_path / name
     path.write_bytes(content)
     before = folder_hash(tmp_path)
@@ -51,7 +55,7 @@ def test_a_garbage_usd_file_is_one_line(monkeypatch, capsys, tmp_path, tiny_fold
     err = capsys.readouterr().err
     assert "Traceback" not in err
     assert one_line(err[err.index("error:"):]) == (
-        f"error: cannot read {path} as USD (Failed to open layer @{path}@): the file is damaged or not USD "
+        f"error: cannot read {path} as USD ({reason.format(path=path)}): the file is damaged or not USD "
         f"({len(content)} bytes); export it again, or score an OBJ/GLB export of it")
     assert folder_hash(tmp_path) == before
 
