@@ -166,6 +166,11 @@ def _parse(path: Path) -> tuple[list[_Joint], np.ndarray, float]:
         bad = next((v, n) for v, n in values if not _is_number(v))
         raise InputFileError(f"{path}:{bad[1]}: {bad[0]!r} in the MOTION block is not a number; "
                              f"fix the frame line") from None
+    if not np.isfinite(data).all():
+        # float() reads "nan" and "inf"; they would reach the clip (and numpy's warnings) unnoticed
+        bad = next((v, n) for v, n in values if not np.isfinite(float(v)))
+        raise InputFileError(f"{path}:{bad[1]}: {bad[0]!r} in the MOTION block is not a finite number; "
+                             f"fix the frame line (an exporter writes nan for a channel it could not solve)")
     return joints, data, 1.0 / frame_time
 
 

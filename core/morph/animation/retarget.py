@@ -45,7 +45,7 @@ from typing import Mapping, Sequence
 import numpy as np
 
 from .clip import AnimationTarget, Clip
-from .humanoid import guess_humanoid
+from .humanoid import REQUIRED_HUMANOID_BONES, RIG_HUMANOID, guess_humanoid, humanoid_for
 from .rotations import matrix_quaternions, quaternion_matrices, rotation_between
 from .skinning import _parents_first, joint_world_transforms
 from .timing import resample
@@ -128,6 +128,21 @@ def _humanoid(names: Sequence[str], given: Mapping[str, str]) -> dict[str, str]:
     if given:
         return {bone: joint for bone, joint in given.items() if joint in set(names)}
     return guess_humanoid(names)[1]
+
+
+def _partial_naming(names: Sequence[str]) -> str:
+    """Why a source whose joints are a known naming's (``Hips``, ``Spine``) still matches nothing: the naming
+    is recognised only with every required humanoid bone. "" when no known naming has any of the joints."""
+    plain = [name.replace("|", ":").rsplit(":", 1)[-1] for name in names]
+    best = max(((naming, humanoid_for(naming, plain)) for naming in RIG_HUMANOID), key=lambda item: len(item[1]))
+    naming, found = best
+    if not found:
+        return ""
+    missing = [bone for bone in REQUIRED_HUMANOID_BONES if bone not in found]
+    known = ", ".join(f"{joint} ({bone})" for bone, joint in list(found.items())[:4])
+    return (f": its joints {known} are {naming}'s names, but a naming is recognised only with all "
+            f"{len(REQUIRED_HUMANOID_BONES)} required humanoid bones, and it lacks {', '.join(missing[:4])}"
+            f"{' …' if len(missing) > 4 else ''}")
 
 
 def correspondence(target: AnimationTarget, source_names: Sequence[str],
@@ -232,7 +247,7 @@ def retarget(motion: SourceMotion, target: AnimationTarget, fps: float | None = 
     matched = correspondence(target, motion.joint_names, source_humanoid)
     if not matched:
         raise ValueError(f"no joint of {motion.source or 'the source'} matches the target rig "
-                         f"{target.rig or ''} by name or humanoid bone")
+                         f"{target.rig or ''} by name or humanoid bone{_partial_naming(motion.joint_names)}")
     delta_s, heads_s = source_world(motion)
     alignment = _alignments(target, motion, matched, target_humanoid)
     frames, count = motion.num_frames, len(target.joint_names)

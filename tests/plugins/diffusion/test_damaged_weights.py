@@ -102,3 +102,18 @@ def test_a_damaged_json_in_the_text_encoder_folder(monkeypatch, capsys, tmp_path
     assert line.endswith("restore it from the model's download (e.g. `hf download "
                          "stabilityai/stable-diffusion-2-1-base`) or pass another folder")
     json.loads((tiny_models.sd21_text / "text_encoder" / "config.json").read_text())  # the source is intact
+
+
+def test_a_damaged_diffusion_path_is_named_before_a_missing_text_encoder(monkeypatch, capsys, tmp_path, tiny_models):
+    """The file the user gave is checked first: fetching the text encoder would not mend it."""
+    path = tmp_path / "sd-v2.1-base-4view.pt"
+    size = tiny_models.mvdream_checkpoint.stat().st_size // 2
+    path.write_bytes(tiny_models.mvdream_checkpoint.read_bytes()[:size])
+    args = ["--diffusion", "mvdream", "--diffusion-path", path, f"diffusion.text_encoder={tmp_path / 'no-such-text'}",
+            f"diffusion.unet_config={tiny_models.mvdream_unet_config}"]
+    assert morph(monkeypatch, "run", *RUN, *args, "-o", tmp_path / "r") == 1
+    assert error_line(capsys) == (
+        f"{path} ({size} bytes) is not a complete torch checkpoint (no zip directory at its end: a download cut "
+        f"short, or another kind of file); download it again (the official sd-v2.1-base-4view.pt is at "
+        f"https://huggingface.co/MVDream/MVDream)")
+    assert not (tmp_path / "r").exists()
