@@ -16,7 +16,7 @@ from rich.markup import escape
 
 from morph.errors import MorphError
 
-from .console import err_console
+from .console import err_console, show_warnings_as_lines
 from .faults import os_error_line
 from .text_options import CheckedTextGroup
 
@@ -71,6 +71,7 @@ _register_all()
 
 
 def main() -> None:
+    show_warnings_as_lines()
     try:
         app()
     except MorphError as exc:

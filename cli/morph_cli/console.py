@@ -16,3 +16,19 @@ def print_notice(plugin) -> None:
 def print_warning(text: str) -> None:
     """A warning for the user on stderr as one ``warning: …`` line (never Python's ``UserWarning: … file.py:123``)."""
     err_console.print(f"[yellow]warning:[/] {escape(text)}", highlight=False, soft_wrap=True)
+
+
+def show_warnings_as_lines() -> None:
+    """Every Python warning a command lets through printed by :func:`print_warning` (its message, one line,
+    no source path), and numpy's floating-point notes ("invalid value encountered in divide") not at all:
+    morph checks values itself and names the bad input, so those notes are only noise in front of it."""
+    import warnings
+
+    warnings.filterwarnings("ignore", message=r".* encountered in ", category=RuntimeWarning)
+
+    def show(message, category, filename, lineno, file=None, line=None) -> None:  # noqa: ARG001
+        print_warning(str(message))
+
+    # not while warnings are being recorded (``catch_warnings(record=True)``: a caller or a test collects them)
+    if getattr(warnings._showwarnmsg_impl, "__name__", "") == "_showwarnmsg_impl":
+        warnings.showwarning = show

@@ -68,3 +68,18 @@ def test_repeated_prompts_with_one_explicit_seed_are_warned_about(tmp_path, text
     path.write_text(text)
     warning = duplicates_warning(path, read_prompts(path))
     assert warning == (f"{path}: {expected}" if expected else None)
+
+
+def test_warnings_are_one_line_without_source_paths_and_numpy_notes_are_dropped(tmp_path):
+    """In a real process (pytest records warnings itself, so this cannot run in-process)."""
+    import subprocess
+    import sys
+
+    script = ("from morph_cli.console import show_warnings_as_lines\n"
+              "show_warnings_as_lines()\n"
+              "import warnings, numpy\n"
+              "numpy.array([0.0]) / 0.0\n"
+              "warnings.warn('run r was made with prior tiny version 1, the installed one is version 2')\n")
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert done.stderr == "warning: run r was made with prior tiny version 1, the installed one is version 2\n"
