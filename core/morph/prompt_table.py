@@ -20,7 +20,8 @@ The file type comes from the suffix:
   spreadsheets write it; a line break inside a quoted cell reads as one space). Spaces around
   names and cells are dropped; an empty cell is no value;
   blank lines are skipped. Empty cells past the header's columns are ignored, a filled one is an
-  error (an unquoted comma would otherwise cut a prompt short).
+  error (an unquoted comma would otherwise cut a prompt short), and so is a quote never closed
+  (it would read the rest of the file as one cell).
 * ``.jsonl`` / ``.ndjson``: one JSON object a line (blank lines skipped), keys are the columns and
   values keep their JSON type.
 * ``.json``: a list of such objects; a table of ``path`` and ``prompt`` may also be one object
