@@ -10,7 +10,7 @@ import pygltflib as gl
 import pytest
 
 from morph.animation import animation_target
-from morph.animation.bvh import read_bvh, read_bvh_source, write_bvh
+from morph.animation.bvh import read_bvh, read_bvh_source
 from morph.animation.gltf_motion import read_gltf_motion
 from morph.animation.humanoid import humanoid_map_problems
 from morph.animation.readers import motion_format
@@ -20,7 +20,6 @@ from morph.testing.tiny_prior import TinyPrior
 from .skeletons import skeleton
 from .test_animate import plugins  # noqa: F401 - the fixture registering the tiny prior
 from .test_gltf_motion import _animated_glb, _clip
-from .test_retarget_bvh import _wave
 
 HIPS_AND_SPINE = """HIERARCHY
 ROOT Hips

@@ -1,6 +1,6 @@
-"""`morph eval` runs its prompts through the batch driver: what it prints is about `morph eval`
-(its Ctrl-C advice names it; its repeated-prompt warning is one `warning:` line, not Python's
-``UserWarning`` with a source path)."""
+"""`morph eval` runs its prompts through the batch driver: its repeated-prompt warning is one
+`warning:` line through the command's printer, not Python's ``UserWarning`` with a source path.
+(Its Ctrl-C advice naming `morph eval` is the Ctrl-C work's: tests/cli/test_interrupts.py there.)"""
 
 from __future__ import annotations
 
@@ -8,34 +8,8 @@ import warnings
 
 import pytest
 
-from morph.batch import run_batch
 from morph.errors import ConfigError, EvaluationError
-from morph.hooks import get_plugin_manager, hookimpl
 from morph.scoring.evaluate import run_evaluation
-from tests.cli.helpers import one_line
-
-
-class _CtrlCAtStep1:
-    @hookimpl
-    def morph_on_step(self, step, record):
-        if step == 1:
-            raise KeyboardInterrupt
-
-
-def test_ctrl_c_in_an_evaluation_says_to_run_morph_eval_again(tmp_path, tiny_resolve, capsys):
-    prompts = tmp_path / "prompts.txt"
-    prompts.write_text("a knight\n")
-    plugin = _CtrlCAtStep1()
-    get_plugin_manager().register(plugin)
-    try:
-        with pytest.raises(KeyboardInterrupt):
-            run_batch(prompts, tmp_path / "eval" / "runs", resolve=tiny_resolve, progress=False,
-                      contact_sheet=False, command="morph eval")
-    finally:
-        get_plugin_manager().unregister(plugin)
-    err = one_line(capsys.readouterr().err)
-    assert "Continue with: the same `morph eval` command again (finished rows are kept)" in err
-    assert "morph batch" not in err
 
 
 def test_an_evaluations_repeated_prompts_are_one_warning_line_through_its_printer(tmp_path):

@@ -19,7 +19,7 @@ from __future__ import annotations
 import time
 from collections import deque
 from typing import Callable
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
 
 from omegaconf import DictConfig
@@ -102,7 +102,7 @@ def _default_resolve(dotlist: list[str]) -> DictConfig:
 def run_batch(prompts_file: str | Path, out_dir: str | Path, *, resolve: Resolve | None = None,
               executor: Executor | None = None, retries: int = 1, score: bool = False,
               progress: bool = True, contact_sheet: bool = True,
-              warn: Callable[[str], None] | None = None, command: str = "morph batch") -> BatchSummary:
+              warn: Callable[[str], None] | None = None) -> BatchSummary:
     """Generate every row of ``prompts_file`` into ``out_dir``; see the module docstring.
 
     ``resolve``: the batch-wide config layering (extra dotlist -> resolved config), e.g. built
@@ -110,8 +110,7 @@ def run_batch(prompts_file: str | Path, out_dir: str | Path, *, resolve: Resolve
     ``executor``: default :class:`~morph.batch.local.LocalExecutor`. ``retries``: extra attempts
     per failed row (0 = try once). ``score``: MV-CLIP of each finished row into the index.
     ``warn``: how a warning about the prompts file (repeated prompts) is shown (default
-    ``warnings.warn``). ``command``: the command a Ctrl-C message tells to run again
-    (``morph eval`` runs its prompts through here).
+    ``warnings.warn``).
     """
     if retries < 0:
         from ..errors import ConfigError
@@ -135,7 +134,7 @@ def run_batch(prompts_file: str | Path, out_dir: str | Path, *, resolve: Resolve
         for plan in plans:
             if plan.action == "skip":
                 outcomes.skipped(plan.row)
-        queue = deque(replace(plan.task, command=command) for plan in plans if plan.action == "run")
+        queue = deque(plan.task for plan in plans if plan.action == "run")
         with batch_progress(len(rows), enabled=progress) as bar:
             for plan in plans:
                 if plan.action == "skip":
@@ -167,7 +166,7 @@ def _drive(executor: Executor, queue: deque, retries: int, outcomes: "_Outcomes"
                 if result.status == "complete" else f"attempt {task.attempt}: {result.error}")
         bar.finished(task.row.name, result.status, note, final=not retry)
         if retry:
-            queue.append(RowTask(task.row, task.config, task.attempt + 1, task.score, task.command))
+            queue.append(RowTask(task.row, task.config, task.attempt + 1, task.score))
 
 
 class _Outcomes:

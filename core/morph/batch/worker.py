@@ -42,7 +42,6 @@ class RowTask:
     config: DictConfig
     attempt: int = 1
     score: bool = False
-    command: str = "morph batch"  # the command that made the batch, named in a Ctrl-C message
 
     @property
     def folder(self) -> Path:
@@ -84,7 +83,7 @@ class BatchWorker:
             if is_complete(task.folder):
                 result.already_complete = True
             else:
-                result.resumed = self._run(task.config, task.folder, task.command)
+                result.resumed = self._run(task.config, task.folder)
                 if not is_complete(task.folder):
                     from ..errors import RunError
 
@@ -113,21 +112,21 @@ class BatchWorker:
         scores = score_targets([ScoreTarget(task.folder, task.row.prompt)], metric, renderer)[0]
         return {"color": scores["color"], "shape": scores["shape"]}
 
-    def _run(self, config: DictConfig, folder: Path, command: str = "morph batch") -> bool:
+    def _run(self, config: DictConfig, folder: Path) -> bool:
         """Run the engine into ``folder``; returns True when it resumed a checkpoint."""
         from ..errors import CheckpointError, ConfigError
 
         if folder.exists() and has_checkpoint(folder):
             try:
-                self._engine(config, resume=True, overwrite=False, command=command)
+                self._engine(config, resume=True, overwrite=False)
                 return True
             except (CheckpointError, ConfigError):
                 pass  # an unreadable checkpoint, or one of other settings: start the row again
-        self._engine(config, resume=False, overwrite=folder.exists(), command=command)
+        self._engine(config, resume=False, overwrite=folder.exists())
         return False
 
-    def _engine(self, config: DictConfig, resume: bool, overwrite: bool, command: str = "morph batch") -> Path:
+    def _engine(self, config: DictConfig, resume: bool, overwrite: bool) -> Path:
         from ..run.engine import run
 
         return run(config, resume=resume, overwrite=overwrite, progress=False, plugin_factory=self.plugins,
-                   resume_hint=f"the same `{command}` command again (finished rows are kept)")
+                   resume_hint="the same `morph batch` command again (finished rows are kept)")

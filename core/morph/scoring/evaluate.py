@@ -175,7 +175,7 @@ def run_evaluation(prompts_file: str | Path, out_dir: str | Path, baselines: Seq
 
     runs_dir = out_dir / RUNS_FOLDER
     summary = run_batch(prompts_file, runs_dir, resolve=resolve, executor=executor, retries=retries,
-                        progress=progress, warn=warn, command="morph eval")
+                        progress=progress, warn=warn)
     finished = {outcome.row: Path(outcome.output) for outcome in summary.rows if outcome.status == "complete"}
     if len(finished) < len(rows) and not settings.skip_missing:
         raise EvaluationError(_failed_runs_message(summary, len(rows)))
