@@ -125,7 +125,7 @@ def load_prior(path: str | Path) -> LinearModel:
     path = Path(path)
     problem = path_problem(path)
     if problem:
-        raise PriorFileError(f"prior file {path} {problem}; pass a prior file, or build one with `morph prior build`")
+        raise PriorFileError(f"prior file {path} {problem}; build one with `morph prior build`")
     try:
         with safe_open(str(path), framework="pt") as handle:
             header = handle.metadata() or {}
