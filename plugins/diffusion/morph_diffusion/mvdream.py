@@ -26,7 +26,7 @@ from morph.types import Cameras
 
 from .base import DiffusersPrior
 from .cameras import mvdream_camera_input
-from .file_checks import check_json_files, check_weight_file
+from .file_checks import check_given_checkpoint, check_json_files, check_weight_file
 from .multiview import attach_multiview_attention
 from .mvdream_checkpoint import check_mvdream_keys, convert_unet, convert_vae, load_unet_config
 from .precision import EncoderPrecision
@@ -166,6 +166,8 @@ class MVDreamPrior(DiffusersPrior):
         """The checkpoint (or converted folder) and the folders of the text parts (mvdream_sources' order)."""
         config = self.config
         model = self._locate_model()
+        # a damaged file the user named is the first thing to fix, not hidden behind a missing text encoder
+        check_given_checkpoint(model, f"(the official {MVDREAM_FILE} is at https://huggingface.co/{MVDREAM_REPO})")
         if isinstance(model, Path) and model.is_dir() and (model / "text_encoder").is_dir():
             text = _TextParts((model, "converted MVDream folder"), (model, "converted MVDream folder"))
         elif config.text_encoder:
