@@ -69,6 +69,15 @@ _register_all()
 
 
 def main() -> None:
+    from morph.interrupts import handling
+
+    with handling():  # Ctrl-C: the long commands stop at a safe point, a second Ctrl-C at once (until exit)
+        _main()
+
+
+def _main() -> None:
+    from morph.interrupts import EXIT_CODE, interrupt_behind
+
     try:
         app()
     except MorphError as exc:
@@ -82,6 +91,10 @@ def main() -> None:
             raise
         err_console.print(f"[bold red]error:[/] {escape(os_error_line(exc))}", highlight=False, soft_wrap=True)
         sys.exit(1)
-    except KeyboardInterrupt:
-        err_console.print("interrupted")
-        sys.exit(130)
+    except (KeyboardInterrupt, SystemExit) as exc:
+        interrupt = interrupt_behind(exc) if isinstance(exc, KeyboardInterrupt) or exc.code == EXIT_CODE else None
+        if interrupt is None:
+            raise
+        # morph.errors.Interrupted carries the line saying what was kept and how to go on
+        err_console.print(escape(str(interrupt) or "interrupted"), highlight=False, soft_wrap=True)
+        sys.exit(EXIT_CODE)

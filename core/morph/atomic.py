@@ -24,6 +24,7 @@ from pathlib import Path
 from typing import Callable, Iterator
 
 from .errors import DiskFullError, MorphError
+from .interrupts import undo_on_stop
 
 __all__ = ["atomic_path", "write_bytes", "write_text", "write_json", "write_torch", "atomic_directory",
            "disk_is_full", "free_bytes", "FULL_MARGIN"]
@@ -123,9 +124,10 @@ def atomic_path(path: str | os.PathLike, suffix: str | None = None,
         fd, tmp = tempfile.mkstemp(prefix=f".tmp-{path.name}.", suffix=suffix or path.suffix, dir=path.parent)
         os.close(fd)
         holder.append(Path(tmp))
-        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; outputs get the usual mode
-        yield Path(tmp)
-        os.replace(tmp, path)
+        with undo_on_stop(lambda: _remove(Path(tmp))):  # a second Ctrl-C leaves the old file, whole
+            os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; outputs get the usual mode
+            yield Path(tmp)
+            os.replace(tmp, path)
 
 
 def write_bytes(path: str | os.PathLike, data: bytes) -> Path:
@@ -157,6 +159,15 @@ def write_torch(path: str | os.PathLike, obj, expected_bytes: int | None = None)
     return Path(path)
 
 
+def _undo_swap(path: Path, tmp: Path, old: Path) -> None:
+    """Put the old folder back if the swap stopped between its two renames; drop the new one unless it is in place."""
+    if old.exists() and not path.exists():
+        os.replace(old, path)
+    elif old.exists():
+        shutil.rmtree(old, ignore_errors=True)  # the new folder is in place, whole
+    _remove(tmp)
+
+
 @contextlib.contextmanager
 def atomic_directory(path: str | os.PathLike, overwrite: bool = False,
                      before_swap: Callable[[Path], None] | None = None,
@@ -180,13 +191,14 @@ def atomic_directory(path: str | os.PathLike, overwrite: bool = False,
         path.parent.mkdir(parents=True, exist_ok=True)
         tmp = Path(tempfile.mkdtemp(prefix=f".tmp-{path.name}.", dir=path.parent))
         holder.append(tmp)
-        yield tmp
-        if before_swap is not None:
-            before_swap(tmp)
-        if path.exists():
-            old = path.with_name(f".old-{path.name}.{os.getpid()}")
-            os.replace(path, old)
-            os.replace(tmp, path)
-            shutil.rmtree(old, ignore_errors=True)
-        else:
-            os.replace(tmp, path)
+        old = path.with_name(f".old-{path.name}.{os.getpid()}")
+        with undo_on_stop(lambda: _undo_swap(path, tmp, old)):  # a second Ctrl-C leaves the old folder, whole
+            yield tmp
+            if before_swap is not None:
+                before_swap(tmp)
+            if path.exists():
+                os.replace(path, old)
+                os.replace(tmp, path)
+                shutil.rmtree(old, ignore_errors=True)
+            else:
+                os.replace(tmp, path)

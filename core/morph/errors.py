@@ -35,6 +35,7 @@ __all__ = [
     "ExternalToolError",
     "ServiceError",
     "PromptTableError",
+    "Interrupted",
 ]
 
 
@@ -183,3 +184,17 @@ class PromptTableError(InputFileError, ConfigError):
     ``--compare``) cannot be read: missing, not UTF-8 text, bad CSV or JSON, a needed column missing,
     no rows (:mod:`morph.prompt_table`). Both an input-file and a configuration error, as the
     commands reading these tables raised either before."""
+
+
+class Interrupted(KeyboardInterrupt):
+    """Ctrl-C stopped a long command at a safe point (:mod:`morph.interrupts`); the message is the one
+    line the CLI prints (what was kept, how to resume) before it exits with status 130. A
+    ``KeyboardInterrupt``, not a ``MorphError``, so that no ``except Exception`` (a batch row's, a
+    retry loop's) can take it for a failure."""
+
+    def __init__(self, message: str = "interrupted") -> None:
+        super().__init__(message)
+        self.message = message
+
+    def __str__(self) -> str:
+        return self.message

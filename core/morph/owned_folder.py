@@ -40,6 +40,7 @@ from typing import Callable, Iterator
 
 from .atomic import atomic_directory
 from .errors import FolderInUseError, OutputExistsError, OutputPathError
+from .interrupts import undo_on_stop
 
 __all__ = ["MARKER_NAME", "LOCK_NAME", "FolderKind", "FolderClaim", "claim_folder", "is_occupied",
            "check_output_path", "check_output_file", "kind_holds", "mark_folder", "check_replaceable", "replace_folder",
@@ -485,18 +486,24 @@ def claim_folder(folder: str | os.PathLike, command: str = "morph",
     os.pwrite(fd, (json.dumps(record) + "\n").encode("utf-8"), 0)
     _held[key] = _Held(fd, 1, missing, bool(before.strip()))
     try:
-        yield FolderClaim(folder, created=bool(missing), found_lock=bool(before.strip()))
+        with undo_on_stop(lambda: _release(folder, fd, missing)):  # a second Ctrl-C leaves no lock file
+            yield FolderClaim(folder, created=bool(missing), found_lock=bool(before.strip()))
     finally:
         del _held[key]
-        path = folder / LOCK_NAME
-        try:
-            if os.stat(path).st_ino == os.fstat(fd).st_ino:
-                os.ftruncate(fd, 0)  # whoever opened it meanwhile sees no holder, retries and locks a new file
-                path.unlink()
-        except FileNotFoundError:
-            pass  # the folder was replaced as a whole (replace_folder) or deleted
-        finally:
-            os.close(fd)
-        for made in reversed(missing):
-            with contextlib.suppress(OSError):
-                made.rmdir()  # only while empty
+        _release(folder, fd, missing)
+
+
+def _release(folder: Path, fd: int, missing: list[Path]) -> None:
+    """Remove the claim's lock file (when it is still ours) and the folders it made that are still empty."""
+    path = folder / LOCK_NAME
+    try:
+        if os.stat(path).st_ino == os.fstat(fd).st_ino:
+            os.ftruncate(fd, 0)  # whoever opened it meanwhile sees no holder, retries and locks a new file
+            path.unlink()
+    except FileNotFoundError:
+        pass  # the folder was replaced as a whole (replace_folder) or deleted
+    finally:
+        os.close(fd)
+    for made in reversed(missing):
+        with contextlib.suppress(OSError):
+            made.rmdir()  # only while empty

@@ -57,7 +57,8 @@ def eval_command(
     """
     from morph.config import create_plugin, section_config, shorthand_dotlist
     from morph.scoring.baselines import parse_baseline
-    from morph.scoring.evaluate import EvaluationSettings, check_inputs, default_prompt_set, run_evaluation
+    from morph.scoring.evaluate import (RUNS_FOLDER, EvaluationSettings, check_inputs, check_row_configs,
+                                       default_prompt_set, run_evaluation)
 
     projection = projection_option(views)
     parsed = [parse_baseline(text) for text in baselines or []]
@@ -74,7 +75,8 @@ def eval_command(
         err_console.print(f"prompt set: {escape(str(prompts_file))} (geometry {escape(str(base.geometry.name))}'s own)",
                           highlight=False)
     settings = EvaluationSettings(size=size, projection=projection, up=up, system=name, skip_missing=skip_missing)
-    check_inputs(prompts_file, parsed, settings)  # a missing baseline mesh fails before any model loads
+    rows, _ = check_inputs(prompts_file, parsed, settings)  # a missing baseline mesh fails before any model loads
+    check_row_configs(rows, out_dir.expanduser().resolve() / RUNS_FOLDER, resolve)  # a bad row too
     executor = None
     if ray_address is not None:
         from morph.batch.ray_executor import RayExecutor

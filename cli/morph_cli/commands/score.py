@@ -116,7 +116,10 @@ def score_command(
     from morph.scoring.score import score_targets
     from morph.scoring.targets import build_targets
 
+    from morph.scoring.mesh_file import check_up
+
     projection = projection_option(views)
+    check_up(up)  # before any mesh is read or model loaded
     targets = build_targets(list(paths or []), prompt, prompts_file, compare)
     config = score_config(metric_name, renderer_name, model, settings)
     metric = create_plugin(config, "metric")

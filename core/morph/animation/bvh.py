@@ -161,6 +161,24 @@ def _parse(path: Path) -> tuple[list[_Joint], np.ndarray, float]:
     return joints, data, 1.0 / frame_time
 
 
+def bvh_frames(path: Path) -> tuple[int, float] | None:
+    """(frames, fps) from a BVH file's ``Frames:`` and ``Frame Time:`` lines, read without the frame lines
+    (so a clip's length is known before it is parsed); None where the header does not say."""
+    frames = None
+    with open(path, encoding="utf-8-sig", errors="replace") as handle:
+        for line in handle:
+            key, _, value = line.strip().partition(":")
+            try:
+                if key.lower() == "frames":
+                    frames = int(float(value))
+                elif key.lower() == "frame time":
+                    seconds = float(value)
+                    return (frames, 1.0 / seconds) if frames is not None and seconds > 0 else None
+            except ValueError:
+                return None  # a damaged header: the parser names the line
+    return None
+
+
 def _is_number(token: str) -> bool:
     try:
         float(token)

@@ -16,6 +16,7 @@ the rest.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections import deque
 from typing import Callable
@@ -24,6 +25,8 @@ from pathlib import Path
 
 from omegaconf import DictConfig
 
+from ..errors import Interrupted
+from ..interrupts import stop_point
 from .contact_sheet import SheetTile, TURNTABLE_NAME, write_contact_sheet
 from .executor import Executor
 from .index import INDEX_NAME, BatchIndex, IndexRecord, invocation_id
@@ -31,7 +34,7 @@ from .lock import batch_lock
 from .plan import Resolve, plan_rows
 from .progress import batch_progress
 from .prompts import BatchRow, duplicates_warning, read_prompts
-from .worker import RowResult, RowTask
+from .worker import RowResult, RowTask, continue_hint
 
 __all__ = ["run_batch", "BatchSummary", "RowOutcome", "CONTACT_SHEET_NAME"]
 
@@ -102,7 +105,7 @@ def _default_resolve(dotlist: list[str]) -> DictConfig:
 def run_batch(prompts_file: str | Path, out_dir: str | Path, *, resolve: Resolve | None = None,
               executor: Executor | None = None, retries: int = 1, score: bool = False,
               progress: bool = True, contact_sheet: bool = True,
-              warn: Callable[[str], None] | None = None) -> BatchSummary:
+              warn: Callable[[str], None] | None = None, command: str = "morph batch") -> BatchSummary:
     """Generate every row of ``prompts_file`` into ``out_dir``; see the module docstring.
 
     ``resolve``: the batch-wide config layering (extra dotlist -> resolved config), e.g. built
@@ -110,7 +113,12 @@ def run_batch(prompts_file: str | Path, out_dir: str | Path, *, resolve: Resolve
     ``executor``: default :class:`~morph.batch.local.LocalExecutor`. ``retries``: extra attempts
     per failed row (0 = try once). ``score``: MV-CLIP of each finished row into the index.
     ``warn``: how a warning about the prompts file (repeated prompts) is shown (default
-    ``warnings.warn``).
+    ``warnings.warn``). ``command``: the command running the batch, named in the advice a Ctrl-C
+    prints (``morph eval`` runs its prompt set through here).
+
+    Ctrl-C (``morph.interrupts``): the first stops after the step in progress of the row in
+    progress (its checkpoint written) and raises ``Interrupted``; between rows, before the next
+    row. A second stops at once. Rows finished so far are kept; the same command continues.
     """
     if retries < 0:
         from ..errors import ConfigError
@@ -130,7 +138,8 @@ def run_batch(prompts_file: str | Path, out_dir: str | Path, *, resolve: Resolve
         index = BatchIndex(out_dir / INDEX_NAME)
         batch = invocation_id()
         outcomes = _Outcomes(rows, out_dir, index, batch)
-        plans = plan_rows(rows, out_dir, resolve or _default_resolve, score=score, history=outcomes.history)
+        plans = plan_rows(rows, out_dir, resolve or _default_resolve, score=score, history=outcomes.history,
+                          command=command)
         for plan in plans:
             if plan.action == "skip":
                 outcomes.skipped(plan.row)
@@ -143,8 +152,8 @@ def run_batch(prompts_file: str | Path, out_dir: str | Path, *, resolve: Resolve
                     outcomes.invalid(plan.row, plan.error)
                     bar.finished(plan.row.name, "invalid", plan.error)
             if queue:
-                with executor:
-                    _drive(executor, queue, retries, outcomes, bar)
+                with executor, _rows_stop_point(outcomes, out_dir, command) as stop:
+                    _drive(executor, queue, retries, outcomes, bar, stop)
         sheet = None
         if contact_sheet:
             sheet = write_contact_sheet([_tile(outcome) for outcome in outcomes.rows],
@@ -153,9 +162,30 @@ def run_batch(prompts_file: str | Path, out_dir: str | Path, *, resolve: Resolve
                         sheet, index.path)
 
 
-def _drive(executor: Executor, queue: deque, retries: int, outcomes: "_Outcomes", bar) -> None:
+def _rows_stop_point(outcomes: "_Outcomes", out_dir: Path, command: str):
+    """Ctrl-C between rows: what the batch keeps (its finished rows) and how it goes on."""
+    def kept() -> str:
+        done = sum(outcome.status == "complete" for outcome in outcomes.rows)
+        return (f"stopped at once; kept: {done} of {len(outcomes.rows)} rows finished in {out_dir} (the row in "
+                f"progress resumes from its last checkpoint). Continue with: {continue_hint(command)}")
+
+    notice = lambda: _stderr("stopping after the step in progress (Ctrl-C again to stop now)…")  # noqa: E731
+    return stop_point(notice, kept)
+
+
+def _stderr(text: str) -> None:
+    import sys
+
+    print(text, file=sys.stderr, flush=True)
+
+
+def _drive(executor: Executor, queue: deque, retries: int, outcomes: "_Outcomes", bar, stop) -> None:
     while queue or executor.in_flight():
-        while queue and executor.capacity() > 0:
+        if stop.requested and not executor.in_flight():
+            done = sum(outcome.status == "complete" for outcome in outcomes.rows)
+            raise Interrupted(f"interrupted between rows; kept: {done} of {len(outcomes.rows)} rows finished in "
+                              f"{outcomes.out_dir}. Continue with: {continue_hint(queue[0].command)}")
+        while queue and executor.capacity() > 0 and not stop.requested:
             task = queue.popleft()
             executor.submit(task)
             bar.started(task.row.name)
@@ -166,7 +196,7 @@ def _drive(executor: Executor, queue: deque, retries: int, outcomes: "_Outcomes"
                 if result.status == "complete" else f"attempt {task.attempt}: {result.error}")
         bar.finished(task.row.name, result.status, note, final=not retry)
         if retry:
-            queue.append(RowTask(task.row, task.config, task.attempt + 1, task.score))
+            queue.append(dataclasses.replace(task, attempt=task.attempt + 1))
 
 
 class _Outcomes:

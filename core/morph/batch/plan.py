@@ -54,8 +54,9 @@ def row_dotlist(row: BatchRow, folder: Path) -> list[str]:
 
 
 def plan_rows(rows: list[BatchRow], out_dir: Path, resolve: Resolve, score: bool = False,
-              history: dict[int, dict] | None = None) -> list[RowPlan]:
-    """``history``: the index's last record per row (:meth:`BatchIndex.latest`)."""
+              history: dict[int, dict] | None = None, command: str = "morph batch") -> list[RowPlan]:
+    """``history``: the index's last record per row (:meth:`BatchIndex.latest`); ``command``: the
+    command that runs the batch (named in a Ctrl-C's advice)."""
     plans = []
     for row in rows:
         folder = out_dir / row.name
@@ -70,5 +71,5 @@ def plan_rows(rows: list[BatchRow], out_dir: Path, resolve: Resolve, score: bool
             where = f"{row.source}: " if row.source else ""
             plans.append(RowPlan(row, folder, "invalid", error=f"{where}{type(exc).__name__}: {exc}"))
             continue
-        plans.append(RowPlan(row, folder, "run", task=RowTask(row, config, attempt=1, score=score)))
+        plans.append(RowPlan(row, folder, "run", task=RowTask(row, config, attempt=1, score=score, command=command)))
     return plans

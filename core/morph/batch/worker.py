@@ -11,7 +11,8 @@ implementation of a row. A row is one call of the run engine into the row's fold
 * partial without one, or with a checkpoint that cannot be read — restarted (``overwrite``).
 
 Any exception of the run is caught and returned as a failed result, so one bad row never takes
-the worker (and the other rows) down. With scoring, a complete row is scored afterwards; a
+the worker (and the other rows) down; a Ctrl-C (``KeyboardInterrupt``, also one hidden behind an
+error of C++ code) is never a row's failure: it stops the batch (``morph.interrupts``). With scoring, a complete row is scored afterwards; a
 scoring error leaves the row complete (the asset exists) with the error and no score. Only the
 driver writes the index.
 """
@@ -27,11 +28,12 @@ from pathlib import Path
 
 from omegaconf import DictConfig
 
+from ..interrupts import raise_if_interrupt
 from .plugin_cache import PluginCache
 from .prompts import BatchRow
 from .runfolder import is_complete, has_checkpoint
 
-__all__ = ["RowTask", "RowResult", "BatchWorker"]
+__all__ = ["RowTask", "RowResult", "BatchWorker", "continue_hint"]
 
 
 @dataclass(frozen=True)
@@ -42,6 +44,7 @@ class RowTask:
     config: DictConfig
     attempt: int = 1
     score: bool = False
+    command: str = "morph batch"  # the command whose re-run continues an interrupted row (Ctrl-C advice)
 
     @property
     def folder(self) -> Path:
@@ -83,7 +86,7 @@ class BatchWorker:
             if is_complete(task.folder):
                 result.already_complete = True
             else:
-                result.resumed = self._run(task.config, task.folder)
+                result.resumed = self._run(task.config, task.folder, task.command)
                 if not is_complete(task.folder):
                     from ..errors import RunError
 
@@ -91,12 +94,14 @@ class BatchWorker:
                                    f"(no completion marker); this is a bug in the engine")
             result.status = "complete"
         except Exception as exc:  # noqa: BLE001 - a row's failure of any kind is reported, not raised
+            raise_if_interrupt(exc)  # a Ctrl-C that C++ code re-raised as its own error is no failure
             result.error = f"{type(exc).__name__}: {exc}"
             result.traceback = traceback.format_exc()
         if result.status == "complete" and task.score:
             try:
                 result.score = self._score(task)
             except Exception as exc:  # noqa: BLE001 - the asset is done; a failed score is only reported
+                raise_if_interrupt(exc)
                 result.error = f"scoring failed: {type(exc).__name__}: {exc}"
                 result.traceback = traceback.format_exc()
         result.time_s = time.perf_counter() - started
@@ -112,21 +117,26 @@ class BatchWorker:
         scores = score_targets([ScoreTarget(task.folder, task.row.prompt)], metric, renderer)[0]
         return {"color": scores["color"], "shape": scores["shape"]}
 
-    def _run(self, config: DictConfig, folder: Path) -> bool:
+    def _run(self, config: DictConfig, folder: Path, command: str) -> bool:
         """Run the engine into ``folder``; returns True when it resumed a checkpoint."""
         from ..errors import CheckpointError, ConfigError
 
         if folder.exists() and has_checkpoint(folder):
             try:
-                self._engine(config, resume=True, overwrite=False)
+                self._engine(config, command, resume=True, overwrite=False)
                 return True
             except (CheckpointError, ConfigError):
                 pass  # an unreadable checkpoint, or one of other settings: start the row again
-        self._engine(config, resume=False, overwrite=folder.exists())
+        self._engine(config, command, resume=False, overwrite=folder.exists())
         return False
 
-    def _engine(self, config: DictConfig, resume: bool, overwrite: bool) -> Path:
+    def _engine(self, config: DictConfig, command: str, resume: bool, overwrite: bool) -> Path:
         from ..run.engine import run
 
         return run(config, resume=resume, overwrite=overwrite, progress=False, plugin_factory=self.plugins,
-                   resume_hint="the same `morph batch` command again (finished rows are kept)")
+                   resume_hint=continue_hint(command))
+
+
+def continue_hint(command: str) -> str:
+    """How to continue an interrupted batch of ``command`` (``morph batch`` or ``morph eval``)."""
+    return f"the same `{command}` command again (finished runs are kept, the interrupted one resumes)"

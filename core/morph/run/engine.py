@@ -9,8 +9,8 @@ Defaults are the thesis recipe (§5.1; see ``morph.run.config``, ``morph.sds`` a
 * a step with a non-finite loss or gradient is skipped and counted, never applied; after
   ``run.max_consecutive_skipped`` skipped steps in a row the run stops with ``RunError``;
 * ``checkpoint.pt`` is written every ``run.checkpoint_every`` steps, after the last step and on
-  Ctrl-C (the step in progress is finished first; a second Ctrl-C stops at once), then the
-  ``KeyboardInterrupt`` goes on to the CLI (exit code 130);
+  Ctrl-C (the step in progress is finished first; a second Ctrl-C stops at once, keeping the
+  last checkpoint: ``morph.interrupts``), then ``Interrupted`` goes on to the CLI (exit code 130);
 * ``resume=True`` continues from the checkpoint with every random state restored, so on the CPU
   the result is bit-identical to a run that was never interrupted; the config must match the
   one the run started with, except the keys in ``RESUMABLE_KEYS`` (e.g. ``optim.iterations``,
@@ -33,15 +33,15 @@ from omegaconf import DictConfig
 
 from ..atomic import FULL_MARGIN, disk_is_full, free_bytes, write_json, write_text
 from ..config import section_config, to_yaml
-from ..errors import CheckpointError, ConfigError, DiskFullError, OutputExistsError, RunError
+from ..errors import CheckpointError, ConfigError, DiskFullError, Interrupted, OutputExistsError, RunError
 from ..hooks import get_plugin_manager
+from ..interrupts import stop_point
 from ..kernels import check_selection, kernel_selection
 from ..owned_folder import LOCK_NAME, check_replaceable, claim_folder, is_occupied, mark_folder, remove_owned_folder
 from ..render.bake import bake_textures
 from ..render.turntable import turntable_sheet
 from ..threads import configure_threads
 from .checkpoint import CHECKPOINT_NAME, Checkpoint, load_checkpoint, save_checkpoint
-from .interrupt import DeferredInterrupt
 from .folder import RUN_FOLDER, RUN_MARKER
 from .writer import plugins_lock, write_run_outputs
 from .preview import write_preview
@@ -167,12 +167,13 @@ class _Counters:
     step: int = 0
     skipped: int = 0
     consecutive: int = 0
+    saved: int | None = None  # the step of the last checkpoint in the folder (None: none yet)
 
     @classmethod
     def from_checkpoint(cls, checkpoint: Checkpoint | None) -> "_Counters":
         if checkpoint is None:
             return cls()
-        return cls(checkpoint.step, checkpoint.skipped, checkpoint.consecutive_skipped)
+        return cls(checkpoint.step, checkpoint.skipped, checkpoint.consecutive_skipped, checkpoint.step)
 
     def count(self, skipped: bool) -> None:
         self.step += 1
@@ -181,6 +182,12 @@ class _Counters:
 
 
 def _save(session: RunSession, folder: Path, counters: _Counters) -> Path:
+    path = _write_checkpoint(session, folder, counters)
+    counters.saved = counters.step
+    return path
+
+
+def _write_checkpoint(session: RunSession, folder: Path, counters: _Counters) -> Path:
     return save_checkpoint(folder, Checkpoint(step=counters.step, skipped=counters.skipped,
                                               consecutive_skipped=counters.consecutive,
                                               config_yaml=to_yaml(session.config),
@@ -211,48 +218,53 @@ def _between_steps(session: RunSession, folder: Path, counters: _Counters) -> No
         write_preview(session, folder, counters.step, run_config.preview_resolution)
 
 
+def _kept_line(folder: Path, counters: _Counters, total: int, hint: str, stage: str) -> str:
+    """What a second Ctrl-C keeps of a run: its last checkpoint (when it has one) and how to go on."""
+    if counters.saved is None:
+        return (f"stopped at once {stage}; the run had no checkpoint yet, nothing to resume: start it again "
+                f"with --overwrite")
+    return (f"stopped at once {stage}; kept: {folder / CHECKPOINT_NAME} (step {counters.saved}/{total}). "
+            f"Continue with: {hint}")
+
+
 def _optimise(session: RunSession, folder: Path, counters: _Counters, progress: bool,
-              observers: Sequence[StepObserver] = (), resume_hint: str | None = None) -> None:
+              observers: Sequence[StepObserver] = (), hint: str = "") -> None:
     """Run the steps from ``counters.step`` to ``optim.iterations``, logging and checkpointing.
 
-    ``resume_hint``: the command a Ctrl-C message tells the user to continue with.
+    ``hint``: the command a Ctrl-C message tells the user to continue with. The first Ctrl-C
+    finishes the step in progress, checkpoints and raises ``Interrupted``; a second one stops at
+    once, keeping the last checkpoint written (``morph.interrupts``).
     """
     run_config, total = session.run, session.optim.iterations
     hook = get_plugin_manager().hook
     label = (run_config.prompt or run_config.objective)[:40]
     notice = lambda: _console().print("stopping after this step (Ctrl-C again to stop now)…")  # noqa: E731
-    at_boundary = True
-    hint = resume_hint or f"morph run --resume -o {folder}"
+    kept = lambda: _kept_line(folder, counters, total, hint, f"in step {counters.step + 1}/{total}")  # noqa: E731
     with StepLog(folder, keep_before=counters.step) as log, \
-            run_progress(total, counters.step, label, enabled=progress) as bar, DeferredInterrupt(notice) as interrupt:
-        try:
-            while counters.step < total:
-                if interrupt.requested:
-                    raise KeyboardInterrupt
-                began, at_boundary = time.perf_counter(), False
-                outcome = optimisation_step(session, counters.step)
-                counters.count(outcome.skipped)
-                at_boundary = True
-                record = _record(counters.step - 1, outcome, counters.skipped, time.perf_counter() - began)
-                log.write(record)
+            run_progress(total, counters.step, label, enabled=progress) as bar, stop_point(notice, kept) as stop:
+        asked = False  # a hook or an observer raised KeyboardInterrupt (after a complete step)
+        while counters.step < total:
+            if stop.requested or asked:
+                path = _save(session, folder, counters)
+                raise Interrupted(f"interrupted after step {counters.step}/{total}; checkpoint {path}. "
+                                  f"Continue with: {hint}")
+            began = time.perf_counter()
+            outcome = optimisation_step(session, counters.step)
+            counters.count(outcome.skipped)
+            record = _record(counters.step - 1, outcome, counters.skipped, time.perf_counter() - began)
+            log.write(record)
+            try:
                 hook.morph_on_step(step=counters.step - 1, record=record)
                 for observer in observers:
                     observer(session, counters.step, record)
-                bar.update(counters.step, None if outcome.skipped else outcome.loss, counters.skipped)
-                _between_steps(session, folder, counters)
-        except KeyboardInterrupt:
-            if at_boundary:
-                path = _save(session, folder, counters)
-                _console().print(f"interrupted after step {counters.step}/{total}; checkpoint {path}. "
-                                 f"Continue with: {hint}")
-            else:
-                _console().print(f"stopped in the middle of step {counters.step + 1}/{total}; resume from the "
-                                 f"last checkpoint with: {hint}")
-            raise
-    every = run_config.preview_every
-    if 0 < total < every:  # a run shorter than the preview interval still gets one sheet, of its end
-        write_preview(session, folder, total, run_config.preview_resolution)
-    _save(session, folder, counters)
+            except KeyboardInterrupt:
+                asked = True
+            bar.update(counters.step, None if outcome.skipped else outcome.loss, counters.skipped)
+            _between_steps(session, folder, counters)
+        every = run_config.preview_every
+        if 0 < total < every:  # a run shorter than the preview interval still gets one sheet, of its end
+            write_preview(session, folder, total, run_config.preview_resolution)
+        _save(session, folder, counters)
 
 
 @torch.no_grad()
@@ -322,7 +334,7 @@ def run(config: DictConfig, resume: bool = False, overwrite: bool = False, progr
 
     Raises ``OutputExistsError`` for an existing folder without ``resume``/``overwrite``,
     ``CheckpointError``/``ConfigError`` when a resume is impossible, ``RunError`` when every step
-    keeps failing, and lets ``KeyboardInterrupt`` through after checkpointing.
+    keeps failing, and ``Interrupted`` (a ``KeyboardInterrupt``) after checkpointing on Ctrl-C.
     """
     folder = output_folder(config)
     if resume and overwrite:
@@ -352,9 +364,13 @@ def run(config: DictConfig, resume: bool = False, overwrite: bool = False, progr
                 _console().print(f"resuming {folder} from step {checkpoint.step}/{session.optim.iterations} "
                                  f"({CHECKPOINT_NAME})")
         counters = _Counters.from_checkpoint(checkpoint)
+        hint = resume_hint or f"morph run --resume -o {folder}"
         with deterministic_algorithms(deterministic), kernel_selection(run_config.kernels):
-            _optimise(session, folder, counters, progress, observers, resume_hint)
-            _finish(session, folder, keep_checkpoint=run_config.keep_checkpoint)
+            _optimise(session, folder, counters, progress, observers, hint)
+            finishing = lambda: _console().print("writing the outputs first (Ctrl-C again to stop now)…")  # noqa: E731
+            kept = lambda: _kept_line(folder, counters, counters.step, hint, "while writing the outputs")  # noqa: E731
+            with stop_point(finishing, kept):  # the steps are done: the outputs are written whole
+                _finish(session, folder, keep_checkpoint=run_config.keep_checkpoint)
         if not run_config.keep_checkpoint:
             (folder / CHECKPOINT_NAME).unlink(missing_ok=True)
     if progress:

@@ -20,6 +20,7 @@
 
 from __future__ import annotations
 
+import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Sequence
@@ -28,12 +29,14 @@ from ..atomic import write_json, write_text
 from ..batch.plan import Resolve, row_dotlist
 from ..batch.prompts import BatchRow, read_prompts
 from ..errors import EvaluationError
+from ..interrupts import stop_point
 from .baselines import Baseline, find_baseline_meshes, missing_message
+from .mesh_file import check_up
 from .grid import VIEW_NAMES, GridRow, write_comparison_grid
 from .report import KINDS, evaluation_table, prompt_winners, report_markdown
 from .score import DEFAULT_PROJECTION, MIN_SIZE, check_size, load_scoring_input, render_color_and_shape, score_pair
 
-__all__ = ["EvaluationSettings", "EvaluationResult", "check_inputs", "run_evaluation", "default_prompt_set", "RUNS_FOLDER",
+__all__ = ["EvaluationSettings", "EvaluationResult", "check_inputs", "check_row_configs", "run_evaluation", "default_prompt_set", "RUNS_FOLDER",
            "REPORT_JSON", "REPORT_MD", "GRIDS_FOLDER"]
 
 RUNS_FOLDER, GRIDS_FOLDER = "runs", "grids"
@@ -109,6 +112,7 @@ def check_inputs(prompts_file: str | Path, baselines: Sequence[Baseline],
     it before loading the metric, so that such a mistake costs seconds.
     """
     check_size(settings.size)
+    check_up(settings.up)
     rows = read_prompts(prompts_file)
     if settings.system in [b.name for b in baselines]:
         raise EvaluationError(f"baseline name {settings.system!r} is morph's own; rename the baseline or pass "
@@ -159,6 +163,51 @@ def _score_prompt(row: BatchRow, systems: Sequence[str], paths: dict, metric: An
     return row_scores, grid
 
 
+def _score_row(row: BatchRow, systems: Sequence[str], paths: dict, metric: Any, renderer: Any,
+               settings: EvaluationSettings, out_dir: Path, counter: _Counter, runs_dir: Path, resolve: Resolve,
+               grids: list, prompts: list, left_out: list, scores: list) -> None:
+    """Score one prompt's meshes and append its grid, its entry (to ``prompts`` or ``left_out``) and scores."""
+    row_scores, grid = _score_prompt(row, systems, paths, metric, renderer, settings, out_dir, counter)
+    grids.append(grid)
+    missing = [s for s in systems if paths[s][row.index] is None]
+    entry = {"row": row.index, "name": row.name, "prompt": row.prompt,
+             "seed": _seed(row, runs_dir / row.name, resolve), "scores": row_scores,
+             "grid": str(grid.relative_to(out_dir))}
+    if missing:
+        left_out.append({**entry, "missing": missing})
+        return
+    entry.update({f"best_{kind}": prompt_winners(row_scores, kind) for kind in KINDS})
+    prompts.append(entry)
+    scores += [{**s, "row": row.index, "name": row.name, "prompt": row.prompt} for s in row_scores]
+
+
+def _scoring_stop_point(runs_dir: Path, finished: int):
+    """Ctrl-C while scoring: the runs are kept; the report is written only whole, at the end."""
+    def kept() -> str:
+        return (f"stopped at once while scoring; kept: the {finished} finished runs in {runs_dir}; {REPORT_JSON} "
+                f"and {REPORT_MD} not written. Continue with: the same `morph eval` command again (it reuses the runs)")
+
+    return stop_point(lambda: print("stopping after this mesh (Ctrl-C again to stop now)…", file=sys.stderr,
+                                    flush=True), kept)
+
+
+def check_row_configs(rows: Sequence[BatchRow], runs_dir: Path, resolve: Resolve) -> None:
+    """``EvaluationError`` naming every row whose configuration does not resolve (an unknown key, a wrong
+    type), before the first run: a bad row found after the runs would cost them all."""
+    from ..errors import MorphError
+
+    bad = []
+    for row in rows:
+        try:
+            resolve(row_dotlist(row, runs_dir / row.name))
+        except MorphError as exc:
+            bad.append(f"{row.source or f'row {row.index}'}: {exc}")
+    if bad:
+        more = f" (and {len(bad) - 3} more rows)" if len(bad) > 3 else ""
+        raise EvaluationError(f"{len(bad)} prompt row(s) have a bad configuration: {'; '.join(bad[:3])}{more}; fix "
+                              f"the row's columns in the prompts file (nothing was run)")
+
+
 def run_evaluation(prompts_file: str | Path, out_dir: str | Path, baselines: Sequence[Baseline], metric: Any,
                    renderer: Any, *, resolve: Resolve, executor: Any = None, retries: int = 1,
                    settings: EvaluationSettings = EvaluationSettings(), progress: bool = True,
@@ -172,8 +221,9 @@ def run_evaluation(prompts_file: str | Path, out_dir: str | Path, baselines: Seq
     systems = [b.name for b in baselines] + [settings.system]
 
     runs_dir = out_dir / RUNS_FOLDER
+    check_row_configs(rows, runs_dir, resolve)
     summary = run_batch(prompts_file, runs_dir, resolve=resolve, executor=executor, retries=retries,
-                        progress=progress)
+                        progress=progress, command="morph eval")
     finished = {outcome.row: Path(outcome.output) for outcome in summary.rows if outcome.status == "complete"}
     if len(finished) < len(rows) and not settings.skip_missing:
         raise EvaluationError(_failed_runs_message(summary, len(rows)))
@@ -182,20 +232,15 @@ def run_evaluation(prompts_file: str | Path, out_dir: str | Path, baselines: Seq
     paths[settings.system] = {row.index: finished.get(row.index) for row in rows}
     counter = _Counter(sum(p is not None for found in paths.values() for p in found.values()), on_score)
     prompts, left_out, grids, scores = [], [], [], []
-    for row in rows:
-        row_scores, grid = _score_prompt(row, systems, paths, metric, renderer, settings, out_dir, counter)
-        grids.append(grid)
-        missing = [s for s in systems if paths[s][row.index] is None]
-        entry = {"row": row.index, "name": row.name, "prompt": row.prompt,
-                 "seed": _seed(row, runs_dir / row.name, resolve), "scores": row_scores,
-                 "grid": str(grid.relative_to(out_dir))}
-        if missing:
-            left_out.append({**entry, "missing": missing})
-            continue
-        entry.update({f"best_{kind}": prompt_winners(row_scores, kind) for kind in KINDS})
-        prompts.append(entry)
-        scores += [{**s, "row": row.index, "name": row.name, "prompt": row.prompt} for s in row_scores]
+    with _scoring_stop_point(runs_dir, len(finished)) as stop:
+        for row in rows:
+            stop.check(f"interrupted while scoring; kept: the {len(finished)} finished runs in {runs_dir}; "
+                       f"{REPORT_JSON} and {REPORT_MD} not written. Continue with: the same `morph eval` command "
+                       f"again (it reuses the runs and scores them again)")
+            _score_row(row, systems, paths, metric, renderer, settings, out_dir, counter, runs_dir, resolve,
+                       grids, prompts, left_out, scores)
     if not prompts:
+
         raise EvaluationError(f"no prompt of {prompts_file} has a mesh from every system ({', '.join(systems)}); "
                               f"nothing to compare")
 

@@ -27,11 +27,11 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from ..errors import InvalidMeshError
+from ..errors import ConfigError, InvalidMeshError
 from ..types import MeshTopology
 from .color_atlas import bake_corner_colors
 
-__all__ = ["LoadedMesh", "load_mesh_file", "GREY_ALBEDO"]
+__all__ = ["LoadedMesh", "load_mesh_file", "GREY_ALBEDO", "UP_AXES", "check_up"]
 
 GREY_ALBEDO = 0.5
 #: side of the flat texture written for a single-colour sub-mesh
@@ -112,6 +112,18 @@ def _sub_mesh_albedo(mesh, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray, s
     return flat, np.full((len(faces), 3, 2), 0.5), source
 
 
+#: the up axes a mesh file may be read with (``--up`` of ``morph score`` and ``morph eval``): axis -> files that use it
+UP_AXES = {"y": "glTF, most OBJ", "z": "morph's world frame"}
+
+
+def check_up(up: str) -> str:
+    """``ConfigError`` unless ``up`` is a key of :data:`UP_AXES`; checked before anything is read or run."""
+    if up not in UP_AXES:
+        allowed = ", ".join(f"{axis} ({files})" for axis, files in UP_AXES.items())
+        raise ConfigError(f"--up {up!r} is not an up axis; pass one of {allowed} (USD files declare their own)")
+    return up
+
+
 def _to_world(points: np.ndarray, up: str) -> np.ndarray:
     if up == "z":
         return points
@@ -179,8 +191,7 @@ def load_mesh_file(path: str | Path, up: str = "y") -> LoadedMesh:
     from ..export.usd import USD_SUFFIXES
 
     path = Path(path)
-    if up not in ("y", "z"):
-        raise InvalidMeshError(f"up axis {up!r} is not 'y' or 'z'")
+    check_up(up)
     if not path.is_file():
         raise InvalidMeshError(f"mesh file {path} does not exist")
     pieces = _usd_pieces(path) if path.suffix.lower() in USD_SUFFIXES else _trimesh_pieces(path, up)
