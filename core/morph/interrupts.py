@@ -118,7 +118,7 @@ def _stop_now() -> None:
     for undo in reversed(list(_state.undo.values())):
         with contextlib.suppress(Exception):
             undo()
-    line = "stopped at once"
+    line = "stopped at once; the writes in progress were undone (every file is as it was before them)"
     for point in reversed(_state.points):
         if point.kept is not None:
             with contextlib.suppress(Exception):

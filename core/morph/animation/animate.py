@@ -20,7 +20,7 @@ The folder is an owned folder of kind ``animation`` (``--overwrite`` replaces on
 
 from __future__ import annotations
 
-import math
+import warnings
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
@@ -32,6 +32,8 @@ from ..digest import file_sha256
 from ..errors import ConfigError, InputFileError
 from ..owned_folder import FolderKind, check_output_path, replace_folder
 from ..prior import ProgressCallback, no_progress
+from .budget import LARGE_WRITE, MAX_FRAMES, check_fps, check_frame_count, frames_at, megabytes, written_bytes
+from .bvh import bvh_frames
 from .clip import AnimationTarget, Clip
 from ..export.glb_animation import driven_joints
 
@@ -156,9 +158,22 @@ def _retimed(clip: Clip, fps: float | None, frames: str | None) -> tuple[Clip, l
     return clip, [start, stop]
 
 
+def _check_budget(motion: Path, source_frames: int, source_fps: float, fps: float | None, frames: str | None,
+                  max_frames: int) -> None:
+    """``ConfigError`` when the clip, resampled to ``fps`` and cut to ``frames``, has more than ``max_frames``."""
+    from .timing import parse_frame_range
+
+    count = frames_at(source_frames, source_fps, fps)
+    if frames:
+        start, stop = parse_frame_range(frames, count)
+        count = stop - start
+    check_frame_count(count, float(fps) if fps is not None else source_fps, max_frames, str(motion))
+
+
 def animate_run(run: str | Path, motion: str | Path, output: str | Path, overwrite: bool = False,
                 fps: float | None = None, frames: str | None = None, sheet_columns: int = 8, size: int = 256,
-                renderer: str | None = None, progress: ProgressCallback = no_progress) -> AnimateResult:
+                renderer: str | None = None, progress: ProgressCallback = no_progress,
+                max_frames: int = MAX_FRAMES) -> AnimateResult:
     """Put ``motion`` on run ``run``'s asset and write the animation folder ``output`` (module docstring).
 
     Args:
@@ -166,6 +181,8 @@ def animate_run(run: str | Path, motion: str | Path, output: str | Path, overwri
         frames: ``"A:B"``, frames A (included) to B (excluded) after resampling (default: all).
         sheet_columns: frames on the contact sheet; size: pixels of one view in the previews.
         renderer: renderer plugin of the previews (default: the run's, else ``torch``).
+        max_frames: the most frames the clip may have after ``fps`` and ``frames`` (``morph.animation.budget``);
+            checked before the frames are posed or written (a BVH file: before it is parsed).
     """
     from .. import __version__
     from ..export import encode_png, texture_filename, write_glb, write_usd
@@ -180,20 +197,26 @@ def animate_run(run: str | Path, motion: str | Path, output: str | Path, overwri
     check_turntable_size(size, "--size")
     if int(sheet_columns) < 1:
         raise ConfigError(f"--sheet-frames {sheet_columns} must be at least 1 (frames on the contact sheet)")
-    if fps is not None and not (math.isfinite(float(fps)) and float(fps) > 0):
-        raise ConfigError(f"--fps {fps} must be a positive number of frames per second (e.g. --fps 30)")
+    check_fps(fps)
+    if int(max_frames) < 1:
+        raise ConfigError(f"--max-frames {max_frames} must be at least 1 (the most frames an animation may have)")
     check_output_path(output, "animation folder")
     record = load_run(run)
     motion = Path(motion)
     if not motion.is_file():
         raise InputFileError(f"motion file {motion} does not exist; give a .bvh, .glb/.gltf, Live Link Face .csv or "
                              f"MPFB2 .json file")
+    if motion.suffix.lower() == ".bvh":  # its header says how long it is: refuse a huge clip before parsing it
+        header = bvh_frames(motion)
+        if header is not None:
+            _check_budget(motion, header[0], header[1], fps, frames, max_frames)
     # claimed (and an existing folder refused) before anything is read or drawn; built under a temporary name
     with replace_folder(output, ANIMATION_FOLDER, overwrite=overwrite, command="morph animate") as tmp:
         prior = rebuild_prior(record)
         coefficients = record.coefficients
         target = asset_target(prior, coefficients)
         clip, fmt = _read_clip(motion, target, fps)
+        _check_budget(motion, clip.num_frames, clip.fps, fps, frames, max_frames)  # before posing and writing
         clip, frame_range = _retimed(clip, fps, frames)
         topology = prior.topology
         rest = rest_vertices(prior, coefficients)
@@ -237,6 +260,10 @@ def animate_run(run: str | Path, motion: str | Path, output: str | Path, overwri
             "previews": {"frames.png": {"frames": shown, "views": ["front", "side"]},
                          "preview.gif": {"encoder": "Pillow GIF", "fps": preview_fps, "frames": len(played)}},
         }
+        estimate = written_bytes(clip.num_frames, len(clip.joint_names), len(clip.expression_names))
+        if estimate > LARGE_WRITE:  # say so before the disk fills, not after
+            warnings.warn(f"{clip.num_frames:,} frames: the animation files will take about {megabytes(estimate)} "
+                          f"(--frames A:B or a lower --fps makes them smaller)", stacklevel=2)
         for path in texture_files:
             write_bytes(tmp / "textures" / path.name, path.read_bytes())
         write_glb(tmp / "mesh.glb", rest, topology, pngs or None, joints_world, name=record.prior_name,

@@ -21,10 +21,12 @@ import math
 
 from ..errors import ConfigError
 
-__all__ = ["MAX_FPS", "MAX_FRAMES", "check_fps", "check_frame_count", "frames_at", "written_bytes", "megabytes"]
+__all__ = ["MAX_FPS", "MAX_FRAMES", "check_fps", "check_frame_count", "frames_at", "written_bytes", "megabytes", "LARGE_WRITE"]
 
 MAX_FPS = 1000.0
 MAX_FRAMES = 20_000
+#: bytes of animation data above which ``morph animate`` says, before writing, how much it will write
+LARGE_WRITE = 100_000_000
 #: bytes one frame adds per joint: float64 quaternion (clip.npz) + float32 quaternion (GLB) + USD's
 #: quatf rotation, float3 translation and half3 scale
 _BYTES_PER_JOINT = 4 * 8 + 4 * 4 + 16 + 12 + 6

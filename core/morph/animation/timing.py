@@ -59,7 +59,13 @@ def parse_frame_range(text: str, count: int) -> tuple[int, int]:
         raise ConfigError(f"--frames {text!r} is not A:B (e.g. --frames 0:40, --frames 10:, --frames :25)")
     start = int(match.group(1)) if match.group(1) not in ("", "-") else 0
     stop = int(match.group(2)) if match.group(2) not in ("", "-") else count
+    asked = start
     start, stop, _ = slice(start, stop).indices(count)
+    if stop - start < 1 and asked >= count:
+        # past the end: say how long the clip is, not how a range is written
+        raise ConfigError(f"--frames {text!r} starts at frame {asked}, but the clip has {count} frames (0..{count - 1}); "
+                          f"give a range within 0:{count} (e.g. --frames 0:{count}, or --frames "
+                          f"{max(count // 2, 0)}: for its second half)")
     if stop - start < 1:
         raise ConfigError(f"--frames {text!r} selects no frame of a clip with {count} frames (0..{count - 1}); "
                           f"give A:B with A < B")
