@@ -95,6 +95,6 @@ def _main() -> None:
         interrupt = interrupt_behind(exc) if isinstance(exc, KeyboardInterrupt) or exc.code == EXIT_CODE else None
         if interrupt is None:
             raise
-        # morph.errors.Interrupted carries the line saying what was kept and how to go on
+        # morph.interrupts.Interrupted carries the line saying what was kept and how to go on
         err_console.print(escape(str(interrupt) or "interrupted"), highlight=False, soft_wrap=True)
         sys.exit(EXIT_CODE)

@@ -35,7 +35,6 @@ __all__ = [
     "ExternalToolError",
     "ServiceError",
     "PromptTableError",
-    "Interrupted",
 ]
 
 
@@ -185,16 +184,3 @@ class PromptTableError(InputFileError, ConfigError):
     no rows (:mod:`morph.prompt_table`). Both an input-file and a configuration error, as the
     commands reading these tables raised either before."""
 
-
-class Interrupted(KeyboardInterrupt):
-    """Ctrl-C stopped a long command at a safe point (:mod:`morph.interrupts`); the message is the one
-    line the CLI prints (what was kept, how to resume) before it exits with status 130. A
-    ``KeyboardInterrupt``, not a ``MorphError``, so that no ``except Exception`` (a batch row's, a
-    retry loop's) can take it for a failure."""
-
-    def __init__(self, message: str = "interrupted") -> None:
-        super().__init__(message)
-        self.message = message
-
-    def __str__(self) -> str:
-        return self.message

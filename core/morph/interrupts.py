@@ -36,10 +36,23 @@ import threading
 from types import FrameType
 from typing import Callable, Iterator
 
-from .errors import Interrupted
+__all__ = ["Interrupted", "handling", "stop_point", "StopPoint", "undo_on_stop", "requested", "interrupt_behind",
+           "raise_if_interrupt", "EXIT_CODE"]
 
-__all__ = ["handling", "stop_point", "StopPoint", "undo_on_stop", "requested", "interrupt_behind", "raise_if_interrupt",
-           "EXIT_CODE"]
+
+class Interrupted(KeyboardInterrupt):
+    """Ctrl-C stopped a long command at a safe point (this module); the message is the one
+    line the CLI prints (what was kept, how to resume) before it exits with status 130. A
+    ``KeyboardInterrupt``, not a ``MorphError`` (so not in ``morph.errors``), so that no
+    ``except Exception`` (a batch row's, a retry loop's) can take it for a failure."""
+
+    def __init__(self, message: str = "interrupted") -> None:
+        super().__init__(message)
+        self.message = message
+
+    def __str__(self) -> str:
+        return self.message
+
 
 #: the exit status of a command stopped by Ctrl-C (128 + SIGINT, as a shell reports it)
 EXIT_CODE = 130

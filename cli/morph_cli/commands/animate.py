@@ -33,7 +33,7 @@ def animate_command(
     from morph.animation.animate import animate_run
     from morph.prior import rich_progress
 
-    from morph.errors import Interrupted
+    from morph.interrupts import Interrupted
 
     try:
         with _warnings_to_stderr(), rich_progress(transient=True) as progress:

@@ -25,8 +25,7 @@ from pathlib import Path
 
 from omegaconf import DictConfig
 
-from ..errors import Interrupted
-from ..interrupts import stop_point
+from ..interrupts import Interrupted, stop_point
 from .contact_sheet import SheetTile, TURNTABLE_NAME, write_contact_sheet
 from .executor import Executor
 from .index import INDEX_NAME, BatchIndex, IndexRecord, invocation_id

@@ -33,9 +33,9 @@ from omegaconf import DictConfig
 
 from ..atomic import FULL_MARGIN, disk_is_full, free_bytes, write_json, write_text
 from ..config import section_config, to_yaml
-from ..errors import CheckpointError, ConfigError, DiskFullError, Interrupted, OutputExistsError, RunError
+from ..errors import CheckpointError, ConfigError, DiskFullError, OutputExistsError, RunError
 from ..hooks import get_plugin_manager
-from ..interrupts import stop_point
+from ..interrupts import Interrupted, stop_point
 from ..kernels import check_selection, kernel_selection
 from ..owned_folder import LOCK_NAME, check_replaceable, claim_folder, is_occupied, mark_folder, remove_owned_folder
 from ..render.bake import bake_textures
