@@ -46,7 +46,14 @@ class Morph:
             time.sleep(0.05)
 
     def ctrl_c(self, times: int) -> int:
-        for _ in range(times):
+        """Press Ctrl-C ``times`` times; a second press waits until the first was seen (its notice printed,
+        or the command gone), as two signals sent at once may reach Python as one."""
+        for press in range(times):
+            if press:
+                deadline = time.monotonic() + WAIT_S
+                while self.process.poll() is None and "Ctrl-C again" not in self.stderr() \
+                        and time.monotonic() < deadline:
+                    time.sleep(0.02)
             if self.process.poll() is None:
                 self.process.send_signal(signal.SIGINT)
         return self.process.wait(timeout=WAIT_S)
@@ -80,6 +87,7 @@ def test_ctrl_c_during_a_run_keeps_a_checkpoint_that_resumes(tmp_path, presses):
     assert code == 130, err
     assert "Traceback" not in err
     assert f"morph run --resume -o {folder}" in " ".join(err.split())  # the one line says how to go on
+    assert ("stopped at once" in err) == (presses == 2)
     assert _no_half_written(folder) == []
     step = _checkpoint_step(folder)  # the checkpoint in the folder loads: the old one or the new one, whole
     assert step >= 1 and not (folder / "run.json").exists()
@@ -91,7 +99,9 @@ def test_ctrl_c_during_a_run_keeps_a_checkpoint_that_resumes(tmp_path, presses):
 def test_two_ctrl_c_while_a_run_writes_its_outputs_leave_no_mixed_folder(tmp_path):
     folder = tmp_path / "run"
     morph = Morph(tmp_path, *_run_args(folder, 2))
-    morph.wait_for(folder / "field.pt", lambda p: p.exists() or any(folder.glob(".tmp-*")))
+    # the steps are done once the first output is being written; a fast machine may finish first (then 0)
+    morph.wait_for(folder, lambda p: morph.process.poll() is not None or (p / "field.pt").exists()
+                   or (p / "textures").exists())
     code = morph.ctrl_c(2)
     err = morph.stderr()
     assert code in (0, 130), err  # it may have finished in between
@@ -100,6 +110,8 @@ def test_two_ctrl_c_while_a_run_writes_its_outputs_leave_no_mixed_folder(tmp_pat
     if code == 130:
         assert not (folder / "run.json").exists()  # run.json is written last: the folder says it is unfinished
         assert "Continue with" in err or "start it again" in err
+    else:
+        assert (folder / "run.json").is_file()
 
 
 def _batch_args(prompts: Path, out: Path) -> list[str]:
