@@ -36,8 +36,8 @@ from .grid import VIEW_NAMES, GridRow, write_comparison_grid
 from .report import KINDS, evaluation_table, prompt_winners, report_markdown
 from .score import DEFAULT_PROJECTION, MIN_SIZE, check_size, load_scoring_input, render_color_and_shape, score_pair
 
-__all__ = ["EvaluationSettings", "EvaluationResult", "check_inputs", "check_row_configs", "run_evaluation", "default_prompt_set", "RUNS_FOLDER",
-           "REPORT_JSON", "REPORT_MD", "GRIDS_FOLDER"]
+__all__ = ["EvaluationSettings", "EvaluationResult", "check_inputs", "check_row_configs", "run_evaluation",
+           "default_prompt_set", "RUNS_FOLDER", "REPORT_JSON", "REPORT_MD", "GRIDS_FOLDER"]
 
 RUNS_FOLDER, GRIDS_FOLDER = "runs", "grids"
 REPORT_JSON, REPORT_MD = "report.json", "report.md"
@@ -201,7 +201,8 @@ def check_row_configs(rows: Sequence[BatchRow], runs_dir: Path, resolve: Resolve
         try:
             resolve(row_dotlist(row, runs_dir / row.name))
         except MorphError as exc:
-            bad.append(f"{row.source or f'row {row.index}'}: {exc}")
+            # the row's columns reach the config as overrides: name the row, not "command-line overrides"
+            bad.append(f"{row.source or f'row {row.index}'}: {str(exc).replace(' in command-line overrides', '')}")
     if bad:
         more = f" (and {len(bad) - 3} more rows)" if len(bad) > 3 else ""
         raise EvaluationError(f"{len(bad)} prompt row(s) have a bad configuration: {'; '.join(bad[:3])}{more}; fix "
@@ -240,7 +241,6 @@ def run_evaluation(prompts_file: str | Path, out_dir: str | Path, baselines: Seq
             _score_row(row, systems, paths, metric, renderer, settings, out_dir, counter, runs_dir, resolve,
                        grids, prompts, left_out, scores)
     if not prompts:
-
         raise EvaluationError(f"no prompt of {prompts_file} has a mesh from every system ({', '.join(systems)}); "
                               f"nothing to compare")
 
