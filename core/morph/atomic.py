@@ -26,7 +26,7 @@ from typing import Callable, Iterator
 from .errors import DiskFullError, MorphError
 
 __all__ = ["atomic_path", "write_bytes", "write_text", "write_json", "write_torch", "atomic_directory",
-           "disk_is_full", "free_bytes", "FULL_MARGIN"]
+           "replace_together", "finish_interrupted_swaps", "output_mode", "disk_is_full", "free_bytes", "FULL_MARGIN"]
 
 #: a failed write with less than this free on its disk counts as a full disk (whatever the error)
 FULL_MARGIN = 1 << 20
@@ -37,6 +37,30 @@ def _umask() -> int:
     mask = os.umask(0)
     os.umask(mask)
     return mask
+
+
+def output_mode(path: str | os.PathLike) -> None:
+    """Give ``path`` and, for a folder, everything under it the mode the umask gives a new file or folder.
+
+    ``mkstemp``/``mkdtemp`` make 0600/0700, and some writers (safetensors) recreate their file as
+    0600: every output ends as a run folder's files do (0644/0755 under the usual umask 022).
+    """
+    path = Path(path)
+    mask = _umask()
+    file_mode, folder_mode = 0o666 & ~mask, 0o777 & ~mask
+    if path.is_symlink():
+        return
+    if not path.is_dir():
+        os.chmod(path, file_mode)
+        return
+    os.chmod(path, folder_mode)
+    for root, dirs, files in os.walk(path):
+        for name in dirs:
+            if not os.path.islink(os.path.join(root, name)):
+                os.chmod(os.path.join(root, name), folder_mode)
+        for name in files:
+            if not os.path.islink(os.path.join(root, name)):
+                os.chmod(os.path.join(root, name), file_mode)
 
 
 def free_bytes(path: str | os.PathLike) -> int:
@@ -123,8 +147,8 @@ def atomic_path(path: str | os.PathLike, suffix: str | None = None,
         fd, tmp = tempfile.mkstemp(prefix=f".tmp-{path.name}.", suffix=suffix or path.suffix, dir=path.parent)
         os.close(fd)
         holder.append(Path(tmp))
-        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; outputs get the usual mode
         yield Path(tmp)
+        output_mode(tmp)  # after the writer: mkstemp makes 0600, and safetensors recreates the file as 0600
         os.replace(tmp, path)
 
 
@@ -183,6 +207,7 @@ def atomic_directory(path: str | os.PathLike, overwrite: bool = False,
         yield tmp
         if before_swap is not None:
             before_swap(tmp)
+        output_mode(tmp)  # mkdtemp makes 0700
         if path.exists():
             old = path.with_name(f".old-{path.name}.{os.getpid()}")
             os.replace(path, old)
@@ -190,3 +215,94 @@ def atomic_directory(path: str | os.PathLike, overwrite: bool = False,
             shutil.rmtree(old, ignore_errors=True)
         else:
             os.replace(tmp, path)
+
+
+# --- several entries of one folder replaced as one change -------------------------------------
+
+_TOGETHER = ".tmp-together."
+#: written last into a built-aside folder: its presence means the build is complete and its
+#: entries are (being) moved into place; it lists them
+_JOURNAL = ".morph-swap.json"
+
+
+@contextlib.contextmanager
+def _interrupts_deferred() -> Iterator[None]:
+    """Hold back Ctrl-C (SIGINT) for the few renames of a swap; it is raised right after them.
+
+    Only the main thread can set signal handlers; elsewhere the journal (:func:`finish_interrupted_swaps`)
+    is what completes a swap that was cut short.
+    """
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    caught: list[int] = []
+    previous = signal.signal(signal.SIGINT, lambda number, frame: caught.append(number))
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+        if caught:
+            raise KeyboardInterrupt
+
+
+def _swap_in(folder: Path, aside: Path) -> None:
+    """Move every entry its journal lists from ``aside`` into ``folder``, then remove ``aside``.
+
+    Idempotent: an entry already moved is skipped, so a swap cut short (a killed process) is
+    finished by calling this again. A folder entry is first moved into ``aside`` (``.old-NAME``),
+    since ``os.replace`` cannot replace a folder that holds files.
+    """
+    names = json.loads((aside / _JOURNAL).read_text(encoding="utf-8"))["entries"]
+    for name in names:
+        new, target, old = aside / name, folder / name, aside / f".old-{name}"
+        if not new.exists() and not new.is_symlink():
+            continue  # moved already
+        if target.is_dir() and not target.is_symlink():
+            os.replace(target, old)
+        os.replace(new, target)
+    shutil.rmtree(aside, ignore_errors=True)
+
+
+def finish_interrupted_swaps(folder: str | os.PathLike) -> None:
+    """Complete the swaps of :func:`replace_together` in ``folder`` that a killed process left
+    half done (their journal was written), and remove the builds it left unfinished (no journal)."""
+    folder = Path(folder)
+    if not folder.is_dir():
+        return
+    for aside in sorted(folder.glob(f"{_TOGETHER}*")):
+        if (aside / _JOURNAL).is_file():
+            _swap_in(folder, aside)
+        elif aside.is_dir():
+            shutil.rmtree(aside, ignore_errors=True)
+
+
+@contextlib.contextmanager
+def replace_together(folder: str | os.PathLike, expected_bytes: int | None = None) -> Iterator[Path]:
+    """Build entries of ``folder`` aside, then move them all into place as one change.
+
+    Yields an empty folder inside ``folder`` (``.tmp-together.*``). Each entry the block creates
+    directly in it (``report.json``, ``grids/``) replaces the entry of that name in ``folder``,
+    a folder as a whole (its old files do not survive); other entries of ``folder`` are left
+    alone. An exception or Ctrl-C inside the block leaves ``folder`` as it was (the build is
+    removed). Once the block is done a journal is written and the entries are moved, with
+    Ctrl-C held back for those few renames; a process killed during them leaves the journal,
+    and the next :func:`replace_together` (or :func:`finish_interrupted_swaps`) on ``folder``
+    finishes the move, so the folder never keeps a mix of old and new entries.
+    ``expected_bytes``: about how large the build will be, for the message of a full disk.
+    """
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    finish_interrupted_swaps(folder)
+    holder: list[Path] = []
+    with _full_disk_guard(folder, holder, expected_bytes):
+        aside = Path(tempfile.mkdtemp(prefix=_TOGETHER, dir=folder))
+        holder.append(aside)
+        yield aside
+        output_mode(aside)
+        entries = sorted(entry.name for entry in aside.iterdir())
+        write_json(aside / _JOURNAL, {"entries": entries})
+    with _interrupts_deferred():
+        _swap_in(folder, aside)

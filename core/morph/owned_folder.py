@@ -20,6 +20,17 @@ deleted, so a user's ``notes.txt`` or ``textures/my_hand_painted.png`` is never 
 One writer per folder: every command that writes an owned folder first claims it with
 :func:`claim_folder`, which holds an exclusive lock on ``FOLDER/.morph-lock`` for as long as the
 command writes (see its docstring). :func:`replace_folder` claims for its callers.
+
+The overwrite rule, the same for every command that writes (see ``docs/guides/files.md``): an
+existing file or folder morph did not make is refused without ``--overwrite``, and even with it
+nothing is deleted that morph does not write there. Three shapes of output follow it:
+
+* a folder built whole (``edit``, ``animate``, ``dev tiny-models``): :func:`replace_folder`;
+* a folder a command adds its own files to and re-enters on a re-run (``batch``, ``eval``):
+  :func:`claim_output_folder`, with the report swapped in whole by
+  :func:`morph.atomic.replace_together`;
+* one file (``vrm``, ``render -o``, ``score --json``, ``prior build``, ``bench --json``):
+  :func:`claim_file`, which also makes two writers of one path exclusive.
 """
 
 from __future__ import annotations
@@ -42,7 +53,7 @@ from .atomic import atomic_directory
 from .errors import FolderInUseError, OutputExistsError, OutputPathError
 
 __all__ = ["MARKER_NAME", "LOCK_NAME", "FolderKind", "FolderClaim", "claim_folder", "is_occupied",
-           "check_output_path", "check_output_file", "kind_holds", "mark_folder", "check_replaceable", "replace_folder",
+           "check_output_path", "check_output_file", "claim_file", "file_lock_path", "claim_output_folder", "check_output_folder", "kind_holds", "mark_folder", "check_replaceable", "replace_folder",
            "remove_owned_folder", "record_owned_file", "marker_kind"]
 
 MARKER_NAME = ".morph-folder"
@@ -63,12 +74,24 @@ class FolderKind:
         legacy_proof: a file that an unmarked folder from an earlier morph must hold to count
             as morph's (empty: unmarked folders are never replaced).
         what: how messages name the folder ("run folder").
+        legacy_test: when the proof file's name alone proves nothing (a user may have an
+            ``index.jsonl`` of their own), a test of its content (path -> bool).
     """
 
     name: str
     patterns: tuple[str, ...]
     legacy_proof: str = ""
     what: str = "folder"
+    legacy_test: Callable[[Path], bool] | None = None
+
+    def is_legacy(self, folder: Path) -> bool:
+        """Whether the unmarked ``folder`` is one an earlier morph made as this kind (its ``legacy_proof``)."""
+        if not self.legacy_proof or not (folder / self.legacy_proof).is_file():
+            return False
+        try:
+            return self.legacy_test is None or bool(self.legacy_test(folder / self.legacy_proof))
+        except (OSError, ValueError):
+            return False
 
 
 def _match(parts: list[str], pattern: list[str]) -> bool:
@@ -111,7 +134,7 @@ def marker_kind(folder: str | os.PathLike, kind: FolderKind | None = None) -> st
     marker = _read_marker(folder) if folder.is_dir() else None
     if marker is not None:
         return str(marker.get("kind"))
-    if kind is not None and kind.legacy_proof and (folder / kind.legacy_proof).is_file():
+    if kind is not None and folder.is_dir() and kind.is_legacy(folder):
         return kind.name
     return None
 
@@ -181,7 +204,7 @@ def check_replaceable(folder: str | os.PathLike, kind: FolderKind) -> None:
         return
     marker = _read_marker(folder)
     if marker is None:
-        if not kind.legacy_proof or not (folder / kind.legacy_proof).is_file():
+        if not kind.is_legacy(folder):
             raise _refuse(folder, kind, f"morph did not create it (no {MARKER_NAME} marker)",
                           _foreign_files(folder, None, None))
         listed = None
@@ -388,27 +411,30 @@ def _holder_alive(text: str) -> bool:
     return True
 
 
-def _refuse_in_use(folder: Path, text: str, by_pid: bool = False) -> FolderInUseError:
-    gone = f" (if it is no longer running, delete {folder / LOCK_NAME})" if by_pid else ""
-    return FolderInUseError(f"output folder {folder} is in use: {_holder_text(text)} is writing to it; wait for "
-                            f"it to finish{gone}, or choose another output folder (-o)")
+def _refuse_in_use(folder: Path, text: str, by_pid: bool = False, lock: Path | None = None,
+                   what: str = "output folder") -> FolderInUseError:
+    gone = f" (if it is no longer running, delete {lock or folder / LOCK_NAME})" if by_pid else ""
+    return FolderInUseError(f"{what} {folder} is in use: {_holder_text(text)} is writing to it; wait for "
+                            f"it to finish{gone}, or choose another {what} (-o)")
 
 
-def _lock(folder: Path, path: Path) -> tuple[int, str]:
-    """Open and lock ``path``; returns (fd, what it said before: the previous holder, or "")."""
+def _lock(folder: Path, path: Path, what: str = "output folder") -> tuple[int, str]:
+    """Open and lock ``path`` (the lock of ``folder``, or of an output file); returns (fd, what it said
+    before: the previous holder, or "")."""
     for _ in range(20):  # retried only when a releasing holder unlinked the file between open and lock
         fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
         try:
             try:
                 fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
             except BlockingIOError:
-                raise _refuse_in_use(folder, os.pread(fd, 4096, 0).decode("utf-8", "replace")) from None
+                raise _refuse_in_use(folder, os.pread(fd, 4096, 0).decode("utf-8", "replace"), lock=path,
+                                     what=what) from None
             except OSError as exc:
                 if exc.errno not in _NO_FLOCK:
                     raise
                 before = os.pread(fd, 4096, 0).decode("utf-8", "replace")
                 if before.strip() and _holder_alive(before):
-                    raise _refuse_in_use(folder, before, by_pid=True) from None
+                    raise _refuse_in_use(folder, before, by_pid=True, lock=path, what=what) from None
                 return fd, before
             try:
                 same = os.stat(path).st_ino == os.fstat(fd).st_ino
@@ -420,8 +446,8 @@ def _lock(folder: Path, path: Path) -> tuple[int, str]:
             os.close(fd)
             raise
         os.close(fd)
-    raise FolderInUseError(f"output folder {folder} is in use: its lock keeps changing hands; wait for the other "
-                           f"morph commands to finish, or choose another output folder (-o)")
+    raise FolderInUseError(f"{what} {folder} is in use: its lock keeps changing hands; wait for the other "
+                           f"morph commands to finish, or choose another {what} (-o)")
 
 
 def _notice(text: str) -> None:
@@ -476,27 +502,132 @@ def claim_folder(folder: str | os.PathLike, command: str = "morph",
             with contextlib.suppress(OSError):
                 made.rmdir()
         raise _unwritable(folder, exc, "output folder") from exc
-    if before.strip():
-        (notice or _notice)(f"taking over the lock of {folder} left by {_holder_text(before)}, which is no "
-                            f"longer running")
-    record = {"command": command, "pid": os.getpid(), "host": socket.gethostname(),
-              "since": datetime.now(timezone.utc).isoformat(timespec="seconds")}
-    os.ftruncate(fd, 0)
-    os.pwrite(fd, (json.dumps(record) + "\n").encode("utf-8"), 0)
+    _record_holder(fd, folder, before, command, notice)
     _held[key] = _Held(fd, 1, missing, bool(before.strip()))
     try:
         yield FolderClaim(folder, created=bool(missing), found_lock=bool(before.strip()))
     finally:
         del _held[key]
-        path = folder / LOCK_NAME
-        try:
-            if os.stat(path).st_ino == os.fstat(fd).st_ino:
-                os.ftruncate(fd, 0)  # whoever opened it meanwhile sees no holder, retries and locks a new file
-                path.unlink()
-        except FileNotFoundError:
-            pass  # the folder was replaced as a whole (replace_folder) or deleted
-        finally:
-            os.close(fd)
+        _release(folder / LOCK_NAME, fd, missing)
+
+
+def _record_holder(fd: int, held: Path, before: str, command: str, notice: Callable[[str], None] | None) -> None:
+    """Write this process into the lock file ``fd`` (of ``held``), after a notice when it takes over a dead holder's."""
+    if before.strip():
+        (notice or _notice)(f"taking over the lock of {held} left by {_holder_text(before)}, which is no "
+                            f"longer running")
+    record = {"command": command, "pid": os.getpid(), "host": socket.gethostname(),
+              "since": datetime.now(timezone.utc).isoformat(timespec="seconds")}
+    os.ftruncate(fd, 0)
+    os.pwrite(fd, (json.dumps(record) + "\n").encode("utf-8"), 0)
+
+
+def _release(path: Path, fd: int, created: list[Path]) -> None:
+    """Remove the lock file ``path`` (if still the one ``fd`` holds), close it, remove the empty ``created`` folders."""
+    try:
+        if os.stat(path).st_ino == os.fstat(fd).st_ino:
+            os.ftruncate(fd, 0)  # whoever opened it meanwhile sees no holder, retries and locks a new file
+            path.unlink()
+    except FileNotFoundError:
+        pass  # the folder was replaced as a whole (replace_folder) or deleted
+    finally:
+        os.close(fd)
+    for made in reversed(created):
+        with contextlib.suppress(OSError):
+            made.rmdir()  # only while empty
+
+
+# --- one writer per output file ---------------------------------------------------------------
+
+#: the lock of output file NAME is ``.NAME.morph-lock`` beside it, there only while a command writes it
+FILE_LOCK_SUFFIX = ".morph-lock"
+
+
+def file_lock_path(path: str | os.PathLike) -> Path:
+    """The lock file :func:`claim_file` holds for output file ``path``."""
+    path = Path(path)
+    return path.with_name(f".{path.name}{FILE_LOCK_SUFFIX}")
+
+
+@contextlib.contextmanager
+def claim_file(path: str | os.PathLike, command: str, overwrite: bool = False, option: str = "-o",
+               noun: str = "file", example: str = "turntable.png",
+               notice: Callable[[str], None] | None = None) -> Iterator[Path]:
+    """Hold output file ``path`` for one writer from before any work until it is written.
+
+    Refuses at once (:func:`check_output_file`): a folder at ``path``; an existing file without
+    ``overwrite`` (``OutputExistsError`` naming the path and ``--overwrite``); a folder that
+    cannot hold it. Then takes an exclusive lock on ``.NAME.morph-lock`` beside it, as
+    :func:`claim_folder` does for folders (a second writer gets ``FolderInUseError`` naming the
+    holder), and checks again under the lock, so that of two commands started together exactly
+    one writes: the other is refused as in use, or, once the first has finished, because the
+    file exists. The writer itself writes atomically (``morph.atomic``). Use::
+
+        with claim_file(output, "morph vrm", overwrite) as path:
+            ...  # load, build
+            write_vrm(path, ...)
+    """
+    path = check_output_file(path, overwrite, option, noun, example)
+    missing = check_output_path(path.parent, "output file in")
+    lock = file_lock_path(path)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, before = _lock(path, lock, what="output file")
+    except OSError as exc:
+        if isinstance(exc, (FolderInUseError, OutputPathError)):
+            raise
         for made in reversed(missing):
             with contextlib.suppress(OSError):
-                made.rmdir()  # only while empty
+                made.rmdir()
+        raise _unwritable(path.parent, exc, "output file in") from exc
+    try:
+        _record_holder(fd, path, before, command, notice)
+        check_output_file(path, overwrite, option, noun, example)  # again: another writer may just have finished
+        yield path
+    finally:
+        _release(lock, fd, missing)
+
+
+# --- folders a command adds its files to ------------------------------------------------------
+
+@contextlib.contextmanager
+def claim_output_folder(folder: str | os.PathLike, kind: FolderKind, overwrite: bool = False,
+                        command: str = "morph", outputs: str = "") -> Iterator[bool]:
+    """Claim a folder a command writes its own files into and re-enters on a re-run (``batch``, ``eval``).
+
+    Under :func:`claim_folder`: an occupied folder that morph did not make as ``kind`` (no
+    marker of it, and not an earlier morph's, :meth:`FolderKind.is_legacy`) is refused without
+    ``overwrite``, naming the folder and the flag; a morph folder of another kind is refused
+    always. Then the folder gets ``kind``'s marker. ``outputs`` names, for the message, what the
+    command writes there (``--overwrite`` replaces those, each as a whole, and keeps every other
+    file). Yields True when the folder is new to ``kind`` (was empty or not morph's), so that a
+    log the command appends to (``index.jsonl``) starts afresh instead of extending the user's.
+    """
+    folder = Path(folder)
+    check_output_folder(folder, kind, overwrite, outputs)  # before the lock is tried inside a file
+    with claim_folder(folder, command):
+        fresh = check_output_folder(folder, kind, overwrite, outputs)  # again, under the claim
+        if _read_marker(folder) is None:
+            mark_folder(folder, kind)
+        yield fresh
+
+
+def check_output_folder(folder: str | os.PathLike, kind: FolderKind, overwrite: bool = False,
+                        outputs: str = "") -> bool:
+    """The refusals of :func:`claim_output_folder`, without the claim: for a command to fail in a
+    second, before it loads anything. Returns whether the folder is new to ``kind``."""
+    folder = Path(folder)
+    if folder.is_symlink() and not folder.is_dir() or folder.exists() and not folder.is_dir():
+        raise OutputExistsError(f"output {folder} exists and is not a folder; choose another output folder (-o)")
+    if not is_occupied(folder):
+        return True
+    found = marker_kind(folder, kind)
+    if found is not None and found != kind.name:
+        raise OutputExistsError(f"output folder {folder} is a morph {found!r} folder, not a {kind.what}; "
+                                f"choose another output folder (-o)")
+    if found is None and not overwrite:
+        what = f" ({outputs})" if outputs else ""
+        raise OutputExistsError(f"output folder {folder} exists and morph did not make it (no {MARKER_NAME} "
+                                f"marker); pass --overwrite to write the {kind.what}'s files{what} into it, "
+                                f"keeping your other files, or choose another output folder (-o)")
+    return found is None

@@ -31,13 +31,17 @@ def batch_command(
     diffusion_path: str = DIFFUSION_PATH,
     config_file: Path = CONFIG_FILE,
     as_json: bool = typer.Option(False, "--json", help="Print the summary as JSON instead of a table."),
+    overwrite: bool = typer.Option(False, "--overwrite", help="Write into an existing folder morph did not make "
+                                                               "(its index.jsonl and contact sheet are replaced)."),
 ) -> None:
     """Generate one asset per prompt; re-running skips finished rows and retries the rest."""
     from morph.batch import run_batch
     from morph.config import section_config, shorthand_dotlist
+    from morph.batch.lock import check_batch_folder
     from morph.owned_folder import check_output_path
 
     check_output_path(out_dir)  # in a second, before plugins import (the claim checks again)
+    check_batch_folder(out_dir, overwrite)
 
     # batch-wide shorthands go before a row's own overrides, so that the row's win
     shorthands = shorthand_dotlist({"diffusion_path": quote(diffusion_path), "seed": seed})
@@ -55,7 +59,7 @@ def batch_command(
                                workers=workers, runtime_env=_json_option(runtime_env, "--runtime-env"),
                                device=section_config(base, "run").device)
     summary = run_batch(prompts_file, out_dir, resolve=resolve, executor=executor, retries=retries,
-                        score=score, progress=not as_json,
+                        score=score, progress=not as_json, overwrite=overwrite,
                         warn=lambda text: err_console.print(f"[yellow]warning:[/] {escape(text)}", highlight=False))
     if as_json:
         typer.echo(json.dumps(summary.as_dict(), indent=2))

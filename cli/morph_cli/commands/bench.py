@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 from pathlib import Path
 
@@ -34,6 +35,7 @@ def bench_command(
                                       "encoder_precision=fp32|autocast|model (the recipe's VAE encoder), "
                                       "mvdream=tiny, size=N (vae_precision's renders)."),
     list_suites: bool = typer.Option(False, "--list", help="List the suites (the core's and the plugins') and exit."),
+    overwrite: bool = typer.Option(False, "--overwrite", help="Replace an existing --json file."),
 ) -> None:
     """Measure speed and memory per stage; prints JSON (ratios are measured within one run).
 
@@ -42,6 +44,7 @@ def bench_command(
     """
     from morph.atomic import write_json
     from morph.bench import available_suites, run_suites
+    from morph.owned_folder import claim_file
 
     if list_suites:
         for name, suite in available_suites().items():
@@ -49,12 +52,15 @@ def bench_command(
         return
     chosen = _options(options)
     chosen["quick"] = quick
-    results = run_suites(suites or None, device, chosen,
-                         progress=lambda name: err_console.print(f"[bold]bench {name}[/] ({device}) …",
-                                                                 highlight=False))
-    typer.echo(json.dumps(results, indent=2))
-    if output:
-        write_json(output, results)
+    claim = claim_file(output, "morph bench", overwrite, option="--json", noun="JSON file",
+                       example="bench.json") if output else contextlib.nullcontext()
+    with claim:  # before the suites run, which take minutes
+        results = run_suites(suites or None, device, chosen,
+                             progress=lambda name: err_console.print(f"[bold]bench {name}[/] ({device}) …",
+                                                                     highlight=False))
+        typer.echo(json.dumps(results, indent=2))
+        if output:
+            write_json(output, results)
 
 
 def register(app: typer.Typer) -> None:

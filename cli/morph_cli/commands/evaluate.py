@@ -44,6 +44,8 @@ def eval_command(
     diffusion_path: str = DIFFUSION_PATH,
     config_file: Path = CONFIG_FILE,
     as_json: bool = typer.Option(False, "--json", help="Print report.json's table instead of tables."),
+    overwrite: bool = typer.Option(False, "--overwrite", help="Write into an existing folder morph did not make "
+                                                               "(its report.json, report.md and grids/ are replaced)."),
 ) -> None:
     """The thesis' evaluation (Table 5.1): run each prompt, score it and each --baseline with MV-CLIP.
 
@@ -57,7 +59,8 @@ def eval_command(
     """
     from morph.config import create_plugin, section_config, shorthand_dotlist
     from morph.scoring.baselines import parse_baseline
-    from morph.scoring.evaluate import EvaluationSettings, check_inputs, default_prompt_set, run_evaluation
+    from morph.scoring.evaluate import (EvaluationSettings, check_inputs, check_output, default_prompt_set,
+                                        run_evaluation)
 
     projection = projection_option(views)
     parsed = [parse_baseline(text) for text in baselines or []]
@@ -75,6 +78,7 @@ def eval_command(
                           highlight=False)
     settings = EvaluationSettings(size=size, projection=projection, up=up, system=name, skip_missing=skip_missing)
     check_inputs(prompts_file, parsed, settings)  # a missing baseline mesh fails before any model loads
+    check_output(out_dir, overwrite)  # a folder morph did not make, too
     executor = None
     if ray_address is not None:
         from morph.batch.ray_executor import RayExecutor
@@ -88,7 +92,7 @@ def eval_command(
     try:
         result = run_evaluation(prompts_file, out_dir, parsed, scorer, score_renderer, resolve=resolve,
                                 executor=executor, retries=retries, settings=settings, progress=not as_json,
-                                on_score=status)
+                                on_score=status, overwrite=overwrite)
     finally:
         status.stop()
     if as_json:

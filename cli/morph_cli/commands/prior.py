@@ -27,6 +27,7 @@ def build_command(
     num_shapes: int = typer.Option(None, "--num-shapes", help="Shapes to draw from a sampler."),
     seed: int = typer.Option(None, "--seed", help="Seed of a sampler."),
     as_json: bool = typer.Option(False, "--json", help="Print the new prior's info as JSON."),
+    overwrite: bool = typer.Option(False, "--overwrite", help="Replace an existing -o file."),
 ) -> None:
     """Build a prior (PCA + AABB) from same-topology meshes; writes one file atomically."""
     from morph.prior import build_prior, describe_model, rich_progress
@@ -34,7 +35,7 @@ def build_command(
     with rich_progress(transient=True) as progress:
         model = build_prior(source, output, num_components=num_components, basis=basis,
                             sigma_units=sigma_units, name=name, num_shapes=num_shapes, seed=seed,
-                            progress=progress)
+                            progress=progress, overwrite=overwrite)
     info = describe_model(model)
     info["path"] = str(output)
     if as_json:

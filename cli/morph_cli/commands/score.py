@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import contextlib
+import os
 from pathlib import Path
+from typing import Iterator
 
 import typer
 from rich.markup import escape
@@ -97,6 +100,7 @@ def score_command(
     settings: list[str] = typer.Option(None, "--set", help="Plugin setting SECTION.KEY=VALUE, e.g. metric.device=cuda."),
     json_path: Path = typer.Option(None, "--json", help="Write the scores (and comparison summary) as JSON."),
     csv_path: Path = typer.Option(None, "--csv", help="Write one row per mesh as CSV."),
+    overwrite: bool = typer.Option(False, "--overwrite", help="Replace an existing --json or --csv file."),
 ) -> None:
     """Score meshes against prompts with MV-CLIP on color (albedo) and shape (textureless) turntables.
 
@@ -111,13 +115,42 @@ def score_command(
 
     --compare prints each method's mean score and win ratio: the fraction of prompts it wins (ties share).
     """
-    from morph.config import create_plugin
-    from morph.scoring.compare import summarise_methods
-    from morph.scoring.score import score_targets
     from morph.scoring.targets import build_targets
 
     projection = projection_option(views)
-    targets = build_targets(list(paths or []), prompt, prompts_file, compare)
+    with _claimed_outputs({"--json": json_path, "--csv": csv_path}, overwrite, list(paths or [])):  # before any loads
+        targets = build_targets(list(paths or []), prompt, prompts_file, compare)
+        _score(targets, metric_name, renderer_name, model, settings, size, up, projection, compare, json_path,
+               csv_path)
+
+
+@contextlib.contextmanager
+def _claimed_outputs(files: dict, overwrite: bool, inputs: list[Path]) -> Iterator[None]:
+    """Claim every output file given (option -> path or None) for the whole command (``claim_file``);
+    one that is also a mesh being scored is refused, --overwrite or not."""
+    from morph.errors import ConfigError
+    from morph.owned_folder import claim_file
+
+    given = {option: Path(path) for option, path in files.items() if path is not None}
+    if len(given) == 2 and len({os.path.abspath(p) for p in given.values()}) == 1:
+        raise ConfigError(f"--json and --csv name the same file {next(iter(given.values()))}; give each its own")
+    scored = {os.path.abspath(p) for p in inputs}
+    for option, path in given.items():
+        if os.path.abspath(path) in scored:
+            raise ConfigError(f"{option} {path} is one of the meshes being scored; write the scores to another file")
+    with contextlib.ExitStack() as stack:
+        for option, path in given.items():
+            stack.enter_context(claim_file(path, "morph score", overwrite, option=option, noun=option[2:].upper(),
+                                           example=f"scores.{option[2:]}"))
+        yield
+
+
+def _score(targets, metric_name: str, renderer_name: str, model, settings, size: int, up: str, projection: str,
+           compare, json_path: Path | None, csv_path: Path | None) -> None:
+    from morph.config import create_plugin
+    from morph.scoring.compare import summarise_methods
+    from morph.scoring.score import score_targets
+
     config = score_config(metric_name, renderer_name, model, settings)
     metric = create_plugin(config, "metric")
     print_notice(metric)

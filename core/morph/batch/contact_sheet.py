@@ -14,9 +14,10 @@ from pathlib import Path
 
 from ..atomic import atomic_path
 
-__all__ = ["SheetTile", "write_contact_sheet", "TURNTABLE_NAME"]
+__all__ = ["SheetTile", "write_contact_sheet", "TURNTABLE_NAME", "CONTACT_SHEET_NAME"]
 
 TURNTABLE_NAME = "turntable.png"
+CONTACT_SHEET_NAME = "contact_sheet.png"
 
 _CAPTION_HEIGHT = 18
 _BACKGROUND = (255, 255, 255)

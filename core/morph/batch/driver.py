@@ -24,7 +24,7 @@ from pathlib import Path
 
 from omegaconf import DictConfig
 
-from .contact_sheet import SheetTile, TURNTABLE_NAME, write_contact_sheet
+from .contact_sheet import CONTACT_SHEET_NAME, SheetTile, TURNTABLE_NAME, write_contact_sheet
 from .executor import Executor
 from .index import INDEX_NAME, BatchIndex, IndexRecord, invocation_id
 from .lock import batch_lock
@@ -34,8 +34,6 @@ from .prompts import BatchRow, duplicates_warning, read_prompts
 from .worker import RowResult, RowTask
 
 __all__ = ["run_batch", "BatchSummary", "RowOutcome", "CONTACT_SHEET_NAME"]
-
-CONTACT_SHEET_NAME = "contact_sheet.png"
 
 
 @dataclass
@@ -102,7 +100,7 @@ def _default_resolve(dotlist: list[str]) -> DictConfig:
 def run_batch(prompts_file: str | Path, out_dir: str | Path, *, resolve: Resolve | None = None,
               executor: Executor | None = None, retries: int = 1, score: bool = False,
               progress: bool = True, contact_sheet: bool = True,
-              warn: Callable[[str], None] | None = None) -> BatchSummary:
+              warn: Callable[[str], None] | None = None, overwrite: bool = False) -> BatchSummary:
     """Generate every row of ``prompts_file`` into ``out_dir``; see the module docstring.
 
     ``resolve``: the batch-wide config layering (extra dotlist -> resolved config), e.g. built
@@ -110,7 +108,9 @@ def run_batch(prompts_file: str | Path, out_dir: str | Path, *, resolve: Resolve
     ``executor``: default :class:`~morph.batch.local.LocalExecutor`. ``retries``: extra attempts
     per failed row (0 = try once). ``score``: MV-CLIP of each finished row into the index.
     ``warn``: how a warning about the prompts file (repeated prompts) is shown (default
-    ``warnings.warn``).
+    ``warnings.warn``). ``overwrite``: write into an existing folder morph did not make (its
+    ``index.jsonl`` and contact sheet are replaced, its other files kept); without it such a
+    folder is refused (:mod:`morph.batch.lock`).
     """
     if retries < 0:
         from ..errors import ConfigError
@@ -126,7 +126,7 @@ def run_batch(prompts_file: str | Path, out_dir: str | Path, *, resolve: Resolve
         from .local import LocalExecutor
 
         executor = LocalExecutor()
-    with batch_lock(out_dir):
+    with batch_lock(out_dir, overwrite):
         index = BatchIndex(out_dir / INDEX_NAME)
         batch = invocation_id()
         outcomes = _Outcomes(rows, out_dir, index, batch)

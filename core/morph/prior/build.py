@@ -134,17 +134,22 @@ def reconstruction_error(model: LinearModel, vertices: torch.Tensor, clip: bool 
 
 def build_prior(source: str, output: str | Path, num_components: int = 100, basis: str = "pca",
                 sigma_units: bool = False, name: str = "", num_shapes: int | None = None,
-                seed: int | None = None, progress: ProgressCallback = no_progress) -> LinearModel:
+                seed: int | None = None, progress: ProgressCallback = no_progress,
+                overwrite: bool = False) -> LinearModel:
     """``morph prior build``: read or sample the shapes of ``source``, build, write ``output``.
 
     ``source``: a folder of same-topology OBJ files, or ``sampler:<geometry plugin>`` (a plugin
-    class with ``sample_shapes(num_shapes, seed, progress)``). Nothing is written on error.
+    class with ``sample_shapes(num_shapes, seed, progress)``). Nothing is written on error. An
+    existing ``output`` is an ``OutputExistsError`` (before any shape loads) unless ``overwrite``.
     """
+    from ..owned_folder import claim_file
+
     output = Path(output)
     if output.suffix != ".safetensors":
         raise ConfigError(f"prior files end in .safetensors, got -o {output}")
-    shapes = load_shape_source(source, num_shapes=num_shapes, seed=seed, progress=progress)
-    model = build_linear_model(shapes, num_components=num_components, basis=basis,
-                               sigma_units=sigma_units, name=name or output.stem, progress=progress)
-    save_prior(output, model)
+    with claim_file(output, "morph prior build", overwrite, noun="prior file", example="my_prior.safetensors"):
+        shapes = load_shape_source(source, num_shapes=num_shapes, seed=seed, progress=progress)
+        model = build_linear_model(shapes, num_components=num_components, basis=basis,
+                                   sigma_units=sigma_units, name=name or output.stem, progress=progress)
+        save_prior(output, model)
     return model

@@ -20,7 +20,6 @@ failure never leaves a half-written output.
 
 from __future__ import annotations
 
-import contextlib
 import math
 import re
 import warnings
@@ -209,7 +208,7 @@ def render_run(run: str | Path | RunRecord, output: str | Path | None = None, re
     ``run.json`` is updated so the folder stays complete.
     """
     from ..export import write_png
-    from ..owned_folder import check_output_file, claim_folder
+    from ..owned_folder import check_output_file, claim_file, claim_folder
 
     if size is not None:
         check_turntable_size(size)
@@ -217,13 +216,17 @@ def render_run(run: str | Path | RunRecord, output: str | Path | None = None, re
     if given:
         check_output_file(output, overwrite, noun="PNG")
     record = _load(run)
-    prior = rebuild_prior(record)
-    sheet = _turntable(record, prior, record.coefficients, record.textures, renderer, size)
     output = Path(output) if output is not None else record.folder / "turntable.png"
     inside = output.resolve().parent == record.folder.resolve()
-    with claim_folder(record.folder, "morph render") if inside else contextlib.nullcontext():
+    # a file of the run folder is written under the folder's claim (run.json is updated too);
+    # any other file under its own (claim_file): of two commands writing it, one writes
+    claim = claim_folder(record.folder, "morph render") if inside else claim_file(output, "morph render", overwrite,
+                                                                                  noun="PNG")
+    with claim:
         if given and not overwrite:
-            check_output_file(output, overwrite, noun="PNG")  # again: it may have appeared while rendering
+            check_output_file(output, overwrite, noun="PNG")
+        prior = rebuild_prior(record)
+        sheet = _turntable(record, prior, record.coefficients, record.textures, renderer, size)
         write_png(output, sheet)
         if inside:
             record_file(record.folder, output.name)

@@ -17,7 +17,7 @@ from typing import Any
 
 import torch
 
-from ..errors import ExportError, OutputExistsError
+from ..errors import ExportError
 
 __all__ = ["export_run_vrm", "data_licenses"]
 
@@ -56,20 +56,28 @@ def _run_name(record) -> str:
 
 
 def export_run_vrm(run: str | Path, output: str | Path, overwrite: bool = False, authors: list[str] | None = None) -> Path:
-    """Write run ``run``'s asset as the VRM 1.0 file ``output`` (see the module doc)."""
-    from .. import __version__
-    from ..export import encode_png
-    from ..export.shape_keys import component_shape_keys
-    from ..export.vrm import vrm_meta, write_vrm
-    from ..owned_folder import check_output_path
-    from .folder import shape_key_count, load_run, rebuild_prior
+    """Write run ``run``'s asset as the VRM 1.0 file ``output`` (see the module doc).
+
+    An existing ``output`` is an ``OutputExistsError`` unless ``overwrite``; a second command
+    writing the same file meanwhile is a ``FolderInUseError`` (``morph.owned_folder.claim_file``).
+    """
+    from ..owned_folder import claim_file
 
     output = Path(output)
     if output.suffix.lower() != ".vrm":
         raise ExportError(f"{output}: a VRM file ends in .vrm; give e.g. -o {output.with_suffix('.vrm')}")
-    if output.exists() and not overwrite:
-        raise OutputExistsError(f"{output} exists; pass --overwrite to replace it")
-    check_output_path(output.parent, "folder of the VRM file")  # before the run and its prior load
+    # claimed before the run and its prior load: of two commands writing one file, one writes
+    with claim_file(output, "morph vrm", overwrite, noun="VRM file", example="avatar.vrm"):
+        return _write_run_vrm(run, output, authors)
+
+
+def _write_run_vrm(run: str | Path, output: Path, authors: list[str] | None) -> Path:
+    from .. import __version__
+    from ..export import encode_png
+    from ..export.shape_keys import component_shape_keys
+    from ..export.vrm import vrm_meta, write_vrm
+    from .folder import shape_key_count, load_run, rebuild_prior
+
     record = load_run(run)
     prior = rebuild_prior(record)
     humanoid = dict(getattr(prior, "humanoid_bones", None) or {})

@@ -15,7 +15,12 @@
    scored by the metric (MV-CLIP, Eq. 5.5) against the prompt as written in the set (not the
    prior's template).
 4. ``OUT/report.json``, ``OUT/report.md`` (Table 5.1 and a per-prompt table, :mod:`.report`)
-   and ``OUT/grids/<row name>.png`` (Fig. 5.2's layout, :mod:`.grid`) are written atomically.
+   and ``OUT/grids/<row name>.png`` (Fig. 5.2's layout, :mod:`.grid`) are built aside and moved
+   into place together (:func:`morph.atomic.replace_together`): a re-score that fails or is
+   interrupted leaves the previous report, grids and all, never a mix of the two.
+
+``OUT`` is claimed and marked as an ``evaluation`` folder; one morph did not make is refused
+without ``overwrite`` (:func:`morph.owned_folder.claim_output_folder`).
 """
 
 from __future__ import annotations
@@ -24,20 +29,40 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
-from ..atomic import write_json, write_text
+import json
+
+from ..atomic import replace_together, write_json, write_text
 from ..batch.plan import Resolve, row_dotlist
 from ..batch.prompts import BatchRow, read_prompts
 from ..errors import EvaluationError
+from ..owned_folder import FolderKind, check_output_folder, claim_output_folder
 from .baselines import Baseline, find_baseline_meshes, missing_message
 from .grid import VIEW_NAMES, GridRow, write_comparison_grid
 from .report import KINDS, evaluation_table, prompt_winners, report_markdown
 from .score import DEFAULT_PROJECTION, MIN_SIZE, check_size, load_scoring_input, render_color_and_shape, score_pair
 
 __all__ = ["EvaluationSettings", "EvaluationResult", "check_inputs", "run_evaluation", "default_prompt_set", "RUNS_FOLDER",
-           "REPORT_JSON", "REPORT_MD", "GRIDS_FOLDER"]
+           "REPORT_JSON", "REPORT_MD", "GRIDS_FOLDER", "EVALUATION_FOLDER", "check_output"]
 
 RUNS_FOLDER, GRIDS_FOLDER = "runs", "grids"
 REPORT_JSON, REPORT_MD = "report.json", "report.md"
+_OUTPUTS = f"{REPORT_JSON}, {REPORT_MD}, {GRIDS_FOLDER}/ and {RUNS_FOLDER}/"
+
+
+def _is_report(path: Path) -> bool:
+    """Whether ``path`` reads as a report.json an earlier morph eval wrote."""
+    report = json.loads(path.read_text(encoding="utf-8"))
+    return isinstance(report, dict) and {"protocol", "systems", "table"} <= set(report)
+
+
+#: an eval's OUT folder; folders from before markers count when their report.json is morph's
+EVALUATION_FOLDER = FolderKind("evaluation", ("**",), legacy_proof=REPORT_JSON, what="evaluation folder",
+                               legacy_test=_is_report)
+
+
+def check_output(out_dir: str | Path, overwrite: bool = False) -> None:
+    """Refuse at once an ``OUT`` that morph did not make (without ``overwrite``); see :func:`run_evaluation`."""
+    check_output_folder(out_dir, EVALUATION_FOLDER, overwrite, _OUTPUTS)
 
 
 @dataclass(frozen=True)
@@ -142,7 +167,7 @@ class _Counter:
 
 def _score_prompt(row: BatchRow, systems: Sequence[str], paths: dict, metric: Any, renderer: Any,
                   settings: EvaluationSettings, out_dir: Path, counter: _Counter) -> tuple[list[dict], Path]:
-    """Every system's mesh for one prompt rendered and scored; its Fig. 5.2 grid written."""
+    """Every system's mesh for one prompt rendered and scored; its Fig. 5.2 grid written under ``out_dir``."""
     grid_rows, row_scores = [], []
     for system in systems:
         path = paths[system][row.index]
@@ -162,18 +187,35 @@ def _score_prompt(row: BatchRow, systems: Sequence[str], paths: dict, metric: An
 def run_evaluation(prompts_file: str | Path, out_dir: str | Path, baselines: Sequence[Baseline], metric: Any,
                    renderer: Any, *, resolve: Resolve, executor: Any = None, retries: int = 1,
                    settings: EvaluationSettings = EvaluationSettings(), progress: bool = True,
-                   on_score: Callable[[int, int, str], None] | None = None) -> EvaluationResult:
-    """Run, score and report; see the module docstring. ``on_score(done, total, what)`` reports progress."""
-    from ..batch import run_batch
+                   on_score: Callable[[int, int, str], None] | None = None,
+                   overwrite: bool = False) -> EvaluationResult:
+    """Run, score and report; see the module docstring. ``on_score(done, total, what)`` reports progress.
 
+    ``overwrite``: write into an existing ``out_dir`` morph did not make (the report's files are
+    replaced, other files kept); without it such a folder is an ``OutputExistsError``.
+    """
     prompts_file = Path(prompts_file)
     rows, meshes = check_inputs(prompts_file, baselines, settings)
     out_dir = Path(out_dir).expanduser().resolve()
-    systems = [b.name for b in baselines] + [settings.system]
+    with claim_output_folder(out_dir, EVALUATION_FOLDER, overwrite, "morph eval", _OUTPUTS):
+        report = _evaluate(prompts_file, out_dir, rows, meshes, baselines, metric, renderer, resolve, executor,
+                           retries, settings, progress, on_score, overwrite)
+    entries = sorted(report["prompts"] + report["left_out"], key=lambda entry: entry["row"])
+    return EvaluationResult(out_dir, report, out_dir / REPORT_JSON, out_dir / REPORT_MD,
+                            [out_dir / entry["grid"] for entry in entries])
 
+
+def _evaluate(prompts_file: Path, out_dir: Path, rows: list[BatchRow], meshes: dict, baselines: Sequence[Baseline],
+              metric: Any, renderer: Any, resolve: Resolve, executor: Any, retries: int,
+              settings: EvaluationSettings, progress: bool, on_score: Callable[[int, int, str], None] | None,
+              overwrite: bool) -> dict:
+    """The runs, then the report built aside and swapped in whole; returns report.json's content."""
+    from ..batch import run_batch
+
+    systems = [b.name for b in baselines] + [settings.system]
     runs_dir = out_dir / RUNS_FOLDER
     summary = run_batch(prompts_file, runs_dir, resolve=resolve, executor=executor, retries=retries,
-                        progress=progress)
+                        progress=progress, overwrite=overwrite)
     finished = {outcome.row: Path(outcome.output) for outcome in summary.rows if outcome.status == "complete"}
     if len(finished) < len(rows) and not settings.skip_missing:
         raise EvaluationError(_failed_runs_message(summary, len(rows)))
@@ -181,14 +223,23 @@ def run_evaluation(prompts_file: str | Path, out_dir: str | Path, baselines: Seq
     paths = {name: dict(found) for name, found in meshes.items()}
     paths[settings.system] = {row.index: finished.get(row.index) for row in rows}
     counter = _Counter(sum(p is not None for found in paths.values() for p in found.values()), on_score)
-    prompts, left_out, grids, scores = [], [], [], []
+    with replace_together(out_dir) as aside:
+        report = _score_and_report(prompts_file, rows, systems, paths, metric, renderer, settings, aside, counter,
+                                   runs_dir, resolve, summary)
+    return report
+
+
+def _score_and_report(prompts_file: Path, rows: list[BatchRow], systems: list[str], paths: dict, metric: Any,
+                      renderer: Any, settings: EvaluationSettings, aside: Path, counter: _Counter, runs_dir: Path,
+                      resolve: Resolve, summary) -> dict:
+    """Score every prompt and write the grids and both reports into ``aside`` (paths in the report are relative)."""
+    prompts, left_out, scores = [], [], []
     for row in rows:
-        row_scores, grid = _score_prompt(row, systems, paths, metric, renderer, settings, out_dir, counter)
-        grids.append(grid)
+        row_scores, grid = _score_prompt(row, systems, paths, metric, renderer, settings, aside, counter)
         missing = [s for s in systems if paths[s][row.index] is None]
         entry = {"row": row.index, "name": row.name, "prompt": row.prompt,
                  "seed": _seed(row, runs_dir / row.name, resolve), "scores": row_scores,
-                 "grid": str(grid.relative_to(out_dir))}
+                 "grid": str(grid.relative_to(aside))}
         if missing:
             left_out.append({**entry, "missing": missing})
             continue
@@ -208,6 +259,6 @@ def run_evaluation(prompts_file: str | Path, out_dir: str | Path, baselines: Seq
     table = evaluation_table(scores, systems)
     report = {"protocol": protocol, "systems": systems, "table": table, "prompts": prompts, "left_out": left_out,
               "runs": {"folder": str(runs_dir), **summary.counts}}
-    report_json = write_json(out_dir / REPORT_JSON, report)
-    report_md = write_text(out_dir / REPORT_MD, report_markdown(protocol, table, prompts, left_out))
-    return EvaluationResult(out_dir, report, report_json, report_md, grids)
+    write_json(aside / REPORT_JSON, report)
+    write_text(aside / REPORT_MD, report_markdown(protocol, table, prompts, left_out))
+    return report

@@ -27,7 +27,7 @@ from urllib.parse import urldefrag
 
 from morph.atomic import write_json
 from morph.digest import file_sha256
-from morph.owned_folder import FolderKind, replace_folder
+from morph.owned_folder import FolderKind, check_replaceable, replace_folder
 from morph.errors import ConfigError, PriorFileError
 
 from .source import NEUTRAL, REPOSITORY_URL, VERTEX_INDICES, fetch_root
@@ -125,6 +125,7 @@ def fetch_facekit(url: str | None = None, dest: str | os.PathLike | None = None,
     target = root / "FaceXModel"
     if (target / NEUTRAL).is_file() and not force:
         return target
+    check_replaceable(target, _FETCHED)  # a FaceXModel folder morph did not fetch: refused before the download
     created = [folder for folder in (root, *root.parents) if not folder.exists()]  # removed again on failure
     root.mkdir(parents=True, exist_ok=True)
     handle, name = tempfile.mkstemp(prefix=".tmp-ict-facekit-", suffix=".archive", dir=root)
