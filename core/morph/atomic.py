@@ -26,7 +26,8 @@ from typing import Callable, Iterator
 from .errors import DiskFullError, MorphError
 
 __all__ = ["atomic_path", "write_bytes", "write_text", "write_json", "write_torch", "atomic_directory",
-           "replace_together", "finish_interrupted_swaps", "output_mode", "disk_is_full", "free_bytes", "FULL_MARGIN"]
+           "replace_together", "finish_interrupted_swaps", "output_mode", "never_replace", "disk_is_full",
+           "free_bytes", "FULL_MARGIN"]
 
 #: a failed write with less than this free on its disk counts as a full disk (whatever the error)
 FULL_MARGIN = 1 << 20
@@ -61,6 +62,48 @@ def output_mode(path: str | os.PathLike) -> None:
         for name in files:
             if not os.path.islink(os.path.join(root, name)):
                 os.chmod(os.path.join(root, name), file_mode)
+
+
+#: files that :func:`atomic_path` must create, never replace (:func:`never_replace`)
+_CREATE_ONLY: set[str] = set()
+
+
+@contextlib.contextmanager
+def never_replace(path: str | os.PathLike) -> Iterator[None]:
+    """Within the block, an atomic write of ``path`` creates it and refuses to replace a file there.
+
+    ``morph.owned_folder.claim_file`` holds this for an output claimed without ``--overwrite``:
+    the check before the work cannot see a file that appears during it, the final ``os.link``
+    (fails if the name exists) can.
+    """
+    key = os.path.abspath(path)
+    _CREATE_ONLY.add(key)
+    try:
+        yield
+    finally:
+        _CREATE_ONLY.discard(key)
+
+
+def _publish(tmp: Path, path: Path) -> None:
+    """Move the finished ``tmp`` onto ``path``: a rename, or for a :func:`never_replace` path a
+    hard link that fails on an existing name (so no file there, however new, is lost)."""
+    if os.path.abspath(path) not in _CREATE_ONLY:
+        os.replace(tmp, path)
+        return
+    from .errors import OutputExistsError
+
+    refusal = OutputExistsError(f"{path} appeared while morph was writing it and was kept; pass --overwrite to "
+                                f"replace it, or choose another output path")
+    try:
+        os.link(tmp, path)
+    except FileExistsError:
+        raise refusal from None
+    except OSError:  # a file system without hard links: the last check and the rename are not one step
+        if path.exists() or path.is_symlink():
+            raise refusal from None
+        os.replace(tmp, path)
+        return
+    os.unlink(tmp)
 
 
 def free_bytes(path: str | os.PathLike) -> int:
@@ -149,7 +192,7 @@ def atomic_path(path: str | os.PathLike, suffix: str | None = None,
         holder.append(Path(tmp))
         yield Path(tmp)
         output_mode(tmp)  # after the writer: mkstemp makes 0600, and safetensors recreates the file as 0600
-        os.replace(tmp, path)
+        _publish(Path(tmp), path)
 
 
 def write_bytes(path: str | os.PathLike, data: bytes) -> Path:

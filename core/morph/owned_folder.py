@@ -49,7 +49,7 @@ from datetime import datetime, timezone
 from pathlib import Path
 from typing import Callable, Iterator
 
-from .atomic import atomic_directory
+from .atomic import atomic_directory, never_replace
 from .errors import FolderInUseError, OutputExistsError, OutputPathError
 
 __all__ = ["MARKER_NAME", "LOCK_NAME", "FolderKind", "FolderClaim", "claim_folder", "is_occupied",
@@ -561,7 +561,9 @@ def claim_file(path: str | os.PathLike, command: str, overwrite: bool = False, o
     :func:`claim_folder` does for folders (a second writer gets ``FolderInUseError`` naming the
     holder), and checks again under the lock, so that of two commands started together exactly
     one writes: the other is refused as in use, or, once the first has finished, because the
-    file exists. The writer itself writes atomically (``morph.atomic``). Use::
+    file exists. The writer itself writes atomically (``morph.atomic``); without ``overwrite``
+    its final step creates the file (:func:`morph.atomic.never_replace`), so a file another
+    program put there during the work is kept and the command fails naming it. Use::
 
         with claim_file(output, "morph vrm", overwrite) as path:
             ...  # load, build
@@ -583,7 +585,8 @@ def claim_file(path: str | os.PathLike, command: str, overwrite: bool = False, o
     try:
         _record_holder(fd, path, before, command, notice)
         check_output_file(path, overwrite, option, noun, example)  # again: another writer may just have finished
-        yield path
+        with contextlib.nullcontext() if overwrite else never_replace(path):  # a file that appears meanwhile is kept
+            yield path
     finally:
         _release(lock, fd, missing)
 

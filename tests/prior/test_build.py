@@ -204,6 +204,6 @@ def test_outputs_are_written_atomically(shape_folder, tmp_path):
     build_prior(str(shape_folder), output, num_components=2)
     before = output.read_bytes()
     with pytest.raises(ConfigError):
-        build_prior(str(shape_folder), output, num_components=99)
+        build_prior(str(shape_folder), output, num_components=99, overwrite=True)
     assert output.read_bytes() == before
     assert sorted(os.listdir(tmp_path)) == ["house.safetensors", "shapes"]

@@ -31,7 +31,7 @@ from typing import Any, Callable, Sequence
 
 import json
 
-from ..atomic import replace_together, write_json, write_text
+from ..atomic import finish_interrupted_swaps, replace_together, write_json, write_text
 from ..batch.plan import Resolve, row_dotlist
 from ..batch.prompts import BatchRow, read_prompts
 from ..errors import EvaluationError
@@ -198,6 +198,7 @@ def run_evaluation(prompts_file: str | Path, out_dir: str | Path, baselines: Seq
     rows, meshes = check_inputs(prompts_file, baselines, settings)
     out_dir = Path(out_dir).expanduser().resolve()
     with claim_output_folder(out_dir, EVALUATION_FOLDER, overwrite, "morph eval", _OUTPUTS):
+        finish_interrupted_swaps(out_dir)  # a report a killed eval was moving into place: whole again first
         report = _evaluate(prompts_file, out_dir, rows, meshes, baselines, metric, renderer, resolve, executor,
                            retries, settings, progress, on_score, overwrite)
     entries = sorted(report["prompts"] + report["left_out"], key=lambda entry: entry["row"])
