@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 
@@ -99,7 +100,8 @@ def test_killing_the_driver_mid_row_loses_only_that_row_and_a_rerun_resumes_it(t
     marker.touch()
     command = [sys.executable, "-m", "morph_cli", "batch", str(prompts), "-o", str(out), *_cli_args(tiny_models)]
     killed = subprocess.run(command, capture_output=True, text=True, timeout=300,
-                            env=environment_with(PYTHONPATH=str(kill_hook_site), **{KILL_MARKER_ENV: str(marker)}))
+                            env=environment_with(PYTHONPATH=os.pathsep.join(filter(None, [str(kill_hook_site), os.environ.get("PYTHONPATH")])),
+                                                 **{KILL_MARKER_ENV: str(marker)}))
     assert killed.returncode == -9, killed.stderr
     assert not marker.exists()
     assert (out / "0000-a-knight" / "checkpoint.pt").is_file() and not (out / "0000-a-knight" / "run.json").exists()
