@@ -53,8 +53,9 @@ from .atomic import atomic_directory, never_replace
 from .errors import FolderInUseError, OutputExistsError, OutputPathError
 
 __all__ = ["MARKER_NAME", "LOCK_NAME", "FolderKind", "FolderClaim", "claim_folder", "is_occupied",
-           "check_output_path", "check_output_file", "claim_file", "file_lock_path", "claim_output_folder", "check_output_folder", "kind_holds", "mark_folder", "check_replaceable", "replace_folder",
-           "remove_owned_folder", "record_owned_file", "marker_kind"]
+           "check_output_path", "check_output_file", "kind_holds", "mark_folder", "check_replaceable", "replace_folder",
+           "remove_owned_folder", "record_owned_file", "marker_kind",
+           "claim_file", "file_lock_path", "claim_output_folder", "check_output_folder"]
 
 MARKER_NAME = ".morph-folder"
 #: the lock file of :func:`claim_folder`; it exists only while a command writes the folder
