@@ -16,11 +16,13 @@ from rich.markup import escape
 
 from morph.errors import MorphError
 
-from .console import err_console
+from .console import err_console, show_warnings_as_lines
 from .faults import os_error_line
+from .text_options import CheckedTextGroup
 
 app = typer.Typer(
     name="morph",
+    cls=CheckedTextGroup,  # every text value is checked as prompts are (text_options.py)
     help="Text prompt -> production-ready 3D mesh: score distillation on a 3D morphable model.",
     no_args_is_help=True,
     pretty_exceptions_enable=False,
@@ -30,7 +32,7 @@ app = typer.Typer(
 #: modules of this package that each define ``register(app)``; commands that need one plugin
 #: (``morph dev``, ``morph metric``) come from that plugin through ``morph_register_commands``
 COMMAND_MODULES = ("run", "plugins", "prior", "outputs", "animate", "score", "evaluate", "bench", "batch", "doctor",
-                   "view")
+                   "weights", "view")
 
 
 @app.callback()
@@ -69,6 +71,7 @@ _register_all()
 
 
 def main() -> None:
+    show_warnings_as_lines()
     try:
         app()
     except MorphError as exc:

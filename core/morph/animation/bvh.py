@@ -16,6 +16,8 @@ position channels of other joints are ignored (their OFFSET is the bone).
   Sites included), else the factor that makes it 1.7 m. The retargeted clip does not depend on
   it (root motion is scaled by the ratio of leg lengths, in which the unit cancels); it
   matters for :func:`read_bvh_source` users and for error messages.
+* Text: UTF-8, a byte-order mark skipped. Every joint has its own name (a repeated one is
+  refused: matching is by name); ``nan``/``inf`` in the MOTION block are refused.
 * Names: exact joint names where they match the target rig, else through the humanoid map
   (the file's naming is recognised among CMU, Mixamo, Unreal/game_engine and MakeHuman's).
 
@@ -54,6 +56,7 @@ class _Joint:
     offset: np.ndarray
     channels: list[str] = field(default_factory=list)
     end_sites: list[np.ndarray] = field(default_factory=list)
+    line: int = 0
 
 
 class _Tokens:
@@ -92,10 +95,16 @@ class _Tokens:
 
 def _parse_joint(tokens: _Tokens, joints: list[_Joint], parent: int) -> None:
     name = tokens.next()
+    line = tokens.line()
+    earlier = next((j for j in joints if j.name == name), None)
+    if earlier is not None:
+        # retargeting maps joints by name: a second joint of one name would take the first one's motion
+        raise InputFileError(f"{tokens.path}:{line}: joint name {name!r} is used twice (first on line "
+                             f"{earlier.line}); rename one of them, every joint of a BVH file needs its own name")
     tokens.next("{")
     tokens.next("OFFSET")
     offset = np.array([tokens.number(f"{name}'s OFFSET") for _ in range(3)])
-    joint = _Joint(name=name, parent=parent, offset=offset)
+    joint = _Joint(name=name, parent=parent, offset=offset, line=line)
     index = len(joints)
     joints.append(joint)
     while True:
@@ -124,7 +133,8 @@ def _parse_joint(tokens: _Tokens, joints: list[_Joint], parent: int) -> None:
 
 def _parse(path: Path) -> tuple[list[_Joint], np.ndarray, float]:
     try:
-        text = path.read_text(encoding="utf-8", errors="replace")
+        # utf-8-sig: a byte-order mark (Windows editors write one) is skipped, as the CSV readers do
+        text = path.read_text(encoding="utf-8-sig", errors="replace")
     except OSError as error:
         raise InputFileError(f"{path}: cannot read the BVH file ({error.strerror}); check the path") from None
     tokens = _Tokens(path, text)
@@ -158,6 +168,11 @@ def _parse(path: Path) -> tuple[list[_Joint], np.ndarray, float]:
         bad = next((v, n) for v, n in values if not _is_number(v))
         raise InputFileError(f"{path}:{bad[1]}: {bad[0]!r} in the MOTION block is not a number; "
                              f"fix the frame line") from None
+    if not np.isfinite(data).all():
+        # float() reads "nan" and "inf"; they would reach the clip (and numpy's warnings) unnoticed
+        bad = next((v, n) for v, n in values if not np.isfinite(float(v)))
+        raise InputFileError(f"{path}:{bad[1]}: {bad[0]!r} in the MOTION block is not a finite number; "
+                             f"fix the frame line (an exporter writes nan for a channel it could not solve)")
     return joints, data, 1.0 / frame_time
 
 

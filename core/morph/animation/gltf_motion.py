@@ -8,9 +8,10 @@
   The skeleton root's animated translation (with every ancestor's transform) moves the hips;
   other joints' translations and all scales are not retargeted (bone lengths are the target's).
 * Samplers: ``LINEAR`` (slerp for rotations), ``STEP`` and ``CUBICSPLINE`` (Hermite with the
-  stored tangents, the spec's formula, rotations normalised) sampled at ``fps`` (default 30)
-  from the first to the last key of the animation; before and after a channel's keys its
-  first and last values hold.
+  stored tangents, the spec's formula, rotations normalised) sampled at ``fps`` from the first
+  to the last key of the animation; before and after a channel's keys its first and last values
+  hold. glTF stores no frame rate: by default ``fps`` is the rate of the keys where they are
+  evenly spaced (a GLB morph wrote, most exports: :func:`key_rate`), else 30.
 * Axes: glTF is y-up, front +z; morph is z-up, front −y (:func:`morph.frames.gltf_to_morph`).
 * Names: exact joint names where they match the target rig, else through the humanoid map.
 * Morph targets: ``weights`` channels of a mesh node drive the target's expressions whose
@@ -32,31 +33,67 @@ from .clip import AnimationTarget, Clip
 from .retarget import SourceMotion, retarget
 from .rotations import matrix_quaternions, quaternion_matrices, slerp
 
-__all__ = ["read_gltf_motion", "read_gltf_source", "DEFAULT_FPS"]
+__all__ = ["read_gltf_motion", "read_gltf_source", "key_rate", "DEFAULT_FPS"]
 
+#: the sampling rate of an animation whose keys are not evenly spaced (glTF stores no frame rate)
 DEFAULT_FPS = 30.0
+#: key spacings this close (seconds) are one spacing: key times are float32 in the file
+_SPACING_TOLERANCE = 1e-4
 #: glTF (y-up, front +z) -> morph (z-up, front −y) for column vectors: morph = G · gltf
 _GLTF_TO_MORPH = MORPH_TO_Y_UP.T
 _NORMALIZED = {5120: 127.0, 5121: 255.0, 5122: 32767.0, 5123: 65535.0}
 
 
 def _load(path: Path):
+    import warnings
+
     import pygltflib as gl
 
-    try:
-        gltf = gl.GLTF2().load(str(path))
-    except Exception as error:  # pygltflib raises several types for damaged files
-        raise InputFileError(f"{path}: not a readable glTF file ({type(error).__name__}: {error}); "
-                             f"export it again as glTF 2.0 (.glb or .gltf)") from None
-    if gltf is None:
-        raise InputFileError(f"{path}: not a readable glTF file; export it again as glTF 2.0 (.glb or .gltf)")
-    if path.suffix.lower() == ".gltf":
+    # pygltflib warns (as UserWarning, with its source path) about buffers it cannot identify and
+    # about .bin files "orphaned" by a conversion: noise in front of the one message below
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
         try:
-            gltf.convert_buffers(gl.BufferFormat.BINARYBLOB)
-        except Exception as error:
-            raise InputFileError(f"{path}: cannot read its buffers ({error}); keep the .bin files next to "
-                                 f"the .gltf or export a .glb") from None
+            gltf = gl.GLTF2().load(str(path))
+        except Exception as error:  # pygltflib raises several types for damaged files
+            raise InputFileError(f"{path}: not a readable glTF file ({type(error).__name__}: {error}); "
+                                 f"export it again as glTF 2.0 (.glb or .gltf)") from None
+        if gltf is None:
+            raise InputFileError(f"{path}: not a readable glTF file; export it again as glTF 2.0 (.glb or .gltf)")
+        _check_buffers(path, gltf)
+        if path.suffix.lower() == ".gltf":
+            try:
+                gltf.convert_buffers(gl.BufferFormat.BINARYBLOB)
+            except Exception as error:
+                raise InputFileError(f"{path}: cannot read its buffers ({error}); keep the .bin files next to "
+                                     f"the .gltf or export a .glb") from None
     return gltf
+
+
+def _check_buffers(path: Path, gltf) -> None:
+    """``InputFileError`` naming the missing or short file when a buffer holds fewer bytes than it declares
+    (a truncated .glb, a .gltf whose .bin is missing or cut): accessors would otherwise fail as unreadable."""
+    for number, buffer in enumerate(gltf.buffers or []):
+        declared = int(buffer.byteLength or 0)
+        uri = buffer.uri or ""
+        if uri.startswith("data:"):
+            continue
+        if not uri:  # the GLB's own binary chunk
+            have, where = len(gltf.binary_blob() or b""), path
+            if have < declared:
+                raise InputFileError(f"{path}: the file is cut short: its binary chunk holds {have} of the "
+                                     f"{declared} bytes it declares (a download or copy that stopped early?); "
+                                     f"copy or export the .glb again")
+            continue
+        where = path.parent / uri
+        if not where.is_file():
+            raise InputFileError(f"{path}: its buffer {number} is the file {uri}, which is missing ({where} "
+                                 f"{'is a folder' if where.is_dir() else 'does not exist'}); keep {uri} next to "
+                                 f"the .gltf, or export a .glb (one file)")
+        have = where.stat().st_size
+        if have < declared:
+            raise InputFileError(f"{path}: its buffer file {where} holds {have} of the {declared} bytes the "
+                                 f".gltf declares (cut short?); copy or export {uri} again")
 
 
 def _accessor(path: Path, gltf, index: int, what: str) -> np.ndarray:
@@ -119,9 +156,30 @@ def _trs(translation: np.ndarray, rotation: np.ndarray, scale: np.ndarray) -> np
     return out
 
 
-def read_gltf_source(path: Path, animation: str | None = None, fps: float = DEFAULT_FPS
-                     ) -> tuple[SourceMotion | None, dict[str, np.ndarray], int]:
-    """(skeletal motion or None, morph-target name -> [T] weights, frame count) of a glTF file."""
+def key_rate(key_times: list[np.ndarray]) -> float:
+    """The frame rate of evenly spaced keys (every channel's ``key_times`` [K] on one grid), else ``DEFAULT_FPS``.
+
+    A rate within 0.001 of a whole number is that number (1/24 s in float32 is not exactly 1/24).
+    """
+    times = np.unique(np.concatenate([np.asarray(t, dtype=np.float64) for t in key_times]))
+    spacings = np.diff(times)
+    if len(spacings) == 0 or spacings.min() <= 0:
+        return DEFAULT_FPS
+    step = float(np.median(spacings))
+    # every key on the grid of the median spacing (a channel may skip frames, never fall between them)
+    offsets = (times - times[0]) / step
+    if np.abs(offsets - np.round(offsets)).max() * step > _SPACING_TOLERANCE:
+        return DEFAULT_FPS
+    rate = 1.0 / step
+    return float(round(rate)) if abs(rate - round(rate)) < 1e-3 else rate
+
+
+def read_gltf_source(path: Path, animation: str | None = None, fps: float | None = None
+                     ) -> tuple[SourceMotion | None, dict[str, np.ndarray], int, float]:
+    """(skeletal motion or None, morph-target name -> [T] weights, frame count, fps) of a glTF file.
+
+    ``fps``: the sampling rate; default the rate of the file's keys (:func:`key_rate`).
+    """
     path = Path(path)
     gltf = _load(path)
     if not gltf.animations:
@@ -157,6 +215,8 @@ def read_gltf_source(path: Path, animation: str | None = None, fps: float = DEFA
         raise InputFileError(f"{path}: animation {names[gltf.animations.index(chosen)]!r} animates no node")
     start = min(ch[2][0] for ch in channels)
     end = max(ch[2][-1] for ch in channels)
+    if fps is None:
+        fps = key_rate([ch[2] for ch in channels])
     frames = int(np.floor((end - start) * fps + 1e-6)) + 1
     at = start + np.arange(frames) / fps
 
@@ -169,7 +229,7 @@ def read_gltf_source(path: Path, animation: str | None = None, fps: float = DEFA
         sampled = _sample(times, values, interpolation, at, rotation=False)
         for e, name in enumerate(target_names[:sampled.shape[1]]):
             weights[name] = sampled[:, e]
-    return _skeleton_motion(path, gltf, channels, at, fps), weights, frames
+    return _skeleton_motion(path, gltf, channels, at, fps), weights, frames, fps
 
 
 def _skeleton_motion(path: Path, gltf, channels, at: np.ndarray, fps: float) -> SourceMotion | None:
@@ -221,10 +281,11 @@ def _skeleton_motion(path: Path, gltf, channels, at: np.ndarray, fps: float) -> 
 
 
 def read_gltf_motion(path: Path, target: AnimationTarget, animation: str | None = None,
-                     fps: float = DEFAULT_FPS) -> Clip:
-    """The (first, or named) animation of a glTF/GLB file retargeted onto ``target``."""
+                     fps: float | None = None) -> Clip:
+    """The (first, or named) animation of a glTF/GLB file retargeted onto ``target`` (``fps``: see
+    :func:`read_gltf_source`)."""
     path = Path(path)
-    motion, weights, frames = read_gltf_source(path, animation, fps)
+    motion, weights, frames, fps = read_gltf_source(path, animation, fps)
     expressions = tuple(name for name in target.expression_names if name in weights)
     if motion is None and not expressions:
         raise InputFileError(f"{path}: its animation moves no joint and no morph target named like the asset's "

@@ -3,8 +3,9 @@
 Every reader has the signature ``read(path: Path, target: AnimationTarget, **options) -> Clip``
 and raises a :class:`morph.errors.MorphError` subclass naming the file and the fix for input it
 cannot use. Options every skeletal reader takes: ``fps`` (resample to it; default the file's,
-24 for the walk cycle, 30 for glTF and FK poses); per format: ``scale``/``up`` (BVH),
-``cycles`` (walk cycle), ``frames`` (FK pose), ``animation`` (glTF). Readers are imported only
+24 for the walk cycle, 30 for FK poses; glTF stores no rate: the rate of its keys where they are
+evenly spaced, else 30); per format: ``scale``/``up`` (BVH), ``cycles`` (walk cycle), ``frames``
+(FK pose), ``animation`` (glTF). Readers are imported only
 when their format is used.
 """
 
@@ -42,7 +43,7 @@ def motion_format(path: Path) -> str:
         return "livelink"
     if suffix == ".json":
         try:
-            data = json.loads(path.read_text(encoding="utf-8"))
+            data = json.loads(path.read_text(encoding="utf-8-sig"))
         except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
             raise InputFileError(f"{path}: not a readable JSON motion file ({error}); give an MPFB2 walk cycle "
                                  f"or an anny FK pose file") from None
@@ -50,6 +51,11 @@ def motion_format(path: Path) -> str:
             return "mpfb_walk"
         if isinstance(data, dict):
             return "mpfb_pose"
+        kind = {list: "a list", str: "a string", bool: "true/false", type(None): "null"}.get(type(data), "a number")
+        raise InputFileError(f"{path}: this JSON file holds {kind} at its top level, but a motion .json is one "
+                             f"object: an MPFB2 walk cycle ({{\"animation_data\": …}}) or an anny FK pose "
+                             f"({{\"bone name\": rotation, …}}); give such a file, or a .bvh, .glb/.gltf or "
+                             f"Live Link Face .csv")
     raise InputFileError(f"{path}: unknown motion format {suffix!r}; morph reads .bvh, .glb/.gltf, "
                          f"Live Link Face .csv, MPFB2 walk-cycle and FK-pose .json")
 

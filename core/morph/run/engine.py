@@ -22,7 +22,6 @@ Defaults are the thesis recipe (§5.1; see ``morph.run.config``, ``morph.sds`` a
 from __future__ import annotations
 
 import contextlib
-import re
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -42,8 +41,8 @@ from ..render.turntable import turntable_sheet
 from ..threads import configure_threads
 from .checkpoint import CHECKPOINT_NAME, Checkpoint, load_checkpoint, save_checkpoint
 from .interrupt import DeferredInterrupt
-from .folder import RUN_FOLDER, RUN_MARKER
-from .writer import plugins_lock, write_run_outputs
+from .folder import RUN_FOLDER, RUN_MARKER, output_folder
+from .writer import diffusion_weight_sources, plugins_lock, write_run_outputs
 from .preview import write_preview
 from .progress import run_progress
 from .randomness import capture, deterministic_algorithms, restore, wants_determinism
@@ -52,7 +51,7 @@ from .session import PluginFactory, RunSession, build_session, resolve_device
 from .step import optimisation_step
 from .steplog import StepLog
 
-__all__ = ["run", "output_folder", "RUN_FILES", "StepObserver", "refuse_resume_and_overwrite"]
+__all__ = ["run", "RUN_FILES", "StepObserver", "refuse_resume_and_overwrite"]
 
 #: ``observer(session, steps_done, record)``, called after every step (see ``run``)
 StepObserver = Callable[[RunSession, int, dict], Any]
@@ -65,16 +64,6 @@ def _console():
     from rich.console import Console
 
     return Console(stderr=True, highlight=False, markup=False)  # paths and prompts are printed literally
-
-
-def output_folder(config: DictConfig) -> Path:
-    """``run.output``, or ``runs/<prompt slug>`` (``runs/reconstruction-<reference>`` without a prompt)."""
-    run = section_config(config, "run")
-    if run.output.strip():
-        return Path(run.output)
-    text = run.prompt.strip() or f"reconstruction {Path(run.reference).name}"
-    slug = re.sub(r"[^a-z0-9]+", "-", text.lower()).strip("-")[:60].strip("-")
-    return Path("runs") / (slug or "run")
 
 
 def refuse_resume_and_overwrite(folder: Path | str | None) -> None:
@@ -268,7 +257,8 @@ def _finish(session: RunSession, folder: Path, keep_checkpoint: bool) -> Path:
                             size=session.run.turntable_resolution)
     field_state = {key: value.detach().cpu() for key, value in state.field.state_dict().items()}
     return write_run_outputs(folder, session.prior, coefficients[0].cpu(), state.z[0].detach().cpu(), textures,
-                             field_state, config, plugins_lock(config), sheet, prior_name=str(config.geometry.name),
+                             field_state, config,
+                             plugins_lock(config, diffusion_weight_sources(session.objective)), sheet, prior_name=str(config.geometry.name),
                              provenance=_prompts_sent(session) or None,
                              unrecorded=() if keep_checkpoint else (CHECKPOINT_NAME,))
 
@@ -344,7 +334,7 @@ def run(config: DictConfig, resume: bool = False, overwrite: bool = False, progr
         mark_folder(folder, RUN_FOLDER)  # first, so that a half-written run can be replaced with --overwrite
         (folder / RUN_MARKER).unlink(missing_ok=True)  # a resumed (extended) run is incomplete until it is written
         write_text(folder / "config.yaml", to_yaml(config))
-        write_json(folder / "plugins.lock.json", plugins_lock(config))
+        write_json(folder / "plugins.lock.json", plugins_lock(config, diffusion_weight_sources(session.objective)))
         if checkpoint is not None:
             session.state.load_state_dict(checkpoint.state)
             restore(session.generators, checkpoint.random)

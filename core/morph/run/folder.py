@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -39,10 +40,11 @@ import torch
 
 from ..digest import file_sha256
 from ..errors import MorphError, RunFolderError, TopologyMismatchError
+from ..input_paths import path_problem
 from ..export import read_png
 from ..owned_folder import FolderKind
 
-__all__ = ["RUN_MARKER", "RUN_FORMAT", "RUN_FORMAT_VERSION", "COEFFICIENTS_FORMAT", "RUN_FOLDER", "component_names",
+__all__ = ["output_folder", "RUN_MARKER", "RUN_FORMAT", "RUN_FORMAT_VERSION", "COEFFICIENTS_FORMAT", "RUN_FOLDER", "component_names",
            "prior_joints", "shape_key_count", "RunRecord", "read_json", "load_run", "rebuild_prior", "verify_hashes",
            "is_complete"]
 
@@ -138,11 +140,26 @@ def _parse_coefficients(path: Path, document: dict) -> tuple[str, str, list[torc
     return name, version, vectors
 
 
+def _animation_folder_message(folder: Path) -> str:
+    """What to say of an animation folder (``morph animate``'s output) given where a run folder is expected."""
+    try:
+        made_from = json.loads((folder / "animation.json").read_text(encoding="utf-8"))["run"]["folder"]
+    except (OSError, ValueError, KeyError, TypeError):
+        made_from = None
+    source = f"the run it was made from: {made_from}" if made_from else "the run folder it was made from"
+    return (f"{folder} is an animation folder (written by `morph animate`), not a run folder; pass {source} "
+            f"(an animation folder is not resumed or overwritten by `morph run`)")
+
+
 def load_run(folder: str | Path, require_complete: bool = True) -> RunRecord:
     """Read a run folder; missing, incomplete or garbled folders raise ``MorphError`` saying which file."""
     folder = Path(folder)
-    if not folder.is_dir():
-        raise RunFolderError(f"run folder {folder} does not exist")
+    problem = path_problem(folder, "folder")
+    if problem:
+        raise RunFolderError(f"run folder {folder} {problem}; pass the folder `morph run -o` wrote (it holds "
+                             f"{RUN_MARKER})")
+    if require_complete and not (folder / RUN_MARKER).is_file() and (folder / "animation.json").is_file():
+        raise RunFolderError(_animation_folder_message(folder))
     manifest = {}
     if require_complete:
         if not (folder / RUN_MARKER).is_file():
@@ -229,3 +246,14 @@ def is_complete(folder: str | Path) -> bool:
         return False
     return verify_hashes(folder, manifest) is None
 
+
+def output_folder(config) -> Path:
+    """The folder a run with ``config`` (a resolved DictConfig) writes: ``run.output``, or ``runs/<prompt slug>`` (``runs/reconstruction-<reference>`` without a prompt)."""
+    from ..config import section_config
+
+    run = section_config(config, "run")
+    if run.output.strip():
+        return Path(run.output)
+    text = run.prompt.strip() or f"reconstruction {Path(run.reference).name}"
+    slug = re.sub(r"[^a-z0-9]+", "-", text.lower()).strip("-")[:60].strip("-")
+    return Path("runs") / (slug or "run")

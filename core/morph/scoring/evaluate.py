@@ -188,8 +188,9 @@ def run_evaluation(prompts_file: str | Path, out_dir: str | Path, baselines: Seq
                    renderer: Any, *, resolve: Resolve, executor: Any = None, retries: int = 1,
                    settings: EvaluationSettings = EvaluationSettings(), progress: bool = True,
                    on_score: Callable[[int, int, str], None] | None = None,
-                   overwrite: bool = False) -> EvaluationResult:
-    """Run, score and report; see the module docstring. ``on_score(done, total, what)`` reports progress.
+                   warn: Callable[[str], None] | None = None, overwrite: bool = False) -> EvaluationResult:
+    """Run, score and report; see the module docstring. ``on_score(done, total, what)`` reports progress;
+    ``warn`` shows a warning about the prompts file (repeated prompts), as ``run_batch``'s does.
 
     ``overwrite``: write into an existing ``out_dir`` morph did not make (the report's files are
     replaced, other files kept); without it such a folder is an ``OutputExistsError``.
@@ -200,7 +201,7 @@ def run_evaluation(prompts_file: str | Path, out_dir: str | Path, baselines: Seq
     with claim_output_folder(out_dir, EVALUATION_FOLDER, overwrite, "morph eval", _OUTPUTS):
         finish_interrupted_swaps(out_dir)  # a report a killed eval was moving into place: whole again first
         report = _evaluate(prompts_file, out_dir, rows, meshes, baselines, metric, renderer, resolve, executor,
-                           retries, settings, progress, on_score, overwrite)
+                           retries, settings, progress, on_score, warn, overwrite)
     entries = sorted(report["prompts"] + report["left_out"], key=lambda entry: entry["row"])
     return EvaluationResult(out_dir, report, out_dir / REPORT_JSON, out_dir / REPORT_MD,
                             [out_dir / entry["grid"] for entry in entries])
@@ -209,14 +210,14 @@ def run_evaluation(prompts_file: str | Path, out_dir: str | Path, baselines: Seq
 def _evaluate(prompts_file: Path, out_dir: Path, rows: list[BatchRow], meshes: dict, baselines: Sequence[Baseline],
               metric: Any, renderer: Any, resolve: Resolve, executor: Any, retries: int,
               settings: EvaluationSettings, progress: bool, on_score: Callable[[int, int, str], None] | None,
-              overwrite: bool) -> dict:
+              warn: Callable[[str], None] | None, overwrite: bool) -> dict:
     """The runs, then the report built aside and swapped in whole; returns report.json's content."""
     from ..batch import run_batch
 
     systems = [b.name for b in baselines] + [settings.system]
     runs_dir = out_dir / RUNS_FOLDER
     summary = run_batch(prompts_file, runs_dir, resolve=resolve, executor=executor, retries=retries,
-                        progress=progress, overwrite=overwrite)
+                        progress=progress, warn=warn, overwrite=overwrite)
     finished = {outcome.row: Path(outcome.output) for outcome in summary.rows if outcome.status == "complete"}
     if len(finished) < len(rows) and not settings.skip_missing:
         raise EvaluationError(_failed_runs_message(summary, len(rows)))
