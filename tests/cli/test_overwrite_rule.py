@@ -32,8 +32,9 @@ OUTPUT_OPTIONS = {"-o", "--output", "--out", "--json", "--csv", "--dest", "--sav
 OUTPUT_NAMES = {"output", "out", "out_dir", "directory", "dest", "json_path", "csv_path"}
 
 #: commands that write nothing a user names (they print, serve or test); the viewer's "save as a new
-#: run" goes through morph edit's own functions
-WRITES_NOTHING = {"check-plugin", "doctor", "list-plugins", "prior info", "view"}
+#: run" goes through morph edit's own functions; ``weights fetch`` downloads into the Hugging Face
+#: cache, whose files are the hub library's (it has no output option to name a user's file)
+WRITES_NOTHING = {"check-plugin", "doctor", "list-plugins", "prior info", "view", "weights list", "weights fetch"}
 
 
 @pytest.fixture(autouse=True)

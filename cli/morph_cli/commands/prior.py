@@ -23,7 +23,7 @@ def build_command(
     basis: str = typer.Option("pca", "--basis", help="pca (principal components) or raw "
                                                      "(the shapes' difference vectors: thesis ablation)."),
     sigma_units: bool = typer.Option(False, "--sigma-units", help="Scale PCs to one standard deviation."),
-    name: str = typer.Option("", "--name", help="Name recorded in the file (default: the file stem)."),
+    name: str = typer.Option(None, "--name", help="Name recorded in the file (default: the file stem)."),
     num_shapes: int = typer.Option(None, "--num-shapes", help="Shapes to draw from a sampler."),
     seed: int = typer.Option(None, "--seed", help="Seed of a sampler."),
     as_json: bool = typer.Option(False, "--json", help="Print the new prior's info as JSON."),
@@ -34,7 +34,7 @@ def build_command(
 
     with rich_progress(transient=True) as progress:
         model = build_prior(source, output, num_components=num_components, basis=basis,
-                            sigma_units=sigma_units, name=name, num_shapes=num_shapes, seed=seed,
+                            sigma_units=sigma_units, name=name or "", num_shapes=num_shapes, seed=seed,
                             progress=progress, overwrite=overwrite)
     info = describe_model(model)
     info["path"] = str(output)
