@@ -27,7 +27,7 @@ from urllib.parse import urldefrag
 
 from morph.atomic import write_json
 from morph.digest import file_sha256
-from morph.owned_folder import MARKER_NAME, FolderKind, check_replaceable, replace_folder
+from morph.owned_folder import FolderKind, check_replaceable, replace_folder
 from morph.errors import ConfigError, OutputExistsError, PriorFileError
 
 from .source import NEUTRAL, REPOSITORY_URL, VERTEX_INDICES, fetch_root
@@ -129,8 +129,8 @@ def fetch_facekit(url: str | None = None, dest: str | os.PathLike | None = None,
         check_replaceable(target, _FETCHED)  # a FaceXModel folder morph did not fetch: refused before the download
     except OutputExistsError:
         raise OutputExistsError(f"{target} exists and is not a FaceKit folder morph fetched (it has no "
-                                f"{MARKER_NAME} marker of a fetch, or files a fetch does not unpack); it is kept: "
-                                f"move it away, or fetch into another --dest") from None
+                                ".morph-folder marker of a fetch, or files a fetch does not unpack); it is kept: "
+                                "move it away, or fetch into another --dest") from None
     created = [folder for folder in (root, *root.parents) if not folder.exists()]  # removed again on failure
     root.mkdir(parents=True, exist_ok=True)
     handle, name = tempfile.mkstemp(prefix=".tmp-ict-facekit-", suffix=".archive", dir=root)
