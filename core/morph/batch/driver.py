@@ -26,7 +26,7 @@ from pathlib import Path
 from omegaconf import DictConfig
 
 from ..interrupts import Interrupted, stop_point
-from .contact_sheet import SheetTile, TURNTABLE_NAME, write_contact_sheet
+from .contact_sheet import CONTACT_SHEET_NAME, SheetTile, TURNTABLE_NAME, write_contact_sheet
 from .executor import Executor
 from .index import INDEX_NAME, BatchIndex, IndexRecord, invocation_id
 from .lock import batch_lock
@@ -36,8 +36,6 @@ from .prompts import BatchRow, duplicates_warning, read_prompts
 from .worker import RowResult, RowTask, continue_hint
 
 __all__ = ["run_batch", "BatchSummary", "RowOutcome", "CONTACT_SHEET_NAME"]
-
-CONTACT_SHEET_NAME = "contact_sheet.png"
 
 
 @dataclass
@@ -104,7 +102,8 @@ def _default_resolve(dotlist: list[str]) -> DictConfig:
 def run_batch(prompts_file: str | Path, out_dir: str | Path, *, resolve: Resolve | None = None,
               executor: Executor | None = None, retries: int = 1, score: bool = False,
               progress: bool = True, contact_sheet: bool = True,
-              warn: Callable[[str], None] | None = None, command: str = "morph batch") -> BatchSummary:
+              warn: Callable[[str], None] | None = None, command: str = "morph batch",
+              overwrite: bool = False) -> BatchSummary:
     """Generate every row of ``prompts_file`` into ``out_dir``; see the module docstring.
 
     ``resolve``: the batch-wide config layering (extra dotlist -> resolved config), e.g. built
@@ -113,7 +112,9 @@ def run_batch(prompts_file: str | Path, out_dir: str | Path, *, resolve: Resolve
     per failed row (0 = try once). ``score``: MV-CLIP of each finished row into the index.
     ``warn``: how a warning about the prompts file (repeated prompts) is shown (default
     ``warnings.warn``). ``command``: the command running the batch, named in the advice a Ctrl-C
-    prints (``morph eval`` runs its prompt set through here).
+    prints (``morph eval`` runs its prompt set through here). ``overwrite``: write into an existing
+    folder morph did not make (its ``index.jsonl`` and contact sheet are replaced, its other files
+    kept); without it such a folder is refused (:mod:`morph.batch.lock`).
 
     Ctrl-C (``morph.interrupts``): the first stops after the step in progress of the row in
     progress (its checkpoint written) and raises ``Interrupted``; between rows, before the next
@@ -133,7 +134,7 @@ def run_batch(prompts_file: str | Path, out_dir: str | Path, *, resolve: Resolve
         from .local import LocalExecutor
 
         executor = LocalExecutor()
-    with batch_lock(out_dir):
+    with batch_lock(out_dir, overwrite):
         index = BatchIndex(out_dir / INDEX_NAME)
         batch = invocation_id()
         outcomes = _Outcomes(rows, out_dir, index, batch)
