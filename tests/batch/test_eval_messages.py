@@ -17,7 +17,12 @@ def test_an_evaluations_repeated_prompts_are_one_warning_line_through_its_printe
     prompts.write_text("prompt,seed\na knight,7\na cat,1\na knight,7\n")
     shown = []
 
-    def resolve(dotlist):  # every row refused: the warning comes before any row is run
+    checked = []
+
+    def resolve(dotlist):  # each row's config passes the check before the runs, then every run is refused
+        checked.append(dotlist)
+        if len(checked) <= 3:
+            return None
         raise ConfigError("not run in this test")
 
     with warnings.catch_warnings():
