@@ -3,15 +3,13 @@
 Each render module registers its compiled kernels with a ``case=`` builder defined beside the op
 (``tests/kernels/test_equivalence.py`` runs the reference and the kernel on it); the builders that
 need rasterized fragments share this scene: the probe mesh seen from two orbit cameras at 40 × 48,
-rasterized by the installed ``torch`` renderer, found through the registry (not the config room,
-which sits above rendering).
+rasterized by the installed ``torch`` renderer with its default settings (``default_plugin``).
 """
 
 from __future__ import annotations
 
 import torch
 
-from ..registry import get_plugin_class
 from .cameras import normalization, normalize_vertices, orbit_cameras, project_to_clip
 from .meshes import probe_mesh
 
@@ -30,7 +28,8 @@ def probe_scene(cull: bool = True):
     cameras = orbit_cameras([10.0, 200.0], 10.0, 40.0, 1.6)
     center, scale = normalization(verts)
     clip = project_to_clip(normalize_vertices(verts, center, scale), cameras.world_to_clip).float()
-    renderer_class = get_plugin_class("renderer", "torch")
-    renderer = renderer_class(renderer_class.Config())
+    from ..config import default_plugin  # deferred: the config room composes render's sections
+
+    renderer = default_plugin("renderer", "torch")
     raster = renderer.rasterize(clip, topology.triangles, (40, 48), cull_backfaces=cull)
     return clip.requires_grad_(True), topology.triangles, raster, cameras

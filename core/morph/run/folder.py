@@ -140,11 +140,16 @@ def _parse_coefficients(path: Path, document: dict) -> tuple[str, str, list[torc
     return name, version, vectors
 
 
+#: animation.json's entry naming the run it animates (a record of the source, not a config section)
+_ANIMATED_RUN = "run"
+
+
 def _animation_folder_message(folder: Path) -> str:
     """What to say of an animation folder (``morph animate``'s output) given where a run folder is expected."""
     try:
-        made_from = json.loads((folder / "animation.json").read_text(encoding="utf-8"))["run"]["folder"]
-    except (OSError, ValueError, KeyError, TypeError):
+        record = json.loads((folder / "animation.json").read_text(encoding="utf-8"))
+        made_from = record.get(_ANIMATED_RUN, {}).get("folder")
+    except (OSError, ValueError, AttributeError):
         made_from = None
     source = f"the run it was made from: {made_from}" if made_from else "the run folder it was made from"
     return (f"{folder} is an animation folder (written by `morph animate`), not a run folder; pass {source} "
