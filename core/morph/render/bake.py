@@ -2,10 +2,31 @@
 
 Per UDIM tile the triangles are drawn with their UVs as clip coordinates (u, v in the tile ↦
 x, y in [−1, 1], w = 1, so barycentrics are plain linear ones), the 3D positions of the shape
-are interpolated at every texel centre, the field is queried there, and islands are dilated by
-``padding`` texels (each new texel the mean of its filled neighbours) so that bilinear filtering
-and mipmaps do not bleed the empty background into seams. Texels farther from every island get
-the tile's mean colour. Any ``Renderer`` plugin does the rasterizing.
+are interpolated at every texel centre, and the field is queried there. Any ``Renderer`` plugin
+does the rasterizing.
+
+**The gutter.** Around every UV island the texture gets a gutter of ``padding`` texels
+(``run.texture_padding``, default :data:`GUTTER_TEXELS` = 32): each texel within that Chebyshev
+distance of an island takes the colour of its nearest island texel (Blender's "Extend" bake
+margin, Unreal's ``GutterSize``); texels farther away get the tile's mean colour, the
+*background*. The width is what a renderer sampling mip level 4 needs for no background to
+reach a seam:
+
+* a level-L texel is the box average of a 2^L × 2^L block of base texels (``glGenerateMipmap``,
+  Blender and the engines build mips by 2 × 2 box filtering), the blocks aligned on multiples of
+  2^L — so where the island edge falls inside a block does not matter, the whole block counts;
+* a bilinear sample at level L blends the 2 × 2 level-L texels whose centres surround it, so
+  from a sample point on an island's edge the farther texel's far side lies up to 1.5 level-L
+  texels = 1.5 · 2^L base texels away (24 for L = 4), plus up to one base texel between the
+  sample point and the nearest texel whose centre the island covers: 25;
+* the bound we use, 2^(L+1) = 32 texels for L = 4, is two whole level-L texels: it holds for
+  any position of the edge, any resolution, and with room for mip filters slightly wider than a
+  box. It is in texels, not UV units, so it is the same at 256 and at 8192 texels per tile.
+
+A gutter, not a fill of every empty texel (Substance's "infinite dilation"): the farther levels
+(5 and up, where a 1024 tile is 32 texels or fewer across and the whole figure a few dozen
+pixels on screen) are the only ones that would differ, and the flat background keeps the PNGs
+small. :mod:`morph.render.seams` counts the samples that still read background.
 """
 
 from __future__ import annotations
@@ -15,27 +36,72 @@ from typing import Callable
 import numpy as np
 import torch
 
-from ..errors import InvalidMeshError
+from ..errors import ConfigError, InvalidMeshError
 from ..protocols import Renderer
 from ..types import MeshTopology
 from .barycentrics import barycentrics
 from .cameras import normalization, normalize_vertices
 from .interpolate import interpolate_corners
 
-__all__ = ["bake_textures", "dilate"]
+__all__ = ["bake_textures", "bake_textures_with_masks", "dilate", "nearest_filled", "GUTTER_TEXELS"]
 
 
-def dilate(image: torch.Tensor, filled: torch.Tensor, padding: int) -> torch.Tensor:
-    """Grow filled regions of [H, W, C] ``image`` (``filled`` [H, W] bool) by ``padding`` texels."""
-    values = (image * filled[..., None]).permute(2, 0, 1)[None]
-    weight = filled[None, None].to(image.dtype)
-    for _ in range(padding):
-        total = torch.nn.functional.avg_pool2d(values, 3, stride=1, padding=1, divisor_override=1)
-        count = torch.nn.functional.avg_pool2d(weight, 3, stride=1, padding=1, divisor_override=1)
-        grow = (weight == 0) & (count > 0)
-        values = torch.where(grow, total / count.clamp(min=1), values)
-        weight = torch.where(grow, torch.ones_like(weight), weight)
-    return values[0].permute(1, 2, 0), weight[0, 0] > 0
+#: texels of gutter around every UV island: enough for mip level 4 (2^(4+1), see the module docstring)
+GUTTER_TEXELS = 32
+_FAR = 1 << 20  # coordinate of "no island texel yet": farther than any texel of any tile
+
+
+def nearest_filled(filled: torch.Tensor, reach: int) -> tuple[torch.Tensor, torch.Tensor]:
+    """For [H, W] bool ``filled``: ([H, W] flat index of the nearest filled texel, [H, W] bool within ``reach``).
+
+    Nearest in Chebyshev distance (max of the row and column offsets), the distance a bilinear
+    footprint spreads in; found by jump flooding (steps 2^k ≤ reach down to 1, then 1 again), so
+    the cost is O(H · W · log reach) rather than the O(H · W · reach) of growing one ring at a time.
+    Texels with nothing within ``reach`` get index 0 and False.
+    """
+    height, width = filled.shape
+    device = filled.device
+    rows = torch.arange(height, device=device, dtype=torch.int32)[:, None].expand(height, width)
+    cols = torch.arange(width, device=device, dtype=torch.int32)[None, :].expand(height, width)
+    seed_row = torch.where(filled, rows, torch.full_like(rows, -_FAR))
+    seed_col = torch.where(filled, cols, torch.full_like(cols, -_FAR))
+    steps = [1 << k for k in range(max(reach, 1).bit_length() - 1, -1, -1)] + [1] if reach > 0 else []
+    for step in steps:
+        padded_row = torch.nn.functional.pad(seed_row[None], (step, step, step, step), value=-_FAR)[0]
+        padded_col = torch.nn.functional.pad(seed_col[None], (step, step, step, step), value=-_FAR)[0]
+        best_row, best_col = seed_row, seed_col
+        best = torch.maximum((rows - best_row).abs(), (cols - best_col).abs())
+        for dy in (-step, 0, step):
+            for dx in (-step, 0, step):
+                if dy == dx == 0:
+                    continue
+                cand_row = padded_row[step + dy:step + dy + height, step + dx:step + dx + width]
+                cand_col = padded_col[step + dy:step + dy + height, step + dx:step + dx + width]
+                distance = torch.maximum((rows - cand_row).abs(), (cols - cand_col).abs())
+                better = distance < best  # strict: ties keep the earlier candidate, so the result is deterministic
+                best = torch.where(better, distance, best)
+                best_row = torch.where(better, cand_row, best_row)
+                best_col = torch.where(better, cand_col, best_col)
+        seed_row, seed_col = best_row, best_col
+    distance = torch.maximum((rows - seed_row).abs(), (cols - seed_col).abs())
+    within = filled | (distance <= reach)
+    index = torch.where(within, seed_row.long() * width + seed_col.long(), torch.zeros_like(seed_row, dtype=torch.long))
+    return index, within
+
+
+def dilate(image: torch.Tensor, filled: torch.Tensor, padding: int) -> tuple[torch.Tensor, torch.Tensor]:
+    """Grow filled regions of [H, W, C] ``image`` (``filled`` [H, W] bool) by ``padding`` texels.
+
+    Every texel within Chebyshev distance ``padding`` of a filled one takes its nearest filled
+    texel's colour. Returns (image [H, W, C], filled [H, W] bool: island or gutter).
+    """
+    if padding < 0:
+        raise ConfigError(f"texture padding must be 0 or more texels; got {padding}. Use "
+                          f"run.texture_padding={GUTTER_TEXELS} (what mip level 4 needs) or 0 for none")
+    index, within = nearest_filled(filled, padding)
+    height, width, channels = image.shape
+    grown = image.reshape(-1, channels)[index.reshape(-1)].reshape(height, width, channels)
+    return torch.where(within[..., None], grown, image * filled[..., None]), within
 
 
 def _tile_of(uv: torch.Tensor) -> torch.Tensor:
@@ -45,8 +111,20 @@ def _tile_of(uv: torch.Tensor) -> torch.Tensor:
 @torch.no_grad()
 def bake_textures(topology: MeshTopology, verts_world: torch.Tensor,
                   albedo_fn: Callable[[torch.Tensor], torch.Tensor], resolution: int, renderer: Renderer,
-                  padding: int = 4, chunk: int = 1 << 18) -> dict[int, np.ndarray]:
-    """One [R, R, 3] uint8 image per UDIM tile of the topology's UVs.
+                  padding: int = GUTTER_TEXELS, chunk: int = 1 << 18) -> dict[int, np.ndarray]:
+    """One [R, R, 3] uint8 image per UDIM tile of the topology's UVs (row 0 is v = 1).
+
+    Arguments as :func:`bake_textures_with_masks`, which also returns where the islands and gutters are.
+    """
+    return bake_textures_with_masks(topology, verts_world, albedo_fn, resolution, renderer, padding, chunk)[0]
+
+
+@torch.no_grad()
+def bake_textures_with_masks(topology: MeshTopology, verts_world: torch.Tensor,
+                             albedo_fn: Callable[[torch.Tensor], torch.Tensor], resolution: int,
+                             renderer: Renderer, padding: int = GUTTER_TEXELS, chunk: int = 1 << 18,
+                             ) -> tuple[dict[int, np.ndarray], dict[int, np.ndarray]]:
+    """(tile -> [R, R, 3] uint8 image, tile -> [R, R] bool: island or gutter texel, False: background).
 
     Args:
         topology: triangles and per-corner UVs (``triangle_uvs`` into ``uvs``).
@@ -54,8 +132,12 @@ def bake_textures(topology: MeshTopology, verts_world: torch.Tensor,
             normalised object coordinates, as :func:`~morph.render.pipeline.render_views` does.
         albedo_fn: [P, 3] normalised positions -> [P, 3] rgb in [0, 1] (e.g. an ``AlbedoField``).
         resolution: texels per tile side. renderer: any ``Renderer`` plugin.
-        padding: texels of island dilation. chunk: points per field query.
+        padding: gutter width in texels (default 32: mip level 4 reads no background; see the
+            module docstring). chunk: points per field query.
     """
+    if isinstance(padding, bool) or not isinstance(padding, int) or padding < 0:
+        raise ConfigError(f"texture padding must be a whole number of texels, 0 or more; got {padding!r}. "
+                          f"Use run.texture_padding={GUTTER_TEXELS} (what mip level 4 needs) or 0 for none")
     if verts_world.dim() != 2 or verts_world.shape != (topology.num_vertices, 3):
         raise InvalidMeshError(f"bake_textures needs [N, 3] vertices with N = {topology.num_vertices}; "
                                f"got {tuple(verts_world.shape)}")
@@ -66,7 +148,7 @@ def bake_textures(topology: MeshTopology, verts_world: torch.Tensor,
     triangle_uvs = topology.triangle_uvs.to(device)
     triangles = topology.triangles.to(device)
     triangle_tile = _tile_of(uvs[triangle_uvs].mean(dim=1))
-    textures = {}
+    textures, masks = {}, {}
     for tile in topology.udim_tiles:
         offset = torch.tensor([(tile - 1001) % 10, (tile - 1001) // 10], dtype=torch.float32, device=device)
         local = uvs - offset
@@ -88,4 +170,5 @@ def bake_textures(topology: MeshTopology, verts_world: torch.Tensor,
         if filled.any():
             image = torch.where(filled[..., None], image, image[filled].mean(dim=0))
         textures[tile] = (image * 255).round().clamp(0, 255).to(torch.uint8).cpu().numpy()
-    return textures
+        masks[tile] = filled.cpu().numpy()
+    return textures, masks

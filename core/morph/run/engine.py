@@ -252,7 +252,7 @@ def _finish(session: RunSession, folder: Path, keep_checkpoint: bool) -> Path:
     verts_world = session.prior_vertices(coefficients)
     topology = session.prior.topology
     textures = bake_textures(topology, verts_world, state.field, session.run.texture_resolution,
-                             session.renderer)
+                             session.renderer, padding=session.run.texture_padding)
     sheet = turntable_sheet(verts_world, topology, session.renderer, albedo=state.field,
                             size=session.run.turntable_resolution)
     field_state = {key: value.detach().cpu() for key, value in state.field.state_dict().items()}
