@@ -9,7 +9,7 @@ import torch
 from morph.errors import ConfigError
 from morph.export.glb import write_glb
 from morph.render.bake import GUTTER_TEXELS, bake_textures, bake_textures_with_masks, dilate, nearest_filled
-from morph.render.seams import background_reads, gl_background_reads, main, tiles_of_glb, tiles_of_topology
+from morph.export.seams import background_reads, gl_background_reads, main, tiles_of_glb, tiles_of_topology
 from morph.types import MeshTopology
 
 SIZE = 256

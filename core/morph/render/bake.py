@@ -26,7 +26,7 @@ reach a seam:
 A gutter, not a fill of every empty texel (Substance's "infinite dilation"): the farther levels
 (5 and up, where a 1024 tile is 32 texels or fewer across and the whole figure a few dozen
 pixels on screen) are the only ones that would differ, and the flat background keeps the PNGs
-small. :mod:`morph.render.seams` counts the samples that still read background.
+small. :mod:`morph.export.seams` counts the samples that still read background.
 """
 
 from __future__ import annotations
@@ -48,7 +48,6 @@ __all__ = ["bake_textures", "bake_textures_with_masks", "dilate", "nearest_fille
 
 #: texels of gutter around every UV island: enough for mip level 4 (2^(4+1), see the module docstring)
 GUTTER_TEXELS = 32
-_FAR = 1 << 20  # coordinate of "no island texel yet": farther than any texel of any tile
 
 
 def nearest_filled(filled: torch.Tensor, reach: int) -> tuple[torch.Tensor, torch.Tensor]:
@@ -61,14 +60,17 @@ def nearest_filled(filled: torch.Tensor, reach: int) -> tuple[torch.Tensor, torc
     """
     height, width = filled.shape
     device = filled.device
-    rows = torch.arange(height, device=device, dtype=torch.int32)[:, None].expand(height, width)
-    cols = torch.arange(width, device=device, dtype=torch.int32)[None, :].expand(height, width)
-    seed_row = torch.where(filled, rows, torch.full_like(rows, -_FAR))
-    seed_col = torch.where(filled, cols, torch.full_like(cols, -_FAR))
+    # int16 halves the memory traffic of every pass: coordinates < 8192 and −far stay within ±32767
+    dtype = torch.int16 if max(height, width) <= 8192 else torch.int32
+    far = (1 << 14) if dtype == torch.int16 else (1 << 30)  # the coordinate of "no island texel yet"
+    rows = torch.arange(height, device=device, dtype=dtype)[:, None].expand(height, width)
+    cols = torch.arange(width, device=device, dtype=dtype)[None, :].expand(height, width)
+    seed_row = torch.where(filled, rows, torch.full_like(rows, -far))
+    seed_col = torch.where(filled, cols, torch.full_like(cols, -far))
     steps = [1 << k for k in range(max(reach, 1).bit_length() - 1, -1, -1)] + [1] if reach > 0 else []
     for step in steps:
-        padded_row = torch.nn.functional.pad(seed_row[None], (step, step, step, step), value=-_FAR)[0]
-        padded_col = torch.nn.functional.pad(seed_col[None], (step, step, step, step), value=-_FAR)[0]
+        padded_row = torch.nn.functional.pad(seed_row[None], (step, step, step, step), value=-far)[0]
+        padded_col = torch.nn.functional.pad(seed_col[None], (step, step, step, step), value=-far)[0]
         best_row, best_col = seed_row, seed_col
         best = torch.maximum((rows - best_row).abs(), (cols - best_col).abs())
         for dy in (-step, 0, step):

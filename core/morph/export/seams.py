@@ -17,7 +17,7 @@ Frames: ``texcoords`` [n, 2] are glTF's (s to the right, t down: image row = t Â
 stores them); ``triangles`` [f, 3] index them. The coverage mask of a PNG is recovered from its
 colours (:func:`background_mask`): the bake fills everything past the gutter with one flat colour.
 
-Run it on a run folder's GLB: ``python -m morph.render.seams runs/NAME/mesh.glb [--level 4]``.
+Run it on a run folder's GLB: ``python -m morph.export.seams runs/NAME/mesh.glb [--level 4]``.
 """
 
 from __future__ import annotations
@@ -89,7 +89,7 @@ def tiles_of_glb(path: str | Path) -> list[TileSeams]:
     """Per textured primitive of a GLB (morph writes one per UDIM tile), masks from the PNG colours."""
     from PIL import Image
 
-    from ..export.gltf_read import read_glb
+    from .gltf_read import read_glb
 
     tiles = []
     for number, primitive in enumerate(read_glb(path).primitives):
@@ -241,7 +241,7 @@ def background_colour(tile: TileSeams) -> np.ndarray:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Print, per tile of a GLB, the seam samples (and with OpenGL the pixels) reading background."""
-    parser = argparse.ArgumentParser(prog="python -m morph.render.seams", description=main.__doc__)
+    parser = argparse.ArgumentParser(prog="python -m morph.export.seams", description=main.__doc__)
     parser.add_argument("glb", type=Path, help="a GLB morph wrote, e.g. runs/NAME/mesh.glb")
     parser.add_argument("--level", type=int, default=4, help="mip level to sample (default 4)")
     parser.add_argument("--no-gl", action="store_true", help="skip the OpenGL render (torch check only)")
