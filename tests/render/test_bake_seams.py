@@ -133,3 +133,11 @@ def test_a_bad_padding_names_the_setting(cube, renderer, padding):
     verts, topology = cube
     with pytest.raises(ConfigError, match="run.texture_padding=32"):
         bake_textures(topology, verts, colour, 32, renderer, padding=padding)
+
+
+def test_a_one_colour_texture_is_named_not_counted(cube, renderer, tmp_path, capsys):
+    verts, topology = cube
+    grey = lambda p: torch.full((p.shape[0], 3), 0.5)  # noqa: E731  (an untrained field bakes about so)
+    path = write_glb(tmp_path / "grey.glb", verts, topology, bake_textures(topology, verts, grey, 64, renderer))
+    assert main([str(path), "--no-gl"]) == 0
+    assert "tiles [1001] are (nearly) one colour" in capsys.readouterr().out

@@ -16,6 +16,9 @@ The check a renderer would make, done two ways on one tile's triangles and textu
 Frames: ``texcoords`` [n, 2] are glTF's (s to the right, t down: image row = t · H, as a GLB
 stores them); ``triangles`` [f, 3] index them. The coverage mask of a PNG is recovered from its
 colours (:func:`background_mask`): the bake fills everything past the gutter with one flat colour.
+That needs a texture with some variation: where the islands themselves are that one colour (an
+untrained field bakes to nearly flat grey) island and background cannot be told apart by colour —
+nor seen apart on screen — and the check says so instead of counting.
 
 Run it on a run folder's GLB: ``python -m morph.export.seams runs/NAME/mesh.glb [--level 4]``.
 """
@@ -239,6 +242,11 @@ def background_colour(tile: TileSeams) -> np.ndarray:
     return tile.image[outside][0, :3].astype(np.float64) if outside.any() else np.full(3, -1000.0)
 
 
+def _distinct_colours(image: np.ndarray) -> int:
+    flat = image.reshape(-1, image.shape[-1])[:, :3].astype(np.int64)
+    return len(np.unique((flat[:, 0] << 16) | (flat[:, 1] << 8) | flat[:, 2]))
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Print, per tile of a GLB, the seam samples (and with OpenGL the pixels) reading background."""
     parser = argparse.ArgumentParser(prog="python -m morph.export.seams", description=main.__doc__)
@@ -247,11 +255,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--no-gl", action="store_true", help="skip the OpenGL render (torch check only)")
     args = parser.parse_args(argv)
     tiles = tiles_of_glb(args.glb)
+    flat = [tile.tile for tile in tiles if _distinct_colours(tile.image) < 16]
+    if flat:
+        print(f"tiles {flat} are (nearly) one colour: the background cannot be told from the islands by "
+              f"colour (nor seen apart); not counted")
+        tiles = [tile for tile in tiles if tile.tile not in flat]
     total = 0
     for report in background_reads(tiles, args.level):
         print(report.line("seam samples, box-filtered mips"))
         total += report.background
-    if not args.no_gl:
+    if not args.no_gl and tiles:
         try:
             gl_reports = gl_background_reads(tiles, args.level)
         except Exception as error:  # glcontext raises bare Exceptions where EGL or GL is missing
