@@ -9,7 +9,7 @@ import torch
 from morph.errors import ConfigError
 from morph.export.glb import write_glb
 from morph.render.bake import GUTTER_TEXELS, bake_textures, bake_textures_with_masks, dilate, nearest_filled
-from morph.export.seams import background_reads, gl_background_reads, main, tiles_of_glb, tiles_of_topology
+from morph.export.seams import background_reads, gl_background_reads, gl_context, main, tiles_of_glb, tiles_of_topology
 from morph.types import MeshTopology
 
 SIZE = 256
@@ -95,10 +95,8 @@ def test_the_png_alone_gives_the_same_mask(cube, renderer):
 
 def test_an_opengl_render_of_the_glb_at_mip_level_4_reads_no_background(cube, renderer, tmp_path, capsys):
     pytest.importorskip("moderngl")
-    import moderngl
-
     try:
-        ctx = moderngl.create_standalone_context(require=330, backend="egl")
+        ctx = gl_context()  # loads triton first: an llvmpipe context before triton crashes later tests
     except Exception as error:  # glcontext raises bare Exceptions where EGL is missing
         pytest.skip(f"no headless OpenGL here: {error}")
     verts, topology = cube

@@ -38,7 +38,7 @@ from ..errors import InvalidMeshError
 from ..types import MeshTopology
 
 __all__ = ["TileSeams", "SeamReport", "tiles_of_topology", "tiles_of_glb", "background_mask", "mip_chain",
-           "seam_points", "background_reads", "gl_background_reads", "main"]
+           "seam_points", "background_reads", "gl_context", "gl_background_reads", "main"]
 
 
 @dataclass(frozen=True)
@@ -192,16 +192,31 @@ void main() { colour = vec4(textureLod(albedo, uv, level).rgb, textureLod(covera
 """
 
 
+def gl_context():
+    """A standalone moderngl context through EGL (headless), made after loading triton if it is installed.
+
+    Mesa's llvmpipe and triton each carry an LLVM: loading triton once an llvmpipe context exists
+    crashes the process (see ``morph_renderers.gl_raster``), and torch loads triton lazily.
+    """
+    from importlib.util import find_spec
+
+    import moderngl
+
+    if find_spec("triton") is not None:
+        import triton  # noqa: F401
+    return moderngl.create_standalone_context(require=330, backend="egl")
+
+
 def gl_background_reads(tiles: Sequence[TileSeams], level: int = 4, ctx=None) -> list[SeamReport]:
     """Per tile: pixels of the triangles drawn in UV space whose ``textureLod(…, level)`` reads background.
 
     Mips are the driver's (``glGenerateMipmap``); filters LINEAR_MIPMAP_LINEAR / LINEAR, clamp to
-    edge, as the GLB's sampler. ``ctx``: a moderngl context (default: a standalone EGL one).
+    edge, as the GLB's sampler. ``ctx``: a moderngl context (default: :func:`gl_context`).
     """
     import moderngl
 
     if ctx is None:
-        ctx = moderngl.create_standalone_context(require=330, backend="egl")
+        ctx = gl_context()
     program = ctx.program(vertex_shader=_GL_VERTEX, fragment_shader=_GL_FRAGMENT)
     reports = []
     for tile in tiles:

@@ -80,7 +80,8 @@ class RunConfig:
     view_every: int = 50  # `morph run --view`: refresh shape and albedo every N steps (0: first and last only)
     view_texture_resolution: int = 128  # texels per UDIM tile of the live view's albedo bake
     texture_resolution: int = setting(1024, low=8, high=8192)  # texels per side of each baked UDIM texture
-    # texels of gutter (edge padding) around every UV island of the baked textures; 32 = 2^(4+1): mip level 4 reads no background at seams
+    # texels of gutter (edge padding) around every UV island of the baked textures;
+    # 32 = 2^(4+1): mip level 4 reads no background along seams (docs: Making an asset)
     texture_padding: int = setting(32, low=0, high=8192, example="run.texture_padding=32 (0: no gutter)")
     turntable_resolution: int = setting(256, low=8, high=MAX_IMAGE_SIDE)  # side of each view in turntable.png
     # write the first N shape components as extra morph targets / blend shapes pc1..pcN in
