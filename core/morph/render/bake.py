@@ -56,7 +56,9 @@ def nearest_filled(filled: torch.Tensor, reach: int) -> tuple[torch.Tensor, torc
     Nearest in Chebyshev distance (max of the row and column offsets), the distance a bilinear
     footprint spreads in; found by jump flooding (steps 2^k ≤ reach down to 1, then 1 again), so
     the cost is O(H · W · log reach) rather than the O(H · W · reach) of growing one ring at a time.
-    Texels with nothing within ``reach`` get index 0 and False.
+    Texels with nothing within ``reach`` get index 0 and False. The ``within`` mask is exact (it
+    is the max-filter of ``filled`` by 2 · reach + 1); jump flooding's index is the nearest for all
+    but a few texels, which get one a few texels farther (8 of 153,600 in a random test, ≤ 3 farther).
     """
     height, width = filled.shape
     device = filled.device
