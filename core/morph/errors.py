@@ -188,3 +188,4 @@ class PromptTableError(InputFileError, ConfigError):
     ``--compare``) cannot be read: missing, not UTF-8 text, bad CSV or JSON, a needed column missing,
     no rows (:mod:`morph.prompt_table`). Both an input-file and a configuration error, as the
     commands reading these tables raised either before."""
+

@@ -15,29 +15,58 @@
    scored by the metric (MV-CLIP, Eq. 5.5) against the prompt as written in the set (not the
    prior's template).
 4. ``OUT/report.json``, ``OUT/report.md`` (Table 5.1 and a per-prompt table, :mod:`.report`)
-   and ``OUT/grids/<row name>.png`` (Fig. 5.2's layout, :mod:`.grid`) are written atomically.
+   and ``OUT/grids/<row name>.png`` (Fig. 5.2's layout, :mod:`.grid`) are built aside and moved
+   into place together (:func:`morph.atomic.replace_together`): a re-score that fails or is
+   interrupted leaves the previous report, grids and all, never a mix of the two.
+
+``OUT`` is claimed and marked as an ``evaluation`` folder; one morph did not make is refused
+without ``overwrite`` (:func:`morph.owned_folder.claim_output_folder`).
 """
 
 from __future__ import annotations
 
+import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
-from ..atomic import write_json, write_text
+import json
+
+from ..atomic import finish_interrupted_swaps, replace_together, write_json, write_text
 from ..batch.plan import Resolve, row_dotlist
 from ..batch.prompts import BatchRow, read_prompts
 from ..errors import EvaluationError
+from ..interrupts import stop_point
+from ..owned_folder import FolderKind, check_output_folder, claim_output_folder
 from .baselines import Baseline, find_baseline_meshes, missing_message
+from .mesh_file import check_up
 from .grid import VIEW_NAMES, GridRow, write_comparison_grid
 from .report import KINDS, evaluation_table, prompt_winners, report_markdown
 from .score import DEFAULT_PROJECTION, MIN_SIZE, check_size, load_scoring_input, render_color_and_shape, score_pair
 
-__all__ = ["EvaluationSettings", "EvaluationResult", "check_inputs", "run_evaluation", "default_prompt_set", "RUNS_FOLDER",
-           "REPORT_JSON", "REPORT_MD", "GRIDS_FOLDER"]
+__all__ = ["EvaluationSettings", "EvaluationResult", "check_inputs", "check_row_configs", "run_evaluation",
+           "default_prompt_set", "RUNS_FOLDER", "REPORT_JSON", "REPORT_MD", "GRIDS_FOLDER", "EVALUATION_FOLDER",
+           "check_output"]
 
 RUNS_FOLDER, GRIDS_FOLDER = "runs", "grids"
 REPORT_JSON, REPORT_MD = "report.json", "report.md"
+_OUTPUTS = f"{REPORT_JSON}, {REPORT_MD}, {GRIDS_FOLDER}/ and {RUNS_FOLDER}/"
+
+
+def _is_report(path: Path) -> bool:
+    """Whether ``path`` reads as a report.json an earlier morph eval wrote."""
+    report = json.loads(path.read_text(encoding="utf-8"))
+    return isinstance(report, dict) and {"protocol", "systems", "table"} <= set(report)
+
+
+#: an eval's OUT folder; folders from before markers count when their report.json is morph's
+EVALUATION_FOLDER = FolderKind("evaluation", ("**",), legacy_proof=REPORT_JSON, what="evaluation folder",
+                               legacy_test=_is_report)
+
+
+def check_output(out_dir: str | Path, overwrite: bool = False) -> None:
+    """Refuse at once an ``OUT`` that morph did not make (without ``overwrite``); see :func:`run_evaluation`."""
+    check_output_folder(out_dir, EVALUATION_FOLDER, overwrite, _OUTPUTS)
 
 
 @dataclass(frozen=True)
@@ -109,6 +138,7 @@ def check_inputs(prompts_file: str | Path, baselines: Sequence[Baseline],
     it before loading the metric, so that such a mistake costs seconds.
     """
     check_size(settings.size)
+    check_up(settings.up)
     rows = read_prompts(prompts_file)
     if settings.system in [b.name for b in baselines]:
         raise EvaluationError(f"baseline name {settings.system!r} is morph's own; rename the baseline or pass "
@@ -142,7 +172,7 @@ class _Counter:
 
 def _score_prompt(row: BatchRow, systems: Sequence[str], paths: dict, metric: Any, renderer: Any,
                   settings: EvaluationSettings, out_dir: Path, counter: _Counter) -> tuple[list[dict], Path]:
-    """Every system's mesh for one prompt rendered and scored; its Fig. 5.2 grid written."""
+    """Every system's mesh for one prompt rendered and scored; its Fig. 5.2 grid written under ``out_dir``."""
     grid_rows, row_scores = [], []
     for system in systems:
         path = paths[system][row.index]
@@ -159,23 +189,70 @@ def _score_prompt(row: BatchRow, systems: Sequence[str], paths: dict, metric: An
     return row_scores, grid
 
 
+def _scoring_stop_point(runs_dir: Path, finished: int):
+    """Ctrl-C while scoring: the runs are kept; the report is swapped in only whole, at the end."""
+    def kept() -> str:
+        return (f"stopped at once while scoring; kept: the {finished} finished runs in {runs_dir}; a new "
+                f"{REPORT_JSON} and {REPORT_MD} not written (an earlier report is kept whole). Continue with: the "
+                f"same `morph eval` command again (it reuses the runs)")
+
+    return stop_point(lambda: print("stopping after this mesh (Ctrl-C again to stop now)…", file=sys.stderr,
+                                    flush=True), kept)
+
+
+def check_row_configs(rows: Sequence[BatchRow], runs_dir: Path, resolve: Resolve) -> None:
+    """``EvaluationError`` naming every row whose configuration does not resolve (an unknown key, a wrong
+    type), before the first run: a bad row found after the runs would cost them all."""
+    from ..errors import MorphError
+
+    bad = []
+    for row in rows:
+        try:
+            resolve(row_dotlist(row, runs_dir / row.name))
+        except MorphError as exc:
+            # the row's columns reach the config as overrides: name the row, not "command-line overrides"
+            bad.append(f"{row.source or f'row {row.index}'}: {str(exc).replace(' in command-line overrides', '')}")
+    if bad:
+        more = f" (and {len(bad) - 3} more rows)" if len(bad) > 3 else ""
+        raise EvaluationError(f"{len(bad)} prompt row(s) have a bad configuration: {'; '.join(bad[:3])}{more}; fix "
+                              f"the row's columns in the prompts file (nothing was run)")
+
+
 def run_evaluation(prompts_file: str | Path, out_dir: str | Path, baselines: Sequence[Baseline], metric: Any,
                    renderer: Any, *, resolve: Resolve, executor: Any = None, retries: int = 1,
                    settings: EvaluationSettings = EvaluationSettings(), progress: bool = True,
                    on_score: Callable[[int, int, str], None] | None = None,
-                   warn: Callable[[str], None] | None = None) -> EvaluationResult:
+                   warn: Callable[[str], None] | None = None, overwrite: bool = False) -> EvaluationResult:
     """Run, score and report; see the module docstring. ``on_score(done, total, what)`` reports progress;
-    ``warn`` shows a warning about the prompts file (repeated prompts), as ``run_batch``'s does."""
-    from ..batch import run_batch
+    ``warn`` shows a warning about the prompts file (repeated prompts), as ``run_batch``'s does.
 
+    ``overwrite``: write into an existing ``out_dir`` morph did not make (the report's files are
+    replaced, other files kept); without it such a folder is an ``OutputExistsError``.
+    """
     prompts_file = Path(prompts_file)
     rows, meshes = check_inputs(prompts_file, baselines, settings)
     out_dir = Path(out_dir).expanduser().resolve()
-    systems = [b.name for b in baselines] + [settings.system]
+    with claim_output_folder(out_dir, EVALUATION_FOLDER, overwrite, "morph eval", _OUTPUTS):
+        finish_interrupted_swaps(out_dir)  # a report a killed eval was moving into place: whole again first
+        report = _evaluate(prompts_file, out_dir, rows, meshes, baselines, metric, renderer, resolve, executor,
+                           retries, settings, progress, on_score, warn, overwrite)
+    entries = sorted(report["prompts"] + report["left_out"], key=lambda entry: entry["row"])
+    return EvaluationResult(out_dir, report, out_dir / REPORT_JSON, out_dir / REPORT_MD,
+                            [out_dir / entry["grid"] for entry in entries])
 
+
+def _evaluate(prompts_file: Path, out_dir: Path, rows: list[BatchRow], meshes: dict, baselines: Sequence[Baseline],
+              metric: Any, renderer: Any, resolve: Resolve, executor: Any, retries: int,
+              settings: EvaluationSettings, progress: bool, on_score: Callable[[int, int, str], None] | None,
+              warn: Callable[[str], None] | None, overwrite: bool) -> dict:
+    """The runs, then the report built aside and swapped in whole; returns report.json's content."""
+    from ..batch import run_batch
+
+    systems = [b.name for b in baselines] + [settings.system]
     runs_dir = out_dir / RUNS_FOLDER
+    check_row_configs(rows, runs_dir, resolve)
     summary = run_batch(prompts_file, runs_dir, resolve=resolve, executor=executor, retries=retries,
-                        progress=progress, warn=warn)
+                        progress=progress, warn=warn, command="morph eval", overwrite=overwrite)
     finished = {outcome.row: Path(outcome.output) for outcome in summary.rows if outcome.status == "complete"}
     if len(finished) < len(rows) and not settings.skip_missing:
         raise EvaluationError(_failed_runs_message(summary, len(rows)))
@@ -183,14 +260,27 @@ def run_evaluation(prompts_file: str | Path, out_dir: str | Path, baselines: Seq
     paths = {name: dict(found) for name, found in meshes.items()}
     paths[settings.system] = {row.index: finished.get(row.index) for row in rows}
     counter = _Counter(sum(p is not None for found in paths.values() for p in found.values()), on_score)
-    prompts, left_out, grids, scores = [], [], [], []
+    # the report is built aside and swapped in whole: a Ctrl-C while scoring leaves an earlier report as it was
+    with replace_together(out_dir) as aside, _scoring_stop_point(runs_dir, len(finished)) as stop:
+        report = _score_and_report(prompts_file, rows, systems, paths, metric, renderer, settings, aside, counter,
+                                   runs_dir, resolve, summary, stop)
+    return report
+
+
+def _score_and_report(prompts_file: Path, rows: list[BatchRow], systems: list[str], paths: dict, metric: Any,
+                      renderer: Any, settings: EvaluationSettings, aside: Path, counter: _Counter, runs_dir: Path,
+                      resolve: Resolve, summary, stop) -> dict:
+    """Score every prompt and write the grids and both reports into ``aside`` (paths in the report are relative)."""
+    prompts, left_out, scores = [], [], []
     for row in rows:
-        row_scores, grid = _score_prompt(row, systems, paths, metric, renderer, settings, out_dir, counter)
-        grids.append(grid)
+        stop.check(f"interrupted while scoring; kept: the {len(summary.rows)} runs in {runs_dir}; a new {REPORT_JSON} "
+                   f"and {REPORT_MD} not written (an earlier report is kept whole). Continue with: the same "
+                   f"`morph eval` command again (it reuses the runs and scores them again)")
+        row_scores, grid = _score_prompt(row, systems, paths, metric, renderer, settings, aside, counter)
         missing = [s for s in systems if paths[s][row.index] is None]
         entry = {"row": row.index, "name": row.name, "prompt": row.prompt,
                  "seed": _seed(row, runs_dir / row.name, resolve), "scores": row_scores,
-                 "grid": str(grid.relative_to(out_dir))}
+                 "grid": str(grid.relative_to(aside))}
         if missing:
             left_out.append({**entry, "missing": missing})
             continue
@@ -210,6 +300,6 @@ def run_evaluation(prompts_file: str | Path, out_dir: str | Path, baselines: Seq
     table = evaluation_table(scores, systems)
     report = {"protocol": protocol, "systems": systems, "table": table, "prompts": prompts, "left_out": left_out,
               "runs": {"folder": str(runs_dir), **summary.counts}}
-    report_json = write_json(out_dir / REPORT_JSON, report)
-    report_md = write_text(out_dir / REPORT_MD, report_markdown(protocol, table, prompts, left_out))
-    return EvaluationResult(out_dir, report, report_json, report_md, grids)
+    write_json(aside / REPORT_JSON, report)
+    write_text(aside / REPORT_MD, report_markdown(protocol, table, prompts, left_out))
+    return report
