@@ -31,7 +31,7 @@ app = typer.Typer(
 
 #: modules of this package that each define ``register(app)``; commands that need one plugin
 #: (``morph dev``, ``morph metric``) come from that plugin through ``morph_register_commands``
-COMMAND_MODULES = ("run", "plugins", "prior", "outputs", "animate", "score", "evaluate", "bench", "batch", "doctor",
+COMMAND_MODULES = ("run", "plugins", "prior", "outputs", "export", "animate", "score", "evaluate", "bench", "batch", "doctor",
                    "weights", "view")
 
 

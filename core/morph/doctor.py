@@ -3,7 +3,7 @@
 Each :class:`Check` is one line: ok or missing, what was found, and the command that fixes it.
 The core checks what it owns — torch and CUDA, the OpenGL/EGL context of the ``moderngl``
 renderer (through the registry, in a subprocess so a crashing GL driver cannot take doctor down),
-the prior cache, the glTF validator, Ray — and every plugin adds its own through the
+the prior cache, the glTF validator, Blender (for FBX export), Ray — and every plugin adds its own through the
 ``morph_doctor_checks`` hook (e.g. morph-diffusion: which weights are in the Hugging Face cache).
 Nothing is downloaded and no model is loaded.
 """
@@ -157,10 +157,16 @@ def _ray() -> list[Check]:
                                                               ", no RAY_ADDRESS (batch starts a local cluster)"))]
 
 
+def _blender() -> list[Check]:
+    from .export.blender import blender_check
+
+    return blender_check()
+
+
 def core_checks() -> list[Check]:
     checks: list[Check] = []
     for name, check in (("torch", _torch), ("OpenGL/EGL", _opengl), ("priors", _priors),
-                        ("glTF validator", _gltf_validator), ("Ray", _ray)):
+                        ("glTF validator", _gltf_validator), ("Blender", _blender), ("Ray", _ray)):
         checks += _guarded(name, check)
     return checks
 
