@@ -158,9 +158,20 @@ def _ray() -> list[Check]:
 
 
 def _blender() -> list[Check]:
-    from .export.blender import blender_check
+    from .errors import MissingDependencyError
+    from .export.blender import ENV_VAR, blender_version, find_blender
 
-    return blender_check()
+    name = "Blender (FBX export)"
+    try:
+        blender = find_blender("FBX export")
+    except MissingDependencyError as exc:
+        if os.environ.get(ENV_VAR, "").strip():  # a bad MORPH_BLENDER: the message says what to change
+            return [Check(name, False, str(exc).split(";")[0], f"point {ENV_VAR} at the blender executable, or unset it")]
+        return [Check(name, False, "not found (blender on PATH, MORPH_BLENDER, or the bpy module); morph export "
+                                   "--format fbx needs it",
+                      f"apt-get install blender (or https://www.blender.org/download/, or pip install bpy); "
+                      f"or set {ENV_VAR}")]
+    return [Check(name, True, f"{blender_version(blender)}: {blender.where}")]
 
 
 def core_checks() -> list[Check]:

@@ -95,11 +95,36 @@ def _inspect(blender: str, tmp_path: Path, path: Path, fps: float | None = None,
 
 
 def _assimp_counts(assimp: str, path: Path) -> dict[str, int]:
-    """Bones, meshes and animations as ``assimp info`` counts them."""
+    """Bones, meshes and animations as ``assimp info`` reads them.
+
+    ``Bones`` is the skeleton: the nodes of the node hierarchy's largest subtree that holds no mesh,
+    less the FBX's ``Armature`` node above the root bone (Blender's armature object, which Unreal
+    leaves out). The header's own bone count is not used: it counts skin clusters with weights,
+    which leaves out a weightless root bone in FBX but not in glTF, whose skin lists every joint.
+    """
     out = subprocess.run([assimp, "info", str(path)], capture_output=True, text=True, timeout=300).stdout
-    counts = {key: re.search(rf"^{key}:\s+(\d+)", out, re.M) for key in ("Bones", "Meshes", "Animations")}
-    assert all(counts.values()), out[-2000:]
-    return {key: int(match.group(1)) for key, match in counts.items()}
+    header = {key: re.search(rf"^{key}:\s+(\d+)", out, re.M) for key in ("Meshes", "Animations")}
+    assert all(header.values()) and "Node hierarchy:" in out, out[-2000:]
+    nodes: list[tuple[int, str]] = []  # (depth, text) in tree order
+    for line in out.split("Node hierarchy:", 1)[1].splitlines():
+        match = re.match(r"^([│ ]*)[├└]╴(.+)$", line)
+        if match:
+            nodes.append((len(match.group(1)) // 2 + 1, match.group(2)))
+        elif line.strip() and not nodes:
+            nodes.append((0, line.strip()))
+    sizes, has_mesh = [1] * len(nodes), ["(mesh" in text for _, text in nodes]
+    stack: list[int] = []
+    for index in range(len(nodes) - 1, -1, -1):  # children follow their parent: fold them in from the end
+        depth = nodes[index][0]
+        while stack and nodes[stack[-1]][0] > depth:
+            child = stack.pop()
+            if nodes[child][0] == depth + 1:
+                sizes[index] += sizes[child]
+                has_mesh[index] |= has_mesh[child]
+        stack.append(index)
+    skeleton = max((i for i in range(len(nodes)) if not has_mesh[i]), key=lambda i: sizes[i])
+    bones = sizes[skeleton] - (nodes[skeleton][1] == "Armature")
+    return {"Bones": bones, **{key: int(match.group(1)) for key, match in header.items()}}
 
 
 def _compare(fbx: dict, glb: dict) -> float:
@@ -134,7 +159,8 @@ def test_a_run_exports_an_fbx_that_blender_and_assimp_read_as_the_glb(blender, t
     worst = _compare(seen, expected)
     assert seen["actions"] == []  # a still asset has no take
     counts = _assimp_counts(assimp, fbx)
-    assert counts == _assimp_counts(assimp, folder / "mesh.glb") and counts["Animations"] == 0
+    assert counts == _assimp_counts(assimp, folder / "mesh.glb") == {"Bones": len(seen["bones"]), "Meshes": 2,
+                                                                    "Animations": 0}  # a mesh per UDIM tile
     print(f"FBX of the tiny run: {len(seen['bones'])} bones, max weight difference {worst:.2e}, "
           f"assimp {counts}, export {seconds:.1f} s")
     again = _morph("export", str(folder), "--format", "fbx")
@@ -148,7 +174,8 @@ def test_a_missing_blender_is_one_line_saying_how_to_get_it(tmp_path):
     if importlib.util.find_spec("bpy") is not None:
         pytest.skip("the bpy module is installed, so Blender is never missing here")
     folder = write_prior_run(tmp_path / "run", TinyPrior(), "tiny", torch.tensor([0.5, -0.3, 0.2, 0.1]))
-    result = _morph("export", str(folder), "--format", "fbx", env={"PATH": str(tmp_path / "empty"), "MORPH_BLENDER": ""})
+    result = _morph("export", str(folder), "--format", "fbx",
+                    env={"PATH": str(tmp_path / "empty"), "MORPH_BLENDER": ""})
     assert result.returncode == 1
     lines = [line for line in result.stderr.splitlines() if line.strip()]
     assert len(lines) == 1 and lines[0].startswith("error:"), result.stderr
@@ -156,12 +183,13 @@ def test_a_missing_blender_is_one_line_saying_how_to_get_it(tmp_path):
     assert not (tmp_path / "run.fbx").exists()
 
 
-def test_the_walk_plays_in_blender_from_the_fbx_as_from_the_glb(blender, body_priors, tmp_path, monkeypatch):  # noqa: F811
+def test_the_walk_plays_in_blender_from_the_fbx_as_from_the_glb(blender, body_priors, tmp_path,  # noqa: F811
+                                                                monkeypatch):
     import anny
 
     from morph.animation.animate import animate_run, load_clip
     from morph.animation.asset import asset_target
-    from morph.export.fbx import export_fbx
+    from morph.run.fbx import export_fbx
 
     assimp = _assimp()
     prior, settings = body_priors("anny")
@@ -184,8 +212,11 @@ def test_the_walk_plays_in_blender_from_the_fbx_as_from_the_glb(blender, body_pr
     gap = float(np.linalg.norm(seen["hips"] - expected["hips"], axis=1).max())
     print(f"FBX of the walk: {len(seen['bones'])} bones, max weight difference {worst:.2e}, hip travel "
           f"{travel['fbx']:.4f} m (GLB {travel['glb']:.4f} m), largest hip gap over {clip.num_frames} frames "
-          f"{gap * 1000:.3f} mm, export {seconds:.1f} s")
+          f"{gap * 1000:.4f} mm (travel differs by {abs(travel['fbx'] - travel['glb']) * 1000:.4f} mm), "
+          f"export {seconds:.1f} s")
     assert travel["glb"] > 0.3  # the hips walk
     assert abs(travel["fbx"] - travel["glb"]) < 0.01 and gap < 0.01
     counts = _assimp_counts(assimp, result.path)
-    assert counts == _assimp_counts(assimp, tmp_path / "walk" / "mesh.glb") and counts["Animations"] == 1
+    assert counts == _assimp_counts(assimp, tmp_path / "walk" / "mesh.glb")
+    assert counts["Bones"] == len(seen["bones"]) and counts["Animations"] == 1
+    print(f"assimp reads the walk's FBX and GLB alike: {counts}")

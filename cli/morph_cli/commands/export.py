@@ -25,7 +25,7 @@ def export_command(
 ) -> None:
     """The folder's asset as one FBX: skeleton, weights, shape keys, embedded textures and, for an animation, its
     take; centimetres, y-up, as Unity and Unreal import it. Needs Blender (see morph doctor)."""
-    from morph.export.fbx import export_fbx
+    from morph.run.fbx import export_fbx
 
     result = export_fbx(folder, output, overwrite=overwrite)
     take = f" (take {result.take!r} at {result.fps:g} fps)" if result.take else ""

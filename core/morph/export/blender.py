@@ -21,7 +21,7 @@ from pathlib import Path
 
 from ..errors import ExternalToolError, MissingDependencyError
 
-__all__ = ["Blender", "find_blender", "run_blender_script", "INSTALL_HINT"]
+__all__ = ["Blender", "find_blender", "blender_version", "run_blender_script", "INSTALL_HINT", "ENV_VAR"]
 
 #: the environment variable naming a Blender executable
 ENV_VAR = "MORPH_BLENDER"
@@ -31,7 +31,7 @@ INSTALL_HINT = ("install it (apt-get install blender, or https://www.blender.org
 
 @dataclass(frozen=True)
 class Blender:
-    """A Blender that can run scripts: ``command`` is the argv before ``SCRIPT -- ARGS``; ``where`` says how it was found."""
+    """A Blender that runs scripts: ``command``, the argv before ``SCRIPT -- ARGS``; ``where``, how it was found."""
 
     command: tuple[str, ...]
     where: str
@@ -87,18 +87,3 @@ def run_blender_script(script: Path, *args: str, what: str, timeout: float = 900
         tail = " | ".join(lines[-6:]) or f"exit status {proc.returncode}"
         raise ExternalToolError(f"{what}: Blender ({blender.where}) failed: {tail}")
     return proc.stdout
-
-
-def blender_check():
-    """``morph doctor``'s line for Blender (FBX export)."""
-    from ..doctor import Check
-    from ..errors import MorphError
-
-    name = "Blender (FBX export)"
-    try:
-        blender = find_blender("FBX export")
-    except MorphError as exc:
-        return [Check(name, False, "not found (blender on PATH, MORPH_BLENDER, or the bpy module)",
-                      "apt-get install blender (or https://www.blender.org/download/, or pip install bpy); "
-                      f"or set {ENV_VAR}" if "not installed" in str(exc) else str(exc))]
-    return [Check(name, True, f"{blender_version(blender)}: {blender.where}")]

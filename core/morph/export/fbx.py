@@ -1,75 +1,23 @@
-"""``morph export RUN --format fbx``: a run's (or an animation folder's) asset as one FBX for Unity and Unreal.
+"""An FBX for Unity and Unreal from a GLB, written by Blender's own FBX exporter.
 
-The FBX is written by Blender's own FBX exporter from the folder's ``mesh.glb`` (the script that
-runs inside Blender is :mod:`morph.export.fbx_blender`; its docstring gives every setting and
-why): the mesh with its UVs, the skeleton bone for bone with its skin weights, every shape key
-(expressions and ``pc1…``), the albedo textures embedded in the file, and for an animation
-folder (``morph animate``) one take, named after the motion file, baked at the clip's frames.
-Units are centimetres with no node scale (``UnitScaleFactor = 1``) and axes y-up, -z forward,
-which Unreal (centimetres) and Unity (its "Convert Units" makes metres) import at true size
-without a manual fix. GLB, USD and OBJ outputs are not changed.
-
-Blender is found as :func:`morph.export.blender.find_blender` says (``MORPH_BLENDER``, ``blender``
-on PATH, or the ``bpy`` module); ``morph doctor`` reports which.
+The script that runs inside Blender is :mod:`morph.export.fbx_blender` (its docstring gives every
+setting and why): the GLB's mesh with its UVs, the skeleton bone for bone with its skin weights,
+every shape key, the textures embedded in the file and, given ``fps``, one take baked at the
+clip's frames. Units are centimetres with no node scale (``UnitScaleFactor = 1``) and axes y-up,
+-z forward, which Unreal (centimetres) and Unity (its "Convert Units" makes metres) import at true
+size without a manual fix. Blender is found as :func:`morph.export.blender.find_blender` says
+(``MORPH_BLENDER``, ``blender`` on PATH, or the ``bpy`` module); ``morph doctor`` reports which.
+:func:`morph.run.fbx.export_fbx` does it for a run or animation folder (``morph export``).
 """
 
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass
 from pathlib import Path
 
-from ..errors import ExportError, RunFolderError
+from ..errors import ExportError
 
-__all__ = ["FbxResult", "export_fbx", "default_fbx_path", "write_fbx_from_glb"]
-
-
-@dataclass(frozen=True)
-class FbxResult:
-    """What ``export_fbx`` wrote: the FBX, the GLB it came from, the take (None for a still asset), fps."""
-
-    path: Path
-    source: Path
-    take: str | None
-    fps: float | None
-
-
-def default_fbx_path(folder: str | Path) -> Path:
-    """``runs/captain`` -> ``runs/captain.fbx``: beside the folder, not inside it (the folder's files are its own)."""
-    folder = Path(folder)
-    return folder.parent / f"{folder.resolve().name}.fbx"
-
-
-def _animation_take(folder: Path) -> tuple[str, float]:
-    """The take name (the motion file's stem) and the clip's fps of the animation folder ``folder``."""
-    from ..animation.animate import ANIMATION_MARKER, load_clip
-
-    try:
-        document = json.loads((folder / ANIMATION_MARKER).read_text(encoding="utf-8"))
-        take = Path(str(document["motion"]["file"])).stem
-    except (OSError, ValueError, KeyError, TypeError):
-        take = folder.name
-    clip_path = folder / "clip.npz"
-    if not clip_path.is_file():
-        raise RunFolderError(f"animation folder {folder} has no clip.npz; re-create it with `morph animate`")
-    return take or "take", float(load_clip(clip_path).fps)
-
-
-def _source(folder: Path) -> tuple[Path, str | None, float | None]:
-    """The folder's GLB, take and fps; a folder that is neither a finished run nor an animation folder is refused."""
-    from ..animation.animate import is_animation_folder
-    from ..run.folder import load_run
-
-    if is_animation_folder(folder):
-        take, fps = _animation_take(folder)
-    else:
-        load_run(folder)  # complete, hashes as recorded; says what to do otherwise
-        take, fps = None, None
-    glb = folder / "mesh.glb"
-    if not glb.is_file():
-        raise RunFolderError(f"{folder} has no mesh.glb, which the FBX is made from; re-create the folder "
-                             f"(`morph run`, `morph edit` or `morph animate`)")
-    return glb, take, fps
+__all__ = ["write_fbx_from_glb"]
 
 
 def write_fbx_from_glb(glb: str | Path, output: str | Path, fps: float | None = None, take: str | None = None,
@@ -88,22 +36,3 @@ def write_fbx_from_glb(glb: str | Path, output: str | Path, fps: float | None = 
             raise ExportError(f"FBX export of {glb}: Blender finished without writing {output}; run "
                               f"`morph doctor` to check the Blender it found")
     return output
-
-
-def export_fbx(folder: str | Path, output: str | Path | None = None, overwrite: bool = False) -> FbxResult:
-    """Write the FBX of run or animation folder ``folder`` to ``output`` (default ``FOLDER.fbx`` beside it).
-
-    An existing ``output`` is an ``OutputExistsError`` unless ``overwrite``; the suffix must be ``.fbx``.
-    """
-    from ..owned_folder import check_output_file
-    from .blender import find_blender
-
-    folder = Path(folder)
-    output = Path(output) if output is not None else default_fbx_path(folder)
-    if output.suffix.lower() != ".fbx":
-        raise ExportError(f"{output}: an FBX file ends in .fbx; give e.g. -o {output.with_suffix('.fbx')}")
-    check_output_file(output, overwrite, noun="FBX", example="asset.fbx")
-    find_blender("FBX export")  # a missing Blender is said before the folder is read
-    glb, take, fps = _source(folder)
-    write_fbx_from_glb(glb, output, fps=fps, take=take)
-    return FbxResult(output, glb, take, fps)

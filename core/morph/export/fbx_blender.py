@@ -19,13 +19,17 @@ Steps, and why:
    convert from; Unity's front is +z, where the asset's face ends up), no leaf bones (engines
    do not want the extra ``_end`` bones), every bone kept (the GLB's skeleton, bone for bone),
    face smoothing written (Unity and Unreal warn without smoothing groups), textures embedded,
-   and for an animation one baked take over the clip's frames, named after the clip.
+   and for an animation one baked take over the clip's frames, named after the clip. The
+   armature's node is named ``Armature``, the name Unreal leaves out of the skeleton.
 """
 
 import json
 import sys
 
 CENTIMETRES_PER_METRE = 100.0
+#: the FBX node of the armature (parent of the root bone): Unreal (4.24 and later) leaves a node of this name
+#: out of the skeleton it builds, so the rig's own root bone stays the root; Unity keeps it as a plain transform
+ARMATURE_NAME = "Armature"
 
 
 def _arguments() -> dict:
@@ -42,6 +46,7 @@ def _to_centimetres(bpy, factor: float) -> None:
             obj.data.transform(scale, shape_keys=True)
         elif obj.type == "ARMATURE":
             obj.data.transform(scale)
+            _rebuild_pose(bpy, obj)
         obj.location = obj.location * factor
         inverse = obj.matrix_parent_inverse.copy()
         inverse.translation = inverse.translation * factor
@@ -56,6 +61,15 @@ def _to_centimetres(bpy, factor: float) -> None:
                 curve.update()
     bpy.context.scene.unit_settings.system = "METRIC"
     bpy.context.scene.unit_settings.scale_length = 1.0 / factor
+
+
+def _rebuild_pose(bpy, armature) -> None:
+    """Make the pose use the scaled rest bones: ``Armature.transform`` leaves the pose's cached rest matrices
+    stale (the baked animation would then drop the skeleton by the hips' height); an edit-mode round trip
+    rebuilds them."""
+    bpy.context.view_layer.objects.active = armature
+    bpy.ops.object.mode_set(mode="EDIT")
+    bpy.ops.object.mode_set(mode="OBJECT")
 
 
 def _name_images(bpy) -> None:
@@ -84,6 +98,9 @@ def main() -> None:
         scene.name = args.get("take") or "take"  # the exporter names the scene's take after the scene
     _to_centimetres(bpy, CENTIMETRES_PER_METRE)
     _name_images(bpy)
+    for obj in bpy.data.objects:
+        if obj.type == "ARMATURE":
+            obj.name = ARMATURE_NAME
     bpy.ops.export_scene.fbx(
         filepath=args["fbx"], check_existing=False, use_selection=False,
         object_types={"ARMATURE", "MESH"},
