@@ -159,7 +159,7 @@ def _ray() -> list[Check]:
 
 def _blender() -> list[Check]:
     from .errors import MissingDependencyError
-    from .export.blender import ENV_VAR, blender_version, find_blender
+    from .export.blender import ENV_VAR, blender_python_problem, blender_version, find_blender
 
     name = "Blender (FBX export)"
     try:
@@ -171,7 +171,11 @@ def _blender() -> list[Check]:
                                    "--format fbx needs it",
                       f"apt-get install blender (or https://www.blender.org/download/, or pip install bpy); "
                       f"or set {ENV_VAR}")]
-    return [Check(name, True, f"{blender_version(blender)}: {blender.where}")]
+    found = f"{blender_version(blender)}: {blender.where}"
+    problem = blender_python_problem(blender)
+    if problem:
+        return [Check(name, False, f"{found}, but its Python has no numpy", problem.split(": ", 1)[-1])]
+    return [Check(name, True, found)]
 
 
 def core_checks() -> list[Check]:
