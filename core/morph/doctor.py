@@ -3,7 +3,7 @@
 Each :class:`Check` is one line: ok or missing, what was found, and the command that fixes it.
 The core checks what it owns — torch and CUDA, the OpenGL/EGL context of the ``moderngl``
 renderer (through the registry, in a subprocess so a crashing GL driver cannot take doctor down),
-the prior cache, the glTF validator, Ray — and every plugin adds its own through the
+the prior cache, the glTF validator, Blender (for FBX export), Ray — and every plugin adds its own through the
 ``morph_doctor_checks`` hook (e.g. morph-diffusion: which weights are in the Hugging Face cache).
 Nothing is downloaded and no model is loaded.
 """
@@ -157,10 +157,31 @@ def _ray() -> list[Check]:
                                                               ", no RAY_ADDRESS (batch starts a local cluster)"))]
 
 
+def _blender() -> list[Check]:
+    from .errors import MissingDependencyError
+    from .export.blender import ENV_VAR, blender_python_problem, blender_version, find_blender
+
+    name = "Blender (FBX export)"
+    try:
+        blender = find_blender("FBX export")
+    except MissingDependencyError as exc:
+        if os.environ.get(ENV_VAR, "").strip():  # a bad MORPH_BLENDER: the message says what to change
+            return [Check(name, False, str(exc).split(";")[0], f"point {ENV_VAR} at the blender executable, or unset it")]
+        return [Check(name, False, "not found (blender on PATH, MORPH_BLENDER, or the bpy module); morph export "
+                                   "--format fbx needs it",
+                      f"apt-get install blender (or https://www.blender.org/download/, or pip install bpy); "
+                      f"or set {ENV_VAR}")]
+    found = f"{blender_version(blender)}: {blender.where}"
+    problem = blender_python_problem(blender)
+    if problem:
+        return [Check(name, False, f"{found}, but its Python has no numpy", problem.split(": ", 1)[-1])]
+    return [Check(name, True, found)]
+
+
 def core_checks() -> list[Check]:
     checks: list[Check] = []
     for name, check in (("torch", _torch), ("OpenGL/EGL", _opengl), ("priors", _priors),
-                        ("glTF validator", _gltf_validator), ("Ray", _ray)):
+                        ("glTF validator", _gltf_validator), ("Blender", _blender), ("Ray", _ray)):
         checks += _guarded(name, check)
     return checks
 

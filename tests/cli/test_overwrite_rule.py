@@ -118,6 +118,7 @@ ROWS = [
     Row("animate", lambda i, out: [i.run, i.motion, "-o", out], _NOTES, "refused"),
     Row("render", lambda i, out: [i.run, "-o", out], _A_FILE, "replaced", "turntable.png"),
     Row("vrm", lambda i, out: [i.run, "-o", out], _A_FILE, None, "avatar.vrm"),
+    Row("export", lambda i, out: [i.run, "--format", "fbx", "-o", out], _A_FILE, None, "asset.fbx"),
     Row("score", lambda i, out: [i.run, "-p", "a house", "--json", out], _GLB, None, "scores.json"),
     Row("score", lambda i, out: [i.run, "-p", "a house", "--csv", out], _GLB, None, "model.glb"),
     Row("eval", lambda i, out: ["--prompts", i.prompts, "-o", out, "--geom", "tiny", "--diffusion", "fake"],
