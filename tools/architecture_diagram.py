@@ -55,7 +55,7 @@ LAYERS = (
     ("public API,\ntools", ("morph", "morph.view", "morph.bench", "morph.doctor", "morph.testing")),
     ("workflows", ("morph.run", "morph.batch", "morph.scoring", "morph.animation")),
     ("building blocks", ("morph.render", "morph.prior", "morph.sds", "morph.export")),
-    ("kernels, config,\nplugin contract", ("morph.kernels", "morph.config", "morph.dotlist", "morph.registry",
+    ("kernels, config,\nplugin contract", ("morph.kernels", "morph.config", "morph.registry",
                                    "morph.hooks", "morph.protocols", "morph.plugin_api")),
     ("foundation", ("morph.errors", "morph.types", "morph.frames", "morph.arrays", "morph.atomic",
                     "morph.owned_folder", "morph.paths", "morph.threads", "morph.devices", "morph.digest",

@@ -6,8 +6,6 @@ from pathlib import Path
 
 import typer
 
-from morph.dotlist import yaml_quote
-
 GEOM = typer.Option(None, "--geom", help="Geometric prior (default: body).")
 RENDERER = typer.Option(None, "--renderer", help="Renderer (default: torch).")
 DIFFUSION = typer.Option(None, "--diffusion", help="Diffusion prior (default: mvdream).")
@@ -25,28 +23,44 @@ WORKERS = typer.Option(None, "--workers", help="Ray workers (default: as many as
 RUNTIME_ENV = typer.Option(None, "--runtime-env", help="Ray runtime_env of the workers as JSON.")
 
 
-def quote(value: str | None) -> str | None:
-    """Free text (or None) as a dotlist value: see :func:`morph.dotlist.yaml_quote`."""
-    return None if value is None else yaml_quote(value)
-
-
 def resolve_from_options(config_file: Path | None, overrides: list[str] | None, geom: str | None,
                          renderer: str | None, diffusion: str | None, metric: str | None = None,
-                         extra: dict | None = None, resume: bool = False):
-    """Config layering for --config/--geom/... and KEY=VALUE overrides (``extra``: more dotlist items).
+                         options: dict | None = None, resume: bool = False, values: dict | None = None):
+    """Config layering for --config/--geom/... and KEY=VALUE overrides.
 
-    ``resume``: start from the run folder's own ``config.yaml`` (:func:`morph.run.resume.resume_config`).
+    ``options``: the command's shorthand options by name (``{"seed": 3, "prompt": "…"}``,
+    :data:`morph.config.shorthands.SHORTHANDS`), entering typed above the overrides, so an option
+    wins; ``values``: more typed values by config key, on top of those. ``resume``: start from the
+    run folder's own ``config.yaml`` (:func:`morph.run.resume.resume_config`).
     """
-    from morph.config import PLUGIN_FLAGS, resolve_config
+    from morph.config import PLUGIN_FLAGS, resolve_config, shorthand_values
 
     dotlist = list(overrides or [])
-    for key, value in (extra or {}).items():
-        if value is not None:
-            dotlist.append(f"{key}={value}")
+    typed = {**shorthand_values(options or {}), **(values or {})}
     plugins = dict(zip(PLUGIN_FLAGS, (geom, renderer, diffusion, metric)))  # section -> plugin name
     if resume:
         from morph.run.resume import resume_config, resume_folder
 
-        folder = resume_folder(resolve_config(config_file, dotlist, plugins=plugins))
-        return resume_config(folder, config_file, dotlist, plugins)
-    return resolve_config(config_file, dotlist, plugins=plugins)
+        folder = resume_folder(resolve_config(config_file, dotlist, plugins=plugins, values=typed))
+        return resume_config(folder, config_file, dotlist, plugins, values=typed)
+    return resolve_config(config_file, dotlist, plugins=plugins, values=typed)
+
+
+def batch_resolver(config_file: Path | None, overrides: list[str] | None, geom: str | None, renderer: str | None,
+                   diffusion: str | None, metric: str | None = None, options: dict | None = None):
+    """The ``resolve(dotlist, values)`` of ``morph batch`` and ``morph eval`` (:data:`morph.batch.plan.Resolve`).
+
+    The batch-wide options (``--seed``, ``--diffusion-path``…) are every row's default: a row that
+    sets the same key (a ``seed`` column) keeps its own, whichever way it set it.
+    """
+    from morph.config import shorthand_values
+
+    batch_wide = shorthand_values(options or {})
+
+    def resolve(row_dotlist: list[str], row_values: dict):
+        own = {item.partition("=")[0].strip() for item in row_dotlist} | set(row_values)
+        typed = {**{key: value for key, value in batch_wide.items() if key not in own}, **row_values}
+        return resolve_from_options(config_file, list(overrides or []) + list(row_dotlist), geom, renderer,
+                                    diffusion, metric, values=typed)
+
+    return resolve

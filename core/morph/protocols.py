@@ -134,14 +134,13 @@ class DiffusionPrior(Plugin, Protocol):
 class CountsPromptTokens(Protocol):
     """Optional capability of a ``DiffusionPrior`` whose text encoder reads a bounded number of tokens.
 
-    ``prompt_tokens(text) -> (tokens text becomes, tokens the encoder reads)``; ``text_encoder_name``
-    names the encoder in messages. The run counts each text once with it and prints one note per
-    text that is cut (``morph.run.prompts.PromptConditioning.too_long``).
+    Its ``encode_prompt`` fills ``PromptEmbedding.token_counts`` and ``token_limit`` from the one
+    tokenisation it does; ``text_encoder_name`` names the encoder in messages. The run prints one
+    note per text that is cut (``morph.run.prompts.PromptConditioning.too_long``) from those counts,
+    without tokenising any text again.
     """
 
     text_encoder_name: str
-
-    def prompt_tokens(self, text: str) -> tuple[int, int]: ...
 
 
 @runtime_checkable

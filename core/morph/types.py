@@ -156,12 +156,18 @@ class PromptEmbedding:
             of the batch (view-dependent prompts: a prior expands either to its batch).
         uncond: [1, L, D] embedding of the negative prompt (the unconditional slot of CFG).
         prompt: the text actually encoded; negative_prompt likewise.
+        token_counts: (tokens ``prompt`` became, tokens ``negative_prompt`` became), start and end
+            tokens included, counted by the one tokenisation that made the embedding, before the
+            text encoder's cut; None from a prior whose encoder reads texts of any length.
+        token_limit: how many tokens the text encoder reads (77 for CLIP); None likewise.
     """
 
     cond: torch.Tensor
     uncond: torch.Tensor
     prompt: str = ""
     negative_prompt: str = ""
+    token_counts: tuple[int, int] | None = None
+    token_limit: int | None = None
 
 
 @dataclass(frozen=True, eq=False)

@@ -34,8 +34,8 @@ def tiny_overrides(tiny_models) -> list[str]:
 def tiny_resolve(tiny_overrides):
     from morph.config import resolve_config
 
-    def resolve(dotlist: list[str]):
-        return resolve_config(None, tiny_overrides + list(dotlist))
+    def resolve(dotlist: list[str], values: dict | None = None):
+        return resolve_config(None, tiny_overrides + list(dotlist), values=values)
     return resolve
 
 

@@ -125,8 +125,8 @@ def test_score_puts_mvclip_of_each_row_into_the_index_also_for_rows_made_earlier
     run_batch(prompts, out, resolve=tiny_resolve, progress=False)
     assert index_records(out)[0]["score"] is None
 
-    def resolve(dotlist):
-        return tiny_resolve([f"metric.model={tiny_clip}", *dotlist])
+    def resolve(dotlist, values=None):
+        return tiny_resolve([f"metric.model={tiny_clip}", *dotlist], values)
     summary = run_batch(prompts, out, resolve=resolve, score=True, progress=False)
     assert summary.counts == {"rows": 1, "made": 0, "skipped": 1, "failed": 0}  # scored, not re-made
     record = index_records(out)[-1]

@@ -19,8 +19,8 @@ def test_an_evaluations_repeated_prompts_are_one_warning_line_through_its_printe
 
     checked = []
 
-    def resolve(dotlist):  # each row's config passes the check before the runs, then every run is refused
-        checked.append(dotlist)
+    def resolve(dotlist, values):  # each row's config passes the check before the runs, then every run is refused
+        checked.append((dotlist, values))
         if len(checked) <= 3:
             return None
         raise ConfigError("not run in this test")

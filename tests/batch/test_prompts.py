@@ -3,9 +3,9 @@
 from __future__ import annotations
 
 import pytest
-from omegaconf import OmegaConf
 
 from morph.batch.prompts import read_prompts, slugify
+from morph.config import values_layer
 from morph.errors import ConfigError
 
 
@@ -33,7 +33,9 @@ def test_jsonl_keeps_value_types_and_flattens_nested_keys(tmp_path):
     path.write_text('{"prompt": "a knight", "seed": 3, "optim": {"iterations": 5}}\n\n'
                     '{"prompt": "a horse", "overrides": {"run.device": "1e3", "optim.betas": [0.9, 0.9]}}\n')
     rows = read_prompts(path)
-    parsed = [OmegaConf.from_dotlist([f"{k}={v}" for k, v in r.overrides.items()]) for r in rows]
+    assert all(r.overrides == {} for r in rows)  # typed values, never dotlist text to re-parse
+    assert rows[0].values == {"run.seed": 3, "optim.iterations": 5}
+    parsed = [values_layer(r.values) for r in rows]  # the layer resolve_config merges
     assert parsed[0].run.seed == 3 and parsed[0].optim.iterations == 5
     assert parsed[1].run.device == "1e3"  # a string that looks like a number stays a string
     assert list(parsed[1].optim.betas) == [0.9, 0.9]

@@ -6,6 +6,8 @@ command or option added later is checked here without a line of this file changi
 
 from __future__ import annotations
 
+from enum import Enum
+
 import pytest
 import typer.main
 
@@ -31,6 +33,12 @@ def _text_parameters():
             if is_text_parameter(param)]
 
 
+def _harmless(param) -> str:
+    """A value the parser accepts for a required parameter: an enum option's first value, else ``x``."""
+    annotation = param.type_descriptor.annotation
+    return next(iter(annotation)).value if isinstance(annotation, type) and issubclass(annotation, Enum) else "x"
+
+
 def _argv(path, command, tested, value):
     """``morph PATH …`` with ``value`` for ``tested`` and a harmless value for every other required parameter."""
     arguments, options = [], []
@@ -39,11 +47,11 @@ def _argv(path, command, tested, value):
             if param is tested:
                 arguments.append(value)
             elif param.required:
-                arguments.append("x")
+                arguments.append(_harmless(param))
         elif param is tested:
             options += [param.opts[0], value]
         elif param.required:
-            options += [param.opts[0], "x"]
+            options += [param.opts[0], _harmless(param)]
     return [*path, *options, *arguments]
 
 

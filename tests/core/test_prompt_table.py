@@ -24,17 +24,17 @@ def _write(tmp_path, name, text):
 
 def test_batch_text_csv_and_jsonl_read_as_before(tmp_path):
     text = _write(tmp_path, "p.txt", "# list\n a knight \n\na horse\n")
-    assert [(r.prompt, r.overrides, r.source) for r in read_prompts(text)] == [
+    assert [(r.prompt, r.settings, r.source) for r in read_prompts(text)] == [
         ("a knight", {}, f"{text}:2"), ("a horse", {}, f"{text}:4")]
     table = _write(tmp_path, "p.csv", 'prompt,seed,sds.cfg_scale\n"a knight, in armour",3,\n#1 hero,,7.5\n')
-    assert [(r.prompt, r.overrides, r.source) for r in read_prompts(table)] == [
+    assert [(r.prompt, r.settings, r.source) for r in read_prompts(table)] == [
         ("a knight, in armour", {"run.seed": "3"}, f"{table}:2"),
         ("#1 hero", {"sds.cfg_scale": "7.5"}, f"{table}:3")]  # no comments in CSV: '#' is text
     lines = _write(tmp_path, "p.jsonl", '{"prompt": "a knight", "seed": 3, "optim": {"iterations": 5}}\n\n'
                                           '{"prompt": "a horse", "overrides": {"run.device": "1e3"}}\n')
-    assert [(r.prompt, r.overrides, r.source) for r in read_prompts(lines)] == [
-        ("a knight", {"run.seed": "3", "optim.iterations": "5"}, f"{lines}:1"),
-        ("a horse", {"run.device": "'1e3'"}, f"{lines}:3")]
+    assert [(r.prompt, r.settings, r.source) for r in read_prompts(lines)] == [
+        ("a knight", {"run.seed": 3, "optim.iterations": 5}, f"{lines}:1"),  # JSON keeps its types
+        ("a horse", {"run.device": "1e3"}, f"{lines}:3")]
 
 
 def test_any_other_suffix_is_one_prompt_a_line_for_batch_and_csv_for_score(tmp_path):
@@ -75,8 +75,8 @@ def test_comparison_table_csv_json_and_jsonl_read_alike(tmp_path):
 def test_a_json_list_is_a_batch_prompts_file_like_jsonl(tmp_path):
     listed = _write(tmp_path, "p.json", '[\n  {"prompt": "a knight", "seed": 3},\n  {"prompt": "a horse"}\n]\n')
     rows = read_prompts(listed)
-    assert [(r.prompt, r.overrides, r.source) for r in rows] == [
-        ("a knight", {"run.seed": "3"}, f"{listed}:2"), ("a horse", {}, f"{listed}:3")]
+    assert [(r.prompt, r.values, r.source) for r in rows] == [
+        ("a knight", {"run.seed": 3}, f"{listed}:2"), ("a horse", {}, f"{listed}:3")]
 
 
 def test_a_byte_order_mark_spaces_in_the_header_and_trailing_empty_cells_are_accepted(tmp_path):

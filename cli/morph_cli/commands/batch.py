@@ -10,7 +10,7 @@ from rich.markup import escape
 
 from ..console import console, err_console, print_warning
 from ..options import (CONFIG_FILE, DIFFUSION, DIFFUSION_PATH, GEOM, NUM_GPUS, RAY_ADDRESS, RENDERER, RESOURCES,
-                       RUNTIME_ENV, WORKERS, quote, resolve_from_options)
+                       RUNTIME_ENV, WORKERS, batch_resolver)
 
 
 def batch_command(
@@ -36,21 +36,17 @@ def batch_command(
 ) -> None:
     """Generate one asset per prompt; re-running skips finished rows and retries the rest."""
     from morph.batch import run_batch
-    from morph.config import section_config, shorthand_dotlist
+    from morph.config import section_config
     from morph.batch.lock import check_batch_folder
     from morph.owned_folder import check_output_path
 
     check_output_path(out_dir)  # in a second, before plugins import (the claim checks again)
     check_batch_folder(out_dir, overwrite)
 
-    # batch-wide shorthands go before a row's own overrides, so that the row's win
-    shorthands = shorthand_dotlist({"diffusion_path": quote(diffusion_path), "seed": seed})
-
-    def resolve(row_dotlist: list[str]):
-        return resolve_from_options(config_file, list(overrides or []) + shorthands + row_dotlist, geom,
-                                    renderer, diffusion)
-
-    base = resolve([])  # a bad batch-wide option fails here, before any row is planned
+    # the batch-wide options are every row's default: a row's own seed wins
+    resolve = batch_resolver(config_file, overrides, geom, renderer, diffusion,
+                             options={"diffusion_path": diffusion_path, "seed": seed})
+    base = resolve([], {})  # a bad batch-wide option fails here, before any row is planned
     executor = None
     if ray_address is not None:
         from morph.batch.ray_executor import RayExecutor

@@ -9,7 +9,7 @@ from rich.markup import escape
 
 from ..console import console, err_console, print_notice, print_warning
 from ..options import (CONFIG_FILE, DIFFUSION, DIFFUSION_PATH, GEOM, NUM_GPUS, RAY_ADDRESS, RENDERER, RESOURCES,
-                       RUNTIME_ENV, WORKERS, quote, resolve_from_options)
+                       RUNTIME_ENV, WORKERS, batch_resolver)
 from .batch import _json_option
 from .score import projection_option
 
@@ -57,21 +57,17 @@ def eval_command(
 
     Writes OUT/report.json, OUT/report.md (Table 5.1 and a per-prompt table) and OUT/grids/<row>.png (Fig. 5.2).
     """
-    from morph.config import create_plugin, section_config, shorthand_dotlist
+    from morph.config import create_plugin, section_config
     from morph.scoring.baselines import parse_baseline
     from morph.scoring.evaluate import (RUNS_FOLDER, EvaluationSettings, check_inputs, check_output,
                                         check_row_configs, default_prompt_set, run_evaluation)
 
     projection = projection_option(views)
     parsed = [parse_baseline(text) for text in baselines or []]
-    shorthands = shorthand_dotlist({"diffusion_path": quote(diffusion_path), "seed": seed})
-    shorthands += [f"metric.model={quote(model)}"] if model is not None else []
-
-    def resolve(row_dotlist: list[str]):
-        return resolve_from_options(config_file, list(overrides or []) + shorthands + row_dotlist, geom, renderer,
-                                    diffusion, metric)
-
-    base = resolve([])  # a bad option fails here, before any run or model
+    # the options are every row's default: a row's own seed wins
+    resolve = batch_resolver(config_file, overrides, geom, renderer, diffusion, metric,
+                             options={"diffusion_path": diffusion_path, "seed": seed, "model": model})
+    base = resolve([], {})  # a bad option fails here, before any run or model
     if prompts_file is None:
         prompts_file = default_prompt_set(str(base.geometry.name))
         err_console.print(f"prompt set: {escape(str(prompts_file))} (geometry {escape(str(base.geometry.name))}'s own)",

@@ -8,7 +8,7 @@ import typer
 from rich.markup import escape
 
 from ..console import console
-from ..options import CONFIG_FILE, DIFFUSION, DIFFUSION_PATH, GEOM, RENDERER, quote, resolve_from_options
+from ..options import CONFIG_FILE, DIFFUSION, DIFFUSION_PATH, GEOM, RENDERER, resolve_from_options
 
 
 def run_command(
@@ -41,14 +41,9 @@ def run_command(
         from morph.owned_folder import check_output_path
 
         check_output_path(output or "runs")  # in a second, before plugins import (the engine checks again)
-    from morph.config import shorthand_dotlist
-
-    extra = {"run.prompt": quote(prompt), "run.output": quote(str(output) if output else None),
-             "run.threads": threads}
-    # options go after the KEY=VALUE overrides, so that an option wins
-    overrides = list(overrides or []) + shorthand_dotlist({"diffusion_path": quote(diffusion_path),
-                                                           "iterations": iterations, "seed": seed, "device": device})
-    config = resolve_from_options(config_file, overrides, geom, renderer, diffusion, extra=extra, resume=resume)
+    options = {"prompt": prompt, "output": output, "threads": threads, "diffusion_path": diffusion_path,
+               "iterations": iterations, "seed": seed, "device": device}  # typed, above KEY=VALUE: an option wins
+    config = resolve_from_options(config_file, overrides, geom, renderer, diffusion, options=options, resume=resume)
     if print_config:
         from morph.config import to_yaml
         from morph.config.describe import describe_yaml

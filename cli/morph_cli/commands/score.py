@@ -22,16 +22,16 @@ def score_config(metric: str, renderer: str, model: str | None = None, settings:
     from morph.config import resolve_config
     from morph.errors import ConfigError
 
-    from ..options import quote
-
     for item in settings or []:
         key, sep, _ = item.partition("=")
         if not sep or "." not in key:
             raise ConfigError(f"--set {item!r} is not SECTION.KEY=VALUE (e.g. metric.num_threads=2)")
         if key.partition(".")[0] not in SECTIONS:
             raise ConfigError(f"--set {item!r}: morph score configures only the metric and renderer sections")
-    dotlist = list(settings or []) + ([f"metric.model={quote(model)}"] if model is not None else [])
-    return resolve_config(overrides=dotlist, plugins={"metric": metric, "renderer": renderer}, sections=SECTIONS)
+    from morph.config import shorthand_values
+
+    return resolve_config(overrides=list(settings or []), plugins={"metric": metric, "renderer": renderer},
+                          sections=SECTIONS, values=shorthand_values({"model": model}))
 
 
 #: --views values -> turntable projections

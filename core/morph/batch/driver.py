@@ -93,10 +93,10 @@ def _warn(message: str) -> None:
     warnings.warn(message, stacklevel=3)
 
 
-def _default_resolve(dotlist: list[str]) -> DictConfig:
+def _default_resolve(dotlist: list[str], values: dict) -> DictConfig:
     from ..config import resolve_config
 
-    return resolve_config(None, dotlist)
+    return resolve_config(None, dotlist, values=values)
 
 
 def run_batch(prompts_file: str | Path, out_dir: str | Path, *, resolve: Resolve | None = None,
@@ -106,7 +106,8 @@ def run_batch(prompts_file: str | Path, out_dir: str | Path, *, resolve: Resolve
               overwrite: bool = False) -> BatchSummary:
     """Generate every row of ``prompts_file`` into ``out_dir``; see the module docstring.
 
-    ``resolve``: the batch-wide config layering (extra dotlist -> resolved config), e.g. built
+    ``resolve``: the batch-wide config layering (``resolve(dotlist, values)``, the row's own on top ->
+    resolved config: :data:`morph.batch.plan.Resolve`), e.g. built
     from ``--config`` and ``KEY=VALUE``; default: core defaults and plugin defaults only.
     ``executor``: default :class:`~morph.batch.local.LocalExecutor`. ``retries``: extra attempts
     per failed row (0 = try once). ``score``: MV-CLIP of each finished row into the index.

@@ -11,28 +11,30 @@ For every row of the prompts file, in order:
 * otherwise → a :class:`~morph.batch.worker.RowTask` for the executor.
 
 A row's configuration is the batch-wide layering (``resolve``: core defaults < plugins <
-``--config`` < batch ``KEY=VALUE``), with the row's overrides and ``run.prompt`` /
-``run.output`` appended on top. Resolving in the driver makes every config error appear at once,
-before a single GPU is asked for.
+``--config`` < batch ``KEY=VALUE`` and options), with the row's overrides and ``run.prompt`` /
+``run.output`` on top (:func:`row_layers`: the row's text cells as dotlist, the rest typed).
+Resolving in the driver makes every config error appear at once, before a single GPU is asked for.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable
+from typing import Any, Callable
 
 from omegaconf import DictConfig
 
 from ..errors import MorphError
-from .prompts import BatchRow, yaml_quote
+from .prompts import BatchRow
 from .runfolder import is_complete
 from .worker import RowTask
 
-__all__ = ["Resolve", "RowPlan", "plan_rows", "row_dotlist"]
+__all__ = ["Resolve", "RowPlan", "plan_rows", "row_layers"]
 
-#: the batch-wide config layering: extra dotlist items (applied last) -> resolved config
-Resolve = Callable[[list[str]], DictConfig]
+#: the batch-wide config layering: ``resolve(dotlist, values)`` -> resolved config, where ``dotlist``
+#: (KEY=VALUE text) and ``values`` (config key -> typed value) are the row's own, applied above the
+#: batch-wide settings (a batch-wide option such as ``--seed`` yields to a row's own key)
+Resolve = Callable[[list[str], dict[str, Any]], DictConfig]
 
 
 @dataclass
@@ -46,11 +48,11 @@ class RowPlan:
     error: str = ""
 
 
-def row_dotlist(row: BatchRow, folder: Path) -> list[str]:
-    """The row's overrides, then its prompt and folder (batch owns those two keys)."""
-    items = [f"{key}={value}" for key, value in row.overrides.items()]
-    items += [f"run.prompt={yaml_quote(row.prompt)}", f"run.output={yaml_quote(str(folder))}"]
-    return items
+def row_layers(row: BatchRow, folder: Path) -> tuple[list[str], dict[str, Any]]:
+    """The row's ``resolve`` arguments: its text cells as dotlist items; its typed values, prompt and
+    folder (batch owns those two keys) as values."""
+    dotlist = [f"{key}={value}" for key, value in row.overrides.items()]
+    return dotlist, {**row.values, "run.prompt": row.prompt, "run.output": str(folder)}
 
 
 def plan_rows(rows: list[BatchRow], out_dir: Path, resolve: Resolve, score: bool = False,
@@ -66,7 +68,7 @@ def plan_rows(rows: list[BatchRow], out_dir: Path, resolve: Resolve, score: bool
                 plans.append(RowPlan(row, folder, "skip"))
                 continue
         try:
-            config = resolve(row_dotlist(row, folder))
+            config = resolve(*row_layers(row, folder))
         except MorphError as exc:
             where = f"{row.source}: " if row.source else ""
             plans.append(RowPlan(row, folder, "invalid", error=f"{where}{type(exc).__name__}: {exc}"))

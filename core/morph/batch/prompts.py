@@ -9,8 +9,9 @@ flatten into dotted keys (``{"optim": {"iterations": 3}}`` is ``optim.iterations
 ``"overrides": {...}`` is accepted as an explicit container.
 
 Override keys are config keys (``sds.cfg_scale``, ``geometry.path``) or the shorthands in
-:data:`morph.config.shorthands.SHORTHANDS` (``geometry``, ``seed`` …). A key that is neither is an error raised while the
-file is read — before any row runs — naming the key, its line and the closest shorthand.
+:data:`morph.config.shorthands.PROMPT_COLUMNS` (``geometry``, ``seed`` …). A key that is neither is an error raised while
+the file is read — before any row runs — naming the key, its line and the closest shorthand. A CSV cell is text as one
+would type it after ``KEY=``; a JSON value keeps its JSON type (a JSON ``null`` is no override, as an empty cell).
 
 Prompts and text values are taken literally (:mod:`morph.config.text`): ``{prompt}``, ``${…}``,
 ``#`` inside a prompt, ``:`` and brackets reach the text encoder as written; a control character
@@ -31,14 +32,12 @@ import unicodedata
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from ..config.shorthands import SHORTHANDS
+from ..config.shorthands import PROMPT_COLUMNS
 from ..config.text import check_text
-from ..dotlist import yaml_quote
 from ..errors import ConfigError
 from ..prompt_table import TableRow, read_table
 
-__all__ = ["BatchRow", "read_prompts", "slugify", "yaml_quote", "duplicate_rows",
-           "duplicates_warning"]
+__all__ = ["BatchRow", "read_prompts", "slugify", "duplicate_rows", "duplicates_warning"]
 
 #: keys batch sets itself for every row; a prompts file may not override them
 _RESERVED = ("run.prompt", "run.output")
@@ -48,11 +47,12 @@ _SLUG_LENGTH = 40
 
 @dataclass(frozen=True)
 class BatchRow:
-    """One prompt of a batch and its overrides.
+    """One prompt of a batch and its overrides, keyed by config key (dotted, shorthands expanded).
 
-    ``overrides``: config key (dotted, shorthands already expanded) -> value as dotlist text, i.e.
-    what one would type after ``KEY=`` on the command line (a CSV cell as written; a JSON value
-    encoded so that its type survives); applied above the batch-wide configuration.
+    ``overrides``: a text row's (CSV) cells as dotlist text, what one would type after ``KEY=`` on
+    the command line. ``values``: a JSON row's values as JSON typed them (``3``, ``"1e3"``,
+    ``[1, 2]``), entering the config typed (``resolve_config(values=...)``). A row has one or the
+    other; both apply above the batch-wide configuration.
     ``source``: ``"file:line"`` where the row was read, for error messages.
     """
 
@@ -61,6 +61,12 @@ class BatchRow:
     overrides: dict = field(default_factory=dict)
     source: str = ""
     width: int = 4  # digits of the index in folder names (grows for batches of 10 000+ rows)
+    values: dict = field(default_factory=dict)
+
+    @property
+    def settings(self) -> dict:
+        """Every key the row sets -> its value (text or typed), e.g. for ``run.seed``."""
+        return {**self.overrides, **self.values}
 
     @property
     def name(self) -> str:
@@ -79,24 +85,25 @@ def read_prompts(path: str | Path) -> list[BatchRow]:
     """Read a prompts file (a prompt table with a ``prompt`` column). Raises ``ConfigError`` for bad rows."""
     path = Path(path)
     items = [_item(row) for row in read_table(path, ("prompt",), "prompts file", example="prompt,geometry,seed")]
-    for prompt, overrides, source in items:  # before OUT_DIR is made: a bad file leaves nothing behind
+    for prompt, settings, _, source in items:  # before OUT_DIR is made: a bad file leaves nothing behind
         check_text(prompt, f"{source}: the prompt")
-        for key, value in overrides.items():
-            check_text(str(value), f"{source}: {key}")
+        for key, value in settings.items():
+            if isinstance(value, str):
+                check_text(value, f"{source}: {key}")
     width = max(4, len(str(len(items) - 1)))
-    return [BatchRow(index, prompt, overrides, source, width)
-            for index, (prompt, overrides, source) in enumerate(items)]
+    return [BatchRow(index, prompt, settings if not typed else {}, source, width, settings if typed else {})
+            for index, (prompt, settings, typed, source) in enumerate(items)]
 
 
-def _item(row: TableRow) -> tuple[str, dict, str]:
-    """(prompt, overrides as dotlist text with config keys, source) of one row."""
+def _item(row: TableRow) -> tuple[str, dict, bool, str]:
+    """(prompt, settings with config keys, whether they are typed (JSON) rather than dotlist text, source)."""
     source = row.source
     if not row.from_json:
         cells = dict(row.cells)
         prompt = cells.pop("prompt")
         if not prompt:
             raise ConfigError(f"{source}: empty prompt")
-        return prompt, _expand({key: value for key, value in cells.items() if value != ""}, source), source
+        return prompt, _expand({key: value for key, value in cells.items() if value != ""}, source), False, source
     obj = dict(row.cells)
     if not isinstance(obj["prompt"], str) or not obj["prompt"].strip():
         raise ConfigError(f'{source}: each row must be an object with a non-empty "prompt" string')
@@ -104,8 +111,8 @@ def _item(row: TableRow) -> tuple[str, dict, str]:
     nested = obj.pop("overrides", {})
     if not isinstance(nested, dict):
         raise ConfigError(f'{source}: "overrides" must be an object of config keys, not {nested!r}')
-    flat = {key: _dotlist_value(value) for key, value in {**_flatten(obj), **_flatten(nested)}.items()}
-    return prompt, _expand(flat, source), source
+    flat = {key: value for key, value in {**_flatten(obj), **_flatten(nested)}.items() if value is not None}
+    return prompt, _expand(flat, source), True, source
 
 
 def _flatten(obj: dict, prefix: str = "") -> dict:
@@ -118,22 +125,17 @@ def _flatten(obj: dict, prefix: str = "") -> dict:
     return flat
 
 
-def _dotlist_value(value) -> str:
-    """A JSON value as dotlist (YAML) text; JSON's own syntax is YAML flow syntax for the rest."""
-    return yaml_quote(value) if isinstance(value, str) else json.dumps(value)
-
-
 def _expand(overrides: dict, source: str) -> dict:
     """Shorthands -> config keys; reject keys that are neither."""
     expanded = {}
     for key, value in overrides.items():
-        if key in SHORTHANDS:
-            key = SHORTHANDS[key]
+        if key in PROMPT_COLUMNS:
+            key = PROMPT_COLUMNS[key]
         elif "." not in key:
-            hint = difflib.get_close_matches(key, list(SHORTHANDS), n=1, cutoff=0.6)
+            hint = difflib.get_close_matches(key, list(PROMPT_COLUMNS), n=1, cutoff=0.6)
             raise ConfigError(f"{source}: unknown column {key!r}"
                               + (f"; did you mean {hint[0]!r}?" if hint else "")
-                              + f" (use a config key such as sds.cfg_scale or one of {', '.join(SHORTHANDS)})")
+                              + f" (use a config key such as sds.cfg_scale or one of {', '.join(PROMPT_COLUMNS)})")
         if key in _RESERVED:
             raise ConfigError(f"{source}: {key} is set by morph batch for every row "
                               f"(the prompt column and -o OUT_DIR); remove that column")
@@ -149,7 +151,8 @@ def duplicate_rows(rows: list[BatchRow]) -> list[list[BatchRow]]:
     """
     groups: dict[tuple, list[BatchRow]] = {}
     for row in rows:
-        groups.setdefault((row.prompt, tuple(sorted(row.overrides.items()))), []).append(row)
+        settings = json.dumps(row.settings, sort_keys=True, default=str)  # JSON lists are not hashable
+        groups.setdefault((row.prompt, settings), []).append(row)
     return [group for group in groups.values() if len(group) > 1]
 
 
@@ -161,7 +164,7 @@ def duplicates_warning(path: str | Path, rows: list[BatchRow]) -> str | None:
     first = groups[0]
     lines = ", ".join(row.source.rpartition(":")[2] for row in first)
     more = f" (and {len(groups) - 1} more repeated prompts)" if len(groups) > 1 else ""
-    seed = first[0].overrides.get("run.seed")
+    seed = first[0].settings.get("run.seed")
     same = f"the same seed {seed}" if seed is not None else "the same seed"
     fix = "give each row a different seed" if seed is not None else "give each row its own seed (a seed column or key)"
     return (f"{path}: lines {lines} repeat the prompt {first[0].prompt!r} with the same settings{more}; they get "

@@ -78,9 +78,9 @@ def _child(setup: str, models: str, output: str, steps: int) -> None:
     from morph.run.engine import run
 
     alone_until = _WARMUP_STEPS + steps
-    config = resolve_config(None, [*_RUN, f"diffusion.model={models}", f"run.output={output}",
-                                   f"optim.iterations={alone_until + _SETTLE_STEPS + steps}",
-                                   f"run.threads={threads}"])
+    config = resolve_config(None, _RUN, values={"diffusion.model": models, "run.output": output,
+                                               "optim.iterations": alone_until + _SETTLE_STEPS + steps,
+                                               "run.threads": threads})
     neighbour = _Neighbour(start_after=alone_until - 1)
     get_plugin_manager().register(neighbour)
     try:

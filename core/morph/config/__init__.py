@@ -21,7 +21,7 @@ from ..lazy import attach
 
 _EXPORTS = {
     **{name: "morph.config.resolve" for name in (
-        "resolve_config", "load_config_file", "plugin_config", "section_config", "recorded_value", "create_plugin",
+        "resolve_config", "values_layer", "load_config_file", "plugin_config", "section_config", "recorded_value", "create_plugin",
         "default_plugin", "to_yaml")},
     **{name: "morph.config.schema" for name in ("CoreConfig", "PLUGIN_SECTIONS", "DEFAULT_PLUGINS",
                                                  "OPTIONAL_SECTIONS")},
@@ -31,7 +31,8 @@ _EXPORTS = {
                                                    "missing_descriptions")},
     **{name: "morph.config.text" for name in ("check_text", "read_yaml_literal", "literal_layer",
                                                "escape_interpolation", "load_yaml_text")},
-    **{name: "morph.config.shorthands" for name in ("SHORTHANDS", "PLUGIN_FLAGS", "shorthand_dotlist")},
+    **{name: "morph.config.shorthands" for name in ("SHORTHANDS", "PLUGIN_FLAGS", "PROMPT_COLUMNS",
+                                                     "shorthand_values")},
 }
 
 __getattr__, __dir__, __all__ = attach(__name__, _EXPORTS)

@@ -3,7 +3,12 @@
 Layers, lowest first::
 
     core defaults (CoreConfig) < each selected plugin's Config < --config file.yaml (``extends:``)
-    < CLI dotlist (``sds.cfg_scale=7.5``)
+    < CLI dotlist (``sds.cfg_scale=7.5``) < typed values (``values={"run.seed": 3}``)
+
+Values that come from code or a command-line option (``--prompt``, ``--seed``, a batch row's
+prompt and folder) enter as typed Python values through ``values``: a text is the text, never
+YAML, so nothing quotes it on the way in or unquotes it on the way out. Only what a person typed
+as ``KEY=VALUE`` is read as dotlist text.
 
 Plugin sections are ``geometry``, ``renderer``, ``diffusion``, ``metric``; each has ``name``
 plus the selected plugin's own fields. Only selected plugins are imported: the ``metric``
@@ -35,7 +40,7 @@ from ..errors import ConfigError, ControlCharacterError, PluginNotFoundError
 from ..input_paths import path_problem
 from ..registry import get_plugin_class, has_plugin, install_hint
 
-__all__ = ["resolve_config", "load_config_file", "plugin_config", "section_config", "recorded_value", "create_plugin",
+__all__ = ["resolve_config", "values_layer", "load_config_file", "plugin_config", "section_config", "recorded_value", "create_plugin",
            "default_plugin", "to_yaml"]
 
 _MAX_EXTENDS_DEPTH = 16
@@ -156,15 +161,41 @@ def _explain(exc: OmegaConfBaseException, schema: DictConfig, layer: str,
     return ConfigError(f"invalid configuration in {layer}: {first[:200]}")
 
 
+def values_layer(values: Mapping[str, Any] | None, where: str = "command-line options") -> DictConfig:
+    """Typed values keyed by dotted config key (``{"run.seed": 3, "run.prompt": "a captain"}``) as one layer.
+
+    ``None`` values are left out (an option not given). Texts are checked and kept literal
+    (:func:`~morph.config.text.literal_layer`); a ``Path`` becomes its text. Keys are checked when
+    the layer is merged onto the schema (an unknown key is named there, with a close match).
+    """
+    layer = OmegaConf.create()
+    for key, value in (values or {}).items():
+        if value is None:
+            continue
+        if isinstance(value, Path):
+            value = str(value)
+        node = layer
+        *parents, leaf = key.split(".")
+        for part in parents:
+            if part not in node:
+                node[part] = {}
+            node = node[part]
+        node[leaf] = value
+    return literal_layer(layer, where)
+
+
 def resolve_config(config_file: str | Path | None = None, overrides: Iterable[str] = (),
                    plugins: Mapping[str, str | None] | None = None,
-                   sections: Iterable[str] | None = None) -> DictConfig:
+                   sections: Iterable[str] | None = None,
+                   values: Mapping[str, Any] | None = None) -> DictConfig:
     """Resolve every layer into one struct-mode DictConfig.
 
     ``plugins``: shorthands such as ``{"geometry": "ictface"}`` (from ``--geom``), applied
     above the file and below the dotlist. ``sections``: the plugin sections to build (default
     all of them); ``morph score`` builds only ``metric`` and ``renderer``, so it imports no
-    geometry or diffusion plugin.
+    geometry or diffusion plugin. ``values``: typed values from code or command-line options,
+    keyed by config key (:func:`values_layer`), applied last, so an option wins over
+    ``KEY=VALUE``; build them from option names with :func:`morph.config.shorthands.shorthand_values`.
     """
     wanted = set(PLUGIN_SECTIONS if sections is None else sections)
     user_layers: list[tuple[str, DictConfig]] = []
@@ -176,6 +207,7 @@ def resolve_config(config_file: str | Path | None = None, overrides: Iterable[st
         user_layers.append(("command-line options", literal_layer(OmegaConf.create(shorthand),
                                                                   "command-line options")))
     pairs = split_dotlist(list(overrides))  # values are parsed once the schema says which keys are text
+    typed = values_layer(values) if values else None
 
     names = dict(DEFAULT_PLUGINS)
     mentioned: set[str] = set()
@@ -192,6 +224,11 @@ def resolve_config(config_file: str | Path | None = None, overrides: Iterable[st
             mentioned.add(section)
             if key == f"{section}.name":
                 names[section] = check_text(unquote(raw), f"command-line overrides: {key}")
+    for section in PLUGIN_SECTIONS:
+        if typed is not None and section in typed:
+            mentioned.add(section)
+            if OmegaConf.select(typed, f"{section}.name") is not None:
+                names[section] = str(typed[section].name)
 
     schema = OmegaConf.structured(CoreConfig)
     OmegaConf.set_struct(schema, False)
@@ -204,6 +241,8 @@ def resolve_config(config_file: str | Path | None = None, overrides: Iterable[st
     OmegaConf.set_struct(schema, True)
     user_layers.append(("command-line overrides",
                         dotlist_layer(pairs, schema, expected=lambda key: _expected(schema, key))))
+    if typed is not None:
+        user_layers.append(("command-line options", typed))
 
     resolved = schema
     for layer_name, layer in user_layers:

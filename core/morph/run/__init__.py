@@ -5,7 +5,7 @@ The entry point is :func:`run` — the function ``morph run`` calls::
     from morph.config import resolve_config
     from morph.run import run
 
-    config = resolve_config(overrides=["run.prompt=an old sea captain", "run.output=runs/captain"])
+    config = resolve_config(values={"run.prompt": "an old sea captain", "run.output": "runs/captain"})
     folder = run(config)            # the run folder, complete (run.json written last)
 
 * :mod:`.engine` — :func:`run`: claim the folder, build the session, step, checkpoint, write;

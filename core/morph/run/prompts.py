@@ -86,11 +86,13 @@ class PromptConditioning:
                            float(sds_config.overhead_threshold))
         self.embedding = diffusion.encode_prompt(prompt, negative_prompt)
         self.view_prompts: dict[str, str] = {}
+        encoded: dict[str, PromptEmbedding] = {}
         if self.view_dependent:
             self.view_prompts = {direction: view_prompt(prompt, direction) for direction in DIRECTIONS}
-            encoded = [diffusion.encode_prompt(text, negative_prompt) for text in self.view_prompts.values()]
-            self._table = torch.cat([embedding.cond for embedding in encoded])  # [4, L, D]
-        self._too_long = _too_long(diffusion, prompt, negative_prompt, self.view_prompts)
+            encoded = {direction: diffusion.encode_prompt(text, negative_prompt)
+                       for direction, text in self.view_prompts.items()}
+            self._table = torch.cat([embedding.cond for embedding in encoded.values()])  # [4, L, D]
+        self._too_long = _too_long(diffusion, self.embedding, encoded)  # each text was tokenised once, above
 
     def too_long(self) -> list[str]:
         """One line per text the prior's text encoder reads only in part (empty when all fit)."""
@@ -113,28 +115,23 @@ class PromptConditioning:
         return document
 
 
-def _too_long(diffusion, prompt: str, negative_prompt: str, view_prompts: dict[str, str]) -> list[str]:
-    """Lines naming each text longer than the text encoder reads, counted with the prior's own tokenizer.
+def _too_long(diffusion, embedding: PromptEmbedding, view_embeddings: dict[str, PromptEmbedding]) -> list[str]:
+    """Lines naming each text longer than the text encoder reads, from the counts of its one tokenisation.
 
-    Needs the prior's optional capability ``CountsPromptTokens``; a view prompt is named
-    only when the prompt itself fits (otherwise every view prompt is cut as well).
+    Needs a prior whose embeddings carry ``token_counts`` (the capability ``CountsPromptTokens``);
+    a view prompt is named only when the prompt itself fits (otherwise every view prompt is cut as well).
     """
-    from ..protocols import CountsPromptTokens
-
-    if not isinstance(diffusion, CountsPromptTokens):
+    if embedding.token_counts is None or embedding.token_limit is None:
         return []
-    count, encoder = diffusion.prompt_tokens, diffusion.text_encoder_name
-    texts = [("the prompt sent", prompt, "shorten --prompt (or run.prompt_template)"),
-             ("the negative prompt", negative_prompt, "shorten it with sds.negative_prompt='…'")]
-    lines = []
-    for which, text, fix in texts:
-        tokens, limit = count(text)
-        if tokens > limit:
-            lines.append(f"{which} is {tokens} tokens long; {encoder} reads only the first {limit}, so the rest "
-                         f"of it is ignored: {fix}")
-    if view_prompts and count(prompt)[0] <= count(prompt)[1]:
-        for direction, text in view_prompts.items():
-            tokens, limit = count(text)
+    encoder = getattr(diffusion, "text_encoder_name", "the text encoder")
+    limit = embedding.token_limit
+    texts = [("the prompt sent", embedding.token_counts[0], "shorten --prompt (or run.prompt_template)"),
+             ("the negative prompt", embedding.token_counts[1], "shorten it with sds.negative_prompt='…'")]
+    lines = [f"{which} is {tokens} tokens long; {encoder} reads only the first {limit}, so the rest of it is "
+             f"ignored: {fix}" for which, tokens, fix in texts if tokens > limit]
+    if embedding.token_counts[0] <= limit:
+        for direction, view in view_embeddings.items():
+            tokens = view.token_counts[0] if view.token_counts else 0
             if tokens > limit:
                 lines.append(f"the {direction}-view prompt is {tokens} tokens long; {encoder} reads only the first "
                              f"{limit}, so its end (', {direction} view') is cut: shorten --prompt")

@@ -10,7 +10,7 @@ naming the key, before anything loads.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Iterable, Mapping
+from typing import Any, Iterable, Mapping
 
 from omegaconf import DictConfig, OmegaConf
 
@@ -62,7 +62,8 @@ def resume_folder(config: DictConfig) -> Path:
                           f"`morph run --resume -o {example}`{listed}")
 
 
-def _plugin_changes(saved: DictConfig, overrides: Iterable[str], plugins: Mapping[str, str | None] | None) -> list:
+def _plugin_changes(saved: DictConfig, overrides: Iterable[str], plugins: Mapping[str, str | None] | None,
+                    values: Mapping[str, Any] | None = None) -> list:
     """(section, saved name, asked name, how it was asked) for every plugin the command line would swap."""
     from ..config.schema import PLUGIN_SECTIONS
     from ..config.shorthands import PLUGIN_FLAGS
@@ -73,6 +74,10 @@ def _plugin_changes(saved: DictConfig, overrides: Iterable[str], plugins: Mappin
         section, _, field = key.strip().partition(".")
         if field == "name" and section in PLUGIN_SECTIONS:
             asked[section] = (value.strip().strip("'\""), item)
+    for key, value in (values or {}).items():
+        section, _, field = key.partition(".")
+        if field == "name" and section in PLUGIN_SECTIONS and value is not None:
+            asked[section] = (str(value), f"{key}={value}")
     changes = []
     for section, (name, how) in asked.items():
         before = OmegaConf.select(saved, f"{section}.name", default=None)
@@ -118,8 +123,10 @@ def _check_saved_matches_checkpoint(folder: Path, saved: Path, base: DictConfig)
 
 
 def resume_config(folder: str | Path, config_file: str | Path | None = None, overrides: Iterable[str] = (),
-                  plugins: Mapping[str, str | None] | None = None) -> DictConfig:
-    """The config to resume ``folder`` with: its ``config.yaml`` (or ``config_file``) plus ``overrides``.
+                  plugins: Mapping[str, str | None] | None = None,
+                  values: Mapping[str, Any] | None = None) -> DictConfig:
+    """The config to resume ``folder`` with: its ``config.yaml`` (or ``config_file``) plus ``overrides``
+    and the typed ``values`` (``resolve_config``'s layers).
 
     Raises ``CheckpointError`` when ``folder`` is not a run folder to resume, ``ConfigError`` when
     the command line changes a key outside ``RESUMABLE_KEYS`` (a plugin swap, e.g. ``--geom``,
@@ -142,14 +149,14 @@ def resume_config(folder: str | Path, config_file: str | Path | None = None, ove
     saved = _saved_config(folder)
     base = resolve_config(saved)
     _check_saved_matches_checkpoint(folder, saved, base)
-    swaps = _plugin_changes(base, overrides, plugins)
+    swaps = _plugin_changes(base, overrides, plugins, values)
     if swaps:
         shown = "; ".join(f"{how} would change {section}.name from {before!r} to {name!r}"
                           for section, before, name, how in swaps)
         dropped = " and ".join(how for *_, how in swaps)
         raise ConfigError(f"--resume continues {folder} with its own plugins ({saved}); {shown}, which a resumed run "
                           f"cannot change: drop {dropped}, or start a new run with another -o")
-    resolved = resolve_config(config_file or saved, overrides, plugins)
+    resolved = resolve_config(config_file or saved, overrides, plugins, values=values)
     changed = changed_keys(base, resolved)
     if changed:
         shown = "; ".join(f"{key}: {old!r} -> {new!r}" for key, old, new in changed[:5])

@@ -33,7 +33,7 @@ from typing import Any, Callable, Sequence
 import json
 
 from ..atomic import finish_interrupted_swaps, replace_together, write_json, write_text
-from ..batch.plan import Resolve, row_dotlist
+from ..batch.plan import Resolve, row_layers
 from ..batch.prompts import BatchRow, read_prompts
 from ..errors import EvaluationError
 from ..interrupts import stop_point
@@ -119,7 +119,7 @@ def _seed(row: BatchRow, folder: Path, resolve: Resolve) -> int | None:
     from ..errors import MorphError
 
     try:
-        return section_config(resolve(row_dotlist(row, folder)), "run").seed
+        return section_config(resolve(*row_layers(row, folder)), "run").seed
     except MorphError:
         return None
 
@@ -208,7 +208,7 @@ def check_row_configs(rows: Sequence[BatchRow], runs_dir: Path, resolve: Resolve
     bad = []
     for row in rows:
         try:
-            resolve(row_dotlist(row, runs_dir / row.name))
+            resolve(*row_layers(row, runs_dir / row.name))
         except MorphError as exc:
             # the row's columns reach the config as overrides: name the row, not "command-line overrides"
             bad.append(f"{row.source or f'row {row.index}'}: {str(exc).replace(' in command-line overrides', '')}")

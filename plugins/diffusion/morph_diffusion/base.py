@@ -90,22 +90,23 @@ class DiffusersPrior:
     # -- text ---------------------------------------------------------------------------------
 
     def encode_prompt(self, prompt: str, negative_prompt: str = "") -> PromptEmbedding:
-        """Both CFG slots through the text encoder; the negative prompt fills the unconditional one."""
-        max_length = self.tokenizer.model_max_length
-        # texts longer than max_length are cut here; the run says so once (``prompt_tokens``), not per call
-        tokens = self.tokenizer([prompt, negative_prompt], padding="max_length", max_length=max_length,
-                                truncation=True, return_tensors="pt")
+        """Both CFG slots through the text encoder; the negative prompt fills the unconditional one.
+
+        Each text is tokenised once: its full length is counted (``token_counts``, for the run's
+        note on a cut text), then it is cut to the encoder's ``model_max_length`` as the tokenizer's
+        own ``truncation=True`` does (the first ``max_length - 1`` tokens and the end token) and
+        padded by the tokenizer.
+        """
+        max_length = int(self.tokenizer.model_max_length)
+        full = self.tokenizer([prompt, negative_prompt], verbose=False).input_ids
+        counts = (len(full[0]), len(full[1]))
+        cut = [ids if len(ids) <= max_length else ids[:max_length - 1] + ids[-1:] for ids in full]
+        tokens = self.tokenizer.pad({"input_ids": cut}, padding="max_length", max_length=max_length,
+                                    return_tensors="pt")
         with torch.no_grad():
             hidden = self.text_encoder(tokens.input_ids.to(self.device))[0]
-        return PromptEmbedding(cond=hidden[:1], uncond=hidden[1:], prompt=prompt, negative_prompt=negative_prompt)
-
-    def prompt_tokens(self, text: str) -> tuple[int, int]:
-        """(tokens ``text`` becomes, start and end included; how many the text encoder reads).
-
-        The second is the tokenizer's ``model_max_length`` (77 for CLIP); ``encode_prompt`` cuts
-        longer texts there. The run reports a cut text once (``PromptConditioning.too_long``).
-        """
-        return len(self.tokenizer(text, verbose=False).input_ids), int(self.tokenizer.model_max_length)
+        return PromptEmbedding(cond=hidden[:1], uncond=hidden[1:], prompt=prompt, negative_prompt=negative_prompt,
+                               token_counts=counts, token_limit=max_length)
 
     @property
     def text_encoder_name(self) -> str:

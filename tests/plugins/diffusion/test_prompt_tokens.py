@@ -1,90 +1,65 @@
-"""The prompt a user steers (run.prompt_template, sds.negative_prompt, view directions) is the
-prompt whose tokens reach the text encoder of a real (tiny) diffusers model."""
+"""A prompt is tokenised once: the count for the run's note and the ids the encoder reads come from one call."""
 
 from __future__ import annotations
 
-import pytest
+from types import SimpleNamespace
+
 import torch
 
-from morph.config import create_plugin, resolve_config
-from morph.errors import ConfigError
-from morph.registry import register_plugin, unregister_plugin
-from morph.render.cameras import orbit_cameras
-from morph.run.session import build_session
-from morph.testing.tiny_prior import TinyPrior
+from morph.run.prompts import PromptConditioning
+
+LONG = "a very detailed old sea captain with a grey beard " * 10  # well over CLIP's 77 tokens
 
 
-class TankTopPrior(TinyPrior):
-    name = "tiny-tank-top"
-    prompt_template = "{prompt}, shaved head, wearing a tank top"
+class _CountingTokenizer:
+    """The prior's own tokenizer, counting the texts it tokenises (``pad`` does not tokenise)."""
+
+    def __init__(self, tokenizer):
+        self.tokenizer, self.texts = tokenizer, 0
+
+    def __call__(self, texts, *args, **kwargs):
+        self.texts += len(texts) if isinstance(texts, list) else 1
+        return self.tokenizer(texts, *args, **kwargs)
+
+    def __getattr__(self, name):
+        return getattr(self.tokenizer, name)
 
 
-@pytest.fixture
-def tank_top_prior():
-    register_plugin("geometry", TankTopPrior)
-    yield
-    unregister_plugin("geometry", TankTopPrior.name)
+def _sds(view_dependent: str) -> SimpleNamespace:
+    return SimpleNamespace(view_dependent_prompting=view_dependent, front_threshold=45.0, back_threshold=45.0,
+                           overhead_threshold=60.0)
 
 
-def _session(tiny_models, *overrides):
-    """(session, token id rows the text encoder received) for an SDS run on tiny sd15."""
-    received = []
-
-    def factory(config, section):
-        plugin = create_plugin(config, section)
-        if section == "diffusion":
-            plugin.text_encoder.register_forward_pre_hook(
-                lambda module, args, kwargs: received.extend(args[0].tolist()), with_kwargs=True)
-        return plugin
-
-    config = resolve_config(overrides=["geometry.name=tiny-tank-top", "diffusion.name=sd15",
-                                       f"diffusion.model={tiny_models.sd15}", "diffusion.device=cpu",
-                                       "run.device=cpu", "run.prompt=a knight in plate armour",
-                                       "appearance.log2_table_size=12", *overrides])
-    return build_session(config, factory), received
+def test_a_cut_prompt_reads_as_the_tokenizers_own_truncation_and_counts_its_full_length(sd15_prior):
+    tokenizer = sd15_prior.tokenizer
+    embedding = sd15_prior.encode_prompt(LONG, "blurry")
+    full = len(tokenizer(LONG, verbose=False).input_ids)
+    assert full > 77 and embedding.token_counts == (full, len(tokenizer("blurry", verbose=False).input_ids))
+    assert embedding.token_limit == 77
+    ids = tokenizer([LONG, "blurry"], padding="max_length", max_length=77, truncation=True,
+                    return_tensors="pt").input_ids
+    with torch.no_grad():
+        expected = sd15_prior.text_encoder(ids)[0]
+    torch.testing.assert_close(torch.cat([embedding.cond, embedding.uncond]), expected)
 
 
-def _ids(session, text):
-    tokenizer = session.objective.diffusion.tokenizer
-    return tokenizer(text, padding="max_length", max_length=tokenizer.model_max_length, truncation=True).input_ids
+def test_the_run_tokenises_each_text_once_and_notes_the_cut_ones(sd15_prior, monkeypatch):
+    counting = _CountingTokenizer(sd15_prior.tokenizer)
+    monkeypatch.setattr(sd15_prior, "tokenizer", counting)
+    conditioning = PromptConditioning(sd15_prior, LONG, "blurry", _sds("true"))  # sd15: one view a step
+    # the prompt and the negative prompt, then each of the 4 view prompts with the negative prompt: 10 texts,
+    # and none again for the notes
+    assert counting.texts == 2 + 2 * 4
+    notes = conditioning.too_long()
+    assert len(notes) == 1 and notes[0].startswith("the prompt sent is ") and "reads only the first 77" in notes[0]
 
 
-def test_the_prior_template_is_the_default_and_reaches_the_text_encoder(tiny_models, tank_top_prior):
-    session, received = _session(tiny_models, "sds.view_dependent_prompting=false")
-    templated = "a knight in plate armour, shaved head, wearing a tank top"
-    negative = session.objective.sds_config.negative_prompt
-    assert received == [_ids(session, templated), _ids(session, negative)]
-    assert session.objective.conditioning.sent() == {"prompt_sent": templated, "negative_prompt_sent": negative}
-
-
-@pytest.mark.parametrize("template, sent", [("{prompt}", "a knight in plate armour"),
-                                            ("a photo of {prompt}, studio light",
-                                             "a photo of a knight in plate armour, studio light")])
-def test_run_prompt_template_replaces_the_prior_template(tiny_models, tank_top_prior, template, sent):
-    session, received = _session(tiny_models, f"run.prompt_template='{template}'",
-                                 "sds.negative_prompt='blurry, [low] quality'", "sds.view_dependent_prompting=false")
-    assert received == [_ids(session, sent), _ids(session, "blurry, [low] quality")]
-
-
-def test_a_template_without_the_prompt_is_refused(tiny_models, tank_top_prior):
-    with pytest.raises(ConfigError, match="run.prompt_template.*no \\{prompt\\}"):
-        _session(tiny_models, "run.prompt_template='a castle'")
-
-
-def test_single_view_priors_get_each_view_direction_encoded_once(tiny_models, tank_top_prior):
-    session, received = _session(tiny_models, "run.prompt_template='{prompt}'")
-    base = "a knight in plate armour"
-    texts = [base] + [f"{base}, {d} view" for d in ("side", "front", "back", "overhead")]
-    negative = _ids(session, session.objective.sds_config.negative_prompt)
-    assert received == [row for text in texts for row in (_ids(session, text), negative)]
-
-    conditioning = session.objective.conditioning
-    cameras = orbit_cameras([0.0, 90.0, 180.0, -100.0], [10.0, 10.0, 10.0, 70.0], 40.0, 2.0)
-    embedding = conditioning.embedding_for(cameras)
-    encoder = session.objective.diffusion
-    expected = [encoder.encode_prompt(f"{base}, {d} view").cond[0] for d in ("front", "side", "back", "overhead")]
-    assert torch.allclose(embedding.cond, torch.stack(expected))
-    assert conditioning.sent()["view_prompts_sent"]["back"].endswith(", back view")
-    received.clear()
-    conditioning.embedding_for(cameras)
-    assert received == []  # not re-encoded per step
+def test_a_view_prompt_pushed_past_the_limit_is_named(sd15_prior):
+    tokenizer = sd15_prior.tokenizer
+    words = ["captain"]
+    while len(tokenizer(" ".join([*words, "a"]), verbose=False).input_ids) <= 77:
+        words.append("a")
+    prompt = " ".join(words)  # fits just; ", side view" and the other suffixes do not
+    assert len(tokenizer(prompt, verbose=False).input_ids) <= 77
+    notes = PromptConditioning(sd15_prior, prompt, "", _sds("true")).too_long()
+    assert notes and all("-view prompt is" in note and "is cut: shorten --prompt" in note for note in notes)
