@@ -15,15 +15,38 @@ channels, usually 4):
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import torch
 
 from morph.errors import ConfigError, RunError
 from morph.types import Cameras, NoisePrediction, PromptEmbedding
 
-from .precision import DynamicGradientScale, resolve_encoder_precision
-from .runtime import COMPILE_MODES, out_of_memory_hint, quiet_loading
+from .precision import DynamicGradientScale, EncoderPrecision, resolve_encoder_precision
+from .runtime import COMPILE_MODES, MemoryFormat, out_of_memory_hint, quiet_loading, resolve_memory_format
 
-__all__ = ["DiffusersPrior"]
+__all__ = ["DiffusersPrior", "DiffusersConfig"]
+
+
+@dataclass
+class DiffusersConfig:
+    """The settings every diffusers-backed prior (sd15, lora, mvdream) shares, said once.
+
+    A prior's ``Config`` subclasses this, gives ``model`` its own default and comment, and adds its
+    own fields (they follow these in ``--print-config``). ``dtype`` and ``compile_mode`` are text,
+    not Enums: ``model``, ``device`` and ``dtype`` are ``str`` in every diffusion plugin's contract
+    (``morph.testing.DiffusionPriorTests``), and torch's compile modes have hyphens
+    (``reduce-overhead``). ``resolve_dtype`` checks the dtype when the prior is built.
+    """
+
+    model: str = ""  # where the weights come from (each prior says what it takes)
+    device: str = ""  # "" = cuda if available, else cpu
+    dtype: str = "auto"  # auto = fp16 on CUDA, fp32 on CPU; or fp16, bf16 (Ampere and later), fp32
+    gradient_checkpointing: bool = False  # recompute the VAE encoder in backward: less memory
+    encoder_precision: EncoderPrecision = EncoderPrecision.fp32  # VAE encoder: fp32, autocast (fp32 weights, half compute, scaled gradient), model
+    memory_format: MemoryFormat = MemoryFormat.auto  # auto = channels_last UNet and VAE on CUDA; channels_last, contiguous
+    compile: bool = False  # torch.compile the UNet (first step compiles: tens of seconds)
+    compile_mode: str = "default"  # torch.compile mode: default, reduce-overhead, max-autotune
 
 _ENCODER_PARTS = ("encoder", "quant_conv")  # AutoencoderKL.encode: encoder -> quant_conv -> moments
 
@@ -42,6 +65,14 @@ class DiffusersPrior:
     #: settings named when CUDA runs out of memory (subclasses refine it)
     memory_hint = ("set diffusion.gradient_checkpointing=true (the VAE encoder is recomputed in backward), "
                    "keep diffusion.dtype=auto (fp16 on CUDA), or render fewer views per step (camera.num_views)")
+
+    def _settings(self, device: torch.device) -> dict:
+        """``_setup``'s runtime arguments from the prior's ``DiffusersConfig`` fields, for ``device``."""
+        config = self.config
+        return {"gradient_checkpointing": config.gradient_checkpointing,
+                "memory_format": resolve_memory_format(config.memory_format, device),
+                "compile_unet": config.compile, "compile_mode": config.compile_mode,
+                "encoder_precision": config.encoder_precision}
 
     def _setup(self, *, tokenizer, text_encoder, vae, unet, alphas_cumprod: torch.Tensor, prediction_type: str,
                device: torch.device, dtype: torch.dtype, gradient_checkpointing: bool = False,

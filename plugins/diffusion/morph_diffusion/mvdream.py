@@ -24,13 +24,12 @@ from diffusers import DDIMScheduler
 from morph.errors import CheckpointError, RunError
 from morph.types import Cameras
 
-from .base import DiffusersPrior
+from .base import DiffusersConfig, DiffusersPrior
 from .cameras import mvdream_camera_input
 from .file_checks import check_given_checkpoint, check_json_files, check_weight_file
 from .multiview import attach_multiview_attention
 from .mvdream_checkpoint import check_mvdream_keys, convert_unet, convert_vae, load_unet_config
-from .precision import EncoderPrecision
-from .runtime import MemoryFormat, quiet_loading, resolve_device, resolve_dtype, resolve_memory_format
+from .runtime import quiet_loading, resolve_device, resolve_dtype
 from .sd_loading import read_checkpoint
 from .mvdream_sources import (CHECKPOINT_TOWER, SD2_COMMUNITY_REPO, TEXT_ENCODER_FILES, TOKENIZER_FILES,
                               text_encoder_sources, tokenizer_sources)
@@ -90,22 +89,13 @@ class MVDreamPrior(DiffusersPrior):
                    "keep diffusion.dtype=auto (fp16 on CUDA); MVDream always scores 4 views at 256 px")
 
     @dataclass
-    class Config:
-        """``dtype`` and ``compile_mode`` are text, not Enums: ``model``, ``device`` and ``dtype`` are ``str`` in
-        every diffusion plugin's contract (``morph.testing.DiffusionPriorTests``), and torch's compile modes
-        have hyphens (``reduce-overhead``). ``resolve_dtype`` checks the dtype when the prior is built."""
+    class Config(DiffusersConfig):
+        """The shared diffusers settings (:class:`~morph_diffusion.base.DiffusersConfig`) and MVDream's sources."""
 
         model: str = MVDREAM_REPO  # Hub repo, official .pt, folder holding it, or converted diffusers folder
         file: str = MVDREAM_FILE  # checkpoint file inside a Hub repo or folder
         text_encoder: str = ""  # "" = the checkpoint's own text tower + SD 2 tokenizer (docs/guides/weights.md); or a Hub id or folder with tokenizer/ and text_encoder/
         unet_config: str = ""  # diffusers UNet config.json for checkpoints of non-standard size
-        device: str = ""  # "" = cuda if available, else cpu
-        dtype: str = "auto"  # auto = fp16 on CUDA, fp32 on CPU; or fp16, bf16 (Ampere and later), fp32
-        gradient_checkpointing: bool = False  # recompute the VAE encoder in backward: less memory
-        encoder_precision: EncoderPrecision = EncoderPrecision.fp32  # VAE encoder: fp32, autocast (fp32 weights, half compute, scaled gradient), model
-        memory_format: MemoryFormat = MemoryFormat.auto  # auto = channels_last UNet and VAE on CUDA; channels_last, contiguous
-        compile: bool = False  # torch.compile the UNet (first step compiles: tens of seconds)
-        compile_mode: str = "default"  # torch.compile mode: default, reduce-overhead, max-autotune
 
     def __init__(self, config: "MVDreamPrior.Config | None" = None) -> None:
         self.config = config or self.Config()
@@ -131,13 +121,9 @@ class MVDreamPrior(DiffusersPrior):
     def _init_modules(self, unet, vae, tokenizer, text_encoder, device, dtype) -> None:
         attach_multiview_attention(unet, self.num_views)
         scheduler = mvdream_scheduler()
-        config = self.config
         self._setup(tokenizer=tokenizer, text_encoder=text_encoder, vae=vae, unet=unet,
                     alphas_cumprod=scheduler.alphas_cumprod, prediction_type=scheduler.config.prediction_type,
-                    device=device, dtype=dtype, gradient_checkpointing=config.gradient_checkpointing,
-                    memory_format=resolve_memory_format(config.memory_format, device),
-                    compile_unet=config.compile, compile_mode=config.compile_mode,
-                    encoder_precision=config.encoder_precision)
+                    device=device, dtype=dtype, **self._settings(device))
 
     # -- loading ------------------------------------------------------------------------------
 

@@ -13,9 +13,8 @@ from dataclasses import dataclass
 
 from diffusers import DDIMScheduler
 
-from .base import DiffusersPrior
-from .precision import EncoderPrecision
-from .runtime import MemoryFormat, resolve_device, resolve_dtype, resolve_memory_format
+from .base import DiffusersConfig, DiffusersPrior
+from .runtime import resolve_device, resolve_dtype
 from .sd_loading import SD15_REPO, load_sd_pipeline, locate_sd_weights
 
 __all__ = ["SD15Prior"]
@@ -27,20 +26,11 @@ class SD15Prior(DiffusersPrior):
     description = "Stable Diffusion 1.5 (Hub id, diffusers folder or single-file checkpoint), one view at a time"
 
     @dataclass
-    class Config:
-        """``dtype`` and ``compile_mode`` are text, not Enums: ``model``, ``device`` and ``dtype`` are ``str`` in
-        every diffusion plugin's contract (``morph.testing.DiffusionPriorTests``), and torch's compile modes
-        have hyphens (``reduce-overhead``). ``resolve_dtype`` checks the dtype when the prior is built."""
+    class Config(DiffusersConfig):
+        """The shared diffusers settings (:class:`~morph_diffusion.base.DiffusersConfig`) and where SD1.5 comes from."""
 
         model: str = SD15_REPO  # Hub id, diffusers folder, or single-file .safetensors/.ckpt
         config: str = ""  # single files only: SD1.5 diffusers folder with the component configs
-        device: str = ""  # "" = cuda if available, else cpu
-        dtype: str = "auto"  # auto = fp16 on CUDA, fp32 on CPU; or fp16, bf16 (Ampere and later), fp32
-        gradient_checkpointing: bool = False  # recompute the VAE encoder in backward: less memory
-        encoder_precision: EncoderPrecision = EncoderPrecision.fp32  # VAE encoder: fp32, autocast (fp32 weights, half compute, scaled gradient), model
-        memory_format: MemoryFormat = MemoryFormat.auto  # auto = channels_last UNet and VAE on CUDA; channels_last, contiguous
-        compile: bool = False  # torch.compile the UNet (first step compiles: tens of seconds)
-        compile_mode: str = "default"  # torch.compile mode: default, reduce-overhead, max-autotune
 
     @classmethod
     def locate_weights(cls, config: "SD15Prior.Config") -> None:
@@ -56,7 +46,4 @@ class SD15Prior(DiffusersPrior):
         self._setup(tokenizer=self.pipeline.tokenizer, text_encoder=self.pipeline.text_encoder,
                     vae=self.pipeline.vae, unet=self.pipeline.unet, alphas_cumprod=scheduler.alphas_cumprod,
                     prediction_type=scheduler.config.prediction_type, device=device, dtype=dtype,
-                    gradient_checkpointing=self.config.gradient_checkpointing,
-                    memory_format=resolve_memory_format(self.config.memory_format, device),
-                    compile_unet=self.config.compile, compile_mode=self.config.compile_mode,
-                    encoder_precision=self.config.encoder_precision)
+                    **self._settings(device))
