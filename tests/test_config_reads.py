@@ -25,7 +25,7 @@ from tests.source_tree import CORE, ROOT, SOURCES
 CONFIG_PACKAGE = CORE / "config"
 
 #: the core sections (fields of morph.config.schema.CoreConfig)
-SECTIONS = ("run", "optim", "schedule", "sds", "camera", "shading", "appearance")
+SECTIONS = ("run", "optim", "schedule", "sds", "camera", "shading", "appearance", "export")
 #: what holds a config: ``config``, ``self.config``, ``session.config``, ``run_config``, ``base``, a call's result
 _HOLDER = re.compile(r"(^|\.|_)(config|cfg)$|^(base|resolved)$")
 

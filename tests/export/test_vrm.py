@@ -3,23 +3,14 @@ loaded by ``@pixiv/three-vrm`` in headless Chromium (humanoid bones, expression 
 the right morph targets, meta with the data's licences).
 
 The asset is a small synthetic humanoid (19 joints, one skinned quad per joint, ARKit-named
-expressions on the head). three-vrm is found in ``$MORPH_THREE_VRM`` (a folder whose
-``node_modules`` holds ``three`` and ``@pixiv/three-vrm``: ``npm install --prefix DIR three
-@pixiv/three-vrm``), else beside the glTF validator; without it, or without Chromium, the browser
-check skips (CI sets ``MORPH_REQUIRE_THREE_VRM=1``, which turns the skip into a failure).
+expressions on the head). The browser harness (three-vrm's folder, Chromium, the skip rule) is
+:mod:`tests.export.three_vrm`.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import functools
-import http.server
-import json
-import os
 import shutil
-import subprocess
-import tempfile
-import threading
 from pathlib import Path
 
 import numpy as np
@@ -32,6 +23,7 @@ from morph.export import error_messages, validate_gltf, validator_unavailable_re
 from morph.export.vrm import EXPRESSION_PRESETS, VRM_LICENSE_URL, VRM_REQUIRED_BONES
 from morph.prior import LinearModel, LinearPrior, topology_from_polygons
 from morph.registry import register_plugin, unregister_plugin
+from tests.export.three_vrm import IMPORT_MAP, run_page
 
 #: bone -> (parent bone, head position in metres, world: z-up, front -y)
 SKELETON = {
@@ -181,9 +173,7 @@ def test_refusals(stick_run, tmp_path, vrm_file):
 
 
 _PAGE = r"""<!doctype html><html><head>
-<script type="importmap">{"imports": {"three": "/node_modules/three/build/three.module.js",
-  "three/addons/": "/node_modules/three/examples/jsm/",
-  "@pixiv/three-vrm": "/node_modules/@pixiv/three-vrm/lib/three-vrm.module.js"}}</script>
+""" + IMPORT_MAP + r"""
 </head><body><pre id="out">pending</pre><script type="module">
 import { GLTFLoader } from "three/addons/loaders/GLTFLoader.js";
 import { VRMLoaderPlugin } from "@pixiv/three-vrm";
@@ -217,51 +207,9 @@ try {
 """
 
 
-def _three_vrm_folder() -> Path | None:
-    for candidate in (os.environ.get("MORPH_THREE_VRM"), os.environ.get("MORPH_GLTF_VALIDATOR")):
-        if candidate and (Path(candidate) / "node_modules" / "@pixiv" / "three-vrm").is_dir() and \
-                (Path(candidate) / "node_modules" / "three").is_dir():
-            return Path(candidate)
-    return None
-
-
-def _skip_or_fail(message: str):
-    if os.environ.get("MORPH_REQUIRE_THREE_VRM") == "1":
-        pytest.fail(message)
-    pytest.skip(message)
-
-
 @pytest.mark.slow  # Chromium starts in seconds
 def test_three_vrm_loads_it_in_chromium(vrm_file, tmp_path):
-    chromium = os.environ.get("MORPH_CHROMIUM") or shutil.which("chromium") or "/usr/bin/chromium"
-    tools = _three_vrm_folder()
-    if tools is None:
-        _skip_or_fail("@pixiv/three-vrm not found: npm install --prefix DIR three @pixiv/three-vrm and set "
-                      "MORPH_THREE_VRM=DIR")
-    if not Path(chromium).is_file():
-        _skip_or_fail(f"chromium not found at {chromium} (apt-get install chromium)")
-    site = tmp_path / "site"
-    site.mkdir()
-    (site / "node_modules").symlink_to(tools / "node_modules")
-    shutil.copyfile(vrm_file, site / "stick.vrm")
-    (site / "index.html").write_text(_PAGE)
-    handler = functools.partial(http.server.SimpleHTTPRequestHandler, directory=str(site))
-    handler.log_message = lambda *args: None
-    server = http.server.ThreadingHTTPServer(("127.0.0.1", 0), handler)
-    threading.Thread(target=server.serve_forever, daemon=True).start()
-    try:
-        with tempfile.TemporaryDirectory(prefix="morph-chromium-") as profile:
-            result = subprocess.run([chromium, "--headless=new", "--no-sandbox", "--disable-gpu",
-                                     "--disable-background-networking", "--disable-component-update", "--no-first-run",
-                                     "--disable-sync", f"--user-data-dir={profile}", "--virtual-time-budget=20000",
-                                     "--dump-dom", f"http://127.0.0.1:{server.server_address[1]}/index.html"],
-                                    capture_output=True, text=True, timeout=120)
-    finally:
-        server.shutdown()
-        server.server_close()
-    text = next((line for line in result.stdout.splitlines() if "RESULT " in line or "ERROR " in line), "")
-    assert "RESULT " in text, result.stdout[-2000:] + result.stderr[-2000:]
-    seen = json.loads(text.split("RESULT ", 1)[1].split("</pre>")[0].replace("&quot;", '"').replace("&amp;", "&"))
+    seen = run_page(tmp_path / "site", {"stick.vrm": vrm_file}, _PAGE)
     assert seen["metaVersion"] == "1" and seen["name"] == "a stick figure" and seen["authors"] == ["A. Tester"]
     assert seen["licenseUrl"] == VRM_LICENSE_URL and "CC0 1.0" in seen["thirdPartyLicenses"]
     assert seen["bones"] == {bone: f"j_{bone}" for bone in seen["bones"]}

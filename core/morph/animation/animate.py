@@ -9,7 +9,8 @@ onto that asset (:func:`~.readers.read_motion`), optionally resampled (``fps``) 
     mesh.usdc           USD with the UsdSkelAnimation bound to the skeleton (time code = frame)
     textures/           the run's albedo PNGs, byte for byte (mesh.usdc references them)
     coefficients.json   the run's shape, and config.yaml its settings (so the folder rebuilds its asset)
-    clip.npz            the clip on this asset, in morph's conventions (morph.animation.clip)
+    clip.npz            the clip on this asset, in morph's conventions (morph.animation.clip), relative
+                        to the asset's rest (the run's export.rest_pose: A, or T re-bound)
     frames.png          contact sheet: evenly spaced frames, front and side views
     preview.gif         animated preview (Pillow's GIF encoder), front and side
     animation.json      written last: provenance (run, motion file + SHA-256, format, fps, frames,
@@ -195,8 +196,8 @@ def animate_run(run: str | Path, motion: str | Path, output: str | Path, overwri
     from ..render.pipeline import TextureAlbedo
     from ..run.editing import run_renderer
     from ..run.editing import check_turntable_size
-    from ..run.folder import shape_key_count, load_run, rebuild_prior
-    from .asset import asset_target, posed_vertices, rest_vertices
+    from ..run.folder import load_run, rebuild_prior, rest_pose_setting, shape_key_count
+    from .asset import asset_at_rest, posed_vertices
     from .preview import contact_sheet, gif_bytes, motion_box, preview_frames, render_frames, sheet_frames
 
     check_turntable_size(size, "--size")
@@ -219,15 +220,16 @@ def animate_run(run: str | Path, motion: str | Path, output: str | Path, overwri
     # claimed (and an existing folder refused) before anything is read or drawn; built under a temporary name
     with replace_folder(output, ANIMATION_FOLDER, overwrite=overwrite, command="morph animate") as tmp:
         prior = rebuild_prior(record)
-        coefficients = record.coefficients
-        target = asset_target(prior, coefficients)
-        clip, fmt = _read_clip(motion, target, fps)
+        # the run's export.rest_pose: the motion is read onto the rig's own rest (every reader's and
+        # the retargeter's frame), then re-expressed relative to the asset's rest (a T rest: re-bound)
+        asset = asset_at_rest(prior, record.coefficients, rest_pose_setting(record.config), record.prior_name)
+        clip, fmt = _read_clip(motion, asset.rig_target, fps)
         _check_budget(motion, clip.num_frames, clip.fps, fps, frames, max_frames)  # before posing and writing
         clip, frame_range = _retimed(clip, fps, frames)
-        topology = prior.topology
-        rest = rest_vertices(prior, coefficients)
-        joints_world = target.rest_heads if len(target.joint_names) else None
-        shape_keys = component_shape_keys(prior, shape_key_count(record.config))
+        read_clip, clip = clip, asset.clip(clip)  # driven joints are those the motion moves, on the rig's rest
+        target, topology, rest = asset.target, asset.topology, asset.vertices
+        joints_world = asset.joints
+        shape_keys = asset.shape_keys(component_shape_keys(prior, shape_key_count(record.config)))
         texture_files = sorted((record.folder / "textures").glob("albedo.*.png"))
         pngs = {tile: encode_png(image) for tile, image in record.textures.items()}
         albedo = TextureAlbedo.from_topology(topology, record.textures) if record.textures else None
@@ -249,7 +251,7 @@ def animate_run(run: str | Path, motion: str | Path, output: str | Path, overwri
         # driven: moved away from the rest somewhere in the clip (a channel held at rest drives nothing)
         weights = np.asarray(clip.expression_weights, dtype=np.float64)
         expressions = [n for e, n in enumerate(clip.expression_names) if np.abs(weights[:, e]).max() > 0]
-        driven = [target.joint_names[j] for j in np.nonzero(driven_joints(clip.rotations))[0]] if len(
+        driven = [target.joint_names[j] for j in np.nonzero(driven_joints(read_clip.rotations))[0]] if len(
             clip.joint_names) else []
         document = {
             "format": ANIMATION_FORMAT, "format_version": 1,

@@ -4,11 +4,14 @@
 :func:`posed_vertices` is what every animated output must show at a frame: expression offsets
 added to the rest shape first, then linear blend skinning (:mod:`.skinning`) — the order glTF
 (morph targets, then skin) and UsdSkel (blend shapes, then skinning) both use.
+:func:`asset_at_rest` is the asset as every output writes it: in the rig's own rest, or re-bound
+to a T pose (``export.rest_pose``, :mod:`.rest_pose`).
 """
 
 from __future__ import annotations
 
-from typing import Any, Sequence
+from dataclasses import dataclass, replace
+from typing import Any, Mapping, Sequence
 
 import numpy as np
 import torch
@@ -16,10 +19,11 @@ import torch
 from ..arrays import as_numpy
 from ..protocols import is_rigged
 from .clip import AnimationTarget, Clip
+from .rest_pose import Rebinding, check_rest_pose, rebinding, rebound_keys, rebound_target
 from .skinning import joint_world_transforms, skin_vertices
 from .target import animation_target
 
-__all__ = ["asset_target", "posed_vertices", "rest_vertices"]
+__all__ = ["asset_target", "posed_vertices", "rest_vertices", "RestAsset", "asset_at_rest"]
 
 
 def rest_vertices(prior: Any, coefficients: torch.Tensor) -> np.ndarray:
@@ -70,3 +74,56 @@ def posed_vertices(rest: np.ndarray, topology: Any, clip: Clip, target: Animatio
         return skin_vertices(rest, joints, weights, world, target.rest_heads)
     return np.concatenate([skin_vertices(shapes[f], joints, weights, world[f:f + 1], target.rest_heads)
                            for f in range(len(frames))])
+
+
+@dataclass(frozen=True, eq=False)
+class RestAsset:
+    """One shape of a prior in the outputs' rest pose: what every writer and the viewer take.
+
+    Attributes:
+        rest_pose: "A" (the rig's own rest) or "T" (re-bound, :mod:`.rest_pose`).
+        vertices: [N, 3] float64 rest vertices (world, z-up, metres).
+        joints: [J, 3] float64 rest heads, or None for an unrigged prior.
+        topology: the prior's topology with ``expression_deltas`` expressed in this rest.
+        target: the :class:`~.clip.AnimationTarget` of this rest (its heads and ``rest_pose``).
+        rig_target: the target at the rig's own rest, which motion readers and the retargeter
+            read onto (:meth:`clip` then re-expresses their clip in this rest); ``target`` at A.
+        rebinding: the re-binding from the rig's rest (None at the rig's own rest).
+    """
+
+    rest_pose: str
+    vertices: np.ndarray
+    joints: np.ndarray | None
+    topology: Any
+    target: AnimationTarget
+    rig_target: AnimationTarget
+    rebinding: Rebinding | None = None
+
+    def shape_keys(self, shape_keys: Mapping[str, Any]) -> dict[str, np.ndarray]:
+        """name -> [N, 3] shape keys taken at the rig's rest, re-expressed in this rest."""
+        return rebound_keys(self.rebinding, shape_keys)
+
+    def clip(self, clip: Clip) -> Clip:
+        """A clip read onto the rig's own rest (``asset_target``) -> the same motion on this rest."""
+        if self.rebinding is None:
+            return clip
+        return self.rebinding.clip(clip, tuple(self.target.joint_parents))
+
+
+def asset_at_rest(prior: Any, coefficients: Any, rest_pose: str = "A", prior_name: str = "") -> RestAsset:
+    """``prior`` at coefficients [K] in ``rest_pose`` ("A" or "T"; ``ConfigError`` where T cannot be)."""
+    rest_pose = check_rest_pose(rest_pose, prior, prior_name)
+    coefficients = torch.as_tensor(coefficients, dtype=torch.float32).reshape(-1)
+    vertices = rest_vertices(prior, coefficients)
+    target = asset_target(prior, coefficients)
+    topology = prior.topology
+    joints = np.asarray(target.rest_heads, dtype=np.float64) if len(target.joint_names) else None
+    if rest_pose == "A":
+        return RestAsset("A", vertices, joints, topology, target, target)
+    rebound = rebinding(target, vertices, topology.skin_joints, topology.skin_weights)
+    vertices = rebound.vertices(vertices)
+    if topology.expression_deltas is not None and len(topology.expression_names):
+        deltas = rebound.offsets(as_numpy(topology.expression_deltas, np.float64))
+        topology = replace(topology, expression_deltas=torch.as_tensor(deltas, dtype=torch.float32))
+    return RestAsset("T", vertices, rebound.heads_to.copy(), topology, rebound_target(target, rebound, vertices),
+                     target, rebound)

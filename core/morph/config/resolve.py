@@ -218,7 +218,7 @@ def section_config(config: DictConfig, section: str) -> Any:
     """One section as its typed dataclass: ``section_config(config, "run").preview_every`` is an int.
 
     Core sections (``run``, ``optim``, ``schedule``, ``sds``, ``camera``, ``shading``,
-    ``appearance``) become instances of their ``CoreConfig`` field types; plugin sections the
+    ``appearance``, ``export``) become instances of their ``CoreConfig`` field types; plugin sections the
     selected plugin's ``Config`` (:func:`plugin_config`). Read values from this at the point of
     use instead of casting ``int(config.run.x)`` there.
     """

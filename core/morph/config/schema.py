@@ -7,7 +7,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from ..render.config import CameraConfig, FieldConfig, ShadingConfig
-from ..run.config import OptimConfig, RunConfig, ScheduleConfig
+from ..run.config import ExportConfig, OptimConfig, RunConfig, ScheduleConfig
 from ..sds.config import SDSConfig
 
 __all__ = ["CoreConfig", "PLUGIN_SECTIONS", "DEFAULT_PLUGINS", "OPTIONAL_SECTIONS", "section_classes"]
@@ -29,6 +29,7 @@ class CoreConfig:
     camera: CameraConfig = field(default_factory=CameraConfig)
     shading: ShadingConfig = field(default_factory=ShadingConfig)
     appearance: FieldConfig = field(default_factory=FieldConfig)
+    export: ExportConfig = field(default_factory=ExportConfig)
 
 
 def section_classes(config: Any) -> dict[str, type]:

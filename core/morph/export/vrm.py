@@ -9,8 +9,11 @@ toward +z, which is also VRM 1.0's required facing).
 * **Humanoid.** ``humanoid_bones`` (VRM 1.0 bone name -> joint name, the prior's
   humanoid map) becomes ``humanoid.humanBones[bone].node``. VRM needs the 15 bones of
   :data:`VRM_REQUIRED_BONES`; a map without one of them is refused. morph's joint nodes carry
-  translations only (identity rotation and scale), as VRM 1.0 asks of the rest pose; VRM expects
-  that rest pose to be a T-pose — an A-pose rig loads, but VRM motion plays relative to it.
+  translations only (identity rotation and scale), as VRM 1.0 asks of the rest pose. VRM 1.0
+  requires that rest to be a T-pose (the specification's ``tpose.md``): a run exported with
+  ``export.rest_pose=T`` gives one (:mod:`morph.animation.rest_pose`); with the default A the
+  avatar loads and plays, but VRM apps take its A pose for their T, so VRM motion holds its arms
+  47° lower than the motion means.
 * **Expressions.** The 18 presets (visemes ``aa ih ou ee oh``, ``blink``, ``blinkLeft``,
   ``blinkRight``, emotions ``happy angry sad relaxed surprised``, ``lookUp/Down/Left/Right``,
   ``neutral``) as morph-target binds on the mesh node, mixed from ARKit's shapes by

@@ -6,8 +6,8 @@ from dataclasses import dataclass, field
 
 from ..config.fields import MAX_IMAGE_SIDE, StrEnum, setting
 
-__all__ = ["OptimConfig", "ScheduleConfig", "RunConfig", "RESUMABLE_KEYS", "ObjectiveName", "KernelSelection",
-           "ReconstructionLoss"]
+__all__ = ["OptimConfig", "ScheduleConfig", "RunConfig", "ExportConfig", "RESUMABLE_KEYS", "ObjectiveName",
+           "KernelSelection", "ReconstructionLoss", "RestPose"]
 
 
 # Enumerated settings: each member's name is its value, because omegaconf reads and writes an
@@ -32,6 +32,13 @@ class ReconstructionLoss(StrEnum):
 
     l2 = "l2"
     l1 = "l1"
+
+
+class RestPose(StrEnum):
+    """``export.rest_pose``: the outputs' rest (bind) pose."""
+
+    A = "A"
+    T = "T"
 
 
 @dataclass
@@ -94,8 +101,17 @@ class RunConfig:
     max_consecutive_skipped: int = 100
 
 
+@dataclass
+class ExportConfig:
+    """Section ``export``: how the outputs (mesh.obj, mesh.glb, mesh.usdc, morph vrm, morph animate) are bound."""
+
+    # "A": the rig's own rest (MakeHuman's A pose, upper arms 47° below level); "T": re-bound to a T pose,
+    # arms level and legs straight, as Unity's Humanoid, Mixamo and VRM 1.0 expect (docs: Animation, Rest pose)
+    rest_pose: RestPose = RestPose.A
+
+
 #: keys that may differ between a run and its ``--resume`` without changing its result
 RESUMABLE_KEYS = ("optim.iterations", "run.checkpoint_every", "run.preview_every",
                   "run.preview_resolution", "run.output", "run.max_consecutive_skipped",
                   "run.texture_resolution", "run.texture_padding", "run.turntable_resolution", "run.keep_checkpoint",
-                  "run.view_every", "run.view_texture_resolution", "run.export_shape_keys")
+                  "run.view_every", "run.view_texture_resolution", "run.export_shape_keys", "export.rest_pose")

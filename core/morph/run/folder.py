@@ -7,7 +7,8 @@ Layout (docs/architecture.md; docs/guides/making-an-asset.md lists every file)::
     mesh.glb                    triangulated, skinned (joints for this shape), morph targets
     mesh.usdc                   USD: source polygons, UDIM GeomSubsets + UsdPreviewSurface,
                                 UsdSkel skeleton for this shape and blend shapes
-                                (``run.export_shape_keys`` = N adds pc1..pcN to GLB and USD)
+                                (``run.export_shape_keys`` = N adds pc1..pcN to GLB and USD;
+                                ``export.rest_pose`` = T re-binds OBJ, GLB and USD to a T pose)
     coefficients.json           prior name + version, K, σ(z) per component (pc1..pcK), bounds, z
     field.pt                    albedo field state_dict (textures can be re-baked)
     config.yaml                 the fully resolved configuration
@@ -45,7 +46,7 @@ from ..export import read_png
 from ..owned_folder import FolderKind
 
 __all__ = ["output_folder", "RUN_MARKER", "RUN_FORMAT", "RUN_FORMAT_VERSION", "COEFFICIENTS_FORMAT", "RUN_FOLDER", "component_names",
-           "prior_joints", "shape_key_count", "RunRecord", "read_json", "load_run", "rebuild_prior", "verify_hashes",
+           "prior_joints", "shape_key_count", "rest_pose_setting", "RunRecord", "read_json", "load_run", "rebuild_prior", "verify_hashes",
            "is_complete"]
 
 RUN_MARKER = "run.json"
@@ -81,6 +82,14 @@ def shape_key_count(config: Any | None) -> int:
     from ..config import recorded_value
 
     return int(recorded_value(config, "run.export_shape_keys", 0))
+
+
+def rest_pose_setting(config: Any | None) -> str:
+    """``export.rest_pose`` of a run's config: "A" (the rig's own rest; also without a config, or for
+    configs older than the key) or "T" (re-bound, :mod:`morph.animation.rest_pose`)."""
+    from ..config import recorded_value
+
+    return str(recorded_value(config, "export.rest_pose", "A"))
 
 
 @dataclass

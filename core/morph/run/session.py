@@ -15,6 +15,7 @@ from typing import Any, Callable
 import torch
 from omegaconf import DictConfig
 
+from ..animation.rest_pose import check_rest_pose
 from ..allocator import keep_freed_memory
 from ..config import create_plugin, section_config
 from ..devices import resolve_device
@@ -126,6 +127,8 @@ def build_session(config: DictConfig, plugin_factory: PluginFactory | None = Non
     prior = plugin_factory(plugin_config, "geometry")
     if callable(getattr(prior, "to", None)):
         prior = prior.to(device) or prior
+    if "export" in config:  # export.rest_pose=T on a prior without arms fails now, not after the optimisation
+        check_rest_pose(section_config(config, "export").rest_pose, prior)
     renderer = plugin_factory(plugin_config, "renderer")
     objective = _build_objective(config, plugin_config, prior, device, plugin_factory)
     seed_everything(seed)

@@ -3,8 +3,8 @@
 The run folder is read as ``morph edit`` reads it (complete, hashes as recorded); its prior is
 rebuilt from ``config.yaml`` and must be a humanoid one: rigged, with ``humanoid_bones`` (the
 VRM 1.0 / Unity bone name -> joint map of the ``HumanoidPrior`` protocol). The file is the run's
-``mesh.glb`` (same shape, skeleton, textures, expressions and shape keys) with ``VRMC_vrm``
-(:mod:`morph.export.vrm`). Its meta names the run (the prompt, else the folder) and the licences
+``mesh.glb`` (same shape, skeleton, textures, expressions and shape keys, in the run's
+``export.rest_pose``: T rests in the T pose VRM 1.0 requires) with ``VRMC_vrm`` (:mod:`morph.export.vrm`). Its meta names the run (the prompt, else the folder) and the licences
 of the prior's data, read from the prior file's metadata (``license``, ``copyright``,
 ``source_url``); for the in-tree body prior, whose file records ``source: MakeHuman via anny``,
 that is MakeHuman's CC0.
@@ -14,8 +14,6 @@ from __future__ import annotations
 
 from pathlib import Path
 from typing import Any
-
-import torch
 
 from ..errors import ExportError
 
@@ -76,7 +74,8 @@ def _write_run_vrm(run: str | Path, output: Path, authors: list[str] | None) -> 
     from ..export import encode_png
     from ..export.shape_keys import component_shape_keys
     from ..export.vrm import vrm_meta, write_vrm
-    from .folder import shape_key_count, load_run, rebuild_prior
+    from ..animation.asset import asset_at_rest
+    from .folder import load_run, rebuild_prior, rest_pose_setting, shape_key_count
 
     record = load_run(run)
     prior = rebuild_prior(record)
@@ -84,12 +83,9 @@ def _write_run_vrm(run: str | Path, output: Path, authors: list[str] | None) -> 
     if not humanoid:
         raise ExportError(f"prior {record.prior_name!r} has no humanoid bone map (humanoid_bones), so VRM cannot be "
                          f"told which joint is the hips; a VRM needs a rigged humanoid prior such as body")
-    coefficients = torch.as_tensor(record.coefficients, dtype=torch.float32)[None]
-    with torch.no_grad():
-        verts = prior.vertices(coefficients)[0].cpu()
-        joints = prior.joints(coefficients)[0].cpu()
+    asset = asset_at_rest(prior, record.coefficients, rest_pose_setting(record.config), record.prior_name)
     pngs = {tile: encode_png(image) for tile, image in record.textures.items()} or None
     meta = vrm_meta(_run_name(record), data_licenses(prior, record.prior_name), authors=authors,
                     version=f"morph {__version__}, prior {record.prior_name} {record.prior_version}".strip())
-    return write_vrm(output, verts, prior.topology, pngs, joints, humanoid, meta, name=record.prior_name,
-                     shape_keys=component_shape_keys(prior, shape_key_count(record.config)))
+    return write_vrm(output, asset.vertices, asset.topology, pngs, asset.joints, humanoid, meta, name=record.prior_name,
+                     shape_keys=asset.shape_keys(component_shape_keys(prior, shape_key_count(record.config))))

@@ -21,7 +21,7 @@ from ..export.udim import used_tiles
 from ..export.usd import write_usd
 from ..owned_folder import MARKER_NAME, mark_folder, record_owned_file
 from .folder import (COEFFICIENTS_FORMAT, RUN_FOLDER, RUN_FORMAT, RUN_FORMAT_VERSION, RUN_MARKER, component_names,
-                     prior_joints, read_json, shape_key_count)
+                     read_json, rest_pose_setting, shape_key_count)
 
 __all__ = ["write_run_outputs", "record_file", "plugins_lock", "diffusion_weight_sources"]
 
@@ -93,11 +93,12 @@ def write_run_outputs(folder: str | Path, prior: Any, coefficients: Any, z: Any,
         if missing:
             raise ExportError(f"no baked texture for UDIM tiles {missing}; the prior uses tiles {tiles}")
         pngs = {tile: encode_png(textures[tile]) for tile in tiles}
-    device = prior.bounds[0].device
-    with torch.no_grad():
-        verts_world = prior.vertices(coefficients[None].to(device))[0]
-    joints_world = prior_joints(prior, coefficients.to(device))
-    shape_keys = component_shape_keys(prior, shape_key_count(config))
+    from ..animation.asset import asset_at_rest
+
+    rest_pose = rest_pose_setting(config)
+    asset = asset_at_rest(prior, coefficients, rest_pose, prior_name)  # export.rest_pose: A as is, T re-bound
+    verts_world, joints_world, topology = asset.vertices, asset.joints, asset.topology
+    shape_keys = asset.shape_keys(component_shape_keys(prior, shape_key_count(config)))
 
     if not (folder / MARKER_NAME).is_file():
         mark_folder(folder, RUN_FOLDER)  # first: the folder is morph's, so --overwrite may replace it
@@ -132,6 +133,7 @@ def write_run_outputs(folder: str | Path, prior: Any, coefficients: Any, z: Any,
     manifest = {"format": RUN_FORMAT, "format_version": RUN_FORMAT_VERSION, "status": "complete",
                 "created": datetime.now(timezone.utc).isoformat(timespec="seconds"), "morph_version": __version__,
                 "prior": {"name": prior_name, "version": str(getattr(prior, "version", ""))},
+                "export": {"rest_pose": rest_pose},
                 "files": {name: {"bytes": p.stat().st_size, "sha256": file_sha256(p)}
                           for name, p in sorted(recorded.items())}}
     if provenance:

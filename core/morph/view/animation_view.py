@@ -22,10 +22,10 @@ from typing import Any
 import numpy as np
 
 from ..animation.animate import ANIMATION_MARKER, is_animation_folder, load_clip
-from ..animation.asset import asset_target, posed_vertices, rest_vertices
+from ..animation.asset import asset_at_rest, posed_vertices
 from ..animation.skinning import joint_world_transforms
 from ..errors import RunFolderError
-from ..run.folder import load_run, rebuild_prior, verify_hashes
+from ..run.folder import load_run, rebuild_prior, rest_pose_setting, verify_hashes
 from .scene import DISPLAY_MODES, MeshScene, frame_camera
 
 __all__ = ["AnimationView"]
@@ -47,18 +47,20 @@ class AnimationView:
         self.record = load_run(self.folder, require_complete=False)
         self.prior = rebuild_prior(self.record)
         self.clip = load_clip(self.folder / "clip.npz")
-        self.target = asset_target(self.prior, self.record.coefficients)
-        self.rest = rest_vertices(self.prior, self.record.coefficients)
+        # the folder's export.rest_pose: clip.npz is relative to that rest (a T rest: re-bound)
+        self.asset = asset_at_rest(self.prior, self.record.coefficients, rest_pose_setting(self.record.config),
+                                   self.record.prior_name)
+        self.target, self.rest, self.topology = self.asset.target, self.asset.vertices, self.asset.topology
         self.frame = 0
         self._lock = threading.RLock()  # the slider's callback re-enters show_frame's thread
         self._player: threading.Thread | None = None
         self._playing = threading.Event()
         self._gui: list[Any] = []
-        self.scene = MeshScene(server, self.prior.topology, root)
+        self.scene = MeshScene(server, self.topology, root)
         self.scene.set_textures(self.record.textures or None)
         self._build_gui()
         self.show_frame(0)
-        extent = posed_vertices(self.rest, self.prior.topology, self.clip, self.target,
+        extent = posed_vertices(self.rest, self.topology, self.clip, self.target,
                                 sorted({0, self.clip.num_frames // 2, self.clip.num_frames - 1}))
         frame_camera(server, extent.reshape(-1, 3))
 
@@ -87,7 +89,7 @@ class AnimationView:
         frame = min(max(int(frame), 0), self.num_frames - 1)
         with self._lock:
             self.frame = frame
-            verts = posed_vertices(self.rest, self.prior.topology, self.clip, self.target, [frame])[0]
+            verts = posed_vertices(self.rest, self.topology, self.clip, self.target, [frame])[0]
             self.scene.update(verts, self.joints_at(frame))
             self.time_label.content = f"frame {frame} / {self.num_frames - 1} · {frame / self.clip.fps:.2f} s"
             if self.slider.value != frame:

@@ -1,7 +1,9 @@
 """``morph view RUN``: one run folder in the browser, re-shaped live, saved as a new run folder.
 
 The prior is rebuilt from the run's ``config.yaml`` through the registry (as ``morph edit``
-does), so a shape slider calls ``prior.vertices`` and ``prior.joints`` for the new coefficients.
+does), so a shape slider calls ``prior.vertices`` and ``prior.joints`` for the new coefficients;
+a run with ``export.rest_pose=T`` is shown re-bound to its T pose (:mod:`morph.animation.rest_pose`),
+as its files hold it.
 Sliders cover the first ``components`` coefficients (named ``pc1``… as in ``morph edit --set``)
 over the prior's box; expression sliders (0..1) add ``topology.expression_deltas``. The texture
 menu lists the complete runs of the same prior beside this one; picking one shows its textures
@@ -24,7 +26,9 @@ import torch
 
 from ..errors import MorphError, RunFolderError, UsageError
 from ..protocols import is_rigged
-from ..run.folder import RUN_MARKER, RunRecord, is_complete, load_run, prior_joints, rebuild_prior
+from ..animation.asset import asset_target, rest_vertices
+from ..animation.rest_pose import Rebinding, check_rest_pose, rebinding
+from ..run.folder import RUN_MARKER, RunRecord, is_complete, load_run, prior_joints, rebuild_prior, rest_pose_setting
 from .scene import DISPLAY_MODES, MeshScene, frame_camera
 
 __all__ = ["RunView", "same_prior_runs", "THIS_RUN"]
@@ -59,6 +63,7 @@ class RunView:
         self.read_only = not (self.folder / RUN_MARKER).is_file()
         self.record: RunRecord = load_run(self.folder, require_complete=not self.read_only)
         self.prior = rebuild_prior(self.record)
+        self.rest_pose = check_rest_pose(rest_pose_setting(self.record.config), self.prior, self.record.prior_name)
         lower, upper = (b.detach().cpu().float() for b in self.prior.bounds)
         self.lower, self.upper = lower, upper
         self.coefficients = self.record.coefficients.clone()
@@ -74,8 +79,17 @@ class RunView:
 
     # -- what the sliders drive ---------------------------------------------------------------------
 
-    def vertices_world(self) -> torch.Tensor:
-        """[N, 3] the current shape with the current expression weights, world frame."""
+    def rebinding(self) -> Rebinding | None:
+        """The T re-binding of the current shape (the run's ``export.rest_pose=T``), else None."""
+        if self.rest_pose != "T":
+            return None
+        topology = self.prior.topology
+        return rebinding(asset_target(self.prior, self.coefficients), rest_vertices(self.prior, self.coefficients),
+                         topology.skin_joints, topology.skin_weights)
+
+    def vertices_world(self, rebound: Rebinding | None = None) -> torch.Tensor:
+        """[N, 3] the current shape with the current expression weights, world frame, in the run's
+        rest pose (``rebound``: the current shape's :meth:`rebinding`, computed when not given)."""
         device = self.prior.bounds[0].device
         with torch.no_grad():
             verts = self.prior.vertices(self.coefficients[None].to(device))[0].cpu()
@@ -83,11 +97,18 @@ class RunView:
         if deltas is not None and self.expression_weights.any():
             weights = torch.as_tensor(self.expression_weights, dtype=verts.dtype)
             verts = verts + torch.einsum("e,enc->nc", weights, deltas.to(verts.dtype).cpu())
+        rebound = rebound if rebound is not None else self.rebinding()
+        if rebound is not None:  # re-binding is affine per vertex: expressions added at A land where T puts them
+            verts = torch.as_tensor(rebound.vertices(verts.double().numpy()), dtype=verts.dtype)
         return verts
 
     def _reshape(self) -> None:
-        joints = prior_joints(self.prior, self.coefficients.to(self.prior.bounds[0].device))
-        self.scene.update(self.vertices_world(), None if joints is None else joints.cpu())
+        rebound = self.rebinding()
+        if rebound is not None:
+            joints = torch.as_tensor(rebound.heads_to)
+        else:
+            joints = prior_joints(self.prior, self.coefficients.to(self.prior.bounds[0].device))
+        self.scene.update(self.vertices_world(rebound), None if joints is None else joints.cpu())
 
     def set_coefficient(self, name: str, value: float) -> float:
         """Move slider ``name`` (``pc1``…) to ``value`` clamped into the prior's box; returns the value set."""
