@@ -124,11 +124,13 @@ def test_shape_keys_on_the_t_rest_are_the_a_rest_keys_posed_to_t(body_runs):
 
 
 def _blended(prior, coefficients) -> np.ndarray:
-    """[N] whether a vertex is skinned by joints the T pose turns differently (re-binding changes its motion)."""
-    rotations = t_pose_rotations(asset_target(prior, coefficients))
+    """[N] whether a vertex is skinned by joints the T pose moves differently (re-binding changes its motion)."""
+    rebound = asset_at_rest(prior, coefficients, "T").rebinding
+    moves = np.concatenate([rebound.rotations.reshape(-1, 9), rebound.heads_to - np.einsum(
+        "jab,jb->ja", rebound.rotations, rebound.heads_from)], axis=1)   # [J, 12]: M_j x = R_j x + t_j
     joints, weights = prior.topology.skin_joints.numpy(), prior.topology.skin_weights.numpy()
-    first = rotations[joints[:, 0]]
-    differs = [(weights[:, s] > 0) & (np.abs(rotations[joints[:, s]] - first).max(axis=(1, 2)) > 1e-9)
+    first = moves[joints[:, 0]]
+    differs = [(weights[:, s] > 0) & (np.abs(moves[joints[:, s]] - first).max(axis=1) > 1e-9)
                for s in range(joints.shape[1])]
     return np.any(differs, axis=0)
 
@@ -153,9 +155,9 @@ def test_a_clip_on_a_t_rest_run_moves_joints_and_vertices_as_on_the_a_rest_run(b
     verts_t = posed_vertices(on_t.vertices, on_t.topology, clip_t, on_t.target)
     error = np.linalg.norm(verts_a - verts_t, axis=-1).max(axis=0)         # [N] worst frame per vertex
     blended = _blended(prior, coefficients)
-    assert error[~blended].max() < 1e-3    # vertices skinned by joints the T pose turns alike: the same, within 1 mm
+    assert error[~blended].max() < 1e-3    # vertices skinned by joints the T pose moves alike: the same, within 1 mm
     # vertices blended across the shoulders, elbows and hips move as a T-bound skin does: measured
-    # 9.7% of the body's vertices, up to 20 mm under this ±35° swing (docs: Animation, "Rest pose")
+    # 92.6% of the vertices within 1 mm, the rest up to 23 mm under this ±35° swing (docs: Animation, Rest pose)
     assert (error < 1e-3).mean() > 0.85 and error.max() < 0.03
     assert np.abs(usd_posed_points(tmp_path / "t" / "mesh.usdc", 3) - verts_t[3]).max() < 1e-4  # the file plays it
 
@@ -225,8 +227,9 @@ def test_three_vrm_rests_a_t_rest_vrm_in_a_t(body_runs, tmp_path):
         folder, _, _ = body_runs("anny", rest_pose)
         files[f"{rest_pose.lower()}.vrm"] = export_run_vrm(folder, tmp_path / f"{rest_pose}.vrm")
     seen = run_page(tmp_path / "site", files, _VRM_PAGE)
-    for name, expected in (("t", 0.0), ("a", 47.0)):
-        for side in _SIDES:
-            arm = np.subtract(seen[name][f"{side}LowerArm"], seen[name][f"{side}UpperArm"])  # glTF: y is up
-            angle = np.degrees(np.arcsin(-arm[1] / np.linalg.norm(arm)))  # below level
-            assert abs(angle - expected) <= 2.0 if name == "t" else angle > 40.0, (name, side, angle)
+    for side in _SIDES:  # the normalized humanoid's rest, shoulder -> elbow (glTF: y is up)
+        below = {}
+        for name in ("a", "t"):
+            arm = np.subtract(seen[name][f"{side}LowerArm"], seen[name][f"{side}UpperArm"])
+            below[name] = np.degrees(np.arcsin(-arm[1] / np.linalg.norm(arm)))
+        assert abs(below["t"]) <= 2.0 and below["a"] > 40.0, (side, below)  # T level; A, the default, 47° down

@@ -149,3 +149,16 @@ def test_every_installed_renderer_runs_the_engine(tmp_path, tiny_config, rendere
     except (RendererUnavailableError, PluginError) as exc:
         pytest.skip(f"renderer {renderer} unavailable here: {exc}")
     assert len(read_log(folder / "log.jsonl")) == 2 and (folder / RUN_MARKER).is_file()
+
+
+def test_a_t_rest_on_a_prior_without_a_humanoid_map_fails_before_the_first_step(tmp_path, tiny_config):
+    config = tiny_config(tmp_path / "house", "export.rest_pose=T")
+    with pytest.raises(ConfigError) as info:
+        run(config, progress=False)
+    assert str(info.value).startswith("export.rest_pose=T needs the arm and leg bones of prior 'tiny'")
+    assert str(info.value).endswith("; use export.rest_pose=A")
+    assert not (tmp_path / "house" / "log.jsonl").exists()  # refused before any optimisation
+    with pytest.raises(ConfigError, match="'export.rest_pose' in command-line overrides takes one of A, T; the value "
+                                          "given is 'Y'"):
+        tiny_config(tmp_path / "x", "export.rest_pose=Y")
+    assert str(tiny_config(tmp_path / "y").export.rest_pose) == "A"  # the rig's own rest stays the default

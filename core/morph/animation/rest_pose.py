@@ -46,7 +46,8 @@ from .clip import AnimationTarget, Clip
 from .rotations import matrix_quaternions, quaternion_matrices, rotation_between
 from .skinning import _parents_first
 
-__all__ = ["REST_POSES", "Rebinding", "t_pose_rotations", "rebinding", "check_rest_pose"]
+__all__ = ["REST_POSES", "Rebinding", "t_pose_rotations", "rebinding", "rebound_target", "rebound_keys",
+           "check_rest_pose"]
 
 #: the values of ``export.rest_pose``: "A" (the rig's own rest), "T" (re-bound)
 REST_POSES = ("A", "T")
@@ -184,7 +185,8 @@ class Rebinding:
 
 def rebinding(target: AnimationTarget, rest_vertices: np.ndarray, skin_joints: Any, skin_weights: Any
               ) -> Rebinding:
-    """The T re-binding of the shape ``target`` (A rest heads) with ``rest_vertices`` [N, 3] and its skin.
+    """The T re-binding of the shape ``target`` (its rig's rest heads) with ``rest_vertices`` [N, 3]
+    (world, metres) and its skin (``skin_joints`` [N, I] int, ``skin_weights`` [N, I]).
 
     The lift that keeps the lowest vertex at its rest height (the feet on the ground) is part of
     the new heads.
