@@ -9,7 +9,9 @@ run puts it; ``morph vrm`` resting in T in three-vrm; ``morph edit`` keeping the
 
 from __future__ import annotations
 
+import contextlib
 import json
+import socket
 
 import numpy as np
 import pytest
@@ -160,6 +162,13 @@ def test_a_clip_on_a_t_rest_run_moves_joints_and_vertices_as_on_the_a_rest_run(b
     # 92.6% of the vertices within 1 mm, the rest up to 23 mm under this ±35° swing (docs: Animation, Rest pose)
     assert (error < 1e-3).mean() > 0.85 and error.max() < 0.03
     assert np.abs(usd_posed_points(tmp_path / "t" / "mesh.usdc", 3) - verts_t[3]).max() < 1e-4  # the file plays it
+    from morph.view.animation_view import AnimationView
+
+    with _viewer() as server:  # morph view plays the T-rest folder as its files do
+        view = AnimationView(server, tmp_path / "t")
+        view.show_frame(3)
+        np.testing.assert_allclose(view.scene.served_vertices, verts_t[3], atol=1e-5)
+        view.close()
 
 
 def test_vrm_and_edit_keep_the_t_rest(body_runs, tmp_path):
@@ -233,3 +242,34 @@ def test_three_vrm_rests_a_t_rest_vrm_in_a_t(body_runs, tmp_path):
             arm = np.subtract(seen[name][f"{side}LowerArm"], seen[name][f"{side}UpperArm"])
             below[name] = np.degrees(np.arcsin(-arm[1] / np.linalg.norm(arm)))
         assert abs(below["t"]) <= 2.0 and below["a"] > 40.0, (side, below)  # T level; A, the default, 47° down
+
+
+@contextlib.contextmanager
+def _viewer():
+    """A running ``morph view`` server on a free port."""
+    pytest.importorskip("viser", reason="the viewer needs viser: pip install -r requirements.txt")
+    from morph.view.server import start_server
+
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        port = probe.getsockname()[1]
+    server = start_server(port=port)
+    try:
+        yield server
+    finally:
+        server.stop()
+
+
+def test_the_viewer_shows_a_t_rest_run_in_its_t_rest(body_runs):
+    from morph.view.run_view import RunView
+
+    folder, prior, coefficients = body_runs("anny", "T")
+    with _viewer() as server:
+        view = RunView(server, folder)
+        asset = asset_at_rest(prior, coefficients, "T")
+        np.testing.assert_allclose(view.scene.served_vertices, asset.vertices, atol=1e-5)
+        assert abs(arm_angle_deg(view.scene.joints_world, asset.target.joint_names, prior.humanoid_bones)) < 2.0
+        view.set_expression("jawOpen", 1.0)  # added at A, shown where the T rest's morph target puts it
+        jaw = asset.topology.expression_deltas[asset.topology.expression_names.index("jawOpen")].numpy()
+        np.testing.assert_allclose(view.scene.served_vertices, asset.vertices + jaw, atol=1e-5)
+        view.close()
