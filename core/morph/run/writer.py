@@ -74,7 +74,9 @@ def write_run_outputs(folder: str | Path, prior: Any, coefficients: Any, z: Any,
     ``run.json`` records every file of the folder that a run folder may hold (``RUN_FOLDER``),
     those written here and those written before (``log.jsonl``, ``preview/``, a kept
     ``checkpoint.pt``), with sizes and SHA-256, so :func:`is_complete` notices any of them
-    changing afterwards (e.g. a second run appending to ``log.jsonl``).
+    changing afterwards (e.g. a second run appending to ``log.jsonl``), and ``export`` the rest
+    pose the files are bound in (``config``'s ``export.rest_pose``: A, the rig's own, or T re-bound,
+    :mod:`morph.animation.rest_pose`).
 
     Inputs are checked before anything is written; an existing ``run.json`` is removed first, so
     a failure part-way leaves a folder that is visibly incomplete, never a stale "complete".
