@@ -19,11 +19,11 @@ _EXPORTS = {
         "RunError")},
     # data passed between plugins
     **{name: "morph.types" for name in (
-        "MeshTopology", "Cameras", "RasterOutput", "PromptEmbedding", "NoisePrediction")},
+        "MeshTopology", "MaterialRegions", "Cameras", "RasterOutput", "PromptEmbedding", "NoisePrediction")},
     # protocols
     **{name: "morph.protocols" for name in (
-        "API_VERSION", "GeometricPrior", "RiggedPrior", "HumanoidPrior", "Renderer", "DiffusionPrior", "Metric",
-        "is_rigged", "is_humanoid")},
+        "API_VERSION", "GeometricPrior", "RiggedPrior", "HumanoidPrior", "MaterialPrior", "Renderer", "DiffusionPrior",
+        "Metric", "is_rigged", "is_humanoid", "material_regions_of")},
     # registry and hooks
     **{name: "morph.registry" for name in ("list_plugins", "get_plugin_class", "register_plugin",
                                             "unregister_plugin", "PluginInfo")},

@@ -38,9 +38,9 @@ PLUGIN_API: dict[str, tuple[str, ...]] = {
                      "RunFolderError", "ExportError", "UsageError", "MissingDependencyError", "ExternalToolError",
                      "ServiceError"),
     # data passed between plugins
-    "morph.types": ("MeshTopology", "Cameras", "RasterOutput", "PromptEmbedding", "NoisePrediction"),
-    "morph.protocols": ("API_VERSION", "GeometricPrior", "RiggedPrior", "HumanoidPrior", "Renderer",
-                        "DiffusionPrior", "Metric", "is_rigged", "is_humanoid"),
+    "morph.types": ("MeshTopology", "MaterialRegions", "Cameras", "RasterOutput", "PromptEmbedding", "NoisePrediction"),
+    "morph.protocols": ("API_VERSION", "GeometricPrior", "RiggedPrior", "HumanoidPrior", "MaterialPrior", "Renderer",
+                        "DiffusionPrior", "Metric", "is_rigged", "is_humanoid", "material_regions_of"),
     # finding and registering plugins; broadcast hooks
     "morph.registry": ("get_plugin_class", "register_plugin", "unregister_plugin", "list_plugins", "PluginInfo"),
     "morph.hooks": ("hookimpl", "get_plugin_manager"),

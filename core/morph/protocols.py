@@ -9,7 +9,9 @@ Every plugin class has class-level ``name``, ``api_version`` (== ``morph.API_VER
 Two optional capabilities are protocols of their own: ``RiggedPrior`` (a prior with ``joints``);
 whether a given prior is rigged is answered by :func:`is_rigged`, everywhere; and
 ``HumanoidPrior`` (a rigged prior that names its rig, its rest pose and maps the standard
-humanoid bones onto its joints), answered by :func:`is_humanoid`. The others are
+humanoid bones onto its joints), answered by :func:`is_humanoid`; and ``MaterialPrior`` (a
+prior that names the roughness and metalness of its surface regions), answered by
+:func:`material_regions_of`, which gives every other prior morph's default. The others are
 data, not protocols: expression targets are ``topology.expression_names``/``expression_deltas``,
 and a multi-view diffusion prior is one with ``num_views > 1``.
 """
@@ -20,7 +22,7 @@ from typing import Any, ClassVar, Mapping, Protocol, runtime_checkable
 
 import torch
 
-from .types import Cameras, MeshTopology, NoisePrediction, PromptEmbedding, RasterOutput
+from .types import Cameras, MaterialRegions, MeshTopology, NoisePrediction, PromptEmbedding, RasterOutput
 
 __all__ = [
     "API_VERSION",
@@ -28,12 +30,14 @@ __all__ = [
     "GeometricPrior",
     "RiggedPrior",
     "HumanoidPrior",
+    "MaterialPrior",
     "Renderer",
     "DiffusionPrior",
     "CountsPromptTokens",
     "Metric",
     "is_rigged",
     "is_humanoid",
+    "material_regions_of",
 ]
 
 API_VERSION = 1
@@ -86,6 +90,20 @@ class HumanoidPrior(RiggedPrior, Protocol):
     rig: str
     rest_pose: str
     humanoid_bones: Mapping[str, str]
+
+
+@runtime_checkable
+class MaterialPrior(GeometricPrior, Protocol):
+    """A prior that knows what its surface is made of (optional for every prior).
+
+    ``material_regions()`` -> :class:`~morph.types.MaterialRegions` (region names, roughness and
+    metalness per region, the region of every source polygon), or None when the data it reads
+    are not there (the default is used then). Called once per export, after the prior is built;
+    it may read files. A prior without the method gets :meth:`MaterialRegions.uniform`
+    (MPFB2's skin roughness 0.45, metalness 0) through :func:`material_regions_of`.
+    """
+
+    def material_regions(self) -> MaterialRegions | None: ...
 
 
 @runtime_checkable
@@ -169,3 +187,18 @@ def is_humanoid(prior: Any) -> bool:
     """Whether ``prior`` is rigged and maps the humanoid bones onto its joints (a non-empty map)."""
     return (is_rigged(prior) and isinstance(prior, HumanoidPrior)
             and bool(getattr(prior, "humanoid_bones", None)))
+
+
+def material_regions_of(prior: Any) -> MaterialRegions:
+    """The prior's :class:`~morph.types.MaterialRegions` (``MaterialPrior``), else one region with morph's
+    default (:meth:`MaterialRegions.uniform`: MPFB2's skin roughness, metalness 0) over every polygon."""
+    from .errors import TopologyMismatchError
+
+    count = int(prior.topology.polygon_sizes.numel())
+    regions = prior.material_regions() if isinstance(prior, MaterialPrior) else None
+    if regions is None:
+        return MaterialRegions.uniform(count)
+    if int(regions.polygon_region.numel()) != count:
+        raise TopologyMismatchError(f"{type(prior).__name__}.material_regions() gives {regions.polygon_region.numel()} "
+                                    f"polygon regions; the topology has {count} polygons (one region per polygon)")
+    return regions

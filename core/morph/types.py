@@ -18,7 +18,10 @@ from typing import Mapping
 
 import torch
 
-__all__ = ["MeshTopology", "Cameras", "RasterOutput", "PromptEmbedding", "NoisePrediction"]
+from .errors import InvalidMeshError
+
+__all__ = ["MeshTopology", "MaterialRegions", "Cameras", "RasterOutput", "PromptEmbedding", "NoisePrediction",
+           "DEFAULT_ROUGHNESS", "DEFAULT_METALNESS"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -81,6 +84,61 @@ class MeshTopology:
     @property
     def is_rigged(self) -> bool:
         return self.skin_weights is not None and len(self.joint_names) > 0
+
+
+#: roughness of a prior without region data: MPFB2's skin ("body" of anny's
+#: ``data/mpfb2/settings/enhanced_settings.default.json``, 0.45)
+DEFAULT_ROUGHNESS = 0.45
+#: metalness of a prior without region data: skin is a dielectric (MPFB2's Principled BSDF has Metallic 0)
+DEFAULT_METALNESS = 0.0
+
+
+@dataclass(frozen=True, eq=False)
+class MaterialRegions:
+    """Surface constants per region of a prior's source polygons: the roughness and metalness
+    channels of the ORM texture (``morph.render.orm``) are these values, constant per region.
+
+    Attributes:
+        names: R region names (e.g. ``"skin"``, ``"lips"``, ``"fingernails"``).
+        roughness: R values in [0, 1], glTF's perceptual roughness (Blender's Principled "Roughness").
+        metalness: R values in [0, 1].
+        polygon_region: [P] int64, the region of each source polygon (index into ``names``).
+        source: where the values come from, in words (shown in docs and messages).
+    """
+
+    names: tuple[str, ...]
+    roughness: tuple[float, ...]
+    metalness: tuple[float, ...]
+    polygon_region: torch.Tensor
+    source: str = ""
+
+    def __post_init__(self) -> None:
+        count = len(self.names)
+        if count == 0 or len(self.roughness) != count or len(self.metalness) != count:
+            raise InvalidMeshError(f"material regions need one roughness and one metalness per region name; got "
+                                   f"{count} names, {len(self.roughness)} roughness, {len(self.metalness)} metalness")
+        for what, values in (("roughness", self.roughness), ("metalness", self.metalness)):
+            bad = [(n, v) for n, v in zip(self.names, values) if not 0.0 <= float(v) <= 1.0]
+            if bad:
+                raise InvalidMeshError(f"material region {what} must lie in [0, 1]; got {bad[:3]}")
+        region = self.polygon_region
+        if region.dim() != 1 or (region.numel() and (int(region.min()) < 0 or int(region.max()) >= count)):
+            raise InvalidMeshError(f"polygon_region must be [P] indices into the {count} region names")
+
+    @classmethod
+    def uniform(cls, num_polygons: int, name: str = "skin", roughness: float = DEFAULT_ROUGHNESS,
+                metalness: float = DEFAULT_METALNESS, source: str = "") -> "MaterialRegions":
+        """One region over all ``num_polygons`` polygons (default: MPFB2's skin, dielectric)."""
+        return cls((name,), (float(roughness),), (float(metalness),),
+                   torch.zeros(int(num_polygons), dtype=torch.int64),
+                   source or "morph's default: MPFB2's skin roughness 0.45, metalness 0")
+
+    def per_polygon(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """([P] roughness, [P] metalness) float32 of every polygon."""
+        roughness = torch.tensor(self.roughness, dtype=torch.float32)
+        metalness = torch.tensor(self.metalness, dtype=torch.float32)
+        region = self.polygon_region.long().cpu()
+        return roughness[region], metalness[region]
 
 
 @dataclass(frozen=True, eq=False)

@@ -7,7 +7,7 @@ onto that asset (:func:`~.readers.read_motion`), optionally resampled (``fps``) 
 
     mesh.glb            skinned mesh + glTF animation (joint rotations, root travel, morph-target weights)
     mesh.usdc           USD with the UsdSkelAnimation bound to the skeleton (time code = frame)
-    textures/           the run's albedo PNGs, byte for byte (mesh.usdc references them)
+    textures/           the run's albedo and ORM PNGs, byte for byte (mesh.usdc references them)
     coefficients.json   the run's shape, and config.yaml its settings (so the folder rebuilds its asset)
     clip.npz            the clip on this asset, in morph's conventions (morph.animation.clip)
     frames.png          contact sheet: evenly spaced frames, front and side views
@@ -48,7 +48,7 @@ SKELETAL_FORMATS = ("bvh", "mpfb_walk", "mpfb_pose")
 _CHUNK = 16  # frames posed at once for the previews (the body: ~16 × 13,718 × 9 influences)
 
 ANIMATION_FOLDER = FolderKind(
-    "animation", ("mesh.glb", "mesh.usdc", "textures/albedo.*.png", "coefficients.json", "config.yaml", "clip.npz",
+    "animation", ("mesh.glb", "mesh.usdc", "textures/albedo.*.png", "textures/orm.*.png", "coefficients.json", "config.yaml", "clip.npz",
                   "frames.png", "preview.gif", ANIMATION_MARKER),
     what="animation folder")
 
@@ -228,7 +228,7 @@ def animate_run(run: str | Path, motion: str | Path, output: str | Path, overwri
         rest = rest_vertices(prior, coefficients)
         joints_world = target.rest_heads if len(target.joint_names) else None
         shape_keys = component_shape_keys(prior, shape_key_count(record.config))
-        texture_files = sorted((record.folder / "textures").glob("albedo.*.png"))
+        texture_files = sorted(path for kind in ("albedo", "orm") for path in (record.folder / "textures").glob(f"{kind}.*.png"))
         pngs = {tile: encode_png(image) for tile, image in record.textures.items()}
         albedo = TextureAlbedo.from_topology(topology, record.textures) if record.textures else None
         render_with = run_renderer(record, renderer)
@@ -272,11 +272,13 @@ def animate_run(run: str | Path, motion: str | Path, output: str | Path, overwri
                           f"(--frames A:B or a lower --fps makes them smaller)", stacklevel=2)
         for path in texture_files:
             write_bytes(tmp / "textures" / path.name, path.read_bytes())
+        orm = {tile: encode_png(image) for tile, image in record.orm.items()} if pngs else {}  # the run's, as its albedo
         write_glb(tmp / "mesh.glb", rest, topology, pngs or None, joints_world, name=record.prior_name,
-                  shape_keys=shape_keys, animation=clip)
+                  shape_keys=shape_keys, animation=clip, orm=orm or None)
         usd_textures = {tile: f"./textures/{texture_filename(tile)}" for tile in pngs} or None
+        usd_orm = {tile: f"./textures/{texture_filename(tile, 'orm')}" for tile in orm} or None
         write_usd(tmp / "mesh.usdc", rest, topology, usd_textures, joints_world, shape_keys=shape_keys,
-                  name=record.prior_name, animation=clip)
+                  name=record.prior_name, animation=clip, orm_for_tile=usd_orm)
         for name in ("coefficients.json", "config.yaml"):
             if (record.folder / name).is_file():
                 write_bytes(tmp / name, (record.folder / name).read_bytes())

@@ -7,7 +7,7 @@ front −y) together with the prior's :class:`~morph.types.MeshTopology`, and wr
 
 from .glb import write_glb
 from .gltf_read import GlbContents, GlbPrimitive, accessor_array, read_glb
-from .images import encode_png, read_png, texture_filename, to_uint8_rgb, write_png
+from .images import encode_png, orm_filename, read_png, texture_filename, to_uint8_rgb, write_png
 from .shape_keys import component_shape_keys
 from .skin import skin_influence_sets
 from ..obj import ObjMesh, read_obj
@@ -20,6 +20,6 @@ from .validate import error_messages, validate_gltf, validator_unavailable_reaso
 
 __all__ = ["write_obj", "read_obj", "ObjMesh", "write_glb", "skin_influence_sets", "read_glb", "GlbContents",
            "GlbPrimitive", "accessor_array", "write_png", "read_png",
-           "encode_png", "to_uint8_rgb", "texture_filename", "polygon_tiles", "used_tiles", "morph_to_gltf", "gltf_to_morph",
+           "encode_png", "to_uint8_rgb", "texture_filename", "orm_filename", "polygon_tiles", "used_tiles", "morph_to_gltf", "gltf_to_morph",
            "validate_gltf", "error_messages", "validator_unavailable_reason", "write_usd", "read_usd", "validate_usd",
            "UsdContents", "component_shape_keys"]

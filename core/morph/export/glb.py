@@ -8,7 +8,9 @@ What a game engine or Blender gets:
   Units stay metres.
 * **Tiles.** glTF has no UDIM, so each tile becomes a primitive with UVs shifted into [0, 1]
   (glTF's v axis points down the image: v_gltf = 1 − (v − v0)) and its own PBR
-  metallic-roughness material whose base colour is that tile's baked albedo.
+  metallic-roughness material whose base colour is that tile's baked albedo and whose ORM
+  texture (``orm=``: occlusion R, roughness G, metalness B, linear) is read by both
+  ``occlusionTexture`` and ``metallicRoughnessTexture``, as glTF allows.
 * **Seams.** Vertices are split wherever a vertex has several UVs (keys (vertex, uv)); normals
   are computed on the unsplit mesh first, so seams do not show in the shading.
 * **Skin.** One node per joint at the position this shape's skeleton gives (translation
@@ -37,7 +39,7 @@ import pygltflib as gl
 
 from ..atomic import atomic_path
 from ..errors import ExportError, InvalidMeshError, TopologyMismatchError
-from ..types import MeshTopology
+from ..types import DEFAULT_ROUGHNESS, MeshTopology
 from .glb_animation import add_animation
 from .images import encode_png
 from .skin import skin_influence_sets
@@ -49,7 +51,7 @@ __all__ = ["write_glb"]
 
 _FLOAT, _UBYTE, _USHORT, _UINT = 5126, 5121, 5123, 5125
 _ARRAY_BUFFER, _ELEMENT_ARRAY_BUFFER = 34962, 34963
-_ROUGHNESS = 0.7  # a neutral dielectric: the albedo is baked, there is no roughness map
+_ROUGHNESS = DEFAULT_ROUGHNESS  # without an ORM texture: MPFB2's skin roughness, a dielectric
 
 
 class _Buffer:
@@ -169,16 +171,30 @@ def _add_skeleton(gltf: gl.GLTF2, buffer: _Buffer, topology: MeshTopology, joint
     return len(gltf.skins) - 1, scene_roots
 
 
-def _add_material(gltf: gl.GLTF2, buffer: _Buffer, tile: int, texture: Any | None) -> int:
+def _add_image(gltf: gl.GLTF2, buffer: _Buffer, name: str, image: Any) -> int:
+    """An embedded PNG image and a texture on it; returns the texture index."""
+    view = buffer.view(image if isinstance(image, bytes) else encode_png(image))
+    gltf.images.append(gl.Image(name=name, bufferView=view, mimeType="image/png"))
+    gltf.textures.append(gl.Texture(sampler=0, source=len(gltf.images) - 1, name=name))
+    return len(gltf.textures) - 1
+
+
+def _add_material(gltf: gl.GLTF2, buffer: _Buffer, tile: int, texture: Any | None, orm: Any | None = None) -> int:
+    """The tile's material: baked albedo as base colour and, with ``orm``, one linear image read by
+    both ``occlusionTexture`` (R) and ``metallicRoughnessTexture`` (G roughness, B metalness); the
+    factors are then 1, so the texture's values are the material's (glTF 2.0 §3.9.2)."""
     pbr = gl.PbrMetallicRoughness(metallicFactor=0.0, roughnessFactor=_ROUGHNESS)
     if texture is None:
         pbr.baseColorFactor = [0.8, 0.8, 0.8, 1.0]
     else:
-        view = buffer.view(texture if isinstance(texture, bytes) else encode_png(texture))
-        gltf.images.append(gl.Image(name=f"albedo.{tile}", bufferView=view, mimeType="image/png"))
-        gltf.textures.append(gl.Texture(sampler=0, source=len(gltf.images) - 1, name=f"albedo.{tile}"))
-        pbr.baseColorTexture = gl.TextureInfo(index=len(gltf.textures) - 1)
-    gltf.materials.append(gl.Material(name=f"udim_{tile}", pbrMetallicRoughness=pbr))
+        pbr.baseColorTexture = gl.TextureInfo(index=_add_image(gltf, buffer, f"albedo.{tile}", texture))
+    material = gl.Material(name=f"udim_{tile}", pbrMetallicRoughness=pbr)
+    if orm is not None:
+        index = _add_image(gltf, buffer, f"orm.{tile}", orm)
+        pbr.metallicFactor, pbr.roughnessFactor = 1.0, 1.0
+        pbr.metallicRoughnessTexture = gl.TextureInfo(index=index)
+        material.occlusionTexture = gl.OcclusionTextureInfo(index=index, strength=1.0)
+    gltf.materials.append(material)
     return len(gltf.materials) - 1
 
 
@@ -209,7 +225,8 @@ def _tile_primitive(buffer: _Buffer, tile: int, triangles: np.ndarray, triangle_
 def write_glb(path: str | Path, verts_world: Any, topology: MeshTopology,
               textures: Mapping[int, Any] | None = None, joints_world: Any | None = None,
               expression_deltas: Any | None = None, name: str = "morph",
-              shape_keys: Mapping[str, Any] | None = None, animation: Any | None = None) -> Path:
+              shape_keys: Mapping[str, Any] | None = None, animation: Any | None = None,
+              orm: Mapping[int, Any] | None = None) -> Path:
     """Write one shape of a prior as a GLB file, atomically. See the module docstring.
 
     Args:
@@ -226,6 +243,8 @@ def write_glb(path: str | Path, verts_world: Any, topology: MeshTopology,
             expressions (e.g. ``pc1``… from :func:`~morph.export.shape_keys.component_shape_keys`).
         animation: a :class:`~morph.animation.clip.Clip` on this asset's joints and expression
             targets (:mod:`.glb_animation`); None writes no animation.
+        orm: tile -> uint8 [H, W, 3] ORM image (R occlusion, G roughness, B metalness, linear;
+            :mod:`morph.render.orm`) or its PNG bytes, one per tile; None: constant roughness, no occlusion.
     """
     verts = as_numpy(verts_world, np.float64)
     joints = None if joints_world is None or not topology.is_rigged else as_numpy(joints_world, np.float64)
@@ -243,10 +262,10 @@ def write_glb(path: str | Path, verts_world: Any, topology: MeshTopology,
     uvs = as_numpy(topology.uvs, np.float64)
     tile_of_triangle = polygon_tiles(topology)[as_numpy(topology.triangle_polygon, np.int64)]
     tiles = sorted(set(int(t) for t in tile_of_triangle))
-    if textures is not None:
-        missing = [tile for tile in tiles if tile not in textures]
+    for what, images in (("texture", textures), ("ORM texture", orm)):
+        missing = [tile for tile in tiles if images is not None and tile not in images]
         if missing:
-            raise ExportError(f"no texture for UDIM tiles {missing}; pass one image per tile in {tiles}")
+            raise ExportError(f"no {what} for UDIM tiles {missing}; pass one image per tile in {tiles}")
 
     positions = morph_to_gltf(verts)
     normals = morph_to_gltf(_vertex_normals(verts, triangles))
@@ -264,7 +283,8 @@ def write_glb(path: str | Path, verts_world: Any, topology: MeshTopology,
         in_tile = np.nonzero(tile_of_triangle == tile)[0]
         primitive = _tile_primitive(buffer, tile, triangles[in_tile], triangle_uvs[in_tile], uvs, positions,
                                     normals, skin, joint_type, deltas_gltf)
-        primitive.material = _add_material(gltf, buffer, tile, None if textures is None else textures[tile])
+        primitive.material = _add_material(gltf, buffer, tile, None if textures is None else textures[tile],
+                                           None if orm is None else orm[tile])
         primitives.append(primitive)
     if not gltf.images:
         gltf.samplers = []

@@ -16,12 +16,25 @@ from ..atomic import write_bytes
 from ..errors import InputFileError, InvalidMeshError
 from ..arrays import as_numpy
 
-__all__ = ["to_uint8_rgb", "encode_png", "write_png", "read_png", "texture_filename"]
+__all__ = ["to_uint8_rgb", "encode_png", "write_png", "read_png", "texture_filename", "orm_filename",
+           "encode_grey_png", "TEXTURE_KINDS"]
 
 
-def texture_filename(tile: int) -> str:
-    """Name of a UDIM tile's albedo texture inside ``textures/``: ``albedo.<tile>.png``."""
-    return f"albedo.{int(tile)}.png"
+#: the texture kinds of a run folder's ``textures/``: baked albedo (sRGB); the ORM texture (occlusion,
+#: roughness, metalness; linear) and its roughness and metalness alone (linear grey, for the OBJ's MTL)
+TEXTURE_KINDS = ("albedo", "orm", "roughness", "metalness")
+
+
+def texture_filename(tile: int, kind: str = "albedo") -> str:
+    """Name of a UDIM tile's texture inside ``textures/``: ``<kind>.<tile>.png`` (kind: :data:`TEXTURE_KINDS`)."""
+    if kind not in TEXTURE_KINDS:
+        raise ValueError(f"texture kind {kind!r} is not one of {TEXTURE_KINDS}")
+    return f"{kind}.{int(tile)}.png"
+
+
+def orm_filename(tile: int) -> str:
+    """Name of a UDIM tile's ORM texture (occlusion, roughness, metalness; linear) inside ``textures/``."""
+    return texture_filename(tile, "orm")
 
 
 def to_uint8_rgb(image: Any) -> np.ndarray:
@@ -47,6 +60,18 @@ def encode_png(image: Any) -> bytes:
 
     buffer = io.BytesIO()
     Image.fromarray(to_uint8_rgb(image)).save(buffer, format="PNG")
+    return buffer.getvalue()
+
+
+def encode_grey_png(image: Any) -> bytes:
+    """Encode uint8 [H, W] values (one linear channel, e.g. roughness) as an 8-bit greyscale PNG."""
+    from PIL import Image
+
+    array = as_numpy(image)
+    if array.ndim != 2 or array.dtype != np.uint8:
+        raise InvalidMeshError(f"a greyscale image must be uint8 [H, W], got {array.dtype} {tuple(array.shape)}")
+    buffer = io.BytesIO()
+    Image.fromarray(np.ascontiguousarray(array)).save(buffer, format="PNG")
     return buffer.getvalue()
 
 

@@ -2,7 +2,10 @@
 
 The OBJ keeps the prior's polygons in the prior's order, its UVs (with UDIM u/v offsets) and its
 per-corner UV indices untouched, so the face list and ``vt`` of the file equal the prior's. One
-material per UDIM tile (``udim_<tile>``) whose ``map_Kd`` is that tile's texture; ``usemtl`` is
+material per UDIM tile (``udim_<tile>``) whose ``map_Kd`` is that tile's texture (and, with
+``pbr_maps``, ``map_Pr``/``map_Pm``: roughness and metalness, the PBR extension statements that
+Blender's OBJ importer links to its Principled BSDF — one grey image each, since Blender 3.4
+reads neither ``-imfchan`` nor an occlusion map); ``usemtl`` is
 switched wherever the tile changes rather than regrouping faces, which would reorder them.
 
 Axes: OBJ has no declared up axis, and Blender, Maya, Houdini and game-engine importers read it
@@ -43,16 +46,22 @@ def _check_up_axis(up_axis: str) -> None:
         raise ExportError(f"up_axis must be 'y' (OBJ convention) or 'z' (morph world), got {up_axis!r}")
 
 
-def _mtl_text(tiles: list[int], material_for_tile: Mapping[int, str]) -> str:
+def _mtl_text(tiles: list[int], material_for_tile: Mapping[int, str],
+              pbr_maps: Mapping[int, Mapping[str, str]] | None) -> str:
     lines = ["# morph: one material per UDIM tile; the albedo is baked, so no lighting terms"]
+    if pbr_maps:
+        lines.append("# map_Pr / map_Pm: roughness and metalness (PBR extension; Blender's OBJ importer reads them); "
+                     "the occlusion has no MTL statement, it is the R channel of the GLB's and USD's ORM texture")
     for tile in tiles:
         lines += ["", f"newmtl {material_name(tile)}", "Ka 0 0 0", "Kd 1 1 1", "Ks 0 0 0", "Ns 10",
                   "d 1", "illum 1", f"map_Kd {material_for_tile[tile]}"]
+        lines += [f"{statement} {path}" for statement, path in (pbr_maps or {}).get(tile, {}).items()]
     return "\n".join(lines) + "\n"
 
 
 def write_obj(path: str | Path, verts_world: Any, topology: MeshTopology,
-              material_for_tile: Mapping[int, str] | None = None, up_axis: str = "y") -> tuple[Path, Path]:
+              material_for_tile: Mapping[int, str] | None = None, up_axis: str = "y",
+              pbr_maps: Mapping[int, Mapping[str, str]] | None = None) -> tuple[Path, Path]:
     """Write ``path`` (OBJ) and its MTL beside it (same stem, ``.mtl``), each atomically.
 
     Args:
@@ -61,6 +70,8 @@ def write_obj(path: str | Path, verts_world: Any, topology: MeshTopology,
         material_for_tile: tile -> texture path relative to the OBJ's folder; default
             ``textures/albedo.<tile>.png`` for every tile the polygons use.
         up_axis: "y" (default, see the module docstring) or "z".
+        pbr_maps: tile -> {MTL statement: texture path}, e.g. ``{"map_Pr": "textures/roughness.1001.png",
+            "map_Pm": "textures/metalness.1001.png"}`` (single-channel, linear), added to the tile's material.
 
     Returns: (obj path, mtl path).
     """
@@ -104,6 +115,6 @@ def write_obj(path: str | Path, verts_world: Any, topology: MeshTopology,
             current = tile
         start, end = offsets[index], offsets[index + 1]
         lines.append("f " + " ".join(f"{v}/{t}" for v, t in zip(corner_v[start:end], corner_uv[start:end])))
-    write_text(mtl_path, _mtl_text(tiles, material_for_tile))
+    write_text(mtl_path, _mtl_text(tiles, material_for_tile, pbr_maps))
     write_text(path, "\n".join(lines) + "\n")
     return path, mtl_path

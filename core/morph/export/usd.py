@@ -13,7 +13,9 @@ What a film/VFX pipeline (Solaris, Maya, Omniverse, Unreal's USD stage) gets fro
 * **Tiles.** One ``GeomSubset`` per UDIM tile (family ``materialBind``, type ``partition``),
   each bound to a ``UsdPreviewSurface`` material whose ``UsdUVTexture`` reads that tile's PNG by a
   relative path (``./textures/albedo.<tile>.png``); a ``UsdTransform2d`` moves the tile's st into
-  [0, 1]. Concrete files rather than the ``<UDIM>`` token, which not every renderer resolves.
+  [0, 1]. With ``orm_for_tile`` a second ``UsdUVTexture`` reads the tile's ORM texture raw
+  (linear) and its ``r``, ``g``, ``b`` outputs drive the surface's ``occlusion``, ``roughness``
+  and ``metallic``. Concrete files rather than the ``<UDIM>`` token, which not every renderer resolves.
 * **Skin (UsdSkel).** ``SkelRoot`` > ``Skeleton`` with the prior's joints as paths (parents
   before children, names made path-safe; the exact names in ``jointNames``, in the GLB's order),
   ``bindTransforms`` (world, translation to this shape's joint) equal to the inverses of the GLB's
@@ -49,7 +51,7 @@ import numpy as np
 
 from ..atomic import atomic_path
 from ..errors import ExportError, InvalidMeshError, MissingDependencyError, OutputPathError, TopologyMismatchError
-from ..types import MeshTopology
+from ..types import DEFAULT_ROUGHNESS, MeshTopology
 from .glb_animation import hemisphere_continuous
 from .skin import skin_influence_sets
 from ..arrays import as_numpy
@@ -59,7 +61,7 @@ __all__ = ["write_usd", "USD_SUFFIXES", "INSTALL_HINT", "import_pxr", "pxr_error
 
 USD_SUFFIXES = (".usdc", ".usda", ".usd")
 INSTALL_HINT = "install Pixar's USD Python bindings with `pip install usd-core`"
-_ROUGHNESS = 0.7  # as the GLB: a neutral dielectric, the albedo is baked
+_ROUGHNESS = DEFAULT_ROUGHNESS  # as the GLB without an ORM texture: MPFB2's skin roughness, a dielectric
 _GREY = (0.8, 0.8, 0.8)
 _SPARSE_FRACTION = 0.75  # below this fraction of moving vertices, indices + offsets are smaller
 
@@ -160,18 +162,38 @@ def _add_skeleton(stage, path: str, topology: MeshTopology, joints_world: np.nda
     return skeleton, remap
 
 
-def _add_material(stage, path: str, tile: int, texture: str | None):
+def _texture_reader(stage, path: str, file: str, color_space: str, placement):
+    """A ``UsdUVTexture`` at ``path`` reading ``file`` (relative to the layer) at the tile's st."""
+    from pxr import Sdf, UsdShade
+
+    image = UsdShade.Shader.Define(stage, path)
+    image.CreateIdAttr("UsdUVTexture")
+    image.CreateInput("file", Sdf.ValueTypeNames.Asset).Set(Sdf.AssetPath(file))
+    image.CreateInput("sourceColorSpace", Sdf.ValueTypeNames.Token).Set(color_space)
+    for axis in ("wrapS", "wrapT"):
+        image.CreateInput(axis, Sdf.ValueTypeNames.Token).Set("clamp")
+    image.CreateInput("st", Sdf.ValueTypeNames.Float2).ConnectToSource(
+        placement.CreateOutput("result", Sdf.ValueTypeNames.Float2))
+    return image
+
+
+def _add_material(stage, path: str, tile: int, texture: str | None, orm: str | None = None):
+    """The tile's UsdPreviewSurface: albedo (sRGB) as diffuseColor; with ``orm``, one ``raw`` (linear)
+    UsdUVTexture whose r, g, b outputs drive occlusion, roughness and metallic."""
     from pxr import Gf, Sdf, UsdShade
 
     material = UsdShade.Material.Define(stage, path)
     surface = UsdShade.Shader.Define(stage, f"{path}/surface")
     surface.CreateIdAttr("UsdPreviewSurface")
-    surface.CreateInput("roughness", Sdf.ValueTypeNames.Float).Set(_ROUGHNESS)
-    surface.CreateInput("metallic", Sdf.ValueTypeNames.Float).Set(0.0)
+    roughness = surface.CreateInput("roughness", Sdf.ValueTypeNames.Float)
+    metallic = surface.CreateInput("metallic", Sdf.ValueTypeNames.Float)
+    roughness.Set(_ROUGHNESS)
+    metallic.Set(0.0)
     diffuse = surface.CreateInput("diffuseColor", Sdf.ValueTypeNames.Color3f)
     material.CreateSurfaceOutput().ConnectToSource(surface.ConnectableAPI(), "surface")
     if texture is None:
         diffuse.Set(Gf.Vec3f(*_GREY))
+    if texture is None and orm is None:
         return material
     reader = UsdShade.Shader.Define(stage, f"{path}/st_reader")
     reader.CreateIdAttr("UsdPrimvarReader_float2")
@@ -182,15 +204,14 @@ def _add_material(stage, path: str, tile: int, texture: str | None):
         reader.CreateOutput("result", Sdf.ValueTypeNames.Float2))
     u0, v0 = tile_origin(tile)
     placement.CreateInput("translation", Sdf.ValueTypeNames.Float2).Set(Gf.Vec2f(-u0, -v0))
-    image = UsdShade.Shader.Define(stage, f"{path}/albedo")
-    image.CreateIdAttr("UsdUVTexture")
-    image.CreateInput("file", Sdf.ValueTypeNames.Asset).Set(Sdf.AssetPath(texture))
-    image.CreateInput("sourceColorSpace", Sdf.ValueTypeNames.Token).Set("sRGB")
-    for axis in ("wrapS", "wrapT"):
-        image.CreateInput(axis, Sdf.ValueTypeNames.Token).Set("clamp")
-    image.CreateInput("st", Sdf.ValueTypeNames.Float2).ConnectToSource(
-        placement.CreateOutput("result", Sdf.ValueTypeNames.Float2))
-    diffuse.ConnectToSource(image.CreateOutput("rgb", Sdf.ValueTypeNames.Float3))
+    if texture is not None:
+        image = _texture_reader(stage, f"{path}/albedo", texture, "sRGB", placement)
+        diffuse.ConnectToSource(image.CreateOutput("rgb", Sdf.ValueTypeNames.Float3))
+    if orm is not None:
+        image = _texture_reader(stage, f"{path}/orm", orm, "raw", placement)
+        occlusion = surface.CreateInput("occlusion", Sdf.ValueTypeNames.Float)
+        for channel, target in (("r", occlusion), ("g", roughness), ("b", metallic)):
+            target.ConnectToSource(image.CreateOutput(channel, Sdf.ValueTypeNames.Float))
     return material
 
 
@@ -311,7 +332,7 @@ def _add_animation(stage, path: str, skeleton, remap, topology: MeshTopology, jo
 def write_usd(path: str | Path, verts_world: Any, topology: MeshTopology,
               texture_for_tile: Mapping[int, str] | None = None, joints_world: Any | None = None,
               expression_deltas: Any | None = None, shape_keys: Mapping[str, Any] | None = None,
-              name: str = "morph", animation: Any | None = None) -> Path:
+              name: str = "morph", animation: Any | None = None, orm_for_tile: Mapping[int, str] | None = None) -> Path:
     """Write one shape of a prior as a USD layer (``.usdc``, ``.usda`` or ``.usd``), atomically.
 
     Args:
@@ -328,6 +349,9 @@ def write_usd(path: str | Path, verts_world: Any, topology: MeshTopology,
         name: root prim name (made path-safe).
         animation: a :class:`~morph.animation.clip.Clip` on this asset's joints and blend shapes;
             None writes no animation.
+        orm_for_tile: tile -> path of its ORM texture relative to the file's folder (e.g.
+            ``./textures/orm.1001.png``; :mod:`morph.render.orm`), read raw (linear) into the
+            surface's occlusion (r), roughness (g) and metallic (b); None: constant roughness.
     """
     import_pxr()
     from pxr import Kind, Sdf, Usd, UsdGeom, UsdShade, UsdSkel, Vt
@@ -341,10 +365,10 @@ def write_usd(path: str | Path, verts_world: Any, topology: MeshTopology,
     _check_inputs(verts, topology, joints, shapes)
     tile_of_polygon = polygon_tiles(topology)
     tiles = sorted(set(int(t) for t in tile_of_polygon))
-    if texture_for_tile is not None:
-        missing = [tile for tile in tiles if tile not in texture_for_tile]
+    for what, files in (("texture_for_tile", texture_for_tile), ("orm_for_tile", orm_for_tile)):
+        missing = [tile for tile in tiles if files is not None and tile not in files]
         if missing:
-            raise ExportError(f"texture_for_tile has no texture for UDIM tiles {missing}; give one per tile in {tiles}")
+            raise ExportError(f"{what} has no texture for UDIM tiles {missing}; give one per tile in {tiles}")
 
     stage = Usd.Stage.CreateInMemory()
     UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.z)
@@ -373,7 +397,8 @@ def write_usd(path: str | Path, verts_world: Any, topology: MeshTopology,
     mesh_children: set[str] = set()
     for tile in tiles:
         material = _add_material(stage, f"{root_path}/Materials/udim_{tile}", tile,
-                                 None if texture_for_tile is None else str(texture_for_tile[tile]))
+                                 None if texture_for_tile is None else str(texture_for_tile[tile]),
+                                 None if orm_for_tile is None else str(orm_for_tile[tile]))
         faces = np.nonzero(tile_of_polygon == tile)[0].astype(np.int32)
         subset = UsdShade.MaterialBindingAPI.Apply(mesh.GetPrim()).CreateMaterialBindSubset(
             _identifier(f"udim_{tile}", mesh_children), Vt.IntArray.FromNumpy(faces), UsdGeom.Tokens.face)

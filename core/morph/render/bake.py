@@ -43,7 +43,7 @@ from .barycentrics import barycentrics
 from .cameras import normalization, normalize_vertices
 from .interpolate import interpolate_corners
 
-__all__ = ["bake_textures", "bake_textures_with_masks", "dilate", "nearest_filled", "GUTTER_TEXELS"]
+__all__ = ["bake_textures", "bake_textures_with_masks", "bake_corner_values", "dilate", "nearest_filled", "GUTTER_TEXELS"]
 
 
 #: texels of gutter around every UV island: enough for mip level 4 (2^(4+1), see the module docstring)
@@ -123,6 +123,43 @@ def bake_textures(topology: MeshTopology, verts_world: torch.Tensor,
     return bake_textures_with_masks(topology, verts_world, albedo_fn, resolution, renderer, padding, chunk)[0]
 
 
+def _check_padding(padding) -> None:
+    if isinstance(padding, bool) or not isinstance(padding, int) or padding < 0:
+        raise ConfigError(f"texture padding must be a whole number of texels, 0 or more; got {padding!r}. "
+                          f"Use run.texture_padding={GUTTER_TEXELS} (what mip level 4 needs) or 0 for none")
+
+
+def _tile_fragments(topology: MeshTopology, resolution: int, renderer: Renderer, device: torch.device):
+    """Per UDIM tile: (tile, fragments of the UV-space raster, [P] render-triangle index of each texel)."""
+    uvs = topology.uvs.to(device=device, dtype=torch.float32)
+    triangle_uvs = topology.triangle_uvs.to(device)
+    triangle_tile = _tile_of(uvs[triangle_uvs].mean(dim=1))
+    for tile in topology.udim_tiles:
+        offset = torch.tensor([(tile - 1001) % 10, (tile - 1001) // 10], dtype=torch.float32, device=device)
+        local = uvs - offset
+        clip = torch.cat([2 * local - 1, torch.zeros_like(local[:, :1]), torch.ones_like(local[:, :1])], dim=1)[None]
+        selected = torch.nonzero(triangle_tile == tile).squeeze(1)
+        raster = renderer.rasterize(clip, triangle_uvs[selected], (resolution, resolution), cull_backfaces=False)
+        raster = type(raster)(triangle_id=raster.triangle_id.to(device), depth=raster.depth.to(device))
+        fragments = barycentrics(clip, triangle_uvs[selected], raster)
+        yield tile, fragments, selected[fragments.triangle]
+
+
+def _finish_tile(values: torch.Tensor, pixels: torch.Tensor, resolution: int,
+                 padding: int) -> tuple[np.ndarray, np.ndarray]:
+    """[P, C] texel values in [0, 1] at flat ``pixels`` -> (uint8 [R, R, C] with gutter and background, [R, R] mask)."""
+    channels, device = values.shape[1], values.device
+    image = torch.zeros(resolution * resolution, channels, device=device)
+    image[pixels] = values.float().clamp(0, 1)
+    filled = torch.zeros(resolution * resolution, dtype=torch.bool, device=device)
+    filled[pixels] = True
+    image, filled = dilate(image.reshape(resolution, resolution, channels), filled.reshape(resolution, resolution),
+                           padding)
+    if filled.any():
+        image = torch.where(filled[..., None], image, image[filled].mean(dim=0))
+    return (image * 255).round().clamp(0, 255).to(torch.uint8).cpu().numpy(), filled.cpu().numpy()
+
+
 @torch.no_grad()
 def bake_textures_with_masks(topology: MeshTopology, verts_world: torch.Tensor,
                              albedo_fn: Callable[[torch.Tensor], torch.Tensor], resolution: int,
@@ -139,40 +176,43 @@ def bake_textures_with_masks(topology: MeshTopology, verts_world: torch.Tensor,
         padding: gutter width in texels (default 32: mip level 4 reads no background; see the
             module docstring). chunk: points per field query.
     """
-    if isinstance(padding, bool) or not isinstance(padding, int) or padding < 0:
-        raise ConfigError(f"texture padding must be a whole number of texels, 0 or more; got {padding!r}. "
-                          f"Use run.texture_padding={GUTTER_TEXELS} (what mip level 4 needs) or 0 for none")
+    _check_padding(padding)
     if verts_world.dim() != 2 or verts_world.shape != (topology.num_vertices, 3):
         raise InvalidMeshError(f"bake_textures needs [N, 3] vertices with N = {topology.num_vertices}; "
                                f"got {tuple(verts_world.shape)}")
     device = verts_world.device
     center, scale = normalization(verts_world)
     verts_norm = normalize_vertices(verts_world.detach().float(), center.float(), scale.float())
-    uvs = topology.uvs.to(device=device, dtype=torch.float32)
-    triangle_uvs = topology.triangle_uvs.to(device)
     triangles = topology.triangles.to(device)
-    triangle_tile = _tile_of(uvs[triangle_uvs].mean(dim=1))
     textures, masks = {}, {}
-    for tile in topology.udim_tiles:
-        offset = torch.tensor([(tile - 1001) % 10, (tile - 1001) // 10], dtype=torch.float32, device=device)
-        local = uvs - offset
-        clip = torch.cat([2 * local - 1, torch.zeros_like(local[:, :1]), torch.ones_like(local[:, :1])], dim=1)[None]
-        selected = torch.nonzero(triangle_tile == tile).squeeze(1)
-        raster = renderer.rasterize(clip, triangle_uvs[selected], (resolution, resolution), cull_backfaces=False)
-        raster = type(raster)(triangle_id=raster.triangle_id.to(device), depth=raster.depth.to(device))
-        fragments = barycentrics(clip, triangle_uvs[selected], raster)
-        corners = triangles[selected[fragments.triangle]]  # the 3D corners of each texel's triangle
+    for tile, fragments, texel_triangle in _tile_fragments(topology, resolution, renderer, device):
+        corners = triangles[texel_triangle]  # the 3D corners of each texel's triangle
         points = interpolate_corners(verts_norm[corners], fragments.bary)
         colors = torch.cat([albedo_fn(part).float() for part in points.split(chunk)]) if points.numel() else \
             torch.zeros(0, 3, device=device)
-        image = torch.zeros(resolution * resolution, 3, device=device)
-        image[fragments.pixel] = colors.clamp(0, 1)
-        filled = torch.zeros(resolution * resolution, dtype=torch.bool, device=device)
-        filled[fragments.pixel] = True
-        image, filled = dilate(image.reshape(resolution, resolution, 3), filled.reshape(resolution, resolution),
-                               padding)
-        if filled.any():
-            image = torch.where(filled[..., None], image, image[filled].mean(dim=0))
-        textures[tile] = (image * 255).round().clamp(0, 255).to(torch.uint8).cpu().numpy()
-        masks[tile] = filled.cpu().numpy()
+        textures[tile], masks[tile] = _finish_tile(colors, fragments.pixel, resolution, padding)
     return textures, masks
+
+
+@torch.no_grad()
+def bake_corner_values(topology: MeshTopology, corner_values: torch.Tensor, resolution: int, renderer: Renderer,
+                       padding: int = GUTTER_TEXELS) -> dict[int, np.ndarray]:
+    """Per-corner values of the render triangles baked into one uint8 [R, R, C] image per UDIM tile.
+
+    The same UV-space raster, gutter and background as :func:`bake_textures_with_masks`; each
+    texel gets the barycentric blend of its triangle's three corner values (a per-vertex
+    attribute is ``values[topology.triangles]``, a per-triangle constant the same value three times).
+
+    Args:
+        corner_values: [F, 3, C] float in [0, 1], F = ``topology.num_triangles``.
+    """
+    _check_padding(padding)
+    if corner_values.dim() != 3 or corner_values.shape[:2] != (topology.num_triangles, 3):
+        raise InvalidMeshError(f"bake_corner_values needs [F, 3, C] values with F = {topology.num_triangles}; "
+                               f"got {tuple(corner_values.shape)}")
+    device = corner_values.device
+    images = {}
+    for tile, fragments, texel_triangle in _tile_fragments(topology, resolution, renderer, device):
+        values = interpolate_corners(corner_values[texel_triangle].float(), fragments.bary)
+        images[tile] = _finish_tile(values, fragments.pixel, resolution, padding)[0]
+    return images

@@ -7,7 +7,8 @@ failure never leaves a half-written output.
 
 * ``edit_run``: new coefficients (``pc1``…``pcK``), clamped into the prior's box with a warning
   that names the value and the bound → new mesh, skeleton refitted through ``prior.joints``,
-  textures and field kept, new OBJ/GLB/coefficients.
+  textures and field kept, new OBJ/GLB/coefficients; the ORM texture is baked again (the
+  occlusion follows the new shape).
 * ``swap_texture``: run A's shape with run B's textures (and B's field); both must come from
   the same prior.
 
@@ -129,7 +130,8 @@ def edit_run(run: str | Path | RunRecord, set_values: Mapping[str, float], outpu
     with replace_folder(output, RUN_FOLDER, overwrite=overwrite) as tmp:
         sheet = _turntable(record, prior, coefficients, record.textures)
         write_run_outputs(tmp, prior, coefficients, z, record.textures, field_state, record.config, record.lock,
-                          sheet, prior_name=record.prior_name, provenance=provenance)
+                          sheet, prior_name=record.prior_name, provenance=provenance,
+                          renderer=run_renderer(record, None))
     return EditResult(Path(output), changes)
 
 
@@ -155,7 +157,8 @@ def swap_texture(a: str | Path | RunRecord, b: str | Path | RunRecord, output: s
     with replace_folder(output, RUN_FOLDER, overwrite=overwrite) as tmp:
         sheet = _turntable(shape, prior, shape.coefficients, look.textures)
         write_run_outputs(tmp, prior, shape.coefficients, shape.z, look.textures, field_state, shape.config,
-                          shape.lock, sheet, prior_name=shape.prior_name, provenance=provenance)
+                          shape.lock, sheet, prior_name=shape.prior_name, provenance=provenance,
+                          renderer=run_renderer(shape, None))
     return Path(output)
 
 

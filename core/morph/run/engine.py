@@ -272,7 +272,7 @@ def _finish(session: RunSession, folder: Path, keep_checkpoint: bool) -> Path:
                              field_state, config,
                              plugins_lock(config, diffusion_weight_sources(session.objective)), sheet, prior_name=str(config.geometry.name),
                              provenance=_prompts_sent(session) or None,
-                             unrecorded=() if keep_checkpoint else (CHECKPOINT_NAME,))
+                             unrecorded=() if keep_checkpoint else (CHECKPOINT_NAME,), renderer=session.renderer)
 
 
 def _prompts_sent(session: RunSession) -> dict:

@@ -4,6 +4,8 @@ Layout (docs/architecture.md; docs/guides/making-an-asset.md lists every file)::
 
     mesh.obj, mesh.mtl          source polygons (quads kept), UDIM UVs, one material per tile
     textures/albedo.<UDIM>.png  baked albedo, one PNG per tile
+    textures/orm.<UDIM>.png     occlusion, roughness, metalness (linear; GLB and USD read it)
+    textures/roughness.<UDIM>.png, metalness.<UDIM>.png   its G and B alone, for the MTL
     mesh.glb                    triangulated, skinned (joints for this shape), morph targets
     mesh.usdc                   USD: source polygons, UDIM GeomSubsets + UsdPreviewSurface,
                                 UsdSkel skeleton for this shape and blend shapes
@@ -55,7 +57,8 @@ COEFFICIENTS_FORMAT = "morph-coefficients"
 
 #: every file a run (or ``morph edit`` / ``swap-texture``) writes; ``--overwrite`` deletes nothing else
 RUN_FOLDER = FolderKind(
-    "run", ("mesh.obj", "mesh.mtl", "mesh.glb", "mesh.usdc", "textures/albedo.*.png", "preview/step_*.png",
+    "run", ("mesh.obj", "mesh.mtl", "mesh.glb", "mesh.usdc", "textures/albedo.*.png", "textures/orm.*.png",
+            "textures/roughness.*.png", "textures/metalness.*.png", "preview/step_*.png",
             "coefficients.json", "field.pt", "config.yaml", "plugins.lock.json", "turntable.png", RUN_MARKER,
             "log.jsonl", "checkpoint.pt"),
     legacy_proof="config.yaml", what="run folder")
@@ -85,7 +88,8 @@ def shape_key_count(config: Any | None) -> int:
 
 @dataclass
 class RunRecord:
-    """A run folder read back. coefficients, z, lower, upper: [K] float32; textures: tile -> uint8 [H, W, 3]."""
+    """A run folder read back. coefficients, z, lower, upper: [K] float32; textures: tile -> uint8 [H, W, 3]
+    albedo; orm: tile -> uint8 [H, W, 3] ORM texture (empty for folders written before it existed)."""
 
     folder: Path
     prior_name: str
@@ -98,6 +102,7 @@ class RunRecord:
     config: Any | None = None  # DictConfig from config.yaml
     lock: dict | None = None
     manifest: dict = field(default_factory=dict)
+    orm: dict[int, np.ndarray] = field(default_factory=dict)
 
     @property
     def num_coefficients(self) -> int:
@@ -180,11 +185,7 @@ def load_run(folder: str | Path, require_complete: bool = True) -> RunRecord:
                              f"(e.g. `morph edit` from a good copy)")
     path = folder / "coefficients.json"
     name, version, (coefficients, z, lower, upper) = _parse_coefficients(path, read_json(path, "shape"))
-    textures = {}
-    for png in sorted((folder / "textures").glob("albedo.*.png")):
-        tile = png.name.split(".")[1]
-        if tile.isdigit():
-            textures[int(tile)] = read_png(png)
+    textures, orm = ({tile: read_png(png) for tile, png in _tile_files(folder, kind).items()} for kind in ("albedo", "orm"))
     config = None
     if (folder / "config.yaml").is_file():
         from ..config.text import read_yaml_literal
@@ -198,7 +199,17 @@ def load_run(folder: str | Path, require_complete: bool = True) -> RunRecord:
             raise RunFolderError(f"{folder / 'config.yaml'} is not valid YAML ({exc}); the run folder is damaged") from exc
     lock = read_json(folder / "plugins.lock.json", "") if (folder / "plugins.lock.json").is_file() else None
     return RunRecord(folder=folder, prior_name=name, prior_version=version, coefficients=coefficients, z=z,
-                     lower=lower, upper=upper, textures=textures, config=config, lock=lock, manifest=manifest)
+                     lower=lower, upper=upper, textures=textures, config=config, lock=lock, manifest=manifest, orm=orm)
+
+
+def _tile_files(folder: Path, kind: str) -> dict[int, Path]:
+    """tile -> ``textures/<kind>.<tile>.png`` of a run folder."""
+    files = {}
+    for png in sorted((folder / "textures").glob(f"{kind}.*.png")):
+        tile = png.name.split(".")[1]
+        if tile.isdigit():
+            files[int(tile)] = png
+    return files
 
 
 def rebuild_prior(record: RunRecord) -> Any:

@@ -16,6 +16,7 @@ from ..atomic import write_bytes, write_json, write_text, write_torch
 from ..digest import file_sha256
 from ..errors import ExportError, RunError, TopologyMismatchError
 from ..export import encode_png, texture_filename, write_glb, write_obj
+from ..export.images import encode_grey_png, to_uint8_rgb
 from ..export.shape_keys import component_shape_keys
 from ..export.udim import used_tiles
 from ..export.usd import write_usd
@@ -51,11 +52,31 @@ def _coefficients_document(prior_name: str, prior: Any, coefficients: torch.Tens
             "z": dict(zip(names, _short(z)))}
 
 
+def _material_pngs(prior: Any, verts_world: torch.Tensor, textures: Mapping[int, Any], renderer: Any | None,
+                   config: Any | None) -> dict[str, dict[int, bytes]]:
+    """kind -> tile -> PNG bytes of the material textures (``orm``, ``roughness``, ``metalness``), at the
+    albedo's resolution (``run.texture_resolution``) with the run's gutter (:mod:`morph.render.orm`)."""
+    from ..config import default_plugin, recorded_value
+    from ..render.bake import GUTTER_TEXELS
+    from ..render.occlusion import MAP_RESOLUTION
+    from ..render.orm import bake_orm
+
+    resolution = max(to_uint8_rgb(image).shape[0] for image in textures.values())
+    padding = int(recorded_value(config, "run.texture_padding", GUTTER_TEXELS)) if config is not None else GUTTER_TEXELS
+    # occlusion detail finer than the texture it lands in is lost: small textures (tests, previews) get small maps
+    maps = min(MAP_RESOLUTION, max(64, resolution))
+    orm = bake_orm(prior, verts_world, resolution, renderer or default_plugin("renderer", "torch"), padding,
+                   map_resolution=maps)
+    return {"orm": {tile: encode_png(image) for tile, image in orm.items()},
+            "roughness": {tile: encode_grey_png(image[..., 1]) for tile, image in orm.items()},
+            "metalness": {tile: encode_grey_png(image[..., 2]) for tile, image in orm.items()}}
+
+
 def write_run_outputs(folder: str | Path, prior: Any, coefficients: Any, z: Any,
                       textures: Mapping[int, Any] | None, field_state_dict: Mapping[str, Any] | None = None,
                       config: Any | None = None, lock: dict | None = None, turntable: Any | None = None,
                       *, prior_name: str | None = None, provenance: dict | None = None,
-                      unrecorded: tuple[str, ...] = ()) -> Path:
+                      unrecorded: tuple[str, ...] = (), renderer: Any | None = None) -> Path:
     """Write every output of one shape of ``prior`` into ``folder``; ``run.json`` goes last.
 
     Args:
@@ -70,6 +91,10 @@ def write_run_outputs(folder: str | Path, prior: Any, coefficients: Any, z: Any,
         provenance: extra facts for ``run.json`` (e.g. what an edit started from).
         unrecorded: files of the folder left out of ``run.json`` because the caller deletes them
             next (a run's ``checkpoint.pt`` unless ``run.keep_checkpoint``).
+        renderer: the ``Renderer`` that bakes the material textures (default: ``torch``). With
+            ``textures``, every tile also gets ``textures/orm.<tile>.png`` (occlusion baked from this
+            shape, roughness and metalness per region of the prior; :mod:`morph.render.orm`) and its
+            roughness and metalness as grey PNGs for the MTL; GLB, USD and MTL read them.
 
     ``run.json`` records every file of the folder that a run folder may hold (``RUN_FOLDER``),
     those written here and those written before (``log.jsonl``, ``preview/``, a kept
@@ -98,19 +123,24 @@ def write_run_outputs(folder: str | Path, prior: Any, coefficients: Any, z: Any,
         verts_world = prior.vertices(coefficients[None].to(device))[0]
     joints_world = prior_joints(prior, coefficients.to(device))
     shape_keys = component_shape_keys(prior, shape_key_count(config))
+    materials = _material_pngs(prior, verts_world, {t: textures[t] for t in pngs}, renderer, config) if pngs else {}
 
     if not (folder / MARKER_NAME).is_file():
         mark_folder(folder, RUN_FOLDER)  # first: the folder is morph's, so --overwrite may replace it
     (folder / RUN_MARKER).unlink(missing_ok=True)
     written = []
-    for tile, png in pngs.items():
-        written.append(write_bytes(folder / "textures" / texture_filename(tile), png))
-    written += write_obj(folder / "mesh.obj", verts_world, topology)
+    for kind, images in {"albedo": pngs, **materials}.items():
+        for tile, png in images.items():
+            written.append(write_bytes(folder / "textures" / texture_filename(tile, kind), png))
+    pbr_maps = {tile: {"map_Pr": f"textures/{texture_filename(tile, 'roughness')}",
+                       "map_Pm": f"textures/{texture_filename(tile, 'metalness')}"} for tile in materials.get("orm", {})}
+    written += write_obj(folder / "mesh.obj", verts_world, topology, pbr_maps=pbr_maps or None)
     written.append(write_glb(folder / "mesh.glb", verts_world, topology, pngs or None, joints_world,
-                             name=prior_name, shape_keys=shape_keys))
+                             name=prior_name, shape_keys=shape_keys, orm=materials.get("orm")))
     usd_textures = {tile: f"./textures/{texture_filename(tile)}" for tile in pngs} or None
+    usd_orm = {tile: f"./textures/{texture_filename(tile, 'orm')}" for tile in materials.get("orm", {})} or None
     written.append(write_usd(folder / "mesh.usdc", verts_world, topology, usd_textures, joints_world,
-                             shape_keys=shape_keys, name=prior_name))
+                             shape_keys=shape_keys, name=prior_name, orm_for_tile=usd_orm))
     written.append(write_json(folder / "coefficients.json", _coefficients_document(prior_name, prior, coefficients, z)))
     if field_state_dict is not None:
         field_bytes = sum(v.numel() * v.element_size() for v in field_state_dict.values() if torch.is_tensor(v))

@@ -55,6 +55,7 @@ class AnimationView:
         self._playing = threading.Event()
         self._gui: list[Any] = []
         self.scene = MeshScene(server, self.prior.topology, root)
+        self.scene.set_orm(self.record.orm or None)  # this shape's occlusion, the prior's regions
         self.scene.set_textures(self.record.textures or None)
         self._build_gui()
         self.show_frame(0)

@@ -67,6 +67,7 @@ class RunView:
         self.texture_source: Path | None = None  # None: this run's own textures
         self._gui: list[Any] = []
         self.scene = MeshScene(server, topology, root)
+        self.scene.set_orm(self.record.orm or None)  # this shape's occlusion, the prior's regions
         self.scene.set_textures(self.record.textures or None)
         self._build_gui(min(int(components), self.record.num_coefficients))
         self._reshape()

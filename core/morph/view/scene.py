@@ -1,7 +1,9 @@
 """One shape of a prior in a viser scene: textured as exported, textureless, wireframe, skeleton.
 
 * **albedo**: the GLB that :func:`morph.export.write_glb` writes for a run (one primitive per
-  UDIM tile with that tile's texture, normals computed before seams are split), without skin and
+  UDIM tile with that tile's texture and, where the run has it, its ORM texture — occlusion,
+  roughness, metalness — which three.js shows as the material's aoMap, roughnessMap and
+  metalnessMap; normals computed before seams are split), without skin and
   morph targets — the viewer poses the vertices itself. glTF is y-up, so the node is turned by
   +90° about x back into morph's world (z-up, front −y), the scene's frame.
 * **textureless** / **wireframe**: plain meshes whose vertices are updated in place (cheap).
@@ -57,6 +59,7 @@ class MeshScene:
         self._glb_topology = dataclasses.replace(topology, expression_names=(), expression_deltas=None)
         self._tmp = tempfile.TemporaryDirectory(prefix="morph-view-")
         self._pngs: dict[int, bytes] | None = None
+        self._orm: dict[int, bytes] | None = None
         self._mode, self._skeleton_on = "albedo", False
         self.verts_world: np.ndarray | None = None
         self.joints_world: np.ndarray | None = None
@@ -86,6 +89,14 @@ class MeshScene:
         if self.verts_world is not None:
             self._send_glb()
 
+    def set_orm(self, orm: Mapping[int, Any] | None) -> None:
+        """tile -> uint8 [H, W, 3] ORM texture (or PNG bytes) of the run; three.js's GLTFLoader turns it into the
+        MeshStandardMaterial's aoMap, roughnessMap and metalnessMap. None: constant roughness, no occlusion."""
+        self._orm = None if not orm else {
+            int(tile): image if isinstance(image, bytes) else encode_png(image) for tile, image in orm.items()}
+        if self.verts_world is not None:
+            self._send_glb()
+
     def update(self, verts_world: Any, joints_world: Any | None = None) -> None:
         """verts_world: [N, 3] world frame; joints_world: [J, 3] or None (no skeleton)."""
         self.verts_world = as_numpy(verts_world, np.float32).reshape(-1, 3)
@@ -112,7 +123,8 @@ class MeshScene:
         self._send_skeleton()
 
     def _send_glb(self) -> None:
-        path = write_glb(Path(self._tmp.name) / "view.glb", self.verts_world, self._glb_topology, self._pngs)
+        orm = self._orm if self._pngs is not None else None  # an untextured grey display stays plain
+        path = write_glb(Path(self._tmp.name) / "view.glb", self.verts_world, self._glb_topology, self._pngs, orm=orm)
         self.glb_bytes = path.read_bytes()
         self._glb = self.server.scene.add_glb(f"{self.root}/albedo", self.glb_bytes, wxyz=_GLTF_TO_WORLD_WXYZ,
                                               visible=self._mode == "albedo")

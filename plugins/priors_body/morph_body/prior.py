@@ -13,7 +13,9 @@ MPFB2's ``default``, ``game_engine`` (Unreal mannequin names), ``mixamo`` and ``
 with its own skin weights, all influences kept) whose bone heads follow the shape, its
 humanoid bone map and its measured rest pose (``rig``, ``humanoid_bones``, ``rest_pose``); the 52 ARKit facial actions as expression targets; vertex groups
 (``nose_tip``, ``head``, ``body``, ``hand.L``/``hand.R``, ``foot.L``/``foot.R``, ``eye.L``/``eye.R``,
-``mouth_cavity``, ``tongue``). Frame: z-up, metres, facing −y, feet on z = 0.
+``mouth_cavity``, ``tongue``); material regions (skin, ears, fingernails, genitals, lips, nipple,
+toenails, eyes) with MPFB2's roughness, read from anny's data when the ORM texture is baked
+(:mod:`morph_body.regions`). Frame: z-up, metres, facing −y, feet on z = 0.
 """
 
 from __future__ import annotations
@@ -27,6 +29,7 @@ from typing import ClassVar
 from morph.config import StrEnum
 from morph.errors import ConfigError
 from morph.paths import cache_dir
+from morph.types import MaterialRegions
 from morph.prior import (LinearModel, LinearPrior, ProgressCallback, ShapeSet, build_linear_model,
                          load_prior, no_progress, prior_digest, rich_progress, save_prior)
 
@@ -113,6 +116,15 @@ class BodyPrior(LinearPrior):
     #: the next three are the prompts of the thesis' Fig. 4.9 and 5.6
     eval_prompts: ClassVar[str] = str(Path(__file__).with_name("eval_prompts.csv"))
     Config: ClassVar[type] = BodyConfig
+
+    def material_regions(self) -> MaterialRegions | None:
+        """Roughness and metalness per polygon from MPFB2's skin settings and region masks in anny's data
+        (:mod:`morph_body.regions`; :class:`morph.protocols.MaterialPrior`); None without anny. Read once."""
+        if not hasattr(self, "_material_regions"):
+            from .regions import body_material_regions
+
+            self._material_regions = body_material_regions(self.topology)
+        return self._material_regions
 
     def load_model(self, config: BodyConfig) -> tuple[LinearModel, str]:
         if config.path:
