@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import json
 
 import numpy as np
@@ -86,9 +87,10 @@ def test_animate_writes_a_complete_animation_folder(run, tmp_path, monkeypatch, 
     marker = json.loads((out / ".morph-folder").read_text())
     assert marker["kind"] == "animation"
     assert set(document["files"]) == {"mesh.glb", "mesh.usdc", "textures/albedo.1001.png", "textures/albedo.1002.png",
-                                      "coefficients.json", "config.yaml", "clip.npz", "frames.png", "preview.gif"}
-    for tile in (1001, 1002):  # the run's textures, byte for byte
-        assert (out / f"textures/albedo.{tile}.png").read_bytes() == (run / f"textures/albedo.{tile}.png").read_bytes()
+                                      "textures/orm.1001.png", "textures/orm.1002.png", "coefficients.json", "config.yaml",
+                                      "clip.npz", "frames.png", "preview.gif"}
+    for tile, kind in itertools.product((1001, 1002), ("albedo", "orm")):  # the run's textures, byte for byte
+        assert (out / f"textures/{kind}.{tile}.png").read_bytes() == (run / f"textures/{kind}.{tile}.png").read_bytes()
 
     written = load_clip(out / "clip.npz")
     np.testing.assert_allclose(np.abs(np.sum(written.rotations * clip.rotations, axis=-1)), 1.0, atol=1e-5)

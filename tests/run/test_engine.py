@@ -18,7 +18,8 @@ from morph.run.session import build_session
 from morph.run.steplog import read_log
 from morph.testing.tiny_prior import TinyPrior
 
-OUTPUTS = {"mesh.obj", "mesh.mtl", "mesh.glb", "mesh.usdc", "textures/albedo.1001.png", "textures/albedo.1002.png",
+OUTPUTS = {"mesh.obj", "mesh.mtl", "mesh.glb", "mesh.usdc",
+           *(f"textures/{kind}.{tile}.png" for kind in ("albedo", "orm", "roughness", "metalness") for tile in (1001, 1002)),
            "coefficients.json", "field.pt", "config.yaml", "plugins.lock.json", "turntable.png", RUN_MARKER,
            "log.jsonl", "preview/step_000002.png", "preview/step_000004.png", MARKER_NAME}
 

@@ -21,7 +21,7 @@ from morph.testing.tiny_prior import (TinyPrior, make_tiny_linear_model, registe
 
 COEFFS = torch.tensor([0.5, -0.3, 0.2, 0.1])
 FILES = {"mesh.obj", "mesh.mtl", "mesh.glb", "mesh.usdc", "coefficients.json", "field.pt", "config.yaml", "plugins.lock.json",
-         "textures/albedo.1001.png", "textures/albedo.1002.png"}
+         *(f"textures/{kind}.{tile}.png" for kind in ("albedo", "orm", "roughness", "metalness") for tile in (1001, 1002))}
 
 
 @pytest.fixture(autouse=True)
