@@ -4,6 +4,10 @@ The mesh is synthetic (no prior data needed): a quad grid of about 13.9k vertice
 triangles like MakeHuman's 13.7k / 27.4k, 104 joints (anny's default rig) with 9 influences on
 every vertex (the worst case), one UDIM tile with a 1024² albedo, and optionally 53 expression
 targets (ICT's ARKit set). ``quick``: a 40×40 grid and a 256² texture.
+
+The material channels are timed on the same mesh: the occlusion (128 directions, 1024² maps,
+:mod:`morph.render.occlusion`), the whole ORM bake at the albedo's size (:mod:`morph.render.orm`)
+and a GLB carrying it, with the ``torch`` renderer.
 """
 
 from __future__ import annotations
@@ -50,6 +54,27 @@ def synthetic_topology(side: int, num_joints: int = 104, influences: int = 9, ex
     return verts, topology, rng.random((num_joints, 3)).astype(np.float32)
 
 
+def _materials(folder: Path, verts: np.ndarray, topology: MeshTopology, textures: dict, joints: np.ndarray,
+               texture_side: int, repeats: int) -> dict:
+    """Occlusion, ORM bake and a GLB with the ORM texture, in ms (the synthetic mesh has no region data)."""
+    from types import SimpleNamespace
+
+    from ..config import default_plugin
+    from ..export import write_glb
+    from ..render.occlusion import vertex_occlusion
+    from ..render.orm import bake_orm
+
+    renderer = default_plugin("renderer", "torch")
+    verts_world, triangles = torch.as_tensor(verts), topology.triangles
+    asset = SimpleNamespace(topology=topology)  # a prior without material regions: morph's default
+    orm = bake_orm(asset, verts_world, texture_side, renderer)  # also the kernels' first compile
+    repeats = max(1, repeats // 2)
+    return {"occlusion": measure_ms(lambda: vertex_occlusion(verts_world, triangles, renderer), repeats, 0),
+            "bake_orm": measure_ms(lambda: bake_orm(asset, verts_world, texture_side, renderer), repeats, 0),
+            "write_glb_skinned_orm": measure_ms(
+                lambda: write_glb(folder / "o.glb", verts, topology, textures, joints, orm=orm), repeats, 1)}
+
+
 def run(quick: bool = False) -> dict:
     from ..export import validate_gltf, validator_unavailable_reason, write_glb, write_obj
 
@@ -68,6 +93,7 @@ def run(quick: bool = False) -> dict:
         result["write_glb_skinned_53_targets"] = measure_ms(
             lambda: write_glb(folder / "t.glb", verts, topology, textures, joints), repeats, 1)
         result["glb_megabytes"] = round((folder / "t.glb").stat().st_size / 1e6, 2)
+        result.update(_materials(folder, verts, no_expressions, textures, joints, texture_side, repeats))
         reason = validator_unavailable_reason(required=False)
         if reason is None:
             result["validate_glb_53_targets"] = measure_ms(lambda: validate_gltf(folder / "t.glb"), 1, 0)

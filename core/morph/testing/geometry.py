@@ -280,6 +280,19 @@ class GeometricPriorTests(PluginContractTests):
         problems = humanoid_map_problems(mapping, topo.joint_names, topo.joint_parents)
         assert not problems, "humanoid_bones: " + "; ".join(problems)
 
+    def test_material_regions(self, prior):
+        from morph.protocols import MaterialPrior, material_regions_of
+        from morph.types import MaterialRegions
+
+        if not isinstance(prior, MaterialPrior):
+            pytest.skip("prior has no material regions (morph's default roughness applies)")
+        regions = prior.material_regions()
+        if regions is None:
+            pytest.skip("the prior's material data are not installed here (morph's default applies)")
+        assert isinstance(regions, MaterialRegions), "material_regions() returns a morph.types.MaterialRegions"
+        assert material_regions_of(prior) is regions  # one region per source polygon, values in [0, 1]
+        assert regions.polygon_region.dtype == torch.int64 and len(set(regions.names)) == len(regions.names)
+
     def test_expressions(self, prior):
         topo = prior.topology
         if topo.expression_deltas is None and not topo.expression_names:
