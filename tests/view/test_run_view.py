@@ -125,3 +125,18 @@ def test_a_run_without_a_shape_yet_shows_a_notice_not_a_traceback(server, tmp_pa
     assert "incomplete" in notice.content
     with pytest.raises(MorphError, match="neither a morph run folder nor a batch folder"):
         open_path(server, tmp_path)
+
+
+def test_the_viewer_sends_the_runs_orm_texture_as_the_materials_occlusion_and_metallic_roughness(server, runs):
+    import pygltflib
+
+    from morph.view.run_view import RunView
+
+    view = RunView(server, runs / "a")
+    gltf = pygltflib.GLTF2().load_from_bytes(view.scene.glb_bytes)
+    record = load_run(runs / "a")
+    assert set(record.orm) == set(record.textures)
+    for material in gltf.materials:  # three.js's GLTFLoader: aoMap, roughnessMap, metalnessMap
+        orm = material.pbrMetallicRoughness.metallicRoughnessTexture
+        assert orm is not None and material.occlusionTexture.index == orm.index
+        assert gltf.images[gltf.textures[orm.index].source].name == f"orm.{material.name[5:]}"
