@@ -41,7 +41,8 @@ def _floor_and_wall(columns: int = 11) -> tuple[torch.Tensor, torch.Tensor, torc
 
 def test_a_convex_mesh_is_open_to_the_sky_everywhere(renderer):
     verts, faces = icosphere(3)
-    occlusion = vertex_occlusion(verts * 0.3, faces, renderer)
+    # 256² maps: the normal offset is in map texels, so a coarse map tests the same self-shadowing margin
+    occlusion = vertex_occlusion(verts * 0.3, faces, renderer, resolution=256)
     assert occlusion.shape == (len(verts),)
     assert float(occlusion.min()) > 0.97
 
