@@ -141,7 +141,10 @@ def _compare(fbx: dict, glb: dict) -> float:
     for name, value in glb["keys"].items():
         assert fbx["keys"][name] == pytest.approx(value, abs=1e-6)
         assert fbx["key_offsets"][name] == pytest.approx(glb["key_offsets"][name], abs=1e-5)
-    assert len(fbx["images"]) == len(glb["images"]) > 0
+    # the albedo travels; the ORM texture reaches Blender's BSDF through Separate Color nodes, which
+    # Blender's FBX exporter does not follow (docs/guides/fbx.md)
+    albedo = [name for name in glb["images"] if name.startswith("albedo.")]
+    assert sorted(fbx["images"]) == sorted(albedo) and albedo
     return worst
 
 
