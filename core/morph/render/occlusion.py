@@ -64,8 +64,8 @@ def vertex_normals(verts: torch.Tensor, triangles: torch.Tensor) -> torch.Tensor
 
 def _view_basis(directions: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     """Two unit vectors [D, 3] each, spanning the image plane of each direction."""
-    helper = torch.where((directions[:, 2].abs() > 0.9)[:, None], torch.tensor([1.0, 0.0, 0.0]),
-                         torch.tensor([0.0, 0.0, 1.0]))
+    x_axis, z_axis = torch.eye(3, dtype=directions.dtype, device=directions.device)[[0, 2]]
+    helper = torch.where((directions[:, 2].abs() > 0.9)[:, None], x_axis, z_axis)
     right = torch.nn.functional.normalize(torch.cross(helper, directions, dim=1), dim=1)
     up = torch.cross(directions, right, dim=1)
     return right, up
@@ -82,37 +82,38 @@ def vertex_occlusion(verts_world: torch.Tensor, triangles: torch.Tensor, rendere
         triangles: [F, 3] int64 render triangles. renderer: any ``Renderer`` plugin.
         directions: how many directions over the sphere; resolution: depth-map side in texels;
         normal_offset: push along the normal in map texels; batch: directions per rasterizer call.
-    Vertices on no triangle get 1.
+    Vertices on no triangle get 1. Runs on the device of ``verts_world`` (the renderer's maps too).
     """
     if verts_world.dim() != 2 or verts_world.shape[1] != 3 or not torch.isfinite(verts_world).all():
         raise InvalidMeshError(f"vertex_occlusion needs finite [N, 3] vertices; got {tuple(verts_world.shape)}")
     if directions < 1 or resolution < 2:
         raise InvalidMeshError(f"vertex_occlusion needs directions >= 1 and resolution >= 2; got "
                                f"{directions}, {resolution}")
-    verts = verts_world.detach().float().cpu()
-    triangles = triangles.long().cpu()
+    verts = verts_world.detach().float()
+    device = verts.device
+    triangles = triangles.long().to(device)
     center = (verts.min(dim=0).values + verts.max(dim=0).values) / 2
     points = verts - center
     radius = float(points.norm(dim=1).max().clamp_min(1e-6)) * 1.01  # a margin keeps the silhouette inside
     normals = vertex_normals(points, triangles)
     queries = points + normals * (normal_offset * 2 * radius / resolution)
-    sky = fibonacci_directions(directions)
+    sky = fibonacci_directions(directions).to(device)
     right, up = _view_basis(sky)
-    lit = torch.zeros(len(verts))
-    total = torch.zeros(len(verts))
+    lit = torch.zeros(len(verts), device=device)
+    total = torch.zeros(len(verts), device=device)
     for start in range(0, directions, batch):
         d, r, u = sky[start:start + batch], right[start:start + batch], up[start:start + batch]
         # clip (x·w, y·w, 0, w): NDC = (x, y), and w, the depth from a plane beyond the sphere, in [1, 3]
         x, y = points @ r.T / radius, points @ u.T / radius  # [N, V]
         w = 2.0 - points @ d.T / radius
         clip = torch.stack([x * w, y * w, torch.zeros_like(w), w], dim=2).permute(1, 0, 2).contiguous()
-        depth = renderer.rasterize(clip, triangles, (resolution, resolution), cull_backfaces=False).depth.cpu()
+        depth = renderer.rasterize(clip, triangles, (resolution, resolution), cull_backfaces=False).depth.to(device)
         qx, qy, qw = queries @ r.T / radius, queries @ u.T / radius, 2.0 - queries @ d.T / radius
         col = ((qx + 1) / 2 * resolution).floor().long().clamp(0, resolution - 1)
         row = ((1 - qy) / 2 * resolution).floor().long().clamp(0, resolution - 1)
-        views = torch.arange(len(d))[None, :].expand_as(col)
+        views = torch.arange(len(d), device=device)[None, :].expand_as(col)
         nearest = depth[views, row, col]  # [N, V]: the surface nearest the sky in each vertex's texel
         weight = (normals @ d.T).clamp_min(0.0)
         lit += (weight * (nearest >= qw).float()).sum(dim=1)
         total += weight.sum(dim=1)
-    return torch.where(total > 0, lit / total.clamp_min(1e-12), torch.ones_like(total)).to(verts_world.device)
+    return torch.where(total > 0, lit / total.clamp_min(1e-12), torch.ones_like(total))

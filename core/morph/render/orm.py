@@ -40,11 +40,11 @@ def bake_orm(prior, verts_world: torch.Tensor, resolution: int, renderer: Render
             (:func:`~morph.render.occlusion.vertex_occlusion`).
     """
     topology = prior.topology
-    verts = verts_world.detach().float().cpu()
-    triangles = topology.triangles.long().cpu()
+    verts = verts_world.detach().float()
+    triangles = topology.triangles.long().to(verts.device)
     occlusion = vertex_occlusion(verts, triangles, renderer, directions=directions, resolution=map_resolution)
-    roughness, metalness = material_regions_of(prior).per_polygon()
-    polygon = topology.triangle_polygon.long().cpu()
+    roughness, metalness = (values.to(verts.device) for values in material_regions_of(prior).per_polygon())
+    polygon = topology.triangle_polygon.long().to(verts.device)
     constant = torch.stack([roughness[polygon], metalness[polygon]], dim=1)[:, None, :].expand(-1, 3, -1)
     corners = torch.cat([occlusion[triangles][..., None], constant], dim=2)  # [F, 3, 3]
     return bake_corner_values(topology, corners, resolution, renderer, padding)
