@@ -10,7 +10,8 @@ V is found shadow-map style with the project's own rasterizer (any ``Renderer`` 
 batch of directions per call: for each d the mesh is drawn orthographically looking down −d
 (the image plane spans the bounding sphere), the rasterizer's z-buffer keeps the surface
 nearest the sky, and a vertex is lit when nothing in its pixel is nearer than the vertex
-itself. The vertex is first pushed out along its normal by ``normal_offset`` map texels
+itself (clip z is set too, so a z-buffer on NDC z, OpenGL's, keeps the same surface as one on
+w, the torch rasterizer's). The vertex is first pushed out along its normal by ``normal_offset`` map texels
 ("normal-offset shadows"): on a flat patch the own surface then lies at least that far behind
 it along every direction of its hemisphere, so a surface does not shadow itself at grazing
 angles, while a neighbour (a finger beside a finger, the arm beside the chest) still does.
@@ -103,10 +104,11 @@ def vertex_occlusion(verts_world: torch.Tensor, triangles: torch.Tensor, rendere
     total = torch.zeros(len(verts), device=device)
     for start in range(0, directions, batch):
         d, r, u = sky[start:start + batch], right[start:start + batch], up[start:start + batch]
-        # clip (x·w, y·w, 0, w): NDC = (x, y), and w, the depth from a plane beyond the sphere, in [1, 3]
+        # clip (x·w, y·w, (w − 2)·w, w): NDC = (x, y, w − 2), w the depth from a plane beyond the sphere,
+        # in [1, 3]; a rasterizer's z-buffer on w (torch) or on NDC z in [−1, 1] (OpenGL) keeps the same surface
         x, y = points @ r.T / radius, points @ u.T / radius  # [N, V]
         w = 2.0 - points @ d.T / radius
-        clip = torch.stack([x * w, y * w, torch.zeros_like(w), w], dim=2).permute(1, 0, 2).contiguous()
+        clip = torch.stack([x * w, y * w, (w - 2.0) * w, w], dim=2).permute(1, 0, 2).contiguous()
         depth = renderer.rasterize(clip, triangles, (resolution, resolution), cull_backfaces=False).depth.to(device)
         qx, qy, qw = queries @ r.T / radius, queries @ u.T / radius, 2.0 - queries @ d.T / radius
         col = ((qx + 1) / 2 * resolution).floor().long().clamp(0, resolution - 1)

@@ -93,3 +93,15 @@ def test_front_camera_sees_the_body_priors_nose_tip_and_back_camera_does_not(ren
             column, row = int((x / w + 1) * 256), int((1 - y / w) * 256)
             seen = raster.depth[0, row - 1:row + 2, column - 1:column + 2]
             assert bool(((seen - w).abs() < 0.005 * w).any()) is visible, (type(renderer).__name__, azimuth)
+
+
+def test_ambient_occlusion_is_the_same_through_either_rasterizer(renderers):
+    """The occlusion's depth maps rely on the z-buffer keeping the surface nearest the sky: by w (torch) and by
+    NDC z (OpenGL) alike."""
+    from morph.render.occlusion import vertex_occlusion
+    from tests.render.test_occlusion import _floor_and_wall
+
+    verts, triangles, _ = _floor_and_wall()
+    ours, theirs = (vertex_occlusion(verts, triangles, renderer, resolution=256) for renderer in renderers)
+    assert float((ours - theirs).abs().max()) < 0.02
+    assert float(ours.min()) < 0.6  # the wall is seen by both
