@@ -126,8 +126,9 @@ def write_run_outputs(folder: str | Path, prior: Any, coefficients: Any, z: Any,
     asset = asset_at_rest(prior, coefficients, rest_pose, prior_name)  # export.rest_pose: A as is, T re-bound
     verts_world, joints_world, topology = asset.vertices, asset.joints, asset.topology
     shape_keys = asset.shape_keys(component_shape_keys(prior, shape_key_count(config)))
-    # occlusion is baked from the rest mesh the files hold (a T rest opens the armpits)
-    materials = _material_pngs(prior, verts_world, {t: textures[t] for t in pngs}, renderer, config) if pngs else {}
+    # occlusion is baked from the rest mesh the files hold (a T rest opens the armpits), on the prior's device
+    rest_mesh = torch.as_tensor(np.asarray(verts_world), dtype=torch.float32, device=prior.bounds[0].device)
+    materials = _material_pngs(prior, rest_mesh, {t: textures[t] for t in pngs}, renderer, config) if pngs else {}
 
     if not (folder / MARKER_NAME).is_file():
         mark_folder(folder, RUN_FOLDER)  # first: the folder is morph's, so --overwrite may replace it
