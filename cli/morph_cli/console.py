@@ -3,8 +3,10 @@
 from rich.console import Console
 from rich.markup import escape
 
-console = Console()
-err_console = Console(stderr=True)
+# soft_wrap: a line is never broken by rich at the console's width (80 when not a terminal), so a path
+# or a message reaches a pipe, a log or a test whole; a terminal wraps long lines itself
+console = Console(soft_wrap=True)
+err_console = Console(stderr=True, soft_wrap=True)
 
 
 def print_notice(plugin) -> None:

@@ -16,7 +16,8 @@ from morph.hooks import get_plugin_manager, hookimpl
 from tests.plugins.ictface.conftest import facekit_dir  # noqa: F401
 
 RUN_FILES = {"mesh.obj", "mesh.mtl", "mesh.glb", "mesh.usdc", "coefficients.json", "field.pt", "config.yaml",
-             "plugins.lock.json", "turntable.png", "run.json", "log.jsonl", "textures/albedo.1001.png", ".morph-folder"}
+             "plugins.lock.json", "turntable.png", "run.json", "log.jsonl", "textures/albedo.1001.png", ".morph-folder",
+             "textures/orm.1001.png", "textures/roughness.1001.png", "textures/metalness.1001.png"}
 SMALL_RUN = ["-n", "2", "--device", "cpu", "schedule.low_resolution=32", "schedule.high_resolution=64",
              "schedule.low_resolution_steps=1", "appearance.log2_table_size=12", "run.texture_resolution=64",
              "run.turntable_resolution=64", "run.preview_every=0"]
@@ -148,8 +149,9 @@ def test_ictface_with_mvdream(monkeypatch, tmp_path, tiny_models, morph_cache, f
 
     record = load_run(folder)
     prior = create_plugin(record.config, "geometry")
-    tiles = {f"textures/albedo.{tile}.png" for tile in prior.topology.udim_tiles}
-    assert _files(folder) == (RUN_FILES - {"textures/albedo.1001.png"}) | tiles
+    tiles = {f"textures/{kind}.{tile}.png" for tile in prior.topology.udim_tiles
+             for kind in ("albedo", "orm", "roughness", "metalness")}
+    assert _files(folder) == {name for name in RUN_FILES if not name.startswith("textures/")} | tiles
     assert len(prior.topology.expression_names) > 0
     _check_operational(folder, prior, expressions=len(prior.topology.expression_names))
     assert json.loads((folder / "coefficients.json").read_text())["prior"]["name"] == "ictface"

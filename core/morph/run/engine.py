@@ -63,7 +63,7 @@ RUN_FILES = frozenset(path.split("/")[0] for path in RUN_FOLDER.patterns)
 def _console():
     from rich.console import Console
 
-    return Console(stderr=True, highlight=False, markup=False)  # paths and prompts are printed literally
+    return Console(stderr=True, highlight=False, markup=False, soft_wrap=True)  # paths and prompts literally, whole
 
 
 def refuse_resume_and_overwrite(folder: Path | str | None) -> None:
