@@ -72,10 +72,13 @@ _register_all()
 
 def main() -> None:
     show_warnings_as_lines()
-    from morph.interrupts import handling
+    from morph.interrupts import handling, quiet_until_exit
 
-    with handling():  # Ctrl-C: the long commands stop at a safe point, a second Ctrl-C at once (until exit)
-        _main()
+    try:
+        with handling():  # Ctrl-C: the long commands stop at a safe point, a second Ctrl-C at once
+            _main()
+    finally:
+        quiet_until_exit()  # ... and one pressed while the interpreter shuts down ends it without a traceback
 
 
 def _main() -> None:

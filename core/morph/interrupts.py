@@ -37,7 +37,7 @@ from types import FrameType
 from typing import Callable, Iterator
 
 __all__ = ["Interrupted", "handling", "stop_point", "StopPoint", "undo_on_stop", "requested", "interrupt_behind",
-           "raise_if_interrupt", "EXIT_CODE"]
+           "raise_if_interrupt", "quiet_until_exit", "EXIT_CODE"]
 
 
 class Interrupted(KeyboardInterrupt):
@@ -151,6 +151,25 @@ def _on_sigint(signum: int, frame: FrameType | None) -> None:
     if notice is not None:
         with contextlib.suppress(Exception):
             notice()
+
+
+def _exit_quietly(signum: int, frame: FrameType | None) -> None:
+    for stream in (sys.stdout, sys.stderr):  # what the command printed still reaches its pipe
+        with contextlib.suppress(Exception):
+            stream.flush()
+    os._exit(EXIT_CODE)
+
+
+def quiet_until_exit() -> None:
+    """From now on a Ctrl-C ends the process at once with status 130 and prints nothing.
+
+    For the CLI's last moments: after the command returned (or stopped at a safe point) the
+    interpreter still runs its finalizers (torch's operator libraries, for one) for up to a second;
+    a Ctrl-C pressed then (the second press of an impatient user) would otherwise print a
+    ``KeyboardInterrupt`` traceback from inside a ``weakref`` finalizer. Main thread only.
+    """
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGINT, _exit_quietly)
 
 
 @contextlib.contextmanager
