@@ -54,11 +54,13 @@ def batch_resolver(config_file: Path | None, overrides: list[str] | None, geom: 
     sets the same key (a ``seed`` column) keeps its own, whichever way it set it.
     """
     from morph.config import shorthand_values
+    from morph.config.text import split_dotlist
 
     batch_wide = shorthand_values(options or {})
 
     def resolve(row_dotlist: list[str], row_values: dict):
-        own = {item.partition("=")[0].strip() for item in row_dotlist} | set(row_values)
+        # the config's own reading of KEY=VALUE (a malformed item fails here with its message)
+        own = {key for key, _ in split_dotlist(row_dotlist)} | set(row_values)
         typed = {**{key: value for key, value in batch_wide.items() if key not in own}, **row_values}
         return resolve_from_options(config_file, list(overrides or []) + list(row_dotlist), geom, renderer,
                                     diffusion, metric, values=typed)
