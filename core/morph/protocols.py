@@ -18,7 +18,7 @@ and a multi-view diffusion prior is one with ``num_views > 1``.
 
 from __future__ import annotations
 
-from typing import Any, ClassVar, Mapping, Protocol, runtime_checkable
+from typing import Any, ClassVar, Mapping, Protocol, Sequence, runtime_checkable
 
 import torch
 
@@ -34,6 +34,7 @@ __all__ = [
     "Renderer",
     "DiffusionPrior",
     "CountsPromptTokens",
+    "EncodesPromptBatch",
     "Metric",
     "is_rigged",
     "is_humanoid",
@@ -159,6 +160,19 @@ class CountsPromptTokens(Protocol):
     """
 
     text_encoder_name: str
+
+
+@runtime_checkable
+class EncodesPromptBatch(Protocol):
+    """Optional capability of a ``DiffusionPrior`` that encodes several prompts in one call.
+
+    ``encode_prompts(prompts, negative_prompt)`` returns one ``PromptEmbedding`` per prompt, as
+    ``encode_prompt(prompt, negative_prompt)`` would, but tokenises and encodes the negative prompt
+    once for all of them (one text-encoder batch). A run with view-dependent prompts (the prompt and
+    its four view variants) uses it when the prior has it, and calls ``encode_prompt`` per text otherwise.
+    """
+
+    def encode_prompts(self, prompts: Sequence[str], negative_prompt: str = "") -> list[PromptEmbedding]: ...
 
 
 @runtime_checkable

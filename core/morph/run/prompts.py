@@ -9,7 +9,8 @@
   azimuth 0), ``", back view"`` within ``sds.back_threshold`` of the back, ``", side view"``
   otherwise, and ``", overhead view"`` above ``sds.overhead_threshold`` degrees of elevation
   (which wins over the others). The negative prompt is the same for every view. Each direction's
-  text is encoded once, when the run starts. ``sds.view_dependent_prompting=auto`` turns this on
+  text is encoded once, when the run starts (in one batch, the negative prompt once, where the
+  prior offers ``encode_prompts``: ``morph.protocols.EncodesPromptBatch``). ``sds.view_dependent_prompting=auto`` turns this on
   for single-view priors (``sd15``, ``lora``) and off for multi-view priors (``mvdream``, whose
   camera input already says where each view is, as MVDream-threestudio has it).
 """
@@ -19,6 +20,7 @@ from __future__ import annotations
 import torch
 
 from ..errors import ConfigError
+from ..protocols import EncodesPromptBatch
 from ..types import Cameras, PromptEmbedding
 
 __all__ = ["DIRECTIONS", "templated_prompt", "view_prompt", "view_direction_index", "wants_view_prompts",
@@ -84,13 +86,17 @@ class PromptConditioning:
         self.view_dependent = wants_view_prompts(sds_config.view_dependent_prompting, int(diffusion.num_views))
         self.thresholds = (float(sds_config.front_threshold), float(sds_config.back_threshold),
                            float(sds_config.overhead_threshold))
-        self.embedding = diffusion.encode_prompt(prompt, negative_prompt)
         self.view_prompts: dict[str, str] = {}
-        encoded: dict[str, PromptEmbedding] = {}
         if self.view_dependent:
             self.view_prompts = {direction: view_prompt(prompt, direction) for direction in DIRECTIONS}
-            encoded = {direction: diffusion.encode_prompt(text, negative_prompt)
-                       for direction, text in self.view_prompts.items()}
+        texts = [prompt, *self.view_prompts.values()]
+        if isinstance(diffusion, EncodesPromptBatch):  # one batch: the negative prompt encoded once
+            embeddings = diffusion.encode_prompts(texts, negative_prompt)
+        else:
+            embeddings = [diffusion.encode_prompt(text, negative_prompt) for text in texts]
+        self.embedding = embeddings[0]
+        encoded: dict[str, PromptEmbedding] = dict(zip(self.view_prompts, embeddings[1:]))
+        if self.view_dependent:
             self._table = torch.cat([embedding.cond for embedding in encoded.values()])  # [4, L, D]
         self._too_long = _too_long(diffusion, self.embedding, encoded)  # each text was tokenised once, above
 

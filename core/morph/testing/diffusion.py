@@ -31,7 +31,7 @@ import pytest
 import torch
 
 from ..errors import MorphError
-from ..protocols import DiffusionPrior
+from ..protocols import DiffusionPrior, EncodesPromptBatch
 from ..render.cameras import orbit_cameras
 from .contract import PluginContractTests
 
@@ -138,6 +138,16 @@ class DiffusionPriorTests(PluginContractTests):
         assert not self._close(other.cond.float().cpu(), embedding.cond.float().cpu()), "the prompt is ignored"
         assert not self._close(embedding.uncond.float().cpu(), embedding.cond.float().cpu()), \
             "the negative prompt does not reach the unconditional slot"
+
+    def test_a_batch_of_prompts_encodes_as_each_prompt_alone(self, prior, embedding) -> None:
+        if not isinstance(prior, EncodesPromptBatch):
+            pytest.skip("the prior encodes one prompt a call (no encode_prompts)")
+        batch = prior.encode_prompts(list(self.prompts), self.negative_prompt)
+        assert [one.prompt for one in batch] == list(self.prompts)
+        assert self._close(batch[0].cond.float().cpu(), embedding.cond.float().cpu())
+        assert self._close(batch[0].uncond.float().cpu(), embedding.uncond.float().cpu())
+        other = prior.encode_prompt(self.prompts[1], self.negative_prompt)
+        assert self._close(batch[1].cond.float().cpu(), other.cond.float().cpu())
 
     # -- images ---------------------------------------------------------------------------------
 

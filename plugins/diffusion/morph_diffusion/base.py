@@ -4,7 +4,8 @@ A prior only encodes and predicts; the SDS objective (timesteps, weighting, CFG)
 ``morph.sds``. Shapes (``R`` = ``resolution``, ``f`` = VAE downsampling factor, ``C`` = latent
 channels, usually 4):
 
-* ``encode_prompt(prompt, negative)`` -> ``PromptEmbedding`` (cond/uncond [1, 77, D]).
+* ``encode_prompt(prompt, negative)`` -> ``PromptEmbedding`` (cond/uncond [1, 77, D]);
+  ``encode_prompts(prompts, negative)`` -> one per prompt, the negative encoded once.
 * ``encode_images(rgb [B, 3, R, R] in [0, 1])`` -> latents [B, C, R/f, R/f], differentiable
   w.r.t. ``rgb``: ``latent_dist.sample() × vae.config.scaling_factor`` (minus ``shift_factor``
   where the VAE has one); fp32 unless ``encoder_precision`` is "model" (see
@@ -16,6 +17,7 @@ channels, usually 4):
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Sequence
 
 import torch
 
@@ -128,16 +130,24 @@ class DiffusersPrior:
         own ``truncation=True`` does (the first ``max_length - 1`` tokens and the end token) and
         padded by the tokenizer.
         """
+        return self.encode_prompts([prompt], negative_prompt)[0]
+
+    def encode_prompts(self, prompts: Sequence[str], negative_prompt: str = "") -> list[PromptEmbedding]:
+        """:meth:`encode_prompt` for several prompts in one text-encoder batch, the negative prompt
+        tokenised and encoded once for all (the capability ``morph.protocols.EncodesPromptBatch``)."""
+        prompts = list(prompts)
         max_length = int(self.tokenizer.model_max_length)
-        full = self.tokenizer([prompt, negative_prompt], verbose=False).input_ids
-        counts = (len(full[0]), len(full[1]))
+        full = self.tokenizer([*prompts, negative_prompt], verbose=False).input_ids  # [P + 1] token lists
         cut = [ids if len(ids) <= max_length else ids[:max_length - 1] + ids[-1:] for ids in full]
         tokens = self.tokenizer.pad({"input_ids": cut}, padding="max_length", max_length=max_length,
                                     return_tensors="pt")
         with torch.no_grad():
-            hidden = self.text_encoder(tokens.input_ids.to(self.device))[0]
-        return PromptEmbedding(cond=hidden[:1], uncond=hidden[1:], prompt=prompt, negative_prompt=negative_prompt,
-                               token_counts=counts, token_limit=max_length)
+            hidden = self.text_encoder(tokens.input_ids.to(self.device))[0]  # [P + 1, L, D]
+        uncond = hidden[-1:]
+        return [PromptEmbedding(cond=hidden[index:index + 1], uncond=uncond, prompt=prompt,
+                                negative_prompt=negative_prompt, token_counts=(len(full[index]), len(full[-1])),
+                                token_limit=max_length)
+                for index, prompt in enumerate(prompts)]
 
     @property
     def text_encoder_name(self) -> str:

@@ -47,11 +47,20 @@ def test_the_run_tokenises_each_text_once_and_notes_the_cut_ones(sd15_prior, mon
     counting = _CountingTokenizer(sd15_prior.tokenizer)
     monkeypatch.setattr(sd15_prior, "tokenizer", counting)
     conditioning = PromptConditioning(sd15_prior, LONG, "blurry", _sds("true"))  # sd15: one view a step
-    # the prompt and the negative prompt, then each of the 4 view prompts with the negative prompt: 10 texts,
-    # and none again for the notes
-    assert counting.texts == 2 + 2 * 4
+    # the prompt, its 4 view prompts and the negative prompt once, in one batch: 6 texts, none again for the notes
+    assert counting.texts == 1 + 4 + 1
     notes = conditioning.too_long()
     assert len(notes) == 1 and notes[0].startswith("the prompt sent is ") and "reads only the first 77" in notes[0]
+
+
+def test_a_batch_of_prompts_encodes_as_each_prompt_alone(sd15_prior):
+    texts = ["a knight", "a knight, front view", LONG]
+    batch = sd15_prior.encode_prompts(texts, "blurry")
+    for text, embedding in zip(texts, batch):
+        alone = sd15_prior.encode_prompt(text, "blurry")
+        torch.testing.assert_close(embedding.cond, alone.cond)
+        torch.testing.assert_close(embedding.uncond, alone.uncond)
+        assert embedding.token_counts == alone.token_counts and embedding.prompt == text
 
 
 def test_a_view_prompt_pushed_past_the_limit_is_named(sd15_prior):
