@@ -97,6 +97,23 @@ def test_swap_texture_puts_bs_textures_on_as_shape(tmp_path, run):
     assert not np.array_equal(record.textures[1001], shape.textures[1001])
 
 
+def test_swap_texture_keeps_the_shapes_own_material_textures_and_an_edit_bakes_them_again(tmp_path, run,
+                                                                                          monkeypatch):
+    import morph.run.writer as writer
+
+    other = write_tiny_run(tmp_path / "b", torch.tensor([2.0, 1.0, -0.5, -2.0]), texture_seed=7)
+    baked = []
+    real_bake = writer._material_pngs
+    monkeypatch.setattr(writer, "_material_pngs", lambda *args, **kwargs: baked.append(1) or real_bake(*args, **kwargs))
+    swap_texture(run, other, tmp_path / "s")
+    assert baked == []  # A's shape and rest pose: its occlusion, roughness and metalness do not change
+    for kind in ("orm", "roughness", "metalness"):
+        name = f"textures/{kind}.1001.png"
+        assert (tmp_path / "s" / name).read_bytes() == (run / name).read_bytes(), name
+    edit_run(run, {"pc1": -2.0}, tmp_path / "e")
+    assert baked == [1]  # a new shape: the occlusion is baked again
+
+
 def test_swap_texture_needs_the_same_prior(tmp_path, run):
     class OtherPrior(TinyPrior):
         name = "other"

@@ -10,7 +10,8 @@ failure never leaves a half-written output.
   textures and field kept, new OBJ/GLB/coefficients; the ORM texture is baked again (the
   occlusion follows the new shape).
 * ``swap_texture``: run A's shape with run B's textures (and B's field); both must come from
-  the same prior.
+  the same prior. The ORM textures are A's own (occlusion follows the shape, roughness and
+  metalness the prior's regions: neither changes), copied rather than baked again.
 
 * ``render_run``: the turntable contact sheet of a run (front, left, back, right; albedo·shading
   above, shading alone below) through ``morph.render.turntable_sheet``.
@@ -154,12 +155,39 @@ def swap_texture(a: str | Path | RunRecord, b: str | Path | RunRecord, output: s
                          f"{shape.prior_name!r} uses; is textures/ complete?")
     provenance = {"swap_texture": {"shape_from": str(shape.folder), "textures_from": str(look.folder)}}
     field_state = _field_state(look)
+    materials = _material_files(shape.folder, look.textures)  # A's shape, so A's ORM
     with replace_folder(output, RUN_FOLDER, overwrite=overwrite) as tmp:
         sheet = _turntable(shape, prior, shape.coefficients, look.textures)
         write_run_outputs(tmp, prior, shape.coefficients, shape.z, look.textures, field_state, shape.config,
                           shape.lock, sheet, prior_name=shape.prior_name, provenance=provenance,
-                          renderer=run_renderer(shape, None))
+                          renderer=run_renderer(shape, None), materials=materials)
     return Path(output)
+
+
+def _material_files(folder: Path, textures: Mapping[int, object]) -> dict[str, dict[int, bytes]] | None:
+    """kind -> tile -> PNG bytes of a run folder's material textures for the tiles of ``textures``
+    (tile -> albedo image [H, W, 3]); None when any is missing (a folder written before morph baked
+    them) or has another size than the albedo it goes with: they are baked then."""
+    import io
+
+    from PIL import Image
+
+    from ..export import texture_filename, to_uint8_rgb
+    from .writer import MATERIAL_KINDS
+
+    found: dict[str, dict[int, bytes]] = {kind: {} for kind in MATERIAL_KINDS}
+    for tile, albedo in textures.items():
+        side = to_uint8_rgb(albedo).shape[0]
+        for kind in MATERIAL_KINDS:
+            path = Path(folder) / "textures" / texture_filename(tile, kind)
+            if not path.is_file():
+                return None
+            data = path.read_bytes()
+            with Image.open(io.BytesIO(data)) as image:
+                if image.size != (side, side):
+                    return None
+            found[kind][tile] = data
+    return found
 
 
 def run_renderer(record: RunRecord, name: str | None):

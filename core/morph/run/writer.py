@@ -52,6 +52,10 @@ def _coefficients_document(prior_name: str, prior: Any, coefficients: torch.Tens
             "z": dict(zip(names, _short(z)))}
 
 
+#: the material textures every tile of a textured run folder holds beside its albedo
+MATERIAL_KINDS = ("orm", "roughness", "metalness")
+
+
 def _material_pngs(prior: Any, verts_world: torch.Tensor, textures: Mapping[int, Any], renderer: Any | None,
                    config: Any | None) -> dict[str, dict[int, bytes]]:
     """kind -> tile -> PNG bytes of the material textures (``orm``, ``roughness``, ``metalness``), at the
@@ -76,7 +80,8 @@ def write_run_outputs(folder: str | Path, prior: Any, coefficients: Any, z: Any,
                       textures: Mapping[int, Any] | None, field_state_dict: Mapping[str, Any] | None = None,
                       config: Any | None = None, lock: dict | None = None, turntable: Any | None = None,
                       *, prior_name: str | None = None, provenance: dict | None = None,
-                      unrecorded: tuple[str, ...] = (), renderer: Any | None = None) -> Path:
+                      unrecorded: tuple[str, ...] = (), renderer: Any | None = None,
+                      materials: Mapping[str, Mapping[int, bytes]] | None = None) -> Path:
     """Write every output of one shape of ``prior`` into ``folder``; ``run.json`` goes last.
 
     Args:
@@ -95,6 +100,9 @@ def write_run_outputs(folder: str | Path, prior: Any, coefficients: Any, z: Any,
             ``textures``, every tile also gets ``textures/orm.<tile>.png`` (occlusion baked from this
             shape, roughness and metalness per region of the prior; :mod:`morph.render.orm`) and its
             roughness and metalness as grey PNGs for the MTL; GLB, USD and MTL read them.
+        materials: those material PNGs already made for this very shape and rest pose (kind ->
+            tile -> PNG bytes, every kind of :data:`MATERIAL_KINDS` for every tile), written as
+            they are instead of baked again (``morph swap-texture`` keeps the shape's own).
 
     ``run.json`` records every file of the folder that a run folder may hold (``RUN_FOLDER``),
     those written here and those written before (``log.jsonl``, ``preview/``, a kept
@@ -128,7 +136,12 @@ def write_run_outputs(folder: str | Path, prior: Any, coefficients: Any, z: Any,
     shape_keys = asset.shape_keys(component_shape_keys(prior, shape_key_count(config)))
     # occlusion is baked from the rest mesh the files hold (a T rest opens the armpits), on the prior's device
     rest_mesh = torch.as_tensor(np.asarray(verts_world), dtype=torch.float32, device=prior.bounds[0].device)
-    materials = _material_pngs(prior, rest_mesh, {t: textures[t] for t in pngs}, renderer, config) if pngs else {}
+    if materials is None or not pngs:
+        materials = _material_pngs(prior, rest_mesh, {t: textures[t] for t in pngs}, renderer, config) if pngs else {}
+    elif any(set(materials.get(kind, {})) != set(pngs) for kind in MATERIAL_KINDS):
+        raise ExportError(f"the material textures given cover tiles "
+                          f"{ {kind: sorted(materials.get(kind, {})) for kind in MATERIAL_KINDS} }, not every "
+                          f"tile of the albedo ({sorted(pngs)})")
 
     if not (folder / MARKER_NAME).is_file():
         mark_folder(folder, RUN_FOLDER)  # first: the folder is morph's, so --overwrite may replace it
