@@ -32,7 +32,7 @@ app = typer.Typer(
 #: modules of this package that each define ``register(app)``; commands that need one plugin
 #: (``morph dev``, ``morph metric``) come from that plugin through ``morph_register_commands``
 COMMAND_MODULES = ("run", "plugins", "prior", "outputs", "export", "animate", "score", "evaluate", "bench", "batch",
-                   "doctor", "weights", "view")
+                   "doctor", "weights", "view", "assets")
 
 
 @app.callback()

@@ -36,6 +36,7 @@ __all__ = [
     "ExternalToolError",
     "ServiceError",
     "PromptTableError",
+    "BindingFileError",
 ]
 
 
@@ -189,3 +190,6 @@ class PromptTableError(InputFileError, ConfigError):
     no rows (:mod:`morph.prompt_table`). Both an input-file and a configuration error, as the
     commands reading these tables raised either before."""
 
+
+class BindingFileError(InvalidMeshError):
+    """A malformed ``.mhclo``/``.proxy`` binding file (:mod:`morph.layers.binding`): names the file and line."""

@@ -75,6 +75,11 @@ class HookSpecs:
         settings replace the defaults, else None. Building the list must not touch the network."""
 
     @hookspec
+    def morph_asset_catalogues(self) -> list:
+        """The layer assets this plugin offers: a list of :class:`morph.layers.AssetCatalogue`
+        (``morph assets list|fetch``). Building the list must not touch the network or import torch."""
+
+    @hookspec
     def morph_bench_suites(self) -> list:
         """Benchmark suites this plugin adds to ``morph bench``: a list of ``morph.bench.BenchSuite``
         (name, ``run(device, options) -> dict``); e.g. morph-diffusion's full-size MVDream step."""

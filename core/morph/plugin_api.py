@@ -72,6 +72,11 @@ PLUGIN_API: dict[str, tuple[str, ...]] = {
     "morph.doctor": ("Check",),
     # a plugin's default downloads, for `morph weights list|fetch` (hook morph_weight_sources)
     "morph.weight_sources": ("DefaultSource", "SourceStatus", "Fetched", "human_size"),
+    # layers bound to a template (garments, hair, proxies): binding files, the fitter, catalogues
+    # (hook morph_asset_catalogues) and their pinned, checked downloads
+    "morph.layers": ("Binding", "AxisReference", "read_binding", "BindingFrame", "Y_UP_DECIMETRES", "LayerFit",
+                     "read_layer_mesh", "layer_world_vertices", "Asset", "AssetCatalogue", "PinnedFile",
+                     "fetch_pinned_files", "verify_pinned_files", "offline"),
     # a test mesh (kernel equivalence cases)
     "morph.render.meshes": ("icosphere",),
     # what a plugin's ``morph bench`` suite (hook ``morph_bench_suites``) builds on
