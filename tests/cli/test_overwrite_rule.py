@@ -34,7 +34,8 @@ OUTPUT_NAMES = {"output", "out", "out_dir", "directory", "dest", "json_path", "c
 #: commands that write nothing a user names (they print, serve or test); the viewer's "save as a new
 #: run" goes through morph edit's own functions; ``weights fetch`` downloads into the Hugging Face
 #: cache, whose files are the hub library's (it has no output option to name a user's file)
-WRITES_NOTHING = {"check-plugin", "doctor", "list-plugins", "prior info", "view", "weights list", "weights fetch"}
+WRITES_NOTHING = {"check-plugin", "doctor", "list-plugins", "prior info", "view", "weights list", "weights fetch",
+                  "assets list"}
 
 
 @pytest.fixture(autouse=True)
@@ -131,6 +132,8 @@ ROWS = [
     Row("metric export-clip", lambda i, out: [i.folder / "no-such-clip", out], _NOTES, "refused"),
     Row("prior fetch", lambda i, out: ["ictface", "--dest", out.parent, "--url", "file:///nonexistent/facekit.zip"],
         {"notes.txt": b"my notes\n"}, None, "FaceXModel", flag=None, says="it is kept"),
+    Row("assets fetch", lambda i, out: ["makehuman", "--dest", out.parent, "--url", "file:///nonexistent/assets"],
+        {"notes.txt": b"my notes\n"}, None, "makehuman-assets", flag=None, says="it is kept"),
 ]
 
 

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import typer
 
-from ..console import console, err_console
+from ..console import console
 
 assets_app = typer.Typer(help="Layer assets (clothes, hair, brows, lashes, teeth, proxies): list and download them.",
                          no_args_is_help=True)
@@ -72,8 +72,7 @@ def fetch_command(
     from morph.layers import find_catalogue
 
     catalogue = find_catalogue(name)
-    err_console.print(f"{catalogue.name}: fetching from {url or catalogue.source}", markup=False, highlight=False)
-    folder = catalogue.fetch(dest, url)
+    folder = catalogue.fetch(dest, url)  # a progress bar on stderr while it downloads; errors are one line
     console.print(f"{catalogue.name}: files in {folder}", markup=False, highlight=False, soft_wrap=True)
     if dest is not None:  # the cache is found by itself; a folder elsewhere through the variable
         console.print(f"set {catalogue.env_var}={folder} so that morph reads this copy", markup=False,

@@ -93,9 +93,14 @@ def anny_bodies() -> dict[str, np.ndarray]:
 def _one(binding, kind: str, name: str, bodies: dict[str, np.ndarray], template: np.ndarray) -> CheckRow:
     import torch
 
-    from morph.layers import Y_UP_DECIMETRES, LayerFit, read_layer_mesh
+    from morph.errors import BindingFileError
+    from morph.layers import Y_UP_DECIMETRES, LayerFit
+    from morph.prior import read_obj_vertices
 
-    authored = Y_UP_DECIMETRES.points_to_world(read_layer_mesh(binding).vertices)
+    authored = Y_UP_DECIMETRES.points_to_world(read_obj_vertices(binding.obj_file))  # positions only: fast
+    if authored.shape[0] != binding.num_vertices:
+        raise BindingFileError(f"{binding.obj_file} has {authored.shape[0]} vertices but {binding.path} binds "
+                               f"{binding.num_vertices}")
     fit = LayerFit(binding, template, Y_UP_DECIMETRES)
     results = []
     for body_name, body in bodies.items():
