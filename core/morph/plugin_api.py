@@ -36,7 +36,7 @@ PLUGIN_API: dict[str, tuple[str, ...]] = {
                      "WeightsNotFoundError", "CheckpointError", "RendererUnavailableError", "OutputExistsError",
                      "RunError", "InputFileError", "OutputPathError", "DiskFullError", "EvaluationError",
                      "RunFolderError", "ExportError", "UsageError", "MissingDependencyError", "ExternalToolError",
-                     "ServiceError"),
+                     "ServiceError", "BindingFileError"),
     # data passed between plugins
     "morph.types": ("MeshTopology", "MaterialRegions", "Cameras", "RasterOutput", "PromptEmbedding", "NoisePrediction"),
     "morph.protocols": ("API_VERSION", "GeometricPrior", "RiggedPrior", "HumanoidPrior", "MaterialPrior", "Renderer",
