@@ -59,7 +59,7 @@ LAYERS = (
                                    "morph.hooks", "morph.protocols", "morph.plugin_api")),
     ("foundation", ("morph.errors", "morph.types", "morph.frames", "morph.arrays", "morph.atomic",
                     "morph.owned_folder", "morph.paths", "morph.threads", "morph.devices", "morph.digest",
-                    "morph.lazy", "morph.allocator", "morph.obj", "morph.prompt_table")),
+                    "morph.lazy", "morph.allocator", "morph.obj", "morph.prompt_table", "morph.rigs")),
 )
 
 KINDS = ("module", "deferred", "type")  # strongest first

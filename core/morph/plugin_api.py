@@ -52,9 +52,9 @@ PLUGIN_API: dict[str, tuple[str, ...]] = {
     # calls it through the one dispatch
     "morph.kernels": ("register", "Kernel", "KernelCase", "dispatch", "resolve", "available"),
     # the humanoid bone map (a rigged prior names its bones)
-    "morph.animation.humanoid": ("humanoid_for", "humanoid_map_problems", "arm_angle_deg", "rest_pose_of"),
+    "morph.rigs.humanoid": ("humanoid_for", "humanoid_map_problems", "arm_angle_deg", "rest_pose_of"),
     # the ARKit blend-shape names and their ICT FaceKit counterparts (a face prior names its expressions)
-    "morph.animation.arkit": ("ARKIT_BLENDSHAPES", "ICT_FACEKIT", "ICT_ONLY", "arkit_coverage"),
+    "morph.rigs.arkit": ("ARKIT_BLENDSHAPES", "ICT_FACEKIT", "ICT_ONLY", "arkit_coverage"),
     # writing outputs: atomically, into folders morph owns (marker, --overwrite rules)
     "morph.atomic": ("write_json", "write_text"),
     "morph.owned_folder": ("FolderKind", "claim_folder", "check_replaceable", "replace_folder", "record_owned_file"),

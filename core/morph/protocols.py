@@ -83,7 +83,7 @@ class HumanoidPrior(RiggedPrior, Protocol):
     * ``rig``: the rig's name (``"game_engine"``, ``"cmu_mb"``, ``"anny"``, …).
     * ``rest_pose``: ``"T"`` or ``"A"``, the arms' direction at rest.
     * ``humanoid_bones``: standard humanoid bone name (VRM 1.0 / Unity: ``hips``,
-      ``leftUpperLeg``, …, :data:`morph.animation.humanoid.HUMANOID_BONES`) -> a joint name of
+      ``leftUpperLeg``, …, :data:`morph.rigs.humanoid.HUMANOID_BONES`) -> a joint name of
       ``topology.joint_names``. ``morph.testing`` checks the map where a prior has one.
     """
 

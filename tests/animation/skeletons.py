@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from morph.animation import AnimationTarget
-from morph.animation.humanoid import RIG_HUMANOID
+from morph.rigs.humanoid import RIG_HUMANOID
 
 #: humanoid bone -> (humanoid parent, rest head before the arm rotation)
 _LAYOUT = {

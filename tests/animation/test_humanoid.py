@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from morph.animation.humanoid import (HUMANOID_BONES, REQUIRED_HUMANOID_BONES, RIG_HUMANOID, guess_humanoid,
-                                      humanoid_map_problems, rest_pose_of)
+from morph.rigs.humanoid import (HUMANOID_BONES, REQUIRED_HUMANOID_BONES, RIG_HUMANOID, guess_humanoid,
+                              humanoid_map_problems, rest_pose_of)
 
 from .skeletons import skeleton
 

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from morph.animation import AnimationTarget, Clip
-from morph.animation.arkit import ARKIT_BLENDSHAPES, ICT_ORDER
+from morph.rigs.arkit import ARKIT_BLENDSHAPES, ICT_ORDER
 from morph.animation.livelink import (LIVELINK_BLENDSHAPE_COLUMNS, LIVELINK_ROTATION_COLUMNS,
                                       read_livelink_csv, write_livelink_csv)
 from morph.animation.readers import read_motion

@@ -12,7 +12,7 @@ import pytest
 from morph.animation import animation_target
 from morph.animation.bvh import read_bvh, read_bvh_source
 from morph.animation.gltf_motion import read_gltf_motion
-from morph.animation.humanoid import humanoid_map_problems
+from morph.rigs.humanoid import humanoid_map_problems
 from morph.animation.readers import motion_format
 from morph.errors import ExportError, InputFileError
 from morph.testing.tiny_prior import TinyPrior

@@ -20,7 +20,7 @@ import torch
 from morph.animation.animate import animate_run, load_clip
 from morph.animation.asset import asset_at_rest, asset_target, posed_vertices, rest_vertices
 from morph.animation.clip import Clip
-from morph.animation.humanoid import arm_angle_deg
+from morph.rigs.humanoid import arm_angle_deg
 from morph.animation.rest_pose import t_pose_rotations
 from morph.animation.rotations import matrix_quaternions
 from morph.animation.skinning import joint_world_transforms, skin_vertices

@@ -18,7 +18,7 @@ Reading (:func:`read_livelink_csv`):
 
 * Columns map to the target's expression names by ARKit name, the case of the first letter
   aside; on an asset named in ICT FaceKit's way (``eyeBlink_L``) through
-  :data:`morph.animation.arkit.ICT_FACEKIT` (ARKit's ``browInnerUp`` drives both ICT halves with
+  :data:`morph.rigs.arkit.ICT_FACEKIT` (ARKit's ``browInnerUp`` drives both ICT halves with
   its weight, whose sum is ARKit's shape). Shapes the asset lacks (``tongueOut`` on ictface) and
   columns morph does not use are named in the clip's ``source``.
 * Frame rate. R is the rate the ``FF`` field counts at: given as ``timecode_rate``, or read from the file
@@ -50,7 +50,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import ExportError, InputFileError
-from .arkit import ARKIT_BLENDSHAPES, arkit_key, arkit_sources
+from ..rigs.arkit import ARKIT_BLENDSHAPES, arkit_key, arkit_sources
 from .clip import AnimationTarget, Clip
 
 __all__ = ["LIVELINK_BLENDSHAPE_COLUMNS", "LIVELINK_ROTATION_COLUMNS", "TIMECODE_RATES",

@@ -59,7 +59,7 @@ import numpy as np
 from ..errors import InputFileError
 from .blender import BlenderRig, FCurve, load_mpfb_rig, mpfb_rig_path
 from .clip import AnimationTarget, Clip
-from .humanoid import humanoid_for
+from ..rigs.humanoid import humanoid_for
 from .ik import two_bone_ik
 from .retarget import SourceMotion, retarget
 from .timing import resample

@@ -45,7 +45,7 @@ from typing import Mapping, Sequence
 import numpy as np
 
 from .clip import AnimationTarget, Clip
-from .humanoid import REQUIRED_HUMANOID_BONES, RIG_HUMANOID, guess_humanoid, humanoid_for
+from ..rigs.humanoid import REQUIRED_HUMANOID_BONES, RIG_HUMANOID, guess_humanoid, humanoid_for
 from .rotations import matrix_quaternions, quaternion_matrices, rotation_between
 from .skinning import _parents_first, joint_world_transforms
 from .timing import resample

@@ -18,7 +18,7 @@ toward +z, which is also VRM 1.0's required facing).
   ``blinkRight``, emotions ``happy angry sad relaxed surprised``, ``lookUp/Down/Left/Right``,
   ``neutral``) as morph-target binds on the mesh node, mixed from ARKit's shapes by
   :data:`EXPRESSION_PRESETS` (an asset named in ICT FaceKit's way through
-  :func:`morph.animation.arkit.arkit_sources`). A preset whose shapes the asset lacks keeps only
+  :func:`morph.rigs.arkit.arkit_sources`). A preset whose shapes the asset lacks keeps only
   the binds it can have; ``neutral`` binds nothing (the rest face). VRM's ``Left`` is the
   avatar's left, like ARKit's: ``blinkLeft`` = ``eyeBlinkLeft``, ``lookLeft`` turns both eyes
   toward the avatar's left (left eye out, right eye in).
@@ -38,7 +38,7 @@ from typing import Any, Mapping
 
 import pygltflib as gl
 
-from ..animation.humanoid import HUMANOID_BONES, REQUIRED_HUMANOID_BONES, unknown_bone_problem
+from ..rigs.humanoid import HUMANOID_BONES, REQUIRED_HUMANOID_BONES, unknown_bone_problem
 from ..atomic import atomic_path
 from ..errors import ExportError
 from ..types import MeshTopology
@@ -49,7 +49,7 @@ __all__ = ["VRM_HUMAN_BONES", "VRM_REQUIRED_BONES", "EXPRESSION_PRESETS", "VRM_L
 VRM_LICENSE_URL = "https://vrm.dev/licenses/1.0/"
 
 #: VRM 1.0's humanoid bones (``VRMC_vrm.humanoid.humanBones`` keys) and the ones it requires:
-#: the humanoid map's own tables (:mod:`morph.animation.humanoid`), which are VRM's names
+#: the humanoid map's own tables (:mod:`morph.rigs.humanoid`), which are VRM's names
 VRM_HUMAN_BONES: tuple[str, ...] = HUMANOID_BONES
 VRM_REQUIRED_BONES: tuple[str, ...] = REQUIRED_HUMANOID_BONES
 
@@ -87,7 +87,7 @@ def vrm_expressions(target_names: list[str], node: int) -> dict:
 
     ``target_names``: the mesh's morph-target names in target order (``mesh.extras.targetNames``).
     """
-    from ..animation.arkit import arkit_sources
+    from ..rigs.arkit import arkit_sources
 
     index = {name: i for i, name in enumerate(target_names)}
     presets = {}

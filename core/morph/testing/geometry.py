@@ -268,7 +268,7 @@ class GeometricPriorTests(PluginContractTests):
         assert float((joints[1] - joints[2]).abs().max()) > 1e-4, "joints do not move with the shape"
 
     def test_humanoid_bones(self, prior):
-        from morph.animation.humanoid import humanoid_map_problems
+        from morph.rigs.humanoid import humanoid_map_problems
         from morph.protocols import HumanoidPrior, is_rigged
 
         mapping = getattr(prior, "humanoid_bones", None)

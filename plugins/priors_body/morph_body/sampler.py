@@ -147,7 +147,7 @@ def rig_metadata(rig: str, joint_names: tuple[str, ...], joint_parents: tuple[in
                  mean_heads: np.ndarray) -> dict:
     """The humanoid capability recorded in the prior file: rig name, humanoid map, rest pose
     (measured from the mean shape's upper arms) and the arms' angle below the horizontal."""
-    from morph.animation.humanoid import arm_angle_deg, humanoid_for, humanoid_map_problems, rest_pose_of
+    from morph.rigs.humanoid import arm_angle_deg, humanoid_for, humanoid_map_problems, rest_pose_of
 
     humanoid = humanoid_for(rig, joint_names)
     problems = humanoid_map_problems(humanoid, joint_names, joint_parents)

@@ -1,7 +1,7 @@
 """The names the face's expression targets are exported under: ARKit's (default) or ICT's own.
 
 Face-capture apps (Live Link Face, ARKit, VTuber tools) send ARKit's 52 names, so by default
-the prior renames ICT FaceKit's shapes through :data:`morph.animation.arkit.ICT_FACEKIT`:
+the prior renames ICT FaceKit's shapes through :data:`morph.rigs.arkit.ICT_FACEKIT`:
 
 * one-to-one shapes take the ARKit name (``eyeBlink_L`` -> ``eyeBlinkLeft``; ICT's ``_L`` is the
   subject's left, +x in morph's frame, as ARKit's ``Left`` is — measured, see that module);
@@ -22,7 +22,7 @@ import dataclasses
 
 import torch
 
-from morph.animation.arkit import ARKIT_BLENDSHAPES, ICT_FACEKIT, arkit_coverage
+from morph.rigs.arkit import ARKIT_BLENDSHAPES, ICT_FACEKIT, arkit_coverage
 from morph.config import StrEnum
 from morph.errors import ConfigError
 from morph.types import MeshTopology

@@ -88,7 +88,7 @@ def read_vertex_indices(folder: Path) -> dict:
 def expression_shapes(folder: Path, indices: dict) -> list[str]:
     """The expression shapes to read: the ones ``vertex_indices.json`` lists (all required), then
     the published shapes it does not list (``cheekRaiser_L/R``, ``PupilDilate_L/R``), where present."""
-    from morph.animation.arkit import ICT_ONLY
+    from morph.rigs.arkit import ICT_ONLY
 
     listed = list(indices["expressions"])
     return listed + [name for name in ICT_ONLY if name not in listed and (folder / f"{name}.obj").is_file()]

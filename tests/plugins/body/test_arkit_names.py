@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import torch
 
-from morph.animation.arkit import ARKIT_BLENDSHAPES, arkit_coverage
+from morph.rigs.arkit import ARKIT_BLENDSHAPES, arkit_coverage
 
 
 def test_the_expressions_are_arkits_52_exact_names(small_body_prior):

@@ -12,7 +12,7 @@ import torch
 
 from morph.animation import animation_target
 from morph.animation.bvh import read_bvh, write_bvh
-from morph.animation.humanoid import REQUIRED_HUMANOID_BONES, arm_angle_deg, humanoid_map_problems
+from morph.rigs.humanoid import REQUIRED_HUMANOID_BONES, arm_angle_deg, humanoid_map_problems
 from morph.animation.mpfb import read_fk_pose, read_walk_cycle, walk_cycle_source
 from morph.animation.skinning import joint_world_transforms, skin_vertices
 from morph.protocols import is_humanoid

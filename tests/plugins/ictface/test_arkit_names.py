@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import torch
 
-from morph.animation.arkit import ARKIT_BLENDSHAPES, ICT_FACEKIT, ICT_ONLY, ICT_ORDER, arkit_coverage
+from morph.rigs.arkit import ARKIT_BLENDSHAPES, ICT_FACEKIT, ICT_ONLY, ICT_ORDER, arkit_coverage
 from morph.errors import ConfigError
 from morph_ictface import ICTFacePrior, world_to_ict
 
