@@ -1,6 +1,6 @@
 """One way through the config: sections are read through ``section_config``, plugins built through ``create_plugin``.
 
-A resolved config's core sections are read only through ``morph.config.section_config``.
+A resolved config's core sections are read only through ``morph.run.section_config``.
 
 ``section_config(config, "run").output`` is the typed ``RunConfig`` value; a raw read
 (``config.run.output``, ``config["sds"]``, ``OmegaConf.select(config, "run.seed")``,
@@ -24,7 +24,7 @@ from tests.source_tree import CORE, ROOT, SOURCES
 
 CONFIG_PACKAGE = CORE / "config"
 
-#: the core sections (fields of morph.config.schema.CoreConfig)
+#: the core sections (fields of morph.run.config.CoreConfig)
 SECTIONS = ("run", "optim", "schedule", "sds", "camera", "shading", "appearance", "export")
 #: what holds a config: ``config``, ``self.config``, ``session.config``, ``run_config``, ``base``, a call's result
 _HOLDER = re.compile(r"(^|\.|_)(config|cfg)$|^(base|resolved)$")
@@ -57,7 +57,7 @@ def offences_outside_the_config_package(find) -> list[str]:
 
 def test_core_sections_are_read_through_section_config():
     offences = offences_outside_the_config_package(raw_reads)
-    assert offences == [], ("read these with morph.config.section_config(config, SECTION).KEY (or, for a run's "
+    assert offences == [], ("read these with morph.run.section_config(config, SECTION).KEY (or, for a run's "
                             "recorded config, morph.config.recorded_value):\n" + "\n".join(offences))
 
 

@@ -140,7 +140,7 @@ def test_an_undeclared_import_fails_naming_file_line_and_declaration(tmp_path):
         "from morph import kernels, ConfigError\n"        # declared submodule and export
         "from morph.run.engine import run_loop\n"         # undeclared module
         "from morph.owned_folder import _marker\n"        # undeclared name of a declared module
-        "import morph.config.schema\n"                    # undeclared module
+        "import morph.config.sections\n"                  # undeclared module
         "def f():\n"
         "    kernels.dispatch('rasterize')\n"             # declared
         "    kernels.torch_formulations()\n"              # undeclared attribute of a declared module
@@ -151,7 +151,7 @@ def test_an_undeclared_import_fails_naming_file_line_and_declaration(tmp_path):
     assert found == [
         f"plugin.py:3: `from morph.run.engine import run_loop` uses the module morph.run.engine, {tail}",
         f"plugin.py:4: `from morph.owned_folder import _marker` uses morph.owned_folder._marker, {tail}",
-        f"plugin.py:5: `import morph.config.schema` uses the module morph.config.schema, {tail}",
+        f"plugin.py:5: `import morph.config.sections` uses the module morph.config.sections, {tail}",
         f"plugin.py:10: `import_module('morph.bake.texture')` uses the module morph.bake.texture, {tail}",
         f"plugin.py:8: `kernels.torch_formulations` uses morph.kernels.torch_formulations, {tail}",
     ]

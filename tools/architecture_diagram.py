@@ -62,6 +62,10 @@ LAYERS = (
                     "morph.lazy", "morph.allocator", "morph.obj", "morph.prompt_table", "morph.rigs")),
 )
 
+#: the arrows allowed to climb to a higher layer (importer, imported) -> why it stays; docs/architecture.md
+#: names each, and tests/tools/test_architecture_diagram.py fails on any other (at most two; none today)
+UPWARD: dict[tuple[str, str], str] = {}
+
 KINDS = ("module", "deferred", "type")  # strongest first
 
 
@@ -193,6 +197,12 @@ def layers(nodes: list[str], edges: dict[tuple[str, str], str]) -> list[list[str
     for node in rest:
         rows[placed[node]].append(node)
     return rows
+
+
+def upward(nodes: list[str], edges: dict[tuple[str, str], str]) -> list[tuple[str, str, str]]:
+    """(importer, imported, kind) of every edge that climbs to a higher layer: the picture's red arrows."""
+    at = {node: index for index, row in enumerate(layers(nodes, edges)) for node in row}
+    return [(a, b, kind) for (a, b), kind in edges.items() if at[b] < at[a]]
 
 
 def ordered(rows: list[list[str]], edges: dict[tuple[str, str], str], sweeps: int = 8) -> list[list[str]]:

@@ -33,7 +33,8 @@ def resolve_from_options(config_file: Path | None, overrides: list[str] | None, 
     wins; ``values``: more typed values by config key, on top of those. ``resume``: start from the
     run folder's own ``config.yaml`` (:func:`morph.run.resume.resume_config`).
     """
-    from morph.config import PLUGIN_FLAGS, resolve_config, shorthand_values
+    from morph.config import PLUGIN_FLAGS, shorthand_values
+    from morph.run import resolve_config
 
     dotlist = list(overrides or [])
     typed = {**shorthand_values(options or {}), **(values or {})}

@@ -27,7 +27,7 @@ def parameter_label(param) -> str:
     """How messages name ``param``: its long flag (``--author``), or its name as a metavar (``RUN``).
 
     The ``KEY=VALUE`` argument of the commands that run the engine is "command-line overrides", the
-    words :func:`morph.config.resolve_config` uses for it.
+    words :func:`morph.run.resolve_config` uses for it.
     """
     if param.param_type_name == "argument":
         return "command-line overrides" if param.name == "overrides" else (param.metavar or param.name).upper()

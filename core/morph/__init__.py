@@ -29,7 +29,8 @@ _EXPORTS = {
                                             "unregister_plugin", "PluginInfo")},
     **{name: "morph.hooks" for name in ("hookimpl", "hookspec", "get_plugin_manager")},
     # configuration
-    **{name: "morph.config" for name in ("resolve_config", "create_plugin", "plugin_config", "section_config")},
+    **{name: "morph.run.resolve" for name in ("resolve_config", "section_config")},
+    **{name: "morph.config" for name in ("create_plugin", "plugin_config")},
     # the one OBJ reader
     **{name: "morph.obj" for name in ("read_obj", "read_obj_vertices", "ObjMesh")},
     # linear priors

@@ -32,7 +32,7 @@ def tiny_overrides(tiny_models) -> list[str]:
 
 @pytest.fixture(scope="session")
 def tiny_resolve(tiny_overrides):
-    from morph.config import resolve_config
+    from morph.run import resolve_config
 
     def resolve(dotlist: list[str], values: dict | None = None):
         return resolve_config(None, tiny_overrides + list(dotlist), values=values)

@@ -14,7 +14,7 @@ from ..run.conftest import TINY_RUN
 @pytest.fixture
 def tiny_session(tmp_path):
     """``make(*overrides)``: a session of the tiny prior and the fake diffusion prior, every step textured."""
-    from morph.config import resolve_config
+    from morph.run import resolve_config
     from morph.run.session import build_session
 
     register_plugin("geometry", TinyPrior)

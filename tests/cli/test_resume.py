@@ -65,7 +65,7 @@ def test_resume_of_a_folder_that_does_not_exist_refuses(monkeypatch, capsys, tmp
 
 
 def test_the_engine_refuses_to_resume_a_missing_folder(tmp_path):
-    from morph.config import resolve_config
+    from morph.run import resolve_config
     from morph.errors import CheckpointError
     from morph.run.engine import run
 

@@ -12,7 +12,8 @@ import os
 import pytest
 from omegaconf import OmegaConf
 
-from morph.config import create_plugin, resolve_config
+from morph.config import create_plugin
+from morph.run import resolve_config
 from morph.errors import PluginNotFoundError
 from tests.core.distributions import morph_without
 

@@ -5,7 +5,8 @@ from __future__ import annotations
 import pytest
 from omegaconf import OmegaConf
 
-from morph.config import plugin_config, resolve_config
+from morph.config import plugin_config
+from morph.run import resolve_config
 from morph.errors import ConfigError, PluginNotFoundError
 
 

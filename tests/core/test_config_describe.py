@@ -7,7 +7,7 @@ import dataclasses
 import pytest
 from omegaconf import OmegaConf
 
-from morph.config import resolve_config
+from morph.run import resolve_config
 from morph.config.describe import describe_yaml, field_descriptions, missing_descriptions
 from morph.registry import list_plugins
 

@@ -9,7 +9,7 @@ import json
 import pytest
 from omegaconf import OmegaConf
 
-from morph.config import resolve_config
+from morph.run import resolve_config
 from morph.config.describe import describe_yaml
 from morph.config import fields
 from morph.config.fields import setting, value_range
@@ -57,7 +57,8 @@ def test_describe_shows_the_range():
 
 
 def test_an_enumerated_value_reads_and_writes_as_its_text(tmp_path):
-    from morph.config import section_config, to_yaml
+    from morph.config import to_yaml
+    from morph.run import section_config
     from morph.run.config import KernelSelection
 
     config = resolve_config(overrides=["run.kernels=reference", "sds.objective=x0"])

@@ -58,7 +58,7 @@ PINNED = {
 
 @pytest.fixture(scope="module")
 def defaults():
-    from morph.config import resolve_config
+    from morph.run import resolve_config
 
     return resolve_config(None, [])
 

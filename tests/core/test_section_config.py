@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from omegaconf import OmegaConf
 
-from morph.config import resolve_config, section_config
+from morph.run import resolve_config, section_config
 from morph.run.config import OptimConfig, RunConfig
 
 

@@ -66,7 +66,7 @@ def test_negative_threads_are_refused_with_the_fix():
 
 @pytest.mark.slow
 def test_run_threads_sizes_the_thread_pool_of_a_run(tiny_plugins, tmp_path):
-    from morph.config import resolve_config
+    from morph.run import resolve_config
     from morph.run.engine import run
 
     before = torch.get_num_threads()

@@ -159,7 +159,7 @@ def test_four_views_draw_exactly_as_one_group():
 def test_views_that_are_not_whole_groups_are_refused():
     with pytest.raises(ConfigError, match=r"camera.num_views=6 is not a whole number of camera.views_per_group=4"):
         sample_cameras(CameraConfig(num_views=6), torch.Generator())
-    from morph.config import resolve_config
+    from morph.run import resolve_config
 
     with pytest.raises(ConfigError, match=r"camera.num_views=6 is not a whole number"):
         resolve_config(None, ["camera.num_views=6"])

@@ -32,7 +32,7 @@ def _with_tiny_plugins(tiny_plugins):  # every test here runs the tiny plugins (
 
 @pytest.fixture
 def tiny_config():
-    from morph.config import resolve_config
+    from morph.run import resolve_config
 
     def make(folder, *overrides: str):
         return resolve_config(overrides=[*TINY_RUN, f"run.output={folder}", *overrides])

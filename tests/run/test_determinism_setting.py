@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 import torch
 
-from morph.config import resolve_config
+from morph.run import resolve_config
 from morph.errors import ConfigError
 from morph.run.randomness import wants_determinism
 

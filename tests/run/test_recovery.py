@@ -11,7 +11,8 @@ from __future__ import annotations
 import pytest
 import torch
 
-from morph.config import create_plugin, resolve_config
+from morph.config import create_plugin
+from morph.run import resolve_config
 from morph.render.cameras import orbit_cameras
 from morph.render.pipeline import TextureAlbedo
 from morph.run.engine import run

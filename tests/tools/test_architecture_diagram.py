@@ -102,3 +102,31 @@ def test_every_line_of_the_edge_list_is_a_comment_a_layer_or_an_edge(generated):
     pattern = re.compile(r"(#.*|layer [A-Za-z ,]+: [a-z_. ]+|[a-z_.]+ -> [a-z_.]+ \[(module|deferred|type)\]|)")
     assert [line for line in lines if not pattern.fullmatch(line)] == []
     assert sum(line.startswith("layer ") for line in lines) == len(diagram.LAYERS)
+
+
+def test_no_arrow_climbs_but_the_named_ones():
+    """A module importing from a higher layer fails here, naming the edge; a needed one is named in UPWARD and the docs."""
+    nodes, edges = diagram.import_graph()
+    climbing = {(a, b): kind for a, b, kind in diagram.upward(nodes, edges)}
+    assert len(diagram.UPWARD) <= 2, "at most two arrows may climb (issue #34)"
+    assert sorted(climbing) == sorted(diagram.UPWARD), (
+        "these imports climb to a higher layer of tools/architecture_diagram.py's LAYERS: move the imported code "
+        "down, or the importer up (or name the arrow, with its reason, in UPWARD and docs/architecture.md): "
+        + ", ".join(f"{a} -> {b} [{kind}]" for (a, b), kind in sorted(climbing.items()) if (a, b) not in diagram.UPWARD))
+    prose = (ROOT / "docs" / "architecture.md").read_text(encoding="utf-8")
+    for a, b in diagram.UPWARD:
+        assert f"{a} → {b}" in prose or f"{a} -> {b}" in prose, f"docs/architecture.md does not name {a} -> {b}"
+
+
+def test_an_import_from_a_higher_layer_is_found(tmp_path):
+    _write(tmp_path, {
+        "__init__.py": "",
+        "errors.py": "",
+        "config/__init__.py": "from ..errors import X\ndef later():\n    from ..run.engine import run\n",  # climbs
+        "render/__init__.py": "from ..config import setting\n",   # down one layer
+        "sds/__init__.py": "from ..render import views\n",        # within a layer
+        "run/__init__.py": "",
+        "run/engine.py": "from ..render import views\nfrom ..config import setting\n",
+    })
+    nodes, edges = diagram.import_graph(tmp_path)
+    assert diagram.upward(nodes, edges) == [("morph.config", "morph.run", "deferred")]

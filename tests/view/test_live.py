@@ -12,7 +12,7 @@ from tests.run.conftest import TINY_RUN
 
 @pytest.fixture
 def tiny_config(tiny_prior, tmp_path):
-    from morph.config import resolve_config
+    from morph.run import resolve_config
 
     register_plugin("diffusion", FakeDiffusionPrior)
     yield lambda *overrides: resolve_config(overrides=[*TINY_RUN, f"run.output={tmp_path / 'run'}", *overrides])

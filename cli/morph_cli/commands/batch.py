@@ -36,7 +36,7 @@ def batch_command(
 ) -> None:
     """Generate one asset per prompt; re-running skips finished rows and retries the rest."""
     from morph.batch import run_batch
-    from morph.config import section_config
+    from morph.run import section_config
     from morph.batch.lock import check_batch_folder
     from morph.owned_folder import check_output_path
 

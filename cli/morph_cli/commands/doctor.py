@@ -22,7 +22,7 @@ def doctor_command(
 
     config = None
     if overrides or config_file is not None:
-        from morph.config import resolve_config
+        from morph.run import resolve_config
 
         config = resolve_config(config_file, overrides or [])
     checks = run_checks(config)

@@ -57,7 +57,8 @@ def eval_command(
 
     Writes OUT/report.json, OUT/report.md (Table 5.1 and a per-prompt table) and OUT/grids/<row>.png (Fig. 5.2).
     """
-    from morph.config import create_plugin, section_config
+    from morph.config import create_plugin
+    from morph.run import section_config
     from morph.scoring.baselines import parse_baseline
     from morph.scoring.evaluate import (RUNS_FOLDER, EvaluationSettings, check_inputs, check_output,
                                         check_row_configs, default_prompt_set, run_evaluation)

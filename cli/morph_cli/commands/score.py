@@ -19,7 +19,7 @@ SECTIONS = ("metric", "renderer")
 
 def score_config(metric: str, renderer: str, model: str | None = None, settings: list[str] | None = None):
     """The resolved config of ``morph score``: the metric and renderer sections, ``--set`` as dotlist overrides."""
-    from morph.config import resolve_config
+    from morph.run import resolve_config
     from morph.errors import ConfigError
 
     for item in settings or []:

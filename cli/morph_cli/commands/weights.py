@@ -32,7 +32,7 @@ def _select(words: list[str] | None, config_file: Path | None, recipe_default: b
     overrides = [word for word in words if "=" in word]
     config = None
     if overrides or config_file is not None or (recipe_default and not names):
-        from morph.config import resolve_config
+        from morph.run import resolve_config
 
         config = resolve_config(config_file, overrides)
     sources = default_sources(config)

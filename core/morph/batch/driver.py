@@ -94,7 +94,7 @@ def _warn(message: str) -> None:
 
 
 def _default_resolve(dotlist: list[str], values: dict) -> DictConfig:
-    from ..config import resolve_config
+    from ..run import resolve_config
 
     return resolve_config(None, dotlist, values=values)
 

@@ -48,7 +48,7 @@ class RowTask:
 
     @property
     def folder(self) -> Path:
-        from ..config import section_config
+        from ..run import section_config
 
         return Path(section_config(self.config, "run").output)
 

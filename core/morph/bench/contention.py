@@ -73,7 +73,7 @@ def _child(setup: str, models: str, output: str, steps: int) -> None:
     import torch
 
     threads = {"before": torch.get_num_threads(), "after": 0, "one_thread": 1}[setup]  # before: torch's default
-    from morph.config import resolve_config
+    from morph.run import resolve_config
     from morph.hooks import get_plugin_manager
     from morph.run.engine import run
 

@@ -68,7 +68,7 @@ def geometry_session_overrides(name: str) -> tuple[list[str], str]:
 
 def build_bench_session(overrides: list[str], device: str, plugin_factory=None):
     """A run session for benchmarking: 4 views, every step textured over the background field."""
-    from ..config import resolve_config
+    from ..run import resolve_config
     from ..run.session import build_session
 
     config = resolve_config(overrides=[

@@ -29,6 +29,7 @@ from typing import Any
 from omegaconf import DictConfig, OmegaConf
 
 from .fields import choices, value_range
+from .sections import PLUGIN_SECTIONS, section_classes
 
 __all__ = ["field_descriptions", "field_notes", "config_descriptions", "describe_yaml", "missing_descriptions"]
 
@@ -111,9 +112,7 @@ def _own_descriptions(cls: type) -> dict[str, str]:
 
 
 def config_descriptions(config: DictConfig) -> dict[str, str]:
-    """``section.key`` -> description for every key of a resolved run config."""
-    from .schema import PLUGIN_SECTIONS, section_classes
-
+    """``section.key`` -> description for every key of a resolved run config (its nodes carry their dataclasses)."""
     out: dict[str, str] = {}
     for section, cls in section_classes(config).items():
         for key, text in _with_notes(cls).items():

@@ -7,7 +7,7 @@ comment on (or above) the line, which :mod:`morph.config.describe` reads::
     class OptimConfig:
         iterations: int = setting(7000, low=1, example="-n 500")  # optimisation steps
 
-:func:`morph.config.checks.check_values` walks the dataclasses of a resolved config (the core
+:func:`morph.config.checks.check_ranges` walks the dataclasses of a resolved config (the core
 sections and the selected plugins' ``Config``) and refuses a value outside its range;
 ``--describe`` shows the range and, for an enumerated field (an :class:`enum.StrEnum`), its
 choices. Plugins declare ranges the same way (``from morph.config import setting``).

@@ -4,7 +4,7 @@ omegaconf gives every string two meanings morph does not want: ``${…}`` is an 
 (``-p '${oc.env:HOME}'`` would send the home folder's path to the text encoder) and a
 ``KEY=VALUE`` override's value is YAML (``run.prompt_template={prompt}, studio lighting`` would be
 a flow mapping, ``[`` a parse error, ``#`` a comment). The rules, applied where values enter
-(:func:`morph.config.resolve_config`, the batch prompts reader):
+(:func:`morph.run.resolve_config`, the batch prompts reader):
 
 * **No interpolation, anywhere.** Every string of every layer (command line, ``--config`` file,
   a run's own ``config.yaml`` on ``--resume``) is stored with its ``${`` escaped
@@ -36,7 +36,8 @@ from __future__ import annotations
 import json
 import re
 import unicodedata
-from typing import Any
+from pathlib import Path
+from typing import Any, Mapping
 
 import yaml
 from omegaconf import DictConfig, ListConfig, OmegaConf
@@ -44,8 +45,8 @@ from omegaconf.nodes import AnyNode, EnumNode, StringNode
 
 from ..errors import ConfigError, ControlCharacterError, EmptyValueError
 
-__all__ = ["check_text", "escape_interpolation", "literal_layer", "split_dotlist", "dotlist_layer", "unquote",
-           "is_text_key", "load_yaml_text", "read_yaml_literal"]
+__all__ = ["check_text", "escape_interpolation", "literal_layer", "values_layer", "split_dotlist", "dotlist_layer",
+           "unquote", "is_text_key", "load_yaml_text", "read_yaml_literal"]
 
 #: control characters text values may hold: whitespace to a tokenizer
 ALLOWED_CONTROL = frozenset("\t\n")
@@ -106,6 +107,29 @@ def literal_layer(layer: Any, where: str) -> Any:
     if isinstance(layer, (DictConfig, ListConfig)):
         walk(layer, "")
     return layer
+
+
+def values_layer(values: Mapping[str, Any] | None, where: str = "command-line options") -> DictConfig:
+    """Typed values keyed by dotted config key (``{"run.seed": 3, "run.prompt": "a captain"}``) as one layer.
+
+    ``None`` values are left out (an option not given). Texts are checked and kept literal
+    (:func:`literal_layer`); a ``Path`` becomes its text. Keys are checked when the layer is
+    merged onto the schema (an unknown key is named there, with a close match).
+    """
+    layer = OmegaConf.create()
+    for key, value in (values or {}).items():
+        if value is None:
+            continue
+        if isinstance(value, Path):
+            value = str(value)
+        node = layer
+        *parents, leaf = key.split(".")
+        for part in parents:
+            if part not in node:
+                node[part] = {}
+            node = node[part]
+        node[leaf] = value
+    return literal_layer(layer, where)
 
 
 class _TextLoader(yaml.SafeLoader):

@@ -1,13 +1,21 @@
-"""Configuration of ``morph run`` (sections ``optim``, ``schedule``, ``run``). Thesis §5.1 recipe."""
+"""Configuration of ``morph run``: sections ``optim``, ``schedule``, ``run``, ``export``, and
+:class:`CoreConfig`, every core section of a run composed. Thesis §5.1 recipe.
+
+Each section lives beside the code it configures (``camera``, ``shading``, ``appearance`` in
+:mod:`morph.render.config`, ``sds`` in :mod:`morph.sds.config`); the run, which uses them all,
+composes them here, above them, into the schema :func:`morph.run.resolve_config` resolves.
+"""
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 
 from ..config.fields import MAX_IMAGE_SIDE, StrEnum, setting
+from ..render.config import CameraConfig, FieldConfig, ShadingConfig
+from ..sds.config import SDSConfig
 
-__all__ = ["OptimConfig", "ScheduleConfig", "RunConfig", "ExportConfig", "RESUMABLE_KEYS", "ObjectiveName",
-           "KernelSelection", "ReconstructionLoss", "RestPose"]
+__all__ = ["OptimConfig", "ScheduleConfig", "RunConfig", "ExportConfig", "CoreConfig", "RESUMABLE_KEYS",
+           "ObjectiveName", "KernelSelection", "ReconstructionLoss", "RestPose"]
 
 
 # Enumerated settings: each member's name is its value, because omegaconf reads and writes an
@@ -108,6 +116,20 @@ class ExportConfig:
     # "A": the rig's own rest (MakeHuman's A pose, upper arms 47° below level); "T": re-bound to a T pose,
     # arms level and legs straight, as Unity's Humanoid, Mixamo and VRM 1.0 expect (docs: Animation, Rest pose)
     rest_pose: RestPose = RestPose.A
+
+
+@dataclass
+class CoreConfig:
+    """The core sections of a run's config, the lowest layer of every resolved config (plugin sections join it there)."""
+
+    run: RunConfig = field(default_factory=RunConfig)
+    optim: OptimConfig = field(default_factory=OptimConfig)
+    schedule: ScheduleConfig = field(default_factory=ScheduleConfig)
+    sds: SDSConfig = field(default_factory=SDSConfig)
+    camera: CameraConfig = field(default_factory=CameraConfig)
+    shading: ShadingConfig = field(default_factory=ShadingConfig)
+    appearance: FieldConfig = field(default_factory=FieldConfig)
+    export: ExportConfig = field(default_factory=ExportConfig)
 
 
 #: keys that may differ between a run and its ``--resume`` without changing its result

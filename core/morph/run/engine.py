@@ -31,7 +31,8 @@ import torch
 from omegaconf import DictConfig
 
 from ..atomic import FULL_MARGIN, disk_is_full, free_bytes, write_json, write_text
-from ..config import section_config, to_yaml
+from ..config import to_yaml
+from .resolve import section_config
 from ..errors import CheckpointError, ConfigError, DiskFullError, OutputExistsError, RunError
 from ..hooks import get_plugin_manager
 from ..interrupts import Interrupted, stop_point

@@ -274,7 +274,7 @@ def is_complete(folder: str | Path) -> bool:
 
 def output_folder(config) -> Path:
     """The folder a run with ``config`` (a resolved DictConfig) writes: ``run.output``, or ``runs/<prompt slug>`` (``runs/reconstruction-<reference>`` without a prompt)."""
-    from ..config import section_config
+    from .resolve import section_config
 
     run = section_config(config, "run")
     if run.output.strip():

@@ -32,7 +32,7 @@ import numpy as np
 import torch
 
 from ..atomic import write_json
-from ..config import section_config
+from .resolve import section_config
 from ..errors import ConfigError
 from ..owned_folder import FolderKind, replace_folder
 from ..render.cameras import normalization

@@ -49,7 +49,7 @@ def resume_folder(config: DictConfig) -> Path:
     Without either there is nothing to name it by (the default would be ``runs/reconstruction``,
     a folder the user never made): a ``CheckpointError`` asks for ``-o``, naming resumable runs.
     """
-    from ..config import section_config
+    from .resolve import section_config
     from .folder import output_folder
 
     run = section_config(config, "run")
@@ -65,7 +65,7 @@ def resume_folder(config: DictConfig) -> Path:
 def _plugin_changes(saved: DictConfig, overrides: Iterable[str], plugins: Mapping[str, str | None] | None,
                     values: Mapping[str, Any] | None = None) -> list:
     """(section, saved name, asked name, how it was asked) for every plugin the command line would swap."""
-    from ..config.schema import PLUGIN_SECTIONS
+    from ..config.sections import PLUGIN_SECTIONS
     from ..config.shorthands import PLUGIN_FLAGS
 
     asked = {section: (name, f"{PLUGIN_FLAGS[section]} {name}") for section, name in (plugins or {}).items() if name}
@@ -132,7 +132,7 @@ def resume_config(folder: str | Path, config_file: str | Path | None = None, ove
     the command line changes a key outside ``RESUMABLE_KEYS`` (a plugin swap, e.g. ``--geom``,
     is named as such, before the other plugin's settings could be blamed on the run's own config).
     """
-    from ..config import resolve_config
+    from .resolve import resolve_config
     from ..owned_folder import marker_kind
     from .folder import RUN_FOLDER
 

@@ -43,7 +43,7 @@ class SDSObjective:
     uses_background_field = True
 
     def __init__(self, diffusion, prompt: str, config, device: torch.device) -> None:
-        from ..config import section_config
+        from .resolve import section_config
 
         self.diffusion = diffusion
         self.prompt = prompt

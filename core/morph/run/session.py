@@ -17,7 +17,8 @@ from omegaconf import DictConfig
 
 from ..animation.rest_pose import check_rest_pose
 from ..allocator import keep_freed_memory
-from ..config import create_plugin, section_config
+from ..config import create_plugin
+from .resolve import section_config
 from ..devices import resolve_device
 from ..errors import ConfigError
 from ..protocols import GeometricPrior, Renderer
@@ -42,7 +43,7 @@ class RunSession:
     ``prior``, ``renderer``: the loaded geometry and renderer plugins (``prior`` moved to the run's
     device where it has ``to``). ``objective``: an ``SDSObjective`` or a ``ReconstructionObjective``
     (``run.objective``), which the step calls only through the :class:`~morph.run.objective.Objective`
-    protocol. ``run`` and ``optim``: the typed sections (``morph.config.section_config``), read at
+    protocol. ``run`` and ``optim``: the typed sections (``morph.run.section_config``), read at
     the point of use (``session.run.preview_every`` is an int) instead of casting ``config.run`` values.
     """
 

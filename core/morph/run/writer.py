@@ -232,7 +232,7 @@ def plugins_lock(config: Any, weights: dict | None = None) -> dict:
 
     from .. import __version__
     from ..config import recorded_value
-    from ..config.schema import PLUGIN_SECTIONS
+    from ..config.sections import PLUGIN_SECTIONS
 
     plugins = {}
     for section, kind in PLUGIN_SECTIONS.items():

@@ -115,7 +115,7 @@ def default_prompt_set(geometry: str) -> Path:
 
 def _seed(row: BatchRow, folder: Path, resolve: Resolve) -> int | None:
     """The row's resolved ``run.seed`` (None for a row whose configuration does not resolve)."""
-    from ..config import section_config
+    from ..run import section_config
     from ..errors import MorphError
 
     try:

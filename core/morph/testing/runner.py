@@ -1,7 +1,7 @@
 """Run a conformance suite against an installed plugin (``morph check-plugin KIND:NAME``).
 
 ``--set diffusion.model=PATH`` style settings become the suite's ``config_overrides`` (read and
-checked as every command's ``KEY=VALUE`` overrides, through :func:`morph.config.resolve_config`), so a plugin whose tests need weights can run them all;
+checked as every command's ``KEY=VALUE`` overrides, through :func:`morph.run.resolve_config`), so a plugin whose tests need weights can run them all;
 the report counts the tests that were skipped because the weights were missing anyway.
 """
 
@@ -61,8 +61,9 @@ class _SkipCounter:
 
 def parse_settings(kind: str, name: str, items: list[str]) -> dict:
     """``["diffusion.model=PATH", …]`` (or ``model=PATH``) -> ``{"model": "PATH"}``, checked against the plugin's
-    ``Config`` fields and read as every command reads ``KEY=VALUE`` (:func:`morph.config.resolve_config`)."""
-    from ..config import plugin_config, resolve_config
+    ``Config`` fields and read as every command reads ``KEY=VALUE`` (:func:`morph.run.resolve_config`)."""
+    from ..config import plugin_config
+    from ..run import resolve_config
 
     plugin = get_plugin_class(kind, name)
     fields = [field.name for field in dataclasses.fields(plugin.Config)]

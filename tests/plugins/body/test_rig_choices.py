@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from morph.config import resolve_config, section_config
+from morph.run import resolve_config, section_config
 from morph.errors import ConfigError
 from morph_body.prior import BodyRig
 from morph_body.sampler import RIGS

@@ -6,7 +6,8 @@ import shutil
 
 import pytest
 
-from morph.config import create_plugin, resolve_config
+from morph.config import create_plugin
+from morph.run import resolve_config
 from morph.errors import WeightsNotFoundError
 from morph.registry import register_plugin, unregister_plugin
 from morph.run.engine import run

@@ -142,7 +142,7 @@ def test_the_lock_records_each_parts_source_with_file_hashes(layouts, tiny_model
 def test_a_run_writes_the_sources_into_plugins_lock_json(layouts, tiny_models, hub_cache, tmp_path, tiny_plugins):
     import json
 
-    from morph.config import resolve_config
+    from morph.run import resolve_config
     from morph.run.engine import run
 
     from tests.run.conftest import TINY_RUN

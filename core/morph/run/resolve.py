@@ -1,4 +1,4 @@
-"""Layered configuration (omegaconf).
+"""The config of a run, resolved from its layers: ``resolve_config`` and ``section_config``.
 
 Layers, lowest first::
 
@@ -17,15 +17,20 @@ not installed, so ``MORPH_PLUGINS=body,torch,sd15`` runs without a metric plugin
 is struct-mode, so an unknown key or a wrong type fails here — before any model loads — with
 a close-match suggestion.
 
-Text values are literal (:mod:`morph.config.text`): never interpolated, and on the command line
-a ``str`` key's value is the text after ``=``, not YAML; control characters are refused.
+This module composes; the mechanism it uses is :mod:`morph.config`'s, a room below the sections
+(``morph.render.config``, ``morph.sds.config``, :mod:`morph.run.config`) so that they can declare
+their fields with it: text values are literal (:mod:`morph.config.text`: never interpolated, and
+on the command line a ``str`` key's value is the text after ``=``, not YAML; control characters
+are refused), files are read by :mod:`morph.config.files`, ranges checked by
+:mod:`morph.config.checks`, plugin sections built by :mod:`morph.config.sections`. Here live
+what needs every section at once: the schema (:class:`~morph.run.config.CoreConfig`), the
+rules that tie sections together (:func:`check_values`) and the typed read of a section.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import difflib
-import re
 from pathlib import Path
 from typing import Any, Iterable, Mapping
 
@@ -33,48 +38,15 @@ from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import ConfigKeyError, OmegaConfBaseException, ValidationError
 from omegaconf.nodes import EnumNode
 
-from .checks import check_values
-from .text import check_text, dotlist_layer, literal_layer, load_yaml_text, split_dotlist, unquote
-from .schema import DEFAULT_PLUGINS, OPTIONAL_SECTIONS, PLUGIN_SECTIONS, CoreConfig
-from ..errors import ConfigError, ControlCharacterError, PluginNotFoundError
-from ..input_paths import path_problem
-from ..registry import get_plugin_class, has_plugin, install_hint
+from ..config.checks import check_ranges
+from ..config.files import load_config_file
+from ..config.sections import DEFAULT_PLUGINS, OPTIONAL_SECTIONS, PLUGIN_SECTIONS, plugin_config
+from ..config.text import check_text, dotlist_layer, literal_layer, split_dotlist, unquote, values_layer
+from ..errors import ConfigError
+from ..registry import get_plugin_class, has_plugin
+from .config import CoreConfig
 
-__all__ = ["resolve_config", "values_layer", "load_config_file", "plugin_config", "section_config", "recorded_value", "create_plugin",
-           "default_plugin", "to_yaml"]
-
-_MAX_EXTENDS_DEPTH = 16
-
-
-def load_config_file(path: str | Path, _depth: int = 0) -> DictConfig:
-    """Read a YAML file; ``extends: other.yaml`` (relative to the file) is merged underneath."""
-    path = Path(path)
-    problem = path_problem(path)
-    if problem:
-        raise ConfigError(f"config file {path} {problem}; pass a YAML file with --config")
-    if _depth > _MAX_EXTENDS_DEPTH:
-        raise ConfigError(f"config file {path}: `extends:` chain deeper than {_MAX_EXTENDS_DEPTH} (a cycle?)")
-    try:
-        data = load_yaml_text(path.read_text(encoding="utf-8"), f"config file {path}")
-    except ControlCharacterError:
-        raise
-    except Exception as exc:
-        raise ConfigError(f"config file {path} is not valid YAML: {exc}") from exc
-    if not isinstance(data, DictConfig):
-        raise ConfigError(f"config file {path} must hold a mapping, not {type(data).__name__}")
-    if any(not re.fullmatch(r"[A-Za-z_][\w.-]{0,80}", str(key))
-           or (key != "extends" and not isinstance(data._get_node(key), DictConfig)) for key in data.keys()):
-        # e.g. `extends: /etc/passwd`: YAML reads such a file as one long key; never echo its contents
-        raise ConfigError(f"config file {path} is not a morph config: its top level must be sections such as "
-                          f"`optim:` or `run:` (see `morph run --print-config`)")
-    parent = data.pop("extends", None)
-    if parent is None:
-        return data
-    parents = [parent] if isinstance(parent, str) else list(parent)
-    base = OmegaConf.create()
-    for item in parents:
-        base = OmegaConf.merge(base, load_config_file(path.parent / str(item), _depth + 1))
-    return OmegaConf.merge(base, data)
+__all__ = ["resolve_config", "section_config", "check_values"]
 
 
 def _section_schema(kind: str, name: str) -> DictConfig:
@@ -161,29 +133,6 @@ def _explain(exc: OmegaConfBaseException, schema: DictConfig, layer: str,
     return ConfigError(f"invalid configuration in {layer}: {first[:200]}")
 
 
-def values_layer(values: Mapping[str, Any] | None, where: str = "command-line options") -> DictConfig:
-    """Typed values keyed by dotted config key (``{"run.seed": 3, "run.prompt": "a captain"}``) as one layer.
-
-    ``None`` values are left out (an option not given). Texts are checked and kept literal
-    (:func:`~morph.config.text.literal_layer`); a ``Path`` becomes its text. Keys are checked when
-    the layer is merged onto the schema (an unknown key is named there, with a close match).
-    """
-    layer = OmegaConf.create()
-    for key, value in (values or {}).items():
-        if value is None:
-            continue
-        if isinstance(value, Path):
-            value = str(value)
-        node = layer
-        *parents, leaf = key.split(".")
-        for part in parents:
-            if part not in node:
-                node[part] = {}
-            node = node[part]
-        node[leaf] = value
-    return literal_layer(layer, where)
-
-
 def resolve_config(config_file: str | Path | None = None, overrides: Iterable[str] = (),
                    plugins: Mapping[str, str | None] | None = None,
                    sections: Iterable[str] | None = None,
@@ -194,7 +143,7 @@ def resolve_config(config_file: str | Path | None = None, overrides: Iterable[st
     above the file and below the dotlist. ``sections``: the plugin sections to build (default
     all of them); ``morph score`` builds only ``metric`` and ``renderer``, so it imports no
     geometry or diffusion plugin. ``values``: typed values from code or command-line options,
-    keyed by config key (:func:`values_layer`), applied last, so an option wins over
+    keyed by config key (:func:`morph.config.text.values_layer`), applied last, so an option wins over
     ``KEY=VALUE``; build them from option names with :func:`morph.config.shorthands.shorthand_values`.
     """
     wanted = set(PLUGIN_SECTIONS if sections is None else sections)
@@ -258,7 +207,7 @@ def section_config(config: DictConfig, section: str) -> Any:
 
     Core sections (``run``, ``optim``, ``schedule``, ``sds``, ``camera``, ``shading``,
     ``appearance``, ``export``) become instances of their ``CoreConfig`` field types; plugin sections the
-    selected plugin's ``Config`` (:func:`plugin_config`). Read values from this at the point of
+    selected plugin's ``Config`` (:func:`morph.config.plugin_config`). Read values from this at the point of
     use instead of casting ``int(config.run.x)`` there.
     """
     if section in PLUGIN_SECTIONS:
@@ -270,51 +219,36 @@ def section_config(config: DictConfig, section: str) -> Any:
     return OmegaConf.to_object(node)
 
 
-def recorded_value(config: Any, key: str, default: Any = None) -> Any:
-    """``section.key`` of a run's recorded config (its ``config.yaml`` read back), or ``default`` when absent or null.
+def check_values(config: DictConfig) -> DictConfig:
+    """Raise ``ConfigError`` for the first value a run cannot use; returns ``config``.
 
-    A recorded config is read as written, not merged with the schema as :func:`section_config`
-    does: runs of older versions lack newer keys, and reading a run folder needs none of the
-    plugins that made it. ``config`` may be None (a run folder without ``config.yaml``).
+    Every entry point runs this (through :func:`resolve_config`) before any model loads or folder
+    exists: the declared ranges of every section (:func:`morph.config.checks.check_ranges`), then
+    the rules that read more than one key.
     """
-    node = config
-    for part in key.split("."):
-        if node is None or not hasattr(node, "get"):
-            return default
-        node = node.get(part)
-    return default if node is None else node
+    check_ranges(config)
+    _check_prompting(config)
+    _check_view_groups(config)
+    return config
 
 
-def plugin_config(config: DictConfig, section: str) -> Any:
-    """The selected plugin's ``Config`` instance for one section (``name`` stripped)."""
-    kind = PLUGIN_SECTIONS[section]
-    if section not in config:
-        raise PluginNotFoundError(
-            f"this config has no {section} section: no {kind} plugin was selected or installed "
-            f"(set {section}.name=…)" + install_hint(kind, DEFAULT_PLUGINS[section]))
-    node = config[section]
-    cls = get_plugin_class(kind, node.name)
-    values = {k: v for k, v in OmegaConf.to_container(node, resolve=True).items() if k != "name"}
-    fields = {f.name for f in dataclasses.fields(cls.Config)}
-    return cls.Config(**{k: v for k, v in values.items() if k in fields})
+def _check_view_groups(config: DictConfig) -> None:
+    """camera.num_views must be whole groups of camera.views_per_group (``sample_cameras``' rule)."""
+    camera = section_config(config, "camera")
+    views, group = camera.num_views, camera.views_per_group
+    if group < 1:
+        raise ConfigError(f"camera.views_per_group must be >= 1; got {group}")
+    group = min(views, group)
+    if views % group:
+        raise ConfigError(f"camera.num_views={views} is not a whole number of camera.views_per_group={group} "
+                          f"view groups; use a multiple of {group}")
 
 
-def create_plugin(config: DictConfig, section: str) -> Any:
-    """Instantiate the plugin selected in ``config[section]`` with its typed config."""
-    typed = plugin_config(config, section)
-    return get_plugin_class(PLUGIN_SECTIONS[section], config[section].name)(typed)
+def _check_prompting(config: DictConfig) -> None:
+    """run.prompt_template must keep {prompt}; sds.view_dependent_prompting is auto/true/false."""
+    from .prompts import templated_prompt, wants_view_prompts
 
-
-def default_plugin(section: str, name: str, settings: Mapping[str, Any] | None = None) -> Any:
-    """The plugin ``name`` of ``section`` built from its ``Config`` defaults, ``settings`` (field -> value) on top.
-
-    For code without a run config: benchmarks, ``morph prior info``, a run folder whose
-    config names another plugin. Everything else builds plugins with :func:`create_plugin`.
-    """
-    cls = get_plugin_class(PLUGIN_SECTIONS[section], name)
-    return cls(cls.Config(**dict(settings or {})))
-
-
-def to_yaml(config: DictConfig) -> str:
-    """The resolved config as YAML, every text value literal (read it back with ``load_config_file``)."""
-    return OmegaConf.to_yaml(config, resolve=True)
+    template = section_config(config, "run").prompt_template
+    if template:
+        templated_prompt(str(template), "", key="run.prompt_template")
+    wants_view_prompts(section_config(config, "sds").view_dependent_prompting, 1)
