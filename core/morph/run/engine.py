@@ -32,7 +32,6 @@ from omegaconf import DictConfig
 
 from ..atomic import FULL_MARGIN, disk_is_full, free_bytes, write_json, write_text
 from ..config import to_yaml
-from .resolve import section_config
 from ..errors import CheckpointError, ConfigError, DiskFullError, OutputExistsError, RunError
 from ..hooks import get_plugin_manager
 from ..interrupts import Interrupted, stop_point
@@ -47,6 +46,7 @@ from .writer import diffusion_weight_sources, plugins_lock, write_run_outputs
 from .preview import write_preview
 from .progress import run_progress
 from .randomness import capture, deterministic_algorithms, restore, wants_determinism
+from .resolve import section_config
 from .resume import changed_keys
 from .session import PluginFactory, RunSession, build_session, resolve_device
 from .step import optimisation_step

@@ -32,7 +32,6 @@ import numpy as np
 import torch
 
 from ..atomic import write_json
-from .resolve import section_config
 from ..errors import ConfigError
 from ..owned_folder import FolderKind, replace_folder
 from ..render.cameras import normalization
@@ -42,6 +41,7 @@ from ..types import Cameras
 from .config import ReconstructionLoss
 from .objective import StepLoss, StepViews
 from .randomness import RunGenerators
+from .resolve import section_config
 
 __all__ = ["REFERENCE_FORMAT", "Reference", "load_reference", "write_reference", "reframe",
            "ReconstructionObjective"]

@@ -18,7 +18,6 @@ from omegaconf import DictConfig
 from ..animation.rest_pose import check_rest_pose
 from ..allocator import keep_freed_memory
 from ..config import create_plugin
-from .resolve import section_config
 from ..devices import resolve_device
 from ..errors import ConfigError
 from ..protocols import GeometricPrior, Renderer
@@ -29,6 +28,7 @@ from .config import ObjectiveName, OptimConfig, RunConfig
 from .objective import Objective
 from .sds_objective import SDSObjective, templated_prompt
 from .randomness import RunGenerators, seed_everything
+from .resolve import section_config
 from .state import RunState
 
 __all__ = ["RunSession", "resolve_device", "build_session", "OBJECTIVES"]
