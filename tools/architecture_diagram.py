@@ -57,9 +57,10 @@ LAYERS = (
     ("building blocks", ("morph.render", "morph.prior", "morph.sds", "morph.export")),
     ("kernels, config,\nplugin contract", ("morph.kernels", "morph.config", "morph.registry",
                                    "morph.hooks", "morph.protocols", "morph.plugin_api")),
+    ("file formats", ("morph.io",)),
     ("foundation", ("morph.errors", "morph.types", "morph.frames", "morph.arrays", "morph.atomic",
                     "morph.owned_folder", "morph.paths", "morph.threads", "morph.devices", "morph.digest",
-                    "morph.lazy", "morph.allocator", "morph.obj", "morph.prompt_table")),
+                    "morph.lazy", "morph.allocator", "morph.prompt_table")),
 )
 
 KINDS = ("module", "deferred", "type")  # strongest first

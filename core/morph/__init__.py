@@ -31,7 +31,7 @@ _EXPORTS = {
     # configuration
     **{name: "morph.config" for name in ("resolve_config", "create_plugin", "plugin_config", "section_config")},
     # the one OBJ reader
-    **{name: "morph.obj" for name in ("read_obj", "read_obj_vertices", "ObjMesh")},
+    **{name: "morph.io.obj" for name in ("read_obj", "read_obj_vertices", "ObjMesh")},
     # linear priors
     **{name: "morph.prior" for name in ("LinearPrior", "LinearModel", "load_prior", "save_prior",
                                          "box_activation", "box_inverse", "z_init")},

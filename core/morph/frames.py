@@ -5,7 +5,7 @@
   object's left.
 * **y-up** (glTF 2.0's convention, and what OBJ importers assume): right-handed, y-up, metres,
   the object faces +z. The GLB writer and reader (:mod:`morph.export.glb`,
-  :mod:`morph.export.gltf_read`), the OBJ writer and reader (``up_axis="y"``, the default) and motion files read from glTF
+  :mod:`morph.io.gltf`), the OBJ writer and reader (``up_axis="y"``, the default) and motion files read from glTF
   convert through :data:`MORPH_TO_Y_UP`.
 * **USD** stages are written z-up (``upAxis = "Z"``) in morph's own frame, so USD needs no
   rotation (:mod:`morph.export.usd`).

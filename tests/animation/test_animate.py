@@ -13,7 +13,8 @@ from PIL import Image
 from morph.animation.animate import ANIMATION_MARKER, is_animation_folder, load_clip
 from morph.animation.asset import asset_target, posed_vertices, rest_vertices
 from morph.animation.preview import LABEL_HEIGHT
-from morph.export import error_messages, read_glb, validate_gltf, validator_unavailable_reason, write_glb
+from morph.export import error_messages, validate_gltf, validator_unavailable_reason, write_glb
+from morph.io.gltf import read_glb
 from morph.export.usd_check import usd_posed_points, validate_usd
 from morph.prior import LinearPrior
 from morph.registry import register_plugin, unregister_plugin

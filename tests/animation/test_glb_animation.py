@@ -12,7 +12,8 @@ import torch
 from morph.animation.asset import asset_target, posed_vertices, rest_vertices
 from morph.animation.skinning import quaternion_matrices
 from morph.errors import InputFileError, TopologyMismatchError
-from morph.export import accessor_array, error_messages, validate_gltf, validator_unavailable_reason, write_glb
+from morph.export import error_messages, validate_gltf, validator_unavailable_reason, write_glb
+from morph.io.gltf import accessor_array
 from morph.frames import MORPH_TO_Y_UP
 from morph.testing.tiny_prior import TinyPrior, tiny_textures
 

@@ -13,7 +13,7 @@ from morph.animation import animation_target
 from morph.animation.bvh import read_bvh, read_bvh_source
 from morph.animation.gltf_motion import read_gltf_motion
 from morph.animation.humanoid import humanoid_map_problems
-from morph.animation.readers import motion_format
+from morph.io.motion import read_motion_file
 from morph.errors import ExportError, InputFileError
 from morph.testing.tiny_prior import TinyPrior
 
@@ -99,7 +99,7 @@ def test_a_json_motion_file_of_the_wrong_shape_says_so(tmp_path, content, kind):
     path = tmp_path / "walk.json"
     path.write_text(content)
     with pytest.raises(InputFileError) as raised:
-        motion_format(path)
+        read_motion_file(path)
     assert str(raised.value) == (
         f"{path}: this JSON file holds {kind} at its top level, but a motion .json is one object: an MPFB2 walk "
         f"cycle ({{\"animation_data\": …}}) or an anny FK pose ({{\"bone name\": rotation, …}}); give such a file, "

@@ -13,7 +13,7 @@ from morph.animation import read_motion
 from morph.animation.blender import FCurve, bezier_segment_value, bone_matrix
 from morph.animation.bvh import write_bvh
 from morph.animation.mpfb import read_fk_pose, read_walk_cycle
-from morph.animation.readers import motion_format
+from morph.io.motion import read_motion_file
 from morph.animation.skinning import joint_world_transforms
 from morph.errors import InputFileError
 
@@ -85,8 +85,8 @@ def test_fk_pose_on_a_hand_made_skeleton():
 def test_read_motion_dispatches_by_format(tmp_path):
     target = skeleton("cmu_mb")
     walk = read_motion(WALK, target)
-    assert motion_format(WALK) == "mpfb_walk" and walk.num_frames == 41
-    assert motion_format(MPFB / "poses" / "default_fk" / "t-pose.json") == "mpfb_pose"
+    assert read_motion_file(WALK).format == "mpfb_walk" and walk.num_frames == 41
+    assert read_motion_file(MPFB / "poses" / "default_fk" / "t-pose.json").format == "mpfb_pose"
     bvh = write_bvh(tmp_path / "walk.bvh", walk, target)
     again = read_motion(bvh, target)
     np.testing.assert_allclose(joint_world_transforms(again, target)[..., :3, 3],

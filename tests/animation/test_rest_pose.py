@@ -24,7 +24,9 @@ from morph.animation.humanoid import arm_angle_deg
 from morph.animation.rest_pose import t_pose_rotations
 from morph.animation.rotations import matrix_quaternions
 from morph.animation.skinning import joint_world_transforms, skin_vertices
-from morph.export import error_messages, read_glb, read_obj, validate_gltf, validator_unavailable_reason, write_glb
+from morph.export import error_messages, validate_gltf, validator_unavailable_reason, write_glb
+from morph.io.gltf import read_glb
+from morph.io.obj import read_obj
 from morph.export.shape_keys import component_shape_keys
 from morph.export.usd_check import read_usd, usd_posed_points, validate_usd
 

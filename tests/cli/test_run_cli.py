@@ -98,7 +98,9 @@ def _files(folder: Path) -> set[str]:
 
 def _check_operational(folder: Path, prior, expressions: int) -> None:
     """What a technical artist relies on: the prior's polygons and UVs, a valid skinned GLB."""
-    from morph.export import error_messages, read_glb, read_obj, validate_gltf, validator_unavailable_reason
+    from morph.export import error_messages, validate_gltf, validator_unavailable_reason
+    from morph.io.gltf import read_glb
+    from morph.io.obj import read_obj
 
     obj = read_obj(folder / "mesh.obj")
     assert obj.polygon_sizes.tolist() == prior.topology.polygon_sizes.tolist()

@@ -13,8 +13,8 @@ import trimesh
 from PIL import Image
 
 from morph.errors import MorphError, TopologyMismatchError
-from morph.export import (accessor_array, error_messages, morph_to_gltf, read_glb, validate_gltf,
-                          validator_unavailable_reason, write_glb)
+from morph.export import error_messages, morph_to_gltf, validate_gltf, validator_unavailable_reason, write_glb
+from morph.io.gltf import accessor_array, read_glb
 from morph.testing.tiny_prior import TINY_EXPRESSION_NAMES, TinyPrior, tiny_textures
 
 COEFFS_A = torch.tensor([[0.5, -0.3, 0.2, 0.1]])

@@ -8,7 +8,8 @@ import torch
 import trimesh
 
 from morph.errors import InvalidMeshError, MorphError
-from morph.export import polygon_tiles, read_obj, write_obj
+from morph.export import polygon_tiles, write_obj
+from morph.io.obj import read_obj
 from morph.testing.tiny_prior import TinyPrior
 
 

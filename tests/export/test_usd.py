@@ -12,8 +12,9 @@ import torch
 from omegaconf import OmegaConf
 
 from morph.errors import ConfigError, MorphError
-from morph.export import (component_shape_keys, error_messages, read_glb, validate_gltf, validator_unavailable_reason,
+from morph.export import (component_shape_keys, error_messages, validate_gltf, validator_unavailable_reason,
                           write_glb, write_usd)
+from morph.io.gltf import read_glb
 from morph.export.usd_check import read_usd, validate_usd
 from morph.prior import box_inverse
 from morph.run.writer import plugins_lock, write_run_outputs
@@ -186,7 +187,7 @@ def test_edit_and_swap_texture_write_the_usd_of_their_new_shape(tmp_path, prior)
 
 
 def test_score_reads_a_morph_usd_like_its_glb(tmp_path, prior):
-    from morph.scoring.mesh_file import load_mesh_file
+    from morph.io.mesh_file import load_mesh_file
 
     folder = write_tiny_run(tmp_path / "run", COEFFS)
     usd, glb = load_mesh_file(folder / "mesh.usdc"), load_mesh_file(folder / "mesh.glb")
@@ -201,7 +202,7 @@ def test_score_reads_a_morph_usd_like_its_glb(tmp_path, prior):
 def test_score_reads_a_y_up_usd_in_centimetres_from_another_tool(tmp_path):
     from pxr import Usd, UsdGeom
 
-    from morph.scoring.mesh_file import load_mesh_file
+    from morph.io.mesh_file import load_mesh_file
 
     stage = Usd.Stage.CreateNew(str(tmp_path / "other.usda"))
     UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.y)

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from morph.export import read_glb
+from morph.io.gltf import read_glb
 from morph.export.udim import polygon_tiles
 from morph.frames import MORPH_TO_Y_UP
 from morph.export.usd_check import UsdContents, read_usd, validate_usd

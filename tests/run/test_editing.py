@@ -10,7 +10,9 @@ import torch
 from typer.testing import CliRunner
 
 from morph.errors import ConfigError, OutputExistsError, TopologyMismatchError
-from morph.export import error_messages, read_glb, read_obj, validate_gltf, validator_unavailable_reason
+from morph.export import error_messages, validate_gltf, validator_unavailable_reason
+from morph.io.gltf import read_glb
+from morph.io.obj import read_obj
 from morph.run.editing import edit_run, parse_set_values, swap_texture
 from morph.run.folder import load_run
 from morph.testing.tiny_prior import TinyPrior, registered_tiny_prior, write_tiny_run

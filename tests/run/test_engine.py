@@ -9,7 +9,7 @@ import torch
 from omegaconf import OmegaConf
 
 from morph.errors import CheckpointError, ConfigError, OutputExistsError
-from morph.export import read_obj
+from morph.io.obj import read_obj
 from morph.registry import register_plugin, unregister_plugin
 from morph.owned_folder import MARKER_NAME
 from morph.run.engine import run

@@ -11,7 +11,8 @@ import torch
 from omegaconf import OmegaConf
 
 from morph.errors import MorphError, TopologyMismatchError
-from morph.export import error_messages, read_obj, validate_gltf, validator_unavailable_reason
+from morph.export import error_messages, validate_gltf, validator_unavailable_reason
+from morph.io.obj import read_obj
 from morph.prior import box_inverse
 from morph.owned_folder import MARKER_NAME
 from morph.run.folder import RUN_MARKER, load_run, rebuild_prior

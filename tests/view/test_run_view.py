@@ -7,7 +7,7 @@ import pytest
 import torch
 
 from morph.errors import MorphError
-from morph.export import read_glb
+from morph.io.gltf import read_glb
 from morph.run.folder import is_complete, load_run
 
 

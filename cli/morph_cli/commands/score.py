@@ -115,7 +115,7 @@ def score_command(
 
     --compare prints each method's mean score and win ratio: the fraction of prompts it wins (ties share).
     """
-    from morph.scoring.mesh_file import check_up
+    from morph.io.mesh_file import check_up
     from morph.scoring.targets import build_targets
 
     projection = projection_option(views)

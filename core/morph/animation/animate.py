@@ -2,6 +2,7 @@
 
 The run folder is read as ``morph edit`` reads it (complete, hashes as recorded), its prior is
 rebuilt from ``config.yaml`` and its shape from ``coefficients.json``; the motion file is read
+once (:func:`morph.io.motion.read_motion_file`: format, SHA-256 and content from one read) and put
 onto that asset (:func:`~.readers.read_motion`), optionally resampled (``fps``) and cut
 (``frames``), and the animation folder is built under a temporary name and moved into place::
 
@@ -32,6 +33,7 @@ from ..atomic import atomic_path, write_bytes, write_json
 from ..digest import file_sha256
 from ..errors import ConfigError, InputFileError
 from ..input_paths import path_problem
+from ..io.motion import SKELETAL_FORMATS, MotionFile, read_motion_file
 from ..owned_folder import FolderKind, check_output_path, replace_folder
 from ..prior import ProgressCallback, no_progress
 from .budget import LARGE_WRITE, MAX_FRAMES, check_fps, check_frame_count, frames_at, megabytes, written_bytes
@@ -40,12 +42,10 @@ from .clip import AnimationTarget, Clip
 from ..export.glb_animation import driven_joints
 
 __all__ = ["animate_run", "AnimateResult", "ANIMATION_FOLDER", "ANIMATION_MARKER", "ANIMATION_FORMAT",
-           "SKELETAL_FORMATS", "check_clip", "save_clip", "load_clip", "is_animation_folder"]
+           "check_clip", "save_clip", "load_clip", "is_animation_folder"]
 
 ANIMATION_MARKER = "animation.json"
 ANIMATION_FORMAT = "morph-animation"
-#: motion formats that carry only skeletal motion (a glTF file may carry either)
-SKELETAL_FORMATS = ("bvh", "mpfb_walk", "mpfb_pose")
 _CHUNK = 16  # frames posed at once for the previews (the body: ~16 × 13,718 × 9 influences)
 
 ANIMATION_FOLDER = FolderKind(
@@ -122,34 +122,17 @@ def is_animation_folder(folder: Path) -> bool:
     return isinstance(document, dict) and document.get("format") == ANIMATION_FORMAT
 
 
-def _read_clip(motion: Path, target: AnimationTarget, fps: float | None = None) -> tuple[Clip, str]:
-    from .readers import motion_format, read_motion
+def _read_clip(motion: MotionFile, target: AnimationTarget, fps: float | None = None) -> Clip:
+    from .readers import read_motion
 
-    fmt = motion_format(motion)
-    if not len(target.joint_names) and (fmt in SKELETAL_FORMATS or (fmt == "gltf" and _gltf_moves_nodes(motion))):
-        raise InputFileError(f"{motion} moves a skeleton but the asset has none (an unrigged prior); animate a rigged "
-                             f"run (e.g. --geom body) or give a face capture (.csv) for its expressions")
+    if not len(target.joint_names) and motion.moves_skeleton:
+        raise InputFileError(f"{motion.path} moves a skeleton but the asset has none (an unrigged prior); animate a "
+                             f"rigged run (e.g. --geom body) or give a face capture (.csv) for its expressions")
     # skeletal readers sample the source at the rate asked for (finer than resampling their output)
-    options = {"fps": float(fps)} if fps is not None and fmt in (*SKELETAL_FORMATS, "gltf") else {}
+    options = {"fps": float(fps)} if fps is not None and motion.format in (*SKELETAL_FORMATS, "gltf") else {}
     clip = read_motion(motion, target, **options)
-    check_clip(clip, target, motion)
-    return clip, fmt
-
-
-def _gltf_moves_nodes(path: Path) -> bool:
-    """Whether the glTF file's animations move nodes (rotation/translation/scale), i.e. carry skeletal motion."""
-    import warnings
-
-    import pygltflib
-
-    try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")  # pygltflib's notes on odd buffers: the reader names the problem
-            gltf = pygltflib.GLTF2().load(str(path))
-    except Exception:  # unreadable: the reader names the problem
-        return False
-    return any(channel.target.path in ("rotation", "translation", "scale")
-               for animation in (gltf.animations or []) for channel in (animation.channels or []))
+    check_clip(clip, target, motion.path)
+    return clip
 
 
 def _retimed(clip: Clip, fps: float | None, frames: str | None) -> tuple[Clip, list[int]]:
@@ -213,8 +196,9 @@ def animate_run(run: str | Path, motion: str | Path, output: str | Path, overwri
     if problem:
         raise InputFileError(f"motion file {motion} {problem}; give a .bvh, .glb/.gltf, Live Link Face .csv or "
                              f"MPFB2 .json file")
-    if motion.suffix.lower() == ".bvh":  # its header says how long it is: refuse a huge clip before parsing it
-        header = bvh_frames(motion)
+    motion_file = read_motion_file(motion)  # the one read of the motion file: format, SHA-256, content
+    if motion_file.format == "bvh":  # its header says how long it is: refuse a huge clip before parsing it
+        header = bvh_frames(motion_file)
         if header is not None:
             _check_budget(motion, header[0], header[1], fps, frames, max_frames)
     # claimed (and an existing folder refused) before anything is read or drawn; built under a temporary name
@@ -223,7 +207,7 @@ def animate_run(run: str | Path, motion: str | Path, output: str | Path, overwri
         # the run's export.rest_pose: the motion is read onto the rig's own rest (every reader's and
         # the retargeter's frame), then re-expressed relative to the asset's rest (a T rest: re-bound)
         asset = asset_at_rest(prior, record.coefficients, rest_pose_setting(record.config), record.prior_name)
-        clip, fmt = _read_clip(motion, asset.rig_target, fps)
+        clip = _read_clip(motion_file, asset.rig_target, fps)
         _check_budget(motion, clip.num_frames, clip.fps, fps, frames, max_frames)  # before posing and writing
         clip, frame_range = _retimed(clip, fps, frames)
         read_clip, clip = clip, asset.clip(clip)  # driven joints are those the motion moves, on the rig's rest
@@ -259,7 +243,8 @@ def animate_run(run: str | Path, motion: str | Path, output: str | Path, overwri
             "created": datetime.now(timezone.utc).isoformat(timespec="seconds"), "morph_version": __version__,
             "run": {"folder": str(record.folder.resolve()), "prior": record.prior_name, "prior_version": record.prior_version,
                     "run_json_sha256": file_sha256(record.folder / "run.json")},
-            "motion": {"file": str(motion.resolve()), "sha256": file_sha256(motion), "format": fmt, "source": clip.source},
+            "motion": {"file": str(motion.resolve()), "sha256": motion_file.sha256,
+                       "format": motion_file.format, "source": clip.source},
             "fps": clip.fps, "frames": clip.num_frames, "frame_range": frame_range, "duration_s": clip.duration,
             "rig": target.rig, "rest_pose": target.rest_pose,
             "joints": {"driven": driven, "unmapped": [n for n in target.joint_names if n not in driven] if len(

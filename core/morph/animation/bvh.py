@@ -16,7 +16,7 @@ position channels of other joints are ignored (their OFFSET is the bone).
   Sites included), else the factor that makes it 1.7 m. The retargeted clip does not depend on
   it (root motion is scaled by the ratio of leg lengths, in which the unit cancels); it
   matters for :func:`read_bvh_source` users and for error messages.
-* Text: UTF-8, a byte-order mark skipped. Every joint has its own name (a repeated one is
+* Text: UTF-8, a byte-order mark skipped (read by :func:`morph.io.motion.read_motion_file`). Every joint has its own name (a repeated one is
   refused: matching is by name); ``nan``/``inf`` in the MOTION block are refused.
 * Names: exact joint names where they match the target rig, else through the humanoid map
   (the file's naming is recognised among CMU, Mixamo, Unreal/game_engine and MakeHuman's).
@@ -28,6 +28,7 @@ the three rotations, in centimetres, y-up, front +z (so any BVH importer takes i
 
 from __future__ import annotations
 
+import io
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -36,6 +37,7 @@ import numpy as np
 from ..atomic import write_text
 from ..frames import MORPH_TO_Y_UP
 from ..errors import InputFileError
+from ..io.motion import MotionFile, as_motion_file
 from .clip import AnimationTarget, Clip
 from .retarget import SourceMotion, retarget
 from .rotations import axis_angle_matrices, matrix_euler, matrix_quaternions, quaternion_matrices
@@ -131,13 +133,9 @@ def _parse_joint(tokens: _Tokens, joints: list[_Joint], parent: int) -> None:
             raise tokens.fail(f"unexpected {keyword!r} in joint {name!r}")
 
 
-def _parse(path: Path) -> tuple[list[_Joint], np.ndarray, float]:
-    try:
-        # utf-8-sig: a byte-order mark (Windows editors write one) is skipped, as the CSV readers do
-        text = path.read_text(encoding="utf-8-sig", errors="replace")
-    except OSError as error:
-        raise InputFileError(f"{path}: cannot read the BVH file ({error.strerror}); check the path") from None
-    tokens = _Tokens(path, text)
+def _parse(motion: MotionFile) -> tuple[list[_Joint], np.ndarray, float]:
+    path = motion.path
+    tokens = _Tokens(path, motion.content)
     tokens.next("HIERARCHY")
     tokens.next("ROOT")
     joints: list[_Joint] = []
@@ -176,21 +174,20 @@ def _parse(path: Path) -> tuple[list[_Joint], np.ndarray, float]:
     return joints, data, 1.0 / frame_time
 
 
-def bvh_frames(path: Path) -> tuple[int, float] | None:
-    """(frames, fps) from a BVH file's ``Frames:`` and ``Frame Time:`` lines, read without the frame lines
-    (so a clip's length is known before it is parsed); None where the header does not say."""
+def bvh_frames(source: Path | MotionFile) -> tuple[int, float] | None:
+    """(frames, fps) from a BVH file's ``Frames:`` and ``Frame Time:`` lines, found without parsing the frame
+    lines (so a clip's length is known before it is parsed); None where the header does not say."""
     frames = None
-    with open(path, encoding="utf-8-sig", errors="replace") as handle:
-        for line in handle:
-            key, _, value = line.strip().partition(":")
-            try:
-                if key.lower() == "frames":
-                    frames = int(float(value))
-                elif key.lower() == "frame time":
-                    seconds = float(value)
-                    return (frames, 1.0 / seconds) if frames is not None and seconds > 0 else None
-            except ValueError:
-                return None  # a damaged header: the parser names the line
+    for line in io.StringIO(as_motion_file(source, "bvh").content):  # line by line: stops at the header's end
+        key, _, value = line.strip().partition(":")
+        try:
+            if key.lower() == "frames":
+                frames = int(float(value))
+            elif key.lower() == "frame time":
+                seconds = float(value)
+                return (frames, 1.0 / seconds) if frames is not None and seconds > 0 else None
+        except ValueError:
+            return None  # a damaged header: the parser names the line
     return None
 
 
@@ -209,10 +206,12 @@ def _auto_scale(heights: float) -> float:
     return 1.7 / heights if heights > 0 else 1.0
 
 
-def read_bvh_source(path: Path, scale: float | None = None, up: str = "y") -> SourceMotion:
-    """The BVH file as a :class:`SourceMotion` in morph's frame (module docstring for axes and units)."""
-    path = Path(path)
-    joints, data, fps = _parse(path)
+def read_bvh_source(source: Path | MotionFile, scale: float | None = None, up: str = "y") -> SourceMotion:
+    """The BVH file (a path, or the :class:`~morph.io.motion.MotionFile` read from it) as a
+    :class:`SourceMotion` in morph's frame (module docstring for axes and units)."""
+    motion = as_motion_file(source, "bvh")
+    path = motion.path
+    joints, data, fps = _parse(motion)
     axes = BVH_TO_MORPH if up == "y" else np.eye(3)
     rest_local = np.array([j.offset for j in joints])
     rest = np.zeros_like(rest_local)
@@ -252,10 +251,13 @@ def read_bvh_source(path: Path, scale: float | None = None, up: str = "y") -> So
                         source=f"{path.name} (BVH)")
 
 
-def read_bvh(path: Path, target: AnimationTarget, fps: float | None = None, scale: float | None = None,
-             up: str = "y") -> Clip:
-    """Read a BVH file retargeted onto ``target`` (:mod:`morph.animation.retarget`)."""
-    motion = read_bvh_source(path, scale=scale, up=up)
+def read_bvh(source: Path | MotionFile, target: AnimationTarget, fps: float | None = None,
+             scale: float | None = None, up: str = "y") -> Clip:
+    """Read a BVH file (a path or its :class:`~morph.io.motion.MotionFile`) retargeted onto ``target``
+    (:mod:`morph.animation.retarget`)."""
+    file = as_motion_file(source, "bvh")
+    path = file.path
+    motion = read_bvh_source(file, scale=scale, up=up)
     try:
         return retarget(motion, target, fps=fps)
     except ValueError as error:

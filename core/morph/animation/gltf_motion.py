@@ -1,5 +1,8 @@
 """The animation of a glTF 2.0 file (``.glb``/``.gltf``) as a morph clip (pygltflib).
 
+The file is read and its buffers checked by :func:`morph.io.motion.read_motion_file` (through
+:func:`morph.io.gltf.parse_gltf`); this module samples and retargets its animation.
+
 * Which animation: the first, or the one named by ``animation``.
 * Skeleton: the joints of the file's first skin (else every node the animation moves, with
   their ancestors among them). A node's rest is its own TRS (or matrix) in the file; its
@@ -29,6 +32,7 @@ import numpy as np
 
 from ..errors import InputFileError
 from ..frames import MORPH_TO_Y_UP
+from ..io.motion import MotionFile, as_motion_file
 from .clip import AnimationTarget, Clip
 from .retarget import SourceMotion, retarget
 from .rotations import matrix_quaternions, quaternion_matrices, slerp
@@ -44,60 +48,8 @@ _GLTF_TO_MORPH = MORPH_TO_Y_UP.T
 _NORMALIZED = {5120: 127.0, 5121: 255.0, 5122: 32767.0, 5123: 65535.0}
 
 
-def _load(path: Path):
-    import warnings
-
-    import pygltflib as gl
-
-    # pygltflib warns (as UserWarning, with its source path) about buffers it cannot identify and
-    # about .bin files "orphaned" by a conversion: noise in front of the one message below
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        try:
-            gltf = gl.GLTF2().load(str(path))
-        except Exception as error:  # pygltflib raises several types for damaged files
-            raise InputFileError(f"{path}: not a readable glTF file ({type(error).__name__}: {error}); "
-                                 f"export it again as glTF 2.0 (.glb or .gltf)") from None
-        if gltf is None:
-            raise InputFileError(f"{path}: not a readable glTF file; export it again as glTF 2.0 (.glb or .gltf)")
-        _check_buffers(path, gltf)
-        if path.suffix.lower() == ".gltf":
-            try:
-                gltf.convert_buffers(gl.BufferFormat.BINARYBLOB)
-            except Exception as error:
-                raise InputFileError(f"{path}: cannot read its buffers ({error}); keep the .bin files next to "
-                                     f"the .gltf or export a .glb") from None
-    return gltf
-
-
-def _check_buffers(path: Path, gltf) -> None:
-    """``InputFileError`` naming the missing or short file when a buffer holds fewer bytes than it declares
-    (a truncated .glb, a .gltf whose .bin is missing or cut): accessors would otherwise fail as unreadable."""
-    for number, buffer in enumerate(gltf.buffers or []):
-        declared = int(buffer.byteLength or 0)
-        uri = buffer.uri or ""
-        if uri.startswith("data:"):
-            continue
-        if not uri:  # the GLB's own binary chunk
-            have, where = len(gltf.binary_blob() or b""), path
-            if have < declared:
-                raise InputFileError(f"{path}: the file is cut short: its binary chunk holds {have} of the "
-                                     f"{declared} bytes it declares (a download or copy that stopped early?); "
-                                     f"copy or export the .glb again")
-            continue
-        where = path.parent / uri
-        if not where.is_file():
-            raise InputFileError(f"{path}: its buffer {number} is the file {uri}, which is missing ({where} "
-                                 f"{'is a folder' if where.is_dir() else 'does not exist'}); keep {uri} next to "
-                                 f"the .gltf, or export a .glb (one file)")
-        have = where.stat().st_size
-        if have < declared:
-            raise InputFileError(f"{path}: its buffer file {where} holds {have} of the {declared} bytes the "
-                                 f".gltf declares (cut short?); copy or export {uri} again")
-
-
 def _accessor(path: Path, gltf, index: int, what: str) -> np.ndarray:
-    from ..export.gltf_read import accessor_array
+    from ..io.gltf import accessor_array
 
     try:
         data = accessor_array(gltf, index).astype(np.float64)
@@ -174,14 +126,15 @@ def key_rate(key_times: list[np.ndarray]) -> float:
     return float(round(rate)) if abs(rate - round(rate)) < 1e-3 else rate
 
 
-def read_gltf_source(path: Path, animation: str | None = None, fps: float | None = None
+def read_gltf_source(source: Path | MotionFile, animation: str | None = None, fps: float | None = None
                      ) -> tuple[SourceMotion | None, dict[str, np.ndarray], int, float]:
-    """(skeletal motion or None, morph-target name -> [T] weights, frame count, fps) of a glTF file.
+    """(skeletal motion or None, morph-target name -> [T] weights, frame count, fps) of a glTF file (a path,
+    or the :class:`~morph.io.motion.MotionFile` read from it).
 
     ``fps``: the sampling rate; default the rate of the file's keys (:func:`key_rate`).
     """
-    path = Path(path)
-    gltf = _load(path)
+    motion = as_motion_file(source, "gltf")
+    path, gltf = motion.path, motion.content
     if not gltf.animations:
         raise InputFileError(f"{path}: has no animations; export the file with its animation (an action/clip)")
     names = [a.name or f"animation {i}" for i, a in enumerate(gltf.animations)]
@@ -280,12 +233,13 @@ def _skeleton_motion(path: Path, gltf, channels, at: np.ndarray, fps: float) -> 
                         source=f"{path.name} (glTF)")
 
 
-def read_gltf_motion(path: Path, target: AnimationTarget, animation: str | None = None,
+def read_gltf_motion(source: Path | MotionFile, target: AnimationTarget, animation: str | None = None,
                      fps: float | None = None) -> Clip:
-    """The (first, or named) animation of a glTF/GLB file retargeted onto ``target`` (``fps``: see
-    :func:`read_gltf_source`)."""
-    path = Path(path)
-    motion, weights, frames, fps = read_gltf_source(path, animation, fps)
+    """The (first, or named) animation of a glTF/GLB file (a path or its :class:`~morph.io.motion.MotionFile`)
+    retargeted onto ``target`` (``fps``: see :func:`read_gltf_source`)."""
+    file = as_motion_file(source, "gltf")
+    path = file.path
+    motion, weights, frames, fps = read_gltf_source(file, animation, fps)
     expressions = tuple(name for name in target.expression_names if name in weights)
     if motion is None and not expressions:
         raise InputFileError(f"{path}: its animation moves no joint and no morph target named like the asset's "

@@ -50,6 +50,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import ExportError, InputFileError
+from ..io.motion import MotionFile, as_motion_file
 from .arkit import ARKIT_BLENDSHAPES, arkit_key, arkit_sources
 from .clip import AnimationTarget, Clip
 
@@ -84,21 +85,6 @@ _TIMECODE = re.compile(r"^(\d{1,3}):(\d{2}):(\d{2})[:;](\d{1,3}(?:\.\d*)?)$")
 _LAYOUT = "Timecode,BlendShapeCount,EyeBlinkLeft,…"
 _ARKIT_BY_KEY = {name.lower(): name for name in ARKIT_BLENDSHAPES}
 _ROTATION_KEYS = {name.lower() for name in LIVELINK_ROTATION_COLUMNS}
-
-
-def _read_rows(path: Path) -> list[tuple[int, list[str]]]:
-    """(line number, fields) of every non-blank line."""
-    try:
-        with open(path, encoding="utf-8-sig", newline="") as handle:
-            reader = csv.reader(handle)
-            return [(reader.line_num, [field.strip() for field in row]) for row in reader
-                    if any(field.strip() for field in row)]
-    except OSError as error:
-        raise InputFileError(f"{path}: cannot be read ({error.strerror or error}); give a readable "
-                             f"Live Link Face CSV") from None
-    except (UnicodeDecodeError, csv.Error) as error:
-        raise InputFileError(f"{path}: not a text CSV file ({error}); export the recording from "
-                             f"Live Link Face as CSV") from None
 
 
 def _header(path: Path, line: int, names: list[str]) -> tuple[int, dict[str, int], list[str], list[str]]:
@@ -233,11 +219,12 @@ def _on_frames(numbers: np.ndarray, values: np.ndarray) -> tuple[np.ndarray, int
     return frames, int(empty.sum()), replaced
 
 
-def read_livelink_csv(path: Path, target: AnimationTarget, *, timecode_rate: float | None = None) -> Clip:
+def read_livelink_csv(source: Path | MotionFile, target: AnimationTarget, *, timecode_rate: float | None = None
+                      ) -> Clip:
     """A Live Link Face CSV -> a clip of ``target``'s expression weights (module doc for the rules).
 
     Args:
-        path: the CSV file.
+        source: the CSV file, or the :class:`~morph.io.motion.MotionFile` read from it (its rows).
         target: the asset; its ``expression_names`` are what the capture can drive.
         timecode_rate: the rate the timecode's frame field counts at (Live Link Face: its
             capture rate, e.g. 60); ``None`` reads it from the file. (Resampling the clip to
@@ -247,8 +234,8 @@ def read_livelink_csv(path: Path, target: AnimationTarget, *, timecode_rate: flo
         ``Clip`` with ``expression_names`` (the driven targets, in the target's order) and
         ``expression_weights`` [T, E] float64 in [0, 1]; no joints.
     """
-    path = Path(path)
-    rows = _read_rows(path)
+    motion = as_motion_file(source, "livelink")
+    path, rows = motion.path, list(motion.content)
     if not rows:
         raise InputFileError(f"{path}: the file is empty; a Live Link Face CSV starts with the header {_LAYOUT}")
     (header_line, names), rows = rows[0], rows[1:]

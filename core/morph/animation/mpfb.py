@@ -49,7 +49,6 @@ one-frame clip (``frames`` repeats it).
 
 from __future__ import annotations
 
-import json
 from functools import lru_cache
 from pathlib import Path
 from typing import Mapping
@@ -57,6 +56,7 @@ from typing import Mapping
 import numpy as np
 
 from ..errors import InputFileError
+from ..io.motion import MotionFile, as_motion_file
 from .blender import BlenderRig, FCurve, load_mpfb_rig, mpfb_rig_path
 from .clip import AnimationTarget, Clip
 from .humanoid import humanoid_for
@@ -87,16 +87,6 @@ def _rig(name: str) -> BlenderRig:
         raise InputFileError(f"MPFB2 rig {name!r} is not in anny's data ({path}); use one of "
                              f"default, default_no_toes, game_engine, mixamo, cmu_mb")
     return load_mpfb_rig(path)
-
-
-def _load(path: Path, kind: str) -> dict:
-    try:
-        data = json.loads(Path(path).read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
-        raise InputFileError(f"{path}: not a readable {kind} JSON file ({error}); give an MPFB2 {kind} file") from None
-    if not isinstance(data, dict):
-        raise InputFileError(f"{path}: the top level must be a JSON object; give an MPFB2 {kind} file")
-    return data
 
 
 def _fcurves(path: Path, animation: Mapping) -> dict[tuple[str, str, int], FCurve]:
@@ -229,13 +219,14 @@ def _hip_to_ankle(heads: np.ndarray, names, humanoid: Mapping[str, str]) -> floa
                           for side in _SIDES]))
 
 
-def walk_cycle_source(path: Path, scale: float = 1.0, cycles: int = 1) -> tuple[SourceMotion, dict]:
+def walk_cycle_source(source: Path | MotionFile, scale: float = 1.0, cycles: int = 1) -> tuple[SourceMotion, dict]:
     """The walk cycle on its own rig (MPFB2's base mesh), locations times ``scale``.
 
     Returns the motion and its IK goals: ``{"<side>_ankle"|"<side>_knee_pole": [T, 3]}`` world,
     and ``"period"``: the cycle's length in frames.
     """
-    data = _load(path, "walk cycle")
+    motion = as_motion_file(source, "mpfb_walk")
+    path, data = motion.path, motion.content
     animation, metadata = data.get("animation_data"), data.get("metadata", {})
     if not isinstance(animation, dict) or not animation:
         raise InputFileError(f"{path}: no animation_data; give an MPFB2 walk cycle (anny/data/mpfb2/walkcycles)")
@@ -298,10 +289,12 @@ def walk_cycle_source(path: Path, scale: float = 1.0, cycles: int = 1) -> tuple[
     return _to_source(rig, delta, heads, WALK_FPS, f"{Path(path).name} (MPFB2 walk cycle)", rig_name), goals
 
 
-def read_walk_cycle(path: Path, target: AnimationTarget, cycles: int = 1, fps: float | None = None) -> Clip:
-    """The walk cycle on ``target``: retargeted, legs re-solved on the target (module docstring)."""
-    path = Path(path)
-    data = _load(path, "walk cycle")
+def read_walk_cycle(source: Path | MotionFile, target: AnimationTarget, cycles: int = 1,
+                    fps: float | None = None) -> Clip:
+    """The walk cycle (a path or its :class:`~morph.io.motion.MotionFile`) on ``target``: retargeted, legs
+    re-solved on the target (module docstring)."""
+    file = as_motion_file(source, "mpfb_walk")
+    path, data = file.path, file.content
     file_leg = float(data.get("metadata", {}).get("leg_length", 0.0) or 0.0)
     humanoid = dict(target.humanoid)
     needed = [f"{side}{bone}" for side in _SIDES for bone in ("UpperLeg", "LowerLeg", "Foot")]
@@ -310,7 +303,7 @@ def read_walk_cycle(path: Path, target: AnimationTarget, cycles: int = 1, fps: f
                              f"needs a humanoid map (upperLeg/lowerLeg/foot) on the prior")
     target_leg = _hip_to_ankle(target.rest_heads, target.joint_names, humanoid)
     scale = target_leg / file_leg if file_leg > 0 else 1.0
-    motion, goals = walk_cycle_source(path, scale=scale, cycles=cycles)
+    motion, goals = walk_cycle_source(file, scale=scale, cycles=cycles)
     clip = retarget(motion, target, root_scale=1.0)
     clip = _solve_legs_on_target(clip, target, motion, goals, scale)
     return clip if fps is None else resample(clip, fps)
@@ -394,10 +387,11 @@ def _with_legs(clip: Clip, target: AnimationTarget, delta: np.ndarray, heads: np
                 root_translation=clip.root_translation, source=clip.source)
 
 
-def read_fk_pose(path: Path, target: AnimationTarget, frames: int = 1, fps: float = 30.0) -> Clip:
-    """An anny/MPFB2 FK pose file as a clip of ``frames`` equal frames (at ``fps``) on ``target``."""
-    path = Path(path)
-    data = _load(path, "FK pose")
+def read_fk_pose(source: Path | MotionFile, target: AnimationTarget, frames: int = 1, fps: float = 30.0) -> Clip:
+    """An anny/MPFB2 FK pose file (a path or its :class:`~morph.io.motion.MotionFile`) as a clip of ``frames``
+    equal frames (at ``fps``) on ``target``."""
+    file = as_motion_file(source, "mpfb_pose")
+    path, data = file.path, file.content
     rig_name, rotations = data.get("skeleton_type"), data.get("bone_rotations")
     if not isinstance(rig_name, str) or not isinstance(rotations, dict):
         raise InputFileError(f"{path}: an FK pose needs 'skeleton_type' (the rig) and 'bone_rotations' "

@@ -130,7 +130,9 @@ def validate_run(folder: Path) -> dict:
     import numpy as np
 
     from ..config import create_plugin
-    from ..export import error_messages, read_glb, read_obj, validate_gltf, validator_unavailable_reason
+    from ..export import error_messages, validate_gltf, validator_unavailable_reason
+    from ..io.gltf import read_glb
+    from ..io.obj import read_obj
     from ..run.folder import load_run
 
     record = load_run(folder)

@@ -14,9 +14,11 @@ the same rotation as the GLB — which a y-up importer (e.g. Blender's default "
 Forward: −Z") brings back to morph's z-up frame, front −y. ``up_axis="z"`` writes morph's world
 frame as is. Units: metres.
 
-Files are read back with morph's one OBJ reader, :func:`morph.obj.read_obj` (also
-``morph.export.read_obj``): polygons and per-corner UV indices as written, materials, and
-:meth:`~morph.obj.ObjMesh.world_vertices` to undo the y-up rotation.
+The OBJ and MTL syntax, reading and writing, is :mod:`morph.io.obj`'s: this module decides what a
+run's ``mesh.obj`` holds (which polygons, axes, one material per tile and its maps) and hands it to
+:func:`~morph.io.obj.write_obj_mesh` and :func:`~morph.io.obj.write_mtl`. Files are read back with
+:func:`morph.io.obj.read_obj` (also ``morph.export.read_obj``): polygons and per-corner UV indices as
+written, materials, and :meth:`~morph.io.obj.ObjMesh.world_vertices` to undo the y-up rotation.
 """
 
 from __future__ import annotations
@@ -26,12 +28,12 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from ..atomic import write_text
+from ..arrays import as_numpy
 from ..errors import ExportError, InvalidMeshError
+from ..frames import MORPH_TO_Y_UP
+from ..io.obj import ObjMesh, write_mtl, write_obj_mesh
 from ..types import MeshTopology
 from .images import texture_filename
-from ..arrays import as_numpy
-from ..frames import MORPH_TO_Y_UP
 from .udim import polygon_tiles
 
 __all__ = ["write_obj", "material_name"]
@@ -46,17 +48,12 @@ def _check_up_axis(up_axis: str) -> None:
         raise ExportError(f"up_axis must be 'y' (OBJ convention) or 'z' (morph world), got {up_axis!r}")
 
 
-def _mtl_text(tiles: list[int], material_for_tile: Mapping[int, str],
-              pbr_maps: Mapping[int, Mapping[str, str]] | None) -> str:
-    lines = ["# morph: one material per UDIM tile; the albedo is baked, so no lighting terms"]
+def _mtl_comments(pbr_maps: Mapping[int, Mapping[str, str]] | None) -> list[str]:
+    comments = ["morph: one material per UDIM tile; the albedo is baked, so no lighting terms"]
     if pbr_maps:
-        lines.append("# map_Pr / map_Pm: roughness and metalness (PBR extension; Blender's OBJ importer reads them); "
-                     "the occlusion has no MTL statement, it is the R channel of the GLB's and USD's ORM texture")
-    for tile in tiles:
-        lines += ["", f"newmtl {material_name(tile)}", "Ka 0 0 0", "Kd 1 1 1", "Ks 0 0 0", "Ns 10",
-                  "d 1", "illum 1", f"map_Kd {material_for_tile[tile]}"]
-        lines += [f"{statement} {path}" for statement, path in (pbr_maps or {}).get(tile, {}).items()]
-    return "\n".join(lines) + "\n"
+        comments.append("map_Pr / map_Pm: roughness and metalness (PBR extension; Blender's OBJ importer reads them); "
+                        "the occlusion has no MTL statement, it is the R channel of the GLB's and USD's ORM texture")
+    return comments
 
 
 def write_obj(path: str | Path, verts_world: Any, topology: MeshTopology,
@@ -95,26 +92,15 @@ def write_obj(path: str | Path, verts_world: Any, topology: MeshTopology,
     path = Path(path)
     mtl_path = path.with_suffix(".mtl")
     sizes = as_numpy(topology.polygon_sizes, np.int64)
-    corner_v = as_numpy(topology.polygon_vertices, np.int64) + 1
-    corner_uv = as_numpy(topology.polygon_uvs, np.int64) + 1
-    uvs = as_numpy(topology.uvs, np.float64)
-    lines = [f"# morph mesh: {len(verts)} vertices, {len(sizes)} polygons "
-             f"({int((sizes == 4).sum())} quads), UDIM tiles {', '.join(map(str, tiles))}",
-             f"# units: metres; up axis: {up_axis}"
-             + (" (obj x, y, z = morph world x, z, -y; front faces +z)" if up_axis == "y" else " (morph world)"),
-             f"mtllib {mtl_path.name}", "o morph"]
-    # %.9g round-trips float32 exactly, so vt (and float32 vertices) read back bit-identical.
-    lines += [f"v {x:.9g} {y:.9g} {z:.9g}" for x, y, z in verts]
-    lines += [f"vt {u:.9g} {v:.9g}" for u, v in uvs]
-    lines.append("s 1")
-    offsets = np.concatenate([[0], np.cumsum(sizes)])
-    current = None
-    for index, tile in enumerate(tiles_per_polygon):
-        if tile != current:
-            lines.append(f"usemtl {material_name(tile)}")
-            current = tile
-        start, end = offsets[index], offsets[index + 1]
-        lines.append("f " + " ".join(f"{v}/{t}" for v, t in zip(corner_v[start:end], corner_uv[start:end])))
-    write_text(mtl_path, _mtl_text(tiles, material_for_tile, pbr_maps))
-    write_text(path, "\n".join(lines) + "\n")
+    mesh = ObjMesh(vertices=verts, polygon_sizes=sizes, polygon_vertices=as_numpy(topology.polygon_vertices, np.int64),
+                   uvs=as_numpy(topology.uvs, np.float64), polygon_uvs=as_numpy(topology.polygon_uvs, np.int64),
+                   polygon_materials=[material_name(tile) for tile in tiles_per_polygon])
+    comments = [f"morph mesh: {len(verts)} vertices, {len(sizes)} polygons "
+                f"({int((sizes == 4).sum())} quads), UDIM tiles {', '.join(map(str, tiles))}",
+                f"units: metres; up axis: {up_axis}"
+                + (" (obj x, y, z = morph world x, z, -y; front faces +z)" if up_axis == "y" else " (morph world)")]
+    materials = {material_name(tile): {"map_Kd": material_for_tile[tile], **(pbr_maps or {}).get(tile, {})}
+                 for tile in tiles}
+    write_mtl(mtl_path, materials, _mtl_comments(pbr_maps))
+    write_obj_mesh(path, mesh, comments, mtllib=mtl_path.name, object_name="morph")
     return path, mtl_path

@@ -92,7 +92,7 @@ def tiles_of_glb(path: str | Path) -> list[TileSeams]:
     """Per textured primitive of a GLB (morph writes one per UDIM tile), masks from the PNG colours."""
     from PIL import Image
 
-    from .gltf_read import read_glb
+    from ..io.gltf import read_glb
 
     tiles = []
     for number, primitive in enumerate(read_glb(path).primitives):

@@ -50,46 +50,19 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from ..atomic import atomic_path
-from ..errors import ExportError, InvalidMeshError, MissingDependencyError, OutputPathError, TopologyMismatchError
+from ..errors import ExportError, InvalidMeshError, OutputPathError, TopologyMismatchError
+from ..io.usd import USD_SUFFIXES, import_pxr
 from ..types import DEFAULT_ROUGHNESS, MeshTopology
 from .glb_animation import hemisphere_continuous
 from .skin import skin_influence_sets
 from ..arrays import as_numpy
 from .udim import polygon_tiles, tile_origin
 
-__all__ = ["write_usd", "USD_SUFFIXES", "INSTALL_HINT", "import_pxr", "pxr_error_reason"]
+__all__ = ["write_usd"]
 
-USD_SUFFIXES = (".usdc", ".usda", ".usd")
-INSTALL_HINT = "install Pixar's USD Python bindings with `pip install usd-core`"
 _ROUGHNESS = DEFAULT_ROUGHNESS  # as the GLB without an ORM texture: MPFB2's skin roughness, a dielectric
 _GREY = (0.8, 0.8, 0.8)
 _SPARSE_FRACTION = 0.75  # below this fraction of moving vertices, indices + offsets are smaller
-
-
-def pxr_error_reason(exc: BaseException) -> str:
-    """The readable part of a pxr error (``Tf.ErrorException``), whose text is a list of C++ call sites
-    (``Error in 'pxrInternal…::UsdStage::Open' at line 1287 in file /opt/USD/…/stage.cpp : 'MSG'``):
-    the first message that says what is wrong with the file (a parse error with its line), not the
-    generic "Failed to open layer" that follows it."""
-    import re
-
-    # a message may hold quotes and line breaks: it runs to the quote before the next "Error in" or the end
-    messages = [" ".join(m.split()) for m in re.findall(r" : '(.*?)'\s*(?=\n\s*Error in |\Z)", str(exc),
-                                                       flags=re.DOTALL) if m.strip()]
-    specific = [m for m in messages if not m.startswith("Failed to open layer")]
-    text = str(exc).strip()
-    reason = (specific or messages or [text.splitlines()[0] if text else type(exc).__name__])[0]
-    return reason[:200]
-
-
-def import_pxr():
-    """The ``pxr`` package, or ``MorphError`` with the install hint."""
-    try:
-        import pxr  # noqa: F401
-        from pxr import Usd  # noqa: F401
-    except ImportError as exc:
-        raise MissingDependencyError(f"USD export/import needs the `pxr` package ({exc}); {INSTALL_HINT}") from exc
-    return pxr
 
 
 def _identifier(name: str, taken: set[str]) -> str:

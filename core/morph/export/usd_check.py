@@ -18,7 +18,7 @@ import numpy as np
 
 from ..errors import InputFileError
 from ..input_paths import path_problem
-from .usd import import_pxr, pxr_error_reason
+from ..io.usd import import_pxr, pxr_error_reason
 
 __all__ = ["validate_usd", "read_usd", "UsdContents", "usd_posed_points"]
 

@@ -1,7 +1,8 @@
 """Per-corner colours (vertex or face colours) baked into a texture atlas, one cell per triangle.
 
-Scoring renders every mesh through the same UV-texture albedo as a morph run, so a mesh that
-carries colours per vertex (typical of meshes extracted from neural fields) gets a texture:
+Scoring renders every mesh through the same UV-texture albedo as a morph run, so a mesh file that
+carries colours per vertex (typical of meshes extracted from neural fields) is read
+(:func:`morph.io.mesh_file.load_mesh_file`) with its colours as a texture:
 triangle f owns a square cell of ``cell`` × ``cell`` pixels, its corners sit on the centres of
 three corner pixels of the cell, and each pixel holds the barycentric blend of the three corner
 colours — linearly extrapolated (then clipped to [0, 1]) for the pixels beyond the long edge.

@@ -1,8 +1,18 @@
-"""Read back what :func:`~morph.export.write_glb` wrote, as numpy arrays in morph's world frame.
+"""glTF 2.0 files (``.glb``/``.gltf``) read with pygltflib: any file's JSON and buffers, checked; a GLB
+morph wrote, decoded into numpy arrays in morph's world frame.
 
-pygltflib parses the JSON but returns accessors as raw bytes; this decodes the few accessor
-layouts morph writes (tightly packed, no sparse storage) so tests and tools can check skins,
-joints and morph targets without a 3D package.
+* :func:`parse_gltf` turns a file's bytes (read once by the caller) into a ``pygltflib.GLTF2`` with its
+  buffers checked against what they declare (a truncated ``.glb``, a ``.gltf`` whose ``.bin`` is
+  missing or cut is refused naming the file) and, for a ``.gltf``, its external buffers pulled in;
+  :func:`load_gltf` reads the file and parses it. :func:`moves_nodes` says whether its animations
+  carry skeletal motion. The animation reader (:mod:`morph.animation.gltf_motion`) takes this object.
+* :func:`read_glb` reads back what :func:`~morph.export.write_glb` wrote: pygltflib parses the JSON
+  but returns accessors as raw bytes; :func:`accessor_array` decodes the few accessor layouts morph
+  writes (tightly packed, no sparse storage) so tests and tools can check skins, joints and morph
+  targets without a 3D package.
+
+Writing a GLB is asset assembly (skins, materials, morph targets, animation, VRM): it stays in
+:mod:`morph.export.glb`, which builds the ``GLTF2`` with pygltflib directly.
 """
 
 from __future__ import annotations
@@ -16,7 +26,11 @@ import pygltflib as gl
 from ..errors import InputFileError
 from ..frames import gltf_to_morph
 
-__all__ = ["accessor_array", "read_glb", "GlbPrimitive", "GlbContents"]
+__all__ = ["accessor_array", "read_glb", "GlbPrimitive", "GlbContents", "GLTF_SUFFIXES", "parse_gltf",
+           "load_gltf", "moves_nodes"]
+
+#: the glTF 2.0 file suffixes: the binary container and the JSON file (with its buffers beside it)
+GLTF_SUFFIXES = (".glb", ".gltf")
 
 _DTYPES = {5120: np.int8, 5121: np.uint8, 5122: np.int16, 5123: np.uint16, 5125: np.uint32, 5126: np.float32}
 _WIDTHS = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT4": 16}
@@ -116,3 +130,80 @@ def read_glb(path: str | Path) -> GlbContents:
         matrices = accessor_array(gltf, skin.inverseBindMatrices).reshape(-1, 4, 4)
         contents.inverse_bind_matrices = matrices.transpose(0, 2, 1).astype(np.float64)
     return contents
+
+
+def parse_gltf(path: Path, data: bytes) -> gl.GLTF2:
+    """``data``, the bytes of glTF file ``path`` (``.glb``: binary; otherwise JSON), as a checked ``GLTF2``
+    whose buffers are all in its binary blob (a ``.gltf``'s ``.bin`` files are read from beside it).
+
+    ``InputFileError`` naming the file and the fix when it is not glTF or its buffers are short or missing.
+    """
+    import warnings
+
+    path = Path(path)
+    # pygltflib warns (as UserWarning, with its source path) about buffers it cannot identify and
+    # about .bin files "orphaned" by a conversion: noise in front of the one message below
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        try:
+            if path.suffix.lower() == ".glb":
+                gltf = gl.GLTF2.load_from_bytes(data)
+            else:
+                gltf = gl.GLTF2.gltf_from_json(data.decode("utf-8"))
+        except Exception as error:  # pygltflib raises several types for damaged files
+            raise InputFileError(f"{path}: not a readable glTF file ({type(error).__name__}: {error}); "
+                                 f"export it again as glTF 2.0 (.glb or .gltf)") from None
+        if gltf is None:
+            raise InputFileError(f"{path}: not a readable glTF file; export it again as glTF 2.0 (.glb or .gltf)")
+        gltf._path, gltf._name = path.parent, path.name  # as pygltflib's own load: external buffers resolve beside it
+        _check_buffers(path, gltf)
+        if path.suffix.lower() != ".glb":
+            try:
+                gltf.convert_buffers(gl.BufferFormat.BINARYBLOB)
+            except Exception as error:
+                raise InputFileError(f"{path}: cannot read its buffers ({error}); keep the .bin files next to "
+                                     f"the .gltf or export a .glb") from None
+    return gltf
+
+
+def load_gltf(path: str | Path) -> gl.GLTF2:
+    """Read glTF file ``path`` and :func:`parse_gltf` it."""
+    path = Path(path)
+    try:
+        data = path.read_bytes()
+    except OSError as error:
+        raise InputFileError(f"{path}: cannot read the glTF file ({error.strerror or error}); check the path") from None
+    return parse_gltf(path, data)
+
+
+def _check_buffers(path: Path, gltf: gl.GLTF2) -> None:
+    """``InputFileError`` naming the missing or short file when a buffer holds fewer bytes than it declares
+    (a truncated .glb, a .gltf whose .bin is missing or cut): accessors would otherwise fail as unreadable."""
+    for number, buffer in enumerate(gltf.buffers or []):
+        declared = int(buffer.byteLength or 0)
+        uri = buffer.uri or ""
+        if uri.startswith("data:"):
+            continue
+        if not uri:  # the GLB's own binary chunk
+            have = len(gltf.binary_blob() or b"")
+            if have < declared:
+                raise InputFileError(f"{path}: the file is cut short: its binary chunk holds {have} of the "
+                                     f"{declared} bytes it declares (a download or copy that stopped early?); "
+                                     f"copy or export the .glb again")
+            continue
+        where = path.parent / uri
+        if not where.is_file():
+            raise InputFileError(f"{path}: its buffer {number} is the file {uri}, which is missing ({where} "
+                                 f"{'is a folder' if where.is_dir() else 'does not exist'}); keep {uri} next to "
+                                 f"the .gltf, or export a .glb (one file)")
+        have = where.stat().st_size
+        if have < declared:
+            raise InputFileError(f"{path}: its buffer file {where} holds {have} of the {declared} bytes the "
+                                 f".gltf declares (cut short?); copy or export {uri} again")
+
+
+def moves_nodes(gltf: gl.GLTF2) -> bool:
+    """Whether the file's animations move nodes (rotation/translation/scale), i.e. carry skeletal motion
+    (an animation of only ``weights`` channels drives morph targets)."""
+    return any(channel.target.path in ("rotation", "translation", "scale")
+               for animation in (gltf.animations or []) for channel in (animation.channels or []))

@@ -16,7 +16,10 @@ albedo sampling as morph's own outputs:
 * axes: glTF files are y-up (front +z) by specification and OBJ files are y-up by convention
   (morph writes them so); ``up="z"`` reads a file already in morph's z-up frame. USD files
   (``.usd``, ``.usda``, ``.usdc``) declare their axis and units, and are read by them
-  (:mod:`.usd_mesh`); each material subset (and ``<UDIM>`` tile) is a sub-mesh.
+  (:mod:`.usd`); each material subset (and ``<UDIM>`` tile) is a sub-mesh.
+
+The one entry that reads any supported mesh file, chosen by its suffix; :mod:`morph.scoring` (``morph
+score``, ``morph eval``) renders what it returns.
 """
 
 from __future__ import annotations
@@ -161,8 +164,8 @@ def _usd_texture(path: str, tile: int | None) -> np.ndarray:
 
 
 def _usd_pieces(path: Path) -> list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, str]]:
-    """As :func:`_trimesh_pieces`, from :mod:`.usd_mesh` (one piece per material subset and texture tile)."""
-    from .usd_mesh import read_usd_parts
+    """As :func:`_trimesh_pieces`, from :mod:`.usd` (one piece per material subset and texture tile)."""
+    from .usd import read_usd_parts
 
     pieces = []
     for part in read_usd_parts(path):
@@ -189,7 +192,7 @@ def load_mesh_file(path: str | Path, up: str = "y") -> LoadedMesh:
 
     ``up`` is the axis of OBJ/glTF/… files; USD files declare theirs (``upAxis``) and are read by it.
     """
-    from ..export.usd import USD_SUFFIXES
+    from .usd import USD_SUFFIXES
 
     path = Path(path)
     check_up(up)

@@ -1,10 +1,10 @@
-"""The one Wavefront OBJ reader of morph: polygons, per-corner UVs, groups and materials as written.
+"""Wavefront OBJ + MTL, read and written: polygons, per-corner UVs, groups and materials as in the file.
 
 Why not trimesh: ``trimesh.load`` triangulates quads, merges vertices along UV seams and
 re-indexes them, so the per-corner UV indices and the quads that an artist template exports
 are lost, and two files of the same topology may come back with different vertex orders.
 Prior templates (``morph.prior``) and the check that morph's own ``mesh.obj`` kept the prior's
-polygons (``morph.export.write_obj``) both need the file's own vertex order, its polygons as
+polygons (:func:`morph.export.write_obj`) both need the file's own vertex order, its polygons as
 written (quads stay quads), its ``vt`` list and the UV index of every polygon corner; this reader
 keeps exactly those.
 
@@ -16,8 +16,14 @@ than four corners are fan-split into triangles (MeshTopology keeps triangles and
 and counted in ``ObjMesh.ngons_split``.
 
 Axes: positions come back in the file's axes. OBJ declares no up axis; morph writes it y-up
-(``morph.export.obj``), so :meth:`ObjMesh.world_vertices` turns such a file back into morph's
+(:mod:`morph.export.obj`), so :meth:`ObjMesh.world_vertices` turns such a file back into morph's
 z-up world.
+
+Writing (:func:`write_obj_mesh`, :func:`write_mtl`) is the reader's inverse: an :class:`ObjMesh`
+(positions already in the file's axes) becomes ``v``/``vt``/``f`` lines with ``usemtl`` switched
+wherever the polygon's material changes (polygons are never regrouped, which would reorder them),
+and a material table becomes an MTL file. What goes into the mesh (which shape, which axes, one
+material per UDIM tile, which textures) is the exporter's business (:mod:`morph.export.obj`).
 
 :func:`read_obj_vertices` reads only the ``v`` lines, for the many shapes of one template: when
 they form one contiguous block (files written by one tool: ICT FaceKit's 150 shapes of 26,719
@@ -32,9 +38,12 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import InvalidMeshError
+from typing import Mapping, Sequence
 
-__all__ = ["ObjMesh", "read_obj", "read_obj_vertices"]
+from ..atomic import write_text
+from ..errors import InvalidMeshError
+
+__all__ = ["ObjMesh", "read_obj", "read_obj_vertices", "write_obj_mesh", "write_mtl"]
 
 
 @dataclass(eq=False)
@@ -81,7 +90,7 @@ class ObjMesh:
             return self.vertices
         if up_axis != "y":
             raise InvalidMeshError(f"up_axis must be 'y' (OBJ convention) or 'z' (morph world), got {up_axis!r}")
-        from .frames import MORPH_TO_Y_UP
+        from ..frames import MORPH_TO_Y_UP
 
         return self.vertices @ MORPH_TO_Y_UP
 
@@ -222,3 +231,64 @@ def read_obj(path: str | Path) -> ObjMesh:
                    uvs=uvs, polygon_uvs=np.asarray(corner_uvs, dtype=np.int64) if corners_with_uv else None,
                    groups=groups, ngons_split=ngons, polygon_materials=materials,
                    material_textures=material_textures)
+
+
+#: the statements of every material :func:`write_mtl` writes before its maps: no ambient or specular
+#: term, white diffuse (the albedo is baked into ``map_Kd``), opaque, colour-only illumination model
+_UNLIT_MATERIAL = ("Ka 0 0 0", "Kd 1 1 1", "Ks 0 0 0", "Ns 10", "d 1", "illum 1")
+
+
+def write_mtl(path: str | Path, materials: Mapping[str, Mapping[str, str]], comments: Sequence[str] = ()) -> Path:
+    """Write an MTL file atomically: per material (in the mapping's order) ``newmtl``, the unlit statements
+    and its maps (``{"map_Kd": "textures/albedo.1001.png", "map_Pr": …}``, in order); ``comments`` first."""
+    lines = [f"# {comment}" for comment in comments]
+    for name, maps in materials.items():
+        lines += ["", f"newmtl {name}", *_UNLIT_MATERIAL]
+        lines += [f"{statement} {value}" for statement, value in maps.items()]
+    path = Path(path)
+    write_text(path, "\n".join(lines) + "\n")
+    return path
+
+
+def _face_lines(mesh: ObjMesh) -> list[str]:
+    """``usemtl`` and ``f`` lines, 1-based, ``v/vt`` corners when the mesh has per-corner UVs."""
+    offsets = np.concatenate([[0], np.cumsum(mesh.polygon_sizes)])
+    corner_v = mesh.polygon_vertices + 1
+    corner_uv = None if mesh.polygon_uvs is None else mesh.polygon_uvs + 1
+    lines, current = [], None
+    for index in range(mesh.num_polygons):
+        material = mesh.polygon_materials[index] if mesh.polygon_materials else ""
+        if material and material != current:
+            lines.append(f"usemtl {material}")
+            current = material
+        start, end = offsets[index], offsets[index + 1]
+        corners = (map(str, corner_v[start:end]) if corner_uv is None else
+                   (f"{v}/{t}" for v, t in zip(corner_v[start:end], corner_uv[start:end])))
+        lines.append("f " + " ".join(corners))
+    return lines
+
+
+def write_obj_mesh(path: str | Path, mesh: ObjMesh, comments: Sequence[str] = (), mtllib: str | None = None,
+                   object_name: str | None = None, smooth: bool = True) -> Path:
+    """Write ``mesh`` as an OBJ file atomically, the inverse of :func:`read_obj`.
+
+    Args:
+        mesh: positions in the file's axes and units; ``polygon_materials`` (one name per polygon, or
+            empty) become ``usemtl`` lines; ``groups`` and ``material_textures`` are not written
+            (the MTL file is :func:`write_mtl`'s).
+        comments: ``#`` lines at the top of the file.
+        mtllib: the MTL file's name relative to the OBJ (a ``mtllib`` line), or None.
+        object_name: an ``o`` line, or None.
+        smooth: ``s 1`` (one smoothing group: importers interpolate normals across polygons).
+    """
+    lines = [f"# {comment}" for comment in comments]
+    lines += [f"mtllib {mtllib}"] if mtllib else []
+    lines += [f"o {object_name}"] if object_name else []
+    # %.9g round-trips float32 exactly, so vt (and float32 vertices) read back bit-identical.
+    lines += [f"v {x:.9g} {y:.9g} {z:.9g}" for x, y, z in mesh.vertices]
+    lines += [f"vt {u:.9g} {v:.9g}" for u, v in mesh.uvs]
+    lines += ["s 1"] if smooth else []
+    lines += _face_lines(mesh)
+    path = Path(path)
+    write_text(path, "\n".join(lines) + "\n")
+    return path

@@ -1,7 +1,13 @@
-"""USD files (``.usd``, ``.usda``, ``.usdc``) for ``morph score``, read with Pixar's ``pxr``.
+"""USD files (``.usd``, ``.usda``, ``.usdc``) through Pixar's ``pxr``: importing it with an install hint,
+its error text made readable, and any tool's meshes read for ``morph score``.
 
-trimesh does not read USD, so this is the USD branch of :func:`.mesh_file.load_mesh_file`, with
-the same result (:class:`~.mesh_file.LoadedMesh`):
+:func:`import_pxr` and :func:`pxr_error_reason` serve every USD reader and writer of morph (the
+exporter :mod:`morph.export.usd` and its check :mod:`morph.export.usd_check` too). Writing a USD file
+is asset assembly (UDIM material subsets, UsdSkel skin, blend shapes, animation) and stays in
+:mod:`morph.export.usd`.
+
+trimesh does not read USD, so :func:`read_usd_parts` is the USD branch of
+:func:`morph.io.mesh_file.load_mesh_file`, with the same result (:class:`~morph.io.mesh_file.LoadedMesh`):
 
 * every visible ``Mesh`` prim, with its world transform, polygons fan-triangulated (winding
   flipped for ``orientation = "leftHanded"``), points at the default time (a skinned mesh at its
@@ -21,10 +27,38 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import InvalidMeshError
-from ..export.usd import import_pxr, pxr_error_reason
+from ..errors import InvalidMeshError, MissingDependencyError
 
-__all__ = ["read_usd_parts", "UsdPart"]
+__all__ = ["read_usd_parts", "UsdPart", "USD_SUFFIXES", "INSTALL_HINT", "import_pxr", "pxr_error_reason"]
+
+USD_SUFFIXES = (".usdc", ".usda", ".usd")
+INSTALL_HINT = "install Pixar's USD Python bindings with `pip install usd-core`"
+
+
+def pxr_error_reason(exc: BaseException) -> str:
+    """The readable part of a pxr error (``Tf.ErrorException``), whose text is a list of C++ call sites
+    (``Error in 'pxrInternal…::UsdStage::Open' at line 1287 in file /opt/USD/…/stage.cpp : 'MSG'``):
+    the first message that says what is wrong with the file (a parse error with its line), not the
+    generic "Failed to open layer" that follows it."""
+    import re
+
+    # a message may hold quotes and line breaks: it runs to the quote before the next "Error in" or the end
+    messages = [" ".join(m.split()) for m in re.findall(r" : '(.*?)'\s*(?=\n\s*Error in |\Z)", str(exc),
+                                                       flags=re.DOTALL) if m.strip()]
+    specific = [m for m in messages if not m.startswith("Failed to open layer")]
+    text = str(exc).strip()
+    reason = (specific or messages or [text.splitlines()[0] if text else type(exc).__name__])[0]
+    return reason[:200]
+
+
+def import_pxr():
+    """The ``pxr`` package, or ``MorphError`` with the install hint."""
+    try:
+        import pxr  # noqa: F401
+        from pxr import Usd  # noqa: F401
+    except ImportError as exc:
+        raise MissingDependencyError(f"USD export/import needs the `pxr` package ({exc}); {INSTALL_HINT}") from exc
+    return pxr
 
 
 class UsdPart:
@@ -141,11 +175,6 @@ def _mesh_parts(mesh, world: np.ndarray, to_metres: float, z_up: bool, folder: P
     return parts
 
 
-def _first_reason(exc: BaseException) -> str:
-    """The readable part of a pxr error: its last quoted message (e.g. 'Failed to open layer @a.usdc@')."""
-    return pxr_error_reason(exc)
-
-
 def read_usd_parts(path: str | Path) -> list[UsdPart]:
     """Every visible mesh of a USD file as :class:`UsdPart`; ``InvalidMeshError`` when unusable."""
     import_pxr()
@@ -155,7 +184,7 @@ def read_usd_parts(path: str | Path) -> list[UsdPart]:
     try:
         stage = Usd.Stage.Open(str(path))
     except Exception as exc:  # noqa: BLE001 - pxr raises Tf.ErrorException, whose text is its C++ call stack
-        stage, reason = None, f" ({_first_reason(exc)})"
+        stage, reason = None, f" ({pxr_error_reason(exc)})"
     else:
         reason = ""
     if stage is None:

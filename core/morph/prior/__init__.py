@@ -5,7 +5,7 @@ from .build import BASES, build_linear_model, build_prior, project_shapes, recon
 from .file import FORMAT_VERSION, LinearModel, file_sha256, load_prior, prior_digest, save_prior
 from .info import describe_model, describe_prior, prior_info
 from .linear import LinearPrior
-from ..obj import ObjMesh, read_obj, read_obj_vertices
+from ..io.obj import ObjMesh, read_obj, read_obj_vertices
 from .polygons import topology_from_polygons, triangulate_polygons
 from .progress import ProgressCallback, no_progress, rich_progress
 from .shapes import ShapeSet

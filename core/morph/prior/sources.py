@@ -18,7 +18,7 @@ import numpy as np
 import torch
 
 from ..errors import ConfigError, InvalidMeshError, PluginError, TopologyMismatchError
-from ..obj import read_obj, read_obj_vertices
+from ..io.obj import read_obj, read_obj_vertices
 from .polygons import topology_from_polygons
 from .progress import ProgressCallback, no_progress
 from .shapes import ShapeSet

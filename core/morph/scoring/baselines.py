@@ -28,7 +28,7 @@ from ..errors import EvaluationError
 __all__ = ["MESH_SUFFIXES", "Baseline", "parse_baseline", "find_baseline_meshes", "candidate_names",
            "missing_message"]
 
-#: mesh files a baseline may hold (read by :func:`morph.scoring.mesh_file.load_mesh_file`)
+#: mesh files a baseline may hold (read by :func:`morph.io.mesh_file.load_mesh_file`)
 MESH_SUFFIXES = (".obj", ".glb", ".gltf", ".ply", ".usd", ".usda", ".usdc")
 
 

@@ -39,7 +39,7 @@ from ..errors import EvaluationError
 from ..interrupts import stop_point
 from ..owned_folder import FolderKind, check_output_folder, claim_output_folder
 from .baselines import Baseline, find_baseline_meshes, missing_message
-from .mesh_file import check_up
+from ..io.mesh_file import check_up
 from .grid import VIEW_NAMES, GridRow, write_comparison_grid
 from .report import KINDS, evaluation_table, prompt_winners, report_markdown
 from .score import DEFAULT_PROJECTION, MIN_SIZE, check_size, load_scoring_input, render_color_and_shape, score_pair

@@ -1,6 +1,6 @@
 """Score run folders and other tools' mesh files against prompts: render turntables, ask a Metric.
 
-Every target — a morph run folder or a mesh file (:mod:`.mesh_file`) — is rendered the same
+Every target — a morph run folder or a mesh file (:mod:`morph.io.mesh_file`) — is rendered the same
 way: the four turntable views (front, left, back, right) at ``size`` pixels, once with the
 albedo ("color": albedo × shading) and once textureless ("shape": shading alone), through
 :func:`morph.render.turntable_views`; then the metric scores both sets against the prompt.
@@ -79,7 +79,7 @@ def load_scoring_input(path: str | Path, up: str = "y") -> ScoringInput:
                              f"scored in colour")
         textures = {tile: np.array(image) for tile, image in record.textures.items()}  # writable copies for torch
         return ScoringInput("run", verts_world, prior.topology, textures, _run_prompt(record), "texture")
-    from .mesh_file import load_mesh_file
+    from ..io.mesh_file import load_mesh_file
 
     mesh = load_mesh_file(path, up=up)
     return ScoringInput("mesh", mesh.verts_world, mesh.topology, mesh.textures, None,

@@ -9,8 +9,8 @@ import trimesh
 from PIL import Image
 
 from morph.errors import InvalidMeshError
-from morph.scoring.color_atlas import bake_corner_colors
-from morph.scoring.mesh_file import GREY_ALBEDO, load_mesh_file
+from morph.io.color_atlas import bake_corner_colors
+from morph.io.mesh_file import GREY_ALBEDO, load_mesh_file
 
 
 def sample_bilinear(texture: np.ndarray, uv: np.ndarray) -> np.ndarray:
