@@ -196,13 +196,13 @@ def animate_run(run: str | Path, motion: str | Path, output: str | Path, overwri
     if problem:
         raise InputFileError(f"motion file {motion} {problem}; give a .bvh, .glb/.gltf, Live Link Face .csv or "
                              f"MPFB2 .json file")
-    motion_file = read_motion_file(motion)  # the one read of the motion file: format, SHA-256, content
-    if motion_file.format == "bvh":  # its header says how long it is: refuse a huge clip before parsing it
-        header = bvh_frames(motion_file)
-        if header is not None:
-            _check_budget(motion, header[0], header[1], fps, frames, max_frames)
     # claimed (and an existing folder refused) before anything is read or drawn; built under a temporary name
     with replace_folder(output, ANIMATION_FOLDER, overwrite=overwrite, command="morph animate") as tmp:
+        motion_file = read_motion_file(motion)  # the one read of the motion file: format, SHA-256, content
+        if motion_file.format == "bvh":  # its header says how long it is: refuse a huge clip before parsing it
+            header = bvh_frames(motion_file)
+            if header is not None:
+                _check_budget(motion, header[0], header[1], fps, frames, max_frames)
         prior = rebuild_prior(record)
         # the run's export.rest_pose: the motion is read onto the rig's own rest (every reader's and
         # the retargeter's frame), then re-expressed relative to the asset's rest (a T rest: re-bound)

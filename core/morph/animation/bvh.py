@@ -16,8 +16,8 @@ position channels of other joints are ignored (their OFFSET is the bone).
   Sites included), else the factor that makes it 1.7 m. The retargeted clip does not depend on
   it (root motion is scaled by the ratio of leg lengths, in which the unit cancels); it
   matters for :func:`read_bvh_source` users and for error messages.
-* Text: UTF-8, a byte-order mark skipped (read by :func:`morph.io.motion.read_motion_file`). Every joint has its own name (a repeated one is
-  refused: matching is by name); ``nan``/``inf`` in the MOTION block are refused.
+* Text: UTF-8, a byte-order mark skipped (read by :func:`morph.io.motion.read_motion_file`). Every
+  joint has its own name (a repeated one is refused: matching is by name); ``nan``/``inf`` in the MOTION block are refused.
 * Names: exact joint names where they match the target rig, else through the humanoid map
   (the file's naming is recognised among CMU, Mixamo, Unreal/game_engine and MakeHuman's).
 

@@ -36,13 +36,12 @@ Reading (:func:`read_livelink_csv`):
 * Head and eye rotation columns are ignored (said in ``source``): the clip drives blend shapes
   only, so a face capture never moves a body's joints.
 
-Parsing uses the standard ``csv`` module; the timecode arithmetic is written here because no
-installed library reads Live Link's sub-frame timecodes.
+Parsing uses the standard ``csv`` module (in :mod:`morph.io.motion`, which reads the file); the
+timecode arithmetic is written here because no installed library reads Live Link's sub-frame timecodes.
 """
 
 from __future__ import annotations
 
-import csv
 import math
 import re
 from pathlib import Path

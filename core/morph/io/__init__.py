@@ -27,5 +27,6 @@ __getattr__, __dir__, __all__ = attach(__name__, {
     **{name: "morph.io.usd" for name in ("import_pxr", "pxr_error_reason", "read_usd_parts", "UsdPart",
                                           "USD_SUFFIXES")},
     **{name: "morph.io.mesh_file" for name in ("load_mesh_file", "LoadedMesh", "check_up", "UP_AXES")},
-    **{name: "morph.io.motion" for name in ("read_motion_file", "MotionFile", "MOTION_FORMATS", "SKELETAL_FORMATS")},
+    **{name: "morph.io.motion" for name in ("read_motion_file", "as_motion_file", "MotionFile", "MOTION_FORMATS",
+                                             "SKELETAL_FORMATS")},
 })
