@@ -17,7 +17,7 @@ frame as is. Units: metres.
 The OBJ and MTL syntax, reading and writing, is :mod:`morph.io.obj`'s: this module decides what a
 run's ``mesh.obj`` holds (which polygons, axes, one material per tile and its maps) and hands it to
 :func:`~morph.io.obj.write_obj_mesh` and :func:`~morph.io.obj.write_mtl`. Files are read back with
-:func:`morph.io.obj.read_obj` (also ``morph.export.read_obj``): polygons and per-corner UV indices as
+:func:`morph.io.obj.read_obj` (also ``morph.read_obj``): polygons and per-corner UV indices as
 written, materials, and :meth:`~morph.io.obj.ObjMesh.world_vertices` to undo the y-up rotation.
 """
 
