@@ -32,7 +32,7 @@ _EXPORTS = {
     **{name: "morph.run.resolve" for name in ("resolve_config", "section_config")},
     **{name: "morph.config" for name in ("create_plugin", "plugin_config")},
     # the one OBJ reader
-    **{name: "morph.obj" for name in ("read_obj", "read_obj_vertices", "ObjMesh")},
+    **{name: "morph.io.obj" for name in ("read_obj", "read_obj_vertices", "ObjMesh")},
     # linear priors
     **{name: "morph.prior" for name in ("LinearPrior", "LinearModel", "load_prior", "save_prior",
                                          "box_activation", "box_inverse", "z_init")},

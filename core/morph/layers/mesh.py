@@ -1,13 +1,13 @@
 """A layer's own mesh (the ``obj_file`` its binding names): quads, per-corner UVs, vertex order as written.
 
 The binding's vertex lines are in this file's vertex order, so the mesh is read with morph's OBJ
-reader (:mod:`morph.obj`, which keeps quads and UV indices) and checked against the binding's count.
+reader (:mod:`morph.io.obj`, which keeps quads and UV indices) and checked against the binding's count.
 """
 
 from __future__ import annotations
 
 from ..errors import BindingFileError
-from ..obj import ObjMesh, read_obj
+from ..io.obj import ObjMesh, read_obj
 from .binding import Binding
 from .fit import BindingFrame
 
