@@ -1,4 +1,13 @@
-"""Suite-wide settings: tests never reach the Hugging Face Hub."""
+"""The repository's test settings, for every test folder it holds (``tests/``, each plugin's
+``tests/``, the example prior's): tests never reach the Hugging Face Hub, and torch runs on one
+thread. They live here, at the root, because a plugin's tests must not depend on ``tests/``; a
+plugin's tests pass without them too (copied out of the repository, say), only online and slower.
+
+Fixtures come from morph's pytest plugin (:mod:`morph.testing.pytest_plugin`), which pytest loads
+through morph's ``pytest11`` entry point; ``pytest_configure`` below registers it only when that
+entry point did not (an install of morph older than it, or ``PYTEST_DISABLE_PLUGIN_AUTOLOAD``), so
+it is never registered twice.
+"""
 
 from __future__ import annotations
 
@@ -15,34 +24,12 @@ import torch  # noqa: E402  (after the environment is set)
 
 torch.set_num_threads(int(os.environ["OMP_NUM_THREADS"]))
 
+PLUGIN = "morph"  # the entry point's name; `-p no:morph` blocks both routes
 
 
-import pytest  # noqa: E402
+def pytest_configure(config) -> None:
+    import morph.testing.pytest_plugin as plugin
 
-
-@pytest.fixture
-def tiny_plugins():
-    """The weight-free test plugins registered under their names: geometry ``tiny``, diffusion ``fake``."""
-    from morph.registry import register_plugin, unregister_plugin
-    from morph.testing.fakes import FakeDiffusionPrior
-    from morph.testing.tiny_prior import TinyPrior
-
-    register_plugin("geometry", TinyPrior)
-    register_plugin("diffusion", FakeDiffusionPrior)
-    yield
-    unregister_plugin("geometry", TinyPrior.name)
-    unregister_plugin("diffusion", FakeDiffusionPrior.name)
-
-
-@pytest.fixture(scope="session")
-def blender() -> str:
-    """Path of Debian's ``blender``; skips without it, fails with ``MORPH_REQUIRE_BLENDER=1`` (as in CI)."""
-    import shutil
-
-    path = shutil.which("blender")
-    if path is None:
-        message = "Blender is not installed (Debian: apt-get install blender)"
-        if os.environ.get("MORPH_REQUIRE_BLENDER") == "1":  # CI installs it: a missing Blender is a failure there
-            pytest.fail(message)
-        pytest.skip(message)
-    return path
+    manager = config.pluginmanager
+    if not manager.is_registered(plugin) and not manager.is_blocked(PLUGIN):  # by the entry point, or -p
+        manager.register(plugin, PLUGIN)  # pytest_configure is historic: the plugin's own still runs

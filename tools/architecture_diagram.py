@@ -39,12 +39,12 @@ COMMAND = "python tools/architecture_diagram.py"
 PACKAGES = {
     "morph": "core/morph",
     "morph_cli": "cli/morph_cli",
-    "morph_body": "plugins/priors_body/morph_body",
-    "morph_ictface": "plugins/priors_ictface/morph_ictface",
-    "morph_renderers": "plugins/renderers/morph_renderers",
-    "morph_diffusion": "plugins/diffusion/morph_diffusion",
-    "morph_metrics": "plugins/metrics/morph_metrics",
-    "morph_example_prior": "examples/example_prior/morph_example_prior",
+    "morph_body": "plugins/morph-body/morph_body",
+    "morph_ictface": "plugins/morph-ictface/morph_ictface",
+    "morph_renderers": "plugins/morph-renderers/morph_renderers",
+    "morph_diffusion": "plugins/morph-diffusion/morph_diffusion",
+    "morph_metrics": "plugins/morph-metrics/morph_metrics",
+    "morph_example_prior": "examples/morph-example-prior/morph_example_prior",
 }
 
 #: (title, nodes) from the top of the picture down; a node is a package or ``morph.<name>``

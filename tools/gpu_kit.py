@@ -49,9 +49,9 @@ except ImportError:  # pragma: no cover - pip always vendors it
 #: morph's distributions (built from this checkout as wheels), with the extras the check uses
 PROJECT = {"morph": ("cuda", "test"), "morph-renderers": (), "morph-body": (), "morph-diffusion": (),
            "morph-metrics": (), "morph-ictface": ()}
-PROJECT_FOLDERS = {"morph": ".", "morph-renderers": "plugins/renderers", "morph-body": "plugins/priors_body",
-                   "morph-diffusion": "plugins/diffusion", "morph-metrics": "plugins/metrics",
-                   "morph-ictface": "plugins/priors_ictface"}
+PROJECT_FOLDERS = {"morph": ".", "morph-renderers": "plugins/morph-renderers", "morph-body": "plugins/morph-body",
+                   "morph-diffusion": "plugins/morph-diffusion", "morph-metrics": "plugins/morph-metrics",
+                   "morph-ictface": "plugins/morph-ictface"}
 #: needed only to build a prior, which the kit carries built
 BUILD_ONLY = {"anny": "only `morph prior build` of the body prior needs it (and warp-lang, 150 MB); "
                       "the kit carries the built prior"}

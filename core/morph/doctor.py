@@ -97,7 +97,7 @@ def _opengl(timeout: float = 60.0) -> list[Check]:
     name = "OpenGL/EGL (moderngl renderer)"
     if not has_plugin("renderer", "moderngl"):
         return [Check(name, False, "the moderngl renderer is not installed (the torch renderer needs no GL)",
-                      "pip install -e plugins/renderers (or pip install morph-renderers)")]
+                      "pip install -e plugins/morph-renderers (or pip install morph-renderers)")]
     try:
         proc = subprocess.run([sys.executable, "-c", _GL_PROBE], capture_output=True, text=True, timeout=timeout)
     except subprocess.TimeoutExpired:

@@ -45,14 +45,14 @@ KINDS: dict[str, str] = {
 #: where the plugins this repository publishes come from (names only, for install hints: the core
 #: imports no plugin)
 FIRST_PARTY: dict[tuple[str, str], tuple[str, str]] = {
-    ("geometry", "body"): ("morph-body", "plugins/priors_body"),
-    ("geometry", "ictface"): ("morph-ictface", "plugins/priors_ictface"),
-    ("renderer", "torch"): ("morph-renderers", "plugins/renderers"),
-    ("renderer", "moderngl"): ("morph-renderers", "plugins/renderers"),
-    ("diffusion", "sd15"): ("morph-diffusion", "plugins/diffusion"),
-    ("diffusion", "lora"): ("morph-diffusion", "plugins/diffusion"),
-    ("diffusion", "mvdream"): ("morph-diffusion", "plugins/diffusion"),
-    ("metric", "mvclip"): ("morph-metrics", "plugins/metrics"),
+    ("geometry", "body"): ("morph-body", "plugins/morph-body"),
+    ("geometry", "ictface"): ("morph-ictface", "plugins/morph-ictface"),
+    ("renderer", "torch"): ("morph-renderers", "plugins/morph-renderers"),
+    ("renderer", "moderngl"): ("morph-renderers", "plugins/morph-renderers"),
+    ("diffusion", "sd15"): ("morph-diffusion", "plugins/morph-diffusion"),
+    ("diffusion", "lora"): ("morph-diffusion", "plugins/morph-diffusion"),
+    ("diffusion", "mvdream"): ("morph-diffusion", "plugins/morph-diffusion"),
+    ("metric", "mvclip"): ("morph-metrics", "plugins/morph-metrics"),
 }
 
 _registered: dict[tuple[str, str], type] = {}

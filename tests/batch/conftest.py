@@ -57,10 +57,10 @@ def tiny_clip(tmp_path_factory) -> Path:
     from typer.testing import CliRunner
 
     from morph_cli.app import app
-    from tests.plugins.metrics.helpers import build_tiny_clip
+    from morph_metrics.tiny import build_random_clip
 
     root = tmp_path_factory.mktemp("batch-clip")
-    source = build_tiny_clip(root / "hf")
+    source = build_random_clip(root / "hf", seed=0)
     result = CliRunner().invoke(app, ["metric", "export-clip", str(source), str(root / "onnx")])
     assert result.exit_code == 0, result.output
     return root / "onnx"

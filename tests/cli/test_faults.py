@@ -19,7 +19,7 @@ TINY = ["--geom", "tiny", "--diffusion", "fake", "-p", "a house", "-n", "2", "--
 
 @pytest.fixture(autouse=True)
 def _tiny_plugins_here(tiny_plugins, monkeypatch, tmp_path):
-    """The tiny test plugins registered (tests/conftest.py), in a fresh current folder."""
+    """The tiny test plugins registered (morph's pytest plugin), in a fresh current folder."""
     monkeypatch.chdir(tmp_path)  # a run that gets past its checks writes runs/… here, not into the checkout
 
 

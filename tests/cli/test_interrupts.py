@@ -1,70 +1,25 @@
 """Ctrl-C on real ``morph`` processes: the first stops at the next safe point, two stop at once; either way
 exit status 130, one line saying what was kept and how to go on, no traceback, and no half-written file.
 
-Each test starts ``morph`` (the tiny test plugins, ``tests/cli/tiny_morph.py``) as a subprocess, waits for a
-file the command writes (a checkpoint, a finished row) and sends SIGINT as a terminal's Ctrl-C does. The
+Each test starts ``morph`` with the tiny test plugins as a subprocess (``morph_cli.testing.MorphProcess``),
+waits for a file the command writes (a checkpoint, a finished row) and sends SIGINT as a terminal's Ctrl-C does. The
 waits are on files with generous limits, never on time, so a loaded 2-core machine only makes them slower.
 """
 
 from __future__ import annotations
 
 import json
-import os
-import signal
-import subprocess
-import sys
-import time
 from pathlib import Path
 
 import pytest
 
+from morph_cli.testing import WAIT_S, MorphProcess, no_half_written
+
 pytestmark = pytest.mark.slow  # each starts a Python process that imports torch: ~10 s apiece on 2 cores
 
-ROOT = Path(__file__).resolve().parents[2]
 SMALL = ["--device", "cpu", "schedule.low_resolution=32", "schedule.high_resolution=64",
          "schedule.low_resolution_steps=1", "appearance.log2_table_size=10", "run.texture_resolution=32",
          "run.turntable_resolution=32", "run.preview_every=0", "run.checkpoint_every=1"]
-WAIT_S = 300  # the longest wait for a file; the commands exit long before on any machine that runs the suite
-
-
-class Morph:
-    """``morph ARGS`` as a subprocess whose stdout and stderr go to files (a full pipe never blocks it)."""
-
-    def __init__(self, tmp: Path, *args: str) -> None:
-        self.out, self.err = tmp / "stdout.txt", tmp / "stderr.txt"
-        env = {**os.environ, "MORPH_DEBUG": "0", "PYTHONUNBUFFERED": "1"}
-        with open(self.out, "wb") as out, open(self.err, "wb") as err:
-            self.process = subprocess.Popen([sys.executable, "-m", "tests.cli.tiny_morph", *map(str, args)],
-                                            cwd=ROOT, env=env, stdout=out, stderr=err)
-
-    def wait_for(self, path: Path, check=lambda p: p.is_file()) -> None:
-        """Until ``check(path)``; fails with the command's stderr if it ends first or ``WAIT_S`` passes."""
-        deadline = time.monotonic() + WAIT_S
-        while not check(path):
-            assert self.process.poll() is None, f"morph ended ({self.process.returncode}) first: {self.stderr()}"
-            assert time.monotonic() < deadline, f"{path} did not appear: {self.stderr()}"
-            time.sleep(0.05)
-
-    def ctrl_c(self, times: int) -> int:
-        """Press Ctrl-C ``times`` times; a second press waits until the first was seen (its notice printed,
-        or the command gone), as two signals sent at once may reach Python as one."""
-        for press in range(times):
-            if press:
-                deadline = time.monotonic() + WAIT_S
-                while self.process.poll() is None and "Ctrl-C again" not in self.stderr() \
-                        and time.monotonic() < deadline:
-                    time.sleep(0.02)
-            if self.process.poll() is None:
-                self.process.send_signal(signal.SIGINT)
-        return self.process.wait(timeout=WAIT_S)
-
-    def stderr(self) -> str:
-        return self.err.read_text(errors="replace")
-
-
-def _no_half_written(folder: Path) -> list[str]:
-    """Temporary files or folders of the atomic writes left behind (``.tmp-*``, ``.old-*``)."""
-    return [p.name for p in folder.rglob("*") if p.name.startswith((".tmp-", ".old-"))]
 
 
 def _checkpoint_step(folder: Path) -> int:
@@ -80,7 +35,7 @@ def _run_args(folder: Path, iterations: int) -> list[str]:
 @pytest.mark.parametrize("presses", [1, 2])
 def test_ctrl_c_during_a_run_keeps_a_checkpoint_that_resumes(tmp_path, presses):
     folder = tmp_path / "run"
-    morph = Morph(tmp_path, *_run_args(folder, 100_000))
+    morph = MorphProcess(tmp_path, *_run_args(folder, 100_000))
     morph.wait_for(folder / "checkpoint.pt")
     code = morph.ctrl_c(presses)
     err = morph.stderr()
@@ -88,17 +43,17 @@ def test_ctrl_c_during_a_run_keeps_a_checkpoint_that_resumes(tmp_path, presses):
     assert "Traceback" not in err
     assert f"morph run --resume -o {folder}" in " ".join(err.split())  # the one line says how to go on
     assert ("stopped at once" in err) == (presses == 2)
-    assert _no_half_written(folder) == []
+    assert no_half_written(folder) == []
     step = _checkpoint_step(folder)  # the checkpoint in the folder loads: the old one or the new one, whole
     assert step >= 1 and not (folder / "run.json").exists()
-    resumed = Morph(tmp_path, *_run_args(folder, step + 1), "--resume")
+    resumed = MorphProcess(tmp_path, *_run_args(folder, step + 1), "--resume")
     assert resumed.process.wait(timeout=WAIT_S) == 0, resumed.stderr()
     assert (folder / "run.json").is_file()
 
 
 def test_two_ctrl_c_while_a_run_writes_its_outputs_leave_no_mixed_folder(tmp_path):
     folder = tmp_path / "run"
-    morph = Morph(tmp_path, *_run_args(folder, 2))
+    morph = MorphProcess(tmp_path, *_run_args(folder, 2))
     # the steps are done once the first output is being written; a fast machine may finish first (then 0)
     morph.wait_for(folder, lambda p: morph.process.poll() is not None or (p / "field.pt").exists()
                    or (p / "textures").exists())
@@ -106,7 +61,7 @@ def test_two_ctrl_c_while_a_run_writes_its_outputs_leave_no_mixed_folder(tmp_pat
     err = morph.stderr()
     assert code in (0, 130), err  # it may have finished in between
     assert "Traceback" not in err
-    assert _no_half_written(folder) == []
+    assert no_half_written(folder) == []
     if code == 130:
         assert not (folder / "run.json").exists()  # run.json is written last: the folder says it is unfinished
         assert "Continue with" in err or "start it again" in err
@@ -125,7 +80,7 @@ def test_ctrl_c_during_a_batch_is_no_row_failure_and_keeps_the_finished_rows(tmp
 
     prompts, out = tmp_path / "prompts.txt", tmp_path / "batch"
     prompts.write_text("a house\na tree\na boat\na lamp\n")
-    morph = Morph(tmp_path, *_batch_args(prompts, out))
+    morph = MorphProcess(tmp_path, *_batch_args(prompts, out))
     morph.wait_for(out, lambda p: any(p.glob("*/run.json")))  # the first row finished
     code = morph.ctrl_c(presses)
     err = morph.stderr()
@@ -134,9 +89,9 @@ def test_ctrl_c_during_a_batch_is_no_row_failure_and_keeps_the_finished_rows(tmp
     assert "the same `morph batch` command again" in " ".join(err.split())
     finished = [folder for folder in out.iterdir() if (folder / "run.json").is_file()]
     assert finished and all(is_complete(folder) for folder in finished)
-    assert _no_half_written(out) == []
+    assert no_half_written(out) == []
     records = [json.loads(line) for line in (out / "index.jsonl").read_text().splitlines() if line.strip()]
     assert all(record.get("status") != "failed" for record in records), records  # Ctrl-C is no row failure
-    again = Morph(tmp_path, *_batch_args(prompts, out))
+    again = MorphProcess(tmp_path, *_batch_args(prompts, out))
     assert again.process.wait(timeout=WAIT_S) == 0, again.stderr()
     assert sum(is_complete(folder) for folder in out.iterdir() if folder.is_dir()) == 4

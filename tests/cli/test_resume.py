@@ -15,7 +15,7 @@ TINY = ["--geom", "tiny", "--diffusion", "fake", "-p", "a house", "-n", "3", "--
 
 
 @pytest.fixture(autouse=True)
-def _with_tiny_plugins(tiny_plugins):  # every test here runs the tiny plugins (tests/conftest.py)
+def _with_tiny_plugins(tiny_plugins):  # every test here runs the tiny plugins (morph's pytest plugin)
     yield
 
 

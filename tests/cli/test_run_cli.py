@@ -11,9 +11,7 @@ import numpy as np
 import pytest
 
 from morph.hooks import get_plugin_manager, hookimpl
-
-# fixtures of the ictface tests: the FaceXModel folder, unpacked once per session
-from tests.plugins.ictface.conftest import facekit_dir  # noqa: F401
+from tests.source_tree import ROOT
 
 RUN_FILES = {"mesh.obj", "mesh.mtl", "mesh.glb", "mesh.usdc", "coefficients.json", "field.pt", "config.yaml",
              "plugins.lock.json", "turntable.png", "run.json", "log.jsonl", "textures/albedo.1001.png", ".morph-folder",
@@ -22,6 +20,15 @@ SMALL_RUN = ["-n", "2", "--device", "cpu", "schedule.low_resolution=32", "schedu
              "schedule.low_resolution_steps=1", "appearance.log2_table_size=12", "run.texture_resolution=64",
              "run.turntable_resolution=64", "run.preview_every=0"]
 
+
+
+@pytest.fixture(scope="session")
+def facekit_dir(tmp_path_factory) -> Path:
+    """The FaceXModel folder, as the ictface plugin's tests find it (``$MORPH_ICT_FACEKIT`` or ../shared)."""
+    from morph_ictface.testing import facekit_folder
+
+    archive = ROOT.parent / "shared" / "data" / "ict-facekit" / "FaceXModel.tar.xz"
+    return facekit_folder(archive, lambda: tmp_path_factory.mktemp("ict-facekit"))
 
 def morph(monkeypatch, *args: str) -> int:
     """Run ``morph ARGS`` in this process (as the console script does); returns the exit code."""
@@ -136,7 +143,7 @@ def test_body_with_sd15(monkeypatch, tmp_path, tiny_models, morph_cache):
 
 
 @pytest.mark.slow
-def test_ictface_with_mvdream(monkeypatch, tmp_path, tiny_models, morph_cache, facekit_dir):  # noqa: F811
+def test_ictface_with_mvdream(monkeypatch, tmp_path, tiny_models, morph_cache, facekit_dir):
     monkeypatch.setenv("MORPH_CACHE_DIR", str(morph_cache))
     folder = tmp_path / "face"
     mvdream = tiny_models.overrides()["mvdream"]

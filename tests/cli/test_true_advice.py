@@ -14,7 +14,7 @@ from tests.cli.test_faults import TINY, error_line
 
 @pytest.fixture(autouse=True)
 def _tiny_plugins_here(tiny_plugins, monkeypatch, tmp_path):
-    """The tiny test plugins registered (tests/conftest.py), in a fresh current folder."""
+    """The tiny test plugins registered (morph's pytest plugin), in a fresh current folder."""
     monkeypatch.chdir(tmp_path)
 
 

@@ -6,8 +6,8 @@ import json
 
 import pytest
 
+from morph.testing.hub import put_in_hub_cache
 from tests.cli.helpers import morph, one_line
-from tests.plugins.diffusion.text_layouts import put_in_hub_cache
 
 
 @pytest.fixture

@@ -10,9 +10,7 @@ import ast
 from pathlib import Path
 
 import morph.errors as errors
-
-ROOT = Path(__file__).resolve().parents[2]
-SOURCES = ("core", "cli", "plugins", "examples")
+from tests.source_tree import ROOT, SOURCES  # the packages' folders (tests aside)
 
 
 def bare_raises(path: Path, shown: str) -> list[str]:
@@ -30,7 +28,7 @@ def bare_raises(path: Path, shown: str) -> list[str]:
 
 
 def test_no_bare_morph_error_is_raised_outside_the_hierarchy():
-    found = [line for folder in SOURCES for path in sorted((ROOT / folder).rglob("*.py"))
+    found = [line for folder in SOURCES for path in sorted(folder.rglob("*.py"))
              if path != ROOT / "core/morph/errors.py"
              for line in bare_raises(path, str(path.relative_to(ROOT)))]
     assert found == [], "\n".join(found)

@@ -17,7 +17,7 @@ import pytest
 
 from tests.source_tree import ROOT
 
-TEMPLATE = ROOT / "examples" / "example_prior"
+TEMPLATE = ROOT / "examples" / "morph-example-prior"
 
 
 def copy_template(dest: Path, package: str, plugin: str) -> Path:

@@ -16,7 +16,7 @@ import torch
 
 from morph.export import component_shape_keys
 from morph.testing.tiny_prior import TINY_EXPRESSION_NAMES, TinyPrior
-from tests.export.usd_checks import write_prior_run
+from morph.testing.usd import write_prior_run
 
 pytestmark = pytest.mark.slow  # Blender starts in a few seconds
 

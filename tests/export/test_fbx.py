@@ -24,9 +24,9 @@ import pytest
 import torch
 
 from morph.testing.tiny_prior import TinyPrior
+from morph.testing.usd import write_prior_run
 from tests.animation.conftest import animation_cache_dir, body_priors  # noqa: F401 - fixtures
 from tests.animation.runs import write_body_run
-from tests.export.usd_checks import write_prior_run
 
 pytestmark = pytest.mark.slow  # Blender starts in a few seconds; the walk runs on the 13,718-vertex body
 

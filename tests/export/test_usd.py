@@ -19,7 +19,7 @@ from morph.prior import box_inverse
 from morph.run.writer import plugins_lock, write_run_outputs
 from morph.testing.tiny_prior import (TINY_EXPRESSION_NAMES, TinyPrior, registered_tiny_prior, tiny_textures,
                                       write_tiny_run)
-from tests.export.usd_checks import check_run_usd
+from morph.testing.usd import check_run_usd
 
 COEFFS = torch.tensor([0.5, -0.3, 0.2, 0.1])
 

@@ -14,29 +14,12 @@ from morph.config import default_plugin
 from morph.errors import InvalidMeshError
 from morph.render.meshes import icosphere
 from morph.render.occlusion import fibonacci_directions, vertex_occlusion
+from morph.testing.renderer import floor_and_wall
 
 
 @pytest.fixture(scope="module")
 def renderer():
     return default_plugin("renderer", "torch")
-
-
-def _floor_and_wall(columns: int = 11) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-    """A 2 m × 2 m floor grid (normal +z) from x = 0.02 to 2.02 and a 1 m high wall on x = 0 (y in [−1, 1]);
-    returns (verts, triangles, [columns] x of the floor's grid columns)."""
-    xs = torch.linspace(0.02, 2.02, columns)
-    ys = torch.linspace(-1.0, 1.0, columns)
-    grid = torch.stack(torch.meshgrid(xs, ys, indexing="ij"), dim=-1).reshape(-1, 2)
-    floor = torch.cat([grid, torch.zeros(len(grid), 1)], dim=1)
-    triangles = []
-    for i in range(columns - 1):
-        for j in range(columns - 1):
-            a, b, c, d = i * columns + j, (i + 1) * columns + j, (i + 1) * columns + j + 1, i * columns + j + 1
-            triangles += [[a, b, c], [a, c, d]]
-    wall = torch.tensor([[0.0, -1.0, 0.0], [0.0, 1.0, 0.0], [0.0, 1.0, 1.0], [0.0, -1.0, 1.0]])
-    n = len(floor)
-    triangles += [[n, n + 1, n + 2], [n, n + 2, n + 3]]
-    return torch.cat([floor, wall]), torch.tensor(triangles), xs
 
 
 def test_a_convex_mesh_is_open_to_the_sky_everywhere(renderer):
@@ -48,7 +31,7 @@ def test_a_convex_mesh_is_open_to_the_sky_everywhere(renderer):
 
 
 def test_the_foot_of_a_wall_sees_half_the_sky_and_the_open_floor_nearly_all(renderer):
-    verts, triangles, xs = _floor_and_wall()
+    verts, triangles, xs = floor_and_wall()
     occlusion = vertex_occlusion(verts, triangles, renderer)
     middle = len(xs) // 2  # the grid row at y = 0, away from the wall's ends
     along = occlusion[:len(xs) * len(xs)].reshape(len(xs), len(xs))[:, middle]

@@ -13,20 +13,14 @@ from pathlib import Path
 
 import pytest
 
-
-#: a run of 4 steps on the tiny prior, 32² for 2 steps then 64², a small hash table, no previews
-TINY_RUN = ("geometry.name=tiny", "diffusion.name=fake", "diffusion.num_views=4", "run.prompt=a small house",
-            "run.device=cpu", "optim.iterations=4", "schedule.low_resolution=32", "schedule.high_resolution=64",
-            "schedule.low_resolution_steps=2", "appearance.log2_table_size=12", "run.texture_resolution=32",
-            "run.turntable_resolution=32", "run.preview_resolution=32", "run.preview_every=0",
-            "run.checkpoint_every=2")
+from morph.testing.tiny_prior import TINY_RUN  # noqa: F401  (the suite imports it from here too)
 
 #: the body prior built from a few sampled shapes (same topology and rig as the default build)
 SMALL_BODY = ("geometry.name=body", "geometry.num_shapes=16", "geometry.num_components=8")
 
 
 @pytest.fixture(autouse=True)
-def _with_tiny_plugins(tiny_plugins):  # every test here runs the tiny plugins (tests/conftest.py)
+def _with_tiny_plugins(tiny_plugins):  # every test here runs the tiny plugins (morph's pytest plugin)
     yield
 
 

@@ -35,13 +35,25 @@ from ..protocols import DiffusionPrior
 from ..render.cameras import orbit_cameras
 from .contract import PluginContractTests
 
-__all__ = ["DiffusionPriorTests", "orbit_views", "smooth_images"]
+__all__ = ["DiffusionPriorTests", "orbit_views", "predict_branches", "smooth_images"]
 
 
 def orbit_views(num_views: int, first_azimuth: float = 0.0, elevation: float = 15.0):
     """``num_views`` cameras evenly spaced in azimuth around the normalised object."""
     azimuths = [first_azimuth + i * 360.0 / num_views for i in range(num_views)]
     return orbit_cameras(azimuths, elevation, 40.0, 2.0)
+
+
+def predict_branches(prior, latents: torch.Tensor, prompt: str = "a wooden chair", t: int = 500, cameras=None
+                     ) -> tuple[torch.Tensor, torch.Tensor]:
+    """Both classifier-free-guidance branches of ``prior`` for one timestep ``t`` on ``latents`` [B, C, h, w]
+    (negative prompt "blurry"; a multi-view prior sees :func:`orbit_views` unless ``cameras`` are given):
+    (unconditional, conditional) noise predictions [B, C, h, w] as float32 CPU tensors."""
+    embedding = prior.encode_prompt(prompt, "blurry")
+    if cameras is None and prior.num_views > 1:
+        cameras = orbit_views(latents.shape[0])
+    out = prior.predict_noise(latents, torch.full((latents.shape[0],), t), embedding, cameras)
+    return out.uncond.float().cpu(), out.cond.float().cpu()
 
 
 def smooth_images(seed: int, count: int, size: int) -> torch.Tensor:

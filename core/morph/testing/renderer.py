@@ -31,7 +31,7 @@ from ..render.meshes import icosphere, probe_mesh
 from ..types import RasterOutput
 from .contract import PluginContractTests
 
-__all__ = ["RendererTests", "clip_from_ndc"]
+__all__ = ["RendererTests", "clip_from_ndc", "floor_and_wall"]
 
 
 def clip_from_ndc(xy_ndc, depth) -> torch.Tensor:
@@ -40,6 +40,26 @@ def clip_from_ndc(xy_ndc, depth) -> torch.Tensor:
     w = torch.as_tensor(depth, dtype=torch.float64).expand(xy.shape[0])
     z = -(FAR + NEAR) / (NEAR - FAR) * w + 2 * FAR * NEAR / (NEAR - FAR)
     return torch.cat([xy * w[:, None], z[:, None], w[:, None]], dim=1).float()
+
+
+def floor_and_wall(columns: int = 11) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """A 2 m × 2 m floor grid (normal +z) from x = 0.02 to 2.02 and a 1 m high wall on x = 0 (y in [−1, 1]);
+    returns (verts [V, 3], triangles [F, 3], [columns] x of the floor's grid columns); world frame (z-up, metres).
+
+    A scene with a known answer for occlusion and shadows: the floor's points at the wall see half of the sky."""
+    xs = torch.linspace(0.02, 2.02, columns)
+    ys = torch.linspace(-1.0, 1.0, columns)
+    grid = torch.stack(torch.meshgrid(xs, ys, indexing="ij"), dim=-1).reshape(-1, 2)
+    floor = torch.cat([grid, torch.zeros(len(grid), 1)], dim=1)
+    triangles = []
+    for i in range(columns - 1):
+        for j in range(columns - 1):
+            a, b, c, d = i * columns + j, (i + 1) * columns + j, (i + 1) * columns + j + 1, i * columns + j + 1
+            triangles += [[a, b, c], [a, c, d]]
+    wall = torch.tensor([[0.0, -1.0, 0.0], [0.0, 1.0, 0.0], [0.0, 1.0, 1.0], [0.0, -1.0, 1.0]])
+    n = len(floor)
+    triangles += [[n, n + 1, n + 2], [n, n + 2, n + 3]]
+    return torch.cat([floor, wall]), torch.tensor(triangles), xs
 
 
 def _pixel_centres(height: int, width: int) -> tuple[torch.Tensor, torch.Tensor]:

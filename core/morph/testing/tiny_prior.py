@@ -33,11 +33,19 @@ from ..prior import LinearModel, LinearPrior
 from ..types import MeshTopology
 
 __all__ = ["make_tiny_linear_model", "TinyPrior", "registered_tiny_prior", "tiny_textures", "write_tiny_run",
-           "TINY_JOINT_NAMES", "TINY_EXPRESSION_NAMES"]
+           "TINY_JOINT_NAMES", "TINY_EXPRESSION_NAMES", "TINY_RUN"]
 
 TINY_JOINT_NAMES = ("root", "hips", "spine", "chest", "neck", "head", "arm_l", "arm_r", "leg_l", "leg_r")
 TINY_JOINT_PARENTS = (-1, 0, 1, 2, 3, 4, 3, 3, 1, 1)
 TINY_EXPRESSION_NAMES = ("jawOpen", "roofUp")
+
+#: config overrides of a real run on the test plugins (geometry ``tiny``, diffusion ``fake`` with 4 views;
+#: the ``tiny_plugins`` fixture registers both): 4 steps, 32² for 2 steps then 64², a small hash table, no previews
+TINY_RUN = ("geometry.name=tiny", "diffusion.name=fake", "diffusion.num_views=4", "run.prompt=a small house",
+            "run.device=cpu", "optim.iterations=4", "schedule.low_resolution=32", "schedule.high_resolution=64",
+            "schedule.low_resolution_steps=2", "appearance.log2_table_size=12", "run.texture_resolution=32",
+            "run.turntable_resolution=32", "run.preview_resolution=32", "run.preview_every=0",
+            "run.checkpoint_every=2")
 
 _HALF_WIDTH, _WALL_HEIGHT, _APEX_HEIGHT = 0.1, 0.2, 0.3
 

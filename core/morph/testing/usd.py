@@ -1,4 +1,10 @@
-"""Checks of a run folder's ``mesh.usdc`` shared by the tiny-prior, ictface and body tests.
+"""Checks of a run folder's ``mesh.usdc`` for any geometric prior (the tiny prior's, ictface's and the
+body's tests use them; a third party's prior can too)::
+
+    from morph.testing.usd import check_run_usd, write_prior_run
+
+    folder = write_prior_run(tmp_path / "run", prior, "myprior", torch.zeros(prior.num_coefficients))
+    check_run_usd(folder, prior, verts)   # verts: [N, 3] the prior's vertices at those coefficients
 
 Everything is read back with Pixar's own code (``pxr``): the validators of ``UsdValidation``,
 UsdSkel's skinning of the stage, and the stage's arrays, compared with the prior and with the
@@ -15,6 +21,8 @@ from morph.export import read_glb
 from morph.export.udim import polygon_tiles
 from morph.frames import MORPH_TO_Y_UP
 from morph.export.usd_check import UsdContents, read_usd, validate_usd
+
+__all__ = ["check_run_usd", "write_prior_run"]
 
 
 def _dense(joints: np.ndarray, weights: np.ndarray, count: int) -> np.ndarray:

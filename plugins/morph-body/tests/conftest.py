@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-SMALL = {"num_shapes": 16, "num_components": 8}  # for tests that need a build, not the full prior
+from morph_body.testing import SMALL  # for tests that need a build, not the full prior
 
 
 @pytest.fixture(scope="session")

@@ -12,8 +12,7 @@ import torch
 
 from morph.prior import box_activation, read_obj, reconstruction_error, z_init
 from morph_body.prior import BodyPrior
-
-from .conftest import SMALL
+from morph_body.testing import SMALL
 
 pytestmark = pytest.mark.slow  # the session's first use samples 500 bodies through anny
 

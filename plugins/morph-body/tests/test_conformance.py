@@ -6,8 +6,7 @@ import pytest
 
 from morph.testing import GeometricPriorTests
 from morph_body.prior import BodyPrior
-
-from .conftest import SMALL
+from morph_body.testing import SMALL
 
 pytestmark = pytest.mark.slow  # the session's first use samples 500 bodies through anny
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 import torch
 
-from tests.export.usd_checks import check_run_usd, write_prior_run
+from morph.testing.usd import check_run_usd, write_prior_run
 
 pytestmark = pytest.mark.slow  # the session's first use builds the body prior
 

@@ -2,7 +2,7 @@
 
 The MVDream camera input is MVDream's own camera-to-world matrix (z-up world, OpenGL camera
 axes, eye at unit distance) for MVDream azimuth α + 90, flattened row-major; pinned against
-MVDream's ``camera_utils`` by ``tests/plugins/diffusion/test_cameras.py``.
+MVDream's ``camera_utils`` by ``plugins/morph-diffusion/tests/test_cameras.py``.
 """
 
 from __future__ import annotations

@@ -5,7 +5,7 @@ but ships no writer for them in the package: its ``scripts/convert_diffusers_to_
 hard-code SD's 4 levels × 2 layers. Tests need LDM-layout files of *tiny* models (an official
 MVDream ``.pt``, a civitai-style single-file SD1.5) so that the real loading paths run offline,
 so this module derives the LDM key of every diffusers key from the model's config, for any
-number of levels and layers. ``tests/plugins/diffusion`` checks that diffusers' own converters
+number of levels and layers. ``plugins/morph-diffusion/tests`` checks that diffusers' own converters
 map the result back bit for bit.
 
 Key scheme (``L`` = layers per block, ``n`` = levels): down level ``i``, layer ``j`` →

@@ -7,7 +7,7 @@ import json
 from morph.protocols import DiffusionPrior
 from morph.registry import get_plugin_class
 
-from .helpers import run_cli
+from morph_cli.testing import run_cli
 
 
 def test_entry_points_name_the_three_priors() -> None:

@@ -10,7 +10,7 @@ import pytest
 
 from morph.registry import register_plugin, unregister_plugin
 from morph.testing.tiny_prior import TinyPrior
-from tests.cli.helpers import folder_hash, morph, one_line
+from morph_cli.testing import folder_hash, morph, one_line
 
 RUN = ["--geom", "tiny", "-p", "a house", "-n", "1", "--device", "cpu", "schedule.low_resolution=32",
        "schedule.high_resolution=32", "appearance.log2_table_size=12", "run.texture_resolution=32",

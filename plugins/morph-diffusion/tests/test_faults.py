@@ -11,7 +11,7 @@ from morph.errors import WeightsNotFoundError
 from morph.registry import register_plugin, unregister_plugin
 from morph.run.engine import run
 from morph.testing.tiny_prior import TinyPrior
-from tests.cli.helpers import folder_hash, morph, one_line
+from morph_cli.testing import folder_hash, morph, one_line
 
 
 @pytest.fixture

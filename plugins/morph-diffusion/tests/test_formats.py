@@ -9,13 +9,12 @@ import torch
 from diffusers import AutoencoderKL, UNet2DConditionModel
 from diffusers.loaders.single_file_utils import convert_ldm_unet_checkpoint, convert_ldm_vae_checkpoint
 
+from morph.testing.diffusion import predict_branches
 from morph_diffusion.ldm_layout import unet_to_ldm, vae_to_ldm
 from morph_diffusion.mvdream import MVDreamPrior
 from morph_diffusion.mvdream_checkpoint import MVDREAM_UNET_CONFIG
 from morph_diffusion.sd15 import SD15Prior
 from morph_diffusion.tiny import SD21_TEXT_WIDTH, tiny_unet_config
-
-from .helpers import predict
 
 
 def _assert_same_state(converted: dict, original: dict) -> None:
@@ -65,14 +64,14 @@ def test_official_layout_checkpoint_loads_with_weights_only(tiny_models) -> None
 def test_sd15_folder_save_load_round_trip(sd15_prior, noisy_latents, tmp_path) -> None:
     sd15_prior.pipeline.save_pretrained(tmp_path / "again")
     reloaded = SD15Prior(SD15Prior.Config(model=str(tmp_path / "again"), device="cpu"))
-    for a, b in zip(predict(sd15_prior, noisy_latents), predict(reloaded, noisy_latents)):
+    for a, b in zip(predict_branches(sd15_prior, noisy_latents), predict_branches(reloaded, noisy_latents)):
         assert torch.equal(a, b)
 
 
 def test_single_file_checkpoint_equals_the_folder(tiny_models, sd15_prior, noisy_latents) -> None:
     single = SD15Prior(SD15Prior.Config(model=str(tiny_models.sd15_single), config=str(tiny_models.sd15),
                                         device="cpu"))
-    for a, b in zip(predict(sd15_prior, noisy_latents), predict(single, noisy_latents)):
+    for a, b in zip(predict_branches(sd15_prior, noisy_latents), predict_branches(single, noisy_latents)):
         assert torch.equal(a, b)
 
 
@@ -80,7 +79,7 @@ def test_mvdream_converted_folder_round_trip(mvdream_prior, noisy_latents, tmp_p
     mvdream_prior.save_pretrained(tmp_path / "converted")
     assert (tmp_path / "converted" / "unet" / "config.json").is_file()
     reloaded = MVDreamPrior(MVDreamPrior.Config(model=str(tmp_path / "converted"), device="cpu"))
-    for a, b in zip(predict(mvdream_prior, noisy_latents), predict(reloaded, noisy_latents)):
+    for a, b in zip(predict_branches(mvdream_prior, noisy_latents), predict_branches(reloaded, noisy_latents)):
         assert torch.equal(a, b), "multi-view attention was not re-attached after loading"
 
 

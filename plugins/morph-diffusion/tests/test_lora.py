@@ -7,9 +7,8 @@ import torch
 from safetensors.torch import load_file, save_file
 
 from morph.errors import CheckpointError, ConfigError, WeightsNotFoundError
+from morph.testing.diffusion import predict_branches
 from morph_diffusion.lora import LoRAPrior
-
-from .helpers import predict
 
 
 def _lora(tiny_models, loras, weights=(), fuse=True) -> LoRAPrior:
@@ -19,7 +18,7 @@ def _lora(tiny_models, loras, weights=(), fuse=True) -> LoRAPrior:
 
 def _outputs(prior, latents):
     embedding = prior.encode_prompt("a wooden chair", "blurry").cond
-    return (embedding, *predict(prior, latents))
+    return (embedding, *predict_branches(prior, latents))
 
 
 @pytest.fixture(scope="module")

@@ -8,11 +8,9 @@ from diffusers.models.attention_processor import Attention, AttnProcessor2_0
 
 from morph.errors import CheckpointError, RunError
 from morph.render.cameras import orbit_cameras
-from morph.testing.diffusion import orbit_views
+from morph.testing.diffusion import orbit_views, predict_branches
 from morph_diffusion.multiview import MultiViewAttnProcessor
 from morph_diffusion.mvdream import MVDreamPrior
-
-from .helpers import predict
 
 
 def _mvdream(tiny_models, **changes) -> MVDreamPrior:
@@ -20,10 +18,10 @@ def _mvdream(tiny_models, **changes) -> MVDreamPrior:
 
 
 def test_changing_one_view_changes_the_other_views(mvdream_prior, noisy_latents) -> None:
-    _, cond = predict(mvdream_prior, noisy_latents)
+    _, cond = predict_branches(mvdream_prior, noisy_latents)
     changed = noisy_latents.clone()
     changed[2] += torch.randn_like(changed[2])
-    _, cond_changed = predict(mvdream_prior, changed)
+    _, cond_changed = predict_branches(mvdream_prior, changed)
     for view in (0, 1, 3):
         assert (cond_changed[view] - cond[view]).abs().max() > 1e-4, f"view {view} did not see view 2 change"
 
@@ -31,14 +29,14 @@ def test_changing_one_view_changes_the_other_views(mvdream_prior, noisy_latents)
 def test_objects_in_one_batch_do_not_see_each_other(mvdream_prior, noisy_latents) -> None:
     two_objects = torch.cat([noisy_latents, noisy_latents.flip(0)])
     both = orbit_cameras([0.0, 90.0, 180.0, 270.0] * 2, 15.0, 40.0, 2.0)
-    _, cond_pair = predict(mvdream_prior, two_objects, cameras=both)
-    _, cond_alone = predict(mvdream_prior, noisy_latents, cameras=orbit_views(4))
+    _, cond_pair = predict_branches(mvdream_prior, two_objects, cameras=both)
+    _, cond_alone = predict_branches(mvdream_prior, noisy_latents, cameras=orbit_views(4))
     assert torch.allclose(cond_pair[:4], cond_alone, atol=1e-5), "the second object leaked into the first"
 
 
 def test_changing_the_camera_changes_the_output(mvdream_prior, noisy_latents) -> None:
-    _, front = predict(mvdream_prior, noisy_latents, cameras=orbit_views(4, 0.0))
-    _, turned = predict(mvdream_prior, noisy_latents, cameras=orbit_views(4, 30.0))
+    _, front = predict_branches(mvdream_prior, noisy_latents, cameras=orbit_views(4, 0.0))
+    _, turned = predict_branches(mvdream_prior, noisy_latents, cameras=orbit_views(4, 30.0))
     assert (front - turned).abs().max() > 1e-4
 
 

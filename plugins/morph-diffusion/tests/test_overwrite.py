@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import shutil
 
-from tests.cli.helpers import folder_hash, morph, one_line
+from morph_cli.testing import folder_hash, morph, one_line
 
 
 def test_tiny_models_overwrite_keeps_a_users_notes(monkeypatch, capsys, tmp_path, tiny_models):

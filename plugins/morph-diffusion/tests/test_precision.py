@@ -14,12 +14,10 @@ import torch
 from morph.errors import ConfigError
 from morph.sds.config import SDSConfig
 from morph.sds.distillation import score_distillation
-from morph.testing.diffusion import orbit_views, smooth_images
+from morph.testing.diffusion import orbit_views, predict_branches, smooth_images
 from morph_diffusion.mvdream import MVDreamPrior
 from morph_diffusion.runtime import resolve_dtype, resolve_memory_format
 from morph_diffusion.sd15 import SD15Prior
-
-from .helpers import predict
 
 
 def _sd15(tiny_models, **settings) -> SD15Prior:
@@ -79,7 +77,7 @@ def test_channels_last_changes_the_layout_not_the_result(tiny_models, sd15_prior
     assert nhwc.unet.conv_in.weight.is_contiguous(memory_format=torch.channels_last)
     assert nhwc.vae.encoder.conv_in.weight.is_contiguous(memory_format=torch.channels_last)
     assert not sd15_prior.unet.conv_in.weight.is_contiguous(memory_format=torch.channels_last)
-    for ours, theirs in zip(predict(nhwc, noisy_latents), predict(sd15_prior, noisy_latents)):
+    for ours, theirs in zip(predict_branches(nhwc, noisy_latents), predict_branches(sd15_prior, noisy_latents)):
         assert torch.allclose(ours, theirs, atol=1e-5)
     # other convolution kernels, other summation order: float32 rounding only (measured 2e-5)
     assert _relative_error(_sds_gradient(nhwc), _sds_gradient(sd15_prior)) < 1e-4
@@ -130,5 +128,5 @@ def test_the_compiled_multiview_unet_traces_and_gives_the_eager_result(tiny_mode
     # the UNet with the multi-view attention processor and camera embedding, and the result.
     compiled = _compiled_mvdream(tiny_models)
     compiled.unet.compile(backend="eager")
-    for ours, theirs in zip(predict(compiled, noisy_latents), predict(mvdream_prior, noisy_latents)):
+    for ours, theirs in zip(predict_branches(compiled, noisy_latents), predict_branches(mvdream_prior, noisy_latents)):
         assert torch.allclose(ours, theirs, atol=1e-5)

@@ -4,10 +4,8 @@ from __future__ import annotations
 
 import torch
 
-from morph.testing.diffusion import smooth_images
+from morph.testing.diffusion import predict_branches, smooth_images
 from morph_diffusion.sd15 import SD15Prior
-
-from .helpers import predict
 
 
 def test_resolution_and_latent_scale_come_from_the_model_configs(sd15_prior) -> None:
@@ -22,10 +20,10 @@ def test_resolution_and_latent_scale_come_from_the_model_configs(sd15_prior) -> 
 
 
 def test_sd15_treats_views_independently(sd15_prior, noisy_latents) -> None:
-    _, cond = predict(sd15_prior, noisy_latents)
+    _, cond = predict_branches(sd15_prior, noisy_latents)
     changed = noisy_latents.clone()
     changed[2] += torch.randn_like(changed[2])
-    _, cond_changed = predict(sd15_prior, changed)
+    _, cond_changed = predict_branches(sd15_prior, changed)
     assert torch.allclose(cond_changed[[0, 1, 3]], cond[[0, 1, 3]], atol=1e-6)
     assert (cond_changed[2] - cond[2]).abs().max() > 1e-4
 

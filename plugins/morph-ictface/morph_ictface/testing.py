@@ -1,15 +1,69 @@
-"""Helpers for the ictface tests: independent OBJ reading, cheap model folders built from links, a face capture."""
+"""What tests of the ictface prior share: the real FaceXModel folder found (or unpacked) once, independent
+OBJ reading, cheap model folders built from links (a Live Link Face capture: :mod:`morph.testing.livelink`).
+
+Never a copy of ICT-FaceKit in a repository: :func:`facekit_folder` takes ``$MORPH_ICT_FACEKIT`` or
+unpacks an archive the caller names (this repository's tests: ``../shared/data/ict-facekit``).
+"""
 
 from __future__ import annotations
 
 import json
+import os
+import shutil
+import tarfile
+import tempfile
 from pathlib import Path
 
 import numpy as np
 
-from morph.animation.livelink import LIVELINK_BLENDSHAPE_COLUMNS, LIVELINK_ROTATION_COLUMNS
-
 REDUCED_EXPRESSIONS = ("jawOpen", "eyeBlink_L")
+NEUTRAL = "generic_neutral_mesh.obj"
+
+
+def _valid(folder: Path) -> Path | None:
+    for candidate in (folder, folder / "FaceXModel"):
+        if (candidate / NEUTRAL).is_file() and (candidate / "vertex_indices.json").is_file():
+            return candidate
+    return None
+
+
+def _unpack_once(archive: Path, root: Path) -> Path:
+    """Unpack ``archive`` under ``root`` unless a complete unpack is already there."""
+    done = root / ".unpacked"
+    if done.is_file() and _valid(root):
+        return _valid(root)
+    root.mkdir(parents=True, exist_ok=True)
+    staging = Path(tempfile.mkdtemp(prefix=".tmp-unpack-", dir=root))
+    try:
+        with tarfile.open(archive) as opened:
+            extra = {"filter": "data"} if hasattr(tarfile, "data_filter") else {}
+            opened.extractall(staging, **extra)
+        shutil.rmtree(root / "FaceXModel", ignore_errors=True)
+        os.replace(staging / "FaceXModel", root / "FaceXModel")
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
+    done.write_text(str(archive))
+    return root / "FaceXModel"
+
+
+def facekit_folder(archive: Path, scratch) -> Path:
+    """The FaceXModel folder for a test session (read-only: tests must not modify it).
+
+    ``$MORPH_ICT_FACEKIT`` when it names a valid FaceXModel folder; else ``archive``
+    (``FaceXModel.tar.xz``) unpacked once per session under ``scratch()`` (a callable giving a fresh
+    folder, e.g. ``lambda: tmp_path_factory.mktemp("ict-facekit")``), or once ever under
+    ``$MORPH_TEST_CACHE``; the test is skipped, with the reason, when neither exists.
+    """
+    import pytest
+
+    env = os.environ.get("MORPH_ICT_FACEKIT")
+    if env and _valid(Path(env)):
+        return _valid(Path(env))
+    if not Path(archive).is_file():
+        pytest.skip(f"no ICT-FaceKit model: set MORPH_ICT_FACEKIT to a FaceXModel folder or provide {archive}")
+    test_cache = os.environ.get("MORPH_TEST_CACHE")
+    root = Path(test_cache) / "ict-facekit" if test_cache else Path(scratch())
+    return _unpack_once(Path(archive), root)
 
 
 def obj_vertices(path: Path) -> np.ndarray:
@@ -56,24 +110,3 @@ def reduced_folder(source: Path, target: Path, num_identities: int = 2) -> Path:
     indices["expressions"] = list(REDUCED_EXPRESSIONS)
     (target / "vertex_indices.json").write_text(json.dumps(indices))
     return target
-
-
-FRAMES = 90  # 1.5 s at 60 fps: the timecode crosses a second, so the rate is read from the file
-
-
-def write_capture(path, frames: int = FRAMES):
-    """A Live Link Face take (all 52 + rotation columns): jawOpen ramps 0 -> 1, eyeBlinkLeft is 1 on
-    frames 30..49, browInnerUp 0.5 throughout, the rest 0. Returns the [T, 52] values."""
-    values = np.zeros((frames, 52))
-    values[:, LIVELINK_BLENDSHAPE_COLUMNS.index("JawOpen")] = np.round(np.linspace(0, 1, frames), 4)
-    values[30:50, LIVELINK_BLENDSHAPE_COLUMNS.index("EyeBlinkLeft")] = 1.0
-    values[:, LIVELINK_BLENDSHAPE_COLUMNS.index("BrowInnerUp")] = 0.5
-    header = ["Timecode", "BlendShapeCount", *LIVELINK_BLENDSHAPE_COLUMNS, *LIVELINK_ROTATION_COLUMNS]
-    lines = [",".join(header)]
-    for t in range(frames):
-        position = 40 + t + 0.3 + 0.2 * np.sin(t)  # frames of a 60 fps timecode from 10:04:07:00, sub-frame jitter
-        second, frame = divmod(position, 60)
-        lines.append(f"10:04:{7 + int(second):02d}:{frame:06.3f},61,"
-                     + ",".join(f"{v:g}" for v in values[t]) + "," + ",".join(["0.01"] * 9))
-    path.write_text("\n".join(lines) + "\n")
-    return values

@@ -9,57 +9,20 @@ here), so the user cache is never touched and the ~6 s conversion happens once p
 
 from __future__ import annotations
 
-import os
-import shutil
-import tarfile
-import tempfile
 from pathlib import Path
 
 import pytest
 
+from morph_ictface.testing import facekit_folder
+
 REPO = Path(__file__).resolve().parents[3]
 SHARED_ARCHIVE = REPO.parent / "shared" / "data" / "ict-facekit" / "FaceXModel.tar.xz"
-NEUTRAL = "generic_neutral_mesh.obj"
-
-
-def _valid(folder: Path) -> Path | None:
-    for candidate in (folder, folder / "FaceXModel"):
-        if (candidate / NEUTRAL).is_file() and (candidate / "vertex_indices.json").is_file():
-            return candidate
-    return None
-
-
-def _unpack_once(root: Path) -> Path:
-    """Unpack the shared archive under ``root`` unless a complete unpack is already there."""
-    done = root / ".unpacked"
-    if done.is_file() and _valid(root):
-        return _valid(root)
-    root.mkdir(parents=True, exist_ok=True)
-    staging = Path(tempfile.mkdtemp(prefix=".tmp-unpack-", dir=root))
-    try:
-        with tarfile.open(SHARED_ARCHIVE) as archive:
-            extra = {"filter": "data"} if hasattr(tarfile, "data_filter") else {}
-            archive.extractall(staging, **extra)
-        shutil.rmtree(root / "FaceXModel", ignore_errors=True)
-        os.replace(staging / "FaceXModel", root / "FaceXModel")
-    finally:
-        shutil.rmtree(staging, ignore_errors=True)
-    done.write_text(str(SHARED_ARCHIVE))
-    return root / "FaceXModel"
 
 
 @pytest.fixture(scope="session")
 def facekit_dir(tmp_path_factory) -> Path:
     """The FaceXModel folder (read-only: tests must not modify it)."""
-    env = os.environ.get("MORPH_ICT_FACEKIT")
-    if env and _valid(Path(env)):
-        return _valid(Path(env))
-    if not SHARED_ARCHIVE.is_file():
-        pytest.skip(f"no ICT-FaceKit model: set MORPH_ICT_FACEKIT to a FaceXModel folder or "
-                    f"provide {SHARED_ARCHIVE}")
-    test_cache = os.environ.get("MORPH_TEST_CACHE")
-    root = Path(test_cache) / "ict-facekit" if test_cache else tmp_path_factory.mktemp("ict-facekit")
-    return _unpack_once(root)
+    return facekit_folder(SHARED_ARCHIVE, lambda: tmp_path_factory.mktemp("ict-facekit"))
 
 
 @pytest.fixture(scope="session")

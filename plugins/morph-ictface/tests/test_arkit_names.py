@@ -11,8 +11,7 @@ import torch
 from morph.animation.arkit import ARKIT_BLENDSHAPES, ICT_FACEKIT, ICT_ONLY, ICT_ORDER, arkit_coverage
 from morph.errors import ConfigError
 from morph_ictface import ICTFacePrior, world_to_ict
-
-from .helpers import obj_vertices, reduced_folder
+from morph_ictface.testing import obj_vertices, reduced_folder
 
 EXPECTED_ARKIT_ORDER = [name for name in ARKIT_BLENDSHAPES if name != "tongueOut"] + list(ICT_ONLY)
 

@@ -9,8 +9,7 @@ import torch
 from morph.prior import load_prior
 from morph_ictface import ICTFacePrior
 from morph_ictface.cache import cached_prior_path
-
-from .helpers import reduced_folder
+from morph_ictface.testing import reduced_folder
 
 
 def _load(folder, **config):

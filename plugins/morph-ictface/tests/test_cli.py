@@ -10,7 +10,7 @@ import tarfile
 
 import pytest
 
-from .helpers import reduced_folder
+from morph_ictface.testing import reduced_folder
 
 
 def _morph(*args: str, env: dict) -> subprocess.CompletedProcess:
@@ -61,7 +61,7 @@ def test_prior_fetch_command_unpacks_a_local_archive(facekit_dir, tmp_path):
 
 @pytest.mark.parametrize("archive", ["missing.tar", "garbage.tar"])
 def test_a_failed_fetch_leaves_no_empty_folders(monkeypatch, capsys, tmp_path, archive):
-    from tests.cli.helpers import morph, one_line
+    from morph_cli.testing import morph, one_line
 
     (tmp_path / "garbage.tar").write_bytes(b"not an archive at all")
     dest = tmp_path / "new" / "deeper"

@@ -6,8 +6,7 @@ import pytest
 
 from morph.errors import ConfigError, PriorFileError, TopologyMismatchError
 from morph_ictface import ICTFacePrior
-
-from .helpers import linked_copy, reduced_folder
+from morph_ictface.testing import linked_copy, reduced_folder
 
 
 def _load(folder, **config):

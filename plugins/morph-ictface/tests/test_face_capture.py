@@ -9,9 +9,8 @@ import torch
 
 from morph.animation import AnimationTarget
 from morph.animation.livelink import LIVELINK_BLENDSHAPE_COLUMNS, read_livelink_csv
+from morph.testing.livelink import FRAMES, write_capture
 from morph_ictface import ICTFacePrior
-
-from .helpers import FRAMES, write_capture
 
 pytestmark = pytest.mark.slow  # the real ICT model (converted on the session's first use)
 

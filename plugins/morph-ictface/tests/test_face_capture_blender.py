@@ -18,8 +18,7 @@ import pytest
 import torch
 
 from morph.animation.livelink import LIVELINK_BLENDSHAPE_COLUMNS
-
-from .helpers import FRAMES, write_capture
+from morph.testing.livelink import FRAMES, write_capture
 
 pytestmark = pytest.mark.slow  # the real ICT model, morph animate's previews, Blender's start
 

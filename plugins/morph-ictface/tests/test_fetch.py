@@ -13,8 +13,7 @@ import pytest
 
 from morph.errors import PriorFileError
 from morph_ictface import DEFAULT_URL, ICTFacePrior
-
-from .helpers import REDUCED_EXPRESSIONS, reduced_folder
+from morph_ictface.testing import REDUCED_EXPRESSIONS, reduced_folder
 
 PREFIX = "ICT-FaceKit-da5f95a607f5e6b37755b38d3385d7f2853732e5"  # GitHub's archive layout
 

@@ -10,8 +10,7 @@ import torch
 
 from morph_ictface import ICTFacePrior, world_to_ict
 from morph_ictface.layout import ICT_TO_WORLD_ROTATION
-
-from .helpers import obj_faces, obj_vertices
+from morph_ictface.testing import obj_faces, obj_vertices
 
 pytestmark = pytest.mark.slow  # the session's first use converts 153 OBJ files (~6 s)
 

@@ -7,7 +7,7 @@ import pytest
 import torch
 
 from morph.export import error_messages, validate_gltf, validator_unavailable_reason
-from tests.export.usd_checks import check_run_usd, write_prior_run
+from morph.testing.usd import check_run_usd, write_prior_run
 
 pytestmark = pytest.mark.slow  # the real ICT model: conversion on first use, 11k-vertex exports
 

@@ -14,7 +14,7 @@ import typer
 metric_app = typer.Typer(help="Metric models (MV-CLIP).", no_args_is_help=True)
 
 _INSTALL_HINT = ("export-clip needs the export extra of the MV-CLIP metric plugin: "
-                 "`pip install -e 'plugins/metrics[export]'` (torch, transformers>=5, onnx, onnxscript)")
+                 "`pip install -e 'plugins/morph-metrics[export]'` (torch, transformers>=5, onnx, onnxscript)")
 
 
 @metric_app.command("export-clip")

@@ -50,7 +50,7 @@ def morph_tiny_models(folder, seed: int) -> dict:
     missing = [name for name in _EXPORT_MODULES if importlib.util.find_spec(name) is None]
     if missing:
         return {"skipped": f"no tiny CLIP: exporting one needs {', '.join(missing)} "
-                           f"(pip install -e 'plugins/metrics[export]')"}
+                           f"(pip install -e 'plugins/morph-metrics[export]')"}
     from .tiny import FOLDER_NAME, write_random_clip
 
     write_random_clip(Path(folder) / FOLDER_NAME, seed)
@@ -121,7 +121,7 @@ def _fetch_clip(folder) -> list:
         from morph.errors import PluginImportError
 
         raise PluginImportError(f"downloaded {CLIP_REPO} to {snapshot}; exporting it to ONNX needs the export extra: "
-                                f"`pip install -e 'plugins/metrics[export]'`, then `morph weights fetch mvclip` "
+                                f"`pip install -e 'plugins/morph-metrics[export]'`, then `morph weights fetch mvclip` "
                                 f"again ({exc})") from exc
     export_clip(CLIP_REPO, folder)  # from the cache just filled; the manifest records the Hub id
     return fetched + [Fetched(folder, sum(p.stat().st_size for p in folder.rglob("*") if p.is_file()),

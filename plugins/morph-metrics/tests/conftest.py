@@ -7,12 +7,13 @@ from pathlib import Path
 
 import pytest
 
-from .helpers import build_tiny_clip, run_cli
+from morph_cli.testing import run_cli
+from morph_metrics.tiny import build_random_clip
 
 
 @pytest.fixture(scope="session")
 def tiny_clip_source(tmp_path_factory) -> Path:
-    return build_tiny_clip(tmp_path_factory.mktemp("tiny-clip") / "hf")
+    return build_random_clip(tmp_path_factory.mktemp("tiny-clip") / "hf", seed=0)
 
 
 @pytest.fixture(scope="session")

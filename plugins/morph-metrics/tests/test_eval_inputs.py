@@ -91,7 +91,7 @@ def test_baseline_options_are_name_equals_folder(tmp_path):
 @pytest.mark.slow  # the CLI resolves the body prior's config (imports anny): ~12 s on 2 cores
 def test_eval_without_a_prompts_file_uses_the_geometrys_set(tmp_path):
     """The body prior's set is read (its prompts are what the baseline lacks) before any run starts."""
-    from .helpers import run_cli
+    from morph_cli.testing import run_cli
 
     empty = tmp_path / "empty"
     empty.mkdir()

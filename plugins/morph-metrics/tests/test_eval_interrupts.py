@@ -10,11 +10,15 @@ import pytest
 import trimesh
 
 from morph.batch.prompts import slugify
-from tests.cli.test_interrupts import SMALL, Morph, _no_half_written
+from morph_cli.testing import MorphProcess, no_half_written
 
 pytestmark = pytest.mark.slow  # a Python process with torch and the tiny CLIP: ~20 s on 2 cores
 
 PROMPTS = ["a knight", "an old cat", "a red boat"]
+#: a few steps at a few pixels, a checkpoint every step (the row in progress keeps one when stopped)
+SMALL = ["schedule.low_resolution=32", "schedule.high_resolution=64", "schedule.low_resolution_steps=1",
+         "appearance.log2_table_size=10", "run.texture_resolution=32", "run.turntable_resolution=32",
+         "run.preview_every=0", "run.checkpoint_every=1"]
 
 
 @pytest.mark.parametrize("presses", [1, 2])
@@ -24,9 +28,9 @@ def test_ctrl_c_during_evals_runs_stops_with_130_and_no_report(exported_clip, tm
     boxes.mkdir()
     for prompt in PROMPTS:
         trimesh.creation.box().export(boxes / f"{slugify(prompt)}.obj")
-    morph = Morph(tmp_path, "eval", "-o", out, "--prompts", prompts, "--baseline", f"boxes={boxes}",
+    morph = MorphProcess(tmp_path, "eval", "-o", out, "--prompts", prompts, "--baseline", f"boxes={boxes}",
                   "--model", exported_clip, "--geom", "tiny", "--diffusion", "fake", "optim.iterations=3",
-                  *SMALL[2:], "run.device=cpu")
+                  *SMALL, "run.device=cpu")
     morph.wait_for(out / "runs", lambda p: any(p.glob("*/run.json")))  # the first row finished
     code = morph.ctrl_c(presses)
     err = morph.stderr()
@@ -34,7 +38,7 @@ def test_ctrl_c_during_evals_runs_stops_with_130_and_no_report(exported_clip, tm
     assert "Traceback" not in err and "KeyboardInterrupt" not in err
     assert "the same `morph eval` command again" in " ".join(err.split())
     assert not (out / "report.json").exists() and not (out / "report.md").exists()
-    assert _no_half_written(out) == []
+    assert no_half_written(out) == []
     index = out / "runs" / "index.jsonl"
     records = [json.loads(line) for line in index.read_text().splitlines() if line.strip()] if index.exists() else []
     assert all(record.get("status") != "failed" for record in records), records

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from tests.cli.helpers import folder_hash, morph, one_line
+from morph_cli.testing import folder_hash, morph, one_line
 
 
 def test_export_clip_overwrite_keeps_a_users_notes(monkeypatch, capsys, tiny_clip_source, exported_copy):

@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 
 from morph.errors import CheckpointError, OutputExistsError, WeightsNotFoundError
-from .helpers import IMAGE_MEAN, IMAGE_SIZE, IMAGE_STD, LOGIT_SCALE, run_cli
+from morph_cli.testing import run_cli
+from morph_metrics.tiny import IMAGE_MEAN, IMAGE_SIZE, IMAGE_STD, LOGIT_SCALE
 
 pytestmark = pytest.mark.slow  # the session fixture exports a tiny CLIP (~10 s on 2 cores)
 

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from morph.errors import CheckpointError, ConfigError, MorphError, WeightsNotFoundError
-from .helpers import CONTEXT_LENGTH, IMAGE_SIZE, LOGIT_SCALE
+from morph_metrics.tiny import CONTEXT_LENGTH, IMAGE_SIZE, LOGIT_SCALE
 
 pytestmark = pytest.mark.slow  # the session fixture exports a tiny CLIP (~10 s on 2 cores)
 

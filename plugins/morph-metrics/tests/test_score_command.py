@@ -13,8 +13,7 @@ from PIL import Image
 
 from morph.errors import MorphError
 from morph.scoring.compare import win_ratios
-
-from .helpers import run_cli
+from morph_cli.testing import run_cli
 
 pytestmark = pytest.mark.slow  # the session fixture exports a tiny CLIP (~10 s on 2 cores)
 

@@ -8,7 +8,7 @@ import json
 import pytest
 import trimesh
 
-from tests.cli.helpers import folder_hash, morph, one_line
+from morph_cli.testing import folder_hash, morph, one_line
 
 pytestmark = pytest.mark.slow  # writes the tiny models and exports a tiny CLIP (~30 s on 2 cores)
 

@@ -10,7 +10,7 @@ Bit-identical to the torch path by construction: the same float32 operations in 
 (per-vertex screen coordinates, the edge-function table, ``b0 = a0·dx + c0·dy``, the 1/w
 plane), and the same z-buffer key ``(float bits of w) << 32 | triangle id`` reduced with ``min``,
 which does not depend on the order the triangles are drawn in
-(``tests/plugins/renderers/test_torch_raster.py`` compares the two on the body and on edge
+(``plugins/morph-renderers/tests/test_torch_raster.py`` compares the two on the body and on edge
 cases). numba compiles without ``fastmath``, so no multiply-add is contracted.
 
 Threads: one view per task (``morph.threads.run_parallel``); each view writes only its own

@@ -99,9 +99,9 @@ def test_ambient_occlusion_is_the_same_through_either_rasterizer(renderers):
     """The occlusion's depth maps rely on the z-buffer keeping the surface nearest the sky: by w (torch) and by
     NDC z (OpenGL) alike."""
     from morph.render.occlusion import vertex_occlusion
-    from tests.render.test_occlusion import _floor_and_wall
+    from morph.testing.renderer import floor_and_wall
 
-    verts, triangles, _ = _floor_and_wall()
+    verts, triangles, _ = floor_and_wall()
     ours, theirs = (vertex_occlusion(verts, triangles, renderer, resolution=256) for renderer in renderers)
     assert float((ours - theirs).abs().max()) < 0.02
     assert float(ours.min()) < 0.6  # the wall is seen by both
