@@ -31,5 +31,6 @@ def pytest_configure(config) -> None:
     import morph.testing.pytest_plugin as plugin
 
     manager = config.pluginmanager
-    if not manager.is_registered(plugin) and not manager.is_blocked(PLUGIN):  # by the entry point, or -p
-        manager.register(plugin, PLUGIN)  # pytest_configure is historic: the plugin's own still runs
+    if manager.is_registered(plugin) or manager.has_plugin(PLUGIN) or manager.is_blocked(PLUGIN):
+        return  # registered by the entry point (or by -p), or turned off
+    manager.register(plugin, PLUGIN)  # pytest_configure is historic: the plugin's own still runs

@@ -21,7 +21,6 @@ SMALL_RUN = ["-n", "2", "--device", "cpu", "schedule.low_resolution=32", "schedu
              "run.turntable_resolution=64", "run.preview_every=0"]
 
 
-
 @pytest.fixture(scope="session")
 def facekit_dir(tmp_path_factory) -> Path:
     """The FaceXModel folder, as the ictface plugin's tests find it (``$MORPH_ICT_FACEKIT`` or ../shared)."""
@@ -29,6 +28,7 @@ def facekit_dir(tmp_path_factory) -> Path:
 
     archive = ROOT.parent / "shared" / "data" / "ict-facekit" / "FaceXModel.tar.xz"
     return facekit_folder(archive, lambda: tmp_path_factory.mktemp("ict-facekit"))
+
 
 def morph(monkeypatch, *args: str) -> int:
     """Run ``morph ARGS`` in this process (as the console script does); returns the exit code."""
