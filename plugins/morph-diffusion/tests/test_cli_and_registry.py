@@ -6,7 +6,6 @@ import json
 
 from morph.protocols import DiffusionPrior
 from morph.registry import get_plugin_class
-
 from morph_cli.testing import run_cli
 
 
