@@ -85,6 +85,8 @@ class _State:
         self.points: list[StopPoint] = []
         self.undo: dict[int, Callable[[], None]] = {}
         self.installed = False
+        #: the line of the stop point an ``Interrupted`` last left, while it unwinds to the CLI's main
+        self.leaving: str | None = None
 
 
 _state = _State()
@@ -137,6 +139,8 @@ def _stop_now() -> None:
             with contextlib.suppress(Exception):
                 line = point.kept()
             break
+    else:  # between a stop point and the CLI's main, its ``Interrupted`` carries the line: say it now
+        line = _state.leaving or line
     _write_line(line)
     os._exit(EXIT_CODE)
 
@@ -179,12 +183,12 @@ def handling() -> Iterator[None]:
         yield
         return
     previous = signal.signal(signal.SIGINT, _on_sigint)
-    _state.installed, _state.requested = True, False
+    _state.installed, _state.requested, _state.leaving = True, False, None
     try:
         yield
     finally:
         signal.signal(signal.SIGINT, previous)
-        _state.installed, _state.requested = False, False
+        _state.installed, _state.requested, _state.leaving = False, False, None
 
 
 @contextlib.contextmanager
@@ -200,6 +204,11 @@ def stop_point(notice: Callable[[], None] | None = None, kept: Callable[[], str]
         _state.points.append(point)
         try:
             yield point
+        except Interrupted as stopped:
+            # a second Ctrl-C while this unwinds (closing files, freeing tensors: long under load)
+            # still prints what was kept and how to go on, not a generic line
+            _state.leaving = str(stopped)
+            raise
         finally:
             _state.points.remove(point)
 

@@ -13,7 +13,8 @@ from PIL import Image
 from morph.animation.animate import ANIMATION_MARKER, is_animation_folder, load_clip
 from morph.animation.asset import asset_target, posed_vertices, rest_vertices
 from morph.animation.preview import LABEL_HEIGHT
-from morph.export import error_messages, validate_gltf, validator_unavailable_reason, write_glb
+from morph.export import write_glb
+from morph.testing.validators import assert_valid_gltf
 from morph.io.gltf import read_glb
 from morph.export.usd_check import usd_posed_points, validate_usd
 from morph.prior import LinearPrior
@@ -97,10 +98,7 @@ def test_animate_writes_a_complete_animation_folder(run, tmp_path, monkeypatch, 
     np.testing.assert_allclose(np.abs(np.sum(written.rotations * clip.rotations, axis=-1)), 1.0, atol=1e-5)
     jaw = written.expression_weights[:, list(written.expression_names).index("jawOpen")]
     np.testing.assert_allclose(jaw, clip.expression_weights[:, 0], atol=1e-5)
-    reason = validator_unavailable_reason()
-    if not reason:
-        report = validate_gltf(out / "mesh.glb")
-        assert report["issues"]["numErrors"] == 0, error_messages(report)
+    assert_valid_gltf(out / "mesh.glb")
     assert validate_usd(out / "mesh.usdc") == []
     record = load_run(run)
     prior = TinyPrior()
@@ -194,9 +192,7 @@ def test_face_capture_animates_an_unrigged_expressive_prior_and_a_skeletal_clip_
     assert document["joints"] == {"driven": [], "unmapped": [], "root_travel_m": [0.0, 0.0, 0.0]}
     assert document["expressions"]["driven"] == ["jawOpen"]  # the asset has no eyeBlinkLeft: not driven
     assert validate_usd(out / "mesh.usdc") == []
-    reason = validator_unavailable_reason()
-    if not reason:
-        assert validate_gltf(out / "mesh.glb")["issues"]["numErrors"] == 0
+    assert_valid_gltf(out / "mesh.glb")
     clip = load_clip(out / "clip.npz")
     np.testing.assert_allclose(clip.expression_weights[:, 0], ramp, atol=1e-6)
 
@@ -226,10 +222,7 @@ def test_animate_a_body_run_from_the_command_line(rig, body_priors, tmp_path, mo
     document = json.loads((out / ANIMATION_MARKER).read_text())
     assert document["frames"] == 10 and document["expressions"]["driven"] == ["jawOpen"]
     assert len(document["joints"]["driven"]) == len(target.joint_names)
-    reason = validator_unavailable_reason()
-    if not reason:
-        report = validate_gltf(out / "mesh.glb")
-        assert report["issues"]["numErrors"] == 0, error_messages(report)
+    assert_valid_gltf(out / "mesh.glb")
     assert validate_usd(out / "mesh.usdc") == []
     written = load_clip(out / "clip.npz")
     expected = posed_vertices(rest, prior.topology, written, target, [5])[0]

@@ -20,6 +20,7 @@ import torch
 
 from morph.animation.asset import asset_target, posed_vertices, rest_vertices
 from morph.export import write_glb
+from morph.testing.validators import assert_valid_gltf
 from morph.testing.tiny_prior import TinyPrior, tiny_textures
 
 from .clips import swing_clip
@@ -118,7 +119,6 @@ def test_blender_plays_the_glb_as_morph_skins_it(rig, blender, body_priors, tmp_
 def test_a_face_capture_drives_the_body_shape_keys_in_blender(blender, body_priors, tmp_path, monkeypatch):
     """``morph animate`` with a Live Link Face CSV on a body run: Blender's jawOpen and eyeBlinkLeft per frame."""
     from morph.animation.animate import animate_run, load_clip
-    from morph.export import error_messages, validate_gltf, validator_unavailable_reason
     from morph.export.usd_check import validate_usd
 
     from .motion_files import write_livelink_csv
@@ -133,10 +133,7 @@ def test_a_face_capture_drives_the_body_shape_keys_in_blender(blender, body_prio
     result = animate_run(run, capture, tmp_path / "face", size=64)
     clip = load_clip(tmp_path / "face" / "clip.npz")
     assert set(clip.expression_names) == {"jawOpen", "eyeBlinkLeft"}
-    reason = validator_unavailable_reason()
-    if not reason:
-        report = validate_gltf(tmp_path / "face" / "mesh.glb")
-        assert report["issues"]["numErrors"] == 0, error_messages(report)
+    assert_valid_gltf(tmp_path / "face" / "mesh.glb")
     assert validate_usd(tmp_path / "face" / "mesh.usdc") == []
     seen = run_blender(blender, tmp_path, tmp_path / "face" / "mesh.glb", clip.fps, list(range(frames)))
     for f in range(frames):

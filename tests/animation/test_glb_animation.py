@@ -12,7 +12,8 @@ import torch
 from morph.animation.asset import asset_target, posed_vertices, rest_vertices
 from morph.animation.skinning import quaternion_matrices
 from morph.errors import InputFileError, TopologyMismatchError
-from morph.export import error_messages, validate_gltf, validator_unavailable_reason, write_glb
+from morph.export import error_messages, write_glb
+from morph.testing.validators import assert_valid_gltf
 from morph.io.gltf import accessor_array
 from morph.frames import MORPH_TO_Y_UP
 from morph.testing.tiny_prior import TinyPrior, tiny_textures
@@ -34,11 +35,7 @@ def _write(path, prior, clip, **kwargs):
 
 
 def _assert_valid(path):
-    reason = validator_unavailable_reason()
-    if reason:
-        pytest.skip(reason)
-    report = validate_gltf(path)
-    assert report["issues"]["numErrors"] == 0, error_messages(report)
+    report = assert_valid_gltf(path, skip=True)
     assert report["info"]["animationCount"] == 1
     return report
 

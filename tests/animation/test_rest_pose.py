@@ -24,7 +24,8 @@ from morph.rigs.humanoid import arm_angle_deg
 from morph.animation.rest_pose import t_pose_rotations
 from morph.animation.rotations import matrix_quaternions
 from morph.animation.skinning import joint_world_transforms, skin_vertices
-from morph.export import error_messages, validate_gltf, validator_unavailable_reason, write_glb
+from morph.export import write_glb
+from morph.testing.validators import assert_valid_gltf
 from morph.io.gltf import read_glb
 from morph.io.obj import read_obj
 from morph.export.shape_keys import component_shape_keys
@@ -85,11 +86,7 @@ def test_t_rest_files_are_valid_and_say_so(body_runs):
     folder, _, _ = body_runs("anny", "T")
     assert json.loads((folder / "run.json").read_text())["export"] == {"rest_pose": "T"}
     assert validate_usd(folder / "mesh.usdc") == []
-    reason = validator_unavailable_reason()
-    if reason:
-        pytest.skip(reason)
-    report = validate_gltf(folder / "mesh.glb")
-    assert report["issues"]["numErrors"] == 0, error_messages(report)
+    report = assert_valid_gltf(folder / "mesh.glb", skip=True)
 
 
 def _posed_to_t(prior, coefficients, points: np.ndarray) -> np.ndarray:

@@ -8,8 +8,8 @@ import torch
 
 from morph.animation.asset import asset_target, posed_vertices, rest_vertices
 from morph.errors import TopologyMismatchError
-from morph.export import (error_messages, validate_gltf, validate_usd, validator_unavailable_reason, write_glb,
-                          write_usd)
+from morph.export import validate_usd, write_glb, write_usd
+from morph.testing.validators import assert_valid_gltf
 from morph.export.usd_check import usd_posed_points
 from morph.testing.tiny_prior import TinyPrior
 
@@ -98,9 +98,5 @@ def test_body_outputs_are_valid_and_usdskel_matches_morph_within_0_1_mm(rig, tmp
     assert error < 1e-4
     assert np.abs(expected[2] - rest).max() > 0.05
     glb = write_glb(tmp_path / "mesh.glb", rest, prior.topology, None, target.rest_heads, animation=clip)
-    reason = validator_unavailable_reason()
-    if reason:
-        pytest.skip(reason)
-    report = validate_gltf(glb)
-    assert report["issues"]["numErrors"] == 0, error_messages(report)
+    report = assert_valid_gltf(glb, skip=True)
     assert report["info"]["animationCount"] == 1

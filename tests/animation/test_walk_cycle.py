@@ -13,7 +13,7 @@ import torch
 
 from morph.animation.animate import ANIMATION_MARKER, animate_run, load_clip
 from morph.animation.asset import asset_target, posed_vertices, rest_vertices
-from morph.export import error_messages, validate_gltf, validator_unavailable_reason
+from morph.testing.validators import assert_valid_gltf
 from morph.export.usd_check import usd_posed_points, validate_usd
 
 from .runs import write_body_run
@@ -58,10 +58,7 @@ def test_the_walk_cycle_on_a_tall_and_a_short_body(rig, body_priors, blender, tm
         legs = {target.humanoid[b] for b in ("leftUpperLeg", "rightUpperLeg", "leftLowerLeg", "rightLowerLeg")}
         assert legs <= set(document["joints"]["driven"])
         assert document["joints"]["root_travel_m"][1] < -0.4 * target.leg_length  # forward is −y
-        reason = validator_unavailable_reason()
-        if not reason:
-            report = validate_gltf(out / "mesh.glb")
-            assert report["issues"]["numErrors"] == 0, error_messages(report)
+        assert_valid_gltf(out / "mesh.glb")
         assert validate_usd(out / "mesh.usdc") == []
         clip = load_clip(out / "clip.npz")
         rest = rest_vertices(prior, coefficients)

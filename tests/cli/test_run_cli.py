@@ -105,7 +105,7 @@ def _files(folder: Path) -> set[str]:
 
 def _check_operational(folder: Path, prior, expressions: int) -> None:
     """What a technical artist relies on: the prior's polygons and UVs, a valid skinned GLB."""
-    from morph.export import error_messages, validate_gltf, validator_unavailable_reason
+    from morph.testing.validators import assert_valid_gltf
     from morph.io.gltf import read_glb
     from morph.io.obj import read_obj
 
@@ -119,10 +119,7 @@ def _check_operational(folder: Path, prior, expressions: int) -> None:
             assert np.allclose(primitive.weights.sum(axis=1), 1.0, atol=1e-5)
         assert (primitive.targets.shape[0] if primitive.targets is not None else 0) == expressions
     assert len(glb.joint_names) == len(prior.topology.joint_names)
-    reason = validator_unavailable_reason()
-    if reason is None:
-        report = validate_gltf(folder / "mesh.glb")
-        assert report["issues"]["numErrors"] == 0, error_messages(report)
+    assert_valid_gltf(folder / "mesh.glb")
 
 
 @pytest.mark.slow

@@ -13,7 +13,8 @@ import trimesh
 from PIL import Image
 
 from morph.errors import MorphError, TopologyMismatchError
-from morph.export import error_messages, morph_to_gltf, validate_gltf, validator_unavailable_reason, write_glb
+from morph.export import error_messages, morph_to_gltf, write_glb
+from morph.testing.validators import assert_valid_gltf
 from morph.io.gltf import accessor_array, read_glb
 from morph.testing.tiny_prior import TINY_EXPRESSION_NAMES, TinyPrior, tiny_textures
 
@@ -45,11 +46,7 @@ def glb(tmp_path, prior, textures):
 
 
 def _assert_valid(path):
-    reason = validator_unavailable_reason()
-    if reason:
-        pytest.skip(reason)
-    report = validate_gltf(path)
-    assert report["issues"]["numErrors"] == 0, error_messages(report)
+    report = assert_valid_gltf(path, skip=True)
     return report
 
 

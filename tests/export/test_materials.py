@@ -14,7 +14,8 @@ import torch
 from PIL import Image
 
 from morph.errors import ExportError, InvalidMeshError, TopologyMismatchError
-from morph.export import error_messages, read_png, validate_gltf, validator_unavailable_reason, write_glb
+from morph.export import read_png, write_glb
+from morph.testing.validators import assert_valid_gltf
 from morph.export.usd_check import validate_usd
 from morph.protocols import MaterialPrior, material_regions_of
 from morph.run.folder import load_run
@@ -71,11 +72,7 @@ def test_the_glb_reads_one_linear_orm_image_for_occlusion_and_metallic_roughness
 
 
 def test_the_khronos_validator_reports_no_error_with_the_orm_texture(folder):
-    reason = validator_unavailable_reason()
-    if reason:
-        pytest.skip(reason)
-    report = validate_gltf(folder / "mesh.glb")
-    assert report["issues"]["numErrors"] == 0, error_messages(report)
+    report = assert_valid_gltf(folder / "mesh.glb", skip=True)
 
 
 def test_usd_connects_occlusion_roughness_metallic_to_a_raw_orm_reader_and_validates(folder):

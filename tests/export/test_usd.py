@@ -12,8 +12,8 @@ import torch
 from omegaconf import OmegaConf
 
 from morph.errors import ConfigError, MorphError
-from morph.export import (component_shape_keys, error_messages, validate_gltf, validator_unavailable_reason,
-                          write_glb, write_usd)
+from morph.export import component_shape_keys, write_glb, write_usd
+from morph.testing.validators import assert_valid_gltf
 from morph.io.gltf import read_glb
 from morph.export.usd_check import read_usd, validate_usd
 from morph.prior import box_inverse
@@ -143,11 +143,7 @@ def test_run_with_shape_keys_writes_them_into_glb_and_usd(tmp_path, prior):
     for primitive in glb.primitives:  # each split GLB vertex carries its source vertex's offsets
         source = np.linalg.norm(primitive.positions_world[:, None] - _verts(prior)[None], axis=2).argmin(axis=1)
         assert np.allclose(primitive.targets[-2:], np.stack(list(keys.values()))[:, source], atol=1e-7)
-    reason = validator_unavailable_reason()
-    if reason:
-        pytest.skip(reason)
-    report = validate_gltf(folder / "mesh.glb")
-    assert report["issues"]["numErrors"] == 0, error_messages(report)
+    report = assert_valid_gltf(folder / "mesh.glb", skip=True)
 
 
 def test_too_many_shape_keys_is_refused_before_anything_is_written(tmp_path, prior):

@@ -19,7 +19,7 @@ import pytest
 import torch
 
 from morph.errors import MorphError, OutputExistsError
-from morph.export import error_messages, validate_gltf, validator_unavailable_reason
+from morph.testing.validators import assert_valid_gltf
 from morph.export.vrm import EXPRESSION_PRESETS, VRM_LICENSE_URL, VRM_REQUIRED_BONES
 from morph.prior import LinearModel, LinearPrior, topology_from_polygons
 from morph.registry import register_plugin, unregister_plugin
@@ -143,13 +143,9 @@ def test_the_vrm_extension_names_bones_presets_and_licences(vrm_file, stick_run)
 
 
 def test_the_vrm_is_valid_gltf(vrm_file, tmp_path):
-    reason = validator_unavailable_reason()
-    if reason:
-        pytest.skip(reason)
-    glb = tmp_path / "stick.glb"
+    glb = tmp_path / "stick.glb"  # the validator reads a VRM by its .glb name
     shutil.copyfile(vrm_file, glb)
-    report = validate_gltf(glb)
-    assert report["issues"]["numErrors"] == 0, error_messages(report)
+    assert_valid_gltf(glb, skip=True)
 
 
 def test_refusals(stick_run, tmp_path, vrm_file):

@@ -10,7 +10,7 @@ import torch
 from typer.testing import CliRunner
 
 from morph.errors import ConfigError, OutputExistsError, TopologyMismatchError
-from morph.export import error_messages, validate_gltf, validator_unavailable_reason
+from morph.testing.validators import assert_valid_gltf
 from morph.io.gltf import read_glb
 from morph.io.obj import read_obj
 from morph.run.editing import edit_run, parse_set_values, swap_texture
@@ -37,10 +37,7 @@ def _assert_valid_outputs(folder):
     mesh = read_obj(folder / "mesh.obj")
     assert np.array_equal(mesh.polygon_vertices, prior.topology.polygon_vertices.numpy())
     assert np.array_equal(mesh.world_vertices().astype(np.float32), prior.vertices(record.coefficients[None])[0].numpy())
-    reason = validator_unavailable_reason()
-    if reason is None:
-        report = validate_gltf(folder / "mesh.glb")
-        assert report["issues"]["numErrors"] == 0, error_messages(report)
+    assert_valid_gltf(folder / "mesh.glb")
     return record
 
 

@@ -11,7 +11,7 @@ import torch
 from omegaconf import OmegaConf
 
 from morph.errors import MorphError, TopologyMismatchError
-from morph.export import error_messages, validate_gltf, validator_unavailable_reason
+from morph.testing.validators import assert_valid_gltf
 from morph.io.obj import read_obj
 from morph.prior import box_inverse
 from morph.owned_folder import MARKER_NAME
@@ -101,11 +101,7 @@ def test_obj_of_a_run_loads_textured_in_trimesh(run):
 
 
 def test_glb_of_a_run_is_valid(run):
-    reason = validator_unavailable_reason()
-    if reason:
-        pytest.skip(reason)
-    report = validate_gltf(run / "mesh.glb")
-    assert report["issues"]["numErrors"] == 0, error_messages(report)
+    report = assert_valid_gltf(run / "mesh.glb", skip=True)
 
 
 def test_failure_mid_write_leaves_no_marker_and_no_partial_file(run):

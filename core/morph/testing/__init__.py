@@ -33,6 +33,7 @@ _HELPERS = {
     "FakeDiffusionPrior": "morph.testing.fakes",
     "TinyPrior": "morph.testing.tiny_prior",
     "make_tiny_linear_model": "morph.testing.tiny_prior",
+    "assert_valid_gltf": "morph.testing.validators",
 }
 
 __getattr__, __dir__, __all__ = attach(__name__, {**_SUITES, **_HELPERS}, eager=("SUITE_FOR_KIND",))

@@ -23,7 +23,7 @@ def test_body_usd_passes_the_validators_and_skins_like_the_glb(tmp_path, body_pr
 def test_each_rig_exports_its_own_joint_names(tmp_path, rig_prior, rig, joint):
     """USD joint paths are sanitised (``mixamorig:Hips`` is no identifier) but ``jointNames`` keep
     the rig's names, as the GLB's joint nodes do, so a retargeter maps by name."""
-    from morph.export import error_messages, validate_gltf, validator_unavailable_reason
+    from morph.testing.validators import assert_valid_gltf
 
     prior = rig_prior(rig)
     coefficients = 0.5 * prior.bounds[1]
@@ -31,5 +31,4 @@ def test_each_rig_exports_its_own_joint_names(tmp_path, rig_prior, rig, joint):
     usd = check_run_usd(folder, prior, prior.vertices(coefficients[None])[0].numpy())
     assert joint in usd.joint_names and usd.joint_names == list(prior.topology.joint_names)
     assert all(":" not in element for path in usd.joints for element in path.split("/"))
-    if validator_unavailable_reason() is None:
-        assert error_messages(validate_gltf(folder / "mesh.glb")) == []
+    assert_valid_gltf(folder / "mesh.glb")

@@ -6,7 +6,7 @@ from __future__ import annotations
 import pytest
 import torch
 
-from morph.export import error_messages, validate_gltf, validator_unavailable_reason
+from morph.testing.validators import assert_valid_gltf
 from morph.testing.usd import check_run_usd, write_prior_run
 
 pytestmark = pytest.mark.slow  # the real ICT model: conversion on first use, 11k-vertex exports
@@ -23,8 +23,4 @@ def test_ictface_usd_passes_the_validators_with_55_blend_shapes_and_shape_keys(t
     assert usd.blend_shapes[51:] == ["cheekRaiser_L", "cheekRaiser_R", "PupilDilate_L", "PupilDilate_R",
                                      "pc1", "pc2", "pc3"]
     assert (usd.face_vertex_counts == 4).all()
-    reason = validator_unavailable_reason()
-    if reason:
-        pytest.skip(reason)
-    report = validate_gltf(folder / "mesh.glb")
-    assert report["issues"]["numErrors"] == 0, error_messages(report)
+    report = assert_valid_gltf(folder / "mesh.glb", skip=True)
