@@ -63,11 +63,12 @@ def _center_of(image: np.ndarray) -> np.ndarray:
     return image[h // 3: 2 * h // 3, w // 4: w // 2]  # left of the GUI panel, where the mesh is framed
 
 
-def screenshot(url: str, tries: int = 3) -> np.ndarray:
+def screenshot(url: str, tries: int = 4) -> np.ndarray:
     """uint8 [600, 800, 3] of ``url`` in headless chromium, retried until the scene is drawn.
 
     chromium's virtual time can run out before three.js has drawn the first frame of a busy page
-    (the scene arrives over a websocket), so an empty canvas is retried a few times.
+    (the scene arrives over a websocket; on a loaded machine swiftshader draws slowly, and a shot
+    can come back blank white), so an empty canvas is retried with a larger budget (15, 30, 60, 60 s).
     """
     from PIL import Image
 
@@ -77,14 +78,16 @@ def screenshot(url: str, tries: int = 3) -> np.ndarray:
             pytest.fail(message)
         pytest.skip(message)
     image = None
-    for _ in range(tries):
+    for attempt in range(tries):
+        budget_ms = 15000 * min(2 ** attempt, 4)
         with tempfile.TemporaryDirectory(prefix="morph-chromium-") as profile:
             path = Path(profile) / "shot.png"
             subprocess.run([CHROMIUM, "--headless=new", "--no-sandbox", "--use-angle=swiftshader",
                             "--enable-unsafe-swiftshader", "--disable-gpu-sandbox", "--no-first-run",
                             "--disable-background-networking", "--disable-component-update", "--disable-sync",
-                            f"--user-data-dir={profile}", "--virtual-time-budget=15000", "--window-size=800,600",
-                            f"--screenshot={path}", url], capture_output=True, timeout=120, check=False)
+                            f"--user-data-dir={profile}", f"--virtual-time-budget={budget_ms}",
+                            "--window-size=800,600",
+                            f"--screenshot={path}", url], capture_output=True, timeout=180, check=False)
             if not path.is_file():
                 continue
             image = np.asarray(Image.open(path).convert("RGB"))
