@@ -8,18 +8,11 @@ from pathlib import Path
 
 from morph.batch.index import BatchIndex
 from morph.batch.runfolder import is_complete
+from morph.testing.tiny_prior import TINY_EXAMPLE_RUN
 
 KILL_MARKER_ENV = "MORPH_TEST_KILL_MARKER"
 
-TINY_OVERRIDES = [
-    "geometry.name=example", "geometry.rings=4", "geometry.segments=6",
-    "renderer.name=torch", "diffusion.name=sd15",
-    "optim.iterations=2", "schedule.low_resolution=16", "schedule.high_resolution=32",
-    "schedule.low_resolution_steps=1", "camera.num_views=1",
-    "appearance.levels=2", "appearance.log2_table_size=8",
-    "run.texture_resolution=16", "run.turntable_resolution=32", "run.preview_every=0",
-    "run.checkpoint_every=1", "run.device=cpu", "sds.negative_prompt=''",
-]
+TINY_OVERRIDES = list(TINY_EXAMPLE_RUN)
 
 KILL_HOOK = f'''"""Test hook: SIGKILL this process at step 1 of a run, once (armed by a marker file)."""
 import os

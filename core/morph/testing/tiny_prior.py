@@ -33,7 +33,7 @@ from ..prior import LinearModel, LinearPrior
 from ..types import MeshTopology
 
 __all__ = ["make_tiny_linear_model", "TinyPrior", "registered_tiny_prior", "tiny_textures", "write_tiny_run",
-           "TINY_JOINT_NAMES", "TINY_EXPRESSION_NAMES", "TINY_RUN"]
+           "TINY_JOINT_NAMES", "TINY_EXPRESSION_NAMES", "TINY_RUN", "TINY_EXAMPLE_RUN"]
 
 TINY_JOINT_NAMES = ("root", "hips", "spine", "chest", "neck", "head", "arm_l", "arm_r", "leg_l", "leg_r")
 TINY_JOINT_PARENTS = (-1, 0, 1, 2, 3, 4, 3, 3, 1, 1)
@@ -46,6 +46,18 @@ TINY_RUN = ("geometry.name=tiny", "diffusion.name=fake", "diffusion.num_views=4"
             "schedule.low_resolution_steps=2", "appearance.log2_table_size=12", "run.texture_resolution=32",
             "run.turntable_resolution=32", "run.preview_resolution=32", "run.preview_every=0",
             "run.checkpoint_every=2")
+
+#: config overrides of a real run on installed plugins with tiny random weights (the example prior, the
+#: torch renderer and the tiny SD 1.5 of ``morph dev tiny-models``): 2 steps at 16 then 32 px, one view
+TINY_EXAMPLE_RUN = (
+    "geometry.name=example", "geometry.rings=4", "geometry.segments=6",
+    "renderer.name=torch", "diffusion.name=sd15",
+    "optim.iterations=2", "schedule.low_resolution=16", "schedule.high_resolution=32",
+    "schedule.low_resolution_steps=1", "camera.num_views=1",
+    "appearance.levels=2", "appearance.log2_table_size=8",
+    "run.texture_resolution=16", "run.turntable_resolution=32", "run.preview_every=0",
+    "run.checkpoint_every=1", "run.device=cpu", "sds.negative_prompt=''",
+)
 
 _HALF_WIDTH, _WALL_HEIGHT, _APEX_HEIGHT = 0.1, 0.2, 0.3
 

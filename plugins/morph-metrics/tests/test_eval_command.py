@@ -13,20 +13,12 @@ from PIL import Image
 from morph.batch.prompts import slugify
 from morph.errors import EvaluationError
 from morph_cli.testing import run_cli
+from morph.testing.tiny_prior import TINY_EXAMPLE_RUN
 
 pytestmark = pytest.mark.slow  # tiny runs, a tiny CLIP export, 224-px renders: ~30 s on 2 cores
 
 PROMPTS = ["a knight", "an old cat"]
-#: runs of 2 steps at 16 then 32 px on the example prior, the torch renderer and the tiny SD 1.5
-TINY_OVERRIDES = [
-    "geometry.name=example", "geometry.rings=4", "geometry.segments=6",
-    "renderer.name=torch", "diffusion.name=sd15",
-    "optim.iterations=2", "schedule.low_resolution=16", "schedule.high_resolution=32",
-    "schedule.low_resolution_steps=1", "camera.num_views=1",
-    "appearance.levels=2", "appearance.log2_table_size=8",
-    "run.texture_resolution=16", "run.turntable_resolution=32", "run.preview_every=0",
-    "run.checkpoint_every=1", "run.device=cpu", "sds.negative_prompt=''",
-]
+TINY_OVERRIDES = list(TINY_EXAMPLE_RUN)
 
 
 @pytest.fixture(scope="module")
