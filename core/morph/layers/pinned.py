@@ -21,7 +21,6 @@ Face Hub, and ``urllib`` also serves ``file://`` URLs, which the tests use).
 
 from __future__ import annotations
 
-import hashlib
 import os
 import shutil
 import urllib.error
@@ -31,6 +30,7 @@ from pathlib import Path, PurePosixPath
 from typing import Iterable
 
 from ..atomic import write_json
+from ..digest import file_sha256
 from ..errors import OutputExistsError, PriorFileError
 from ..owned_folder import FolderKind, check_replaceable, replace_folder
 from ..paths import cache_dir
@@ -75,17 +75,9 @@ def verify_pinned_files(folder: str | os.PathLike, files: Iterable[PinnedFile], 
     bad = []
     for item in files:
         path = folder / item.path
-        if not path.is_file() or path.stat().st_size != item.size or (digests and _sha256(path) != item.sha256):
+        if not path.is_file() or path.stat().st_size != item.size or (digests and file_sha256(path) != item.sha256):
             bad.append(item.path)
     return bad
-
-
-def _sha256(path: Path) -> str:
-    digest = hashlib.sha256()
-    with open(path, "rb") as handle:
-        for chunk in iter(lambda: handle.read(_CHUNK), b""):
-            digest.update(chunk)
-    return digest.hexdigest()
 
 
 def _download(url: str, item: PinnedFile, blobs: Path, hint: str, bar) -> Path:
@@ -111,7 +103,7 @@ def _download(url: str, item: PinnedFile, blobs: Path, hint: str, bar) -> Path:
     except (urllib.error.URLError, OSError, ValueError) as exc:
         reason = getattr(exc, "reason", None) or exc
         raise PriorFileError(f"could not download {url} ({reason}); check the network, or {hint}") from exc
-    actual = _sha256(partial)
+    actual = file_sha256(partial)
     if actual != item.sha256:
         partial.unlink()
         raise PriorFileError(f"sha256 mismatch for {url}: expected {item.sha256}, got {actual}; the server sent "
