@@ -11,6 +11,7 @@ import shutil
 import socket
 import subprocess
 import tempfile
+import time
 from pathlib import Path
 
 import numpy as np
@@ -59,42 +60,88 @@ def server():
 
 
 def _center_of(image: np.ndarray) -> np.ndarray:
+    """The part of the canvas where the scene shows: below viser's notice, above the axes, left of the GUI panel."""
     h, w = image.shape[:2]
-    return image[h // 3: 2 * h // 3, w // 4: w // 2]  # left of the GUI panel, where the mesh is framed
+    return image[int(0.34 * h): int(0.87 * h), : int(0.575 * w)]
 
 
-def screenshot(url: str, tries: int = 4) -> np.ndarray:
-    """uint8 [600, 800, 3] of ``url`` in headless chromium, retried until the scene is drawn.
+def screenshot(url: str, timeout_s: float = 120.0) -> np.ndarray:
+    """uint8 [600, 800, 3] of ``url`` in headless chromium, taken once the scene is drawn and still.
 
-    chromium's virtual time can run out before three.js has drawn the first frame of a busy page
-    (the scene arrives over a websocket; on a loaded machine swiftshader draws slowly, and a shot
-    can come back blank white), so an empty canvas is retried with a larger budget (15, 30, 60, 60 s).
+    The scene reaches the page over viser's websocket, in real time, so chromium's
+    ``--virtual-time-budget`` cannot wait for it: virtual time runs ahead while a socket is idle, and a
+    loaded machine handed back a blank white shot however large the budget. Instead the page is held
+    open and photographed through the DevTools protocol every 0.25 s of real time until the centre
+    shows the mesh and four shots in a row (0.75 s) agree (the last shot is returned after ``timeout_s``).
     """
-    from PIL import Image
-
     if not Path(CHROMIUM).is_file():
         message = f"chromium not found at {CHROMIUM} (apt-get install chromium); browser tests need it"
         if os.environ.get("MORPH_REQUIRE_BROWSER") == "1":  # CI installs it: a missing browser is a failure there
             pytest.fail(message)
         pytest.skip(message)
-    image = None
-    for attempt in range(tries):
-        budget_ms = 15000 * min(2 ** attempt, 4)
-        with tempfile.TemporaryDirectory(prefix="morph-chromium-") as profile:
-            path = Path(profile) / "shot.png"
-            subprocess.run([CHROMIUM, "--headless=new", "--no-sandbox", "--use-angle=swiftshader",
-                            "--enable-unsafe-swiftshader", "--disable-gpu-sandbox", "--no-first-run",
-                            "--disable-background-networking", "--disable-component-update", "--disable-sync",
-                            f"--user-data-dir={profile}", f"--virtual-time-budget={budget_ms}",
-                            "--window-size=800,600",
-                            f"--screenshot={path}", url], capture_output=True, timeout=180, check=False)
-            if not path.is_file():
-                continue
-            image = np.asarray(Image.open(path).convert("RGB"))
-        if drawn_fraction(image) > 0.01:
-            return image
+    with tempfile.TemporaryDirectory(prefix="morph-chromium-") as profile:
+        browser = subprocess.Popen(
+            [CHROMIUM, "--headless=new", "--no-sandbox", "--use-angle=swiftshader", "--enable-unsafe-swiftshader",
+             "--disable-gpu-sandbox", "--no-first-run", "--disable-background-networking",
+             "--disable-component-update", "--disable-sync", "--remote-debugging-port=0",
+             f"--user-data-dir={profile}", "--window-size=800,600", "about:blank"],
+            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        try:
+            return _shoot_when_drawn(Path(profile), url, time.monotonic() + timeout_s)
+        finally:
+            browser.terminate()
+            try:
+                browser.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                browser.kill()
+                browser.wait()
+
+
+def _shoot_when_drawn(profile: Path, url: str, deadline: float) -> np.ndarray:
+    import base64
+    import io
+    import json
+    import urllib.request
+
+    from PIL import Image
+    from websockets.sync.client import connect
+
+    port_file = profile / "DevToolsActivePort"  # chromium writes its debugging port here once it listens
+    while not port_file.is_file() or not port_file.read_text().strip():
+        if time.monotonic() > deadline:
+            pytest.fail("chromium did not open its debugging port")
+        time.sleep(0.1)
+    port = int(port_file.read_text().split()[0])
+    with urllib.request.urlopen(f"http://127.0.0.1:{port}/json/list", timeout=30) as answer:
+        page = next(target for target in json.load(answer) if target["type"] == "page")
+    calls = iter(range(1, 1_000_000))
+
+    def call(socket, method: str, **params):
+        number = next(calls)
+        socket.send(json.dumps({"id": number, "method": method, "params": params}))
+        while True:  # events arrive between answers; skip them
+            message = json.loads(socket.recv(timeout=max(1.0, deadline - time.monotonic())))
+            if message.get("id") == number:
+                if "error" in message:
+                    pytest.fail(f"chromium refused {method}: {message['error']}")
+                return message.get("result", {})
+
+    with connect(page["webSocketDebuggerUrl"], max_size=None, open_timeout=30) as socket:
+        call(socket, "Emulation.setDeviceMetricsOverride", width=800, height=600, deviceScaleFactor=1, mobile=False)
+        call(socket, "Page.navigate", url=url)
+        previous = image = None
+        still = 0  # shots in a row that show the scene and match the one before
+        while time.monotonic() < deadline:
+            time.sleep(0.25)
+            shot = call(socket, "Page.captureScreenshot", format="png")
+            image = np.asarray(Image.open(io.BytesIO(base64.b64decode(shot["data"]))).convert("RGB"))
+            drawn = drawn_fraction(image) > 0.02 and previous is not None and center_difference(previous, image) < 0.001
+            still = still + 1 if drawn else 0
+            if still == 3:
+                return image
+            previous = image
     if image is None:
-        pytest.fail(f"chromium wrote no screenshot of {url}")
+        pytest.fail(f"chromium took no screenshot of {url}")
     return image
 
 
