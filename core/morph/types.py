@@ -44,6 +44,9 @@ class MeshTopology:
         expression_names: E names of expression targets (e.g. ARKit blend shapes), may be empty.
         expression_deltas: [E, N, 3] float32 vertex offsets in metres, or None.
         vertex_groups: name -> [n] int64 vertex indices (e.g. "face", "nose_tip").
+        tile_names: UDIM tile -> name of the mesh part its polygons form, for meshes made of
+            parts that exporters write as separate meshes (a dressed body: 1001 "body", 1002
+            "male_casualsuit01", ...). Empty: the mesh is one part (a tile is only a texture).
         materials: per-polygon material names are not kept; UDIM tiles replace them.
     """
 
@@ -62,6 +65,7 @@ class MeshTopology:
     expression_names: tuple[str, ...] = ()
     expression_deltas: torch.Tensor | None = None
     vertex_groups: Mapping[str, torch.Tensor] = field(default_factory=dict)
+    tile_names: Mapping[int, str] = field(default_factory=dict)
 
     @property
     def num_triangles(self) -> int:
