@@ -39,3 +39,21 @@ def test_baking_needs_one_shape_of_the_topology(renderer, small_mesh):
     verts, topology = small_mesh
     with pytest.raises(InvalidMeshError, match="needs \\[N, 3\\] vertices"):
         bake_textures(topology, verts[None], lambda p: p, 32, renderer)
+
+
+def test_a_mesh_baked_in_another_meshs_frame_reads_the_field_where_that_mesh_puts_it(renderer, small_mesh):
+    from morph.render.cameras import normalization
+
+    verts, topology = small_mesh
+    position = lambda p: (p + 0.5).clamp(0, 1)  # noqa: E731  (colour = normalised position)
+    shrunk = verts * 0.5  # the same surface, half as big (a stand-in mesh inside the full one)
+    full = bake_textures(topology, verts, position, 64, renderer)
+    assert all(np.abs(bake_textures(topology, shrunk, position, 64, renderer)[t].astype(int) - full[t]).max() <= 1
+               for t in full)  # in its own frame a scaled copy reads the same colours
+    (center, scale), (own_center, own_scale) = normalization(verts), normalization(shrunk)
+    in_full_frame = bake_textures(topology, shrunk, position, 64, renderer, frame=(center, scale))
+    # the same as querying the field in the full mesh's frame by hand
+    by_hand = bake_textures(topology, shrunk, lambda p: position((p * own_scale + own_center - center) / scale),
+                            64, renderer)
+    assert all(np.abs(in_full_frame[t].astype(int) - by_hand[t]).max() <= 1 for t in full)
+    assert max(np.abs(in_full_frame[t].astype(int) - full[t]).max() for t in full) > 40

@@ -115,12 +115,14 @@ def _tile_of(uv: torch.Tensor) -> torch.Tensor:
 @torch.no_grad()
 def bake_textures(topology: MeshTopology, verts_world: torch.Tensor,
                   albedo_fn: Callable[[torch.Tensor], torch.Tensor], resolution: int, renderer: Renderer,
-                  padding: int = GUTTER_TEXELS, chunk: int = 1 << 18) -> dict[int, np.ndarray]:
+                  padding: int = GUTTER_TEXELS, chunk: int = 1 << 18,
+                  frame: tuple[torch.Tensor, torch.Tensor] | None = None) -> dict[int, np.ndarray]:
     """One [R, R, 3] uint8 image per UDIM tile of the topology's UVs (row 0 is v = 1).
 
     Arguments as :func:`bake_textures_with_masks`, which also returns where the islands and gutters are.
     """
-    return bake_textures_with_masks(topology, verts_world, albedo_fn, resolution, renderer, padding, chunk)[0]
+    return bake_textures_with_masks(topology, verts_world, albedo_fn, resolution, renderer, padding, chunk,
+                                    frame=frame)[0]
 
 
 def _check_padding(padding) -> None:
@@ -164,6 +166,7 @@ def _finish_tile(values: torch.Tensor, pixels: torch.Tensor, resolution: int,
 def bake_textures_with_masks(topology: MeshTopology, verts_world: torch.Tensor,
                              albedo_fn: Callable[[torch.Tensor], torch.Tensor], resolution: int,
                              renderer: Renderer, padding: int = GUTTER_TEXELS, chunk: int = 1 << 18,
+                             frame: tuple[torch.Tensor, torch.Tensor] | None = None,
                              ) -> tuple[dict[int, np.ndarray], dict[int, np.ndarray]]:
     """(tile -> [R, R, 3] uint8 image, tile -> [R, R] bool: island or gutter texel, False: background).
 
@@ -175,13 +178,17 @@ def bake_textures_with_masks(topology: MeshTopology, verts_world: torch.Tensor,
         resolution: texels per tile side. renderer: any ``Renderer`` plugin.
         padding: gutter width in texels (default 32: mip level 4 reads no background; see the
             module docstring). chunk: points per field query.
+        frame: (center [3], scale []) of the normalisation to query the field in; default the one of
+            ``verts_world`` itself. A mesh that stands in for another (a level of detail of a body)
+            passes the full mesh's, so each surface point reads the colour the field gives it there.
     """
     _check_padding(padding)
     if verts_world.dim() != 2 or verts_world.shape != (topology.num_vertices, 3):
         raise InvalidMeshError(f"bake_textures needs [N, 3] vertices with N = {topology.num_vertices}; "
                                f"got {tuple(verts_world.shape)}")
     device = verts_world.device
-    center, scale = normalization(verts_world)
+    center, scale = normalization(verts_world) if frame is None else (torch.as_tensor(frame[0], device=device),
+                                                                        torch.as_tensor(frame[1], device=device))
     verts_norm = normalize_vertices(verts_world.detach().float(), center.float(), scale.float())
     triangles = topology.triangles.to(device)
     textures, masks = {}, {}
