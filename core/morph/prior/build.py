@@ -13,7 +13,10 @@ Options (the thesis ablations and conventions):
 Joints (bone heads), when the shapes carry them, follow the shape through a linear map fitted
 on the same data: ``joint_basis[k] = Σ_i c_ik ΔJ_i / Σ_i c_ik²`` — the least-squares fit, since
 the projections of different components are orthogonal (ΔS q_k ⟂ ΔS q_l). Every generated body
-gets its own skeleton.
+gets its own skeleton. Helper points (``ShapeSet.helpers``: template points the mesh lacks, e.g.
+MakeHuman's helper geometry that garments bind to) are carried by the same weights, so every
+coefficient vector has its full template, not just the mean; for shapes in the span of the kept
+components (K = M − 1, or data of lower rank) the helpers are reproduced exactly.
 """
 
 from __future__ import annotations
@@ -92,13 +95,9 @@ def build_linear_model(shapes: ShapeSet, num_components: int = 100, basis: str =
         lower, upper = torch.zeros(num_components), torch.ones(num_components)
         units = "raw"
         metadata.update(explained_variance=None, explained_variance_total=None)
-    joint_mean = joint_basis = None
-    if shapes.joints is not None:
-        joints = shapes.joints.reshape(count, -1).double()
-        joint_mean = joints.mean(dim=0)
-        weights = coeffs / coeffs.square().sum(dim=0).clamp_min(1e-30)  # [M, K]
-        joint_basis = (weights.T @ (joints - joint_mean)).float().reshape(num_components, -1, 3)
-        joint_mean = joint_mean.float().reshape(-1, 3)
+    weights = coeffs / coeffs.square().sum(dim=0).clamp_min(1e-30)  # [M, K]
+    joint_mean, joint_basis = _carried(shapes.joints, weights)
+    helper_mean, helper_basis = _carried(shapes.helpers, weights)
     residual = deltas - coeffs @ components
     metadata.update(name=name or metadata.get("name", ""), basis=basis, basis_units=units,
                     num_shapes=count, num_components=num_components,
@@ -108,7 +107,25 @@ def build_linear_model(shapes: ShapeSet, num_components: int = 100, basis: str =
     return LinearModel(mean=mean.float().reshape(-1, 3),
                        basis=components.float().reshape(num_components, -1, 3),
                        lower=lower.float(), upper=upper.float(), topology=shapes.topology,
-                       joint_mean=joint_mean, joint_basis=joint_basis, metadata=metadata)
+                       joint_mean=joint_mean, joint_basis=joint_basis, helper_mean=helper_mean,
+                       helper_basis=helper_basis, template_map=_template_map(shapes), metadata=metadata)
+
+
+def _carried(points: torch.Tensor | None, weights: torch.Tensor):
+    """Points [M, P, 3] that follow the shapes -> (mean [P, 3], basis [K, P, 3]) float32, or (None, None).
+
+    ``weights`` [M, K]: c_ik / Σ_i c_ik², the least-squares map from the projections (module doc).
+    """
+    if points is None:
+        return None, None
+    flat = points.reshape(points.shape[0], -1).double()
+    mean = flat.mean(dim=0)
+    basis = (weights.T @ (flat - mean)).float().reshape(weights.shape[1], -1, 3)
+    return mean.float().reshape(-1, 3), basis
+
+
+def _template_map(shapes: ShapeSet) -> torch.Tensor | None:
+    return None if shapes.template_map is None else shapes.template_map.detach().cpu().long().clone()
 
 
 def project_shapes(model: LinearModel, vertices: torch.Tensor) -> torch.Tensor:

@@ -15,6 +15,10 @@ Layout (tensors, all little-endian, CPU):
     skin_joints/skin_weights [N, I]       optional
     joint_mean          [J, 3]  float32   optional: joints = joint_mean + Σ c_k joint_basis[k]
     joint_basis         [K, J, 3] float32 optional
+    helper_mean         [H, 3]  float32   optional: template points the mesh lacks (MakeHuman's helper
+    helper_basis        [K, H, 3] float32   geometry), helpers = helper_mean + Σ c_k helper_basis[k]
+    template_map        [T]     int64     optional, with the helpers: template vertex t is row
+                                          template_map[t] of cat(vertices [N], helpers [H])
     expression_deltas   [E, N, 3] float32 optional
     group.<name>        [n]     int64     vertex groups
 
@@ -25,6 +29,10 @@ the tensors and that JSON. The file's own bytes are not reproducible (safetensor
 header keys in hash-map order), so the content digest is what identifies a prior: the same
 build gives the same digest on every machine. ``load_prior`` puts it in
 ``metadata["content_sha256"]``.
+
+The helper tensors are optional (all three or none): a file without them loads as before, and its
+template is its mesh (``LinearPrior.template_vertices`` returns the vertices). They keep
+``FORMAT_VERSION`` at 1: an older morph reads such a file and ignores them.
 """
 
 from __future__ import annotations
@@ -54,7 +62,7 @@ _INFO_FIELDS = ("num_vertices", "joint_names", "joint_parents", "expression_name
 
 @dataclass(eq=False)
 class LinearModel:
-    """A linear 3DMM: vertices = mean + Σ_k c_k basis[k], joints likewise. See the module doc."""
+    """A linear 3DMM: vertices = mean + Σ_k c_k basis[k], joints and helpers likewise. See the module doc."""
 
     mean: torch.Tensor
     basis: torch.Tensor
@@ -64,6 +72,9 @@ class LinearModel:
     joint_mean: torch.Tensor | None = None
     joint_basis: torch.Tensor | None = None
     metadata: dict = field(default_factory=dict)
+    helper_mean: torch.Tensor | None = None
+    helper_basis: torch.Tensor | None = None
+    template_map: torch.Tensor | None = None
 
     @property
     def num_coefficients(self) -> int:
@@ -72,6 +83,16 @@ class LinearModel:
     @property
     def num_vertices(self) -> int:
         return int(self.mean.shape[0])
+
+    @property
+    def num_helpers(self) -> int:
+        """H, the template points beyond the mesh's vertices (0 without helpers)."""
+        return 0 if self.helper_mean is None else int(self.helper_mean.shape[0])
+
+    @property
+    def num_template_vertices(self) -> int:
+        """T, the template's vertex count (N without helpers)."""
+        return self.num_vertices if self.template_map is None else int(self.template_map.numel())
 
 
 def _content_sha256(tensors: dict[str, torch.Tensor], info_json: str) -> str:
@@ -99,7 +120,8 @@ def save_prior(path: str | Path, model: LinearModel) -> Path:
     tensors.update({name: getattr(topo, name) for name in _TOPOLOGY_FIELDS})
     optional = {"skin_joints": topo.skin_joints, "skin_weights": topo.skin_weights,
                 "joint_mean": model.joint_mean, "joint_basis": model.joint_basis,
-                "expression_deltas": topo.expression_deltas}
+                "helper_mean": model.helper_mean, "helper_basis": model.helper_basis,
+                "template_map": model.template_map, "expression_deltas": topo.expression_deltas}
     tensors.update({k: v for k, v in optional.items() if v is not None})
     tensors.update({f"group.{k}": v for k, v in topo.vertex_groups.items()})
     # clone: safetensors refuses tensors that share storage (e.g. a group sliced from another)
@@ -150,6 +172,7 @@ def load_prior(path: str | Path) -> LinearModel:
     if missing:
         raise PriorFileError(f"{path} lacks {', '.join(missing)}; it was not written by "
                              f"`morph prior build` (or is damaged): rebuild it")
+    _check_helpers(path, tensors)
     if "content_sha256" in header:
         info["content_sha256"] = header["content_sha256"]
     groups = {k[len("group."):]: v for k, v in tensors.items() if k.startswith("group.")}
@@ -162,4 +185,26 @@ def load_prior(path: str | Path) -> LinearModel:
         expression_deltas=tensors.get("expression_deltas"), vertex_groups=groups)
     return LinearModel(mean=tensors["mean"], basis=tensors["basis"], lower=tensors["lower"],
                        upper=tensors["upper"], topology=topology, joint_mean=tensors.get("joint_mean"),
-                       joint_basis=tensors.get("joint_basis"), metadata=info)
+                       joint_basis=tensors.get("joint_basis"), metadata=info,
+                       helper_mean=tensors.get("helper_mean"), helper_basis=tensors.get("helper_basis"),
+                       template_map=tensors.get("template_map"))
+
+
+def _check_helpers(path: Path, tensors: dict[str, torch.Tensor]) -> None:
+    """PriorFileError unless the optional helper tensors are all absent or all present and consistent."""
+    names = ("helper_mean", "helper_basis", "template_map")
+    present = [name for name in names if name in tensors]
+    if not present:
+        return
+    if len(present) < len(names):
+        missing = ", ".join(name for name in names if name not in tensors)
+        raise PriorFileError(f"{path} has {', '.join(present)} but lacks {missing}; it is damaged: rebuild it "
+                             f"with `morph prior build`")
+    mean, basis, template_map = (tensors[name] for name in names)
+    rows = int(tensors["mean"].shape[0]) + int(mean.shape[0])
+    if (basis.shape[0] != tensors["basis"].shape[0] or tuple(basis.shape[1:]) != tuple(mean.shape)
+            or template_map.ndim != 1 or template_map.numel() == 0
+            or int(template_map.min()) < 0 or int(template_map.max()) >= rows):
+        raise PriorFileError(f"{path} has inconsistent helper tensors (helper_mean {list(mean.shape)}, "
+                             f"helper_basis {list(basis.shape)}, template_map {list(template_map.shape)} "
+                             f"over {rows} rows); rebuild it with `morph prior build`")

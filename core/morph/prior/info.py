@@ -15,7 +15,7 @@ from .file import LinearModel, load_prior, prior_digest
 __all__ = ["prior_info", "describe_prior", "describe_model"]
 
 _METADATA_KEYS = ("name", "source", "sampler", "seed", "num_shapes", "basis", "basis_units",
-                  "train_reconstruction_rms_m",
+                  "train_reconstruction_rms_m", "template",
                   # how the expression targets are named (ictface: ARKit's names or ICT's own)
                   "expression_names_mode", "arkit_shapes", "arkit_missing", "arkit_summed",
                   "ict_only_expressions")
@@ -33,7 +33,7 @@ def _components_for(ratios: list[float], fraction: float) -> int | None:
 
 
 def _describe(topology, lower: torch.Tensor, upper: torch.Tensor, mean: torch.Tensor,
-              num_joints: int, metadata: dict) -> dict:
+              num_joints: int, metadata: dict, model: LinearModel | None = None) -> dict:
     weights = topology.skin_weights
     max_influences = int((weights > 0).sum(dim=1).max()) if weights is not None else 0
     ratios = metadata.get("explained_variance") or []
@@ -49,6 +49,9 @@ def _describe(topology, lower: torch.Tensor, upper: torch.Tensor, mean: torch.Te
         "bounds": {"lower": [round(float(v), 6) for v in lower],
                    "upper": [round(float(v), 6) for v in upper]},
         "joints": num_joints,
+        # template points beyond the mesh (helper geometry that layers bind to) and the template's size
+        "helpers": model.num_helpers if model is not None else 0,
+        "template_vertices": model.num_template_vertices if model is not None else topology.num_vertices,
         "max_skin_influences": max_influences,
         "expressions": len(topology.expression_names),
         "vertex_groups": sorted(topology.vertex_groups),
@@ -68,18 +71,19 @@ def _describe(topology, lower: torch.Tensor, upper: torch.Tensor, mean: torch.Te
 def describe_model(model: LinearModel) -> dict:
     """Info dict of a prior file's model."""
     joints = 0 if model.joint_mean is None else int(model.joint_mean.shape[0])
-    return _describe(model.topology, model.lower, model.upper, model.mean, joints, model.metadata)
+    return _describe(model.topology, model.lower, model.upper, model.mean, joints, model.metadata, model)
 
 
 def describe_prior(prior) -> dict:
     """Info dict of a constructed GeometricPrior (a LinearPrior's file metadata included)."""
     lower, upper = prior.bounds
     model = getattr(prior, "model", None)
-    metadata = model.metadata if isinstance(model, LinearModel) else {}
+    model = model if isinstance(model, LinearModel) else None
+    metadata = model.metadata if model is not None else {}
     with torch.no_grad():
         mean = prior.vertices(torch.zeros(1, prior.num_coefficients, device=lower.device))[0].cpu()
     joints = len(prior.topology.joint_names)
-    info = _describe(prior.topology, lower.cpu(), upper.cpu(), mean, joints, metadata)
+    info = _describe(prior.topology, lower.cpu(), upper.cpu(), mean, joints, metadata, model)
     for key in ("rig", "rest_pose", "humanoid_bones"):  # a plugin's own HumanoidPrior attributes
         value = getattr(prior, key, None)
         if value:
