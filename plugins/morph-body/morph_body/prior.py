@@ -16,6 +16,12 @@ humanoid bone map and its measured rest pose (``rig``, ``humanoid_bones``, ``res
 ``mouth_cavity``, ``tongue``); material regions (skin, ears, fingernails, genitals, lips, nipple,
 toenails, eyes) with MPFB2's roughness, read from anny's data when the ORM texture is baked
 (:mod:`morph_body.regions`). Frame: z-up, metres, facing −y, feet on z = 0.
+
+Its template is MakeHuman's ``hm08`` (metadata ``template``): the prior carries the 5,440 hm08
+vertices its mesh lacks (helper geometry: tights, skirt, hair cap, eyelash strips, teeth, joint
+cubes) through the PCA like the joints, so ``template_vertices(c)`` gives all 19,158 in hm08's order
+for every coefficient vector — what MakeHuman's garments and hair bind to — and
+``template_body_index`` each mesh vertex's hm08 index.
 """
 
 from __future__ import annotations

@@ -18,8 +18,18 @@ prefix of a larger sample equals the smaller one:
 Each shape is anny's rest pose (``out["rest_vertices"]``, bone heads from
 ``out["rest_bone_poses"]``) on the ``anny-quads`` topology (13,718 vertices, 13,710 quads:
 body, eyes and tongue; the same vertex set as anny's triangle topology) with one of the rigs
-in :data:`RIGS` (default: anny's own 104-bone ``anny`` rig), translated so the lowest vertex
-lies on the ground plane z = 0. Every rig is an MPFB2 rig placed on MakeHuman's joint cubes,
+in :data:`RIGS` (default: anny's own 104-bone ``anny`` rig), translated so the lowest body vertex
+lies on the ground plane z = 0.
+
+Helpers: the forward pass runs on anny's ``anny-quads-full`` topology — all 19,158 vertices of
+MakeHuman's base mesh ``hm08`` in its own order, the blend shapes applied to the helper geometry
+too (tights, skirt, hair cap, eyelash strips, teeth, joint cubes), which garments and long hair
+bind to. The body rows are taken through the ``anny-quads`` model's ``base_mesh_vertex_indices``
+(the hm08 vertices it keeps), so the body is the one that model gives (to rounding); the other
+5,440 rows are the shape's ``helpers`` and ``template_map`` puts all of them back in hm08 order
+(:class:`morph.prior.ShapeSet`). The ground offset comes from the body rows only (some helpers
+hang below the feet). One forward pass per batch; topology, skin weights and groups come from the
+``anny-quads`` model. Every rig is an MPFB2 rig placed on MakeHuman's joint cubes,
 so its bone heads are linear in the blend shapes and follow each shape; its skin weights are
 the rig's own MPFB2 weights (all influences). Frame: z-up, metres, facing −y (anny's own).
 
@@ -31,17 +41,26 @@ from __future__ import annotations
 
 import functools
 import importlib.metadata
+from dataclasses import dataclass
 
 import numpy as np
 import torch
 
+from morph.errors import TopologyMismatchError
 from morph.prior import ProgressCallback, ShapeSet, no_progress, topology_from_polygons
 
-__all__ = ["SAMPLER_VERSION", "ANNY_SETTINGS", "RIGS", "anny_settings", "sample_parameters", "sample_shapes",
-           "anny_model"]
+__all__ = ["SAMPLER_VERSION", "ANNY_SETTINGS", "FULL_TOPOLOGY", "TEMPLATE", "RIGS", "anny_settings",
+           "sample_parameters", "sample_shapes", "anny_model", "anny_full_model", "TemplateRows", "template_rows"]
 
-#: bump when the samples or the template attributes change (it is part of the prior cache key)
-SAMPLER_VERSION = 3
+#: bump when the samples or the template attributes change (it is part of the prior cache key);
+#: 4: the prior carries hm08's helper vertices
+SAMPLER_VERSION = 4
+#: anny's topology with every hm08 vertex (``-full``: no vertex dropped for lacking a face)
+FULL_TOPOLOGY = "anny-quads-full"
+#: the template whose vertex numbering ``template_vertices`` follows (MakeHuman's base mesh)
+TEMPLATE = "hm08"
+#: how far anny's full template may stand from ``base.obj`` (metres): it is that file, transformed
+TEMPLATE_TOLERANCE_M = 1e-6
 ANNY_SETTINGS = dict(rig="anny", topology="anny-quads", local_changes="default", phenotypes="all",
                      facial_actions="all", phenotype_blendshapes="original", skinning_method="lbs")
 #: morph's rig name -> anny's rig spec. ``default`` is MPFB2's full default rig (anny calls it
@@ -89,6 +108,57 @@ def anny_model(rig: str = "anny"):
     from anny import Anny
 
     return Anny(**anny_settings(rig)).eval()
+
+
+@functools.lru_cache(maxsize=2)
+def anny_full_model(rig: str = "anny"):
+    """anny on :data:`FULL_TOPOLOGY` with ``rig``: the sampler's forward pass (float64; cached per process)."""
+    from anny import Anny
+
+    return Anny(**{**anny_settings(rig), "topology": FULL_TOPOLOGY}).eval()
+
+
+@dataclass(frozen=True)
+class TemplateRows:
+    """Where the prior's mesh and helpers sit among the template's vertices (int64 tensors).
+
+    Attributes:
+        body: [N] the hm08 index of each mesh vertex (anny-quads' ``base_mesh_vertex_indices``).
+        helpers: [H] the hm08 indices no mesh face uses, ascending.
+        template_map: [T] hm08 vertex t -> row of ``cat(mesh vertices, helpers)``.
+    """
+
+    body: torch.Tensor
+    helpers: torch.Tensor
+    template_map: torch.Tensor
+
+
+def template_rows(model, full_model) -> TemplateRows:
+    """The rows of ``full_model``'s output that are ``model``'s vertices, and the rest (the helpers).
+
+    Checks that ``full_model``'s template is hm08 in ``base.obj``'s order and that its rows at
+    ``model.base_mesh_vertex_indices`` are ``model``'s template: otherwise anny changed, and the
+    helpers would not be where bindings expect them.
+    """
+    from .assets_check import base_mesh_vertices
+
+    template = full_model.template_vertices.double()
+    base = torch.as_tensor(base_mesh_vertices())
+    if template.shape != base.shape or float((template - base).abs().max()) > TEMPLATE_TOLERANCE_M:
+        raise TopologyMismatchError(f"anny's {FULL_TOPOLOGY!r} template ({template.shape[0]} vertices) is not "
+                                    f"{TEMPLATE}'s base.obj ({base.shape[0]}) in its order; the helpers cannot be "
+                                    f"placed: use anny=={anny_version()} as morph-body pins it")
+    body = model.base_mesh_vertex_indices.long().cpu()
+    if float((template[body] - model.template_vertices.double()).abs().max()) > TEMPLATE_TOLERANCE_M:
+        raise TopologyMismatchError(f"anny's {ANNY_SETTINGS['topology']!r} vertices are not the {FULL_TOPOLOGY!r} "
+                                    f"rows its base_mesh_vertex_indices name; use anny=={anny_version()}")
+    is_helper = torch.ones(template.shape[0], dtype=torch.bool)
+    is_helper[body] = False
+    helpers = torch.nonzero(is_helper).squeeze(1)
+    template_map = torch.empty(template.shape[0], dtype=torch.int64)
+    template_map[body] = torch.arange(body.numel())
+    template_map[helpers] = body.numel() + torch.arange(helpers.numel())
+    return TemplateRows(body=body, helpers=helpers, template_map=template_map)
 
 
 def _pair_key(label: str) -> str:
@@ -160,34 +230,42 @@ def rig_metadata(rig: str, joint_names: tuple[str, ...], joint_parents: tuple[in
 
 def sample_shapes(num_shapes: int, seed: int, progress: ProgressCallback = no_progress,
                   rig: str = "anny") -> ShapeSet:
-    """Sample ``num_shapes`` adult bodies (see the module doc) with the template's attributes."""
+    """Sample ``num_shapes`` adult bodies (see the module doc) with the template's attributes and helpers."""
     stage = f"anny: loading MakeHuman data and the {rig!r} rig (first time ~1 min)"
     progress(stage, 0, 0)
-    model = anny_model(rig)
+    model, full_model = anny_model(rig), anny_full_model(rig)
+    rows = template_rows(model, full_model)
     progress(stage, 1, 1)
-    params = [sample_parameters(i, seed, model.phenotype_labels, model.local_change_labels)
+    params = [sample_parameters(i, seed, full_model.phenotype_labels, full_model.local_change_labels)
               for i in range(num_shapes)]
-    vertices = torch.empty(num_shapes, model.template_vertices.shape[0], 3, dtype=torch.float64)
+    vertices = torch.empty(num_shapes, rows.body.numel(), 3, dtype=torch.float64)
+    helpers = torch.empty(num_shapes, rows.helpers.numel(), 3, dtype=torch.float64)
     joints = torch.empty(num_shapes, len(model.bone_labels), 3, dtype=torch.float64)
     stage = f"sampling {num_shapes} bodies"
     progress(stage, 0, num_shapes)
     with torch.no_grad():
         for start in range(0, num_shapes, BATCH):
             chunk = params[start:start + BATCH]
-            out = model(phenotype_kwargs=torch.as_tensor(np.stack([p for p, _ in chunk]), dtype=model.dtype),
-                        local_changes_kwargs=torch.as_tensor(np.stack([c for _, c in chunk]), dtype=model.dtype))
+            dtype = full_model.dtype
+            out = full_model(phenotype_kwargs=torch.as_tensor(np.stack([p for p, _ in chunk]), dtype=dtype),
+                             local_changes_kwargs=torch.as_tensor(np.stack([c for _, c in chunk]), dtype=dtype))
             rest = out["rest_vertices"].double()
-            ground = rest[..., 2].min(dim=1).values  # [B]: lowest point -> z = 0
+            body = rest[:, rows.body]
+            ground = body[..., 2].min(dim=1).values  # [B]: the lowest body point -> z = 0
             offset = torch.zeros(len(chunk), 1, 3, dtype=torch.float64)
             offset[:, 0, 2] = ground
-            vertices[start:start + len(chunk)] = rest - offset
+            vertices[start:start + len(chunk)] = body - offset
+            helpers[start:start + len(chunk)] = rest[:, rows.helpers] - offset
             joints[start:start + len(chunk)] = out["rest_bone_poses"][..., :3, 3].double() - offset
             progress(stage, start + len(chunk), num_shapes)
     topology = _topology(model)
     metadata = {"source": f"MakeHuman via anny {anny_version()}", "sampler": "body",
                 "sampler_version": SAMPLER_VERSION, "seed": seed, "anny_settings": anny_settings(rig),
+                "anny_sampling_topology": FULL_TOPOLOGY, "template": TEMPLATE,
+                "num_helpers": int(rows.helpers.numel()), "num_template_vertices": int(rows.template_map.numel()),
                 "local_change_sigma": LOCAL_CHANGE_SIGMA, "age_range": list(AGE_RANGE)}
     metadata.update(rig_metadata(rig, topology.joint_names, topology.joint_parents,
                                  joints.mean(dim=0).numpy()))
     return ShapeSet(vertices=vertices, topology=topology, joints=joints,
-                    names=tuple(f"body seed {seed} #{i}" for i in range(num_shapes)), metadata=metadata)
+                    names=tuple(f"body seed {seed} #{i}" for i in range(num_shapes)), metadata=metadata,
+                    helpers=helpers, template_map=rows.template_map)
