@@ -12,7 +12,7 @@ per-corner UVs, UDIM tiles), bounds, differentiable vertices in the world frame 
 front towards −y), the box activation around the mean, and — where the prior has them — the
 skeleton and skin weights, the humanoid bone map and rest pose (:class:`morph.protocols.HumanoidPrior`:
 known VRM 1.0 names, every required bone mapped, real joints, a hierarchy that agrees),
-expression targets and vertex groups. Capabilities a prior lacks are
+expression targets, vertex groups and the template vertices. Capabilities a prior lacks are
 skipped. Assets that do not stand upright (z-up but wider than tall) set ``upright = False``.
 """
 
@@ -301,3 +301,19 @@ class GeometricPriorTests(PluginContractTests):
         assert deltas is not None and deltas.shape == (len(topo.expression_names), topo.num_vertices, 3)
         assert len(set(topo.expression_names)) == len(topo.expression_names) and all(topo.expression_names)
         assert deltas.dtype == torch.float32 and torch.isfinite(deltas).all()
+
+    def test_template_vertices(self, prior):
+        """Where a prior gives its whole template (mesh and helper points, ``morph.prior.LinearPrior``): the mesh
+        vertices sit at ``template_body_index`` of it, for any coefficients."""
+        if not hasattr(prior, "template_vertices"):
+            pytest.skip("prior gives no template vertices")
+        lower, upper = prior.bounds
+        coeffs = torch.stack([lower, upper, torch.zeros_like(lower)])
+        with torch.no_grad():
+            template, vertices = prior.template_vertices(coeffs), prior.vertices(coeffs)
+        assert template.shape == (3, prior.num_template_vertices, 3) and template.dtype == torch.float32
+        assert torch.isfinite(template).all()
+        index = prior.template_body_index
+        assert index.shape == (prior.topology.num_vertices,) and index.dtype == torch.int64
+        kept = index >= 0
+        torch.testing.assert_close(template[:, index[kept]], vertices[:, kept], rtol=0, atol=1e-6)
