@@ -19,7 +19,9 @@ Each shape is anny's rest pose (``out["rest_vertices"]``, bone heads from
 ``out["rest_bone_poses"]``) on the ``anny-quads`` topology (13,718 vertices, 13,710 quads:
 body, eyes and tongue; the same vertex set as anny's triangle topology) with one of the rigs
 in :data:`RIGS` (default: anny's own 104-bone ``anny`` rig), translated so the lowest body vertex
-lies on the ground plane z = 0.
+lies on the ground plane z = 0. Every rig is an MPFB2 rig placed on MakeHuman's joint cubes,
+so its bone heads are linear in the blend shapes and follow each shape; its skin weights are
+the rig's own MPFB2 weights (all influences). Frame: z-up, metres, facing −y (anny's own).
 
 Helpers: the forward pass runs on anny's ``anny-quads-full`` topology — all 19,158 vertices of
 MakeHuman's base mesh ``hm08`` in its own order, the blend shapes applied to the helper geometry
@@ -29,12 +31,11 @@ bind to. The body rows are taken through the ``anny-quads`` model's ``base_mesh_
 5,440 rows are the shape's ``helpers`` and ``template_map`` puts all of them back in hm08 order
 (:class:`morph.prior.ShapeSet`). The ground offset comes from the body rows only (some helpers
 hang below the feet). One forward pass per batch; topology, skin weights and groups come from the
-``anny-quads`` model. Every rig is an MPFB2 rig placed on MakeHuman's joint cubes,
-so its bone heads are linear in the blend shapes and follow each shape; its skin weights are
-the rig's own MPFB2 weights (all influences). Frame: z-up, metres, facing −y (anny's own).
+``anny-quads`` model.
 
 anny is imported only here, only when shapes are sampled (its first construction unpacks
-~0.9 GB of MakeHuman data into ``ANNY_CACHE_DIR``, default ``~/.cache/anny``, in about a minute).
+~0.9 GB of MakeHuman data into ``ANNY_CACHE_DIR``, default ``~/.cache/anny``, in about a minute;
+the full topology adds ~0.55 GB per rig).
 """
 
 from __future__ import annotations
@@ -148,6 +149,11 @@ def template_rows(model, full_model) -> TemplateRows:
         raise TopologyMismatchError(f"anny's {FULL_TOPOLOGY!r} template ({template.shape[0]} vertices) is not "
                                     f"{TEMPLATE}'s base.obj ({base.shape[0]}) in its order; the helpers cannot be "
                                     f"placed: use anny=={anny_version()} as morph-body pins it")
+    same = ("bone_labels", "phenotype_labels", "local_change_labels")
+    differ = [name for name in same if list(getattr(model, name)) != list(getattr(full_model, name))]
+    if differ:  # the joints and the sampled parameters come from one model, the skeleton's names from the other
+        raise TopologyMismatchError(f"anny's {FULL_TOPOLOGY!r} and {ANNY_SETTINGS['topology']!r} models differ in "
+                                    f"{', '.join(differ)}; use anny=={anny_version()} as morph-body pins it")
     body = model.base_mesh_vertex_indices.long().cpu()
     if float((template[body] - model.template_vertices.double()).abs().max()) > TEMPLATE_TOLERANCE_M:
         raise TopologyMismatchError(f"anny's {ANNY_SETTINGS['topology']!r} vertices are not the {FULL_TOPOLOGY!r} "

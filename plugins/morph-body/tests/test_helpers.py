@@ -51,6 +51,14 @@ def test_the_full_topology_is_hm08_in_base_obj_order():
     assert set(rows.helpers.tolist()) >= set(range(15328, 18002))  # helper-tights (the data README's numbering)
 
 
+def test_a_model_without_the_helpers_is_refused_as_the_full_topology():
+    from morph.errors import TopologyMismatchError
+    from morph_body.sampler import anny_model, template_rows
+
+    with pytest.raises(TopologyMismatchError, match=r"13718 vertices\) is not hm08's base.obj \(19158\).*anny=="):
+        template_rows(anny_model("anny"), anny_model("anny"))
+
+
 def test_the_sampler_keeps_the_body_it_gave_before_helpers():
     from morph_body.sampler import anny_model, sample_shapes
 
@@ -64,6 +72,7 @@ def test_the_sampler_keeps_the_body_it_gave_before_helpers():
 
 
 def test_template_vertices_have_every_hm08_row(small_body_prior):
+    from morph.prior import describe_prior
     from morph_body.sampler import anny_model
 
     prior = small_body_prior
@@ -71,6 +80,8 @@ def test_template_vertices_have_every_hm08_row(small_body_prior):
     assert prior.template_vertices(coeffs).shape == (2, HM08_VERTICES, 3) and prior.num_template_vertices == HM08_VERTICES
     assert torch.equal(prior.template_body_index, anny_model("anny").base_mesh_vertex_indices.long())
     assert prior.model.metadata["template"] == "hm08" and prior.model.metadata["num_helpers"] == 5440
+    info = describe_prior(prior)  # what `morph prior info body` prints
+    assert (info["helpers"], info["template_vertices"], info["template"]) == (5440, HM08_VERTICES, "hm08")
 
 
 @pytest.fixture(scope="module")
