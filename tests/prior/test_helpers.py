@@ -112,8 +112,9 @@ def test_template_vertices_gradient_matches_finite_differences():
     (gradient,) = torch.autograd.grad(loss, coeffs)
     step = 1e-2
     with torch.no_grad():
-        numeric = torch.stack([((prior.template_vertices(coeffs + step * e) - prior.template_vertices(coeffs - step * e))
-                                * weights).sum() / (2 * step) for e in torch.eye(RANK)[:, None]])
+        numeric = torch.stack([((prior.template_vertices(coeffs + step * e)
+                                 - prior.template_vertices(coeffs - step * e)) * weights).sum() / (2 * step)
+                               for e in torch.eye(RANK)[:, None]])
     assert gradient.abs().min() > 0  # every component moves some template vertex
     torch.testing.assert_close(gradient[0], numeric, rtol=1e-3, atol=1e-4)
 

@@ -106,5 +106,6 @@ class ShapeSet:
         unused = torch.nonzero(~covered[num_vertices:]).squeeze(1)
         if unused.numel():
             raise InvalidMeshError(f"template_map never names helper {int(unused[0])} (row "
-                                   f"{num_vertices + int(unused[0])}; {unused.numel()} of {rows - num_vertices} helpers unused): map "
-                                   f"every helper to a template vertex, or drop the unused helpers")
+                                   f"{num_vertices + int(unused[0])}; {unused.numel()} of {rows - num_vertices} "
+                                   f"helpers unused): map every helper to a template vertex, or drop the unused "
+                                   f"helpers")

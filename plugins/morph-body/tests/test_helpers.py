@@ -77,7 +77,8 @@ def test_template_vertices_have_every_hm08_row(small_body_prior):
 
     prior = small_body_prior
     coeffs = torch.zeros(2, prior.num_coefficients)
-    assert prior.template_vertices(coeffs).shape == (2, HM08_VERTICES, 3) and prior.num_template_vertices == HM08_VERTICES
+    assert prior.template_vertices(coeffs).shape == (2, HM08_VERTICES, 3)
+    assert prior.num_template_vertices == HM08_VERTICES
     assert torch.equal(prior.template_body_index, anny_model("anny").base_mesh_vertex_indices.long())
     assert prior.model.metadata["template"] == "hm08" and prior.model.metadata["num_helpers"] == 5440
     info = describe_prior(prior)  # what `morph prior info body` prints
