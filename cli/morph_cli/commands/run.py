@@ -24,6 +24,8 @@ def run_command(
     seed: int = typer.Option(None, "--seed", help="Shorthand for run.seed."),
     device: str = typer.Option(None, "--device", help="cpu, cuda, cuda:N or auto."),
     threads: int = typer.Option(None, "--threads", help="CPU threads (shorthand for run.threads; 0 = auto)."),
+    wear: str = typer.Option(None, "--wear", help="Layers to wear, comma-separated asset names (`morph assets list`) "
+                             "or 'auto' (an outfit from the prompt's words); shorthand for geometry.wear."),
     resume: bool = typer.Option(False, "--resume", help="Continue from the run folder's last checkpoint."),
     overwrite: bool = typer.Option(False, "--overwrite", help="Replace an existing run folder."),
     print_config: bool = typer.Option(False, "--print-config", help="Print the resolved config and exit."),
@@ -42,7 +44,7 @@ def run_command(
 
         check_output_path(output or "runs")  # in a second, before plugins import (the engine checks again)
     options = {"prompt": prompt, "output": output, "threads": threads, "diffusion_path": diffusion_path,
-               "iterations": iterations, "seed": seed, "device": device}  # typed, above KEY=VALUE: an option wins
+               "iterations": iterations, "seed": seed, "device": device, "wear": wear}  # typed, above KEY=VALUE: an option wins
     config = resolve_from_options(config_file, overrides, geom, renderer, diffusion, options=options, resume=resume)
     if print_config:
         from morph.config import to_yaml

@@ -31,7 +31,11 @@ SHORTHANDS = {
     "iterations": "optim.iterations",
     "device": "run.device",
     "threads": "run.threads",
+    "wear": "geometry.wear",
 }
+
+#: shorthands whose config key is a list: a text value is comma-separated items (``--wear shoes01,fedora01``)
+LIST_SHORTHANDS = ("wear",)
 
 #: the shorthands a prompts file's columns may use: not its own ``prompt`` column, not ``output``
 #: (batch names each row's folder), not ``model`` (in a table of prompts it would read as the
@@ -45,4 +49,10 @@ def shorthand_values(options: Mapping[str, Any]) -> dict[str, Any]:
     Options not given (``None``) are left out; the result is ``resolve_config``'s ``values``
     (typed: a prompt is the text as typed, a path its text).
     """
-    return {SHORTHANDS[name]: value for name, value in options.items() if value is not None}
+    return {SHORTHANDS[name]: _listed(name, value) for name, value in options.items() if value is not None}
+
+
+def _listed(name: str, value: Any) -> Any:
+    if name in LIST_SHORTHANDS and isinstance(value, str):
+        return [part.strip() for part in value.split(",") if part.strip()]
+    return value

@@ -208,6 +208,16 @@ def is_text_key(schema: DictConfig, key: str) -> bool:
     return isinstance(node, (StringNode, EnumNode)) or (isinstance(node, AnyNode) and isinstance(node._value(), str))
 
 
+def _as_list(schema: DictConfig, key: str, value: Any) -> Any:
+    """A list key given one text reads it as comma-separated items (``geometry.wear=shoes01,fedora01``;
+    empty: ``[]``); any other key keeps ``value``."""
+    from omegaconf import ListConfig
+
+    if not isinstance(_schema_node(schema, key), ListConfig):
+        return value
+    return [part.strip() for part in (value or "").split(",") if part.strip()]
+
+
 def dotlist_layer(pairs: list[tuple[str, str]], schema: DictConfig, where: str = "command-line overrides",
                   expected=None) -> DictConfig:
     """The layer of ``KEY=VALUE`` pairs: text keys literal (:func:`unquote`), the others read as YAML.
@@ -234,6 +244,8 @@ def dotlist_layer(pairs: list[tuple[str, str]], schema: DictConfig, where: str =
                 hint = expected(key) if expected is not None else ""
                 raise ConfigError(f"{where}: {key}={raw!r} cannot be read ({problem})"
                                   + (f"; it takes {hint}" if hint else "")) from None
+            if value is None or isinstance(value, str):
+                value = _as_list(schema, key, value)
             if isinstance(value, (dict, list)):
                 value = literal_layer(OmegaConf.create(value), f"{where}: {key}")
         if isinstance(value, str):

@@ -11,7 +11,7 @@ from __future__ import annotations
 import difflib
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable
+from typing import Any, Callable
 
 from ..errors import ConfigError
 
@@ -66,6 +66,8 @@ class AssetCatalogue:
         status: offline: one line, where the files were found or how to get them.
         assets: the assets; counts filled in from the files when :attr:`locate` finds them.
         fetch: ``fetch(dest, url)`` downloads the files (into ``dest`` or the morph cache), returns the folder.
+        frame: the binding files' frame (a :class:`morph.layers.BindingFrame`); None: MakeHuman's y-up
+            decimetres (:data:`morph.layers.Y_UP_DECIMETRES`).
     """
 
     name: str
@@ -78,6 +80,7 @@ class AssetCatalogue:
     status: Callable[[], str]
     assets: Callable[[], list[Asset]]
     fetch: Callable[[Path | None, str | None], Path]
+    frame: Any = None
 
 
 def asset_catalogues() -> list[AssetCatalogue]:

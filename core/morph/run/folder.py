@@ -230,6 +230,12 @@ def rebuild_prior(record: RunRecord) -> Any:
         prior = create_plugin(record.config, "geometry")
     else:
         prior = default_plugin("geometry", record.prior_name)
+    from ..config import recorded_value
+    from .wear import dress_for_run
+
+    recorded_wear = (record.manifest or {}).get("wear") if isinstance(record.manifest, dict) else None
+    prior = dress_for_run(prior, record.config, str(recorded_value(record.config, "run.prompt", "") or ""),
+                          recorded_wear)
     if int(prior.num_coefficients) != record.num_coefficients:
         raise TopologyMismatchError(
             f"run {record.folder} has {record.num_coefficients} coefficients but the installed prior "

@@ -43,6 +43,7 @@ from ..config.files import load_config_file
 from ..config.sections import DEFAULT_PLUGINS, OPTIONAL_SECTIONS, PLUGIN_SECTIONS, plugin_config
 from ..config.text import check_text, dotlist_layer, literal_layer, split_dotlist, unquote, values_layer
 from ..errors import ConfigError
+from ..layers.config import WearConfig
 from ..registry import get_plugin_class, has_plugin
 from .config import CoreConfig
 
@@ -54,6 +55,11 @@ def _section_schema(kind: str, name: str) -> DictConfig:
     schema = OmegaConf.structured(cls.Config)
     OmegaConf.set_struct(schema, False)
     schema.name = name
+    if kind == "geometry":  # the layer keys every prior has (morph.layers.config): the run dresses any prior
+        layer_keys = OmegaConf.structured(WearConfig)
+        for key in layer_keys.keys():
+            if key not in schema:
+                schema[key] = layer_keys._get_node(key)
     OmegaConf.set_struct(schema, True)
     return schema
 

@@ -126,6 +126,9 @@ def build_session(config: DictConfig, plugin_factory: PluginFactory | None = Non
     if not (callable(holds) and holds(plugin_config, "diffusion")):
         _locate_weights(plugin_config)  # a missing model fails now, not after the prior was built
     prior = plugin_factory(plugin_config, "geometry")
+    from .wear import dress_for_run
+
+    prior = dress_for_run(prior, config, run.prompt)  # geometry.wear: the layers join the mesh before it moves
     if callable(getattr(prior, "to", None)):
         prior = prior.to(device) or prior
     if "export" in config:  # export.rest_pose=T on a prior without arms fails now, not after the optimisation

@@ -183,6 +183,10 @@ def write_run_outputs(folder: str | Path, prior: Any, coefficients: Any, z: Any,
                 "export": {"rest_pose": rest_pose},
                 "files": {name: {"bytes": p.stat().st_size, "sha256": file_sha256(p)}
                           for name, p in sorted(recorded.items())}}
+    from .wear import worn_layers
+
+    if worn_layers(prior) is not None:  # geometry.wear as resolved (auto's choice): what a rebuild wears
+        manifest["wear"] = worn_layers(prior)
     if provenance:
         manifest["provenance"] = provenance
     write_json(folder / RUN_MARKER, manifest)
