@@ -4,12 +4,14 @@
 format: scales, ``verts 0`` lines of ``i j k wi wj wk dx dy dz`` and single indices,
 ``delete_verts`` ranges), its ``.obj`` (quads and triangles, UVs) and a ``.mhmat``:
 
-* ``cap`` (a hat, tag ``Hats``): a pyramid of 5 vertices 1 cm above the roof, 4 triangles and
-  a quad brim; it hides the roof (``delete_verts 4 - 8``: by MPFB2's rule the apex's polygons are all
+* ``cap`` (a hat, tag ``Hats``): a pyramid of 5 vertices over the roof (its ring 2 cm above the eaves), 4 triangles
+  and a quad brim; it hides the roof (``delete_verts 4 - 8``: by MPFB2's rule the apex's polygons are all
   hidden, so the 4 roof triangles go, and the walls, which also use 4–7, stay);
 * ``apron`` (a suit, tag ``Casual``): one quad 1 cm in front of the front wall, one vertex
-  bound to the floor corner, the apex and a wall top at once (its weights blend ten joints, more
+  bound to a wall top, the apex and a floor corner at once (its weights blend ten joints, more
   than the rig's nine slots).
+
+On the tiny prior's mean shape each fitted layer is its ``.obj`` (the scales are 1 there).
 
 Both are in morph's world frame (:data:`morph.layers.WORLD_FRAME`): z-up metres. ``tiny_catalogue``
 offers them as the asset catalogue of prior ``tiny``; ``registered_tiny_layers`` registers it
@@ -50,10 +52,10 @@ delete_verts
 4 - 8
 """,
     "obj": """# cap
-v -0.1 -0.1 0.2
-v 0.1 -0.1 0.2
-v 0.1 0.1 0.2
-v -0.1 0.1 0.2
+v -0.08 -0.1 0.22
+v 0.1 -0.08 0.22
+v 0.08 0.1 0.22
+v -0.1 0.08 0.22
 v 0 0 0.3
 vt 0.1 0.1
 vt 0.9 0.1
@@ -78,10 +80,10 @@ x_scale 0 1 0.2
 y_scale 0 3 0.2
 z_scale 0 4 0.2
 verts 0
-0 1 5 0.9 0.05 0.05 0 -0.01 0
-1 0 4 0.9 0.05 0.05 0 -0.01 0
-5 1 6 0.8 0.1 0.1 0 -0.01 0
-0 8 5 0.4 0.3 0.3 0 -0.01 0
+0 1 4 1 0 0 0 -0.01 0
+1 0 5 1 0 0 0 -0.01 0
+5 1 6 1 0 0 0 -0.01 0
+4 8 0 0.8 0.1 0.1 -0.01 -0.02 0.01
 """,
     "obj": """# apron
 v -0.1 -0.11 0
