@@ -129,14 +129,13 @@ def validate_run(folder: Path) -> dict:
     """The CPU tests' checks of a run folder: {validator: {"passed": bool, ...} or {"skipped": reason}}."""
     import numpy as np
 
-    from ..config import create_plugin
     from ..export import error_messages, validate_gltf, validator_unavailable_reason
     from ..io.gltf import read_glb
     from ..io.obj import read_obj
-    from ..run.folder import load_run
+    from ..run.folder import load_run, rebuild_prior
 
     record = load_run(folder)
-    prior = create_plugin(record.config, "geometry")
+    prior = rebuild_prior(record)  # a dressed run's mesh is the dressed prior's (geometry.wear)
     topology = prior.topology
     report: dict = {}
 
