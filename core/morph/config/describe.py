@@ -30,6 +30,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from .fields import choices, value_range
 from .sections import PLUGIN_SECTIONS, section_classes
+from .wear import WearConfig
 
 __all__ = ["field_descriptions", "field_notes", "config_descriptions", "describe_yaml", "missing_descriptions"]
 
@@ -120,6 +121,9 @@ def config_descriptions(config: DictConfig) -> dict[str, str]:
         if section in PLUGIN_SECTIONS:
             kind = PLUGIN_SECTIONS[section]
             out[f"{section}.name"] = f"the {kind} plugin (`morph list-plugins --kind {kind}`)"
+        if section == "geometry":  # the layer keys every geometry section has (morph.config.wear)
+            for key, text in _with_notes(WearConfig).items():
+                out.setdefault(f"geometry.{key}", text)
     return out
 
 

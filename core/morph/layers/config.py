@@ -1,30 +1,14 @@
-"""The layer keys every ``geometry`` section has beside its plugin's own: ``geometry.wear``, ``geometry.delete_hidden``.
-
-They belong to no geometry plugin: the run wraps whichever prior it builds in a
-:class:`~morph.layers.outfit.DressedPrior` when ``wear`` names layers
-(:func:`morph.run.wear.dress_for_run`), so :func:`morph.run.resolve_config` adds these fields to
-the selected plugin's section, and :func:`wear_settings` reads them back from a resolved config or
-from a run's recorded ``config.yaml`` alike.
-"""
+"""Reading the layer keys of a ``geometry`` section (:class:`morph.config.wear.WearConfig`) from a resolved config or
+from a run's recorded ``config.yaml`` alike (a recorded one may predate the keys: then the bare body)."""
 
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass, field
 from typing import Any
 
+from ..config.wear import WearConfig
+
 __all__ = ["WearConfig", "wear_settings"]
-
-
-@dataclass
-class WearConfig:
-    """The layer keys of the ``geometry`` section."""
-
-    # layers to wear: asset names of the prior's catalogue (`morph assets list`), e.g. [male_casualsuit01, shoes01],
-    # or [auto] (an outfit chosen from the prompt's words: docs/guides/assets.md); [] = the bare body (the thesis')
-    wear: list[str] = field(default_factory=list)
-    # hide the body polygons a layer covers (the binding files' delete_verts, by MPFB2's rule); false keeps them
-    delete_hidden: bool = True
 
 
 def wear_settings(config: Any) -> WearConfig:

@@ -42,8 +42,8 @@ from ..config.checks import check_ranges
 from ..config.files import load_config_file
 from ..config.sections import DEFAULT_PLUGINS, OPTIONAL_SECTIONS, PLUGIN_SECTIONS, plugin_config
 from ..config.text import check_text, dotlist_layer, literal_layer, split_dotlist, unquote, values_layer
+from ..config.wear import WearConfig
 from ..errors import ConfigError
-from ..layers.config import WearConfig
 from ..registry import get_plugin_class, has_plugin
 from .config import CoreConfig
 
@@ -55,7 +55,7 @@ def _section_schema(kind: str, name: str) -> DictConfig:
     schema = OmegaConf.structured(cls.Config)
     OmegaConf.set_struct(schema, False)
     schema.name = name
-    if kind == "geometry":  # the layer keys every prior has (morph.layers.config): the run dresses any prior
+    if kind == "geometry":  # the layer keys every prior has (morph.config.wear): the run dresses any prior
         layer_keys = OmegaConf.structured(WearConfig)
         for key in layer_keys.keys():
             if key not in schema:

@@ -1,0 +1,24 @@
+"""The layer keys every ``geometry`` section has beside its plugin's own: ``geometry.wear``, ``geometry.delete_hidden``.
+
+They belong to no geometry plugin: a run wraps whichever prior it builds in a dressed prior when
+``wear`` names layers (:mod:`morph.layers.outfit`, :func:`morph.run.wear.dress_for_run`), so
+:func:`morph.run.resolve_config` adds these fields to the selected plugin's section and
+``--print-config --describe`` describes them from here; :func:`morph.layers.wear_settings` reads them.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+__all__ = ["WearConfig"]
+
+
+@dataclass
+class WearConfig:
+    """The layer keys of the ``geometry`` section."""
+
+    # layers to wear: asset names of the prior's catalogue (`morph assets list`), e.g. [male_casualsuit01, shoes01],
+    # or [auto] (an outfit chosen from the prompt's words: docs/guides/assets.md); [] = the bare body (the thesis')
+    wear: list[str] = field(default_factory=list)
+    # hide the body polygons a layer covers (the binding files' delete_verts, by MPFB2's rule); false keeps them
+    delete_hidden: bool = True
