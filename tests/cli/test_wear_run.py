@@ -9,6 +9,7 @@ import pytest
 import yaml
 
 from morph.testing.tiny_layers import registered_tiny_layers
+from tests.animation.test_animate import _motion_glb
 from tests.cli.helpers import morph
 
 SMALL_RUN = ["-n", "1", "--device", "cpu", "schedule.low_resolution=32", "schedule.high_resolution=32",
@@ -33,6 +34,15 @@ def test_a_dressed_run_bakes_every_layer_and_records_what_auto_chose(monkeypatch
         edited = json.loads((tmp_path / "edit" / "run.json").read_text())
         assert edited["wear"] == ["apron", "cap"]
         assert (tmp_path / "edit" / "textures" / "albedo.1004.png").is_file()
+        # morph animate poses the dressed mesh: the layers' skin comes from the rebuilt dressed prior
+        _motion_glb(run, tmp_path / "walk.glb")
+        assert morph(monkeypatch, "animate", run, tmp_path / "walk.glb", "-o", tmp_path / "anim", "--size", "32") == 0
+        import pygltflib
+
+        animated = pygltflib.GLTF2.load_binary(str(next((tmp_path / "anim").glob("*.glb"))))
+        # every vertex of body and layers is written (one mesh or one per part), and the clip drives the skin
+        assert sum(animated.accessors[p.attributes.POSITION].count for m in animated.meshes for p in m.primitives) >= 18
+        assert animated.animations and animated.skins
 
 
 def test_wear_errors_come_before_any_work(monkeypatch, capsys, tmp_path, tiny_plugins):
