@@ -173,3 +173,28 @@ def test_wear_rules_name_the_value_and_the_fix(tmp_path):
 def test_a_prior_without_a_catalogue_gets_a_clear_error():
     with pytest.raises(ConfigError, match=r"no installed plugin offers one.*leave geometry.wear empty"):
         dress(TinyPrior(), ["cap"])
+
+
+class TinyWithHelper(TinyPrior):
+    """The tiny house with one helper vertex 2 cm above its apex (the template API a body prior with helpers has)."""
+
+    num_template_vertices = 10
+    template_body_index = torch.arange(9)
+
+    def template_vertices(self, coeffs: torch.Tensor) -> torch.Tensor:
+        body = self.vertices(coeffs)
+        return torch.cat([body, body[:, 8:9] + torch.tensor([0.0, 0.0, 0.02])], dim=1)
+
+
+def test_a_layer_bound_to_a_helper_follows_it_and_takes_its_nearest_skin_vertexs_weights(tmp_path):
+    path = tmp_path / "plume.mhclo"
+    path.write_text("basemesh tiny\nobj_file plume.obj\nverts 0\n9\n9 8 4 0.5 0.25 0.25 0 0 0\n9\ndelete_verts\n9\n")
+    (tmp_path / "plume.obj").write_text("v 0 0 0.32\nv 0 0 0.3\nv 0 0 0.32\nvt 0 0\nvt 1 0\nvt 0 1\nf 1/1 2/2 3/3\n")
+    prior = TinyWithHelper()
+    dressed = DressedPrior(prior, [read_binding(path)], WORLD_FRAME)
+    coeffs = torch.tensor([[1.0, 0.0, 0.0, 0.0]])
+    verts = dressed.vertices(coeffs)[0]
+    torch.testing.assert_close(verts[9], prior.template_vertices(coeffs)[0, 9])  # the helper, shaped by the prior
+    topology = dressed.topology
+    torch.testing.assert_close(topology.skin_weights[9], prior.topology.skin_weights[8])  # the apex's weights
+    assert topology.polygon_sizes.numel() == 9 + 1  # a hidden helper hides no body polygon
