@@ -147,7 +147,7 @@ class DressedPrior:
     @property
     def prompt_template(self) -> str:
         """``{prompt}``: a bare prior's template describes what its mesh cannot show (the body's "shaved head,
-        wearing a tank top"); dressed, the layers are the hair and the clothes (set run.prompt_template to add words)."""
+        wearing a tank top"); dressed, the layers are the hair and the clothes (run.prompt_template adds words)."""
         return "{prompt}"
 
     @property
@@ -200,7 +200,8 @@ class DressedPrior:
                 dropped |= hidden_polygons(sizes, corners, self._hidden_body_vertices(binding), self.num_body_vertices)
         return ~dropped
 
-    def _merge(self, body: MeshTopology, bindings: Sequence[Binding], meshes: list, template: torch.Tensor) -> MeshTopology:
+    def _merge(self, body: MeshTopology, bindings: Sequence[Binding], meshes: list,
+               template: torch.Tensor) -> MeshTopology:
         sizes, corners = body.polygon_sizes.cpu().numpy(), body.polygon_vertices.cpu().numpy()
         uv_corners = body.polygon_uvs.cpu().numpy()
         keep = self._kept_polygons(body, bindings)
@@ -278,7 +279,7 @@ class DressedPrior:
         template_deltas = deltas[:, torch.as_tensor(self._template_to_body)]  # [E, T, 3]
         base = template[None]
         with torch.no_grad():
-            layers = [(fit.cpu()(base + template_deltas) - fit(base)) for fit in self.layer_fits]
+            layers = [fit(base + template_deltas) - fit(base) for fit in self.layer_fits]
         return torch.cat([deltas, *layers], dim=1).float()
 
     def _merge_regions(self, bindings: Sequence[Binding], meshes: list) -> MaterialRegions:

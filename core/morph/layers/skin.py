@@ -25,7 +25,8 @@ from .binding import Binding
 __all__ = ["layer_skin", "nearest_body_vertex"]
 
 
-def nearest_body_vertex(template: np.ndarray | torch.Tensor, template_body_index: np.ndarray | torch.Tensor) -> np.ndarray:
+def nearest_body_vertex(template: np.ndarray | torch.Tensor,
+                        template_body_index: np.ndarray | torch.Tensor) -> np.ndarray:
     """[T] int64: for each template vertex, the body vertex (index into the body, 0..N−1) nearest to it.
 
     Args:
