@@ -144,6 +144,7 @@ CATALOGUE = [_asset("clothes", "fedora01", "Hats"), _asset("clothes", "female_ca
      ["male_casualsuit01", "shoes01", "fedora01", "short02", "eyebrow001", "eyelashes01"]),
     ("a construction worker, smiling", ["male_worksuit01", "shoes01", "eyebrow001", "eyelashes01"]),
     ("a sea captain", ["female_casualsuit01", "shoes01", "eyebrow001", "eyelashes01"]),
+    ("a businessman with a braided beard", ["male_elegantsuit01", "shoes01", "eyebrow001", "eyelashes01"]),
 ])
 def test_auto_outfits_from_the_prompts_words(prompt, expected):
     assert choose_outfit(prompt, CATALOGUE, has_mouth=False) == expected

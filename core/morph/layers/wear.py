@@ -33,37 +33,40 @@ _MOUTH_SLOTS = ("teeth", "tongue")
 #: the group a prior's mouth is (MakeHuman's ``helper-tongue``/mouth cavity; morph's body prior names it so)
 MOUTH_GROUP = "mouth_cavity"
 
-#: ``auto``'s table: a word of the prompt -> (slot, the tag or name part it asks for). Tags are
+#: ``auto``'s table: a word of the prompt -> what it asks for, (slot, the tag or name part) pairs. Tags are
 #: MakeHuman's (``Female``, ``Male``, ``Elegant``, ``Sport``, ``Casual``, ``Long``, ``Short``, ``Bob``,
 #: ``Afro``, ``Hats``); "name:" matches a part of the asset's name. "gender" words steer the suit
 #: and the hair; a suit word steers the suit's style.
-AUTO_WORDS: dict[str, tuple[str, str]] = {
-    **{word: ("gender", "female") for word in (
-        "woman", "women", "female", "girl", "lady", "queen", "princess", "mother", "grandmother", "wife", "bride",
-        "sister", "actress", "she", "her")},
-    **{word: ("gender", "male") for word in (
-        "man", "men", "male", "boy", "guy", "gentleman", "king", "prince", "father", "grandfather", "husband",
-        "groom", "brother", "actor", "he", "his")},
-    **{word: ("suit", "elegant") for word in (
-        "suit", "elegant", "wedding", "business", "businessman", "businesswoman", "formal", "tuxedo", "gala",
-        "banker", "lawyer", "executive", "bride", "groom")},
-    **{word: ("suit", "sport") for word in (
-        "sport", "sports", "sporty", "soccer", "football", "runner", "running", "athlete", "athletic", "jogger",
-        "tennis", "gym", "basketball", "footballer")},
-    **{word: ("suit", "name:worksuit") for word in ("worker", "work", "mechanic", "builder", "construction",
-                                                     "janitor", "plumber")},
-    **{word: ("suit", "casual") for word in ("casual", "jeans", "tshirt", "hoodie")},
-    **{word: ("hat", "hats") for word in ("hat", "fedora", "detective", "gangster")},
-    **{word: ("hair", "long") for word in ("long", "longhaired")},
-    **{word: ("hair", "short") for word in ("short", "shorthaired")},
-    "ponytail": ("hair", "name:ponytail"),
-    **{word: ("hair", "name:braid") for word in ("braid", "braids", "braided")},
-    "bob": ("hair", "bob"),
-    "afro": ("hair", "afro"),
-    **{word: ("hair", "") for word in ("hair", "haired", "hairstyle")},
-    **{word: ("bald", "") for word in ("bald", "shaved", "hairless")},
-    **{word: ("teeth", "") for word in ("smile", "smiling", "grin", "grinning", "laugh", "laughing", "teeth")},
-}
+_TABLE: list[tuple[str, str, str]] = [  # (words, slot, tag or "name:" part)
+    ("woman women female girl lady queen princess mother grandmother wife bride sister actress she her "
+     "businesswoman sportswoman policewoman chairwoman saleswoman fisherwoman", "gender", "female"),
+    ("man men male boy guy gentleman king prince father grandfather husband groom brother actor he his "
+     "businessman sportsman policeman chairman salesman fisherman fireman postman craftsman", "gender", "male"),
+    ("suit elegant wedding business businessman businesswoman formal tuxedo gala banker lawyer executive bride groom",
+     "suit", "elegant"),
+    ("sport sports sporty soccer football footballer runner running athlete athletic jogger tennis gym basketball",
+     "suit", "sport"),
+    ("worker work mechanic builder construction janitor plumber", "suit", "name:worksuit"),
+    ("casual jeans tshirt hoodie", "suit", "casual"),
+    ("hat fedora detective gangster", "hat", "hats"),
+    ("long longhaired", "hair", "long"),
+    ("short shorthaired", "hair", "short"),
+    ("ponytail", "hair", "name:ponytail"),
+    ("braid braids braided", "hair", "name:braid"),
+    ("bob", "hair", "bob"),
+    ("afro", "hair", "afro"),
+    ("hair haired hairstyle", "hair", ""),
+    ("bald shaved hairless", "bald", ""),
+    ("smile smiling grin grinning laugh laughing teeth", "teeth", ""),
+]
+AUTO_WORDS: dict[str, tuple[tuple[str, str], ...]] = {}
+for _words, _slot, _wanted in _TABLE:
+    for _word in _words.split():
+        AUTO_WORDS[_word] = AUTO_WORDS.get(_word, ()) + ((_slot, _wanted),)
+
+
+#: words after which a hair word describes no hair style
+_FACIAL_HAIR = {"beard", "beards", "moustache", "mustache", "goatee", "sideburns"}
 
 
 def asset_slot(asset: Asset) -> str | None:
@@ -145,11 +148,12 @@ def choose_outfit(prompt: str, assets: Sequence[Asset], has_mouth: bool) -> list
     words = _words(prompt)
     asked: dict[str, list[str]] = {}
     for position, word in enumerate(words):
-        slot, wanted = AUTO_WORDS.get(word, ("", ""))
-        if slot == "hair" and wanted in ("long", "short") and "hair" not in words[position + 1:position + 3] \
-                and not word.endswith("haired"):
-            continue  # "long" and "short" ask for hair only as "long hair", "short blond hair"
-        if slot:
+        for slot, wanted in AUTO_WORDS.get(word, ()):
+            if slot == "hair" and wanted in ("long", "short") and "hair" not in words[position + 1:position + 3] \
+                    and not word.endswith("haired"):
+                continue  # "long" and "short" ask for hair only as "long hair", "short blond hair"
+            if slot == "hair" and set(words[position + 1:position + 2]) & _FACIAL_HAIR:
+                continue  # "a braided beard" asks for no hair style
             asked.setdefault(slot, []).append(wanted)
     genders = asked.get("gender", [])
     gender = genders[0] if genders else None
