@@ -123,6 +123,8 @@ class DressedPrior:
         meshes = [read_layer_mesh(binding) for binding in bindings]
         self.topology = self._merge(body, bindings, meshes, template)
         self._regions = self._merge_regions(bindings, meshes)
+        for fit in self.layer_fits:  # the steps run in float32: no per-step conversion of the fits' buffers
+            fit.to(torch.float32)
 
     # ---- the template (helper A's API, identity where a prior has no helper geometry) ----
     def _template(self, coeffs: torch.Tensor) -> torch.Tensor:
