@@ -199,3 +199,19 @@ def test_a_layer_bound_to_a_helper_follows_it_and_takes_its_nearest_skin_vertexs
     topology = dressed.topology
     torch.testing.assert_close(topology.skin_weights[9], prior.topology.skin_weights[8])  # the apex's weights
     assert topology.polygon_sizes.numel() == 9 + 1  # a hidden helper hides no body polygon
+
+
+from morph.testing import GeometricPriorTests  # noqa: E402  (the conformance suite, run on a dressed prior)
+
+
+class TestDressedTinyConforms(GeometricPriorTests):
+    """What users of a prior rely on holds for the tiny prior wearing both layers."""
+
+    plugin = TinyPrior
+
+    @pytest.fixture(scope="class")
+    @classmethod
+    def prior(cls, plugin_config, tmp_path_factory):
+        paths = write_tiny_layers(tmp_path_factory.mktemp("conformance-layers"))
+        return DressedPrior(cls.plugin(plugin_config), [read_binding(paths["apron"]), read_binding(paths["cap"])],
+                            WORLD_FRAME)

@@ -181,9 +181,11 @@ class DressedPrior:
         return self
 
     def __getattr__(self, name: str) -> Any:
-        # everything else (bounds, num_coefficients, version, rig, humanoid_bones, model, config…) is the prior's
-        if name.startswith("__") or name == "inner":
-            raise AttributeError(name)
+        # everything else (bounds, num_coefficients, version, rig, humanoid_bones, config…) is the prior's; not its
+        # ``model`` (a LinearModel's mean and basis are the bare body's, not this mesh's) nor its template
+        if name.startswith("__") or name in ("inner", "model") or name.startswith("template_") \
+                or name == "num_template_vertices":
+            raise AttributeError(f"{type(self).__name__} has no {name!r} (the body's is .inner.{name})")
         return getattr(self.inner, name)
 
     # ---- building the merged topology ----

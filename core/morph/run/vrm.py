@@ -32,7 +32,8 @@ _KNOWN_SOURCES = {
 
 def data_licenses(prior: Any, prior_name: str) -> str:
     """One paragraph: the licences of the data ``prior`` was built from, as its file records them."""
-    model = getattr(prior, "model", None)
+    # a dressed prior (morph.layers.DressedPrior) keeps the body's data as .inner
+    model = getattr(prior, "model", None) or getattr(getattr(prior, "inner", None), "model", None)
     metadata = getattr(model, "metadata", None) or {}
     source = str(metadata.get("source", ""))
     if metadata.get("license"):
