@@ -126,7 +126,7 @@ class DressedPrior:
         for fit in self.layer_fits:  # the steps run in float32: no per-step conversion of the fits' buffers
             fit.to(torch.float32)
 
-    # ---- the template (helper A's API, identity where a prior has no helper geometry) ----
+    # ---- the template (LinearPrior.template_vertices / template_body_index; the body itself without them) ----
     def _template(self, coeffs: torch.Tensor) -> torch.Tensor:
         template_vertices = getattr(self.inner, "template_vertices", None)
         return template_vertices(coeffs) if callable(template_vertices) else self.inner.vertices(coeffs)
