@@ -171,6 +171,23 @@ def test_wear_rules_name_the_value_and_the_fix(tmp_path):
         assert worn.wear == ("apron", "cap")
 
 
+def test_a_prior_file_without_the_catalogues_template_is_refused(tmp_path):
+    """Bindings number template vertices: a prior that does not say it has their template (a body prior
+    built before it carried hm08's helpers) would misplace every layer silently."""
+    import dataclasses
+
+    from morph.hooks import get_plugin_manager
+    from morph.testing.tiny_layers import _CatalogueHook, tiny_catalogue
+
+    hook = _CatalogueHook(dataclasses.replace(tiny_catalogue(tmp_path), template="hm08"))
+    get_plugin_manager().register(hook)
+    try:
+        with pytest.raises(ConfigError, match=r"binds to template 'hm08'.*has no template.*geometry.rebuild=true"):
+            dress(TinyPrior(), ["cap"])
+    finally:
+        get_plugin_manager().unregister(hook)
+
+
 def test_a_prior_without_a_catalogue_gets_a_clear_error():
     with pytest.raises(ConfigError, match=r"no installed plugin offers one.*leave geometry.wear empty"):
         dress(TinyPrior(), ["cap"])

@@ -68,6 +68,8 @@ class AssetCatalogue:
         fetch: ``fetch(dest, url)`` downloads the files (into ``dest`` or the morph cache), returns the folder.
         frame: the binding files' frame (a :class:`morph.layers.BindingFrame`); None: MakeHuman's y-up
             decimetres (:data:`morph.layers.Y_UP_DECIMETRES`).
+        template: the template the bindings number their vertices on (``hm08``); a prior must say it
+            has that template (its file's metadata ``template``) before it wears them. "": no check.
     """
 
     name: str
@@ -81,6 +83,7 @@ class AssetCatalogue:
     assets: Callable[[], list[Asset]]
     fetch: Callable[[Path | None, str | None], Path]
     frame: Any = None
+    template: str = ""
 
 
 def asset_catalogues() -> list[AssetCatalogue]:

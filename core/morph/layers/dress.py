@@ -13,7 +13,7 @@ from .binding import read_binding
 from .catalogue import AssetCatalogue, asset_catalogues
 from .wear import AUTO, MOUTH_GROUP, choose_outfit, outfit_assets
 
-__all__ = ["catalogue_for_prior", "resolve_wear", "dress"]
+__all__ = ["catalogue_for_prior", "check_template", "resolve_wear", "dress"]
 
 
 def catalogue_for_prior(prior_name: str) -> AssetCatalogue:
@@ -28,6 +28,24 @@ def catalogue_for_prior(prior_name: str) -> AssetCatalogue:
                       f"bare {prior_name} prior")
 
 
+def check_template(prior: Any, catalogue: AssetCatalogue) -> None:
+    """ConfigError unless ``prior`` numbers its template as ``catalogue``'s bindings do.
+
+    A binding names template vertices by number; a prior file built before it carried the template
+    (the body prior before sampler version 4, numbered in anny's order without the helpers) would
+    put every layer in the wrong place without any error, so the prior must say which template it has.
+    """
+    if not catalogue.template:
+        return
+    model = getattr(prior, "model", None)
+    have = str(getattr(model, "metadata", {}).get("template", "")) if model is not None else ""
+    if have != catalogue.template:
+        found = f"template {have!r}" if have else "no template (it predates the helper vertices)"
+        raise ConfigError(f"geometry.wear: catalogue {catalogue.name!r} binds to template {catalogue.template!r}, but "
+                          f"this {prior.name} prior file has {found}; rebuild it (geometry.rebuild=true, or "
+                          f"`morph prior build` for an explicit geometry.path) and wear the layers again")
+
+
 def has_mouth(prior: Any) -> bool:
     """Whether teeth and a tongue may be worn: the prior's topology has a ``mouth_cavity`` vertex group."""
     return MOUTH_GROUP in prior.topology.vertex_groups
@@ -37,6 +55,7 @@ def resolve_wear(wear: Sequence[str], prompt: str, prior: Any) -> tuple[AssetCat
     """``geometry.wear`` -> (the catalogue, its checked assets in wear order); ``[auto]`` reads ``prompt``."""
     names = [str(name) for name in wear]
     catalogue = catalogue_for_prior(prior.name)
+    check_template(prior, catalogue)
     assets = catalogue.assets()
     mouth = has_mouth(prior)
     if AUTO in names:

@@ -138,7 +138,8 @@ def catalogue() -> AssetCatalogue:
         description="MakeHuman system assets: 20 clothes (13 suits, 6 shoes, a hat), 10 hair styles, 12 eyebrows, "
                     "4 eyelashes, 6 teeth, a tongue, 7 proxy topologies; bound to hm08",
         source=f"{REPOSITORY_URL} @ {COMMIT}", licence=LICENCE, env_var=ENV_VAR, locate=locate_assets,
-        status=_status, assets=list_assets, fetch=lambda dest, url: fetch_assets(dest, url))
+        status=_status, assets=list_assets, fetch=lambda dest, url: fetch_assets(dest, url),
+        template="hm08")
 
 
 def record_files(folder: str | os.PathLike) -> str:
