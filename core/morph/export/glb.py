@@ -22,6 +22,13 @@ What a game engine or Blender gets:
 * **Morph targets.** Expression shapes become POSITION-delta targets on every primitive, with
   names in ``mesh.extras.targetNames`` (the convention Blender and three.js read) and default
   weights 0; optional shape keys (``pc1``…, :mod:`.shape_keys`) follow them as more targets.
+* **Parts.** A topology whose ``tile_names`` names parts (:mod:`.parts`: a dressed body) is
+  written as one mesh and one node per part, each named after its part, every node bound to the
+  one skin (one joint hierarchy); each part has its own primitive and material per tile (named
+  after the part, ``<part>_<tile>`` when it spans several tiles; images ``albedo.<material>``),
+  and every part's mesh carries every morph target under the same names, so one weight (and
+  the animation's ``weights`` channel, one per mesh node) drives them all. Without
+  ``tile_names`` the file is one mesh named ``name``, as before.
 * **Animation.** ``animation=`` a :class:`~morph.animation.clip.Clip` adds one glTF animation
   (rotation channels on the joints, translation on the roots, ``weights`` on the mesh node;
   :mod:`.glb_animation`); without it the file holds the rest pose only, as before.
@@ -45,6 +52,7 @@ from .images import encode_png
 from .skin import skin_influence_sets
 from ..arrays import as_numpy
 from ..frames import morph_to_gltf
+from .parts import mesh_parts, part_material_names
 from .udim import polygon_tiles, tile_origin
 
 __all__ = ["write_glb"]
@@ -179,18 +187,22 @@ def _add_image(gltf: gl.GLTF2, buffer: _Buffer, name: str, image: Any) -> int:
     return len(gltf.textures) - 1
 
 
-def _add_material(gltf: gl.GLTF2, buffer: _Buffer, tile: int, texture: Any | None, orm: Any | None = None) -> int:
-    """The tile's material: baked albedo as base colour and, with ``orm``, one linear image read by
-    both ``occlusionTexture`` (R) and ``metallicRoughnessTexture`` (G roughness, B metalness); the
-    factors are then 1, so the texture's values are the material's (glTF 2.0 §3.9.2)."""
+def _add_material(gltf: gl.GLTF2, buffer: _Buffer, tile: int, texture: Any | None, orm: Any | None = None,
+                  name: str | None = None) -> int:
+    """The tile's material (``name``, default ``udim_<tile>``): baked albedo as base colour and, with
+    ``orm``, one linear image read by both ``occlusionTexture`` (R) and ``metallicRoughnessTexture``
+    (G roughness, B metalness); the factors are then 1, so the texture's values are the material's
+    (glTF 2.0 §3.9.2). Images are named ``albedo.<tile>`` / ``orm.<tile>``, or after the material
+    when it is named (a part's: ``albedo.<part>``)."""
     pbr = gl.PbrMetallicRoughness(metallicFactor=0.0, roughnessFactor=_ROUGHNESS)
+    suffix = tile if name is None else name
     if texture is None:
         pbr.baseColorFactor = [0.8, 0.8, 0.8, 1.0]
     else:
-        pbr.baseColorTexture = gl.TextureInfo(index=_add_image(gltf, buffer, f"albedo.{tile}", texture))
-    material = gl.Material(name=f"udim_{tile}", pbrMetallicRoughness=pbr)
+        pbr.baseColorTexture = gl.TextureInfo(index=_add_image(gltf, buffer, f"albedo.{suffix}", texture))
+    material = gl.Material(name=name or f"udim_{tile}", pbrMetallicRoughness=pbr)
     if orm is not None:
-        index = _add_image(gltf, buffer, f"orm.{tile}", orm)
+        index = _add_image(gltf, buffer, f"orm.{suffix}", orm)
         pbr.metallicFactor, pbr.roughnessFactor = 1.0, 1.0
         pbr.metallicRoughnessTexture = gl.TextureInfo(index=index)
         material.occlusionTexture = gl.OcclusionTextureInfo(index=index, strength=1.0)
@@ -238,7 +250,8 @@ def write_glb(path: str | Path, verts_world: Any, topology: MeshTopology,
             it adds the skin, without it the GLB is unskinned.
         expression_deltas: [E, N, 3] world-frame offsets overriding ``topology.expression_deltas``
             (e.g. deltas fitted to this identity); None uses the topology's.
-        name: mesh and node name.
+        name: mesh and node name (a topology made of parts names its meshes after them; ``name``
+            then names the scene and the animation).
         shape_keys: name -> [N, 3] world-frame offsets written as extra morph targets after the
             expressions (e.g. ``pc1``… from :func:`~morph.export.shape_keys.component_shape_keys`).
         animation: a :class:`~morph.animation.clip.Clip` on this asset's joints and expression
@@ -278,25 +291,35 @@ def write_glb(path: str | Path, verts_world: Any, topology: MeshTopology,
     gltf = gl.GLTF2(asset=gl.Asset(generator="morph (pygltflib)", version="2.0"))
     gltf.samplers.append(gl.Sampler(magFilter=9729, minFilter=9987, wrapS=33071, wrapT=33071))
     buffer = _Buffer(gltf)
-    primitives = []
-    for tile in tiles:
-        in_tile = np.nonzero(tile_of_triangle == tile)[0]
-        primitive = _tile_primitive(buffer, tile, triangles[in_tile], triangle_uvs[in_tile], uvs, positions,
-                                    normals, skin, joint_type, deltas_gltf)
-        primitive.material = _add_material(gltf, buffer, tile, None if textures is None else textures[tile],
-                                           None if orm is None else orm[tile])
-        primitives.append(primitive)
+    # (mesh name, [(tile, material name, triangle indices)]): one mesh per part, or one mesh of every tile
+    parts = mesh_parts(topology)
+    if parts:
+        meshes = [(part.name, [(tile, material, part.triangles[tile_of_triangle[part.triangles] == tile])
+                               for tile, material in part_material_names(part).items()]) for part in parts]
+    else:
+        meshes = [(name, [(tile, None, np.nonzero(tile_of_triangle == tile)[0]) for tile in tiles])]
+    for mesh_name, pieces in meshes:
+        primitives = []
+        for tile, material, in_tile in pieces:
+            primitive = _tile_primitive(buffer, tile, triangles[in_tile], triangle_uvs[in_tile], uvs, positions,
+                                        normals, skin, joint_type, deltas_gltf)
+            primitive.material = _add_material(gltf, buffer, tile, None if textures is None else textures[tile],
+                                               None if orm is None else orm[tile], name=material)
+            primitives.append(primitive)
+        mesh = gl.Mesh(name=mesh_name, primitives=primitives)
+        if deltas_gltf is not None:  # every part gets every target, so one weight drives them all
+            mesh.weights = [0.0] * len(deltas_gltf)
+            mesh.extras = {"targetNames": target_names}
+        gltf.meshes.append(mesh)
+        gltf.nodes.append(gl.Node(name=mesh_name, mesh=len(gltf.meshes) - 1))
     if not gltf.images:
         gltf.samplers = []
-    mesh = gl.Mesh(name=name, primitives=primitives)
-    if deltas_gltf is not None:
-        mesh.weights = [0.0] * len(deltas_gltf)
-        mesh.extras = {"targetNames": target_names}
-    gltf.meshes.append(mesh)
-    gltf.nodes.append(gl.Node(name=name, mesh=0))
-    roots = [0]
-    if skin is not None:
-        gltf.nodes[0].skin, skeleton_roots = _add_skeleton(gltf, buffer, topology, morph_to_gltf(joints))
+    mesh_nodes = list(range(len(meshes)))
+    roots = list(mesh_nodes)
+    if skin is not None:  # one skin, shared by every part's node
+        skin_index, skeleton_roots = _add_skeleton(gltf, buffer, topology, morph_to_gltf(joints))
+        for node in mesh_nodes:
+            gltf.nodes[node].skin = skin_index
         roots += skeleton_roots
     if animation is not None:
         if len(animation.joint_names) and skin is None:
@@ -307,7 +330,7 @@ def write_glb(path: str | Path, verts_world: Any, topology: MeshTopology,
                                         "topology.joint_names); retarget the clip onto this asset first")
         joint_nodes = gltf.skins[0].joints if skin is not None else []
         add_animation(gltf, buffer, animation, joint_nodes, [int(p) for p in topology.joint_parents] if skin else [],
-                      0, target_names, name=f"{name} animation")
+                      mesh_nodes[0] if len(mesh_nodes) == 1 else mesh_nodes, target_names, name=f"{name} animation")
     gltf.scenes.append(gl.Scene(name=name, nodes=roots))
     gltf.scene = 0
     buffer.finish()

@@ -15,7 +15,9 @@ Added to the GLB that :func:`~morph.export.write_glb` builds, before it is writt
 * **Root translation.** A ``translation`` channel on each root joint: its rest offset (the node's
   translation) plus the clip's root translation, turned into glTF axes.
 * **Expression weights.** One ``weights`` channel on the mesh node, ``T × M`` values for the M
-  morph targets in ``mesh.extras.targetNames`` order; targets the clip does not drive stay 0.
+  morph targets in ``mesh.extras.targetNames`` order; targets the clip does not drive stay 0. A
+  mesh made of parts (one node per part, every part with the same targets) gets one channel per
+  part's node, all reading one output accessor.
 
 pygltflib builds the JSON; the accessors go into the same binary chunk as the mesh.
 """
@@ -80,7 +82,7 @@ def _weights_table(clip: Any, target_names: Sequence[str]) -> np.ndarray | None:
 
 
 def add_animation(gltf: gl.GLTF2, buffer: Any, clip: Any, joint_nodes: Sequence[int], joint_parents: Sequence[int],
-                  mesh_node: int, target_names: Sequence[str], name: str = "animation") -> int:
+                  mesh_node: int | Sequence[int], target_names: Sequence[str], name: str = "animation") -> int:
     """Append ``clip`` as ``gltf.animations[…]``; returns its index.
 
     Args:
@@ -88,7 +90,8 @@ def add_animation(gltf: gl.GLTF2, buffer: Any, clip: Any, joint_nodes: Sequence[
         clip: the :class:`~morph.animation.clip.Clip` (already on this asset's joints and targets).
         joint_nodes: J node indices of the skin's joints (clip order); empty for an unrigged mesh.
         joint_parents: J parent indices (−1 for a root).
-        mesh_node: the node holding the mesh (the ``weights`` channel's target).
+        mesh_node: the node holding the mesh (the ``weights`` channel's target), or the nodes of a
+            mesh made of parts (one ``weights`` channel each, sharing one output accessor).
         target_names: the mesh's morph targets, ``mesh.extras.targetNames`` order.
     """
     count = clip.num_frames
@@ -120,7 +123,12 @@ def add_animation(gltf: gl.GLTF2, buffer: Any, clip: Any, joint_nodes: Sequence[
         if weights.shape[0] != count:
             raise InputFileError(f"the clip has {count} skeletal frames but {weights.shape[0]} frames of "
                                  f"expression weights; both parts must share the frames")
-        channel(mesh_node, "weights", weights.reshape(-1), "SCALAR")
+        nodes = [mesh_node] if isinstance(mesh_node, (int, np.integer)) else list(mesh_node)
+        output = buffer.accessor(weights.reshape(-1), "SCALAR", _FLOAT, target=None)
+        for node in nodes:  # a mesh made of parts: the same weights drive every part's node
+            animation.samplers.append(gl.AnimationSampler(input=times, output=output, interpolation="LINEAR"))
+            animation.channels.append(gl.AnimationChannel(sampler=len(animation.samplers) - 1,
+                                                          target=gl.AnimationChannelTarget(node=node, path="weights")))
     if not animation.channels:
         raise InputFileError("the clip moves no joint and drives no expression of this asset; nothing to animate")
     gltf.animations.append(animation)

@@ -8,6 +8,13 @@ Blender's OBJ importer links to its Principled BSDF — one grey image each, sin
 reads neither ``-imfchan`` nor an occlusion map); ``usemtl`` is
 switched wherever the tile changes rather than regrouping faces, which would reorder them.
 
+Parts: a topology whose ``tile_names`` names parts (:mod:`.parts`: a dressed body) is written as
+one ``o <part>`` / ``g <part>`` per part with ``usemtl <part>`` (``<part>_<tile>`` for a part
+spanning several tiles) and one MTL entry per material; its polygons are then grouped part by
+part (each part's in the prior's order; parts by their lowest tile), the ``v`` and ``vt`` lists
+stay the prior's, so the vertex indices are the topology's. Without ``tile_names`` the file is
+one object ``morph``, as before.
+
 Axes: OBJ has no declared up axis, and Blender, Maya, Houdini and game-engine importers read it
 as y-up. The file is therefore written y-up by default — obj (x, y, z) = morph world (x, z, −y),
 the same rotation as the GLB — which a y-up importer (e.g. Blender's default "Up: Y,
@@ -34,6 +41,7 @@ from ..frames import MORPH_TO_Y_UP
 from ..io.obj import ObjMesh, write_mtl, write_obj_mesh
 from ..types import MeshTopology
 from .images import texture_filename
+from .parts import mesh_parts, part_material_names
 from .udim import polygon_tiles
 
 __all__ = ["write_obj", "material_name"]
@@ -48,8 +56,9 @@ def _check_up_axis(up_axis: str) -> None:
         raise ExportError(f"up_axis must be 'y' (OBJ convention) or 'z' (morph world), got {up_axis!r}")
 
 
-def _mtl_comments(pbr_maps: Mapping[int, Mapping[str, str]] | None) -> list[str]:
-    comments = ["morph: one material per UDIM tile; the albedo is baked, so no lighting terms"]
+def _mtl_comments(pbr_maps: Mapping[int, Mapping[str, str]] | None, parts: bool = False) -> list[str]:
+    comments = [("morph: one material per mesh part (per UDIM tile of a part that spans several)" if parts else
+                 "morph: one material per UDIM tile") + "; the albedo is baked, so no lighting terms"]
     if pbr_maps:
         comments.append("map_Pr / map_Pm: roughness and metalness (PBR extension; Blender's OBJ importer reads them); "
                         "the occlusion has no MTL statement, it is the R channel of the GLB's and USD's ORM texture")
@@ -92,15 +101,37 @@ def write_obj(path: str | Path, verts_world: Any, topology: MeshTopology,
     path = Path(path)
     mtl_path = path.with_suffix(".mtl")
     sizes = as_numpy(topology.polygon_sizes, np.int64)
+    parts = mesh_parts(topology)
     mesh = ObjMesh(vertices=verts, polygon_sizes=sizes, polygon_vertices=as_numpy(topology.polygon_vertices, np.int64),
                    uvs=as_numpy(topology.uvs, np.float64), polygon_uvs=as_numpy(topology.polygon_uvs, np.int64),
                    polygon_materials=[material_name(tile) for tile in tiles_per_polygon])
+    names = {tile: material_name(tile) for tile in tiles}
+    if parts:
+        mesh, names = _by_part(mesh, parts, tiles_per_polygon)
     comments = [f"morph mesh: {len(verts)} vertices, {len(sizes)} polygons "
                 f"({int((sizes == 4).sum())} quads), UDIM tiles {', '.join(map(str, tiles))}",
                 f"units: metres; up axis: {up_axis}"
                 + (" (obj x, y, z = morph world x, z, -y; front faces +z)" if up_axis == "y" else " (morph world)")]
-    materials = {material_name(tile): {"map_Kd": material_for_tile[tile], **(pbr_maps or {}).get(tile, {})}
+    if parts:
+        comments.append(f"parts: {', '.join(part.name for part in parts)} (one object, group and material each)")
+    materials = {names[tile]: {"map_Kd": material_for_tile[tile], **(pbr_maps or {}).get(tile, {})}
                  for tile in tiles}
-    write_mtl(mtl_path, materials, _mtl_comments(pbr_maps))
-    write_obj_mesh(path, mesh, comments, mtllib=mtl_path.name, object_name="morph")
+    write_mtl(mtl_path, materials, _mtl_comments(pbr_maps, bool(parts)))
+    write_obj_mesh(path, mesh, comments, mtllib=mtl_path.name, object_name=None if parts else "morph")
     return path, mtl_path
+
+
+def _by_part(mesh: ObjMesh, parts: list, tiles_per_polygon: np.ndarray) -> tuple[ObjMesh, dict[int, str]]:
+    """``mesh`` with its polygons grouped part by part (each part's in the prior's order), every
+    polygon's object and material its part's; returns it and tile -> material name."""
+    order = np.concatenate([part.polygons for part in parts])
+    sizes = mesh.polygon_sizes
+    starts = np.concatenate([[0], np.cumsum(sizes)])
+    corners = np.concatenate([np.arange(starts[p], starts[p + 1]) for p in order])
+    names = {tile: name for part in parts for tile, name in part_material_names(part).items()}
+    part_of = {int(p): part.name for part in parts for p in part.polygons}
+    regrouped = ObjMesh(vertices=mesh.vertices, polygon_sizes=sizes[order], polygon_vertices=mesh.polygon_vertices[corners],
+                        uvs=mesh.uvs, polygon_uvs=mesh.polygon_uvs[corners],
+                        polygon_materials=[names[int(tiles_per_polygon[p])] for p in order],
+                        polygon_objects=[part_of[int(p)] for p in order])
+    return regrouped, names

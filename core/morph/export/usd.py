@@ -23,6 +23,12 @@ What a film/VFX pipeline (Solaris, Maya, Omniverse, Unreal's USD stage) gets fro
   to the GLB's joint nodes — the skeleton is placed for this shape. Every influence is kept:
   ``primvars:skel:jointIndices``/``jointWeights`` with ``elementSize`` = the largest number of
   influences of any vertex, rows summing to 1; ``skel:geomBindTransform`` is the identity.
+* **Parts.** A topology whose ``tile_names`` names parts (:mod:`.parts`: a dressed body) gets one
+  ``Mesh`` prim per part (``<root>/<part>``, instead of ``<root>/Mesh``) under the one
+  ``SkelRoot``, each with its own points (the part's vertices only), ``st`` primvar, material
+  subsets (materials named after the part, ``<part>_<tile>`` when it spans several tiles), skin
+  primvars and blend shapes (every part has every blend shape, so one weight drives them all),
+  each bound to the one ``Skeleton``.
 * **Blend shapes.** Expression targets and optional shape keys (``pc1``…, see
   :mod:`.shape_keys`) as ``UsdSkelBlendShape`` children of the mesh (offsets in metres; sparse
   ``pointIndices`` where fewer than ¾ of the vertices move). An unrigged prior with blend shapes
@@ -56,6 +62,7 @@ from ..types import DEFAULT_ROUGHNESS, MeshTopology
 from .glb_animation import hemisphere_continuous
 from .skin import skin_influence_sets
 from ..arrays import as_numpy
+from .parts import mesh_parts, part_material_names, part_topology
 from .udim import polygon_tiles, tile_origin
 
 __all__ = ["write_usd"]
@@ -302,6 +309,42 @@ def _add_animation(stage, path: str, skeleton, remap, topology: MeshTopology, jo
     UsdSkel.BindingAPI.Apply(skeleton.GetPrim()).CreateAnimationSourceRel().SetTargets([animation.GetPath()])
 
 
+def _add_mesh(stage, mesh_path: str, materials_path: str, verts: np.ndarray, topology: MeshTopology,
+              material_for_tile: Mapping[int, str], material_names: set[str],
+              texture_for_tile: Mapping[int, str] | None, orm_for_tile: Mapping[int, str] | None):
+    """The ``Mesh`` prim of ``topology`` at ``mesh_path`` ([n, 3] ``verts``), one material per tile under
+    ``materials_path`` bound through a ``GeomSubset``; returns (mesh, names taken among its children)."""
+    from pxr import Sdf, UsdGeom, UsdShade, Vt
+
+    mesh = UsdGeom.Mesh.Define(stage, mesh_path)
+    points = verts.astype(np.float32)
+    mesh.CreatePointsAttr(Vt.Vec3fArray.FromNumpy(points))
+    mesh.CreateExtentAttr(Vt.Vec3fArray.FromNumpy(np.stack([points.min(axis=0), points.max(axis=0)])))
+    mesh.CreateFaceVertexCountsAttr(Vt.IntArray.FromNumpy(as_numpy(topology.polygon_sizes, np.int32)))
+    mesh.CreateFaceVertexIndicesAttr(Vt.IntArray.FromNumpy(as_numpy(topology.polygon_vertices, np.int32)))
+    mesh.CreateSubdivisionSchemeAttr(UsdGeom.Tokens.none)
+    mesh.CreateOrientationAttr(UsdGeom.Tokens.rightHanded)
+    st = UsdGeom.PrimvarsAPI(mesh).CreatePrimvar("st", Sdf.ValueTypeNames.TexCoord2fArray, UsdGeom.Tokens.faceVarying)
+    st.Set(Vt.Vec2fArray.FromNumpy(as_numpy(topology.uvs, np.float32)))
+    st.SetIndices(Vt.IntArray.FromNumpy(as_numpy(topology.polygon_uvs, np.int32)))
+
+    if not stage.GetPrimAtPath(materials_path):  # after the first mesh, as files before parts had it
+        UsdGeom.Scope.Define(stage, materials_path)
+    tile_of_polygon = polygon_tiles(topology)
+    mesh_children: set[str] = set()
+    for tile in sorted(set(int(t) for t in tile_of_polygon)):
+        material_name = _identifier(material_for_tile[tile], material_names)
+        material = _add_material(stage, f"{materials_path}/{material_name}", tile,
+                                 None if texture_for_tile is None else str(texture_for_tile[tile]),
+                                 None if orm_for_tile is None else str(orm_for_tile[tile]))
+        faces = np.nonzero(tile_of_polygon == tile)[0].astype(np.int32)
+        subset = UsdShade.MaterialBindingAPI.Apply(mesh.GetPrim()).CreateMaterialBindSubset(
+            _identifier(material_name, mesh_children), Vt.IntArray.FromNumpy(faces), UsdGeom.Tokens.face)
+        UsdShade.MaterialBindingAPI.Apply(subset.GetPrim()).Bind(material)
+    UsdShade.MaterialBindingAPI(mesh.GetPrim()).SetMaterialBindSubsetsFamilyType(UsdGeom.Tokens.partition)
+    return mesh, mesh_children
+
+
 def write_usd(path: str | Path, verts_world: Any, topology: MeshTopology,
               texture_for_tile: Mapping[int, str] | None = None, joints_world: Any | None = None,
               expression_deltas: Any | None = None, shape_keys: Mapping[str, Any] | None = None,
@@ -327,7 +370,7 @@ def write_usd(path: str | Path, verts_world: Any, topology: MeshTopology,
             surface's occlusion (r), roughness (g) and metallic (b); None: constant roughness.
     """
     import_pxr()
-    from pxr import Kind, Sdf, Usd, UsdGeom, UsdShade, UsdSkel, Vt
+    from pxr import Kind, Usd, UsdGeom, UsdSkel, Vt
 
     path = Path(path)
     if path.suffix not in USD_SUFFIXES:
@@ -353,45 +396,38 @@ def write_usd(path: str | Path, verts_world: Any, topology: MeshTopology,
     stage.SetDefaultPrim(root.GetPrim())
     Usd.ModelAPI(root.GetPrim()).SetKind(Kind.Tokens.component)
 
-    mesh_path = f"{root_path}/Mesh"
-    mesh = UsdGeom.Mesh.Define(stage, mesh_path)
-    points = verts.astype(np.float32)
-    mesh.CreatePointsAttr(Vt.Vec3fArray.FromNumpy(points))
-    mesh.CreateExtentAttr(Vt.Vec3fArray.FromNumpy(np.stack([points.min(axis=0), points.max(axis=0)])))
-    mesh.CreateFaceVertexCountsAttr(Vt.IntArray.FromNumpy(as_numpy(topology.polygon_sizes, np.int32)))
-    mesh.CreateFaceVertexIndicesAttr(Vt.IntArray.FromNumpy(as_numpy(topology.polygon_vertices, np.int32)))
-    mesh.CreateSubdivisionSchemeAttr(UsdGeom.Tokens.none)
-    mesh.CreateOrientationAttr(UsdGeom.Tokens.rightHanded)
-    st = UsdGeom.PrimvarsAPI(mesh).CreatePrimvar("st", Sdf.ValueTypeNames.TexCoord2fArray, UsdGeom.Tokens.faceVarying)
-    st.Set(Vt.Vec2fArray.FromNumpy(as_numpy(topology.uvs, np.float32)))
-    st.SetIndices(Vt.IntArray.FromNumpy(as_numpy(topology.polygon_uvs, np.int32)))
-
-    UsdGeom.Scope.Define(stage, f"{root_path}/Materials")
-    mesh_children: set[str] = set()
-    for tile in tiles:
-        material = _add_material(stage, f"{root_path}/Materials/udim_{tile}", tile,
-                                 None if texture_for_tile is None else str(texture_for_tile[tile]),
-                                 None if orm_for_tile is None else str(orm_for_tile[tile]))
-        faces = np.nonzero(tile_of_polygon == tile)[0].astype(np.int32)
-        subset = UsdShade.MaterialBindingAPI.Apply(mesh.GetPrim()).CreateMaterialBindSubset(
-            _identifier(f"udim_{tile}", mesh_children), Vt.IntArray.FromNumpy(faces), UsdGeom.Tokens.face)
-        UsdShade.MaterialBindingAPI.Apply(subset.GetPrim()).Bind(material)
-    UsdShade.MaterialBindingAPI(mesh.GetPrim()).SetMaterialBindSubsetsFamilyType(UsdGeom.Tokens.partition)
+    # (mesh prim path, its topology, its vertices in the full mesh or None, tile -> material name)
+    parts = mesh_parts(topology)
+    if parts:
+        taken = {"Materials", "Skeleton", "Animation"}
+        meshes = [(f"{root_path}/{_identifier(part.name, taken)}", part_topology(topology, part), part.vertices,
+                   part_material_names(part)) for part in parts]
+    else:
+        meshes = [(f"{root_path}/Mesh", topology, None, {tile: f"udim_{tile}" for tile in tiles})]
+    material_names: set[str] = set()
+    prims = []
+    for mesh_path, mesh_topology, vertices, materials in meshes:
+        points = verts if vertices is None else verts[vertices]
+        mesh, children = _add_mesh(stage, mesh_path, f"{root_path}/Materials", points, mesh_topology, materials,
+                                   material_names, texture_for_tile, orm_for_tile)
+        prims.append((mesh, children, mesh_path, mesh_topology, vertices))
 
     if skinned:
         skeleton, remap = _add_skeleton(stage, f"{root_path}/Skeleton", topology, joints)
-        binding = UsdSkel.BindingAPI.Apply(mesh.GetPrim())
-        binding.CreateSkeletonRel().SetTargets([skeleton.GetPath()])
-        if remap is not None:
-            indices, weights = skin_influence_sets(topology.skin_joints, topology.skin_weights,
-                                                   len(topology.joint_names), multiple=1)
-            width = indices.shape[1]
-            binding.CreateJointIndicesPrimvar(False, width).Set(
-                Vt.IntArray.FromNumpy(remap[indices].astype(np.int32).reshape(-1)))
-            binding.CreateJointWeightsPrimvar(False, width).Set(Vt.FloatArray.FromNumpy(weights.reshape(-1)))
-            binding.CreateGeomBindTransformAttr(_translation((0.0, 0.0, 0.0)))
-        if shapes:
-            _add_blend_shapes(stage, mesh_path, binding, shapes, mesh_children)
+        for mesh, children, mesh_path, mesh_topology, vertices in prims:  # every part bound to the one skeleton
+            binding = UsdSkel.BindingAPI.Apply(mesh.GetPrim())
+            binding.CreateSkeletonRel().SetTargets([skeleton.GetPath()])
+            if remap is not None:
+                indices, weights = skin_influence_sets(mesh_topology.skin_joints, mesh_topology.skin_weights,
+                                                       len(topology.joint_names), multiple=1)
+                width = indices.shape[1]
+                binding.CreateJointIndicesPrimvar(False, width).Set(
+                    Vt.IntArray.FromNumpy(remap[indices].astype(np.int32).reshape(-1)))
+                binding.CreateJointWeightsPrimvar(False, width).Set(Vt.FloatArray.FromNumpy(weights.reshape(-1)))
+                binding.CreateGeomBindTransformAttr(_translation((0.0, 0.0, 0.0)))
+            if shapes:
+                part_shapes = shapes if vertices is None else {n: o[vertices] for n, o in shapes.items()}
+                _add_blend_shapes(stage, mesh_path, binding, part_shapes, children)
         if animation is not None:
             _add_animation(stage, f"{root_path}/Animation", skeleton, remap, topology, joints, list(shapes), animation)
 

@@ -3,7 +3,8 @@
 ``validate_usd`` runs every validator of ``pxr.UsdValidation``'s registry (usd-core 26.11: 30
 of them — UsdSkel binding, geometry subsets, material bindings, shader/Sdr compliance, stage
 metadata, composition, …) through one ``ValidationContext``. ``read_usd`` returns the arrays of
-the first mesh as numpy, with the points UsdSkel itself computes at the skeleton's rest pose
+the first mesh (or a named one; ``read_usd_meshes``: every mesh, one per part of a mesh made of
+parts) as numpy, with the points UsdSkel itself computes at the skeleton's rest pose
 (``UsdSkel.SkinningQuery.ComputeSkinnedPoints``), so tests and tools can check the skin without
 a 3D package. ``usd_posed_points`` evaluates an animated file at a time code the same way
 (blend shapes through ``UsdSkel.BlendShapeQuery``, then ``SkinningQuery``).
@@ -20,7 +21,7 @@ from ..errors import InputFileError
 from ..input_paths import path_problem
 from ..io.usd import import_pxr, pxr_error_reason
 
-__all__ = ["validate_usd", "read_usd", "UsdContents", "usd_posed_points"]
+__all__ = ["validate_usd", "read_usd", "read_usd_meshes", "UsdContents", "usd_posed_points"]
 
 
 def _open(path: str | Path):
@@ -93,6 +94,7 @@ class UsdContents:
     blend_shapes: list[str] = field(default_factory=list)
     blend_shape_offsets: np.ndarray | None = None
     rest_skinned_points: np.ndarray | None = None
+    name: str = ""  # the Mesh prim's name (a part's, in a mesh made of parts)
 
 
 def _texture_of(material) -> str | None:
@@ -146,14 +148,40 @@ def _skin(contents: UsdContents, stage, mesh) -> None:
         contents.rest_skinned_points = np.array(points, dtype=np.float64)
 
 
-def read_usd(path: str | Path) -> UsdContents:
-    """The first ``Mesh`` of a USD file (see :class:`UsdContents`)."""
+def _meshes(stage, path) -> list:
+    from pxr import UsdGeom
+
+    meshes = [UsdGeom.Mesh(p) for p in stage.Traverse() if p.IsA(UsdGeom.Mesh)]
+    if not meshes:
+        raise InputFileError(f"{path} holds no Mesh prim")
+    return meshes
+
+
+def _pick(meshes: list, name: str | None, path):
+    if name is None:
+        return meshes[0]
+    found = [m for m in meshes if m.GetPrim().GetName() == name]
+    if not found:
+        raise InputFileError(f"{path} has no Mesh prim named {name!r}; its meshes are "
+                             f"{[m.GetPrim().GetName() for m in meshes]}")
+    return found[0]
+
+
+def read_usd_meshes(path: str | Path) -> dict[str, UsdContents]:
+    """Every ``Mesh`` of a USD file, by prim name (one per part of a mesh made of parts)."""
+    stage = _open(path)
+    return {mesh.GetPrim().GetName(): _contents(stage, mesh) for mesh in _meshes(stage, path)}
+
+
+def read_usd(path: str | Path, mesh: str | None = None) -> UsdContents:
+    """The first ``Mesh`` of a USD file, or the one whose prim is named ``mesh`` (see :class:`UsdContents`)."""
+    stage = _open(path)
+    return _contents(stage, _pick(_meshes(stage, path), mesh, path))
+
+
+def _contents(stage, mesh) -> UsdContents:
     from pxr import UsdGeom, UsdShade
 
-    stage = _open(path)
-    mesh = next((UsdGeom.Mesh(p) for p in stage.Traverse() if p.IsA(UsdGeom.Mesh)), None)
-    if mesh is None:
-        raise InputFileError(f"{path} holds no Mesh prim")
     st = UsdGeom.PrimvarsAPI(mesh).GetPrimvar("st")
     corners = len(mesh.GetFaceVertexIndicesAttr().Get())
     contents = UsdContents(
@@ -163,7 +191,7 @@ def read_usd(path: str | Path) -> UsdContents:
         face_vertex_indices=np.array(mesh.GetFaceVertexIndicesAttr().Get(), dtype=np.int64),
         st=np.array(st.Get(), dtype=np.float64).reshape(-1, 2) if st else np.zeros((0, 2)),
         st_indices=np.array(st.GetIndices(), dtype=np.int64) if st and st.IsIndexed() else np.full(corners, -1),
-        st_interpolation=str(st.GetInterpolation()) if st else "")
+        st_interpolation=str(st.GetInterpolation()) if st else "", name=mesh.GetPrim().GetName())
     for subset in UsdShade.MaterialBindingAPI(mesh.GetPrim()).GetMaterialBindSubsets():
         name = subset.GetPrim().GetName()
         contents.subsets[name] = np.array(subset.GetIndicesAttr().Get(), dtype=np.int64)
@@ -173,8 +201,9 @@ def read_usd(path: str | Path) -> UsdContents:
     return contents
 
 
-def usd_posed_points(path: str | Path, time_code: float) -> np.ndarray:
-    """[N, 3] points of the first mesh as UsdSkel poses them at ``time_code`` (its bound animation).
+def usd_posed_points(path: str | Path, time_code: float, mesh: str | None = None) -> np.ndarray:
+    """[N, 3] points of the first mesh (or the one named ``mesh``) as UsdSkel poses them at
+    ``time_code`` (its bound animation).
 
     Blend-shape weights of that time are applied first (``BlendShapeQuery``), then the skin
     (``SkinningQuery.ComputeSkinnedPoints`` with the skeleton's skinning transforms).
@@ -182,9 +211,7 @@ def usd_posed_points(path: str | Path, time_code: float) -> np.ndarray:
     from pxr import Usd, UsdGeom, UsdSkel, Vt
 
     stage = _open(path)
-    mesh = next((p for p in stage.Traverse() if p.IsA(UsdGeom.Mesh)), None)
-    if mesh is None:
-        raise InputFileError(f"{path} holds no Mesh prim")
+    mesh = _pick(_meshes(stage, path), mesh, path).GetPrim()
     time = Usd.TimeCode(float(time_code))
     cache = UsdSkel.Cache()
     cache.Populate(UsdSkel.Root.Find(mesh), Usd.PrimDefaultPredicate)

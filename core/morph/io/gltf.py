@@ -6,7 +6,8 @@ morph wrote, decoded into numpy arrays in morph's world frame.
   missing or cut is refused naming the file) and, for a ``.gltf``, its external buffers pulled in;
   :func:`load_gltf` reads the file and parses it. :func:`moves_nodes` says whether its animations
   carry skeletal motion. The animation reader (:mod:`morph.animation.gltf_motion`) takes this object.
-* :func:`read_glb` reads back what :func:`~morph.export.write_glb` wrote: pygltflib parses the JSON
+* :func:`read_glb` reads back what :func:`~morph.export.write_glb` wrote (every mesh: one, or one
+  per part of a mesh made of parts, :meth:`GlbContents.parts`): pygltflib parses the JSON
   but returns accessors as raw bytes; :func:`accessor_array` decodes the few accessor layouts morph
   writes (tightly packed, no sparse storage) so tests and tools can check skins, joints and morph
   targets without a 3D package.
@@ -63,15 +64,25 @@ class GlbPrimitive:
     targets: np.ndarray | None
     material: str
     base_color_png: bytes | None
+    mesh: str = ""  # the name of the glTF mesh it belongs to (a part's name in a mesh made of parts)
 
 
 @dataclass
 class GlbContents:
+    """Every mesh's primitives, in file order (a mesh made of parts has one mesh per part); the
+    skin (one, shared by every part) and the morph-target names (the same on every part)."""
+
     primitives: list[GlbPrimitive]
     joint_names: list[str] = field(default_factory=list)
     joints_world: np.ndarray | None = None  # [J, 3] morph frame, from the node hierarchy
     inverse_bind_matrices: np.ndarray | None = None  # [J, 4, 4] glTF frame, row-major
     target_names: list[str] = field(default_factory=list)
+    mesh_names: list[str] = field(default_factory=list)
+    skinned_meshes: list[str] = field(default_factory=list)  # names of the meshes whose node has the skin
+
+    def parts(self) -> dict[str, list[GlbPrimitive]]:
+        """mesh name -> its primitives (one entry for a one-part file)."""
+        return {name: [p for p in self.primitives if p.mesh == name] for name in self.mesh_names}
 
 
 def _image_bytes(gltf: gl.GLTF2, material: gl.Material) -> bytes | None:
@@ -102,11 +113,29 @@ def _joint_positions(gltf: gl.GLTF2, skin: gl.Skin) -> np.ndarray:
 
 
 def read_glb(path: str | Path) -> GlbContents:
-    """Decode the first mesh (and its skin) of a GLB written by morph."""
+    """Decode every mesh (and the skin) of a GLB written by morph: one mesh, or one per part."""
     gltf = gl.GLTF2.load_binary(str(path))
     if not gltf.meshes:
         raise InputFileError(f"{path} has no mesh")
+    names = [mesh.name or f"mesh_{m}" for m, mesh in enumerate(gltf.meshes)]
+    primitives = []
+    for mesh, mesh_name in zip(gltf.meshes, names):
+        primitives += _primitives(gltf, mesh, mesh_name)
     mesh = gltf.meshes[0]
+    contents = GlbContents(primitives=primitives, target_names=list((mesh.extras or {}).get("targetNames", [])),
+                           mesh_names=names)
+    skinned = [node for node in gltf.nodes if node.mesh is not None and node.skin is not None]
+    if skinned:
+        skin = gltf.skins[skinned[0].skin]
+        contents.skinned_meshes = [names[node.mesh] for node in skinned]
+        contents.joint_names = [gltf.nodes[j].name for j in skin.joints]
+        contents.joints_world = _joint_positions(gltf, skin)
+        matrices = accessor_array(gltf, skin.inverseBindMatrices).reshape(-1, 4, 4)
+        contents.inverse_bind_matrices = matrices.transpose(0, 2, 1).astype(np.float64)
+    return contents
+
+
+def _primitives(gltf: gl.GLTF2, mesh: gl.Mesh, mesh_name: str) -> list[GlbPrimitive]:
     primitives = []
     for primitive in mesh.primitives:
         attributes = primitive.attributes
@@ -120,16 +149,8 @@ def read_glb(path: str | Path) -> GlbContents:
             triangles=accessor_array(gltf, primitive.indices).reshape(-1, 3).astype(np.int64),
             joints=_sets(gltf, attributes, "JOINTS"), weights=_sets(gltf, attributes, "WEIGHTS"),
             targets=np.stack(targets) if targets else None, material=material.name,
-            base_color_png=_image_bytes(gltf, material)))
-    contents = GlbContents(primitives=primitives, target_names=list((mesh.extras or {}).get("targetNames", [])))
-    skinned = [node.skin for node in gltf.nodes if node.mesh == 0 and node.skin is not None]
-    if skinned:
-        skin = gltf.skins[skinned[0]]
-        contents.joint_names = [gltf.nodes[j].name for j in skin.joints]
-        contents.joints_world = _joint_positions(gltf, skin)
-        matrices = accessor_array(gltf, skin.inverseBindMatrices).reshape(-1, 4, 4)
-        contents.inverse_bind_matrices = matrices.transpose(0, 2, 1).astype(np.float64)
-    return contents
+            base_color_png=_image_bytes(gltf, material), mesh=mesh_name))
+    return primitives
 
 
 def parse_gltf(path: Path, data: bytes) -> gl.GLTF2:

@@ -60,6 +60,8 @@ class ObjMesh:
         ngons_split: number of polygons with more than four corners that were fan-split.
         polygon_materials: [P] the ``usemtl`` name in force for each polygon ("" before any).
         material_textures: material name -> its ``map_Kd`` path, from the ``mtllib`` files.
+        polygon_objects: [P] the ``g``/``o`` name in force for each polygon ("" before any), or
+            empty; written as an ``o``/``g`` pair wherever it changes (one object per mesh part).
     """
 
     vertices: np.ndarray
@@ -71,6 +73,7 @@ class ObjMesh:
     ngons_split: int = 0
     polygon_materials: list[str] = field(default_factory=list)
     material_textures: dict[str, str] = field(default_factory=dict)
+    polygon_objects: list[str] = field(default_factory=list)
 
     @property
     def num_vertices(self) -> int:
@@ -183,6 +186,7 @@ def read_obj(path: str | Path) -> ObjMesh:
     current_groups: list[str] = []
     ngons = 0
     material, materials, material_textures = "", [], {}
+    objects: list[str] = []
     for line in lines:
         if line.startswith(("g ", "o ")):
             current_groups = line.split()[1:2]
@@ -215,6 +219,7 @@ def read_obj(path: str | Path) -> ObjMesh:
                 group_polygons.setdefault(name, []).append(len(sizes))
             sizes.append(len(fan))
             materials.append(material)
+            objects.append(current_groups[0] if current_groups else "")
             corner_vertices.extend(face_vertices[i] for i in fan)
             corner_uvs.extend(face_uvs[i] for i in fan)
     if not sizes:
@@ -229,7 +234,7 @@ def read_obj(path: str | Path) -> ObjMesh:
               for name, polygons in group_polygons.items()}
     return ObjMesh(vertices=vertices, polygon_sizes=polygon_sizes, polygon_vertices=polygon_vertices,
                    uvs=uvs, polygon_uvs=np.asarray(corner_uvs, dtype=np.int64) if corners_with_uv else None,
-                   groups=groups, ngons_split=ngons, polygon_materials=materials,
+                   groups=groups, ngons_split=ngons, polygon_materials=materials, polygon_objects=objects,
                    material_textures=material_textures)
 
 
@@ -251,12 +256,16 @@ def write_mtl(path: str | Path, materials: Mapping[str, Mapping[str, str]], comm
 
 
 def _face_lines(mesh: ObjMesh) -> list[str]:
-    """``usemtl`` and ``f`` lines, 1-based, ``v/vt`` corners when the mesh has per-corner UVs."""
+    """``o``/``g``, ``usemtl`` and ``f`` lines, 1-based, ``v/vt`` corners when the mesh has per-corner UVs."""
     offsets = np.concatenate([[0], np.cumsum(mesh.polygon_sizes)])
     corner_v = mesh.polygon_vertices + 1
     corner_uv = None if mesh.polygon_uvs is None else mesh.polygon_uvs + 1
-    lines, current = [], None
+    lines, current, current_object = [], None, None
     for index in range(mesh.num_polygons):
+        name = mesh.polygon_objects[index] if mesh.polygon_objects else ""
+        if name and name != current_object:
+            lines += [f"o {name}", f"g {name}"]
+            current_object, current = name, None  # each object states its material again
         material = mesh.polygon_materials[index] if mesh.polygon_materials else ""
         if material and material != current:
             lines.append(f"usemtl {material}")
@@ -274,7 +283,7 @@ def write_obj_mesh(path: str | Path, mesh: ObjMesh, comments: Sequence[str] = ()
 
     Args:
         mesh: positions in the file's axes and units; ``polygon_materials`` (one name per polygon, or
-            empty) become ``usemtl`` lines; ``groups`` and ``material_textures`` are not written
+            empty) become ``usemtl`` lines, ``polygon_objects`` ``o``/``g`` lines; ``groups`` and ``material_textures`` are not written
             (the MTL file is :func:`write_mtl`'s).
         comments: ``#`` lines at the top of the file.
         mtllib: the MTL file's name relative to the OBJ (a ``mtllib`` line), or None.
