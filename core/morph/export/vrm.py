@@ -22,6 +22,9 @@ toward +z, which is also VRM 1.0's required facing).
   the binds it can have; ``neutral`` binds nothing (the rest face). VRM's ``Left`` is the
   avatar's left, like ARKit's: ``blinkLeft`` = ``eyeBlinkLeft``, ``lookLeft`` turns both eyes
   toward the avatar's left (left eye out, right eye in).
+* **Parts.** A topology made of parts (a dressed body, :mod:`.parts`) keeps the GLB's one mesh
+  node per part, all on the one skin, so the layers come along; every expression binds the same
+  targets on every part's node.
 * **Meta.** ``name``, ``authors``, ``licenseUrl`` (the VRM Public License 1.0 URL the
   specification requires), the usage permissions (``avatarPermission`` etc., permissive
   defaults that the caller overrides), and ``thirdPartyLicenses``: the licences of the data the
@@ -34,7 +37,7 @@ Written by hand on top of pygltflib: no installed library writes VRM 1.0.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any, Mapping, Sequence
 
 import pygltflib as gl
 
@@ -82,12 +85,16 @@ EXPRESSION_PRESETS: dict[str, dict[str, float]] = {
 _EMOTIONS = ("happy", "angry", "sad", "relaxed", "surprised")
 
 
-def vrm_expressions(target_names: list[str], node: int) -> dict:
+def vrm_expressions(target_names: list[str], node: int | Sequence[int]) -> dict:
     """``VRMC_vrm.expressions``: every preset of :data:`EXPRESSION_PRESETS` as binds on ``node``.
 
-    ``target_names``: the mesh's morph-target names in target order (``mesh.extras.targetNames``).
+    ``target_names``: the mesh's morph-target names in target order (``mesh.extras.targetNames``);
+    ``node``: the mesh node, or the nodes of a mesh made of parts (every part has the same targets:
+    each bind is repeated on every part's node, so an expression moves the layers with the face).
     """
     from ..rigs.arkit import arkit_sources
+
+    nodes = [node] if isinstance(node, int) else list(node)
 
     index = {name: i for i, name in enumerate(target_names)}
     presets = {}
@@ -95,7 +102,7 @@ def vrm_expressions(target_names: list[str], node: int) -> dict:
         binds = []
         for arkit, weight in mix.items():
             for source in arkit_sources(arkit, target_names):
-                binds.append({"node": node, "index": index[source], "weight": weight})
+                binds += [{"node": n, "index": index[source], "weight": weight} for n in nodes]
         expression: dict[str, Any] = {"morphTargetBinds": binds, "isBinary": False}
         if preset in _EMOTIONS:
             # an emotion already sets the eyelids and the mouth: blinks and visemes blend on top
@@ -163,10 +170,10 @@ def write_vrm(path: str | Path, verts_world: Any, topology: MeshTopology, textur
     with atomic_path(path) as tmp:
         write_glb(tmp, verts_world, topology, textures, joints_world, name=name, shape_keys=shape_keys)
         gltf = gl.GLTF2.load_binary(str(tmp))
-        mesh_node = next(i for i, node in enumerate(gltf.nodes) if node.mesh is not None)
-        skin_joints = gltf.skins[gltf.nodes[mesh_node].skin].joints
+        mesh_nodes = [i for i, node in enumerate(gltf.nodes) if node.mesh is not None]  # one per part
+        skin_joints = gltf.skins[gltf.nodes[mesh_nodes[0]].skin].joints
         node_of = {gltf.nodes[n].name: n for n in skin_joints}
-        mesh = gltf.meshes[gltf.nodes[mesh_node].mesh]
+        mesh = gltf.meshes[gltf.nodes[mesh_nodes[0]].mesh]
         targets = list((mesh.extras or {}).get("targetNames", []))
         gltf.extensionsUsed = sorted(set(gltf.extensionsUsed or []) | {"VRMC_vrm"})
         gltf.extensions = dict(gltf.extensions or {})
@@ -174,7 +181,7 @@ def write_vrm(path: str | Path, verts_world: Any, topology: MeshTopology, textur
             "specVersion": "1.0",
             "meta": dict(meta),
             "humanoid": {"humanBones": {bone: {"node": node_of[joint]} for bone, joint in humanoid_bones.items()}},
-            "expressions": vrm_expressions(targets, mesh_node),
+            "expressions": vrm_expressions(targets, mesh_nodes[0] if len(mesh_nodes) == 1 else mesh_nodes),
         }
         gltf.save_binary(str(tmp))
     return path
