@@ -169,3 +169,131 @@ def test_a_part_without_polygons_is_skipped_and_bad_part_maps_are_refused(tmp_pa
     with pytest.raises(InvalidMeshError, match=r"used by both part 'body' and part 'roof'"):
         write_obj(tmp_path / "c.obj", verts, shared)
     assert not (tmp_path / "b.glb").exists() and not (tmp_path / "c.obj").exists()
+
+
+# -- VRM and Blender (slow: Chromium and Blender start in seconds) -------------------------------------
+
+def _humanoid_with_hat():
+    """The VRM tests' stick humanoid with a second part, a ``hat``: a copy of the head's quad 1 cm in
+    front of it (tile 1002), skinned to the head and moved by the head's expressions."""
+    from tests.export.test_vrm import StickHumanoid, _stick_model
+
+    model = _stick_model()
+    topology, mean = model.topology, model.mean
+    head = list(StickHumanoid.humanoid_bones).index("head")
+    quad = torch.arange(4 * head, 4 * head + 4)
+    n, count = topology.num_vertices, len(topology.uvs)
+    polygon = torch.nonzero(topology.triangle_polygon == head)[:, 0]
+    hat = dataclasses.replace(
+        topology,
+        triangles=torch.cat([topology.triangles, topology.triangles[polygon] - 4 * head + n]),
+        polygon_sizes=torch.cat([topology.polygon_sizes, torch.tensor([4])]),
+        polygon_vertices=torch.cat([topology.polygon_vertices, torch.arange(n, n + 4)]),
+        uvs=torch.cat([topology.uvs, topology.uvs[quad] + torch.tensor([1.0, 0.0])]),
+        polygon_uvs=torch.cat([topology.polygon_uvs, torch.arange(count, count + 4)]),
+        triangle_uvs=torch.cat([topology.triangle_uvs, topology.triangle_uvs[polygon] - 4 * head + count]),
+        triangle_polygon=torch.cat([topology.triangle_polygon, torch.full((len(polygon),), len(topology.polygon_sizes))]),
+        num_vertices=n + 4, skin_joints=torch.cat([topology.skin_joints, topology.skin_joints[quad]]),
+        skin_weights=torch.cat([topology.skin_weights, topology.skin_weights[quad]]),
+        expression_deltas=torch.cat([topology.expression_deltas, topology.expression_deltas[:, quad]], dim=1),
+        tile_names={1001: "body", 1002: "hat"})
+    verts = torch.cat([mean, mean[quad] - torch.tensor([0.0, 0.01, 0.0])])
+    return hat, verts, model.joint_mean, StickHumanoid.humanoid_bones
+
+
+_VRM_PAGE = r"""<!doctype html><html><head>
+""" + "{IMPORT_MAP}" + r"""
+</head><body><pre id="out">pending</pre><script type="module">
+import { GLTFLoader } from "three/addons/loaders/GLTFLoader.js";
+import { VRMLoaderPlugin } from "@pixiv/three-vrm";
+const out = document.getElementById("out");
+try {
+  const loader = new GLTFLoader();
+  loader.register((parser) => new VRMLoaderPlugin(parser));
+  const gltf = await loader.loadAsync("/hat.vrm");
+  const vrm = gltf.userData.vrm;
+  const meshes = [];
+  vrm.scene.traverse((o) => { if (o.isSkinnedMesh) meshes.push(o); });
+  vrm.expressionManager.setValue("aa", 1.0);
+  vrm.expressionManager.update();
+  const jaw = Object.fromEntries(meshes.map((m) => [m.name,
+    m.morphTargetInfluences[m.morphTargetDictionary["jawOpen"]]]));
+  out.textContent = "RESULT " + JSON.stringify({
+    names: meshes.map((m) => m.name).sort(),
+    skeletons: new Set(meshes.map((m) => m.skeleton.bones[0].uuid)).size,
+    head: vrm.humanoid.getRawBoneNode("head").name, jaw});
+} catch (error) { out.textContent = "ERROR " + error; }
+</script></body></html>
+"""
+
+
+@pytest.mark.slow
+def test_a_vrm_of_a_mesh_made_of_parts_keeps_every_part_and_three_vrm_loads_it(tmp_path):
+    from morph.export.vrm import vrm_meta, write_vrm
+    from tests.export.three_vrm import IMPORT_MAP, run_page
+
+    topology, verts, joints, bones = _humanoid_with_hat()
+    path = write_vrm(tmp_path / "hat.vrm", verts, topology, None, joints, bones, vrm_meta("hat", "CC0 1.0"))
+    assert_valid_gltf(path)
+    gltf = gl.GLTF2.load_binary(str(path))
+    nodes = {n.name: i for i, n in enumerate(gltf.nodes) if n.mesh is not None}
+    assert list(nodes) == ["body", "hat"] and {gltf.nodes[i].skin for i in nodes.values()} == {0}
+    binds = gltf.extensions["VRMC_vrm"]["expressions"]["preset"]["aa"]["morphTargetBinds"]
+    assert sorted(b["node"] for b in binds) == sorted(nodes.values())  # jawOpen bound on both parts
+    seen = run_page(tmp_path / "site", {"hat.vrm": path}, _VRM_PAGE.replace("{IMPORT_MAP}", IMPORT_MAP))
+    assert seen["names"] == ["body", "hat"] and seen["skeletons"] == 1 and seen["head"] == "j_head"
+    assert seen["jaw"] == {"body": pytest.approx(0.9), "hat": pytest.approx(0.9)}
+
+
+_BLENDER_SCRIPT = r"""
+import bpy, json, sys
+bpy.ops.wm.read_factory_settings(use_empty=True)
+bpy.ops.import_scene.gltf(filepath=sys.argv[sys.argv.index("--") + 1])
+armatures = [o for o in bpy.data.objects if o.type == "ARMATURE"]
+meshes = [o for o in bpy.data.objects if o.type == "MESH"]
+
+def points():
+    graph = bpy.context.evaluated_depsgraph_get()
+    result = {}
+    for o in meshes:
+        evaluated = o.evaluated_get(graph)
+        data = evaluated.to_mesh()
+        result[o.name] = [tuple(evaluated.matrix_world @ v.co) for v in data.vertices]
+        evaluated.to_mesh_clear()
+    return result
+
+before = points()
+bone = armatures[0].pose.bones["arm_l"]
+bone.rotation_mode = "XYZ"
+bone.rotation_euler = (0.0, 0.0, 0.8)
+bpy.context.view_layer.update()
+after = points()
+print("RESULT " + json.dumps({
+    "armatures": len(armatures), "meshes": sorted(o.name for o in meshes),
+    "parents": {o.name: o.parent.name if o.parent else None for o in meshes},
+    "deformers": {o.name: [m.object.name for m in o.modifiers if m.type == "ARMATURE" and m.object] for o in meshes},
+    "vertices": {name: len(p) for name, p in before.items()},
+    "moved": {name: max(max(abs(a - b) for a, b in zip(p, q)) for p, q in zip(before[name], after[name]))
+              for name in before}}))
+"""
+
+
+@pytest.mark.slow
+def test_blender_imports_one_object_per_part_on_one_armature_and_a_bone_moves_both(parts_run, tmp_path, blender):
+    import json
+    import subprocess
+
+    folder = parts_run[0]
+    script = tmp_path / "inspect.py"
+    script.write_text(_BLENDER_SCRIPT)
+    result = subprocess.run([blender, "-b", "--factory-startup", "--python", str(script), "--",
+                             str(folder / "mesh.glb")], capture_output=True, text=True, timeout=300)
+    line = next((x for x in result.stdout.splitlines() if x.startswith("RESULT ")), None)
+    assert line is not None, result.stdout[-2000:] + result.stderr[-2000:]
+    seen = json.loads(line[len("RESULT "):])
+    assert seen["armatures"] == 1 and seen["meshes"] == ["body", "shell"]
+    (armature,) = set(seen["parents"].values())
+    assert armature is not None and all(d == [armature] for d in seen["deformers"].values())
+    assert seen["vertices"]["body"] >= HOUSE_VERTICES and seen["vertices"]["shell"] >= SHELL_VERTICES
+    # arm_l (0.5 on the walls' top corners, copied to the shell's) turned 0.8 rad about its head: mm on a 20 cm house
+    assert seen["moved"]["body"] > 0.002 and seen["moved"]["shell"] > 0.002
