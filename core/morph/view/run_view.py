@@ -11,6 +11,9 @@ menu lists the complete runs of the same prior beside this one; picking one show
 :func:`morph.run.editing.edit_run` / :func:`~morph.run.editing.swap_texture` — expressions are
 not part of a run folder (the GLB carries them as morph targets) and are not saved.
 
+A mesh made of parts (``tile_names``: a dressed body) gets a "Show <part>" toggle per part (in
+the "Parts" folder), every part shown at first; a toggle hides that part in every display mode.
+
 A folder without ``run.json`` (interrupted, or still being written) opens read-only.
 """
 
@@ -147,6 +150,11 @@ class RunView:
             self.display.on_update(lambda _: self.scene.set_mode(self.display.value))
             self.skeleton = gui.add_checkbox("Skeleton", False, disabled=not is_rigged(self.prior))
             self.skeleton.on_update(lambda _: self.scene.show_skeleton(self.skeleton.value))
+            self.part_toggles = {}
+            if self.scene.part_names:  # a mesh made of parts (a dressed body): one toggle each, all shown
+                with gui.add_folder("Parts"):
+                    for name in self.scene.part_names:
+                        self.part_toggles[name] = self._part_toggle(name)
             self.shape_sliders = {}
             with gui.add_folder("Shape"):
                 for k in range(components):
@@ -181,6 +189,17 @@ class RunView:
             self._reshape()
         slider.on_update(moved)
         return slider
+
+    def _part_toggle(self, name: str):
+        toggle = self.server.gui.add_checkbox(f"Show {name}", True)
+        toggle.on_update(lambda _: self.scene.set_part_visible(name, toggle.value))
+        return toggle
+
+    def set_part_visible(self, name: str, on: bool) -> None:
+        """Tick or clear the "Show <part>" toggle of part ``name``."""
+        if name not in self.part_toggles:
+            raise UsageError(f"no mesh part {name!r}; this run's mesh has {', '.join(self.part_toggles) or 'no parts'}")
+        self.part_toggles[name].value = bool(on)
 
     def _expression_slider(self, e: int, name: str):
         slider = self.server.gui.add_slider(name, min=0.0, max=1.0, step=0.01, initial_value=0.0)
