@@ -1,4 +1,5 @@
-"""``morph view`` of a run whose mesh is made of parts: a "Show <part>" toggle per part, through the viewer's objects."""
+"""``morph view`` of a run whose mesh is made of parts: a "Show <part>" toggle per part, tested through
+the viewer's own objects (as tests/view/test_run_view.py does)."""
 
 from __future__ import annotations
 

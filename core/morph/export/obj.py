@@ -130,8 +130,8 @@ def _by_part(mesh: ObjMesh, parts: list, tiles_per_polygon: np.ndarray) -> tuple
     corners = np.concatenate([np.arange(starts[p], starts[p + 1]) for p in order])
     names = {tile: name for part in parts for tile, name in part_material_names(part).items()}
     part_of = {int(p): part.name for part in parts for p in part.polygons}
-    regrouped = ObjMesh(vertices=mesh.vertices, polygon_sizes=sizes[order], polygon_vertices=mesh.polygon_vertices[corners],
-                        uvs=mesh.uvs, polygon_uvs=mesh.polygon_uvs[corners],
+    regrouped = ObjMesh(vertices=mesh.vertices, polygon_sizes=sizes[order],
+                        polygon_vertices=mesh.polygon_vertices[corners], uvs=mesh.uvs, polygon_uvs=mesh.polygon_uvs[corners],
                         polygon_materials=[names[int(tiles_per_polygon[p])] for p in order],
                         polygon_objects=[part_of[int(p)] for p in order])
     return regrouped, names

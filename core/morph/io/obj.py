@@ -282,8 +282,8 @@ def write_obj_mesh(path: str | Path, mesh: ObjMesh, comments: Sequence[str] = ()
     """Write ``mesh`` as an OBJ file atomically, the inverse of :func:`read_obj`.
 
     Args:
-        mesh: positions in the file's axes and units; ``polygon_materials`` (one name per polygon, or
-            empty) become ``usemtl`` lines, ``polygon_objects`` ``o``/``g`` lines; ``groups`` and ``material_textures`` are not written
+        mesh: positions in the file's axes and units; ``polygon_materials`` (one name per polygon,
+            or empty) become ``usemtl`` lines, ``polygon_objects`` ``o``/``g`` lines; ``groups`` and ``material_textures`` are not written
             (the MTL file is :func:`write_mtl`'s).
         comments: ``#`` lines at the top of the file.
         mtllib: the MTL file's name relative to the OBJ (a ``mtllib`` line), or None.
