@@ -55,8 +55,7 @@ def test_animate_moves_every_part_as_morphs_skinning_does(parts_run, tmp_path):
 
 def test_edit_reshapes_every_part_and_scoring_reads_every_parts_vertices(parts_run, tmp_path):
     run, prior = parts_run
-    with registered_tiny_prior(TinyPartsPrior):
-        folder = edit_run(run, {"pc1": 2.5}, tmp_path / "taller").folder
+    folder = edit_run(run, {"pc1": 2.5}, tmp_path / "taller").folder  # the fixture keeps tiny_parts registered
     record = load_run(folder)
     verts = prior.vertices(record.coefficients[None])[0].numpy()
     meshes = read_usd_meshes(folder / "mesh.usdc")
@@ -67,3 +66,18 @@ def test_edit_reshapes_every_part_and_scoring_reads_every_parts_vertices(parts_r
         loaded = load_mesh_file(folder / f"mesh.{suffix}").verts_world.numpy()
         distance = np.linalg.norm(verts[:, None] - loaded[None], axis=2).min(axis=1)
         assert distance.max() < 1e-4, suffix  # every vertex of both parts is in the file
+
+
+def test_a_multi_part_animation_is_itself_a_motion_source(parts_run, tmp_path):
+    """The weights of every part's node name the same targets: reading them back gives the clip once."""
+    run, prior = parts_run
+    record = load_run(run)
+    target = asset_target(prior, record.coefficients)
+    clip = swing_clip(target, frames=5, fps=24.0, travel=0.1, expressions={"roofUp": (0.0, 1.0)})
+    write_glb(tmp_path / "dressed_motion.glb", rest_vertices(prior, record.coefficients), prior.topology, None,
+              target.rest_heads, animation=clip)
+    animate_run(run, tmp_path / "dressed_motion.glb", tmp_path / "again", size=16)
+    again = load_clip(tmp_path / "again" / "clip.npz")
+    assert again.num_frames == 5 and "roofUp" in again.expression_names
+    roof = again.expression_weights[:, list(again.expression_names).index("roofUp")]
+    np.testing.assert_allclose(roof, np.linspace(0.0, 1.0, 5), atol=1e-6)

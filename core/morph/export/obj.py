@@ -12,7 +12,8 @@ Parts: a topology whose ``tile_names`` names parts (:mod:`.parts`: a dressed bod
 one ``o <part>`` / ``g <part>`` per part with ``usemtl <part>`` (``<part>_<tile>`` for a part
 spanning several tiles) and one MTL entry per material; its polygons are then grouped part by
 part (each part's in the prior's order; parts by their lowest tile), the ``v`` and ``vt`` lists
-stay the prior's, so the vertex indices are the topology's. Without ``tile_names`` the file is
+stay the prior's, so the vertex indices are the topology's. Whitespace in a part's name becomes
+``_`` (OBJ and MTL names end at the first space). Without ``tile_names`` the file is
 one object ``morph``, as before.
 
 Axes: OBJ has no declared up axis, and Blender, Maya, Houdini and game-engine importers read it
@@ -30,6 +31,7 @@ written, materials, and :meth:`~morph.io.obj.ObjMesh.world_vertices` to undo the
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 from typing import Any, Mapping
 
@@ -121,6 +123,11 @@ def write_obj(path: str | Path, verts_world: Any, topology: MeshTopology,
     return path, mtl_path
 
 
+def _obj_name(name: str) -> str:
+    """``name`` without whitespace: ``o``, ``g``, ``usemtl`` and ``newmtl`` end their name at the first space."""
+    return re.sub(r"\s+", "_", name.strip())
+
+
 def _by_part(mesh: ObjMesh, parts: list, tiles_per_polygon: np.ndarray) -> tuple[ObjMesh, dict[int, str]]:
     """``mesh`` with its polygons grouped part by part (each part's in the prior's order), every
     polygon's object and material its part's; returns it and tile -> material name."""
@@ -128,8 +135,8 @@ def _by_part(mesh: ObjMesh, parts: list, tiles_per_polygon: np.ndarray) -> tuple
     sizes = mesh.polygon_sizes
     starts = np.concatenate([[0], np.cumsum(sizes)])
     corners = np.concatenate([np.arange(starts[p], starts[p + 1]) for p in order])
-    names = {tile: name for part in parts for tile, name in part_material_names(part).items()}
-    part_of = {int(p): part.name for part in parts for p in part.polygons}
+    names = {tile: _obj_name(name) for part in parts for tile, name in part_material_names(part).items()}
+    part_of = {int(p): _obj_name(part.name) for part in parts for p in part.polygons}
     regrouped = ObjMesh(vertices=mesh.vertices, polygon_sizes=sizes[order],
                         polygon_vertices=mesh.polygon_vertices[corners], uvs=mesh.uvs, polygon_uvs=mesh.polygon_uvs[corners],
                         polygon_materials=[names[int(tiles_per_polygon[p])] for p in order],

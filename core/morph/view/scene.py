@@ -94,8 +94,9 @@ class MeshScene:
         self.joints_world: np.ndarray | None = None
         parts = mesh_parts(topology)
         if parts:
-            pieces = [(part.name, part.vertices, part_topology(topology, part), f"{root}/parts/{_node_name(part.name)}")
-                      for part in parts]
+            paths = [f"{root}/parts/{_node_name(part.name)}" for part in parts]
+            paths = [path if paths.count(path) == 1 else f"{path}_{k}" for k, path in enumerate(paths)]
+            pieces = [(part.name, part.vertices, part_topology(topology, part), path) for part, path in zip(parts, paths)]
         else:
             pieces = [("", None, topology, root)]
         self.pieces: list[_Piece] = []
