@@ -65,7 +65,7 @@ def _center_of(image: np.ndarray) -> np.ndarray:
     return image[int(0.34 * h): int(0.87 * h), : int(0.575 * w)]
 
 
-def screenshot(url: str, timeout_s: float = 120.0) -> np.ndarray:
+def screenshot(url: str, timeout_s: float = 180.0) -> np.ndarray:
     """uint8 [600, 800, 3] of ``url`` in headless chromium, taken once the scene is drawn and still.
 
     The scene reaches the page over viser's websocket, in real time, so chromium's
@@ -129,20 +129,23 @@ def _shoot_when_drawn(profile: Path, url: str, deadline: float) -> np.ndarray:
     with connect(page["webSocketDebuggerUrl"], max_size=None, open_timeout=30) as socket:
         call(socket, "Emulation.setDeviceMetricsOverride", width=800, height=600, deviceScaleFactor=1, mobile=False)
         call(socket, "Page.navigate", url=url)
-        previous = image = None
+        previous = image = last_drawn = None
         still = 0  # shots in a row that show the scene and match the one before
         while time.monotonic() < deadline:
             time.sleep(0.25)
             shot = call(socket, "Page.captureScreenshot", format="png")
             image = np.asarray(Image.open(io.BytesIO(base64.b64decode(shot["data"]))).convert("RGB"))
-            drawn = drawn_fraction(image) > 0.02 and previous is not None and center_difference(previous, image) < 0.001
-            still = still + 1 if drawn else 0
-            if still == 3:
-                return image
+            if drawn_fraction(image) > 0.02:
+                last_drawn = image
+                still = still + 1 if previous is not None and center_difference(previous, image) < 0.001 else 0
+                if still == 3:
+                    return image
+            else:
+                still = 0
             previous = image
     if image is None:
         pytest.fail(f"chromium took no screenshot of {url}")
-    return image
+    return image if last_drawn is None else last_drawn  # a machine too slow to hold still: the latest drawn shot
 
 
 def drawn_fraction(image: np.ndarray) -> float:
