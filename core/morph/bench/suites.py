@@ -87,6 +87,8 @@ CORE_SUITES: tuple[BenchSuite, ...] = (
     _module_suite("render", "morph.bench.render", DEVICES, "rasterizers, differentiable frame, albedo field"),
     _module_suite("sds", "morph.bench.sds", DEVICES, "one score-distillation step on the fake prior"),
     _module_suite("run", "morph.bench.run", DEVICES, "one engine step split into stages, 64² and 256²"),
+    _module_suite("dressing", "morph.bench.dressing", DEVICES,
+                  "bare vs dressed prior: vertices and render fwd+bwd per step, memory the layers add"),
     _module_suite("checks", "morph.bench.checks", DEVICES,
                   "CUDA vs CPU rasterizer, moderngl's GL_RENDERER, field kernel vs torch ops"),
     _module_suite("export", "morph.bench.export", ("cpu",), "OBJ / GLB / validator on a body-sized mesh",
