@@ -4,9 +4,15 @@ The critic is an :class:`~morph.run.objective.Objective` plugged into the engine
 (:func:`morph.run.session.build_session` with ``geometry.wear=apron,cap``, then
 :func:`morph.run.step.optimisation_step`): it takes the views of the run's own SDS objective and, as its loss,
 rewards red on the cap's pixels only — a per-pixel part mask from the rasterizer's triangle ids
-(triangle -> polygon -> UDIM tile -> part, the tile a dressed prior gives each layer) — and nothing
-elsewhere. After a few dozen AdamW steps the baked cap tile is red and the house's own tile barely moves;
-and a loss on a layer's pixels reaches the body's coefficients through the layer's vertices only.
+(triangle -> polygon -> UDIM tile -> part, the tile a dressed prior gives each layer) — and holds every
+other part to its starting colour (a frozen copy of the field, at random points of their triangles). After
+40 AdamW steps the baked cap tile is red and the house's own tile barely moves; and a loss on a layer's
+pixels reaches the body's coefficients through the layer's vertices only.
+
+Why the hold: with nothing at all scored outside the cap, the same 40 steps turned the house's tile as red as
+the cap (its mean colour moved by 0.49): the albedo field is one function of position over the whole mesh, its
+MLP and coarse levels move everywhere (docs/guides/assets.md, "Painting one layer"). A critic that scores
+every pixel, as SDS does, is what keeps the rest; the hold stands in for it.
 """
 
 from __future__ import annotations

@@ -33,7 +33,8 @@ def bench_command(
                                       "recipe_on_cpu=true, full_size_on_cpu=true, geometry=NAME, repeats=N, "
                                       "dtype=fp16|bf16|fp32, gradient_checkpointing=true, "
                                       "encoder_precision=fp32|autocast|model (the recipe's VAE encoder), "
-                                      "mvdream=tiny, size=N (vae_precision's renders)."),
+                                      "mvdream=tiny, size=N (vae_precision's renders), body=false, wear=NAME,NAME "
+                                      "and resolution=N (the dressing suite)."),
     list_suites: bool = typer.Option(False, "--list", help="List the suites (the core's and the plugins') and exit."),
     overwrite: bool = typer.Option(False, "--overwrite", help="Replace an existing --json file."),
 ) -> None:
