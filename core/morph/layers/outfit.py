@@ -118,6 +118,9 @@ class DressedPrior:
         with torch.no_grad():
             template = self._template(zero)[0].detach().cpu().double()
         self._template_body_index = self._body_index(template.shape[0])
+        # the body's rows of the template (every body vertex on it): vertices() gathers them instead of
+        # evaluating the shape twice (the template alone costs ~2.5x the body's vertices on the body prior)
+        self._body_rows = torch.as_tensor(self._template_body_index) if (self._template_body_index >= 0).all() else None
         self._template_to_body = nearest_body_vertex(template.numpy(), self._template_body_index)
         self.layer_fits = [LayerFit(binding, template, frame) for binding in bindings]
         meshes = [read_layer_mesh(binding) for binding in bindings]
@@ -162,8 +165,12 @@ class DressedPrior:
 
     def vertices(self, coeffs: torch.Tensor) -> torch.Tensor:
         """coeffs [B, K] -> [B, N + ΣM, 3] world: the body's vertices, then each layer fitted to the template."""
-        body = self.inner.vertices(coeffs)
-        template = self._template(coeffs) if hasattr(self.inner, "template_vertices") else body
+        if hasattr(self.inner, "template_vertices") and self._body_rows is not None:
+            template = self._template(coeffs)  # the template holds the body's rows: one evaluation of the shape
+            body = template[:, self._body_rows.to(template.device)]
+        else:
+            body = self.inner.vertices(coeffs)
+            template = self._template(coeffs) if hasattr(self.inner, "template_vertices") else body
         return torch.cat([body, *(fit(template).to(body.dtype) for fit in self.layer_fits)], dim=1)
 
     def joints(self, coeffs: torch.Tensor) -> torch.Tensor:
