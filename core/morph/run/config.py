@@ -116,6 +116,9 @@ class ExportConfig:
     # "A": the rig's own rest (MakeHuman's A pose, upper arms 47° below level); "T": re-bound to a T pose,
     # arms level and legs straight, as Unity's Humanoid, Mixamo and VRM 1.0 expect (docs: Animation, Rest pose)
     rest_pose: RestPose = RestPose.A
+    # levels of detail: proxy meshes of the prior's asset catalogue (kind proxymeshes, e.g. proxy741), each
+    # written as lods/<name>.glb|.usdc|.obj on the same skeleton (docs: Assets, Levels of detail)
+    lods: list[str] = field(default_factory=list)
 
 
 @dataclass
@@ -136,4 +139,5 @@ class CoreConfig:
 RESUMABLE_KEYS = ("optim.iterations", "run.checkpoint_every", "run.preview_every",
                   "run.preview_resolution", "run.output", "run.max_consecutive_skipped",
                   "run.texture_resolution", "run.texture_padding", "run.turntable_resolution", "run.keep_checkpoint",
-                  "run.view_every", "run.view_texture_resolution", "run.export_shape_keys", "export.rest_pose")
+                  "run.view_every", "run.view_texture_resolution", "run.export_shape_keys", "export.rest_pose",
+                  "export.lods")

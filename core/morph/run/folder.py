@@ -11,6 +11,9 @@ Layout (docs/architecture.md; docs/guides/making-an-asset.md lists every file)::
                                 UsdSkel skeleton for this shape and blend shapes
                                 (``run.export_shape_keys`` = N adds pc1..pcN to GLB and USD;
                                 ``export.rest_pose`` = T re-binds OBJ, GLB and USD to a T pose)
+    lods/<name>.obj|.mtl|.glb|.usdc, lods/textures/<name>.<kind>.<UDIM>.png
+                                ``export.lods``: each proxy mesh on the same skeleton and rest
+                                pose, its albedo baked from the same field (:mod:`.lod_outputs`)
     coefficients.json           prior name + version, K, σ(z) per component (pc1..pcK), bounds, z
     field.pt                    albedo field state_dict (textures can be re-baked)
     config.yaml                 the fully resolved configuration
@@ -61,7 +64,8 @@ RUN_FOLDER = FolderKind(
     "run", ("mesh.obj", "mesh.mtl", "mesh.glb", "mesh.usdc", "textures/albedo.*.png", "textures/orm.*.png",
             "textures/roughness.*.png", "textures/metalness.*.png", "preview/step_*.png",
             "coefficients.json", "field.pt", "config.yaml", "plugins.lock.json", "turntable.png", RUN_MARKER,
-            "log.jsonl", "checkpoint.pt"),
+            "log.jsonl", "checkpoint.pt",
+            "lods/*.obj", "lods/*.mtl", "lods/*.glb", "lods/*.usdc", "lods/textures/*.png"),
     legacy_proof="config.yaml", what="run folder")
 
 

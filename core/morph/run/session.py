@@ -133,6 +133,9 @@ def build_session(config: DictConfig, plugin_factory: PluginFactory | None = Non
         prior = prior.to(device) or prior
     if "export" in config:  # export.rest_pose=T on a prior without arms fails now, not after the optimisation
         check_rest_pose(section_config(config, "export").rest_pose, prior)
+        from ..layers.lod import check_lods
+
+        check_lods(list(section_config(config, "export").lods), prior)  # a bad name fails now, not at the end
     renderer = plugin_factory(plugin_config, "renderer")
     objective = _build_objective(config, plugin_config, prior, device, plugin_factory)
     seed_everything(seed)

@@ -143,6 +143,12 @@ def write_run_outputs(folder: str | Path, prior: Any, coefficients: Any, z: Any,
                           f"{ {kind: sorted(materials.get(kind, {})) for kind in MATERIAL_KINDS} }, not every "
                           f"tile of the albedo ({sorted(pngs)})")
 
+    from .lod_outputs import prepare_lods, write_lods
+
+    # export.lods: every LOD fitted, posed and baked before anything is written (a bad name fails here)
+    lods = prepare_lods(prior, coefficients, config, rest_pose, {t: textures[t] for t in pngs} if pngs else None,
+                        field_state_dict, renderer, _material_pngs)
+
     if not (folder / MARKER_NAME).is_file():
         mark_folder(folder, RUN_FOLDER)  # first: the folder is morph's, so --overwrite may replace it
     (folder / RUN_MARKER).unlink(missing_ok=True)
@@ -159,6 +165,8 @@ def write_run_outputs(folder: str | Path, prior: Any, coefficients: Any, z: Any,
     usd_orm = {tile: f"./textures/{texture_filename(tile, 'orm')}" for tile in materials.get("orm", {})} or None
     written.append(write_usd(folder / "mesh.usdc", verts_world, topology, usd_textures, joints_world,
                              shape_keys=shape_keys, name=prior_name, orm_for_tile=usd_orm))
+    lod_files, lod_entries = write_lods(folder, lods, prior_name)
+    written += lod_files
     written.append(write_json(folder / "coefficients.json", _coefficients_document(prior_name, prior, coefficients, z)))
     if field_state_dict is not None:
         field_bytes = sum(v.numel() * v.element_size() for v in field_state_dict.values() if torch.is_tensor(v))
@@ -187,6 +195,8 @@ def write_run_outputs(folder: str | Path, prior: Any, coefficients: Any, z: Any,
 
     if worn_layers(prior) is not None:  # geometry.wear as resolved (auto's choice): what a rebuild wears
         manifest["wear"] = worn_layers(prior)
+    if lod_entries:
+        manifest["lods"] = lod_entries
     if provenance:
         manifest["provenance"] = provenance
     write_json(folder / RUN_MARKER, manifest)

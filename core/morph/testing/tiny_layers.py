@@ -11,6 +11,13 @@ format: scales, ``verts 0`` lines of ``i j k wi wj wk dx dy dz`` and single indi
   bound to a wall top, the apex and a floor corner at once (its weights blend ten joints, more
   than the rig's nine slots).
 
+and one proxy mesh (kind ``proxymeshes``, a level of detail, :mod:`morph.layers.lod`), offered when asked for
+(``tiny_catalogue(folder, proxies=True)``):
+
+* ``house5`` (a ``.proxy``): a coarser house, a pyramid of 5 vertices — the floor's corners bound to
+  the floor's (single indices) and an apex bound to the roof between two eaves and the apex
+  (``4 6 8 0.25 0.25 0.5``: 5 cm below the house's apex) — with a quad floor and 4 triangles, each its own UV island in [0, 1].
+
 On the tiny prior's mean shape each fitted layer is its ``.obj`` (the scales are 1 there).
 
 Both are in morph's world frame (:data:`morph.layers.WORLD_FRAME`): z-up metres. ``tiny_catalogue``
@@ -26,7 +33,8 @@ from typing import Iterator
 
 from ..hooks import get_plugin_manager, hookimpl
 
-__all__ = ["write_tiny_layers", "tiny_catalogue", "registered_tiny_layers", "TINY_LAYERS"]
+__all__ = ["write_tiny_layers", "write_tiny_proxies", "tiny_catalogue", "registered_tiny_layers", "TINY_LAYERS",
+           "TINY_PROXIES"]
 
 TINY_LAYERS = ("apron", "cap")
 
@@ -100,6 +108,63 @@ f 1/1 2/2 3/3 4/4
 }
 
 
+TINY_PROXIES = ("house5",)
+
+_HOUSE5 = {
+    "proxy": _HEADER + """name house5
+uuid 00000000-0000-0000-0000-0000000005e5
+tag Proxy
+obj_file house5.obj
+x_scale 0 1 0.2
+y_scale 0 3 0.2
+z_scale 0 4 0.2
+verts 0
+0
+1
+2
+3
+4 6 8 0.25 0.25 0.5 0 0 0
+""",
+    "obj": """# house5: the tiny house as a pyramid
+v -0.1 -0.1 0
+v 0.1 -0.1 0
+v 0.1 0.1 0
+v -0.1 0.1 0
+v 0 0 0.25
+vt 0.03 0.05
+vt 0.30 0.05
+vt 0.30 0.45
+vt 0.03 0.45
+vt 0.36 0.05
+vt 0.63 0.05
+vt 0.495 0.45
+vt 0.69 0.05
+vt 0.96 0.05
+vt 0.825 0.45
+vt 0.03 0.55
+vt 0.30 0.55
+vt 0.165 0.95
+vt 0.36 0.55
+vt 0.63 0.55
+vt 0.495 0.95
+f 1/1 4/4 3/3 2/2
+f 1/5 2/6 5/7
+f 2/8 3/9 5/10
+f 3/11 4/12 5/13
+f 4/14 1/15 5/16
+""",
+}
+
+
+def write_tiny_proxies(folder: str | Path) -> dict[str, Path]:
+    """Write the proxy (module doc) into ``folder``/NAME/; returns name -> its ``.proxy``."""
+    folder = Path(folder)
+    (folder / "house5").mkdir(parents=True, exist_ok=True)
+    for suffix, text in _HOUSE5.items():
+        (folder / "house5" / f"house5.{suffix}").write_text(text, encoding="utf-8")
+    return {"house5": folder / "house5" / "house5.proxy"}
+
+
 def write_tiny_layers(folder: str | Path) -> dict[str, Path]:
     """Write both layers (module doc) into ``folder``/NAME/; returns name -> its ``.mhclo``."""
     folder = Path(folder)
@@ -112,13 +177,15 @@ def write_tiny_layers(folder: str | Path) -> dict[str, Path]:
     return written
 
 
-def tiny_catalogue(folder: str | Path):
-    """The catalogue ``tinylayers`` for prior ``tiny``: both layers, written into ``folder`` if absent."""
+def tiny_catalogue(folder: str | Path, proxies: bool = False):
+    """The catalogue ``tinylayers`` for prior ``tiny``: both layers (and with ``proxies`` the proxy mesh
+    ``house5``), written into ``folder`` if absent."""
     from ..layers import WORLD_FRAME, Asset, AssetCatalogue, read_binding
 
     folder = Path(folder)
     paths = write_tiny_layers(folder) if not (folder / "cap" / "cap.mhclo").is_file() else {
         name: folder / name / f"{name}.mhclo" for name in TINY_LAYERS}
+    proxy_paths = write_tiny_proxies(folder) if proxies else {}
 
     def assets() -> list:
         found = []
@@ -127,6 +194,10 @@ def tiny_catalogue(folder: str | Path):
             found.append(Asset(kind="clothes", name=name, licence="CC0-1.0", vertices=binding.num_vertices,
                                tags=binding.tags, hidden_vertices=int(binding.delete_vertices.size),
                                helper_vertices=0, binding=paths[name]))
+        for name, path in proxy_paths.items():
+            binding = read_binding(path)
+            found.append(Asset(kind="proxymeshes", name=name, licence="CC0-1.0", vertices=binding.num_vertices,
+                               tags=binding.tags, hidden_vertices=0, helper_vertices=0, binding=path))
         return found
 
     return AssetCatalogue(name="tinylayers", plugin="tiny", description="two layers for the tiny test prior",
@@ -145,9 +216,9 @@ class _CatalogueHook:
 
 
 @contextlib.contextmanager
-def registered_tiny_layers(folder: str | Path) -> Iterator[object]:
+def registered_tiny_layers(folder: str | Path, proxies: bool = False) -> Iterator[object]:
     """Register :func:`tiny_catalogue` (hook ``morph_asset_catalogues``) inside the block; yields the catalogue."""
-    catalogue = tiny_catalogue(folder)
+    catalogue = tiny_catalogue(folder, proxies)
     hook = _CatalogueHook(catalogue)
     manager = get_plugin_manager()
     manager.register(hook)
