@@ -81,9 +81,8 @@ def test_lod_files_counts_and_skin(tmp_path):
     assert not is_complete(folder)
 
 
-@pytest.mark.parametrize("rest_pose", ["A"])
-def test_lod_shares_the_skeleton(tmp_path, rest_pose):
-    _write(tmp_path / "run", rest_pose=rest_pose)
+def test_lod_shares_the_skeleton(tmp_path):  # the tiny rig has no humanoid map for T: the body test re-binds
+    _write(tmp_path / "run")
     main, lod = read_glb(tmp_path / "run" / "mesh.glb"), read_glb(tmp_path / "run" / "lods" / "house5.glb")
     assert lod.joint_names == main.joint_names
     assert np.allclose(lod.joints_world, main.joints_world, atol=1e-6)
