@@ -145,3 +145,14 @@ def test_run_refuses_a_bad_lod_before_it_starts(tmp_path, tiny_config):
     config = tiny_config(tmp_path / "out", "export.lods=[nope]")
     with pytest.raises(ConfigError, match="'nope'"):
         build_session(config)
+
+
+def test_a_dressed_priors_lod_fits_the_bare_body(tiny):
+    from morph.layers.dress import dress
+
+    dressed = dress(TinyPrior(), ["cap"])
+    [on_dressed] = build_lods(["house5"], dressed)
+    [on_bare] = build_lods(["house5"], TinyPrior())
+    with torch.no_grad():
+        assert torch.allclose(on_dressed.vertices(COEFFS[None]), on_bare.vertices(COEFFS[None]))
+    assert on_dressed.topology.num_vertices == 5 and dressed.topology.num_vertices == 9 + 5
