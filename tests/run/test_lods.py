@@ -46,10 +46,10 @@ def _config(prior, lods, rest_pose="A"):
                              "export": {"lods": list(lods), "rest_pose": rest_pose}})
 
 
-def _write(folder, lods=("house5",), rest_pose="A", coefficients=COEFFS):
+def _write(folder, lods=("house5",), rest_pose="A", coefficients=COEFFS, seed=3):
     prior = TinyPrior()
     config = _config(prior, lods, rest_pose)
-    torch.manual_seed(3)
+    torch.manual_seed(seed)
     field = AlbedoField(section_config(config, "appearance"))
     with torch.no_grad():  # a coarse grid with large features: colours that vary smoothly over the house
         field.encoding.table.uniform_(-4.0, 4.0)
@@ -127,6 +127,21 @@ def test_edit_refits_the_lods(tmp_path):
     before = read_obj(tmp_path / "run" / "lods" / "house5.obj").world_vertices()
     assert np.abs(written - before).max() > 0.005
     assert json.loads((tmp_path / "edited" / "run.json").read_text())["lods"][0]["name"] == "house5"
+
+
+def test_swap_texture_rebakes_the_lods_from_the_other_runs_field(tmp_path):
+    from morph.run.editing import swap_texture
+
+    _write(tmp_path / "a")
+    _write(tmp_path / "b", coefficients=torch.tensor([-0.5, 0.3, 0.0, 0.0]), seed=7)
+    swap_texture(tmp_path / "a", tmp_path / "b", tmp_path / "swapped")
+    albedo = "lods/textures/house5.albedo.1001.png"
+    read = lambda folder: np.asarray(Image.open(folder / albedo).convert("RGB"), np.float64)  # noqa: E731
+    swapped, a, b = read(tmp_path / "swapped"), read(tmp_path / "a"), read(tmp_path / "b")
+    assert is_complete(tmp_path / "swapped")
+    assert np.abs(swapped - b).mean() < np.abs(swapped - a).mean()  # B's colours on A's shape
+    assert np.allclose(read_obj(tmp_path / "swapped" / "lods" / "house5.obj").world_vertices(),
+                       read_obj(tmp_path / "a" / "lods" / "house5.obj").world_vertices(), atol=1e-6)
 
 
 @pytest.mark.parametrize("names, words", [(["cap"], ["'cap'", "house5", "morph assets list"]),
