@@ -171,3 +171,12 @@ def test_a_dressed_priors_lod_fits_the_bare_body(tiny):
     with torch.no_grad():
         assert torch.allclose(on_dressed.vertices(COEFFS[None]), on_bare.vertices(COEFFS[None]))
     assert on_dressed.topology.num_vertices == 5 and dressed.topology.num_vertices == 9 + 5
+
+
+def test_a_run_writes_its_lods(tmp_path, tiny_config):
+    from morph.run.engine import run
+
+    folder = run(tiny_config(tmp_path / "out", "export.lods=[house5]"), progress=False)
+    manifest = json.loads((folder / "run.json").read_text())
+    assert [entry["name"] for entry in manifest["lods"]] == ["house5"]
+    assert is_complete(folder) and (folder / "lods" / "house5.glb").is_file()

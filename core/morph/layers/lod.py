@@ -82,7 +82,8 @@ class Lod:
                                         f"its texture cannot be baked")
         # a proxy's UVs are [0, 1]: the few on the edge stay in tile 1001
         uvs = np.clip(np.asarray(mesh.uvs, np.float64), 0.0, 1.0 - 1e-6)
-        triangles, triangle_uvs, triangle_polygon = _fan(np.asarray(mesh.polygon_sizes), np.asarray(mesh.polygon_vertices),
+        triangles, triangle_uvs, triangle_polygon = _fan(np.asarray(mesh.polygon_sizes),
+                                                         np.asarray(mesh.polygon_vertices),
                                                          np.asarray(mesh.polygon_uvs), 0)
         skin_joints = skin_weights = None
         if body.skin_joints is not None and body.skin_weights is not None:

@@ -71,8 +71,7 @@ def prepare_lods(prior: Any, coefficients: torch.Tensor, config: Any | None, res
     if not names:
         return []
     from ..animation.asset import asset_at_rest
-    from ..config import recorded_value
-    from ..config import default_plugin
+    from ..config import default_plugin, recorded_value
     from ..export.images import to_uint8_rgb
     from ..layers.lod import build_lods
     from ..render.bake import GUTTER_TEXELS, bake_textures
