@@ -1,0 +1,192 @@
+"""A dressed real body in real clients, and the poke-through check on a fast subset.
+
+The body is the quick build of the body prior (``small_body_prior``) wearing a suit, shoes, short hair and
+eyebrows (MakeHuman's real files: ``$MORPH_MAKEHUMAN_ASSETS``), written the way ``morph run`` writes a run
+(``write_run_outputs``): the Khronos validator and ``pxr.UsdValidation`` report no errors, Blender
+imports one object per layer on one armature and a posed shoulder moves body and shirt together, and a
+dressed walk (``morph animate RUN walk.json``) played in Blender moves every layer with the body.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+
+import numpy as np
+import pytest
+import torch
+
+pytestmark = pytest.mark.slow
+
+OUTFIT = ["male_casualsuit01", "shoes01", "short02", "eyebrow001"]
+
+
+def _assets_or_skip():
+    if not os.environ.get("MORPH_MAKEHUMAN_ASSETS"):
+        pytest.skip("MakeHuman's assets are not here: set $MORPH_MAKEHUMAN_ASSETS to the unpacked folder "
+                    "(../shared/data/makehuman-assets)")
+
+
+@pytest.fixture(scope="module")
+def dressed_run(small_body_prior, tmp_path_factory):
+    """(run folder, dressed prior) of the small body prior wearing :data:`OUTFIT`, at a non-zero shape."""
+    _assets_or_skip()
+    from omegaconf import OmegaConf
+
+    from morph.layers import dress
+    from morph.prior import box_inverse
+    from morph.run.writer import plugins_lock, write_run_outputs
+    from morph.testing.tiny_prior import tiny_textures
+    from morph_body.testing import SMALL
+
+    dressed = dress(small_body_prior, OUTFIT)
+    lower, upper = small_body_prior.bounds
+    coefficients = 0.3 * upper
+    config = OmegaConf.create({"geometry": {"name": "body", **SMALL, "wear": list(OUTFIT)},
+                               "run": {"seed": 0, "prompt": "a man"}, "optim": {"clip_box": True}})
+    folder = tmp_path_factory.mktemp("dressed") / "run"
+    field_state = {"encoding.table": torch.arange(8, dtype=torch.float32)}
+    write_run_outputs(folder, dressed, coefficients, box_inverse(coefficients, lower, upper),
+                      tiny_textures(dressed.topology, seed=0), field_state, config, plugins_lock(config), None)
+    return folder, dressed
+
+
+def test_the_khronos_validator_reports_no_errors_on_the_dressed_glb(dressed_run):
+    import pygltflib
+
+    from morph.testing.validators import assert_valid_gltf
+
+    folder, _ = dressed_run
+    assert_valid_gltf(folder / "mesh.glb")
+    gltf = pygltflib.GLTF2.load_binary(str(folder / "mesh.glb"))
+    names = [node.name for node in gltf.nodes if node.mesh is not None]
+    assert names == ["body", *OUTFIT] and {gltf.nodes[i].skin for i, n in enumerate(gltf.nodes)
+                                           if n.mesh is not None} == {0}
+
+
+def test_usd_validation_reports_no_errors_and_one_mesh_per_layer(dressed_run):
+    from morph.export import read_usd_meshes, validate_usd
+
+    folder, _ = dressed_run
+    assert validate_usd(folder / "mesh.usdc") == []
+    assert list(read_usd_meshes(folder / "mesh.usdc")) == ["body", *OUTFIT]
+
+
+_BLENDER_SCRIPT = r"""
+import bpy, json, sys
+arguments = json.loads(sys.argv[sys.argv.index("--") + 1])
+bpy.ops.wm.read_factory_settings(use_empty=True)
+bpy.ops.import_scene.gltf(filepath=arguments["path"])
+armatures = [o for o in bpy.data.objects if o.type == "ARMATURE"]
+meshes = [o for o in bpy.data.objects if o.type == "MESH"]
+
+def points():
+    graph = bpy.context.evaluated_depsgraph_get()
+    result = {}
+    for o in meshes:
+        evaluated = o.evaluated_get(graph)
+        data = evaluated.to_mesh()
+        result[o.name] = [tuple(evaluated.matrix_world @ v.co) for v in data.vertices]
+        evaluated.to_mesh_clear()
+    return result
+
+def moved(before, after):
+    return {name: [max(abs(a - b) for a, b in zip(p, q)) for p, q in zip(before[name], after[name])]
+            for name in before}
+
+scene = bpy.context.scene
+if arguments.get("frames"):
+    first, second = arguments["frames"]
+    scene.frame_set(first)
+    before = points()
+    scene.frame_set(second)
+    after = points()
+else:
+    before = points()
+    bone = armatures[0].pose.bones[arguments["bone"]]
+    bone.rotation_mode = "XYZ"
+    bone.rotation_euler = (0.0, 0.0, 0.8)
+    bpy.context.view_layer.update()
+    after = points()
+shift = moved(before, after)
+print("RESULT " + json.dumps({
+    "armatures": len(armatures), "meshes": sorted(o.name for o in meshes),
+    "parents": {o.name: o.parent.name if o.parent else None for o in meshes},
+    "deformers": {o.name: [m.object.name for m in o.modifiers if m.type == "ARMATURE" and m.object] for o in meshes},
+    "max_moved": {name: max(s) for name, s in shift.items()},
+    "share_moved": {name: sum(v > 0.02 for v in s) / len(s) for name, s in shift.items()}}))
+"""
+
+
+def _blender(blender, tmp_path, arguments: dict) -> dict:
+    script = tmp_path / "inspect.py"
+    script.write_text(_BLENDER_SCRIPT)
+    result = subprocess.run([blender, "-b", "--factory-startup", "--python", str(script), "--",
+                             json.dumps(arguments)], capture_output=True, text=True, timeout=300)
+    line = next((x for x in result.stdout.splitlines() if x.startswith("RESULT ")), None)
+    assert line is not None, result.stdout[-2000:] + result.stderr[-2000:]
+    return json.loads(line[len("RESULT "):])
+
+
+def test_blender_imports_one_object_per_layer_and_a_shoulder_moves_body_and_shirt(dressed_run, tmp_path, blender):
+    folder, dressed = dressed_run
+    upper_arm = dict(dressed.humanoid_bones)["leftUpperArm"]
+    seen = _blender(blender, tmp_path, {"path": str(folder / "mesh.glb"), "bone": upper_arm})
+    assert seen["armatures"] == 1 and seen["meshes"] == sorted(["body", *OUTFIT])
+    (armature,) = set(seen["parents"].values())
+    assert armature is not None and all(d == [armature] for d in seen["deformers"].values())
+    # the upper arm turned 0.8 rad: the hand moves tens of cm, the sleeve with it; the shoes stay put
+    assert seen["max_moved"]["body"] > 0.1 and seen["max_moved"]["male_casualsuit01"] > 0.1
+    assert seen["max_moved"]["shoes01"] < 1e-4
+
+
+def test_a_dressed_walk_played_in_blender_moves_every_layer_with_the_body(dressed_run, tmp_path, blender):
+    from morph.animation.animate import animate_run
+    from morph_body.dress_check import walk_cycle_path
+
+    folder, _ = dressed_run
+    animate_run(folder, walk_cycle_path(), tmp_path / "walk", size=32, frames="0:13")
+    glb = next((tmp_path / "walk").glob("*.glb"))
+    seen = _blender(blender, tmp_path, {"path": str(glb), "frames": [0, 12]})
+    assert seen["meshes"] == sorted(["body", *OUTFIT])
+    # half a stride in 12 frames: the body travels ~0.3 m, and every layer travels with it (all its vertices)
+    assert seen["max_moved"]["body"] > 0.2
+    for layer in OUTFIT:
+        assert seen["share_moved"][layer] > 0.99, (layer, seen["share_moved"])
+
+
+def test_poke_through_on_a_fast_subset_stays_where_it_was_measured(rig_prior):
+    """3 shapes (the two height extremes first) and 4 walk frames on game_engine, one suit and one pair of shoes.
+
+    Measured (2026-12-25, the quick build): male_casualsuit01 at most 3.5 % of its ~350 covered skin
+    vertices poking (all at the cuffs and collar: the hands and neck skin under the rims), shoes01 0 %.
+    Bounds: 5 % and 0.5 %, so a fitter, skinning or delete-rule change that lets the skin through the
+    cloth (tens of per cent) fails, and float noise in the prior's build does not."""
+    _assets_or_skip()
+    from morph_body.dress_check import check_layers
+
+    rows = {row.name: row for row in check_layers(rig_prior("game_engine"), ["male_casualsuit01", "shoes01"],
+                                                  shapes=3, frames=4)}
+    suit, shoes = rows["male_casualsuit01"], rows["shoes01"]
+    assert suit.poses == shoes.poses == 7
+    assert suit.covered_mean > 200 and shoes.covered_mean > 20  # the check sees the skin under the cloth
+    assert suit.max_share <= 0.05, suit
+    assert shoes.max_share <= 0.005, shoes
+
+
+def test_the_poke_share_counts_skin_outside_a_closed_layer():
+    """A unit cube of skin inside a cube of cloth 1 cm larger: nothing pokes; one skin vertex pushed 5 mm past
+    the cloth pokes: 1 of the 8 covered."""
+    import trimesh
+
+    from morph_body.dress_check import open_edge_vertices, poke_share
+
+    skin = trimesh.creation.box(extents=(0.1, 0.1, 0.1))
+    cloth = trimesh.creation.box(extents=(0.12, 0.12, 0.12))
+    body, layer = np.asarray(skin.vertices, float), np.asarray(cloth.vertices, float)
+    args = (np.asarray(cloth.faces), np.asarray(skin.faces), np.arange(8), open_edge_vertices(cloth.faces, 8))
+    # box corners: the offset to the cloth's corner is along its (diagonal) normal, lateral 0
+    assert poke_share(body, layer, *args) == (0.0, 8)
+    body[0] *= 1.25  # 0.0625 from the centre per axis, past the cloth's 0.06
+    assert poke_share(body, layer, *args) == (pytest.approx(1 / 8), 8)
