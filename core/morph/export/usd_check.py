@@ -134,6 +134,8 @@ def _skin(contents: UsdContents, stage, mesh) -> None:
             shape = UsdSkel.BlendShape(stage.GetPrimAtPath(target))
             values = np.array(shape.GetOffsetsAttr().Get(), dtype=np.float64)
             point_indices = shape.GetPointIndicesAttr().Get()
+            if not len(values):  # a sparse shape that moves none of this mesh's points (a layer it misses)
+                continue
             offsets[b, np.array(point_indices, dtype=np.int64) if point_indices else slice(None)] = values
         contents.blend_shape_offsets = offsets
     if not contents.joints:

@@ -110,6 +110,9 @@ else:
     bpy.context.view_layer.update()
     after = points()
 shift = moved(before, after)
+if arguments.get("points"):
+    with open(arguments["points"], "w") as handle:
+        json.dump({"before": before, "after": after}, handle)
 print("RESULT " + json.dumps({
     "armatures": len(armatures), "meshes": sorted(o.name for o in meshes),
     "parents": {o.name: o.parent.name if o.parent else None for o in meshes},
@@ -143,17 +146,28 @@ def test_blender_imports_one_object_per_layer_and_a_shoulder_moves_body_and_shir
 
 def test_a_dressed_walk_played_in_blender_moves_every_layer_with_the_body(dressed_run, tmp_path, blender):
     from morph.animation.animate import animate_run
-    from morph_body.dress_check import walk_cycle_path
+    from morph_body.dress_check import nearest_vertex, walk_cycle_path
 
     folder, _ = dressed_run
     animate_run(folder, walk_cycle_path(), tmp_path / "walk", size=32, frames="0:13")
     glb = next((tmp_path / "walk").glob("*.glb"))
-    seen = _blender(blender, tmp_path, {"path": str(glb), "frames": [0, 12]})
+    seen = _blender(blender, tmp_path, {"path": str(glb), "frames": [0, 12], "points": str(tmp_path / "p.json")})
     assert seen["meshes"] == sorted(["body", *OUTFIT])
-    # half a stride in 12 frames: the body travels ~0.3 m, and every layer travels with it (all its vertices)
-    assert seen["max_moved"]["body"] > 0.2
+    assert seen["max_moved"]["body"] > 0.2  # half a stride in 12 frames: the body travels ~0.3 m
+    points = json.loads((tmp_path / "p.json").read_text())
     for layer in OUTFIT:
-        assert seen["share_moved"][layer] > 0.99, (layer, seen["share_moved"])
+        # a layer vertex within 3 cm of the drawn skin (or of another layer where the skin is hidden: the shoes
+        # meet the trouser hems) travels as that surface does: a stance shoe stays planted with its foot
+        others = [name for name in points["before"] if name != layer]
+        around0, around1 = (np.concatenate([np.asarray(points[key][name]) for name in others])
+                            for key in ("before", "after"))
+        layer0, layer1 = (np.asarray(points[key][layer]) for key in ("before", "after"))
+        distance, nearest = nearest_vertex(layer0, around0)
+        near = distance < 0.03
+        assert near.sum() >= 20, (layer, int(near.sum()))
+        gap = np.linalg.norm((layer1 - layer0) - (around1 - around0)[nearest], axis=1)[near]
+        assert np.median(gap) < 0.01 and np.percentile(gap, 95) < 0.03, (layer, np.percentile(gap, [50, 95, 100]))
+        assert np.linalg.norm((layer1 - layer0).mean(axis=0)) > 0.2  # and the whole layer walks on
 
 
 def test_poke_through_on_a_fast_subset_stays_where_it_was_measured(rig_prior):
