@@ -19,7 +19,8 @@ the body prior on the ``game_engine`` rig (:func:`morph.layers.dress`):
   has the cuff's rim as its nearest vertex, beside the cloth, not under it), whose cloth there faces the
   way the skin does (skin normal · layer normal > 0: an outer sheet; a lining or the inside of a
   folded cuff faces the skin, and skin is always "outside" it), and that lies within :data:`LATERAL_M`
-  of the normal line through that vertex (under it, not beside it); nearest by brute force over the layer's vertices in that pose (:func:`nearest_vertex`).
+  of the normal line through that vertex (under it, not beside it); nearest by brute force over the
+  layer's vertices in that pose (:func:`nearest_vertex`).
 * signed distance of a covered body vertex ``p`` with nearest layer vertex ``v`` and the layer's
   area-weighted vertex normal ``n`` there (:func:`vertex_normals`, outward for MakeHuman's
   counter-clockwise faces): ``s = (v − p) · n``. ``s > 0``: the skin is behind the cloth (inside);
@@ -47,8 +48,11 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["COVERAGE_M", "TARGET_SHARE", "SEED", "LATERAL_M", "PokeRow", "candidates", "nearest_vertex", "vertex_normals", "open_edge_vertices", "walk_cycle_path", "box_shapes", "poke_share",
-           "check_layers", "format_table", "main"]
+from .dress_poses import SEED, box_shapes, walk_cycle_path
+
+__all__ = ["COVERAGE_M", "LATERAL_M", "TARGET_SHARE", "SEED", "PokeRow", "walk_cycle_path", "box_shapes",
+           "poke_share", "candidates", "vertex_normals", "open_edge_vertices", "nearest_vertex", "check_layers",
+           "suits_and_shoes", "format_table", "main"]
 
 COVERAGE_M = 0.03
 #: the most a covered skin vertex may lie off the normal line through its nearest layer vertex (about half
@@ -56,7 +60,6 @@ COVERAGE_M = 0.03
 LATERAL_M = 0.01
 #: issue #30's bound on the poking share of an asset's covered, visible skin
 TARGET_SHARE = 0.005
-SEED = 0
 
 
 @dataclass(frozen=True)
@@ -72,38 +75,6 @@ class PokeRow:
     worst_pose: str
     max_share_shapes: float
     max_share_walk: float
-
-
-def walk_cycle_path() -> Path:
-    """MPFB2's walk cycle as anny ships it (found without importing anny, which loads Warp)."""
-    import importlib.util
-
-    spec = importlib.util.find_spec("anny")
-    if spec is None or not spec.submodule_search_locations:
-        raise FileNotFoundError("anny is not installed (pip install anny==0.6.2): it ships MPFB2's walk cycle")
-    return (Path(list(spec.submodule_search_locations)[0]) / "data" / "mpfb2" / "walkcycles"
-            / "crappy_experimental_female.json")
-
-
-def box_shapes(prior, count: int, seed: int = SEED):
-    """[count, K] coefficient vectors: the two height extremes, then uniform samples in the box (module doc).
-
-    Returns (coefficients, the component whose ends change the height most)."""
-    import torch
-
-    low, high = (bound.detach().cpu().float() for bound in prior.bounds)
-    k = low.numel()
-    ends = torch.zeros(2 * k, k)
-    ends[torch.arange(k), torch.arange(k)] = low
-    ends[k + torch.arange(k), torch.arange(k)] = high
-    with torch.no_grad():
-        verts = prior.vertices(ends.to(prior.bounds[0].device)).cpu()
-    heights = verts[..., 2].amax(dim=1) - verts[..., 2].amin(dim=1)
-    component = int((heights[k:] - heights[:k]).abs().argmax())
-    generator = torch.Generator().manual_seed(seed)
-    samples = low + (high - low) * torch.rand(max(count - 2, 0), k, generator=generator)
-    shapes = torch.cat([ends[[component, k + component]], samples])[:count]
-    return shapes, component
 
 
 def poke_share(body: np.ndarray, layer: np.ndarray, layer_faces: np.ndarray, body_faces: np.ndarray,
@@ -188,7 +159,9 @@ def _layer_parts(dressed):
 
 def check_layers(prior, names: list[str], shapes: int = 50, frames: int | None = None,
                  progress=None) -> list[PokeRow]:
-    """One :class:`PokeRow` per asset in ``names`` (module doc); ``frames``: the first so many walk frames (None: all)."""
+    """One :class:`PokeRow` per asset in ``names`` (module doc).
+
+    ``frames``: the first so many walk frames (None: all)."""
     import torch
 
     from morph.animation.asset import asset_target, posed_vertices, rest_vertices

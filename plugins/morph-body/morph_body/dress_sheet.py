@@ -7,7 +7,7 @@ through :func:`morph.owned_folder.claim_file`). Each tile is a front and a side 
 sits: a suit on the torso and limbs, shoes on the feet, hair on the head, brows above the eyes.
 
 Layout: one row per outfit (:data:`OUTFITS`), two tiles each (the mean shape, then the box corner
-that changes the height most: :func:`morph_body.dress_check.box_shapes`), then one row of the last
+that changes the height most: :func:`morph_body.dress_poses.box_shapes`), then one row of the last
 outfit walking (:data:`WALK_FRAMES` of MPFB2's walk cycle on the mean shape). Each tile is labelled.
 """
 
@@ -61,7 +61,7 @@ def dress_sheet(prior, size: int = 192, renderer=None):
     from morph.config import default_plugin
     from morph.layers import dress
 
-    from .dress_check import box_shapes, walk_cycle_path
+    from .dress_poses import box_shapes, walk_cycle_path
 
     renderer = renderer or default_plugin("renderer", "torch")
     shapes, _ = box_shapes(prior, 2)
