@@ -56,8 +56,9 @@ PLUGIN_API: dict[str, tuple[str, ...]] = {
     # the ARKit blend-shape names and their ICT FaceKit counterparts (a face prior names its expressions)
     "morph.rigs.arkit": ("ARKIT_BLENDSHAPES", "ICT_FACEKIT", "ICT_ONLY", "arkit_coverage"),
     # writing outputs: atomically, into folders morph owns (marker, --overwrite rules)
-    "morph.atomic": ("write_json", "write_text"),
-    "morph.owned_folder": ("FolderKind", "claim_folder", "check_replaceable", "replace_folder", "record_owned_file"),
+    "morph.atomic": ("write_json", "write_text", "atomic_path"),
+    "morph.owned_folder": ("FolderKind", "claim_folder", "claim_file", "check_replaceable", "replace_folder",
+                           "record_owned_file"),
     "morph.digest": ("file_sha256",),
     "morph.paths": ("cache_dir",),
     "morph.devices": ("resolve_device",),
@@ -77,6 +78,13 @@ PLUGIN_API: dict[str, tuple[str, ...]] = {
     "morph.layers": ("Binding", "AxisReference", "read_binding", "BindingFrame", "Y_UP_DECIMETRES", "LayerFit",
                      "read_layer_mesh", "layer_world_vertices", "Asset", "AssetCatalogue", "PinnedFile",
                      "fetch_pinned_files", "verify_pinned_files", "offline"),
+    # wearing them (a plugin's own checks and pictures of its dressed prior): the wrapper and the slots
+    "morph.layers.dressing": ("dress",),
+    "morph.layers.wear": ("asset_slot",),
+    # posing a prior's asset with morph's own skinning along a walk cycle, and drawing the frames
+    "morph.animation.asset": ("asset_target", "posed_vertices", "rest_vertices"),
+    "morph.animation.mpfb": ("read_walk_cycle",),
+    "morph.animation.preview": ("render_frames",),
     # a test mesh (kernel equivalence cases)
     "morph.render.meshes": ("icosphere",),
     # what a plugin's ``morph bench`` suite (hook ``morph_bench_suites``) builds on

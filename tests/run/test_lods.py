@@ -163,7 +163,7 @@ def test_run_refuses_a_bad_lod_before_it_starts(tmp_path, tiny_config):
 
 
 def test_a_dressed_priors_lod_fits_the_bare_body(tiny):
-    from morph.layers.dress import dress
+    from morph.layers.dressing import dress
 
     dressed = dress(TinyPrior(), ["cap"])
     [on_dressed] = build_lods(["house5"], dressed)

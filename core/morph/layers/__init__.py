@@ -6,7 +6,7 @@ that ties each of its vertices to three template vertices (:mod:`.binding`); :cl
 layers (e.g. MakeHuman's system assets) come from plugins through the ``morph_asset_catalogues``
 hook (:mod:`.catalogue`); :mod:`.pinned` downloads a catalogue's files checked against recorded
 SHA-256 digests. :class:`DressedPrior` (:mod:`.outfit`) wears layers on a prior as one mesh;
-:func:`dress` builds it from ``geometry.wear`` (:mod:`.dress`, rules and ``auto`` in :mod:`.wear`).
+:func:`dress` builds it from ``geometry.wear`` (:mod:`.dressing`, rules and ``auto`` in :mod:`.wear`).
 
 Names are imported lazily, so listing catalogues (``morph assets list``) does not import torch.
 """
@@ -23,7 +23,7 @@ _EXPORTS = {
     **{name: "morph.layers.outfit" for name in ("DressedPrior", "hidden_polygons")},
     **{name: "morph.layers.skin" for name in ("layer_skin", "nearest_body_vertex")},
     **{name: "morph.layers.wear" for name in ("SLOTS", "AUTO_WORDS", "asset_slot", "outfit_assets", "choose_outfit")},
-    **{name: "morph.layers.dress" for name in ("catalogue_for_prior", "resolve_wear", "dress")},
+    **{name: "morph.layers.dressing" for name in ("catalogue_for_prior", "resolve_wear", "dress")},
     **{name: "morph.layers.config" for name in ("WearConfig", "wear_settings")},
     **{name: "morph.layers.material" for name in ("LayerSurface", "layer_surface")},
     **{name: "morph.layers.pinned" for name in ("PinnedFile", "fetch_pinned_files", "offline", "verify_pinned_files")},

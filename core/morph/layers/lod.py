@@ -135,7 +135,7 @@ def _proxies(catalogue: Any) -> list:
 def lod_bindings(names: Sequence[str], prior: Any) -> tuple[Any, list[Binding]]:
     """``export.lods`` -> (the prior's catalogue, the proxies' bindings in order); ``ConfigError`` naming
     the value, the proxies the catalogue offers and ``morph assets list`` for a name it has no proxy for."""
-    from .dress import catalogue_for_prior, check_template
+    from .dressing import catalogue_for_prior, check_template
 
     names = [str(name) for name in names]
     if not names:

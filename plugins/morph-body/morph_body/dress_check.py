@@ -4,7 +4,7 @@ Run: ``python -m morph_body.dress_check [--json] [--shapes 50] [--assets NAME ..
 (reads ``$MORPH_MAKEHUMAN_ASSETS`` or the fetch cache). Issue #30's target: at most 0.5 % per asset.
 
 What is measured, for each suit and each pair of shoes of the ``makehuman`` catalogue, worn alone by
-the body prior on the ``game_engine`` rig (:func:`morph.layers.dress`):
+the body prior on the ``game_engine`` rig (:func:`morph.layers.dressing`):
 
 * poses: ``--shapes`` coefficient vectors in the prior's box at rest (seeded, :data:`SEED`): the two
   height extremes first (the box's two ends along the component that changes the height —
@@ -166,7 +166,7 @@ def check_layers(prior, names: list[str], shapes: int = 50, frames: int | None =
 
     from morph.animation.asset import asset_target, posed_vertices, rest_vertices
     from morph.animation.mpfb import read_walk_cycle
-    from morph.layers import dress
+    from morph.layers.dressing import dress
 
     coefficients, _ = box_shapes(prior, shapes)
     mean = torch.zeros(prior.bounds[0].numel())

@@ -59,7 +59,7 @@ def dress_sheet(prior, size: int = 192, renderer=None):
     from morph.animation.mpfb import read_walk_cycle
     from morph.animation.preview import render_frames
     from morph.config import default_plugin
-    from morph.layers import dress
+    from morph.layers.dressing import dress
 
     from .dress_poses import box_shapes, walk_cycle_path
 

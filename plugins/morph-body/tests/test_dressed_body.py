@@ -2,22 +2,18 @@
 
 from __future__ import annotations
 
-import os
 
 import pytest
 import torch
+
+from morph_body.testing import require_makehuman_assets
 
 pytestmark = pytest.mark.slow
 
 
 @pytest.fixture(scope="module")
 def dressed(small_body_prior):
-    if not os.environ.get("MORPH_MAKEHUMAN_ASSETS"):
-        pytest.skip("MakeHuman's assets are not here: set $MORPH_MAKEHUMAN_ASSETS to the unpacked folder "
-                    "(../shared/data/makehuman-assets)")
-    if getattr(small_body_prior, "template_body_index", None) is None:
-        pytest.skip("the body prior's vertices are in anny's order (topology anny-quads), not hm08's: the "
-                    "bindings need the prior's template_body_index (hm08 index of each body vertex)")
+    require_makehuman_assets()
     from morph.layers import dress
 
     return dress(small_body_prior, ["fedora", "eyebrow001"])

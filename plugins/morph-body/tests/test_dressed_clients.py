@@ -10,28 +10,23 @@ dressed walk (``morph animate RUN walk.json``) played in Blender moves every lay
 from __future__ import annotations
 
 import json
-import os
 import subprocess
 
 import numpy as np
 import pytest
 import torch
 
+from morph_body.testing import require_makehuman_assets
+
 pytestmark = pytest.mark.slow
 
 OUTFIT = ["male_casualsuit01", "shoes01", "short02", "eyebrow001"]
 
 
-def _assets_or_skip():
-    if not os.environ.get("MORPH_MAKEHUMAN_ASSETS"):
-        pytest.skip("MakeHuman's assets are not here: set $MORPH_MAKEHUMAN_ASSETS to the unpacked folder "
-                    "(../shared/data/makehuman-assets)")
-
-
 @pytest.fixture(scope="module")
 def dressed_run(small_body_prior, tmp_path_factory):
     """(run folder, dressed prior) of the small body prior wearing :data:`OUTFIT`, at a non-zero shape."""
-    _assets_or_skip()
+    require_makehuman_assets()
     from omegaconf import OmegaConf
 
     from morph.layers import dress
@@ -177,7 +172,7 @@ def test_poke_through_on_a_fast_subset_stays_where_it_was_measured(rig_prior):
     vertices poking (all at the cuffs and collar: the hands and neck skin under the rims), shoes01 0 %.
     Bounds: 5 % and 0.5 %, so a fitter, skinning or delete-rule change that lets the skin through the
     cloth (tens of per cent) fails, and float noise in the prior's build does not."""
-    _assets_or_skip()
+    require_makehuman_assets()
     from morph_body.dress_check import check_layers
 
     rows = {row.name: row for row in check_layers(rig_prior("game_engine"), ["male_casualsuit01", "shoes01"],

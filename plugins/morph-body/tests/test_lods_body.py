@@ -2,23 +2,19 @@
 
 from __future__ import annotations
 
-import os
 
 import numpy as np
 import pytest
 import torch
+
+from morph_body.testing import require_makehuman_assets
 
 pytestmark = pytest.mark.slow
 
 
 @pytest.fixture(scope="module")
 def lod(small_body_prior):
-    if not os.environ.get("MORPH_MAKEHUMAN_ASSETS"):
-        pytest.skip("MakeHuman's assets are not here: set $MORPH_MAKEHUMAN_ASSETS to the unpacked folder "
-                    "(../shared/data/makehuman-assets)")
-    if getattr(small_body_prior, "template_body_index", None) is None:
-        pytest.skip("the body prior's vertices are in anny's order (topology anny-quads), not hm08's: the "
-                    "proxies need the prior's template_body_index (hm08 index of each body vertex)")
+    require_makehuman_assets()
     from morph.layers.lod import build_lods
 
     [built] = build_lods(["proxy741"], small_body_prior)
