@@ -34,7 +34,9 @@ def test_the_dressing_suite_times_bare_and_dressed_side_by_side_and_counts_the_l
     per_vertex, per_layer = 3 * 8 + 3 * 4 + 9 * 4, 3 * 8 + 3 * 8 + 9 * 4 + 3 * 4
     assert memory["layer_fit_bytes"] == (4 + 5) * per_vertex + 2 * per_layer
     assert memory["topology_added_bytes"] == memory["topology_bytes"] - memory["bare_topology_bytes"] > 0
-    assert memory["added_bytes"] == memory["layer_fit_bytes"] + memory["topology_added_bytes"]
+    assert memory["clearance_bytes"] > 0  # the apron, 1 cm in front of the wall, has skin to keep off
+    assert memory["added_bytes"] == (memory["layer_fit_bytes"] + memory["clearance_bytes"]
+                                     + memory["topology_added_bytes"])
 
 
 def test_tensor_bytes_counts_a_topologys_tensors_and_its_groups():

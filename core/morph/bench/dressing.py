@@ -13,7 +13,8 @@ and the same prior dressed (:class:`~morph.layers.DressedPrior`) are timed side 
 * ``ratio`` dressed / bare for both, and ``overhead_ms``: what dressing adds to those two stages of a
   step (the diffusion prior's share of a step, which dressing does not change, is not in it);
 * ``memory``: the bytes the dressed prior adds — its :class:`~morph.layers.fit.LayerFit` buffers
-  (``layer_fit_bytes``) and its merged topology less the bare one (``topology_added_bytes``).
+  (``layer_fit_bytes``), its skin clearances' candidate tables (``clearance_bytes``,
+  :mod:`morph.layers.clearance`) and its merged topology less the bare one (``topology_added_bytes``).
 
 Milliseconds are the lowest of ``repeats`` runs (as ``morph bench render``); both sides run in the
 same process one after the other, so a busy machine slows both alike and the ratios stay comparable.
@@ -51,9 +52,12 @@ def tensor_bytes(value) -> int:
 def dressing_memory(bare, dressed) -> dict:
     """Bytes the dressed prior adds to ``bare``: its layer fits' buffers and its topology's growth."""
     fit_bytes = sum(tensor_bytes(buffer) for fit in dressed.layer_fits for buffer in fit.buffers())
+    clearance_bytes = sum(tensor_bytes(buffer) for clearance in getattr(dressed, "clearances", ())
+                          if clearance is not None for buffer in clearance.buffers())
     merged, own = tensor_bytes(dressed.topology), tensor_bytes(bare.topology)
-    return {"layer_fit_bytes": fit_bytes, "topology_bytes": merged, "bare_topology_bytes": own,
-            "topology_added_bytes": merged - own, "added_bytes": fit_bytes + merged - own}
+    return {"layer_fit_bytes": fit_bytes, "clearance_bytes": clearance_bytes, "topology_bytes": merged,
+            "bare_topology_bytes": own, "topology_added_bytes": merged - own,
+            "added_bytes": fit_bytes + clearance_bytes + merged - own}
 
 
 def _vertices_fwd_bwd(prior, repeats: int, device: str) -> float:

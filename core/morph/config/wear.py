@@ -10,7 +10,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-__all__ = ["WearConfig"]
+__all__ = ["WearConfig", "DEFAULT_CLEARANCE_M"]
+
+#: how far clothes, shoes, hats and hair are kept off the visible skin under them (morph.layers.clearance):
+#: measured with `python -m morph_body.dress_check` (docs/guides/assets.md, "Checks")
+DEFAULT_CLEARANCE_M = 0.003
 
 
 @dataclass
@@ -22,3 +26,6 @@ class WearConfig:
     wear: list[str] = field(default_factory=list)
     # hide the body polygons a layer covers (the binding files' delete_verts, by MPFB2's rule); false keeps them
     delete_hidden: bool = True
+    # lift clothes, shoes, hats and hair this far off the visible skin under them (metres), so that no skin shows
+    # through at a cuff or collar; 0 leaves each layer where its binding file puts it
+    clearance: float = DEFAULT_CLEARANCE_M

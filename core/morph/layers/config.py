@@ -4,9 +4,14 @@ from a run's recorded ``config.yaml`` alike (a recorded one may predate the keys
 from __future__ import annotations
 
 import dataclasses
+import math
 from typing import Any
 
-from ..config.wear import WearConfig
+from ..config.wear import DEFAULT_CLEARANCE_M, WearConfig
+from ..errors import ConfigError
+
+#: the largest geometry.clearance accepted: more lifts a garment visibly off the body
+MAX_CLEARANCE_M = 0.02
 
 __all__ = ["WearConfig", "wear_settings"]
 
@@ -24,4 +29,17 @@ def wear_settings(config: Any) -> WearConfig:
     if isinstance(wear, str):
         wear = [part for part in wear.split(",")]
     return WearConfig(wear=[str(name).strip() for name in wear if str(name).strip()],
-                      delete_hidden=bool(values.get("delete_hidden", True)))
+                      delete_hidden=bool(values.get("delete_hidden", True)),
+                      clearance=_clearance(values.get("clearance", DEFAULT_CLEARANCE_M)))
+
+
+def _clearance(value: Any) -> float:
+    try:
+        clearance = float(value)
+    except (TypeError, ValueError):
+        clearance = math.nan
+    if not math.isfinite(clearance) or not 0.0 <= clearance <= MAX_CLEARANCE_M:
+        raise ConfigError(f"geometry.clearance={value!r}: give a distance in metres from 0 (layers as their binding "
+                          f"files put them) to {MAX_CLEARANCE_M} (the default, {DEFAULT_CLEARANCE_M}, is measured: "
+                          f"docs/guides/assets.md)")
+    return clearance

@@ -11,9 +11,10 @@ from typing import Any, Sequence
 from ..errors import ConfigError
 from .binding import read_binding
 from .catalogue import AssetCatalogue, asset_catalogues
-from .wear import AUTO, MOUTH_GROUP, choose_outfit, outfit_assets
+from ..config.wear import DEFAULT_CLEARANCE_M
+from .wear import AUTO, MOUTH_GROUP, asset_slot, choose_outfit, outfit_assets
 
-__all__ = ["catalogue_for_prior", "check_template", "resolve_wear", "dress"]
+__all__ = ["LIFTED_SLOTS", "catalogue_for_prior", "check_template", "resolve_wear", "dress"]
 
 
 def catalogue_for_prior(prior_name: str) -> AssetCatalogue:
@@ -68,9 +69,18 @@ def resolve_wear(wear: Sequence[str], prompt: str, prior: Any) -> tuple[AssetCat
     return catalogue, outfit_assets(names, catalogue, mouth, assets)
 
 
-def dress(prior: Any, wear: Sequence[str], prompt: str = "", delete_hidden: bool = True) -> Any:
+#: the slots whose layers are lifted off the skin they cover (:mod:`morph.layers.clearance`): brows, lashes, teeth
+#: and a tongue sit on or in the body by design
+LIFTED_SLOTS = ("suit", "shoes", "hat", "hair")
+
+
+def dress(prior: Any, wear: Sequence[str], prompt: str = "", delete_hidden: bool = True,
+          clearance: float = DEFAULT_CLEARANCE_M) -> Any:
     """``prior`` wearing ``wear`` (names or ``[auto]``) as a :class:`~morph.layers.outfit.DressedPrior`;
-    ``prior`` itself when ``wear`` is empty (the bare body)."""
+    ``prior`` itself when ``wear`` is empty (the bare body).
+
+    ``clearance``: how far the layers of :data:`LIFTED_SLOTS` are kept off the visible skin (metres on the
+    body prior; ``geometry.clearance``); 0 leaves every layer where its binding puts it."""
     if not wear:
         return prior
     from .fit import Y_UP_DECIMETRES
@@ -79,4 +89,5 @@ def dress(prior: Any, wear: Sequence[str], prompt: str = "", delete_hidden: bool
     catalogue, assets = resolve_wear(wear, prompt, prior)
     bindings = [read_binding(asset.binding) for asset in assets]
     frame = getattr(catalogue, "frame", None) or Y_UP_DECIMETRES
-    return DressedPrior(prior, bindings, frame, delete_hidden)
+    clearances = [float(clearance) if asset_slot(asset) in LIFTED_SLOTS else 0.0 for asset in assets]
+    return DressedPrior(prior, bindings, frame, delete_hidden, clearances)

@@ -11,6 +11,9 @@ albedo field, baking, every exporter — dresses without knowing it:
 * UVs: each layer's own UVs moved into its own UDIM tile, after the prior's highest tile, in wear
   order; ``topology.tile_names`` names each tile's part (the prior's name for its own tiles,
   the asset's for a layer's), which the exporters write as one named mesh each.
+* clearance: a garment, shoes, a hat or hair is lifted ``clearance`` off the visible skin under it
+  (:mod:`.clearance`), so the ring of skin MPFB2's rule keeps at a cuff or collar never shows
+  through the cloth; with it the layer is piecewise linear in the body's vertices, not linear.
 * skin: each layer vertex's weights from the body vertices it is bound to (:mod:`.skin`).
 * expressions: a layer follows an expression through the fit's linear part,
   ``delta_layer = fit(t + d) − fit(t)`` on the template ``t`` (helper vertices take the delta of
@@ -41,12 +44,17 @@ from ..errors import TopologyMismatchError
 from ..protocols import is_rigged, material_regions_of
 from ..types import MaterialRegions, MeshTopology
 from .binding import Binding
+from .clearance import SkinClearance, ring_pool
 from .fit import BindingFrame, LayerFit, Y_UP_DECIMETRES
 from .material import layer_surface
 from .mesh import read_layer_mesh
 from .skin import layer_skin, nearest_body_vertex
 
-__all__ = ["DressedPrior", "hidden_polygons"]
+__all__ = ["DressedPrior", "hidden_polygons", "CLEARANCE_RINGS"]
+
+#: polygon rings around a layer vertex's bound body vertices that its skin clearance looks at (MakeHuman's
+#: 1-2 cm edges: the 2.5 cm a push reaches to the side)
+CLEARANCE_RINGS = 3
 
 
 def hidden_polygons(polygon_sizes: np.ndarray, polygon_vertices: np.ndarray, hidden: np.ndarray,
@@ -100,13 +108,15 @@ class DressedPrior:
             layer's mesh is its ``obj_file``; a layer is named after its file (``shoes01.mhclo`` -> ``shoes01``).
         frame: the binding files' frame (MakeHuman's y-up decimetres by default).
         delete_hidden: drop the body polygons the layers hide (True, MPFB2's behaviour).
+        clearances: per layer, how far (world units: metres on the body) to lift it off the visible skin
+            under it (:mod:`.clearance`); 0 leaves a layer as its binding puts it; None: 0 for every layer.
 
     Attributes beyond the prior's: ``wear`` (the layer names), ``inner`` (the wrapped prior),
     ``layer_fits`` (one :class:`LayerFit` per layer), ``num_body_vertices``.
     """
 
     def __init__(self, prior: Any, bindings: Sequence[Binding], frame: BindingFrame = Y_UP_DECIMETRES,
-                 delete_hidden: bool = True) -> None:
+                 delete_hidden: bool = True, clearances: Sequence[float] | None = None) -> None:
         self.inner = prior
         self.wear = tuple(binding.path.stem for binding in bindings)
         if len(set(self.wear)) != len(self.wear):
@@ -128,6 +138,32 @@ class DressedPrior:
         self._regions = self._merge_regions(bindings, meshes)
         for fit in self.layer_fits:  # the steps run in float32: no per-step conversion of the fits' buffers
             fit.to(torch.float32)
+        self.clearances = self._clearances(template, bindings, clearances)
+        self.to(prior.bounds[0].device)  # the index buffers built here on the CPU go where the prior is
+
+    def _clearances(self, template: torch.Tensor, bindings: Sequence[Binding],
+                    clearances: Sequence[float] | None) -> list:
+        """One :class:`SkinClearance` (or None) per layer, its candidates chosen on the mean template."""
+        values = [0.0] * len(self.wear) if clearances is None else [float(value) for value in clearances]
+        if len(values) != len(self.wear):
+            raise TopologyMismatchError(f"{len(values)} clearances for {len(self.wear)} layers {list(self.wear)}")
+        n = self.num_body_vertices
+        triangles = self.topology.triangles
+        skin_triangles = triangles[(triangles < n).all(dim=1)]  # the visible body's: the kept polygons'
+        body_rest = template[torch.as_tensor(self._template_body_index)].float()
+        body = self.inner.topology
+        sizes, corners = body.polygon_sizes.cpu().numpy(), body.polygon_vertices.cpu().numpy()
+        made = []
+        for fit, binding, value in zip(self.layer_fits, bindings, values):
+            if value <= 0:
+                made.append(None)
+                continue
+            with torch.no_grad():
+                layer_rest = fit(template[None].float())[0]
+            # the skin under a layer vertex: around the body vertices its binding names (a helper's nearest skin)
+            pool = ring_pool(self._template_to_body[binding.indices], sizes, corners, n, CLEARANCE_RINGS)
+            made.append(SkinClearance(layer_rest, body_rest, skin_triangles, value, pool=pool))
+        return made
 
     # ---- the template (LinearPrior.template_vertices / template_body_index; the body itself without them) ----
     def _template(self, coeffs: torch.Tensor) -> torch.Tensor:
@@ -167,11 +203,15 @@ class DressedPrior:
         """coeffs [B, K] -> [B, N + ΣM, 3] world: the body's vertices, then each layer fitted to the template."""
         if hasattr(self.inner, "template_vertices") and self._body_rows is not None:
             template = self._template(coeffs)  # the template holds the body's rows: one evaluation of the shape
-            body = template[:, self._body_rows.to(template.device)]
+            body = template[:, self._body_rows]
         else:
             body = self.inner.vertices(coeffs)
             template = self._template(coeffs) if hasattr(self.inner, "template_vertices") else body
-        return torch.cat([body, *(fit(template).to(body.dtype) for fit in self.layer_fits)], dim=1)
+        layers = []
+        for fit, clearance in zip(self.layer_fits, self.clearances):
+            layer = fit(template).to(body.dtype)
+            layers.append(layer if clearance is None else clearance(body, layer))
+        return torch.cat([body, *layers], dim=1)
 
     def joints(self, coeffs: torch.Tensor) -> torch.Tensor:
         return self.inner.joints(coeffs)
@@ -185,6 +225,11 @@ class DressedPrior:
         self.inner = moved if moved is not None else self.inner
         for fit in self.layer_fits:
             fit.to(device)
+        for clearance in self.clearances:
+            if clearance is not None:
+                clearance.to(device)
+        if self._body_rows is not None:
+            self._body_rows = self._body_rows.to(device)
         return self
 
     def __getattr__(self, name: str) -> Any:

@@ -22,7 +22,8 @@ def dress_for_run(prior: Any, config: Any, prompt: str, recorded: Sequence[str] 
     settings = wear_settings(config)
     if not settings.wear:
         return prior
-    return dress(prior, list(recorded) if recorded else settings.wear, prompt, settings.delete_hidden)
+    return dress(prior, list(recorded) if recorded else settings.wear, prompt, settings.delete_hidden,
+                 settings.clearance)
 
 
 def worn_layers(prior: Any) -> list[str] | None:

@@ -14,25 +14,24 @@ the body prior on the ``game_engine`` rig (:func:`morph.layers.dressing`):
   (:func:`morph.animation.asset.posed_vertices`: the body and the layer by their merged skin weights).
 * visible body vertices: corners of the body polygons the layer keeps (MPFB2's delete rule,
   :func:`morph.layers.outfit.hidden_polygons`); the vertices under a hidden polygon are not drawn.
-* coverage: the visible body vertices whose nearest layer vertex lies within :data:`COVERAGE_M` (3 cm)
-  and is not on the layer's open edge (a hem, cuff, collar or the rim of a shoe: skin past the cuff
-  has the cuff's rim as its nearest vertex, beside the cloth, not under it), whose cloth there faces the
-  way the skin does (skin normal · layer normal > 0: an outer sheet; a lining or the inside of a
-  folded cuff faces the skin, and skin is always "outside" it), and that lies within :data:`LATERAL_M`
-  of the normal line through that vertex (under it, not beside it); nearest by brute force over the
-  layer's vertices in that pose (:func:`nearest_vertex`).
-* signed distance of a covered body vertex ``p`` with nearest layer vertex ``v`` and the layer's
-  area-weighted vertex normal ``n`` there (:func:`vertex_normals`, outward for MakeHuman's
-  counter-clockwise faces): ``s = (v − p) · n``. ``s > 0``: the skin is behind the cloth (inside);
-  ``s < 0``: the skin is outside the garment, it pokes through. A vertex pokes when ``s < 0``.
+* each visible skin vertex ``p`` near the layer, with its outward area-weighted normal ``n``
+  (:func:`vertex_normals`, counter-clockwise faces), is a line ``p + t · n``; it is met by every layer
+  triangle it crosses within ``|t| <= ``:data:`COVERAGE_M` (3 cm), exactly (:func:`ray_triangle`).
+* covered: some sheet of the layer crosses that line. A sheet at ``t >= 0`` lies over the skin; one at
+  ``t < 0`` lies under it. The vertex **pokes through** when the layer lies only under it — the skin is
+  outside every sheet of the cloth there, which is the signed distance below zero the issue names, for a
+  surface that is open and may be doubled (a lining under the outer sheet, a folded cuff). Skin past a cuff
+  or hem is met by no sheet (its normal line runs beside the cloth), so it is not covered; skin touching
+  the cloth counts as under it.
 * the share: poking / covered, per pose; the table gives its max over all poses and its mean, and
   the worst pose.
 
-Why nearest *vertex* with its normal and not the nearest point of the surface: the exact query
-(trimesh's ``closest_point``) takes ~1 s per pose for ~13,000 skin vertices, ~30 minutes for the
-full check; the tangent plane at the nearest vertex is within the cloth's curvature of it (a few
-tenths of a millimetre at MakeHuman's 1-2 cm vertex spacing on a limb of 5 cm radius), which decides
-only skin that lies within that distance of the cloth. Skin that touches the cloth counts as either.
+Cost: each candidate vertex (:func:`candidates`, ~1,000 of ~13,000) is paired once, on the mean
+shape, with the layer triangles that have a corner within :data:`PAIR_REACH_M` of it
+(:func:`ray_pairs`, ~100 each); a pose then costs one vectorised Möller–Trumbore test over those
+pairs (a few ms), where trimesh's exact closest-point query takes ~1 s per pose.
+(Until the layers were lifted off the skin, :mod:`morph.layers.clearance`, this check used the tangent
+plane at the nearest layer vertex; that misread skin past a thick cuff as poking through the cuff's end.)
 
 The body prior is the quick build (:data:`morph_body.testing.SMALL`: 16 shapes, 8 components) unless
 ``--full`` (the default prior: 500 shapes, 100 components; its first build takes minutes).
@@ -50,14 +49,16 @@ import numpy as np
 
 from .dress_poses import SEED, box_shapes, walk_cycle_path
 
-__all__ = ["COVERAGE_M", "LATERAL_M", "TARGET_SHARE", "SEED", "PokeRow", "walk_cycle_path", "box_shapes",
-           "poke_share", "candidates", "vertex_normals", "open_edge_vertices", "nearest_vertex", "check_layers",
-           "suits_and_shoes", "format_table", "main"]
+__all__ = ["COVERAGE_M", "PAIR_REACH_M", "TARGET_SHARE", "SEED", "PokeRow", "walk_cycle_path", "box_shapes",
+           "poke_share", "ray_triangle", "ray_pairs", "candidates", "vertex_normals", "nearest_vertex",
+           "check_layers", "suits_and_shoes", "format_table", "main"]
 
+#: how far along its normal a skin vertex looks for the cloth over (or under) it
 COVERAGE_M = 0.03
-#: the most a covered skin vertex may lie off the normal line through its nearest layer vertex (about half
-#: MakeHuman's 1-2 cm vertex spacing on clothes: skin beside the cloth, past a cuff or collar, lies further off)
-LATERAL_M = 0.01
+#: a triangle is paired with a skin vertex when a corner is this close on the mean shape: a line of length
+#: COVERAGE_M meets only triangles whose corners are within COVERAGE_M + a triangle's size (MakeHuman's clothes:
+#: edges of 1-2 cm), with room for the box's shapes
+PAIR_REACH_M = 0.06
 #: issue #30's bound on the poking share of an asset's covered, visible skin
 TARGET_SHARE = 0.005
 
@@ -78,25 +79,65 @@ class PokeRow:
 
 
 def poke_share(body: np.ndarray, layer: np.ndarray, layer_faces: np.ndarray, body_faces: np.ndarray,
-               candidates: np.ndarray, open_edge: np.ndarray) -> tuple[float, int]:
-    """(share of the covered skin with s < 0, number covered) in one pose (module doc).
+               candidates: np.ndarray, pairs: tuple[np.ndarray, np.ndarray]) -> tuple[float, int]:
+    """(share of the covered skin that pokes, number covered) in one pose (module doc).
 
     body [N, 3], layer [M, 3] world; layer_faces [F, 3] into ``layer``, body_faces [G, 3] into ``body``
     (the kept body triangles); candidates [C]: the visible body vertices that may be covered
-    (:func:`candidates`); open_edge [M] bool (:func:`open_edge_vertices`)."""
-    layer_normals = vertex_normals(layer, layer_faces)
+    (:func:`candidates`); pairs: (candidate position [Q], layer triangle [Q]) to cast against
+    (:func:`ray_pairs`)."""
     skin_normals = vertex_normals(body, body_faces)[candidates]
-    points = body[candidates]
-    distance, nearest = nearest_vertex(points, layer)
-    offset = layer[nearest] - points
-    normal = layer_normals[nearest]
-    signed = np.einsum("ij,ij->i", offset, normal)
-    lateral = np.sqrt(np.maximum(distance ** 2 - signed ** 2, 0.0))
-    covered = ((distance <= COVERAGE_M) & ~open_edge[nearest] & (np.einsum("ij,ij->i", skin_normals, normal) > 0)
-               & (lateral <= LATERAL_M))
+    which, triangle = pairs
+    t = ray_triangle(body[candidates][which], skin_normals[which], layer[layer_faces[triangle]])
+    hit = np.abs(t) <= COVERAGE_M  # a miss is nan: False
+    front = np.zeros(len(candidates), dtype=bool)
+    back = np.zeros(len(candidates), dtype=bool)
+    np.logical_or.at(front, which, hit & (t >= 0))
+    np.logical_or.at(back, which, hit & (t < 0))
+    covered = front | back
     if not covered.any():
         return 0.0, 0
-    return float((signed[covered] < 0).mean()), int(covered.sum())
+    return float((back & ~front).sum() / covered.sum()), int(covered.sum())
+
+
+def ray_triangle(origins: np.ndarray, directions: np.ndarray, triangles: np.ndarray) -> np.ndarray:
+    """[Q] signed distance ``t`` along each line ``origin + t · direction`` to its triangle [Q, 3, 3], nan where
+    the line misses it (Möller–Trumbore, both ways along the line; by hand in numpy: trimesh's ray queries
+    build an R-tree over the whole mesh per call, and here each line meets only the few triangles it is
+    paired with)."""
+    edge1, edge2 = triangles[:, 1] - triangles[:, 0], triangles[:, 2] - triangles[:, 0]
+    p = np.cross(directions, edge2)
+    det = np.einsum("ij,ij->i", edge1, p)
+    ok = np.abs(det) > 1e-15
+    inverse = np.where(ok, 1.0 / np.where(ok, det, 1.0), 0.0)
+    s = origins - triangles[:, 0]
+    u = np.einsum("ij,ij->i", s, p) * inverse
+    q = np.cross(s, edge1)
+    v = np.einsum("ij,ij->i", directions, q) * inverse
+    t = np.einsum("ij,ij->i", edge2, q) * inverse
+    slack = 1e-9  # a line through an edge or a corner meets both triangles there, not neither
+    inside = ok & (u >= -slack) & (v >= -slack) & (u + v <= 1 + slack)
+    return np.where(inside, t, np.nan)
+
+
+def ray_pairs(body: np.ndarray, layer: np.ndarray, layer_faces: np.ndarray,
+              candidates: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(candidate position [Q], layer triangle [Q]): each candidate skin vertex with every layer triangle that has a
+    corner within :data:`PAIR_REACH_M` of it in one pose (the mean shape at rest); the layer is bound to the
+    skin, so the triangles a skin normal can meet within :data:`COVERAGE_M` in any shape or frame are among them."""
+    import torch
+
+    table = torch.as_tensor(layer, dtype=torch.float32)
+    faces = torch.as_tensor(layer_faces, dtype=torch.int64)
+    which, triangle = [], []
+    for start in range(0, len(candidates), 512):
+        chunk = torch.as_tensor(body[candidates[start:start + 512]], dtype=torch.float32)
+        near = torch.cdist(chunk, table) <= PAIR_REACH_M  # [c, M]
+        corner_near = near[:, faces].any(dim=2)  # [c, F]
+        rows, columns = torch.nonzero(corner_near, as_tuple=True)
+        which.append(rows.numpy() + start)
+        triangle.append(columns.numpy())
+    return np.concatenate(which or [np.zeros(0, np.int64)]), np.concatenate(triangle or [np.zeros(0, np.int64)])
 
 
 def candidates(body: np.ndarray, layer: np.ndarray, visible: np.ndarray) -> np.ndarray:
@@ -118,15 +159,6 @@ def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     for k in range(3):
         np.add.at(summed, faces[:, k], face)
     return summed / np.maximum(np.linalg.norm(summed, axis=1, keepdims=True), 1e-12)
-
-
-def open_edge_vertices(faces: np.ndarray, count: int) -> np.ndarray:
-    """[count] bool: vertices on an edge that only one triangle of ``faces`` uses (a hem, cuff, collar, sole rim)."""
-    edges = np.sort(np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]]), axis=1)
-    unique, uses = np.unique(edges, axis=0, return_counts=True)
-    on_edge = np.zeros(count, dtype=bool)
-    on_edge[unique[uses == 1].ravel()] = True
-    return on_edge
 
 
 def nearest_vertex(points: np.ndarray, vertices: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -158,10 +190,11 @@ def _layer_parts(dressed):
 
 
 def check_layers(prior, names: list[str], shapes: int = 50, frames: int | None = None,
-                 progress=None) -> list[PokeRow]:
+                 progress=None, clearance: float | None = None) -> list[PokeRow]:
     """One :class:`PokeRow` per asset in ``names`` (module doc).
 
-    ``frames``: the first so many walk frames (None: all)."""
+    ``frames``: the first so many walk frames (None: all). ``clearance``: the layers' lift off the skin
+    (``geometry.clearance``; None: its default)."""
     import torch
 
     from morph.animation.asset import asset_target, posed_vertices, rest_vertices
@@ -175,21 +208,21 @@ def check_layers(prior, names: list[str], shapes: int = 50, frames: int | None =
     walk_frames = list(range(clip.num_frames if frames is None else min(int(frames), clip.num_frames)))
     rows = []
     for name in names:
-        dressed = dress(prior, [name])
+        dressed = dress(prior, [name]) if clearance is None else dress(prior, [name], clearance=clearance)
         visible, faces, body_faces = _layer_parts(dressed)
         n = dressed.num_body_vertices
         with torch.no_grad():
             at_rest = dressed.vertices(coefficients.to(prior.bounds[0].device)).cpu().double().numpy()
         mean_rest = rest_vertices(dressed, mean)
         near = candidates(mean_rest[:n], mean_rest[n:], visible)
-        edge = open_edge_vertices(faces, len(mean_rest) - n)
+        pairs = ray_pairs(mean_rest[:n], mean_rest[n:], faces, near)
         posed = posed_vertices(mean_rest, dressed.topology, clip, target, walk_frames)
         results = []  # (share, covered, pose label)
         for index, verts in enumerate(at_rest):
-            share, covered = poke_share(verts[:n], verts[n:], faces, body_faces, near, edge)
+            share, covered = poke_share(verts[:n], verts[n:], faces, body_faces, near, pairs)
             results.append((share, covered, f"shape {index}"))
         for frame, verts in zip(walk_frames, posed):
-            share, covered = poke_share(verts[:n], verts[n:], faces, body_faces, near, edge)
+            share, covered = poke_share(verts[:n], verts[n:], faces, body_faces, near, pairs)
             results.append((share, covered, f"walk frame {frame}"))
         shares = np.array([r[0] for r in results])
         worst = int(shares.argmax())
@@ -239,6 +272,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--frames", type=int, default=None, help="the first N walk frames (default: all)")
     parser.add_argument("--assets", nargs="*", default=None, help="asset names (default: every suit and shoe)")
     parser.add_argument("--full", action="store_true", help="the default body prior, not the quick build")
+    parser.add_argument("--clearance", type=float, default=None,
+                        help="metres the layers are lifted off the skin (geometry.clearance; default its default)")
     parser.add_argument("--json", action="store_true", help="print JSON rows instead of a table")
     parser.add_argument("--sheet", type=Path, default=None, help="also write a contact sheet PNG (dress_sheet)")
     args = parser.parse_args(argv)
@@ -255,7 +290,7 @@ def main(argv: list[str] | None = None) -> int:
         from .dress_sheet import write_dress_sheet
 
         write_dress_sheet(prior, args.sheet)
-    rows = check_layers(prior, names, args.shapes, args.frames)
+    rows = check_layers(prior, names, args.shapes, args.frames, clearance=args.clearance)
     print(json.dumps([asdict(row) for row in rows], indent=2) if args.json else format_table(rows))
     passed = sum(row.max_share <= TARGET_SHARE for row in rows)
     print(f"\n{passed} of {len(rows)} assets at or below {100 * TARGET_SHARE:g} % poking in every pose "

@@ -184,18 +184,26 @@ def test_poke_through_on_a_fast_subset_stays_where_it_was_measured(rig_prior):
     assert shoes.max_share <= 0.005, shoes
 
 
-def test_the_poke_share_counts_skin_outside_a_closed_layer():
-    """A unit cube of skin inside a cube of cloth 1 cm larger: nothing pokes; one skin vertex pushed 5 mm past
-    the cloth pokes: 1 of the 8 covered."""
+def test_the_poke_share_counts_skin_outside_every_sheet_of_the_layer():
+    """A sphere of skin inside a sphere of cloth 1 cm out: nothing pokes; one skin vertex pushed 5 mm past the
+    cloth pokes: 1 of the 162 covered; with a second cloth sheet (a lining) 3 mm under the skin the skin is
+    still inside the outer sheet, and pokes only where it is outside both."""
     import trimesh
 
-    from morph_body.dress_check import open_edge_vertices, poke_share
+    from morph_body.dress_check import poke_share, ray_pairs
 
-    skin = trimesh.creation.box(extents=(0.1, 0.1, 0.1))
-    cloth = trimesh.creation.box(extents=(0.12, 0.12, 0.12))
-    body, layer = np.asarray(skin.vertices, float), np.asarray(cloth.vertices, float)
-    args = (np.asarray(cloth.faces), np.asarray(skin.faces), np.arange(8), open_edge_vertices(cloth.faces, 8))
-    # box corners: the offset to the cloth's corner is along its (diagonal) normal, lateral 0
-    assert poke_share(body, layer, *args) == (0.0, 8)
-    body[0] *= 1.25  # 0.0625 from the centre per axis, past the cloth's 0.06
-    assert poke_share(body, layer, *args) == (pytest.approx(1 / 8), 8)
+    skin = trimesh.creation.icosphere(subdivisions=2, radius=0.1)
+    cloth = trimesh.creation.icosphere(subdivisions=2, radius=0.11)
+    body, layer, faces = np.asarray(skin.vertices, float), np.asarray(cloth.vertices, float), np.asarray(cloth.faces)
+    everyone = np.arange(len(body))
+    pairs = ray_pairs(body, layer, faces, everyone)
+    args = (faces, np.asarray(skin.faces), everyone, pairs)
+    assert poke_share(body, layer, *args) == (0.0, 162)
+    poking = body.copy()
+    poking[0] *= 1.15  # 0.115 from the centre, past the cloth's 0.11
+    assert poke_share(poking, layer, *args) == (pytest.approx(1 / 162), 162)
+    lining = np.asarray(trimesh.creation.icosphere(subdivisions=2, radius=0.097).vertices, float)
+    doubled, doubled_faces = np.concatenate([layer, lining]), np.concatenate([faces, faces + len(layer)])
+    doubled_args = (doubled_faces, np.asarray(skin.faces), everyone, ray_pairs(body, doubled, doubled_faces, everyone))
+    assert poke_share(body, doubled, *doubled_args) == (0.0, 162)
+    assert poke_share(poking, doubled, *doubled_args) == (pytest.approx(1 / 162), 162)
