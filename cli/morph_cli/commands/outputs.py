@@ -75,15 +75,22 @@ def swap_texture_command(
     shape_run: Path = typer.Argument(..., help="Run A: the shape."),
     texture_run: Path = typer.Argument(..., help="Run B: the textures (same prior as A)."),
     output: Path = typer.Option(..., "--output", "-o", help="New run folder."),
+    part: list[str] = typer.Option(None, "--part", help="Swap only this part's texture, matched by name in both "
+                                                        "runs (repeat, or comma-separate, for several); every other "
+                                                        "part keeps A's. Part names are the prior's tile_names: the "
+                                                        "prior's own name for the body (e.g. body), the layers of "
+                                                        "the run's wear in run.json, as morph view's Show toggles "
+                                                        "name them. Default: every texture is B's."),
     overwrite: bool = typer.Option(False, "--overwrite", help="Replace an existing output folder."),
 ) -> None:
-    """A's shape with B's textures, written as a new run folder."""
+    """A's shape with B's textures (all, or those of the parts --part names), written as a new run folder."""
     from morph.owned_folder import check_output_path
     from morph.run.editing import swap_texture
 
     check_output_path(output)  # before the runs and their prior load
+    parts = [name.strip() for item in part for name in item.split(",") if name.strip()] if part else None
     with _warnings_to_stderr():
-        folder = swap_texture(shape_run, texture_run, output, overwrite=overwrite)
+        folder = swap_texture(shape_run, texture_run, output, overwrite=overwrite, parts=parts)
     console.print(f"[green]wrote[/] {escape(str(folder))}", highlight=False)
 
 

@@ -11,7 +11,10 @@ failure never leaves a half-written output.
   occlusion follows the new shape).
 * ``swap_texture``: run A's shape with run B's textures (and B's field); both must come from
   the same prior. The ORM textures are A's own (occlusion follows the shape, roughness and
-  metalness the prior's regions: neither changes), copied rather than baked again.
+  metalness the prior's regions: neither changes), copied rather than baked again. With
+  ``parts`` only the named parts' tiles take B's albedo (matched by part name,
+  :mod:`.texture_parts`), every other tile keeps A's, and the field written is B's only when the
+  body (the parts holding the prior's own tiles) is swapped.
 
 * ``render_run``: the turntable contact sheet of a run (front, left, back, right; albedo·shading
   above, shading alone below) through ``morph.render.turntable_sheet``.
@@ -27,7 +30,7 @@ import re
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Mapping
+from typing import Mapping, Sequence
 
 import torch
 
@@ -38,6 +41,7 @@ from ..export.udim import used_tiles
 from ..owned_folder import replace_folder
 from ..prior import box_inverse
 from .folder import RUN_FOLDER, RunRecord, load_run, rebuild_prior
+from .texture_parts import swap_tiles
 from .writer import record_file, write_run_outputs
 
 __all__ = ["edit_run", "run_renderer", "swap_texture", "render_run", "parse_set_values", "EditResult", "CoefficientChange",
@@ -137,8 +141,21 @@ def edit_run(run: str | Path | RunRecord, set_values: Mapping[str, float], outpu
 
 
 def swap_texture(a: str | Path | RunRecord, b: str | Path | RunRecord, output: str | Path,
-                 overwrite: bool = False) -> Path:
-    """Write run A's shape with run B's textures (and albedo field) to ``output``; same prior required."""
+                 overwrite: bool = False, parts: Sequence[str] | None = None) -> Path:
+    """Write run A's shape with run B's textures to ``output``; same prior required.
+
+    ``parts`` None: every albedo texture is B's, and so is the albedo field (``field.pt``); B must
+    have a texture for every tile A uses. ``parts`` (names of ``tile_names``: the prior's own name
+    for the body, an asset's name for a worn layer): each named part's tiles take B's texture of
+    the part B's prior names the same (by name, not tile number: :mod:`.texture_parts`), every
+    other tile keeps A's. The field written (``morph edit`` keeps it, ``export.lods`` bakes the
+    bare body's LOD albedo from it) is B's when the swapped parts include the body, else A's.
+    The ORM, roughness and metalness textures are A's own, per tile, either way. ``run.json``
+    records ``provenance.swap_texture``: ``shape_from``, ``textures_from`` and ``parts`` (when given).
+
+    A part that either run lacks is a ``ConfigError`` naming that run's parts; every error comes
+    before anything is written.
+    """
     shape, look = _load(a), _load(b)
     if shape.prior_name != look.prior_name:
         raise TopologyMismatchError(
@@ -149,19 +166,52 @@ def swap_texture(a: str | Path | RunRecord, b: str | Path | RunRecord, output: s
                       f"{shape.prior_name!r} ({shape.prior_version} vs {look.prior_version}); the UV layout is "
                       f"assumed unchanged", stacklevel=2)
     prior = rebuild_prior(shape)
-    missing = [tile for tile in used_tiles(prior.topology) if tile not in look.textures]
-    if missing:
-        raise RunFolderError(f"{look.folder} has no textures for UDIM tiles {missing} that prior "
-                         f"{shape.prior_name!r} uses; is textures/ complete?")
     provenance = {"swap_texture": {"shape_from": str(shape.folder), "textures_from": str(look.folder)}}
-    field_state = _field_state(look)
-    materials = _material_files(shape.folder, look.textures)  # A's shape, so A's ORM
+    if parts is None:
+        _warn_other_outfit(shape, look)
+        textures, field_from = _all_textures(prior, shape, look), look
+    else:
+        swap = swap_tiles(prior, rebuild_prior(look), parts, shape.folder, look.folder)
+        textures, field_from = _part_textures(prior, swap.tiles, shape, look), look if swap.body_swapped else shape
+        provenance["swap_texture"]["parts"] = list(swap.parts)
+    field_state = _field_state(field_from)
+    materials = _material_files(shape.folder, textures)  # A's shape, so A's ORM
     with replace_folder(output, RUN_FOLDER, overwrite=overwrite) as tmp:
-        sheet = _turntable(shape, prior, shape.coefficients, look.textures)
-        write_run_outputs(tmp, prior, shape.coefficients, shape.z, look.textures, field_state, shape.config,
+        sheet = _turntable(shape, prior, shape.coefficients, textures)
+        write_run_outputs(tmp, prior, shape.coefficients, shape.z, textures, field_state, shape.config,
                           shape.lock, sheet, prior_name=shape.prior_name, provenance=provenance,
                           renderer=run_renderer(shape, None), materials=materials)
     return Path(output)
+
+
+def _warn_other_outfit(shape: RunRecord, look: RunRecord) -> None:
+    """A whole swap goes by tile number; two runs wearing other layers may hold other parts in one tile."""
+    worn = [(record.manifest or {}).get("wear") or [] for record in (shape, look)]
+    if worn[0] != worn[1]:
+        warnings.warn(f"{shape.folder} wears {worn[0]} and {look.folder} wears {worn[1]}: a whole texture swap "
+                      f"goes by UDIM tile, so a tile may take another layer's texture; name the parts to swap "
+                      f"(--part) to match them by name", stacklevel=3)
+
+
+def _all_textures(prior, shape: RunRecord, look: RunRecord) -> dict[int, object]:
+    """B's texture for every tile A's prior uses (a whole swap)."""
+    missing = [tile for tile in used_tiles(prior.topology) if tile not in look.textures]
+    if missing:
+        raise RunFolderError(f"{look.folder} has no textures for UDIM tiles {missing} that prior "
+                             f"{shape.prior_name!r} uses; is textures/ complete?")
+    return look.textures
+
+
+def _part_textures(prior, tiles: Mapping[int, int], shape: RunRecord, look: RunRecord) -> dict[int, object]:
+    """A's texture for every tile A's prior uses, those of ``tiles`` (A's tile -> B's) replaced by B's."""
+    for record, needed in ((look, sorted(tiles.values())),
+                           (shape, [tile for tile in used_tiles(prior.topology) if tile not in tiles])):
+        missing = [tile for tile in needed if tile not in record.textures]
+        if missing:
+            raise RunFolderError(f"{record.folder} has no textures for its UDIM tiles {missing}; is textures/ "
+                                 f"complete?")
+    return {tile: look.textures[tiles[tile]] if tile in tiles else shape.textures[tile]
+            for tile in used_tiles(prior.topology)}
 
 
 def _material_files(folder: Path, textures: Mapping[int, object]) -> dict[str, dict[int, bytes]] | None:

@@ -24,7 +24,7 @@ from __future__ import annotations
 import contextlib
 import hashlib
 from dataclasses import dataclass
-from typing import Iterator
+from typing import Iterator, Sequence
 
 import numpy as np
 import torch
@@ -205,23 +205,27 @@ def tiny_textures(topology: MeshTopology, size: int = 16, seed: int = 0) -> dict
 
 
 def write_tiny_run(folder, coefficients=None, texture_seed: int = 0, prior: LinearPrior | None = None,
-                   run_seed: int = 0):
+                   run_seed: int = 0, wear: Sequence[str] = ()):
     """A complete run folder of the tiny prior (``morph.run.folder`` layout) without optimising.
 
     The prior must be registered (``registered_tiny_prior()``) for the folder to be loaded back.
-    ``coefficients``: [K] (default: a fixed non-zero shape). Returns the folder.
+    ``coefficients``: [K] (default: a fixed non-zero shape). ``wear``: layers the prior wears
+    (``geometry.wear``, e.g. ``["apron", "cap"]`` of :mod:`morph.testing.tiny_layers`, whose catalogue
+    must be registered: ``registered_tiny_layers``). Returns the folder.
     """
     from omegaconf import OmegaConf
 
+    from ..layers import dress
     from ..prior import box_inverse
     from ..run.writer import plugins_lock, write_run_outputs
 
-    prior = prior or TinyPrior()
+    prior = dress(prior or TinyPrior(), list(wear))
     if coefficients is None:
         coefficients = torch.tensor([0.5, -0.3, 0.2, 0.1])
     coefficients = torch.as_tensor(coefficients, dtype=torch.float32)
     lower, upper = prior.bounds
-    config = OmegaConf.create({"geometry": {"name": prior.name, "seed": prior.config.seed},
+    geometry = {"name": prior.name, "seed": prior.config.seed, **({"wear": list(wear)} if wear else {})}
+    config = OmegaConf.create({"geometry": geometry,
                                "run": {"seed": run_seed}, "optim": {"clip_box": True}})
     field_state = {"encoding.table": torch.arange(8, dtype=torch.float32) * (texture_seed + 1)}
     return write_run_outputs(folder, prior, coefficients, box_inverse(coefficients, lower, upper),
