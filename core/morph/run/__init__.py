@@ -18,6 +18,7 @@ The entry point is :func:`run` — the function ``morph run`` calls — on a con
   :func:`is_complete`, :func:`verify_hashes`; :mod:`.writer` writes it, :mod:`.checkpoint` and
   :mod:`.resume` continue it;
 * :mod:`.editing` — ``morph edit``, ``morph swap-texture``, ``morph render`` on a finished run;
+  :mod:`.texture_parts` — which tiles ``morph swap-texture --part`` takes, matched by part name;
   :mod:`.vrm` — ``morph vrm``.
 """
 
