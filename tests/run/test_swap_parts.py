@@ -112,7 +112,9 @@ def test_several_parts_by_name_and_a_whole_swap_warns_when_the_outfits_differ(tm
     a, b = runs["a"], runs["reversed"]
     out = swap_texture(a, b, tmp_path / "s", parts=["apron", "tiny", "apron"])
     swapped, look = load_run(out), load_run(b)
-    assert [np.array_equal(swapped.textures[t], look.textures[u]) for t, u in ((1001, 1001), (1003, 1004))] == [True] * 2
+    assert np.array_equal(swapped.textures[1001], look.textures[1001])  # the body: the prior's own tile
+    assert np.array_equal(swapped.textures[1003], look.textures[1004])  # A's apron tile, B's apron
+    assert np.array_equal(swapped.textures[1004], load_run(a).textures[1004])  # A's cap
     assert json.loads((out / "run.json").read_text())["provenance"]["swap_texture"]["parts"] == ["apron", "tiny"]
     with pytest.warns(UserWarning, match=r"wears \['apron', 'cap'\] .* wears \['cap', 'apron'\].*--part"):
         swap_texture(a, b, tmp_path / "whole")
