@@ -211,6 +211,22 @@ class DressedPrior:
                 dropped |= hidden_polygons(sizes, corners, self._hidden_body_vertices(binding), self.num_body_vertices)
         return ~dropped
 
+    def with_hidden_body(self) -> "DressedPrior":
+        """This prior with every body polygon (``export.hidden_body=keep``): a shallow copy sharing the body and
+        the fits, whose topology and material regions put the hidden polygons back (:mod:`.hidden_body`);
+        ``self`` when none is hidden. Vertices, skin and expressions are the same (hidden vertices stay)."""
+        if self._kept.all():
+            return self
+        import copy
+
+        from .hidden_body import with_body_polygons, with_body_regions
+
+        view = copy.copy(self)
+        view.topology = with_body_polygons(self.topology, self.inner.topology, self._kept, self.inner.name)
+        view._regions = with_body_regions(self._regions, material_regions_of(self.inner), self._kept)
+        view._kept, view.delete_hidden = np.ones_like(self._kept), False
+        return view
+
     def _merge(self, body: MeshTopology, bindings: Sequence[Binding], meshes: list,
                template: torch.Tensor) -> MeshTopology:
         sizes, corners = body.polygon_sizes.cpu().numpy(), body.polygon_vertices.cpu().numpy()
