@@ -180,6 +180,7 @@ def animate_run(run: str | Path, motion: str | Path, output: str | Path, overwri
     from ..run.editing import run_renderer
     from ..run.editing import check_turntable_size
     from ..run.folder import load_run, rebuild_prior, rest_pose_setting, shape_key_count
+    from ..run.wear import export_view
     from .asset import asset_at_rest, posed_vertices
     from .preview import contact_sheet, gif_bytes, motion_box, preview_frames, render_frames, sheet_frames
 
@@ -203,7 +204,7 @@ def animate_run(run: str | Path, motion: str | Path, output: str | Path, overwri
             header = bvh_frames(motion_file)
             if header is not None:
                 _check_budget(motion, header[0], header[1], fps, frames, max_frames)
-        prior = rebuild_prior(record)
+        prior = export_view(rebuild_prior(record), record.config)  # export.hidden_body as the run's files
         # the run's export.rest_pose: the motion is read onto the rig's own rest (every reader's and
         # the retargeter's frame), then re-expressed relative to the asset's rest (a T rest: re-bound)
         asset = asset_at_rest(prior, record.coefficients, rest_pose_setting(record.config), record.prior_name)

@@ -15,7 +15,7 @@ from ..render.config import CameraConfig, FieldConfig, ShadingConfig
 from ..sds.config import SDSConfig
 
 __all__ = ["OptimConfig", "ScheduleConfig", "RunConfig", "ExportConfig", "CoreConfig", "RESUMABLE_KEYS",
-           "ObjectiveName", "KernelSelection", "ReconstructionLoss", "RestPose"]
+           "ObjectiveName", "KernelSelection", "ReconstructionLoss", "RestPose", "HiddenBody"]
 
 
 # Enumerated settings: each member's name is its value, because omegaconf reads and writes an
@@ -47,6 +47,13 @@ class RestPose(StrEnum):
 
     A = "A"
     T = "T"
+
+
+class HiddenBody(StrEnum):
+    """``export.hidden_body``: whether the exported body holds the polygons its layers hide."""
+
+    delete = "delete"
+    keep = "keep"
 
 
 @dataclass
@@ -119,6 +126,10 @@ class ExportConfig:
     # levels of detail: proxy meshes of the prior's asset catalogue (kind proxymeshes, e.g. proxy741), each
     # written as lods/<name>.glb|.usdc|.obj on the same skeleton (docs: Assets, Levels of detail)
     lods: list[str] = field(default_factory=list)
+    # the body polygons a worn layer hides (geometry.delete_hidden decides what is drawn and optimised):
+    # "delete" them from the exported body, as engines expect and MPFB2's Mask modifier does; "keep" them
+    # (clothes that come off in the engine; the kept skin pokes through in motion) (docs: Assets, Hidden body parts)
+    hidden_body: HiddenBody = HiddenBody.delete
 
 
 @dataclass
@@ -140,4 +151,4 @@ RESUMABLE_KEYS = ("optim.iterations", "run.checkpoint_every", "run.preview_every
                   "run.preview_resolution", "run.output", "run.max_consecutive_skipped",
                   "run.texture_resolution", "run.texture_padding", "run.turntable_resolution", "run.keep_checkpoint",
                   "run.view_every", "run.view_texture_resolution", "run.export_shape_keys", "export.rest_pose",
-                  "export.lods")
+                  "export.lods", "export.hidden_body")

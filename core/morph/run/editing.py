@@ -38,6 +38,7 @@ from ..export.udim import used_tiles
 from ..owned_folder import replace_folder
 from ..prior import box_inverse
 from .folder import RUN_FOLDER, RunRecord, load_run, rebuild_prior
+from .wear import export_view
 from .writer import record_file, write_run_outputs
 
 __all__ = ["edit_run", "run_renderer", "swap_texture", "render_run", "parse_set_values", "EditResult", "CoefficientChange",
@@ -149,10 +150,12 @@ def swap_texture(a: str | Path | RunRecord, b: str | Path | RunRecord, output: s
                       f"{shape.prior_name!r} ({shape.prior_version} vs {look.prior_version}); the UV layout is "
                       f"assumed unchanged", stacklevel=2)
     prior = rebuild_prior(shape)
-    missing = [tile for tile in used_tiles(prior.topology) if tile not in look.textures]
+    # the tiles A's files hold (export.hidden_body=keep: a body tile its layers hide all of, too)
+    missing = [tile for tile in used_tiles(export_view(prior, shape.config).topology) if tile not in look.textures]
     if missing:
         raise RunFolderError(f"{look.folder} has no textures for UDIM tiles {missing} that prior "
-                         f"{shape.prior_name!r} uses; is textures/ complete?")
+                         f"{shape.prior_name!r} uses in {shape.folder}'s files; is textures/ complete? (a run with "
+                         f"export.hidden_body=keep also needs the tiles of the body its layers hide)")
     provenance = {"swap_texture": {"shape_from": str(shape.folder), "textures_from": str(look.folder)}}
     field_state = _field_state(look)
     materials = _material_files(shape.folder, look.textures)  # A's shape, so A's ORM

@@ -51,6 +51,7 @@ from .resume import changed_keys
 from .session import PluginFactory, RunSession, build_session, resolve_device
 from .step import optimisation_step
 from .steplog import StepLog
+from .wear import export_view
 
 __all__ = ["run", "RUN_FILES", "StepObserver", "refuse_resume_and_overwrite"]
 
@@ -263,13 +264,15 @@ def _finish(session: RunSession, folder: Path, keep_checkpoint: bool) -> Path:
     config, state = session.config, session.state
     coefficients = state.coefficients()
     verts_world = session.prior_vertices(coefficients)
-    topology = session.prior.topology
-    textures = bake_textures(topology, verts_world, state.field, session.run.texture_resolution,
+    # the textures cover what is exported (export.hidden_body=keep: the hidden body polygons too; their
+    # vertices are the drawn mesh's, so one shape serves both); the turntable shows what was drawn
+    exported = export_view(session.prior, config)
+    textures = bake_textures(exported.topology, verts_world, state.field, session.run.texture_resolution,
                              session.renderer, padding=session.run.texture_padding)
-    sheet = turntable_sheet(verts_world, topology, session.renderer, albedo=state.field,
+    sheet = turntable_sheet(verts_world, session.prior.topology, session.renderer, albedo=state.field,
                             size=session.run.turntable_resolution)
     field_state = {key: value.detach().cpu() for key, value in state.field.state_dict().items()}
-    return write_run_outputs(folder, session.prior, coefficients[0].cpu(), state.z[0].detach().cpu(), textures,
+    return write_run_outputs(folder, exported, coefficients[0].cpu(), state.z[0].detach().cpu(), textures,
                              field_state, config,
                              plugins_lock(config, diffusion_weight_sources(session.objective)), sheet, prior_name=str(config.geometry.name),
                              provenance=_prompts_sent(session) or None,

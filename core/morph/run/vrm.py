@@ -77,9 +77,10 @@ def _write_run_vrm(run: str | Path, output: Path, authors: list[str] | None) -> 
     from ..export.vrm import vrm_meta, write_vrm
     from ..animation.asset import asset_at_rest
     from .folder import load_run, rebuild_prior, rest_pose_setting, shape_key_count
+    from .wear import export_view
 
     record = load_run(run)
-    prior = rebuild_prior(record)
+    prior = export_view(rebuild_prior(record), record.config)  # export.hidden_body as the run's files
     humanoid = dict(getattr(prior, "humanoid_bones", None) or {})
     if not humanoid:
         raise ExportError(f"prior {record.prior_name!r} has no humanoid bone map (humanoid_bones), so VRM cannot be "

@@ -5,13 +5,19 @@ folder (:func:`morph.run.folder.rebuild_prior`: ``morph edit``, ``swap-texture``
 ``auto`` is resolved with the run's prompt when the run starts; the names it chose are recorded in
 ``run.json`` (``wear``), and a rebuild wears those, so a later catalogue (or a new word table) cannot
 change what a finished run wears. ``config.yaml`` keeps what the user asked.
+
+What is drawn and optimised and what is exported may differ: ``geometry.delete_hidden`` drops the body
+polygons the layers hide from the mesh the run renders; ``export.hidden_body`` (:func:`export_view`)
+says whether the exported body lacks them too (``delete``, the default) or holds them (``keep``).
+Every writer (:func:`morph.run.writer.write_run_outputs`, ``morph animate``, ``morph vrm``) and the bake
+of a run's textures take the export view, so the texels of kept polygons are baked.
 """
 
 from __future__ import annotations
 
 from typing import Any, Sequence
 
-__all__ = ["dress_for_run", "worn_layers"]
+__all__ = ["dress_for_run", "worn_layers", "hidden_body_setting", "export_view"]
 
 
 def dress_for_run(prior: Any, config: Any, prompt: str, recorded: Sequence[str] | None = None) -> Any:
@@ -29,3 +35,25 @@ def worn_layers(prior: Any) -> list[str] | None:
     """The layer names a dressed prior wears (for ``run.json``), None for a bare one."""
     wear = getattr(prior, "wear", None)
     return list(wear) if isinstance(wear, tuple) else None
+
+
+def hidden_body_setting(config: Any | None) -> str:
+    """``export.hidden_body`` of a run's config: "delete" (also without a config, or for configs older than the
+    key) or "keep"; ``ConfigError`` naming the choices for any other recorded value."""
+    from ..config import recorded_value
+    from ..errors import ConfigError
+    from .config import HiddenBody
+
+    value = str(recorded_value(config, "export.hidden_body", HiddenBody.delete.value))
+    if value not in HiddenBody.__members__:
+        raise ConfigError(f"export.hidden_body={value!r} is not a choice; use one of "
+                          f"{', '.join(HiddenBody.__members__)} (e.g. export.hidden_body=delete)")
+    return value
+
+
+def export_view(prior: Any, config: Any | None) -> Any:
+    """The prior the outputs are written from: with ``export.hidden_body=keep``, a dressed prior with every body
+    polygon (:meth:`morph.layers.DressedPrior.with_hidden_body`); else, and for a bare prior, ``prior`` itself."""
+    keep = hidden_body_setting(config) == "keep"
+    with_hidden_body = getattr(prior, "with_hidden_body", None) if keep else None
+    return with_hidden_body() if callable(with_hidden_body) else prior

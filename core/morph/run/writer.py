@@ -23,6 +23,7 @@ from ..export.usd import write_usd
 from ..owned_folder import MARKER_NAME, mark_folder, record_owned_file
 from .folder import (COEFFICIENTS_FORMAT, RUN_FOLDER, RUN_FORMAT, RUN_FORMAT_VERSION, RUN_MARKER, component_names,
                      read_json, rest_pose_setting, shape_key_count)
+from .wear import export_view, hidden_body_setting, worn_layers
 
 __all__ = ["write_run_outputs", "record_file", "plugins_lock", "diffusion_weight_sources"]
 
@@ -109,12 +110,17 @@ def write_run_outputs(folder: str | Path, prior: Any, coefficients: Any, z: Any,
     ``checkpoint.pt``), with sizes and SHA-256, so :func:`is_complete` notices any of them
     changing afterwards (e.g. a second run appending to ``log.jsonl``), and ``export`` the rest
     pose the files are bound in (``config``'s ``export.rest_pose``: A, the rig's own, or T re-bound,
-    :mod:`morph.animation.rest_pose`).
+    :mod:`morph.animation.rest_pose`) and, for a dressed prior, ``hidden_body``.
+
+    The files hold :func:`morph.run.wear.export_view` of ``prior``: with ``export.hidden_body=keep``, a
+    dressed prior's body keeps the polygons its layers hide, so ``textures`` (and ``materials``) must be
+    baked on that view's topology (a run's are: :func:`morph.run.engine` bakes on it).
 
     Inputs are checked before anything is written; an existing ``run.json`` is removed first, so
     a failure part-way leaves a folder that is visibly incomplete, never a stale "complete".
     """
     folder = Path(folder)
+    prior = export_view(prior, config)  # export.hidden_body=keep: a dressed body with every polygon
     topology = prior.topology
     count = int(prior.num_coefficients)
     coefficients, z = _vector(coefficients, count, "coefficients"), _vector(z, count, "z")
@@ -191,10 +197,9 @@ def write_run_outputs(folder: str | Path, prior: Any, coefficients: Any, z: Any,
                 "export": {"rest_pose": rest_pose},
                 "files": {name: {"bytes": p.stat().st_size, "sha256": file_sha256(p)}
                           for name, p in sorted(recorded.items())}}
-    from .wear import worn_layers
-
     if worn_layers(prior) is not None:  # geometry.wear as resolved (auto's choice): what a rebuild wears
         manifest["wear"] = worn_layers(prior)
+        manifest["export"]["hidden_body"] = hidden_body_setting(config)
     if lod_entries:
         manifest["lods"] = lod_entries
     if provenance:
