@@ -18,6 +18,7 @@ from morph.errors import ConfigError
 from morph.testing.tiny_layers import registered_tiny_layers
 from morph.testing.tiny_prior import TinyPrior
 from morph.testing.validators import assert_valid_gltf
+from tests.animation.test_animate import _motion_glb
 from tests.cli.helpers import morph
 
 SMALL_RUN = ["--device", "cpu", "schedule.low_resolution=32", "schedule.high_resolution=32",
@@ -85,7 +86,7 @@ def test_delete_default_exports_fewer_body_triangles_than_keep(tmp_path, layers)
     assert counts == {"delete": drawn, "keep": bare} and drawn < bare
 
 
-def test_a_keep_run_exports_and_bakes_the_hidden_roof_and_an_edit_keeps_it(keep_run, tmp_path, monkeypatch):
+def test_a_keep_run_exports_and_bakes_the_hidden_roof_as_do_edit_and_animate(keep_run, tmp_path, monkeypatch):
     from morph.render.cameras import normalization, normalize_vertices
     from morph.render.field import AlbedoField
     from morph.run.folder import load_run, rebuild_prior
@@ -129,6 +130,10 @@ def test_a_keep_run_exports_and_bakes_the_hidden_roof_and_an_edit_keeps_it(keep_
     assert morph(monkeypatch, "edit", keep_run, "--set", "pc1=1.5", "-o", tmp_path / "edit") == 0
     assert _glb_triangles(tmp_path / "edit" / "mesh.glb")["tiny"] == bare.num_triangles
     assert json.loads((tmp_path / "edit" / "run.json").read_text())["export"]["hidden_body"] == "keep"
+    # morph animate writes what the run's files hold
+    _motion_glb(keep_run, tmp_path / "walk.glb", frames=3)
+    assert morph(monkeypatch, "animate", keep_run, tmp_path / "walk.glb", "-o", tmp_path / "anim", "--size", "16") == 0
+    assert _glb_triangles(tmp_path / "anim" / "mesh.glb")["tiny"] == bare.num_triangles
 
 
 def test_a_bare_prior_is_exported_as_it_is():
