@@ -20,5 +20,6 @@ class WearConfig:
     # layers to wear: asset names of the prior's catalogue (`morph assets list`), e.g. [male_casualsuit01, shoes01],
     # or [auto] (an outfit chosen from the prompt's words: docs/guides/assets.md); [] = the bare body (the thesis')
     wear: list[str] = field(default_factory=list)
-    # hide the body polygons a layer covers (the binding files' delete_verts, by MPFB2's rule); false keeps them
+    # hide the body polygons a layer covers (the binding files' delete_verts, by MPFB2's rule) from what is drawn and
+    # optimised; false keeps them. What the exported body holds is export.hidden_body (docs: Assets, Hidden body parts)
     delete_hidden: bool = True
