@@ -191,15 +191,17 @@ def write_run_outputs(folder: str | Path, prior: Any, coefficients: Any, z: Any,
     for relative in _run_files(folder):
         if relative not in unrecorded:
             recorded.setdefault(relative, folder / relative)
+    export_facts = {"rest_pose": rest_pose}  # how the files are bound; a dressed body's too: what it holds
+    if worn_layers(prior) is not None:
+        export_facts["hidden_body"] = hidden_body_setting(config)
     manifest = {"format": RUN_FORMAT, "format_version": RUN_FORMAT_VERSION, "status": "complete",
                 "created": datetime.now(timezone.utc).isoformat(timespec="seconds"), "morph_version": __version__,
                 "prior": {"name": prior_name, "version": str(getattr(prior, "version", ""))},
-                "export": {"rest_pose": rest_pose},
+                "export": export_facts,
                 "files": {name: {"bytes": p.stat().st_size, "sha256": file_sha256(p)}
                           for name, p in sorted(recorded.items())}}
     if worn_layers(prior) is not None:  # geometry.wear as resolved (auto's choice): what a rebuild wears
         manifest["wear"] = worn_layers(prior)
-        manifest["export"]["hidden_body"] = hidden_body_setting(config)
     if lod_entries:
         manifest["lods"] = lod_entries
     if provenance:
