@@ -133,9 +133,11 @@ def validate_run(folder: Path) -> dict:
     from ..io.gltf import read_glb
     from ..io.obj import read_obj
     from ..run.folder import load_run, rebuild_prior
+    from ..run.wear import export_view
 
     record = load_run(folder)
-    prior = rebuild_prior(record)  # a dressed run's mesh is the dressed prior's (geometry.wear)
+    # a dressed run's files hold the dressed prior's mesh (geometry.wear), hidden body parts as export.hidden_body says
+    prior = export_view(rebuild_prior(record), record.config)
     topology = prior.topology
     report: dict = {}
 
