@@ -124,6 +124,7 @@ def test_a_keep_run_exports_and_bakes_the_hidden_roof_as_do_edit_and_animate(kee
         verts = drawn.vertices(record.coefficients[None])[0].double()
         points = (bary[..., None] * verts[exported.triangles[roof]]).sum(dim=1)
         expected = field.eval()(normalize_vertices(points.float(), *normalization(verts.float()))).numpy() * 255
+    assert np.ptp(expected, axis=0).max() > 10  # the field varies over the roof: a constant bake would not pass
     texels = texture[row.numpy(), column.numpy()].astype(float)
     np.testing.assert_allclose(texels, expected, atol=3)
 
