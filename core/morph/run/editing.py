@@ -42,6 +42,7 @@ from ..owned_folder import replace_folder
 from ..prior import box_inverse
 from .folder import RUN_FOLDER, RunRecord, load_run, rebuild_prior
 from .texture_parts import swap_tiles
+from .wear import export_view
 from .writer import record_file, write_run_outputs
 
 __all__ = ["edit_run", "run_renderer", "swap_texture", "render_run", "parse_set_values", "EditResult", "CoefficientChange",
@@ -171,7 +172,9 @@ def swap_texture(a: str | Path | RunRecord, b: str | Path | RunRecord, output: s
         _warn_other_outfit(shape, look)
         textures, field_from = _all_textures(prior, shape, look), look
     else:
-        swap = swap_tiles(prior, rebuild_prior(look), parts, shape.folder, look.folder)
+        # the parts of the files each run holds (export.hidden_body=keep: a body tile its layers hide all of, too)
+        swap = swap_tiles(export_view(prior, shape.config), export_view(rebuild_prior(look), look.config), parts,
+                          shape.folder, look.folder)
         textures, field_from = _part_textures(prior, swap.tiles, shape, look), look if swap.body_swapped else shape
         provenance["swap_texture"]["parts"] = list(swap.parts)
     field_state = _field_state(field_from)
@@ -194,24 +197,30 @@ def _warn_other_outfit(shape: RunRecord, look: RunRecord) -> None:
 
 
 def _all_textures(prior, shape: RunRecord, look: RunRecord) -> dict[int, object]:
-    """B's texture for every tile A's prior uses (a whole swap)."""
-    missing = [tile for tile in used_tiles(prior.topology) if tile not in look.textures]
+    """B's texture for every tile A's files use (a whole swap)."""
+    missing = [tile for tile in _file_tiles(prior, shape) if tile not in look.textures]
     if missing:
         raise RunFolderError(f"{look.folder} has no textures for UDIM tiles {missing} that prior "
-                             f"{shape.prior_name!r} uses; is textures/ complete?")
+                             f"{shape.prior_name!r} uses in {shape.folder}'s files; is textures/ complete? (a run "
+                             f"with export.hidden_body=keep also needs the tiles of the body its layers hide)")
     return look.textures
 
 
 def _part_textures(prior, tiles: Mapping[int, int], shape: RunRecord, look: RunRecord) -> dict[int, object]:
     """A's texture for every tile A's prior uses, those of ``tiles`` (A's tile -> B's) replaced by B's."""
     for record, needed in ((look, sorted(tiles.values())),
-                           (shape, [tile for tile in used_tiles(prior.topology) if tile not in tiles])):
+                           (shape, [tile for tile in _file_tiles(prior, shape) if tile not in tiles])):
         missing = [tile for tile in needed if tile not in record.textures]
         if missing:
             raise RunFolderError(f"{record.folder} has no textures for its UDIM tiles {missing}; is textures/ "
                                  f"complete?")
     return {tile: look.textures[tiles[tile]] if tile in tiles else shape.textures[tile]
-            for tile in used_tiles(prior.topology)}
+            for tile in _file_tiles(prior, shape)}
+
+
+def _file_tiles(prior, record: RunRecord) -> list[int]:
+    """The UDIM tiles ``record``'s files hold (``export.hidden_body=keep``: a body tile its layers hide all of, too)."""
+    return used_tiles(export_view(prior, record.config).topology)
 
 
 def _material_files(folder: Path, textures: Mapping[int, object]) -> dict[str, dict[int, bytes]] | None:

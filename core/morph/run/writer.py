@@ -23,6 +23,7 @@ from ..export.usd import write_usd
 from ..owned_folder import MARKER_NAME, mark_folder, record_owned_file
 from .folder import (COEFFICIENTS_FORMAT, RUN_FOLDER, RUN_FORMAT, RUN_FORMAT_VERSION, RUN_MARKER, component_names,
                      read_json, rest_pose_setting, shape_key_count)
+from .wear import export_view, hidden_body_setting, worn_layers
 
 __all__ = ["write_run_outputs", "record_file", "plugins_lock", "diffusion_weight_sources"]
 
@@ -109,12 +110,17 @@ def write_run_outputs(folder: str | Path, prior: Any, coefficients: Any, z: Any,
     ``checkpoint.pt``), with sizes and SHA-256, so :func:`is_complete` notices any of them
     changing afterwards (e.g. a second run appending to ``log.jsonl``), and ``export`` the rest
     pose the files are bound in (``config``'s ``export.rest_pose``: A, the rig's own, or T re-bound,
-    :mod:`morph.animation.rest_pose`).
+    :mod:`morph.animation.rest_pose`) and, for a dressed prior, ``hidden_body``.
+
+    The files hold :func:`morph.run.wear.export_view` of ``prior``: with ``export.hidden_body=keep``, a
+    dressed prior's body keeps the polygons its layers hide, so ``textures`` (and ``materials``) must be
+    baked on that view's topology (a run's are: :func:`morph.run.engine` bakes on it).
 
     Inputs are checked before anything is written; an existing ``run.json`` is removed first, so
     a failure part-way leaves a folder that is visibly incomplete, never a stale "complete".
     """
     folder = Path(folder)
+    prior = export_view(prior, config)  # export.hidden_body=keep: a dressed body with every polygon
     topology = prior.topology
     count = int(prior.num_coefficients)
     coefficients, z = _vector(coefficients, count, "coefficients"), _vector(z, count, "z")
@@ -185,14 +191,15 @@ def write_run_outputs(folder: str | Path, prior: Any, coefficients: Any, z: Any,
     for relative in _run_files(folder):
         if relative not in unrecorded:
             recorded.setdefault(relative, folder / relative)
+    export_facts = {"rest_pose": rest_pose}  # how the files are bound; a dressed body's too: what it holds
+    if worn_layers(prior) is not None:
+        export_facts["hidden_body"] = hidden_body_setting(config)
     manifest = {"format": RUN_FORMAT, "format_version": RUN_FORMAT_VERSION, "status": "complete",
                 "created": datetime.now(timezone.utc).isoformat(timespec="seconds"), "morph_version": __version__,
                 "prior": {"name": prior_name, "version": str(getattr(prior, "version", ""))},
-                "export": {"rest_pose": rest_pose},
+                "export": export_facts,
                 "files": {name: {"bytes": p.stat().st_size, "sha256": file_sha256(p)}
                           for name, p in sorted(recorded.items())}}
-    from .wear import worn_layers
-
     if worn_layers(prior) is not None:  # geometry.wear as resolved (auto's choice): what a rebuild wears
         manifest["wear"] = worn_layers(prior)
     if lod_entries:
