@@ -118,6 +118,7 @@ def compare(bare, dressed, renderer, resolution: int, repeats: int, device: str)
 
 
 def _tiny(renderer, resolution: int, repeats: int, device: str) -> dict:
+    from ..config.wear import DEFAULT_CLEARANCE_M
     from ..layers import WORLD_FRAME, DressedPrior, read_binding
     from ..testing.tiny_layers import TINY_LAYERS, write_tiny_layers
     from ..testing.tiny_prior import TinyPrior
@@ -126,7 +127,9 @@ def _tiny(renderer, resolution: int, repeats: int, device: str) -> dict:
         paths = write_tiny_layers(folder)
         bare = TinyPrior()
         bare = bare.to(device) or bare
-        dressed = DressedPrior(bare, [read_binding(paths[name]) for name in TINY_LAYERS], WORLD_FRAME).to(device)
+        # lifted off the skin as a run lifts them (a suit and a hat: morph.layers.dressing.LIFTED_SLOTS)
+        dressed = DressedPrior(bare, [read_binding(paths[name]) for name in TINY_LAYERS], WORLD_FRAME,
+                               clearances=[DEFAULT_CLEARANCE_M] * len(TINY_LAYERS)).to(device)
     return compare(bare, dressed, renderer, resolution, repeats, device)
 
 

@@ -154,15 +154,18 @@ class DressedPrior:
         body = self.inner.topology
         sizes, corners = body.polygon_sizes.cpu().numpy(), body.polygon_vertices.cpu().numpy()
         made = []
-        for fit, binding, value in zip(self.layer_fits, bindings, values):
+        for name, fit, binding, value in zip(self.wear, self.layer_fits, bindings, values):
             if value <= 0:
                 made.append(None)
                 continue
+            own = self.topology.vertex_groups[f"layer.{name}"]
+            layer_triangles = triangles[((triangles >= own[0]) & (triangles <= own[-1])).all(dim=1)] - own[0]
             with torch.no_grad():
                 layer_rest = fit(template[None].float())[0]
             # the skin under a layer vertex: around the body vertices its binding names (a helper's nearest skin)
             pool = ring_pool(self._template_to_body[binding.indices], sizes, corners, n, CLEARANCE_RINGS)
-            made.append(SkinClearance(layer_rest, body_rest, skin_triangles, value, pool=pool))
+            made.append(SkinClearance(layer_rest, body_rest, skin_triangles, value, pool=pool,
+                                      layer_triangles=layer_triangles))
         return made
 
     # ---- the template (LinearPrior.template_vertices / template_body_index; the body itself without them) ----
