@@ -8,12 +8,12 @@ no repository, as with ``morph weights`` (:mod:`morph.weight_sources`).
 
 from __future__ import annotations
 
-import difflib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable
 
 from ..errors import ConfigError
+from ..hints import did_you_mean
 
 __all__ = ["Asset", "AssetCatalogue", "asset_catalogues", "find_catalogue"]
 
@@ -103,7 +103,6 @@ def find_catalogue(name: str) -> AssetCatalogue:
         if catalogue.name == name:
             return catalogue
     names = [catalogue.name for catalogue in catalogues]
-    close = difflib.get_close_matches(name, names, n=1)
-    hint = f" (did you mean {close[0]!r}?)" if close else ""
+    hint = did_you_mean(name, names)
     installed = ", ".join(names) if names else "none (install morph-body for MakeHuman's assets)"
     raise ConfigError(f"no asset catalogue named {name!r}{hint}; installed: {installed}")

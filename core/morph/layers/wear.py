@@ -15,11 +15,11 @@ Deterministic: ties go to the catalogue's order.
 
 from __future__ import annotations
 
-import difflib
 import re
 from typing import Sequence
 
 from ..errors import ConfigError
+from ..hints import did_you_mean
 from .catalogue import Asset, AssetCatalogue
 
 __all__ = ["SLOTS", "AUTO_WORDS", "asset_slot", "outfit_assets", "choose_outfit", "AUTO"]
@@ -81,11 +81,9 @@ def _by_name(catalogue: AssetCatalogue, assets: Sequence[Asset], name: str) -> A
     for asset in assets:
         if asset.name == name:
             return asset
-    names = [asset.name for asset in assets]
-    close = difflib.get_close_matches(name, names, n=3)
-    hint = f"; did you mean {', '.join(repr(c) for c in close)}?" if close else ""
-    raise ConfigError(f"geometry.wear names {name!r}, which catalogue {catalogue.name!r} does not hold{hint} "
-                      f"(`morph assets list` shows every asset, or use geometry.wear=auto)")
+    hint = did_you_mean(name, [asset.name for asset in assets])
+    raise ConfigError(f"geometry.wear names {name!r}, which catalogue {catalogue.name!r} does not hold{hint}; "
+                      f"`morph assets list` shows every asset, or use geometry.wear=auto")
 
 
 def outfit_assets(names: Sequence[str], catalogue: AssetCatalogue, has_mouth: bool,
