@@ -10,9 +10,7 @@ seams as the GLB does, so its vertices are matched to morph's by their rest posi
 
 from __future__ import annotations
 
-import json
 import os
-import subprocess
 
 import numpy as np
 import pytest
@@ -20,6 +18,7 @@ import torch
 
 from morph.animation.asset import asset_target, posed_vertices, rest_vertices
 from morph.export import write_glb
+from morph.testing.blender import EVALUATED_POINTS, run_blender_script
 from morph.testing.validators import assert_valid_gltf
 from morph.testing.tiny_prior import TinyPrior, tiny_textures
 
@@ -39,14 +38,11 @@ bpy.ops.import_scene.gltf(filepath=args["path"])
 mesh = next(o for o in bpy.data.objects if o.type == "MESH")
 armature = next((o for o in bpy.data.objects if o.type == "ARMATURE"), None)
 rest = [tuple(mesh.matrix_world @ v.co) for v in mesh.data.vertices]
+""" + EVALUATED_POINTS + r"""
 frames, hips, keys = {}, {}, {}
 for frame in args["frames"]:
     scene.frame_set(frame)
-    depsgraph = bpy.context.evaluated_depsgraph_get()
-    evaluated = mesh.evaluated_get(depsgraph)
-    data = evaluated.to_mesh()
-    frames[frame] = [tuple(evaluated.matrix_world @ v.co) for v in data.vertices]
-    evaluated.to_mesh_clear()
+    frames[frame] = points([mesh])[mesh.name]
     if armature is not None and args["root"]:
         bone = armature.pose.bones[args["root"]]
         hips[frame] = tuple(armature.matrix_world @ bone.head)
@@ -59,14 +55,8 @@ print("RESULT " + json.dumps({"rest": rest, "frames": frames, "hips": hips, "key
 
 
 def run_blender(blender, tmp_path, glb, fps: float, frames: list[int], root: str = "") -> dict:
-    script = tmp_path / "evaluate.py"
-    script.write_text(_SCRIPT)
-    arguments = json.dumps({"path": str(glb), "fps": int(round(fps)), "frames": frames, "root": root})
-    result = subprocess.run([blender, "-b", "--factory-startup", "--python", str(script), "--", arguments],
-                            capture_output=True, text=True, timeout=600)
-    line = next((x for x in result.stdout.splitlines() if x.startswith("RESULT ")), None)
-    assert line is not None, result.stdout[-3000:] + result.stderr[-3000:]
-    seen = json.loads(line[len("RESULT "):])
+    seen = run_blender_script(blender, tmp_path / "evaluate.py", _SCRIPT,
+                              {"path": str(glb), "fps": int(round(fps)), "frames": frames, "root": root}, timeout=600)
     seen["frames"] = {int(k): np.array(v) for k, v in seen["frames"].items()}
     seen["hips"] = {int(k): np.array(v) for k, v in seen["hips"].items()}
     seen["keys"] = {int(k): v for k, v in seen["keys"].items()}
@@ -74,13 +64,22 @@ def run_blender(blender, tmp_path, glb, fps: float, frames: list[int], root: str
     return seen
 
 
-def nearest_vertices(points: np.ndarray, rest: np.ndarray, chunk: int = 512) -> tuple[np.ndarray, float]:
-    """Index of the nearest rest vertex of each point, and the largest such distance (brute force, chunked)."""
-    index, worst = np.empty(len(points), dtype=np.int64), 0.0
+def nearest_vertices(points: np.ndarray, rest: np.ndarray, chunk: int = 1024) -> tuple[np.ndarray, float]:
+    """Index of the nearest rest vertex of each point, and the largest such distance (brute force, chunked).
+
+    points [P, 3], rest [N, 3], world frame. ``torch.cdist`` on float64 coordinate differences (not its
+    matrix-product shortcut, which loses ~0.3 mm near zero distance in float32): a 13,718-vertex body against
+    itself takes ~3 s on one core, where numpy's broadcast ``norm`` took ~30 s (no k-d tree: scipy is no
+    dependency of morph). The distance is recomputed in float64 from the chosen pairs.
+    """
+    table = torch.as_tensor(np.asarray(rest, np.float64))
+    index = np.empty(len(points), dtype=np.int64)
     for start in range(0, len(points), chunk):
-        d = np.linalg.norm(points[start:start + chunk, None] - rest[None], axis=2)
-        index[start:start + chunk] = d.argmin(axis=1)
-        worst = max(worst, float(d.min(axis=1).max()))
+        block = torch.as_tensor(np.asarray(points[start:start + chunk], np.float64))
+        index[start:start + chunk] = torch.cdist(block, table, compute_mode="donot_use_mm_for_euclid_dist") \
+            .argmin(dim=1).numpy()
+    worst = float(np.linalg.norm(np.asarray(points, np.float64) - np.asarray(rest, np.float64)[index], axis=1)
+                  .max(initial=0.0))
     return index, worst
 
 

@@ -21,6 +21,7 @@ from morph.errors import InvalidMeshError
 from morph.export import mesh_parts, read_usd_meshes, validate_usd, write_glb, write_obj
 from morph.io.gltf import read_glb
 from morph.io.obj import read_obj
+from morph.testing.blender import EVALUATED_POINTS, run_blender_script
 from morph.testing.parts import SHELL_VERTICES, HOUSE_VERTICES, TinyPartsPrior, two_part_topology
 from morph.testing.tiny_prior import TINY_EXPRESSION_NAMES, TINY_JOINT_NAMES, registered_tiny_prior, write_tiny_run
 from morph.testing.validators import assert_valid_gltf
@@ -248,27 +249,18 @@ def test_a_vrm_of_a_mesh_made_of_parts_keeps_every_part_and_three_vrm_loads_it(t
 
 _BLENDER_SCRIPT = r"""
 import bpy, json, sys
+arguments = json.loads(sys.argv[sys.argv.index("--") + 1])
 bpy.ops.wm.read_factory_settings(use_empty=True)
-bpy.ops.import_scene.gltf(filepath=sys.argv[sys.argv.index("--") + 1])
+bpy.ops.import_scene.gltf(filepath=arguments["path"])
 armatures = [o for o in bpy.data.objects if o.type == "ARMATURE"]
 meshes = [o for o in bpy.data.objects if o.type == "MESH"]
-
-def points():
-    graph = bpy.context.evaluated_depsgraph_get()
-    result = {}
-    for o in meshes:
-        evaluated = o.evaluated_get(graph)
-        data = evaluated.to_mesh()
-        result[o.name] = [tuple(evaluated.matrix_world @ v.co) for v in data.vertices]
-        evaluated.to_mesh_clear()
-    return result
-
-before = points()
+""" + EVALUATED_POINTS + r"""
+before = points(meshes)
 bone = armatures[0].pose.bones["arm_l"]
 bone.rotation_mode = "XYZ"
 bone.rotation_euler = (0.0, 0.0, 0.8)
 bpy.context.view_layer.update()
-after = points()
+after = points(meshes)
 print("RESULT " + json.dumps({
     "armatures": len(armatures), "meshes": sorted(o.name for o in meshes),
     "parents": {o.name: o.parent.name if o.parent else None for o in meshes},
@@ -281,17 +273,8 @@ print("RESULT " + json.dumps({
 
 @pytest.mark.slow
 def test_blender_imports_one_object_per_part_on_one_armature_and_a_bone_moves_both(parts_run, tmp_path, blender):
-    import json
-    import subprocess
-
     folder = parts_run[0]
-    script = tmp_path / "inspect.py"
-    script.write_text(_BLENDER_SCRIPT)
-    result = subprocess.run([blender, "-b", "--factory-startup", "--python", str(script), "--",
-                             str(folder / "mesh.glb")], capture_output=True, text=True, timeout=300)
-    line = next((x for x in result.stdout.splitlines() if x.startswith("RESULT ")), None)
-    assert line is not None, result.stdout[-2000:] + result.stderr[-2000:]
-    seen = json.loads(line[len("RESULT "):])
+    seen = run_blender_script(blender, tmp_path / "inspect.py", _BLENDER_SCRIPT, {"path": str(folder / "mesh.glb")})
     assert seen["armatures"] == 1 and seen["meshes"] == ["body", "shell"]
     (armature,) = set(seen["parents"].values())
     assert armature is not None and all(d == [armature] for d in seen["deformers"].values())

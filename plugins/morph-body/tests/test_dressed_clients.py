@@ -10,12 +10,12 @@ dressed walk (``morph animate RUN walk.json``) played in Blender moves every lay
 from __future__ import annotations
 
 import json
-import subprocess
 
 import numpy as np
 import pytest
 import torch
 
+from morph.testing.blender import EVALUATED_POINTS, run_blender_script
 from morph_body.testing import require_makehuman_assets
 
 pytestmark = pytest.mark.slow
@@ -75,17 +75,7 @@ bpy.ops.wm.read_factory_settings(use_empty=True)
 bpy.ops.import_scene.gltf(filepath=arguments["path"])
 armatures = [o for o in bpy.data.objects if o.type == "ARMATURE"]
 meshes = [o for o in bpy.data.objects if o.type == "MESH"]
-
-def points():
-    graph = bpy.context.evaluated_depsgraph_get()
-    result = {}
-    for o in meshes:
-        evaluated = o.evaluated_get(graph)
-        data = evaluated.to_mesh()
-        result[o.name] = [tuple(evaluated.matrix_world @ v.co) for v in data.vertices]
-        evaluated.to_mesh_clear()
-    return result
-
+""" + EVALUATED_POINTS + r"""
 def moved(before, after):
     return {name: [max(abs(a - b) for a, b in zip(p, q)) for p, q in zip(before[name], after[name])]
             for name in before}
@@ -94,16 +84,16 @@ scene = bpy.context.scene
 if arguments.get("frames"):
     first, second = arguments["frames"]
     scene.frame_set(first)
-    before = points()
+    before = points(meshes)
     scene.frame_set(second)
-    after = points()
+    after = points(meshes)
 else:
-    before = points()
+    before = points(meshes)
     bone = armatures[0].pose.bones[arguments["bone"]]
     bone.rotation_mode = "XYZ"
     bone.rotation_euler = (0.0, 0.0, 0.8)
     bpy.context.view_layer.update()
-    after = points()
+    after = points(meshes)
 shift = moved(before, after)
 if arguments.get("points"):
     with open(arguments["points"], "w") as handle:
@@ -118,13 +108,7 @@ print("RESULT " + json.dumps({
 
 
 def _blender(blender, tmp_path, arguments: dict) -> dict:
-    script = tmp_path / "inspect.py"
-    script.write_text(_BLENDER_SCRIPT)
-    result = subprocess.run([blender, "-b", "--factory-startup", "--python", str(script), "--",
-                             json.dumps(arguments)], capture_output=True, text=True, timeout=300)
-    line = next((x for x in result.stdout.splitlines() if x.startswith("RESULT ")), None)
-    assert line is not None, result.stdout[-2000:] + result.stderr[-2000:]
-    return json.loads(line[len("RESULT "):])
+    return run_blender_script(blender, tmp_path / "inspect.py", _BLENDER_SCRIPT, arguments)
 
 
 def test_blender_imports_one_object_per_layer_and_a_shoulder_moves_body_and_shirt(dressed_run, tmp_path, blender):
