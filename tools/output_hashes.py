@@ -3,7 +3,7 @@
     python tools/output_hashes.py record OUT            # tiny body + ictface runs -> OUT/, OUT/sha256.txt
     python tools/output_hashes.py compare BEFORE AFTER  # exit 1 unless every file is the same
 
-``record`` writes the tiny random-weight models (``morph dev tiny-models``), then runs
+``record`` writes the tiny random-weight models (``morph dev tiny-models --no-extras``), then runs
 ``morph run`` twice with a fixed seed, ``run.deterministic=on``, on the CPU, for six steps at
 32/64 pixels (about a minute on one core): ``body`` (16 shapes, 8 components) with the tiny
 MVDream, and ``ictface`` (the real ICT FaceKit: ``MORPH_ICT_FACEKIT``) with the tiny SD 1.5. A run
@@ -100,7 +100,9 @@ def record(out: Path) -> Path:
     if out.exists():
         raise SystemExit(f"{out} exists: give a new folder (a record is never written over)")
     with _scratch() as scratch:
-        _morph(["dev", "tiny-models", str(scratch / "tiny")])
+        # the runs need sd15, mvdream and sd21-text only: the other plugins' extras (a tiny CLIP and its ONNX
+        # export, ~20 s) are not part of a record
+        _morph(["dev", "tiny-models", str(scratch / "tiny"), "--no-extras"])
         for name, arguments in run_commands(scratch).items():
             print(f"recording the {name} run …", file=sys.stderr)
             _morph(arguments)
