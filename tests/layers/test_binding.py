@@ -93,6 +93,24 @@ def test_an_unreadable_file_is_one_error(tmp_path):
         read_binding(tmp_path / "missing.mhclo")
 
 
+def test_a_file_read_again_is_the_same_binding_and_a_rewritten_one_is_read_anew(tmp_path):
+    """Parsed once per content (the LOD and wear checks list the catalogue on every write): a second read
+    returns an equal binding of its own, and the file rewritten at once (same size, the same time stamp
+    on a coarse clock) reads as its new text."""
+    path = _write(tmp_path, HEADER + VERTS)
+    first, again = read_binding(path), read_binding(path)
+    assert again is not first and again.indices is not first.indices
+    np.testing.assert_array_equal(again.indices, first.indices)
+    again.offsets[0, 0] = 99.0  # a caller's edit stays its own
+    assert read_binding(path).offsets[0, 0] == pytest.approx(0.1)
+    path.write_text((HEADER + VERTS).replace("0.10000 -0.20000", "0.70000 -0.20000"), encoding="utf-8")
+    assert read_binding(path).offsets[0, 0] == pytest.approx(0.7)
+    path.write_text("basemesh hm08\nverts 0\nx\n", encoding="utf-8")  # and an error is raised each time
+    for _ in range(2):
+        with pytest.raises(BindingFileError, match="line 3"):
+            read_binding(path)
+
+
 def test_the_layer_mesh_keeps_quads_and_uvs_and_must_match_the_binding(tmp_path):
     binding_path = _write(tmp_path, HEADER + VERTS)
     (tmp_path / "shirt.obj").write_text("v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\n"

@@ -27,6 +27,8 @@ Hand-written because no maintained Python package reads the format outside Blend
 
 from __future__ import annotations
 
+import dataclasses
+import hashlib
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -184,19 +186,45 @@ def _is_data(words: list[str]) -> bool:
     return words[0].lstrip("-").replace(".", "", 1).isdigit()
 
 
+#: parsed bindings of this process by (path as given, BLAKE2 digest of the file's bytes), oldest first
+_PARSED: dict[tuple[str, bytes], Binding] = {}
+#: at most this many kept (MakeHuman's catalogue has 60 binding files; a test session reads a few more)
+_PARSED_LIMIT = 256
+
+
 def read_binding(path: str | os.PathLike) -> Binding:
     """Read a ``.mhclo`` or ``.proxy`` file (see the module doc); ``BindingFileError`` names file and line.
 
     Checks beyond parsing: ``basemesh`` and a ``verts`` section are present, and the vertex lines
     are as many as written (the layer mesh's vertex count is checked against them by the caller,
     :func:`morph.layers.read_layer`).
+
+    Parsed once per process and file content: listing a catalogue (``morph assets list``, the
+    LOD and wear checks of every run write) reads all 60 of MakeHuman's files, ~3 s of parsing,
+    where reading and hashing their bytes takes milliseconds. The key is the bytes' digest, not the
+    modification time (trimesh keys its caches by content too): a file rewritten within the
+    file system's timestamp granularity is still read anew. Each call returns its own copy.
     """
     path = Path(path)
-    reader = _Reader(path)
     try:
-        lines = path.read_text(encoding="utf-8", errors="surrogateescape").splitlines()
+        data = path.read_bytes()
     except OSError as exc:
         raise BindingFileError(f"cannot read binding file {path}: {exc.strerror or exc}") from exc
+    key = (str(path), hashlib.blake2b(data, digest_size=16).digest())
+    binding = _PARSED.get(key)
+    if binding is None:
+        binding = _parse(path, data.decode("utf-8", errors="surrogateescape"))
+        _PARSED[key] = binding
+        while len(_PARSED) > _PARSED_LIMIT:
+            del _PARSED[next(iter(_PARSED))]
+    return dataclasses.replace(binding, indices=binding.indices.copy(), weights=binding.weights.copy(),
+                               offsets=binding.offsets.copy(), delete_vertices=binding.delete_vertices.copy())
+
+
+def _parse(path: Path, text: str) -> Binding:
+    """The :class:`Binding` of ``text``, the contents of ``path`` (errors name ``path`` and the line)."""
+    reader = _Reader(path)
+    lines = text.splitlines()
     header: dict[str, str] = {}
     tags: list[str] = []
     scales: dict[str, AxisReference] = {}
