@@ -42,7 +42,8 @@ rest = [tuple(mesh.matrix_world @ v.co) for v in mesh.data.vertices]
 frames, hips, keys = {}, {}, {}
 for frame in args["frames"]:
     scene.frame_set(frame)
-    frames[frame] = points([mesh])[mesh.name]
+    if frame in args["point_frames"]:
+        frames[frame] = points([mesh])[mesh.name]
     if armature is not None and args["root"]:
         bone = armature.pose.bones[args["root"]]
         hips[frame] = tuple(armature.matrix_world @ bone.head)
@@ -54,9 +55,13 @@ print("RESULT " + json.dumps({"rest": rest, "frames": frames, "hips": hips, "key
 
 
 
-def run_blender(blender, tmp_path, glb, fps: float, frames: list[int], root: str = "") -> dict:
-    seen = run_blender_script(blender, tmp_path / "evaluate.py", _SCRIPT,
-                              {"path": str(glb), "fps": int(round(fps)), "frames": frames, "root": root}, timeout=600)
+def run_blender(blender, tmp_path, glb, fps: float, frames: list[int], root: str = "",
+                point_frames: list[int] | None = None) -> dict:
+    """Blender's view of ``glb`` at ``frames``: hips and shape-key values at each, the evaluated vertices at
+    ``point_frames`` (default: every one of ``frames``; ~14,000 vertices a frame is most of the answer's size)."""
+    arguments = {"path": str(glb), "fps": int(round(fps)), "frames": frames, "root": root,
+                 "point_frames": frames if point_frames is None else point_frames}
+    seen = run_blender_script(blender, tmp_path / "evaluate.py", _SCRIPT, arguments, timeout=600)
     seen["frames"] = {int(k): np.array(v) for k, v in seen["frames"].items()}
     seen["hips"] = {int(k): np.array(v) for k, v in seen["hips"].items()}
     seen["keys"] = {int(k): v for k, v in seen["keys"].items()}
@@ -134,7 +139,8 @@ def test_a_face_capture_drives_the_body_shape_keys_in_blender(blender, body_prio
     assert set(clip.expression_names) == {"jawOpen", "eyeBlinkLeft"}
     assert_valid_gltf(tmp_path / "face" / "mesh.glb")
     assert validate_usd(tmp_path / "face" / "mesh.usdc") == []
-    seen = run_blender(blender, tmp_path, tmp_path / "face" / "mesh.glb", clip.fps, list(range(frames)))
+    seen = run_blender(blender, tmp_path, tmp_path / "face" / "mesh.glb", clip.fps, list(range(frames)),
+                       point_frames=[6])  # the keys at every frame, the mesh at the one compared below
     for f in range(frames):
         keys = seen["keys"][f]
         assert keys["jawOpen"] == pytest.approx(jaw[f], abs=1e-5)
