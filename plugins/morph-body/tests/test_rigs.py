@@ -102,11 +102,14 @@ def test_walk_cycle_feet_stay_on_the_ground_in_stance(rig_prior, rig, record_pro
         clip = read_walk_cycle(_walk_cycle(), target)
         assert clip.num_frames == 41 and clip.fps == 24.0
         vertices = prior.vertices(coeffs[None])[0].double().numpy()
-        posed = skin_vertices(vertices, topo.skin_joints.numpy(), topo.skin_weights.numpy(),
-                              joint_world_transforms(clip, target), target.rest_heads)
+        world = joint_world_transforms(clip, target)
         height = float(vertices[:, 2].max())
         for side, group in (("left", "foot.L"), ("right", "foot.R")):
-            lowest = posed[:, topo.vertex_groups[group].numpy(), 2].min(axis=1)
+            # skinning is per vertex: the foot's own vertices, skinned alone, are where the whole body puts them
+            foot = topo.vertex_groups[group].numpy()
+            posed = skin_vertices(vertices[foot], topo.skin_joints.numpy()[foot], topo.skin_weights.numpy()[foot],
+                                  world, target.rest_heads)
+            lowest = posed[:, :, 2].min(axis=1)
             stance = _stance_frames(side)
             assert len(stance) >= 15
             worst = float(np.abs(lowest[stance]).max())
