@@ -45,10 +45,6 @@ __all__ = ["SkinClearance", "ring_pool"]
 
 #: the default candidate skin vertices per layer vertex
 NEIGHBOURS = 16
-#: the least cos(angle) between a candidate skin vertex's normal and the cloth vertex's (45°): in a crotch or an
-#: armpit the skin of the other side is near but faces across, and pushing along its normal would push the cloth
-#: into the first side
-FACING = 0.7
 
 
 class SkinClearance(torch.nn.Module):
@@ -63,9 +59,6 @@ class SkinClearance(torch.nn.Module):
         neighbours: ``K``.
         pool: [M, P] the body vertices each layer vertex may take its candidates from (−1 pads;
             :func:`ring_pool`: the skin around the vertices its binding names); None: all the visible skin.
-        layer_triangles: [T, 3] the layer's triangles (into ``layer_rest``; counter-clockwise = outward): when given,
-            a candidate's normal must agree with the cloth vertex's within ``facing`` (cos of the angle) on the mean
-            shape; a lining (facing the skin) then takes no candidates and is left alone.
 
     ``forward(body [B, N, 3], layer [B, M, 3]) -> [B, M, 3]``. Buffers: ``layer_index`` [M'] (the layer
     vertices with a candidate), ``candidates`` [M', K] (body indices; a missing one repeats the nearest),
@@ -74,8 +67,7 @@ class SkinClearance(torch.nn.Module):
 
     def __init__(self, layer_rest: torch.Tensor, body_rest: torch.Tensor, skin_triangles: torch.Tensor,
                  clearance_m: float, reach_m: float = 0.025, neighbours: int = NEIGHBOURS,
-                 pool: torch.Tensor | None = None, layer_triangles: torch.Tensor | None = None,
-                 facing: float = FACING) -> None:
+                 pool: torch.Tensor | None = None) -> None:
         super().__init__()
         self.clearance_m, self.reach_m = float(clearance_m), float(reach_m)
         triangles = torch.as_tensor(skin_triangles, dtype=torch.int64).reshape(-1, 3)
@@ -85,11 +77,6 @@ class SkinClearance(torch.nn.Module):
         if pool is None:  # every visible skin vertex may lie under every layer vertex
             pool = torch.nonzero(visible).flatten().expand(layer_rest.shape[0], -1)
         pool = torch.as_tensor(pool, dtype=torch.int64)
-        if layer_triangles is not None:  # skin facing another way than the cloth is not the skin under it
-            cloth_normals = vertex_normals(layer_rest, torch.as_tensor(layer_triangles, dtype=torch.int64))
-            skin_normals = vertex_normals(body_rest, triangles)
-            agree = (skin_normals[pool.clamp_min(0)] * cloth_normals[:, None]).sum(-1) >= float(facing)
-            pool = torch.where(agree, pool, torch.full_like(pool, -1))
         chosen, distance = _nearest_in_pool(layer_rest, body_rest, pool, visible, int(neighbours))
         # a candidate beyond reach can never push (its lateral weight is 0 wherever it would): drop it for the nearest
         near = distance <= 2 * self.reach_m

@@ -154,18 +154,15 @@ class DressedPrior:
         body = self.inner.topology
         sizes, corners = body.polygon_sizes.cpu().numpy(), body.polygon_vertices.cpu().numpy()
         made = []
-        for name, fit, binding, value in zip(self.wear, self.layer_fits, bindings, values):
+        for fit, binding, value in zip(self.layer_fits, bindings, values):
             if value <= 0:
                 made.append(None)
                 continue
-            own = self.topology.vertex_groups[f"layer.{name}"]
-            layer_triangles = triangles[((triangles >= own[0]) & (triangles <= own[-1])).all(dim=1)] - own[0]
             with torch.no_grad():
                 layer_rest = fit(template[None].float())[0]
             # the skin under a layer vertex: around the body vertices its binding names (a helper's nearest skin)
             pool = ring_pool(self._template_to_body[binding.indices], sizes, corners, n, CLEARANCE_RINGS)
-            made.append(SkinClearance(layer_rest, body_rest, skin_triangles, value, pool=pool,
-                                      layer_triangles=layer_triangles))
+            made.append(SkinClearance(layer_rest, body_rest, skin_triangles, value, pool=pool))
         return made
 
     # ---- the template (LinearPrior.template_vertices / template_body_index; the body itself without them) ----
