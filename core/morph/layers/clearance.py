@@ -60,7 +60,7 @@ class SkinClearance(torch.nn.Module):
         pool: [M, P] the body vertices each layer vertex may take its candidates from (−1 pads;
             :func:`ring_pool`: the skin around the vertices its binding names); None: all the visible skin.
 
-    ``forward(body [B, N, 3], layer [B, M, 3]) -> [B, M, 3]``. Buffers: ``layer_index`` [M'] (the layer
+    ``forward(body [B, N, 3], layer [B, M, 3], normals=None) -> [B, M, 3]``. Buffers: ``layer_index`` [M'] (the layer
     vertices with a candidate), ``candidates`` [M', K] (body indices; a missing one repeats the nearest),
     ``triangles`` [F, 3].
     """
@@ -86,12 +86,14 @@ class SkinClearance(torch.nn.Module):
         self.register_buffer("candidates", chosen[has])
         self.register_buffer("triangles", triangles)
 
-    def forward(self, body: torch.Tensor, layer: torch.Tensor) -> torch.Tensor:
+    def forward(self, body: torch.Tensor, layer: torch.Tensor, normals: torch.Tensor | None = None) -> torch.Tensor:
+        """``normals``: [B, N, 3] the body's vertex normals over ``triangles`` when the caller has them (a dressed
+        prior computes them once for all its layers), else computed here."""
         if self.clearance_m <= 0 or not self.layer_index.numel():
             return layer
-        normals = vertex_normals(body, self.triangles)
-        points, point_normals = body[:, self.candidates], normals[:, self.candidates]  # [B, M', K, 3]
-        cloth = layer[:, self.layer_index]  # [B, M', 3]
+        normals = vertex_normals(body, self.triangles) if normals is None else normals
+        points, point_normals = _gather_rows(body, self.candidates), _gather_rows(normals, self.candidates)
+        cloth = _gather_rows(layer, self.layer_index)  # [B, M', 3]
         offset = cloth[:, :, None] - points
         height = (offset * point_normals).sum(-1)  # above each candidate's tangent plane
         lateral = (offset - height[..., None] * point_normals).norm(dim=-1)
@@ -100,7 +102,17 @@ class SkinClearance(torch.nn.Module):
         largest = push.argmax(dim=-1, keepdim=True)
         amount = push.gather(-1, largest)  # [B, M', 1]
         direction = point_normals.gather(2, largest[..., None].expand(-1, -1, 1, 3))[:, :, 0]
-        return layer.index_add(1, self.layer_index, amount * direction)
+        lift = (amount * direction).transpose(0, 1).reshape(len(self.layer_index), -1)  # [M', B * 3]
+        rows = torch.zeros(layer.shape[1], lift.shape[1], dtype=lift.dtype, device=lift.device)
+        return layer + rows.index_add(0, self.layer_index, lift).view(layer.shape[1], layer.shape[0], 3).transpose(0, 1)
+
+
+def _gather_rows(values: torch.Tensor, index: torch.Tensor) -> torch.Tensor:
+    """``values`` [B, N, 3] at vertex ``index`` (any shape) -> [B, *index.shape, 3], gathered along a leading axis:
+    on the CPU an index_add (the gather's backward) along dim 0 of a 2-D tensor is ~10x faster than along dim 1."""
+    rows = values.transpose(0, 1).reshape(values.shape[1], -1)  # [N, B * 3]
+    picked = rows.index_select(0, index.reshape(-1)).view(*index.shape, values.shape[0], 3)
+    return picked.movedim(-2, 0)
 
 
 def _nearest_in_pool(layer_rest: torch.Tensor, body_rest: torch.Tensor, pool: torch.Tensor, visible: torch.Tensor,

@@ -25,7 +25,8 @@ a layer's ``delete_verts`` in a "Delete" vertex group, less every vertex of a fa
 vertex outside the list, and hides that group with an inverted Mask modifier, which drops every
 face that uses a hidden vertex. So a body polygon is dropped when one of its vertices has all its
 polygons inside the layer's list; the vertices themselves stay (indices, groups, expression deltas
-and skin stay valid), unused. ``delete_hidden=False`` keeps every body polygon.
+and skin stay valid), unused. ``delete_hidden=False`` keeps every body polygon (what is drawn and
+optimised); :meth:`DressedPrior.with_hidden_body` is the export view ``export.hidden_body=keep`` writes.
 
 The template: a prior whose layers bind to helper geometry (MakeHuman's tights, skirt, hair cap,
 lash strips) gives ``template_vertices(coeffs) -> [B, T, 3]``, ``num_template_vertices`` and
@@ -42,6 +43,7 @@ import torch
 
 from ..errors import TopologyMismatchError
 from ..protocols import is_rigged, material_regions_of
+from ..render.shading import vertex_normals
 from ..types import MaterialRegions, MeshTopology
 from .binding import Binding
 from .clearance import SkinClearance, ring_pool
@@ -207,10 +209,13 @@ class DressedPrior:
         else:
             body = self.inner.vertices(coeffs)
             template = self._template(coeffs) if hasattr(self.inner, "template_vertices") else body
-        layers = []
+        layers, normals = [], None
         for fit, clearance in zip(self.layer_fits, self.clearances):
             layer = fit(template).to(body.dtype)
-            layers.append(layer if clearance is None else clearance(body, layer))
+            if clearance is not None:  # every clearance keeps off the same visible skin: its normals once
+                normals = vertex_normals(body, clearance.triangles) if normals is None else normals
+                layer = clearance(body, layer, normals)
+            layers.append(layer)
         return torch.cat([body, *layers], dim=1)
 
     def joints(self, coeffs: torch.Tensor) -> torch.Tensor:
