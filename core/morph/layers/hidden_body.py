@@ -1,4 +1,5 @@
-"""The export view of a dressed mesh with its hidden body polygons put back (``export.hidden_body=keep``).
+"""Export views of a dressed mesh: its hidden body polygons put back (``export.hidden_body=keep``), or taken out of
+a mesh that draws them (``geometry.delete_hidden=false`` with the default ``export.hidden_body=delete``).
 
 A :class:`~morph.layers.outfit.DressedPrior` built with ``delete_hidden`` drops the body polygons its
 layers hide (MPFB2's rule) from what is drawn, optimised and, by default, exported. Its vertices,
@@ -21,7 +22,7 @@ import torch
 
 from ..types import MaterialRegions, MeshTopology
 
-__all__ = ["with_body_polygons", "with_body_regions"]
+__all__ = ["with_body_polygons", "with_body_regions", "without_body_polygons"]
 
 
 def _layer_rows(dressed: MeshTopology, kept_count: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
@@ -70,3 +71,29 @@ def with_body_regions(dressed: MaterialRegions, body: MaterialRegions, kept: np.
     kept_count = int(np.asarray(kept, dtype=bool).sum())
     layers = dressed.polygon_region.cpu().long()[kept_count:]
     return dataclasses.replace(dressed, polygon_region=torch.cat([body.polygon_region.cpu().long(), layers]))
+
+
+def without_body_polygons(dressed: MeshTopology, regions: MaterialRegions,
+                          dropped: np.ndarray) -> tuple[MeshTopology, MaterialRegions]:
+    """(``dressed`` less the body polygons ``dropped`` [P_body] marks, its regions likewise): the mesh a dressed prior
+    that deletes what its layers hide has, from one that keeps every body polygon (its first P_body polygons are
+    the body's, in the body's order). Render triangles and corners of a dropped polygon go with it; a tile
+    no polygon uses any more leaves ``tile_names``."""
+    dropped = np.asarray(dropped, dtype=bool)
+    sizes = dressed.polygon_sizes.cpu().long()
+    keep = torch.ones(sizes.numel(), dtype=torch.bool)
+    keep[:dropped.size] = ~torch.as_tensor(dropped)
+    corner_keep = keep.repeat_interleave(sizes)
+    new_index = torch.cumsum(keep.long(), 0) - 1
+    triangle_polygon = dressed.triangle_polygon.cpu().long()
+    triangle_keep = keep[triangle_polygon]
+    polygon_uvs = dressed.polygon_uvs.cpu().long()[corner_keep]
+    used_uvs = dressed.uvs.cpu()[polygon_uvs].double()
+    used = set((1001 + torch.floor(used_uvs[:, 0]) + 10 * torch.floor(used_uvs[:, 1])).long().tolist())
+    topology = dataclasses.replace(
+        dressed, polygon_sizes=sizes[keep], polygon_vertices=dressed.polygon_vertices.cpu().long()[corner_keep],
+        polygon_uvs=polygon_uvs, triangles=dressed.triangles.cpu().long()[triangle_keep],
+        triangle_uvs=dressed.triangle_uvs.cpu().long()[triangle_keep],
+        triangle_polygon=new_index[triangle_polygon[triangle_keep]],
+        tile_names={tile: name for tile, name in dressed.tile_names.items() if tile in used})
+    return topology, dataclasses.replace(regions, polygon_region=regions.polygon_region.cpu().long()[keep])

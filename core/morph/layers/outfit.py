@@ -256,10 +256,10 @@ class DressedPrior:
     def _kept_polygons(self, body: MeshTopology, bindings: Sequence[Binding]) -> np.ndarray:
         sizes, corners = body.polygon_sizes.cpu().numpy(), body.polygon_vertices.cpu().numpy()
         dropped = np.zeros(len(sizes), dtype=bool)
-        if self.delete_hidden:
-            for binding in bindings:  # MPFB2 masks each asset's list on its own, into one delete group
-                dropped |= hidden_polygons(sizes, corners, self._hidden_body_vertices(binding), self.num_body_vertices)
-        return ~dropped
+        for binding in bindings:  # MPFB2 masks each asset's list on its own, into one delete group
+            dropped |= hidden_polygons(sizes, corners, self._hidden_body_vertices(binding), self.num_body_vertices)
+        self._hidden_by_rule = dropped  # what the rule hides, drawn or not (the export views need it)
+        return ~dropped if self.delete_hidden else np.ones(len(sizes), dtype=bool)
 
     def with_hidden_body(self) -> "DressedPrior":
         """This prior with every body polygon (``export.hidden_body=keep``): a shallow copy sharing the body and
@@ -275,6 +275,21 @@ class DressedPrior:
         view.topology = with_body_polygons(self.topology, self.inner.topology, self._kept, self.inner.name)
         view._regions = with_body_regions(self._regions, material_regions_of(self.inner), self._kept)
         view._kept, view.delete_hidden = np.ones_like(self._kept), False
+        return view
+
+    def without_hidden_body(self) -> "DressedPrior":
+        """This prior less the body polygons its layers hide (MPFB2's rule), when it draws them
+        (``delete_hidden=False``; ``export.hidden_body=delete`` writes it): a shallow copy sharing the body and the
+        fits (:func:`.hidden_body.without_body_polygons`); ``self`` when it deletes them already or none is hidden."""
+        if self.delete_hidden or not self._hidden_by_rule.any():
+            return self
+        import copy
+
+        from .hidden_body import without_body_polygons
+
+        view = copy.copy(self)
+        view.topology, view._regions = without_body_polygons(self.topology, self._regions, self._hidden_by_rule)
+        view._kept, view.delete_hidden = ~self._hidden_by_rule, True
         return view
 
     def _merge(self, body: MeshTopology, bindings: Sequence[Binding], meshes: list,

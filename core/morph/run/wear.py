@@ -53,8 +53,10 @@ def hidden_body_setting(config: Any | None) -> str:
 
 
 def export_view(prior: Any, config: Any | None) -> Any:
-    """The prior the outputs are written from: with ``export.hidden_body=keep``, a dressed prior with every body
-    polygon (:meth:`morph.layers.DressedPrior.with_hidden_body`); else, and for a bare prior, ``prior`` itself."""
+    """The prior the outputs are written from, whatever the run draws (``geometry.delete_hidden``): with
+    ``export.hidden_body=keep`` a dressed prior with every body polygon
+    (:meth:`morph.layers.DressedPrior.with_hidden_body`), with ``delete`` one without the polygons its layers hide
+    (:meth:`~morph.layers.DressedPrior.without_hidden_body`); a bare prior is itself."""
     keep = hidden_body_setting(config) == "keep"
-    with_hidden_body = getattr(prior, "with_hidden_body", None) if keep else None
-    return with_hidden_body() if callable(with_hidden_body) else prior
+    view = getattr(prior, "with_hidden_body" if keep else "without_hidden_body", None)
+    return view() if callable(view) else prior
