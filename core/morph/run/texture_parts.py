@@ -16,18 +16,18 @@ and 1004 of B. Within a part the tiles pair up as follows:
 * a layer's tiles (one per layer in :class:`~morph.layers.DressedPrior`) pair up in order.
 
 :func:`swap_tiles` does the matching and raises, before anything is written, a ``ConfigError`` for
-a part name either run lacks (with that run's parts and close matches, as ``geometry.wear`` does)
+a part name either run lacks (with that run's parts and close matches, :func:`morph.hints.did_you_mean`, as ``geometry.wear`` does)
 and a ``TopologyMismatchError`` for a part whose tiles do not pair up.
 """
 
 from __future__ import annotations
 
-import difflib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Sequence
 
 from ..errors import ConfigError, TopologyMismatchError
+from ..hints import did_you_mean
 
 __all__ = ["TileSwap", "run_parts", "own_tiles", "swap_tiles"]
 
@@ -67,10 +67,9 @@ def own_tiles(prior: Any) -> set[int]:
 
 
 def _unknown(name: str, parts: Sequence[str], folder: Path, which: str) -> ConfigError:
-    close = difflib.get_close_matches(name, list(parts), n=3)
-    hint = f"; did you mean {', '.join(repr(c) for c in close)}?" if close else ""
     listed = ", ".join(repr(part) for part in parts)
-    return ConfigError(f"part {name!r} is not a part of run {which} ({folder}), whose parts are {listed}{hint} "
+    return ConfigError(f"part {name!r}{did_you_mean(name, parts)} is not a part of run {which} ({folder}), whose "
+                       f"parts are {listed} "
                        f"(the prior's tile_names: the prior's own name for the body, the asset names of run.json's "
                        f"wear for the layers, as morph view's Show toggles name them)")
 
