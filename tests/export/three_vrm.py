@@ -13,12 +13,13 @@ import http.server
 import json
 import os
 import shutil
-import subprocess
-import tempfile
 import threading
+import time
 from pathlib import Path
 
 import pytest
+
+from tests.chromium import CHROMIUM, devtools_page
 
 __all__ = ["IMPORT_MAP", "three_vrm_folder", "run_page"]
 
@@ -42,9 +43,9 @@ def _skip_or_fail(message: str):
     pytest.skip(message)
 
 
-def run_page(site: Path, files: dict[str, Path], page: str) -> dict:
+def run_page(site: Path, files: dict[str, Path], page: str, timeout_s: float = 180.0) -> dict:
     """Serve ``page`` as ``index.html`` with ``files`` (name -> path) from ``site`` and return its RESULT."""
-    chromium = os.environ.get("MORPH_CHROMIUM") or shutil.which("chromium") or "/usr/bin/chromium"
+    chromium = CHROMIUM
     tools = three_vrm_folder()
     if tools is None:
         _skip_or_fail("@pixiv/three-vrm not found: npm install --prefix DIR three @pixiv/three-vrm and set "
@@ -61,15 +62,27 @@ def run_page(site: Path, files: dict[str, Path], page: str) -> dict:
     server = http.server.ThreadingHTTPServer(("127.0.0.1", 0), handler)
     threading.Thread(target=server.serve_forever, daemon=True).start()
     try:
-        with tempfile.TemporaryDirectory(prefix="morph-chromium-") as profile:
-            result = subprocess.run([chromium, "--headless=new", "--no-sandbox", "--disable-gpu",
-                                     "--disable-background-networking", "--disable-component-update", "--no-first-run",
-                                     "--disable-sync", f"--user-data-dir={profile}", "--virtual-time-budget=20000",
-                                     "--dump-dom", f"http://127.0.0.1:{server.server_address[1]}/index.html"],
-                                    capture_output=True, text=True, timeout=120)
+        text = _result_text(f"http://127.0.0.1:{server.server_address[1]}/index.html", time.monotonic() + timeout_s)
     finally:
         server.shutdown()
         server.server_close()
-    text = next((line for line in result.stdout.splitlines() if "RESULT " in line or "ERROR " in line), "")
-    assert "RESULT " in text, result.stdout[-2000:] + result.stderr[-2000:]
-    return json.loads(text.split("RESULT ", 1)[1].split("</pre>")[0].replace("&quot;", '"').replace("&amp;", "&"))
+    assert text.startswith("RESULT "), text[-2000:]
+    return json.loads(text.split("RESULT ", 1)[1])
+
+
+def _result_text(url: str, deadline: float) -> str:
+    """The page's ``<pre id="out">`` text once it starts with RESULT or ERROR, polled in real time through the
+    DevTools protocol (:mod:`tests.chromium`: the VRM arrives over HTTP, which chromium's virtual time does not
+    wait for — a dumped DOM once came back before the script had written its result); the latest text at
+    ``deadline``."""
+    text = ""
+    with devtools_page(["--disable-gpu"], deadline) as call:
+        call("Page.navigate", url=url)
+        while time.monotonic() < deadline:
+            time.sleep(0.25)
+            answer = call("Runtime.evaluate", expression="(document.getElementById('out') || {}).textContent || ''",
+                          returnByValue=True)
+            text = str(answer.get("result", {}).get("value", ""))
+            if text.startswith(("RESULT ", "ERROR ")):
+                return text
+    return text

@@ -9,8 +9,6 @@ from __future__ import annotations
 import os
 import shutil
 import socket
-import subprocess
-import tempfile
 import time
 from pathlib import Path
 
@@ -19,10 +17,10 @@ import pytest
 
 from morph.registry import register_plugin, unregister_plugin
 from morph.testing.tiny_prior import TinyPrior, write_tiny_run
+from tests.chromium import CHROMIUM, devtools_page
 
 pytest.importorskip("viser", reason="the viewer needs viser: pip install -r requirements.txt")
 
-CHROMIUM = os.environ.get("MORPH_CHROMIUM") or shutil.which("chromium") or "/usr/bin/chromium"
 BACKGROUND = np.array([255, 255, 255])  # viser's scene background
 
 
@@ -79,70 +77,34 @@ def screenshot(url: str, timeout_s: float = 180.0) -> np.ndarray:
         if os.environ.get("MORPH_REQUIRE_BROWSER") == "1":  # CI installs it: a missing browser is a failure there
             pytest.fail(message)
         pytest.skip(message)
-    with tempfile.TemporaryDirectory(prefix="morph-chromium-") as profile:
-        browser = subprocess.Popen(
-            [CHROMIUM, "--headless=new", "--no-sandbox", "--use-angle=swiftshader", "--enable-unsafe-swiftshader",
-             "--disable-gpu-sandbox", "--no-first-run", "--disable-background-networking",
-             "--disable-component-update", "--disable-sync", "--remote-debugging-port=0",
-             f"--user-data-dir={profile}", "--window-size=800,600", "about:blank"],
-            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-        try:
-            return _shoot_when_drawn(Path(profile), url, time.monotonic() + timeout_s)
-        finally:
-            browser.terminate()
-            try:
-                browser.wait(timeout=20)
-            except subprocess.TimeoutExpired:
-                browser.kill()
-                browser.wait()
+    flags = ["--use-angle=swiftshader", "--enable-unsafe-swiftshader", "--disable-gpu-sandbox", "--window-size=800,600"]
+    deadline = time.monotonic() + timeout_s
+    with devtools_page(flags, deadline) as call:
+        return _shoot_when_drawn(call, url, deadline)
 
 
-def _shoot_when_drawn(profile: Path, url: str, deadline: float) -> np.ndarray:
+def _shoot_when_drawn(call, url: str, deadline: float) -> np.ndarray:
     import base64
     import io
-    import json
-    import urllib.request
 
     from PIL import Image
-    from websockets.sync.client import connect
 
-    port_file = profile / "DevToolsActivePort"  # chromium writes its debugging port here once it listens
-    while not port_file.is_file() or not port_file.read_text().strip():
-        if time.monotonic() > deadline:
-            pytest.fail("chromium did not open its debugging port")
-        time.sleep(0.1)
-    port = int(port_file.read_text().split()[0])
-    with urllib.request.urlopen(f"http://127.0.0.1:{port}/json/list", timeout=30) as answer:
-        page = next(target for target in json.load(answer) if target["type"] == "page")
-    calls = iter(range(1, 1_000_000))
-
-    def call(socket, method: str, **params):
-        number = next(calls)
-        socket.send(json.dumps({"id": number, "method": method, "params": params}))
-        while True:  # events arrive between answers; skip them
-            message = json.loads(socket.recv(timeout=max(1.0, deadline - time.monotonic())))
-            if message.get("id") == number:
-                if "error" in message:
-                    pytest.fail(f"chromium refused {method}: {message['error']}")
-                return message.get("result", {})
-
-    with connect(page["webSocketDebuggerUrl"], max_size=None, open_timeout=30) as socket:
-        call(socket, "Emulation.setDeviceMetricsOverride", width=800, height=600, deviceScaleFactor=1, mobile=False)
-        call(socket, "Page.navigate", url=url)
-        previous = image = last_drawn = None
-        still = 0  # shots in a row that show the scene and match the one before
-        while time.monotonic() < deadline:
-            time.sleep(0.25)
-            shot = call(socket, "Page.captureScreenshot", format="png")
-            image = np.asarray(Image.open(io.BytesIO(base64.b64decode(shot["data"]))).convert("RGB"))
-            if drawn_fraction(image) > 0.02:
-                last_drawn = image
-                still = still + 1 if previous is not None and center_difference(previous, image) < 0.001 else 0
-                if still == 3:
-                    return image
-            else:
-                still = 0
-            previous = image
+    call("Emulation.setDeviceMetricsOverride", width=800, height=600, deviceScaleFactor=1, mobile=False)
+    call("Page.navigate", url=url)
+    previous = image = last_drawn = None
+    still = 0  # shots in a row that show the scene and match the one before
+    while time.monotonic() < deadline:
+        time.sleep(0.25)
+        shot = call("Page.captureScreenshot", format="png")
+        image = np.asarray(Image.open(io.BytesIO(base64.b64decode(shot["data"]))).convert("RGB"))
+        if drawn_fraction(image) > 0.02:
+            last_drawn = image
+            still = still + 1 if previous is not None and center_difference(previous, image) < 0.001 else 0
+            if still == 3:
+                return image
+        else:
+            still = 0
+        previous = image
     if image is None:
         pytest.fail(f"chromium took no screenshot of {url}")
     return image if last_drawn is None else last_drawn  # a machine too slow to hold still: the latest drawn shot
