@@ -26,6 +26,8 @@ import pytest
 __all__ = ["CHROMIUM", "devtools_page"]
 
 CHROMIUM = os.environ.get("MORPH_CHROMIUM") or shutil.which("chromium") or "/usr/bin/chromium"
+#: DevTools' answer while a navigation swaps the page's renderer process (seen once under load): transient
+DETACHED = "Not attached to an active page"
 
 
 @contextlib.contextmanager
@@ -51,15 +53,23 @@ def devtools_page(flags: Sequence[str], deadline: float) -> Iterator[Callable[..
                 page = next(target for target in json.load(answer) if target["type"] == "page")
             numbers = iter(range(1, 1_000_000))
             with connect(page["webSocketDebuggerUrl"], max_size=None, open_timeout=30) as socket:
-                def call(method: str, **params) -> dict:
+                def send(method: str, params: dict) -> dict:
                     number = next(numbers)
                     socket.send(json.dumps({"id": number, "method": method, "params": params}))
                     while True:  # events arrive between answers; skip them
                         message = json.loads(socket.recv(timeout=max(1.0, deadline - time.monotonic())))
                         if message.get("id") == number:
-                            if "error" in message:
-                                pytest.fail(f"chromium refused {method}: {message['error']}")
-                            return message.get("result", {})
+                            return message
+
+                def call(method: str, **params) -> dict:
+                    message = send(method, params)
+                    # while a navigation swaps the page's renderer process the page is briefly detached: ask again
+                    while "error" in message and DETACHED in str(message["error"]) and time.monotonic() < deadline:
+                        time.sleep(0.25)
+                        message = send(method, params)
+                    if "error" in message:
+                        pytest.fail(f"chromium refused {method}: {message['error']}")
+                    return message.get("result", {})
 
                 yield call
         finally:

@@ -41,6 +41,7 @@ PINNED = {
     "appearance.features_per_level": 2,
     "appearance.base_resolution": 16,
     "appearance.grid_extent": 1.0,  # morph: the object spans the whole grid (README recipe table)
+    "appearance.per_part": True,  # morph: a field per part of a dressed figure (docs/guides/assets.md)
     # back-face culling: the priors' meshes are closed bodies (RENDERING.md; valid for closed meshes)
     "shading.cull_backfaces": True,
     # threestudio's diffuse-with-point-light material: diffuse_prob 0.75, textureless_prob 0.5

@@ -88,7 +88,7 @@ def test_delete_default_exports_fewer_body_triangles_than_keep(tmp_path, layers)
 
 def test_a_keep_run_exports_and_bakes_the_hidden_roof_as_do_edit_and_animate(keep_run, tmp_path, monkeypatch):
     from morph.render.cameras import normalization, normalize_vertices
-    from morph.render.field import AlbedoField
+    from morph.render.part_field import albedo_field_from_state
     from morph.run.folder import load_run, rebuild_prior
     from morph.run.resolve import section_config
     from morph.run.wear import export_view
@@ -118,8 +118,8 @@ def test_a_keep_run_exports_and_bakes_the_hidden_roof_as_do_edit_and_animate(kee
     edges = torch.stack([corners_uv[:, 1] - corners_uv[:, 0], corners_uv[:, 2] - corners_uv[:, 0]], dim=2)
     weights = torch.linalg.solve(edges, (centre - corners_uv[:, 0])[..., None])[..., 0]
     bary = torch.cat([1 - weights.sum(dim=1, keepdim=True), weights], dim=1)
-    field = AlbedoField(section_config(record.config, "appearance"))
-    field.load_state_dict(torch.load(keep_run / "field.pt"))
+    # the roof is the body's: a field per part (appearance.per_part) colours it with the body's field (part 0)
+    field = albedo_field_from_state(section_config(record.config, "appearance"), torch.load(keep_run / "field.pt"))
     with torch.no_grad():
         verts = drawn.vertices(record.coefficients[None])[0].double()
         points = (bary[..., None] * verts[exported.triangles[roof]]).sum(dim=1)

@@ -62,8 +62,11 @@ def _png_pixels(data: bytes) -> np.ndarray:
     return np.asarray(Image.open(io.BytesIO(data)).convert("RGB"))
 
 
-def _field(folder) -> torch.Tensor:
-    return torch.load(folder / "field.pt", weights_only=True)["encoding.table"]
+def _field(folder, part: str) -> torch.Tensor:
+    """The (tiny, made-up) table of ``part``'s albedo field in a run's ``field.pt``: a dressed run's holds a field per
+    part (appearance.per_part), a bare run's one field for its only part."""
+    state = torch.load(folder / "field.pt", weights_only=True)
+    return state.get(f"parts.{part}.encoding.table", state.get("encoding.table"))
 
 
 def test_a_part_takes_bs_texture_of_the_same_part_in_another_tile(tmp_path, runs):
@@ -89,7 +92,9 @@ def test_a_part_takes_bs_texture_of_the_same_part_in_another_tile(tmp_path, runs
         for kind in ("orm", "roughness", "metalness"):
             name = f"textures/{kind}.{tile}.png"
             assert (out / name).read_bytes() == (a / name).read_bytes(), name
-    assert torch.equal(_field(out), _field(a))
+    # A's fields of the house and the apron, B's of the cap (appearance.per_part)
+    assert [_field(out, part).tolist() for part in ("tiny", "apron", "cap")] == \
+        [_field(a, "tiny").tolist(), _field(a, "apron").tolist(), _field(b, "cap").tolist()]
     manifest = json.loads((out / "run.json").read_text())
     assert manifest["provenance"]["swap_texture"] == {"shape_from": str(a), "textures_from": str(b), "parts": ["cap"]}
     assert manifest["wear"] == ["apron", "cap"]
@@ -104,7 +109,9 @@ def test_bs_skin_goes_on_a_run_wearing_another_outfit_with_bs_field(tmp_path, ru
     for tile in (1003, 1004):  # A's apron and cap, though B has a 1003 of its own (its apron, or none)
         assert np.array_equal(swapped.textures[tile], shape.textures[tile])
     assert 1002 not in swapped.textures  # A's cap still hides the roof
-    assert torch.equal(_field(out), _field(b))  # the body is B's: so is the field the LODs are baked from
+    # the body's field is B's (the LODs are baked from it), the layers' A's
+    assert torch.equal(_field(out, "tiny"), _field(b, "tiny"))
+    assert torch.equal(_field(out, "cap"), _field(a, "cap")) and not torch.equal(_field(out, "cap"), _field(b, "tiny"))
     assert_valid_gltf(out / "mesh.glb")
 
 

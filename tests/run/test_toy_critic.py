@@ -4,20 +4,16 @@ The critic is an :class:`~morph.run.objective.Objective` plugged into the engine
 (:func:`morph.run.session.build_session` with ``geometry.wear=apron,cap``, then
 :func:`morph.run.step.optimisation_step`): it takes the views of the run's own SDS objective and, as its loss,
 rewards red on the cap's pixels only — a per-pixel part mask from the rasterizer's triangle ids
-(triangle -> polygon -> UDIM tile -> part, the tile a dressed prior gives each layer) — and holds every
-other part to its starting colour (a frozen copy of the field, at random points of their triangles). After
-40 AdamW steps the baked cap tile is red and the house's own tile barely moves; and a loss on a layer's
-pixels reaches the body's coefficients through the layer's vertices only.
-
-Why the hold: with nothing at all scored outside the cap, the same 40 steps turned the house's tile as red as
-the cap (its mean colour moved by 0.49): the albedo field is one function of position over the whole mesh, its
-MLP and coarse levels move everywhere (docs/guides/assets.md, "Painting one layer"). A critic that scores
-every pixel, as SDS does, is what keeps the rest; the hold stands in for it.
+(triangle -> polygon -> UDIM tile -> part, the tile a dressed prior gives each layer). Nothing else is scored.
+After 40 AdamW steps the baked cap tile is red and the house's and the apron's tiles keep their colour: each
+part has its own albedo field (``appearance.per_part``, :mod:`morph.render.part_field`). With one field for the
+whole figure the same 40 steps turn the house as red as the cap (the field is one function of position, its
+MLP and coarse levels move everywhere). And a loss on a layer's pixels reaches the body's coefficients through
+the layer's vertices only.
 """
 
 from __future__ import annotations
 
-import copy
 import dataclasses
 
 import numpy as np
@@ -33,8 +29,6 @@ from morph.testing.tiny_layers import registered_tiny_layers
 
 RED = torch.tensor([1.0, 0.0, 0.0])
 STEPS = 40
-#: how much more a change of the other parts' colour costs than the cap's distance to red
-ANCHOR_WEIGHT = 10.0
 
 
 def part_masks(rendered, topology) -> dict[str, torch.Tensor]:
@@ -49,46 +43,23 @@ def part_masks(rendered, topology) -> dict[str, torch.Tensor]:
     return {name: covered & (tile == number) for number, name in topology.tile_names.items()}
 
 
-#: points the anchor holds per triangle of the other parts, drawn afresh each step (the hash grid is free between them)
-SAMPLES_PER_TRIANGLE = 256
-
-
 class RedOnOneLayer:
-    """The run's own views; loss = squared distance to pure red over ``layer``'s pixels.
+    """The run's own views; loss = squared distance to pure red over ``layer``'s pixels (those whose 5 × 5
+    neighbourhood is the layer too: :func:`interior`), and nothing else."""
 
-    ``anchor`` (None: nothing else is scored) is a frozen copy of the run's ``field`` that the other parts are
-    held to: the squared difference between ``field`` and ``anchor`` at fixed points of every other part's triangles, in the
-    render's own normalised frame — what a critic that scores every pixel (SDS) does to the rest of the figure.
-    """
-
-    def __init__(self, views_from, topology, layer: str, field=None, anchor=None) -> None:
-        self.views_from, self.topology, self.layer, self.field, self.anchor = views_from, topology, layer, field, anchor
+    def __init__(self, views_from, topology, layer: str) -> None:
+        self.views_from, self.topology, self.layer = views_from, topology, layer
         self.uses_background_field = views_from.uses_background_field
         self.pixels_seen = 0
-        self.generator = torch.Generator().manual_seed(0)
-        tile = {name: number for number, name in topology.tile_names.items()}[layer]
-        uvs = topology.uvs[topology.triangle_uvs].mean(dim=1)
-        triangle_tile = 1001 + torch.floor(uvs[:, 0]).long() + 10 * torch.floor(uvs[:, 1]).long()
-        self.others = topology.triangles[triangle_tile != tile]
 
     def views(self, step, generators, verts_world):
-        self.verts_world = verts_world
         return self.views_from.views(step, generators, verts_world)
 
     def loss(self, rendered, views, step, generators) -> StepLoss:
-        mask = part_masks(rendered, self.topology)[self.layer]
+        # the part's own pixels: a silhouette pixel at the cap's rim blends in the house behind it (antialiasing)
+        mask = interior(part_masks(rendered, self.topology)[self.layer])
         self.pixels_seen += int(mask.sum())
-        loss = red_loss(rendered.rgb, mask)
-        if self.anchor is not None:
-            center, scale = rendered.object_center.reshape(-1, 3)[0], rendered.object_scale.reshape(-1)[0]
-            bary = -torch.log(torch.rand(len(self.others), SAMPLES_PER_TRIANGLE, 3, generator=self.generator))
-            bary = bary / bary.sum(dim=2, keepdim=True)  # uniform on each triangle
-            points = torch.einsum("tsc,tcd->tsd", bary, self.verts_world[self.others]).reshape(-1, 3)
-            points = (points - center) / scale
-            with torch.no_grad():
-                held = self.anchor(points)
-            loss = loss + ANCHOR_WEIGHT * ((self.field(points) - held) ** 2).sum(dim=1).mean()
-        return StepLoss(loss=loss, t=[])
+        return StepLoss(loss=red_loss(rendered.rgb, mask), t=[])
 
 
 def interior(mask: torch.Tensor) -> torch.Tensor:
@@ -109,21 +80,19 @@ def _bake(session, verts):
     return {tile: textures[tile][islands[tile]].astype(np.float64) / 255 for tile in textures}
 
 
-def _painting_session(tmp_path, tiny_config):
+def _painting_session(tmp_path, tiny_config, *overrides):
     # 10x (MLP) and 5x (hash grid) the thesis' learning rates, so that a few dozen steps saturate the colour
     with registered_tiny_layers(tmp_path / "layers"):
         return build_session(tiny_config(tmp_path / "run", "geometry.wear=apron,cap", "camera.num_views=4",
                                          "schedule.low_resolution_steps=0", "schedule.high_resolution=48",
-                                         "optim.lr_mlp=0.01", "optim.lr_encoding=0.05"))
+                                         "optim.lr_mlp=0.01", "optim.lr_encoding=0.05", *overrides))
 
 
-def test_a_critic_of_the_caps_pixels_paints_the_cap_red_and_leaves_the_house(tmp_path, tiny_config):
-    session = _painting_session(tmp_path, tiny_config)
+def _paint_the_cap(tmp_path, tiny_config, *overrides) -> tuple[dict, dict, dict]:
+    """(tile of each part, mean baked colour of each tile before, after) 40 steps of the red-cap critic."""
+    session = _painting_session(tmp_path, tiny_config, *overrides)
     topology = session.prior.topology
-    tiles = {name: tile for tile, name in topology.tile_names.items()}
-    assert set(tiles) == {"tiny", "apron", "cap"}
-    anchor = copy.deepcopy(session.state.field).requires_grad_(False)
-    critic = RedOnOneLayer(session.objective, topology, "cap", session.state.field, anchor)
+    critic = RedOnOneLayer(session.objective, topology, "cap")
     session = dataclasses.replace(session, objective=critic)
     with torch.no_grad():
         before = _bake(session, session.prior_vertices(session.state.coefficients()))
@@ -132,14 +101,26 @@ def test_a_critic_of_the_caps_pixels_paints_the_cap_red_and_leaves_the_house(tmp
     assert critic.pixels_seen > STEPS * 20  # the cap was in view: the loss had pixels to score
     with torch.no_grad():
         after = _bake(session, session.prior_vertices(session.state.coefficients()))
-    cap = after[tiles["cap"]].mean(axis=0)
+    mean = lambda baked: {tile: texels.mean(axis=0) for tile, texels in baked.items()}  # noqa: E731
+    return {name: tile for tile, name in topology.tile_names.items()}, mean(before), mean(after)
+
+
+def test_a_critic_of_the_caps_pixels_alone_paints_the_cap_red_and_leaves_the_house(tmp_path, tiny_config):
+    tiles, before, after = _paint_the_cap(tmp_path, tiny_config)
+    assert set(tiles) == {"tiny", "apron", "cap"}
+    cap = after[tiles["cap"]]
     assert cap[0] > 0.7 and cap[1] < 0.3 and cap[2] < 0.3, f"the cap's mean colour is {cap}, not red"
-    # the house's own tile (walls, floor) is only held; the field is one function of 3D position, and the walls'
-    # tops lie 2 cm under the cap's brim: measured 0.004-0.009 (max over R, G, B of the tile's mean colour shift)
-    body_shift = np.abs(after[tiles["tiny"]].mean(axis=0) - before[tiles["tiny"]].mean(axis=0)).max()
-    assert body_shift < 0.03, f"the house's mean colour moved by {body_shift:.3f}"
-    apron_shift = np.abs(after[tiles["apron"]].mean(axis=0) - before[tiles["apron"]].mean(axis=0)).max()
-    assert apron_shift < 0.03, f"the apron's mean colour moved by {apron_shift:.3f}"
+    for part in ("tiny", "apron"):  # nothing scores them: each keeps its own field's colour, untouched
+        shift = np.abs(after[tiles[part]] - before[tiles[part]]).max()
+        assert shift < 0.01, f"the {part}'s mean colour moved by {shift:.3f} (max over R, G, B)"
+
+
+def test_one_field_for_the_whole_figure_paints_the_house_with_the_cap(tmp_path, tiny_config):
+    """Why a field per part: with ``appearance.per_part=false`` the cap's pixels redden the house too."""
+    tiles, before, after = _paint_the_cap(tmp_path, tiny_config, "appearance.per_part=false")
+    cap, house = after[tiles["cap"]], after[tiles["tiny"]]
+    assert cap[0] > 0.7, f"the cap's mean colour is {cap}, not red"
+    assert house[0] - before[tiles["tiny"]][0] > 0.1, f"the house stayed {house} (was {before[tiles['tiny']]})"
 
 
 def test_a_layers_pixels_reach_the_body_coefficients_through_the_layers_vertices(tmp_path, tiny_config):
@@ -176,3 +157,12 @@ def test_a_layers_pixels_reach_the_body_coefficients_through_the_layers_vertices
             f"{layer}: {cut.tolist()} reached the coefficients without the layer's vertices"
     # and the body's own pixels do move them (the check above is no property of the renderer)
     assert coefficient_gradient("tiny", detach_layers=True).abs().max() > 1e-4
+
+
+def test_a_dressed_run_has_a_field_per_part_the_body_first_and_a_bare_run_one(tmp_path, tiny_config):
+    from morph.render.field import AlbedoField
+    from morph.render.part_field import PartAlbedoField
+
+    dressed = _painting_session(tmp_path, tiny_config).state.field
+    assert isinstance(dressed, PartAlbedoField) and dressed.part_names == ("tiny", "apron", "cap")
+    assert type(build_session(tiny_config(tmp_path / "bare")).state.field) is AlbedoField

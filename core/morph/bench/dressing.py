@@ -9,12 +9,14 @@ and the same prior dressed (:class:`~morph.layers.DressedPrior`) are timed side 
   batch 1 (the step's shape part; for the dressed prior it includes every layer's fit);
 * ``render_fwd_bwd``: the step's differentiable frame, :func:`~morph.render.pipeline.render_views`
   of 4 orbit views at the run's render side (``schedule.high_resolution``'s default, 256 px) with
-  an albedo field, forward and backward to the vertices and the field, back-face culling as in a run;
+  the albedo field a run builds (one per part for the dressed prior: ``appearance.per_part``), forward and
+  backward to the vertices and the field, back-face culling as in a run;
 * ``ratio`` dressed / bare for both, and ``overhead_ms``: what dressing adds to those two stages of a
   step (the diffusion prior's share of a step, which dressing does not change, is not in it);
 * ``memory``: the bytes the dressed prior adds — its :class:`~morph.layers.fit.LayerFit` buffers
   (``layer_fit_bytes``), its skin clearances' candidate tables (``clearance_bytes``,
-  :mod:`morph.layers.clearance`) and its merged topology less the bare one (``topology_added_bytes``).
+  :mod:`morph.layers.clearance`) and its merged topology less the bare one (``topology_added_bytes``);
+  ``albedo_field_bytes``: the albedo field's parameters, bare and dressed (a field per part).
 
 Milliseconds are the lowest of ``repeats`` runs (as ``morph bench render``); both sides run in the
 same process one after the other, so a busy machine slows both alike and the ratios stay comparable.
@@ -76,10 +78,24 @@ def _vertices_fwd_bwd(prior, repeats: int, device: str) -> float:
     return measure_ms(step, repeats=repeats, warmup=3)["min_ms"]
 
 
+def _albedo_field(prior):
+    """The albedo field a run of ``prior`` optimises at the defaults: one per part when it is dressed
+    (``appearance.per_part``, :mod:`morph.render.part_field`)."""
+    from ..render.field import AlbedoField
+    from ..render.part_field import PartAlbedoField
+
+    wear = tuple(getattr(prior, "wear", ()) or ())
+    return PartAlbedoField((prior.inner.name, *wear)) if wear else AlbedoField()
+
+
+def _field_bytes(prior) -> int:
+    """Bytes of the albedo field's parameters (AdamW keeps two more copies of each in a run)."""
+    return sum(p.numel() * p.element_size() for p in _albedo_field(prior).parameters())
+
+
 def _render_fwd_bwd(prior, renderer, resolution: int, repeats: int, device: str) -> float:
     import torch
 
-    from ..render.field import AlbedoField
     from ..render.pipeline import render_views
     from .render import bench_cameras
 
@@ -87,7 +103,7 @@ def _render_fwd_bwd(prior, renderer, resolution: int, repeats: int, device: str)
         verts = prior.vertices(torch.zeros(1, prior.num_coefficients, device=prior.bounds[0].device))[0]
     verts = verts.to(device)
     cameras = bench_cameras().to(device)
-    field = AlbedoField().to(device)
+    field = _albedo_field(prior).to(device)
 
     def frame() -> None:
         field.zero_grad(set_to_none=True)
@@ -114,7 +130,8 @@ def compare(bare, dressed, renderer, resolution: int, repeats: int, device: str)
             "dressed_triangles": int(dressed.topology.num_triangles),
             "vertices_fwd_bwd": vertices, "render_fwd_bwd": render, "overhead_ms": round(overhead, 3),
             "overhead_share_of_prior_and_render": round(overhead / bare_step, 3) if bare_step > 0 else None,
-            "memory": dressing_memory(bare, dressed)}
+            "memory": dressing_memory(bare, dressed),
+            "albedo_field_bytes": {"bare": _field_bytes(bare), "dressed": _field_bytes(dressed)}}
 
 
 def _tiny(renderer, resolution: int, repeats: int, device: str) -> dict:

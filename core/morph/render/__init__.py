@@ -21,6 +21,7 @@ _EXPORTS = {
     **{name: "morph.render.pipeline" for name in ("render_views", "RenderedViews")},
     "TextureAlbedo": "morph.render.texture",
     **{name: "morph.render.field" for name in ("AlbedoField", "BackgroundField")},
+    "PartAlbedoField": "morph.render.part_field",
     **{name: "morph.render.shading" for name in ("PointLights", "ViewConditions", "sample_view_conditions")},
     "HashGridEncoding": "morph.render.hashgrid",
     "bake_textures": "morph.render.bake",

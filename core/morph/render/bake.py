@@ -42,6 +42,7 @@ from ..types import MeshTopology
 from .barycentrics import barycentrics
 from .cameras import normalization, normalize_vertices
 from .interpolate import interpolate_corners
+from .part_field import PartAlbedoField
 
 __all__ = ["bake_textures", "bake_textures_with_masks", "bake_corner_values", "dilate", "nearest_filled", "GUTTER_TEXELS"]
 
@@ -174,7 +175,8 @@ def bake_textures_with_masks(topology: MeshTopology, verts_world: torch.Tensor,
         topology: triangles and per-corner UVs (``triangle_uvs`` into ``uvs``).
         verts_world: [N, 3] the shape to bake on, world frame; the field is queried at its
             normalised object coordinates, as :func:`~morph.render.pipeline.render_views` does.
-        albedo_fn: [P, 3] normalised positions -> [P, 3] rgb in [0, 1] (e.g. an ``AlbedoField``).
+        albedo_fn: [P, 3] normalised positions -> [P, 3] rgb in [0, 1] (e.g. an ``AlbedoField``); a
+            ``PartAlbedoField`` bakes each tile from the field of the part ``tile_names`` names it after.
         resolution: texels per tile side. renderer: any ``Renderer`` plugin.
         padding: gutter width in texels (default 32: mip level 4 reads no background; see the
             module docstring). chunk: points per field query.
@@ -195,7 +197,8 @@ def bake_textures_with_masks(topology: MeshTopology, verts_world: torch.Tensor,
     for tile, fragments, texel_triangle in _tile_fragments(topology, resolution, renderer, device):
         corners = triangles[texel_triangle]  # the 3D corners of each texel's triangle
         points = interpolate_corners(verts_norm[corners], fragments.bary)
-        colors = torch.cat([albedo_fn(part).float() for part in points.split(chunk)]) if points.numel() else \
+        tile_albedo = albedo_fn.tile_field(topology, tile) if isinstance(albedo_fn, PartAlbedoField) else albedo_fn
+        colors = torch.cat([tile_albedo(part).float() for part in points.split(chunk)]) if points.numel() else \
             torch.zeros(0, 3, device=device)
         textures[tile], masks[tile] = _finish_tile(colors, fragments.pixel, resolution, padding)
     return textures, masks

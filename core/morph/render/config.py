@@ -65,3 +65,7 @@ class FieldConfig:
     # let the albedo's gradient w.r.t. the query points move the surface (as tinycudann-based
     # pipelines do); False detaches the points, which also makes the CPU backward faster
     position_gradient: bool = True
+    # a dressed run gives the body and each worn layer its own albedo field (hash grid + MLP, each
+    # sized as above), so a layer's pixels never paint the skin under it (morph.render.part_field);
+    # False: one field for the whole figure. A bare body has one part either way.
+    per_part: bool = True

@@ -36,6 +36,7 @@ from .interpolate import interpolate, interpolate_corners
 from .shading import PointLights, camera_lights, lambertian, vertex_normals
 from .. import kernels
 from ..kernels import composite, upsample_background
+from .part_field import PartAlbedoField
 from .texture import TextureAlbedo
 
 __all__ = ["render_views", "RenderedViews", "TextureAlbedo"]
@@ -167,7 +168,10 @@ kernels.register(kernels.Kernel(
     case=_upsample_background_case, modules=("morph.kernels.upsample_background",)))
 
 
-def _albedo_at(albedo: Albedo, fragments: Fragments, points: torch.Tensor) -> torch.Tensor:
+def _albedo_at(albedo: Albedo, fragments: Fragments, points: torch.Tensor, topology: MeshTopology) -> torch.Tensor:
+    if isinstance(albedo, PartAlbedoField):  # each pixel reads its triangle's part's field
+        parts = albedo.triangle_parts(topology, points.device).index_select(0, fragments.triangle)
+        return albedo(points, parts).to(points.dtype)
     if isinstance(albedo, TextureAlbedo):
         uvs = albedo.uvs.to(device=points.device, dtype=points.dtype).index_select(0, fragments.triangle)
         return albedo.sample(interpolate_corners(uvs, fragments.bary))
@@ -258,8 +262,9 @@ def render_views(verts_world: torch.Tensor, topology: MeshTopology, cameras: Cam
         renderer: any ``Renderer`` plugin (rasterizes only).
         resolution: (H, W) in pixels; H != W widens the view horizontally (fov is vertical).
         albedo: None (white: shading only), a callable on [P, 3] normalised object coordinates
-            returning [P, 3] rgb (an ``AlbedoField``), per-vertex colours [N, 3] / [V, N, 3], or
-            a ``TextureAlbedo``.
+            returning [P, 3] rgb (an ``AlbedoField``), a ``PartAlbedoField`` (each pixel reads the
+            field of its triangle's part, by ``topology.tile_names``), per-vertex colours [N, 3] /
+            [V, N, 3], or a ``TextureAlbedo``.
         background: None (white), a grey level, an rgb [3] colour, or a callable on [Q, 3] unit
             world view directions returning [Q, 3] rgb (a ``BackgroundField``).
         light: point lights in normalised object coordinates; None puts one at each camera.
@@ -301,7 +306,7 @@ def render_views(verts_world: torch.Tensor, topology: MeshTopology, cameras: Cam
                          light.ambient, light.diffuse, view=fragments.view)
     textureless = bool(textureless)
     color = shading.expand(-1, 3) if textureless or albedo is None else \
-        shading * _albedo_at(albedo, fragments, albedo_points)
+        shading * _albedo_at(albedo, fragments, albedo_points, topology)
 
     pairs = None
     if antialias:

@@ -41,6 +41,7 @@ from ..export.udim import used_tiles
 from ..owned_folder import replace_folder
 from ..prior import box_inverse
 from .folder import RUN_FOLDER, RunRecord, load_run, rebuild_prior
+from ..render.part_field import swap_part_states
 from .texture_parts import swap_tiles
 from .wear import export_view
 from .writer import record_file, write_run_outputs
@@ -150,7 +151,8 @@ def swap_texture(a: str | Path | RunRecord, b: str | Path | RunRecord, output: s
     for the body, an asset's name for a worn layer): each named part's tiles take B's texture of
     the part B's prior names the same (by name, not tile number: :mod:`.texture_parts`), every
     other tile keeps A's. The field written (``morph edit`` keeps it, ``export.lods`` bakes the
-    bare body's LOD albedo from it) is B's when the swapped parts include the body, else A's.
+    bare body's LOD albedo from it): with a field per part (``appearance.per_part``), A's with B's fields of
+    the swapped parts; with one field, B's when the swapped parts include the body, else A's.
     The ORM, roughness and metalness textures are A's own, per tile, either way. ``run.json``
     records ``provenance.swap_texture``: ``shape_from``, ``textures_from`` and ``parts`` (when given).
 
@@ -178,6 +180,8 @@ def swap_texture(a: str | Path | RunRecord, b: str | Path | RunRecord, output: s
         textures, field_from = _part_textures(prior, swap.tiles, shape, look), look if swap.body_swapped else shape
         provenance["swap_texture"]["parts"] = list(swap.parts)
     field_state = _field_state(field_from)
+    if parts is not None and field_state is not None:  # a field per part: B's fields of the swapped parts, A's others
+        field_state = swap_part_states(_field_state(shape), _field_state(look), swap.parts) or field_state
     materials = _material_files(shape.folder, textures)  # A's shape, so A's ORM
     with replace_folder(output, RUN_FOLDER, overwrite=overwrite) as tmp:
         sheet = _turntable(shape, prior, shape.coefficients, textures)
@@ -274,13 +278,18 @@ def check_turntable_size(size: int, what: str = "--size") -> int:
 
 def _turntable(record: RunRecord, prior, coefficients: torch.Tensor, textures: dict, renderer: str | None = None,
                size: int | None = None):
-    """The turntable sheet (PIL image) of ``coefficients`` [K] with ``textures``, at the run's size by default."""
+    """The turntable sheet (PIL image) of ``coefficients`` [K] with ``textures``, at the run's size by default.
+
+    It draws what the files hold (:func:`~morph.run.wear.export_view`), whose tiles ``textures`` are: a run that drew
+    a body tile its layers wholly hide (``geometry.delete_hidden=false``) exports none for it under
+    ``export.hidden_body=delete``."""
     from ..render.turntable import turntable_sheet
     from ..render.pipeline import TextureAlbedo
 
     if size is None:
         size = int(recorded_value(record.config, "run.turntable_resolution", 256))
     check_turntable_size(size, "turntable size")
+    prior = export_view(prior, record.config)
     with torch.no_grad():
         verts_world = prior.vertices(coefficients[None].to(prior.bounds[0].device))[0]
     albedo = TextureAlbedo.from_topology(prior.topology, textures) if textures else None

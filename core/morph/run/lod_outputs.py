@@ -50,12 +50,12 @@ class PreparedLod:
 
 
 def _albedo_field(config: Any, field_state_dict: Mapping[str, Any], device: torch.device) -> Callable:
-    from ..render.field import AlbedoField
+    from ..render.part_field import albedo_field_from_state
     from .resolve import section_config
 
-    albedo = AlbedoField(section_config(config, "appearance") if "appearance" in config else None)
-    albedo.load_state_dict({key: torch.as_tensor(value) for key, value in field_state_dict.items()})
-    return albedo.to(device).eval()
+    albedo = albedo_field_from_state(section_config(config, "appearance") if "appearance" in config else None,
+                                     field_state_dict)
+    return albedo.to(device).eval()  # a per-part field colours a LOD's (unnamed) tiles with the body's part
 
 
 def prepare_lods(prior: Any, coefficients: torch.Tensor, config: Any | None, rest_pose: str,

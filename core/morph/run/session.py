@@ -24,6 +24,7 @@ from ..protocols import GeometricPrior, Renderer
 from ..render.cameras import check_normalizable
 from ..render.config import FieldConfig
 from ..render.field import AlbedoField, BackgroundField
+from ..render.part_field import PartAlbedoField
 from .config import ObjectiveName, OptimConfig, RunConfig
 from .objective import Objective
 from .sds_objective import SDSObjective, templated_prompt
@@ -109,6 +110,16 @@ def _locate_weights(config: DictConfig) -> None:
         locate(plugin_config(config, "diffusion"))
 
 
+def albedo_field_for(prior: GeometricPrior, config: FieldConfig) -> torch.nn.Module:
+    """The run's albedo field: one :class:`AlbedoField`, or one per part of a dressed prior (its ``wear``) under
+    ``appearance.per_part`` (:mod:`morph.render.part_field`); the body's field is built first, so it starts
+    as a bare run's."""
+    wear = tuple(getattr(prior, "wear", ()) or ())
+    if not (config.per_part and wear):
+        return AlbedoField(config)
+    return PartAlbedoField((prior.inner.name, *wear), config)
+
+
 def build_session(config: DictConfig, plugin_factory: PluginFactory | None = None) -> RunSession:
     """Load the plugins and build the initial state of a run (z at the mean shape, fresh fields).
 
@@ -140,7 +151,7 @@ def build_session(config: DictConfig, plugin_factory: PluginFactory | None = Non
     objective = _build_objective(config, plugin_config, prior, device, plugin_factory)
     seed_everything(seed)
     field_config: FieldConfig = section_config(config, "appearance")
-    albedo = AlbedoField(field_config)
+    albedo = albedo_field_for(prior, field_config)
     background = BackgroundField(field_config) if objective.uses_background_field else None
     optim = section_config(config, "optim")
     state = RunState(prior.bounds, albedo, background, optim, device)

@@ -228,6 +228,9 @@ def write_tiny_run(folder, coefficients=None, texture_seed: int = 0, prior: Line
     config = OmegaConf.create({"geometry": geometry,
                                "run": {"seed": run_seed}, "optim": {"clip_box": True}})
     field_state = {"encoding.table": torch.arange(8, dtype=torch.float32) * (texture_seed + 1)}
+    if wear:  # a dressed run's field.pt holds a field per part (appearance.per_part), the body first
+        field_state = {f"parts.{part}.encoding.table": torch.arange(8, dtype=torch.float32) * (texture_seed + 1) + index
+                       for index, part in enumerate((prior.inner.name, *wear))}
     return write_run_outputs(folder, prior, coefficients, box_inverse(coefficients, lower, upper),
                              tiny_textures(prior.topology, seed=texture_seed), field_state, config,
                              plugins_lock(config), None)
