@@ -81,6 +81,21 @@ def test_lod_files_counts_and_skin(tmp_path):
     assert not is_complete(folder)
 
 
+def test_a_lod_carries_the_priors_expressions_through_its_binding(tmp_path):
+    """The tiny prior's jawOpen lowers house vertices 0 and 1 by 2 cm, roofUp lifts vertex 8 by 3 cm: the proxy's
+    corners 0 and 1 are bound to those alone, its apex to vertices 4, 6, 8 with weights 0.25, 0.25, 0.5."""
+    [lod] = build_lods(["house5"], TinyPrior())
+    assert lod.topology.expression_names == TinyPrior().topology.expression_names == ("jawOpen", "roofUp")
+    deltas = lod.topology.expression_deltas
+    assert deltas.shape == (2, 5, 3)
+    expected = torch.zeros(2, 5, 3)
+    expected[0, [0, 1], 2] = -0.02
+    expected[1, 4, 2] = 0.5 * 0.03
+    assert torch.allclose(deltas, expected, atol=1e-6), deltas
+    _write(tmp_path / "run")  # and the LOD's files hold them as morph targets
+    assert read_glb(tmp_path / "run" / "lods" / "house5.glb").target_names == ["jawOpen", "roofUp"]
+
+
 def test_lod_shares_the_skeleton(tmp_path):  # the tiny rig has no humanoid map for T: the body test re-binds
     _write(tmp_path / "run")
     main, lod = read_glb(tmp_path / "run" / "mesh.glb"), read_glb(tmp_path / "run" / "lods" / "house5.glb")

@@ -11,8 +11,10 @@ A :class:`Lod` is one of them on one prior:
 * skin: :func:`~morph.layers.skin.layer_skin` from the body vertices each proxy vertex is bound
   to, the rule the layers use, so the LOD deforms with the same joints;
 * joints, bounds, rig, humanoid map: the prior's — the LOD is the same asset, not a new one;
-* no expressions (a proxy has no mouth or lids of its own to move), and one material region with
-  morph's default (MPFB2's skin roughness).
+* expressions: the prior's targets (e.g. the body's 52 ARKit actions) carried onto the proxy through its
+  binding, as a layer carries them (each proxy vertex follows the three body vertices it is bound to), so a
+  LOD's face still talks and blinks in an engine; and one material region with morph's default (MPFB2's skin
+  roughness).
 
 It keeps the prior interface (``vertices``, ``joints``, ``topology``, ``bounds``…), so
 :func:`morph.animation.asset.asset_at_rest` (A or T rest) and every exporter take it unchanged.
@@ -74,8 +76,7 @@ class Lod:
         if index is None:
             index = np.arange(int(body.num_vertices), dtype=np.int64)
         index = np.asarray(index.cpu() if isinstance(index, torch.Tensor) else index, np.int64)
-        self.fit = LayerFit(binding, template, frame)
-        self.fit.to(torch.float32)
+        self.fit = LayerFit(binding, template, frame)  # float64 until the expression targets are carried over
         mesh = read_layer_mesh(binding)
         if mesh.polygon_uvs is None:
             raise TopologyMismatchError(f"proxy {self.lod_name!r} has no UVs ({binding.obj_file} has no vt lines); "
@@ -85,11 +86,13 @@ class Lod:
         triangles, triangle_uvs, triangle_polygon = _fan(np.asarray(mesh.polygon_sizes),
                                                          np.asarray(mesh.polygon_vertices),
                                                          np.asarray(mesh.polygon_uvs), 0)
+        template_to_body = nearest_body_vertex(template.numpy(), index)
         skin_joints = skin_weights = None
         if body.skin_joints is not None and body.skin_weights is not None:
             skin_joints, skin_weights = layer_skin(binding, body.skin_joints, body.skin_weights,
-                                                   nearest_body_vertex(template.numpy(), index),
-                                                   int(body.skin_weights.shape[1]))
+                                                   template_to_body, int(body.skin_weights.shape[1]))
+        expression_deltas = self._expressions(body, template, template_to_body)
+        self.fit.to(torch.float32)
         as_long = lambda values: torch.as_tensor(np.asarray(values, np.int64))  # noqa: E731
         self.topology = MeshTopology(
             triangles=as_long(triangles), polygon_sizes=as_long(mesh.polygon_sizes),
@@ -97,7 +100,22 @@ class Lod:
             polygon_uvs=as_long(mesh.polygon_uvs), triangle_uvs=as_long(triangle_uvs),
             triangle_polygon=as_long(triangle_polygon), num_vertices=int(mesh.num_vertices),
             skin_joints=skin_joints, skin_weights=skin_weights, joint_names=body.joint_names,
-            joint_parents=body.joint_parents)
+            joint_parents=body.joint_parents,
+            expression_names=body.expression_names if expression_deltas is not None else (),
+            expression_deltas=expression_deltas)
+
+    def _expressions(self, body: MeshTopology, template: torch.Tensor,
+                     template_to_body: np.ndarray) -> torch.Tensor | None:
+        """[E, M, 3] float32: the body's expression targets carried onto the proxy, or None for a prior without.
+
+        A proxy vertex follows its three bound vertices (a helper vertex the skin vertex nearest it), as a layer
+        follows an expression (:class:`~morph.layers.outfit.DressedPrior`): the fit of the template moved by each
+        target, less the fit of the template at rest, on the mean shape."""
+        if body.expression_deltas is None or not len(body.expression_names):
+            return None
+        deltas = body.expression_deltas.cpu().double()[:, torch.as_tensor(template_to_body)]  # [E, T, 3]
+        with torch.no_grad():
+            return (self.fit(template[None] + deltas) - self.fit(template[None])).float()
 
     @property
     def num_polygons(self) -> int:

@@ -47,3 +47,26 @@ def test_proxy741_in_a_t_rest_keeps_the_bodys_skeleton(lod, small_body_prior):
     assert np.allclose(proxy.joints, body.joints, atol=1e-5)
     distance = torch.cdist(torch.as_tensor(proxy.vertices), torch.as_tensor(body.vertices)).min(dim=1).values
     assert float(distance.max()) < 0.06  # the re-bound proxy follows the re-bound body
+
+
+def test_proxy741_carries_the_bodys_arkit_expressions_into_valid_files(lod, small_body_prior, tmp_path):
+    from morph.io.gltf import read_glb
+    from morph.run.lod_outputs import prepare_lods, write_lods
+    from morph.export.usd_check import validate_usd
+    from morph.testing.validators import assert_valid_gltf
+
+    names = small_body_prior.topology.expression_names
+    assert len(names) == 52 and lod.topology.expression_names == names
+    jaw = names.index("jawOpen")
+    body_jaw = small_body_prior.topology.expression_deltas[jaw].norm(dim=1)
+    proxy_jaw = lod.topology.expression_deltas[jaw].norm(dim=1)
+    # the proxy's chin follows the body's: it moves about as far, and only where the body moves
+    assert 0.5 * float(body_jaw.max()) < float(proxy_jaw.max()) <= 1.01 * float(body_jaw.max())
+    assert int((proxy_jaw > 1e-4).sum()) < 0.2 * lod.topology.num_vertices
+    [prepared] = prepare_lods(small_body_prior, small_body_prior.bounds[1] * 0.3,
+                              {"export": {"lods": ["proxy741"]}}, "A", None, None, None, None)
+    paths, _ = write_lods(tmp_path, [prepared], small_body_prior.name)
+    glb = next(path for path in paths if path.suffix == ".glb")
+    assert read_glb(glb).target_names == list(names)
+    assert_valid_gltf(glb)
+    assert validate_usd(next(path for path in paths if path.suffix == ".usdc")) == []
