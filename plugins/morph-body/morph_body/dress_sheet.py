@@ -6,7 +6,7 @@ through :func:`morph.owned_folder.claim_file`). Each tile is a front and a side 
 (:data:`PART_COLOURS`: skin, then each layer in wear order), so a reader sees at once where each layer
 sits: a suit on the torso and limbs, shoes on the feet, hair on the head, brows above the eyes.
 
-Layout: one row per outfit (:data:`OUTFITS`), two tiles each (the mean shape, then the box corner
+Layout: two outfits (:data:`OUTFITS`) per row, two tiles each (the mean shape, then the box corner
 that changes the height most: :func:`morph_body.dress_poses.box_shapes`), then one row of the last
 outfit walking (:data:`WALK_FRAMES` of MPFB2's walk cycle on the mean shape). Each tile is labelled.
 """
@@ -27,6 +27,8 @@ OUTFITS = (
     ("female_sportsuit01", "shoes06", "ponytail01", "eyebrow006", "eyelashes02"),
 )
 WALK_FRAMES = (0, 10, 20, 30)
+#: tiles in a row of the sheet: two outfits, each on both shapes
+TILES_PER_ROW = 4
 #: rgb in [0, 1]: skin, then the layers in wear order
 PART_COLOURS = ((0.85, 0.70, 0.60), (0.20, 0.35, 0.75), (0.15, 0.15, 0.15), (0.55, 0.30, 0.10),
                 (0.90, 0.10, 0.10), (0.10, 0.60, 0.20))
@@ -67,29 +69,29 @@ def dress_sheet(prior, size: int = 192, renderer=None):
     shapes, _ = box_shapes(prior, 2)
     mean = torch.zeros(prior.bounds[0].numel())
     coefficients = [mean, shapes[1]]  # the mean, and the taller end of the height component
-    rows, labels = [], []
+    tiles, labels = [], []  # one tile per (outfit, shape): its views side by side
     dressed = None
     for outfit in OUTFITS:
         names = _available(outfit)
         dressed = dress(prior, names)
         colours = torch.as_tensor(part_colours(dressed))
         posed = np.stack([rest_vertices(dressed, c) for c in coefficients])
-        images = render_frames(posed, dressed.topology, renderer, albedo=colours, size=size)  # [2, V, s, s, 3]
-        rows.append(images)
-        labels.append([f"{'+'.join(names)} · mean", f"{names[0]} · tall corner"])
+        tiles += list(render_frames(posed, dressed.topology, renderer, albedo=colours, size=size))  # [V, s, s, 3] each
+        labels += [f"{'+'.join(names)} · mean", f"{names[0]} · tall corner"]
     target = asset_target(prior, mean)
     clip = read_walk_cycle(walk_cycle_path(), target)
     frames = [f for f in WALK_FRAMES if f < clip.num_frames]
     walk = posed_vertices(rest_vertices(dressed, mean), dressed.topology, clip, target, frames)
-    rows.append(render_frames(walk, dressed.topology, renderer,
-                              albedo=torch.as_tensor(part_colours(dressed)), size=size))
-    labels.append([f"walk frame {f}" for f in frames])
-    views = rows[0].shape[1]
-    width = max(len(r) for r in rows) * views * size
+    walk_tiles = list(render_frames(walk, dressed.topology, renderer, albedo=torch.as_tensor(part_colours(dressed)),
+                                    size=size))
+    per_row = max(TILES_PER_ROW, len(walk_tiles))
+    rows = [(tiles[i:i + per_row], labels[i:i + per_row]) for i in range(0, len(tiles), per_row)]
+    rows.append((walk_tiles, [f"walk frame {f}" for f in frames]))
+    views = tiles[0].shape[0]
     band = 14
-    sheet = Image.new("RGB", (width, len(rows) * (size + band)), (255, 255, 255))
+    sheet = Image.new("RGB", (per_row * views * size, len(rows) * (size + band)), (255, 255, 255))
     draw = ImageDraw.Draw(sheet)
-    for r, (images, names) in enumerate(zip(rows, labels)):
+    for r, (images, names) in enumerate(rows):
         for t, tile in enumerate(images):
             x, y = t * views * size, r * (size + band)
             sheet.paste(Image.fromarray(np.ascontiguousarray(np.concatenate(list(tile), axis=1))), (x, y + band))
