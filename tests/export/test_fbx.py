@@ -171,6 +171,25 @@ def test_a_run_exports_an_fbx_that_blender_and_assimp_read_as_the_glb(blender, t
     assert _morph("export", str(folder), "-f", "fbx", "--overwrite").returncode == 0  # … or replaced
 
 
+def test_a_runs_level_of_detail_exports_as_an_fbx_of_its_own(blender, tmp_path):
+    from morph.testing.tiny_layers import registered_tiny_layers
+    from tests.run.test_lods import _write
+
+    with registered_tiny_layers(tmp_path / "assets", proxies=True):
+        _write(tmp_path / "run", lods=("house5",))
+    result = _morph("export", str(tmp_path / "run"), "--format", "fbx", "--lod", "house5")
+    assert result.returncode == 0, result.stdout + result.stderr
+    fbx = tmp_path / "run.house5.fbx"  # beside the folder, named after the LOD
+    seen = _inspect(blender, tmp_path, fbx)
+    expected = _inspect(blender, tmp_path, tmp_path / "run" / "lods" / "house5.glb")
+    _compare(seen, expected)
+    # the proxy (5 vertices, split at its 16 UV corners as Blender splits a GLB's), with its expressions
+    assert len(seen["verts"]) == len(expected["verts"]) == 16 and set(seen["keys"]) == {"jawOpen", "roofUp"}
+    assert seen["bones"] == _inspect(blender, tmp_path, tmp_path / "run" / "mesh.glb")["bones"]  # the same skeleton
+    unknown = _morph("export", str(tmp_path / "run"), "--format", "fbx", "--lod", "proxy741")
+    assert unknown.returncode == 1 and "its LODs: house5" in unknown.stderr
+
+
 def test_a_missing_blender_is_one_line_saying_how_to_get_it(tmp_path):
     import importlib.util
 

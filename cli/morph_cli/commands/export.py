@@ -22,12 +22,15 @@ def export_command(
     output: Path = typer.Option(None, "--output", "-o", help="File to write (default: FOLDER.fbx beside the "
                                                              "folder)."),
     overwrite: bool = typer.Option(False, "--overwrite", help="Replace an existing file."),
+    lod: str = typer.Option(None, "--lod", help="A level of detail of the run (a name of its export.lods, e.g. "
+                                                "proxy741) instead of the main mesh; default output "
+                                                "FOLDER.NAME.fbx."),
 ) -> None:
     """The folder's asset as one FBX: skeleton, weights, shape keys, embedded textures and, for an animation, its
     take; centimetres, y-up, as Unity and Unreal import it. Needs Blender (see morph doctor)."""
     from morph.run.fbx import export_fbx
 
-    result = export_fbx(folder, output, overwrite=overwrite)
+    result = export_fbx(folder, output, overwrite=overwrite, lod=lod)
     take = f" (take {result.take!r} at {result.fps:g} fps)" if result.take else ""
     console.print(f"[green]wrote[/] {escape(str(result.path))}{escape(take)}", highlight=False)
 

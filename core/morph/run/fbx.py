@@ -5,7 +5,8 @@ The FBX is made from the folder's ``mesh.glb`` by :func:`morph.export.fbx.write_
 (``morph animate``) the asset with one take named after the motion file, baked at the clip's fps.
 A run folder is read as ``morph edit`` reads it (complete, hashes as recorded). The file goes
 beside the folder by default (``runs/captain`` -> ``runs/captain.fbx``), so the folder's own files
-are unchanged.
+are unchanged. ``--lod NAME`` exports one of the run's levels of detail (``export.lods``,
+``lods/NAME.glb``) instead, to ``runs/captain.NAME.fbx``.
 """
 
 from __future__ import annotations
@@ -67,23 +68,45 @@ def _source(folder: Path) -> tuple[Path, str | None, float | None]:
     return glb, take, fps
 
 
-def export_fbx(folder: str | Path, output: str | Path | None = None, overwrite: bool = False) -> FbxResult:
+def _lod_source(folder: Path, lod: str) -> Path:
+    """The GLB of level of detail ``lod`` of run folder ``folder`` (``export.lods``: ``lods/<name>.glb``)."""
+    from ..animation.animate import is_animation_folder
+    from .folder import load_run
+
+    if is_animation_folder(folder):
+        raise RunFolderError(f"--lod {lod}: animation folder {folder} holds no levels of detail (morph animate moves "
+                             f"the main mesh); export its run folder's LOD instead")
+    record = load_run(folder)
+    names = [str(entry.get("name")) for entry in (record.manifest or {}).get("lods", []) or []]
+    if lod not in names:
+        offered = ", ".join(names) or "none (the run set no export.lods)"
+        raise RunFolderError(f"--lod {lod}: run {folder} has no such level of detail; its LODs: {offered}")
+    return folder / "lods" / f"{lod}.glb"
+
+
+def export_fbx(folder: str | Path, output: str | Path | None = None, overwrite: bool = False,
+               lod: str | None = None) -> FbxResult:
     """Write the FBX of run or animation folder ``folder`` to ``output`` (default ``FOLDER.fbx`` beside it).
 
-    An existing ``output`` is an ``OutputExistsError`` unless ``overwrite`` (the overwrite rule of
-    :func:`morph.owned_folder.claim_file`); the suffix must be ``.fbx``.
+    ``lod``: a level of detail of the run (a name of its ``export.lods``) instead of the main mesh, from
+    ``lods/<lod>.glb``, by default to ``FOLDER.<lod>.fbx`` beside the folder (Unreal and Unity import a
+    LOD per file). An existing ``output`` is an ``OutputExistsError`` unless ``overwrite`` (the overwrite
+    rule of :func:`morph.owned_folder.claim_file`); the suffix must be ``.fbx``.
     """
     from ..export.blender import find_blender
     from ..export.fbx import write_fbx_from_glb
     from ..owned_folder import claim_file
 
     folder = Path(folder)
-    output = Path(output) if output is not None else default_fbx_path(folder)
+    if output is None:
+        output = default_fbx_path(folder)
+        output = output.with_name(f"{output.stem}.{lod}.fbx") if lod else output
+    output = Path(output)
     if output.suffix.lower() != ".fbx":
         raise ExportError(f"{output}: an FBX file ends in .fbx; give e.g. -o {output.with_suffix('.fbx')}")
     # claimed before any work (one writer; a file that appears meanwhile is kept: morph.owned_folder)
     with claim_file(output, "morph export", overwrite, noun="FBX", example="asset.fbx") as path:
         find_blender("FBX export")  # a missing Blender is said before the folder is read
-        glb, take, fps = _source(folder)
+        glb, take, fps = (_lod_source(folder, lod), None, None) if lod else _source(folder)
         write_fbx_from_glb(glb, path, fps=fps, take=take)
     return FbxResult(output, glb, take, fps)
