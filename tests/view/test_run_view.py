@@ -140,3 +140,35 @@ def test_the_viewer_sends_the_runs_orm_texture_as_the_materials_occlusion_and_me
         orm = material.pbrMetallicRoughness.metallicRoughnessTexture
         assert orm is not None and material.occlusionTexture.index == orm.index
         assert gltf.images[gltf.textures[orm.index].source].name == f"orm.{material.name[5:]}"
+
+
+def test_a_level_of_detail_replaces_the_full_mesh_refitted_to_the_sliders(server, tiny_prior, tmp_path):
+    from morph.layers.lod import build_lods
+    from morph.testing.tiny_layers import registered_tiny_layers
+    from morph.view.run_view import FULL_MESH, RunView
+    from tests.run.test_lods import COEFFS, _write
+
+    with registered_tiny_layers(tmp_path / "assets", proxies=True):
+        _write(tmp_path / "run", lods=("house5",))
+        view = RunView(server, tmp_path / "run", components=2)
+        assert list(view.lod_menu.options) == [FULL_MESH, "house5"] and view.lod is None
+        view.set_lod("house5")
+        [lod] = build_lods(["house5"], tiny_prior)
+        shown, scene = view._lods["house5"][1], view.scene
+        assert view.lod == "house5" and shown.visible and not scene.visible
+        assert not scene.pieces[0].glb.visible and shown.pieces[0].glb.visible
+        np.testing.assert_allclose(shown.served_vertices, lod.vertices(COEFFS[None])[0].numpy(), atol=1e-6)
+        # its own baked albedo, not the full mesh's: the GLB sent carries the LOD's texture file
+        sent = _read(shown.glb_bytes).primitives[0].base_color_png
+        assert sent == (tmp_path / "run" / "lods" / "textures" / "house5.albedo.1001.png").read_bytes()
+        view.set_coefficient("pc1", 1.5)  # the sliders refit the LOD
+        moved = COEFFS.clone()
+        moved[0] = 1.5
+        np.testing.assert_allclose(shown.served_vertices, lod.vertices(moved[None])[0].numpy(), atol=1e-6)
+        view.set_expression("roofUp", 1.0)  # its expressions: the apex follows vertex 8 by half its 3 cm
+        assert float(shown.served_vertices[4, 2] - lod.vertices(moved[None])[0, 4, 2]) == pytest.approx(0.015, abs=1e-5)
+        view.set_lod(FULL_MESH)
+        assert scene.visible and not shown.visible and view.lod is None
+        with pytest.raises(MorphError, match="not a level of detail.*'full mesh', 'house5'"):
+            view.set_lod("proxy741")
+        view.close()

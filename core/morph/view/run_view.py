@@ -14,6 +14,11 @@ not part of a run folder (the GLB carries them as morph targets) and are not sav
 A mesh made of parts (``tile_names``: a dressed body) gets a "Show <part>" toggle per part (in
 the "Parts" folder), every part shown at first; a toggle hides that part in every display mode.
 
+A run with levels of detail (``export.lods``, listed in ``run.json``) gets a "Level of detail" menu:
+picking a LOD shows it instead of the full mesh — the proxy refitted to the sliders' shape
+(:class:`morph.layers.lod.Lod`), with its expressions and rest pose, textured with the LOD's own
+baked files (``lods/textures/``; the texture menu changes the full mesh's only).
+
 A folder without ``run.json`` (interrupted, or still being written) opens read-only.
 """
 
@@ -34,9 +39,11 @@ from ..animation.rest_pose import Rebinding, check_rest_pose, rebinding
 from ..run.folder import RUN_MARKER, RunRecord, is_complete, load_run, prior_joints, rebuild_prior, rest_pose_setting
 from .scene import DISPLAY_MODES, MeshScene, frame_camera
 
-__all__ = ["RunView", "same_prior_runs", "THIS_RUN"]
+__all__ = ["RunView", "same_prior_runs", "THIS_RUN", "FULL_MESH"]
 
 THIS_RUN = "(this run)"
+#: the "Level of detail" menu's entry for the run's own mesh
+FULL_MESH = "full mesh"
 _EXPRESSION_SLIDERS_OPEN = 12  # more expressions than this start in a closed folder (ictface has 53)
 
 
@@ -62,7 +69,7 @@ class RunView:
     """The viewer of one run folder on ``server``: scene, sliders, texture menu, save button."""
 
     def __init__(self, server: Any, folder: str | Path, components: int = 10, root: str = "/asset"):
-        self.server, self.folder = server, Path(folder)
+        self.server, self.folder, self.root = server, Path(folder), root
         self.read_only = not (self.folder / RUN_MARKER).is_file()
         self.record: RunRecord = load_run(self.folder, require_complete=not self.read_only)
         self.prior = rebuild_prior(self.record)
@@ -75,6 +82,9 @@ class RunView:
         self.texture_source: Path | None = None  # None: this run's own textures
         self._gui: list[Any] = []
         self.scene = MeshScene(server, topology, root)
+        self.lod_names = [str(entry["name"]) for entry in (self.record.manifest or {}).get("lods", []) or []]
+        self.lod: str | None = None  # the level of detail shown (None: the full mesh)
+        self._lods: dict[str, tuple[Any, MeshScene]] = {}  # built when first picked
         self.scene.set_orm(self.record.orm or None)  # this shape's occlusion, the prior's regions
         self.scene.set_textures(self.record.textures or None)
         self._build_gui(min(int(components), self.record.num_coefficients))
@@ -91,28 +101,77 @@ class RunView:
         return rebinding(asset_target(self.prior, self.coefficients), rest_vertices(self.prior, self.coefficients),
                          topology.skin_joints, topology.skin_weights)
 
-    def vertices_world(self, rebound: Rebinding | None = None) -> torch.Tensor:
+    def vertices_world(self, rebound: Rebinding | None = None, asset: Any | None = None) -> torch.Tensor:
         """[N, 3] the current shape with the current expression weights, world frame, in the run's
-        rest pose (``rebound``: the current shape's :meth:`rebinding`, computed when not given)."""
+        rest pose (``rebound``: the current shape's :meth:`rebinding` of ``asset``, computed when not given).
+        ``asset``: the prior (default) or one of its levels of detail (:class:`morph.layers.lod.Lod`)."""
+        asset = self.prior if asset is None else asset
         device = self.prior.bounds[0].device
         with torch.no_grad():
-            verts = self.prior.vertices(self.coefficients[None].to(device))[0].cpu()
-        deltas = self.prior.topology.expression_deltas
+            verts = asset.vertices(self.coefficients[None].to(device))[0].cpu()
+        deltas = asset.topology.expression_deltas
         if deltas is not None and self.expression_weights.any():
             weights = torch.as_tensor(self.expression_weights, dtype=verts.dtype)
             verts = verts + torch.einsum("e,enc->nc", weights, deltas.to(verts.dtype).cpu())
-        rebound = rebound if rebound is not None else self.rebinding()
+        rebound = rebound if rebound is not None else self._rebinding_of(asset)
         if rebound is not None:  # re-binding is affine per vertex: expressions added at A land where T puts them
             verts = torch.as_tensor(rebound.vertices(verts.double().numpy()), dtype=verts.dtype)
         return verts
 
+    def _rebinding_of(self, asset: Any) -> Rebinding | None:
+        """:meth:`rebinding` for ``asset`` (the prior or a LOD: its own vertices and skin on the prior's skeleton)."""
+        if asset is self.prior or self.rest_pose != "T":
+            return self.rebinding()
+        topology = asset.topology
+        return rebinding(asset_target(self.prior, self.coefficients), rest_vertices(asset, self.coefficients),
+                         topology.skin_joints, topology.skin_weights)
+
     def _reshape(self) -> None:
-        rebound = self.rebinding()
+        asset, scene = self._lods[self.lod] if self.lod is not None else (self.prior, self.scene)
+        rebound = self._rebinding_of(asset)
         if rebound is not None:
             joints = torch.as_tensor(rebound.heads_to)
         else:
             joints = prior_joints(self.prior, self.coefficients.to(self.prior.bounds[0].device))
-        self.scene.update(self.vertices_world(rebound), None if joints is None else joints.cpu())
+        scene.update(self.vertices_world(rebound, asset), None if joints is None else joints.cpu())
+
+    def set_lod(self, label: str) -> None:
+        """Show the level of detail ``label`` of the "Level of detail" menu (``FULL_MESH`` for the run's own mesh)."""
+        options = (FULL_MESH, *self.lod_names)
+        if label not in options:
+            raise UsageError(f"{label!r} is not a level of detail of {self.folder}; choose one of {list(options)}")
+        if self.lod_menu is not None:
+            self.lod_menu.value = label
+
+    def _show_lod(self, label: str) -> None:
+        name = None if label == FULL_MESH else label
+        if name is not None and name not in self._lods:
+            self._lods[name] = self._lod_scene(name)
+        self.lod = name
+        self.scene.set_visible(name is None)
+        for other, (_, scene) in self._lods.items():
+            scene.set_visible(other == name)
+        self._reshape()
+
+    def _lod_scene(self, name: str) -> tuple[Any, MeshScene]:
+        """The :class:`~morph.layers.lod.Lod` ``name`` of the run's prior and its scene, textured with its own files."""
+        from ..layers.lod import build_lods
+        from ..run.lod_outputs import LODS_FOLDER
+
+        [lod] = build_lods([name], self.prior)
+        scene = MeshScene(self.server, lod.topology, f"{self.root}_lods/{name}")  # beside the full mesh's nodes
+        scene.set_mode(self.display.value)
+        scene.show_skeleton(self.skeleton.value)
+        textures = self.folder / LODS_FOLDER / "textures"
+        images = {kind: {int(path.name.split(".")[-2]): path.read_bytes()
+                         for path in sorted(textures.glob(f"{name}.{kind}.*.png"))} for kind in ("albedo", "orm")}
+        scene.set_orm(images["orm"] or None)
+        scene.set_textures(images["albedo"] or None)
+        return lod, scene
+
+    def _scenes(self) -> list[MeshScene]:
+        """The full mesh's scene and every level of detail's built so far."""
+        return [self.scene, *(scene for _, scene in self._lods.values())]
 
     def set_coefficient(self, name: str, value: float) -> float:
         """Move slider ``name`` (``pc1``…) to ``value`` clamped into the prior's box; returns the value set."""
@@ -147,9 +206,14 @@ class RunView:
             else:
                 self.notice = None
             self.display = gui.add_dropdown("Display", DISPLAY_MODES, initial_value="albedo")
-            self.display.on_update(lambda _: self.scene.set_mode(self.display.value))
+            self.display.on_update(lambda _: [scene.set_mode(self.display.value) for scene in self._scenes()])
             self.skeleton = gui.add_checkbox("Skeleton", False, disabled=not is_rigged(self.prior))
-            self.skeleton.on_update(lambda _: self.scene.show_skeleton(self.skeleton.value))
+            self.skeleton.on_update(lambda _: [scene.show_skeleton(self.skeleton.value) for scene in self._scenes()])
+            self.lod_menu = None
+            if self.lod_names:  # export.lods: the run's levels of detail, one at a time instead of the full mesh
+                self.lod_menu = gui.add_dropdown("Level of detail", (FULL_MESH, *self.lod_names),
+                                                 initial_value=FULL_MESH)
+                self.lod_menu.on_update(lambda _: self._show_lod(self.lod_menu.value))
             self.part_toggles = {}
             if self.scene.part_names:  # a mesh made of parts (a dressed body): one toggle each, all shown
                 with gui.add_folder("Parts"):
@@ -255,4 +319,5 @@ class RunView:
     def close(self) -> None:
         for handle in self._gui:
             handle.remove()
-        self.scene.remove()
+        for scene in self._scenes():
+            scene.remove()

@@ -89,7 +89,7 @@ class MeshScene:
         self._tmp = tempfile.TemporaryDirectory(prefix="morph-view-")
         self._pngs: dict[int, bytes] | None = None
         self._orm: dict[int, bytes] | None = None
-        self._mode, self._skeleton_on = "albedo", False
+        self._mode, self._skeleton_on, self._visible = "albedo", False, True
         self.verts_world: np.ndarray | None = None
         self.joints_world: np.ndarray | None = None
         parts = mesh_parts(topology)
@@ -204,12 +204,24 @@ class MeshScene:
             self._send_glb()
         self._show()
 
+    @property
+    def visible(self) -> bool:
+        """Whether the asset is shown at all (a viewer showing one of several: a run's level of detail)."""
+        return self._visible
+
+    def set_visible(self, on: bool) -> None:
+        """Show or hide the whole asset (every part, every display, its skeleton); the part toggles are kept."""
+        self._visible = bool(on)
+        self._show()
+        self._send_skeleton()
+
     def _show(self) -> None:
         for piece in self.pieces:
-            piece.shaded.visible = self._mode == "textureless" and piece.shown
-            piece.wire.visible = self._mode == "wireframe" and piece.shown
+            shown = piece.shown and self._visible
+            piece.shaded.visible = self._mode == "textureless" and shown
+            piece.wire.visible = self._mode == "wireframe" and shown
             if piece.glb is not None:
-                piece.glb.visible = self._mode == "albedo" and piece.shown
+                piece.glb.visible = self._mode == "albedo" and shown
 
     def show_skeleton(self, on: bool) -> None:
         self._skeleton_on = bool(on)
@@ -222,11 +234,11 @@ class MeshScene:
                              self._pngs, orm=orm, name=piece.name or "morph")
             piece.glb_bytes = path.read_bytes()
             piece.glb = self.server.scene.add_glb(f"{piece.path}/albedo", piece.glb_bytes, wxyz=_GLTF_TO_WORLD_WXYZ,
-                                                  visible=self._mode == "albedo" and piece.shown)
+                                                  visible=self._mode == "albedo" and piece.shown and self._visible)
 
     def _send_skeleton(self) -> None:
         parents = np.asarray(self.topology.joint_parents, np.int64)
-        if self.joints_world is None or not self._skeleton_on or not (parents >= 0).any():
+        if self.joints_world is None or not self._skeleton_on or not self._visible or not (parents >= 0).any():
             if self._bones is not None:
                 self._bones.visible = False
             return
