@@ -21,7 +21,7 @@ from morph.render.bake import bake_textures
 from morph.render.cameras import normalization, normalize_vertices
 from morph.render.field import AlbedoField
 from morph.run.editing import edit_run
-from morph.run.folder import is_complete, load_run
+from morph.run.folder import is_complete, load_run, rebuild_prior
 from morph.run.resolve import section_config
 from morph.run.writer import write_run_outputs
 from morph.testing.tiny_layers import registered_tiny_layers
@@ -195,3 +195,26 @@ def test_a_run_writes_its_lods(tmp_path, tiny_config):
     manifest = json.loads((folder / "run.json").read_text())
     assert [entry["name"] for entry in manifest["lods"]] == ["house5"]
     assert is_complete(folder) and (folder / "lods" / "house5.glb").is_file()
+
+
+def test_a_dressed_runs_lod_is_baked_from_the_bodys_own_field(tmp_path, tiny_config):
+    """A field per part (appearance.per_part): the LOD replaces the body, so it reads the body's field, not the cap's."""
+    from morph.render.part_field import albedo_field_from_state
+    from morph.run.engine import run
+
+    folder = run(tiny_config(tmp_path / "out", "geometry.wear=apron,cap", "export.lods=[house5]"), progress=False)
+    record = load_run(folder)
+    field = albedo_field_from_state(section_config(record.config, "appearance"), torch.load(folder / "field.pt"))
+    assert field.part_names == ("tiny", "apron", "cap")
+    [lod] = build_lods(["house5"], rebuild_prior(record))
+    main = rebuild_prior(record).vertices(record.coefficients[None])[0]
+    with torch.no_grad():
+        baked = bake_textures(lod.topology, lod.vertices(record.coefficients[None])[0], field.body,
+                              int(record.config.run.texture_resolution), default_plugin("renderer", "torch"),
+                              int(record.config.run.texture_padding), frame=normalization(main))
+        capped = bake_textures(lod.topology, lod.vertices(record.coefficients[None])[0], field.part("cap"),
+                               int(record.config.run.texture_resolution), default_plugin("renderer", "torch"),
+                               int(record.config.run.texture_padding), frame=normalization(main))
+    written = np.asarray(Image.open(folder / "lods" / "textures" / "house5.albedo.1001.png").convert("RGB"))
+    assert np.abs(written.astype(int) - baked[1001].astype(int)).max() <= 1
+    assert np.abs(written.astype(int) - capped[1001].astype(int)).mean() > 2  # the cap's field paints other colours
