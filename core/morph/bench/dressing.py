@@ -13,8 +13,8 @@ and the same prior dressed (:class:`~morph.layers.DressedPrior`) are timed side 
 * ``ratio`` dressed / bare for both, and ``overhead_ms``: what dressing adds to those two stages of a
   step (the diffusion prior's share of a step, which dressing does not change, is not in it);
 * ``memory``: the bytes the dressed prior adds — its :class:`~morph.layers.fit.LayerFit` buffers
-  (``layer_fit_bytes``), its skin clearances' candidate tables (``clearance_bytes``,
-  :mod:`morph.layers.clearance`) and its merged topology less the bare one (``topology_added_bytes``).
+  (``layer_fit_bytes``), its skin clearances' and skin tucks' candidate tables (``clearance_bytes``,
+  :mod:`morph.layers.clearance`; ``tuck_bytes``, :mod:`morph.layers.tuck`) and its merged topology less the bare one (``topology_added_bytes``).
 
 Milliseconds are the lowest of ``repeats`` runs (as ``morph bench render``); both sides run in the
 same process one after the other, so a busy machine slows both alike and the ratios stay comparable.
@@ -54,10 +54,12 @@ def dressing_memory(bare, dressed) -> dict:
     fit_bytes = sum(tensor_bytes(buffer) for fit in dressed.layer_fits for buffer in fit.buffers())
     clearance_bytes = sum(tensor_bytes(buffer) for clearance in getattr(dressed, "clearances", ())
                           if clearance is not None for buffer in clearance.buffers())
+    tuck_bytes = sum(tensor_bytes(buffer) for tuck in getattr(dressed, "tucks", ())
+                     if tuck is not None for buffer in tuck.buffers())
     merged, own = tensor_bytes(dressed.topology), tensor_bytes(bare.topology)
-    return {"layer_fit_bytes": fit_bytes, "clearance_bytes": clearance_bytes, "topology_bytes": merged,
-            "bare_topology_bytes": own, "topology_added_bytes": merged - own,
-            "added_bytes": fit_bytes + clearance_bytes + merged - own}
+    return {"layer_fit_bytes": fit_bytes, "clearance_bytes": clearance_bytes, "tuck_bytes": tuck_bytes,
+            "topology_bytes": merged, "bare_topology_bytes": own, "topology_added_bytes": merged - own,
+            "added_bytes": fit_bytes + clearance_bytes + tuck_bytes + merged - own}
 
 
 def _vertices_fwd_bwd(prior, repeats: int, device: str) -> float:
@@ -127,9 +129,10 @@ def _tiny(renderer, resolution: int, repeats: int, device: str) -> dict:
         paths = write_tiny_layers(folder)
         bare = TinyPrior()
         bare = bare.to(device) or bare
-        # lifted off the skin as a run lifts them (a suit and a hat: morph.layers.dressing.LIFTED_SLOTS)
+        # lifted off the skin, and the skin tucked under them, as a run does (a suit and a hat:
+        # morph.layers.dressing.LIFTED_SLOTS)
         dressed = DressedPrior(bare, [read_binding(paths[name]) for name in TINY_LAYERS], WORLD_FRAME,
-                               clearances=[DEFAULT_CLEARANCE_M] * len(TINY_LAYERS)).to(device)
+                               clearances=[DEFAULT_CLEARANCE_M] * len(TINY_LAYERS), tuck_skin=True).to(device)
     return compare(bare, dressed, renderer, resolution, repeats, device)
 
 

@@ -30,3 +30,6 @@ class WearConfig:
     # lift clothes, shoes, hats and hair this far off the visible skin under them (metres), so that no skin shows
     # through at a cuff or collar; 0 leaves each layer where its binding file puts it
     clearance: float = DEFAULT_CLEARANCE_M
+    # also push the visible skin under those layers geometry.clearance below the cloth where a body outgrows it
+    # (hidden by the cloth, so the dent does not show: game pipelines' "hide inner mesh"); false keeps the body's skin
+    tuck_skin: bool = True

@@ -30,7 +30,16 @@ def wear_settings(config: Any) -> WearConfig:
         wear = [part for part in wear.split(",")]
     return WearConfig(wear=[str(name).strip() for name in wear if str(name).strip()],
                       delete_hidden=bool(values.get("delete_hidden", True)),
-                      clearance=_clearance(values.get("clearance", DEFAULT_CLEARANCE_M)))
+                      clearance=_clearance(values.get("clearance", DEFAULT_CLEARANCE_M)),
+                      tuck_skin=_flag("tuck_skin", values.get("tuck_skin", True)))
+
+
+def _flag(name: str, value: Any) -> bool:
+    if isinstance(value, bool):
+        return value
+    if isinstance(value, str) and value.strip().lower() in ("true", "false"):
+        return value.strip().lower() == "true"
+    raise ConfigError(f"geometry.{name}={value!r}: give true or false (e.g. geometry.{name}=false)")
 
 
 def _clearance(value: Any) -> float:

@@ -75,12 +75,13 @@ LIFTED_SLOTS = ("suit", "shoes", "hat", "hair")
 
 
 def dress(prior: Any, wear: Sequence[str], prompt: str = "", delete_hidden: bool = True,
-          clearance: float = DEFAULT_CLEARANCE_M) -> Any:
+          clearance: float = DEFAULT_CLEARANCE_M, tuck_skin: bool = True) -> Any:
     """``prior`` wearing ``wear`` (names or ``[auto]``) as a :class:`~morph.layers.outfit.DressedPrior`;
     ``prior`` itself when ``wear`` is empty (the bare body).
 
     ``clearance``: how far the layers of :data:`LIFTED_SLOTS` are kept off the visible skin (metres on the
-    body prior; ``geometry.clearance``); 0 leaves every layer where its binding puts it."""
+    body prior; ``geometry.clearance``); 0 leaves every layer where its binding puts it. ``tuck_skin``: also push the
+    visible skin under those layers ``clearance`` below the cloth (:mod:`morph.layers.tuck`; ``geometry.tuck_skin``)."""
     if not wear:
         return prior
     from .fit import Y_UP_DECIMETRES
@@ -90,4 +91,4 @@ def dress(prior: Any, wear: Sequence[str], prompt: str = "", delete_hidden: bool
     bindings = [read_binding(asset.binding) for asset in assets]
     frame = getattr(catalogue, "frame", None) or Y_UP_DECIMETRES
     clearances = [float(clearance) if asset_slot(asset) in LIFTED_SLOTS else 0.0 for asset in assets]
-    return DressedPrior(prior, bindings, frame, delete_hidden, clearances)
+    return DressedPrior(prior, bindings, frame, delete_hidden, clearances, tuck_skin=tuck_skin)

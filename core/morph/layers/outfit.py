@@ -14,6 +14,9 @@ albedo field, baking, every exporter — dresses without knowing it:
 * clearance: a garment, shoes, a hat or hair is lifted ``clearance`` off the visible skin under it
   (:mod:`.clearance`), so the ring of skin MPFB2's rule keeps at a cuff or collar never shows
   through the cloth; with it the layer is piecewise linear in the body's vertices, not linear.
+* tuck: then the visible skin under such a layer is pushed ``clearance`` below the cloth over it
+  (:mod:`.tuck`, ``tuck_skin``), where a body in the far corners of the box grows outside the cloth;
+  the covered skin is hidden, so the dent does not show. The bare body is never moved.
 * skin: each layer vertex's weights from the body vertices it is bound to (:mod:`.skin`).
 * expressions: a layer follows an expression through the fit's linear part,
   ``delta_layer = fit(t + d) − fit(t)`` on the template ``t`` (helper vertices take the delta of
@@ -51,12 +54,17 @@ from .fit import BindingFrame, LayerFit, Y_UP_DECIMETRES
 from .material import layer_surface
 from .mesh import read_layer_mesh
 from .skin import layer_skin, nearest_body_vertex
+from .tuck import SkinTuck
 
-__all__ = ["DressedPrior", "hidden_polygons", "CLEARANCE_RINGS"]
+__all__ = ["DressedPrior", "hidden_polygons", "CLEARANCE_RINGS", "TUCK_RINGS"]
 
 #: polygon rings around a layer vertex's bound body vertices that its skin clearance looks at (MakeHuman's
 #: 1-2 cm edges: the 2.5 cm a push reaches to the side)
 CLEARANCE_RINGS = 3
+#: polygon rings around a layer vertex's bound body vertices whose skin it may tuck under it (:mod:`.tuck`): loose
+#: cloth (a jacket over the belly) hangs 4-5 cm off the skin and is bound to skin as far to the side, which three
+#: rings of MakeHuman's 1-2 cm edges do not reach; a hand beside the hip is dozens of rings away (through the arm)
+TUCK_RINGS = 5
 
 
 def hidden_polygons(polygon_sizes: np.ndarray, polygon_vertices: np.ndarray, hidden: np.ndarray,
@@ -112,13 +120,17 @@ class DressedPrior:
         delete_hidden: drop the body polygons the layers hide (True, MPFB2's behaviour).
         clearances: per layer, how far (world units: metres on the body) to lift it off the visible skin
             under it (:mod:`.clearance`); 0 leaves a layer as its binding puts it; None: 0 for every layer.
+        tuck_skin: also push the visible skin under each lifted layer that far below the cloth (:mod:`.tuck`);
+            False (the default here; ``geometry.tuck_skin`` is true) leaves the body rows the bare body's.
 
     Attributes beyond the prior's: ``wear`` (the layer names), ``inner`` (the wrapped prior),
-    ``layer_fits`` (one :class:`LayerFit` per layer), ``num_body_vertices``.
+    ``layer_fits`` (one :class:`LayerFit` per layer), ``clearances`` and ``tucks`` (one
+    :class:`~.clearance.SkinClearance` / :class:`~.tuck.SkinTuck` or None per layer), ``num_body_vertices``.
     """
 
     def __init__(self, prior: Any, bindings: Sequence[Binding], frame: BindingFrame = Y_UP_DECIMETRES,
-                 delete_hidden: bool = True, clearances: Sequence[float] | None = None) -> None:
+                 delete_hidden: bool = True, clearances: Sequence[float] | None = None,
+                 tuck_skin: bool = False) -> None:
         self.inner = prior
         self.wear = tuple(binding.path.stem for binding in bindings)
         if len(set(self.wear)) != len(self.wear):
@@ -140,12 +152,13 @@ class DressedPrior:
         self._regions = self._merge_regions(bindings, meshes)
         for fit in self.layer_fits:  # the steps run in float32: no per-step conversion of the fits' buffers
             fit.to(torch.float32)
-        self.clearances = self._clearances(template, bindings, clearances)
+        self.clearances, self.tucks = self._clearances(template, bindings, clearances, bool(tuck_skin))
         self.to(prior.bounds[0].device)  # the index buffers built here on the CPU go where the prior is
 
     def _clearances(self, template: torch.Tensor, bindings: Sequence[Binding],
-                    clearances: Sequence[float] | None) -> list:
-        """One :class:`SkinClearance` (or None) per layer, its candidates chosen on the mean template."""
+                    clearances: Sequence[float] | None, tuck_skin: bool) -> tuple[list, list]:
+        """(one :class:`SkinClearance` or None per layer, one :class:`SkinTuck` or None per layer), their candidates
+        chosen on the mean template."""
         values = [0.0] * len(self.wear) if clearances is None else [float(value) for value in clearances]
         if len(values) != len(self.wear):
             raise TopologyMismatchError(f"{len(values)} clearances for {len(self.wear)} layers {list(self.wear)}")
@@ -155,17 +168,25 @@ class DressedPrior:
         body_rest = template[torch.as_tensor(self._template_body_index)].float()
         body = self.inner.topology
         sizes, corners = body.polygon_sizes.cpu().numpy(), body.polygon_vertices.cpu().numpy()
-        made = []
+        made, tucks, offset = [], [], n
         for fit, binding, value in zip(self.layer_fits, bindings, values):
+            start, offset = offset, offset + fit.num_vertices
             if value <= 0:
                 made.append(None)
+                tucks.append(None)
                 continue
             with torch.no_grad():
                 layer_rest = fit(template[None].float())[0]
             # the skin under a layer vertex: around the body vertices its binding names (a helper's nearest skin)
             pool = ring_pool(self._template_to_body[binding.indices], sizes, corners, n, CLEARANCE_RINGS)
             made.append(SkinClearance(layer_rest, body_rest, skin_triangles, value, pool=pool))
-        return made
+            if not tuck_skin:
+                tucks.append(None)
+                continue
+            own = triangles[((triangles >= start) & (triangles < offset)).all(dim=1)] - start
+            pool = ring_pool(self._template_to_body[binding.indices], sizes, corners, n, TUCK_RINGS)
+            tucks.append(SkinTuck(layer_rest, body_rest, skin_triangles, own, pool, value))
+        return made, tucks
 
     # ---- the template (LinearPrior.template_vertices / template_body_index; the body itself without them) ----
     def _template(self, coeffs: torch.Tensor) -> torch.Tensor:
@@ -216,6 +237,10 @@ class DressedPrior:
                 normals = vertex_normals(body, clearance.triangles) if normals is None else normals
                 layer = clearance(body, layer, normals)
             layers.append(layer)
+        for tuck, layer in zip(self.tucks, layers):  # the skin under each lifted layer, in wear order
+            if tuck is not None:  # the lifts' skin normals gate the tuck too (the tucks move only covered skin)
+                normals = vertex_normals(body, tuck.triangles) if normals is None else normals
+                body = tuck(body, layer, normals)
         return torch.cat([body, *layers], dim=1)
 
     def joints(self, coeffs: torch.Tensor) -> torch.Tensor:
@@ -230,9 +255,9 @@ class DressedPrior:
         self.inner = moved if moved is not None else self.inner
         for fit in self.layer_fits:
             fit.to(device)
-        for clearance in self.clearances:
-            if clearance is not None:
-                clearance.to(device)
+        for module in (*self.clearances, *self.tucks):
+            if module is not None:
+                module.to(device)
         if self._body_rows is not None:
             self._body_rows = self._body_rows.to(device)
         return self

@@ -29,7 +29,7 @@ def dress_for_run(prior: Any, config: Any, prompt: str, recorded: Sequence[str] 
     if not settings.wear:
         return prior
     return dress(prior, list(recorded) if recorded else settings.wear, prompt, settings.delete_hidden,
-                 settings.clearance)
+                 settings.clearance, settings.tuck_skin)
 
 
 def worn_layers(prior: Any) -> list[str] | None:

@@ -190,15 +190,16 @@ def _layer_parts(dressed):
 
 
 def check_layers(prior, names: list[str], shapes: int = 50, frames: int | None = None,
-                 progress=None, clearance: float | None = None) -> list[PokeRow]:
+                 progress=None, clearance: float | None = None, tuck_skin: bool = True) -> list[PokeRow]:
     """One :class:`PokeRow` per asset in ``names`` (module doc).
 
     ``frames``: the first so many walk frames (None: all). ``clearance``: the layers' lift off the skin
-    (``geometry.clearance``; None: its default)."""
+    (``geometry.clearance``; None: its default); ``tuck_skin``: the skin pushed under them (``geometry.tuck_skin``)."""
     import torch
 
     from morph.animation.asset import asset_target, posed_vertices, rest_vertices
     from morph.animation.mpfb import read_walk_cycle
+    from morph.config.wear import DEFAULT_CLEARANCE_M
     from morph.layers.dressing import dress
 
     coefficients, _ = box_shapes(prior, shapes)
@@ -208,7 +209,8 @@ def check_layers(prior, names: list[str], shapes: int = 50, frames: int | None =
     walk_frames = list(range(clip.num_frames if frames is None else min(int(frames), clip.num_frames)))
     rows = []
     for name in names:
-        dressed = dress(prior, [name]) if clearance is None else dress(prior, [name], clearance=clearance)
+        dressed = dress(prior, [name], clearance=DEFAULT_CLEARANCE_M if clearance is None else clearance,
+                        tuck_skin=tuck_skin)
         visible, faces, body_faces = _layer_parts(dressed)
         n = dressed.num_body_vertices
         with torch.no_grad():
@@ -274,6 +276,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--full", action="store_true", help="the default body prior, not the quick build")
     parser.add_argument("--clearance", type=float, default=None,
                         help="metres the layers are lifted off the skin (geometry.clearance; default its default)")
+    parser.add_argument("--no-tuck", action="store_true",
+                        help="leave the skin under the layers as it is (geometry.tuck_skin=false)")
     parser.add_argument("--json", action="store_true", help="print JSON rows instead of a table")
     parser.add_argument("--sheet", type=Path, default=None, help="also write a contact sheet PNG (dress_sheet)")
     args = parser.parse_args(argv)
@@ -290,7 +294,7 @@ def main(argv: list[str] | None = None) -> int:
         from .dress_sheet import write_dress_sheet
 
         write_dress_sheet(prior, args.sheet)
-    rows = check_layers(prior, names, args.shapes, args.frames, clearance=args.clearance)
+    rows = check_layers(prior, names, args.shapes, args.frames, clearance=args.clearance, tuck_skin=not args.no_tuck)
     print(json.dumps([asdict(row) for row in rows], indent=2) if args.json else format_table(rows))
     passed = sum(row.max_share <= TARGET_SHARE for row in rows)
     print(f"\n{passed} of {len(rows)} assets at or below {100 * TARGET_SHARE:g} % poking in every pose "
