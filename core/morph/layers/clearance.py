@@ -4,8 +4,9 @@ MakeHuman's bindings place a garment a few millimetres off the body it was autho
 rule deletes only the skin wholly under a garment (:func:`morph.layers.outfit.hidden_polygons`): the
 ring of skin at a cuff, collar or hem stays, and on another body shape — or wherever the artist's
 fit was tight — that ring lies a millimetre or two *outside* the cloth and shows through it (measured
-with ``python -m morph_body.dress_check``: 2.8–21.5 % of the covered visible skin of the suits over
-the shape box and the walk, before this push). Neither MPFB2 nor MakeHuman corrects it; cloth
+with ``python -m morph_body.dress_check --clearance 0`` on the quick build, over the shape box and the walk:
+in its worst pose 0.16–9.8 % of a suit's covered visible skin pokes through, 10 % of a pair of shoes'; with the
+push 12 of the 18 suits and shoes stay at or under 0.5 %, docs/guides/assets.md "Checks"). Neither MPFB2 nor MakeHuman corrects it; cloth
 tools do it with a collision offset (Blender's cloth ``distance_min``, Marvelous Designer's
 "skin offset"). :class:`SkinClearance` does the static part of that on every evaluation of the
 dressed prior's vertices:
@@ -31,7 +32,14 @@ the nearest-vertex search is brute force in chunks (``torch.cdist``), as
 :func:`morph.layers.skin.nearest_body_vertex` does (morph carries no k-d tree library).
 
 Skinned in motion, cloth and skin move by nearly the same weights (:mod:`.skin`), so the rest
-clearance mostly holds in a walk; the dress check measures both.
+clearance mostly holds in a walk; the dress check measures both. What the lift cannot reach — a body in
+the far corners of the box growing through the cloth — :mod:`.tuck` does from the other side, after it:
+it pushes the covered skin in.
+
+:func:`ring_pool` is kept for both: for the lift it showed no measured benefit at ``K = 16`` over the nearest
+visible skin (a review's dress check), but the tuck, which
+looks from the skin towards the cloth over it, needs it (without it a hand hanging beside the hip is pushed
+in by the skirt: ``tests/layers/test_tuck.py``).
 """
 
 from __future__ import annotations

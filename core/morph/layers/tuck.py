@@ -19,21 +19,29 @@ the cloth's tangent plane at ``q_k``; the skin is pushed along the cloth's inwar
 below that plane. ``g`` caps the push: ``g(d) = d`` up to ``cap`` and then fades linearly to 0 at
 ``1.5 · cap`` (skin that far out along the cloth's normal is outside the garment, not under it, and is never
 pulled in; the fade keeps ``p'`` continuous and monotone in ``h``). The lateral weight
-``w_k = clamp((reach − lateral_k) / (reach − inner), 0, 1)`` (``lateral_k``: ``p − q_k`` less its part along
-``m_k``) is 1 within ``inner`` of a cloth vertex — under a garment's interior some cloth vertex is always that
-close — and fades to 0 at ``reach``, so the dent fades out past a hem and skin that is not under cloth never
-moves; it is further multiplied by ``clamp((m_k · n − 0.25) / 0.25, 0, 1)`` with the skin's normal ``n``, so a
-cloth vertex whose normal has turned away from the skin in this shape (cloth folded over in a far corner of the
-box) pushes nothing.
+``w_k = clamp((reach_k − lateral_k) / (reach_k − inner_k), 0, 1)`` (``lateral_k``: ``p − q_k`` less its part
+along ``m_k``) is 1 within ``inner_k`` of a cloth vertex — the larger of :data:`TUCK_INNER_M` and the mean
+length of the cloth's edges at ``q_k``, since skin under a garment's interior has a cloth vertex about that
+close (a low-poly top has 4–5 cm triangles) — and fades to 0 over the next :data:`TUCK_REACH_M` −
+:data:`TUCK_INNER_M` (or that edge length), so the push stays continuous where the skin slides along the cloth
+in another shape. It is further multiplied by ``clamp((m_k · n − 0.7) / 0.2, 0, 1)`` with the skin's normal ``n``
+in the shape evaluated: a plane from a quarter way round a sleeve would drag the skin sideways, and cloth whose
+normal has turned away from the skin (folded over in a far corner of the box) says nothing about it.
 
-The candidates — the ``K`` layer vertices nearest each visible skin vertex among those whose bindings
-name body vertices within a few polygon rings of it (the inverse of :func:`.clearance.ring_pool`'s table;
-not merely the nearest cloth: in an A pose a hand hangs beside the hip a skirt covers), within ``reach``
-of it, and whose normal lies within 60° of the skin's (a cuff's rim faces along the arm: its tangent plane
-says nothing about the skin inside the cuff) — are chosen once, on the mean shape, as the lift's are: the
-layer is bound to the skin, so the same cloth stays over it in every shape of the box. The push is then
-piecewise linear in the body's and the layer's vertices (gradients reach the coefficients through ``p``,
-``q`` and ``m``). Hand-written for the reason :mod:`.clearance` gives (no library does a batched,
+The candidates are chosen once, on the mean shape, as the lift's are (the layer is bound to the skin, so
+the same cloth stays over it in every shape of the box): for each visible skin vertex, the ``K`` layer
+vertices nearest it among those whose bindings name body vertices within a few polygon rings of it (the
+inverse of :func:`.clearance.ring_pool`'s table, :data:`morph.layers.outfit.TUCK_RINGS`; not merely the
+nearest cloth: in an A pose a hand hangs beside the hip a skirt covers), within :data:`CANDIDATE_M` of it
+(loose cloth hangs centimetres off the mean body), whose normal lies within 60° of the skin's (a cuff's rim
+faces along the arm: its tangent plane says nothing about the skin inside the cuff). And a skin vertex is
+tucked at all only when it is *under* the cloth on the mean shape: the line through it along its nearest
+candidate's normal crosses one of its candidates' triangles within :data:`COVERED_M` either way, or passes
+less than half a triangle past its edge (:data:`COVERED_SLACK`). Skin past a hem or a cuff, and skin in an
+opening (a neckline), is therefore never moved; the lateral fade only keeps the push continuous where a
+covered vertex slides towards the edge of its cloth in another shape. The push is piecewise linear in the
+body's and the layer's vertices (gradients reach the coefficients through ``p``, ``q``, ``m`` and ``n``).
+Hand-written for the reason :mod:`.clearance` gives (no library does a batched,
 differentiable skin offset in torch).
 """
 
@@ -50,21 +58,36 @@ __all__ = ["SkinTuck", "TUCK_CAP_M", "TUCK_INNER_M", "TUCK_REACH_M"]
 #: the farthest a skin vertex is pushed in: the far box's features stand 1–3 cm outside the cloth
 #: (docs/guides/assets.md, "Checks"); skin further out than 1.5x this along the cloth's normal is not moved
 TUCK_CAP_M = 0.03
-#: lateral distance from a cloth vertex within which the skin is pushed fully (MakeHuman's cloth edges are
-#: 1–2 cm, so skin under a garment's interior has a cloth vertex about this close)
+#: lateral distance from a cloth vertex within which the skin is pushed fully, at least (MakeHuman's cloth edges are
+#: 1–2 cm, so skin under a garment's interior has a cloth vertex about this close; longer edges widen it)
 TUCK_INNER_M = 0.01
-#: lateral distance at which the push has faded out (past a hem or a cuff)
+#: lateral distance at which the push has faded out where the edges are short
 TUCK_REACH_M = 0.02
-#: a skin vertex is tucked only when, on the mean shape, its normal line crosses the cloth within this either way
-COVERED_M = 0.06
 #: the farthest a candidate layer vertex may be from its skin vertex on the mean shape: loose cloth (a shirt over
 #: the belly) hangs centimetres off the mean body, and a body in the far box grows through it
 CANDIDATE_M = 0.06
+#: a skin vertex is tucked only when, on the mean shape, its line along the cloth's normal crosses the cloth within
+#: this either way...
+COVERED_M = 0.06
 #: ... or passes this far past a triangle's edge (barycentric: half a triangle, 5–10 mm on MakeHuman's cloth): the
 #: skin right at a hem, which a body elsewhere in the box grows under the cloth
 COVERED_SLACK = 0.5
+#: a candidate pushes fully where its cloth normal is within ~26° of the skin's in the shape evaluated (cosine), and not
+#: at all beyond ~45°: a plane from a quarter way round a sleeve would drag the skin sideways
+FACING_FULL, FACING_ZERO = 0.9, 0.7
 #: a candidate's cloth normal must lie within this angle's cosine of the skin's normal (60°)
 ALIGNED = 0.5
+
+
+def _mean_edge(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """[M] the mean length of the triangle edges at each vertex (0 for a vertex of no triangle)."""
+    total, count = np.zeros(len(vertices)), np.zeros(len(vertices))
+    for a, b in ((0, 1), (1, 2), (2, 0)):
+        length = np.linalg.norm(vertices[faces[:, a]] - vertices[faces[:, b]], axis=1)
+        for end in (a, b):
+            np.add.at(total, faces[:, end], length)
+            np.add.at(count, faces[:, end], 1)
+    return total / np.maximum(count, 1)
 
 
 def _covered(points: np.ndarray, normals: np.ndarray, layer: np.ndarray, faces: np.ndarray,
@@ -173,6 +196,13 @@ class SkinTuck(torch.nn.Module):
         self.register_buffer("skin_index", torch.as_tensor(skin_index[covered], dtype=torch.int64))
         self.register_buffer("candidates", torch.as_tensor(chosen[covered], dtype=torch.int64).reshape(-1, k))
         self.register_buffer("orientation", torch.as_tensor(sign[covered], dtype=torch.float32).reshape(-1, k))
+        # the lateral plateau and reach scale with the cloth's own edges there: a low-poly top has 4-5 cm triangles,
+        # and skin under its middle is that far from every vertex of it
+        edge = _mean_edge(layer_rest.numpy(), faces.numpy())[self.candidates.numpy()]
+        inner = np.maximum(self.inner_m, edge)
+        self.register_buffer("inner", torch.as_tensor(inner, dtype=torch.float32))
+        self.register_buffer("reach", torch.as_tensor(inner + np.maximum(self.reach_m - self.inner_m, edge),
+                                                      dtype=torch.float32))
         self.register_buffer("layer_triangles", faces)
         self.register_buffer("triangles", skin)
 
@@ -189,10 +219,11 @@ class SkinTuck(torch.nn.Module):
         offset = skin[:, :, None] - cloth
         height = (offset * cloth_normals).sum(-1)  # above each candidate's tangent plane
         lateral = (offset - height[..., None] * cloth_normals).norm(dim=-1)
-        weight = ((self.reach_m - lateral) / (self.reach_m - self.inner_m)).clamp(0.0, 1.0)
+        inner, reach = self.inner.to(lateral.dtype), self.reach.to(lateral.dtype)
+        weight = ((reach - lateral) / (reach - inner)).clamp(0.0, 1.0)
         # cloth turned away from the skin in this shape (a fold in the far box) says nothing about the skin under it
         facing = (cloth_normals * _gather_rows(body_normals, self.skin_index)[:, :, None]).sum(-1)
-        weight = weight * ((facing - ALIGNED / 2) / (ALIGNED / 2)).clamp(0.0, 1.0)
+        weight = weight * ((facing - FACING_ZERO) / (FACING_FULL - FACING_ZERO)).clamp(0.0, 1.0)
         needed = torch.relu(height + self.depth_m)
         fade = ((1.5 * self.cap_m - needed) / (0.5 * self.cap_m)).clamp(0.0, 1.0)
         push = weight * needed * fade  # [B, S, K]
