@@ -108,11 +108,13 @@ def test_tuck_off_or_no_clearance_leaves_the_body_rows_the_bare_bodys(layers):
     bare = TinyPrior()
     for dressed in (DressedPrior(TinyPrior(), bindings, WORLD_FRAME, clearances=[0.02, 0.02]),
                     DressedPrior(TinyPrior(), bindings, WORLD_FRAME, clearances=[0.0, 0.0], tuck_skin=True)):
-        assert dressed.tucks == [None, None]
+        assert dressed.skin_tuck is None
         with torch.no_grad():
             torch.testing.assert_close(dressed.vertices(coeffs)[0, :9], bare.vertices(coeffs)[0], rtol=0, atol=0)
     tucked = DressedPrior(TinyPrior(), bindings, WORLD_FRAME, clearances=[0.02, 0.0], tuck_skin=True)
-    assert tucked.tucks[0] is not None and tucked.tucks[1] is None
+    apron = tucked.layer_fits[0].num_vertices
+    assert tucked.skin_tuck is not None and tucked.skin_tuck.depth_m == 0.02
+    assert int(tucked.skin_tuck.layer_triangles.max()) < apron  # only the lifted apron's cloth
 
 
 def test_geometry_tuck_skin_is_read_checked_and_given_to_the_dressed_prior(tmp_path):
@@ -123,5 +125,5 @@ def test_geometry_tuck_skin_is_read_checked_and_given_to_the_dressed_prior(tmp_p
     with registered_tiny_layers(tmp_path):
         on = dress(TinyPrior(), ["apron", "cap"], clearance=0.004)
         off = dress(TinyPrior(), ["apron", "cap"], clearance=0.004, tuck_skin=False)
-    assert [t is not None and t.depth_m for t in on.tucks] == [0.004, 0.004]
-    assert off.tucks == [None, None]
+    assert on.skin_tuck is not None and on.skin_tuck.depth_m == 0.004
+    assert off.skin_tuck is None

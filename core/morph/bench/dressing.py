@@ -54,8 +54,8 @@ def dressing_memory(bare, dressed) -> dict:
     fit_bytes = sum(tensor_bytes(buffer) for fit in dressed.layer_fits for buffer in fit.buffers())
     clearance_bytes = sum(tensor_bytes(buffer) for clearance in getattr(dressed, "clearances", ())
                           if clearance is not None for buffer in clearance.buffers())
-    tuck_bytes = sum(tensor_bytes(buffer) for tuck in getattr(dressed, "tucks", ())
-                     if tuck is not None for buffer in tuck.buffers())
+    tuck = getattr(dressed, "skin_tuck", None)
+    tuck_bytes = sum(tensor_bytes(buffer) for buffer in tuck.buffers()) if tuck is not None else 0
     merged, own = tensor_bytes(dressed.topology), tensor_bytes(bare.topology)
     return {"layer_fit_bytes": fit_bytes, "clearance_bytes": clearance_bytes, "tuck_bytes": tuck_bytes,
             "topology_bytes": merged, "bare_topology_bytes": own, "topology_added_bytes": merged - own,

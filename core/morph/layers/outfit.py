@@ -124,8 +124,9 @@ class DressedPrior:
             False (the default here; ``geometry.tuck_skin`` is true) leaves the body rows the bare body's.
 
     Attributes beyond the prior's: ``wear`` (the layer names), ``inner`` (the wrapped prior),
-    ``layer_fits`` (one :class:`LayerFit` per layer), ``clearances`` and ``tucks`` (one
-    :class:`~.clearance.SkinClearance` / :class:`~.tuck.SkinTuck` or None per layer), ``num_body_vertices``.
+    ``layer_fits`` (one :class:`LayerFit` per layer), ``clearances`` (one :class:`~.clearance.SkinClearance` or
+    None per layer), ``skin_tuck`` (one :class:`~.tuck.SkinTuck` for the lifted layers together, or None),
+    ``num_body_vertices``.
     """
 
     def __init__(self, prior: Any, bindings: Sequence[Binding], frame: BindingFrame = Y_UP_DECIMETRES,
@@ -152,13 +153,14 @@ class DressedPrior:
         self._regions = self._merge_regions(bindings, meshes)
         for fit in self.layer_fits:  # the steps run in float32: no per-step conversion of the fits' buffers
             fit.to(torch.float32)
-        self.clearances, self.tucks = self._clearances(template, bindings, clearances, bool(tuck_skin))
+        self.clearances, self.skin_tuck = self._clearances(template, bindings, clearances, bool(tuck_skin))
         self.to(prior.bounds[0].device)  # the index buffers built here on the CPU go where the prior is
 
     def _clearances(self, template: torch.Tensor, bindings: Sequence[Binding],
-                    clearances: Sequence[float] | None, tuck_skin: bool) -> tuple[list, list]:
-        """(one :class:`SkinClearance` or None per layer, one :class:`SkinTuck` or None per layer), their candidates
-        chosen on the mean template."""
+                    clearances: Sequence[float] | None, tuck_skin: bool) -> tuple[list, SkinTuck | None]:
+        """(one :class:`SkinClearance` or None per layer, one :class:`SkinTuck` for every lifted layer together or
+        None), their candidates chosen on the mean template. One tuck for all layers: a skin vertex under two (a
+        suit's trousers in a shoe) takes the deepest push, and the step runs its few dozen small ops once."""
         values = [0.0] * len(self.wear) if clearances is None else [float(value) for value in clearances]
         if len(values) != len(self.wear):
             raise TopologyMismatchError(f"{len(values)} clearances for {len(self.wear)} layers {list(self.wear)}")
@@ -168,25 +170,32 @@ class DressedPrior:
         body_rest = template[torch.as_tensor(self._template_body_index)].float()
         body = self.inner.topology
         sizes, corners = body.polygon_sizes.cpu().numpy(), body.polygon_vertices.cpu().numpy()
-        made, tucks, offset = [], [], n
-        for fit, binding, value in zip(self.layer_fits, bindings, values):
+        made, offset, tucked = [], n, []  # tucked: (layer, rest, own triangles, pool, clearance)
+        for index, (fit, binding, value) in enumerate(zip(self.layer_fits, bindings, values)):
             start, offset = offset, offset + fit.num_vertices
             if value <= 0:
                 made.append(None)
-                tucks.append(None)
                 continue
             with torch.no_grad():
                 layer_rest = fit(template[None].float())[0]
             # the skin under a layer vertex: around the body vertices its binding names (a helper's nearest skin)
             pool = ring_pool(self._template_to_body[binding.indices], sizes, corners, n, CLEARANCE_RINGS)
             made.append(SkinClearance(layer_rest, body_rest, skin_triangles, value, pool=pool))
-            if not tuck_skin:
-                tucks.append(None)
-                continue
-            own = triangles[((triangles >= start) & (triangles < offset)).all(dim=1)] - start
-            pool = ring_pool(self._template_to_body[binding.indices], sizes, corners, n, TUCK_RINGS)
-            tucks.append(SkinTuck(layer_rest, body_rest, skin_triangles, own, pool, value))
-        return made, tucks
+            if tuck_skin:
+                own = triangles[((triangles >= start) & (triangles < offset)).all(dim=1)] - start
+                pool = ring_pool(self._template_to_body[binding.indices], sizes, corners, n, TUCK_RINGS)
+                tucked.append((index, layer_rest, own, pool, value))
+        self._tucked_layers = [item[0] for item in tucked]
+        if not tucked:
+            return made, None
+        starts = np.cumsum([0] + [len(item[1]) for item in tucked])
+        width = max(int(item[3].shape[1]) for item in tucked)
+        pools = [torch.nn.functional.pad(item[3], (0, width - int(item[3].shape[1])), value=-1) for item in tucked]
+        depth = torch.cat([torch.full((len(item[1]),), item[4], dtype=torch.float64) for item in tucked])
+        tuck = SkinTuck(torch.cat([item[1] for item in tucked]), body_rest, skin_triangles,
+                        torch.cat([item[2] + int(first) for item, first in zip(tucked, starts)]), torch.cat(pools),
+                        depth)
+        return made, tuck
 
     # ---- the template (LinearPrior.template_vertices / template_body_index; the body itself without them) ----
     def _template(self, coeffs: torch.Tensor) -> torch.Tensor:
@@ -237,10 +246,9 @@ class DressedPrior:
                 normals = vertex_normals(body, clearance.triangles) if normals is None else normals
                 layer = clearance(body, layer, normals)
             layers.append(layer)
-        for tuck, layer in zip(self.tucks, layers):  # the skin under each lifted layer, in wear order
-            if tuck is not None:  # the lifts' skin normals gate the tuck too (the tucks move only covered skin)
-                normals = vertex_normals(body, tuck.triangles) if normals is None else normals
-                body = tuck(body, layer, normals)
+        if self.skin_tuck is not None:  # the skin under every lifted layer at once; the lifts' skin normals gate it
+            normals = vertex_normals(body, self.skin_tuck.triangles) if normals is None else normals
+            body = self.skin_tuck(body, torch.cat([layers[index] for index in self._tucked_layers], dim=1), normals)
         return torch.cat([body, *layers], dim=1)
 
     def joints(self, coeffs: torch.Tensor) -> torch.Tensor:
@@ -255,7 +263,7 @@ class DressedPrior:
         self.inner = moved if moved is not None else self.inner
         for fit in self.layer_fits:
             fit.to(device)
-        for module in (*self.clearances, *self.tucks):
+        for module in (*self.clearances, self.skin_tuck):
             if module is not None:
                 module.to(device)
         if self._body_rows is not None:

@@ -139,22 +139,25 @@ class SkinTuck(torch.nn.Module):
         pool: [M, P] the body vertices each layer vertex lies over (−1 pads; :func:`.clearance.ring_pool`);
             None: every visible skin vertex for every layer vertex (tests; a body may then be pushed by cloth
             that only passes near it).
-        depth_m: ``c``, how far below the cloth's tangent plane the skin is put (world units).
+        depth_m: ``c``, how far below the cloth's tangent plane the skin is put (world units); a float, or [M] per
+            layer vertex (one module for several layers concatenated, each with its own clearance).
         cap_m, inner_m, reach_m: the push's cap and its lateral plateau and reach (module doc).
         neighbours: ``K``.
 
     ``forward(body [B, N, 3], layer [B, M, 3], body_normals=None) -> [B, N, 3]``. Buffers: ``skin_index`` [S] (the
     skin vertices under the layer with a candidate), ``candidates`` [S, K] (layer indices; a missing one repeats the
-    nearest), ``orientation`` [S, K] (±1: the sign that turns the layer's normal outward there),
+    nearest), ``orientation`` [S, K] (±1: the sign that turns the layer's normal outward there), ``depth``, ``inner``,
+    ``reach`` [S, K] (each candidate's ``c`` and lateral plateau and reach),
     ``layer_triangles`` [G, 3], ``triangles`` [F, 3] (the visible skin's).
     """
 
     def __init__(self, layer_rest: torch.Tensor, body_rest: torch.Tensor, skin_triangles: torch.Tensor,
-                 layer_triangles: torch.Tensor, pool: torch.Tensor | None, depth_m: float,
+                 layer_triangles: torch.Tensor, pool: torch.Tensor | None, depth_m: float | torch.Tensor,
                  cap_m: float = TUCK_CAP_M, inner_m: float = TUCK_INNER_M, reach_m: float = TUCK_REACH_M,
                  neighbours: int = NEIGHBOURS) -> None:
         super().__init__()
-        self.depth_m, self.cap_m = float(depth_m), float(cap_m)
+        depth = np.broadcast_to(np.asarray(torch.as_tensor(depth_m, dtype=torch.float64)), (len(layer_rest),))
+        self.depth_m, self.cap_m = float(depth.max(initial=0.0)), float(cap_m)
         self.inner_m, self.reach_m = float(inner_m), float(reach_m)
         if not 0 <= self.inner_m < self.reach_m:
             raise ValueError(f"SkinTuck: inner_m={inner_m} must lie in [0, reach_m={reach_m})")
@@ -203,6 +206,7 @@ class SkinTuck(torch.nn.Module):
         self.register_buffer("inner", torch.as_tensor(inner, dtype=torch.float32))
         self.register_buffer("reach", torch.as_tensor(inner + np.maximum(self.reach_m - self.inner_m, edge),
                                                       dtype=torch.float32))
+        self.register_buffer("depth", torch.as_tensor(depth[self.candidates.numpy()], dtype=torch.float32))
         self.register_buffer("layer_triangles", faces)
         self.register_buffer("triangles", skin)
 
@@ -224,7 +228,7 @@ class SkinTuck(torch.nn.Module):
         # cloth turned away from the skin in this shape (a fold in the far box) says nothing about the skin under it
         facing = (cloth_normals * _gather_rows(body_normals, self.skin_index)[:, :, None]).sum(-1)
         weight = weight * ((facing - FACING_ZERO) / (FACING_FULL - FACING_ZERO)).clamp(0.0, 1.0)
-        needed = torch.relu(height + self.depth_m)
+        needed = torch.relu(height + self.depth.to(height.dtype))
         fade = ((1.5 * self.cap_m - needed) / (0.5 * self.cap_m)).clamp(0.0, 1.0)
         push = weight * needed * fade  # [B, S, K]
         largest = push.argmax(dim=-1, keepdim=True)

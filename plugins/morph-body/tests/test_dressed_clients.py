@@ -151,12 +151,15 @@ def test_a_dressed_walk_played_in_blender_moves_every_layer_with_the_body(dresse
 
 def test_poke_through_on_a_fast_subset_stays_where_it_was_measured(rig_prior):
     """3 shapes (the two height extremes first) and 4 walk frames on game_engine, one suit and one pair of shoes,
-    lifted off the skin by the default geometry.clearance, and the suit once more as its binding puts it.
+    lifted off the skin by the default geometry.clearance and the skin tucked under them (geometry.tuck_skin),
+    the suit once more untucked, and once as its binding puts it.
 
-    Measured (2026-12-25, the quick build; docs/guides/assets.md "Checks"): male_casualsuit01 lifted at most
-    0.5 % of its ~520 covered skin vertices poking, 1-3 % unlifted (the neck under the collar, the wrists
-    under the cuffs), shoes01 0 %. Bounds: 1.5 % and 0.5 %, and the lift must help, so a fitter, skinning,
-    delete-rule or clearance change that lets the skin through the cloth fails, and float noise does not."""
+    Measured (2026-12-25, the quick build; docs/guides/assets.md "Checks"): male_casualsuit01 lifted and tucked
+    at most 0.22 % of its ~520 covered skin vertices poking (mean 0.14 %; untucked 0.22 %, mean 0.17 %), 0.75 %
+    unlifted (mean 0.49 %: the neck under the collar, the wrists under the cuffs), shoes01 0 %. Bounds: 0.5 %
+    (issue #30's target) for both, the tuck must not raise the suit's mean and the lift must lower it, so a
+    fitter, skinning, delete-rule, clearance or tuck change that lets the skin through the cloth fails, and
+    float noise does not."""
     require_makehuman_assets()
     from morph_body.dress_check import check_layers
 
@@ -165,10 +168,12 @@ def test_poke_through_on_a_fast_subset_stays_where_it_was_measured(rig_prior):
     suit, shoes = rows["male_casualsuit01"], rows["shoes01"]
     assert suit.poses == shoes.poses == 7
     assert suit.covered_mean > 300 and shoes.covered_mean > 20  # the check sees the skin under the cloth
-    assert suit.max_share <= 0.015, suit
+    assert suit.max_share <= 0.005, suit
     assert shoes.max_share <= 0.005, shoes
+    untucked = check_layers(prior, ["male_casualsuit01"], shapes=3, frames=4, tuck_skin=False)[0]
+    assert suit.mean_share <= untucked.mean_share + 1e-9, (suit, untucked)
     unlifted = check_layers(prior, ["male_casualsuit01"], shapes=3, frames=4, clearance=0.0)[0]
-    assert unlifted.mean_share > suit.mean_share, (unlifted, suit)
+    assert unlifted.mean_share > untucked.mean_share, (unlifted, untucked)
 
 
 def test_the_poke_share_counts_skin_outside_every_sheet_of_the_layer():
