@@ -199,7 +199,6 @@ def check_layers(prior, names: list[str], shapes: int = 50, frames: int | None =
 
     from morph.animation.asset import asset_target, posed_vertices, rest_vertices
     from morph.animation.mpfb import read_walk_cycle
-    from morph.config.wear import DEFAULT_CLEARANCE_M
     from morph.layers.dressing import dress
 
     coefficients, _ = box_shapes(prior, shapes)
@@ -209,8 +208,8 @@ def check_layers(prior, names: list[str], shapes: int = 50, frames: int | None =
     walk_frames = list(range(clip.num_frames if frames is None else min(int(frames), clip.num_frames)))
     rows = []
     for name in names:
-        dressed = dress(prior, [name], clearance=DEFAULT_CLEARANCE_M if clearance is None else clearance,
-                        tuck_skin=tuck_skin)
+        lift = {} if clearance is None else {"clearance": clearance}  # None: dress()'s default, geometry.clearance's
+        dressed = dress(prior, [name], tuck_skin=tuck_skin, **lift)
         visible, faces, body_faces = _layer_parts(dressed)
         n = dressed.num_body_vertices
         with torch.no_grad():
