@@ -65,6 +65,9 @@ CLEARANCE_RINGS = 3
 #: cloth (a jacket over the belly) hangs 4-5 cm off the skin and is bound to skin as far to the side, which three
 #: rings of MakeHuman's 1-2 cm edges do not reach; a hand beside the hip is dozens of rings away (through the arm)
 TUCK_RINGS = 5
+#: candidate layer vertices per tucked skin vertex (half the lift's 16: the gathers are most of the tuck's time, and
+#: dress check on --full was no worse on the four suits tried: worst shares equal, means within ±0.08 %)
+TUCK_NEIGHBOURS = 8
 
 
 def hidden_polygons(polygon_sizes: np.ndarray, polygon_vertices: np.ndarray, hidden: np.ndarray,
@@ -194,7 +197,7 @@ class DressedPrior:
         depth = torch.cat([torch.full((len(item[1]),), item[4], dtype=torch.float64) for item in tucked])
         tuck = SkinTuck(torch.cat([item[1] for item in tucked]), body_rest, skin_triangles,
                         torch.cat([item[2] + int(first) for item, first in zip(tucked, starts)]), torch.cat(pools),
-                        depth)
+                        depth, neighbours=TUCK_NEIGHBOURS)
         return made, tuck
 
     # ---- the template (LinearPrior.template_vertices / template_body_index; the body itself without them) ----
