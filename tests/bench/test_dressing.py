@@ -35,7 +35,8 @@ def test_the_dressing_suite_times_bare_and_dressed_side_by_side_and_counts_the_l
     assert memory["layer_fit_bytes"] == (4 + 5) * per_vertex + 2 * per_layer
     assert memory["topology_added_bytes"] == memory["topology_bytes"] - memory["bare_topology_bytes"] > 0
     assert memory["clearance_bytes"] > 0  # the apron, 1 cm in front of the wall, has skin to keep off
-    assert memory["added_bytes"] == (memory["layer_fit_bytes"] + memory["clearance_bytes"]
+    assert memory["tuck_bytes"] > 0  # the skin tuck's tables (the run's default geometry.tuck_skin)
+    assert memory["added_bytes"] == (memory["layer_fit_bytes"] + memory["clearance_bytes"] + memory["tuck_bytes"]
                                      + memory["topology_added_bytes"])
 
 
