@@ -127,3 +127,13 @@ def test_geometry_tuck_skin_is_read_checked_and_given_to_the_dressed_prior(tmp_p
         off = dress(TinyPrior(), ["apron", "cap"], clearance=0.004, tuck_skin=False)
     assert on.skin_tuck is not None and on.skin_tuck.depth_m == 0.004
     assert off.skin_tuck is None
+
+
+def test_cloth_turned_away_from_the_skin_in_a_shape_pushes_nothing():
+    skin, _, skin_triangles = _grid(7, 7)
+    cloth, _, cloth_triangles = _grid(7, 7, origin=(0.0, 0.0, -0.002))
+    tuck = SkinTuck(cloth, skin, skin_triangles, cloth_triangles, None, 0.003)
+    # the same cloth stood on edge (a fold in a far corner of the box): its normals run along the skin
+    turned = torch.stack([cloth[:, 0], torch.full_like(cloth[:, 1], 0.03), cloth[:, 1] - 0.03], dim=1)
+    torch.testing.assert_close(tuck(skin[None], turned[None])[0], skin)
+    assert tuck(skin[None], cloth[None])[0][:, 2].max().item() == pytest.approx(-0.005, abs=1e-9)
