@@ -84,7 +84,8 @@ def test_a_hand_beside_the_hip_is_not_pushed_in_by_the_skirt():
     tucked, _ = _tucked(skin, skin_triangles, skirt, skirt_triangles, pool=pool)
     torch.testing.assert_close(tucked, skin)  # the hip is under the skirt already, the hand is not under it
     unpooled, _ = _tucked(skin, skin_triangles, skirt, skirt_triangles, pool=None)
-    torch.testing.assert_close(unpooled[hand_rows, 2], torch.zeros(9, dtype=torch.float64))  # nearest cloth alone: through the hip
+    # the nearest cloth alone would push the hand down through the hip
+    torch.testing.assert_close(unpooled[hand_rows, 2], torch.zeros(9, dtype=torch.float64))
 
 
 def test_the_tuck_has_the_gradient_of_finite_differences():

@@ -72,8 +72,8 @@ COVERED_M = 0.06
 #: ... or passes this far past a triangle's edge (barycentric: half a triangle, 5–10 mm on MakeHuman's cloth): the
 #: skin right at a hem, which a body elsewhere in the box grows under the cloth
 COVERED_SLACK = 0.5
-#: a candidate pushes fully where its cloth normal is within ~26° of the skin's in the shape evaluated (cosine), and not
-#: at all beyond ~45°: a plane from a quarter way round a sleeve would drag the skin sideways
+#: a candidate pushes fully where its cloth normal is within ~26° of the skin's in the shape evaluated (cosine), and
+#: not at all beyond ~45°: a plane from a quarter way round a sleeve would drag the skin sideways
 FACING_FULL, FACING_ZERO = 0.9, 0.7
 #: a candidate's cloth normal must lie within this angle's cosine of the skin's normal (60°)
 ALIGNED = 0.5
@@ -92,7 +92,8 @@ def _mean_edge(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
 
 def _covered(points: np.ndarray, normals: np.ndarray, layer: np.ndarray, faces: np.ndarray,
              chosen: np.ndarray) -> np.ndarray:
-    """[S] bool: whether each skin vertex's line ``points + t · normals`` ([S, 3] each: along the cloth's normal) crosses, within
+    """[S] bool: whether each skin vertex's line ``points + t · normals`` ([S, 3] each: along the cloth's normal)
+    crosses, within
     :data:`COVERED_M` either way, a layer triangle (``faces`` [G, 3] into ``layer`` [M, 3]) at one of its candidate
     layer vertices (``chosen`` [S, K]) — the skin under the cloth, not the skin past a hem (Möller–Trumbore, as
     ``morph_body.dress_check`` tests coverage)."""
@@ -210,7 +211,8 @@ class SkinTuck(torch.nn.Module):
         self.register_buffer("layer_triangles", faces)
         self.register_buffer("triangles", skin)
 
-    def forward(self, body: torch.Tensor, layer: torch.Tensor, body_normals: torch.Tensor | None = None) -> torch.Tensor:
+    def forward(self, body: torch.Tensor, layer: torch.Tensor,
+                body_normals: torch.Tensor | None = None) -> torch.Tensor:
         """``body_normals``: [B, N, 3] the body's vertex normals over ``triangles`` when the caller has them (a dressed
         prior computes them once for its lifts), else computed here."""
         if self.depth_m <= 0 or not self.skin_index.numel():

@@ -1,6 +1,7 @@
 """Do the suits and shoes cover the body they are fitted to? Poke-through over the shape box and the walk cycle.
 
-Run: ``python -m morph_body.dress_check [--json] [--shapes 50] [--assets NAME ...] [--frames N] [--full] [--clearance C] [--no-tuck] [--sheet PNG]``
+Run: ``python -m morph_body.dress_check [--json] [--shapes 50] [--assets NAME ...] [--frames N] [--full]
+[--clearance C] [--no-tuck] [--sheet PNG]``
 (reads ``$MORPH_MAKEHUMAN_ASSETS`` or the fetch cache). Issue #30's target: at most 0.5 % per asset.
 
 What is measured, for each suit and each pair of shoes of the ``makehuman`` catalogue, worn alone by
